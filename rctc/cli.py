@@ -1,0 +1,73 @@
+"""Command-line front end: ``rctc certify | verify | report | bound | audit | reproduce``.
+
+No mathematics here: each subcommand dispatches to ``add_<cmd>_arguments(parser)`` and
+``run_<cmd>(args) -> int`` of the module that implements it.
+
+Exit codes: 0 certified / valid, 1 not certified / invalid, 2 bad input, 3 numerical failure.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from . import __version__
+from .errors import InputError, NumericalError
+
+_COMMANDS = {
+    "certify": ("rctc.certify", "certify gains for a configuration (default: the paper's setup)"),
+    "verify": ("rctc.certify", "independently re-check a certificate JSON"),
+    "report": ("rctc.certify", "render HTML and Markdown reports from a certificate"),
+    "bound": ("rctc.bound", "rigorous bound on the mismatch rho and the minimal gain k"),
+    "audit": ("rctc.proof_audit", "symbolic audit of the paper's Lyapunov proof"),
+    "reproduce": ("rctc.reproduce", "reproduce the paper's Tables 1-2 and Figures 1-2"),
+}
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # usage errors are bad input: exit 2, one line
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="rctc", description="Verify robust computed-torque control.")
+    parser.add_argument("--version", action="version", version=f"rctc {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    for name, (modname, helptext) in _COMMANDS.items():
+        p = sub.add_parser(name, help=helptext, description=helptext)
+        try:
+            mod = importlib.import_module(modname)
+            adder = getattr(mod, f"add_{name}_arguments")
+        except (ImportError, AttributeError):
+            p.set_defaults(_unavailable=modname)
+            continue
+        adder(p)
+        p.set_defaults(_run=getattr(mod, f"run_{name}"))
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return 2
+    if getattr(args, "_unavailable", None):
+        print(f"rctc {args.command}: error: not available in this build ({args._unavailable})",
+              file=sys.stderr)
+        return 3
+    try:
+        return int(args._run(args))
+    except InputError as exc:
+        print(f"rctc {args.command}: error: {str(exc).splitlines()[0]}", file=sys.stderr)
+        return 2
+    except NumericalError as exc:
+        print(f"rctc {args.command}: numerical failure: {exc}", file=sys.stderr)
+        return 3
+    except KeyboardInterrupt:
+        print(f"rctc {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

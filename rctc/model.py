@@ -1,0 +1,568 @@
+"""Planar serial manipulators: symbolic Euler–Lagrange dynamics, compiled once to NumPy and CasADi.
+
+Units: SI throughout (rad, rad/s, rad/s², N·m, kg, m, kg·m²).
+
+Geometry.  Joint ``i`` (1-based) is revolute about the plane normal; ``q_i`` is measured relative
+to link ``i-1``, so the absolute angle of link ``i`` is ``phi_i = q_1 + ... + q_i``, measured from
+the horizontal x-axis.  Gravity ``g`` acts along ``-y``.  Link ``i`` has mass ``m_i``, length
+``l_i``, joint-to-centre-of-mass distance ``lc_i`` (along the link), rotational inertia ``I_i``
+about its centre of mass, viscous friction ``v_i`` and Coulomb friction ``p_i``:
+``F_i = v_i dq_i + p_i sgn(dq_i)``.
+
+The dynamics are (paper eq. 1, without the disturbance)::
+
+    M(q) ddq + C(q, dq) dq + F(dq) + G(q) = tau
+
+with ``C`` the Christoffel factorisation, so that ``dM/dt - 2 C`` is skew-symmetric.
+
+The symbolic derivation depends only on the structure (the number of links ``n``) and is cached;
+the physical parameters stay symbols (``theta``) and are bound only at evaluation time.
+
+References
+----------
+Ahmed, Mary, Jasim, "Robust Computed Torque Control for Uncertain Robotic Manipulators",
+Section 2 (eq. 1) and Section 5 (eq. 37, the two-link arm).
+Spong, Hutchinson, Vidyasagar, *Robot Modeling and Control*, ch. 7 (Euler–Lagrange, Christoffel
+symbols, linearity in the parameters).
+"""
+from __future__ import annotations
+
+import functools
+import math
+import time
+from dataclasses import dataclass, field
+from types import SimpleNamespace
+from typing import Sequence
+
+import numpy as np
+import sympy as sp
+
+from .errors import InputError
+
+__all__ = [
+    "Link", "ChainDescription", "SymbolicDynamics", "Manipulator",
+    "derive_dynamics", "paper_arm", "planar_arm", "parameter_names",
+]
+
+_PARAM_KINDS = ("m", "l", "lc", "I", "v", "p")
+
+
+def parameter_names(n: int) -> tuple[str, ...]:
+    """Ordered physical parameter names of an ``n``-link planar chain.
+
+    ``m1..mn, l1..ln, lc1..lcn, I1..In, v1..vn, p1..pn, g``.
+    """
+    return tuple(f"{k}{i}" for k in _PARAM_KINDS for i in range(1, n + 1)) + ("g",)
+
+
+def _check_real(field_name: str, value, *, positive=False, nonnegative=False) -> float:
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise InputError(field_name, "a real number", value) from None
+    if isinstance(value, bool) or not math.isfinite(x):
+        raise InputError(field_name, "a finite real number", value)
+    if positive and not x > 0:
+        raise InputError(field_name, "a positive number", value)
+    if nonnegative and not x >= 0:
+        raise InputError(field_name, "a non-negative number", value)
+    return x
+
+
+@dataclass(frozen=True)
+class Link:
+    """One link of a planar chain (SI units).
+
+    Parameters
+    ----------
+    mass : float
+        Link mass ``m`` [kg], > 0.
+    length : float
+        Joint-to-joint length ``l`` [m], > 0.
+    com : float, optional
+        Joint-to-centre-of-mass distance ``lc`` [m], >= 0; default ``length`` (point mass at the
+        distal end, the model printed in the paper's eq. 37).
+    inertia : float
+        Rotational inertia about the centre of mass ``I`` [kg m²], >= 0 (default 0: point mass).
+    viscous : float
+        Viscous friction coefficient ``v`` [N m s/rad], >= 0.
+    coulomb : float
+        Coulomb friction coefficient ``p`` [N m], >= 0.
+    """
+
+    mass: float
+    length: float
+    com: float | None = None
+    inertia: float = 0.0
+    viscous: float = 0.0
+    coulomb: float = 0.0
+
+    def validated(self, where: str) -> "Link":
+        m = _check_real(f"{where}.mass", self.mass, positive=True)
+        length = _check_real(f"{where}.length", self.length, positive=True)
+        com = length if self.com is None else _check_real(f"{where}.com", self.com, nonnegative=True)
+        inertia = _check_real(f"{where}.inertia", self.inertia, nonnegative=True)
+        v = _check_real(f"{where}.viscous", self.viscous, nonnegative=True)
+        p = _check_real(f"{where}.coulomb", self.coulomb, nonnegative=True)
+        return Link(m, length, com, inertia, v, p)
+
+
+@dataclass(frozen=True)
+class ChainDescription:
+    """Data description of a planar serial chain of revolute joints."""
+
+    links: tuple[Link, ...]
+    gravity: float = 9.81
+    name: str = "chain"
+
+    def __post_init__(self):
+        links = self.links
+        if isinstance(links, Link) or not isinstance(links, (tuple, list)) or len(links) < 1:
+            raise InputError("links", "a non-empty sequence of Link", links)
+        checked = []
+        for i, lk in enumerate(links):
+            if not isinstance(lk, Link):
+                raise InputError(f"links[{i}]", "a Link", lk)
+            checked.append(lk.validated(f"links[{i}]"))
+        object.__setattr__(self, "links", tuple(checked))
+        object.__setattr__(self, "gravity", _check_real("gravity", self.gravity, nonnegative=True))
+
+    @property
+    def n(self) -> int:
+        return len(self.links)
+
+    def theta(self) -> np.ndarray:
+        """Parameter vector in :func:`parameter_names` order."""
+        L = self.links
+        vals = ([lk.mass for lk in L] + [lk.length for lk in L] + [lk.com for lk in L]
+                + [lk.inertia for lk in L] + [lk.viscous for lk in L] + [lk.coulomb for lk in L]
+                + [self.gravity])
+        return np.array(vals, dtype=float)
+
+    @classmethod
+    def from_theta(cls, n: int, theta, name: str = "chain") -> "ChainDescription":
+        th = np.asarray(theta, dtype=float)
+        g = lambda k, i: th[_PARAM_KINDS.index(k) * n + i]  # noqa: E731
+        links = tuple(Link(g("m", i), g("l", i), g("lc", i), g("I", i), g("v", i), g("p", i))
+                      for i in range(n))
+        return cls(links, float(th[-1]), name)
+
+
+# ----------------------------------------------------------------------------------------------
+# Symbolic derivation (cached per structure)
+# ----------------------------------------------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class SymbolicDynamics:
+    """Symbolic Euler–Lagrange model of an ``n``-link planar chain (parameters kept as symbols).
+
+    Attributes
+    ----------
+    q, dq : tuple of Symbol
+        Joint positions ``q1..qn`` and velocities ``dq1..dqn``.
+    v, a : tuple of Symbol
+        Regressor arguments (named ``nu_i``, ``alpha_i``): ``M a + C(q, dq) v + G + F = Y pi``.
+    theta : tuple of Symbol
+        Physical parameters in :attr:`parameter_names` order.
+    M, C : Matrix (n, n)
+        Inertia matrix and Christoffel Coriolis/centripetal matrix.
+    G, F : Matrix (n, 1)
+        Gravity and friction (``F_i = v_i dq_i + p_i sign(dq_i)``).
+    T, P : Expr
+        Kinetic and potential energy.
+    Y : Matrix (n, n_base)
+        Regressor in ``(q, dq, v, a)``.
+    pi : Matrix (n_base, 1)
+        Base (lumped) parameters as expressions in ``theta``.
+    derive_seconds : float
+        Wall time of the derivation.
+    """
+
+    n: int
+    q: tuple
+    dq: tuple
+    v: tuple
+    a: tuple
+    theta: tuple
+    parameter_names: tuple
+    M: sp.Matrix
+    C: sp.Matrix
+    G: sp.Matrix
+    F: sp.Matrix
+    T: sp.Expr
+    P: sp.Expr
+    Y: sp.Matrix
+    pi: sp.Matrix
+    derive_seconds: float = 0.0
+
+    def sym(self, name: str) -> sp.Symbol:
+        """The parameter symbol called ``name`` (e.g. ``"m2"``)."""
+        try:
+            return self.theta[self.parameter_names.index(name)]
+        except ValueError:
+            raise InputError("parameter name", f"one of {list(self.parameter_names)}", name) from None
+
+    def Mdot(self) -> sp.Matrix:
+        """Time derivative of ``M`` along ``dq``."""
+        return sp.Matrix(self.n, self.n, lambda i, j: sum(
+            sp.diff(self.M[i, j], self.q[k]) * self.dq[k] for k in range(self.n)))
+
+
+def _rel_angle(q, a: int, b: int):
+    """phi_a - phi_b for 0-based link indices a >= b: sum of q_{b+1..a}."""
+    return sum(q[b + 1:a + 1], sp.Integer(0))
+
+
+@functools.lru_cache(maxsize=None)
+def derive_dynamics(n: int) -> SymbolicDynamics:
+    """Derive the symbolic dynamics of an ``n``-link planar revolute chain (cached per ``n``).
+
+    Parameters
+    ----------
+    n : int
+        Number of links, >= 1.
+
+    Returns
+    -------
+    SymbolicDynamics
+    """
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+        raise InputError("n", "an integer number of links >= 1", n)
+    n = int(n)
+    t0 = time.perf_counter()
+    q = sp.symbols(f"q1:{n + 1}", real=True)
+    dq = sp.symbols(f"dq1:{n + 1}", real=True)
+    v = sp.symbols(f"nu1:{n + 1}", real=True)
+    a = sp.symbols(f"alpha1:{n + 1}", real=True)
+    names = parameter_names(n)
+    theta = tuple(sp.Symbol(nm, positive=True) if nm[0] in "mlg" else sp.Symbol(nm, nonnegative=True)
+                  for nm in names)
+    th = dict(zip(names, theta))
+    m = [th[f"m{i}"] for i in range(1, n + 1)]
+    ln = [th[f"l{i}"] for i in range(1, n + 1)]
+    lc = [th[f"lc{i}"] for i in range(1, n + 1)]
+    inertia = [th[f"I{i}"] for i in range(1, n + 1)]
+    visc = [th[f"v{i}"] for i in range(1, n + 1)]
+    coul = [th[f"p{i}"] for i in range(1, n + 1)]
+    g = th["g"]
+
+    # Inertia in absolute-angle rates: (M_phi)_{ab} = sum_{i>=max(a,b)} m_i L_a^i L_b^i cos(phi_a-phi_b)
+    def arm(a_: int, i: int):
+        return ln[a_] if a_ < i else lc[i]
+
+    Mphi = sp.zeros(n, n)
+    for a_ in range(n):
+        for b_ in range(a_ + 1):
+            c = sp.cos(_rel_angle(q, a_, b_)) if a_ != b_ else sp.Integer(1)
+            s = sum((m[i] * arm(a_, i) * arm(b_, i) for i in range(a_, n)), sp.Integer(0))
+            if a_ == b_:
+                s += inertia[a_]
+            Mphi[a_, b_] = Mphi[b_, a_] = s * c
+    Tm = sp.Matrix(n, n, lambda i, j: 1 if j <= i else 0)  # dphi = Tm dq
+    M = (Tm.T * Mphi * Tm).applyfunc(sp.expand)
+
+    # Christoffel symbols: C_kj = sum_i 1/2 (dM_kj/dq_i + dM_ki/dq_j - dM_ij/dq_k) dq_i
+    dM = [M.diff(qi) for qi in q]
+    C = sp.zeros(n, n)
+    for k in range(n):
+        for j in range(n):
+            C[k, j] = sp.expand(sum(
+                sp.Rational(1, 2) * (dM[i][k, j] + dM[j][k, i] - dM[k][i, j]) * dq[i]
+                for i in range(n)))
+
+    # Potential energy and gravity
+    phi = [sum(q[:i + 1], sp.Integer(0)) for i in range(n)]
+    P = sum((m[i] * g * (sum((ln[j] * sp.sin(phi[j]) for j in range(i)), sp.Integer(0))
+                         + lc[i] * sp.sin(phi[i])) for i in range(n)), sp.Integer(0))
+    G = sp.Matrix([sp.expand(sp.diff(P, qi)) for qi in q])
+    F = sp.Matrix([visc[i] * dq[i] + coul[i] * sp.sign(dq[i]) for i in range(n)])
+    dqv = sp.Matrix(dq)
+    T = sp.expand(sp.Rational(1, 2) * (dqv.T * M * dqv)[0, 0])
+
+    Y, pi = _regressor(M, C, G, F, q, dq, v, a, theta)
+    return SymbolicDynamics(n, q, dq, v, a, theta, names, M, C, G, F, T, sp.expand(P), Y, pi,
+                            time.perf_counter() - t0)
+
+
+def _regressor(M, C, G, F, q, dq, v, a, theta):
+    """Linear-in-parameters form ``M a + C v + G + F = Y pi`` with grouped base parameters."""
+    n = len(q)
+    expr = (M * sp.Matrix(a) + C * sp.Matrix(v) + G + F).applyfunc(sp.expand)
+    cols: dict = {}
+    order = []
+    for i in range(n):
+        poly = sp.Poly(expr[i], *theta)
+        for monom, coeff in poly.terms():
+            mono = sp.Mul(*[s ** k for s, k in zip(theta, monom)])
+            if mono not in cols:
+                cols[mono] = [sp.Integer(0)] * n
+                order.append(mono)
+            cols[mono][i] += coeff
+    # group monomials whose columns are rational multiples of each other
+    rng = np.random.default_rng(12345)
+    args = list(q) + list(dq) + list(v) + list(a)
+    pts = [dict(zip(args, rng.uniform(-2.0, 2.0, len(args)))) for _ in range(3)]
+
+    def num(col):
+        return np.array([[complex(sp.N(c.subs(p), 30)).real for c in col] for p in pts]).ravel()
+
+    nums = {mono: num(cols[mono]) for mono in order}
+    groups: list[tuple[sp.Expr, list]] = []  # (representative mono, [(mono, ratio)])
+    for mono in order:
+        x = nums[mono]
+        placed = False
+        for rep, members in groups:
+            y = nums[rep]
+            j = int(np.argmax(np.abs(y)))
+            r = x[j] / y[j]
+            if np.allclose(x, r * y, rtol=1e-10, atol=1e-12):
+                rr = sp.nsimplify(r, rational=True, tolerance=1e-12)
+                if all(sp.expand(cx - rr * cy) == 0 for cx, cy in zip(cols[mono], cols[rep])):
+                    members.append((mono, rr))
+                    placed = True
+                    break
+        if not placed:
+            groups.append((mono, [(mono, sp.Integer(1))]))
+    Y = sp.Matrix(n, len(groups), lambda i, j: cols[groups[j][0]][i])
+    pi = sp.Matrix([sum((r * mono for mono, r in members), sp.Integer(0)) for _, members in groups])
+    return Y, pi
+
+
+# ----------------------------------------------------------------------------------------------
+# Compilation (cached per structure)
+# ----------------------------------------------------------------------------------------------
+def _lambdify_flat(args, exprs):
+    return sp.lambdify(args, list(exprs), modules="numpy", cse=True)
+
+
+@functools.lru_cache(maxsize=None)
+def _compiled(n: int) -> SimpleNamespace:
+    t0 = time.perf_counter()
+    sd = derive_dynamics(n)
+    q, dq, v, a, th = list(sd.q), list(sd.dq), list(sd.v), list(sd.a), list(sd.theta)
+    ns = SimpleNamespace()
+    ns.M = _lambdify_flat(q + th, list(sd.M))
+    ns.C = _lambdify_flat(q + dq + th, list(sd.C))
+    ns.G = _lambdify_flat(q + th, list(sd.G))
+    ns.F = _lambdify_flat(dq + th, list(sd.F))
+    ns.Y = _lambdify_flat(q + dq + v + a, list(sd.Y))
+    ns.pi = _lambdify_flat(th, list(sd.pi))
+    ns.casadi = _casadi_functions(sd)
+    ns.compile_seconds = time.perf_counter() - t0
+    return ns
+
+
+def _casadi_functions(sd: SymbolicDynamics) -> SimpleNamespace:
+    import casadi as ca
+
+    n, p = sd.n, len(sd.theta)
+    qs, dqs, ths = ca.SX.sym("q", n), ca.SX.sym("dq", n), ca.SX.sym("theta", p)
+    dds, taus = ca.SX.sym("ddq", n), ca.SX.sym("tau", n)
+    csign = sp.Function("csign")
+    mods = [{"cos": ca.cos, "sin": ca.sin, "csign": ca.sign, "sqrt": ca.sqrt}, "math"]
+    subs_args = list(sd.q) + list(sd.dq) + list(sd.theta)
+    sx_args = [qs[i] for i in range(n)] + [dqs[i] for i in range(n)] + [ths[i] for i in range(p)]
+
+    def conv(mat: sp.Matrix):
+        f = sp.lambdify(subs_args, [x.replace(sp.sign, csign) for x in mat], modules=mods)
+        vals = f(*sx_args)
+        out = ca.SX(mat.rows, mat.cols)
+        for k, val in enumerate(vals):
+            out[k // mat.cols, k % mat.cols] = val
+        return out
+
+    M, C, G, F = conv(sd.M), conv(sd.C), conv(sd.G), conv(sd.F)
+    tau_id = M @ dds + C @ dqs + F + G
+    ddq_fd = ca.solve(M, taus - C @ dqs - F - G)
+    return SimpleNamespace(
+        M=ca.Function("M", [qs, ths], [M], ["q", "theta"], ["M"]),
+        C=ca.Function("C", [qs, dqs, ths], [C], ["q", "dq", "theta"], ["C"]),
+        G=ca.Function("G", [qs, ths], [G], ["q", "theta"], ["G"]),
+        F=ca.Function("F", [dqs, ths], [F], ["dq", "theta"], ["F"]),
+        inverse_dynamics=ca.Function("inverse_dynamics", [qs, dqs, dds, ths], [tau_id],
+                                     ["q", "dq", "ddq", "theta"], ["tau"]),
+        forward_dynamics=ca.Function("forward_dynamics", [qs, dqs, taus, ths], [ddq_fd],
+                                     ["q", "dq", "tau", "theta"], ["ddq"]),
+    )
+
+
+def _stack(vals, shape, out_shape):
+    full = [np.broadcast_to(np.asarray(x, dtype=float), shape) for x in vals]
+    return np.stack(full, axis=-1).reshape(shape + out_shape)
+
+
+class Manipulator:
+    """A planar chain with bound parameters and compiled numeric functions.
+
+    The symbolic derivation and the compilation are shared by all manipulators with the same
+    number of links.  Every numeric method broadcasts over leading axes; ``theta`` (shape
+    ``(..., p)``) overrides the manipulator's own parameters (use it for batches of parameter sets
+    from an uncertainty box).
+
+    Parameters
+    ----------
+    description : ChainDescription
+    """
+
+    def __init__(self, description: ChainDescription):
+        if not isinstance(description, ChainDescription):
+            raise InputError("description", "a ChainDescription", description)
+        self.description = description
+        self.n = description.n
+        self._fns = _compiled(self.n)
+        self.theta = description.theta()
+        self.theta.setflags(write=False)
+
+    # -- names and parameters ------------------------------------------------------------------
+    @property
+    def name(self) -> str:
+        return self.description.name
+
+    @property
+    def symbolic(self) -> SymbolicDynamics:
+        return derive_dynamics(self.n)
+
+    @property
+    def parameter_names(self) -> tuple[str, ...]:
+        return parameter_names(self.n)
+
+    @property
+    def n_base(self) -> int:
+        return self.symbolic.pi.rows
+
+    @property
+    def casadi(self) -> SimpleNamespace:
+        """CasADi Functions ``M(q,theta)``, ``C(q,dq,theta)``, ``G``, ``F(dq,theta)``,
+        ``inverse_dynamics(q,dq,ddq,theta)``, ``forward_dynamics(q,dq,tau,theta)``."""
+        return self._fns.casadi
+
+    def params(self, **overrides) -> np.ndarray:
+        """Full parameter vector with named overrides, e.g. ``arm.params(m2=2.3)``."""
+        th = self.theta.copy()
+        names = self.parameter_names
+        for k, val in overrides.items():
+            if k not in names:
+                raise InputError("parameter name", f"one of {list(names)}", k)
+            th[names.index(k)] = _check_real(k, val)
+        return th
+
+    def with_params(self, **overrides) -> "Manipulator":
+        """A new manipulator with some physical parameters replaced (validated)."""
+        return Manipulator(ChainDescription.from_theta(self.n, self.params(**overrides), self.name))
+
+    def __repr__(self) -> str:
+        return f"Manipulator(name={self.name!r}, n={self.n})"
+
+    # -- argument handling ----------------------------------------------------------------------
+    def _arr(self, name: str, x, width: int) -> np.ndarray:
+        x = np.asarray(x, dtype=float)
+        if x.ndim == 0 or x.shape[-1] != width:
+            raise InputError(name, f"an array whose last axis has length {width}", x.shape)
+        if not np.all(np.isfinite(x)):
+            raise InputError(name, "finite values", "array containing NaN or inf")
+        return x
+
+    def _theta(self, theta) -> np.ndarray:
+        if theta is None:
+            return self.theta
+        return self._arr("theta", theta, len(self.theta))
+
+    # -- dynamics ----------------------------------------------------------------------------------
+    def M(self, q, theta=None) -> np.ndarray:
+        """Inertia matrix, shape ``(..., n, n)`` [kg m²]."""
+        q, th = self._arr("q", q, self.n), self._theta(theta)
+        shape = np.broadcast_shapes(q.shape[:-1], th.shape[:-1])
+        return _stack(self._fns.M(*np.moveaxis(q, -1, 0), *np.moveaxis(th, -1, 0)), shape,
+                      (self.n, self.n))
+
+    def C(self, q, dq, theta=None) -> np.ndarray:
+        """Christoffel Coriolis/centripetal matrix, shape ``(..., n, n)``."""
+        q, dq, th = self._arr("q", q, self.n), self._arr("dq", dq, self.n), self._theta(theta)
+        shape = np.broadcast_shapes(q.shape[:-1], dq.shape[:-1], th.shape[:-1])
+        return _stack(self._fns.C(*np.moveaxis(q, -1, 0), *np.moveaxis(dq, -1, 0),
+                                  *np.moveaxis(th, -1, 0)), shape, (self.n, self.n))
+
+    def G(self, q, theta=None) -> np.ndarray:
+        """Gravity torque, shape ``(..., n)`` [N m]."""
+        q, th = self._arr("q", q, self.n), self._theta(theta)
+        shape = np.broadcast_shapes(q.shape[:-1], th.shape[:-1])
+        return _stack(self._fns.G(*np.moveaxis(q, -1, 0), *np.moveaxis(th, -1, 0)), shape, (self.n,))
+
+    def F(self, dq, theta=None) -> np.ndarray:
+        """Friction torque ``v dq + p sign(dq)``, shape ``(..., n)`` [N m] (``sign(0) = 0``)."""
+        dq, th = self._arr("dq", dq, self.n), self._theta(theta)
+        shape = np.broadcast_shapes(dq.shape[:-1], th.shape[:-1])
+        return _stack(self._fns.F(*np.moveaxis(dq, -1, 0), *np.moveaxis(th, -1, 0)), shape, (self.n,))
+
+    def regressor(self, q, dq, v, a) -> np.ndarray:
+        """Regressor ``Y(q, dq, v, a)``, shape ``(..., n, n_base)``: ``M a + C(q,dq) v + G + F = Y pi``."""
+        q, dq = self._arr("q", q, self.n), self._arr("dq", dq, self.n)
+        v, a = self._arr("v", v, self.n), self._arr("a", a, self.n)
+        shape = np.broadcast_shapes(q.shape[:-1], dq.shape[:-1], v.shape[:-1], a.shape[:-1])
+        vals = self._fns.Y(*np.moveaxis(q, -1, 0), *np.moveaxis(dq, -1, 0), *np.moveaxis(v, -1, 0),
+                           *np.moveaxis(a, -1, 0))
+        return _stack(vals, shape, (self.n, self.n_base))
+
+    def base_parameters(self, theta=None) -> np.ndarray:
+        """Base parameters ``pi(theta)``, shape ``(..., n_base)``."""
+        th = self._theta(theta)
+        return _stack(self._fns.pi(*np.moveaxis(th, -1, 0)), th.shape[:-1], (self.n_base,))
+
+    def inverse_dynamics(self, q, dq, ddq, theta=None) -> np.ndarray:
+        """Joint torque ``tau = M ddq + C dq + F + G``, shape ``(..., n)`` [N m]."""
+        ddq = self._arr("ddq", ddq, self.n)
+        M = self.M(q, theta)
+        return (np.einsum("...ij,...j->...i", M, ddq)
+                + np.einsum("...ij,...j->...i", self.C(q, dq, theta), np.asarray(dq, float))
+                + self.F(dq, theta) + self.G(q, theta))
+
+    def forward_dynamics(self, q, dq, tau, theta=None) -> np.ndarray:
+        """Joint acceleration ``ddq = M^-1 (tau - C dq - F - G)``, shape ``(..., n)`` [rad/s²]."""
+        tau = self._arr("tau", tau, self.n)
+        dq_a = self._arr("dq", dq, self.n)
+        M = self.M(q, theta)
+        rhs = tau - np.einsum("...ij,...j->...i", self.C(q, dq_a, theta), dq_a) \
+            - self.F(dq_a, theta) - self.G(q, theta)
+        shape = np.broadcast_shapes(M.shape[:-2], rhs.shape[:-1])
+        M = np.broadcast_to(M, shape + (self.n, self.n))
+        rhs = np.broadcast_to(rhs, shape + (self.n,))
+        return np.linalg.solve(M, rhs[..., None])[..., 0]
+
+
+def planar_arm(masses: Sequence[float], lengths: Sequence[float], coms: Sequence[float] | None = None,
+               inertias: Sequence[float] | None = None, viscous: Sequence[float] | None = None,
+               coulomb: Sequence[float] | None = None, gravity: float = 9.81,
+               name: str = "planar_arm") -> Manipulator:
+    """Build a planar arm from per-link sequences (see :class:`Link` for units and defaults)."""
+    n = len(masses)
+    if len(lengths) != n:
+        raise InputError("lengths", f"{n} values (one per link, like masses)", list(lengths))
+
+    def col(x, nm, default):
+        if x is None:
+            return [default] * n
+        if len(x) != n:
+            raise InputError(nm, f"{n} values (one per link)", list(x))
+        return list(x)
+
+    cs = col(coms, "coms", None)
+    links = tuple(Link(m, length, c, i, v, p) for m, length, c, i, v, p in zip(
+        masses, lengths, cs, col(inertias, "inertias", 0.0), col(viscous, "viscous", 0.0),
+        col(coulomb, "coulomb", 0.0)))
+    return Manipulator(ChainDescription(links, gravity, name))
+
+
+def paper_arm(lc: Sequence[float] | None = None) -> Manipulator:
+    """The two-link arm of the paper, Section 5.
+
+    ``m1 = 10 kg, m2 = 2 kg, l1 = 1.1 m, l2 = 0.8 m, v1 = v2 = 10, p1 = p2 = 30, g = 9.81``.
+    The paper does not print ``Lc1, Lc2``; its inertia matrix (eq. 37, ``A11 = m1 l1² + m2(...)``)
+    is that of point masses at the link ends, so the default is ``lc = (l1, l2)`` and ``I = 0``.
+
+    Parameters
+    ----------
+    lc : (2,) sequence of float, optional
+        Override of the centre-of-mass distances [m].
+    """
+    coms = (1.1, 0.8) if lc is None else tuple(lc)
+    return planar_arm((10.0, 2.0), (1.1, 0.8), coms, (0.0, 0.0), (10.0, 10.0), (30.0, 30.0),
+                      9.81, name="paper_arm")

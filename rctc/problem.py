@@ -1,0 +1,441 @@
+"""The certification problem: uncertainty box, desired trajectory, gains, disturbance and initial set.
+
+Units: SI (rad, rad/s, N·m, kg, m, s).
+
+References
+----------
+Ahmed, Mary, Jasim, Section 2 (eqs. 2–6: nominal model plus uncertainty, Assumption 1),
+Section 4 (eqs. 11–15, 30: control law, S, gamma = kv^-1 kp), Section 5 (the simulation setup).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Mapping, Sequence
+
+import numpy as np
+import sympy as sp
+
+from .errors import InputError
+from .model import Manipulator, _check_real, paper_arm
+
+__all__ = ["ParameterBox", "Trajectory", "Gains", "Problem"]
+
+
+def _vector(field_name: str, x, n: int, *, nonnegative=False, positive=False) -> np.ndarray:
+    """A length-``n`` float vector from a scalar or a sequence (validated)."""
+    if np.ndim(x) == 0:
+        x = [x] * n
+    x = list(np.asarray(x, dtype=object).ravel()) if not isinstance(x, (list, tuple)) else list(x)
+    if len(x) != n:
+        raise InputError(field_name, f"a number or {n} numbers (one per joint)", x)
+    return np.array([_check_real(f"{field_name}[{i}]", v, nonnegative=nonnegative, positive=positive)
+                     for i, v in enumerate(x)])
+
+
+# ----------------------------------------------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class ParameterBox:
+    """Box of uncertain physical parameters, with ties (e.g. ``lc_i = (lc_i0 / l_i0) * l_i``).
+
+    Parameters not in :attr:`uncertain_names` and not tied stay at their nominal value.
+
+    Parameters
+    ----------
+    names : tuple of str
+        All parameter names of the manipulator (``Manipulator.parameter_names``).
+    nominal : (p,) array
+        Nominal full parameter vector (the controller's model).
+    uncertain_names : tuple of str
+        Names of the independent uncertain parameters.
+    lo, hi : (n_unc,) arrays
+        Box bounds of the uncertain parameters (``lo <= hi``; ``lo == hi`` is allowed).
+    ties : dict name -> (source name, factor)
+        ``theta[name] = factor * theta[source]`` for every point of the box.
+    """
+
+    names: tuple
+    nominal: np.ndarray
+    uncertain_names: tuple
+    lo: np.ndarray
+    hi: np.ndarray
+    ties: Mapping = field(default_factory=dict)
+
+    def __post_init__(self):
+        names = tuple(self.names)
+        nom = np.asarray(self.nominal, dtype=float)
+        if nom.shape != (len(names),) or not np.all(np.isfinite(nom)):
+            raise InputError("box.nominal", f"{len(names)} finite numbers", self.nominal)
+        unc = tuple(self.uncertain_names)
+        for u in unc:
+            if u not in names:
+                raise InputError("box.parameters", f"names among {list(names)}", u)
+        if len(set(unc)) != len(unc):
+            raise InputError("box.parameters", "distinct names", list(unc))
+        lo = np.asarray(self.lo, dtype=float).reshape(-1)
+        hi = np.asarray(self.hi, dtype=float).reshape(-1)
+        if lo.shape != (len(unc),) or hi.shape != (len(unc),):
+            raise InputError("box.lower/upper", f"{len(unc)} values each", (lo.shape, hi.shape))
+        for i, u in enumerate(unc):
+            if not (math.isfinite(lo[i]) and math.isfinite(hi[i])):
+                raise InputError(f"box.{u}", "finite bounds", (lo[i], hi[i]))
+            if lo[i] > hi[i]:
+                raise InputError(f"box.{u}", "lower <= upper (a non-empty interval)", (lo[i], hi[i]))
+            if u[0] in "mlg" and lo[i] <= 0:
+                raise InputError(f"box.{u}", "a positive lower bound (masses, lengths are > 0)", lo[i])
+            if u[0] in "Ivp" or u.startswith("lc"):
+                if lo[i] < 0:
+                    raise InputError(f"box.{u}", "a non-negative lower bound", lo[i])
+        ties = dict(self.ties)
+        for k, (src, fac) in ties.items():
+            if k not in names or src not in names:
+                raise InputError(f"box.ties.{k}", f"names among {list(names)}", (k, src))
+            if k in unc:
+                raise InputError(f"box.ties.{k}", "a parameter that is not itself uncertain", k)
+            _check_real(f"box.ties.{k}", fac, nonnegative=True)
+        for arr in (nom, lo, hi):
+            arr.setflags(write=False)
+        object.__setattr__(self, "names", names)
+        object.__setattr__(self, "nominal", nom)
+        object.__setattr__(self, "uncertain_names", unc)
+        object.__setattr__(self, "lo", lo)
+        object.__setattr__(self, "hi", hi)
+        object.__setattr__(self, "ties", ties)
+
+    @classmethod
+    def relative(cls, manipulator: Manipulator, rel: float | Mapping[str, float] = 0.15,
+                 params: Sequence[str] | None = None, tie_com: bool = True,
+                 nominal: np.ndarray | None = None) -> "ParameterBox":
+        """Box ``nominal * (1 ± rel)``.
+
+        Default ``params``: every mass, length, viscous and Coulomb coefficient, and every nonzero
+        inertia; ``g`` exact.  With ``tie_com`` the centre-of-mass distance moves with its link:
+        ``lc_i = (lc_i0 / l_i0) * l_i`` (as in the printed model, where ``lc_i = l_i``).
+        """
+        names = manipulator.parameter_names
+        nom = manipulator.theta if nominal is None else np.asarray(nominal, dtype=float)
+        n = manipulator.n
+        if params is None:
+            params = [f"{k}{i}" for k in ("m", "l", "I", "v", "p") for i in range(1, n + 1)
+                      if not (k == "I" and nom[names.index(f"I{i}")] == 0.0)]
+            if not tie_com:
+                params += [f"lc{i}" for i in range(1, n + 1)]
+        params = list(params)
+        for p in params:
+            if p not in names:
+                raise InputError("box.parameters", f"names among {list(names)}", p)
+        if isinstance(rel, Mapping):
+            rels = []
+            for p in params:
+                r = rel.get(p, 0.0)
+                rels.append(_check_real(f"box.relative.{p}", r, nonnegative=True))
+            rels = np.array(rels)
+        else:
+            rels = np.full(len(params), _check_real("box.relative", rel, nonnegative=True))
+        if np.any(rels >= 1.0):
+            raise InputError("box.relative", "relative uncertainty < 1 (100 %)", float(rels.max()))
+        c = np.array([nom[names.index(p)] for p in params])
+        lo, hi = c * (1 - rels), c * (1 + rels)
+        ties = {}
+        if tie_com:
+            for i in range(1, n + 1):
+                if f"l{i}" in params and f"lc{i}" not in params:
+                    l0 = nom[names.index(f"l{i}")]
+                    ties[f"lc{i}"] = (f"l{i}", float(nom[names.index(f"lc{i}")] / l0))
+        return cls(names, nom, tuple(params), lo, hi, ties)
+
+    # -- derived quantities ----------------------------------------------------------------------
+    @property
+    def n_uncertain(self) -> int:
+        return len(self.uncertain_names)
+
+    @property
+    def center(self) -> np.ndarray:
+        return 0.5 * (self.lo + self.hi)
+
+    @property
+    def radius(self) -> np.ndarray:
+        return 0.5 * (self.hi - self.lo)
+
+    @property
+    def nominal_uncertain(self) -> np.ndarray:
+        """Nominal values of the uncertain parameters."""
+        return np.array([self.nominal[self.names.index(u)] for u in self.uncertain_names])
+
+    @property
+    def nominal_theta(self) -> np.ndarray:
+        return self.nominal.copy()
+
+    def full(self, x) -> np.ndarray:
+        """Full parameter vectors ``(..., p)`` from uncertain values ``x`` ``(..., n_unc)`` with ties."""
+        x = np.asarray(x, dtype=float)
+        if x.ndim == 0 or x.shape[-1] != self.n_uncertain:
+            raise InputError("x", f"an array with last axis {self.n_uncertain}", x.shape)
+        out = np.broadcast_to(self.nominal, x.shape[:-1] + (len(self.names),)).copy()
+        for j, u in enumerate(self.uncertain_names):
+            out[..., self.names.index(u)] = x[..., j]
+        for k, (src, fac) in self.ties.items():
+            out[..., self.names.index(k)] = fac * out[..., self.names.index(src)]
+        return out
+
+    def vertices(self) -> np.ndarray:
+        """All ``2**n_unc`` vertices, shape ``(2**n_unc, n_unc)``."""
+        k = self.n_uncertain
+        bits = (np.arange(2 ** k)[:, None] >> np.arange(k)[None, :]) & 1
+        return np.where(bits == 1, self.hi, self.lo)
+
+    def sample(self, rng: np.random.Generator, size: int) -> np.ndarray:
+        """Uniform samples of the uncertain parameters, shape ``(size, n_unc)``."""
+        return rng.uniform(self.lo, self.hi, size=(size, self.n_uncertain))
+
+    def contains(self, x, *, tol: float = 0.0) -> bool:
+        x = np.asarray(x, dtype=float)
+        return bool(np.all(x >= self.lo - tol) and np.all(x <= self.hi + tol))
+
+    def scaled(self, factor: float) -> "ParameterBox":
+        """The box with each half-width scaled by ``factor`` about the nominal values."""
+        f = _check_real("factor", factor, nonnegative=True)
+        c = self.nominal_uncertain
+        return ParameterBox(self.names, self.nominal, self.uncertain_names,
+                            c - f * (c - self.lo), c + f * (self.hi - c), self.ties)
+
+    def to_dict(self) -> dict:
+        return {"parameters": {u: [float(a), float(b)] for u, a, b in
+                               zip(self.uncertain_names, self.lo, self.hi)},
+                "ties": {k: [s, float(f)] for k, (s, f) in self.ties.items()},
+                "nominal": {nm: float(v) for nm, v in zip(self.names, self.nominal)}}
+
+
+# ----------------------------------------------------------------------------------------------
+_T = sp.Symbol("t", real=True)
+
+
+@dataclass(frozen=True, eq=False)
+class Trajectory:
+    """Desired joint trajectory ``q_d(t)`` given as SymPy-parsable expressions in ``t``.
+
+    Derivatives are exact (symbolic), so ``dq_d`` and ``ddq_d`` are available numerically and to
+    interval arithmetic.  The trajectory is considered on ``t_range``; with ``periodic=True`` the
+    range is one period and the bound over it holds for all time.
+
+    Parameters
+    ----------
+    expressions : tuple of str
+        One expression per joint, e.g. ``"sin(2*pi*t)"``.
+    t_range : (float, float)
+        Time interval [s] (one period when ``periodic``).
+    periodic : bool
+    """
+
+    expressions: tuple
+    t_range: tuple = (0.0, 1.0)
+    periodic: bool = True
+
+    def __post_init__(self):
+        exprs = self.expressions
+        if isinstance(exprs, str) or not isinstance(exprs, (tuple, list)) or len(exprs) < 1:
+            raise InputError("trajectory.q_d", "a list of expressions in t, one per joint", exprs)
+        parsed = []
+        for i, s in enumerate(exprs):
+            if not isinstance(s, str):
+                raise InputError(f"trajectory.q_d[{i}]", "a string expression in t", s)
+            try:
+                e = sp.sympify(s, locals={"t": _T, "pi": sp.pi, "e": sp.E})
+            except (sp.SympifyError, SyntaxError, TypeError, ValueError):
+                raise InputError(f"trajectory.q_d[{i}]", "a valid expression in t", s) from None
+            if not isinstance(e, sp.Expr) or e.free_symbols - {_T}:
+                raise InputError(f"trajectory.q_d[{i}]", "an expression in t only",
+                                 s if not isinstance(e, sp.Expr) else sorted(map(str, e.free_symbols)))
+            parsed.append(e)
+        tr = self.t_range
+        if not isinstance(tr, (tuple, list)) or len(tr) != 2:
+            raise InputError("trajectory.t_range", "[t0, t1]", tr)
+        t0 = _check_real("trajectory.t_range[0]", tr[0])
+        t1 = _check_real("trajectory.t_range[1]", tr[1])
+        if not t1 > t0:
+            raise InputError("trajectory.t_range", "t0 < t1", list(tr))
+        object.__setattr__(self, "expressions", tuple(exprs))
+        object.__setattr__(self, "t_range", (t0, t1))
+        object.__setattr__(self, "periodic", bool(self.periodic))
+        sym = tuple(parsed)
+        object.__setattr__(self, "_sym", (sym, tuple(sp.diff(e, _T) for e in sym),
+                                          tuple(sp.diff(e, _T, 2) for e in sym)))
+        f = sp.lambdify(_T, [list(x) for x in self._sym], "numpy")
+        object.__setattr__(self, "_f", f)
+        # check finiteness on a grid
+        vals = self._eval(np.linspace(t0, t1, 257))
+        if not np.all(np.isfinite(vals)):
+            raise InputError("trajectory.q_d", "expressions finite (with finite derivatives) on t_range",
+                             list(exprs))
+
+    @classmethod
+    def paper(cls) -> "Trajectory":
+        """``q_d1 = q_d2 = sin(2 pi t)`` (eqs. 38–39); one period ``t in [0, 1]``."""
+        return cls(("sin(2*pi*t)", "sin(2*pi*t)"), (0.0, 1.0), True)
+
+    @property
+    def t(self) -> sp.Symbol:
+        return _T
+
+    @property
+    def n(self) -> int:
+        return len(self.expressions)
+
+    @property
+    def sym(self) -> tuple:
+        """``(q_d, dq_d, ddq_d)``: tuples of SymPy expressions in :attr:`t`."""
+        return self._sym
+
+    def _eval(self, t) -> np.ndarray:
+        t = np.asarray(t, dtype=float)
+        vals = self._f(t)
+        return np.stack([np.stack([np.broadcast_to(np.asarray(v, float), t.shape) for v in row], -1)
+                         for row in vals])  # (3, ..., n)
+
+    def q_d(self, t) -> np.ndarray:
+        """Desired position, shape ``t.shape + (n,)`` [rad]."""
+        return self._eval(t)[0]
+
+    def dq_d(self, t) -> np.ndarray:
+        return self._eval(t)[1]
+
+    def ddq_d(self, t) -> np.ndarray:
+        return self._eval(t)[2]
+
+    def bounds(self, samples: int = 20001) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Sampled ``(M_d1, M_d2, M_d3)`` per joint (Assumption 1, eq. 6) — sampled, not rigorous."""
+        v = np.abs(self._eval(np.linspace(*self.t_range, samples)))
+        return v[0].max(0), v[1].max(0), v[2].max(0)
+
+    def to_dict(self) -> dict:
+        return {"q_d": list(self.expressions), "t_range": list(self.t_range), "periodic": self.periodic}
+
+
+# ----------------------------------------------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class Gains:
+    """Gains of the robust CTC law (eqs. 11–13, 30).
+
+    Parameters
+    ----------
+    kp, kv : float
+        Scalar PD gains (> 0).  The theorem needs ``gamma = kv^-1 kp`` (eq. 30).
+    k : float or (n,) array
+        Robust gain, scalar or per joint (>= 0).
+    gamma : float, optional
+        Sliding-surface slope of ``S = gamma e + de``; default ``kp / kv``; if given it must equal
+        ``kp / kv`` (relative tolerance 1e-12).
+    """
+
+    kp: float
+    kv: float
+    k: object
+    gamma: float | None = None
+
+    def __post_init__(self):
+        kp = _check_real("gains.kp", self.kp, positive=True)
+        kv = _check_real("gains.kv", self.kv, positive=True)
+        if np.ndim(self.k) == 0:
+            k = _check_real("gains.k", self.k, nonnegative=True)
+        else:
+            k = tuple(_check_real(f"gains.k[{i}]", x, nonnegative=True) for i, x in enumerate(self.k))
+            if len(k) == 0:
+                raise InputError("gains.k", "a number or one number per joint", list(self.k))
+        gam = kp / kv
+        if self.gamma is not None:
+            g = _check_real("gains.gamma", self.gamma, positive=True)
+            if abs(g - gam) > 1e-12 * gam:
+                raise InputError("gains.gamma", f"kp/kv = {gam!r} (eq. 30 of the paper: kv^-1 kp = gamma)",
+                                 g, "Omit gamma or make kp = gamma*kv")
+        object.__setattr__(self, "kp", kp)
+        object.__setattr__(self, "kv", kv)
+        object.__setattr__(self, "k", k)
+        object.__setattr__(self, "gamma", gam)
+
+    @property
+    def per_joint(self) -> bool:
+        return isinstance(self.k, tuple)
+
+    def k_vector(self, n: int) -> np.ndarray:
+        """Robust gain per joint, shape ``(n,)``."""
+        if self.per_joint:
+            if len(self.k) != n:
+                raise InputError("gains.k", f"a number or {n} numbers (one per joint)", list(self.k))
+            return np.array(self.k)
+        return np.full(n, self.k)
+
+    def with_k(self, k) -> "Gains":
+        return Gains(self.kp, self.kv, k)
+
+    def to_dict(self) -> dict:
+        return {"kp": self.kp, "kv": self.kv, "gamma": self.gamma,
+                "k": list(self.k) if self.per_joint else self.k}
+
+
+# ----------------------------------------------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class Problem:
+    """Everything a certificate is about.
+
+    Parameters
+    ----------
+    manipulator : Manipulator
+        The nominal (controller's) model; its parameters are ``box.nominal``.
+    box : ParameterBox
+        Where the true parameters lie.
+    trajectory : Trajectory
+    gains : Gains
+    disturbance_bound : (n,) array
+        ``|tau_d,i(t)| <= d_i`` [N m] for all t.
+    e0, de0 : (n,) arrays
+        Initial error set ``|e_i(0)| <= e0_i`` [rad], ``|de_i(0)| <= de0_i`` [rad/s].
+    """
+
+    manipulator: Manipulator
+    box: ParameterBox
+    trajectory: Trajectory
+    gains: Gains
+    disturbance_bound: np.ndarray
+    e0: np.ndarray
+    de0: np.ndarray
+    name: str = "problem"
+
+    def __post_init__(self):
+        n = self.manipulator.n
+        if not isinstance(self.box, ParameterBox):
+            raise InputError("box", "a ParameterBox", self.box)
+        if self.box.names != self.manipulator.parameter_names:
+            raise InputError("box", f"a box over {list(self.manipulator.parameter_names)}",
+                             list(self.box.names))
+        if not isinstance(self.trajectory, Trajectory):
+            raise InputError("trajectory", "a Trajectory", self.trajectory)
+        if self.trajectory.n != n:
+            raise InputError("trajectory.q_d", f"{n} expressions (one per joint)",
+                             list(self.trajectory.expressions))
+        if not isinstance(self.gains, Gains):
+            raise InputError("gains", "a Gains", self.gains)
+        self.gains.k_vector(n)
+        object.__setattr__(self, "disturbance_bound",
+                           _vector("disturbance.bound", self.disturbance_bound, n, nonnegative=True))
+        object.__setattr__(self, "e0", _vector("initial_error.e", self.e0, n, nonnegative=True))
+        object.__setattr__(self, "de0", _vector("initial_error.de", self.de0, n, nonnegative=True))
+
+    @property
+    def n(self) -> int:
+        return self.manipulator.n
+
+    @classmethod
+    def paper(cls, k: float = 15.0) -> "Problem":
+        """The paper's setup (Section 5): ±15 % on m, l, v, p (lc tied to l), q_d = sin 2πt,
+        kp = 5, kv = 3, k = 15, |tau_d| <= 1 (the sin t disturbance), zero initial error."""
+        arm = paper_arm()
+        return cls(arm, ParameterBox.relative(arm, 0.15), Trajectory.paper(), Gains(5.0, 3.0, k),
+                   np.ones(2), np.zeros(2), np.zeros(2), name="paper")
+
+    def with_gains(self, gains: Gains) -> "Problem":
+        return Problem(self.manipulator, self.box, self.trajectory, gains, self.disturbance_bound,
+                       self.e0, self.de0, self.name)
+
+    def with_box(self, box: ParameterBox) -> "Problem":
+        return Problem(self.manipulator, box, self.trajectory, self.gains, self.disturbance_bound,
+                       self.e0, self.de0, self.name)
