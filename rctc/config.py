@@ -1,0 +1,923 @@
+"""TOML configuration of a certification problem: strict validation, resolution and round trip.
+
+A config describes everything :func:`rctc.certify.certify` needs: the model (a built-in name or a
+chain of links), the nominal parameters, the uncertainty box, the desired trajectory, the
+disturbance bound, the initial error set, the gains, and the settings of the bound engine and of
+the simulation validation.  Units: SI (kg, m, kg m², N m s/rad, N m, rad, rad/s, s).
+
+Validation is strict and collects **every** problem before raising once (:class:`ConfigError`):
+unknown keys, wrong types, missing fields, non-physical values (negative masses, an inverted box,
+``relative >= 1``), non-finite numbers (TOML ``inf``/``nan``), ``gamma != kp/kv`` (eq. 30 of the
+paper, which the proof needs), and malformed TOML.  Every problem names its field path, e.g.
+``gains.kv`` or ``model.links[1].mass``, what was expected and what was received.
+
+Example (the paper's setup, Section 5; ``rctc/examples/paper.toml``)::
+
+    name = "paper"
+    [model]
+    builtin = "paper_arm"            # or [[model.links]] tables: mass, length, com, inertia, viscous, coulomb
+    [uncertainty]
+    default_relative = 0.15          # nominal * (1 +- 0.15) on the default parameters (m, l, v, p)
+    tie_com = true                   # lc_i moves with l_i
+    [trajectory]
+    q_d = ["sin(2*pi*t)", "sin(2*pi*t)"]
+    t_range = [0.0, 1.0]
+    periodic = true
+    [disturbance]
+    bound = 1.0                      # |tau_d,i| <= 1 N m (the paper's sin t)
+    [gains]
+    kp = 5.0
+    kv = 3.0
+    k = 15.0
+
+The *resolved* config (:func:`problem_to_dict`, :func:`config_to_dict`) spells out every value,
+including defaults, with the model as an explicit chain and the box as explicit intervals; it loads
+back to the same problem (:func:`problem_from_dict`), and its canonical JSON is what the
+certificate's input hash is taken over (:func:`input_hash`).
+
+References
+----------
+Ahmed, Mary, Jasim, "Robust Computed Torque Control for Uncertain Robotic Manipulators":
+Section 2 (eqs. 1–6), Section 4 (eqs. 13–15, 30), Section 5 (the setup, eqs. 37–39).
+"""
+from __future__ import annotations
+
+import copy
+import difflib
+import hashlib
+import json
+import math
+import re
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from .errors import ConfigError, InputError
+
+__all__ = [
+    "ResolvedConfig", "BUILTIN_MODELS", "DEFAULT_SIMULATION", "DEFAULT_BOUND",
+    "load_config", "load_problem", "config_from_dict", "problem_from_dict", "problem_to_dict",
+    "config_to_dict", "canonical_json", "input_hash", "resolve_config_path", "example_names",
+    "paper_config",
+]
+
+_PARAM_KINDS = ("m", "l", "lc", "I", "v", "p")
+_LINK_FIELDS = {"mass": "m", "length": "l", "com": "lc", "inertia": "I", "viscous": "v",
+                "coulomb": "p"}
+_MAX_LINKS = 6
+
+DEFAULT_SIMULATION: dict = {
+    "enabled": True,
+    "t_final": None,          # default: the trajectory's t_range length
+    "dt": 1e-3,
+    "max_vertices": 256,      # at most this many box vertices are simulated (all if fewer)
+    "random_samples": 0,      # extra uniform samples of the box
+    "seed": 0,
+    "disturbance": "sin",     # tau_d,i(t) = d_i sin(t) (the paper's sin t, scaled to the bound)
+    "s_tolerance": 0.05,      # |S_i| <= s_tolerance counts as "stays on the sliding surface"
+}
+DEFAULT_BOUND: dict = {
+    "rel_gap": 0.01,
+    "time_budget": 10.0,
+    "seed": 0,
+}
+_SIM_DISTURBANCES = ("sin", "none", "constant")
+
+
+class _Missing:
+    def __repr__(self) -> str:
+        return "<missing>"
+
+
+MISSING = _Missing()
+
+
+def _builtin_paper_arm():
+    from .model import paper_arm
+    return paper_arm().description
+
+
+def _builtin_paper_arm_rods():
+    """The paper's masses, lengths and friction with uniform rods (lc = l/2, I = m l^2 / 12)."""
+    from .model import ChainDescription, Link
+    m, ln = (10.0, 2.0), (1.1, 0.8)
+    links = tuple(Link(mi, li, li / 2, mi * li * li / 12.0, 10.0, 30.0) for mi, li in zip(m, ln))
+    return ChainDescription(links, 9.81, "paper_arm_rods")
+
+
+BUILTIN_MODELS: dict[str, Callable] = {
+    "paper_arm": _builtin_paper_arm,
+    "paper_arm_rods": _builtin_paper_arm_rods,
+}
+
+
+# ----------------------------------------------------------------------------------------------
+# small typed readers that record problems instead of raising
+# ----------------------------------------------------------------------------------------------
+class _Collector:
+    def __init__(self):
+        self.problems: list[InputError] = []
+
+    def add(self, field_: str, expected: str, received: Any, hint: str | None = None) -> None:
+        self.problems.append(InputError(field_, expected, received, hint))
+
+    def raise_if_any(self) -> None:
+        if self.problems:
+            raise ConfigError(self.problems)
+
+
+def _typename(x: Any) -> str:
+    return {bool: "boolean", int: "integer", float: "float", str: "string", list: "array",
+            dict: "table"}.get(type(x), type(x).__name__)
+
+
+def _table(c: _Collector, path: str, value: Any, allowed: dict[str, bool]) -> dict | None:
+    """Check a table: a dict with only ``allowed`` keys, all required ones present.
+
+    ``allowed`` maps key -> required.  Returns the dict (or None if it is not a table).
+    """
+    if not isinstance(value, dict):
+        c.add(path or "config", "a table", value if not isinstance(value, dict) else _typename(value))
+        return None
+    for key in value:
+        if key not in allowed:
+            close = difflib.get_close_matches(str(key), list(allowed), n=1)
+            hint = f"did you mean '{close[0]}'?" if close else None
+            c.add(_join(path, key), f"no unknown key (allowed in [{path or 'top level'}]: "
+                  f"{', '.join(allowed)})", key, hint)
+    for key, req in allowed.items():
+        if req and key not in value:
+            c.add(_join(path, key), "a value (required field)", MISSING)
+    return value
+
+
+def _join(path: str, key: Any) -> str:
+    return f"{path}.{key}" if path else str(key)
+
+
+def _number(c: _Collector, path: str, value: Any, *, positive=False, nonnegative=False,
+            below: float | None = None, what: str | None = None) -> float | None:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        c.add(path, what or "a number", value)
+        return None
+    x = float(value)
+    if not math.isfinite(x):
+        c.add(path, "a finite number", value)
+        return None
+    if positive and not x > 0:
+        c.add(path, what or "a positive number", value)
+        return None
+    if nonnegative and not x >= 0:
+        c.add(path, what or "a non-negative number", value)
+        return None
+    if below is not None and not x < below:
+        c.add(path, what or f"a number < {below}", value)
+        return None
+    return x
+
+
+def _integer(c: _Collector, path: str, value: Any, *, minimum: int = 0) -> int | None:
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        c.add(path, f"an integer >= {minimum}", value)
+        return None
+    return int(value)
+
+
+def _boolean(c: _Collector, path: str, value: Any) -> bool | None:
+    if not isinstance(value, bool):
+        c.add(path, "true or false", value)
+        return None
+    return value
+
+
+def _string(c: _Collector, path: str, value: Any, *, choices=None) -> str | None:
+    if not isinstance(value, str):
+        c.add(path, "a string" if choices is None else f"one of {list(choices)}", value)
+        return None
+    if choices is not None and value not in choices:
+        c.add(path, f"one of {list(choices)}", value)
+        return None
+    return value
+
+
+def _per_joint(c: _Collector, path: str, value: Any, n: int | None, *, positive=False,
+               nonnegative=True) -> float | list | None:
+    """A number or a list of ``n`` numbers; returns a float or a list of floats."""
+    if isinstance(value, list):
+        if n is not None and len(value) != n:
+            c.add(path, f"a number or a list of {n} numbers (one per joint)", value)
+            return None
+        if len(value) == 0:
+            c.add(path, "a number or a non-empty list of numbers", value)
+            return None
+        out = [_number(c, f"{path}[{i}]", v, positive=positive, nonnegative=nonnegative)
+               for i, v in enumerate(value)]
+        return None if any(o is None for o in out) else out
+    return _number(c, path, value, positive=positive, nonnegative=nonnegative)
+
+
+def _expand(x: float | list, n: int) -> list[float]:
+    return [float(v) for v in x] if isinstance(x, list) else [float(x)] * n
+
+
+# Only arithmetic, function calls, numbers and names: no attribute access, indexing, strings.
+_EXPR_OK = re.compile(r"^[0-9A-Za-z_+\-*/^().,\s]*$")
+_EXPR_FUNCS = {"sin", "cos", "tan", "exp", "log", "sqrt", "sinh", "cosh", "tanh", "atan", "asin",
+               "acos", "pi", "t", "E"}
+
+
+def _check_expression(c: _Collector, path: str, s: Any) -> str | None:
+    if not isinstance(s, str):
+        c.add(path, "a string expression in t, e.g. \"sin(2*pi*t)\"", s)
+        return None
+    if not s.strip() or not _EXPR_OK.match(s) or "__" in s:
+        c.add(path, "an arithmetic expression in t (digits, + - * / ^ ( ), functions such as sin)", s)
+        return None
+    names = set(re.findall(r"[A-Za-z_][A-Za-z_0-9]*", s))
+    unknown = sorted(names - _EXPR_FUNCS)
+    if unknown:
+        c.add(path, f"an expression in t using only {sorted(_EXPR_FUNCS - {'t'})}", s,
+              f"unknown name(s): {', '.join(unknown)}")
+        return None
+    import sympy as sp
+    t = sp.Symbol("t", real=True)
+    try:
+        e = sp.sympify(s.replace("^", "**"), locals={"t": t, "pi": sp.pi, "E": sp.E})
+    except Exception:  # noqa: BLE001 - any parse failure is bad input
+        c.add(path, "a valid expression in t", s)
+        return None
+    if not isinstance(e, sp.Expr) or (e.free_symbols - {t}):
+        c.add(path, "an expression in t only", s)
+        return None
+    return s
+
+
+# ----------------------------------------------------------------------------------------------
+# resolution: raw dict -> fully spelled-out resolved dict (no foundation objects yet)
+# ----------------------------------------------------------------------------------------------
+_TOP = {"name": False, "description": False, "model": True, "uncertainty": True,
+        "trajectory": True, "disturbance": True, "initial_error": False, "gains": True,
+        "simulation": False, "bound": False}
+
+
+def _resolve_model(c: _Collector, raw: Any) -> dict | None:
+    t = _table(c, "model", raw, {"builtin": False, "links": False, "name": False, "gravity": False,
+                                 "parameters": False})
+    if t is None:
+        return None
+    has_b, has_l = "builtin" in t, "links" in t
+    if has_b == has_l:
+        c.add("model", "exactly one of 'builtin' (a name) or 'links' (a list of [[model.links]])",
+              sorted(k for k in t if k in ("builtin", "links")) or MISSING)
+        return None
+    links: list[dict] | None = None
+    name = "chain"
+    gravity = 9.81
+    if has_b:
+        b = _string(c, "model.builtin", t["builtin"], choices=tuple(BUILTIN_MODELS))
+        if b is None:
+            return None
+        desc = BUILTIN_MODELS[b]()
+        name, gravity = b, float(desc.gravity)
+        links = [{"mass": lk.mass, "length": lk.length, "com": lk.com, "inertia": lk.inertia,
+                  "viscous": lk.viscous, "coulomb": lk.coulomb} for lk in desc.links]
+    else:
+        raw_links = t["links"]
+        if not isinstance(raw_links, list) or not raw_links:
+            c.add("model.links", "a non-empty array of tables ([[model.links]])", raw_links)
+            return None
+        if len(raw_links) > _MAX_LINKS:
+            c.add("model.links", f"at most {_MAX_LINKS} links", len(raw_links))
+            return None
+        links = []
+        ok = True
+        for i, lk in enumerate(raw_links):
+            p = f"model.links[{i}]"
+            lt = _table(c, p, lk, {"mass": True, "length": True, "com": False, "inertia": False,
+                                   "viscous": False, "coulomb": False})
+            if lt is None:
+                ok = False
+                continue
+            m = _number(c, f"{p}.mass", lt["mass"], positive=True) if "mass" in lt else None
+            ln = _number(c, f"{p}.length", lt["length"], positive=True) if "length" in lt else None
+            com = _number(c, f"{p}.com", lt["com"], nonnegative=True) if "com" in lt else ln
+            vals = {k: (_number(c, f"{p}.{k}", lt[k], nonnegative=True) if k in lt else 0.0)
+                    for k in ("inertia", "viscous", "coulomb")}
+            if None in (m, ln, com) or None in vals.values():
+                ok = False
+                continue
+            links.append({"mass": m, "length": ln, "com": com, **vals})
+        if not ok:
+            return None
+    if "name" in t:
+        nm = _string(c, "model.name", t["name"])
+        if nm is not None:
+            name = nm
+    if "gravity" in t:
+        g = _number(c, "model.gravity", t["gravity"], nonnegative=True)
+        if g is not None:
+            gravity = g
+    n = len(links)
+    if "parameters" in t:
+        pt = t["parameters"]
+        names = _param_names(n)
+        if not isinstance(pt, dict):
+            c.add("model.parameters", "a table of parameter name = value", pt)
+        else:
+            for key, val in pt.items():
+                p = f"model.parameters.{key}"
+                if key not in names:
+                    close = difflib.get_close_matches(str(key), list(names), n=1)
+                    c.add(p, f"a parameter name among {list(names)}", key,
+                          f"did you mean '{close[0]}'?" if close else None)
+                    continue
+                positive = key[0] in "lm" and not key.startswith("lc")
+                x = _number(c, p, val, positive=positive, nonnegative=not positive)
+                if x is None:
+                    continue
+                if key == "g":
+                    gravity = x
+                    continue
+                kind, idx = _split_name(key)
+                fld = {v: k for k, v in _LINK_FIELDS.items()}[kind]
+                links[idx - 1][fld] = x
+    return {"name": name, "gravity": gravity, "links": links}
+
+
+def _param_names(n: int) -> tuple[str, ...]:
+    return tuple(f"{k}{i}" for k in _PARAM_KINDS for i in range(1, n + 1)) + ("g",)
+
+
+def _split_name(name: str) -> tuple[str, int]:
+    m = re.fullmatch(r"(lc|m|l|I|v|p)(\d+)", name)
+    assert m is not None
+    return m.group(1), int(m.group(2))
+
+
+def _nominal_of(model: dict) -> dict[str, float]:
+    n = len(model["links"])
+    nom = {}
+    for fld, kind in _LINK_FIELDS.items():
+        for i in range(n):
+            nom[f"{kind}{i + 1}"] = float(model["links"][i][fld])
+    nom["g"] = float(model["gravity"])
+    return nom
+
+
+def _default_params(model: dict, tie_com: bool) -> list[str]:
+    n = len(model["links"])
+    nom = _nominal_of(model)
+    ps = [f"{k}{i}" for k in ("m", "l", "I", "v", "p") for i in range(1, n + 1)
+          if not (k == "I" and nom[f"I{i}"] == 0.0)]
+    if not tie_com:
+        ps += [f"lc{i}" for i in range(1, n + 1)]
+    return ps
+
+
+def _lower_ok(name: str, lo: float) -> bool:
+    if name[0] in "mg" or (name[0] == "l" and not name.startswith("lc")):
+        return lo > 0
+    return lo >= 0
+
+
+def _resolve_uncertainty(c: _Collector, raw: Any, model: dict | None) -> dict | None:
+    t = _table(c, "uncertainty", raw, {"default_relative": False, "params": False, "tie_com": False,
+                                       "relative": False, "absolute": False})
+    if t is None:
+        return None
+    tie_com = _boolean(c, "uncertainty.tie_com", t["tie_com"]) if "tie_com" in t else True
+    default_rel = 0.15
+    if "default_relative" in t:
+        default_rel = _number(c, "uncertainty.default_relative", t["default_relative"],
+                              nonnegative=True, below=1.0, what="a number in [0, 1)")
+    if model is None or tie_com is None or default_rel is None:
+        return None
+    n = len(model["links"])
+    names = _param_names(n)
+    nom = _nominal_of(model)
+
+    def check_name(p: str, key: Any) -> bool:
+        if not isinstance(key, str) or key not in names:
+            close = difflib.get_close_matches(str(key), list(names), n=1)
+            c.add(p, f"a parameter name among {list(names)}", key,
+                  f"did you mean '{close[0]}'?" if close else None)
+            return False
+        if tie_com and key.startswith("lc"):
+            c.add(p, "no centre-of-mass entry while uncertainty.tie_com = true (lc_i moves with l_i)",
+                  key, "set tie_com = false to give lc its own interval")
+            return False
+        return True
+
+    ok = True
+    if "params" in t:
+        pl = t["params"]
+        if not isinstance(pl, list):
+            c.add("uncertainty.params", "a list of parameter names", pl)
+            return None
+        params = []
+        for i, key in enumerate(pl):
+            if check_name(f"uncertainty.params[{i}]", key):
+                if key in params:
+                    c.add(f"uncertainty.params[{i}]", "distinct names", key)
+                    ok = False
+                params.append(key)
+            else:
+                ok = False
+    else:
+        params = _default_params(model, tie_com)
+    intervals: dict[str, list[float]] = {}
+    for p in params:
+        intervals[p] = [nom[p] * (1 - default_rel), nom[p] * (1 + default_rel)]
+    if "relative" in t:
+        rt = t["relative"]
+        if not isinstance(rt, dict):
+            c.add("uncertainty.relative", "a table of parameter name = relative half-width", rt)
+            ok = False
+        else:
+            for key, val in rt.items():
+                p = f"uncertainty.relative.{key}"
+                if not check_name(p, key):
+                    ok = False
+                    continue
+                r = _number(c, p, val, nonnegative=True, below=1.0, what="a number in [0, 1)")
+                if r is None:
+                    ok = False
+                    continue
+                intervals[key] = [nom[key] * (1 - r), nom[key] * (1 + r)]
+    if "absolute" in t:
+        at = t["absolute"]
+        if not isinstance(at, dict):
+            c.add("uncertainty.absolute", "a table of parameter name = [lower, upper]", at)
+            ok = False
+        else:
+            for key, val in at.items():
+                p = f"uncertainty.absolute.{key}"
+                if not check_name(p, key):
+                    ok = False
+                    continue
+                if "relative" in t and isinstance(t["relative"], dict) and key in t["relative"]:
+                    c.add(p, "one of uncertainty.relative or uncertainty.absolute per parameter",
+                          key)
+                    ok = False
+                    continue
+                if not isinstance(val, list) or len(val) != 2:
+                    c.add(p, "[lower, upper] (two numbers)", val)
+                    ok = False
+                    continue
+                lo = _number(c, f"{p}[0]", val[0])
+                hi = _number(c, f"{p}[1]", val[1])
+                if lo is None or hi is None:
+                    ok = False
+                    continue
+                if lo > hi:
+                    c.add(p, "lower <= upper (a non-empty interval)", val)
+                    ok = False
+                    continue
+                if not _lower_ok(key, lo):
+                    c.add(f"{p}[0]", "a positive lower bound" if key[0] in "mlg" and not
+                          key.startswith("lc") else "a non-negative lower bound", val[0],
+                          "masses, lengths and gravity are > 0; friction, inertia, com >= 0")
+                    ok = False
+                    continue
+                intervals[key] = [lo, hi]
+    if not ok:
+        return None
+    order = [nm for nm in names if nm in intervals]
+    absolute = {nm: [float(intervals[nm][0]), float(intervals[nm][1])] for nm in order}
+    return {"tie_com": bool(tie_com), "default_relative": float(default_rel), "params": order,
+            "relative": {}, "absolute": absolute}
+
+
+def _resolve_trajectory(c: _Collector, raw: Any, n: int | None) -> dict | None:
+    t = _table(c, "trajectory", raw, {"q_d": True, "t_range": True, "periodic": False})
+    if t is None:
+        return None
+    ok = True
+    q_d = None
+    if "q_d" in t:
+        v = t["q_d"]
+        if not isinstance(v, list) or (n is not None and len(v) != n) or not v:
+            c.add("trajectory.q_d", f"a list of {n if n else 'n'} expression strings (one per joint)", v)
+            ok = False
+        else:
+            q_d = [_check_expression(c, f"trajectory.q_d[{i}]", s) for i, s in enumerate(v)]
+            ok = ok and all(x is not None for x in q_d)
+    tr = None
+    if "t_range" in t:
+        v = t["t_range"]
+        if not isinstance(v, list) or len(v) != 2:
+            c.add("trajectory.t_range", "[t0, t1] (two numbers, t0 < t1)", v)
+            ok = False
+        else:
+            a = _number(c, "trajectory.t_range[0]", v[0])
+            b = _number(c, "trajectory.t_range[1]", v[1])
+            if a is None or b is None:
+                ok = False
+            elif not b > a:
+                c.add("trajectory.t_range", "t0 < t1", v)
+                ok = False
+            else:
+                tr = [a, b]
+    periodic = _boolean(c, "trajectory.periodic", t["periodic"]) if "periodic" in t else False
+    if not ok or periodic is None or q_d is None or tr is None:
+        return None
+    return {"q_d": q_d, "t_range": tr, "periodic": periodic}
+
+
+def _check_trajectory_numbers(c: _Collector, traj: dict) -> None:
+    """Finite values and derivatives on t_range; periodicity when claimed."""
+    import sympy as sp
+    t = sp.Symbol("t", real=True)
+    grid = np.linspace(traj["t_range"][0], traj["t_range"][1], 257)
+    for i, s in enumerate(traj["q_d"]):
+        p = f"trajectory.q_d[{i}]"
+        e = sp.sympify(s.replace("^", "**"), locals={"t": t, "pi": sp.pi, "E": sp.E})
+        d1, d2 = sp.diff(e, t), sp.diff(e, t, 2)
+        if any(d.has(sp.DiracDelta, sp.Heaviside, sp.sign, sp.Abs) for d in (e, d1, d2)):
+            c.add(p, "a twice continuously differentiable expression (Assumption 1, eq. 6)", s)
+            continue
+        try:
+            f = sp.lambdify(t, [e, d1, d2], "numpy")
+            with np.errstate(all="ignore"):
+                vals = np.array([np.broadcast_to(np.asarray(v, float), grid.shape) for v in f(grid)])
+        except Exception:  # noqa: BLE001
+            c.add(p, "an expression that evaluates to real numbers on t_range", s)
+            continue
+        if not np.all(np.isfinite(vals)):
+            c.add(p, "finite q_d, dq_d, ddq_d on trajectory.t_range (Assumption 1, eq. 6)", s)
+            continue
+        if traj["periodic"]:
+            scale = 1.0 + np.max(np.abs(vals), axis=1)
+            if np.any(np.abs(vals[:, 0] - vals[:, -1]) > 1e-8 * scale):
+                c.add("trajectory.periodic",
+                      "q_d, dq_d and ddq_d equal at both ends of t_range when periodic = true",
+                      s, "set periodic = false, or make t_range one period")
+
+
+def _resolve_disturbance(c: _Collector, raw: Any, n: int | None) -> list | None:
+    t = _table(c, "disturbance", raw, {"bound": True})
+    if t is None or "bound" not in t:
+        return None
+    v = _per_joint(c, "disturbance.bound", t["bound"], n, nonnegative=True)
+    return None if v is None or n is None else _expand(v, n)
+
+
+def _resolve_initial(c: _Collector, raw: Any, n: int | None) -> dict | None:
+    if raw is None:
+        return None if n is None else {"e": [0.0] * n, "de": [0.0] * n}
+    t = _table(c, "initial_error", raw, {"e": False, "de": False})
+    if t is None:
+        return None
+    out = {}
+    for k in ("e", "de"):
+        v = _per_joint(c, f"initial_error.{k}", t[k], n, nonnegative=True) if k in t else 0.0
+        if v is None or n is None:
+            return None
+        out[k] = _expand(v, n)
+    return out
+
+
+def _resolve_gains(c: _Collector, raw: Any, n: int | None) -> dict | None:
+    t = _table(c, "gains", raw, {"kp": True, "kv": True, "k": True, "gamma": False})
+    if t is None:
+        return None
+    kp = _number(c, "gains.kp", t["kp"], positive=True) if "kp" in t else None
+    kv = _number(c, "gains.kv", t["kv"], positive=True) if "kv" in t else None
+    k = _per_joint(c, "gains.k", t["k"], n, nonnegative=True) if "k" in t else None
+    gamma = None
+    if "gamma" in t:
+        gamma = _number(c, "gains.gamma", t["gamma"], positive=True)
+        if gamma is None:
+            return None
+        if kp is not None and kv is not None and abs(gamma - kp / kv) > 1e-12 * (kp / kv):
+            c.add("gains.gamma", f"kp/kv = {kp / kv!r} (eq. 30: kv^-1 kp = gamma)", t["gamma"],
+                  "omit gamma or make kp = gamma*kv")
+            return None
+    if kp is None or kv is None or k is None:
+        return None
+    return {"kp": kp, "kv": kv, "k": k, "gamma": kp / kv}
+
+
+def _resolve_simulation(c: _Collector, raw: Any, traj: dict | None) -> dict | None:
+    out = dict(DEFAULT_SIMULATION)
+    if raw is not None:
+        t = _table(c, "simulation", raw, {k: False for k in DEFAULT_SIMULATION})
+        if t is None:
+            return None
+        readers = {
+            "enabled": lambda p, v: _boolean(c, p, v),
+            "t_final": lambda p, v: _number(c, p, v, positive=True),
+            "dt": lambda p, v: _number(c, p, v, positive=True),
+            "max_vertices": lambda p, v: _integer(c, p, v, minimum=0),
+            "random_samples": lambda p, v: _integer(c, p, v, minimum=0),
+            "seed": lambda p, v: _integer(c, p, v, minimum=0),
+            "disturbance": lambda p, v: _string(c, p, v, choices=_SIM_DISTURBANCES),
+            "s_tolerance": lambda p, v: _number(c, p, v, positive=True),
+        }
+        for key, val in t.items():
+            if key in readers:
+                x = readers[key](f"simulation.{key}", val)
+                if x is None:
+                    return None
+                out[key] = x
+    if out["t_final"] is None and traj is not None:
+        out["t_final"] = float(traj["t_range"][1] - traj["t_range"][0])
+    if out["t_final"] is not None:
+        if not out["dt"] < out["t_final"]:
+            c.add("simulation.dt", f"a step smaller than simulation.t_final = {out['t_final']!r}",
+                  out["dt"])
+            return None
+        if out["t_final"] / out["dt"] > 2e6:
+            c.add("simulation.dt", "at most 2e6 steps (t_final/dt)", out["dt"])
+            return None
+    return out
+
+
+def _resolve_bound(c: _Collector, raw: Any) -> dict | None:
+    out = dict(DEFAULT_BOUND)
+    if raw is None:
+        return out
+    t = _table(c, "bound", raw, {k: False for k in DEFAULT_BOUND})
+    if t is None:
+        return None
+    if "rel_gap" in t:
+        x = _number(c, "bound.rel_gap", t["rel_gap"], positive=True, below=1.0 + 1e-300,
+                    what="a number in (0, 1]")
+        if x is None:
+            return None
+        out["rel_gap"] = x
+    if "time_budget" in t:
+        x = _number(c, "bound.time_budget", t["time_budget"], positive=True)
+        if x is None:
+            return None
+        if x > 3600:
+            c.add("bound.time_budget", "at most 3600 seconds", t["time_budget"])
+            return None
+        out["time_budget"] = x
+    if "seed" in t:
+        x = _integer(c, "bound.seed", t["seed"], minimum=0)
+        if x is None:
+            return None
+        out["seed"] = x
+    return out
+
+
+def _resolve(raw: Any) -> dict:
+    c = _Collector()
+    top = _table(c, "", raw, _TOP)
+    if top is None:
+        c.raise_if_any()
+    name = "config"
+    if "name" in top:
+        name = _string(c, "name", top["name"]) or name
+    description = ""
+    if "description" in top:
+        description = _string(c, "description", top["description"]) or ""
+    model = _resolve_model(c, top["model"]) if "model" in top else None
+    n = len(model["links"]) if model is not None else None
+    unc = _resolve_uncertainty(c, top["uncertainty"], model) if "uncertainty" in top else None
+    traj = _resolve_trajectory(c, top["trajectory"], n) if "trajectory" in top else None
+    dist = _resolve_disturbance(c, top["disturbance"], n) if "disturbance" in top else None
+    init = _resolve_initial(c, top.get("initial_error"), n)
+    gains = _resolve_gains(c, top["gains"], n) if "gains" in top else None
+    sim = _resolve_simulation(c, top.get("simulation"), traj)
+    bnd = _resolve_bound(c, top.get("bound"))
+    if traj is not None:
+        _check_trajectory_numbers(c, traj)
+    c.raise_if_any()
+    return {"name": name, "description": description, "model": model, "uncertainty": unc,
+            "trajectory": traj, "disturbance": {"bound": dist}, "initial_error": init,
+            "gains": gains, "simulation": sim, "bound": bnd}
+
+
+# ----------------------------------------------------------------------------------------------
+# building foundation objects
+# ----------------------------------------------------------------------------------------------
+def _build_problem(res: dict):
+    from .model import ChainDescription, Link, Manipulator
+    from .problem import Gains, ParameterBox, Problem, Trajectory
+
+    try:
+        m = res["model"]
+        links = tuple(Link(lk["mass"], lk["length"], lk["com"], lk["inertia"], lk["viscous"],
+                           lk["coulomb"]) for lk in m["links"])
+        manip = Manipulator(ChainDescription(links, m["gravity"], m["name"]))
+        names = manip.parameter_names
+        nominal = manip.theta.copy()
+        unc = res["uncertainty"]
+        unc_names = tuple(unc["absolute"])
+        lo = np.array([unc["absolute"][u][0] for u in unc_names], dtype=float)
+        hi = np.array([unc["absolute"][u][1] for u in unc_names], dtype=float)
+        ties = {}
+        if unc["tie_com"]:
+            for i in range(1, manip.n + 1):
+                if f"l{i}" in unc_names and f"lc{i}" not in unc_names:
+                    l0 = nominal[names.index(f"l{i}")]
+                    ties[f"lc{i}"] = (f"l{i}", float(nominal[names.index(f"lc{i}")] / l0))
+        box = ParameterBox(names, nominal, unc_names, lo, hi, ties)
+        tr = res["trajectory"]
+        traj = Trajectory(tuple(s.replace("^", "**") for s in tr["q_d"]), tuple(tr["t_range"]),
+                          tr["periodic"])
+        g = res["gains"]
+        gains = Gains(g["kp"], g["kv"], g["k"] if not isinstance(g["k"], list) else tuple(g["k"]))
+        ie = res["initial_error"]
+        return Problem(manip, box, traj, gains, np.array(res["disturbance"]["bound"]),
+                       np.array(ie["e"]), np.array(ie["de"]), name=res["name"])
+    except ConfigError:
+        raise
+    except InputError as err:  # a check of the foundation the config layer did not anticipate
+        raise ConfigError([err]) from None
+
+
+@dataclass(frozen=True, eq=False)
+class ResolvedConfig:
+    """A validated config: the problem, the pipeline settings and the resolved dict.
+
+    Attributes
+    ----------
+    problem : Problem
+    resolved : dict
+        The full resolved config (every default spelled out); JSON-serialisable.
+    simulation, bound : dict
+        Settings of the simulation validation and of the bound engine.
+    source : str
+        Where it came from (a path, an example name, ``"<dict>"`` or ``"<builtin paper>"``).
+    """
+
+    problem: Any
+    resolved: dict
+    source: str = "<dict>"
+
+    @property
+    def simulation(self) -> dict:
+        return self.resolved["simulation"]
+
+    @property
+    def bound(self) -> dict:
+        return self.resolved["bound"]
+
+    @property
+    def input_hash(self) -> str:
+        return input_hash(self.resolved)
+
+
+def config_from_dict(d: dict, *, source: str = "<dict>") -> ResolvedConfig:
+    """Validate a raw config dict (as parsed from TOML) and build the problem.
+
+    Raises
+    ------
+    ConfigError
+        With every problem found (each naming its field path).
+    """
+    res = _resolve(copy.deepcopy(d))
+    return ResolvedConfig(_build_problem(res), res, source)
+
+
+def problem_from_dict(d: dict):
+    """The :class:`~rctc.problem.Problem` of a raw or resolved config dict (see :func:`config_from_dict`)."""
+    return config_from_dict(d).problem
+
+
+def _read_toml(path: Path) -> dict:
+    try:
+        text = path.read_bytes()
+    except FileNotFoundError:
+        raise ConfigError([InputError("config", "an existing TOML file or a shipped example name "
+                                      f"({', '.join(example_names())})", str(path))]) from None
+    except OSError as err:
+        raise ConfigError([InputError("config", "a readable TOML file", f"{path} ({err.strerror})")]) from None
+    try:
+        return tomllib.loads(text.decode("utf-8"))
+    except UnicodeDecodeError:
+        raise ConfigError([InputError("config", "a UTF-8 encoded TOML file", str(path))]) from None
+    except tomllib.TOMLDecodeError as err:
+        msg = str(err).replace("\n", " ")
+        raise ConfigError([InputError("config", "valid TOML", str(path), f"TOML syntax error: {msg}")]) from None
+
+
+def example_names() -> list[str]:
+    """Names of the example configs shipped in ``rctc/examples``."""
+    try:
+        files = resources.files("rctc").joinpath("examples").iterdir()
+        return sorted(p.name[:-5] for p in files if p.name.endswith(".toml"))
+    except (FileNotFoundError, NotADirectoryError):
+        return []
+
+
+def resolve_config_path(spec: str | Path) -> Path:
+    """A config path: an existing file, or the name of a shipped example (``paper``, ...)."""
+    p = Path(spec)
+    if p.is_file():
+        return p
+    name = str(spec)
+    name = name[:-5] if name.endswith(".toml") else name
+    if re.fullmatch(r"[A-Za-z0-9_\-]+", name) and name in example_names():
+        return Path(str(resources.files("rctc").joinpath("examples", f"{name}.toml")))
+    return p  # _read_toml reports it
+
+
+def load_config(path: str | Path) -> ResolvedConfig:
+    """Read, validate and resolve a TOML config (a path or a shipped example name)."""
+    p = resolve_config_path(path)
+    raw = _read_toml(p)
+    return config_from_dict(raw, source=str(path))
+
+
+def load_problem(path: str | Path):
+    """The :class:`~rctc.problem.Problem` described by a TOML config file."""
+    return load_config(path).problem
+
+
+def paper_config() -> ResolvedConfig:
+    """The paper's setup (Section 5) as a resolved config (what ``rctc certify`` runs by default)."""
+    d = {
+        "name": "paper",
+        "description": "Ahmed, Mary, Jasim, Section 5: two-link arm, +-15 % on m, l, v, p, "
+                       "q_d = sin(2 pi t), kp = 5, kv = 3, k = 15, |tau_d| <= 1 (sin t).",
+        "model": {"builtin": "paper_arm"},
+        "uncertainty": {"default_relative": 0.15, "tie_com": True},
+        "trajectory": {"q_d": ["sin(2*pi*t)", "sin(2*pi*t)"], "t_range": [0.0, 1.0],
+                       "periodic": True},
+        "disturbance": {"bound": 1.0},
+        "initial_error": {"e": 0.0, "de": 0.0},
+        "gains": {"kp": 5.0, "kv": 3.0, "k": 15.0},
+    }
+    return config_from_dict(d, source="<builtin paper>")
+
+
+# ----------------------------------------------------------------------------------------------
+# problem -> resolved dict; canonical JSON and hash
+# ----------------------------------------------------------------------------------------------
+def problem_to_dict(problem, *, simulation: dict | None = None, bound: dict | None = None,
+                    description: str = "") -> dict:
+    """The full resolved config of a problem (loads back with :func:`problem_from_dict`).
+
+    Parameters
+    ----------
+    problem : Problem
+    simulation, bound : dict, optional
+        Pipeline settings (defaults: :data:`DEFAULT_SIMULATION`, :data:`DEFAULT_BOUND`).
+    """
+    manip, box = problem.manipulator, problem.box
+    desc = manip.description
+    links = [{"mass": float(lk.mass), "length": float(lk.length), "com": float(lk.com),
+              "inertia": float(lk.inertia), "viscous": float(lk.viscous),
+              "coulomb": float(lk.coulomb)} for lk in desc.links]
+    names = box.names
+    nom = box.nominal
+    tie_com = False
+    if box.ties:
+        expected = {f"lc{i}": (f"l{i}", float(nom[names.index(f"lc{i}")] / nom[names.index(f"l{i}")]))
+                    for i in range(1, manip.n + 1) if f"l{i}" in box.uncertain_names}
+        if {k: (s, float(f)) for k, (s, f) in box.ties.items()} != expected:
+            raise InputError("box.ties", "ties lc_i = (lc_i0/l_i0) l_i only (tie_com)", dict(box.ties))
+        tie_com = True
+    else:
+        tie_com = not any(u.startswith("lc") for u in box.uncertain_names) and \
+            not any(u.startswith("l") and not u.startswith("lc") for u in box.uncertain_names)
+    if not np.allclose(nom, manip.theta, rtol=0, atol=0):
+        raise InputError("box.nominal", "the manipulator's own parameters", list(map(float, nom)))
+    absolute = {u: [float(a), float(b)] for u, a, b in zip(box.uncertain_names, box.lo, box.hi)}
+    order = [nm for nm in names if nm in absolute]
+    g = problem.gains
+    traj = problem.trajectory
+    sim = dict(DEFAULT_SIMULATION)
+    sim.update(simulation or {})
+    if sim["t_final"] is None:
+        sim["t_final"] = float(traj.t_range[1] - traj.t_range[0])
+    bnd = dict(DEFAULT_BOUND)
+    bnd.update(bound or {})
+    return {
+        "name": str(getattr(problem, "name", "problem")),
+        "description": description,
+        "model": {"name": desc.name, "gravity": float(desc.gravity), "links": links},
+        "uncertainty": {"tie_com": tie_com, "default_relative": 0.15, "params": order,
+                        "relative": {}, "absolute": {u: absolute[u] for u in order}},
+        "trajectory": {"q_d": list(traj.expressions), "t_range": [float(x) for x in traj.t_range],
+                       "periodic": bool(traj.periodic)},
+        "disturbance": {"bound": [float(x) for x in problem.disturbance_bound]},
+        "initial_error": {"e": [float(x) for x in problem.e0], "de": [float(x) for x in problem.de0]},
+        "gains": {"kp": float(g.kp), "kv": float(g.kv), "gamma": float(g.gamma),
+                  "k": [float(x) for x in g.k] if g.per_joint else float(g.k)},
+        "simulation": sim,
+        "bound": bnd,
+    }
+
+
+def config_to_dict(cfg: ResolvedConfig) -> dict:
+    """The resolved dict of a :class:`ResolvedConfig` (a deep copy)."""
+    return copy.deepcopy(cfg.resolved)
+
+
+def canonical_json(obj: Any) -> str:
+    """Canonical JSON: sorted keys, no whitespace, floats as Python's shortest round-trip repr."""
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=False, ensure_ascii=True)
+
+
+def input_hash(resolved: dict) -> str:
+    """``"sha256:<hex>"`` of the canonical JSON of a resolved config."""
+    return "sha256:" + hashlib.sha256(canonical_json(resolved).encode("ascii")).hexdigest()
