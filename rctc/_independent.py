@@ -1,0 +1,363 @@
+"""Independent re-evaluation code for ``rctc verify`` (no use of the generator's numeric paths).
+
+Everything here is derived again from first principles so that a certificate is checked by a
+second code path:
+
+* :func:`chain_dynamics` -- its own Euler–Lagrange derivation of the planar chain (COM positions ->
+  Jacobians -> kinetic energy -> ``M`` as the Hessian of ``T`` in ``dq``, Christoffel ``C``,
+  ``G = dP/dq``), not :func:`rctc.model.derive_dynamics`;
+* :func:`rho_at` -- the complete mismatch ``rho`` (DESIGN.md, "Closed loop") at one point, from the
+  trajectory strings of the config (parsed and differentiated here) and the parameter values;
+* :func:`inertia_eigen_bounds` -- a rigorous branch-and-bound over the parameter box and the
+  relative joint angles with Arb interval arithmetic (python-flint) and Weyl's inequality,
+  proving ``lambda_min(M) >= mu_lo`` and ``lambda_max(M) <= mu_hi``.
+
+Units: SI.
+
+References
+----------
+Ahmed, Mary, Jasim, eqs. (1), (14)-(15), (26); Spong, Hutchinson, Vidyasagar, *Robot Modeling and
+Control*, ch. 7 (Christoffel symbols); Weyl's inequality |lambda_i(A + E) - lambda_i(A)| <= ||E||_2.
+"""
+from __future__ import annotations
+
+import functools
+import heapq
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import sympy as sp
+
+_KINDS = ("m", "l", "lc", "I", "v", "p")
+
+
+def names_for(n: int) -> tuple[str, ...]:
+    return tuple(f"{k}{i}" for k in _KINDS for i in range(1, n + 1)) + ("g",)
+
+
+@dataclass(frozen=True)
+class ChainDynamics:
+    n: int
+    q: tuple
+    dq: tuple
+    theta: tuple
+    M: sp.Matrix
+    C: sp.Matrix
+    G: sp.Matrix
+    M_fn: object       # (q..., theta...) -> n x n nested lists
+    C_fn: object       # (q..., dq..., theta...)
+    G_fn: object       # (q..., theta...)
+    M_entries_arb: object  # (q-args..., theta...) -> list of entries (upper triangle), for flint
+
+
+@functools.lru_cache(maxsize=None)
+def chain_dynamics(n: int) -> ChainDynamics:
+    """Euler–Lagrange dynamics of an ``n``-link planar chain, derived here from energies.
+
+    Geometry: absolute link angle ``phi_i = q_1 + ... + q_i`` from the x-axis, gravity along -y.
+    """
+    q = sp.symbols(f"vq1:{n + 1}", real=True)
+    dq = sp.symbols(f"vdq1:{n + 1}", real=True)
+    th = {nm: sp.Symbol("v_" + nm, real=True) for nm in names_for(n)}
+    phi = [sum(q[:i + 1]) for i in range(n)]
+    T = sp.Integer(0)
+    P = sp.Integer(0)
+    for i in range(n):
+        x = sum(th[f"l{j + 1}"] * sp.cos(phi[j]) for j in range(i)) + th[f"lc{i + 1}"] * sp.cos(phi[i])
+        y = sum(th[f"l{j + 1}"] * sp.sin(phi[j]) for j in range(i)) + th[f"lc{i + 1}"] * sp.sin(phi[i])
+        vx = sum(sp.diff(x, q[k]) * dq[k] for k in range(n))
+        vy = sum(sp.diff(y, q[k]) * dq[k] for k in range(n))
+        dphi = sum(dq[:i + 1])
+        T += sp.Rational(1, 2) * th[f"m{i + 1}"] * (vx ** 2 + vy ** 2) \
+            + sp.Rational(1, 2) * th[f"I{i + 1}"] * dphi ** 2
+        P += th[f"m{i + 1}"] * th["g"] * y
+    T = sp.expand(T)
+    M = sp.Matrix(n, n, lambda i, j: sp.simplify(sp.diff(T, dq[i], dq[j])))
+    C = sp.zeros(n, n)
+    for k in range(n):
+        for j in range(n):
+            C[k, j] = sum(sp.Rational(1, 2) * (sp.diff(M[k, j], q[i]) + sp.diff(M[k, i], q[j])
+                                               - sp.diff(M[i, j], q[k])) * dq[i] for i in range(n))
+    G = sp.Matrix([sp.diff(P, qi) for qi in q])
+    theta = tuple(th[nm] for nm in names_for(n))
+    M_fn = sp.lambdify(list(q) + list(theta), M.tolist(), "math")
+    C_fn = sp.lambdify(list(q) + list(dq) + list(theta), C.tolist(), "math")
+    G_fn = sp.lambdify(list(q) + list(theta), list(G), "math")
+    # entries of M in terms of the relative angles q2..qn (M does not depend on q1)
+    upper = [M[i, j] for i in range(n) for j in range(i, n)]
+    arb_mod = {"cos": lambda x: x.cos(), "sin": lambda x: x.sin()}
+    M_arb = sp.lambdify(list(q[1:]) + list(theta), upper, modules=[arb_mod])
+    return ChainDynamics(n, q, dq, theta, M, C, G, M_fn, C_fn, G_fn, M_arb)
+
+
+@functools.lru_cache(maxsize=64)
+def trajectory_functions(expressions: tuple[str, ...]):
+    """``t -> (q_d, dq_d, ddq_d)`` (lists) from the config strings, parsed and differentiated here."""
+    t = sp.Symbol("t", real=True)
+    ex = [sp.sympify(s.replace("^", "**"), locals={"t": t, "pi": sp.pi, "E": sp.E})
+          for s in expressions]
+    d1 = [sp.diff(e, t) for e in ex]
+    d2 = [sp.diff(e, t, 2) for e in ex]
+    f = sp.lambdify(t, [ex, d1, d2], "math")
+    return f
+
+
+def full_theta(config: dict, values: dict) -> dict:
+    """Full parameter dict from the config's nominal model, overridden by ``values``, with ties."""
+    links = config["model"]["links"]
+    n = len(links)
+    th = {}
+    for i, lk in enumerate(links, start=1):
+        th[f"m{i}"], th[f"l{i}"], th[f"lc{i}"] = lk["mass"], lk["length"], lk["com"]
+        th[f"I{i}"], th[f"v{i}"], th[f"p{i}"] = lk["inertia"], lk["viscous"], lk["coulomb"]
+    th["g"] = config["model"]["gravity"]
+    nominal = dict(th)
+    for k, v in values.items():
+        th[k] = float(v)
+    unc = config["uncertainty"]
+    if unc["tie_com"]:
+        for i in range(1, n + 1):
+            if f"l{i}" in unc["absolute"] and f"lc{i}" not in unc["absolute"]:
+                th[f"lc{i}"] = nominal[f"lc{i}"] / nominal[f"l{i}"] * th[f"l{i}"]
+    return th
+
+
+def rho_at(config: dict, theta_true: dict, t: float, e, de, sigma, tau_d) -> np.ndarray:
+    """The complete mismatch rho (DESIGN.md) at one point, evaluated independently.
+
+    ``rho = M ddq_r + C dq_r + F + G + tau_d - (M0 ddq_d + C0 dq + F0 + G0)`` with
+    ``q = q_d + e``, ``dq = dq_d + de``, ``dq_r = dq_d - gamma e``, ``ddq_r = ddq_d - gamma de``
+    and the Coulomb term ``p_i sigma_i`` (``sigma_i in sgn(dq_i)``).
+    """
+    n = len(config["model"]["links"])
+    cd = chain_dynamics(n)
+    names = names_for(n)
+    th_true = full_theta(config, theta_true)
+    th_nom = full_theta(config, {})
+    gamma = config["gains"]["kp"] / config["gains"]["kv"]
+    qd, dqd, ddqd = (np.array(x, dtype=float) for x in
+                     trajectory_functions(tuple(config["trajectory"]["q_d"]))(float(t)))
+    e, de = np.asarray(e, float), np.asarray(de, float)
+    sigma, tau_d = np.asarray(sigma, float), np.asarray(tau_d, float)
+    q, dq = qd + e, dqd + de
+    dqr, ddqr = dqd - gamma * e, ddqd - gamma * de
+
+    def parts(th):
+        tv = [th[nm] for nm in names]
+        M = np.array(cd.M_fn(*q, *tv), dtype=float)
+        C = np.array(cd.C_fn(*q, *dq, *tv), dtype=float)
+        G = np.array(cd.G_fn(*q, *tv), dtype=float)
+        v = np.array([th[f"v{i}"] for i in range(1, n + 1)])
+        p = np.array([th[f"p{i}"] for i in range(1, n + 1)])
+        return M, C, G, v * dq + p * sigma
+
+    M, C, G, F = parts(th_true)
+    M0, C0, G0, F0 = parts(th_nom)
+    return M @ ddqr + C @ dqr + F + G + tau_d - (M0 @ ddqd + C0 @ dq + F0 + G0)
+
+
+def skew_identity_holds(n: int) -> bool:
+    """Exact check that ``dM/dt - 2C`` is skew-symmetric for this derivation (symbolic)."""
+    cd = chain_dynamics(n)
+    Mdot = sp.Matrix(n, n, lambda i, j: sum(sp.diff(cd.M[i, j], cd.q[k]) * cd.dq[k] for k in range(n)))
+    N = Mdot - 2 * cd.C
+    return all(sp.expand(sp.expand_trig(x)) == 0 for x in (N + N.T))
+
+
+# ----------------------------------------------------------------------------------------------
+# rigorous inertia eigenvalue bounds (Arb intervals, interval LDL^T on subdivided cells)
+# ----------------------------------------------------------------------------------------------
+def _interval_pd(A, n) -> bool:
+    """True if every matrix in the symmetric Arb interval matrix ``A`` is positive definite.
+
+    Interval LDL^T: all pivots certainly > 0 (outward rounded) implies positive definiteness of every
+    member (each member's LDL^T pivots lie inside the interval pivots).
+    """
+    D = [None] * n
+    L = [[None] * n for _ in range(n)]
+    for j in range(n):
+        d = A[j][j]
+        for k in range(j):
+            d = d - L[j][k] * L[j][k] * D[k]
+        if not d > 0:
+            return False
+        D[j] = d
+        for i in range(j + 1, n):
+            x = A[i][j]
+            for k in range(j):
+                x = x - L[i][k] * L[j][k] * D[k]
+            L[i][j] = x / d
+    return True
+
+
+@functools.lru_cache(maxsize=None)
+def _inertia_decomposition(n: int):
+    """``M = sum_k w_k E_k`` with ``w_k = (monomial in theta) * (trig factor in q)``.
+
+    Returns ``(E, mono_fns, trig_fns)``: ``E`` (K, n, n) float coefficient matrices (small
+    integers/rationals, exact in binary), and for each k an Arb-evaluable function of theta for the
+    monomial and of ``q2..qn`` for the trig factor (1 if none).
+    """
+    cd = chain_dynamics(n)
+    theta_set = set(cd.theta)
+    terms: dict = {}
+    for i in range(n):
+        for j in range(n):
+            ex = sp.expand(sp.expand_trig(cd.M[i, j])) if False else sp.expand(cd.M[i, j])
+            for term in sp.Add.make_args(ex):
+                coeff, rest = term.as_coeff_Mul()
+                mono, trig = sp.Integer(1), sp.Integer(1)
+                for f in sp.Mul.make_args(rest):
+                    base = f.as_base_exp()[0]
+                    if base in theta_set:
+                        mono *= f
+                    else:
+                        trig *= f
+                key = (mono, trig)
+                terms.setdefault(key, np.zeros((n, n)))
+                terms[key][i, j] += float(coeff)
+    keys = list(terms)
+    E = np.array([terms[k] for k in keys])
+    arb_mod = {"cos": lambda x: x.cos(), "sin": lambda x: x.sin()}
+    mono_fns = [sp.lambdify(list(cd.theta), m, modules=[arb_mod]) for m, _ in keys]
+    trig_fns = [sp.lambdify(list(cd.q[1:]), t, modules=[arb_mod]) for _, t in keys]
+    return E, mono_fns, trig_fns, [str(m) + "*" + str(t) for m, t in keys]
+
+
+def _arb_endpoints(x) -> tuple[float, float]:
+    """Float endpoints enclosing the Arb ball ``x`` (outward by one ulp)."""
+    import flint
+    x = x if isinstance(x, flint.arb) else flint.arb(x)
+    m, r = float(x.mid()), float(x.rad())
+    return float(np.nextafter(m - r, -np.inf)), float(np.nextafter(m + r, np.inf))
+
+
+def inertia_eigen_bounds(config: dict, *, nominal_only: bool, mu_lo_claim: float | None = None,
+                         mu_hi_claim: float | None = None, max_cells: int = 200000,
+                         time_budget: float = 30.0) -> dict:
+    """Prove ``mu_lo_claim <= lambda_min(M(q, theta))`` and ``lambda_max <= mu_hi_claim``.
+
+    Domain: all relative angles ``q_2..q_n`` in ``[-pi, pi]`` and (unless ``nominal_only``) the
+    config's box of the uncertain parameters that enter ``M`` (masses, lengths, COM distances,
+    inertias; with the COM ties).
+
+    Method: ``M`` is linear in the coordinates ``w_k = theta-monomial_k * trig_k(q)``
+    (:func:`_inertia_decomposition`).  On a cell of the domain each ``w_k`` lies in an interval
+    computed with Arb (outward rounded), so ``M(cell)`` lies in the convex hull of ``M`` at the
+    vertices of the ``w``-box; ``lambda_min`` is concave and ``lambda_max`` convex in the matrix,
+    so their extremes over the hull are attained at those vertices (eigenvalues from LAPACK with a
+    safety margin).  Cells that do not prove the claim are bisected along their widest (relative)
+    axis; a tiny failing cell is evaluated at its centre and *falsifies* the claim if violated.
+
+    Returns a dict with ``proved_lo``, ``proved_hi``, ``falsified_lo``, ``falsified_hi`` (bools),
+    ``sampled_min``, ``sampled_max`` (attained eigenvalues at sampled points: the true extrema
+    lie beyond them), ``cells``.
+    """
+    import flint
+
+    links = config["model"]["links"]
+    n = len(links)
+    cd = chain_dynamics(n)
+    E, mono_fns, trig_fns, _ = _inertia_decomposition(n)
+    names = names_for(n)
+    nominal = full_theta(config, {})
+    unc = {} if nominal_only else {k: v for k, v in config["uncertainty"]["absolute"].items()
+                                   if v[1] > v[0] and k[0] in "mlI"}
+    unc_names = list(unc)
+    k_unc = len(unc_names)
+    tie_com = config["uncertainty"]["tie_com"]
+    dims_lo = np.array([float(unc[k][0]) for k in unc_names] + [-math.pi] * (n - 1))
+    dims_hi = np.array([float(unc[k][1]) for k in unc_names] + [math.pi] * (n - 1))
+    width0 = np.where(dims_hi > dims_lo, dims_hi - dims_lo, 1.0)
+
+    def arb_of(a: float, b: float):
+        return flint.arb(0.5 * (a + b), 0.5 * (b - a)) if b > a else flint.arb(a)
+
+    def theta_args(lo, hi, as_arb: bool):
+        vals = {k: (arb_of(lo[j], hi[j]) if as_arb else 0.5 * (lo[j] + hi[j]))
+                for j, k in enumerate(unc_names)}
+        th = {nm: vals.get(nm, flint.arb(nominal[nm]) if as_arb else nominal[nm]) for nm in names}
+        if tie_com:
+            for i in range(1, n + 1):
+                if f"l{i}" in vals and f"lc{i}" not in vals:
+                    r = (flint.arb(nominal[f"lc{i}"]) / flint.arb(nominal[f"l{i}"]) if as_arb
+                         else nominal[f"lc{i}"] / nominal[f"l{i}"])
+                    th[f"lc{i}"] = r * th[f"l{i}"]
+        return [th[nm] for nm in names]
+
+    def cell_extremes(lo, hi):
+        th = theta_args(lo, hi, True)
+        qs = [arb_of(lo[k_unc + j], hi[k_unc + j]) for j in range(n - 1)]
+        ivs = []
+        for mf, tf in zip(mono_fns, trig_fns):
+            w = mf(*th) * (tf(*qs) if n > 1 else 1)
+            ivs.append(_arb_endpoints(w))
+        ivs = np.array(ivs)
+        free = np.nonzero(ivs[:, 1] > ivs[:, 0])[0]
+        K = len(free)
+        if K > 16:
+            raise ValueError("too many inertia coordinates for vertex enumeration")
+        bits = (np.arange(2 ** K)[:, None] >> np.arange(K)[None, :]) & 1
+        W = np.broadcast_to(ivs[:, 0], (2 ** K, len(ivs))).copy()
+        W[:, free] = np.where(bits == 1, ivs[free, 1], ivs[free, 0])
+        Ms = np.einsum("vk,kij->vij", W, E)
+        Ms = 0.5 * (Ms + np.swapaxes(Ms, 1, 2))
+        ev = np.linalg.eigvalsh(Ms)
+        err = 1e-12 * max(1.0, float(np.abs(Ms).max())) * n
+        return float(ev[:, 0].min() - err), float(ev[:, -1].max() + err)
+
+    def point_eigs(x):
+        th = theta_args(x, x, False)
+        qv = [0.0] + [float(v) for v in x[k_unc:]]
+        w = np.linalg.eigvalsh(np.array(cd.M_fn(*qv, *th), dtype=float))
+        return float(w[0]), float(w[-1])
+
+    # sampled extrema: corners of the parameter box x a grid of relative angles (attained values)
+    samp_min, samp_max = math.inf, -math.inf
+    rng = np.random.default_rng(0)
+    angles = np.linspace(-math.pi, math.pi, 17)
+    for idx in range(min(2 ** k_unc, 256)):
+        p = np.array([dims_hi[j] if (idx >> j) & 1 else dims_lo[j] for j in range(k_unc)])
+        for a_ in (angles if n == 2 else range(20 if n > 1 else 1)):
+            qa = (np.array([a_]) if n == 2 else rng.uniform(-math.pi, math.pi, n - 1)) if n > 1 \
+                else np.array([])
+            a, b = point_eigs(np.concatenate([p, qa]))
+            samp_min, samp_max = min(samp_min, a), max(samp_max, b)
+
+    t0 = time.perf_counter()
+    out = {}
+    for side, claim in (("lo", mu_lo_claim), ("hi", mu_hi_claim)):
+        if claim is None:
+            out[side] = {"proved": False, "falsified": False, "cells": 0}
+            continue
+        if (side == "lo" and claim > samp_min) or (side == "hi" and claim < samp_max):
+            out[side] = {"proved": False, "falsified": True, "cells": 0}
+            continue
+        stack = [(dims_lo.copy(), dims_hi.copy())]
+        cells, proved, falsified = 0, True, False
+        while stack:
+            lo, hi = stack.pop()
+            cells += 1
+            lmin, lmax = cell_extremes(lo, hi)
+            if (side == "lo" and lmin >= claim) or (side == "hi" and lmax <= claim):
+                continue
+            a, b = point_eigs(0.5 * (lo + hi))
+            if (side == "lo" and a < claim) or (side == "hi" and b > claim):
+                proved, falsified = False, True
+                break
+            if cells >= max_cells or time.perf_counter() - t0 > time_budget:
+                proved = False
+                break
+            j = int(np.argmax((hi - lo) / width0))
+            m = 0.5 * (lo[j] + hi[j])
+            for a_, b_ in ((lo[j], m), (m, hi[j])):
+                nlo, nhi = lo.copy(), hi.copy()
+                nlo[j], nhi[j] = a_, b_
+                stack.append((nlo, nhi))
+        out[side] = {"proved": proved, "falsified": falsified, "cells": cells}
+    return {"proved_lo": out["lo"]["proved"], "proved_hi": out["hi"]["proved"],
+            "falsified_lo": out["lo"]["falsified"], "falsified_hi": out["hi"]["falsified"],
+            "sampled_min": samp_min, "sampled_max": samp_max,
+            "cells": out["lo"]["cells"] + out["hi"]["cells"]}
