@@ -126,7 +126,9 @@ class ProofAuditResult:
     identities : dict
         Name -> bool for each identity the *corrected* proof rests on (all must be True).
     seconds : float
-        Wall time of the audit.
+        Wall time of the audit [s].
+    timings : dict
+        Wall times of the parts [s] (not part of :meth:`to_dict`, which is deterministic).
     """
 
     n: int
@@ -134,6 +136,7 @@ class ProofAuditResult:
     numbers: dict
     identities: dict
     seconds: float = 0.0
+    timings: dict = field(default_factory=dict)
 
     @property
     def corrected_proof_verified(self) -> bool:
@@ -200,6 +203,7 @@ class ProofWorkspace:
 
     def __init__(self, n: int, q=None, dq=None):
         self.n = n
+        self._cache: dict = {}
         rng = range(1, n + 1)
         vec = lambda name: sp.Matrix([sp.Symbol(f"{name}{i}", real=True) for i in rng])  # noqa: E731
         self.q = sp.Matrix(q) if q is not None else vec("q")
@@ -286,12 +290,17 @@ class ProofWorkspace:
 
     def vdot(self):
         """``dV/dt`` of ``V = S^T M S / 2`` with the Christoffel property, in terms of ``ddq``."""
-        return sp.expand(self.ddt(self.V).subs(self.christoffel))
+        if "vdot" not in self._cache:
+            self._cache["vdot"] = sp.expand(self.ddt(self.V).subs(self.christoffel))
+        return self._cache["vdot"]
 
     def vdot_closed_loop(self, s=None):
         """``dV/dt`` along the closed loop as an expression free of ``ddq`` (``M ddq`` from eq. 1)."""
-        Mddq = self.law(s) - self.C * self.dq - self.F - self.G - self.tau_d
-        return sp.expand(self.dot(self.S, Mddq - self.M * self.ddq_r + self.C * self.S))
+        key = ("vcl", s)
+        if key not in self._cache:
+            Mddq = self.law(s) - self.C * self.dq - self.F - self.G - self.tau_d
+            self._cache[key] = sp.expand(self.dot(self.S, Mddq - self.M * self.ddq_r + self.C * self.S))
+        return self._cache[key]
 
     def vdot_corrected(self):
         """The corrected eq. (31): ``-kv S^T M0 S - sum_i k_i sign(S_i) S_i - S^T rho`` (rho with tau_d)."""
@@ -576,7 +585,7 @@ def audit_proof(model=2, *, manipulator=None, kp: float = 5.0, kv: float = 3.0, 
         "place of e: on every solution of the derived equation it leaves ddq_d + (kp + kv) de. "
         f"Counterexample: perfect tracking e = de = 0 (a solution) at t = 1/4 s of q_d = sin 2 pi t gives "
         f"printed LHS = {[str(x) for x in cex10]} != 0. The derived characteristic polynomial "
-        f"s^2 + {kv} s + {kp} has roots {[str(sp.nsimplify(r)) for r in roots]} "
+        f"s^2 + {kv:g} s + {kp:g} has roots {[str(sp.nsimplify(r)) for r in roots]} "
         f"({'in' if lhp else 'NOT in'} the open left half plane), so the paper's conclusion holds for the "
         "corrected equation.",
         corrected="dde + kv de + kp e = 0, i.e. M0(q)(dde + kv de + kp e) = 0 with M0 invertible",
@@ -604,7 +613,8 @@ def audit_proof(model=2, *, manipulator=None, kp: float = 5.0, kv: float = 3.0, 
         "term contributes s * sum_i k_i |S_i|: it is negative only for s = -1. With e = q - q_d the printed "
         "s = +1 adds +sum k_i |S_i| >= 0 and destabilises. Counterexample (s = +1, rho = 0, q = 0, "
         f"S = {[float(x) for x in s_c]}): dV/dt = -kv S^T M0 S + k |S_1| = {_f(vprinted)} > 0. The paper's "
-        "chain arrives at -k sign(S) in (25) only through the sign error of (16)/(17) and (24).",
+        "chain shows -k sign(S) in (25) only because (21)-(23) carry the sign flip of (16)/(17) (the "
+        "sign of the robust contribution is convention-free: V is the same function of gamma e + de).",
         corrected="u_ro = -k sign(S) (per joint: -k_i sign(S_i)), i.e. "
                   "tau = M0(ddq_d - kp e - kv de) + C0 dq + F0 + G0 - k sign(S)",
         residual="robust contribution to dV/dt with the printed sign = +sum_i k_i |S_i|",
@@ -626,11 +636,12 @@ def audit_proof(model=2, *, manipulator=None, kp: float = 5.0, kv: float = 3.0, 
     r16 = (W.dS - (W.dq_r - W.dq)).applyfunc(sp.expand)
     r16s = (S - (W.dq_r - W.dq)).applyfunc(sp.expand)
     form16 = _z(r16s - 2 * S)
+    form16_lit = _z(r16 - (W.dS + S))
     F.append(Finding(
         "16", "fails" if not _z(r16) and not _z(r16s) else "holds",
         "dS = dq_r - dq",
-        "Read literally, dS - (dq_r - dq) = dde + 2 gamma de + gamma^2 e... is nonzero "
-        f"(residual of joint 1: {sp.expand(r16[0])}). Read as the intended S = dq_r - dq, the residual is "
+        "Read literally, dS - (dq_r - dq) = " + ("dS + S" if form16_lit else str(r16[0])) + " is nonzero "
+        f"(joint 1: {sp.expand(r16[0])}). Read as the intended S = dq_r - dq, the residual is "
         f"S - (dq_r - dq) = {'2 S' if form16 else str(r16s[0])} != 0: the derivation gives S = dq - dq_r. "
         "Everything from (21) on that uses dq_r - dq for S carries this sign flip.",
         corrected="S = dq - dq_r (and dS = ddq - ddq_r)",
@@ -678,15 +689,15 @@ def audit_proof(model=2, *, manipulator=None, kp: float = 5.0, kv: float = 3.0, 
     cs = christoffel_skew(sd)
     ids[f"eq20: Mdot - 2C skew for the Christoffel C of the derived {n}-link model"] = cs["skew"]
     ids["eq20: with Mdot = C + C^T the residual of (20) vanishes"] = _z(r20.subs(W.christoffel))
-    nums["christoffel_proof_seconds"] = round(cs["seconds"], 3)
+    timings = {"christoffel_proof_s": cs["seconds"]}
     status20 = "conditional" if (generic_nonzero and cs["skew"]) else ("holds" if not generic_nonzero else "fails")
     F.append(Finding(
         "20", status20, "dV/dt = S^T M dS + S^T C S",
         "(19) - (20) = S^T (dM/dt - 2C) S / 2 " + ("(verified)" if r20_form else "") + ", nonzero for a "
         "general C: the step needs S^T (dM/dt - 2C) S = 0 for all S, i.e. dM/dt = C + C^T. For the "
         f"Christoffel C of the derived {n}-link model dM/dt - 2C is skew-symmetric "
-        f"({'proved' if cs['skew'] else 'NOT proved'} symbolically: N + N^T = 0 for N = dM/dt - 2C, "
-        f"{cs['seconds']:.2f} s). It fails for the C printed in eq. (37) (finding '37'); see also "
+        f"({'proved' if cs['skew'] else 'NOT proved'} symbolically: N + N^T = 0 for N = dM/dt - 2C). "
+        "It fails for the C printed in eq. (37) (finding '37'); see also "
         "reports/model-audit.md (the same C factorisation issue).",
         corrected="dV/dt = S^T M dS + S^T C S holds when C is the Christoffel factorisation "
                   "(dM/dt - 2C skew-symmetric); keep the 1/2 S^T dM/dt S form otherwise",
@@ -955,7 +966,7 @@ def audit_proof(model=2, *, manipulator=None, kp: float = 5.0, kv: float = 3.0, 
         "rho": rho_c.tolist(), "rho_inf": inf, "rho_2": two, "k": k,
         "per_joint_k": k_pj.tolist(), "per_joint_rho": rho_pj.tolist(), "S": S_c.tolist(), "dV/dt": vd_c}
     F.append(Finding(
-        "34 (k > rho)", "conditional", "k selected large enough, greater than rho(t) (compared as "
+        "34 (k > rho)", "conditional" if (termwise_ok and nec_ok) else "fails", "k selected large enough, greater than rho(t) (compared as "
         "||k|| ||S|| vs ||rho|| ||S|| in (33))",
         "For the componentwise law the exact requirement is per joint: k_i |S_i| + rho_i S_i - (k_i - |rho_i|)|S_i| "
         f"= |S_i| (|rho_i| + sign(S_i) rho_i) >= 0 (all four sign cases computed: "
@@ -998,7 +1009,7 @@ def audit_proof(model=2, *, manipulator=None, kp: float = 5.0, kv: float = 3.0, 
     rho_dep_e = not _z(jac_rho)
     ids["eq35: rho depends on the error state (through dq_r, ddq_r), so sup|rho| is over a region"] = rho_dep_e
     F.append(Finding(
-        "35", "conditional", "dV/dt <= 0, hence stability, and (Theorem 1) e, de converge to zero",
+        "35", "conditional" if (main == 0 and termwise_ok and rho_dep_e) else "fails", "dV/dt <= 0, hence stability, and (Theorem 1) e, de converge to zero",
         "dV/dt <= 0 follows from the corrected (31) under: u_ro = -k sign(S); kp = gamma kv (30); "
         "k_i >= sup|rho_i| with rho complete (26 + tau_d); M0 positive semidefinite. rho depends on the error "
         f"state (d rho/d q = {'nonzero' if rho_dep_e else 'zero'}: through dq_r = dq_d - gamma e, "
@@ -1035,7 +1046,7 @@ def audit_proof(model=2, *, manipulator=None, kp: float = 5.0, kv: float = 3.0, 
                                                                 "mu_min_nominal": mu0, "mu_max": mumax},
         "reaching_time_formula": "T_r <= mu_max/(kv mu_min(M0)) * ln(1 + kv mu_min(M0) ||S(0)|| / eta)"}
     F.append(Finding(
-        "Thm 1", "conditional",
+        "Thm 1", "conditional" if (rt["verified"] and e_ok and main == 0) else "fails",
         "The closed loop is stable and the tracking error and its derivative converge to zero",
         "Re-derived: with k_i >= sup|rho_i| + eta (eta > 0), mu_min(M0) I <= M0, M <= mu_max I, the "
         "corrected (34) gives dV/dt <= -a V - b sqrt(V), a = 2 kv mu_min(M0)/mu_max, b = eta sqrt(2/mu_max); "
@@ -1045,7 +1056,7 @@ def audit_proof(model=2, *, manipulator=None, kp: float = 5.0, kv: float = 3.0, 
         f"e(t) = e(t_r) exp(-gamma (t - t_r)) ({'dsolve verified' if e_ok else 'NOT verified'}). Numbers "
         f"({manipulator.name}, kp = {kp:g}, kv = {kv:g}): gamma = {float(gam):.6g} 1/s, e-folding time "
         f"{efold:.6g} s, 1 % time {t1_num:.6g} s; with mu_min(M0) = {mu0:.6g}, mu_max = {mumax:.6g} kg m^2: "
-        f"||S|| decays at least like exp(-{s_rate:.4g} t) without margin, and T_r <= {Tr_num:.4g} s for "
+        f"||S(t)|| <= sqrt(mu_max/mu_min) ||S(0)|| exp(-{s_rate:.4g} t) without margin, and T_r <= {Tr_num:.4g} s for "
         f"||S(0)|| = {s0_norm:g} rad/s, eta = {eta:g} N m.",
         corrected="Under u_ro = -k sign(S), kp = gamma kv, k_i >= sup_tube|rho_i| + eta_i, mu_min(M0) > 0: "
                   "S reaches 0 in T_r <= mu_max/(kv mu_min(M0)) ln(1 + kv mu_min(M0) ||S(0)||/min_i eta_i), "
@@ -1079,7 +1090,7 @@ def audit_proof(model=2, *, manipulator=None, kp: float = 5.0, kv: float = 3.0, 
         ids["eq37: printed M == derived M with lc = l, I = 0"] = M_match
         Mdot_p = sp.Matrix(2, 2, lambda i, j: sum(sp.diff(Mp[i, j], sd.q[kk_]) * sd.dq[kk_] for kk_ in range(2)))
         Np = Mdot_p - 2 * Cp
-        x = sp.Matrix(sp.symbols("x1:3", real=True))
+        x = sp.Matrix(sp.symbols("S1:3", real=True))
         quad = sp.expand((x.T * Np * x)[0, 0])
         # counterexample search over a few simple states
         cex = None
@@ -1115,7 +1126,8 @@ def audit_proof(model=2, *, manipulator=None, kp: float = 5.0, kv: float = 3.0, 
              "31": 31, "32": 32, "33": 33, "34 (k > rho)": 33.5, "34": 34, "35": 35, "Thm 1": 35.5,
              "Sec. 5": 36, "37": 37}
     F.sort(key=lambda f: order.get(f.equation, 99))
-    return ProofAuditResult(n, F, nums, ids, time.perf_counter() - t_start)
+    timings["total_s"] = time.perf_counter() - t_start
+    return ProofAuditResult(n, F, nums, ids, timings["total_s"], timings)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -1187,7 +1199,7 @@ def render_markdown(results, *, command: str = "python derivations/proof_audit.p
             out += [f"*Counterexample:* `{json.dumps(_jsonable(f.counterexample))}`", ""]
     out += ["## Identities the corrected proof rests on", ""]
     for r in results:
-        out += [f"n = {r.n} ({r.seconds:.1f} s):", ""]
+        out += [f"n = {r.n}:", ""]
         out += [f"- {'✔' if v else '✘'} {_md(k)}" for k, v in r.identities.items()]
         out.append("")
     out += ["## Numbers", "", "```json", json.dumps(_jsonable(main.numbers), indent=2, sort_keys=True), "```", ""]
