@@ -454,12 +454,24 @@ class Manipulator:
 
     # -- argument handling ----------------------------------------------------------------------
     def _arr(self, name: str, x, width: int) -> np.ndarray:
-        x = np.asarray(x, dtype=float)
+        try:
+            x = np.asarray(x, dtype=float)
+        except (TypeError, ValueError):
+            raise InputError(name, f"an array of real numbers with last axis {width}", x) from None
         if x.ndim == 0 or x.shape[-1] != width:
             raise InputError(name, f"an array whose last axis has length {width}", x.shape)
         if not np.all(np.isfinite(x)):
             raise InputError(name, "finite values", "array containing NaN or inf")
         return x
+
+    @staticmethod
+    def _batch(**arrays) -> tuple:
+        """Broadcast batch shape of the named arrays (leading axes); InputError if incompatible."""
+        try:
+            return np.broadcast_shapes(*(x.shape[:-1] for x in arrays.values()))
+        except ValueError:
+            raise InputError(", ".join(arrays), "batch (leading) shapes that broadcast together",
+                             {k: x.shape for k, x in arrays.items()}) from None
 
     def _theta(self, theta) -> np.ndarray:
         if theta is None:
@@ -470,34 +482,34 @@ class Manipulator:
     def M(self, q, theta=None) -> np.ndarray:
         """Inertia matrix, shape ``(..., n, n)`` [kg m²]."""
         q, th = self._arr("q", q, self.n), self._theta(theta)
-        shape = np.broadcast_shapes(q.shape[:-1], th.shape[:-1])
+        shape = self._batch(q=q, theta=th)
         return _stack(self._fns.M(*np.moveaxis(q, -1, 0), *np.moveaxis(th, -1, 0)), shape,
                       (self.n, self.n))
 
     def C(self, q, dq, theta=None) -> np.ndarray:
         """Christoffel Coriolis/centripetal matrix, shape ``(..., n, n)``."""
         q, dq, th = self._arr("q", q, self.n), self._arr("dq", dq, self.n), self._theta(theta)
-        shape = np.broadcast_shapes(q.shape[:-1], dq.shape[:-1], th.shape[:-1])
+        shape = self._batch(q=q, dq=dq, theta=th)
         return _stack(self._fns.C(*np.moveaxis(q, -1, 0), *np.moveaxis(dq, -1, 0),
                                   *np.moveaxis(th, -1, 0)), shape, (self.n, self.n))
 
     def G(self, q, theta=None) -> np.ndarray:
         """Gravity torque, shape ``(..., n)`` [N m]."""
         q, th = self._arr("q", q, self.n), self._theta(theta)
-        shape = np.broadcast_shapes(q.shape[:-1], th.shape[:-1])
+        shape = self._batch(q=q, theta=th)
         return _stack(self._fns.G(*np.moveaxis(q, -1, 0), *np.moveaxis(th, -1, 0)), shape, (self.n,))
 
     def F(self, dq, theta=None) -> np.ndarray:
         """Friction torque ``v dq + p sign(dq)``, shape ``(..., n)`` [N m] (``sign(0) = 0``)."""
         dq, th = self._arr("dq", dq, self.n), self._theta(theta)
-        shape = np.broadcast_shapes(dq.shape[:-1], th.shape[:-1])
+        shape = self._batch(dq=dq, theta=th)
         return _stack(self._fns.F(*np.moveaxis(dq, -1, 0), *np.moveaxis(th, -1, 0)), shape, (self.n,))
 
     def regressor(self, q, dq, v, a) -> np.ndarray:
         """Regressor ``Y(q, dq, v, a)``, shape ``(..., n, n_base)``: ``M a + C(q,dq) v + G + F = Y pi``."""
         q, dq = self._arr("q", q, self.n), self._arr("dq", dq, self.n)
         v, a = self._arr("v", v, self.n), self._arr("a", a, self.n)
-        shape = np.broadcast_shapes(q.shape[:-1], dq.shape[:-1], v.shape[:-1], a.shape[:-1])
+        shape = self._batch(q=q, dq=dq, v=v, a=a)
         vals = self._fns.Y(*np.moveaxis(q, -1, 0), *np.moveaxis(dq, -1, 0), *np.moveaxis(v, -1, 0),
                            *np.moveaxis(a, -1, 0))
         return _stack(vals, shape, (self.n, self.n_base))
@@ -510,6 +522,8 @@ class Manipulator:
     def inverse_dynamics(self, q, dq, ddq, theta=None) -> np.ndarray:
         """Joint torque ``tau = M ddq + C dq + F + G``, shape ``(..., n)`` [N m]."""
         ddq = self._arr("ddq", ddq, self.n)
+        self._batch(q=self._arr("q", q, self.n), dq=self._arr("dq", dq, self.n), ddq=ddq,
+                    theta=self._theta(theta))
         M = self.M(q, theta)
         return (np.einsum("...ij,...j->...i", M, ddq)
                 + np.einsum("...ij,...j->...i", self.C(q, dq, theta), np.asarray(dq, float))
@@ -519,6 +533,7 @@ class Manipulator:
         """Joint acceleration ``ddq = M^-1 (tau - C dq - F - G)``, shape ``(..., n)`` [rad/s²]."""
         tau = self._arr("tau", tau, self.n)
         dq_a = self._arr("dq", dq, self.n)
+        self._batch(q=self._arr("q", q, self.n), dq=dq_a, tau=tau, theta=self._theta(theta))
         M = self.M(q, theta)
         rhs = tau - np.einsum("...ij,...j->...i", self.C(q, dq_a, theta), dq_a) \
             - self.F(dq_a, theta) - self.G(q, theta)
