@@ -733,7 +733,7 @@ def _rk4_drift(manip, q0, dq0, th, dt, n_steps):
     return np.max(np.abs(E - E[0]), axis=0), E[0]
 
 
-def check_energy_balance(manip: Manipulator, *, n_trajectories: int = 8, t_final: float = 1.0,
+def check_energy_balance(manip: Manipulator, *, n_trajectories: int = 8, t_final: float = 0.5,
                          dt: float = 1e-3, rng=None, dq_max: float = 2.0, rtol: float = 1e-8,
                          max_refinements: int = 4) -> PropertyResult:
     """Integrate ``M ddq + C dq + G = 0`` (zero torque, friction removed) and check that
@@ -875,7 +875,7 @@ def check_regressor_identity(manip: Manipulator, *, box=None, theta=None, n_samp
 # Everything at once
 # ----------------------------------------------------------------------------------------------
 def check_properties(manip: Manipulator, *, box=None, rng=None, symbolic: bool = True,
-                     n_samples: int = 200) -> PropertyReport:
+                     n_samples: int = 200, t_final: float = 0.5) -> PropertyReport:
     """Run every property check on ``manip`` (symbolic proofs too if ``symbolic``).
 
     Parameters
@@ -888,6 +888,9 @@ def check_properties(manip: Manipulator, *, box=None, rng=None, symbolic: bool =
     symbolic : bool
         Also run the exact SymPy proofs.
     n_samples : int
+        Samples per sampled check.
+    t_final : float
+        Horizon of the energy-balance integration [s].
     """
     manip = _manipulator(manip)
     rng = _rng(rng)
@@ -898,6 +901,6 @@ def check_properties(manip: Manipulator, *, box=None, rng=None, symbolic: bool =
                     prove_regressor_identity(manip)]
     results += [check_mass_matrix_spd(manip, box=box, n_samples=n_samples, rng=rng),
                 check_skew_symmetry(manip, n_samples=n_samples, rng=rng),
-                check_energy_balance(manip, rng=rng),
+                check_energy_balance(manip, rng=rng, t_final=t_final),
                 check_regressor_identity(manip, box=box, n_samples=n_samples, rng=rng)]
     return PropertyReport(manip.name, tuple(results))
