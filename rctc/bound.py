@@ -1,0 +1,1509 @@
+r"""Certified worst-case bound on the mismatch ``rho`` and the minimal robust gain ``k``.
+
+Units: SI (rad, rad/s, rad/s², N·m, kg, m, s).
+
+What is bounded
+---------------
+The closed loop of the corrected robust law (DESIGN.md) is ``M dS + C S = -kv M0 S - k sign(S) - rho``
+with the complete mismatch (paper eq. 26 plus the disturbance it omits)::
+
+    rho = M ddq_r + C dq_r + F + G + tau_d - (M0 ddq_d + C0 dq + F0 + G0),
+    q = q_d(t) + e,  dq = dq_d + de,  dq_r = dq_d - gamma e,  ddq_r = ddq_d - gamma de,
+
+``gamma = kp/kv`` (eq. 30).  The Coulomb part is ``(p_i - p0_i) sigma_i`` with a *shared*
+set-valued sign ``sigma_i in sgn(dq_i)`` (``[-1, 1]`` at ``dq_i = 0``); ``|tau_d,i| <= d_i`` is
+independent of everything, so it adds ``d_i``.  With ``V = S^T M S / 2``::
+
+    dV/dt = -kv S^T M0 S - sum_i (k_i |S_i| + rho_i S_i)  <=  -kv S^T M0 S   if  k_i >= |rho_i|,
+
+so the componentwise sign law needs ``k_i >= sup |rho_i|`` per joint (scalar: ``k >= sup ||rho||_inf``).
+We compute, per joint, a rigorous upper bound ``U_i`` and a witnessed lower bound ``L_i`` of
+``sup |rho_i|`` over the parameter box x one period of ``t`` (or the horizon) x the error tube, and
+the same for ``||rho||_inf`` and ``||rho||_2``.
+
+How (the structure that makes it fast and tight)
+------------------------------------------------
+``rho = Y(q,dq,dq_r,ddq_r) pi(theta) - Y(q,dq,dq,ddq_d) pi(theta0) + tau_d`` and every base
+parameter is one mass/inertia/friction coefficient times a monomial in the lengths (times ``g``):
+for fixed lengths and state, ``rho`` is *jointly affine* in the "linear" parameters ``x_L`` (masses,
+inertias, viscous and Coulomb coefficients; found symbolically: all second derivatives vanish).
+With ``c`` the box centre and ``r`` its half-widths,
+
+    rho_i = f_i(z) + sum_k a_ik(z) (x_k - c_k),      sup_{x_L} |rho_i| = |f_i(z)| + sum_k |a_ik(z)| r_k,
+
+exactly, where ``z = (t, x_N, e, de)`` collects time, the non-linear parameters (lengths, …) and the
+tube.  So branch and bound only splits ``z``.  On a box ``Z`` each of ``f_i, a_ik`` is enclosed by
+the centred (mean-value) form ``f(z_c) + grad f(Z) (Z - z_c)`` (second-order convergence), with the
+gradients generated once per structure by SymPy; the box value ``|f_i(z_c)| + sum |a_ik(z_c)| r_k
++ d_i`` at its centre is an *attained* value (with ``x_k = c_k ± r_k`` and ``tau_d,i = ±d_i``), i.e.
+a witness.  ``sigma`` is ``+1``/``-1`` on boxes where the enclosure of ``dq_i`` has one sign, and
+``[-1, 1]`` otherwise.  For ``||rho||_2`` the parameters that enter several joints ("shared") are
+enumerated over their two end points.
+
+Rigour: the search uses fast vectorised float intervals (not outward rounded) only to *find* the
+partition; the reported ``U_i`` is the maximum over a covering partition of the same enclosure
+re-evaluated in python-flint ``arb`` ball arithmetic (outward rounded, ``pi`` and rationals as
+balls).  The partition is recorded so that :func:`verify_partition` can recompute everything with
+arb from scratch.  The lower bound ``L_i`` is the best witness (box centres, then CasADi/IPOPT
+multistart); it is re-evaluated with :func:`rho_numeric`, which uses only the compiled model
+(:class:`~rctc.model.Manipulator`), not the code generated here.
+
+Invariance closure (the error tube)
+-----------------------------------
+``rho`` depends on ``(e, de)``, so the tube must follow from the gains.  Let
+``mu_min I <= M(q, theta) <= mu_max I`` on the box (issue 5, :func:`rctc.lmi.inertia_bounds`),
+``S0 = || gamma e0 + de0 ||_2`` (worst case over the initial set), ``s = sqrt(mu_max/mu_min) S0``,
+and the *strictly inflated* radii ``s' = max((1 + eps) s, s_floor)``,
+``E_i = (1 + eps) max(e0_i, s'/gamma)``, ``dE_i = s' + gamma E_i``.  Let ``T = {|e_i| <= E_i,
+|de_i| <= dE_i}`` and suppose ``k_i >= U_i >= sup_T |rho_i|``.  Let ``t*`` be the first time the
+state leaves ``T`` (it starts in the interior).  On ``[0, t*]`` the state is in ``T``, so
+``dV/dt <= 0`` (for the Filippov solution too: ``S_i sgn(S_i) = |S_i|``) and
+``mu_min ||S||² <= 2V(t) <= 2V(0) <= mu_max S0²``, i.e. ``||S(t)|| <= s``.  The filter
+``de = -gamma e + S`` gives ``|e_i(t)| <= max(|e_i(0)|, s/gamma) < E_i`` and
+``|de_i| <= |S_i| + gamma |e_i| < dE_i``: at ``t*`` the state is strictly inside ``T``, so by
+continuity it cannot leave — contradiction.  Hence the state stays in ``T`` for all time (for all
+``t`` when the trajectory is periodic and ``t`` ranges over one period; on the horizon otherwise),
+``V`` is non-increasing and ``dV/dt <= -kv mu0_min ||S||²`` gives ``S -> 0`` and ``e, de -> 0``
+(Theorem 1 with the corrected sign).  ``invariant=True`` is reported only if ``k_given >= U``
+computed over this very tube.  With zero initial error ``s = 0`` and the tube is the floor
+``s_floor`` (default 1e-6 rad/s), so the bound is essentially the one at ``e = de = 0``.
+
+References
+----------
+Ahmed, Mary, Jasim, "Robust Computed Torque Control for Uncertain Robotic Manipulators":
+Section 4 (eqs. 13–35; rho is eq. 26), Section 5 (the setup, eqs. 37–39).
+Moore, Kearfott, Cloud, *Introduction to Interval Analysis* (SIAM 2009), ch. 6 (mean-value form).
+Johansson, "Arb: efficient arbitrary-precision midpoint-radius interval arithmetic" (2017).
+"""
+from __future__ import annotations
+
+import argparse
+import functools
+import itertools
+import json
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import sympy as sp
+
+from ._interval import ARB, FLOAT, IV, Iv, UnsupportedExpression, arb_interval, casadi_backend, \
+    compile_program
+from .errors import InputError, NumericalError
+from .problem import Problem
+
+__all__ = [
+    "rho_numeric", "bound_mismatch", "verify_partition", "compute_tube", "BoundResult",
+    "JointBound", "NormBound", "TubeResult", "add_bound_arguments", "run_bound",
+]
+
+TUBE_INFLATION = 1e-3      # eps of the strict inflation
+TUBE_FLOOR = 1e-6          # s_floor [rad/s]
+_MAX_SHARED = 10           # at most 2**10 sign patterns for the 2-norm
+
+
+# ----------------------------------------------------------------------------------------------
+# Point evaluation (independent of the generated code: uses only the compiled model)
+# ----------------------------------------------------------------------------------------------
+def rho_numeric(problem: Problem, theta_full, t, e, de, *, sigma=None, tau_d=None) -> np.ndarray:
+    """Mismatch ``rho`` at given points, shape ``(..., n)`` [N m].
+
+    Parameters
+    ----------
+    problem : Problem
+        Supplies the model, the nominal parameters (``box.nominal``), the trajectory and ``gamma``.
+    theta_full : (..., p) array
+        True full parameter vectors.
+    t : (...,) array
+        Time [s].
+    e, de : (..., n) arrays
+        Tracking error ``q - q_d`` [rad] and its rate [rad/s].
+    sigma : (..., n) array, optional
+        Value of the set-valued Coulomb sign (``sigma_i in sgn(dq_i)``); default ``numpy.sign(dq)``.
+    tau_d : (..., n) array, optional
+        Disturbance [N m]; default 0.
+
+    References
+    ----------
+    Paper eq. (26) plus ``tau_d``; DESIGN.md "Closed loop".
+    """
+    man = problem.manipulator
+    n = man.n
+    names = man.parameter_names
+    th = np.asarray(theta_full, dtype=float)
+    t = np.asarray(t, dtype=float)
+    e = np.asarray(e, dtype=float)
+    de = np.asarray(de, dtype=float)
+    gam = problem.gains.gamma
+    traj = problem.trajectory
+    qd, dqd, ddqd = traj.q_d(t), traj.dq_d(t), traj.ddq_d(t)
+    q = qd + e
+    dq = dqd + de
+    dqr = dqd - gam * e
+    ddqr = ddqd - gam * de
+    th0 = problem.box.nominal
+    pidx = [names.index(f"p{i}") for i in range(1, n + 1)]
+    th_np = np.array(th, copy=True)
+    th_np[..., pidx] = 0.0
+    th0_np = np.array(th0, copy=True)
+    th0_np[..., pidx] = 0.0
+    sig = np.sign(dq) if sigma is None else np.asarray(sigma, dtype=float)
+    mv = lambda A, x: np.einsum("...ij,...j->...i", A, x)  # noqa: E731
+    true = (mv(man.M(q, th), ddqr) + mv(man.C(q, dq, th), dqr) + man.G(q, th) + man.F(dq, th_np)
+            + (th[..., pidx] - th0[pidx]) * sig)
+    nom = mv(man.M(q, th0), ddqd) + mv(man.C(q, dq, th0), dq) + man.G(q, th0) + man.F(dq, th0_np)
+    out = true - nom
+    if tau_d is not None:
+        out = out + np.asarray(tau_d, dtype=float)
+    return out
+
+
+# ----------------------------------------------------------------------------------------------
+# Results
+# ----------------------------------------------------------------------------------------------
+def _f(x):
+    return None if x is None else float(x)
+
+
+@dataclass(frozen=True)
+class JointBound:
+    """Bound on ``sup |rho_i|`` of one joint (or on a norm of ``rho``).
+
+    ``upper`` is rigorous (arb); ``lower`` is attained at ``witness``; ``gap = (upper-lower)/lower``.
+    """
+
+    upper: float
+    lower: float
+    gap: float
+    witness: dict
+
+    def to_dict(self) -> dict:
+        return {"upper": self.upper, "lower": self.lower, "gap": self.gap, "witness": self.witness}
+
+
+NormBound = JointBound
+
+
+@dataclass(frozen=True)
+class TubeResult:
+    """The error tube over which ``rho`` is bounded, and whether it is invariant.
+
+    Attributes
+    ----------
+    e_max, de_max : (n,) arrays
+        Tube half-widths ``E_i`` [rad], ``dE_i`` [rad/s].
+    S_max : float
+        Inflated bound ``s'`` on ``||S||_2`` [rad/s].
+    e0, de0 : (n,) arrays
+        The initial set.
+    S0 : float
+        ``||gamma e0 + de0||_2``.
+    mu_min, mu_max : float or None
+        Inertia bounds used (None when not needed, i.e. ``S0 = 0``).
+    invariant : bool
+        True iff ``k_given >= U`` over this tube (see the module docstring).
+    reason : str
+    """
+
+    e_max: np.ndarray
+    de_max: np.ndarray
+    S_max: float
+    e0: np.ndarray
+    de0: np.ndarray
+    S0: float
+    mu_min: float | None
+    mu_max: float | None
+    invariant: bool
+    reason: str
+    inflation: float = TUBE_INFLATION
+    floor: float = TUBE_FLOOR
+
+    def to_dict(self) -> dict:
+        return {"e_max": self.e_max.tolist(), "de_max": self.de_max.tolist(), "S_max": self.S_max,
+                "e0": self.e0.tolist(), "de0": self.de0.tolist(), "S0": self.S0,
+                "mu_min": _f(self.mu_min), "mu_max": _f(self.mu_max), "invariant": self.invariant,
+                "reason": self.reason, "inflation": self.inflation, "floor": self.floor}
+
+
+@dataclass(frozen=True)
+class BoundResult:
+    """Result of :func:`bound_mismatch`.
+
+    Attributes
+    ----------
+    status : {"certified", "not_certified"}
+        ``certified`` iff the tube is invariant, i.e. ``k_given_i >= U_i`` for every joint.
+    message : str
+    reasons : list of str
+        Why it is not certified (empty when certified).
+    per_joint : list of JointBound
+    inf_norm, two_norm : JointBound
+        Bounds on ``sup ||rho||_inf`` and ``sup ||rho||_2``.
+    k_required : (n,) array
+        ``U_i``: the per-joint gain that is certified sufficient [N m].
+    k_scalar_required : float
+        ``inf_norm.upper``.
+    k_given : (n,) array
+    tube : TubeResult
+    partition : dict
+        What :func:`verify_partition` needs to re-check the upper bounds.
+    stats : dict
+        Timings and box counts.
+    """
+
+    status: str
+    message: str
+    reasons: list
+    per_joint: list
+    inf_norm: JointBound
+    two_norm: JointBound
+    k_required: np.ndarray
+    k_scalar_required: float
+    k_given: np.ndarray
+    tube: TubeResult
+    partition: dict
+    stats: dict = field(default_factory=dict)
+
+    @property
+    def certified(self) -> bool:
+        return self.status == "certified"
+
+    def to_dict(self, *, include_partition: bool = True) -> dict:
+        d = {"status": self.status, "message": self.message, "reasons": list(self.reasons),
+             "rho": {"per_joint": [j.to_dict() for j in self.per_joint],
+                     "inf_norm": self.inf_norm.to_dict(), "two_norm": self.two_norm.to_dict()},
+             "k_required": self.k_required.tolist(), "k_scalar_required": self.k_scalar_required,
+             "k_given": self.k_given.tolist(), "tube": self.tube.to_dict(), "stats": self.stats}
+        if include_partition:
+            d["partition"] = self.partition
+        return d
+
+
+# ----------------------------------------------------------------------------------------------
+# Validation
+# ----------------------------------------------------------------------------------------------
+def _finite_pos(field_name, x, *, allow_zero=False):
+    try:
+        v = float(x)
+    except (TypeError, ValueError):
+        raise InputError(field_name, "a real number", x) from None
+    if isinstance(x, bool) or not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
+        raise InputError(field_name, "a finite " + ("non-negative" if allow_zero else "positive")
+                         + " number", x)
+    return v
+
+
+def _validate(problem, rel_gap, time_budget, inertia):
+    """Re-check everything the bound relies on (objects may have been built without validation)."""
+    if not isinstance(problem, Problem):
+        raise InputError("problem", "a rctc.problem.Problem", type(problem).__name__)
+    _finite_pos("rel_gap", rel_gap)
+    _finite_pos("time_budget", time_budget)
+    box = problem.box
+    for u, a, b in zip(box.uncertain_names, box.lo, box.hi):
+        if not (math.isfinite(a) and math.isfinite(b)):
+            raise InputError(f"box.{u}", "finite bounds", (float(a), float(b)))
+        if a > b:
+            raise InputError(f"box.{u}", "lower <= upper (a non-empty interval)", (float(a), float(b)))
+    if not np.all(np.isfinite(box.nominal)):
+        raise InputError("box.nominal", "finite numbers", box.nominal.tolist())
+    g = problem.gains
+    _finite_pos("gains.kp", g.kp)
+    _finite_pos("gains.kv", g.kv)
+    gam = _finite_pos("gains.gamma", g.gamma)
+    if abs(gam - g.kp / g.kv) > 1e-12 * gam:
+        raise InputError("gains.gamma", f"kp/kv = {g.kp / g.kv!r} (eq. 30)", gam,
+                         "Omit gamma or make kp = gamma*kv")
+    for i, k in enumerate(g.k_vector(problem.n)):
+        _finite_pos(f"gains.k[{i}]", k, allow_zero=True)
+    for nm, arr in (("disturbance.bound", problem.disturbance_bound), ("initial_error.e", problem.e0),
+                    ("initial_error.de", problem.de0)):
+        for i, v in enumerate(np.asarray(arr, dtype=float)):
+            _finite_pos(f"{nm}[{i}]", v, allow_zero=True)
+    if inertia is not None:
+        if not isinstance(inertia, (tuple, list)) or len(inertia) != 2:
+            raise InputError("inertia", "a pair (mu_min, mu_max)", inertia)
+        lo = _finite_pos("inertia.mu_min", inertia[0])
+        hi = _finite_pos("inertia.mu_max", inertia[1])
+        if lo > hi:
+            raise InputError("inertia", "mu_min <= mu_max", tuple(inertia))
+
+
+# ----------------------------------------------------------------------------------------------
+# Symbolic structure (generated once per structure, cached)
+# ----------------------------------------------------------------------------------------------
+_KIND_ORDER = ("m", "I", "v", "p", "g", "lc", "l")
+
+
+def _kind(name):
+    for k in ("lc", "m", "l", "I", "v", "p"):
+        if name.startswith(k) and name[len(k):].isdigit():
+            return k
+    return name
+
+
+class _Model:
+    """Generated programs for one structure (see :func:`_build`)."""
+
+
+def _structure_key(problem):
+    box = problem.box
+    nom = box.nominal
+    zero = tuple(nm for nm, v in zip(box.names, nom) if v == 0.0)
+    ties = tuple(sorted((k, s) for k, (s, _f) in box.ties.items()))
+    return (problem.n, tuple(problem.trajectory.expressions), tuple(box.uncertain_names), ties, zero)
+
+
+@functools.lru_cache(maxsize=16)
+def _build(key) -> _Model:
+    n, exprs, unc, ties, zero = key
+    from .model import derive_dynamics
+    from .problem import Trajectory
+    sd = derive_dynamics(n)
+    names = sd.parameter_names
+    sym = dict(zip(names, sd.theta))
+    ties = dict(ties)
+    t0 = time.perf_counter()
+
+    # constants (inputs bound at evaluation time)
+    Kgam = sp.Symbol("K_gamma")
+    K0 = {nm: (sp.Integer(0) if nm in zero else sp.Symbol(f"K0_{nm}")) for nm in names}
+    KT = {nm: sp.Symbol(f"KT_{nm}") for nm in ties}
+
+    def true_value(nm):
+        if nm in unc:
+            return sym[nm]
+        if nm in ties:
+            return KT[nm] * true_value(ties[nm])
+        return K0[nm]
+
+    th_true = {nm: true_value(nm) for nm in names}
+    xs = [sym[u] for u in unc]
+
+    # linear parameters: rho is jointly affine in them (checked on the base parameters)
+    pis = [p.xreplace({sym[nm]: th_true[nm] for nm in names}) for p in sd.pi]
+    order = sorted(range(len(unc)), key=lambda j: (_KIND_ORDER.index(_kind(unc[j]))
+                                                    if _kind(unc[j]) in _KIND_ORDER else 99, j))
+    lin = []
+    for j in order:
+        ok = True
+        for k in lin + [j]:
+            if any(sp.expand(sp.diff(p, xs[j], xs[k])) != 0 for p in pis):
+                ok = False
+                break
+        if ok:
+            lin.append(j)
+    lin = sorted(lin)
+    nl = [j for j in range(len(unc)) if j not in lin]
+    KC = {unc[j]: sp.Symbol(f"KC_{unc[j]}") for j in lin}
+
+    # state symbols
+    e = sp.symbols(f"e1:{n + 1}", real=True)
+    de = sp.symbols(f"de1:{n + 1}", real=True)
+    s = sp.symbols(f"sigma1:{n + 1}", real=True)
+    qd = sp.symbols(f"qd1:{n + 1}", real=True)
+    dqd = sp.symbols(f"dqd1:{n + 1}", real=True)
+    ddqd = sp.symbols(f"ddqd1:{n + 1}", real=True)
+    d3qd = sp.symbols(f"dddqd1:{n + 1}", real=True)
+    q = [qd[i] + e[i] for i in range(n)]
+    dq = [dqd[i] + de[i] for i in range(n)]
+    dqr = sp.Matrix([dqd[i] - Kgam * e[i] for i in range(n)])
+    ddqr = sp.Matrix([ddqd[i] - Kgam * de[i] for i in range(n)])
+    st = {sd.q[i]: q[i] for i in range(n)}
+    st.update({sd.dq[i]: dq[i] for i in range(n)})
+    Fs = sd.F.xreplace({sp.sign(sd.dq[i]): s[i] for i in range(n)})
+
+    def model_at(values):
+        rep = dict(st)
+        rep.update({sym[nm]: values[nm] for nm in names})
+        return (sd.M.xreplace(rep), sd.C.xreplace(rep), sd.G.xreplace(rep), Fs.xreplace(rep))
+
+    Mt, Ct, Gt, Ft = model_at(th_true)
+    M0, C0, G0, F0 = model_at(K0)
+    rho = Mt * ddqr + Ct * dqr + Gt + Ft - (M0 * sp.Matrix(ddqd) + C0 * sp.Matrix(dq) + G0 + F0)
+    rho = [sp.expand(rho[i]) for i in range(n)]
+    at_c = {sym[unc[j]]: KC[unc[j]] for j in lin}
+    f = [r.xreplace(at_c) for r in rho]
+    # f is affine in sigma with coefficients like (KC_p - K0_p): keep them factored so that an
+    # interval sigma = [-1, 1] multiplies an exact (often zero) difference, not two large numbers
+    f_aff = []
+    for r in f:
+        coef = [sp.diff(r, s[i]) for i in range(n)]
+        if any(sp.diff(c_, s[i]) != 0 for c_ in coef for i in range(n)):
+            f_aff.append(r)
+            continue
+        f0 = sp.expand(r.xreplace({s[i]: 0 for i in range(n)}))
+        f_aff.append(f0 + sum((sp.Mul(sp.factor(c_), s[i], evaluate=False)
+                               for i, c_ in enumerate(coef) if c_ != 0), sp.Integer(0)))
+    f = f_aff
+    a_pairs, a_exprs = [], []
+    for i in range(n):
+        for kk, j in enumerate(lin):
+            ex = sp.diff(rho[i], xs[j])
+            if ex != 0:
+                a_pairs.append((i, kk))
+                a_exprs.append(ex)
+    vals = f + a_exprs
+
+    # z = (t, x_N, e, de)
+    traj = Trajectory(exprs)
+    tsym = traj.t
+    zsyms = [tsym] + [xs[j] for j in nl] + list(e) + list(de)
+    D = len(zsyms)
+
+    def grad(ex):
+        out = [sum((sp.diff(ex, qd[i]) * dqd[i] + sp.diff(ex, dqd[i]) * ddqd[i]
+                    + sp.diff(ex, ddqd[i]) * d3qd[i] for i in range(n)), sp.Integer(0))]
+        out += [sp.diff(ex, zz) for zz in zsyms[1:]]
+        return out
+
+    grads = [g for ex in vals for g in grad(ex)]
+    dq_vals = list(dq)
+    dq_grads = [g for ex in dq_vals for g in grad(ex)]
+
+    const_syms = [Kgam] + [K0[nm] for nm in names if nm not in zero] + [KT[nm] for nm in ties] \
+        + [KC[unc[j]] for j in lin]
+    inputs = zsyms + list(s) + const_syms
+    qsym, dqsym, ddqsym = traj.sym
+    prelude = ([(qd[i], qsym[i]) for i in range(n)] + [(dqd[i], dqsym[i]) for i in range(n)]
+               + [(ddqd[i], ddqsym[i]) for i in range(n)]
+               + [(d3qd[i], sp.diff(ddqsym[i], tsym)) for i in range(n)])
+    try:
+        mdl = _Model()
+        mdl.P_val = compile_program(inputs, vals, prelude)
+        mdl.P_grad = compile_program(inputs, grads, prelude)
+        mdl.P_dq = compile_program(inputs, dq_vals, prelude)
+        mdl.P_dqg = compile_program(inputs, dq_grads, prelude)
+    except UnsupportedExpression as exc:
+        raise InputError("trajectory.q_d", "expressions built from + - * / integer powers, sin, cos, exp",
+                         list(exprs), str(exc)) from None
+    mdl.nK = len(const_syms)
+    mdl.n, mdl.D, mdl.unc, mdl.lin, mdl.nl = n, D, unc, lin, nl
+    mdl.names, mdl.zero, mdl.ties = names, zero, ties
+    mdl.z_names = ["t"] + [unc[j] for j in nl] + [f"e{i + 1}" for i in range(n)] \
+        + [f"de{i + 1}" for i in range(n)]
+    mdl.a_pairs = a_pairs
+    mdl.n_val = len(vals)
+    # which linear parameters enter which joints
+    joints_of = {kk: sorted({i for i, k2 in a_pairs if k2 == kk}) for kk in range(len(lin))}
+    mdl.shared = [kk for kk, js in joints_of.items() if len(js) > 1]
+    mdl.build_seconds = time.perf_counter() - t0
+    mdl.n_ops = mdl.P_val.n_ops + mdl.P_grad.n_ops + mdl.P_dq.n_ops + mdl.P_dqg.n_ops
+    return mdl
+
+
+def _constants(problem, mdl) -> list:
+    box = problem.box
+    nom = box.nominal
+    ks = [problem.gains.gamma] + [float(nom[box.names.index(nm)]) for nm in mdl.names if nm not in mdl.zero]
+    ks += [float(box.ties[nm][1]) for nm in mdl.ties]
+    ks += [float(box.center[j]) for j in mdl.lin]
+    return ks
+
+
+# ----------------------------------------------------------------------------------------------
+# Objectives on enclosures (shared by the float-interval search and the arb re-evaluation)
+# ----------------------------------------------------------------------------------------------
+class _Ctx:
+    """Per-problem numbers: constants, radii, disturbance, domain."""
+
+    def __init__(self, problem, mdl, tube):
+        box = problem.box
+        self.problem, self.mdl = problem, mdl
+        self.K = _constants(problem, mdl)
+        self.c = np.array([box.center[j] for j in mdl.lin])
+        self.lo_lin = np.array([box.lo[j] for j in mdl.lin])
+        self.hi_lin = np.array([box.hi[j] for j in mdl.lin])
+        self.r = np.maximum(self.hi_lin - self.c, self.c - self.lo_lin)
+        self.d = np.asarray(problem.disturbance_bound, dtype=float)
+        t0, t1 = problem.trajectory.t_range
+        n = mdl.n
+        self.lo0 = np.array([t0] + [box.lo[j] for j in mdl.nl] + list(-tube.e_max) + list(-tube.de_max))
+        self.hi0 = np.array([t1] + [box.hi[j] for j in mdl.nl] + list(tube.e_max) + list(tube.de_max))
+        # index lists of the a's per joint
+        self.a_of = [[(o, kk) for o, (i, kk) in enumerate(mdl.a_pairs) if i == j] for j in range(n)]
+        shared = mdl.shared if len(mdl.shared) <= _MAX_SHARED else []
+        self.shared = shared
+        self.patterns = list(itertools.product((-1.0, 1.0), repeat=len(shared))) if shared else [()]
+
+
+def _objectives(ctx, F, A, mag, absf, sqrt):
+    """Per-joint bounds and 2-norm bound from enclosures F[i], A[o] (any arithmetic).
+
+    ``mag`` maps an enclosure to an upper bound of its absolute value.
+    """
+    n = ctx.mdl.n
+    r, d = ctx.r, ctx.d
+    per = []
+    for i in range(n):
+        u = mag(F[i])
+        for o, kk in ctx.a_of[i]:
+            u = u + mag(A[o]) * float(r[kk])
+        per.append(u + float(d[i]))
+    best2 = None
+    for pat in ctx.patterns:
+        tot = 0
+        sh = dict(zip(ctx.shared, pat))
+        for i in range(n):
+            x = F[i]
+            priv = 0
+            for o, kk in ctx.a_of[i]:
+                if kk in sh:
+                    x = x + A[o] * (sh[kk] * float(r[kk]))
+                else:
+                    priv = priv + mag(A[o]) * float(r[kk])
+            u = mag(x) + priv + float(d[i])
+            tot = tot + u * u
+        v = sqrt(tot)
+        best2 = v if best2 is None else absf(best2, v)
+    return per, best2
+
+
+# ----------------------------------------------------------------------------------------------
+# Vectorised float-interval evaluation of a batch of boxes (search)
+# ----------------------------------------------------------------------------------------------
+def _as_iv(x, N):
+    if isinstance(x, Iv):
+        return Iv(np.broadcast_to(x.lo, (N,)), np.broadcast_to(x.hi, (N,)))
+    x = np.broadcast_to(np.asarray(x, dtype=float), (N,))
+    return Iv(x, x)
+
+
+def _eval_batch(ctx, lo, hi):
+    """Upper bounds (float intervals), centre values (attained) and split scores of boxes."""
+    mdl = ctx.mdl
+    N, D = lo.shape
+    n = mdl.n
+    zc = 0.5 * (lo + hi)
+    rad = 0.5 * (hi - lo)
+    Z = [Iv(lo[:, j], hi[:, j]) for j in range(D)]
+    zcl = [zc[:, j] for j in range(D)]
+    dev = [Iv(-rad[:, j], rad[:, j]) for j in range(D)]
+    K = ctx.K
+    zero_s = [np.zeros(N)] * n
+    dqc = mdl.P_dq.run(FLOAT, zcl + zero_s + K)
+    dqg = mdl.P_dqg.run(IV, Z + zero_s + K)
+    S, s_pt = [], []
+    for i in range(n):
+        enc = _as_iv(dqc[i], N)
+        for j in range(D):
+            gj = dqg[i * D + j]
+            if not isinstance(gj, int):
+                enc = enc + _as_iv(gj, N) * dev[j]
+        S.append(Iv(np.where(enc.lo > 0, 1.0, -1.0), np.where(enc.hi < 0, -1.0, 1.0)))
+        s_pt.append(np.where(np.asarray(dqc[i]) >= 0, 1.0, -1.0) * np.ones(N))
+    V = mdl.P_val.run(IV, zcl + S + K)
+    G = mdl.P_grad.run(IV, Z + S + K)
+    enc = []
+    for o in range(mdl.n_val):
+        x = _as_iv(V[o], N)
+        for j in range(D):
+            g = G[o * D + j]
+            if not isinstance(g, int):
+                x = x + _as_iv(g, N) * dev[j]
+        enc.append(x)
+    F, A = enc[:n], enc[n:]
+    ub_per, ub2 = _objectives(ctx, F, A, lambda x: x.mag(), np.maximum, np.sqrt)
+    Vp = mdl.P_val.run(FLOAT, zcl + s_pt + K)
+    Vp = [np.broadcast_to(np.asarray(v, dtype=float), (N,)) for v in Vp]
+    lb_per, lb2 = _objectives(ctx, Vp[:n], Vp[n:], np.abs, np.maximum, np.sqrt)
+    # split scores: rad_j * (|grad f_i| + sum r_k |grad a_ik|) per joint, and monotonicity of the
+    # per-joint objective h_i = |f_i| + sum_k r_k |a_ik| in each dimension (only where sigma is fixed)
+    score = np.zeros((n, N, D))
+    mono = np.zeros((n, N, D), dtype=np.int8)
+    s_fixed = np.ones(N, dtype=bool)
+    for i in range(n):
+        s_fixed &= S[i].lo == S[i].hi
+    for i in range(n):
+        terms = [(i, 1.0)] + [(n + o, float(ctx.r[kk])) for o, kk in ctx.a_of[i]]
+        dlo = np.zeros((N, D))
+        dhi = np.zeros((N, D))
+        for o, w in terms:
+            eo = enc[o]
+            sg = np.where(eo.lo > 0, 1.0, np.where(eo.hi < 0, -1.0, np.nan))
+            for j in range(D):
+                g = G[o * D + j]
+                if not isinstance(g, int):
+                    gi = _as_iv(g, N)
+                    score[i, :, j] += w * gi.mag()
+                    a_, b_ = w * sg * gi.lo, w * sg * gi.hi
+                    dlo[:, j] += np.fmin(a_, b_)
+                    dhi[:, j] += np.fmax(a_, b_)
+                    bad = np.isnan(sg)
+                    dlo[bad, j] = np.nan
+        ok = np.isfinite(dlo) & s_fixed[:, None] & (rad > 0)
+        mono[i] = np.where(ok & (dlo > 0), 1, np.where(ok & (dhi < 0), -1, 0))
+    score *= rad[None, :, :]
+    return (np.array([np.broadcast_to(u, (N,)) for u in ub_per]), np.broadcast_to(ub2, (N,)),
+            np.array([np.broadcast_to(u, (N,)) for u in lb_per]), np.broadcast_to(lb2, (N,)), score, mono)
+
+
+# ----------------------------------------------------------------------------------------------
+# Branch and bound over z (one tree per objective)
+# ----------------------------------------------------------------------------------------------
+# A tree is recorded as a preorder code of integers: -1 = leaf (evaluate the box); 0 <= d < D =
+# bisect dimension d at the float midpoint (left subtree first); D + 2 j + side = the objective is
+# monotone in dimension j on this box, replace the box by its face z_j = lo_j (side 0) or hi_j
+# (side 1) — checked again in arb when the code is evaluated; if the check fails the box itself is
+# evaluated instead and its subtree skipped (still a valid bound).
+class _Tree:
+    def __init__(self, D, cap=1024):
+        self.D = D
+        self.lo = np.empty((cap, D))
+        self.hi = np.empty((cap, D))
+        self.ub = np.empty(cap)
+        self.lb = np.empty(cap)
+        self.left = np.full(cap, -1, dtype=np.int64)
+        self.right = np.full(cap, -1, dtype=np.int64)
+        self.dim = np.full(cap, -1, dtype=np.int64)
+        self.sdim = np.zeros(cap, dtype=np.int64)
+        self.faces: dict = {}
+        self.size = 0
+
+    def _grow(self, k):
+        cap = len(self.ub)
+        if self.size + k <= cap:
+            return
+        new = max(2 * cap, self.size + k)
+        for a in ("lo", "hi"):
+            arr = getattr(self, a)
+            b = np.empty((new, arr.shape[1]))
+            b[:self.size] = arr[:self.size]
+            setattr(self, a, b)
+        for a, fill in (("ub", 0.0), ("lb", 0.0), ("left", -1), ("right", -1), ("dim", -1), ("sdim", 0)):
+            arr = getattr(self, a)
+            b = np.full(new, fill, dtype=arr.dtype)
+            b[:self.size] = arr[:self.size]
+            setattr(self, a, b)
+
+    def add(self, lo, hi, ub, lb, sdim):
+        k = len(ub)
+        self._grow(k)
+        sl = slice(self.size, self.size + k)
+        self.lo[sl], self.hi[sl], self.ub[sl], self.lb[sl], self.sdim[sl] = lo, hi, ub, lb, sdim
+        self.size += k
+        return np.arange(sl.start, sl.stop)
+
+
+def _objective_values(out, obj, n):
+    ub_per, ub2, lb_per, lb2, score, mono = out
+    if obj < n:
+        return ub_per[obj], lb_per[obj], score[obj], mono[obj]
+    return ub2, lb2, score.sum(axis=0), np.zeros_like(mono[0])
+
+
+def _evaluate_with_faces(ctx, obj, lo, hi):
+    """Evaluate boxes; where the objective is monotone in some dimensions replace the box by the
+    corresponding face and evaluate that.  Returns lo, hi (possibly collapsed), ub, lb, split dims,
+    list of faces per box."""
+    n = ctx.mdl.n
+    ub, lb, sc, mono = _objective_values(_eval_batch(ctx, lo, hi), obj, n)
+    faces = [None] * len(ub)
+    rows = np.nonzero(np.any(mono != 0, axis=1))[0]
+    if len(rows):
+        lo, hi = lo.copy(), hi.copy()
+        m = mono[rows]
+        flo, fhi = lo[rows], hi[rows]
+        flo = np.where(m > 0, fhi, flo)
+        fhi = np.where(m < 0, flo, fhi)
+        lo[rows], hi[rows] = flo, fhi
+        ub2, lb2, sc2, _ = _objective_values(_eval_batch(ctx, flo, fhi), obj, n)
+        ub, lb, sc = ub.copy(), lb.copy(), sc.copy()
+        ub[rows], lb[rows], sc[rows] = ub2, lb2, sc2
+        for r_, mm in zip(rows, m):
+            faces[r_] = [(int(j), 1 if mm[j] > 0 else 0) for j in np.nonzero(mm)[0]]
+    return lo, hi, ub, lb, np.argmax(sc, axis=1), faces
+
+
+def _search(ctx, obj, deadline, rel_gap, max_batch=8192):
+    """Branch and bound for objective ``obj`` (joint index, or ``n`` for the 2-norm)."""
+    D = ctx.mdl.D
+    tree = _Tree(D)
+    lo, hi, ub, lb, sd, faces = _evaluate_with_faces(ctx, obj, ctx.lo0[None, :], ctx.hi0[None, :])
+    tree.add(lo, hi, ub, lb, sd)
+    if faces[0]:
+        tree.faces[0] = faces[0]
+    best = float(lb.max())
+    gap_eff = 0.5 * rel_gap
+    converged = False
+    iters = 0
+    eff = tree.ub.copy()  # bound used for selection: min over the ancestors
+    while True:
+        iters += 1
+        m = tree.size
+        leaf = tree.left[:m] < 0
+        target = best * (1 + gap_eff)
+        open_ = np.nonzero(leaf & (eff[:m] > target))[0]
+        if len(open_) == 0:
+            converged = True
+            break
+        if time.perf_counter() > deadline:
+            break
+        if len(open_) > max_batch:
+            open_ = open_[np.argsort(-eff[open_])[:max_batch]]
+        k = len(open_)
+        ar = np.arange(k)
+        dims = tree.sdim[open_]
+        plo, phi = tree.lo[open_], tree.hi[open_]
+        mid = 0.5 * (plo[ar, dims] + phi[ar, dims])
+        llo, lhi = plo.copy(), phi.copy()
+        rlo, rhi = plo.copy(), phi.copy()
+        lhi[ar, dims] = mid
+        rlo[ar, dims] = mid
+        clo, chi, ub, lb, sd, faces = _evaluate_with_faces(
+            ctx, obj, np.concatenate([llo, rlo]), np.concatenate([lhi, rhi]))
+        idx = tree.add(clo, chi, ub, lb, sd)
+        for r_, fc in enumerate(faces):
+            if fc:
+                tree.faces[int(idx[r_])] = fc
+        if len(eff) < len(tree.ub):
+            eff = np.concatenate([eff, np.empty(len(tree.ub) - len(eff))])
+        pe = np.concatenate([eff[open_], eff[open_]])
+        eff[idx] = np.minimum(ub, pe)
+        tree.left[open_] = idx[:k]
+        tree.right[open_] = idx[k:]
+        tree.dim[open_] = dims
+        best = max(best, float(lb.max()))
+    return tree, best, converged, iters
+
+
+def _cover(tree):
+    """Minimax cover of the tree: ``best[v] = min(ub[v], max(best[children]))``; accept a node when
+    its own bound is <= best[root].  Returns (accepted nodes, preorder code, search bound)."""
+    m = tree.size
+    best = tree.ub[:m].copy()
+    for v in range(m - 1, -1, -1):  # children have larger indices than parents
+        lft = tree.left[v]
+        if lft >= 0:
+            best[v] = min(tree.ub[v], max(best[lft], best[tree.right[v]]))
+    u_star = float(best[0])
+    D = tree.D
+    accepted, code = [], []
+    stack = [0]
+    while stack:
+        v = stack.pop()
+        for j, side in tree.faces.get(v, ()):
+            code.append(D + 2 * j + side)
+        if tree.left[v] < 0 or tree.ub[v] <= u_star:
+            accepted.append(v)
+            code.append(-1)
+        else:
+            code.append(int(tree.dim[v]))
+            stack.append(int(tree.right[v]))
+            stack.append(int(tree.left[v]))
+    return accepted, code, u_star
+
+
+# ----------------------------------------------------------------------------------------------
+# Rigorous (arb) evaluation of a partition code
+# ----------------------------------------------------------------------------------------------
+class _ArbEval:
+    """arb enclosures of the objectives on boxes (outward rounded)."""
+
+    def __init__(self, ctx):
+        from flint import arb
+        self.arb = arb
+        mdl = ctx.mdl
+        self.ctx, self.mdl = ctx, mdl
+        self.fval, self.fgrad = mdl.P_val.function(ARB), mdl.P_grad.function(ARB)
+        self.fdq, self.fdqg = mdl.P_dq.function(ARB), mdl.P_dqg.function(ARB)
+        self.K = [arb(k) for k in ctx.K]
+        self.r = [max((arb(h) - arb(c)).upper(), (arb(c) - arb(lo)).upper())
+                  for lo, h, c in zip(ctx.lo_lin, ctx.hi_lin, ctx.c)]
+        self.d = [arb(x) for x in ctx.d]
+        self.n_boxes = 0
+
+    def enclose(self, lo, hi):
+        arb = self.arb
+        mdl = self.mdl
+        n, D = mdl.n, mdl.D
+        self.n_boxes += 1
+        zc = np.minimum(np.maximum(0.5 * (lo + hi), lo), hi)
+        Z = [arb_interval(float(a), float(b)) for a, b in zip(lo, hi)]
+        zca = [arb(float(x)) for x in zc]
+        dev = [Z[j] - zca[j] for j in range(D)]
+        zeros = [arb(0)] * n
+        dqc = self.fdq(*(zca + zeros + self.K))
+        dqg = self.fdqg(*(Z + zeros + self.K))
+        S = []
+        fixed = True
+        for i in range(n):
+            x = arb(dqc[i])
+            for j in range(D):
+                g = dqg[i * D + j]
+                if not isinstance(g, int):
+                    x = x + g * dev[j]
+            if x > 0:
+                S.append(arb(1))
+            elif x < 0:
+                S.append(arb(-1))
+            else:
+                S.append(arb(0, 1))
+                fixed = False
+        V = self.fval(*(zca + S + self.K))
+        G = self.fgrad(*(Z + S + self.K))
+        enc = []
+        for o in range(mdl.n_val):
+            x = arb(V[o])
+            for j in range(D):
+                g = G[o * D + j]
+                if not isinstance(g, int):
+                    x = x + g * dev[j]
+            enc.append(x)
+        return enc, G, fixed
+
+    def bound(self, lo, hi, obj):
+        return self.bound_and_scores(lo, hi, obj)[0]
+
+    def bound_and_scores(self, lo, hi, obj):
+        enc, G, _ = self.enclose(lo, hi)
+        n = self.mdl.n
+        per, two = _objectives_arb(self.ctx, enc[:n], enc[n:], self.r, self.d)
+        return (per[obj] if obj < n else two), enc, G
+
+    def scores(self, enc, G, rad, obj):
+        """Split scores rad_j * sum_terms w |grad_j| (floats; only used to choose a direction)."""
+        n, D = self.mdl.n, self.mdl.D
+        joints = [obj] if obj < n else range(n)
+        sc = np.zeros(D)
+        for i in joints:
+            terms = [(i, 1.0)] + [(n + o, float(self.ctx.r[kk])) for o, kk in self.ctx.a_of[i]]
+            for o, w in terms:
+                for j in range(D):
+                    g = G[o * D + j]
+                    if not isinstance(g, int):
+                        sc[j] += w * float(g.abs_upper())
+        return sc * rad
+
+    def monotone(self, lo, hi, obj, j, side) -> bool:
+        """True iff h_obj is proven increasing (side 1) / decreasing (side 0) in z_j on the box."""
+        arb = self.arb
+        n, D = self.mdl.n, self.mdl.D
+        if obj >= n or not (0 <= j < D):
+            return False
+        enc, G, fixed = self.enclose(lo, hi)
+        if not fixed:
+            return False
+        terms = [(obj, arb(1))] + [(n + o, self.r[kk]) for o, kk in self.ctx.a_of[obj]]
+        dh = arb(0)
+        for o, w in terms:
+            g = G[o * D + j]
+            if isinstance(g, int):
+                continue
+            e = enc[o]
+            if e > 0:
+                dh = dh + w * g
+            elif e < 0:
+                dh = dh - w * g
+            else:
+                return False
+        return bool(dh > 0) if side == 1 else bool(dh < 0)
+
+
+def _arb_code(ctx, code, lo0, hi0, obj, *, target=None, deadline=None, max_extra_depth=14):
+    """Rigorous (arb) bound of objective ``obj`` over the domain ``[lo0, hi0]`` from a partition code.
+
+    Verification mode (``target=None``): evaluate the code as it is.  Refinement mode: a leaf whose
+    arb bound exceeds ``target`` is bisected further (ball arithmetic is wider than the float
+    intervals of the search on large boxes), until ``deadline``.  Returns (bound as arb, the code
+    actually evaluated, number of arb box evaluations).
+    """
+    ev = _ArbEval(ctx)
+    D = ctx.mdl.D
+    code = list(code)
+    pos = 0
+    n_tok = len(code)
+
+    def skip():
+        nonlocal pos
+        need = 1
+        while need:
+            if pos >= n_tok:
+                raise InputError("partition.code", "a complete preorder code", "truncated code")
+            tok = code[pos]
+            pos += 1
+            if tok == -1:
+                need -= 1
+            elif 0 <= tok < D:
+                need += 1
+            elif not (D <= tok < 3 * D):
+                raise InputError("partition.code", f"tokens in -1..{3 * D - 1}", tok)
+
+    def split(lo, hi, d):
+        mid = 0.5 * (lo[d] + hi[d])
+        llo, lhi, rlo, rhi = lo.copy(), hi.copy(), lo.copy(), hi.copy()
+        lhi[d] = mid
+        rlo[d] = mid
+        return (llo, lhi), (rlo, rhi)
+
+    def leaf(lo, hi, extra):
+        v, enc, G = ev.bound_and_scores(lo, hi, obj)
+        if (target is None or v <= target or extra >= max_extra_depth
+                or (deadline is not None and time.perf_counter() > deadline)):
+            return v, [-1]
+        rad = 0.5 * (hi - lo)
+        sc = ev.scores(enc, G, rad, obj)
+        d = int(np.argmax(sc))
+        if not rad[d] > 0:
+            return v, [-1]
+        (a_lo, a_hi), (b_lo, b_hi) = split(lo, hi, d)
+        va, ca = leaf(a_lo, a_hi, extra + 1)
+        vb, cb = leaf(b_lo, b_hi, extra + 1)
+        w = va if va > vb else vb
+        if not w < v:   # refinement did not help: keep the coarser box
+            return v, [-1]
+        return w, [d] + ca + cb
+
+    def node(lo, hi, depth):
+        nonlocal pos
+        if depth > 2000:
+            raise InputError("partition.code", "a tree of depth <= 2000", depth)
+        if pos >= n_tok:
+            raise InputError("partition.code", "a complete preorder code", "truncated code")
+        tok = code[pos]
+        pos += 1
+        if tok == -1:
+            return leaf(lo, hi, 0)
+        if 0 <= tok < D:
+            (a_lo, a_hi), (b_lo, b_hi) = split(lo, hi, tok)
+            va, ca = node(a_lo, a_hi, depth + 1)
+            vb, cb = node(b_lo, b_hi, depth + 1)
+            return (va if va > vb else vb), [tok] + ca + cb
+        if D <= tok < 3 * D:
+            j, side = divmod(tok - D, 2)
+            if ev.monotone(lo, hi, obj, j, side):
+                flo, fhi = lo.copy(), hi.copy()
+                if side:
+                    flo[j] = hi[j]
+                else:
+                    fhi[j] = lo[j]
+                v, c = node(flo, fhi, depth + 1)
+                return v, [tok] + c
+            skip()
+            return leaf(lo, hi, 0)
+        raise InputError("partition.code", f"tokens in -1..{3 * D - 1}", tok)
+
+    import sys as _sys
+    old = _sys.getrecursionlimit()
+    _sys.setrecursionlimit(max(old, 20000))
+    try:
+        v, new_code = node(np.array(lo0, dtype=float), np.array(hi0, dtype=float), 0)
+    finally:
+        _sys.setrecursionlimit(old)
+    if pos != n_tok:
+        raise InputError("partition.code", "a complete preorder code", "trailing tokens")
+    return v, new_code, ev.n_boxes
+
+
+def _objectives_arb(ctx, F, A, r_arb, d_arb):
+    from flint import arb
+    n = ctx.mdl.n
+    mag = lambda x: x.abs_upper()  # noqa: E731
+    per = []
+    for i in range(n):
+        u = mag(F[i])
+        for o, kk in ctx.a_of[i]:
+            u = u + mag(A[o]) * r_arb[kk]
+        per.append((u + d_arb[i]).upper())
+    best2 = None
+    for pat in ctx.patterns:
+        tot = arb(0)
+        sh = dict(zip(ctx.shared, pat))
+        for i in range(n):
+            x = F[i]
+            priv = arb(0)
+            for o, kk in ctx.a_of[i]:
+                if kk in sh:
+                    x = x + A[o] * (r_arb[kk] if sh[kk] > 0 else -r_arb[kk])
+                else:
+                    priv = priv + mag(A[o]) * r_arb[kk]
+            u = (mag(x) + priv + d_arb[i]).upper()
+            tot = tot + u * u
+        v = tot.sqrt().upper()
+        best2 = v if best2 is None or v > best2 else best2
+    return per, best2
+
+
+def _up(x) -> float:
+    """A float >= the arb number ``x`` (one ulp above its upper end point)."""
+    return float(np.nextafter(float(x.upper()), np.inf))
+
+
+# ----------------------------------------------------------------------------------------------
+# Witnesses and the local (IPOPT) lower bound
+# ----------------------------------------------------------------------------------------------
+def _witness_point(ctx, z, obj):
+    """Maximising choice of the linear parameters, sigma and tau_d at ``z``; returns dict."""
+    mdl, problem = ctx.mdl, ctx.problem
+    n = mdl.n
+    K = ctx.K
+    zl = [np.array([v]) for v in z]
+    dq = [float(np.asarray(x).ravel()[0]) if not isinstance(x, int) else 0.0
+          for x in mdl.P_dq.run(FLOAT, zl + [np.zeros(1)] * n + K)]
+    s = [1.0 if v >= 0 else -1.0 for v in dq]
+    V = [float(np.asarray(v).ravel()[0]) for v in mdl.P_val.run(FLOAT, zl + [np.array([x]) for x in s] + K)]
+    Fv, Av = V[:n], V[n:]
+    xlin = ctx.c.copy()
+    sgn = lambda v: 1.0 if v >= 0 else -1.0  # noqa: E731
+    if obj < n:
+        for o, kk in ctx.a_of[obj]:
+            xlin[kk] = ctx.hi_lin[kk] if sgn(Fv[obj]) * sgn(Av[o]) > 0 else ctx.lo_lin[kk]
+    else:
+        best, bx = -1.0, None
+        for pat in ctx.patterns:
+            sh = dict(zip(ctx.shared, pat))
+            x = ctx.c.copy()
+            for kk, sg in sh.items():
+                x[kk] = ctx.hi_lin[kk] if sg > 0 else ctx.lo_lin[kk]
+            tot = 0.0
+            for i in range(n):
+                val = Fv[i] + sum(Av[o] * (x[kk] - ctx.c[kk]) for o, kk in ctx.a_of[i] if kk in sh)
+                for o, kk in ctx.a_of[i]:
+                    if kk not in sh:
+                        x[kk] = ctx.hi_lin[kk] if sgn(val) * sgn(Av[o]) > 0 else ctx.lo_lin[kk]
+                val = Fv[i] + sum(Av[o] * (x[kk] - ctx.c[kk]) for o, kk in ctx.a_of[i])
+                tot += (abs(val) + ctx.d[i]) ** 2
+            if tot > best:
+                best, bx = tot, x
+        xlin = bx
+    return _make_witness(ctx, z, xlin, s, obj)
+
+
+def _make_witness(ctx, z, xlin, s, obj):
+    """Assemble a witness and its value re-evaluated with :func:`rho_numeric`."""
+    mdl, problem = ctx.mdl, ctx.problem
+    n = mdl.n
+    box = problem.box
+    z = np.minimum(np.maximum(np.asarray(z, dtype=float), ctx.lo0), ctx.hi0)
+    xlin = np.minimum(np.maximum(np.asarray(xlin, dtype=float), ctx.lo_lin), ctx.hi_lin)
+    x = np.array(box.center, dtype=float)
+    for kk, j in enumerate(mdl.lin):
+        x[j] = xlin[kk]
+    for m_, j in enumerate(mdl.nl):
+        x[j] = z[1 + m_]
+    theta = box.full(x)
+    t = float(z[0])
+    nn = len(mdl.nl)
+    e = z[1 + nn:1 + nn + n]
+    de = z[1 + nn + n:1 + nn + 2 * n]
+    dq = problem.trajectory.dq_d(np.array(t)) + de
+    sig = np.array([s[i] if dq[i] == 0 or np.sign(dq[i]) == s[i] else np.sign(dq[i]) for i in range(n)])
+    r0 = rho_numeric(problem, theta, t, e, de, sigma=sig)
+    tau = np.where(r0 >= 0, 1.0, -1.0) * ctx.d
+    if obj < n:
+        tau = np.where(np.arange(n) == obj, tau, 0.0)
+    rho = r0 + tau
+    value = float(abs(rho[obj])) if obj < n else float(np.linalg.norm(rho))
+    w = {"theta": {nm: float(v) for nm, v in zip(box.names, theta)}, "t": t, "e": e.tolist(),
+         "de": de.tolist(), "sigma": sig.tolist(), "tau_d": tau.tolist(), "rho": rho.tolist()}
+    return value, w
+
+
+@functools.lru_cache(maxsize=32)
+def _nlp(key, obj):
+    """CasADi/IPOPT problem maximising objective ``obj`` (cached per structure)."""
+    import casadi as ca
+    mdl = _build(key)
+    n, D = mdl.n, mdl.D
+    nlin = len(mdl.lin)
+    w = ca.SX.sym("w", D + nlin)
+    nK = mdl.nK
+    par = ca.SX.sym("p", n + n + n + nK)   # sigma, rho signs, d, constants
+    sig = [par[i] for i in range(n)]
+    rs = [par[n + i] for i in range(n)]
+    dd = [par[2 * n + i] for i in range(n)]
+    K = [par[3 * n + i] for i in range(nK)]
+    z = [w[j] for j in range(D)]
+    cb = casadi_backend()
+    V = mdl.P_val.run(cb, z + sig + K)
+    dq = mdl.P_dq.run(cb, z + sig + K)
+    c = K[nK - nlin:] if nlin else []
+    rho = []
+    for i in range(n):
+        x = V[i]
+        for o, (ii, kk) in enumerate(mdl.a_pairs):
+            if ii == i:
+                x = x + V[n + o] * (w[D + kk] - c[kk])
+        rho.append(x)
+    if obj < n:
+        f = -(rho[obj] * rho[obj])
+        g = [sig[i] * dq[i] for i in range(n)]
+    else:
+        f = -sum((rs[i] * rho[i] + dd[i]) ** 2 for i in range(n))
+        g = [sig[i] * dq[i] for i in range(n)] + [rs[i] * rho[i] for i in range(n)]
+    opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+            "ipopt.max_iter": 100, "ipopt.tol": 1e-12, "ipopt.bound_relax_factor": 0.0}
+    return ca.nlpsol(f"rho_max_{obj}", "ipopt", {"x": w, "p": par, "f": f, "g": ca.vertcat(*g)}, opts)
+
+
+def _polish(ctx, key, obj, start_w, deadline):
+    """IPOPT from a witness; returns (value, witness) re-evaluated with rho_numeric (or None)."""
+    if time.perf_counter() > deadline:
+        return None
+    mdl = ctx.mdl
+    n, D = mdl.n, mdl.D
+    try:
+        solver = _nlp(key, obj)
+    except Exception:  # casadi/ipopt unavailable: the B&B witness stands
+        return None
+    box = ctx.problem.box
+    th = start_w["theta"]
+    xfull = np.array([th[u] for u in box.uncertain_names])
+    nn = len(mdl.nl)
+    z0 = np.concatenate([[start_w["t"]], [xfull[j] for j in mdl.nl], start_w["e"], start_w["de"]])
+    x0 = np.concatenate([z0, [xfull[j] for j in mdl.lin]])
+    sig = np.array(start_w["sigma"])
+    sig = np.where(sig == 0, 1.0, sig)
+    rho0 = np.array(start_w["rho"]) - np.array(start_w["tau_d"])
+    rs = np.where(rho0 >= 0, 1.0, -1.0)
+    p = np.concatenate([sig, rs, ctx.d, ctx.K])
+    lbx = np.concatenate([ctx.lo0, ctx.lo_lin])
+    ubx = np.concatenate([ctx.hi0, ctx.hi_lin])
+    ng = n if obj < n else 2 * n
+    try:
+        sol = solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=np.zeros(ng), ubg=np.full(ng, np.inf))
+    except Exception:
+        return None
+    x = np.array(sol["x"]).ravel()
+    if not np.all(np.isfinite(x)):
+        return None
+    return _make_witness(ctx, x[:D], x[D:], list(sig), obj)
+
+
+# ----------------------------------------------------------------------------------------------
+# Tube
+# ----------------------------------------------------------------------------------------------
+def compute_tube(problem: Problem, inertia=None, *, inflation: float = TUBE_INFLATION,
+                 floor: float = TUBE_FLOOR) -> TubeResult:
+    """Error tube of the invariance closure (see the module docstring); ``invariant`` is filled in
+    by :func:`bound_mismatch` once ``U`` is known (here: False, reason "not yet checked").
+
+    Parameters
+    ----------
+    inertia : (mu_min, mu_max), optional
+        Certified bounds on the eigenvalues of the true ``M(q, theta)`` over the box; obtained from
+        :func:`rctc.lmi.inertia_bounds` when omitted and needed (``S0 > 0``).
+    """
+    gam = problem.gains.gamma
+    e0 = np.asarray(problem.e0, dtype=float)
+    de0 = np.asarray(problem.de0, dtype=float)
+    S0 = float(np.linalg.norm(gam * e0 + de0))
+    mu = (None, None)
+    reason = "not yet checked"
+    ratio = 1.0
+    if S0 > 0:
+        if inertia is None:
+            try:
+                from .lmi import inertia_bounds
+                res = inertia_bounds(problem.manipulator, problem.box)
+                if res.status == "certified":
+                    inertia = (float(res.mu_min), float(res.mu_max))
+                else:
+                    reason = f"inertia bounds not certified ({res.status}): {res.message}"
+            except ImportError:
+                reason = "inertia bounds unavailable (rctc.lmi not installed); pass inertia=(mu_min, mu_max)"
+        if inertia is not None:
+            mu = (float(inertia[0]), float(inertia[1]))
+            ratio = math.sqrt(mu[1] / mu[0])
+    s = ratio * S0
+    sp_ = max((1 + inflation) * s, floor)
+    E = (1 + inflation) * np.maximum(e0, sp_ / gam)
+    dE = sp_ + gam * E
+    ok = S0 == 0 or mu[0] is not None
+    return TubeResult(E, dE, float(sp_), e0, de0, S0, mu[0], mu[1], False,
+                      reason if not ok else "not yet checked", inflation, floor)
+
+
+# ----------------------------------------------------------------------------------------------
+# Main entry point
+# ----------------------------------------------------------------------------------------------
+def bound_mismatch(problem: Problem, *, rel_gap: float = 0.01, time_budget: float = 10.0,
+                   inertia=None, rng=None, n_starts: int = 4) -> BoundResult:
+    """Certified bound on ``sup |rho_i|`` (per joint), ``sup ||rho||_inf`` and ``sup ||rho||_2``.
+
+    Parameters
+    ----------
+    problem : Problem
+    rel_gap : float
+        Target relative gap ``(U - L)/L`` per objective.
+    time_budget : float
+        Wall-time budget [s] (the result is still rigorous if the gap is not reached).
+    inertia : (mu_min, mu_max), optional
+        Bounds on the eigenvalues of the true inertia matrix over the box (for the tube when the
+        initial error set is not zero); default from :func:`rctc.lmi.inertia_bounds`.
+    rng : numpy.random.Generator, optional
+        Unused by the deterministic search; accepted for API symmetry.
+    n_starts : int
+        IPOPT starts per objective (from the best boxes of the branch and bound).
+
+    Returns
+    -------
+    BoundResult
+
+    References
+    ----------
+    Paper eqs. (26), (31)–(35); module docstring for the invariance argument.
+    """
+    _validate(problem, rel_gap, time_budget, inertia)
+    t_start = time.perf_counter()
+    deadline = t_start + time_budget
+    key = _structure_key(problem)
+    mdl = _build(key)
+    t_build = time.perf_counter() - t_start
+    n = mdl.n
+    tube = compute_tube(problem, inertia)
+    ctx = _Ctx(problem, mdl, tube)
+    n_obj = n + 1
+    stats = {"build_seconds": round(t_build, 3), "n_dims_split": mdl.D, "dims": mdl.z_names,
+             "linear_parameters": [mdl.unc[j] for j in mdl.lin],
+             "objectives": {}}
+    results = []
+    partition = {"version": 1, "dims": mdl.z_names, "domain_lo": ctx.lo0.tolist(),
+                 "domain_hi": ctx.hi0.tolist(), "tube": tube.to_dict(), "trees": {}}
+    for obj in range(n_obj):
+        name = f"joint{obj + 1}" if obj < n else "two_norm"
+        now = time.perf_counter()
+        share = (deadline - now) / (n_obj - obj)
+        t_obj = now
+        tree_, best_lb, converged, iters = _search(ctx, obj, now + 0.6 * share, rel_gap)
+        t_search = time.perf_counter() - t_obj
+        accepted, code, u_search = _cover(tree_)
+        target = max(best_lb, 1e-300) * (1 + 0.6 * rel_gap)
+        U_arb, code, n_arb = _arb_code(ctx, code, ctx.lo0, ctx.hi0, obj, target=target,
+                                       deadline=now + 0.85 * share)
+        U = _up(U_arb)
+        t_arb = time.perf_counter() - t_obj - t_search
+        # witnesses: best boxes' centres, then IPOPT from the best few
+        m = tree_.size
+        leaves = np.nonzero(tree_.left[:m] < 0)[0]
+        top = leaves[np.argsort(-tree_.lb[leaves])[:max(1, n_starts)]]
+        best_val, best_w = -1.0, None
+        for v in top:
+            zc = 0.5 * (tree_.lo[v] + tree_.hi[v])
+            val, w = _witness_point(ctx, zc, obj)
+            if val > best_val:
+                best_val, best_w = val, w
+            pol = _polish(ctx, key, obj, w, deadline + 0.1 * time_budget)
+            if pol is not None and pol[0] > best_val:
+                best_val, best_w = pol
+        L = best_val
+        if L > U * (1 + 1e-9):
+            raise NumericalError(f"{name}: witness value {L!r} exceeds the rigorous bound {U!r}; "
+                                 "the generated enclosure and the model disagree (please report)")
+        gap = (U - L) / L if L > 0 else math.inf
+        results.append(JointBound(U, L, gap, best_w))
+        partition["trees"][name] = code
+        stats["objectives"][name] = {"search_seconds": round(t_search, 3), "arb_seconds": round(t_arb, 3),
+                                     "boxes": int(m), "partition_leaves": len(accepted),
+                                     "arb_boxes": n_arb, "code_length": len(code),
+                                     "iterations": iters, "search_converged": bool(converged),
+                                     "search_upper": u_search}
+    per_joint = results[:n]
+    two = results[n]
+    ups = np.array([j.upper for j in per_joint])
+    i_inf = int(np.argmax([j.lower for j in per_joint]))
+    inf_u = float(ups.max())
+    inf_l = per_joint[i_inf].lower
+    inf = JointBound(inf_u, inf_l, (inf_u - inf_l) / inf_l if inf_l > 0 else math.inf,
+                     per_joint[i_inf].witness)
+    k_given = problem.gains.k_vector(n)
+    reasons = []
+    tube_ok = tube.reason == "not yet checked"
+    if not tube_ok:
+        reasons.append(tube.reason)
+    for i in range(n):
+        if k_given[i] < ups[i]:
+            jb = per_joint[i]
+            if k_given[i] < jb.lower:
+                reasons.append(f"joint {i + 1}: k = {k_given[i]:g} < {jb.lower:.6g} = |rho_{i + 1}| "
+                               "attained at the witness (the theorem's condition fails)")
+            else:
+                reasons.append(f"joint {i + 1}: k = {k_given[i]:g} < certified bound {ups[i]:.6g} "
+                               f"(witness {jb.lower:.6g}; undecided within the gap)")
+    invariant = tube_ok and not reasons
+    if invariant:
+        treason = (f"k_i >= U_i on the tube |e_i| <= E_i, |de_i| <= dE_i (||S|| <= {tube.S_max:.3g}); "
+                   "the tube is invariant for the initial set")
+    else:
+        treason = "; ".join(reasons)
+    tube = TubeResult(tube.e_max, tube.de_max, tube.S_max, tube.e0, tube.de0, tube.S0, tube.mu_min,
+                      tube.mu_max, invariant, treason, tube.inflation, tube.floor)
+    partition["tube"] = tube.to_dict()
+    partition["upper"] = {"per_joint": ups.tolist(), "two_norm": two.upper}
+    stats["total_seconds"] = round(time.perf_counter() - t_start, 3)
+    status = "certified" if invariant else "not_certified"
+    msg = (f"k = {np.array2string(k_given, precision=4)} {'satisfies' if invariant else 'does not satisfy'}"
+           f" k_i >= sup|rho_i| (certified k_i* <= {np.array2string(ups, precision=6)}, "
+           f"witnessed >= {np.array2string(np.array([j.lower for j in per_joint]), precision=6)})")
+    return BoundResult(status, msg, reasons, per_joint, inf, two, ups, inf_u, k_given, tube, partition,
+                       stats)
+
+
+# ----------------------------------------------------------------------------------------------
+# Independent re-check of a partition
+# ----------------------------------------------------------------------------------------------
+def verify_partition(problem: Problem, partition: dict, *, two_norm: bool = False):
+    """Recompute the per-joint upper bounds from a recorded partition, with arb, from scratch.
+
+    Checks that the partition's domain covers one period (or the horizon) x the box's non-linear
+    parameters x the recorded tube, that the recorded tube is the one :func:`compute_tube` gives
+    for the recorded inertia bounds, and that every tree code is a complete bisection of the domain.
+
+    Returns
+    -------
+    (n,) array of rigorous upper bounds on ``sup |rho_i|`` (and the 2-norm bound as a second
+    value when ``two_norm=True``).
+
+    Raises
+    ------
+    InputError
+        The partition is malformed or does not cover the domain.
+    """
+    if not isinstance(partition, dict):
+        raise InputError("partition", "a dict produced by bound_mismatch", type(partition).__name__)
+    for k in ("dims", "domain_lo", "domain_hi", "tube", "trees"):
+        if k not in partition:
+            raise InputError(f"partition.{k}", "present", None)
+    key = _structure_key(problem)
+    mdl = _build(key)
+    n = mdl.n
+    if list(partition["dims"]) != mdl.z_names:
+        raise InputError("partition.dims", str(mdl.z_names), partition["dims"])
+    tr = partition["tube"]
+    inertia = None if tr.get("mu_min") is None else (tr["mu_min"], tr["mu_max"])
+    tube = compute_tube(problem, inertia, inflation=tr.get("inflation", TUBE_INFLATION),
+                        floor=tr.get("floor", TUBE_FLOOR))
+    if tube.S0 > 0 and inertia is None:
+        raise InputError("partition.tube", "inertia bounds for a non-zero initial set", None)
+    for nm in ("e_max", "de_max"):
+        rec = np.asarray(tr[nm], dtype=float)
+        if rec.shape != (n,) or np.any(rec < getattr(tube, nm)):
+            raise InputError(f"partition.tube.{nm}", f">= {getattr(tube, nm).tolist()}", tr[nm])
+    ctx = _Ctx(problem, mdl, tube)
+    lo = np.asarray(partition["domain_lo"], dtype=float)
+    hi = np.asarray(partition["domain_hi"], dtype=float)
+    if lo.shape != ctx.lo0.shape or hi.shape != ctx.hi0.shape or np.any(lo > ctx.lo0) \
+            or np.any(hi < ctx.hi0) or not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+        raise InputError("partition.domain", f"a box containing [{ctx.lo0.tolist()}, {ctx.hi0.tolist()}]",
+                         [lo.tolist(), hi.tolist()])
+    ctx.lo0, ctx.hi0 = lo, hi
+    out = []
+    names = [f"joint{i + 1}" for i in range(n)] + (["two_norm"] if two_norm else [])
+    for obj, name in enumerate(names):
+        code = partition["trees"].get(name)
+        if not isinstance(code, list):
+            raise InputError(f"partition.trees.{name}", "a list of split codes", code)
+        try:
+            code = [int(c) for c in code]
+        except (TypeError, ValueError):
+            raise InputError(f"partition.trees.{name}", "a list of integers", code) from None
+        out.append(_up(_arb_code(ctx, code, lo, hi, obj)[0]))
+    ups = np.array(out[:n])
+    return (ups, out[n]) if two_norm else ups
+
+
+# ----------------------------------------------------------------------------------------------
+# Baselines (for the benchmark)
+# ----------------------------------------------------------------------------------------------
+def natural_interval_bound(problem: Problem, inertia=None) -> np.ndarray:
+    """Per-joint bound from one arb evaluation over the whole domain without splitting (natural
+    interval extension of ``f`` and ``a``, no mean-value form) — the baseline "plain interval"."""
+    from flint import arb
+    mdl = _build(_structure_key(problem))
+    tube = compute_tube(problem, inertia)
+    ctx = _Ctx(problem, mdl, tube)
+    n = mdl.n
+    Z = [arb_interval(float(a), float(b)) for a, b in zip(ctx.lo0, ctx.hi0)]
+    K = [arb(k) for k in ctx.K]
+    S = [arb(0, 1)] * n
+    V = mdl.P_val.run(ARB, Z + S + K)
+    r_arb = [arb(float(x)) for x in ctx.r]
+    per, _ = _objectives_arb(ctx, [arb(v) for v in V[:n]], [arb(v) for v in V[n:]], r_arb,
+                             [arb(x) for x in ctx.d])
+    return np.array([_up(u) for u in per])
+
+
+def sample_bound(problem: Problem, *, time_budget: float, rng, batch: int = 20000, inertia=None):
+    """Dense random sampling of box x time x tube (a lower bound): per-joint max |rho_i| found."""
+    tube = compute_tube(problem, inertia)
+    n = problem.n
+    box = problem.box
+    t0, t1 = problem.trajectory.t_range
+    best = np.zeros(n)
+    count = 0
+    end = time.perf_counter() + time_budget
+    while time.perf_counter() < end:
+        x = box.sample(rng, batch)
+        th = box.full(x)
+        t = rng.uniform(t0, t1, batch)
+        e = rng.uniform(-tube.e_max, tube.e_max, (batch, n))
+        de = rng.uniform(-tube.de_max, tube.de_max, (batch, n))
+        r = np.abs(rho_numeric(problem, th, t, e, de)) + problem.disturbance_bound
+        best = np.maximum(best, r.max(axis=0))
+        count += batch
+    return best, count
+
+
+# ----------------------------------------------------------------------------------------------
+# CLI: rctc bound [CONFIG] --json FILE
+# ----------------------------------------------------------------------------------------------
+def add_bound_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``rctc bound``."""
+    parser.add_argument("config", nargs="?", default=None,
+                        help="TOML config (default: the paper's setup, Section 5)")
+    parser.add_argument("--json", dest="json_path", default=None, metavar="FILE",
+                        help="write the full result (with the partition) as JSON ('-' for stdout)")
+    parser.add_argument("--rel-gap", type=float, default=None, help="target relative gap (default 0.01)")
+    parser.add_argument("--time-budget", type=float, default=None, help="seconds (default 10)")
+    parser.add_argument("--k", type=float, default=None, help="override the robust gain k (scalar)")
+
+
+def _load(args):
+    settings = {"rel_gap": 0.01, "time_budget": 10.0}
+    if args.config is None:
+        return Problem.paper(), settings
+    try:
+        from .config import load_config
+    except ImportError:
+        raise InputError("config", "no config file (rctc.config is not available in this build)",
+                         args.config) from None
+    cfg = load_config(args.config)
+    b = getattr(cfg, "bound", None) or {}
+    for k in settings:
+        if k in b:
+            settings[k] = b[k]
+    return cfg.problem, settings
+
+
+def run_bound(args) -> int:
+    """``rctc bound``: print a summary, write JSON; exit 0 certified, 1 not certified."""
+    problem, settings = _load(args)
+    if getattr(args, "rel_gap", None) is not None:
+        settings["rel_gap"] = args.rel_gap
+    if getattr(args, "time_budget", None) is not None:
+        settings["time_budget"] = args.time_budget
+    if getattr(args, "k", None) is not None:
+        from .problem import Gains
+        problem = problem.with_gains(Gains(problem.gains.kp, problem.gains.kv, args.k))
+    res = bound_mismatch(problem, rel_gap=settings["rel_gap"], time_budget=settings["time_budget"])
+    lines = [f"rctc bound: {problem.name}: {res.status}", res.message]
+    for i, jb in enumerate(res.per_joint):
+        lines.append(f"  joint {i + 1}: {jb.lower:.6f} <= sup|rho_{i + 1}| <= {jb.upper:.6f}"
+                     f"  (gap {100 * jb.gap:.3f} %)")
+    lines.append(f"  ||rho||_inf: [{res.inf_norm.lower:.6f}, {res.inf_norm.upper:.6f}]   "
+                 f"||rho||_2: [{res.two_norm.lower:.6f}, {res.two_norm.upper:.6f}]")
+    lines.append(f"  k* per joint <= {np.array2string(res.k_required, precision=6)}; "
+                 f"scalar k* <= {res.k_scalar_required:.6f}; time {res.stats['total_seconds']} s")
+    for r in res.reasons:
+        lines.append(f"  reason: {r}")
+    print("\n".join(lines))
+    if args.json_path:
+        text = json.dumps(res.to_dict(), indent=1, allow_nan=False)
+        if args.json_path == "-":
+            sys.stdout.write(text + "\n")
+        else:
+            Path(args.json_path).write_text(text + "\n")
+    return 0 if res.certified else 1
