@@ -77,15 +77,16 @@ DEFAULT_SIMULATION: dict = {
     "max_vertices": 256,      # at most this many box vertices are simulated (all if fewer)
     "random_samples": 0,      # extra uniform samples of the box
     "seed": 0,
-    "disturbance": "sin",     # tau_d,i(t) = d_i sin(t) (the paper's sin t, scaled to the bound)
-    "s_tolerance": 0.05,      # |S_i| <= s_tolerance counts as "stays on the sliding surface"
+    "disturbance": "worst_case",  # tau_d,i = d_i sign(rho0_i) (adversarial); or "sin" (d_i sin t), "none"
+    "s_tolerance": "auto",    # band |S_i| <= s_tol counted as S = 0 (auto: rctc.simulate.default_s_tolerance)
+    "rho_tolerance": 0.02,    # allowed relative excess of |rho_i| along the sampled runs over U_i
 }
 DEFAULT_BOUND: dict = {
     "rel_gap": 0.01,
     "time_budget": 10.0,
     "seed": 0,
 }
-_SIM_DISTURBANCES = ("sin", "none", "constant")
+_SIM_DISTURBANCES = ("worst_case", "sin", "none")
 
 
 class _Missing:
@@ -616,7 +617,10 @@ def _resolve_simulation(c: _Collector, raw: Any, traj: dict | None) -> dict | No
             "random_samples": lambda p, v: _integer(c, p, v, minimum=0),
             "seed": lambda p, v: _integer(c, p, v, minimum=0),
             "disturbance": lambda p, v: _string(c, p, v, choices=_SIM_DISTURBANCES),
-            "s_tolerance": lambda p, v: _number(c, p, v, positive=True),
+            "s_tolerance": lambda p, v: v if v == "auto" else _number(
+                c, p, v, positive=True, what='a positive number or "auto"'),
+            "rho_tolerance": lambda p, v: _number(c, p, v, nonnegative=True, below=1.0,
+                                                  what="a number in [0, 1)"),
         }
         for key, val in t.items():
             if key in readers:
