@@ -1228,16 +1228,17 @@ def run_audit(args) -> int:
     """
     n = getattr(args, "n", 2)
     result = audit_proof(n)
-    print(format_table(result))
     path = getattr(args, "json", None)
-    if path:
+    if path:  # written before printing, so a closed stdout cannot lose it
         p = Path(path)
         try:
             p.parent.mkdir(parents=True, exist_ok=True)
             p.write_text(json.dumps(result.to_dict(), indent=2, sort_keys=False) + "\n")
         except OSError as exc:
             raise InputError("--json", "a writable file path", str(path), str(exc)) from None
-        print(f"wrote {p}")
+    print(format_table(result))
+    if path:
+        print(f"wrote {path}")
     if not result.corrected_proof_verified:
         return 1
     if getattr(args, "strict", False) and any(f.status == "fails" for f in result.findings):
