@@ -374,8 +374,9 @@ def _step_simulation(problem, sim: dict, bound_res, inertia) -> dict:
     else:
         s_tol = np.full(n, float(sim["s_tolerance"]))
     t_final = float(sim["t_final"])
+    cu = sim["control_update"]
     res = simulate(problem, None, th_all, t_final=t_final, dt=sim["dt"], disturbance=dist,
-                   e0=E0, de0=DE0, record=False, s_tol=s_tol)
+                   e0=E0, de0=DE0, record=False, s_tol=s_tol, control_update=cu)
     s_tol = np.asarray(res.s_tol, dtype=float)
     U = None if bound_res is None else np.asarray(bound_res.k_required, dtype=float)
     ok_run = np.asarray(res.status) == "ok"
@@ -401,10 +402,12 @@ def _step_simulation(problem, sim: dict, bound_res, inertia) -> dict:
     n_tr = min(len(th_all), (n + 1) if bound_res is not None else 1)
     rec_every = max(1, int(round(t_final / sim["dt"] / 400)))
     tr = simulate(problem, None, th_all[:n_tr], t_final=t_final, dt=sim["dt"], disturbance=dist,
-                  e0=E0[:n_tr], de0=DE0[:n_tr], record=True, record_every=rec_every, s_tol=s_tol)
-    traces = {"t": tr.t, "labels": labels_all[:n_tr], "e": np.swapaxes(tr.e, 0, 1),
-              "S": np.swapaxes(tr.S, 0, 1), "tau": np.swapaxes(tr.tau, 0, 1),
-              "rho": np.swapaxes(tr.rho, 0, 1)}
+                  e0=E0[:n_tr], de0=DE0[:n_tr], record=True, record_every=rec_every, s_tol=s_tol,
+                  control_update=cu)
+    r6 = np.vectorize(lambda x: float(f"{x:.6g}"), otypes=[float])  # compact, deterministic
+    traces = {"t": r6(tr.t), "labels": labels_all[:n_tr], "e": r6(np.swapaxes(tr.e, 0, 1)),
+              "S": r6(np.swapaxes(tr.S, 0, 1)), "tau": r6(np.swapaxes(tr.tau, 0, 1)),
+              "rho": r6(np.swapaxes(tr.rho, 0, 1))}
     summary = {
         "cases": int(len(th_all)), "diverged": int(np.sum(~ok_run)),
         "sliding_lost": int(np.sum(~kept)), "rho_above_bound": int(np.sum(~rho_ok)),
@@ -428,7 +431,7 @@ def _step_simulation(problem, sim: dict, bound_res, inertia) -> dict:
         problems.append(f"|rho_i| along {summary['rho_above_bound']} runs exceeds the certified bound "
                         f"by more than {tol:g} (max ratio {summary['max_rho_over_upper']:.4g})")
     msg = (f"{len(th_all)} closed-loop runs ({', '.join(sorted(set(l.split(' ')[0] for l in labels)))}), "
-           f"t_final = {t_final:g} s, dt = {sim['dt']:g} s, disturbance {dist_desc}: "
+           f"t_final = {t_final:g} s, dt = {sim['dt']:g} s ({cu} control update), disturbance {dist_desc}: "
            + ("no divergence, sliding kept, |rho| within the bound" if passed else "; ".join(problems)))
     return _step(_PASS if passed else "failed", msg,
                  settings={"t_final": t_final, "dt": sim["dt"], "disturbance": dist_desc,

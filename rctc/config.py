@@ -80,6 +80,8 @@ DEFAULT_SIMULATION: dict = {
     "disturbance": "worst_case",  # tau_d,i = d_i sign(rho0_i) (adversarial); or "sin" (d_i sin t), "none"
     "s_tolerance": "auto",    # band |S_i| <= s_tol counted as S = 0 (auto: rctc.simulate.default_s_tolerance)
     "rho_tolerance": 0.02,    # allowed relative excess of |rho_i| along the sampled runs over U_i
+    "control_update": "stage",  # "stage": control re-evaluated at every RK4 stage (approximates the
+                                # continuous-time law of the theorem); "zoh": sampled and held per step
 }
 DEFAULT_BOUND: dict = {
     "rel_gap": 0.01,
@@ -619,6 +621,7 @@ def _resolve_simulation(c: _Collector, raw: Any, traj: dict | None) -> dict | No
             "disturbance": lambda p, v: _string(c, p, v, choices=_SIM_DISTURBANCES),
             "s_tolerance": lambda p, v: v if v == "auto" else _number(
                 c, p, v, positive=True, what='a positive number or "auto"'),
+            "control_update": lambda p, v: _string(c, p, v, choices=("stage", "zoh")),
             "rho_tolerance": lambda p, v: _number(c, p, v, nonnegative=True, below=1.0,
                                                   what="a number in [0, 1)"),
         }
