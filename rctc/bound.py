@@ -952,7 +952,7 @@ def _arb_code(ctx, code, lo0, hi0, obj, *, target=None, deadline=None, max_extra
         (a_lo, a_hi), (b_lo, b_hi) = split(lo, hi, d)
         va, ca = leaf(a_lo, a_hi, extra + 1)
         vb, cb = leaf(b_lo, b_hi, extra + 1)
-        w = va if va > vb else vb
+        w = va.max(vb)  # arb max: an upper bound of both
         if not w < v:   # refinement did not help: keep the coarser box
             return v, [-1]
         return w, [d] + ca + cb
@@ -971,7 +971,7 @@ def _arb_code(ctx, code, lo0, hi0, obj, *, target=None, deadline=None, max_extra
             (a_lo, a_hi), (b_lo, b_hi) = split(lo, hi, tok)
             va, ca = node(a_lo, a_hi, depth + 1)
             vb, cb = node(b_lo, b_hi, depth + 1)
-            return (va if va > vb else vb), [tok] + ca + cb
+            return va.max(vb), [tok] + ca + cb
         if D <= tok < 3 * D:
             j, side = divmod(tok - D, 2)
             if ev.monotone(lo, hi, obj, j, side):
@@ -1023,7 +1023,7 @@ def _objectives_arb(ctx, F, A, r_arb, d_arb):
             u = (mag(x) + priv + d_arb[i]).upper()
             tot = tot + u * u
         v = tot.sqrt().upper()
-        best2 = v if best2 is None or v > best2 else best2
+        best2 = v if best2 is None else best2.max(v)
     return per, best2
 
 
