@@ -81,6 +81,7 @@ __all__ = [
     "simulate",
     "minimal_k_empirical",
     "rho_along",
+    "rho_on_trajectory",
     "default_s_tolerance",
     "kernel_info",
 ]
@@ -736,13 +737,15 @@ def _nominal_model(ex: DynamicsExpressions, theta0: np.ndarray) -> NominalModel:
     return NominalModel(M0, h0, G0)
 
 
-def default_s_tolerance(dt: float, k, mu_min: float, *, beta: float = 3.0) -> np.ndarray:
+def default_s_tolerance(dt: float, k, mu_min: float, *, beta: float = 1.0) -> np.ndarray:
     """Band ``|S_i| <= s_tol`` that counts as ``S = 0`` for a sampled switching law.
 
     With the control held over a step, ``S`` moves by at most about
     ``dt |M^-1|_inf (|k|_1 + |rho|)`` per step; in sliding this gives a chattering band of that
-    order.  We use ``beta * dt * n * max(k) / mu_min`` (``mu_min`` = lower eigenvalue bound of the
-    plant inertia, ``|M^-1|_inf <= sqrt(n)/mu_min``), with ``beta = 3`` for margin, plus 1e-9.
+    order.  We use ``beta * dt * n * max(k) / mu_min`` (``mu_min`` = smallest inertia eigenvalue
+    over the simulated parameter sets, sampled in ``q``; ``|M^-1|_inf <= sqrt(n)/mu_min``), plus
+    1e-9.  On the paper's arm the measured band at ``k = 480``, ``dt = 2e-4`` is 0.58 of this with
+    ``beta = 1`` (so ``beta = 1`` leaves a margin of about 1.7).
     """
     k = np.atleast_1d(np.asarray(k, dtype=float))
     n = k.shape[0]
@@ -1066,6 +1069,25 @@ def rho_along(problem, result: SimulationResult, index: int = 0, *, theta_true=N
     return rho_numeric(problem, th, result.t, result.e[:, index], result.de[:, index])
 
 
+def rho_on_trajectory(problem, theta_true, t, *, plant: DynamicsExpressions | None = None,
+                      theta_nominal=None) -> np.ndarray:
+    """Mismatch ``rho`` on the desired trajectory (``e = de = 0``), without ``tau_d``.
+
+    ``rho = (M - M0) ddq_d + (C - C0) dq_d + (F - F0) + (G - G0)`` at ``q = q_d(t)``; the Coulomb
+    sign is ``sign(dq_d)`` for both (DESIGN.md).  Shape ``(len(t), B, n)`` [N m].
+    """
+    plant = plant or DynamicsExpressions.from_manipulator(problem.manipulator)
+    th = _validate_theta(theta_true, len(plant.theta))
+    th0 = np.asarray(problem.box.nominal if theta_nominal is None else theta_nominal, float)
+    t = np.asarray(t, dtype=float)
+    qd, dqd, ddqd = (f(t)[:, None, :] for f in (problem.trajectory.q_d, problem.trajectory.dq_d,
+                                                problem.trajectory.ddq_d))
+    fn = plant.numpy_functions
+    M, h = fn.Mh(qd, dqd, th[None])
+    M0, h0 = fn.Mh(qd, dqd, th0[None, None])
+    return np.einsum("tbij,tbj->tbi", M - M0, np.broadcast_to(ddqd, M.shape[:-1])) + h - h0
+
+
 # ----------------------------------------------------------------------------------------------
 # empirical minimal k
 # ----------------------------------------------------------------------------------------------
@@ -1084,6 +1106,7 @@ class MinimalKResult:
     k_emp: float | np.ndarray
     k_fail: float | np.ndarray
     k_sliding: float | np.ndarray
+    k_manifold: float | np.ndarray
     per_joint: bool
     iterations: int
     n_sets: int
@@ -1102,6 +1125,7 @@ class MinimalKResult:
 
         return {"status": self.status, "message": self.message, "k_emp": cv(self.k_emp),
                 "k_fail": cv(self.k_fail), "k_sliding": cv(self.k_sliding),
+                "k_manifold": cv(self.k_manifold),
                 "per_joint": self.per_joint, "iterations": self.iterations, "n_sets": self.n_sets,
                 "worst_index": self.worst_index, "theta_worst": cv(self.theta_worst),
                 "dt": self.dt, "t_final": self.t_final, "control_update": self.control_update,
@@ -1137,7 +1161,7 @@ def minimal_k_empirical(problem, thetas=None, *, witness=None, t_final: float | 
                         dt: float = 1e-4, disturbance: Disturbance | str | None = "worst",
                         e0=None, de0=None, per_joint: bool = False, k_hi: float | None = None,
                         rel_tol: float = 1e-3, control_update: str = "zoh",
-                        s_tol_beta: float = 3.0, reach_by: float | None = None,
+                        s_tol_beta: float = 1.0, reach_by: float | None = None,
                         max_iter: int = 60, backend: str = "auto") -> MinimalKResult:
     """Smallest switching gain ``k`` for which the worst-case parameter sets keep ``S = 0``.
 
@@ -1188,6 +1212,12 @@ def minimal_k_empirical(problem, thetas=None, *, witness=None, t_final: float | 
     plant = DynamicsExpressions.from_manipulator(problem.manipulator)
     mu = _mu_min(plant, theta)
     history: list = []
+    d_man = np.zeros(n) if disturbance is None else (
+        disturbance.amplitude if disturbance.kind == "worst_case" else
+        np.max(np.abs(disturbance.func(np.linspace(0, t_final, 2001))), axis=0))
+    rho_m = rho_on_trajectory(problem, theta, np.linspace(0.0, t_final, 4001))
+    k_man_j = np.max(np.abs(rho_m), axis=(0, 1)) + d_man
+    k_man = k_man_j if per_joint else float(np.max(k_man_j))
 
     def run(kvec):
         ctrl = RobustComputedTorque(problem.gains.kp, problem.gains.kv, np.asarray(kvec, float))
@@ -1231,7 +1261,7 @@ def minimal_k_empirical(problem, thetas=None, *, witness=None, t_final: float | 
         k_emp, k_fail, res, iters, _ = bisect(lambda k: np.full(n, k), base)
         if k_emp is None:
             return MinimalKResult("not_found", "no passing gain up to 1e6", np.nan, np.nan, np.nan,
-                                  False, iters, theta.shape[0], -1, [], dt, t_final,
+                                  k_man, False, iters, theta.shape[0], -1, [], dt, t_final,
                                   control_update, getattr(disturbance, "description", "none"),
                                   time.perf_counter() - started, history)
         rho_max = np.max(res.max_abs_rho, axis=1)
@@ -1243,7 +1273,7 @@ def minimal_k_empirical(problem, thetas=None, *, witness=None, t_final: float | 
             hi_all *= 2.0
             if hi_all > 1e6:
                 return MinimalKResult("not_found", "no passing gain up to 1e6", np.nan, np.nan,
-                                      np.nan, True, 0, theta.shape[0], -1, [], dt, t_final,
+                                      np.nan, k_man, True, 0, theta.shape[0], -1, [], dt, t_final,
                                       control_update, getattr(disturbance, "description", "none"),
                                       time.perf_counter() - started, history)
         k_emp, k_fail, iters = np.zeros(n), np.zeros(n), 0
@@ -1261,7 +1291,7 @@ def minimal_k_empirical(problem, thetas=None, *, witness=None, t_final: float | 
     msg = (f"k_emp = {np.round(k_emp, 4).tolist()} over {theta.shape[0]} parameter sets "
            f"(dt = {dt:g} s, horizon {t_final:g} s, disturbance "
            f"{getattr(disturbance, 'description', 'none')})")
-    return MinimalKResult("ok", msg, k_emp, k_fail, k_sl, per_joint, iters, theta.shape[0],
+    return MinimalKResult("ok", msg, k_emp, k_fail, k_sl, k_man, per_joint, iters, theta.shape[0],
                           worst, theta[worst].tolist() if np.ndim(worst) == 0 else
                           theta[worst].tolist(), dt, t_final, control_update,
                           getattr(disturbance, "description", "none"),
