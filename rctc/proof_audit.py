@@ -309,8 +309,7 @@ class ProofWorkspace:
 
     def reduce(self, expr, s=None, *, eq30=False):
         """Impose the closed loop (and eq. 30 if asked) and expand."""
-        out = sp.expand(sp.sympify(expr).subs(self.closed_loop(s)) if not isinstance(expr, sp.MatrixBase)
-                        else expr.subs(self.closed_loop(s)))
+        out = sp.sympify(expr).subs(self.closed_loop(s))
         if eq30:
             out = out.subs(self.eq30)
         return out.applyfunc(sp.expand) if isinstance(out, sp.MatrixBase) else sp.expand(out)
@@ -417,8 +416,7 @@ def inertia_extrema(sd, manipulator) -> dict:
         cands = {sp.Integer(1), sp.Integer(-1)}
         sols = sp.solve([p, sp.diff(p, c)], [lam, c], dict=True)
         for sol in sols:
-            cv = sp.nsimplify(sol[c]) if sol[c].is_real else None
-            if cv is not None and sol[c].is_real and -1 <= float(sol[c]) <= 1:
+            if sol[c].is_real and -1 <= float(sol[c]) <= 1:
                 cands.add(sol[c])
         ev = []
         for cv in cands:
@@ -601,25 +599,37 @@ def audit_proof(model=2, *, manipulator=None, kp: float = 5.0, kv: float = 3.0, 
     robust_part = [sp.expand(sp.diff(vcl_s, W.k[i])) for i in range(n)]
     robust_ok = all(sp.expand(robust_part[i] - W.s * W.sigma[i] * S[i]) == 0 for i in range(n))
     ids["eq13: d(dV/dt)/dk_i == s * sign(S_i) * S_i = s |S_i|"] = robust_ok
-    # counterexample with the printed s = +1: rho = 0, S = (0.1, 0, ...) at q = 0, e = 0
+    # counterexample: a state of the closed loop with an exact model (M = M0, C = C0, F = F0, G = G0)
+    # and no disturbance, q = q_d = 0, dq = 0 (so C = 0), dq_d = -S, e = 0
     s_c = [sp.Rational(1, 10)] + [0] * (n - 1)
-    vprinted = sp.expand(-kv_ * (sp.Matrix(s_c).T * M0_at0 * sp.Matrix(s_c))[0, 0]
-                         + sum(sp.nsimplify(k) * abs(x) for x in s_c))
+    sub13 = {W.gamma: gam, W.kp: kp_, W.kv: kv_}
+    for i in range(n):
+        sub13.update({W.q[i]: 0, W.qd[i]: 0, W.dq[i]: 0, W.dqd[i]: -s_c[i], W.ddqd[i]: 0,
+                      W.tau_d[i]: 0, W.F[i]: 0, W.F0[i]: 0, W.G[i]: 0, W.G0[i]: 0,
+                      W.sigma[i]: sp.sign(s_c[i]), W.k[i]: sp.nsimplify(k)})
+        for j in range(n):
+            sub13.update({W.M[i, j]: M0_at0[i, j], W.M0[i, j]: M0_at0[i, j], W.C[i, j]: 0, W.C0[i, j]: 0})
+    v13 = {sv: sp.nsimplify(vcl_s.subs(W.s, sv).subs(sub13)) for sv in (1, -1)}
+    rho13 = [float(x) for x in W.rho.subs(sub13)]
     F.append(Finding(
-        "13", "fails" if robust_ok and vprinted > 0 else "holds",
+        "13", "fails" if robust_ok and v13[1] > 0 else "holds",
         "u_ro = +k sign(gamma e + de)",
         "Along the closed loop (plant (1) with tau_d, law (11)-(13) with u_ro = s k sign(S)) the computed "
         "dV/dt depends on the robust gains through d(dV/dt)/dk_i = s sign(S_i) S_i = s |S_i|, so the robust "
         "term contributes s * sum_i k_i |S_i|: it is negative only for s = -1. With e = q - q_d the printed "
-        "s = +1 adds +sum k_i |S_i| >= 0 and destabilises. Counterexample (s = +1, rho = 0, q = 0, "
-        f"S = {[float(x) for x in s_c]}): dV/dt = -kv S^T M0 S + k |S_1| = {_f(vprinted)} > 0. The paper's "
+        "s = +1 adds +sum k_i |S_i| >= 0 and destabilises. Counterexample, a closed-loop state with an exact "
+        f"model and tau_d = 0 on {manipulator.name}: q = q_d = 0, dq = 0, dq_d = -S, S = "
+        f"{[float(x) for x in s_c]} (rho = -gamma M0 de = {[_f(x) for x in rho13]}): the computed dV/dt is "
+        f"{_f(v13[1])} > 0 with the printed law and {_f(v13[-1])} with -k sign(S). The paper's "
         "chain shows -k sign(S) in (25) only because (21)-(23) carry the sign flip of (16)/(17) (the "
         "sign of the robust contribution is convention-free: V is the same function of gamma e + de).",
         corrected="u_ro = -k sign(S) (per joint: -k_i sign(S_i)), i.e. "
                   "tau = M0(ddq_d - kp e - kv de) + C0 dq + F0 + G0 - k sign(S)",
         residual="robust contribution to dV/dt with the printed sign = +sum_i k_i |S_i|",
-        counterexample={"q": [0.0] * n, "S": [float(x) for x in s_c], "rho": [0.0] * n, "k": k,
-                        "dV/dt": _f(vprinted)},
+        counterexample={"q": [0.0] * n, "q_d": [0.0] * n, "dq": [0.0] * n,
+                        "dq_d": [-float(x) for x in s_c], "S": [float(x) for x in s_c], "tau_d": [0.0] * n,
+                        "model": "exact (theta = nominal)", "k": k, "rho": [_f(x) for x in rho13],
+                        "dV/dt": _f(v13[1]), "dV/dt_corrected_law": _f(v13[-1])},
         residual_expr=sp.expand(sum(W.k[i] * W.sigma[i] * S[i] for i in range(n)))))
 
     # ---- eq. (15): S = dq - dq_r ------------------------------------------------------------
@@ -785,6 +795,13 @@ def audit_proof(model=2, *, manipulator=None, kp: float = 5.0, kv: float = 3.0, 
     cl_printed = W.reduce((W.M * W.dS + W.C * S) - (-W.kv * W.M0 * S - W.k_sign_S - W.rho_printed),
                           -1, eq30=True)
     td_cl = W.reduce(-W.tau_d, -1, eq30=True)
+    exact = {}
+    for i in range(n):
+        exact.update({W.F0[i]: W.F[i], W.G0[i]: W.G[i], W.tau_d[i]: 0})
+        for j in range(n):
+            exact.update({W.M0[i, j]: W.M[i, j], W.C0[i, j]: W.C[i, j]})
+    rho_exact_ok = _z(W.rho.subs(exact) - (-W.gamma * W.M * W.de - W.C * S))
+    ids["eq26: with an exact model and tau_d = 0, rho == -gamma M de - C S (not zero)"] = rho_exact_ok
     r26_form = _z(cl_printed - td_cl)
     F.append(Finding(
         "26", "fails" if not _z(cl_printed) else "holds",
@@ -792,7 +809,10 @@ def audit_proof(model=2, *, manipulator=None, kp: float = 5.0, kv: float = 3.0, 
         "With the corrected law and (30) the closed loop is M dS + C S = -kv M0 S - k sign(S) - rho; with "
         "the printed rho the identity leaves " + ("-tau_d" if r26_form else "a nonzero vector")
         + " (computed), with rho + tau_d it holds exactly. The disturbance of eq. (1) is missing, so "
-        "k >= sup|rho| must also cover |tau_d| (DESIGN: sup|rho_i| = sup|rho_i without tau_d| + d_i).",
+        "k >= sup|rho| must also cover |tau_d| (DESIGN: sup|rho_i| = sup|rho_i without tau_d| + d_i). "
+        "Note also that rho is not only the model mismatch: with an exact model and tau_d = 0 it is "
+        + ("-gamma M de - C S" if rho_exact_ok else "nonzero") + " (computed), so sup|rho| depends on the "
+        "error state (finding '35').",
         corrected="rho = M ddq_r + C dq_r + F + G + tau_d - (M0 ddq_d + C0 dq + F0 + G0)",
         residual="(M dS + C S) - (-kv M0 S - k sign S - rho_printed) = -tau_d",
         counterexample={"tau_d": [1.0] + [0.0] * (n - 1), "missing_in_rho": [1.0] + [0.0] * (n - 1)},
@@ -946,7 +966,7 @@ def audit_proof(model=2, *, manipulator=None, kp: float = 5.0, kv: float = 3.0, 
     termwise_ok = all(c == 0 or (c.is_nonnegative is True) for c in cases)
     ids["gain: k_i|S_i| + rho_i S_i >= (k_i - |rho_i|)|S_i| (all sign cases)"] = termwise_ok
     # necessity: S = -eps * sign(rho_j) e_j with k_j < |rho_j| gives dV/dt > 0 for small eps
-    eps, a_, kj, rj, mjj, kvs = sp.symbols("epsilon a k_j r_j m_jj k_v", positive=True)
+    eps, kj, rj, mjj, kvs = sp.symbols("epsilon k_j r_j m_jj k_v", positive=True)
     vdot_nec = -kvs * mjj * eps ** 2 - kj * eps + rj * eps
     crit = sp.solve(sp.Eq(vdot_nec, 0), eps)
     crit = [c for c in crit if c != 0]
@@ -1040,8 +1060,8 @@ def audit_proof(model=2, *, manipulator=None, kp: float = 5.0, kv: float = 3.0, 
     s_rate = kv * mu0 / mumax
     nums["convergence"] = {
         "gamma": float(gam), "e_fold_time_s": efold, "one_percent_time_s": t1_num,
-        "e_fraction_left_at_0.06s": frac_006, "S_decay_rate_per_s (eta=0)": s_rate,
-        "V_decay_rate_per_s (eta=0)": 2 * s_rate,
+        "e_fraction_left_at_0.06s": frac_006, "S_decay_rate_no_margin_per_s": s_rate,
+        "V_decay_rate_no_margin_per_s": 2 * s_rate,
         "reaching_time_bound_s": Tr_num, "reaching_time_inputs": {"eta": eta, "S0_norm": s0_norm,
                                                                 "mu_min_nominal": mu0, "mu_max": mumax},
         "reaching_time_formula": "T_r <= mu_max/(kv mu_min(M0)) * ln(1 + kv mu_min(M0) ||S(0)|| / eta)"}

@@ -63,6 +63,17 @@ def test_closed_loop_needs_tau_d_in_rho():
     assert all(sp.expand(a - b) == 0 for a, b in zip(printed, W.reduce(-W.tau_d, -1, eq30=True)))
 
 
+def test_rho_is_not_zero_for_an_exact_model():
+    W = ProofWorkspace(2)
+    sub = {}
+    for i in range(2):
+        sub.update({W.F0[i]: W.F[i], W.G0[i]: W.G[i], W.tau_d[i]: 0})
+        for j in range(2):
+            sub.update({W.M0[i, j]: W.M[i, j], W.C0[i, j]: W.C[i, j]})
+    r = (W.rho.subs(sub) - (-W.gamma * W.M * W.de - W.C * W.S)).applyfunc(sp.expand)
+    assert all(x == 0 for x in r)
+
+
 def test_sliding_variable_sign_eq16():
     W = ProofWorkspace(2)
     assert all(sp.expand(x) == 0 for x in W.S - (W.dq - W.dq_r))          # derived S = dq - dq_r
@@ -213,7 +224,11 @@ def test_counterexamples_violate_the_printed_statements(audit2):
     c34 = audit2.finding("34 (k > rho)").counterexample
     k, rho = np.array(c34["per_joint_k"]), np.array(c34["rho"])
     assert np.linalg.norm(k) > np.linalg.norm(rho) and c34["dV/dt"] > 0
-    assert audit2.finding("13").counterexample["dV/dt"] > 0
+    # eq. 13, exact model, S = (0.1, 0), de = S, dq = 0 at q = 0: rho = -gamma M0 S, so
+    # dV/dt = (gamma - kv) S^T M0 S + k |S_1| = -(4/3) * 0.01 * 19.32 + 1.5 (hand computation)
+    c13 = audit2.finding("13").counterexample
+    assert c13["dV/dt"] == pytest.approx(1.5 - 4 / 3 * 0.01 * 19.32, rel=1e-5)
+    assert c13["dV/dt_corrected_law"] == pytest.approx(-1.5 - 4 / 3 * 0.01 * 19.32, rel=1e-5)
     assert audit2.finding("37").counterexample["S^T (dM/dt - 2C) S"] != 0
 
 
