@@ -1126,6 +1126,12 @@ def audit_proof(model=2, *, manipulator=None, kp: float = 5.0, kv: float = 3.0, 
                                "S^T (dM/dt - 2C) S": _f(val)}
         Cdq_diff = sp.expand(sp.expand_trig((Cp * sp.Matrix(sd.dq) - sd.C.subs(point) * sp.Matrix(sd.dq))))
         vec_same = _z(Cdq_diff)
+        # the printed structure with b, z chosen so that C dq is right (b = z = m2 l1 l2 sin q2)
+        h = sd.sym("m2") * sd.sym("l1") * sd.sym("l2") * sp.sin(sd.q[1])
+        Cfix = sp.Matrix([[-2 * h * sd.dq[1], -h * sd.dq[1]], [h * sd.dq[0], 0]])
+        fix_vec = _z((Cfix * sp.Matrix(sd.dq) - sd.C.subs(point) * sp.Matrix(sd.dq)).applyfunc(
+            lambda y: sp.expand(sp.expand_trig(y))))
+        quad_fix = sp.factor(sp.expand((x.T * (Mdot_p - 2 * Cfix) * x)[0, 0]))
         F.append(Finding(
             "37", "fails" if (quad != 0 and cex is not None) else "holds",
             "C(q, dq) = [[-2 b dq2, -z dq2], [b dq1, 0]], b = 2 m2 l1 l2 sin q2, z = m1 l1 l2 sin q2",
@@ -1133,8 +1139,11 @@ def audit_proof(model=2, *, manipulator=None, kp: float = 5.0, kv: float = 3.0, 
             f"With the printed C, S^T (dM/dt - 2C) S = {sp.factor(quad)} (computed) is not identically zero, so "
             "step (20) fails for it. Counterexample on " + manipulator.name + f": {cex}. The printed Coriolis "
             f"vector C dq also {'equals' if vec_same else 'differs from'} the Christoffel one "
-            f"(difference {'0' if vec_same else str(sp.factor(Cdq_diff[0])) + ', ' + str(sp.factor(Cdq_diff[1]))}); "
-            "consistent with reports/model-audit.md. The proof must use the Christoffel C.",
+            f"(difference {'0' if vec_same else str(sp.factor(Cdq_diff[0])) + ', ' + str(sp.factor(Cdq_diff[1]))}). "
+            "Even with b = z = m2 l1 l2 sin q2 (the printed structure made to give the right C dq: "
+            f"{'verified' if fix_vec else 'NOT verified'}) S^T (dM/dt - 2C) S = {quad_fix} != 0: eq. (20) needs "
+            "the Christoffel factorisation, not just the right Coriolis vector. Consistent with "
+            "reports/model-audit.md (same S^T N S and counterexample). The proof must use the Christoffel C.",
             corrected="C = h [[-dq2, -(dq1 + dq2)], [dq1, 0]], h = m2 l1 l2 sin q2 (Christoffel, lc = l), "
                       "for which dM/dt - 2C is skew-symmetric",
             residual="S^T (dM/dt - 2C_printed) S = " + str(sp.factor(quad)),

@@ -102,6 +102,16 @@ def test_printed_coriolis_matrix_is_not_skew():
                                                                                                     rel=1e-12)
 
 
+def test_printed_model_transcription_agrees_with_model_audit():
+    """Two independent transcriptions of eq. (37) (this module and derivations/model_audit.py)."""
+    model_audit = pytest.importorskip("derivations.model_audit")
+    sd = derive_dynamics(2)
+    Mp, Cp = printed_coriolis_matrix(sd)
+    other = model_audit.printed_model(sd)
+    assert all(sp.expand(x) == 0 for x in Mp - other["A"])
+    assert all(sp.expand(x) == 0 for x in Cp - other["C"])
+
+
 # ---------------------------------------------------------------------------------------------
 # numeric cross-check on the compiled model (no SymPy workspace involved)
 # ---------------------------------------------------------------------------------------------
