@@ -181,7 +181,8 @@ class JointBound:
     witness: dict
 
     def to_dict(self) -> dict:
-        return {"upper": self.upper, "lower": self.lower, "gap": self.gap, "witness": self.witness}
+        gap = self.gap if math.isfinite(self.gap) else None   # None: lower bound 0
+        return {"upper": self.upper, "lower": self.lower, "gap": gap, "witness": self.witness}
 
 
 NormBound = JointBound
@@ -1335,9 +1336,14 @@ def bound_mismatch(problem: Problem, *, rel_gap: float = 0.01, time_budget: floa
     partition["upper"] = {"per_joint": ups.tolist(), "two_norm": two.upper}
     stats["total_seconds"] = round(time.perf_counter() - t_start, 3)
     status = "certified" if invariant else "not_certified"
+    t0_, t1_ = problem.trajectory.t_range
+    horizon = ("for all t (periodic trajectory, one period bounded)" if problem.trajectory.periodic
+               else f"on the horizon t in [{t0_:g}, {t1_:g}] only (trajectory not periodic)")
+    stats["time_domain"] = horizon
     msg = (f"k = {np.array2string(k_given, precision=4)} {'satisfies' if invariant else 'does not satisfy'}"
            f" k_i >= sup|rho_i| (certified k_i* <= {np.array2string(ups, precision=6)}, "
-           f"witnessed >= {np.array2string(np.array([j.lower for j in per_joint]), precision=6)})")
+           f"witnessed >= {np.array2string(np.array([j.lower for j in per_joint]), precision=6)}), "
+           + horizon)
     return BoundResult(status, msg, reasons, per_joint, inf, two, ups, inf_u, k_given, tube, partition,
                        stats)
 

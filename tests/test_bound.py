@@ -276,3 +276,18 @@ def test_bound_revalidates_mutated_objects(paper):
     with pytest.raises(InputError) as ei:
         B.bound_mismatch(paper.with_box(box))
     assert _field(ei) == f"box.{box.uncertain_names[2]}"
+
+
+def test_tampered_face_tokens_stay_sound(paper, paper_result):
+    """Flipping a 'monotone -> face' token must not lower the bound below the witness: the arb
+    evaluator re-proves monotonicity and otherwise bounds the whole box."""
+    part = json.loads(json.dumps(paper_result.partition))
+    D = len(part["dims"])
+    code = part["trees"]["joint1"]
+    faces = [k for k, tok in enumerate(code) if tok >= D]
+    assert faces, "the paper partition uses monotonicity (face) reductions"
+    for k in faces:
+        j, side = divmod(code[k] - D, 2)
+        code[k] = D + 2 * j + (1 - side)
+    ups = B.verify_partition(paper, part)
+    assert ups[0] >= paper_result.per_joint[0].lower
