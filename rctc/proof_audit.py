@@ -700,7 +700,8 @@ def audit_proof(model=2, *, manipulator=None, kp: float = 5.0, kv: float = 3.0, 
     ids[f"eq20: Mdot - 2C skew for the Christoffel C of the derived {n}-link model"] = cs["skew"]
     ids["eq20: with Mdot = C + C^T the residual of (20) vanishes"] = _z(r20.subs(W.christoffel))
     timings = {"christoffel_proof_s": cs["seconds"]}
-    status20 = "conditional" if (generic_nonzero and cs["skew"]) else ("holds" if not generic_nonzero else "fails")
+    status20 = ("conditional" if (generic_nonzero and cs["skew"])
+                else ("holds" if not generic_nonzero else "fails"))
     F.append(Finding(
         "20", status20, "dV/dt = S^T M dS + S^T C S",
         "(19) - (20) = S^T (dM/dt - 2C) S / 2 " + ("(verified)" if r20_form else "") + ", nonzero for a "
@@ -716,8 +717,8 @@ def audit_proof(model=2, *, manipulator=None, kp: float = 5.0, kv: float = 3.0, 
 
     # ---- the corrected V-dot (main identity) ------------------------------------------------
     main = W.reduce(W.vdot() - W.vdot_corrected(), -1, eq30=True)
-    ids["main: dV/dt == -kv S^T M0 S - sum_i k_i sign(S_i) S_i - S^T rho (law -k sign S, eq. 30, rho with tau_d)"] = \
-        main == 0
+    ids["main: dV/dt == -kv S^T M0 S - sum_i k_i sign(S_i) S_i - S^T rho "
+        "(law -k sign S, eq. 30, rho with tau_d)"] = main == 0
     cl_vec = W.reduce((W.M * W.dS + W.C * S) - (-W.kv * W.M0 * S - W.k_sign_S - W.rho), -1, eq30=True)
     ids["closed loop: M dS + C S == -kv M0 S - k sign(S) - rho (rho with tau_d)"] = _z(cl_vec)
 
@@ -829,7 +830,8 @@ def audit_proof(model=2, *, manipulator=None, kp: float = 5.0, kv: float = 3.0, 
     F.append(Finding(
         "27", "fails" if g27 != 0 else "holds", "dV/dt = S^T [rho - M0 (kp e + kv de) - k sign(S)]",
         "(25) in terms of rho is S^T [rho + M0 (kp e + kv de) - k sign(S)] "
-        f"({'verified' if id25 else 'NOT verified'}): -M0(ddq_d - kp e - kv de) = -M0 ddq_d + M0(kp e + kv de). "
+        f"({'verified' if id25 else 'NOT verified'}): -M0(ddq_d - kp e - kv de) = -M0 ddq_d + M0(kp e + kv "
+        "de). "
         "The printed minus sign leaves printed - (25) = "
         + ("-2 S^T M0 (kp e + kv de)" if _z(l27 + 2 * dot(S, pd)) else str(l27))
         + ". (This second sign error happens to restore the correct PD sign of the true closed loop.) "
@@ -852,7 +854,8 @@ def audit_proof(model=2, *, manipulator=None, kp: float = 5.0, kv: float = 3.0, 
     F.append(Finding(
         "29", "fails" if sp.expand(p29 - vcl_p) != 0 else "holds",
         "dV/dt = S^T [rho - M0 kv (kv^-1 kp e + de) - k sign(S)]",
-        f"Factorisation of (28) for scalar kv > 0 (difference {sp.expand(p29 - p28)}); inherits the errors of "
+        f"Factorisation of (28) for scalar kv > 0 (difference {sp.expand(p29 - p28)}); inherits the errors "
+        "of "
         "(24)-(27).",
         corrected="dV/dt = S^T [-rho - kv M0 (kv^-1 kp e + de) + u_ro]",
         residual="printed - dV/dt = 2 S^T rho + S^T tau_d - 2 S^T k sign(S)",
@@ -909,7 +912,8 @@ def audit_proof(model=2, *, manipulator=None, kp: float = 5.0, kv: float = 3.0, 
         "sign(S) is dropped: printed - (31) = "
         + ("sum_i k_i S_i (sign(S_i) - 1)" if l32_form else str(l32)) + " (computed). Counterexample: "
         f"S = (-1, 0, ...), k = {k}: residual = {cex32} (S^T k sign S = +k|S_1| but S^T k = -k|S_1|).",
-        corrected="dV/dt = -kv S^T M0 S - S^T (k * sign(S)) - S^T rho = -kv S^T M0 S - sum_i (k_i |S_i| + rho_i S_i)",
+        corrected="dV/dt = -kv S^T M0 S - S^T (k * sign(S)) - S^T rho "
+                  "= -kv S^T M0 S - sum_i (k_i |S_i| + rho_i S_i)",
         residual="printed - (31) = sum_i k_i S_i (sign(S_i) - 1)",
         counterexample={"S": [-1.0] + [0.0] * (n - 1), "k": k, "residual": _f(cex32)},
         step="invalid from (31): sign(S) dropped",
@@ -921,7 +925,7 @@ def audit_proof(model=2, *, manipulator=None, kp: float = 5.0, kv: float = 3.0, 
     lhs33 = -kv * float(v_min @ M0_np @ v_min)               # -kv S^T M0 S at ||S|| = 1
     rhs33 = -kv * float(np.linalg.norm(M0_np, 2))             # -||M0|| kv ||S||^2
     fails33 = lhs33 > rhs33 + 1e-12
-    # full printed bound on the corrected V-dot, rho = 0, scalar k: -kv S^T M0 S - k||S||_1 <= -||M0|| kv - k ?
+    # printed bound on the corrected V-dot, rho = 0, scalar k: -kv S^T M0 S - k||S||_1 <= -||M0|| kv - k ?
     lhs_full = lhs33 - k * float(np.sum(np.abs(v_min)))
     rhs_full = rhs33 - k
     # per-joint k: -sum k_i |S_i| <= -||k|| ||S|| ?
@@ -931,7 +935,8 @@ def audit_proof(model=2, *, manipulator=None, kp: float = 5.0, kv: float = 3.0, 
     pj_lhs, pj_rhs = -float(k_vec @ np.abs(S_pj)), -float(np.linalg.norm(k_vec))
     # Rayleigh (the corrected direction) verified at the same matrix
     ray_ok = bool(np.all(np.linalg.eigvalsh(M0_np - lam_min0 * np.eye(n)) >= -1e-12))
-    ids["eq33: S^T M0 S >= lambda_min(M0) ||S||^2 (Rayleigh, M0 symmetric) at the counterexample matrix"] = ray_ok
+    ids["eq33: S^T M0 S >= lambda_min(M0) ||S||^2 (Rayleigh, M0 symmetric) at the counterexample "
+        "matrix"] = ray_ok
     nums["eq33_counterexample"] = {"q": [0.0] * n, "lambda_min_M0": lam_min0, "lambda_max_M0": lam_max0,
                                    "norm2_M0": float(np.linalg.norm(M0_np, 2))}
     F.append(Finding(
@@ -949,7 +954,8 @@ def audit_proof(model=2, *, manipulator=None, kp: float = 5.0, kv: float = 3.0, 
         "-S^T rho <= ||rho||_2 ||S||_2 (Cauchy-Schwarz) is valid but conservative (finding '34 (k > rho)').",
         corrected="dV/dt <= -kv mu_min(M0) ||S||^2 - sum_i (k_i - |rho_i|) |S_i|,  "
                   "mu_min(M0) = inf_q lambda_min(M0(q)) > 0",
-        residual="-kv S^T M0 S - (-kv ||M0|| ||S||^2) = kv (lambda_max - lambda_min) at the lambda_min eigenvector",
+        residual="-kv S^T M0 S - (-kv ||M0|| ||S||^2) = kv (lambda_max - lambda_min) at the lambda_min "
+                 "eigenvector",
         counterexample={"q": [0.0] * n, "S": v_min.round(6).tolist(), "kv": kv,
                         "-kv S^T M0 S": _f(lhs33), "-kv ||M0|| ||S||^2": _f(rhs33),
                         "per_joint_k": k_vec.tolist(), "per_joint_S": S_pj.tolist(),
@@ -986,19 +992,25 @@ def audit_proof(model=2, *, manipulator=None, kp: float = 5.0, kv: float = 3.0, 
         "rho": rho_c.tolist(), "rho_inf": inf, "rho_2": two, "k": k,
         "per_joint_k": k_pj.tolist(), "per_joint_rho": rho_pj.tolist(), "S": S_c.tolist(), "dV/dt": vd_c}
     F.append(Finding(
-        "34 (k > rho)", "conditional" if (termwise_ok and nec_ok) else "fails", "k selected large enough, greater than rho(t) (compared as "
+        "34 (k > rho)", "conditional" if (termwise_ok and nec_ok) else "fails",
+        "k selected large enough, greater than rho(t) (compared as "
         "||k|| ||S|| vs ||rho|| ||S|| in (33))",
-        "For the componentwise law the exact requirement is per joint: k_i |S_i| + rho_i S_i - (k_i - |rho_i|)|S_i| "
+        "For the componentwise law the exact requirement is per joint: k_i |S_i| + rho_i S_i - (k_i - "
+        "|rho_i|)|S_i| "
         f"= |S_i| (|rho_i| + sign(S_i) rho_i) >= 0 (all four sign cases computed: "
-        f"{'verified' if termwise_ok else 'NOT verified'}), so k_i >= sup|rho_i| (scalar k >= sup ||rho||_inf) "
-        "gives dV/dt <= -kv S^T M0 S <= 0; and it is necessary: if k_j < |rho_j| then S = -eps sign(rho_j) e_j "
+        f"{'verified' if termwise_ok else 'NOT verified'}), so k_i >= sup|rho_i| (scalar k >= sup "
+        "||rho||_inf) "
+        "gives dV/dt <= -kv S^T M0 S <= 0; and it is necessary: if k_j < |rho_j| then S = -eps sign(rho_j) "
+        "e_j "
         "gives dV/dt = -kv M0_jj eps^2 + (|rho_j| - k_j) eps > 0 for 0 < eps < (|rho_j| - k_j)/(kv M0_jj) "
-        f"({'computed' if nec_ok else 'NOT computed'}). Per-joint gains k_i work. The printed argument through "
+        f"({'computed' if nec_ok else 'NOT computed'}). Per-joint gains k_i work. The printed argument "
+        "through "
         "||rho||_2 ||S||_2 needs k >= ||rho||_2, which is sufficient but conservative by up to sqrt(n): "
         f"rho = {rho_c.tolist()} has ||rho||_inf = {inf:g} < k = {k:g} < ||rho||_2 = {two:.6g} — the 2-norm "
         f"test rejects it, yet dV/dt <= -kv S^T M0 S - {k - inf:g} ||S||_1 < 0. Comparing norms is wrong "
         f"for per-joint gains: k = {k_pj.tolist()}, rho = {rho_pj.tolist()} has ||k||_2 = "
-        f"{np.linalg.norm(k_pj):.6g} > ||rho||_2 = {np.linalg.norm(rho_pj):.6g} but k_2 < |rho_2|, and at q = 0, "
+        f"{np.linalg.norm(k_pj):.6g} > ||rho||_2 = {np.linalg.norm(rho_pj):.6g} but k_2 < |rho_2|, and at q "
+        "= 0, "
         f"S = {S_c.tolist()}: dV/dt = {vd_c:.6g} > 0.",
         corrected="k_i >= sup_t |rho_i(t)| for each joint i (per-joint gains allowed); for scalar k: "
                   "k >= sup_t ||rho(t)||_inf; rho complete (with tau_d) and sup taken over the region the "
@@ -1016,10 +1028,12 @@ def audit_proof(model=2, *, manipulator=None, kp: float = 5.0, kv: float = 3.0, 
         "Wrong direction of the M0 bound (as in (33)). Counterexample with k >= |rho_i| satisfied "
         f"(rho = -k sign(S), k = {k}) on {manipulator.name} at q = 0, S = lambda_min eigenvector: "
         f"dV/dt = -kv S^T M0 S = {vd34:.6g} > -kv ||M0|| ||S||^2 = {b34:.6g}. With a margin "
-        "eta_i = k_i - sup|rho_i| >= 0 the derivation gives the bound below (computed from the corrected (31) "
+        "eta_i = k_i - sup|rho_i| >= 0 the derivation gives the bound below (computed from the corrected "
+        "(31) "
         "and the termwise inequality).",
         corrected="dV/dt <= -kv mu_min(M0) ||S||^2 - sum_i eta_i |S_i|,  eta_i = k_i - sup|rho_i| >= 0",
-        residual="dV/dt - (-kv ||M0|| ||S||^2) = kv (lambda_max(M0) - lambda_min(M0)) > 0 at the counterexample",
+        residual="dV/dt - (-kv ||M0|| ||S||^2) = kv (lambda_max(M0) - lambda_min(M0)) > 0 at the "
+                 "counterexample",
         counterexample={"q": [0.0] * n, "S": S34.round(6).tolist(), "rho": (-k * np.sign(S34)).tolist(),
                         "dV/dt": _f(vd34), "printed_bound": _f(b34)},
         residual_expr=sp.nsimplify(vd34 - b34)))
@@ -1027,11 +1041,14 @@ def audit_proof(model=2, *, manipulator=None, kp: float = 5.0, kv: float = 3.0, 
     # ---- eq. (35) and convergence -----------------------------------------------------------
     jac_rho = sp.Matrix(W.rho).jacobian(W.q)
     rho_dep_e = not _z(jac_rho)
-    ids["eq35: rho depends on the error state (through dq_r, ddq_r), so sup|rho| is over a region"] = rho_dep_e
+    ids["eq35: rho depends on the error state (through dq_r, ddq_r), so sup|rho| is over a "
+        "region"] = rho_dep_e
     F.append(Finding(
-        "35", "conditional" if (main == 0 and termwise_ok and rho_dep_e) else "fails", "dV/dt <= 0, hence stability, and (Theorem 1) e, de converge to zero",
+        "35", "conditional" if (main == 0 and termwise_ok and rho_dep_e) else "fails",
+        "dV/dt <= 0, hence stability, and (Theorem 1) e, de converge to zero",
         "dV/dt <= 0 follows from the corrected (31) under: u_ro = -k sign(S); kp = gamma kv (30); "
-        "k_i >= sup|rho_i| with rho complete (26 + tau_d); M0 positive semidefinite. rho depends on the error "
+        "k_i >= sup|rho_i| with rho complete (26 + tau_d); M0 positive semidefinite. rho depends on the "
+        "error "
         f"state (d rho/d q = {'nonzero' if rho_dep_e else 'zero'}: through dq_r = dq_d - gamma e, "
         "ddq_r = ddq_d - gamma de and M, C), so sup|rho_i| is finite only over a bounded region of (e, de) "
         "that must be shown invariant (a tube; rctc.bound). V non-increasing alone gives boundedness of S "
@@ -1043,7 +1060,8 @@ def audit_proof(model=2, *, manipulator=None, kp: float = 5.0, kv: float = 3.0, 
                   "so S -> 0 exponentially and e -> 0; stability is local to the invariant tube"))
 
     rt = reaching_time_bound()
-    ids["Thm 1: reaching-time bound T_r = mu_max/(kv mu0) ln(1 + kv mu0 ||S(0)||/eta) re-derived"] = rt["verified"]
+    ids["Thm 1: reaching-time bound T_r = mu_max/(kv mu0) ln(1 + kv mu0 ||S(0)||/eta) "
+        "re-derived"] = rt["verified"]
     sy = rt["symbols"]
     Tr_num = float(rt["T_r"].subs({sy["kv"]: kv, sy["mu0"]: mu0, sy["mu_max"]: mumax, sy["eta"]: eta,
                                    sy["S0"]: s0_norm}))
@@ -1076,7 +1094,8 @@ def audit_proof(model=2, *, manipulator=None, kp: float = 5.0, kv: float = 3.0, 
         f"e(t) = e(t_r) exp(-gamma (t - t_r)) ({'dsolve verified' if e_ok else 'NOT verified'}). Numbers "
         f"({manipulator.name}, kp = {kp:g}, kv = {kv:g}): gamma = {float(gam):.6g} 1/s, e-folding time "
         f"{efold:.6g} s, 1 % time {t1_num:.6g} s; with mu_min(M0) = {mu0:.6g}, mu_max = {mumax:.6g} kg m^2: "
-        f"||S(t)|| <= sqrt(mu_max/mu_min) ||S(0)|| exp(-{s_rate:.4g} t) without margin, and T_r <= {Tr_num:.4g} s for "
+        f"||S(t)|| <= sqrt(mu_max/mu_min) ||S(0)|| exp(-{s_rate:.4g} t) without margin, and T_r <= "
+        f"{Tr_num:.4g} s for "
         f"||S(0)|| = {s0_norm:g} rad/s, eta = {eta:g} N m.",
         corrected="Under u_ro = -k sign(S), kp = gamma kv, k_i >= sup_tube|rho_i| + eta_i, mu_min(M0) > 0: "
                   "S reaches 0 in T_r <= mu_max/(kv mu_min(M0)) ln(1 + kv mu_min(M0) ||S(0)||/min_i eta_i), "
@@ -1085,13 +1104,15 @@ def audit_proof(model=2, *, manipulator=None, kp: float = 5.0, kv: float = 3.0, 
     # the 0.06 s claim: on the sliding surface S = 0 the error obeys de = -gamma e exactly
     F.append(Finding(
         "Sec. 5", "fails" if frac_006 > 0.01 else "holds",
-        f"The tracking error of the proposed controller converges to zero in about {_CLAIMED_CONVERGENCE_S} s",
+        f"The tracking error of the proposed controller converges to zero in about {_CLAIMED_CONVERGENCE_S} "
+        "s",
         "Not implied by the (corrected) proof: once S = 0 the error obeys de = -gamma e exactly, so the "
         f"decay rate is gamma = kp/kv = {float(gam):.6g} 1/s (e-folding {efold:.6g} s, 1 % after "
         f"{t1_num:.6g} s). Counterexample: start on the surface, S(0) = 0 with e(0) = 1 rad: at t = "
         f"{_CLAIMED_CONVERGENCE_S} s, e = exp(-gamma * {_CLAIMED_CONVERGENCE_S}) = {frac_006:.4f} rad "
         f"({100 * frac_006:.1f} % left). With the paper's zero initial error e(0) = de(0) = 0, S(0) = 0 and "
-        "V(0) = 0, so V non-increasing keeps S = 0 and then e(t) = e(0) exp(-gamma t) = 0 for all t: there is "
+        "V(0) = 0, so V non-increasing keeps S = 0 and then e(t) = e(0) exp(-gamma t) = 0 for all t: there "
+        "is "
         "no transient to converge from in the ideal closed loop; a ~0.06 s transient can only come from what "
         "the proof does not cover (k below sup|rho|, discretisation/chattering, or a nonzero initial error, "
         "for which the rate is gamma).",
@@ -1108,7 +1129,7 @@ def audit_proof(model=2, *, manipulator=None, kp: float = 5.0, kv: float = 3.0, 
         point = {sd.sym("lc1"): sd.sym("l1"), sd.sym("lc2"): sd.sym("l2"), sd.sym("I1"): 0, sd.sym("I2"): 0}
         M_match = _z((sd.M.subs(point) - Mp).applyfunc(lambda x: sp.expand(sp.expand_trig(x))))
         ids["eq37: printed M == derived M with lc = l, I = 0"] = M_match
-        Mdot_p = sp.Matrix(2, 2, lambda i, j: sum(sp.diff(Mp[i, j], sd.q[kk_]) * sd.dq[kk_] for kk_ in range(2)))
+        Mdot_p = sp.Matrix(2, 2, lambda i, j: sum(sp.diff(Mp[i, j], sd.q[m]) * sd.dq[m] for m in range(2)))
         Np = Mdot_p - 2 * Cp
         x = sp.Matrix(sp.symbols("S1:3", real=True))
         quad = sp.expand((x.T * Np * x)[0, 0])
@@ -1135,13 +1156,18 @@ def audit_proof(model=2, *, manipulator=None, kp: float = 5.0, kv: float = 3.0, 
         F.append(Finding(
             "37", "fails" if (quad != 0 and cex is not None) else "holds",
             "C(q, dq) = [[-2 b dq2, -z dq2], [b dq1, 0]], b = 2 m2 l1 l2 sin q2, z = m1 l1 l2 sin q2",
-            f"The printed M of (37) equals the derived M with lc = l, I = 0 ({'verified' if M_match else 'NOT verified'}). "
-            f"With the printed C, S^T (dM/dt - 2C) S = {sp.factor(quad)} (computed) is not identically zero, so "
-            "step (20) fails for it. Counterexample on " + manipulator.name + f": {cex}. The printed Coriolis "
+            "The printed M of (37) equals the derived M with lc = l, I = 0 "
+            f"({'verified' if M_match else 'NOT verified'}). "
+            f"With the printed C, S^T (dM/dt - 2C) S = {sp.factor(quad)} (computed) is not identically "
+            "zero, so "
+            "step (20) fails for it. Counterexample on " + manipulator.name
+            + f": {cex}. The printed Coriolis "
             f"vector C dq also {'equals' if vec_same else 'differs from'} the Christoffel one "
-            f"(difference {'0' if vec_same else str(sp.factor(Cdq_diff[0])) + ', ' + str(sp.factor(Cdq_diff[1]))}). "
+            "(difference "
+            f"{'0' if vec_same else str(sp.factor(Cdq_diff[0])) + ', ' + str(sp.factor(Cdq_diff[1]))}). "
             "Even with b = z = m2 l1 l2 sin q2 (the printed structure made to give the right C dq: "
-            f"{'verified' if fix_vec else 'NOT verified'}) S^T (dM/dt - 2C) S = {quad_fix} != 0: eq. (20) needs "
+            f"{'verified' if fix_vec else 'NOT verified'}) S^T (dM/dt - 2C) S = {quad_fix} != 0: eq. (20) "
+            "needs "
             "the Christoffel factorisation, not just the right Coriolis vector. Consistent with "
             "reports/model-audit.md (same S^T N S and counterexample). The proof must use the Christoffel C.",
             corrected="C = h [[-dq2, -(dq1 + dq2)], [dq1, 0]], h = m2 l1 l2 sin q2 (Christoffel, lc = l), "
@@ -1184,7 +1210,8 @@ def format_table(result: ProofAuditResult, *, width: int = 100) -> str:
     c = result.numbers.get("convergence", {})
     if c:
         lines.append(f"gamma = {c['gamma']:.6g} 1/s; e-folding {c['e_fold_time_s']:.4g} s; 1 % after "
-                     f"{c['one_percent_time_s']:.4g} s; reaching-time bound {c['reaching_time_bound_s']:.4g} s "
+                     f"{c['one_percent_time_s']:.4g} s; reaching-time bound "
+                     f"{c['reaching_time_bound_s']:.4g} s "
                      f"(||S(0)|| = {c['reaching_time_inputs']['S0_norm']:g}, eta = "
                      f"{c['reaching_time_inputs']['eta']:g})")
     return "\n".join(lines)
@@ -1219,7 +1246,8 @@ def render_markdown(results, *, command: str = "python derivations/proof_audit.p
                    + f" | {_md(f.step or '')} | {_md(f.statement)} | {_md(f.corrected or '')} |")
     out += ["", "## Findings (n = %d)" % main.n, ""]
     for f in main.findings:
-        out += [f"### eq. {f.equation} — {f.status}", "", f"*Printed:* `{f.statement}`", "", _md(f.detail), ""]
+        out += [f"### eq. {f.equation} — {f.status}", "", f"*Printed:* `{f.statement}`", "",
+                _md(f.detail), ""]
         if f.corrected:
             out += [f"*Corrected:* `{f.corrected}`", ""]
         if f.residual:
@@ -1231,7 +1259,8 @@ def render_markdown(results, *, command: str = "python derivations/proof_audit.p
         out += [f"n = {r.n}:", ""]
         out += [f"- {'✔' if v else '✘'} {_md(k)}" for k, v in r.identities.items()]
         out.append("")
-    out += ["## Numbers", "", "```json", json.dumps(_jsonable(main.numbers), indent=2, sort_keys=True), "```", ""]
+    out += ["## Numbers", "", "```json", json.dumps(_jsonable(main.numbers), indent=2, sort_keys=True),
+            "```", ""]
     return "\n".join(out)
 
 

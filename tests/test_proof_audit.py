@@ -223,7 +223,8 @@ def test_reaching_time_bound_against_numeric_comparison_ode():
     sol = solve_ivp(lambda t, w: [-(a / 2) * w[0] - b / 2], (0, 100), [math.sqrt(mumax / 2) * s0],
                     events=ev, rtol=1e-11, atol=1e-12)
     sy = rt["symbols"]
-    T = float(rt["T_r"].subs({sy["kv"]: kv, sy["mu0"]: mu0, sy["mu_max"]: mumax, sy["eta"]: eta, sy["S0"]: s0}))
+    T = float(rt["T_r"].subs({sy["kv"]: kv, sy["mu0"]: mu0, sy["mu_max"]: mumax, sy["eta"]: eta,
+                              sy["S0"]: s0}))
     assert sol.t_events[0][0] == pytest.approx(T, rel=1e-8)
 
 
