@@ -82,8 +82,12 @@ _TIMING_SUFFIXES = ("seconds", "_time", "time_s", "elapsed", "_sec")
 
 
 def _is_timing_key(k: str) -> bool:
+    """Wall-clock measurements (they would make certificates non-deterministic)."""
     k = str(k).lower()
-    return k != "time_budget" and (k.endswith(_TIMING_SUFFIXES) or k in ("time", "times", "timings"))
+    if k in ("time_budget", "reaching_time"):
+        return False
+    return (k.endswith(_TIMING_SUFFIXES) or k.startswith("time_") or "seconds" in k
+            or "elapsed" in k or k in ("time", "times", "timings"))
 
 
 def _plain(x: Any, *, strip_timing: bool = True) -> Any:

@@ -1,0 +1,223 @@
+"""Certificates (issue 7): JSON round trip, schema, independent verification and tamper tests,
+reports, CLI exit codes, and "a missing step is never a pass".
+
+References: the paper's setup (Ahmed, Mary, Jasim, Section 5) needs k_1* > 400 N m, so k = 15 is
+not certified (NOTES.md and rctc.bound); ``light-payload`` (rctc/examples) is certified by design.
+"""
+from __future__ import annotations
+
+import copy
+import json
+import sys
+
+import jsonschema
+import numpy as np
+import pytest
+
+from rctc.certify import (Certificate, _digest, certificate_schema, certify, render_report,
+                          validate_schema, verify_certificate)
+from rctc.cli import main
+from rctc.config import load_config
+
+SMALL = {"simulation": {"max_vertices": 8, "t_final": 1.0, "dt": 1e-3},
+         "bound": {"time_budget": 5.0}}
+
+
+@pytest.fixture(scope="module")
+def light():
+    return certify(load_config("light-payload"), settings=SMALL)
+
+
+@pytest.fixture(scope="module")
+def paper():
+    return certify(load_config("paper"), settings={"simulation": {"max_vertices": 4},
+                                                   "bound": {"time_budget": 5.0}})
+
+
+def _reseal(d: dict) -> dict:
+    """Recompute the integrity digest (a tamperer can do that): the maths must still catch it."""
+    d["integrity"]["digest"] = _digest(d)
+    return d
+
+
+def _failed(res) -> set:
+    return {c["name"] for c in res.failures}
+
+
+def test_light_payload_is_certified(light):
+    d = light.data
+    assert d["verdict"] == "certified" and d["reasons"] == []
+    assert all(a >= b for a, b in zip(d["k_given"], d["k_required"]))
+    assert d["tube"]["invariant"] is True
+    for jb in d["rho"]["per_joint"]:
+        assert 0 < jb["lower"] <= jb["upper"]
+
+
+def test_paper_is_not_certified(paper):
+    d = paper.data
+    assert d["verdict"] == "not_certified"
+    # the paper's k = 15 is below the *witnessed* lower bound of joint 1 (an attained |rho_1|)
+    assert d["rho"]["per_joint"][0]["lower"] > 15.0
+    assert any("joint 1" in r for r in d["reasons"])
+
+
+def test_schema_validation(light, paper):
+    schema = certificate_schema()
+    jsonschema.Draft202012Validator.check_schema(schema)
+    for c in (light, paper):
+        jsonschema.validate(c.data, schema, cls=jsonschema.Draft202012Validator)
+    bad = light.to_dict()
+    del bad["verdict"]
+    assert validate_schema(bad)
+    bad = light.to_dict()
+    bad["verdict"] = "maybe"
+    assert validate_schema(bad)
+
+
+def test_json_round_trip(light, tmp_path):
+    p = light.write(tmp_path / "c.json")
+    text = p.read_text()
+    d = json.loads(text)
+    assert d == light.data
+    assert Certificate.from_dict(d).to_json() == text
+    assert text == json.dumps(d, sort_keys=True, indent=1, ensure_ascii=False) + "\n"  # sorted keys
+    assert len(text.encode()) < 5_000_000
+
+
+def test_deterministic_except_timestamp():
+    """Two runs give the same certificate except the timestamp.  (Determinism of the bound needs its
+    branch and bound to reach rel_gap within the wall-clock budget; hence the generous budget.)"""
+    settings = {"simulation": SMALL["simulation"], "bound": {"time_budget": 60.0}}
+    cfg = load_config("light-payload")
+    a = certify(cfg, settings=settings).to_dict()
+    b = certify(cfg, settings=settings).to_dict()
+    assert all(jb["gap"] <= 0.01 for jb in a["rho"]["per_joint"])  # converged: deterministic search
+    assert a.pop("timestamp") != "" and b.pop("timestamp") != ""
+    assert a == b
+
+
+def test_verify_valid(light, paper):
+    for c in (light, paper):
+        res = verify_certificate(c.to_dict())
+        assert res.valid, res.message
+        assert {ch["name"] for ch in res.checks} >= {"witnesses", "upper_bounds", "inertia", "tube",
+                                                      "verdict", "integrity", "config"}
+
+
+def test_any_edit_breaks_the_digest(light):
+    d = light.to_dict()
+    d["simulation"]["summary"]["max_iae"][0] *= 1.0000001
+    res = verify_certificate(d)
+    assert not res.valid and "integrity" in _failed(res)
+
+
+def _tamper(d, path, fn):
+    cur = d
+    for k in path[:-1]:
+        cur = cur[k]
+    cur[path[-1]] = fn(cur[path[-1]])
+    return d
+
+
+TAMPER = [
+    # (id, path, change, a mathematical check that must fail even after re-sealing the digest)
+    ("upper-down", ("rho", "per_joint", 0, "upper"), lambda x: x * 0.999, "upper_bounds"),
+    ("upper-up", ("rho", "per_joint", 1, "upper"), lambda x: x * 1.001, "upper_bounds"),
+    ("lower-up", ("rho", "per_joint", 0, "lower"), lambda x: x * 1.001, "witnesses"),
+    ("witness-t", ("rho", "per_joint", 0, "witness", "t"), lambda x: x + 1e-3, "witnesses"),
+    ("witness-theta", ("rho", "per_joint", 1, "witness", "theta", "m1"), lambda x: x * 0.99, "witnesses"),
+    ("two-norm-upper", ("rho", "two_norm", "upper"), lambda x: x * 0.99, "upper_bounds"),
+    ("k_required", ("k_required", 0), lambda x: x * 0.9, "gains"),
+    ("k_given", ("k_given", 1), lambda x: x + 1.0, "gains"),
+    ("margin", ("margins", "absolute", 0), lambda x: x + 1.0, "gains"),
+    ("mu_min-up", ("lmi", "inertia_true", "mu_min"), lambda x: x * 1.05, "inertia"),
+    ("mu_max-down", ("lmi", "inertia_true", "mu_max"), lambda x: x * 0.95, "inertia"),
+    ("tube-e_max", ("tube", "e_max", 0), lambda x: x * 0.5, "tube"),
+    ("config-k", ("config", "gains", "k"), lambda x: [v + 1 for v in x], "config"),
+    ("config-box", ("config", "uncertainty", "absolute", "m2"), lambda x: [x[0], x[1] * 1.1], "config"),
+    ("verdict", ("verdict",), lambda x: "not_certified", "verdict"),
+    ("partition", ("partition", "domain_hi", 0), lambda x: x * 0.5, "upper_bounds"),
+]
+
+
+@pytest.mark.parametrize("tid,path,fn,check", TAMPER, ids=[t[0] for t in TAMPER])
+def test_tampered_certificate_is_invalid(light, tid, path, fn, check):
+    d = _reseal(_tamper(light.to_dict(), path, fn))
+    res = verify_certificate(d)
+    assert not res.valid
+    assert check in _failed(res), res.message
+
+
+def test_tampered_verdict_of_not_certified(paper):
+    d = _reseal(_tamper(paper.to_dict(), ("verdict",), lambda x: "certified"))
+    d["reasons"] = []
+    d = _reseal(d)
+    res = verify_certificate(d)
+    assert not res.valid and "verdict" in _failed(res)
+
+
+def test_config_hash_recomputed_still_caught(light):
+    """Change the config and its hash consistently: the numbers no longer follow from it."""
+    from rctc.config import input_hash
+    d = light.to_dict()
+    d["config"]["disturbance"]["bound"] = [0.0, 0.0]
+    d["input_hash"] = input_hash(d["config"])
+    res = verify_certificate(_reseal(d))
+    assert not res.valid
+    assert _failed(res) & {"upper_bounds", "witnesses"}
+
+
+def test_missing_step_is_never_a_pass(monkeypatch):
+    """If rctc.bound is unavailable the bound step is 'not_run' and the verdict not certified."""
+    monkeypatch.setitem(sys.modules, "rctc.bound", None)
+    c = certify(load_config("light-payload"), settings={"simulation": {"enabled": False}})
+    assert c.data["steps"]["bound"]["status"] == "not_run"
+    assert c.verdict == "not_certified"
+    assert validate_schema(c.data) == []
+
+
+def test_report(light, tmp_path):
+    files = render_report(light, tmp_path / "rep")
+    html = (tmp_path / "rep" / "report.html").read_text()
+    md = (tmp_path / "rep" / "report.md").read_text()
+    assert "data:image/png;base64," in html and "src='http" not in html      # self-contained
+    for name in ("rho.png", "gap.png", "errors.png", "torques.png"):
+        assert f"plots/{name}" in md and (tmp_path / "rep" / "plots" / name).stat().st_size > 1000
+    assert "CERTIFIED" in md and str(round(light.data["k_required"][0], 2))[:4] in md
+    assert set(files) >= {"report.html", "report.md"}
+
+
+def test_cli_certify_verify_report(tmp_path, capsys, light):
+    cfg = tmp_path / "small.toml"
+    src = load_config("light-payload")
+    text = (open(src.source if src.source.endswith(".toml") else
+                 __import__("rctc.config", fromlist=["resolve_config_path"]).resolve_config_path("light-payload"))
+            .read())
+    text = text.replace("t_final = 2.0", "t_final = 1.0\nmax_vertices = 8").replace("dt = 5e-4", "dt = 1e-3")
+    cfg.write_text(text)
+    out = tmp_path / "out"
+    rc = main(["certify", str(cfg), "--out", str(out), "--json", str(tmp_path / "c.json"), "--quiet"])
+    assert rc == 0
+    assert (out / "certificate.json").exists() and (out / "report.html").exists()
+    assert main(["verify", str(tmp_path / "c.json")]) == 0
+    d = json.loads((tmp_path / "c.json").read_text())
+    d["rho"]["per_joint"][0]["upper"] *= 0.99
+    (tmp_path / "t.json").write_text(json.dumps(d))
+    capsys.readouterr()
+    assert main(["verify", str(tmp_path / "t.json")]) == 1
+    outtxt = capsys.readouterr().out
+    assert "INVALID" in outtxt and "FAIL" in outtxt
+    assert main(["report", str(tmp_path / "c.json"), "--out", str(tmp_path / "r")]) == 0
+    assert (tmp_path / "r" / "report.md").exists()
+    assert main(["verify", str(tmp_path / "nope.json")]) == 2
+
+
+def test_cli_not_certified_exit_1(tmp_path, capsys):
+    cfg = tmp_path / "p.toml"
+    from rctc.config import resolve_config_path
+    text = resolve_config_path("paper").read_text() + "\n[simulation]\nmax_vertices = 2\n\n[bound]\ntime_budget = 3.0\n"
+    cfg.write_text(text)
+    rc = main(["certify", str(cfg), "--json", str(tmp_path / "c.json")])
+    out = capsys.readouterr().out
+    assert rc == 1 and "NOT CERTIFIED" in out
+    assert json.loads((tmp_path / "c.json").read_text())["verdict"] == "not_certified"
