@@ -48,10 +48,10 @@ def paper_inertia_bounds() -> dict:
         return {"mu_min": None, "mu_max": None,
                 "source": f"rctc.lmi.inertia_bounds not certified ({nom.status}/{box.status}); "
                           "exact nominal extrema used"}
-    except (ImportError, AttributeError) as exc:
+    except Exception as exc:  # noqa: BLE001 - a missing or broken optional stage must not stop the report
         return {"mu_min": None, "mu_max": None,
-                "source": f"rctc.lmi.inertia_bounds unavailable ({type(exc).__name__}); exact nominal "
-                          "extrema used"}
+                "source": f"rctc.lmi.inertia_bounds unavailable ({type(exc).__name__}: {exc}); exact "
+                          "nominal extrema used"}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -64,8 +64,8 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     mu = paper_inertia_bounds()
     r2 = audit_proof(2, mu_min=mu["mu_min"], mu_max=mu["mu_max"])
-    if mu["mu_min"] is not None:
-        r2.numbers["inertia"]["source"] = mu["source"]
+    r2.numbers["inertia"]["source"] = (mu["source"] if mu["mu_min"] is not None
+                                       else f"{r2.numbers['inertia']['source']} ({mu['source']})")
     results = [r2]
     if not args.no_n3:
         results.append(audit_proof(3))
