@@ -346,9 +346,84 @@ def _compiled(n: int) -> SimpleNamespace:
     ns.F = _lambdify_flat(dq + th, list(sd.F))
     ns.Y = _lambdify_flat(q + dq + v + a, list(sd.Y))
     ns.pi = _lambdify_flat(th, list(sd.pi))
+    ns.fd_coef, ns.fd_state, ns.fd_n_coef = _forward_dynamics_kernel(sd)
     ns.casadi = _casadi_functions(sd)
     ns.compile_seconds = time.perf_counter() - t0
     return ns
+
+
+def _forward_dynamics_kernel(sd: SymbolicDynamics):
+    """Fused NumPy kernel for forward dynamics (speed: one pass, few array operations).
+
+    Every entry of the lower triangle of ``M`` and of ``tau - C dq - F - G`` is written as a
+    polynomial in ``s_i = sin q_i``, ``c_i = cos q_i``, ``dq_i``, ``tau_i``, ``sign(dq_i)`` whose
+    coefficients depend only on ``theta``.  ``coef(theta...)`` evaluates the distinct coefficients
+    (scalar work for a single parameter set), ``state(k..., s..., c..., dq..., tau..., sg...)`` the
+    entries (common subexpressions shared).  Only ``2 n`` trigonometric evaluations per state.
+    """
+    n = sd.n
+    tau = sp.symbols(f"tau1:{n + 1}", real=True)
+    s = sp.symbols(f"s1:{n + 1}", real=True)
+    c = sp.symbols(f"c1:{n + 1}", real=True)
+    sg = sp.symbols(f"sg1:{n + 1}", real=True)
+    rhs = sp.Matrix(tau) - sd.C * sp.Matrix(sd.dq) - sd.F - sd.G
+    exprs = [sd.M[i, j] for i in range(n) for j in range(i + 1)] + list(rhs)
+    rep = {}
+    for qi, si, ci, dqi, sgi in zip(sd.q, s, c, sd.dq, sg):
+        rep[sp.sin(qi)] = si
+        rep[sp.cos(qi)] = ci
+        rep[sp.sign(dqi)] = sgi
+    state = list(s) + list(c) + list(sd.dq) + list(tau) + list(sg)
+    coeffs: dict = {}
+    out = []
+    for e in exprs:
+        poly = sp.Poly(sp.expand(sp.expand_trig(e)).xreplace(rep), *state)
+        terms = []
+        for mon, co in poly.terms():
+            if co.is_number:
+                k = co
+            else:
+                if co not in coeffs:
+                    coeffs[co] = sp.Symbol(f"_k{len(coeffs)}")
+                k = coeffs[co]
+            terms.append(k * sp.Mul(*[v ** p for v, p in zip(state, mon)]))
+        out.append(sp.Add(*terms))
+    ks = list(coeffs.values())
+    coef = sp.lambdify(list(sd.theta), list(coeffs.keys()), modules="numpy", cse=True)
+    fstate = sp.lambdify(ks + state, out, modules="numpy", cse=True)
+    return coef, fstate, len(ks)
+
+
+def _ldl_solve(Ml: dict, b: list, n: int):
+    """Solve ``M x = b`` for symmetric ``M`` (lower entries ``Ml[i, j]``, i >= j) by an unrolled
+    LDL^T factorisation over batched arrays; returns ``(x list, pivots list)``."""
+    L: dict = {}
+    LD: dict = {}  # L[i, k] * D[k]
+    D = [None] * n
+    inv = [None] * n
+    for j in range(n):
+        d = Ml[j, j]
+        for k in range(j):
+            d = d - L[j, k] * LD[j, k]
+        D[j] = d
+        inv[j] = 1.0 / d
+        for i in range(j + 1, n):
+            t = Ml[i, j]
+            for k in range(j):
+                t = t - L[i, k] * LD[j, k]
+            LD[i, j] = t
+            L[i, j] = t * inv[j]
+    y = list(b)
+    for i in range(n):
+        for k in range(i):
+            y[i] = y[i] - L[i, k] * y[k]
+    x = [None] * n
+    for i in reversed(range(n)):
+        xi = y[i] * inv[i]
+        for k in range(i + 1, n):
+            xi = xi - L[k, i] * x[k]
+        x[i] = xi
+    return x, D
 
 
 def _casadi_functions(sd: SymbolicDynamics) -> SimpleNamespace:
@@ -530,16 +605,41 @@ class Manipulator:
                 + self.F(dq, theta) + self.G(q, theta))
 
     def forward_dynamics(self, q, dq, tau, theta=None) -> np.ndarray:
-        """Joint acceleration ``ddq = M^-1 (tau - C dq - F - G)``, shape ``(..., n)`` [rad/s²]."""
+        """Joint acceleration ``ddq = M^-1 (tau - C dq - F - G)``, shape ``(..., n)`` [rad/s²].
+
+        Evaluated by a fused kernel (one pass over the batch, unrolled LDL^T solve, valid because
+        ``M`` is symmetric positive definite); batches with a non-positive pivot fall back to
+        ``numpy.linalg.solve``.
+        """
+        q = self._arr("q", q, self.n)
         tau = self._arr("tau", tau, self.n)
         dq_a = self._arr("dq", dq, self.n)
-        self._batch(q=self._arr("q", q, self.n), dq=dq_a, tau=tau, theta=self._theta(theta))
+        th = self._theta(theta)
+        shape = self._batch(q=q, dq=dq_a, tau=tau, theta=th)
+        n = self.n
+        if n <= 6:
+            k = self._fns.fd_coef(*np.moveaxis(th, -1, 0))
+            if th.ndim == 1:
+                k = [float(x) for x in k]
+            # contiguous per-joint rows: numpy's vectorised loops (trig especially) need them
+            qT = np.ascontiguousarray(np.moveaxis(q, -1, 0))
+            dqT = np.ascontiguousarray(np.moveaxis(dq_a, -1, 0))
+            vals = self._fns.fd_state(*k, *np.sin(qT), *np.cos(qT), *dqT,
+                                      *np.ascontiguousarray(np.moveaxis(tau, -1, 0)),
+                                      *np.sign(dqT))
+            Ml, idx = {}, 0
+            for i in range(n):
+                for j in range(i + 1):
+                    Ml[i, j] = vals[idx]
+                    idx += 1
+            x, D = _ldl_solve(Ml, vals[idx:], n)
+            if all(np.all(np.asarray(d) > 0) for d in D):
+                return _stack(x, shape, (n,))
         M = self.M(q, theta)
         rhs = tau - np.einsum("...ij,...j->...i", self.C(q, dq_a, theta), dq_a) \
             - self.F(dq_a, theta) - self.G(q, theta)
-        shape = np.broadcast_shapes(M.shape[:-2], rhs.shape[:-1])
-        M = np.broadcast_to(M, shape + (self.n, self.n))
-        rhs = np.broadcast_to(rhs, shape + (self.n,))
+        M = np.broadcast_to(M, shape + (n, n))
+        rhs = np.broadcast_to(rhs, shape + (n,))
         return np.linalg.solve(M, rhs[..., None])[..., 0]
 
 
