@@ -319,3 +319,29 @@ def test_incompatible_batch_shapes_raise():
             "q, dq, ddq, theta", "broadcast")
     _raises(lambda: arm.M([[0.1, 0.2], [0.3]]), "q", "real numbers")
     _raises(lambda: arm.M(["a", "b"]), "q", "real numbers")
+
+
+@pytest.mark.parametrize("make", [paper_arm, three_link_arm], ids=["paper_arm", "three_link"])
+def test_fused_forward_dynamics_equals_the_textbook_formula(make):
+    # forward_dynamics uses a fused kernel + unrolled LDL^T; reference: numpy.linalg.solve of
+    # M ddq = tau - C dq - F - G assembled from the separately compiled M, C, F, G
+    arm = make()
+    n = arm.n
+    rng = np.random.default_rng(13)
+    q, dq = rng.uniform(-np.pi, np.pi, (300, n)), rng.uniform(-3, 3, (300, n))
+    dq[:50, 0] = 0.0  # Coulomb term at zero velocity (sign(0) = 0)
+    tau = rng.uniform(-20, 20, (300, n))
+    th = arm.theta * rng.uniform(0.85, 1.15, (300, arm.theta.size))  # batched parameters
+
+    def ref(th_):
+        rhs = (tau - np.einsum("...ij,...j->...i", arm.C(q, dq, th_), dq) - arm.F(dq, th_)
+               - arm.G(q, th_))
+        return np.linalg.solve(arm.M(q, th_), rhs[..., None])[..., 0]
+
+    np.testing.assert_allclose(arm.forward_dynamics(q, dq, tau, th), ref(th), rtol=1e-11, atol=1e-11)
+    np.testing.assert_allclose(arm.forward_dynamics(q, dq, tau), ref(arm.theta), rtol=1e-11,
+                               atol=1e-11)
+    # a non-physical parameter set (negative mass: M indefinite) takes the general solver path
+    bad = arm.params(m1=-50.0)
+    np.testing.assert_allclose(arm.forward_dynamics(q, dq, tau, bad), ref(bad), rtol=1e-9, atol=1e-9)
+    assert arm.forward_dynamics(q[0], dq[0], tau[0]).shape == (n,)

@@ -176,6 +176,11 @@ class _ScaledC(Manipulator):
     def C(self, q, dq, theta=None):
         return 1.5 * super().C(q, dq, theta)
 
+    def forward_dynamics(self, q, dq, tau, theta=None):  # the textbook formula with this C
+        rhs = (tau - np.einsum("...ij,...j->...i", self.C(q, dq, theta), dq)
+               - self.F(dq, theta) - self.G(q, theta))
+        return np.linalg.solve(self.M(q, theta), rhs[..., None])[..., 0]
+
 
 class _IndefiniteM(Manipulator):
     def M(self, q, theta=None):
