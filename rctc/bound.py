@@ -1357,6 +1357,10 @@ def verify_partition(problem: Problem, partition: dict, *, two_norm: bool = Fals
     Checks that the partition's domain covers one period (or the horizon) x the box's non-linear
     parameters x the recorded tube, that the recorded tube is the one :func:`compute_tube` gives
     for the recorded inertia bounds, and that every tree code is a complete bisection of the domain.
+    Monotonicity (face) reductions in the code are re-proved in arb; where that fails the box itself
+    is bounded, so a tampered code can only make the result larger, never invalid.  The recorded
+    inertia bounds ``mu_min, mu_max`` (only used when the initial set is not zero) are taken as
+    given: re-check them with :func:`rctc.lmi.inertia_bounds`.
 
     Returns
     -------
