@@ -1236,7 +1236,8 @@ def bound_mismatch(problem: Problem, *, rel_gap: float = 0.01, time_budget: floa
         Bounds on the eigenvalues of the true inertia matrix over the box (for the tube when the
         initial error set is not zero); default from :func:`rctc.lmi.inertia_bounds`.
     rng : numpy.random.Generator, optional
-        Unused by the deterministic search; accepted for API symmetry.
+        Two extra IPOPT starts per objective at random points of the domain (the search itself
+        is deterministic).
     n_starts : int
         IPOPT starts per objective (from the best boxes of the branch and bound).
 
@@ -1290,6 +1291,14 @@ def bound_mismatch(problem: Problem, *, rel_gap: float = 0.01, time_budget: floa
             pol = _polish(ctx, key, obj, w, deadline + 0.1 * time_budget)
             if pol is not None and pol[0] > best_val:
                 best_val, best_w = pol
+        if rng is not None:   # a few extra starts at random points of the domain
+            for _ in range(2):
+                z = rng.uniform(ctx.lo0, ctx.hi0)
+                val, w = _witness_point(ctx, z, obj)
+                pol = _polish(ctx, key, obj, w, deadline + 0.1 * time_budget)
+                for cand in ((val, w), pol):
+                    if cand is not None and cand[0] > best_val:
+                        best_val, best_w = cand
         L = best_val
         if L > U * (1 + 1e-9):
             raise NumericalError(f"{name}: witness value {L!r} exceeds the rigorous bound {U!r}; "

@@ -211,7 +211,8 @@ def test_cli_bound_json(tmp_path):
     assert d["status"] == "certified"
     assert len(d["rho"]["per_joint"]) == 2
     for jb in d["rho"]["per_joint"]:
-        assert jb["lower"] <= jb["upper"] and set(jb["witness"]) >= {"theta", "t", "e", "de", "sigma", "tau_d"}
+        assert jb["lower"] <= jb["upper"]
+        assert set(jb["witness"]) >= {"theta", "t", "e", "de", "sigma", "tau_d"}
     assert {"upper", "lower"} <= set(d["rho"]["inf_norm"]) and {"upper", "lower"} <= set(d["rho"]["two_norm"])
     assert d["k_scalar_required"] == max(d["k_required"])
     assert d["tube"]["invariant"] is True
