@@ -374,6 +374,7 @@ def _forward_dynamics_kernel(sd: SymbolicDynamics):
         rep[sp.cos(qi)] = ci
         rep[sp.sign(dqi)] = sgi
     state = list(s) + list(c) + list(sd.dq) + list(tau) + list(sg)
+    dq_products = [sd.dq[i] * sd.dq[j] for i in range(n) for j in range(i, n)]
     coeffs: dict = {}
     out = []
     for e in exprs:
@@ -387,7 +388,8 @@ def _forward_dynamics_kernel(sd: SymbolicDynamics):
                     coeffs[co] = sp.Symbol(f"_k{len(coeffs)}")
                 k = coeffs[co]
             terms.append(k * sp.Mul(*[v ** p for v, p in zip(state, mon)]))
-        out.append(sp.Add(*terms))
+        # group by velocity products (fewer array operations than the flat sum)
+        out.append(sp.collect(sp.Add(*terms), dq_products))
     ks = list(coeffs.values())
     coef = sp.lambdify(list(sd.theta), list(coeffs.keys()), modules="numpy", cse=True)
     fstate = sp.lambdify(ks + state, out, modules="numpy", cse=True)
