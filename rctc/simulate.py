@@ -87,6 +87,7 @@ __all__ = [
 ]
 
 _N_MET = 12
+_LANES = 8  # samples advanced together by the lane-vectorised kernel
 _MET = ("iae", "ise", "itae", "max_abs_e", "max_abs_de", "max_abs_S", "max_abs_S_tail",
         "last_exceed", "tv_tau", "sign_switches", "peak_tau", "max_abs_rho")
 
@@ -248,7 +249,7 @@ _C_TEMPLATE = r"""
 #define NP {p}
 #define NMET {nmet}
 
-static inline double sgn_(double x) {{ return (double)((x > 0) - (x < 0)); }}
+static inline double sgn_(double x) {{ return x > 0.0 ? 1.0 : (x < 0.0 ? -1.0 : 0.0); }}
 
 /* sin and cos of every joint angle, computed once per state and shared by all model terms */
 static inline void trig_(const double *q, double *s, double *c) {{
@@ -542,14 +543,375 @@ def _c_function(name: str, ex: DynamicsExpressions, with_v: bool) -> str:
     return "\n".join(lines)
 
 
+_C_TEMPLATE_V = r"""
+/* ---- lane-vectorised kernel: LANES samples advance together (SIMD across the batch) ---- */
+#define LANES {lanes}
+#define SYNC 16
+
+{vfunctions}
+
+static inline void trig_lanes_(const double *q, double *s, double *c) {{
+    for (int k = 0; k < N * LANES; ++k) sincos(q[k], s + k, c + k);
+}}
+
+/* sin, cos of q from those of the reference qr (addition theorem, Taylor for |d| < 0.05) */
+static inline void trig_from_lanes_(const double *q, const double *qr, const double *sr,
+                                    const double *cr, double *s, double *c) {{
+    double sd[N * LANES], cd[N * LANES], d[N * LANES];
+    int far = 0;
+#pragma omp simd reduction(|:far)
+    for (int k = 0; k < N * LANES; ++k) {{
+        double dk = q[k] - qr[k], d2 = dk * dk;
+        d[k] = dk;
+        sd[k] = dk * (1.0 + d2 * (-1.0 / 6.0 + d2 * (1.0 / 120.0 + d2 * (-1.0 / 5040.0
+                 + d2 * (1.0 / 362880.0)))));
+        cd[k] = 1.0 + d2 * (-0.5 + d2 * (1.0 / 24.0 + d2 * (-1.0 / 720.0 + d2 * (1.0 / 40320.0))));
+        far |= (fabs(dk) >= 0.05);
+    }}
+    if (far) for (int k = 0; k < N * LANES; ++k) if (fabs(d[k]) >= 0.05) sincos(d[k], sd + k, cd + k);
+#pragma omp simd
+    for (int k = 0; k < N * LANES; ++k) {{
+        s[k] = sr[k] * cd[k] + cr[k] * sd[k];
+        c[k] = cr[k] * cd[k] - sr[k] * sd[k];
+    }}
+}}
+
+static inline void solve_lanes_(double *A, double *b) {{
+#if N == 2
+#pragma omp simd
+    for (int l = 0; l < LANES; ++l) {{
+        double a00 = A[0 * LANES + l], a01 = A[1 * LANES + l], a10 = A[2 * LANES + l], a11 = A[3 * LANES + l];
+        double idet = 1.0 / (a00 * a11 - a01 * a10);
+        double b0 = b[l], b1 = b[LANES + l];
+        b[l] = (a11 * b0 - a01 * b1) * idet;
+        b[LANES + l] = (a00 * b1 - a10 * b0) * idet;
+    }}
+#else
+    for (int l = 0; l < LANES; ++l) {{
+        double Al[N * N], bl[N];
+        for (int i = 0; i < N * N; ++i) Al[i] = A[i * LANES + l];
+        for (int i = 0; i < N; ++i) bl[i] = b[i * LANES + l];
+        solve_(Al, bl);
+        for (int i = 0; i < N; ++i) b[i * LANES + l] = bl[i];
+    }}
+#endif
+}}
+
+static inline void control_lanes_(int kind, const double *cp, const double *th0v, const double *x,
+                                  const double *sn, const double *cn, const double *ddqd,
+                                  const double *M0, const double *h0, double *tau) {{
+    const double *kp = cp, *kv = cp + N, *kk = cp + 2 * N, *gam = cp + 3 * N;
+    const double ssign = cp[4 * N], phi = cp[4 * N + 1];
+    if (kind == 3) {{
+        double z[N * LANES], Mz[N * N * LANES], G0[N * LANES];
+        for (int k = 0; k < N * LANES; ++k) z[k] = 0.0;
+        nom_Mh_lanes(sn, cn, z, th0v, Mz, G0);
+        for (int i = 0; i < N; ++i)
+#pragma omp simd
+            for (int l = 0; l < LANES; ++l)
+                tau[i * LANES + l] = -kp[i] * x[i * LANES + l] - kv[i] * x[(N + i) * LANES + l] + G0[i * LANES + l];
+        return;
+    }}
+    double a[N * LANES];
+    for (int i = 0; i < N; ++i)
+#pragma omp simd
+        for (int l = 0; l < LANES; ++l)
+            a[i * LANES + l] = ddqd[i] - kp[i] * x[i * LANES + l] - kv[i] * x[(N + i) * LANES + l];
+    for (int i = 0; i < N; ++i)
+#pragma omp simd
+        for (int l = 0; l < LANES; ++l) {{
+            double s = h0[i * LANES + l];
+            for (int j = 0; j < N; ++j) s += M0[(i * N + j) * LANES + l] * a[j * LANES + l];
+            double S = gam[i] * x[i * LANES + l] + x[(N + i) * LANES + l];
+            if (kind == 1) s += ssign * kk[i] * sgn_(S);
+            else if (kind == 2) {{
+                double r = S / phi;
+                r = r > 1.0 ? 1.0 : (r < -1.0 ? -1.0 : r);
+                s += ssign * kk[i] * r;
+            }}
+            tau[i * LANES + l] = s;
+        }}
+}}
+
+static inline void deriv_lanes_(int zoh, int kind, const double *cp, const double *thv,
+                                const double *th0v, const double *x, const double *des,
+                                double *tau, const double *taud, const double *qr,
+                                const double *sr, const double *cr, double *dx) {{
+    double q[N * LANES], dq[N * LANES], sn[N * LANES], cn[N * LANES], M[N * N * LANES], h[N * LANES];
+    for (int i = 0; i < N; ++i)
+#pragma omp simd
+        for (int l = 0; l < LANES; ++l) {{
+            q[i * LANES + l] = des[i] + x[i * LANES + l];
+            dq[i * LANES + l] = des[N + i] + x[(N + i) * LANES + l];
+        }}
+    trig_from_lanes_(q, qr, sr, cr, sn, cn);
+    if (!zoh) {{
+        double M0[N * N * LANES], h0[N * LANES];
+        nom_Mh_lanes(sn, cn, dq, th0v, M0, h0);
+        control_lanes_(kind, cp, th0v, x, sn, cn, des + 2 * N, M0, h0, tau);
+    }}
+    plant_Mh_lanes(sn, cn, dq, thv, M, h);
+    double b[N * LANES];
+#pragma omp simd
+    for (int k = 0; k < N * LANES; ++k) b[k] = tau[k] - h[k] - taud[k];
+    solve_lanes_(M, b);
+    for (int i = 0; i < N; ++i)
+#pragma omp simd
+        for (int l = 0; l < LANES; ++l) {{
+            dx[i * LANES + l] = x[(N + i) * LANES + l];
+            dx[(N + i) * LANES + l] = b[i * LANES + l] - des[2 * N + i];
+        }}
+}}
+
+void rctc_simulate_lanes(int B, int nsteps, double dt, double t0, int zoh, int kind,
+                         const double *cp, const double *theta, const double *th0,
+                         const double *des, int dist_mode, const double *dist, const double *x0,
+                         const double *stol, int tail_start, double abort_e, int record_every,
+                         int nrec, double *rec_e, double *rec_de, double *rec_tau,
+                         double *rec_rho, double *met, double *xf, int *status, int nthreads,
+                         int want_rho) {{
+    const int nblk = (B + LANES - 1) / LANES;
+#ifdef _OPENMP
+    if (nthreads > 0) omp_set_num_threads(nthreads);
+#pragma omp parallel for schedule(static)
+#endif
+    for (int blk = 0; blk < nblk; ++blk) {{
+        const double *gam = cp + 3 * N;
+        const int wr = want_rho || dist_mode == 2;
+        int bid[LANES], alive[LANES], stat[LANES];
+        double thv[NP * LANES], th0v[NP * LANES];
+        double x[2 * N * LANES], xs[2 * N * LANES], xn[2 * N * LANES];
+        double k1[2 * N * LANES], k2[2 * N * LANES], k3[2 * N * LANES], k4[2 * N * LANES];
+        double tau[N * LANES], taus[N * LANES], taud[N * LANES], tdh[N * LANES], td1[N * LANES];
+        double rho[N * LANES], tau_prev[N * LANES], S_prev[N * LANES], ae_prev[N * LANES];
+        double qr[N * LANES], sr[N * LANES], cr[N * LANES];
+        double m[NMET * N * LANES];
+        for (int l = 0; l < LANES; ++l) {{
+            int b = blk * LANES + l;
+            bid[l] = b < B ? b : B - 1;
+            alive[l] = 1; stat[l] = 0;
+        }}
+        for (int j = 0; j < NP; ++j)
+            for (int l = 0; l < LANES; ++l) {{
+                thv[j * LANES + l] = theta[(size_t)bid[l] * NP + j];
+                th0v[j * LANES + l] = th0[j];
+            }}
+        for (int i = 0; i < 2 * N; ++i)
+            for (int l = 0; l < LANES; ++l) x[i * LANES + l] = x0[(size_t)bid[l] * 2 * N + i];
+        for (int k = 0; k < NMET * N * LANES; ++k) m[k] = 0.0;
+        for (int k = 0; k < N * LANES; ++k) m[7 * N * LANES + k] = -1.0;
+        int any_alive = 1;
+        for (int n = 0; n <= nsteps && any_alive; ++n) {{
+            const double *d0 = des + (size_t)(2 * n) * 3 * N;
+            const double t = t0 + n * dt;
+            double q[N * LANES], dq[N * LANES], sn[N * LANES], cn[N * LANES];
+            double M0[N * N * LANES], h0[N * LANES], Mn[N * N * LANES], hn[N * LANES];
+            for (int i = 0; i < N; ++i)
+#pragma omp simd
+                for (int l = 0; l < LANES; ++l) {{
+                    q[i * LANES + l] = d0[i] + x[i * LANES + l];
+                    dq[i * LANES + l] = d0[N + i] + x[(N + i) * LANES + l];
+                }}
+            if (n % SYNC == 0) trig_lanes_(q, sn, cn);
+            else trig_from_lanes_(q, qr, sr, cr, sn, cn);
+            for (int k = 0; k < N * LANES; ++k) {{ qr[k] = q[k]; sr[k] = sn[k]; cr[k] = cn[k]; }}
+            nom_Mh_lanes(sn, cn, dq, th0v, M0, h0);
+            control_lanes_(kind, cp, th0v, x, sn, cn, d0 + 2 * N, M0, h0, tau);
+            plant_Mh_lanes(sn, cn, dq, thv, Mn, hn);
+            if (wr) {{
+                double w[N * LANES], ddqr[N * LANES], Cw[N * LANES];
+                for (int i = 0; i < N; ++i)
+#pragma omp simd
+                    for (int l = 0; l < LANES; ++l) {{
+                        w[i * LANES + l] = -gam[i] * x[i * LANES + l] - x[(N + i) * LANES + l];
+                        ddqr[i * LANES + l] = d0[2 * N + i] - gam[i] * x[(N + i) * LANES + l];
+                    }}
+                plant_Cv_lanes(sn, cn, dq, w, thv, Cw);
+                for (int i = 0; i < N; ++i)
+#pragma omp simd
+                    for (int l = 0; l < LANES; ++l) {{
+                        double s = hn[i * LANES + l] + Cw[i * LANES + l] - h0[i * LANES + l];
+                        for (int j = 0; j < N; ++j)
+                            s += Mn[(i * N + j) * LANES + l] * ddqr[j * LANES + l]
+                                 - M0[(i * N + j) * LANES + l] * d0[2 * N + j];
+                        rho[i * LANES + l] = s;
+                    }}
+            }} else {{
+                for (int k = 0; k < N * LANES; ++k) rho[k] = 0.0;
+            }}
+            for (int i = 0; i < N; ++i)
+                for (int l = 0; l < LANES; ++l) {{
+                    int k = i * LANES + l;
+                    double td;
+                    if (dist_mode == 2) td = dist[i] * sgn_(rho[k]);
+                    else if (dist_mode == 1) td = dist[(size_t)(2 * n) * N + i];
+                    else td = 0.0;
+                    taud[k] = td;
+                    rho[k] += td;
+                    if (dist_mode == 1) {{
+                        tdh[k] = dist[(size_t)(2 * n + 1) * N + i];
+                        td1[k] = dist[(size_t)(2 * n + 2) * N + i];
+                    }} else {{ tdh[k] = td; td1[k] = td; }}
+                }}
+            /* metrics at t_n (alive lanes only) */
+            for (int i = 0; i < N; ++i)
+                for (int l = 0; l < LANES; ++l) {{
+                    if (!alive[l]) continue;
+                    const int k = i * LANES + l;
+                    double *mm = m + l;  /* m[(j * N + i) * LANES + l] */
+#define MET(j) mm[((j) * N + i) * LANES]
+                    double ae = fabs(x[i * LANES + l]), ade = fabs(x[(N + i) * LANES + l]);
+                    double S = gam[i] * x[i * LANES + l] + x[(N + i) * LANES + l], aS = fabs(S);
+                    if (n > 0) {{
+                        MET(0) += 0.5 * dt * (ae + ae_prev[k]);
+                        MET(1) += 0.5 * dt * (ae * ae + ae_prev[k] * ae_prev[k]);
+                        MET(2) += 0.5 * dt * (t * ae + (t - dt) * ae_prev[k]);
+                        MET(8) += fabs(tau[k] - tau_prev[k]);
+                        if (S * S_prev[k] < 0) MET(9) += 1.0;
+                    }}
+                    if (ae > MET(3)) MET(3) = ae;
+                    if (ade > MET(4)) MET(4) = ade;
+                    if (aS > MET(5)) MET(5) = aS;
+                    if (n >= tail_start && aS > MET(6)) MET(6) = aS;
+                    if (aS > stol[i]) MET(7) = t;
+                    if (fabs(tau[k]) > MET(10)) MET(10) = fabs(tau[k]);
+                    if (fabs(rho[k]) > MET(11)) MET(11) = fabs(rho[k]);
+#undef MET
+                    ae_prev[k] = ae; S_prev[k] = S; tau_prev[k] = tau[k];
+                }}
+            if (record_every > 0 && n % record_every == 0 && n / record_every < nrec) {{
+                for (int l = 0; l < LANES; ++l) {{
+                    int b = blk * LANES + l;
+                    if (b >= B || !alive[l]) continue;
+                    size_t o = ((size_t)(n / record_every) * B + b) * N;
+                    for (int i = 0; i < N; ++i) {{
+                        rec_e[o + i] = x[i * LANES + l]; rec_de[o + i] = x[(N + i) * LANES + l];
+                        rec_tau[o + i] = tau[i * LANES + l]; rec_rho[o + i] = rho[i * LANES + l];
+                    }}
+                }}
+            }}
+            if (n == nsteps) break;
+            const double *dh = des + (size_t)(2 * n + 1) * 3 * N;
+            const double *d1 = des + (size_t)(2 * n + 2) * 3 * N;
+            for (int k = 0; k < N * LANES; ++k) taus[k] = tau[k];
+            {{
+                double Mc[N * N * LANES], b_[N * LANES];
+                for (int k = 0; k < N * N * LANES; ++k) Mc[k] = Mn[k];
+#pragma omp simd
+                for (int k = 0; k < N * LANES; ++k) b_[k] = tau[k] - hn[k] - taud[k];
+                solve_lanes_(Mc, b_);
+                for (int i = 0; i < N; ++i)
+#pragma omp simd
+                    for (int l = 0; l < LANES; ++l) {{
+                        k1[i * LANES + l] = x[(N + i) * LANES + l];
+                        k1[(N + i) * LANES + l] = b_[i * LANES + l] - d0[2 * N + i];
+                    }}
+            }}
+#pragma omp simd
+            for (int k = 0; k < 2 * N * LANES; ++k) xs[k] = x[k] + 0.5 * dt * k1[k];
+            deriv_lanes_(zoh, kind, cp, thv, th0v, xs, dh, taus, tdh, qr, sr, cr, k2);
+#pragma omp simd
+            for (int k = 0; k < 2 * N * LANES; ++k) xs[k] = x[k] + 0.5 * dt * k2[k];
+            deriv_lanes_(zoh, kind, cp, thv, th0v, xs, dh, taus, tdh, qr, sr, cr, k3);
+#pragma omp simd
+            for (int k = 0; k < 2 * N * LANES; ++k) xs[k] = x[k] + dt * k3[k];
+            deriv_lanes_(zoh, kind, cp, thv, th0v, xs, d1, taus, td1, qr, sr, cr, k4);
+#pragma omp simd
+            for (int k = 0; k < 2 * N * LANES; ++k)
+                xn[k] = x[k] + dt / 6.0 * (k1[k] + 2.0 * k2[k] + 2.0 * k3[k] + k4[k]);
+            any_alive = 0;
+            for (int l = 0; l < LANES; ++l) {{
+                if (!alive[l]) continue;
+                int bad = 0;
+                for (int i = 0; i < 2 * N; ++i) {{
+                    double v = xn[i * LANES + l];
+                    if (!isfinite(v) || fabs(v) > abort_e) bad = 1;
+                }}
+                if (bad) {{ alive[l] = 0; stat[l] = n + 1; }}
+                else {{ for (int i = 0; i < 2 * N; ++i) x[i * LANES + l] = xn[i * LANES + l]; any_alive = 1; }}
+            }}
+        }}
+        for (int l = 0; l < LANES; ++l) {{
+            int b = blk * LANES + l;
+            if (b >= B) continue;
+            status[b] = stat[l];
+            for (int i = 0; i < 2 * N; ++i) xf[(size_t)b * 2 * N + i] = x[i * LANES + l];
+            for (int j = 0; j < NMET; ++j)
+                for (int i = 0; i < N; ++i)
+                    met[((size_t)b * NMET + j) * N + i] = m[(j * N + i) * LANES + l];
+        }}
+    }}
+}}
+"""
+
+
+def _c_function_lanes(name: str, ex: DynamicsExpressions, with_v: bool) -> str:
+    """Lane-vectorised twin of :func:`_c_function`: arrays laid out ``[k * LANES + lane]``."""
+    n = ex.n
+    sn = [sp.Symbol(f"s__{i}") for i in range(n)]
+    cn = [sp.Symbol(f"c__{i}") for i in range(n)]
+    dqs = [sp.Symbol(f"dq__{i}") for i in range(n)]
+    ths = [sp.Symbol(f"th__{j}") for j in range(len(ex.theta))]
+    vs = [sp.Symbol(f"v__{i}") for i in range(n)]
+    if with_v:
+        exprs = list(ex.C * sp.Matrix(vs))
+        sig = (f"static inline void {name}(const double *restrict sn, const double *restrict cn, "
+               f"const double *restrict dq, const double *restrict v, const double *restrict th, "
+               f"double *restrict out)")
+    else:
+        exprs = list(ex.M) + list(ex.C * sp.Matrix(ex.dq) + ex.G + ex.F)
+        sig = (f"static inline void {name}(const double *restrict sn, const double *restrict cn, "
+               f"const double *restrict dq, const double *restrict th, double *restrict M, "
+               f"double *restrict h)")
+    exprs = _trig_expand(ex, exprs, sn, cn)
+    sub = dict(zip(ex.dq, dqs)) | dict(zip(ex.theta, ths))
+    exprs = [e.xreplace(sub) for e in exprs]
+    repl, red = sp.cse(exprs, symbols=sp.numbered_symbols("x__"), optimizations="basic")
+    used = set().union(*[e.free_symbols for e in red], *[e.free_symbols for _, e in repl])
+    pr = functools.partial(sp.ccode, user_functions={"sign": "sgn_"})
+    lines = [sig + " {", "#pragma omp simd", "    for (int l = 0; l < LANES; ++l) {"]
+    for i in range(n):
+        if sn[i] in used:
+            lines.append(f"        const double s__{i} = sn[{i} * LANES + l];")
+        if cn[i] in used:
+            lines.append(f"        const double c__{i} = cn[{i} * LANES + l];")
+        if dqs[i] in used:
+            lines.append(f"        const double dq__{i} = dq[{i} * LANES + l];")
+        if with_v and vs[i] in used:
+            lines.append(f"        const double v__{i} = v[{i} * LANES + l];")
+    for j, s in enumerate(ths):
+        if s in used:
+            lines.append(f"        const double th__{j} = th[{j} * LANES + l];")
+    for s, e in repl:
+        lines.append(f"        const double {s} = {pr(e)};")
+    if with_v:
+        for i, e in enumerate(red):
+            lines.append(f"        out[{i} * LANES + l] = {pr(e)};")
+    else:
+        for i, e in enumerate(red[:n * n]):
+            lines.append(f"        M[{i} * LANES + l] = {pr(e)};")
+        for i, e in enumerate(red[n * n:]):
+            lines.append(f"        h[{i} * LANES + l] = {pr(e)};")
+    lines += ["    }", "    (void)sn; (void)cn; (void)dq; (void)th;" + (" (void)v;" if with_v else ""),
+              "}"]
+    return "\n".join(lines)
+
+
 def _c_source(plant: DynamicsExpressions, nominal: DynamicsExpressions) -> str:
     funcs = [_c_function("plant_Mh", plant, False), _c_function("plant_Cv", plant, True)]
     if nominal.key == plant.key:
         funcs.append("#define nom_Mh plant_Mh")
     else:
         funcs.append(_c_function("nom_Mh", nominal, False))
-    return _C_TEMPLATE.format(n=plant.n, p=len(plant.theta), nmet=_N_MET,
-                              functions="\n\n".join(funcs))
+    vfuncs = [_c_function_lanes("plant_Mh_lanes", plant, False),
+              _c_function_lanes("plant_Cv_lanes", plant, True)]
+    if nominal.key == plant.key:
+        vfuncs.append("#define nom_Mh_lanes plant_Mh_lanes")
+    else:
+        vfuncs.append(_c_function_lanes("nom_Mh_lanes", nominal, False))
+    return (_C_TEMPLATE.format(n=plant.n, p=len(plant.theta), nmet=_N_MET,
+                               functions="\n\n".join(funcs))
+            + _C_TEMPLATE_V.format(lanes=_LANES, vfunctions="\n\n".join(vfuncs)))
 
 
 def _cache_dir() -> str:
@@ -606,11 +968,13 @@ def _compile_kernel(plant: DynamicsExpressions, nominal: DynamicsExpressions):
     P = ctypes.POINTER(ctypes.c_double)
     PI = ctypes.POINTER(ctypes.c_int)
     c_int, c_dbl = ctypes.c_int, ctypes.c_double
-    fn = lib.rctc_simulate
-    fn.restype = None
-    fn.argtypes = [c_int, c_int, c_dbl, c_dbl, c_int, c_int, P, P, P, P, c_int, P, P, P, c_int,
-                   c_dbl, c_int, c_int, P, P, P, P, P, P, PI, c_int, c_int]
-    kern = {"fn": fn, "lib": lib, "path": so, "compile_seconds": time.perf_counter() - t0}
+    kern = {"lib": lib, "path": so, "compile_seconds": time.perf_counter() - t0}
+    for key_, sym in (("scalar", "rctc_simulate"), ("lanes", "rctc_simulate_lanes")):
+        fn = getattr(lib, sym)
+        fn.restype = None
+        fn.argtypes = [c_int, c_int, c_dbl, c_dbl, c_int, c_int, P, P, P, P, c_int, P, P, P,
+                       c_int, c_dbl, c_int, c_int, P, P, P, P, P, P, PI, c_int, c_int]
+        kern[key_] = fn
     _KERNELS[key] = kern
     return kern
 
@@ -780,7 +1144,7 @@ def simulate(problem, controller=None, theta_true=None, *, t_final: float | None
              plant: DynamicsExpressions | None = None,
              nominal: DynamicsExpressions | None = None, backend: str = "auto",
              threads: int | None = None, t0: float = 0.0, abort: float = 1e6,
-             track_rho: bool = True) -> SimulationResult:
+             track_rho: bool = True, kernel: str = "lanes") -> SimulationResult:
     """Simulate the closed loop for a batch of true parameter sets (fixed-step RK4).
 
     Parameters
@@ -819,6 +1183,11 @@ def simulate(problem, controller=None, theta_true=None, *, t_final: float | None
         about a fifth of the C kernel's time (``rho`` is then reported as 0).
     abort : float
         A run whose ``|e|`` or ``|de|`` exceeds this is stopped and marked ``"diverged"``.
+    kernel : {"lanes", "scalar"}
+        C backend variant: ``"lanes"`` advances 8 samples together so that the compiler vectorises
+        across the batch (SIMD); ``"scalar"`` one sample at a time.  Same algorithm; results agree
+        to round-off (sin/cos at the sample instants come from the addition theorem, re-synced
+        with libm every 16 steps, in ``"lanes"``).
 
     Returns
     -------
@@ -838,6 +1207,8 @@ def simulate(problem, controller=None, theta_true=None, *, t_final: float | None
         raise InputError("control_update", "'zoh' or 'stage'", control_update)
     if backend not in ("auto", "c", "numpy"):
         raise InputError("backend", "'auto', 'c' or 'numpy'", backend)
+    if kernel not in ("lanes", "scalar"):
+        raise InputError("kernel", "'lanes' or 'scalar'", kernel)
     plant = plant or DynamicsExpressions.from_manipulator(problem.manipulator)
     nominal = nominal or plant
     if plant.n != n or nominal.n != n:
@@ -917,13 +1288,13 @@ def simulate(problem, controller=None, theta_true=None, *, t_final: float | None
     started = time.perf_counter()
     cpu_started = time.process_time()
     if kern is not None:
-        used = "c"
+        used = "c" if kernel == "scalar" else "c-lanes"
         met = np.zeros((B, _N_MET, n))
         xf = np.zeros((B, 2 * n))
         status = np.zeros(B, dtype=np.int32)
         shp = (n_rec, B, n) if record else (1, 1, n)
         rec = [np.zeros(shp) for _ in range(4)]
-        kern["fn"](B, n_steps, dt, float(t0), 1 if control_update == "zoh" else 0,
+        kern[kernel](B, n_steps, dt, float(t0), 1 if control_update == "zoh" else 0,
                    controller.kind_code, _ptr(cp), _ptr(theta), _ptr(th0), _ptr(des), dist_mode,
                    _ptr(dist_arr), _ptr(x0), _ptr(s_tol), tail_idx, float(abort), record_every,
                    n_rec, *[_ptr(r) for r in rec], _ptr(met), _ptr(xf),

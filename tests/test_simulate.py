@@ -53,6 +53,20 @@ def test_backend_c_available():
     assert info["backend"] in ("c", "numpy")
 
 
+@pytest.mark.parametrize("B", [1, 7, 8, 9, 20])
+def test_lanes_kernel_batch_sizes(paper, B):
+    """The 8-lane kernel pads partial blocks; every sample equals its own B = 1 run."""
+    if kernel_info(paper)["backend"] != "c":
+        pytest.skip("no C compiler")
+    th = paper.box.full(paper.box.vertices()[:B])
+    kw = dict(t_final=0.3, dt=1e-3, de0=[-1.0, 0.5])
+    r = simulate(paper, RobustComputedTorque(KP, KV, 50.0), th, **kw)
+    for b in (0, B - 1):
+        one = simulate(paper, RobustComputedTorque(KP, KV, 50.0), th[b], kernel="scalar", **kw)
+        np.testing.assert_allclose(r.e[:, b], one.e[:, 0], atol=1e-10)
+        np.testing.assert_allclose(r.iae[b], one.iae[0], rtol=1e-9)
+
+
 def test_ctc_perfect_model_closed_form(paper):
     """Plant = nominal: the error follows the linear closed form (RK4, dt = 1e-3: error ~1e-11)."""
     e0, de0 = np.array([0.3, -0.2]), np.array([-1.0, 0.5])
@@ -147,6 +161,9 @@ def test_backends_agree_discontinuous(paper):
     for name in ("iae", "ise", "itae", "tv_tau", "peak_tau", "max_abs_rho", "sign_switches"):
         np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=1e-7, atol=1e-9,
                                    err_msg=name)
+    s_ = simulate(paper, RobustComputedTorque(KP, KV, 15.0), th, backend="c", kernel="scalar", **kw)
+    np.testing.assert_allclose(a.e, s_.e, atol=1e-9)
+    np.testing.assert_allclose(a.sign_switches, s_.sign_switches)
     c = simulate(paper, RobustComputedTorque(KP, KV, 15.0), th, backend="c", control_update="stage",
                  **kw)
     d = simulate(paper, RobustComputedTorque(KP, KV, 15.0), th, backend="numpy",
