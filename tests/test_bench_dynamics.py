@@ -1,0 +1,36 @@
+"""analysis/bench_dynamics.py runs (small sizes) and its accuracy columns hold: rctc's batched
+forward dynamics agrees with Pinocchio's ``aba`` (reference) and with the CasADi Function."""
+from __future__ import annotations
+
+import importlib
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+for p in (ROOT, ROOT / "analysis"):
+    if str(p) not in sys.path:
+        sys.path.insert(0, str(p))
+
+
+@pytest.fixture(scope="module")
+def bench():
+    pytest.importorskip("pinocchio")
+    return importlib.import_module("bench_dynamics")
+
+
+def test_bench_arm_small(bench):
+    from rctc.model import paper_arm
+    for arm in (paper_arm(), bench.three_link_arm()):
+        r = bench.bench_arm(arm, batch=300, single=20, repeat=1)
+        assert r["max_abs_diff_vs_aba"] <= 1e-9            # issue 2 tolerance vs Pinocchio
+        assert r["max_abs_diff_casadi_vs_numpy"] <= 1e-9
+        assert all(v > 0 for v in r["evals_per_s"].values())
+
+
+@pytest.mark.slow
+def test_bench_main_small(bench, capsys):
+    assert bench.main(["--batch", "500", "--single", "20", "--repeat", "1", "--no-write"]) == 0
+    out = capsys.readouterr().out
+    assert "Pinocchio `aba`, per state from Python" in out and "| 3 |" in out
