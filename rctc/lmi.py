@@ -76,6 +76,17 @@ class _InertiaStructure:
     basis: tuple               # labels: "1", "cos(arg)", "sin(arg)"
     circles: tuple             # (arg string, cos basis index or None, sin basis index or None)
     monomials: tuple           # monomial strings (for reports)
+    circle_coeffs: np.ndarray  # (n_circles, n) int: arg_c = sum_k coeffs[c, k] * q_k
+
+    @property
+    def separable(self) -> bool:
+        """Every circle is one joint angle (coefficient +-1) and no angle is shared: the product of
+        the per-circle sets is then exactly the set of trig values (no branching over q needed)."""
+        cc = self.circle_coeffs
+        if cc.size == 0:
+            return True
+        one = (np.abs(cc).sum(1) == 1) & (np.abs(cc).max(1) == 1)
+        return bool(np.all(one) and np.all((cc != 0).sum(0) <= 1))
 
 
 _STRUCTURES: dict = {}
@@ -96,6 +107,7 @@ def _inertia_structure(manipulator) -> _InertiaStructure:
     monos: dict = {}            # exponent tuple -> j
     basis: dict = {"1": 0}      # label -> t
     circle_of: dict = {}        # arg string -> [cos idx, sin idx]
+    arg_expr: dict = {}
     terms = []                  # (j, t, a, b, Rational)
     for a in range(n):
         for b in range(a, n):
@@ -121,6 +133,7 @@ def _inertia_structure(manipulator) -> _InertiaStructure:
                 if trig:
                     f = trig[0]
                     arg = str(f.args[0])
+                    arg_expr[arg] = f.args[0]
                     kind = "cos" if isinstance(f, sp.cos) else "sin"
                     lab = f"{kind}({arg})"
                     if lab not in basis:
@@ -144,8 +157,18 @@ def _inertia_structure(manipulator) -> _InertiaStructure:
     exps = np.array(list(monos.keys()), dtype=int).reshape(J, len(theta))
     mono_str = tuple(str(sp.Mul(*[s ** int(e) for s, e in zip(theta, row) if e])) for row in exps)
     Kx_t = tuple(tuple(tuple(tuple(row) for row in mat) for mat in tt) for tt in Kx)
+    coeffs = []
+    for arg in circle_of:
+        lin = sp.Poly(arg_expr[arg], *sd.q)
+        if lin.total_degree() != 1 or lin.coeff_monomial(1) != 0:
+            raise NumericalError(f"inertia_bounds: trig argument {arg} is not a linear form in q")
+        row = [lin.coeff_monomial(qk) for qk in sd.q]
+        if not all(c.is_Integer for c in row):
+            raise NumericalError(f"inertia_bounds: trig argument {arg} has non-integer coefficients")
+        coeffs.append([int(c) for c in row])
     st = _InertiaStructure(n, exps, K, Kx_t, tuple(basis.keys()),
-                           tuple((arg, ci, si) for arg, (ci, si) in circle_of.items()), mono_str)
+                           tuple((arg, ci, si) for arg, (ci, si) in circle_of.items()), mono_str,
+                           np.array(coeffs, dtype=int).reshape(len(coeffs), n))
     _self_check_structure(manipulator, st)
     _STRUCTURES[key] = (sd, st)
     return st
@@ -252,7 +275,7 @@ def _monomial_intervals_arb(exps, tlo_row, thi_row):
 
 
 # ==============================================================================================
-# Trig vertex sets
+# Trig vertex sets (global for separable structures, per q-box otherwise)
 # ==============================================================================================
 def _polygon_sides(rel_gap: float) -> int:
     """Sides N of the circumscribed polygon with radius overshoot 1/cos(pi/N) - 1 <= rel_gap/4."""
@@ -260,39 +283,157 @@ def _polygon_sides(rel_gap: float) -> int:
     return max(8, int(math.ceil(math.pi / math.acos(target))))
 
 
+_Q_ROOT = (-1e-3, 2 * math.pi + 1e-3)     # covers a full period of every joint angle (with slack)
+
+
+def _cos_range_float(a, b):
+    """Range of cos over [a, b] (arrays)."""
+    tp = 2 * np.pi
+    has_max = tp * np.ceil(a / tp) <= b
+    has_min = tp * np.ceil((a - np.pi) / tp) + np.pi <= b
+    ca, cb = np.cos(a), np.cos(b)
+    return np.where(has_min, -1.0, np.minimum(ca, cb)), np.where(has_max, 1.0, np.maximum(ca, cb))
+
+
+def _cos_range_arb(a, b, shift=None):
+    """Rigorous range of cos(x - shift) over x in [a, b] (arb endpoints; ``shift`` arb or None)."""
+    from flint import arb
+    A, B = arb(a), arb(b)
+    if shift is not None:
+        A, B = A - shift, B - shift
+    pi = arb.pi()
+    af, bf = float(A.mid()), float(B.mid())
+    has_max = has_min = False
+    for k in range(int(math.floor(af / (2 * math.pi))) - 1, int(math.ceil(bf / (2 * math.pi))) + 2):
+        for val, is_max in ((2 * k * pi, True), ((2 * k + 1) * pi, False)):
+            certainly_out = bool(val < A) or bool(val > B)
+            if not certainly_out:
+                if is_max:
+                    has_max = True
+                else:
+                    has_min = True
+    ca, cb = A.cos(), B.cos()
+    lo = arb(-1) if has_min else _arb_min([ca, cb])
+    hi = arb(1) if has_max else _arb_max([ca, cb])
+    return lo, hi
+
+
+def _circle_points_float(alo, ahi, n_sides):
+    """Vertices (L, N+1, 2) of a polygon enclosing the arc {(cos x, sin x): x in [alo, ahi]}."""
+    L = alo.shape[0]
+    out = np.empty((L, n_sides + 1, 2))
+    w = ahi - alo
+    full = w >= 2 * np.pi
+    k = np.arange(n_sides)
+    R = 1.0 / math.cos(math.pi / n_sides)
+    ang = 2 * np.pi * k / n_sides
+    out[full, :n_sides, 0] = R * np.cos(ang)
+    out[full, :n_sides, 1] = R * np.sin(ang)
+    out[full, n_sides] = out[full, 0]
+    arc = ~full
+    if np.any(arc):
+        m = n_sides - 1
+        a0, ww = alo[arc, None], w[arc, None]
+        t = a0 + (np.arange(m)[None] + 0.5) * ww / m
+        r = 1.0 / np.cos(ww / (2 * m))
+        out[arc, 0, 0], out[arc, 0, 1] = np.cos(alo[arc]), np.sin(alo[arc])
+        out[arc, 1, 0], out[arc, 1, 1] = np.cos(ahi[arc]), np.sin(ahi[arc])
+        out[arc, 2:, 0], out[arc, 2:, 1] = r * np.cos(t), r * np.sin(t)
+    return out
+
+
+def _circle_points_arb(alo, ahi, n_sides):
+    """Arb version of :func:`_circle_points_float` for one arc: list of (cos, sin) arb pairs.
+
+    The arc's convex hull lies inside the polygon through its end points and the intersections of
+    the tangents at ``m`` equally spaced points (each step < pi); a full turn uses the regular
+    ``N``-gon circumscribing the unit circle.
+    """
+    from flint import arb
+    pi = arb.pi()
+    A, B = arb(alo), arb(ahi)
+    if float((B - A).mid()) >= 2 * math.pi:
+        R = 1 / (pi / n_sides).cos()
+        pts = [(R * (2 * pi * k / n_sides).cos(), R * (2 * pi * k / n_sides).sin())
+               for k in range(n_sides)]
+        return pts + [pts[0]]
+    m = n_sides - 1
+    W = B - A
+    r = 1 / (W / (2 * m)).cos()
+    pts = [(A.cos(), A.sin()), (B.cos(), B.sin())]
+    for i in range(m):
+        t = A + (i + arb(1) / 2) * W / m
+        pts.append((r * t.cos(), r * t.sin()))
+    return pts
+
+
 def _trig_vertices(st: _InertiaStructure, n_sides: int):
-    """Vertices of the outer polytope of the trig basis: float ``(V, T)`` and Arb rows."""
+    """Global vertices ``(V, T)`` of the outer polytope of the trig basis (all q)."""
+    L1 = np.zeros((1, st.n))
+    return _trig_vertices_leaves(st, n_sides, L1 + _Q_ROOT[0], L1 + _Q_ROOT[1])[0]
+
+
+def _angle_interval(coeffs, qlo, qhi):
+    lo = np.where(coeffs > 0, coeffs * qlo, coeffs * qhi).sum(-1)
+    hi = np.where(coeffs > 0, coeffs * qhi, coeffs * qlo).sum(-1)
+    return lo, hi
+
+
+def _trig_vertices_leaves(st: _InertiaStructure, n_sides: int, qlo, qhi) -> np.ndarray:
+    """Per-leaf trig vertices ``(L, V, T)`` for joint-angle boxes ``qlo, qhi`` ``(L, n)``."""
+    L, T = qlo.shape[0], len(st.basis)
+    per = []                                  # per circle: (L, k, T-contrib) list of (idx, vals)
+    for c, (arg, ci, si) in enumerate(st.circles):
+        alo, ahi = _angle_interval(st.circle_coeffs[c], qlo, qhi)
+        if ci is not None and si is not None:
+            pts = _circle_points_float(alo, ahi, n_sides)                  # (L, N+1, 2)
+            per.append(((ci, si), pts))
+        elif ci is not None:
+            lo, hi = _cos_range_float(alo, ahi)
+            per.append(((ci,), np.stack([lo, hi], 1)[..., None]))
+        else:
+            lo, hi = _cos_range_float(alo - np.pi / 2, ahi - np.pi / 2)
+            per.append(((si,), np.stack([lo, hi], 1)[..., None]))
+    counts = [p[1].shape[1] for p in per]
+    V = int(np.prod(counts)) if counts else 1
+    out = np.zeros((L, V, T))
+    out[:, :, 0] = 1.0
+    for v, combo in enumerate(itertools.product(*[range(k) for k in counts])):
+        for (idx, pts), kk in zip(per, combo):
+            for d, t in enumerate(idx):
+                out[:, v, t] = pts[:, kk, d]
+    return out
+
+
+def _trig_vertices_arb(st: _InertiaStructure, n_sides: int, qlo_row, qhi_row) -> list:
+    """Arb version of :func:`_trig_vertices_leaves` for one leaf (same vertex order)."""
     from flint import arb
     T = len(st.basis)
-    per_circle = []
-    for arg, ci, si in st.circles:
+    per = []
+    for c, (arg, ci, si) in enumerate(st.circles):
+        cc = st.circle_coeffs[c]
+        alo = sum((arb(int(k)) * arb(float(qlo_row[i]) if k > 0 else float(qhi_row[i]))
+                   for i, k in enumerate(cc) if k), arb(0))
+        ahi = sum((arb(int(k)) * arb(float(qhi_row[i]) if k > 0 else float(qlo_row[i]))
+                   for i, k in enumerate(cc) if k), arb(0))
+        alo_f, ahi_f = alo, ahi               # exact at the working precision
         if ci is not None and si is not None:
-            R = 1.0 / math.cos(math.pi / n_sides)
-            Rb = 1 / (arb.pi() / n_sides).cos()
-            pts = []
-            for k in range(n_sides):
-                ang = 2 * math.pi * k / n_sides
-                angb = 2 * arb.pi() * k / n_sides
-                pts.append((((ci, R * math.cos(ang)), (si, R * math.sin(ang))),
-                            ((ci, Rb * angb.cos()), (si, Rb * angb.sin()))))
+            per.append(((ci, si), _circle_points_arb(alo_f, ahi_f, n_sides)))
+        elif ci is not None:
+            lo, hi = _cos_range_arb(alo_f, ahi_f)
+            per.append(((ci,), [(lo,), (hi,)]))
         else:
-            idx = ci if ci is not None else si
-            pts = [(((idx, s),), ((idx, arb(s)),)) for s in (-1.0, 1.0)]
-        per_circle.append(pts)
-    fl, ab = [], []
-    for combo in itertools.product(*per_circle) if per_circle else [()]:
-        row = np.zeros(T)
-        row[0] = 1.0
-        rowb = [arb(0)] * T
-        rowb[0] = arb(1)
-        for fpart, bpart in combo:
-            for idx, val in fpart:
-                row[idx] = val
-            for idx, val in bpart:
-                rowb[idx] = val
-        fl.append(row)
-        ab.append(rowb)
-    return np.array(fl), ab
+            lo, hi = _cos_range_arb(alo_f, ahi_f, shift=arb.pi() / 2)
+            per.append(((si,), [(lo,), (hi,)]))
+    rows = []
+    for combo in itertools.product(*[p[1] for p in per]) if per else [()]:
+        row = [arb(0)] * T
+        row[0] = arb(1)
+        for (idx, _), vals in zip(per, combo):
+            for d, t in enumerate(idx):
+                row[t] = vals[d]
+        rows.append(row)
+    return rows
 
 
 def _witness_configurations(st: _InertiaStructure) -> np.ndarray:
@@ -359,62 +500,156 @@ class InertiaBoundsResult:
 # Inertia bounds
 # ==============================================================================================
 class _Leaves:
-    """Leaf boxes of the relevant uncertain parameters and their float bounds."""
+    """Leaves = (box of the relevant uncertain parameters) x (box of the coupled joint angles)."""
 
-    def __init__(self, st, box, rel_idx, V_float, manipulator, Q):
-        self.st, self.box, self.rel = st, box, rel_idx
-        self.Bv = np.einsum("vt,jtab->vjab", V_float, st.K)               # (V, J, n, n)
-        self.manip, self.Q = manipulator, Q
+    def __init__(self, st, manipulator, box, rel_idx, q_idx, n_sides, theta0, Q):
+        self.st, self.manip, self.box, self.rel, self.qidx = st, manipulator, box, rel_idx, q_idx
+        self.N, self.theta0, self.Q = n_sides, theta0, Q
+        self.r, self.d = len(rel_idx), len(q_idx)
         self._tied = np.array([nm in box.ties for nm in box.names], dtype=bool) \
             if box is not None else np.zeros(0, dtype=bool)
-        self.root_lo = box.lo[rel_idx].copy() if box is not None else np.zeros(0)
-        self.root_hi = box.hi[rel_idx].copy() if box is not None else np.zeros(0)
+        self.V_global = _trig_vertices(st, n_sides)                        # (V, T)
+        self.Bv_global = np.einsum("vt,jtab->vjab", self.V_global, st.K)  # (V, J, n, n)
+        self._build_power_variables()
+
+    def _build_power_variables(self):
+        """Write every monomial as ``const_j * prod_u u``, ``u = x_i ** k`` (x: relevant uncertain
+        parameters, ties substituted).  ``M`` is multi-affine in the ``u`` (each ``u`` appears at
+        most once per monomial), so its extreme eigenvalues over the ``u``-box are attained at the
+        ``u``-box corners.  Exact for parameters entering linearly (e.g. masses)."""
+        st, box, p = self.st, self.box, len(self.theta0)
+        J = st.exponents.shape[0]
+        # theta_k = fac_k * x_{src_k} (src_k >= 0) or the constant c_k (src_k = -1)
+        src = np.full(p, -1)
+        fac = np.ones(p)
+        const = self.theta0.copy()
+        const_src = [("theta", k) for k in range(p)]   # how the constant is formed (for Arb)
+        if box is not None and self.r:
+            names = list(box.names)
+            relpos = {int(i): a for a, i in enumerate(self.rel)}
+            for a, i in enumerate(self.rel):
+                src[names.index(box.uncertain_names[i])] = a
+            for k_name, (s_name, f) in box.ties.items():
+                k = names.index(k_name)
+                if s_name in box.uncertain_names and box.uncertain_names.index(s_name) in relpos:
+                    src[k] = relpos[box.uncertain_names.index(s_name)]
+                    fac[k] = f
+                else:       # tied to a parameter that does not vary here: constant f * nominal
+                    const[k] = f * self.theta0[names.index(s_name)]
+                    const_src[k] = ("tie", names.index(s_name), f)
+        self._src, self._fac, self._const, self._const_src = src, fac, const, const_src
+        upow: dict = {}
+        terms = []                          # per monomial: list of u indices
+        for j in range(J):
+            xe = np.zeros(self.r, dtype=int)
+            for k in np.flatnonzero(st.exponents[j]):
+                if src[k] >= 0:
+                    xe[src[k]] += st.exponents[j, k]
+            terms.append([upow.setdefault((a, int(e)), len(upow)) for a, e in enumerate(xe) if e])
+        self.u_vars = list(upow.keys())     # (x position, power)
+        self.u_terms = terms
+        self.vary = np.array([bool(t) for t in terms], dtype=bool)
+        self.U = len(self.u_vars)
+
+    def _phi_const_float(self):
+        """Constant factor of each monomial (fixed parameters and tie factors), float ``(J,)``."""
+        st = self.st
+        out = np.ones(st.exponents.shape[0])
+        for j in range(len(out)):
+            for k in np.flatnonzero(st.exponents[j]):
+                e = st.exponents[j, k]
+                out[j] *= (self._fac[k] if self._src[k] >= 0 else self._const[k]) ** e
+        return out
+
+    def phi_corners(self, xlo, xhi):
+        """Monomial values at the ``u``-box corners, ``(L, 2**U, J)``."""
+        L = xlo.shape[0]
+        c0 = self._phi_const_float()
+        C = 2 ** self.U
+        bits = ((np.arange(C)[:, None] >> np.arange(self.U)[None, :]) & 1).astype(bool)
+        uval = np.empty((L, C, self.U))
+        for u, (a, e) in enumerate(self.u_vars):
+            uval[:, :, u] = np.where(bits[None, :, u], (xhi[:, a] ** e)[:, None], (xlo[:, a] ** e)[:, None])
+        phi = np.broadcast_to(c0, (L, C, len(c0))).copy()
+        for j, us in enumerate(self.u_terms):
+            for u in us:
+                phi[:, :, j] *= uval[:, :, u]
+        return phi
+
+    @property
+    def n_trig_vertices(self) -> int:
+        return self.V_global.shape[0] if self.d == 0 else \
+            _trig_vertices_leaves(self.st, self.N, np.zeros((1, self.st.n)), np.ones((1, self.st.n))).shape[1]
+
+    def split_cols(self, lo, hi):
+        return lo[:, :self.r], hi[:, :self.r], lo[:, self.r:], hi[:, self.r:]
+
+    def q_boxes(self, qlo_d, qhi_d):
+        L = qlo_d.shape[0]
+        qlo = np.zeros((L, self.st.n))
+        qhi = np.zeros((L, self.st.n))
+        qlo[:, self.qidx], qhi[:, self.qidx] = qlo_d, qhi_d
+        return qlo, qhi
 
     def full_intervals(self, lo, hi):
-        """Full-parameter intervals ``(L, p)`` on leaves and the full thetas of corners+centre."""
+        """Full-parameter intervals ``(L, p)`` on x-leaves and the thetas of corners + centre."""
         L, r = lo.shape
         box = self.box
-        if box is None or box.n_uncertain == 0:
-            th = np.broadcast_to(self._theta0, (L, 1, self._theta0.size)).copy()
-            return th[:, 0], th[:, 0], th
+        if box is None or r == 0:
+            th = np.broadcast_to(self.theta0, (L, 1, self.theta0.size)).copy()
+            return th[:, 0].copy(), th[:, 0].copy(), th
         bits = ((np.arange(2 ** r)[:, None] >> np.arange(r)[None, :]) & 1).astype(bool)
         base = np.broadcast_to(box.center, (L, 2 ** r + 1, box.n_uncertain)).copy()
-        pts = np.where(bits[None], hi[:, None, :], lo[:, None, :])       # (L, 2^r, r)
-        base[:, :-1, self.rel] = pts
+        base[:, :-1, self.rel] = np.where(bits[None], hi[:, None, :], lo[:, None, :])
         base[:, -1, self.rel] = 0.5 * (lo + hi)
         th = box.full(base)                                               # (L, 2^r+1, p)
-        tlo = th[:, :-1].min(1)
-        thi = th[:, :-1].max(1)
+        tlo, thi = th[:, :-1].min(1), th[:, :-1].max(1)
         tied = self._tied
         tlo[:, tied] = tlo[:, tied] - _WIDEN_REL * np.abs(tlo[:, tied])   # ties are rounded products
         thi[:, tied] = thi[:, tied] + _WIDEN_REL * np.abs(thi[:, tied])
         return tlo, thi, th
 
-    def evaluate(self, lo, hi):
+    def vertex_matrices(self, lo, hi):
+        """Float vertex matrices ``(L, C, V, n, n)`` and the leaves' thetas."""
         st = self.st
-        tlo, thi, th = self.full_intervals(lo, hi)
-        mlo, mhi = _monomial_intervals_float(st.exponents, tlo, thi)      # (L, J)
-        vary = np.flatnonzero(self._vary)
-        C = 2 ** len(vary)
-        bits = ((np.arange(C)[:, None] >> np.arange(len(vary))[None, :]) & 1).astype(bool)
-        phi = np.broadcast_to(mlo[:, None, :], (lo.shape[0], C, mlo.shape[1])).copy()
-        phi[:, :, vary] = np.where(bits[None], mhi[:, None, vary], mlo[:, None, vary])
-        A = np.einsum("lcj,vjab->lcvab", phi, self.Bv)
-        ev = _extreme_eigs(A)
-        ub_max = ev[1].reshape(lo.shape[0], -1).max(1)
-        lb_min = ev[0].reshape(lo.shape[0], -1).min(1)
+        xlo, xhi, qlo_d, qhi_d = self.split_cols(lo, hi)
+        _, _, th = self.full_intervals(xlo, xhi)
+        phi = self.phi_corners(xlo, xhi)
+        if self.d == 0:
+            A = np.einsum("lcj,vjab->lcvab", phi, self.Bv_global)
+        else:
+            qlo, qhi = self.q_boxes(qlo_d, qhi_d)
+            Vl = _trig_vertices_leaves(st, self.N, qlo, qhi)               # (L, V, T)
+            A = np.einsum("lcj,lvt,jtab->lcvab", phi, Vl, st.K)
+        return A, th
+
+    def evaluate(self, lo, hi):
+        A, th = self.vertex_matrices(lo, hi)
+        L = lo.shape[0]
+        emin_v, emax_v = _extreme_eigs(A)
+        ub_max = emax_v.reshape(L, -1).max(1)
+        lb_min = emin_v.reshape(L, -1).min(1)
         # witnesses: real thetas (corners and centre of the leaf) at real configurations
-        Mw = self.manip.M(self.Q[None, None, :, :], th[:, :, None, :])    # (L, K, NQ, n, n)
-        ew = _extreme_eigs(Mw)
-        L, Kt, NQ = Mw.shape[:3]
-        emax = ew[1].reshape(L, -1)
-        emin = ew[0].reshape(L, -1)
+        if self.d == 0:
+            Q = np.broadcast_to(self.Q, (L,) + self.Q.shape)
+        else:
+            _, _, qlo_d, qhi_d = self.split_cols(lo, hi)
+            d = self.d
+            bits = ((np.arange(2 ** d)[:, None] >> np.arange(d)[None, :]) & 1).astype(bool)
+            pts = np.concatenate([np.where(bits[None], qhi_d[:, None], qlo_d[:, None]),
+                                  0.5 * (qlo_d + qhi_d)[:, None]], 1)      # (L, 2^d+1, d)
+            Q = np.zeros(pts.shape[:2] + (self.st.n,))
+            Q[..., self.qidx] = pts
+        Mw = self.manip.M(Q[:, None, :, :], th[:, :, None, :])           # (L, K, NQ, n, n)
+        ew_min, ew_max = _extreme_eigs(Mw)
+        NQ = Mw.shape[2]
+        emax, emin = ew_max.reshape(L, -1), ew_min.reshape(L, -1)
         imax, imin = emax.argmax(1), emin.argmin(1)
-        w_max = emax[np.arange(L), imax]
-        w_min = emin[np.arange(L), imin]
-        wit_max = [(th[l, imax[l] // NQ], self.Q[imax[l] % NQ]) for l in range(L)]
-        wit_min = [(th[l, imin[l] // NQ], self.Q[imin[l] % NQ]) for l in range(L)]
-        return ub_max, lb_min, w_max, w_min, wit_max, wit_min, (ev, tlo, thi)
+        ar = np.arange(L)
+        w_max, w_min = emax[ar, imax], emin[ar, imin]
+        wit_max = [(th[l, imax[l] // NQ], Q[l, imax[l] % NQ]) for l in range(L)]
+        wit_min = [(th[l, imin[l] // NQ], Q[l, imin[l] % NQ]) for l in range(L)]
+        return ub_max, lb_min, w_max, w_min, wit_max, wit_min, (emin_v, emax_v)
 
 
 def inertia_bounds(manipulator, box=None, *, nominal_only: bool = False, rel_gap: float = 0.005,
@@ -437,8 +672,8 @@ def inertia_bounds(manipulator, box=None, *, nominal_only: bool = False, rel_gap
         How the vertex bound is computed: closed-form eigenvalues (exact, default) or the SDP
         ``max t s.t. V_i - t I >= 0`` (and ``min s s.t. s I - V_i >= 0``) solved by Clarabel.
     max_leaves, time_budget, max_vertex_checks : int, float, int
-        Branch-and-bound budget (leaves, seconds, vertex matrices to re-verify in ball arithmetic).  On exhaustion the bounds are still certified;
-        only the gap is larger (reported).
+        Branch-and-bound budget (leaves, seconds, vertex matrices to re-verify in ball arithmetic).
+        On exhaustion the bounds are still certified; only the gap is larger (reported).
     polygon_sides : int, optional
         Sides of the polygon circumscribing each unit circle that carries both a cosine and a sine
         (default from ``rel_gap``).
@@ -447,6 +682,13 @@ def inertia_bounds(manipulator, box=None, *, nominal_only: bool = False, rel_gap
     -------
     InertiaBoundsResult
 
+    Notes
+    -----
+    Branching is over the relevant uncertain parameters and, when the trig arguments are coupled
+    (``q2``, ``q3``, ``q2 + q3`` for n >= 3), over the joint angles (each angle box maps to an arc of
+    every argument, enclosed by an interval of its cosine or by a polygon around the arc).  For
+    n = 2 the trig set is exact and only the parameters are split.
+
     References
     ----------
     Ahmed, Mary, Jasim, eqs. (18), (33)-(34) and (37).
@@ -454,63 +696,75 @@ def inertia_bounds(manipulator, box=None, *, nominal_only: bool = False, rel_gap
     t_start = time.perf_counter()
     if method not in ("eig", "sdp"):
         raise InputError("method", '"eig" or "sdp"', method)
-    if not (isinstance(rel_gap, (int, float)) and 0 < rel_gap < 1):
+    if isinstance(rel_gap, bool) or not (isinstance(rel_gap, (int, float)) and 0 < rel_gap < 1):
         raise InputError("rel_gap", "a number in (0, 1)", rel_gap)
     if box is not None and tuple(box.names) != tuple(manipulator.parameter_names):
         raise InputError("box", f"a box over {list(manipulator.parameter_names)}", list(box.names))
     st = _inertia_structure(manipulator)
-    n = st.n
     names = manipulator.parameter_names
     N = polygon_sides if polygon_sides is not None else _polygon_sides(rel_gap)
-    if not (isinstance(N, int) and N >= 3):
+    if isinstance(N, bool) or not (isinstance(N, int) and N >= 3):
         raise InputError("polygon_sides", "an integer >= 3", polygon_sides)
-    V_float, V_arb = _trig_vertices(st, N)
-    Q = _witness_configurations(st)
 
     use_box = box if (box is not None and not nominal_only) else None
-    theta0 = (box.nominal_theta if box is not None else manipulator.theta).astype(float)
-    # relevant uncertain dims: those that change some monomial
+    theta0 = np.array(box.nominal_theta if box is not None else manipulator.theta, dtype=float)
     rel_idx = np.zeros(0, dtype=int)
     if use_box is not None and use_box.n_uncertain:
         used = np.any(st.exponents > 0, axis=0)
         cols = []
         for i in range(use_box.n_uncertain):
-            x_lo = use_box.center.copy()
-            x_hi = use_box.center.copy()
+            x_lo, x_hi = use_box.center.copy(), use_box.center.copy()
             x_lo[i], x_hi[i] = use_box.lo[i], use_box.hi[i]
             d = use_box.full(np.stack([x_lo, x_hi]))
             if use_box.hi[i] > use_box.lo[i] and np.any((d[0] != d[1]) & used):
                 cols.append(i)
         rel_idx = np.array(cols, dtype=int)
-    lv = _Leaves(st, use_box, rel_idx, V_float, manipulator, Q)
-    lv._theta0 = theta0
-    # which monomials vary over the box
-    if use_box is not None and len(rel_idx):
-        tlo0, thi0, _ = lv.full_intervals(lv.root_lo[None], lv.root_hi[None])
-    else:
-        tlo0 = thi0 = theta0[None]
-        lv.box = None
-    mlo0, mhi0 = _monomial_intervals_float(st.exponents, tlo0, thi0)
-    lv._vary = (mhi0[0] > mlo0[0])
-    if int(lv._vary.sum()) > 14:
-        raise NumericalError(f"inertia_bounds: {int(lv._vary.sum())} uncertain monomials "
-                             "(> 14) give too many vertices; shrink the set of uncertain parameters")
+    q_idx = np.zeros(0, dtype=int) if st.separable else \
+        np.flatnonzero(np.any(st.circle_coeffs != 0, axis=0))
+    lv = _Leaves(st, manipulator, use_box if len(rel_idx) else None, rel_idx, q_idx, N, theta0,
+                 _witness_configurations(st))
+    n_vary = lv.U
+    if n_vary > 14:
+        raise NumericalError(f"inertia_bounds: {n_vary} uncertain power variables (> 14) give too many "
+                             "vertices; shrink the set of uncertain parameters")
+    r, d = lv.r, lv.d
+    per_leaf = (2 ** n_vary) * lv.n_trig_vertices
 
-    # ---------------- branch and bound over the leaves -----------------------------------------
-    r = len(rel_idx)
-    per_leaf = (2 ** int(lv._vary.sum())) * V_float.shape[0]
-    leaves_lo = lv.root_lo[None].copy().reshape(1, r)
-    leaves_hi = lv.root_hi[None].copy().reshape(1, r)
+    # ---------------- root leaves ---------------------------------------------------------------
+    x_lo = use_box.lo[rel_idx] if r else np.zeros(0)
+    x_hi = use_box.hi[rel_idx] if r else np.zeros(0)
+    n_q0 = 4 if d else 1
+    edges = np.linspace(_Q_ROOT[0], _Q_ROOT[1], n_q0 + 1)
+    qcells = list(itertools.product(range(n_q0), repeat=d))
+    leaves_lo = np.array([np.concatenate([x_lo, edges[list(c)]]) for c in qcells],
+                         dtype=float).reshape(len(qcells), r + d)
+    leaves_hi = np.array([np.concatenate([x_hi, edges[[k + 1 for k in c]]]) for c in qcells],
+                         dtype=float).reshape(len(qcells), r + d)
+    width0 = np.concatenate([np.where(x_hi > x_lo, x_hi - x_lo, 1.0), np.full(d, 2 * np.pi)])
+    # parameters entering M only linearly are exact at the u-box corners: never split them
+    split_ok = np.ones(r + d, dtype=bool)
+    for a in range(r):
+        split_ok[a] = any(e >= 2 for (aa, e) in lv.u_vars if aa == a)
     ub_max, lb_min, w_max, w_min, wmax_pts, wmin_pts, _ = lv.evaluate(leaves_lo, leaves_hi)
-    best_max = (w_max[0], wmax_pts[0])
-    best_min = (w_min[0], wmin_pts[0])
+    k1, k2 = int(w_max.argmax()), int(w_min.argmin())
+    best_max, best_min = (w_max[k1], wmax_pts[k1]), (w_min[k2], wmin_pts[k2])
+    if d:   # global witness grid once (cheap, improves the first gap)
+        th_v = use_box.full(use_box.vertices()) if use_box is not None else theta0[None]
+        Mw = manipulator.M(lv.Q[None], th_v[:, None])
+        emin, emax = _extreme_eigs(Mw)
+        i1, i2 = np.unravel_index(emax.argmax(), emax.shape), np.unravel_index(emin.argmin(), emin.shape)
+        if emax[i1] > best_max[0]:
+            best_max = (emax[i1], (th_v[i1[0]], lv.Q[i1[1]]))
+        if emin[i2] < best_min[0]:
+            best_min = (emin[i2], (th_v[i2[0]], lv.Q[i2[1]]))
+
+    # ---------------- branch and bound ----------------------------------------------------------
     iterations, exhausted = 0, False
-    width0 = np.where(lv.root_hi > lv.root_lo, lv.root_hi - lv.root_lo, 1.0)
-    while r > 0:
-        scale_max = abs(ub_max.max())
+    while r + d > 0:
+        scale_max = max(abs(ub_max.max()), 1e-300)
         scale_min = max(abs(best_min[0]), 1e-300)
         exc = np.maximum((ub_max - best_max[0]) / scale_max, (best_min[0] - lb_min) / scale_min)
-        relw = ((leaves_hi - leaves_lo) / width0).max(1)
+        relw = np.where(split_ok, (leaves_hi - leaves_lo) / width0, 0.0).max(1)
         todo = np.flatnonzero((exc > rel_gap) & (relw > 1e-4))
         if len(todo) == 0:
             break
@@ -522,14 +776,13 @@ def inertia_bounds(manipulator, box=None, *, nominal_only: bool = False, rel_gap
         todo = todo[np.argsort(-exc[todo])][:64]
         keep = np.setdiff1d(np.arange(len(leaves_lo)), todo)
         lo_s, hi_s = leaves_lo[todo], leaves_hi[todo]
-        dim = ((hi_s - lo_s) / width0).argmax(1)
-        mid = 0.5 * (lo_s[np.arange(len(todo)), dim] + hi_s[np.arange(len(todo)), dim])
-        a_hi = hi_s.copy()
-        a_hi[np.arange(len(todo)), dim] = mid
-        b_lo = lo_s.copy()
-        b_lo[np.arange(len(todo)), dim] = mid
-        new_lo = np.concatenate([lo_s, b_lo])
-        new_hi = np.concatenate([a_hi, hi_s])
+        ar = np.arange(len(todo))
+        dim = np.where(split_ok, (hi_s - lo_s) / width0, -1.0).argmax(1)
+        mid = 0.5 * (lo_s[ar, dim] + hi_s[ar, dim])
+        a_hi, b_lo = hi_s.copy(), lo_s.copy()
+        a_hi[ar, dim] = mid
+        b_lo[ar, dim] = mid
+        new_lo, new_hi = np.concatenate([lo_s, b_lo]), np.concatenate([a_hi, hi_s])
         res = lv.evaluate(new_lo, new_hi)
         leaves_lo = np.concatenate([leaves_lo[keep], new_lo])
         leaves_hi = np.concatenate([leaves_hi[keep], new_hi])
@@ -544,30 +797,36 @@ def inertia_bounds(manipulator, box=None, *, nominal_only: bool = False, rel_gap
     t_bb = time.perf_counter() - t_start
 
     # ---------------- candidate bounds (closed form or SDP) -------------------------------------
-    fin = lv.evaluate(leaves_lo, leaves_hi)
-    ev_all = fin[6][0]
+    A_all, _ = lv.vertex_matrices(leaves_lo, leaves_hi)
+    ev_min, ev_max = _extreme_eigs(A_all)
     sdp_stats = {}
     status_ok = True
     if method == "eig":
-        cand_max, cand_min = float(ev_all[1].max()), float(ev_all[0].min())
+        cand_max, cand_min = float(ev_max.max()), float(ev_min.min())
     else:
-        mats = _vertex_matrices_float(lv, leaves_lo, leaves_hi)
-        sdp = solve_vertex_eigen_sdp(mats)
+        sdp = solve_vertex_eigen_sdp(A_all.reshape(-1, st.n, st.n))
         sdp_stats = sdp["solver_stats"]
         status_ok = sdp["status"] == "optimal"
         cand_min, cand_max = sdp["t_min"], sdp["t_max"]
-        if not status_ok or not np.isfinite(cand_min) or not np.isfinite(cand_max):
-            cand_min = float(ev_all[0].min()) if not np.isfinite(cand_min) else cand_min
-            cand_max = float(ev_all[1].max()) if not np.isfinite(cand_max) else cand_max
+        if not (np.isfinite(cand_min) and np.isfinite(cand_max)):
+            status_ok = False
+            cand_min, cand_max = float(ev_min.min()), float(ev_max.max())
     scale = max(abs(cand_max), abs(cand_min), 1e-300)
     mu_max = cand_max + _SAFETY_REL * abs(cand_max) + _SAFETY_ABS * scale
     mu_min = cand_min - _SAFETY_REL * abs(cand_min) - _SAFETY_ABS * scale
-    margin_max = float(mu_max - ev_all[1].max())
-    margin_min = float(ev_all[0].min() - mu_min)
+    margin_max = float(mu_max - ev_max.max())
+    margin_min = float(ev_min.min() - mu_min)
 
     # ---------------- rigorous re-verification in Arb -------------------------------------------
     t_v = time.perf_counter()
-    ok, n_checked, fail = _verify_arb(lv, leaves_lo, leaves_hi, V_arb, mu_min, mu_max)
+    n_needed = len(leaves_lo) * per_leaf
+    if n_needed > 2 * max_vertex_checks:
+        ok, n_checked, fail = False, 0, (f"{n_needed} vertex matrices exceed the verification budget "
+                                         f"2*max_vertex_checks = {2 * max_vertex_checks}")
+        skipped = True
+    else:
+        ok, n_checked, fail = _verify_arb(lv, leaves_lo, leaves_hi, mu_min, mu_max)
+        skipped = False
     t_verify = time.perf_counter() - t_v
 
     def wit(best):
@@ -581,11 +840,13 @@ def inertia_bounds(manipulator, box=None, *, nominal_only: bool = False, rel_gap
                "min_vertex_margin_max": margin_max, "gap_min": gap_min, "gap_max": gap_max}
     stats = {"method": method, "solver": "CLARABEL" if method == "sdp" else "closed-form eigenvalues",
              "leaves": int(len(leaves_lo)), "iterations": iterations, "budget_exhausted": exhausted,
-             "relevant_parameters": [use_box.uncertain_names[i] for i in rel_idx] if use_box else [],
-             "uncertain_monomials": [m for m, v in zip(st.monomials, lv._vary) if v],
+             "relevant_parameters": [use_box.uncertain_names[i] for i in rel_idx] if r else [],
+             "branched_angles": [f"q{i + 1}" for i in q_idx],
+             "uncertain_monomials": [m for m, v in zip(st.monomials, lv.vary) if v],
+             "power_variables": [f"{use_box.uncertain_names[rel_idx[a]]}^{e}" for a, e in lv.u_vars],
              "trig_basis": list(st.basis), "polygon_sides": N if any(
                  c is not None and s is not None for _, c, s in st.circles) else None,
-             "trig_vertices": int(V_float.shape[0]), "vertex_matrices_checked": n_checked,
+             "trig_vertices_per_leaf": lv.n_trig_vertices, "vertex_matrices_checked": n_checked,
              "verification": "arb ball arithmetic, Sylvester criterion", "verified": ok,
              "time_branch_and_bound_s": round(t_bb, 4), "time_verify_s": round(t_verify, 4),
              "time_total_s": round(time.perf_counter() - t_start, 4)}
@@ -595,12 +856,17 @@ def inertia_bounds(manipulator, box=None, *, nominal_only: bool = False, rel_gap
     if not status_ok:
         status = "inaccurate"
         msg = f"SDP solver status {sdp_stats.get('status')!r} for {what}: bounds not certified"
+    elif skipped:
+        status = "not_certified"
+        msg = f"{what}: bounds not re-verified ({fail}); increase max_vertex_checks"
     elif not ok:
         status = "inaccurate"
         msg = f"ball-arithmetic re-check failed for {what} ({fail}): bounds not certified"
     elif not mu_min > 0:
         status = "not_certified"
-        msg = f"{what}: certified mu_min = {mu_min:.6g} <= 0 (positive definiteness not shown)"
+        msg = (f"{what}: certified mu_min = {mu_min:.6g} <= 0 (positive definiteness not shown; "
+               f"attained minimum {best_min[0]:.6g}" + ("; refinement budget exhausted" if exhausted else "")
+               + ")")
     else:
         status = "certified"
         msg = (f"{what}: {mu_min:.6g} I <= M <= {mu_max:.6g} I for all q"
@@ -613,79 +879,116 @@ def inertia_bounds(manipulator, box=None, *, nominal_only: bool = False, rel_gap
                                wit(best_min), wit(best_max), use_box is None)
 
 
-def _vertex_matrices_float(lv, lo, hi) -> np.ndarray:
-    st = lv.st
-    tlo, thi, _ = lv.full_intervals(lo, hi)
-    mlo, mhi = _monomial_intervals_float(st.exponents, tlo, thi)
-    vary = np.flatnonzero(lv._vary)
-    C = 2 ** len(vary)
-    bits = ((np.arange(C)[:, None] >> np.arange(len(vary))[None, :]) & 1).astype(bool)
-    phi = np.broadcast_to(mlo[:, None, :], (lo.shape[0], C, mlo.shape[1])).copy()
-    phi[:, :, vary] = np.where(bits[None], mhi[:, None, vary], mlo[:, None, vary])
-    A = np.einsum("lcj,vjab->lcvab", phi, lv.Bv)
-    return A.reshape(-1, st.n, st.n)
-
-
 def _pd_arb(A, n) -> bool:
-    """Sylvester: all leading principal minors of the ball matrix ``A`` certainly > 0."""
-    from flint import arb_mat
+    """Sylvester (n <= 2) / LDL^T pivots (n >= 3): the ball matrix ``A`` is certainly positive
+    definite (every symmetric matrix it encloses is)."""
     if n == 1:
         return bool(A[0][0] > 0)
     if n == 2:
         return bool(A[0][0] > 0) and bool(A[0][0] * A[1][1] - A[0][1] * A[1][0] > 0)
-    for k in range(1, n + 1):
-        if not bool(arb_mat([row[:k] for row in A[:k]]).det() > 0):
+    # LDL^T in ball arithmetic: every pivot certainly > 0  <=>  (all enclosed matrices) PD
+    W = [list(row) for row in A]
+    for k in range(n):
+        piv = W[k][k]
+        if not bool(piv > 0):
             return False
+        for i in range(k + 1, n):
+            f = W[i][k] / piv
+            for j in range(k + 1, i + 1):
+                W[i][j] = W[i][j] - f * W[j][k]
     return True
 
 
-def _verify_arb(lv, leaves_lo, leaves_hi, V_arb, mu_min, mu_max):
+def _verify_arb(lv, leaves_lo, leaves_hi, mu_min, mu_max):
     """Re-check ``V - mu_min I > 0`` and ``mu_max I - V > 0`` for every vertex of every leaf.
 
     Runs at a working precision high enough that products of the float leaf endpoints are exact
     (Arb's ``lower()``/``upper()`` of a non-exact ball are only 30-bit accurate).
     """
     from flint import ctx
+    xlo, xhi, _, _ = lv.split_cols(leaves_lo, leaves_hi)
     old = ctx.prec
-    ctx.prec = max(old, 64 * int(lv.st.exponents.sum(1).max(initial=1)) + 128)
-    try:
-        return _verify_arb_impl(lv, leaves_lo, leaves_hi, V_arb, mu_min, mu_max)
+    ctx.prec = max(old, 128 * int(lv.st.exponents.sum(1).max(initial=1)) + 128)
+    try:      # exact corner values of the monomials (the matrix sums below may round: still rigorous)
+        phis = _phi_corners_arb(lv, xlo, xhi)
     finally:
         ctx.prec = old
+    return _verify_arb_impl(lv, leaves_lo, leaves_hi, mu_min, mu_max, phis)
 
 
-def _verify_arb_impl(lv, leaves_lo, leaves_hi, V_arb, mu_min, mu_max):
+def _phi_corners_arb(lv, xlo, xhi):
+    """Per leaf, the list over ``u``-corners of the monomial values (Arb, exact)."""
     from flint import arb
     st = lv.st
+    J = st.exponents.shape[0]
+    c0 = []
+    for j in range(J):
+        c = arb(1)
+        for k in np.flatnonzero(st.exponents[j]):
+            e = int(st.exponents[j, k])
+            if lv._src[k] >= 0:
+                base = arb(float(lv._fac[k]))
+            elif lv._const_src[k][0] == "theta":
+                base = arb(float(lv.theta0[k]))
+            else:
+                _, s_idx, f = lv._const_src[k]
+                base = arb(float(f)) * arb(float(lv.theta0[s_idx]))
+            c = c * base ** e
+        c0.append(c)
+    out = []
+    for l in range(xlo.shape[0]):
+        ends = [(arb(float(xlo[l, a])) ** e, arb(float(xhi[l, a])) ** e) for a, e in lv.u_vars]
+        corners = []
+        for bits in itertools.product((0, 1), repeat=lv.U):
+            phi = []
+            for j in range(J):
+                v = c0[j]
+                for u in lv.u_terms[j]:
+                    v = v * ends[u][bits[u]]
+                phi.append(v)
+            corners.append(phi)
+        out.append(corners)
+    return out
+
+
+def _arb_B(st, rows):
+    """``B_j(v) = sum_t b_t(v) K_jt`` in Arb for each trig vertex row (upper triangles)."""
+    from flint import arb
     n, J = st.n, st.exponents.shape[0]
-    # B_j(v) in Arb
     Kb = [[[[arb(p) / q for (p, q) in row] for row in mat] for mat in tt] for tt in st.K_exact]
-    Bv = []
-    for vrow in V_arb:
+    out = []
+    for vrow in rows:
         Bj = []
         for j in range(J):
             mat = [[arb(0)] * n for _ in range(n)]
             for t in range(len(st.basis)):
-                if not any(st.K[j, t].ravel()):
+                if not np.any(st.K[j, t]):
                     continue
                 for a in range(n):
                     for b in range(a, n):
                         if st.K[j, t, a, b] != 0:
                             mat[a][b] = mat[a][b] + vrow[t] * Kb[j][t][a][b]
             Bj.append(mat)
-        Bv.append(Bj)
-    tlo, thi, _ = lv.full_intervals(leaves_lo, leaves_hi)
-    vary = list(np.flatnonzero(lv._vary))
+        out.append(Bj)
+    return out
+
+
+def _verify_arb_impl(lv, leaves_lo, leaves_hi, mu_min, mu_max, phis_all):
+    from flint import arb
+    st = lv.st
+    n, J = st.n, st.exponents.shape[0]
+    _, _, qlo_d, qhi_d = lv.split_cols(leaves_lo, leaves_hi)
+    if lv.d == 0:
+        B_glob = _arb_B(st, _trig_vertices_arb(st, lv.N, np.full(st.n, _Q_ROOT[0]),
+                                               np.full(st.n, _Q_ROOT[1])))
+    else:
+        qlo, qhi = lv.q_boxes(qlo_d, qhi_d)
+    nz = [j for j in range(J) if np.any(st.K[j])]
     mu_lo, mu_hi = arb(float(mu_min)), arb(float(mu_max))
-    nz = [j for j in range(J)]
     count = 0
     for l in range(len(leaves_lo)):
-        mons = _monomial_intervals_arb(st.exponents, tlo[l], thi[l])
-        for bits in itertools.product((0, 1), repeat=len(vary)):
-            phi = [mons[j][0] for j in range(J)]
-            for j, bit in zip(vary, bits):
-                if bit:
-                    phi[j] = mons[j][1]
+        Bv = B_glob if lv.d == 0 else _arb_B(st, _trig_vertices_arb(st, lv.N, qlo[l], qhi[l]))
+        for phi in phis_all[l]:
             for Bj in Bv:
                 A = [[arb(0)] * n for _ in range(n)]
                 for a in range(n):

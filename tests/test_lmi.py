@@ -114,16 +114,20 @@ def test_sdp_method_agrees_with_closed_form(paper):
     np.testing.assert_allclose([sdp.mu_min, sdp.mu_max], [eig.mu_min, eig.mu_max], rtol=1e-7)
 
 
-def test_three_link_bounds_are_sound():
+@pytest.mark.slow
+def test_three_link_bounds_are_sound_and_tight():
+    """n = 3: coupled trig arguments (q2, q3, q2 + q3) need branching over the joint angles."""
     arm = planar_arm([3.0, 2.0, 1.0], [0.6, 0.5, 0.4], coms=[0.3, 0.25, 0.2], inertias=[0.05, 0.03, 0.01])
     box = ParameterBox.relative(arm, 0.1, params=["m1", "m2", "m3"])
-    res = inertia_bounds(arm, box, time_budget=3.0, max_vertex_checks=20_000)
-    assert res.status in ("certified", "not_certified")        # re-verified either way
+    res = inertia_bounds(arm, box)
+    assert res.status == "certified" and res.solver_stats["branched_angles"] == ["q2", "q3"]
     rng = np.random.default_rng(3)
-    th = box.full(np.concatenate([box.vertices(), box.sample(rng, 200)]))
-    q = rng.uniform(-np.pi, np.pi, (300, 3))
+    th = box.full(np.concatenate([box.vertices(), box.sample(rng, 100)]))
+    g = np.linspace(0, 2 * np.pi, 73)
+    q = np.stack(np.meshgrid([0.0], g, g, indexing="ij"), -1).reshape(-1, 3)
     ev = np.linalg.eigvalsh(arm.M(q[None], th[:, None]))
     assert ev.min() >= res.mu_min and ev.max() <= res.mu_max
+    assert (ev.min() - res.mu_min) / ev.min() <= TIGHT and (res.mu_max - ev.max()) / ev.max() <= TIGHT
 
 
 def test_nonpositive_bound_is_not_certified_and_bad_input():
