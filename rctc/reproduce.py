@@ -271,8 +271,8 @@ def reproduce_paper(*, interpretations=None, dt: float = 1e-4, k: float = 15.0,
                                      "max_abs_rho": res.max_abs_rho[0].tolist(),
                                      "peak_tau": res.peak_tau[0].tolist(),
                                      "reaching_time": float(res.reaching_time[0])}
-        tables = [{"name": tb, "title": _TABLE_TITLES[tb], "rows": _rows(tb, iae[tb])}
-                  for tb in ("table1", "table2")]
+        tables = [{"name": tb, "title": _TABLE_TITLES[tb], "interpretation": it.name,
+                   "rows": _rows(tb, iae[tb])} for tb in ("table1", "table2")]
         logs = [abs(np.log(max(row["iae"], 1e-6) / row["paper"])) for tb in tables
                 for row in tb["rows"]]
         runs.append({"name": it.name, "interpretation": it.to_dict() | {"factors": factors},

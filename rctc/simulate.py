@@ -31,9 +31,15 @@ sampled and held the same way in both modes.
 Backends
 --------
 ``backend="c"``: C code generated once per model structure from the symbolic model
-(``sympy.cse`` of ``M`` and ``C dq + G + F``, with a small LU solve), compiled with the system C
-compiler into a cache directory and called through ``ctypes``; samples run in parallel with
-OpenMP.  The whole time loop, the metrics and ``rho`` run in C.  ``backend="numpy"``: the same
+(``sympy.cse`` of ``M`` and ``C dq + G + F`` with sin/cos of sums of joint angles expanded, so that
+one ``sincos`` per joint serves plant, nominal model and ``rho``; closed-form 2x2 solve or a small
+LU), compiled with the system C compiler (``-O3 -march=native``) into a cache directory
+(``$RCTC_CACHE_DIR`` or ``$TMPDIR/rctc-kernels-<uid>``) and called through ``ctypes``.  The whole
+time loop, the metrics and ``rho`` run in C.  Default ``kernel="lanes"``: blocks of 8 samples
+advance together in structure-of-arrays layout, which the compiler vectorises (SIMD across the
+batch); blocks run in parallel with OpenMP.  Inside a step, sin/cos at the RK4 stages come from the
+addition theorem around the sample instant (Taylor series of the small increment, exact to
+round-off); ``kernel="scalar"`` is the one-sample-at-a-time reference.  ``backend="numpy"``: the same
 algorithm vectorised over the batch with NumPy (lambdified fused expressions, closed-form 2x2
 solve).  ``backend="auto"`` uses C when a compiler works, else NumPy.  Both give the same numbers
 to round-off (tested).
@@ -1427,9 +1433,19 @@ def _simulate_numpy(plant, nominal, controller, theta, th0, des, dist_mode, dist
     return met, x, status, rec
 
 
-def rho_along(problem, result: SimulationResult, index: int = 0, *, theta_true=None):
-    """``rho(t)`` of one recorded run evaluated with ``rctc.bound.rho_numeric`` if available
-    (independent re-computation), else the kernel's recorded values.  Shape ``(n_rec, n)``."""
+def rho_along(problem, result: SimulationResult, theta_true, index: int = 0) -> np.ndarray:
+    """``rho(t)`` of one recorded run re-evaluated by ``rctc.bound.rho_numeric`` (an independent
+    implementation) when that module is available, else the kernel's recorded values.
+
+    Parameters
+    ----------
+    theta_true : (p,) array
+        The full parameter vector of run ``index``.
+
+    Returns
+    -------
+    (n_rec, n) array [N m] (without ``tau_d``: add the disturbance if there was one).
+    """
     if result.e is None:
         raise InputError("result", "a SimulationResult with record=True", "record=False")
     try:
@@ -1437,7 +1453,9 @@ def rho_along(problem, result: SimulationResult, index: int = 0, *, theta_true=N
     except ImportError:
         return result.rho[:, index, :]
     th = np.asarray(theta_true, dtype=float)
-    return rho_numeric(problem, th, result.t, result.e[:, index], result.de[:, index])
+    n = result.e.shape[-1]
+    return rho_numeric(problem, th, result.t, result.e[:, index], result.de[:, index],
+                       sigma=np.sign(result.dq[:, index]), tau_d=np.zeros((result.t.size, n)))
 
 
 def rho_on_trajectory(problem, theta_true, t, *, plant: DynamicsExpressions | None = None,

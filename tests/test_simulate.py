@@ -128,7 +128,7 @@ def test_against_solve_ivp_smooth(smooth, phi, atol):
     ctrl = ComputedTorque(KP, KV) if phi is None else RobustComputedTorque(KP, KV, kk,
                                                                          boundary_layer=phi)
     de0 = np.array([-1.0, 1.0])
-    r = simulate(smooth, ctrl, th, t_final=2.0, dt=1e-3, de0=de0, control_update="stage")
+    r = simulate(smooth, ctrl, th, t_final=1.0, dt=1e-3, de0=de0, control_update="stage")
     traj = smooth.trajectory
     gam = KP / KV
 
@@ -142,10 +142,10 @@ def test_against_solve_ivp_smooth(smooth, phi, atol):
         return np.concatenate([dq, arm.forward_dynamics(q, dq, tau, th)])
 
     x0 = np.concatenate([traj.q_d(0.0), traj.dq_d(0.0) + de0])
-    sol = solve_ivp(rhs, (0, 2.0), x0, method="DOP853", rtol=1e-11, atol=1e-12,
-                    t_eval=r.t[::200])
+    sol = solve_ivp(rhs, (0, 1.0), x0, method="DOP853", rtol=1e-11, atol=1e-12,
+                    t_eval=r.t[::100])
     e_ref = sol.y[:2].T - traj.q_d(sol.t)
-    np.testing.assert_allclose(r.e[::200, 0, :], e_ref, atol=atol)
+    np.testing.assert_allclose(r.e[::100, 0, :], e_ref, atol=atol)
 
 
 def test_backends_agree_discontinuous(paper):

@@ -1,0 +1,72 @@
+"""Tests of rctc.reproduce (paper's Tables 1-2): JSON shape, the printed model, CLI exit codes.
+
+References: the paper's Tables 1-2 (numbers copied in PAPER_TABLES) and eq. (37) for the printed
+model; the CTC law does not depend on k, so its IAE is the same in readings that differ only in k.
+"""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import sympy as sp
+
+from rctc.cli import main
+from rctc.model import derive_dynamics
+from rctc.reproduce import INTERPRETATIONS, PAPER_TABLES, printed_model, reproduce_paper
+
+
+def test_paper_tables_as_printed():
+    assert PAPER_TABLES["table1"]["Proposed"] == (0.3464, 0.0419)
+    assert PAPER_TABLES["table1"]["CTC"] == (2.1859, 1.7772)
+    assert PAPER_TABLES["table2"]["Proposed"] == (0.4679, 0.0485)
+    assert PAPER_TABLES["table2"]["CTC"] == (2.7099, 2.2542)
+
+
+def test_printed_model_vs_derived():
+    """eq. (37): M and G equal the Euler-Lagrange ones (point masses, lc = l); C dq does not:
+    printed C dq = [-4h dq1 dq2 - (m1/m2) h dq2^2, 2h dq1^2] with h = m2 l1 l2 sin q2."""
+    pm, sd = printed_model(), derive_dynamics(2)
+    th = dict(zip(sd.parameter_names, sd.theta))
+    sub = {th["lc1"]: th["l1"], th["lc2"]: th["l2"], th["I1"]: 0, th["I2"]: 0}
+    assert sp.simplify(pm.M - sd.M.subs(sub)) == sp.zeros(2, 2)
+    assert sp.simplify(pm.G - sd.G) == sp.zeros(2, 1)
+    h = th["m2"] * th["l1"] * th["l2"] * sp.sin(sd.q[1])
+    dq1, dq2 = sd.dq
+    Cdq = pm.C * sp.Matrix(sd.dq)
+    expected = sp.Matrix([-4 * h * dq1 * dq2 - th["m1"] / th["m2"] * h * dq2 ** 2, 2 * h * dq1 ** 2])
+    assert sp.simplify(Cdq - expected) == sp.zeros(2, 1)
+    derived = (sd.C * sp.Matrix(sd.dq)).subs(sub)
+    assert sp.simplify(derived - sp.Matrix([-2 * h * dq1 * dq2 - h * dq2 ** 2, h * dq1 ** 2])) \
+        == sp.zeros(2, 1)
+
+
+def test_reproduce_json_shape_and_consistency():
+    chosen = [i for i in INTERPRETATIONS if i.name in ("C_plus15_at_rest", "K_at_rest_k_certified")]
+    res = reproduce_paper(interpretations=chosen, dt=5e-4)
+    d = json.loads(json.dumps(res.to_dict()))
+    assert [t["name"] for t in d["tables"]] == ["table1", "table2"]
+    for t in d["tables"]:
+        assert len(t["rows"]) == 4
+        for row in t["rows"]:
+            assert row["paper"] == PAPER_TABLES[t["name"]][row["controller"]][row["link"] - 1]
+            assert np.isfinite(row["iae"]) and row["iae"] >= 0
+    runs = {r["name"]: r for r in d["interpretations"]}
+    ctc = lambda r: [row["iae"] for t in r["tables"] for row in t["rows"] if row["controller"] == "CTC"]  # noqa: E731
+    # CTC does not depend on k: identical in both readings
+    np.testing.assert_allclose(ctc(runs["C_plus15_at_rest"]), ctc(runs["K_at_rest_k_certified"]))
+    # with k above k* the proposed law beats CTC on both links; with k = 15 it does not on link 1
+    prop_k = [row["iae"] for row in runs["K_at_rest_k_certified"]["tables"][0]["rows"][:2]]
+    assert prop_k[0] < 0.5 * ctc(runs["K_at_rest_k_certified"])[0]
+    assert prop_k[1] < 0.1 * ctc(runs["K_at_rest_k_certified"])[1]
+    assert d["closest"] == min(d["interpretations"], key=lambda r: r["score"])["name"]
+
+
+def test_cli_reproduce(tmp_path, capsys):
+    out = tmp_path / "r.json"
+    assert main(["reproduce", "--json", str(out), "--dt", "5e-4",
+                 "--interpretation", "A_plus15"]) == 0
+    d = json.loads(out.read_text())
+    assert d["tables"][0]["rows"][0]["controller"] == "Proposed"
+    assert main(["reproduce", "--interpretation", "nope"]) == 2
+    assert "interpretation" in capsys.readouterr().err
