@@ -131,12 +131,26 @@ def bench_arm(arm, *, batch: int, single: int, repeat: int, seed: int = 0) -> di
     ddq = arm.forward_dynamics(q, dq, tau, th)
     ddq_pin = np.array([pin.aba(model, data, q[i], dq[i], tau[i]) for i in range(batch)])
     ddq_ca = np.array(fmap(qT, dqT, tauT, thB)).T
+    # the other quantities of the cross-check, on the same states (tests/test_model.py does the
+    # same at 200 states per arm with several parameter sets)
+    from derivations.pinocchio_reference import pinocchio_dynamics
+    ddq_id = rng.uniform(-10, 10, (batch, n))
+    M, C, G = arm.M(q, th), arm.C(q, dq, th), arm.G(q, th)
+    tau_id = arm.inverse_dynamics(q, dq, ddq_id, th)
+    cross = {"M": 0.0, "C": 0.0, "G": 0.0, "rnea": 0.0}
+    for i in range(batch):
+        ref = pinocchio_dynamics(model, data, q[i], dq[i], ddq=ddq_id[i])
+        cross["M"] = max(cross["M"], float(np.abs(M[i] - ref["M"]).max()))
+        cross["C"] = max(cross["C"], float(np.abs(C[i] - ref["C"]).max()))
+        cross["G"] = max(cross["G"], float(np.abs(G[i] - ref["G"]).max()))
+        cross["rnea"] = max(cross["rnea"], float(np.abs(tau_id[i] - ref["rnea"]).max()))
     return {
         "name": arm.name, "n": n, "batch": batch, "single_calls": k,
         "evals_per_s": {name: 1 / t for name, t in per_state.items()},
         "ratio_batched_numpy_over_pinocchio_single": t_pin1 / t_npB,
         "max_abs_diff_vs_aba": float(np.abs(ddq - ddq_pin).max()),
         "max_abs_diff_casadi_vs_numpy": float(np.abs(ddq - ddq_ca).max()),
+        "max_abs_diff_vs_pinocchio": cross,
         "versions": {"pinocchio": pin.__version__, "casadi": ca.__version__},
     }
 
@@ -153,7 +167,7 @@ def render(results: list, derive: dict, args) -> str:
     cmd = f"{SCRIPT} --batch {args.batch} --single {args.single} --repeat {args.repeat}"
     v = results[0]["versions"]
     L = ["## Forward dynamics throughput and derivation time (`analysis/bench_dynamics.py`)", "",
-         f"Command: `{cmd}` (every number in the first two tables comes from this one run). "
+         f"Command: `{cmd}` (every number in the first three tables comes from this one run). "
          f"Machine: {cpu}, {os.cpu_count()} cores; Python {platform.python_version()}, "
          f"NumPy {np.__version__}, CasADi {v['casadi']}, Pinocchio {v['pinocchio']}. "
          f"1-min load average {args.load[0][0]:.1f} at start, {args.load[1][0]:.1f} at end "
@@ -178,6 +192,15 @@ def render(results: list, derive: dict, args) -> str:
         L.append(f"| {r['name']} (n = {r['n']}) | {ratio:.1f}x ({'met' if ratio >= 10 else 'NOT met'}) "
                  f"| {r['max_abs_diff_vs_aba']:.2e} ({r['batch']} states) | "
                  f"{r['max_abs_diff_casadi_vs_numpy']:.2e} |")
+    L += ["", f"Cross-check against Pinocchio on the same {results[0]['batch']} states (ddq ~ U(-10, 10) "
+          "for inverse dynamics): max abs difference (issue 2 tolerance 1e-9):", "",
+          "| arm | M vs `crba` [kg m²] | C vs `computeCoriolisMatrix` | G vs `computeGeneralizedGravity` "
+          "[N m] | inverse dynamics vs `rnea` [N m] | forward dynamics vs `aba` [rad/s²] |",
+          "|---|---|---|---|---|---|"]
+    for r in results:
+        x = r["max_abs_diff_vs_pinocchio"]
+        L.append(f"| {r['name']} (n = {r['n']}) | {x['M']:.1e} | {x['C']:.1e} | {x['G']:.1e} | "
+                 f"{x['rnea']:.1e} | {r['max_abs_diff_vs_aba']:.1e} |")
     L += ["", "Derivation (`derive_dynamics(n)`, SymPy Euler–Lagrange + Christoffel + regressor) and "
           "compilation (`planar_arm(...)`: NumPy lambdify + CasADi Functions), each in a fresh "
           "interpreter (no warm cache); once per structure n, shared by every parameter set:", "",

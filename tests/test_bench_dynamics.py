@@ -26,6 +26,7 @@ def test_bench_arm_small(bench):
         r = bench.bench_arm(arm, batch=300, single=20, repeat=1)
         assert r["max_abs_diff_vs_aba"] <= 1e-9            # issue 2 tolerance vs Pinocchio
         assert r["max_abs_diff_casadi_vs_numpy"] <= 1e-9
+        assert max(r["max_abs_diff_vs_pinocchio"].values()) <= 1e-9
         assert all(v > 0 for v in r["evals_per_s"].values())
 
 
