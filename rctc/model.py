@@ -650,6 +650,9 @@ def planar_arm(masses: Sequence[float], lengths: Sequence[float], coms: Sequence
                coulomb: Sequence[float] | None = None, gravity: float = 9.81,
                name: str = "planar_arm") -> Manipulator:
     """Build a planar arm from per-link sequences (see :class:`Link` for units and defaults)."""
+    for nm, x in (("masses", masses), ("lengths", lengths)):
+        if np.ndim(x) != 1 or len(x) < 1:
+            raise InputError(nm, "a non-empty sequence with one value per link", x)
     n = len(masses)
     if len(lengths) != n:
         raise InputError("lengths", f"{n} values (one per link, like masses)", list(lengths))
@@ -657,8 +660,8 @@ def planar_arm(masses: Sequence[float], lengths: Sequence[float], coms: Sequence
     def col(x, nm, default):
         if x is None:
             return [default] * n
-        if len(x) != n:
-            raise InputError(nm, f"{n} values (one per link)", list(x))
+        if np.ndim(x) != 1 or len(x) != n:
+            raise InputError(nm, f"{n} values (one per link)", x)
         return list(x)
 
     cs = col(coms, "coms", None)
