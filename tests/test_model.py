@@ -345,3 +345,10 @@ def test_fused_forward_dynamics_equals_the_textbook_formula(make):
     bad = arm.params(m1=-50.0)
     np.testing.assert_allclose(arm.forward_dynamics(q, dq, tau, bad), ref(bad), rtol=1e-9, atol=1e-9)
     assert arm.forward_dynamics(q[0], dq[0], tau[0]).shape == (n,)
+
+
+def test_planar_arm_sequence_arguments_are_checked():
+    _raises(lambda: planar_arm(5.0, 1.0), "masses", "sequence", "5.0")
+    _raises(lambda: planar_arm([], []), "masses", "non-empty")
+    _raises(lambda: planar_arm((1.0, 2.0), (1.0, 1.0), coms=0.5), "coms", "2 values", "0.5")
+    _raises(lambda: planar_arm((1.0, 2.0), (1.0, 1.0), viscous=[1.0]), "viscous", "2 values")
