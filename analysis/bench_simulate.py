@@ -8,9 +8,9 @@ Writes the ``bench_simulate`` section of ``reports/benchmarks.md`` (``analysis/_
 write_section``) and prints it.  All in one run, paper arm (``Problem.paper()``), 2-link,
 parameter sets drawn uniformly from the +-15 % box (seeded), ``dt = 1e-3`` s:
 
-* ``rctc.simulate`` C kernel, robust law (sign, sampled and held), batched over ``--batch`` sets,
-  1 and 2 OpenMP threads, with and without the per-sample ``rho`` evaluation; the CTC law with
-  the control re-evaluated per RK4 stage;
+* ``rctc.simulate`` C kernel, robust law (sign, sampled and held), batched over ``--batch`` sets:
+  the lane-vectorised kernel (default) and the scalar one, 1 and 2 OpenMP threads, with and
+  without the per-sample ``rho`` evaluation; the CTC law with the control re-evaluated per stage;
 * the NumPy backend of the same algorithm (fused lambdified expressions, closed-form 2x2 solve);
 * a plain RK4 on the generic ``Manipulator`` NumPy functions (``M, C, G, F`` + ``np.linalg.solve``);
 * a Python loop over samples and steps calling Pinocchio ``rnea`` (controller) and ``aba`` (plant,
@@ -189,12 +189,12 @@ def main(argv=None) -> int:
 
     robust = RobustComputedTorque(KP, KV, K)
     simulate(P, robust, theta[:4], t_final=0.01, dt=dt, record=False)  # compile / warm up
-    for thr in (1, 2):
-        for tr in (True, False):
-            w, c, r = _timed(lambda: simulate(P, robust, theta, t_final=T, dt=dt, record=False,
-                                              threads=thr, track_rho=tr), args.repeat)
-            add(f"rctc C kernel, robust sign law, ZOH, {thr} thread(s)"
-                + ("" if tr else ", rho off"), args.batch, args.steps, w, c)
+    for kern, thr, tr in (("lanes", 1, True), ("lanes", 2, True), ("lanes", 2, False),
+                          ("scalar", 1, True), ("scalar", 2, True)):
+        w, c, r = _timed(lambda: simulate(P, robust, theta, t_final=T, dt=dt, record=False,
+                                          threads=thr, track_rho=tr, kernel=kern), args.repeat)
+        add(f"rctc C kernel ({kern}), robust sign law, ZOH, {thr} thread(s)"
+            + ("" if tr else ", rho off"), args.batch, args.steps, w, c)
     Ps = smooth_problem()
     theta_s = Ps.box.full(Ps.box.sample(rng, args.batch))
     w, c, r_ctc = _timed(lambda: simulate(Ps, ComputedTorque(KP, KV), theta_s, t_final=T, dt=dt,
@@ -228,8 +228,8 @@ def main(argv=None) -> int:
     ivp_per_traj = w_ivp / n_ivp
     load1 = os.getloadavg()
 
-    best_c = max(r[5] for r in rows if r[0].startswith("rctc C kernel, robust"))
-    best_c_cpu = max(r[6] for r in rows if r[0].startswith("rctc C kernel, robust"))
+    best_c = max(r[5] for r in rows if r[0].startswith("rctc C kernel (lanes)"))
+    best_c_cpu = max(r[6] for r in rows if r[0].startswith("rctc C kernel (lanes)"))
     lines = [
         "## Closed-loop simulation throughput (analysis/bench_simulate.py)",
         "",
@@ -251,10 +251,13 @@ def main(argv=None) -> int:
                      f"{note} |")
     lines += [
         "",
-        f"* Best C-kernel throughput: **{best_c:.3g} sample-steps/s** wall "
-        f"({best_c_cpu:.3g} per CPU-second; target 1e7 on 2 cores).",
-        f"* Per trajectory (smooth CTC, paper arm without Coulomb friction, T = {T:g} s): solve_ivp {ivp_per_traj * 1e3:.1f} ms, rctc "
-        f"batched {c_ctc_per_traj * 1e6:.1f} µs -> **{ivp_per_traj / c_ctc_per_traj:.0f}x** "
+        f"* Best C-kernel (lanes) throughput: **{best_c:.3g} sample-steps/s** wall, "
+        f"**{best_c_cpu:.3g} per CPU-second** (one core); target 1e7 on 2 cores.  The wall figure "
+        f"is what this shared machine gave during the run (load average above); with both cores "
+        f"free the 2-thread wall rate approaches 2x the per-CPU-second rate.",
+        f"* Per trajectory (smooth CTC, paper arm without Coulomb friction, T = {T:g} s): "
+        f"solve_ivp {ivp_per_traj * 1e3:.1f} ms, rctc batched {c_ctc_per_traj * 1e6:.1f} µs -> "
+        f"**{ivp_per_traj / c_ctc_per_traj:.0f}x** "
         f"(target >= 100x); max difference of the final (e, de) between the two: {ivp_diff:.2e}.",
         f"* Pinocchio loop vs rctc (same 4 parameter sets, {n_pin} steps, robust law): max "
         f"difference of the final e: {pin_diff:.2e} rad.",

@@ -759,32 +759,42 @@ void rctc_simulate_lanes(int B, int nsteps, double dt, double t0, int zoh, int k
                         td1[k] = dist[(size_t)(2 * n + 2) * N + i];
                     }} else {{ tdh[k] = td; td1[k] = td; }}
                 }}
-            /* metrics at t_n (alive lanes only) */
-            for (int i = 0; i < N; ++i)
+            /* metrics at t_n (alive lanes only; branch-free so that it vectorises) */
+            double alv[LANES];
+            for (int l = 0; l < LANES; ++l) alv[l] = alive[l] ? 1.0 : 0.0;
+            const int tail = n >= tail_start, first = n == 0;
+            for (int i = 0; i < N; ++i) {{
+                double *M0m = m + (0 * N + i) * LANES, *M1m = m + (1 * N + i) * LANES;
+                double *M2m = m + (2 * N + i) * LANES, *M3m = m + (3 * N + i) * LANES;
+                double *M4m = m + (4 * N + i) * LANES, *M5m = m + (5 * N + i) * LANES;
+                double *M6m = m + (6 * N + i) * LANES, *M7m = m + (7 * N + i) * LANES;
+                double *M8m = m + (8 * N + i) * LANES, *M9m = m + (9 * N + i) * LANES;
+                double *M10m = m + (10 * N + i) * LANES, *M11m = m + (11 * N + i) * LANES;
+                const double st = stol[i], gi = gam[i];
+#pragma omp simd
                 for (int l = 0; l < LANES; ++l) {{
-                    if (!alive[l]) continue;
                     const int k = i * LANES + l;
-                    double *mm = m + l;  /* m[(j * N + i) * LANES + l] */
-#define MET(j) mm[((j) * N + i) * LANES]
-                    double ae = fabs(x[i * LANES + l]), ade = fabs(x[(N + i) * LANES + l]);
-                    double S = gam[i] * x[i * LANES + l] + x[(N + i) * LANES + l], aS = fabs(S);
-                    if (n > 0) {{
-                        MET(0) += 0.5 * dt * (ae + ae_prev[k]);
-                        MET(1) += 0.5 * dt * (ae * ae + ae_prev[k] * ae_prev[k]);
-                        MET(2) += 0.5 * dt * (t * ae + (t - dt) * ae_prev[k]);
-                        MET(8) += fabs(tau[k] - tau_prev[k]);
-                        if (S * S_prev[k] < 0) MET(9) += 1.0;
+                    const double a = alv[l];
+                    const double ae = fabs(x[k]), ade = fabs(x[(N + i) * LANES + l]);
+                    const double S = gi * x[k] + x[(N + i) * LANES + l], aS = fabs(S);
+                    const double at = fabs(tau[k]), ar = fabs(rho[k]);
+                    if (!first) {{
+                        M0m[l] += a * 0.5 * dt * (ae + ae_prev[k]);
+                        M1m[l] += a * 0.5 * dt * (ae * ae + ae_prev[k] * ae_prev[k]);
+                        M2m[l] += a * 0.5 * dt * (t * ae + (t - dt) * ae_prev[k]);
+                        M8m[l] += a * fabs(tau[k] - tau_prev[k]);
+                        M9m[l] += (a > 0.0 && S * S_prev[k] < 0) ? 1.0 : 0.0;
                     }}
-                    if (ae > MET(3)) MET(3) = ae;
-                    if (ade > MET(4)) MET(4) = ade;
-                    if (aS > MET(5)) MET(5) = aS;
-                    if (n >= tail_start && aS > MET(6)) MET(6) = aS;
-                    if (aS > stol[i]) MET(7) = t;
-                    if (fabs(tau[k]) > MET(10)) MET(10) = fabs(tau[k]);
-                    if (fabs(rho[k]) > MET(11)) MET(11) = fabs(rho[k]);
-#undef MET
+                    M3m[l] = (a > 0.0 && ae > M3m[l]) ? ae : M3m[l];
+                    M4m[l] = (a > 0.0 && ade > M4m[l]) ? ade : M4m[l];
+                    M5m[l] = (a > 0.0 && aS > M5m[l]) ? aS : M5m[l];
+                    M6m[l] = (tail && a > 0.0 && aS > M6m[l]) ? aS : M6m[l];
+                    M7m[l] = (a > 0.0 && aS > st) ? t : M7m[l];
+                    M10m[l] = (a > 0.0 && at > M10m[l]) ? at : M10m[l];
+                    M11m[l] = (a > 0.0 && ar > M11m[l]) ? ar : M11m[l];
                     ae_prev[k] = ae; S_prev[k] = S; tau_prev[k] = tau[k];
                 }}
+            }}
             if (record_every > 0 && n % record_every == 0 && n / record_every < nrec) {{
                 for (int l = 0; l < LANES; ++l) {{
                     int b = blk * LANES + l;

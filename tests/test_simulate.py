@@ -324,3 +324,25 @@ def test_minimal_k_empirical_paper(paper):
     if k_star is not None:
         assert r.k_emp <= k_star
     assert abs(r.k_manifold - 436.317) < 0.05
+
+
+def test_minimal_k_empirical_quick_with_witness(paper):
+    """Coarse bisection (dt = 5e-4) on 4 vertices plus the bound engine's witness (or the vertex
+    (+15 % m, l) if rctc.bound is absent): k_emp brackets below the on-surface threshold, and the
+    per-joint variant finds a smaller joint-2 gain (|rho_2| << |rho_1| on the paper arm)."""
+    V = paper.box.vertices()
+    th = paper.box.full(V[[0, 85, 170, 255]])
+    try:
+        from rctc.bound import bound_mismatch
+        witness = bound_mismatch(paper, time_budget=10.0).inf_norm.witness
+    except ImportError:
+        witness = {"theta": {"m1": 11.5, "m2": 2.3, "l1": 1.265, "l2": 0.92, "v1": 8.5,
+                             "v2": 10.0, "p1": 25.5, "p2": 30.0}}
+    r = minimal_k_empirical(paper, th, witness=witness, dt=5e-4, rel_tol=1e-2, k_hi=480.0)
+    assert r.status == "ok" and r.n_sets == 5
+    assert 0.6 * r.k_manifold <= r.k_emp <= 1.02 * r.k_manifold
+    assert r.k_fail < r.k_emp <= r.k_fail * 1.011 + 1e-9
+    rj = minimal_k_empirical(paper, th, witness=witness, dt=5e-4, rel_tol=1e-2, k_hi=480.0,
+                             per_joint=True)
+    assert rj.k_emp[1] < 0.5 * rj.k_emp[0]
+    assert np.all(rj.k_emp <= 1.02 * np.asarray(rj.k_manifold))
