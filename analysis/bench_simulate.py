@@ -168,6 +168,25 @@ def solve_ivp_ctc(problem, theta, t_final):
     return np.array(res), nfev
 
 
+def convergence_orders(problem):
+    """Observed orders: RK4 vs the CTC closed form (perfect model), per-stage and sampled-and-held
+    control; the latter converges to the continuous law at order 1 (the sampling itself)."""
+    e0, de0 = np.array([0.3, -0.2]), np.array([-1.0, 0.5])
+    a, w = KV / 2.0, np.sqrt(KP - KV ** 2 / 4.0)
+    T = 2.0
+    ref = np.exp(-a * T) * (e0 * np.cos(w * T) + (de0 + a * e0) / w * np.sin(w * T))
+    out = {}
+    for mode in ("stage", "zoh"):
+        errs = []
+        dts = (0.04, 0.02, 0.01, 0.005)
+        for dt in dts:
+            r = simulate(problem, ComputedTorque(KP, KV), None, t_final=T, dt=dt, e0=e0, de0=de0,
+                         control_update=mode, record=False)
+            errs.append(float(np.max(np.abs(r.e_final[0] - ref))))
+        out[mode] = (dts, errs, np.log2(np.array(errs[:-1]) / np.array(errs[1:])).tolist())
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--batch", type=int, default=1024)
@@ -226,6 +245,7 @@ def main(argv=None) -> int:
     ours_x = np.concatenate([r_ctc.e_final[:n_ivp], r_ctc.de_final[:n_ivp]], axis=1)
     ivp_diff = float(np.max(np.abs(ours_x - ivp_x)))
     ivp_per_traj = w_ivp / n_ivp
+    conv = convergence_orders(P)
     load1 = os.getloadavg()
 
     best_c = max(r[5] for r in rows if r[0].startswith("rctc C kernel (lanes)"))
@@ -262,6 +282,16 @@ def main(argv=None) -> int:
         f"* Pinocchio loop vs rctc (same 4 parameter sets, {n_pin} steps, robust law): max "
         f"difference of the final e: {pin_diff:.2e} rad.",
     ]
+    lines += ["", "Integrator order (CTC on the nominal plant from e(0) = (0.3, -0.2), de(0) = (-1, 0.5); "
+              "error of e(2 s) against the closed form of dde + kv de + kp e = 0):", "",
+              "| control update | dt = 0.04 | 0.02 | 0.01 | 0.005 | observed orders |",
+              "|---|---:|---:|---:|---:|---|"]
+    for mode, (dts, errs, orders) in conv.items():
+        lines.append(f"| {mode} | " + " | ".join(f"{x:.2e}" for x in errs) + " | "
+                     + ", ".join(f"{o:.2f}" for o in orders) + " |")
+    lines += ["", "(`stage`: the law re-evaluated at every RK4 stage, classical order 4; `zoh`: "
+              "sampled and held, the simulation is exact RK4 of the sampled-data loop, which "
+              "differs from the continuous law by O(dt).)"]
     text = "\n".join(lines)
     print(text)
     if not args.no_write:

@@ -33,7 +33,7 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from rctc.problem import Problem  # noqa: E402
-from rctc.reproduce import INTERPRETATIONS, PAPER_TABLES, plot_figures, reproduce_paper  # noqa: E402
+from rctc.reproduce import PAPER_TABLES, plot_figures, reproduce_paper  # noqa: E402
 from rctc.simulate import minimal_k_empirical  # noqa: E402
 
 REPORTS = ROOT / "reports"

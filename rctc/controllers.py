@@ -28,7 +28,7 @@ eqs. (8), (11)-(14), (30).  Sign convention: DESIGN.md, "Corrected robust law".
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable, Union
 
 import numpy as np

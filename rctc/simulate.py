@@ -66,16 +66,14 @@ import shutil
 import subprocess
 import tempfile
 import time
-import warnings
 from dataclasses import dataclass, field
-from typing import Callable, Sequence
+from typing import Callable
 
 import numpy as np
 import sympy as sp
 
 from rctc.controllers import (
-    KIND_CTC, KIND_PDG, KIND_SAT, KIND_SIGN, ComputedTorque, NominalModel, PDGravity,
-    RobustComputedTorque, controller_from_gains,
+    ComputedTorque, NominalModel, PDGravity, RobustComputedTorque, controller_from_gains,
 )
 from rctc.errors import InputError, NumericalError
 
@@ -844,7 +842,10 @@ void rctc_simulate_lanes(int B, int nsteps, double dt, double t0, int zoh, int k
                     if (!isfinite(v) || fabs(v) > abort_e) bad = 1;
                 }}
                 if (bad) {{ alive[l] = 0; stat[l] = n + 1; }}
-                else {{ for (int i = 0; i < 2 * N; ++i) x[i * LANES + l] = xn[i * LANES + l]; any_alive = 1; }}
+                else {{
+                    for (int i = 0; i < 2 * N; ++i) x[i * LANES + l] = xn[i * LANES + l];
+                    any_alive = 1;
+                }}
             }}
         }}
         for (int l = 0; l < LANES; ++l) {{
@@ -997,8 +998,6 @@ def _compile_kernel(plant: DynamicsExpressions, nominal: DynamicsExpressions):
 
 def kernel_info(problem=None, plant: DynamicsExpressions | None = None) -> dict:
     """Which backend ``"auto"`` would use, and why (compiler errors are reported here)."""
-    from rctc.problem import Problem  # noqa: F401
-
     if plant is None:
         plant = DynamicsExpressions.from_manipulator(problem.manipulator)
     k = _compile_kernel(plant, plant)

@@ -8,7 +8,6 @@ from __future__ import annotations
 import json
 
 import numpy as np
-import pytest
 import sympy as sp
 
 from rctc.cli import main
@@ -52,7 +51,9 @@ def test_reproduce_json_shape_and_consistency():
             assert row["paper"] == PAPER_TABLES[t["name"]][row["controller"]][row["link"] - 1]
             assert np.isfinite(row["iae"]) and row["iae"] >= 0
     runs = {r["name"]: r for r in d["interpretations"]}
-    ctc = lambda r: [row["iae"] for t in r["tables"] for row in t["rows"] if row["controller"] == "CTC"]  # noqa: E731
+    def ctc(r):
+        return [row["iae"] for t in r["tables"] for row in t["rows"] if row["controller"] == "CTC"]
+
     # CTC does not depend on k: identical in both readings
     np.testing.assert_allclose(ctc(runs["C_plus15_at_rest"]), ctc(runs["K_at_rest_k_certified"]))
     # with k above k* the proposed law beats CTC on both links; with k = 15 it does not on link 1

@@ -16,11 +16,11 @@ from scipy.integrate import solve_ivp
 
 from rctc.controllers import ComputedTorque, PDGravity, RobustComputedTorque
 from rctc.errors import InputError
-from rctc.model import paper_arm, planar_arm
+from rctc.model import planar_arm
 from rctc.problem import Gains, ParameterBox, Problem, Trajectory
 from rctc.simulate import (
-    Disturbance, DynamicsExpressions, default_s_tolerance, kernel_info, minimal_k_empirical,
-    rho_on_trajectory, simulate,
+    Disturbance, default_s_tolerance, kernel_info, minimal_k_empirical, rho_on_trajectory,
+    simulate,
 )
 
 KP, KV = 5.0, 3.0
