@@ -46,6 +46,9 @@ class ChainDynamics:
     M: sp.Matrix
     C: sp.Matrix
     G: sp.Matrix
+    M_np: object       # numpy versions (broadcasting over leading axes; entries may be scalars)
+    C_np: object
+    G_np: object
     M_fn: object       # (q..., theta...) -> n x n nested lists
     C_fn: object       # (q..., dq..., theta...)
     G_fn: object       # (q..., theta...)
@@ -89,7 +92,10 @@ def chain_dynamics(n: int) -> ChainDynamics:
     upper = [M[i, j] for i in range(n) for j in range(i, n)]
     arb_mod = {"cos": lambda x: x.cos(), "sin": lambda x: x.sin()}
     M_arb = sp.lambdify(list(q[1:]) + list(theta), upper, modules=[arb_mod])
-    return ChainDynamics(n, q, dq, theta, M, C, G, M_fn, C_fn, G_fn, M_arb)
+    M_np = sp.lambdify(list(q) + list(theta), M.tolist(), "numpy")
+    C_np = sp.lambdify(list(q) + list(dq) + list(theta), C.tolist(), "numpy")
+    G_np = sp.lambdify(list(q) + list(theta), list(G), "numpy")
+    return ChainDynamics(n, q, dq, theta, M, C, G, M_np, C_np, G_np, M_fn, C_fn, G_fn, M_arb)
 
 
 @functools.lru_cache(maxsize=64)
@@ -115,7 +121,7 @@ def full_theta(config: dict, values: dict) -> dict:
     th["g"] = config["model"]["gravity"]
     nominal = dict(th)
     for k, v in values.items():
-        th[k] = float(v)
+        th[k] = v if isinstance(v, np.ndarray) else float(v)
     unc = config["uncertainty"]
     if unc["tie_com"]:
         for i in range(1, n + 1):
@@ -156,6 +162,54 @@ def rho_at(config: dict, theta_true: dict, t: float, e, de, sigma, tau_d) -> np.
     M, C, G, F = parts(th_true)
     M0, C0, G0, F0 = parts(th_nom)
     return M @ ddqr + C @ dqr + F + G + tau_d - (M0 @ ddqd + C0 @ dq + F0 + G0)
+
+
+def _stack(rows, shape) -> np.ndarray:
+    """Nested lists of (broadcastable) entries -> array of shape ``shape + (rows, cols)``."""
+    if isinstance(rows[0], list):
+        return np.stack([np.stack([np.broadcast_to(np.asarray(x, float), shape) for x in r], -1)
+                         for r in rows], -2)
+    return np.stack([np.broadcast_to(np.asarray(x, float), shape) for x in rows], -1)
+
+
+def rho_batch(config: dict, theta_true: dict, t, e, de, sigma, tau_d) -> np.ndarray:
+    """Vectorised :func:`rho_at`: ``theta_true`` maps names to ``(N,)`` arrays, ``t`` ``(N,)``,
+    ``e, de, sigma, tau_d`` ``(N, n)``; returns ``(N, n)``."""
+    n = len(config["model"]["links"])
+    cd = chain_dynamics(n)
+    names = names_for(n)
+    t = np.asarray(t, float)
+    N = t.shape[0]
+    th_nom = full_theta(config, {})
+    th_true = full_theta(config, theta_true)
+    gamma = config["gains"]["kp"] / config["gains"]["kv"]
+    f = sp.lambdify(sp.Symbol("t", real=True), [list(x) for x in _traj_exprs(tuple(config["trajectory"]["q_d"]))],
+                    "numpy")
+    qd, dqd, ddqd = (_stack(list(r), (N,)) for r in f(t))
+    e, de = np.asarray(e, float), np.asarray(de, float)
+    q, dq = qd + e, dqd + de
+    dqr, ddqr = dqd - gamma * e, ddqd - gamma * de
+    mv = lambda A, x: np.einsum("...ij,...j->...i", A, x)  # noqa: E731
+
+    def parts(th):
+        tv = [np.broadcast_to(np.asarray(th[nm], float), (N,)) for nm in names]
+        M = _stack(cd.M_np(*q.T, *tv), (N,))
+        C = _stack(cd.C_np(*q.T, *dq.T, *tv), (N,))
+        G = _stack(cd.G_np(*q.T, *tv), (N,))
+        v = np.stack([np.broadcast_to(np.asarray(th[f"v{i}"], float), (N,)) for i in range(1, n + 1)], -1)
+        p = np.stack([np.broadcast_to(np.asarray(th[f"p{i}"], float), (N,)) for i in range(1, n + 1)], -1)
+        return M, C, G, v * dq + p * np.asarray(sigma, float)
+
+    M, C, G, F = parts(th_true)
+    M0, C0, G0, F0 = parts(th_nom)
+    return mv(M, ddqr) + mv(C, dqr) + F + G + np.asarray(tau_d, float) - (mv(M0, ddqd) + mv(C0, dq) + F0 + G0)
+
+
+@functools.lru_cache(maxsize=64)
+def _traj_exprs(expressions: tuple[str, ...]):
+    t = sp.Symbol("t", real=True)
+    ex = [sp.sympify(s.replace("^", "**"), locals={"t": t, "pi": sp.pi, "E": sp.E}) for s in expressions]
+    return ex, [sp.diff(x, t) for x in ex], [sp.diff(x, t, 2) for x in ex]
 
 
 def skew_identity_holds(n: int) -> bool:
@@ -226,6 +280,27 @@ def _inertia_decomposition(n: int):
     return E, mono_fns, trig_fns, [str(m) + "*" + str(t) for m, t in keys]
 
 
+@functools.lru_cache(maxsize=None)
+def _affine_structure(n: int, tied: tuple = ()) -> tuple[frozenset, bool]:
+    """Parameters in which ``M`` is affine (second derivative 0) once the ties
+    ``lc_i = r_i l_i`` (``i`` in ``tied``) are substituted, and whether (for n = 2) ``M`` depends
+    on ``q2`` only affinely through ``cos(q2)`` -- decided exactly with SymPy."""
+    cd = chain_dynamics(n)
+    names = names_for(n)
+    th = dict(zip(names, cd.theta))
+    subs = {th[f"lc{i}"]: sp.Symbol(f"r_tie{i}", positive=True) * th[f"l{i}"] for i in tied}
+    Mt = cd.M.subs(subs) if subs else cd.M
+    affine = frozenset(nm for nm, s in zip(names, cd.theta)
+                       if not (nm.startswith("lc") and int(nm[2:]) in tied)
+                       and all(sp.diff(x, s, 2) == 0 for x in Mt))
+    q2_affine = False
+    if n == 2:
+        c = sp.Symbol("c_q2")
+        Mc = cd.M.subs(sp.cos(cd.q[1]), c)
+        q2_affine = (not any(x.has(cd.q[1]) for x in Mc)) and all(sp.diff(x, c, 2) == 0 for x in Mc)
+    return affine, q2_affine
+
+
 def _arb_endpoints(x) -> tuple[float, float]:
     """Float endpoints enclosing the Arb ball ``x`` (outward by one ulp)."""
     import flint
@@ -265,19 +340,32 @@ def inertia_eigen_bounds(config: dict, *, nominal_only: bool, mu_lo_claim: float
     nominal = full_theta(config, {})
     unc = {} if nominal_only else {k: v for k, v in config["uncertainty"]["absolute"].items()
                                    if v[1] > v[0] and k[0] in "mlI"}
-    unc_names = list(unc)
-    k_unc = len(unc_names)
     tie_com = config["uncertainty"]["tie_com"]
-    dims_lo = np.array([float(unc[k][0]) for k in unc_names] + [-math.pi] * (n - 1))
-    dims_hi = np.array([float(unc[k][1]) for k in unc_names] + [math.pi] * (n - 1))
+    tied = tuple(i for i in range(1, n + 1) if tie_com and f"l{i}" in unc and f"lc{i}" not in unc)
+    affine_params, q2_affine = _affine_structure(n, tied)
+    # coordinates in which M is affine are enumerated at their end points (lambda_min is concave,
+    # lambda_max convex along them); the others are split into cells
+    A_names = [k for k in unc if k in affine_params]
+    unc_names = [k for k in unc if k not in affine_params]
+    k_unc = len(unc_names)
+    q_cells = 0 if (n == 1 or q2_affine) else n - 1
+    dims_lo = np.array([float(unc[k][0]) for k in unc_names] + [-math.pi] * q_cells)
+    dims_hi = np.array([float(unc[k][1]) for k in unc_names] + [math.pi] * q_cells)
     width0 = np.where(dims_hi > dims_lo, dims_hi - dims_lo, 1.0)
+    vertices = []
+    for idx in range(2 ** len(A_names)):
+        av = {k: float(unc[k][(idx >> j) & 1]) for j, k in enumerate(A_names)}
+        for q2 in ((0.0, math.pi) if q2_affine and n == 2 else (None,)):
+            vertices.append((av, q2))
 
     def arb_of(a: float, b: float):
         return flint.arb(0.5 * (a + b), 0.5 * (b - a)) if b > a else flint.arb(a)
 
-    def theta_args(lo, hi, as_arb: bool):
+    def theta_args(lo, hi, av: dict, as_arb: bool):
         vals = {k: (arb_of(lo[j], hi[j]) if as_arb else 0.5 * (lo[j] + hi[j]))
                 for j, k in enumerate(unc_names)}
+        for k, x in av.items():
+            vals[k] = flint.arb(x) if as_arb else x
         th = {nm: vals.get(nm, flint.arb(nominal[nm]) if as_arb else nominal[nm]) for nm in names}
         if tie_com:
             for i in range(1, n + 1):
@@ -288,31 +376,38 @@ def inertia_eigen_bounds(config: dict, *, nominal_only: bool, mu_lo_claim: float
         return [th[nm] for nm in names]
 
     def cell_extremes(lo, hi):
-        th = theta_args(lo, hi, True)
-        qs = [arb_of(lo[k_unc + j], hi[k_unc + j]) for j in range(n - 1)]
-        ivs = []
-        for mf, tf in zip(mono_fns, trig_fns):
-            w = mf(*th) * (tf(*qs) if n > 1 else 1)
-            ivs.append(_arb_endpoints(w))
-        ivs = np.array(ivs)
-        free = np.nonzero(ivs[:, 1] > ivs[:, 0])[0]
-        K = len(free)
-        if K > 16:
-            raise ValueError("too many inertia coordinates for vertex enumeration")
-        bits = (np.arange(2 ** K)[:, None] >> np.arange(K)[None, :]) & 1
-        W = np.broadcast_to(ivs[:, 0], (2 ** K, len(ivs))).copy()
-        W[:, free] = np.where(bits == 1, ivs[free, 1], ivs[free, 0])
-        Ms = np.einsum("vk,kij->vij", W, E)
-        Ms = 0.5 * (Ms + np.swapaxes(Ms, 1, 2))
-        ev = np.linalg.eigvalsh(Ms)
-        err = 1e-12 * max(1.0, float(np.abs(Ms).max())) * n
-        return float(ev[:, 0].min() - err), float(ev[:, -1].max() + err)
+        lmin, lmax = math.inf, -math.inf
+        for av, q2 in vertices:
+            th = theta_args(lo, hi, av, True)
+            if q2 is not None:
+                qs = [flint.arb(0) if q2 == 0.0 else flint.arb.pi()]
+            else:
+                qs = [arb_of(lo[k_unc + j], hi[k_unc + j]) for j in range(n - 1)]
+            ivs = np.array([_arb_endpoints(mf(*th) * (tf(*qs) if n > 1 else 1))
+                            for mf, tf in zip(mono_fns, trig_fns)])
+            free = np.nonzero(ivs[:, 1] > ivs[:, 0])[0]
+            K = len(free)
+            if K > 16:
+                raise ValueError("too many inertia coordinates for vertex enumeration")
+            bits = (np.arange(2 ** K)[:, None] >> np.arange(K)[None, :]) & 1
+            W = np.broadcast_to(ivs[:, 0], (2 ** K, len(ivs))).copy()
+            W[:, free] = np.where(bits == 1, ivs[free, 1], ivs[free, 0])
+            Ms = np.einsum("vk,kij->vij", W, E)
+            Ms = 0.5 * (Ms + np.swapaxes(Ms, 1, 2))
+            ev = np.linalg.eigvalsh(Ms)
+            err = 1e-12 * max(1.0, float(np.abs(Ms).max())) * n
+            lmin = min(lmin, float(ev[:, 0].min() - err))
+            lmax = max(lmax, float(ev[:, -1].max() + err))
+        return lmin, lmax
 
     def point_eigs(x):
-        th = theta_args(x, x, False)
-        qv = [0.0] + [float(v) for v in x[k_unc:]]
-        w = np.linalg.eigvalsh(np.array(cd.M_fn(*qv, *th), dtype=float))
-        return float(w[0]), float(w[-1])
+        a_, b_ = math.inf, -math.inf
+        for av, q2 in vertices:
+            th = theta_args(x, x, av, False)
+            qv = [0.0] + ([q2] if q2 is not None else [float(v) for v in x[k_unc:]])
+            w = np.linalg.eigvalsh(np.array(cd.M_fn(*qv[:n], *th), dtype=float))
+            a_, b_ = min(a_, float(w[0])), max(b_, float(w[-1]))
+        return a_, b_
 
     # sampled extrema: corners of the parameter box x a grid of relative angles (attained values)
     samp_min, samp_max = math.inf, -math.inf
@@ -320,9 +415,12 @@ def inertia_eigen_bounds(config: dict, *, nominal_only: bool, mu_lo_claim: float
     angles = np.linspace(-math.pi, math.pi, 17)
     for idx in range(min(2 ** k_unc, 256)):
         p = np.array([dims_hi[j] if (idx >> j) & 1 else dims_lo[j] for j in range(k_unc)])
-        for a_ in (angles if n == 2 else range(20 if n > 1 else 1)):
-            qa = (np.array([a_]) if n == 2 else rng.uniform(-math.pi, math.pi, n - 1)) if n > 1 \
-                else np.array([])
+        if q_cells == 0:  # the angle is enumerated at its extreme points by point_eigs
+            a, b = point_eigs(p)
+            samp_min, samp_max = min(samp_min, a), max(samp_max, b)
+            continue
+        for a_ in (angles if n == 2 else range(20)):
+            qa = np.array([a_]) if n == 2 else rng.uniform(-math.pi, math.pi, n - 1)
             a, b = point_eigs(np.concatenate([p, qa]))
             samp_min, samp_max = min(samp_min, a), max(samp_max, b)
 

@@ -507,9 +507,9 @@ def certify(problem_or_config, *, settings: dict | None = None, out_dir: str | P
             out = fn()
         except (InputError, NumericalError):
             raise
-        except (ArithmeticError, np.linalg.LinAlgError, FloatingPointError) as err:
+        except Exception as err:  # noqa: BLE001 - a broken computation is exit 3, never a pass
             raise NumericalError(f"{name} step failed: {type(err).__name__}: {err}; try a smaller "
-                                 "uncertainty box or other settings") from err
+                                 "uncertainty box or other settings, or report the bug") from err
         st = out[0] if isinstance(out, tuple) else out
         prog(name, i, total, st["status"])
         return out
@@ -680,7 +680,8 @@ def _need(cond: bool, msg: str) -> None:
         raise _Fail(msg)
 
 
-def verify_certificate(cert: dict, *, inertia_budget: float = 30.0, n_samples: int = 2000) -> VerifyResult:
+def verify_certificate(cert: dict, *, inertia_budget: float = 30.0, n_samples: int = 20000,
+                       only: set | None = None) -> VerifyResult:
     """Re-check a certificate without trusting the generator.
 
     Checks, each reported separately: ``schema``, ``integrity`` (digest over the document),
@@ -702,6 +703,8 @@ def verify_certificate(cert: dict, *, inertia_budget: float = 30.0, n_samples: i
         Seconds for each inertia re-proof.
     n_samples : int
         Independent random samples for the falsification check of the upper bounds.
+    only : set of str, optional
+        Run only these checks (default: all; the certificate is valid only if all were run).
     """
     from . import _independent as ind
 
@@ -898,17 +901,22 @@ def verify_certificate(cert: dict, *, inertia_budget: float = 30.0, n_samples: i
         t0, t1 = cfgd["trajectory"]["t_range"]
         d = np.asarray(cfgd["disturbance"]["bound"], float)
         f = ind.trajectory_functions(tuple(cfgd["trajectory"]["q_d"]))
-        worst = np.zeros(n)
-        for s in range(n_samples):
-            vals = {k: (lo if rng.random() < 0.25 else hi if rng.random() < 0.33 else rng.uniform(lo, hi))
-                    for k, (lo, hi) in unc.items()}
-            t = rng.uniform(t0, t1)
-            e = rng.uniform(-1, 1, n) * np.asarray(tube["e_max"])
-            de = rng.uniform(-1, 1, n) * np.asarray(tube["de_max"])
-            dq = np.array(f(t)[1], float) + de
-            sig = np.where(dq != 0, np.sign(dq), rng.uniform(-1, 1, n))
-            r0 = ind.rho_at(cfgd, vals, t, e, de, sig, np.zeros(n))
-            worst = np.maximum(worst, np.abs(r0) + d)
+        N = int(n_samples)
+        vals = {}
+        for k, (lo, hi) in unc.items():
+            u = rng.random(N)
+            vals[k] = np.where(u < 0.25, lo, np.where(u < 0.5, hi, rng.uniform(lo, hi, N)))
+        t = rng.uniform(t0, t1, N)
+        e = rng.uniform(-1, 1, (N, n)) * np.asarray(tube["e_max"])
+        de = rng.uniform(-1, 1, (N, n)) * np.asarray(tube["de_max"])
+        dq = np.array([f(x)[1] for x in t], float) + de
+        sig = np.where(dq != 0, np.sign(dq), rng.uniform(-1, 1, (N, n)))
+        r0 = ind.rho_batch(cfgd, vals, t, e, de, sig, np.zeros((N, n)))
+        # cross-check the batched evaluation against the scalar one at a few points
+        for j in range(0, N, max(1, N // 5)):
+            one = ind.rho_at(cfgd, {k: float(v[j]) for k, v in vals.items()}, t[j], e[j], de[j], sig[j], np.zeros(n))
+            _need(_close(one, r0[j], rtol=1e-9, atol=1e-9), "batched and scalar rho disagree")
+        worst = np.max(np.abs(r0), axis=0) + d
         _need(np.all(worst <= np.asarray(rec) * (1 + 1e-12)),
               f"an independent sample exceeds the upper bound: {worst.tolist()} > {rec}")
         return (f"upper bounds recomputed from the partition with arb: {np.asarray(ups).tolist()}; "
@@ -1011,8 +1019,9 @@ def verify_certificate(cert: dict, *, inertia_budget: float = 30.0, n_samples: i
                      ("model_audit", c_model_audit), ("inertia", c_inertia),
                      ("witnesses", c_witnesses), ("upper_bounds", c_upper), ("tube", c_tube),
                      ("gains", c_gains), ("simulation", c_simulation), ("verdict", c_verdict)):
-        check(name, fn)
-    return VerifyResult(all(c["passed"] for c in checks), checks)
+        if only is None or name in only or (name == "config" and "upper_bounds" in only):
+            check(name, fn)
+    return VerifyResult(all(c["passed"] for c in checks) and only is None, checks)
 
 
 def sp_zero(expr) -> bool:

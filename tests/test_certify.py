@@ -17,15 +17,22 @@ import pytest
 from rctc.certify import (Certificate, _digest, certificate_schema, certify, render_report,
                           validate_schema, verify_certificate)
 from rctc.cli import main
-from rctc.config import load_config
+from rctc.config import config_from_dict, load_config
 
 SMALL = {"simulation": {"max_vertices": 8, "t_final": 1.0, "dt": 1e-3},
-         "bound": {"time_budget": 5.0}}
+         "bound": {"time_budget": 60.0}}   # an upper limit: the search stops at rel_gap
+
+
+def _light_config():
+    """The shipped light-payload example with zero initial error (a smaller partition: faster)."""
+    d = copy.deepcopy(load_config("light-payload").resolved)
+    d["initial_error"]["e"] = [0.0, 0.0]
+    return config_from_dict(d)
 
 
 @pytest.fixture(scope="module")
 def light():
-    return certify(load_config("light-payload"), settings=SMALL)
+    return certify(_light_config(), settings=SMALL)
 
 
 @pytest.fixture(scope="module")
@@ -84,13 +91,11 @@ def test_json_round_trip(light, tmp_path):
     assert len(text.encode()) < 5_000_000
 
 
-def test_deterministic_except_timestamp():
+def test_deterministic_except_timestamp(light):
     """Two runs give the same certificate except the timestamp.  (Determinism of the bound needs its
     branch and bound to reach rel_gap within the wall-clock budget; hence the generous budget.)"""
-    settings = {"simulation": SMALL["simulation"], "bound": {"time_budget": 60.0}}
-    cfg = load_config("light-payload")
-    a = certify(cfg, settings=settings).to_dict()
-    b = certify(cfg, settings=settings).to_dict()
+    a = light.to_dict()
+    b = certify(_light_config(), settings=SMALL).to_dict()
     assert all(jb["gap"] <= 0.01 for jb in a["rho"]["per_joint"])  # converged: deterministic search
     assert a.pop("timestamp") != "" and b.pop("timestamp") != ""
     assert a == b
@@ -107,8 +112,9 @@ def test_verify_valid(light, paper):
 def test_any_edit_breaks_the_digest(light):
     d = light.to_dict()
     d["simulation"]["summary"]["max_iae"][0] *= 1.0000001
-    res = verify_certificate(d)
-    assert not res.valid and "integrity" in _failed(res)
+    res = verify_certificate(d, only={"integrity"})
+    assert "integrity" in _failed(res)
+    assert not verify_certificate(d, only={"integrity"}).valid     # a partial run is never "valid"
 
 
 def _tamper(d, path, fn):
@@ -143,17 +149,18 @@ TAMPER = [
 @pytest.mark.parametrize("tid,path,fn,check", TAMPER, ids=[t[0] for t in TAMPER])
 def test_tampered_certificate_is_invalid(light, tid, path, fn, check):
     d = _reseal(_tamper(light.to_dict(), path, fn))
-    res = verify_certificate(d)
-    assert not res.valid
+    res = verify_certificate(d, only={check})        # the check that must catch it (speed)
     assert check in _failed(res), res.message
+    untouched = verify_certificate(light.to_dict(), only={check})
+    assert check not in _failed(untouched), untouched.message
 
 
 def test_tampered_verdict_of_not_certified(paper):
     d = _reseal(_tamper(paper.to_dict(), ("verdict",), lambda x: "certified"))
     d["reasons"] = []
     d = _reseal(d)
-    res = verify_certificate(d)
-    assert not res.valid and "verdict" in _failed(res)
+    res = verify_certificate(d, only={"verdict"})
+    assert "verdict" in _failed(res)
 
 
 def test_config_hash_recomputed_still_caught(light):
@@ -162,8 +169,7 @@ def test_config_hash_recomputed_still_caught(light):
     d = light.to_dict()
     d["config"]["disturbance"]["bound"] = [0.0, 0.0]
     d["input_hash"] = input_hash(d["config"])
-    res = verify_certificate(_reseal(d))
-    assert not res.valid
+    res = verify_certificate(_reseal(d), only={"witnesses", "upper_bounds"})
     assert _failed(res) & {"upper_bounds", "witnesses"}
 
 
@@ -194,6 +200,7 @@ def test_cli_certify_verify_report(tmp_path, capsys, light):
                  __import__("rctc.config", fromlist=["resolve_config_path"]).resolve_config_path("light-payload"))
             .read())
     text = text.replace("t_final = 2.0", "t_final = 1.0\nmax_vertices = 8").replace("dt = 5e-4", "dt = 1e-3")
+    text = text.replace("e = 0.01", "e = 0.0")
     cfg.write_text(text)
     out = tmp_path / "out"
     rc = main(["certify", str(cfg), "--out", str(out), "--json", str(tmp_path / "c.json"), "--quiet"])
