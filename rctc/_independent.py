@@ -22,7 +22,6 @@ Control*, ch. 7 (Christoffel symbols); Weyl's inequality |lambda_i(A + E) - lamb
 from __future__ import annotations
 
 import functools
-import heapq
 import math
 import time
 from dataclasses import dataclass
@@ -183,8 +182,8 @@ def rho_batch(config: dict, theta_true: dict, t, e, de, sigma, tau_d) -> np.ndar
     th_nom = full_theta(config, {})
     th_true = full_theta(config, theta_true)
     gamma = config["gains"]["kp"] / config["gains"]["kv"]
-    f = sp.lambdify(sp.Symbol("t", real=True), [list(x) for x in _traj_exprs(tuple(config["trajectory"]["q_d"]))],
-                    "numpy")
+    exprs = _traj_exprs(tuple(config["trajectory"]["q_d"]))
+    f = sp.lambdify(sp.Symbol("t", real=True), [list(x) for x in exprs], "numpy")
     qd, dqd, ddqd = (_stack(list(r), (N,)) for r in f(t))
     e, de = np.asarray(e, float), np.asarray(de, float)
     q, dq = qd + e, dqd + de

@@ -61,7 +61,7 @@ import numpy as np
 from . import __version__
 from .config import (ResolvedConfig, canonical_json, config_from_dict, input_hash, load_config,
                      paper_config, problem_to_dict)
-from .errors import ConfigError, InputError, NumericalError
+from .errors import InputError, NumericalError
 
 __all__ = [
     "SCHEMA_VERSION", "Certificate", "VerifyResult", "certify", "verify_certificate",
@@ -597,7 +597,8 @@ def _verdict_reasons(d: dict) -> list[str]:
     return reasons
 
 
-def write_outputs(cert: Certificate, out_dir: str | Path, *, json_name: str = "certificate.json") -> list[Path]:
+def write_outputs(cert: Certificate, out_dir: str | Path, *,
+                  json_name: str = "certificate.json") -> list[Path]:
     """Write ``certificate.json`` and the reports into ``out_dir`` (each file atomically)."""
     out = Path(out_dir)
     files = render_report(cert, out, _write=False)
@@ -672,7 +673,8 @@ def _close(a, b, rtol=1e-9, atol=1e-12) -> bool:
     if a is None or b is None:
         return a is None and b is None
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
-    return a.shape == b.shape and bool(np.all(np.abs(a - b) <= atol + rtol * np.maximum(np.abs(a), np.abs(b))))
+    tol = atol + rtol * np.maximum(np.abs(a), np.abs(b))
+    return a.shape == b.shape and bool(np.all(np.abs(a - b) <= tol))
 
 
 def _need(cond: bool, msg: str) -> None:
@@ -822,12 +824,14 @@ def verify_certificate(cert: dict, *, inertia_budget: float = 30.0, n_samples: i
                   f"witness theta[{k}] = {v!r} is not the config's value/tie ({full[k]!r})")
         for k, (lo, hi) in unc.items():
             x = th[k]
-            _need(lo - 1e-12 * abs(lo) <= x <= hi + 1e-12 * abs(hi), f"witness {k} = {x!r} outside [{lo}, {hi}]")
+            _need(lo - 1e-12 * abs(lo) <= x <= hi + 1e-12 * abs(hi),
+                  f"witness {k} = {x!r} outside [{lo}, {hi}]")
         t0, t1 = cfgd["trajectory"]["t_range"]
         _need(t0 <= w["t"] <= t1, f"witness t = {w['t']!r} outside {[t0, t1]}")
         tube = _tube()
         e, de = np.asarray(w["e"], float), np.asarray(w["de"], float)
-        _need(np.all(np.abs(e) <= np.asarray(tube["e_max"])) and np.all(np.abs(de) <= np.asarray(tube["de_max"])),
+        _need(np.all(np.abs(e) <= np.asarray(tube["e_max"]))
+              and np.all(np.abs(de) <= np.asarray(tube["de_max"])),
               "witness (e, de) outside the tube")
         d = np.asarray(cfgd["disturbance"]["bound"], float)
         tau = np.asarray(w["tau_d"], float)
@@ -837,12 +841,14 @@ def verify_certificate(cert: dict, *, inertia_budget: float = 30.0, n_samples: i
         sig = np.asarray(w["sigma"], float)
         for i in range(n):
             if dq[i] != 0:
-                _need(sig[i] == np.sign(dq[i]), f"witness sigma[{i}] = {sig[i]} but sgn(dq_{i + 1}) = {np.sign(dq[i])}")
+                _need(sig[i] == np.sign(dq[i]),
+                      f"witness sigma[{i}] = {sig[i]} but sgn(dq_{i + 1}) = {np.sign(dq[i])}")
             else:
                 _need(abs(sig[i]) <= 1, f"witness sigma[{i}] outside [-1, 1]")
         rho = ind.rho_at(cfgd, {k: th[k] for k in th}, w["t"], e, de, sig, tau)
         if "rho" in w:
-            _need(_close(rho, w["rho"], rtol=1e-8, atol=1e-9), f"witness rho {w['rho']} re-evaluates to {rho.tolist()}")
+            _need(_close(rho, w["rho"], rtol=1e-8, atol=1e-9),
+                  f"witness rho {w['rho']} re-evaluates to {rho.tolist()}")
         return rho
 
     def c_witnesses():
@@ -866,12 +872,14 @@ def verify_certificate(cert: dict, *, inertia_budget: float = 30.0, n_samples: i
         rho = _witness_value(inf["witness"])
         _need(any(_close(abs(r), inf["lower"], rtol=1e-8, atol=1e-9) for r in rho),
               f"inf_norm: lower {inf['lower']!r} is no |rho_i| at its witness ({np.abs(rho).tolist()})")
-        _need(_close(inf["lower"], max(lowers), rtol=1e-12), "inf_norm.lower != max of the joints' lower bounds")
+        _need(_close(inf["lower"], max(lowers), rtol=1e-12),
+              "inf_norm.lower != max of the joints' lower bounds")
         _need(inf["lower"] <= inf["upper"], "inf_norm: lower > upper")
         two = rho_d["two_norm"]
         rho = _witness_value(two["witness"])
         _need(_close(float(np.linalg.norm(rho)), two["lower"], rtol=1e-8, atol=1e-9),
-              f"two_norm: ||rho||_2 at the witness is {float(np.linalg.norm(rho))!r}, recorded {two['lower']!r}")
+              f"two_norm: ||rho||_2 at the witness is {float(np.linalg.norm(rho))!r}, "
+              f"recorded {two['lower']!r}")
         _need(two["lower"] <= two["upper"], "two_norm: lower > upper")
         return "witnesses in the domain and re-evaluated independently: " + ", ".join(msgs)
 
@@ -891,7 +899,8 @@ def verify_certificate(cert: dict, *, inertia_budget: float = 30.0, n_samples: i
         _need(_close(u2, rho_d["two_norm"]["upper"], rtol=1e-9),
               f"two_norm upper recomputed {u2!r} != recorded {rho_d['two_norm']['upper']!r}")
         _need(_close(rho_d["inf_norm"]["upper"], max(rec), rtol=1e-12), "inf_norm.upper != max_i U_i")
-        _need(cert["partition"]["tube"] == cert["tube"], "the partition's tube differs from the certificate's tube")
+        _need(cert["partition"]["tube"] == cert["tube"],
+              "the partition's tube differs from the certificate's tube")
         # independent falsification: random points of box x time x tube x sigma x tau_d
         cfgd = cert["config"]
         n = len(cfgd["model"]["links"])
@@ -914,7 +923,8 @@ def verify_certificate(cert: dict, *, inertia_budget: float = 30.0, n_samples: i
         r0 = ind.rho_batch(cfgd, vals, t, e, de, sig, np.zeros((N, n)))
         # cross-check the batched evaluation against the scalar one at a few points
         for j in range(0, N, max(1, N // 5)):
-            one = ind.rho_at(cfgd, {k: float(v[j]) for k, v in vals.items()}, t[j], e[j], de[j], sig[j], np.zeros(n))
+            one = ind.rho_at(cfgd, {k: float(v[j]) for k, v in vals.items()}, t[j], e[j], de[j],
+                             sig[j], np.zeros(n))
             _need(_close(one, r0[j], rtol=1e-9, atol=1e-9), "batched and scalar rho disagree")
         worst = np.max(np.abs(r0), axis=0) + d
         _need(np.all(worst <= np.asarray(rec) * (1 + 1e-12)),
@@ -936,7 +946,8 @@ def verify_certificate(cert: dict, *, inertia_budget: float = 30.0, n_samples: i
         ratio = 1.0
         if S0 > 0:
             lt = cert["lmi"]["inertia_true"]
-            _need(lt is not None and lt["status"] == "certified", "non-zero initial set without certified inertia bounds")
+            _need(lt is not None and lt["status"] == "certified",
+                  "non-zero initial set without certified inertia bounds")
             _need(t["mu_min"] is not None and t["mu_min"] <= lt["mu_min"] * (1 + 1e-15)
                   and t["mu_max"] >= lt["mu_max"] * (1 - 1e-15),
                   "tube uses inertia bounds tighter than the certified ones")
@@ -947,7 +958,8 @@ def verify_certificate(cert: dict, *, inertia_budget: float = 30.0, n_samples: i
         E = (1 + eps) * np.maximum(e0, s / gam)
         dE = s + gam * E
         _need(t["S_max"] >= s * (1 - 1e-12), f"tube S_max {t['S_max']!r} < {s!r}")
-        _need(np.all(np.asarray(t["e_max"]) >= E * (1 - 1e-12)) and np.all(np.asarray(t["de_max"]) >= dE * (1 - 1e-12)),
+        _need(np.all(np.asarray(t["e_max"]) >= E * (1 - 1e-12))
+              and np.all(np.asarray(t["de_max"]) >= dE * (1 - 1e-12)),
               "the tube does not contain the invariant set of the argument")
         _need(np.all(np.asarray(t["e_max"]) > e0) and np.all(np.asarray(t["de_max"]) > de0),
               "initial set not strictly inside the tube")
@@ -965,12 +977,14 @@ def verify_certificate(cert: dict, *, inertia_budget: float = 30.0, n_samples: i
         if cert.get("rho") is None:
             return "k_given matches the config (no k_required)"
         ups = [jb["upper"] for jb in cert["rho"]["per_joint"]]
-        _need(_close(cert["k_required"], ups, rtol=0), f"k_required {cert['k_required']} != per-joint upper bounds {ups}")
+        _need(_close(cert["k_required"], ups, rtol=0),
+              f"k_required {cert['k_required']} != per-joint upper bounds {ups}")
         _need(_close(cert["k_scalar_required"], max(ups), rtol=0), "k_scalar_required != max_i U_i")
         kg, kr = np.asarray(kv), np.asarray(ups)
         m = cert["margins"]
         _need(_close(m["absolute"], kg - kr, rtol=1e-12) and _close(m["relative"], (kg - kr) / kr, rtol=1e-12)
-              and m["satisfied"] == [bool(a >= b) for a, b in zip(kg, kr)], "margins inconsistent with k_given and k_required")
+              and m["satisfied"] == [bool(a >= b) for a, b in zip(kg, kr)],
+              "margins inconsistent with k_given and k_required")
         return "k_given from the config; k_required = U per joint; margins consistent"
 
     def c_simulation():
@@ -1005,7 +1019,8 @@ def verify_certificate(cert: dict, *, inertia_budget: float = 30.0, n_samples: i
             if not (st == _PASS or (sname == "simulation" and st == "skipped")):
                 reasons.append(sname)
         kr = cert.get("k_required") or []
-        if len(kr) != len(cert["k_given"]) or any(b is None or not a >= b for a, b in zip(cert["k_given"], kr)):
+        if len(kr) != len(cert["k_given"]) or any(b is None or not a >= b
+                                                  for a, b in zip(cert["k_given"], kr)):
             reasons.append("k")
         if cert.get("tube") is None or not cert["tube"]["invariant"]:
             reasons.append("tube")
@@ -1072,8 +1087,10 @@ def _plots(cert: dict) -> dict[str, bytes]:
             if rho is not None:
                 U, L = rho["per_joint"][i]["upper"], rho["per_joint"][i]["lower"]
                 for sgn in (1, -1):
-                    ax.axhline(sgn * U, color="r", ls="--", lw=1, label="±U (certified)" if sgn > 0 else None)
-                    ax.axhline(sgn * L, color="orange", ls=":", lw=1, label="±L (witness)" if sgn > 0 else None)
+                    ax.axhline(sgn * U, color="r", ls="--", lw=1,
+                               label="±U (certified)" if sgn > 0 else None)
+                    ax.axhline(sgn * L, color="orange", ls=":", lw=1,
+                               label="±L (witness)" if sgn > 0 else None)
             ax.axhline(kg[i], color="g", lw=1, label="k_given")
             ax.axhline(-kg[i], color="g", lw=1)
             ax.set_ylabel(f"rho_{i + 1} [N m]")
@@ -1084,7 +1101,8 @@ def _plots(cert: dict) -> dict[str, bytes]:
         save(fig, "rho.png")
         for key, ylabel, title, fname in (("e", "e_{i} [rad]", "tracking errors e = q - q_d", "errors.png"),
                                           ("tau", "tau_{i} [N m]", "joint torques", "torques.png"),
-                                          ("S", "S_{i} [rad/s]", "sliding variable S = gamma e + de", "sliding.png")):
+                                          ("S", "S_{i} [rad/s]", "sliding variable S = gamma e + de",
+                                           "sliding.png")):
             fig, axes = plt.subplots(n, 1, figsize=(7.5, 2.2 * n), sharex=True, squeeze=False)
             for i in range(n):
                 ax = axes[i, 0]
@@ -1142,21 +1160,25 @@ def _report_sections(cert: dict) -> list[tuple[str, str]]:
     secs.append(("Steps", "\n".join(rows)))
     if cert.get("rho") is not None:
         rho = cert["rho"]
-        rows = ["| quantity | lower L (witness) | upper U (certified) | gap (U-L)/L | k_given | k_required | margin |",
+        rows = ["| quantity | lower L (witness) | upper U (certified) | gap (U-L)/L | k_given | "
+                "k_required | margin |",
                 "|---|---|---|---|---|---|---|"]
         for i, jb in enumerate(rho["per_joint"]):
-            rows.append(f"| sup abs(rho_{i + 1}) | {_fmt(jb['lower'])} | {_fmt(jb['upper'])} | {100 * jb['gap']:.3g} % | "
-                        f"{_fmt(cert['k_given'][i])} | {_fmt(cert['k_required'][i])} | {_fmt(cert['margins']['absolute'][i])} |")
+            rows.append(f"| sup abs(rho_{i + 1}) | {_fmt(jb['lower'])} | {_fmt(jb['upper'])} | "
+                        f"{100 * jb['gap']:.3g} % | {_fmt(cert['k_given'][i])} | "
+                        f"{_fmt(cert['k_required'][i])} | {_fmt(cert['margins']['absolute'][i])} |")
         for nm in ("inf_norm", "two_norm"):
             jb = rho[nm]
-            rows.append(f"| sup {nm} | {_fmt(jb['lower'])} | {_fmt(jb['upper'])} | {100 * jb['gap']:.3g} % | | | |")
+            rows.append(f"| sup {nm} | {_fmt(jb['lower'])} | {_fmt(jb['upper'])} | "
+                        f"{100 * jb['gap']:.3g} % | | | |")
         w = rho["per_joint"][0]["witness"]
         rows += ["", f"Witness of joint 1 (re-evaluable): t = {_fmt(w['t'])} s, e = {_fmt(w['e'])}, "
                  f"de = {_fmt(w['de'])}, sigma = {_fmt(w['sigma'])}, tau_d = {_fmt(w['tau_d'])}, "
                  "theta = " + ", ".join(f"{k} = {_fmt(x)}" for k, x in w["theta"].items())]
         t = cert["tube"]
         rows += ["", f"Tube: |e_i| <= {_fmt(t['e_max'])} rad, |de_i| <= {_fmt(t['de_max'])} rad/s, "
-                 f"||S|| <= {_fmt(t['S_max'])}; initial set |e(0)| <= {_fmt(t['e0'])}, |de(0)| <= {_fmt(t['de0'])}; "
+                 f"||S|| <= {_fmt(t['S_max'])}; initial set |e(0)| <= {_fmt(t['e0'])}, "
+                 f"|de(0)| <= {_fmt(t['de0'])}; "
                  f"invariant: {_fmt(t['invariant'])} — {t['reason']}"]
         secs.append(("Mismatch bound and required gain", "\n".join(rows)))
     lmi = cert["lmi"]
@@ -1165,16 +1187,20 @@ def _report_sections(cert: dict) -> list[tuple[str, str]]:
         r = lmi.get(key)
         if r:
             rows.append(f"| {key} | {r['status']} | {_fmt(r['mu_min'])} | {_fmt(r['mu_max'])} | "
-                        f"{_fmt((r.get('margins') or {}).get('gap_min'))} | {r['message'].replace('|', '/')} |")
+                        f"{_fmt((r.get('margins') or {}).get('gap_min'))} | "
+                        f"{r['message'].replace('|', '/')} |")
     secs.append(("Inertia bounds (LMI, re-verified)", "\n".join(rows)))
     sim = cert["simulation"]
     if sim.get("summary"):
         sm = sim["summary"]
         st = sim["settings"]
-        rows = [f"{sm['cases']} runs, t_final = {st['t_final']} s, dt = {st['dt']} s, disturbance: {st['disturbance']}, "
+        rows = [f"{sm['cases']} runs, t_final = {st['t_final']} s, dt = {st['dt']} s, "
+                f"disturbance: {st['disturbance']}, "
                 f"s_tol = {_fmt(st['s_tol'])}.", "",
-                f"- diverged: {sm['diverged']}; sliding lost: {sm['sliding_lost']}; rho above bound: {sm['rho_above_bound']}",
-                f"- max |e| = {_fmt(sm['max_abs_e'])} rad, max |S| (second half) = {_fmt(sm['max_abs_S_tail'])}",
+                f"- diverged: {sm['diverged']}; sliding lost: {sm['sliding_lost']}; "
+                f"rho above bound: {sm['rho_above_bound']}",
+                f"- max |e| = {_fmt(sm['max_abs_e'])} rad, "
+                f"max |S| (second half) = {_fmt(sm['max_abs_S_tail'])}",
                 f"- max |rho| along the runs = {_fmt(sm['max_abs_rho'])} N m "
                 f"(ratio to U: {_fmt(sm['max_rho_over_upper'])}); peak torque = {_fmt(sm['peak_tau'])} N m"]
         secs.append(("Simulation validation", "\n".join(rows)))
@@ -1208,7 +1234,8 @@ def render_report(cert: Certificate | dict, out_dir: str | Path, *, _write: bool
     if plots:
         md += ["## Plots", ""]
         for name in plots:
-            md += [f"![{_PLOT_CAPTIONS.get(name, name)}](plots/{name})", "", f"*{_PLOT_CAPTIONS.get(name, name)}*", ""]
+            cap = _PLOT_CAPTIONS.get(name, name)
+            md += [f"![{cap}](plots/{name})", "", f"*{cap}*", ""]
     md_text = "\n".join(md)
 
     def md_to_html(body: str) -> str:
@@ -1221,7 +1248,8 @@ def render_report(cert: Certificate | dict, out_dir: str | Path, *, _write: bool
                 continue
             if table:
                 out.append("<table><tr>" + "".join(f"<th>{c}</th>" for c in table[0]) + "</tr>"
-                           + "".join("<tr>" + "".join(f"<td>{c}</td>" for c in r) + "</tr>" for r in table[1:])
+                           + "".join("<tr>" + "".join(f"<td>{c}</td>" for c in r) + "</tr>"
+                                     for r in table[1:])
                            + "</table>")
                 table = []
             if line.startswith("- "):
@@ -1240,7 +1268,8 @@ def render_report(cert: Certificate | dict, out_dir: str | Path, *, _write: bool
     parts = [f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>",
              "<style>body{font-family:sans-serif;max-width:60em;margin:2em auto;padding:0 1em}"
              "table{border-collapse:collapse;margin:.5em 0}td,th{border:1px solid #bbb;padding:.2em .5em;"
-             "font-size:.9em}code{background:#f3f3f3}.certified{color:#070}.not_certified{color:#a00}</style>",
+             "font-size:.9em}code{background:#f3f3f3}.certified{color:#070}"
+             ".not_certified{color:#a00}</style>",
              f"</head><body><h1 class='{d['verdict']}'>{html.escape(title)}</h1>"]
     for t_, body in secs:
         parts.append(f"<h2>{html.escape(t_)}</h2>\n{md_to_html(body)}")

@@ -49,7 +49,7 @@ import json
 import math
 import re
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import Any, Callable
@@ -796,14 +796,16 @@ def _read_toml(path: Path) -> dict:
         raise ConfigError([InputError("config", "an existing TOML file or a shipped example name "
                                       f"({', '.join(example_names())})", str(path))]) from None
     except OSError as err:
-        raise ConfigError([InputError("config", "a readable TOML file", f"{path} ({err.strerror})")]) from None
+        raise ConfigError([InputError("config", "a readable TOML file",
+                                      f"{path} ({err.strerror})")]) from None
     try:
         return tomllib.loads(text.decode("utf-8"))
     except UnicodeDecodeError:
         raise ConfigError([InputError("config", "a UTF-8 encoded TOML file", str(path))]) from None
     except tomllib.TOMLDecodeError as err:
         msg = str(err).replace("\n", " ")
-        raise ConfigError([InputError("config", "valid TOML", str(path), f"TOML syntax error: {msg}")]) from None
+        raise ConfigError([InputError("config", "valid TOML", str(path),
+                                      f"TOML syntax error: {msg}")]) from None
 
 
 def example_names() -> list[str]:

@@ -11,13 +11,12 @@ import json
 import sys
 
 import jsonschema
-import numpy as np
 import pytest
 
 from rctc.certify import (Certificate, _digest, certificate_schema, certify, render_report,
                           validate_schema, verify_certificate)
 from rctc.cli import main
-from rctc.config import config_from_dict, load_config
+from rctc.config import config_from_dict, load_config, resolve_config_path
 
 SMALL = {"simulation": {"max_vertices": 8, "t_final": 1.0, "dt": 1e-3},
          "bound": {"time_budget": 60.0}}   # an upper limit: the search stops at rel_gap
@@ -195,10 +194,7 @@ def test_report(light, tmp_path):
 
 def test_cli_certify_verify_report(tmp_path, capsys, light):
     cfg = tmp_path / "small.toml"
-    src = load_config("light-payload")
-    text = (open(src.source if src.source.endswith(".toml") else
-                 __import__("rctc.config", fromlist=["resolve_config_path"]).resolve_config_path("light-payload"))
-            .read())
+    text = resolve_config_path("light-payload").read_text()
     text = text.replace("t_final = 2.0", "t_final = 1.0\nmax_vertices = 8").replace("dt = 5e-4", "dt = 1e-3")
     text = text.replace("e = 0.01", "e = 0.0")
     cfg.write_text(text)
@@ -221,8 +217,8 @@ def test_cli_certify_verify_report(tmp_path, capsys, light):
 
 def test_cli_not_certified_exit_1(tmp_path, capsys):
     cfg = tmp_path / "p.toml"
-    from rctc.config import resolve_config_path
-    text = resolve_config_path("paper").read_text() + "\n[simulation]\nmax_vertices = 2\n\n[bound]\ntime_budget = 3.0\n"
+    text = (resolve_config_path("paper").read_text()
+            + "\n[simulation]\nmax_vertices = 2\n\n[bound]\ntime_budget = 3.0\n")
     cfg.write_text(text)
     rc = main(["certify", str(cfg), "--json", str(tmp_path / "c.json")])
     out = capsys.readouterr().out
