@@ -57,6 +57,7 @@ from .errors import InputError, NumericalError
 __all__ = [
     "InertiaBoundsResult", "inertia_bounds",
     "LMIResult", "certify_psd", "lyapunov_lmi", "solve_vertex_eigen_sdp",
+    "DecayResult", "decay_rates", "reaching_time_bound",
 ]
 
 _SAFETY_REL = 1e-9          # relative safety margin added to every certified eigenvalue bound
@@ -1149,3 +1150,155 @@ def _certify_neg_def_product(A, P) -> bool:
     PA = [[sum((Pb[i][k] * Ab[k][j] for k in range(n)), arb(0)) for j in range(n)] for i in range(n)]
     L = [[-(PA[j][i] + PA[i][j]) for j in range(n)] for i in range(n)]
     return _pd_arb(L, n)
+
+
+# ==============================================================================================
+# Decay rate of V, reaching time of S = 0, exponential rate of e after sliding
+# ==============================================================================================
+PAPER_CLAIMED_CONVERGENCE_S = 0.06      # Section 5: "approximately 0.06 seconds until tracking error converges"
+
+
+@dataclass(frozen=True, eq=False)
+class DecayResult:
+    """Certified decay of ``V = S^T M S / 2`` and of the error, for the corrected robust law.
+
+    Attributes
+    ----------
+    status : ``"certified"`` (``k_i > sup|rho_i|`` for every joint with certified inertia bounds),
+        ``"not_certified"`` otherwise (``k_i <= U_i`` for some joint: no decay is guaranteed).
+    rate_V : float
+        ``alpha = 2 kv mu_min(M0) / mu_max(M)`` [1/s]: ``V(t) <= V(0) exp(-alpha t)``.
+    rate_S : float
+        ``alpha / 2``: ``||S(t)|| <= sqrt(mu_max/mu_min) ||S(0)|| exp(-alpha t / 2)``.
+    eta : (n,) array
+        ``k_i - U_i`` [N m] (the reaching margin; > 0 needed for finite-time reaching).
+    reaching_time : float
+        Bound [s] on the time to reach ``S = 0`` from ``||S(0)|| <= S0`` (0 when S0 = 0).
+    gamma : float
+        ``kp/kv`` [1/s]: on ``S = 0``, ``de = -gamma e``, so ``e(t) = e(t_r) exp(-gamma (t - t_r))``.
+    time_to_5_percent : float
+        ``ln(20)/gamma`` [s]: time for the error to fall to 5 % of its value on reaching the surface.
+    gamma_needed_for_paper_claim : float
+        ``ln(20)/0.06`` [1/s]: the sliding rate the paper's "0.06 s" would need (5 % criterion).
+    """
+
+    status: str
+    message: str
+    rate_V: float
+    rate_S: float
+    eta: np.ndarray
+    reaching_time: float
+    S0: float
+    gamma: float
+    time_constant_e: float
+    time_to_5_percent: float
+    gamma_needed_for_paper_claim: float
+    mu_min_nominal: float
+    mu_max_true: float
+    mu_min_true: float
+    margins: dict
+    solver_stats: dict
+
+    def to_dict(self) -> dict:
+        return {"status": self.status, "message": self.message, "rate_V": self.rate_V,
+                "rate_S": self.rate_S, "eta": [float(x) for x in self.eta],
+                "reaching_time": self.reaching_time, "S0": self.S0, "gamma": self.gamma,
+                "time_constant_e": self.time_constant_e, "time_to_5_percent": self.time_to_5_percent,
+                "gamma_needed_for_paper_claim": self.gamma_needed_for_paper_claim,
+                "mu_min_nominal": self.mu_min_nominal, "mu_max_true": self.mu_max_true,
+                "mu_min_true": self.mu_min_true, "margins": dict(self.margins),
+                "solver_stats": dict(self.solver_stats)}
+
+
+def reaching_time_bound(S0: float, rate_V: float, eta_min: float, mu_max: float) -> float:
+    """Time bound for ``S`` to reach 0 (corrected law, ``k_i >= U_i + eta_i``).
+
+    With ``W = sqrt(V)``: ``dV/dt <= -kv S^T M0 S - eta_min ||S||_1 <= -alpha V - eta_min sqrt(2 V / mu_max)``
+    (``||S||_1 >= ||S||_2`` and ``||S||_2^2 >= 2V/mu_max``), so ``dW/dt <= -a W - b`` with
+    ``a = alpha/2``, ``b = eta_min / sqrt(2 mu_max)``, hence ``W = 0`` by
+    ``T = ln(1 + a W0 / b) / a`` with ``W0 = sqrt(mu_max / 2) S0``.
+    """
+    if S0 <= 0:
+        return 0.0
+    if not eta_min > 0:
+        return math.inf
+    a = 0.5 * rate_V
+    b = eta_min / math.sqrt(2.0 * mu_max)
+    W0 = math.sqrt(0.5 * mu_max) * S0
+    return math.log1p(a * W0 / b) / a if a > 0 else W0 / b
+
+
+def decay_rates(problem, *, rho_bound=None, inertia_true=None, inertia_nominal=None,
+                S0: float | None = None) -> DecayResult:
+    """Certified decay rates and reaching time of the corrected robust law.
+
+    Parameters
+    ----------
+    problem : Problem
+        Gains ``kp, kv, k`` and the initial error set (for ``S0``).
+    rho_bound : BoundResult or (n,) array, optional
+        Certified ``U_i >= sup |rho_i|``; default ``rctc.bound.bound_mismatch(problem)``.
+    inertia_true, inertia_nominal : InertiaBoundsResult, optional
+        Default :func:`inertia_bounds` over the box and for the nominal ``M0``.
+    S0 : float, optional
+        ``||S(0)||``; default the worst case over the initial set, ``||gamma e0 + de0||``.
+
+    Returns
+    -------
+    DecayResult
+
+    References
+    ----------
+    Paper eqs. (31)-(34) (corrected: ``S^T kv M0 S >= kv mu_min(M0) ||S||^2``, not ``||M0|| ||S||^2``),
+    eq. (14) (``S = gamma e + de``), Section 5 (the claimed ~0.06 s).
+    """
+    g = problem.gains
+    n = problem.n
+    if inertia_true is None:
+        inertia_true = inertia_bounds(problem.manipulator, problem.box)
+    if inertia_nominal is None:
+        inertia_nominal = inertia_bounds(problem.manipulator, problem.box, nominal_only=True)
+    if rho_bound is None:
+        from .bound import bound_mismatch
+        rho_bound = bound_mismatch(problem)
+    U = np.asarray(getattr(rho_bound, "k_required", rho_bound), dtype=float).reshape(-1)
+    if U.shape != (n,) or not np.all(np.isfinite(U)):
+        raise InputError("rho_bound", f"{n} finite per-joint bounds (or a BoundResult)", U)
+    k = g.k_vector(n)
+    eta = k - U
+    mu0, mumax, mumin = inertia_nominal.mu_min, inertia_true.mu_max, inertia_true.mu_min
+    rate_V = 2.0 * g.kv * mu0 / mumax
+    if S0 is None:
+        S0 = float(np.linalg.norm(g.gamma * np.asarray(problem.e0) + np.asarray(problem.de0)))
+    T = reaching_time_bound(S0, rate_V, float(eta.min()), mumax)
+    gam = g.gamma
+    t5 = math.log(20.0) / gam
+    need = math.log(20.0) / PAPER_CLAIMED_CONVERGENCE_S
+    inertia_ok = inertia_true.status == "certified" and inertia_nominal.status == "certified"
+    ok = inertia_ok and bool(np.all(eta >= 0))
+    bound_status = getattr(rho_bound, "status", None)
+    reasons = []
+    if not inertia_ok:
+        reasons.append("inertia bounds not certified")
+    bad = [i + 1 for i in range(n) if eta[i] < 0]
+    if bad:
+        reasons.append("k_i < U_i on joint(s) " + ", ".join(map(str, bad))
+                       + f" (k = {np.array2string(k, precision=4)}, U = {np.array2string(U, precision=6)}): "
+                       "dV/dt <= 0 is not guaranteed, no rate holds")
+    if bound_status is not None and bound_status != "certified" and not bad:
+        reasons.append(f"rho bound status {bound_status!r}")
+        ok = False
+    if ok:
+        msg = (f"V decays at rate >= {rate_V:.4g}/s (||S|| at {rate_V / 2:.4g}/s); reaching time "
+               f"<= {T:.4g} s for ||S(0)|| <= {S0:.3g}; on S = 0, e decays as exp(-{gam:.4g} t) "
+               f"(5 % after {t5:.3g} s; the paper's ~{PAPER_CLAIMED_CONVERGENCE_S} s needs gamma >= {need:.3g}/s)")
+    else:
+        msg = "not certified: " + "; ".join(reasons) + (
+            f". (If it held: V rate {rate_V:.4g}/s; sliding e-rate gamma = {gam:.4g}/s, "
+            f"5 % after {t5:.3g} s vs the paper's ~{PAPER_CLAIMED_CONVERGENCE_S} s)")
+    return DecayResult("certified" if ok else "not_certified", msg, float(rate_V), float(rate_V / 2),
+                       eta, float(T), float(S0), float(gam), float(1.0 / gam), float(t5), float(need),
+                       float(mu0), float(mumax), float(mumin),
+                       {"eta_min": float(eta.min()), "k_over_U_min": float(np.min(k / U))},
+                       {"inertia_true": inertia_true.status, "inertia_nominal": inertia_nominal.status,
+                        "rho_bound": bound_status})

@@ -167,3 +167,35 @@ def test_certify_psd_and_vertex_sdp():
     out = solve_vertex_eigen_sdp(np.stack([A, np.diag([0.5, 4.0])]))
     assert out["status"] == "optimal"
     assert out["t_min"] == pytest.approx(0.5, abs=1e-6) and out["t_max"] == pytest.approx(4.0, abs=1e-6)
+
+
+# ---------------------------------------------------------------------------------------------
+# robust linear analysis (rctc.robust_linear)
+def test_nominal_error_dynamics_closed_form():
+    """dde + kv de + kp e = w: poles (-kv +- sqrt(kv^2 - 4 kp))/2, wn = sqrt(kp), zeta = kv/(2 sqrt kp),
+    H-inf norm 1/(kv sqrt(kp - kv^2/4)) for kp > kv^2/2 (peak of 1/|kp - w^2 + j kv w|)."""
+    from rctc.robust_linear import nominal_error_dynamics
+    res = nominal_error_dynamics(5.0, 3.0)
+    assert res.status == "stable"
+    np.testing.assert_allclose(np.sort_complex(res.poles)[[0, -1]],
+                               [-1.5 - 1j * math.sqrt(11) / 2, -1.5 + 1j * math.sqrt(11) / 2], rtol=1e-12)
+    np.testing.assert_allclose(res.natural_frequency, math.sqrt(5), rtol=1e-12)
+    np.testing.assert_allclose(res.damping, 3 / (2 * math.sqrt(5)), rtol=1e-12)
+    exact = 1 / (3 * math.sqrt(5 - 9 / 4))
+    assert res.hinf_norm == pytest.approx(exact, rel=1e-12)
+    assert res.margins["hinf_sweep"] == pytest.approx(exact, rel=1e-4)
+    assert exact <= res.lmi_gain <= exact * (1 + 1e-4)          # bounded-real LMI, re-verified
+
+
+def test_ctc_robust_analysis_small_box_certified_and_P_checked(paper):
+    from rctc.robust_linear import ctc_robust_analysis, error_dynamics_matrices
+    prob = paper.with_box(paper.box.scaled(0.25))                   # +-3.75 %
+    res = ctc_robust_analysis(prob)
+    pol = res.polytope
+    assert np.all(pol.lo <= pol.sampled_lo) and np.all(pol.hi >= pol.sampled_hi)
+    assert res.status == "certified"
+    P = res.quadratic_stability.P
+    for D in pol.vertices():
+        A = error_dynamics_matrices(5.0, 3.0, D)[0]
+        assert np.linalg.eigvalsh(A.T @ P + P @ A).max() < 0
+    assert res.l2_gain > res.nominal.hinf_norm                      # mismatch can only raise it
