@@ -313,3 +313,134 @@ def casadi_backend():
     return SimpleNamespace(name="casadi", hooks=dict(
         SIN=ca.sin, COS=ca.cos, EXP=ca.exp, SQRT=ca.sqrt, POW=lambda x, k: x ** k,
         RAT=lambda p, q: p / q, FLT=float, PI=math.pi))
+
+
+# ----------------------------------------------------------------------------------------------
+# Vectorised NumPy balls (midpoint-radius, mimicking arb's propagation; search only)
+# ----------------------------------------------------------------------------------------------
+class Ball:
+    """Vectorised midpoint-radius balls ``m ± r`` with the propagation rules of arb (no rounding
+    control).  Constructed from end points like :class:`Iv`, so the search can use either; a
+    search with balls finds partitions on which the (rigorous) arb re-evaluation is as tight as the
+    search predicted."""
+
+    __slots__ = ("m", "r")
+    __array_priority__ = 1000
+
+    def __init__(self, lo, hi=None):
+        if hi is None:
+            self.m, self.r = lo, 0.0 * np.asarray(lo)
+        else:
+            self.m, self.r = 0.5 * (lo + hi), 0.5 * (hi - lo)
+
+    @classmethod
+    def mr(cls, m, r):
+        b = cls.__new__(cls)
+        b.m, b.r = m, r
+        return b
+
+    @property
+    def lo(self):
+        return self.m - self.r
+
+    @property
+    def hi(self):
+        return self.m + self.r
+
+    def __add__(self, o):
+        if isinstance(o, Ball):
+            return Ball.mr(self.m + o.m, self.r + o.r)
+        return Ball.mr(self.m + o, self.r)
+
+    __radd__ = __add__
+
+    def __neg__(self):
+        return Ball.mr(-self.m, self.r)
+
+    def __sub__(self, o):
+        if isinstance(o, Ball):
+            return Ball.mr(self.m - o.m, self.r + o.r)
+        return Ball.mr(self.m - o, self.r)
+
+    def __rsub__(self, o):
+        return Ball.mr(o - self.m, self.r)
+
+    def __mul__(self, o):
+        if isinstance(o, Ball):
+            return Ball.mr(self.m * o.m, np.abs(self.m) * o.r + np.abs(o.m) * self.r + self.r * o.r)
+        return Ball.mr(self.m * o, self.r * np.abs(o))
+
+    __rmul__ = __mul__
+
+    def recip(self):
+        a = np.abs(self.m) - self.r
+        with np.errstate(divide="ignore", invalid="ignore"):
+            bad = a <= 0
+            m = np.where(bad, 0.0, 1.0 / self.m)
+            r = np.where(bad, np.inf, self.r / (a * np.abs(self.m)))
+        return Ball.mr(m, r)
+
+    def __truediv__(self, o):
+        if isinstance(o, Ball):
+            return self * o.recip()
+        return self * (1.0 / o)
+
+    def __rtruediv__(self, o):
+        return self.recip() * o
+
+    def mag(self):
+        return np.abs(self.m) + self.r
+
+    @property
+    def mid(self):
+        return self.m
+
+
+def _bpow(x, k):
+    if not isinstance(x, Ball):
+        return x ** k
+    y, b, kk = None, x, k
+    while kk:
+        if kk & 1:
+            y = b if y is None else y * b
+        kk >>= 1
+        if kk:
+            b = b * b
+    if k % 2 == 0:  # nonnegative part, as arb_nonnegative_part
+        lo = y.m - y.r
+        u = y.m + y.r
+        neg = lo < 0
+        y = Ball.mr(np.where(neg, 0.5 * u, y.m), np.where(neg, 0.5 * u, y.r))
+    return y
+
+
+def _bsin(x):
+    if not isinstance(x, Ball):
+        return np.sin(x)
+    return Ball.mr(np.sin(x.m), np.minimum(x.r, 2.0))
+
+
+def _bcos(x):
+    if not isinstance(x, Ball):
+        return np.cos(x)
+    return Ball.mr(np.cos(x.m), np.minimum(x.r, 2.0))
+
+
+def _bexp(x):
+    if not isinstance(x, Ball):
+        return np.exp(x)
+    em = np.exp(x.m)
+    return Ball.mr(em, em * np.expm1(x.r))
+
+
+def _bsqrt(x):
+    if not isinstance(x, Ball):
+        return np.sqrt(x)
+    lo = np.sqrt(np.maximum(x.m - x.r, 0.0))
+    hi = np.sqrt(x.m + x.r)
+    return Ball(lo, hi)
+
+
+BALL = SimpleNamespace(name="ball", hooks=dict(
+    SIN=_bsin, COS=_bcos, EXP=_bexp, SQRT=_bsqrt, POW=_bpow,
+    RAT=lambda p, q: p / q, FLT=float, PI=math.pi))

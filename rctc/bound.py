@@ -90,7 +90,7 @@ from pathlib import Path
 import numpy as np
 import sympy as sp
 
-from ._interval import ARB, FLOAT, IV, Iv, UnsupportedExpression, arb_interval, casadi_backend, \
+from ._interval import ARB, BALL, FLOAT, IV, Ball, Iv, UnsupportedExpression, arb_interval, casadi_backend, \
     compile_program
 from .errors import InputError, NumericalError
 from .problem import Problem
@@ -102,6 +102,7 @@ __all__ = [
 
 TUBE_INFLATION = 1e-3      # eps of the strict inflation
 TUBE_FLOOR = 1e-6          # s_floor [rad/s]
+_SEARCH_ARITH = "ball"   # "ball" (midpoint-radius, like arb: default) or "interval" (end points)
 _MAX_SHARED = 10           # at most 2**10 sign patterns for the 2-norm
 
 
@@ -514,6 +515,7 @@ class _Ctx:
     def __init__(self, problem, mdl, tube):
         box = problem.box
         self.problem, self.mdl = problem, mdl
+        self.arith = _SEARCH_ARITH
         self.K = _constants(problem, mdl)
         self.c = np.array([box.center[j] for j in mdl.lin])
         self.lo_lin = np.array([box.lo[j] for j in mdl.lin])
@@ -566,45 +568,46 @@ def _objectives(ctx, F, A, mag, absf, sqrt):
 # ----------------------------------------------------------------------------------------------
 # Vectorised float-interval evaluation of a batch of boxes (search)
 # ----------------------------------------------------------------------------------------------
-def _as_iv(x, N):
-    if isinstance(x, Iv):
-        return Iv(np.broadcast_to(x.lo, (N,)), np.broadcast_to(x.hi, (N,)))
+def _as_iv(x, N, cls=Iv):
+    if isinstance(x, (Iv, Ball)):
+        return cls(np.broadcast_to(x.lo, (N,)), np.broadcast_to(x.hi, (N,)))
     x = np.broadcast_to(np.asarray(x, dtype=float), (N,))
-    return Iv(x, x)
+    return cls(x, x)
 
 
 def _eval_batch(ctx, lo, hi):
     """Upper bounds (float intervals), centre values (attained) and split scores of boxes."""
     mdl = ctx.mdl
+    cls, be = (Ball, BALL) if ctx.arith == "ball" else (Iv, IV)
     N, D = lo.shape
     n = mdl.n
     zc = 0.5 * (lo + hi)
     rad = 0.5 * (hi - lo)
-    Z = [Iv(lo[:, j], hi[:, j]) for j in range(D)]
+    Z = [cls(lo[:, j], hi[:, j]) for j in range(D)]
     zcl = [zc[:, j] for j in range(D)]
-    dev = [Iv(-rad[:, j], rad[:, j]) for j in range(D)]
+    dev = [cls(-rad[:, j], rad[:, j]) for j in range(D)]
     K = ctx.K
     zero_s = [np.zeros(N)] * n
     dqc = mdl.P_dq.run(FLOAT, zcl + zero_s + K)
-    dqg = mdl.P_dqg.run(IV, Z + zero_s + K)
+    dqg = mdl.P_dqg.run(be, Z + zero_s + K)
     S, s_pt = [], []
     for i in range(n):
-        enc = _as_iv(dqc[i], N)
+        enc = _as_iv(dqc[i], N, cls)
         for j in range(D):
             gj = dqg[i * D + j]
             if not isinstance(gj, int):
-                enc = enc + _as_iv(gj, N) * dev[j]
-        S.append(Iv(np.where(enc.lo > 0, 1.0, -1.0), np.where(enc.hi < 0, -1.0, 1.0)))
+                enc = enc + _as_iv(gj, N, cls) * dev[j]
+        S.append(cls(np.where(enc.lo > 0, 1.0, -1.0), np.where(enc.hi < 0, -1.0, 1.0)))
         s_pt.append(np.where(np.asarray(dqc[i]) >= 0, 1.0, -1.0) * np.ones(N))
-    V = mdl.P_val.run(IV, zcl + S + K)
-    G = mdl.P_grad.run(IV, Z + S + K)
+    V = mdl.P_val.run(be, zcl + S + K)
+    G = mdl.P_grad.run(be, Z + S + K)
     enc = []
     for o in range(mdl.n_val):
-        x = _as_iv(V[o], N)
+        x = _as_iv(V[o], N, cls)
         for j in range(D):
             g = G[o * D + j]
             if not isinstance(g, int):
-                x = x + _as_iv(g, N) * dev[j]
+                x = x + _as_iv(g, N, cls) * dev[j]
         enc.append(x)
     F, A = enc[:n], enc[n:]
     ub_per, ub2 = _objectives(ctx, F, A, lambda x: x.mag(), np.maximum, np.sqrt)
@@ -628,7 +631,7 @@ def _eval_batch(ctx, lo, hi):
             for j in range(D):
                 g = G[o * D + j]
                 if not isinstance(g, int):
-                    gi = _as_iv(g, N)
+                    gi = _as_iv(g, N, cls)
                     score[i, :, j] += w * gi.mag()
                     a_, b_ = w * sg * gi.lo, w * sg * gi.hi
                     dlo[:, j] += np.fmin(a_, b_)
@@ -879,29 +882,33 @@ class _ArbEval:
                         sc[j] += w * float(g.abs_upper())
         return sc * rad
 
-    def monotone(self, lo, hi, obj, j, side) -> bool:
-        """True iff h_obj is proven increasing (side 1) / decreasing (side 0) in z_j on the box."""
+    def monotone_all(self, lo, hi, obj, faces) -> bool:
+        """True iff h_obj is proven increasing (side 1) / decreasing (side 0) in every z_j of
+        ``faces`` on the whole box (then its supremum is attained on the common face)."""
         arb = self.arb
         n, D = self.mdl.n, self.mdl.D
-        if obj >= n or not (0 <= j < D):
+        if obj >= n or any(not (0 <= j < D) for j, _ in faces) or len({j for j, _ in faces}) != len(faces):
             return False
         enc, G, fixed = self.enclose(lo, hi)
         if not fixed:
             return False
         terms = [(obj, arb(1))] + [(n + o, self.r[kk]) for o, kk in self.ctx.a_of[obj]]
-        dh = arb(0)
-        for o, w in terms:
-            g = G[o * D + j]
-            if isinstance(g, int):
-                continue
-            e = enc[o]
-            if e > 0:
-                dh = dh + w * g
-            elif e < 0:
-                dh = dh - w * g
-            else:
+        for j, side in faces:
+            dh = arb(0)
+            for o, w in terms:
+                g = G[o * D + j]
+                if isinstance(g, int):
+                    continue
+                e = enc[o]
+                if e > 0:
+                    dh = dh + w * g
+                elif e < 0:
+                    dh = dh - w * g
+                else:
+                    return False
+            if not (dh > 0 if side == 1 else dh < 0):
                 return False
-        return bool(dh > 0) if side == 1 else bool(dh < 0)
+        return True
 
 
 def _arb_code(ctx, code, lo0, hi0, obj, *, target=None, deadline=None, max_extra_depth=14):
@@ -974,16 +981,22 @@ def _arb_code(ctx, code, lo0, hi0, obj, *, target=None, deadline=None, max_extra
             vb, cb = node(b_lo, b_hi, depth + 1)
             return va.max(vb), [tok] + ca + cb
         if D <= tok < 3 * D:
-            j, side = divmod(tok - D, 2)
-            if ev.monotone(lo, hi, obj, j, side):
+            # a run of face tokens: every one is proved on the current box, then all are applied
+            toks = [tok]
+            while pos < n_tok and D <= code[pos] < 3 * D:
+                toks.append(code[pos])
+                pos += 1
+            faces = [divmod(tk - D, 2) for tk in toks]
+            if ev.monotone_all(lo, hi, obj, faces):
                 flo, fhi = lo.copy(), hi.copy()
-                if side:
-                    flo[j] = hi[j]
-                else:
-                    fhi[j] = lo[j]
+                for j, side in faces:
+                    if side:
+                        flo[j] = hi[j]
+                    else:
+                        fhi[j] = lo[j]
                 v, c = node(flo, fhi, depth + 1)
-                return v, [tok] + c
-            skip()
+                return v, toks + c
+            skip()     # the subtree after the run of faces
             return leaf(lo, hi, 0)
         raise InputError("partition.code", f"tokens in -1..{3 * D - 1}", tok)
 
@@ -1231,7 +1244,9 @@ def bound_mismatch(problem: Problem, *, rel_gap: float = 0.01, time_budget: floa
     rel_gap : float
         Target relative gap ``(U - L)/L`` per objective.
     time_budget : float
-        Wall-time budget [s] (the result is still rigorous if the gap is not reached).
+        Wall-time budget [s] of the search (the result is still rigorous if the gap is not
+        reached); the one-off SymPy generation per structure (``stats["build_seconds"]``) comes
+        on top.
     inertia : (mu_min, mu_max), optional
         Bounds on the eigenvalues of the true inertia matrix over the box (for the tube when the
         initial error set is not zero); default from :func:`rctc.lmi.inertia_bounds`.
@@ -1255,6 +1270,8 @@ def bound_mismatch(problem: Problem, *, rel_gap: float = 0.01, time_budget: floa
     key = _structure_key(problem)
     mdl = _build(key)
     t_build = time.perf_counter() - t_start
+    # the one-off symbolic generation (cached per structure) is not charged to the budget
+    deadline += t_build
     n = mdl.n
     tube = compute_tube(problem, inertia)
     ctx = _Ctx(problem, mdl, tube)
@@ -1268,7 +1285,8 @@ def bound_mismatch(problem: Problem, *, rel_gap: float = 0.01, time_budget: floa
     for obj in range(n_obj):
         name = f"joint{obj + 1}" if obj < n else "two_norm"
         now = time.perf_counter()
-        share = (deadline - now) / (n_obj - obj)
+        weights = [1.0] * n + [0.5]   # the 2-norm (not needed by the sign law) gets half a share
+        share = max(deadline - now, 0.0) * weights[obj] / sum(weights[obj:])
         t_obj = now
         tree_, best_lb, converged, iters = _search(ctx, obj, now + 0.6 * share, rel_gap)
         t_search = time.perf_counter() - t_obj

@@ -292,3 +292,17 @@ def test_tampered_face_tokens_stay_sound(paper, paper_result):
         code[k] = D + 2 * j + (1 - side)
     ups = B.verify_partition(paper, part)
     assert ups[0] >= paper_result.per_joint[0].lower
+
+
+@pytest.mark.slow
+def test_three_link_general_structure():
+    """A 3-link arm with a non-paper trajectory and a non-zero initial set: samples <= U, L <= U."""
+    arm = planar_arm([3.0, 2.0, 1.0], [1.0, 0.8, 0.5], viscous=[1.0] * 3, coulomb=[2.0] * 3)
+    prob = Problem(arm, ParameterBox.relative(arm, 0.1),
+                   Trajectory(("sin(t)", "0.5*cos(t)", "sin(2*t)"), (0.0, 2 * math.pi)),
+                   Gains(4.0, 2.0, 50.0), [0.5] * 3, [1e-3] * 3, [0.0] * 3)
+    res = B.bound_mismatch(prob, time_budget=20.0, inertia=(0.05, 20.0))
+    per, two = _sampled_max(prob, res, seed=7)
+    assert np.all(per <= res.k_required) and two <= res.two_norm.upper
+    for jb in res.per_joint:
+        assert jb.lower <= jb.upper and jb.gap <= 0.05
