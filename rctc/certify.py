@@ -48,6 +48,7 @@ import io
 import json
 import math
 import os
+import re
 import sys
 import tempfile
 import time
@@ -128,6 +129,9 @@ def _atomic_write(path: Path, data: str | bytes) -> None:
     try:
         with os.fdopen(fd, mode, **({} if mode == "wb" else {"encoding": "utf-8"})) as f:
             f.write(data)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)   # mkstemp creates 0600; use the usual permissions
         os.replace(tmp, path)
     except BaseException:
         try:
@@ -1156,7 +1160,7 @@ def _report_sections(cert: dict) -> list[tuple[str, str]]:
     rows = ["| step | status | message |", "|---|---|---|"]
     for s in STEPS:
         st = cert["steps"][s]
-        rows.append(f"| {s} | {st['status']} | {st['message'].replace('|', '/')} |")
+        rows.append(f"| {s} | {st['status']} | {_cell(st['message'])} |")
     secs.append(("Steps", "\n".join(rows)))
     if cert.get("rho") is not None:
         rho = cert["rho"]
@@ -1188,7 +1192,7 @@ def _report_sections(cert: dict) -> list[tuple[str, str]]:
         if r:
             rows.append(f"| {key} | {r['status']} | {_fmt(r['mu_min'])} | {_fmt(r['mu_max'])} | "
                         f"{_fmt((r.get('margins') or {}).get('gap_min'))} | "
-                        f"{r['message'].replace('|', '/')} |")
+                        f"{_cell(r['message'])} |")
     secs.append(("Inertia bounds (LMI, re-verified)", "\n".join(rows)))
     sim = cert["simulation"]
     if sim.get("summary"):
@@ -1242,7 +1246,8 @@ def render_report(cert: Certificate | dict, out_dir: str | Path, *, _write: bool
         out, table, lst = [], [], False
         for line in body.split("\n") + [""]:
             if line.startswith("|"):
-                cells = [html.escape(c.strip()) for c in line.strip("|").split("|")]
+                cells = [_inline(c.strip().replace("\\|", "|"))
+                         for c in re.split(r"(?<!\\)\|", line.strip()[1:-1])]
                 if not all(set(c) <= set("-") for c in cells):
                     table.append(cells)
                 continue
@@ -1290,8 +1295,12 @@ def render_report(cert: Certificate | dict, out_dir: str | Path, *, _write: bool
     return files
 
 
+def _cell(s: str) -> str:
+    """Escape a Markdown table cell (pipes)."""
+    return s.replace("|", "\\|")
+
+
 def _inline(s: str) -> str:
-    import re
     s = html.escape(s)
     s = re.sub(r"\*\*(.+?)\*\*", r"<b>\1</b>", s)
     s = re.sub(r"`(.+?)`", r"<code>\1</code>", s)

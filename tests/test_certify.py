@@ -175,10 +175,30 @@ def test_config_hash_recomputed_still_caught(light):
 def test_missing_step_is_never_a_pass(monkeypatch):
     """If rctc.bound is unavailable the bound step is 'not_run' and the verdict not certified."""
     monkeypatch.setitem(sys.modules, "rctc.bound", None)
-    c = certify(load_config("light-payload"), settings={"simulation": {"enabled": False}})
+    calls = []
+    c = certify(load_config("light-payload"), settings={"simulation": {"enabled": False}},
+                progress=lambda *a: calls.append(a))
     assert c.data["steps"]["bound"]["status"] == "not_run"
     assert c.verdict == "not_certified"
     assert validate_schema(c.data) == []
+    # the progress callback sees every step start and end
+    assert [a[0] for a in calls if a[3] == "start"] == ["model_audit", "inertia", "bound", "simulation"]
+    assert ("bound", 3, 4, "not_run") in calls
+    res = verify_certificate(c.to_dict())
+    assert res.valid, res.message            # a truthful "not certified" certificate is valid
+
+
+def test_verify_malformed_documents(tmp_path, capsys):
+    for doc in ({}, {"schema_version": "1.0"}, {"verdict": "certified", "reasons": []}):
+        res = verify_certificate(doc)
+        assert not res.valid and res.failures
+    (tmp_path / "a.json").write_text("[1, 2]")
+    assert main(["verify", str(tmp_path / "a.json")]) == 2
+    (tmp_path / "b.json").write_text("{not json")
+    assert main(["verify", str(tmp_path / "b.json")]) == 2
+    assert main(["report", str(tmp_path / "a.json"), "--out", str(tmp_path / "r")]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and not (tmp_path / "r").exists()
 
 
 def test_report(light, tmp_path):
@@ -221,6 +241,22 @@ def test_cli_not_certified_exit_1(tmp_path, capsys):
             + "\n[simulation]\nmax_vertices = 2\n\n[bound]\ntime_budget = 3.0\n")
     cfg.write_text(text)
     rc = main(["certify", str(cfg), "--json", str(tmp_path / "c.json")])
-    out = capsys.readouterr().out
-    assert rc == 1 and "NOT CERTIFIED" in out
+    cap = capsys.readouterr()
+    assert rc == 1 and "NOT CERTIFIED" in cap.out
+    assert cap.err == ""                      # no progress display when stderr is not a terminal
     assert json.loads((tmp_path / "c.json").read_text())["verdict"] == "not_certified"
+
+
+def test_progress_only_on_a_tty(monkeypatch, tmp_path, capsys):
+    """Progress lines go to stderr on a terminal, and never with --quiet."""
+    monkeypatch.setitem(sys.modules, "rctc.bound", None)      # fast: the bound step is not run
+    cfg = tmp_path / "p.toml"
+    cfg.write_text(resolve_config_path("light-payload").read_text()
+                   .replace("[simulation]", "[simulation]\nenabled = false"))
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: True, raising=False)
+    assert main(["certify", str(cfg)]) == 1
+    err = capsys.readouterr().err
+    assert "[1/4] model_audit" in err and "[3/4] bound ... not_run" in err
+    assert main(["certify", str(cfg), "--quiet"]) == 1
+    cap = capsys.readouterr()
+    assert cap.err == "" and cap.out == ""
