@@ -199,3 +199,76 @@ def test_ctc_robust_analysis_small_box_certified_and_P_checked(paper):
         A = error_dynamics_matrices(5.0, 3.0, D)[0]
         assert np.linalg.eigvalsh(A.T @ P + P @ A).max() < 0
     assert res.l2_gain > res.nominal.hinf_norm                      # mismatch can only raise it
+
+
+# ---------------------------------------------------------------------------------------------
+# margins and synthesis (rctc.synthesis) with a closed-form stand-in for the rho bound
+class _AffineBound:
+    """Stand-in for rctc.bound.bound_mismatch: U_i(s) = d + a_i s, s = box scale relative to +-15 %.
+
+    The margin for k is then s* = min_i (k_i - d)/a_i (closed form); used to test the bisection and
+    the synthesis logic without the (slow) rigorous bound.
+    """
+
+    def __init__(self, a=(29.3, 5.3), d=1.0):
+        self.a, self.d = np.array(a), d
+
+    def __call__(self, problem):
+        box = problem.box
+        i = box.uncertain_names.index("m1")
+        s = (box.hi[i] - box.nominal_uncertain[i]) / (0.15 * box.nominal_uncertain[i])
+        U = self.d + self.a * s
+        k = problem.gains.k_vector(problem.n)
+        from types import SimpleNamespace
+        return SimpleNamespace(status="certified" if np.all(k >= U) else "not_certified",
+                               k_required=U, message="stand-in")
+
+
+def test_robustness_margin_bisection_matches_closed_form(paper):
+    from rctc.synthesis import robustness_margin
+    fb = _AffineBound()
+    res = robustness_margin(paper, lo=0.0, hi=1.0, tol=1e-3, bound_fn=fb)
+    s_star = min((15.0 - fb.d) / fb.a)                      # = 14/29.3
+    assert res.status == "certified"
+    assert res.certified_scale <= s_star <= res.failed_scale
+    assert res.failed_scale - res.certified_scale <= 1e-3
+    assert res.certified_percent == pytest.approx(15.0 * res.certified_scale, rel=1e-9)
+    assert all(e["certified"] == (e["scale"] <= s_star) for e in res.evaluations)
+
+
+def test_synthesis_minimises_sum_k_and_meets_reaching_time(paper):
+    from rctc.synthesis import synthesize_gains
+    fb = _AffineBound()
+    res = synthesize_gains(paper, bound_fn=fb, k_margin=0.01)
+    U = fb.d + fb.a * 1.0
+    assert res.status == "certified"
+    np.testing.assert_allclose(res.gains.k_vector(2), 1.01 * U, rtol=1e-12)
+    assert res.objective == pytest.approx(1.01 * U.sum(), rel=1e-12)
+    # with a reaching-time requirement from ||S(0)|| = 0.5 the margin eta must grow
+    res2 = synthesize_gains(paper, bound_fn=fb, reach_time=0.06, S0=0.5)
+    assert res2.margins["reaching_time"] <= 0.06 * (1 + 1e-9)
+    assert res2.objective > res.objective
+
+
+def test_decay_rates_and_reaching_time(paper):
+    """rate_V = 2 kv mu_min(M0)/mu_max(M) (corrected eq. 33-34); the reaching time solves
+    dW/dt = -a W - b, W(0) = sqrt(mu_max/2) S0 (compared with explicit Euler integration)."""
+    from rctc.lmi import decay_rates, reaching_time_bound
+    U = np.array([100.0, 20.0])
+    d_bad = decay_rates(paper, rho_bound=U)                      # k = 15 < U: no guarantee
+    assert d_bad.status == "not_certified" and np.all(d_bad.eta < 0)
+    good = paper.with_gains(paper.gains.with_k([110.0, 30.0]))
+    d = decay_rates(good, rho_bound=U, S0=0.2)
+    nom = inertia_bounds(paper.manipulator, paper.box, nominal_only=True)
+    tru = inertia_bounds(paper.manipulator, paper.box)
+    assert d.status == "certified"
+    assert d.rate_V == pytest.approx(2 * 3.0 * nom.mu_min / tru.mu_max, rel=1e-12)
+    assert d.gamma == pytest.approx(5 / 3) and d.time_to_5_percent == pytest.approx(math.log(20) * 0.6)
+    a, b = d.rate_V / 2, 10.0 / math.sqrt(2 * tru.mu_max)
+    W, t, h = math.sqrt(tru.mu_max / 2) * 0.2, 0.0, 1e-6
+    while W > 0:
+        W += h * (-a * W - b)
+        t += h
+    assert d.reaching_time == pytest.approx(t, rel=1e-4)
+    assert reaching_time_bound(0.0, 1.0, 1.0, 1.0) == 0.0
+    assert reaching_time_bound(1.0, 1.0, 0.0, 1.0) == math.inf

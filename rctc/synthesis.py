@@ -1,0 +1,247 @@
+"""Gain synthesis and robustness margins for the corrected robust CTC law.
+
+Units: SI (N m for k, 1/s for gamma and rates, s for times).
+
+Both tools sit on the certified mismatch bound of issue 4 (:func:`rctc.bound.bound_mismatch`,
+``U_i >= sup |rho_i|`` over box x period x invariant tube) and on :func:`rctc.lmi.inertia_bounds`.
+
+* :func:`robustness_margin` — for given gains, the largest uncertainty box (the problem's box scaled
+  about the nominal parameters, reported in % of the nominal values) for which the certificate
+  ``k_i >= U_i`` (with an invariant tube and certified inertia bounds) holds; bisection on the
+  scale.  ``sup |rho_i|`` grows with the box (nested boxes), so the certified set of scales is an
+  interval up to the bound's gap; every reported certified scale was actually certified.
+* :func:`synthesize_gains` — the stated objective: **minimise the total switching amplitude
+  ``sum_i k_i``** (it sets the chattering amplitude and the peak of the robust torque) subject to
+  (i) the certificate ``k_i >= (1 + k_margin) U_i(kp, kv)``, (ii) optionally a certified
+  reaching-time bound ``T_r <= reach_time`` from ``||S(0)|| <= S0`` (this needs the margin
+  ``eta = k - U > 0``, :func:`rctc.lmi.reaching_time_bound`), (iii) ``gamma = kp/kv`` in the given
+  set (the sliding rate of ``e``) and ``kv`` in the given set.  The search is a grid over
+  ``(gamma, kv)`` (``U`` depends on the gains only through the tube and ``gamma``); the winner is
+  re-certified with :func:`bound_mismatch` at the final gains.
+
+References
+----------
+Ahmed, Mary, Jasim, eqs. (13)-(35) (k must exceed rho), Section 5 (kp = 5, kv = 3, k = 15, ±15 %).
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import InputError
+from .lmi import inertia_bounds, reaching_time_bound
+from .problem import Gains
+
+__all__ = ["MarginResult", "robustness_margin", "SynthesisResult", "synthesize_gains"]
+
+
+def _default_bound(time_budget):
+    from .bound import bound_mismatch
+
+    def fn(problem):
+        return bound_mismatch(problem, time_budget=time_budget)
+    return fn
+
+
+def _box_percent(box, scale: float) -> float:
+    """Largest relative half-width (in % of the nominal value) of ``box.scaled(scale)``."""
+    c = box.nominal_uncertain
+    rel = np.where(c != 0, np.maximum(c - box.lo, box.hi - c) / np.abs(np.where(c != 0, c, 1)), 0)
+    return float(100.0 * scale * rel.max()) if rel.size else 0.0
+
+
+@dataclass(frozen=True, eq=False)
+class MarginResult:
+    """Largest certified uncertainty scale for fixed gains.
+
+    ``certified_scale`` (None if even ``lo`` fails) and ``failed_scale`` (None if ``hi`` passes)
+    bracket the margin; ``certified_percent`` is the box half-width in % of nominal at
+    ``certified_scale``.
+    """
+
+    status: str
+    message: str
+    certified_scale: float | None
+    failed_scale: float | None
+    certified_percent: float | None
+    failed_percent: float | None
+    evaluations: list
+    margins: dict = field(default_factory=dict)
+    solver_stats: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        return {"status": self.status, "message": self.message,
+                "certified_scale": self.certified_scale, "failed_scale": self.failed_scale,
+                "certified_percent": self.certified_percent, "failed_percent": self.failed_percent,
+                "evaluations": list(self.evaluations), "margins": dict(self.margins),
+                "solver_stats": dict(self.solver_stats)}
+
+
+def robustness_margin(problem, *, lo: float = 0.0, hi: float = 1.0, tol: float = 0.01,
+                      bound_fn=None, time_budget: float = 5.0, max_evals: int = 16) -> MarginResult:
+    """Largest scale ``s`` in ``[lo, hi]`` of ``problem.box`` for which ``problem.gains`` stay certified.
+
+    Parameters
+    ----------
+    problem : Problem
+    lo, hi : float
+        Bracket of the scale (1 = the problem's box, e.g. ±15 % for the paper).
+    tol : float
+        Bisection stops when ``failed - certified <= tol`` (in scale units).
+    bound_fn : callable(Problem) -> BoundResult-like, optional
+        Default :func:`rctc.bound.bound_mismatch` with ``time_budget``.  Anything with ``status``
+        and ``k_required`` works (tests pass a closed-form stand-in).
+    """
+    for nm, v in (("lo", lo), ("hi", hi), ("tol", tol)):
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+            raise InputError(f"margin.{nm}", "a finite number >= 0", v)
+    if not hi > lo:
+        raise InputError("margin.hi", f"> lo = {lo}", hi)
+    fn = bound_fn if bound_fn is not None else _default_bound(time_budget)
+    t0 = time.perf_counter()
+    evals = []
+
+    def certified(s: float) -> bool:
+        box = problem.box.scaled(s)
+        pr = problem.with_box(box)
+        ib = inertia_bounds(problem.manipulator, box)
+        b = fn(pr)
+        ok = ib.status == "certified" and b.status == "certified"
+        evals.append({"scale": float(s), "percent": _box_percent(problem.box, s),
+                      "certified": bool(ok), "inertia": ib.status, "bound": b.status,
+                      "k_required": [float(x) for x in np.asarray(b.k_required).ravel()]})
+        return ok
+
+    if certified(hi):
+        a, b = hi, None
+    elif not certified(lo):
+        a, b = None, lo
+    else:
+        a, b = lo, hi
+        while b - a > tol and len(evals) < max_evals:
+            m = 0.5 * (a + b)
+            if certified(m):
+                a = m
+            else:
+                b = m
+    pa = None if a is None else _box_percent(problem.box, a)
+    pb = None if b is None else _box_percent(problem.box, b)
+    k = problem.gains.k_vector(problem.n)
+    if a is None:
+        status, msg = "not_certified", f"gains k = {k.tolist()} not certified even at scale {lo:g}"
+    elif b is None:
+        status, msg = "certified", f"certified on the whole bracket (scale {hi:g}, ±{pa:.4g} %)"
+    else:
+        status = "certified" if a > 0 else "not_certified"
+        msg = (f"gains (kp={problem.gains.kp:g}, kv={problem.gains.kv:g}, k={k.tolist()}) certified up to "
+               f"±{pa:.4g} % (scale {a:.4g}); not certified at ±{pb:.4g} % (scale {b:.4g})")
+    return MarginResult(status, msg, a, b, pa, pb, evals,
+                        {"bracket_width_scale": None if (a is None or b is None) else b - a},
+                        {"evaluations": len(evals), "seconds": round(time.perf_counter() - t0, 3)})
+
+
+@dataclass(frozen=True, eq=False)
+class SynthesisResult:
+    """Synthesised gains and the certificate at those gains."""
+
+    status: str
+    message: str
+    gains: Gains | None
+    objective: float | None
+    objective_name: str
+    k_required: np.ndarray | None
+    candidates: list
+    final_bound: object = None
+    margins: dict = field(default_factory=dict)
+    solver_stats: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        return {"status": self.status, "message": self.message,
+                "gains": None if self.gains is None else self.gains.to_dict(),
+                "objective": self.objective, "objective_name": self.objective_name,
+                "k_required": None if self.k_required is None else [float(x) for x in self.k_required],
+                "candidates": list(self.candidates), "final_bound_status":
+                    None if self.final_bound is None else self.final_bound.status,
+                "margins": dict(self.margins), "solver_stats": dict(self.solver_stats)}
+
+
+def synthesize_gains(problem, *, gammas=None, kvs=None, k_margin: float = 0.01,
+                     reach_time: float | None = None, S0: float | None = None,
+                     per_joint: bool = True, bound_fn=None, time_budget: float = 5.0) -> SynthesisResult:
+    """Gains minimising ``sum_i k_i`` subject to the certificate (see the module docstring).
+
+    Parameters
+    ----------
+    problem : Problem
+        Box, trajectory, disturbance and initial set; its gains give the default grid.
+    gammas, kvs : sequences of float, optional
+        Candidate sliding rates ``gamma = kp/kv`` [1/s] and ``kv``; default ``{gamma0, 3 gamma0}``
+        x ``{kv0, 3 kv0}`` around the problem's gains.
+    k_margin : float
+        Relative safety factor on the certified bound: ``k_i >= (1 + k_margin) U_i``.
+    reach_time, S0 : float, optional
+        Require a certified reaching-time bound ``<= reach_time`` from ``||S(0)|| <= S0`` (default
+        ``S0`` from the initial set).
+    per_joint : bool
+        Diagonal ``k`` (default) or one scalar ``k`` for all joints.
+    bound_fn : callable, optional
+        As in :func:`robustness_margin`.
+    """
+    g0 = problem.gains
+    gammas = [g0.gamma, 3 * g0.gamma] if gammas is None else [float(x) for x in gammas]
+    kvs = [g0.kv, 3 * g0.kv] if kvs is None else [float(x) for x in kvs]
+    for nm, seq in (("synthesis.gammas", gammas), ("synthesis.kvs", kvs)):
+        if not seq or any(not (math.isfinite(x) and x > 0) for x in seq):
+            raise InputError(nm, "a non-empty list of positive numbers", seq)
+    if not (isinstance(k_margin, (int, float)) and k_margin >= 0):
+        raise InputError("synthesis.k_margin", "a number >= 0", k_margin)
+    fn = bound_fn if bound_fn is not None else _default_bound(time_budget)
+    t0 = time.perf_counter()
+    n = problem.n
+    ib_true = inertia_bounds(problem.manipulator, problem.box)
+    ib_nom = inertia_bounds(problem.manipulator, problem.box, nominal_only=True)
+    if ib_true.status != "certified" or ib_nom.status != "certified":
+        return SynthesisResult("not_certified", "inertia bounds not certified", None, None, "sum_i k_i",
+                               None, [])
+    cands = []
+    best = None
+    for gam in gammas:
+        for kv in kvs:
+            gains = Gains(gam * kv, kv, g0.k if not per_joint else list(g0.k_vector(n)))
+            b = fn(problem.with_gains(gains))
+            U = np.asarray(b.k_required, dtype=float).ravel()
+            k = (1 + k_margin) * U
+            if not per_joint:
+                k = np.full(n, k.max())
+            s0 = float(np.linalg.norm(gam * problem.e0 + problem.de0)) if S0 is None else float(S0)
+            rate_V = 2 * kv * ib_nom.mu_min / ib_true.mu_max
+            T = reaching_time_bound(s0, rate_V, float((k - U).min()), ib_true.mu_max)
+            if reach_time is not None and s0 > 0 and T > reach_time:
+                a = 0.5 * rate_V
+                W0 = math.sqrt(0.5 * ib_true.mu_max) * s0
+                b_need = a * W0 / math.expm1(a * reach_time)
+                eta = b_need * math.sqrt(2 * ib_true.mu_max) * (1 + 1e-9)
+                k = np.maximum(k, U + eta) if per_joint else np.full(n, (U + eta).max())
+                T = reaching_time_bound(s0, rate_V, float((k - U).min()), ib_true.mu_max)
+            obj = float(k.sum())
+            rec = {"gamma": gam, "kp": gam * kv, "kv": kv, "U": U.tolist(), "k": k.tolist(),
+                   "objective": obj, "reaching_time": T, "rate_V": rate_V, "bound_status_at_k0": b.status}
+            cands.append(rec)
+            key = (obj, -kv)                      # tie-break: faster V decay
+            if best is None or key < best[0]:
+                best = (key, rec)
+    rec = best[1]
+    final_gains = Gains(rec["kp"], rec["kv"], rec["k"] if per_joint else rec["k"][0])
+    fb = fn(problem.with_gains(final_gains))
+    ok = fb.status == "certified"
+    msg = (f"minimum sum_i k_i = {rec['objective']:.6g} at kp = {rec['kp']:.4g}, kv = {rec['kv']:.4g} "
+           f"(gamma = {rec['gamma']:.4g}), k = {np.array2string(np.array(rec['k']), precision=6)}; "
+           + ("re-certified by bound_mismatch at the final gains" if ok else
+              f"NOT re-certified at the final gains ({fb.status}: {fb.message})"))
+    return SynthesisResult("certified" if ok else "not_certified", msg, final_gains, rec["objective"],
+                           "sum_i k_i", np.array(rec["U"]), cands, fb,
+                           {"k_margin": k_margin, "reaching_time": rec["reaching_time"]},
+                           {"candidates": len(cands), "seconds": round(time.perf_counter() - t0, 3)})
