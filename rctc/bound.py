@@ -40,10 +40,17 @@ a witness.  ``sigma`` is ``+1``/``-1`` on boxes where the enclosure of ``dq_i`` 
 ``[-1, 1]`` otherwise.  For ``||rho||_2`` the parameters that enter several joints ("shared") are
 enumerated over their two end points.
 
-Rigour: the search uses fast vectorised float intervals (not outward rounded) only to *find* the
-partition; the reported ``U_i`` is the maximum over a covering partition of the same enclosure
-re-evaluated in python-flint ``arb`` ball arithmetic (outward rounded, ``pi`` and rationals as
-balls).  The partition is recorded so that :func:`verify_partition` can recompute everything with
+Where the enclosures of all terms have a sign and ``sigma`` is fixed, the per-joint objective
+``h_i = |f_i| + sum_k r_k |a_ik|`` is tested for monotonicity in each dimension (sign of the
+enclosure of ``dh_i/dz_j``); a monotone box is replaced by its face (this makes the lengths, whose
+worst case is on the boundary of the box, exact).
+
+Rigour: the search uses fast vectorised float midpoint-radius balls (same propagation rules as arb,
+but not outward rounded) only to *find* the partition; the reported ``U_i`` is the maximum over a
+covering partition of the same enclosures re-evaluated in python-flint ``arb`` ball arithmetic
+(outward rounded, ``pi`` and rationals as balls), with every face reduction proved again in arb
+(if a proof fails the whole box is bounded instead) and leaves refined further where arb is wider
+than the search predicted.  The partition is recorded so that :func:`verify_partition` can recompute everything with
 arb from scratch.  The lower bound ``L_i`` is the best witness (box centres, then CasADi/IPOPT
 multistart); it is re-evaluated with :func:`rho_numeric`, which uses only the compiled model
 (:class:`~rctc.model.Manipulator`), not the code generated here.
