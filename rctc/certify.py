@@ -79,16 +79,13 @@ _PASS = "passed"
 # ----------------------------------------------------------------------------------------------
 # JSON helpers: plain types, no non-finite numbers, no wall-clock timings (determinism)
 # ----------------------------------------------------------------------------------------------
-_TIMING_SUFFIXES = ("seconds", "_time", "time_s", "elapsed", "_sec")
-
-
 def _is_timing_key(k: str) -> bool:
     """Wall-clock measurements (they would make certificates non-deterministic)."""
     k = str(k).lower()
     if k in ("time_budget", "reaching_time"):
         return False
-    return (k.endswith(_TIMING_SUFFIXES) or k.startswith("time_") or "seconds" in k
-            or "elapsed" in k or k in ("time", "times", "timings"))
+    return ("seconds" in k or "elapsed" in k or (k.startswith("time_") and k.endswith("_s"))
+            or k.endswith(("_time", "_time_s", "_sec")) or k in ("time", "times", "timings"))
 
 
 def _plain(x: Any, *, strip_timing: bool = True) -> Any:
@@ -544,6 +541,7 @@ def certify(problem_or_config, *, settings: dict | None = None, out_dir: str | P
     data["lmi"] = {
         "inertia_true": None if inertia_true is None else inertia_true.to_dict(),
         "inertia_nominal": None if inertia_nom is None else inertia_nom.to_dict(),
+        "decay": _decay(problem, bres, inertia_true, inertia_nom),
     }
     if bres is not None:
         bd = bres.to_dict(include_partition=True)
@@ -577,6 +575,18 @@ def certify(problem_or_config, *, settings: dict | None = None, out_dir: str | P
     if out_dir is not None:
         write_outputs(cert, out_dir)
     return cert
+
+
+def _decay(problem, bres, inertia_true, inertia_nom) -> dict | None:
+    """Certified decay rate of V and reaching-time bound (rctc.lmi.decay_rates); informational."""
+    if bres is None or inertia_true is None or inertia_nom is None:
+        return None
+    try:
+        from .lmi import decay_rates
+    except ImportError:
+        return None
+    return decay_rates(problem, rho_bound=bres, inertia_true=inertia_true,
+                       inertia_nominal=inertia_nom).to_dict()
 
 
 def _verdict_reasons(d: dict) -> list[str]:
@@ -811,6 +821,37 @@ def verify_certificate(cert: dict, *, inertia_budget: float = 30.0, n_samples: i
         _need((st == _PASS) == ok, f"steps.inertia.status {st!r} inconsistent with the LMI statuses")
         return "; ".join(msgs)
 
+    def c_decay():
+        dec = cert["lmi"].get("decay")
+        if dec is None:
+            return "no decay rates recorded"
+        lt, ln_ = cert["lmi"]["inertia_true"], cert["lmi"]["inertia_nominal"]
+        g = cert["config"]["gains"]
+        kv, gam = g["kv"], g["kp"] / g["kv"]
+        rate_V = 2.0 * kv * ln_["mu_min"] / lt["mu_max"]
+        _need(_close(dec["rate_V"], rate_V, rtol=1e-12) and _close(dec["rate_S"], rate_V / 2, rtol=1e-12),
+              f"rate_V {dec['rate_V']!r} != 2 kv mu_min(M0)/mu_max(M) = {rate_V!r}")
+        eta = np.asarray(cert["k_given"]) - np.asarray(cert["k_required"], dtype=float)
+        _need(_close(dec["eta"], eta, rtol=1e-12, atol=1e-12), "decay eta != k_given - k_required")
+        e0 = np.asarray(cert["config"]["initial_error"]["e"], float)
+        de0 = np.asarray(cert["config"]["initial_error"]["de"], float)
+        S0 = float(np.linalg.norm(gam * e0 + de0))
+        # reaching time of dW/dt <= -a W - b, W = sqrt(V) (independent re-statement of the bound)
+        if S0 <= 0:
+            T = 0.0
+        elif not eta.min() > 0:
+            T = None
+        else:
+            a, b = rate_V / 2, float(eta.min()) / math.sqrt(2 * lt["mu_max"])
+            T = math.log1p(a * math.sqrt(lt["mu_max"] / 2) * S0 / b) / a
+        _need(_close(dec["reaching_time"], T, rtol=1e-9), f"reaching_time {dec['reaching_time']!r} != {T!r}")
+        _need(_close(dec["gamma"], gam, rtol=1e-12)
+              and _close(dec["time_to_5_percent"], math.log(20) / gam, rtol=1e-12),
+              "sliding rate inconsistent")
+        ok = lt["status"] == "certified" and ln_["status"] == "certified" and bool(np.all(eta >= 0))
+        _need((dec["status"] == "certified") == ok, f"decay status {dec['status']!r} inconsistent")
+        return f"V rate {rate_V:.4g}/s, reaching time {T if T is None else f'{T:.4g}'} s re-derived"
+
     def _tube():
         t = cert.get("tube")
         _need(t is not None, "no tube")
@@ -1035,7 +1076,7 @@ def verify_certificate(cert: dict, *, inertia_budget: float = 30.0, n_samples: i
         return f"verdict {expect!r} re-derived" + (f" (fails: {', '.join(reasons)})" if reasons else "")
 
     for name, fn in (("schema", c_schema), ("integrity", c_integrity), ("config", c_config),
-                     ("model_audit", c_model_audit), ("inertia", c_inertia),
+                     ("model_audit", c_model_audit), ("inertia", c_inertia), ("decay", c_decay),
                      ("witnesses", c_witnesses), ("upper_bounds", c_upper), ("tube", c_tube),
                      ("gains", c_gains), ("simulation", c_simulation), ("verdict", c_verdict)):
         if only is None or name in only or (name == "config" and "upper_bounds" in only):
@@ -1193,7 +1234,10 @@ def _report_sections(cert: dict) -> list[tuple[str, str]]:
             rows.append(f"| {key} | {r['status']} | {_fmt(r['mu_min'])} | {_fmt(r['mu_max'])} | "
                         f"{_fmt((r.get('margins') or {}).get('gap_min'))} | "
                         f"{_cell(r['message'])} |")
-    secs.append(("Inertia bounds (LMI, re-verified)", "\n".join(rows)))
+    dec = lmi.get("decay")
+    if dec:
+        rows += ["", f"Decay ({dec['status']}): {dec['message']}"]
+    secs.append(("Inertia bounds and decay (LMI, re-verified)", "\n".join(rows)))
     sim = cert["simulation"]
     if sim.get("summary"):
         sm = sim["summary"]
