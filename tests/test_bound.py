@@ -306,3 +306,30 @@ def test_three_link_general_structure():
     assert np.all(per <= res.k_required) and two <= res.two_norm.upper
     for jb in res.per_joint:
         assert jb.lower <= jb.upper and jb.gap <= 0.05
+
+
+def test_generated_gradients_match_finite_differences(paper):
+    """The centred forms use generated gradients in z = (t, l1, l2, e, de): compare with central
+    differences of the generated values (step 1e-6, tolerance 1e-6 relative to the scale)."""
+    mdl = B._build(B._structure_key(paper))
+    ctx = B._Ctx(paper, mdl, B.compute_tube(paper))
+    rng = np.random.default_rng(11)
+    D = mdl.D
+
+    def vals(z, s):
+        out = mdl.P_val.run(B.FLOAT, [np.array([v]) for v in z] + [np.array([v]) for v in s] + ctx.K)
+        return np.array([float(np.asarray(v).ravel()[0]) for v in out])
+
+    for _ in range(10):
+        z = ctx.lo0 + (ctx.hi0 - ctx.lo0) * rng.uniform(size=D)
+        z[3:] = rng.uniform(-0.2, 0.2, 4)
+        s = rng.choice([-1.0, 1.0], size=2)
+        g = mdl.P_grad.run(B.FLOAT, [np.array([v]) for v in z] + [np.array([v]) for v in s] + ctx.K)
+        g = np.array([float(np.asarray(v).ravel()[0]) for v in g]).reshape(mdl.n_val, D)
+        h = 1e-6
+        for j in range(D):
+            zp, zm = z.copy(), z.copy()
+            zp[j] += h
+            zm[j] -= h
+            fd = (vals(zp, s) - vals(zm, s)) / (2 * h)
+            np.testing.assert_allclose(g[:, j], fd, rtol=1e-5, atol=1e-6 * (1 + np.abs(fd).max()))
