@@ -71,3 +71,20 @@ def test_cli_reproduce(tmp_path, capsys):
     assert d["tables"][0]["rows"][0]["controller"] == "Proposed"
     assert main(["reproduce", "--interpretation", "nope"]) == 2
     assert "interpretation" in capsys.readouterr().err
+
+
+def test_mixed_plant_and_nominal_models():
+    """Plant = printed eq. (37), controller = derived model (separate generated nominal code):
+    C kernel and NumPy backend agree, and differ from the all-derived run."""
+    from rctc.problem import Problem
+    from rctc.controllers import ComputedTorque
+    from rctc.simulate import DynamicsExpressions, simulate
+
+    P = Problem.paper()
+    derived = DynamicsExpressions.from_manipulator(P.manipulator)
+    kw = dict(t_final=0.5, dt=1e-3, de0=[-1.0, 1.0], plant=printed_model(), nominal=derived)
+    a = simulate(P, ComputedTorque(5.0, 3.0), None, backend="auto", **kw)
+    b = simulate(P, ComputedTorque(5.0, 3.0), None, backend="numpy", **kw)
+    np.testing.assert_allclose(a.e, b.e, atol=1e-9)
+    c = simulate(P, ComputedTorque(5.0, 3.0), None, t_final=0.5, dt=1e-3, de0=[-1.0, 1.0])
+    assert np.max(np.abs(a.e - c.e)) > 1e-4
