@@ -1155,7 +1155,8 @@ def _certify_neg_def_product(A, P) -> bool:
 # ==============================================================================================
 # Decay rate of V, reaching time of S = 0, exponential rate of e after sliding
 # ==============================================================================================
-PAPER_CLAIMED_CONVERGENCE_S = 0.06      # Section 5: "approximately 0.06 seconds until tracking error converges"
+# Section 5: "approximately 0.06 seconds until tracking error converges to zero"
+PAPER_CLAIMED_CONVERGENCE_S = 0.06
 
 
 @dataclass(frozen=True, eq=False)
@@ -1291,7 +1292,8 @@ def decay_rates(problem, *, rho_bound=None, inertia_true=None, inertia_nominal=N
     if ok:
         msg = (f"V decays at rate >= {rate_V:.4g}/s (||S|| at {rate_V / 2:.4g}/s); reaching time "
                f"<= {T:.4g} s for ||S(0)|| <= {S0:.3g}; on S = 0, e decays as exp(-{gam:.4g} t) "
-               f"(5 % after {t5:.3g} s; the paper's ~{PAPER_CLAIMED_CONVERGENCE_S} s needs gamma >= {need:.3g}/s)")
+               f"(5 % after {t5:.3g} s; the paper's ~{PAPER_CLAIMED_CONVERGENCE_S} s needs "
+               f"gamma >= {need:.3g}/s)")
     else:
         msg = "not certified: " + "; ".join(reasons) + (
             f". (If it held: V rate {rate_V:.4g}/s; sliding e-rate gamma = {gam:.4g}/s, "

@@ -110,9 +110,8 @@ def nominal_error_dynamics(kp: float, kv: float, n: int = 2) -> NominalLinearRes
     # per joint the transfer function is 1/(s^2 + kv s + kp); |H(jw)|^2 = 1/((kp - w^2)^2 + kv^2 w^2)
     w = np.concatenate([[0.0], np.logspace(-3, 3, 4001)])
     resp = control.frequency_response(sys, w)
-    mag = np.abs(resp.complex)                                     # (n, n, n_w)
-    sv = np.array([np.linalg.svd(mag[:, :, i] * np.exp(1j * np.angle(resp.complex[:, :, i])),
-                                 compute_uv=False)[0] for i in range(len(w))])
+    H = np.asarray(resp.complex)                                   # (n, n, n_w)
+    sv = np.array([np.linalg.svd(H[:, :, i], compute_uv=False)[0] for i in range(len(w))])
     i = int(np.argmax(sv))
     hinf, w_peak = float(sv[i]), float(w[i])
     # closed form for the peak of 1/|kp - w^2 + j kv w| (reference): w*^2 = kp - kv^2/2 if > 0
@@ -120,7 +119,7 @@ def nominal_error_dynamics(kp: float, kv: float, n: int = 2) -> NominalLinearRes
     exact = 1.0 / (kv * math.sqrt(kp - kv * kv / 4)) if w2 > 0 else 1.0 / kp
     brl = bounded_real_lmi(A[None], B, C)
     stable = bool(np.all(np.real(poles) < 0))
-    msg = (f"poles {', '.join(f'{p.real:.4g}{p.imag:+.4g}j' for p in poles[::2] if True)}; "
+    msg = (f"poles {', '.join(sorted({f'{p.real:.4g}{p.imag:+.4g}j' for p in poles}))}; "
            f"wn = {wn[0]:.4g} rad/s, zeta = {zeta[0]:.4g}; H-inf norm w -> e = {exact:.4g} s^2 "
            f"(peak at {math.sqrt(max(w2, 0)):.4g} rad/s)")
     return NominalLinearResult("stable" if stable else "unstable", msg, np.asarray(poles),
@@ -233,7 +232,7 @@ def mismatch_polytope(manipulator, box, *, q_cells: int = 128, x_cells: int = 2,
             if names[k] in box.ties:                     # tie: factor * source, exact in Arb
                 src, fac = box.ties[names[k]]
                 s = names.index(src)
-                tb.append(None if False else (s, fac))
+                tb.append((s, fac))
             else:
                 tb.append(arb(float(tlo[k])).union(arb(float(thi[k]))))
         tb = [x if not isinstance(x, tuple) else arb(float(x[1])) * tb[x[0]] for x in tb]
@@ -355,10 +354,10 @@ def bounded_real_lmi(A_vertices, B, C, *, eps: float = 1e-7) -> LMIResult:
     for bump in (1e-6, 1e-4, 1e-2):
         g_cert = gv * (1 + bump) + 1e-12
         if _verify_brl(A_vertices, B, C, Pv, g_cert):
+            margins = {"solver_value": gv, "bump_rel": bump,
+                       "lambda_min_P": float(np.linalg.eigvalsh(Pv).min())}
             return LMIResult("feasible", f"L2 gain <= {g_cert:.6g} on {m} vertices (re-verified in ball "
-                             "arithmetic)", Pv, g_cert, {"solver_value": gv, "bump_rel": bump,
-                                                          "lambda_min_P": float(np.linalg.eigvalsh(Pv).min())},
-                             stats)
+                             "arithmetic)", Pv, g_cert, margins, stats)
     return LMIResult("inaccurate", "solver returned (P, g) but the ball-arithmetic re-check failed",
                      Pv, None, {"solver_value": gv}, stats)
 
@@ -463,7 +462,8 @@ def ctc_robust_analysis(problem, *, polytope: MismatchPolytope | None = None, mu
     if qs.feasible and gain is not None:
         status = "certified"
         msg = (f"plain CTC (kp={g.kp:g}, kv={g.kv:g}) is quadratically stable for every time-varying "
-               f"M^-1 M0 in the enclosure ({len(verts)} vertices); worst-case L2 gain w -> e <= {gain:.4g} s^2 "
+               f"M^-1 M0 in the enclosure ({len(verts)} vertices); worst-case L2 gain w -> e "
+               f"<= {gain:.4g} s^2 "
                f"(nominal {nom.hinf_norm:.4g} s^2)"
                + (f", torque residual r -> e <= {gain_t:.4g} rad/(N m)" if gain_t else ""))
     elif qs.status == "infeasible":
