@@ -1543,7 +1543,8 @@ def run_bound(args) -> int:
                  f"scalar k* <= {res.k_scalar_required:.6f}; time {res.stats['total_seconds']} s")
     for r in res.reasons:
         lines.append(f"  reason: {r}")
-    print("\n".join(lines))
+    # with --json - the JSON owns stdout; the summary goes to stderr
+    print("\n".join(lines), file=sys.stderr if args.json_path == "-" else sys.stdout)
     if args.json_path:
         text = json.dumps(res.to_dict(), indent=1, allow_nan=False)
         if args.json_path == "-":
