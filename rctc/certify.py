@@ -1160,6 +1160,32 @@ def _plots(cert: dict) -> dict[str, bytes]:
             fig.tight_layout()
             save(fig, fname)
     if rho is not None:
+        # |rho_i(t)| along the desired trajectory (e = de = 0) at each joint's witness parameters,
+        # with the worst disturbance sign: the sup over t of these curves is what U_i bounds
+        from . import _independent as ind
+        cfgd = cert["config"]
+        t0, t1 = cfgd["trajectory"]["t_range"]
+        tt = np.linspace(t0, t1, 400)
+        f = ind.trajectory_functions(tuple(cfgd["trajectory"]["q_d"]))
+        dqd = np.array([f(x)[1] for x in tt], float)
+        d_b = np.asarray(cfgd["disturbance"]["bound"], float)
+        fig, axes = plt.subplots(n, 1, figsize=(7.5, 2.4 * n), sharex=True, squeeze=False)
+        for i in range(n):
+            ax = axes[i, 0]
+            w = rho["per_joint"][i]["witness"]
+            vals = {k: np.full(len(tt), w["theta"][k]) for k in cfgd["uncertainty"]["absolute"]}
+            r0 = ind.rho_batch(cfgd, vals, tt, np.zeros((len(tt), n)), np.zeros((len(tt), n)),
+                               np.sign(dqd), np.zeros((len(tt), n)))
+            ax.plot(tt, np.abs(r0[:, i]) + d_b[i], lw=1, label=f"|rho_{i + 1}(t)|, e = de = 0, witness theta")
+            ax.axhline(rho["per_joint"][i]["upper"], color="r", ls="--", lw=1, label="U (certified)")
+            ax.axhline(rho["per_joint"][i]["lower"], color="orange", ls=":", lw=1, label="L (witness)")
+            ax.axhline(kg[i], color="g", lw=1, label="k_given")
+            ax.set_ylabel(f"|rho_{i + 1}| [N m]")
+            ax.legend(fontsize=6, loc="lower right", framealpha=0.6)
+        axes[-1, 0].set_xlabel("t [s]")
+        fig.suptitle("|rho| over one period at the worst parameters, against its bounds")
+        fig.tight_layout()
+        save(fig, "rho_trajectory.png")
         labels = [f"|rho_{i + 1}|" for i in range(n)] + ["||rho||_inf", "||rho||_2"]
         entries = rho["per_joint"] + [rho["inf_norm"], rho["two_norm"]]
         U = [e["upper"] for e in entries]
@@ -1258,8 +1284,12 @@ def _report_sections(cert: dict) -> list[tuple[str, str]]:
 
 
 _PLOT_CAPTIONS = {
-    "rho.png": "rho over time along the worst-case runs against ±U (certified) and ±L (witness)",
     "gap.png": "the bracket [L, U] of sup |rho| and the given gain (the gap)",
+    "rho_trajectory.png": "|rho_i(t)| along the desired trajectory (e = de = 0) at each joint's witness "
+                          "parameters (worst disturbance sign), against U_i, L_i and k_i",
+    "rho.png": "rho over time along the simulated worst-case runs against ±U (certified) and ±L (witness); "
+               "U bounds rho only inside the invariant tube, so a run that leaves it (k too small) can "
+               "exceed U",
     "errors.png": "tracking errors e(t)",
     "torques.png": "joint torques tau(t)",
     "sliding.png": "sliding variable S(t)",
@@ -1273,7 +1303,8 @@ def render_report(cert: Certificate | dict, out_dir: str | Path, *, _write: bool
     file).  Returns ``{relative file name: content}``.
     """
     d = cert.data if isinstance(cert, Certificate) else cert
-    plots = _plots(d)
+    raw = _plots(d)
+    plots = {k: raw[k] for k in _PLOT_CAPTIONS if k in raw}
     secs = _report_sections(d)
     title = f"rctc certificate: {d['config']['name']} — {d['verdict'].replace('_', ' ')}"
     md = [f"# {title}", ""]
