@@ -261,3 +261,14 @@ def test_progress_only_on_a_tty(monkeypatch, tmp_path, capsys):
     assert main(["certify", str(cfg), "--quiet"]) == 1
     cap = capsys.readouterr()
     assert cap.err == "" and cap.out == ""
+
+
+def test_certify_accepts_a_problem(monkeypatch):
+    """certify(Problem) resolves the problem into the certificate's config (default settings)."""
+    from rctc.config import problem_to_dict
+    from rctc.problem import Problem
+    monkeypatch.setitem(sys.modules, "rctc.bound", None)       # fast; the bound is tested above
+    c = certify(Problem.paper(), settings={"simulation": {"enabled": False}})
+    ref = problem_to_dict(Problem.paper(), simulation={"enabled": False})
+    assert c.data["config"] == ref
+    assert c.verdict == "not_certified" and c.data["steps"]["simulation"]["status"] == "skipped"
