@@ -394,7 +394,8 @@ def _step_simulation(problem, sim: dict, bound_res, inertia) -> dict:
     worst = int(np.argmax(np.max(np.asarray(res.max_abs_S), axis=1)))
     cases = []
     for b in range(len(th_all)):
-        if b < n + 1 + len(starts) or not (ok_run[b] and kept[b] and rho_ok[b]) or b == worst:
+        if labels_all[b].startswith("witness") or not (ok_run[b] and kept[b] and rho_ok[b]) \
+                or b == worst:
             if len(cases) < 64:
                 cases.append({"label": labels_all[b], "status": str(res.status[b]),
                               "max_abs_e": res.max_abs_e[b], "max_abs_de": res.max_abs_de[b],
