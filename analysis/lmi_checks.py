@@ -83,14 +83,18 @@ def main(argv=None) -> int:
     qs_margin = ctc_stability_margin(P, lo=0.0, hi=1.0, tol=0.02 if not args.quick else 0.05)
     t_qsm = time.perf_counter() - t
     rob_at = None
+    gains_at = []
     if qs_margin["certified_scale"]:
-        Ps = P.with_box(box.scaled(qs_margin["certified_scale"]))
-        rob_at = ctc_robust_analysis(Ps, mu_min_true=inertia_bounds(arm, Ps.box).mu_min)
+        for sc in (0.1, 0.25, qs_margin["certified_scale"]):
+            Ps = P.with_box(box.scaled(sc))
+            r_ = ctc_robust_analysis(Ps, mu_min_true=inertia_bounds(arm, Ps.box).mu_min)
+            gains_at.append((sc, r_))
+        rob_at = gains_at[-1][1]
     # sampled-hull check at +-15 % (not rigorous; shows whether the entrywise model can work at all)
     from rctc.lmi import lyapunov_lmi
-    from rctc.robust_linear import MismatchPolytope, error_dynamics_matrices
-    pol15 = rob15.polytope
-    samp_pol = MismatchPolytope(pol15.sampled_lo, pol15.sampled_hi, pol15.sampled_lo, pol15.sampled_hi, 0, 0.0)
+    from rctc.robust_linear import MismatchPolytope, error_dynamics_matrices, sampled_mismatch_hull
+    s_lo, s_hi = sampled_mismatch_hull(arm, box)
+    samp_pol = MismatchPolytope(s_lo, s_hi, s_lo, s_hi, 0, 0.0)
     qs_samp = lyapunov_lmi(np.array([error_dynamics_matrices(5, 3, D)[0] for D in samp_pol.vertices()]))
     out["nominal_linear"] = nom.to_dict()
     out["robust_linear_15"] = rob15.to_dict()
@@ -197,9 +201,10 @@ def main(argv=None) -> int:
     p15 = rob15.polytope
     w(f"* ±15 %: {rob15.status} — {rob15.message}")
     if np.all(np.isfinite(p15.lo)):
-        w(f"  Enclosure of Δ: lo = {np.array2string(p15.lo, precision=3)}, hi = {np.array2string(p15.hi, precision=3)}; "
-          f"sampled hull: lo = {np.array2string(p15.sampled_lo, precision=3)}, hi = "
-          f"{np.array2string(p15.sampled_hi, precision=3)}.")
+        w(f"  Rigorous enclosure of Δ: lo = {np.round(p15.lo, 3).tolist()}, "
+          f"hi = {np.round(p15.hi, 3).tolist()}.")
+    w(f"  Sampled hull of Δ (inner estimate): lo = {np.round(s_lo, 3).tolist()}, "
+      f"hi = {np.round(s_hi, 3).tolist()}.")
     w(f"  Even the *sampled* entrywise hull at ±15 % gives LMI status **{qs_samp.status}**: the entrywise-box "
       "model of the mismatch is too coarse at ±15 %, so quadratic stability of plain CTC for ±15 % is "
       "**not certified** (inconclusive — not a proof of instability; every frozen Δ is stable since Δ is "
@@ -208,10 +213,16 @@ def main(argv=None) -> int:
     w(f"* Quadratic-stability margin (bisection on the box scale): certified up to ±{15 * cs:.3g} % "
       f"(scale {cs:.3g}); not certified at ±{15 * qs_margin['failed_scale']:.3g} % ({t_qsm:.0f} s)."
       if cs else "* Quadratic-stability margin: not certified at any tested scale.")
-    if rob_at is not None:
-        w(f"* At ±{15 * cs:.3g} %: worst-case L2 gain w → e ≤ {rob_at.l2_gain:.4g} s² (nominal "
-          f"{nom.hinf_norm:.4g} s²); from the torque residual r: ≤ {fmt(rob_at.l2_gain_torque, 4)} rad/(N m) "
-          "(= gain/μ_min(M)).")
+    if gains_at:
+        w("")
+        w("| box ± % | quadratic stability | worst-case L2 gain w → e [s²] | r → e [rad/(N m)] (= gain/μ_min(M)) |")
+        w("|---|---|---|---|")
+        w(f"| 0 (nominal) | stable | {nom.hinf_norm:.4g} | {nom.hinf_norm / ib0.mu_min:.4g} |")
+        for sc, r_ in gains_at:
+            w(f"| {15 * sc:.3g} | {r_.status} | {fmt(r_.l2_gain, 4)} | {fmt(r_.l2_gain_torque, 4)} |")
+        w("")
+        w("The gain grows steeply towards the edge of the certified region (the common P becomes "
+          "ill-conditioned).")
     w("")
     w("## 4. Robustness margin of the paper's gains and synthesised gains")
     w("")

@@ -1112,6 +1112,8 @@ def lyapunov_lmi(A_vertices, *, eps: float = 1e-6) -> LMIResult:
         A_vertices = A_vertices[None]
     if A_vertices.ndim != 3 or A_vertices.shape[1] != A_vertices.shape[2]:
         raise InputError("A_vertices", "an array of square matrices (m, n, n)", A_vertices.shape)
+    if not np.all(np.isfinite(A_vertices)):
+        raise InputError("A_vertices", "finite matrices", "an array containing NaN or inf")
     m, n, _ = A_vertices.shape
     P = cp.Variable((n, n), symmetric=True)
     I = np.eye(n)

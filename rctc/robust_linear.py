@@ -51,7 +51,7 @@ from .lmi import LMIResult, _pd_arb, _solve, lyapunov_lmi
 __all__ = [
     "NominalLinearResult", "nominal_error_dynamics", "MismatchPolytope", "mismatch_polytope",
     "RobustLinearResult", "ctc_robust_analysis", "bounded_real_lmi", "error_dynamics_matrices",
-    "ctc_stability_margin",
+    "ctc_stability_margin", "sampled_mismatch_hull",
 ]
 
 
@@ -303,6 +303,17 @@ def mismatch_polytope(manipulator, box, *, q_cells: int = 128, x_cells: int = 2,
     # outward by one ulp-level relative margin (float conversion of the Arb endpoints)
     lo = np.nextafter(np.nextafter(lo, -np.inf), -np.inf)
     hi = np.nextafter(np.nextafter(hi, np.inf), np.inf)
+    s_lo, s_hi = sampled_mismatch_hull(manipulator, box, rng=rng, n_samples=n_samples)
+    if np.any(s_lo < lo) or np.any(s_hi > hi):
+        raise NumericalError("mismatch_polytope: a sampled M^-1 M0 lies outside the rigorous "
+                             "enclosure (please report)")
+    return MismatchPolytope(lo, hi, s_lo, s_hi, ncell, round(time.perf_counter() - t0, 3))
+
+
+def sampled_mismatch_hull(manipulator, box, *, rng=None, n_samples: int = 4000):
+    """Entrywise min/max of sampled ``M^-1 M0`` (box vertices + seeded random points, 64 seeded
+    configurations incl. q = 0 and q2 = pi).  Not rigorous: an inner estimate of the hull."""
+    n = manipulator.n
     rng = rng if rng is not None else np.random.default_rng(0)
     x = np.concatenate([box.vertices(), box.sample(rng, n_samples)])
     th = box.full(x)
@@ -310,13 +321,9 @@ def mismatch_polytope(manipulator, box, *, q_cells: int = 128, x_cells: int = 2,
     qs[:2, :] = 0.0
     qs[1, 1:] = np.pi
     Ms = manipulator.M(qs[None], th[:, None])
-    M0s = manipulator.M(qs, theta0)
+    M0s = manipulator.M(qs, np.asarray(box.nominal_theta, dtype=float))
     Ds = np.linalg.solve(Ms, np.broadcast_to(M0s, Ms.shape))
-    s_lo, s_hi = Ds.min(axis=(0, 1)), Ds.max(axis=(0, 1))
-    if np.any(s_lo < lo) or np.any(s_hi > hi):
-        raise NumericalError("mismatch_polytope: a sampled M^-1 M0 lies outside the rigorous "
-                             "enclosure (please report)")
-    return MismatchPolytope(lo, hi, s_lo, s_hi, ncell, round(time.perf_counter() - t0, 3))
+    return Ds.min(axis=(0, 1)), Ds.max(axis=(0, 1))
 
 
 # ----------------------------------------------------------------------------------------------
@@ -332,6 +339,8 @@ def bounded_real_lmi(A_vertices, B, C, *, eps: float = 1e-7) -> LMIResult:
 
     A_vertices = np.asarray(A_vertices, dtype=float)
     B, C = np.asarray(B, dtype=float), np.asarray(C, dtype=float)
+    if not (np.all(np.isfinite(A_vertices)) and np.all(np.isfinite(B)) and np.all(np.isfinite(C))):
+        raise InputError("A_vertices/B/C", "finite matrices", "arrays containing NaN or inf")
     m, N, _ = A_vertices.shape
     nw, nz = B.shape[1], C.shape[0]
     P = cp.Variable((N, N), symmetric=True)
@@ -439,7 +448,12 @@ def ctc_robust_analysis(problem, *, polytope: MismatchPolytope | None = None, mu
     n = problem.n
     if polytope is None:
         try:
-            polytope = mismatch_polytope(problem.manipulator, problem.box, **polytope_kwargs)
+            try:
+                polytope = mismatch_polytope(problem.manipulator, problem.box, **polytope_kwargs)
+            except NumericalError:     # a cell too wide to invert: one retry with finer parameter cells
+                kw = dict(polytope_kwargs)
+                kw["x_cells"] = kw.get("x_cells", 2) + 1
+                polytope = mismatch_polytope(problem.manipulator, problem.box, **kw)
         except NumericalError as exc:
             nom = nominal_error_dynamics(g.kp, g.kv, n)
             empty = LMIResult("inaccurate", str(exc), None, None, {}, {})
