@@ -390,7 +390,14 @@ def _step_simulation(problem, sim: dict, bound_res, inertia) -> dict:
     if U is not None:
         rho_ratio = np.max(np.asarray(res.max_abs_rho) / U, axis=1)
     tol = float(sim["rho_tolerance"])
-    rho_ok = np.ones(len(th_all), bool) if rho_ratio is None else rho_ratio <= 1 + tol
+    # U bounds rho only inside the tube; a sampled-time run may leave it by chattering (O(dt)), so
+    # the comparison with U is made on the runs whose state stayed inside the tube
+    if bound_res is not None:
+        in_tube = (np.all(np.asarray(res.max_abs_e) <= bound_res.tube.e_max, axis=1)
+                   & np.all(np.asarray(res.max_abs_de) <= bound_res.tube.de_max, axis=1))
+    else:
+        in_tube = np.zeros(len(th_all), bool)
+    rho_ok = np.ones(len(th_all), bool) if rho_ratio is None else (rho_ratio <= 1 + tol) | ~in_tube
     worst = int(np.argmax(np.max(np.asarray(res.max_abs_S), axis=1)))
     cases = []
     for b in range(len(th_all)):
@@ -402,7 +409,7 @@ def _step_simulation(problem, sim: dict, bound_res, inertia) -> dict:
                               "max_abs_S": res.max_abs_S[b], "max_abs_S_tail": res.max_abs_S_tail[b],
                               "max_abs_rho": res.max_abs_rho[b], "iae": res.iae[b],
                               "peak_tau": res.peak_tau[b], "reaching_time": res.reaching_time[b],
-                              "sliding_kept": bool(kept[b]),
+                              "sliding_kept": bool(kept[b]), "in_tube": bool(in_tube[b]),
                               "rho_over_upper": None if rho_ratio is None else rho_ratio[b]})
     # traces of the worst cases for the report (witnesses, or the first cases)
     n_tr = min(len(th_all), (n + 1) if bound_res is not None else 1)
@@ -423,6 +430,9 @@ def _step_simulation(problem, sim: dict, bound_res, inertia) -> dict:
         "max_abs_S_tail": np.max(np.asarray(res.max_abs_S_tail), axis=0),
         "max_abs_rho": np.max(np.asarray(res.max_abs_rho), axis=0),
         "max_rho_over_upper": None if rho_ratio is None else float(np.max(rho_ratio)),
+        "in_tube": int(np.sum(in_tube)),
+        "max_rho_over_upper_in_tube": None if rho_ratio is None or not np.any(in_tube)
+        else float(np.max(rho_ratio[in_tube])),
         "peak_tau": np.max(np.asarray(res.peak_tau), axis=0),
         "max_iae": np.max(np.asarray(res.iae), axis=0),
     }
@@ -434,11 +444,19 @@ def _step_simulation(problem, sim: dict, bound_res, inertia) -> dict:
         problems.append(f"sliding (|S_i| <= s_tol in the second half) lost in {summary['sliding_lost']} "
                         f"of {len(th_all)} runs")
     if not np.all(rho_ok):
-        problems.append(f"|rho_i| along {summary['rho_above_bound']} runs exceeds the certified bound "
-                        f"by more than {tol:g} (max ratio {summary['max_rho_over_upper']:.4g})")
+        problems.append(f"|rho_i| along {summary['rho_above_bound']} runs that stayed in the tube exceeds "
+                        f"the certified bound by more than {tol:g} "
+                        f"(max ratio {summary['max_rho_over_upper_in_tube']:.4g})")
+    tube_note = (f"; |rho| compared with U on the {summary['in_tube']} runs that stayed in the tube"
+                 + (f" ({len(th_all) - summary['in_tube']} left it"
+                    + (" by sampled-time chattering" if bound_res is not None and bound_res.certified
+                       else "") + ")" if summary["in_tube"] < len(th_all) else ""))
+    if bound_res is not None and not bound_res.certified and not passed:
+        tube_note += "; expected, since k < k_required"
     msg = (f"{len(th_all)} closed-loop runs ({', '.join(sorted(set(l.split(' ')[0] for l in labels)))}), "
            f"t_final = {t_final:g} s, dt = {sim['dt']:g} s ({cu} control update), disturbance {dist_desc}: "
-           + ("no divergence, sliding kept, |rho| within the bound" if passed else "; ".join(problems)))
+           + ("no divergence, sliding kept, |rho| within the bound" if passed else "; ".join(problems))
+           + tube_note)
     return _step(_PASS if passed else "failed", msg,
                  settings={"t_final": t_final, "dt": sim["dt"], "disturbance": dist_desc,
                            "s_tol": s_tol, "rho_tolerance": tol, "backend": res.backend,
@@ -1047,8 +1065,11 @@ def verify_certificate(cert: dict, *, inertia_budget: float = 30.0, n_samples: i
             _need(_close(ratio, sm["max_rho_over_upper"], rtol=1e-9),
                   "max_rho_over_upper inconsistent with max_abs_rho and k_required")
             tol = s["settings"]["rho_tolerance"]
-            _need((sm["rho_above_bound"] == 0) == (sm["max_rho_over_upper"] <= 1 + tol),
-                  "rho_above_bound inconsistent with max_rho_over_upper")
+            m_in = sm.get("max_rho_over_upper_in_tube")
+            _need((sm["rho_above_bound"] == 0) == (m_in is None or m_in <= 1 + tol),
+                  "rho_above_bound inconsistent with max_rho_over_upper_in_tube")
+            _need(m_in is None or m_in <= sm["max_rho_over_upper"] * (1 + 1e-12),
+                  "max_rho_over_upper_in_tube exceeds max_rho_over_upper")
         for c in s["cases"]:
             _need(all(a <= b * (1 + 1e-12) for a, b in zip(c["max_abs_e"], sm["max_abs_e"])),
                   "a case exceeds the summary's max |e|")
@@ -1422,12 +1443,18 @@ def add_verify_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", dest="json_path", default=None, metavar="FILE",
                         help="write the check results as JSON ('-' for stdout)")
     parser.add_argument("--quiet", action="store_true", help="print only failures")
+    parser.add_argument("--inertia-budget", type=float, default=30.0, metavar="SECONDS",
+                        help="time for each independent re-proof of the inertia bounds (default 30; "
+                             "chains of 3+ links may need more)")
 
 
 def run_verify(args) -> int:
     """``rctc verify``: exit 0 valid, 1 invalid (listing what failed)."""
     d = load_certificate(args.certificate)
-    res = verify_certificate(d)
+    budget = getattr(args, "inertia_budget", 30.0)
+    if not (isinstance(budget, (int, float)) and math.isfinite(budget) and budget > 0):
+        raise InputError("--inertia-budget", "a positive number of seconds", budget)
+    res = verify_certificate(d, inertia_budget=float(budget))
     if args.json_path == "-":
         sys.stdout.write(_dumps(res.to_dict()))
     elif args.json_path:
