@@ -30,6 +30,27 @@ Example (the paper's setup, Section 5; ``rctc/examples/paper.toml``)::
     kv = 3.0
     k = 15.0
 
+Keys (``*`` = required; units SI)::
+
+    name, description                  strings (optional)
+    [model]*        builtin = "paper_arm" | "paper_arm_rods"   or   [[model.links]] tables:
+                    mass* (> 0), length* (> 0), com (>= 0, default length), inertia, viscous,
+                    coulomb (>= 0, default 0); name; gravity (>= 0, default 9.81)
+    [model.parameters]   name = value overrides of the nominal parameters (m1, l2, lc1, I1, v1, p1, g)
+    [uncertainty]*  default_relative (in [0, 1), default 0.15) applied to params (default: every
+                    m, l, v, p and every non-zero I); tie_com (default true: lc_i = (lc_i0/l_i0) l_i);
+                    [uncertainty.relative] name = r;  [uncertainty.absolute] name = [lower, upper]
+    [trajectory]*   q_d* (one expression in t per joint: + - * / ^, sin cos tan exp log sqrt ...,
+                    pi, E), t_range* = [t0, t1], periodic (default false; if true q_d, dq_d, ddq_d
+                    must agree at both ends)
+    [disturbance]*  bound* (|tau_d,i| <= d_i [N m]; a number or one per joint)
+    [initial_error] e, de (|e_i(0)| <= e_i [rad], |de_i(0)| <= de_i [rad/s]; default 0)
+    [gains]*        kp*, kv* (> 0), k* (>= 0, a number or one per joint), gamma (must be kp/kv)
+    [simulation]    enabled, t_final, dt, max_vertices, random_samples, seed,
+                    disturbance ("worst_case" | "sin" | "none"), s_tolerance (number | "auto"),
+                    rho_tolerance, control_update ("stage" | "zoh")   -- see DEFAULT_SIMULATION
+    [bound]         rel_gap, time_budget [s], seed                    -- see DEFAULT_BOUND
+
 The *resolved* config (:func:`problem_to_dict`, :func:`config_to_dict`) spells out every value,
 including defaults, with the model as an explicit chain and the box as explicit intervals; it loads
 back to the same problem (:func:`problem_from_dict`), and its canonical JSON is what the
