@@ -526,8 +526,10 @@ def certify(problem_or_config, *, settings: dict | None = None, out_dir: str | P
         try:
             out = fn()
         except (InputError, NumericalError):
+            prog(name, i, total, "error")
             raise
         except Exception as err:  # noqa: BLE001 - a broken computation is exit 3, never a pass
+            prog(name, i, total, "error")
             raise NumericalError(f"{name} step failed: {type(err).__name__}: {err}; try a smaller "
                                  "uncertainty box or other settings, or report the bug") from err
         st = out[0] if isinstance(out, tuple) else out
@@ -612,12 +614,6 @@ def _verdict_reasons(d: dict) -> list[str]:
     """Reasons against certification (empty = certified): the verdict logic, shared by certify and
     re-implemented in :func:`verify_certificate`."""
     reasons = []
-    for s in STEPS:
-        st = d["steps"][s]
-        if st["status"] == "skipped" and s == "simulation":
-            continue
-        if st["status"] != _PASS:
-            reasons.append(f"{s}: {st['status']}: {st['message']}")
     kr = d.get("k_required") or []
     for i, (kg, k_req) in enumerate(zip(d["k_given"], kr)):
         if k_req is None:
@@ -627,6 +623,12 @@ def _verdict_reasons(d: dict) -> list[str]:
     tube = d.get("tube")
     if tube is not None and not tube.get("invariant", False):
         reasons.append(f"tube not invariant: {tube.get('reason', '')}")
+    for s in STEPS:
+        st = d["steps"][s]
+        if st["status"] == "skipped" and s == "simulation":
+            continue
+        if st["status"] != _PASS:
+            reasons.append(f"{s}: {st['status']}: {st['message']}")
     return reasons
 
 
