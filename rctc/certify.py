@@ -1198,16 +1198,18 @@ def _plots(cert: dict) -> dict[str, bytes]:
             ax = axes[i, 0]
             w = rho["per_joint"][i]["witness"]
             vals = {k: np.full(len(tt), w["theta"][k]) for k in cfgd["uncertainty"]["absolute"]}
-            r0 = ind.rho_batch(cfgd, vals, tt, np.zeros((len(tt), n)), np.zeros((len(tt), n)),
-                               np.sign(dqd), np.zeros((len(tt), n)))
-            ax.plot(tt, np.abs(r0[:, i]) + d_b[i], lw=1, label=f"|rho_{i + 1}(t)|, e = de = 0, witness theta")
+            ew = np.broadcast_to(np.asarray(w["e"], float), (len(tt), n))
+            dew = np.broadcast_to(np.asarray(w["de"], float), (len(tt), n))
+            r0 = ind.rho_batch(cfgd, vals, tt, ew, dew, np.sign(dqd + dew), np.zeros((len(tt), n)))
+            ax.plot(tt, np.abs(r0[:, i]) + d_b[i], lw=1,
+                    label=f"|rho_{i + 1}(t)| at the witness theta, e, de")
             ax.axhline(rho["per_joint"][i]["upper"], color="r", ls="--", lw=1, label="U (certified)")
             ax.axhline(rho["per_joint"][i]["lower"], color="orange", ls=":", lw=1, label="L (witness)")
             ax.axhline(kg[i], color="g", lw=1, label="k_given")
             ax.set_ylabel(f"|rho_{i + 1}| [N m]")
             ax.legend(fontsize=6, loc="lower right", framealpha=0.6)
         axes[-1, 0].set_xlabel("t [s]")
-        fig.suptitle("|rho| over one period at the worst parameters, against its bounds")
+        fig.suptitle("|rho| over the time range at each witness, against its bounds")
         fig.tight_layout()
         save(fig, "rho_trajectory.png")
         labels = [f"|rho_{i + 1}|" for i in range(n)] + ["||rho||_inf", "||rho||_2"]
@@ -1309,8 +1311,8 @@ def _report_sections(cert: dict) -> list[tuple[str, str]]:
 
 _PLOT_CAPTIONS = {
     "gap.png": "the bracket [L, U] of sup |rho| and the given gain (the gap)",
-    "rho_trajectory.png": "|rho_i(t)| along the desired trajectory (e = de = 0) at each joint's witness "
-                          "parameters (worst disturbance sign), against U_i, L_i and k_i",
+    "rho_trajectory.png": "|rho_i(t)| over the trajectory's time range at each joint's witness (its "
+                          "parameters and error state, worst disturbance sign), against U_i, L_i and k_i",
     "rho.png": "rho over time along the simulated worst-case runs against ±U (certified) and ±L (witness); "
                "U bounds rho only inside the invariant tube, so a run that leaves it (k too small) can "
                "exceed U",
