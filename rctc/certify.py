@@ -546,7 +546,7 @@ def certify(problem_or_config, *, settings: dict | None = None, out_dir: str | P
     data: dict = {
         "schema_version": SCHEMA_VERSION,
         "rctc_version": __version__,
-        "timestamp": _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat(),
+        "timestamp": _timestamp(),
         "input_hash": input_hash(resolved),
         "config": resolved,
         "law": {"name": "robust_ctc_corrected",
@@ -596,6 +596,16 @@ def certify(problem_or_config, *, settings: dict | None = None, out_dir: str | P
     if out_dir is not None:
         write_outputs(cert, out_dir)
     return cert
+
+
+def _timestamp() -> str:
+    """UTC now, or ``SOURCE_DATE_EPOCH`` if set (reproducible builds: then nothing varies)."""
+    epoch = os.environ.get("SOURCE_DATE_EPOCH")
+    if epoch and epoch.strip().isdigit():
+        when = _dt.datetime.fromtimestamp(int(epoch), _dt.timezone.utc)
+    else:
+        when = _dt.datetime.now(_dt.timezone.utc)
+    return when.replace(microsecond=0).isoformat()
 
 
 def _decay(problem, bres, inertia_true, inertia_nom) -> dict | None:
@@ -1428,14 +1438,25 @@ def run_certify(args) -> int:
     cfg = paper_config() if args.config is None else load_config(args.config)
     quiet = bool(getattr(args, "quiet", False))
     progress = _TTYProgress() if (not quiet and sys.stderr.isatty()) else None
+    for opt, path in (("--json", args.json_path), ("--out", args.out_dir)):
+        if path and path != "-":
+            parent = Path(path).resolve().parent if opt == "--json" else Path(path).resolve()
+            while not parent.exists():
+                parent = parent.parent
+            if not os.access(parent, os.W_OK):
+                raise InputError(opt, "a path in a writable directory", path)
     cert = certify(cfg, progress=progress)
     # outputs only at the end, each atomically
-    if args.json_path == "-":
-        sys.stdout.write(cert.to_json())
-    elif args.json_path:
-        cert.write(args.json_path)
-    if args.out_dir:
-        write_outputs(cert, args.out_dir)
+    try:
+        if args.json_path == "-":
+            sys.stdout.write(cert.to_json())
+        elif args.json_path:
+            cert.write(args.json_path)
+        if args.out_dir:
+            write_outputs(cert, args.out_dir)
+    except OSError as err:
+        raise InputError("--json/--out", "a writable output path",
+                         f"{err.filename} ({err.strerror})") from None
     if not quiet and args.json_path != "-":
         print("\n".join(cert.summary_lines()))
     return 0 if cert.certified else 1
