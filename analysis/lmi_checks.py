@@ -96,6 +96,15 @@ def main(argv=None) -> int:
     s_lo, s_hi = sampled_mismatch_hull(arm, box)
     samp_pol = MismatchPolytope(s_lo, s_hi, s_lo, s_hi, 0, 0.0)
     qs_samp = lyapunov_lmi(np.array([error_dynamics_matrices(5, 3, D)[0] for D in samp_pol.vertices()]))
+    # LMIs on actual points of D at +-15 % (box vertices x 13 values of q2): necessary conditions
+    from rctc.robust_linear import bounded_real_lmi, sampled_mismatch_points
+    pts = sampled_mismatch_points(arm, box)
+    As_pts = np.array([error_dynamics_matrices(5, 3, D)[0] for D in pts])
+    t = time.perf_counter()
+    qs_pts = lyapunov_lmi(As_pts)
+    _, Bm, Cm = error_dynamics_matrices(5, 3, np.eye(2))
+    brl_pts = bounded_real_lmi(As_pts, Bm, Cm) if qs_pts.feasible else None
+    t_pts = time.perf_counter() - t
     out["nominal_linear"] = nom.to_dict()
     out["robust_linear_15"] = rob15.to_dict()
     out["quadratic_stability_margin"] = qs_margin
@@ -209,6 +218,14 @@ def main(argv=None) -> int:
       "model of the mismatch is too coarse at ±15 %, so quadratic stability of plain CTC for ±15 % is "
       "**not certified** (inconclusive — not a proof of instability; every frozen Δ is stable since Δ is "
       "similar to a positive definite matrix).")
+    w(f"* On {len(pts)} actual points of D at ±15 % (all 256 box vertices × 13 values of q2 in [0, π]) "
+      f"the Lyapunov LMI is **{qs_pts.status}**"
+      + (f" and the bounded-real LMI gives L2 gain {brl_pts.value:.4g} s²" if brl_pts is not None and
+         brl_pts.feasible else "")
+      + f" ({t_pts:.0f} s). These points are not a cover of D, so this is not a certificate; it shows "
+      "that the ±15 % failure comes from the entrywise-box relaxation of D, not from the plant "
+      "(a cover of D by small cells with a ball-arithmetic LMI check was tried and did not converge "
+      "within a 60 s budget; left open).")
     cs = qs_margin["certified_scale"]
     w(f"* Quadratic-stability margin (bisection on the box scale): certified up to ±{15 * cs:.3g} % "
       f"(scale {cs:.3g}); not certified at ±{15 * qs_margin['failed_scale']:.3g} % ({t_qsm:.0f} s)."

@@ -51,7 +51,7 @@ from .lmi import LMIResult, _pd_arb, _solve, lyapunov_lmi
 __all__ = [
     "NominalLinearResult", "nominal_error_dynamics", "MismatchPolytope", "mismatch_polytope",
     "RobustLinearResult", "ctc_robust_analysis", "bounded_real_lmi", "error_dynamics_matrices",
-    "ctc_stability_margin", "sampled_mismatch_hull",
+    "ctc_stability_margin", "sampled_mismatch_hull", "sampled_mismatch_points",
 ]
 
 
@@ -324,6 +324,23 @@ def sampled_mismatch_hull(manipulator, box, *, rng=None, n_samples: int = 4000):
     M0s = manipulator.M(qs, np.asarray(box.nominal_theta, dtype=float))
     Ds = np.linalg.solve(Ms, np.broadcast_to(M0s, Ms.shape))
     return Ds.min(axis=(0, 1)), Ds.max(axis=(0, 1))
+
+
+def sampled_mismatch_points(manipulator, box, *, q_points: int = 13) -> np.ndarray:
+    """Points of the set D: ``M^-1 M0`` at every box vertex x ``q_points`` configurations (for
+    n = 2, q2 on a grid of [0, pi]; M depends on cos q2 only).  Not a cover of D: an LMI infeasible
+    on these points is infeasible on D (a rigorous *negative* answer up to solver accuracy), a
+    feasible one proves nothing about D."""
+    n = manipulator.n
+    th = box.full(box.vertices())
+    if n == 2:
+        qs = np.stack([np.zeros(q_points), np.linspace(0, np.pi, q_points)], -1)
+    else:
+        rng = np.random.default_rng(0)
+        qs = np.concatenate([np.zeros((1, n)), rng.uniform(0, 2 * np.pi, (q_points - 1, n))])
+    Ms = manipulator.M(qs[None], th[:, None])
+    M0s = manipulator.M(qs, np.asarray(box.nominal_theta, dtype=float))
+    return np.linalg.solve(Ms, np.broadcast_to(M0s, Ms.shape)).reshape(-1, n, n)
 
 
 # ----------------------------------------------------------------------------------------------
