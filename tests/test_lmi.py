@@ -272,3 +272,42 @@ def test_decay_rates_and_reaching_time(paper):
     assert d.reaching_time == pytest.approx(t, rel=1e-4)
     assert reaching_time_bound(0.0, 1.0, 1.0, 1.0) == 0.0
     assert reaching_time_bound(1.0, 1.0, 0.0, 1.0) == math.inf
+
+
+# ---------------------------------------------------------------------------------------------
+# trig enclosures used by the joint-angle branching (n >= 3) and by circles carrying cos and sin
+def test_cos_range_encloses_dense_samples():
+    from rctc.lmi import _cos_range_arb, _cos_range_float
+    rng = np.random.default_rng(7)
+    a = rng.uniform(-7, 7, 200)
+    b = a + rng.uniform(0, 4, 200)
+    lo, hi = _cos_range_float(a, b)
+    for i in range(len(a)):
+        x = np.linspace(a[i], b[i], 2001)
+        c = np.cos(x)
+        assert lo[i] <= c.min() + 1e-15 and hi[i] >= c.max() - 1e-15
+        assert c.min() - lo[i] < 1e-5 and hi[i] - c.max() < 1e-5           # tight (exact range)
+        la, ha = _cos_range_arb(float(a[i]), float(b[i]))
+        assert float(la.mid()) <= lo[i] + 1e-15 and float(ha.mid()) >= hi[i] - 1e-15
+
+
+def test_arc_polygon_contains_the_arc():
+    """Every point of the arc lies in the convex polygon (float and Arb vertices agree)."""
+    from rctc.lmi import _circle_points_arb, _circle_points_float
+    rng = np.random.default_rng(8)
+    for w in (0.3, 1.5, 3.0, 7.0):
+        a0 = rng.uniform(-3, 3)
+        pts = _circle_points_float(np.array([a0]), np.array([a0 + w]), 16)[0]
+        hull = pts[np.argsort(np.arctan2(pts[:, 1] - pts[:, 1].mean(), pts[:, 0] - pts[:, 0].mean()))]
+        x = np.linspace(a0, a0 + min(w, 2 * np.pi), 500)
+        P = np.stack([np.cos(x), np.sin(x)], -1)
+        for k in range(len(hull)):                # inside every edge half-plane (counter-clockwise)
+            e = hull[(k + 1) % len(hull)] - hull[k]
+            d = P - hull[k]
+            cross = e[0] * d[:, 1] - e[1] * d[:, 0]
+            if np.linalg.norm(e) > 1e-12:
+                assert cross.min() >= -1e-12
+        pa = _circle_points_arb(a0, a0 + w, 16)
+        ordered = pts if w >= 2 * np.pi else pts
+        for (cx, sx), (fx, fy) in zip(pa, ordered):
+            assert abs(float(cx.mid()) - fx) < 1e-12 and abs(float(sx.mid()) - fy) < 1e-12
