@@ -12,30 +12,37 @@ with ``phi_j`` monomials in the physical parameters (``m2*l1*lc2``, ``m1*lc1**2`
 the base parameters used here) and ``b_t`` the cosines/sines of angle sums of the relative joint
 angles.  :func:`inertia_bounds` uses that structure:
 
-* the parameter box is split into leaves; on each leaf every ``phi_j`` is enclosed in an interval
-  (exact interval products of the leaf's full-parameter intervals, ties applied);
-* every (cos, sin) pair of one angle argument lies on the unit circle, which is enclosed by a
-  regular polygon circumscribing it (when only the cosine or only the sine appears, by ``[-1, 1]``,
-  which is exact);
-* ``lambda_max`` is convex and ``lambda_min`` concave in the matrix, and ``M`` is affine in ``phi``
-  for fixed ``b`` and affine in ``b`` for fixed ``phi``, so the extreme eigenvalues over
-  (phi-box x polygon) are attained at vertex pairs.  At a vertex the matrix is fixed, so the SDP
+* substituting the ties (``lc_i = f_i l_i``), every monomial is a constant times a product of
+  *power variables* ``u = x**k`` of the uncertain parameters (``m1``, ``m2``, ``l1``, ``l1**2``, ...),
+  each appearing at most once per monomial, so ``M`` is **multi-affine in the u** (and affine in
+  each trig basis function).  Treating the ``u`` as independent on a leaf of the parameter box is
+  sound; it is exact for parameters entering linearly (masses, inertias) and the relaxation
+  (``l`` vs ``l**2``) vanishes as leaves shrink, so only such parameters are ever split;
+* every (cos, sin) pair of one angle argument lies on the unit circle, enclosed by a regular
+  polygon circumscribing it (when only the cosine or only the sine appears, by its exact range);
+  for coupled arguments (``q2``, ``q3``, ``q2 + q3`` when n >= 3) the joint angles are branched
+  too: on an angle box each argument lies on an arc, enclosed by its cosine range or by a polygon
+  around the arc (end points + tangent intersections);
+* ``lambda_max`` is convex and ``lambda_min`` concave in the matrix and ``M`` is affine in each
+  coordinate separately, so the extreme eigenvalues over a leaf are attained at its vertices
+  (u-corners x trig vertices).  At a vertex the matrix is fixed, so the SDP
   ``max t s.t. V_i - t I >= 0`` has the closed-form optimum ``min_i lambda_min(V_i)``: the default
   ``method="eig"`` computes it directly (exact and cheap); ``method="sdp"`` solves the SDP with
-  Clarabel instead (a cross-check).
-* the leaves are refined (branch and bound) until the certified bound is within ``rel_gap`` of an
+  Clarabel instead (a cross-check);
+* leaves are refined (branch and bound) until the certified bound is within ``rel_gap`` of an
   *attained* value (a witness: a real configuration and parameter vector of the box).
 
 Every candidate bound is then **re-verified outside the solver** in Arb ball arithmetic
 (python-flint): each vertex matrix is rebuilt in ball arithmetic from the exact leaf endpoints and the
-polygon vertices, and ``V - mu_min I`` and ``mu_max I - V`` are shown positive definite by Sylvester's
-criterion (all leading principal minors certainly > 0), with a relative safety margin.  A failed
+polygon vertices, and ``V - mu_min I`` and ``mu_max I - V`` are shown positive definite (Sylvester's
+criterion for n <= 2, LDL^T pivots for n >= 3, every quantity certainly > 0), with a relative safety
+margin.  A failed
 re-check or a non-optimal solver status gives ``"inaccurate"``; a certified ``mu_min <= 0`` gives
 ``"not_certified"``.  Never a pass without the re-check.
 
-Conservatism: the leaf enclosure of the monomials ignores their correlation inside a leaf (it
-vanishes as leaves shrink); circles of different angle arguments (``q2``, ``q3``, ``q2+q3`` for
-n >= 3) are treated as independent (sound, can be conservative for n >= 3; exact for n = 2).
+Cost: for the paper's arm (n = 2) ~40 leaves and ~5000 re-verified vertex matrices (< 1 s);
+n = 3 needs angle branching and takes tens of seconds (a verification budget turns an oversized
+job into ``"not_certified"``, never into an unverified pass).
 
 References
 ----------
@@ -207,7 +214,7 @@ def _eval_decomposition(st, q, theta) -> np.ndarray:
 
 
 # ==============================================================================================
-# Interval helpers (float path and Arb path use the same exact endpoint rules)
+# Helpers: closed-form extreme eigenvalues, exact min/max of Arb endpoints
 # ==============================================================================================
 def _extreme_eigs(A):
     """``(lambda_min, lambda_max)`` of symmetric matrices ``(..., n, n)`` (closed form for n <= 2)."""
@@ -220,22 +227,6 @@ def _extreme_eigs(A):
         return m - r, m + r
     ev = np.linalg.eigvalsh(A)
     return ev[..., 0], ev[..., -1]
-
-
-def _imul_float(alo, ahi, blo, bhi):
-    p = np.stack([alo * blo, alo * bhi, ahi * blo, ahi * bhi])
-    return p.min(0), p.max(0)
-
-
-def _monomial_intervals_float(exps, tlo, thi):
-    """Interval of each monomial, ``tlo/thi`` ``(L, p)`` -> ``(L, J)`` lo, hi."""
-    L, J = tlo.shape[0], exps.shape[0]
-    lo, hi = np.ones((L, J)), np.ones((L, J))
-    for j in range(J):
-        for i, e in enumerate(exps[j]):
-            for _ in range(int(e)):
-                lo[:, j], hi[:, j] = _imul_float(lo[:, j], hi[:, j], tlo[:, i], thi[:, i])
-    return lo, hi
 
 
 def _arb_min(xs):
@@ -258,21 +249,6 @@ def _arb_max(xs):
         elif not bool(xu <= m):
             m = xu.union(m).upper()
     return m
-
-
-def _monomial_intervals_arb(exps, tlo_row, thi_row):
-    """Rigorous monomial intervals for one leaf: list of (lo arb, hi arb), exact endpoints rules."""
-    from flint import arb
-    out = []
-    for j in range(exps.shape[0]):
-        lo, hi = arb(1), arb(1)
-        for i, e in enumerate(exps[j]):
-            for _ in range(int(e)):
-                a, b = arb(float(tlo_row[i])), arb(float(thi_row[i]))
-                prods = [lo * a, lo * b, hi * a, hi * b]
-                lo, hi = _arb_min(prods), _arb_max(prods)
-        out.append((lo, hi))
-    return out
 
 
 # ==============================================================================================
@@ -1057,7 +1033,7 @@ def solve_vertex_eigen_sdp(mats) -> dict:
                              "status": "optimal" if ok else f"{s1['status']}/{s2['status']}"}}
 
 
-def certify_psd(A, *, shift: float = 0.0, strict: bool = True) -> bool:
+def certify_psd(A, *, shift: float = 0.0) -> bool:
     """Rigorous check that ``A - shift I`` is positive definite (``A`` taken as exact floats).
 
     Uses Arb ball arithmetic and Sylvester's criterion.  ``A`` is symmetrised (its lower triangle is

@@ -311,3 +311,21 @@ def test_arc_polygon_contains_the_arc():
         ordered = pts if w >= 2 * np.pi else pts
         for (cx, sx), (fx, fy) in zip(pa, ordered):
             assert abs(float(cx.mid()) - fx) < 1e-12 and abs(float(sx.mid()) - fy) < 1e-12
+
+
+# ---------------------------------------------------------------------------------------------
+# with the real rigorous rho bound (issue 4): slow
+@pytest.mark.slow
+def test_margin_and_synthesis_with_bound_mismatch(paper):
+    """Reference: the paper's k = 15 against sup|rho| ~ 1 + 29 s (joint 1) for box scale s
+    (reports/lmi-checks.md): the margin lies in (0, 0.1); the synthesised k is re-certified."""
+    from rctc.bound import bound_mismatch
+    from rctc.synthesis import robustness_margin, synthesize_gains
+    m = robustness_margin(paper, lo=0.0, hi=0.1, tol=0.01, time_budget=2.0)
+    assert m.status == "certified" and 0 < m.certified_scale < m.failed_scale <= 0.1
+    ok = [e for e in m.evaluations if e["certified"]]
+    assert all(max(e["k_required"]) <= 15.0 for e in ok)
+    syn = synthesize_gains(paper, gammas=[5 / 3], kvs=[3.0], time_budget=2.0)
+    assert syn.status == "certified"
+    b = bound_mismatch(paper.with_gains(syn.gains), time_budget=2.0)
+    assert b.status == "certified" and np.all(syn.gains.k_vector(2) >= b.k_required)
