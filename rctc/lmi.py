@@ -1282,3 +1282,68 @@ def decay_rates(problem, *, rho_bound=None, inertia_true=None, inertia_nominal=N
                        {"eta_min": float(eta.min()), "k_over_U_min": float(np.min(k / U))},
                        {"inertia_true": inertia_true.status, "inertia_nominal": inertia_nominal.status,
                         "rho_bound": bound_status})
+
+
+# ==============================================================================================
+# CLI hook (``rctc lmi``): add_lmi_arguments / run_lmi, registered by rctc/cli.py
+# ==============================================================================================
+def add_lmi_arguments(parser) -> None:
+    """Arguments of ``rctc lmi``."""
+    parser.add_argument("config", nargs="?", default=None,
+                        help="TOML config (default: the paper's setup, Section 5)")
+    parser.add_argument("--json", dest="json_path", default=None, metavar="FILE",
+                        help="write the results as JSON ('-' for stdout)")
+    parser.add_argument("--time-budget", type=float, default=5.0,
+                        help="seconds for the rho bound (default 5)")
+    parser.add_argument("--margin", action="store_true",
+                        help="also compute the robustness margin of the gains (bisection, slower)")
+
+
+def run_lmi(args) -> int:
+    """``rctc lmi``: certified inertia bounds, decay/reaching time and plain-CTC linear analysis.
+
+    Exit 0 when the inertia bounds and the decay certificate (k_i >= sup|rho_i|) hold, else 1.
+    """
+    import json
+    import sys
+
+    from .problem import Problem
+    if args.config is None:
+        problem = Problem.paper()
+    else:
+        from .config import load_config
+        problem = load_config(args.config).problem
+    tb = args.time_budget
+    if not (isinstance(tb, (int, float)) and math.isfinite(tb) and tb > 0):
+        raise InputError("--time-budget", "a positive number of seconds", tb)
+    from .bound import bound_mismatch
+    from .robust_linear import nominal_error_dynamics
+    ib = inertia_bounds(problem.manipulator, problem.box)
+    ib0 = inertia_bounds(problem.manipulator, problem.box, nominal_only=True)
+    b = bound_mismatch(problem, time_budget=tb)
+    dec = decay_rates(problem, rho_bound=b, inertia_true=ib, inertia_nominal=ib0)
+    g = problem.gains
+    nom = nominal_error_dynamics(g.kp, g.kv, problem.n)
+    out = {"inertia_true": ib.to_dict(), "inertia_nominal": ib0.to_dict(), "decay": dec.to_dict(),
+           "rho_upper": [float(x) for x in b.k_required], "nominal_linear": nom.to_dict()}
+    lines = [f"rctc lmi: {problem.name}",
+             f"  inertia over the box: {ib.status}: {ib.mu_min:.6g} I <= M <= {ib.mu_max:.6g} I",
+             f"  nominal inertia M0:   {ib0.status}: {ib0.mu_min:.6g} I <= M0 <= {ib0.mu_max:.6g} I",
+             f"  decay: {dec.status}: {dec.message}",
+             f"  nominal CTC error dynamics: {nom.message}"]
+    if args.margin:
+        from .synthesis import robustness_margin
+        m = robustness_margin(problem, time_budget=tb)
+        out["margin"] = m.to_dict()
+        lines.append(f"  robustness margin: {m.message}")
+    print("\n".join(lines))
+    if args.json_path:
+        text = json.dumps(out, indent=1,
+                          default=lambda o: o.tolist() if isinstance(o, np.ndarray) else str(o))
+        if args.json_path == "-":
+            sys.stdout.write(text + "\n")
+        else:
+            with open(args.json_path, "w") as fh:
+                fh.write(text + "\n")
+    ok = ib.status == "certified" and ib0.status == "certified" and dec.status == "certified"
+    return 0 if ok else 1

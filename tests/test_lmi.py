@@ -329,3 +329,22 @@ def test_margin_and_synthesis_with_bound_mismatch(paper):
     assert syn.status == "certified"
     b = bound_mismatch(paper.with_gains(syn.gains), time_budget=2.0)
     assert b.status == "certified" and np.all(syn.gains.k_vector(2) >= b.k_required)
+
+
+def test_run_lmi_cli_hook(tmp_path, capsys):
+    """``rctc lmi`` (the paper's setup): k = 15 < sup|rho| -> exit 1, JSON written."""
+    import argparse
+    import json
+
+    from rctc.lmi import add_lmi_arguments, run_lmi
+    p = argparse.ArgumentParser()
+    add_lmi_arguments(p)
+    out = tmp_path / "lmi.json"
+    rc = run_lmi(p.parse_args(["--json", str(out), "--time-budget", "1.0"]))
+    assert rc == 1
+    d = json.loads(out.read_text())
+    assert d["inertia_true"]["status"] == "certified" and d["decay"]["status"] == "not_certified"
+    assert min(d["rho_upper"]) > 15.0
+    assert "rctc lmi" in capsys.readouterr().out
+    with pytest.raises(ValueError, match="time-budget"):
+        run_lmi(p.parse_args(["--time-budget", "-1"]))
