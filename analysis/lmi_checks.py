@@ -121,6 +121,12 @@ def main(argv=None) -> int:
     syn_r = synthesize_gains(P, gammas=[5 / 3], kvs=[3.0], reach_time=0.06, S0=S0_example,
                              time_budget=budget)
     t_sr = time.perf_counter() - t
+    marg_syn = None
+    if syn.gains is not None:
+        t = time.perf_counter()
+        marg_syn = robustness_margin(P.with_gains(syn.gains), lo=1.0, hi=1.5, tol=0.01, time_budget=budget)
+        t_ms = time.perf_counter() - t
+        out["margin_synthesised_gains"] = marg_syn.to_dict()
     out["margin_paper_gains"] = marg.to_dict()
     out["synthesis"] = syn.to_dict()
     out["synthesis_reach"] = syn_r.to_dict()
@@ -266,6 +272,8 @@ def main(argv=None) -> int:
           f"{c['k'][0]:.5g}, {c['k'][1]:.5g} | {c['objective']:.6g} |")
     w("")
     w(f"* Result: **{syn.status}** — {syn.message} ({t_s:.0f} s).")
+    if marg_syn is not None:
+        w(f"* Robustness margin of the synthesised gains: {marg_syn.message} ({t_ms:.0f} s).")
     w(f"* With a reaching-time requirement T_r ≤ 0.06 s from ‖S(0)‖ ≤ {S0_example}: {syn_r.status} — "
       f"{syn_r.message} (T_r bound {fmt(syn_r.margins.get('reaching_time'), 4)} s; {t_sr:.0f} s).")
     w("")
