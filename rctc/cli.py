@@ -1,4 +1,4 @@
-"""Command-line front end: ``rctc certify | verify | report | bound | audit | reproduce``.
+"""Command-line front end: ``rctc certify | verify | report | bound | lmi | audit | reproduce``.
 
 No mathematics here: each subcommand dispatches to ``add_<cmd>_arguments(parser)`` and
 ``run_<cmd>(args) -> int`` of the module that implements it.
@@ -20,6 +20,7 @@ _COMMANDS = {
     "verify": ("rctc.certify", "independently re-check a certificate JSON"),
     "report": ("rctc.certify", "render HTML and Markdown reports from a certificate"),
     "bound": ("rctc.bound", "rigorous bound on the mismatch rho and the minimal gain k"),
+    "lmi": ("rctc.lmi", "certified inertia bounds, decay/reaching time, plain-CTC linear analysis"),
     "audit": ("rctc.proof_audit", "symbolic audit of the paper's Lyapunov proof"),
     "reproduce": ("rctc.reproduce", "reproduce the paper's Tables 1-2 and Figures 1-2"),
 }
