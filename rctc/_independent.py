@@ -22,6 +22,7 @@ Control*, ch. 7 (Christoffel symbols); Weyl's inequality |lambda_i(A + E) - lamb
 from __future__ import annotations
 
 import functools
+import itertools
 import math
 import time
 from dataclasses import dataclass
@@ -300,6 +301,62 @@ def _affine_structure(n: int, tied: tuple = ()) -> tuple[frozenset, bool]:
     return affine, q2_affine
 
 
+@functools.lru_cache(maxsize=None)
+def _trig_poly_decomposition(n: int):
+    """``M = sum_k E_k * mono_k(theta) * trig_k(c, s)`` with ``c_j = cos q_j``, ``s_j = sin q_j``.
+
+    Returns ``(E, mono_fns, trig_fns, ok)``; ``ok`` is True iff every entry has degree <= 1 in each
+    pair ``(c_j, s_j)`` jointly (then ``M`` is affine in each pair with the others fixed).
+    """
+    cd = chain_dynamics(n)
+    theta_set = set(cd.theta)
+    cs = []
+    rep = {}
+    for j in range(1, n):
+        c, s_ = sp.Symbol(f"c{j + 1}", real=True), sp.Symbol(f"s{j + 1}", real=True)
+        cs += [c, s_]
+        rep[sp.cos(cd.q[j])] = c
+        rep[sp.sin(cd.q[j])] = s_
+    terms: dict = {}
+    ok = True
+    for i in range(n):
+        for j in range(n):
+            ex = sp.expand(sp.expand_trig(cd.M[i, j]).subs(rep))
+            if any(ex.has(q) for q in cd.q):
+                ok = False
+            for term in sp.Add.make_args(ex):
+                coeff, rest = term.as_coeff_Mul()
+                mono, trig = sp.Integer(1), sp.Integer(1)
+                for f in sp.Mul.make_args(rest):
+                    if f.as_base_exp()[0] in theta_set:
+                        mono *= f
+                    else:
+                        trig *= f
+                for a in range(0, len(cs), 2):
+                    if sp.Poly(trig, cs[a], cs[a + 1]).total_degree() > 1:
+                        ok = False
+                terms.setdefault((mono, trig), np.zeros((n, n)))
+                terms[(mono, trig)][i, j] += float(coeff)
+    keys = list(terms)
+    E = np.array([terms[k] for k in keys])
+    mono_fns = [sp.lambdify(list(cd.theta), m, modules=[{}]) for m, _ in keys]
+    trig_fns = [sp.lambdify(cs, t, modules=[{}]) for _, t in keys]
+    return E, mono_fns, trig_fns, ok
+
+
+def _arc_triangle(a: float, b: float):
+    """Vertices (Arb balls) of a triangle that contains the arc {(cos x, sin x): a <= x <= b}.
+
+    The chord end points and the intersection of the end tangents, ``(cos m, sin m) / cos h`` with
+    ``m = (a + b)/2``, ``h = (b - a)/2 < pi/2``, pushed outward by 1e-12 (a larger triangle).
+    """
+    import flint
+    A, B = flint.arb(a), flint.arb(b)
+    m, h = (A + B) / 2, (B - A) / 2
+    r = flint.arb(1 + 1e-12) / h.cos()
+    return [(A.cos(), A.sin()), (B.cos(), B.sin()), (m.cos() * r, m.sin() * r)]
+
+
 def _arb_endpoints(x) -> tuple[float, float]:
     """Float endpoints enclosing the Arb ball ``x`` (outward by one ulp)."""
     import flint
@@ -348,9 +405,15 @@ def inertia_eigen_bounds(config: dict, *, nominal_only: bool, mu_lo_claim: float
     unc_names = [k for k in unc if k not in affine_params]
     k_unc = len(unc_names)
     q_cells = 0 if (n == 1 or q2_affine) else n - 1
+    tri = False
+    if q_cells:
+        E3, mono3, trig3, tri = _trig_poly_decomposition(n)
+        if tri:  # (cos q_j, sin q_j) pairs enumerated at triangles around arcs of the angle cells
+            E, mono_fns, trig_fns = E3, mono3, trig3
     dims_lo = np.array([float(unc[k][0]) for k in unc_names] + [-math.pi] * q_cells)
     dims_hi = np.array([float(unc[k][1]) for k in unc_names] + [math.pi] * q_cells)
     width0 = np.where(dims_hi > dims_lo, dims_hi - dims_lo, 1.0)
+    E_fro = np.sqrt(np.sum(E * E, axis=(1, 2)))
     vertices = []
     for idx in range(2 ** len(A_names)):
         av = {k: float(unc[k][(idx >> j) & 1]) for j, k in enumerate(A_names)}
@@ -374,30 +437,51 @@ def inertia_eigen_bounds(config: dict, *, nominal_only: bool, mu_lo_claim: float
                     th[f"lc{i}"] = r * th[f"l{i}"]
         return [th[nm] for nm in names]
 
+    def trig_points(lo, hi):
+        """Argument tuples of the trig functions at which the cell's matrices are enumerated."""
+        if not tri:
+            return None
+        tris = [_arc_triangle(lo[k_unc + j], hi[k_unc + j]) for j in range(n - 1)]
+        return [tuple(x for cs_ in combo for x in cs_) for combo in itertools.product(*tris)]
+
     def cell_extremes(lo, hi):
         lmin, lmax = math.inf, -math.inf
+        tps = trig_points(lo, hi)
         for av, q2 in vertices:
             th = theta_args(lo, hi, av, True)
-            if q2 is not None:
-                qs = [flint.arb(0) if q2 == 0.0 else flint.arb.pi()]
+            if tri:
+                arg_sets = tps
+            elif q2 is not None:
+                arg_sets = [[flint.arb(0) if q2 == 0.0 else flint.arb.pi()]]
             else:
-                qs = [arb_of(lo[k_unc + j], hi[k_unc + j]) for j in range(n - 1)]
+                arg_sets = [[arb_of(lo[k_unc + j], hi[k_unc + j]) for j in range(n - 1)]]
+            for qs in arg_sets:
+                a_, b_ = _extremes_at(th, qs)
+                lmin, lmax = min(lmin, a_), max(lmax, b_)
+        return lmin, lmax
+
+    def _extremes_at(th, qs):
+        if True:
             ivs = np.array([_arb_endpoints(mf(*th) * (tf(*qs) if n > 1 else 1))
                             for mf, tf in zip(mono_fns, trig_fns)])
-            free = np.nonzero(ivs[:, 1] > ivs[:, 0])[0]
+            width = ivs[:, 1] - ivs[:, 0]
+            scale = np.maximum(np.abs(ivs).max(axis=1), 1e-300)
+            # wide coordinates are enumerated at their end points; narrow ones (ball radii of
+            # exact values, relative width < 1e-9) enter through Weyl: |dlambda| <= sum r_k ||E_k||_F
+            free = np.nonzero(width > 1e-9 * scale)[0]
+            narrow = np.nonzero((width > 0) & (width <= 1e-9 * scale))[0]
             K = len(free)
             if K > 16:
                 raise ValueError("too many inertia coordinates for vertex enumeration")
             bits = (np.arange(2 ** K)[:, None] >> np.arange(K)[None, :]) & 1
-            W = np.broadcast_to(ivs[:, 0], (2 ** K, len(ivs))).copy()
+            W = np.broadcast_to(0.5 * (ivs[:, 0] + ivs[:, 1]), (2 ** K, len(ivs))).copy()
             W[:, free] = np.where(bits == 1, ivs[free, 1], ivs[free, 0])
             Ms = np.einsum("vk,kij->vij", W, E)
             Ms = 0.5 * (Ms + np.swapaxes(Ms, 1, 2))
             ev = np.linalg.eigvalsh(Ms)
             err = 1e-12 * max(1.0, float(np.abs(Ms).max())) * n
-            lmin = min(lmin, float(ev[:, 0].min() - err))
-            lmax = max(lmax, float(ev[:, -1].max() + err))
-        return lmin, lmax
+            err += float(np.sum(0.5 * width[narrow] * E_fro[narrow])) * (1 + 1e-9)
+            return float(ev[:, 0].min() - err), float(ev[:, -1].max() + err)
 
     def point_eigs(x):
         a_, b_ = math.inf, -math.inf
@@ -433,6 +517,14 @@ def inertia_eigen_bounds(config: dict, *, nominal_only: bool, mu_lo_claim: float
             out[side] = {"proved": False, "falsified": True, "cells": 0}
             continue
         stack = [(dims_lo.copy(), dims_hi.copy())]
+        if tri:  # start from angle cells of width pi/2 (the arc triangles need h < pi/2)
+            stack = []
+            edges = np.linspace(-math.pi, math.pi, 5)
+            for combo in itertools.product(range(4), repeat=n - 1):
+                lo0, hi0 = dims_lo.copy(), dims_hi.copy()
+                for j, c in enumerate(combo):
+                    lo0[k_unc + j], hi0[k_unc + j] = edges[c], edges[c + 1]
+                stack.append((lo0, hi0))
         cells, proved, falsified = 0, True, False
         while stack:
             lo, hi = stack.pop()

@@ -272,3 +272,25 @@ def test_certify_accepts_a_problem(monkeypatch):
     ref = problem_to_dict(Problem.paper(), simulation={"enabled": False})
     assert c.data["config"] == ref
     assert c.verdict == "not_certified" and c.data["steps"]["simulation"]["status"] == "skipped"
+
+
+@pytest.mark.slow
+def test_three_link_certify_and_verify(tmp_path):
+    """A 3-link chain: the verifier re-proves the inertia bounds with arc triangles for the
+    (cos q_j, sin q_j) pairs (M is affine in each pair), and the whole certificate is valid."""
+    from _tomlw import dumps
+    d = {"name": "three", "model": {"links": [
+        {"mass": 3.0, "length": 0.6, "viscous": 1.0, "coulomb": 1.0},
+        {"mass": 2.0, "length": 0.5, "viscous": 1.0, "coulomb": 1.0},
+        {"mass": 1.0, "length": 0.4, "viscous": 1.0, "coulomb": 1.0}]},
+        "uncertainty": {"params": ["m1", "m2", "m3"], "default_relative": 0.05},
+        "trajectory": {"q_d": ["0.3*sin(t)"] * 3, "t_range": [0.0, 2 * 3.141592653589793],
+                       "periodic": True},
+        "disturbance": {"bound": 0.1}, "gains": {"kp": 4.0, "kv": 4.0, "k": 20.0},
+        "simulation": {"t_final": 1.0, "max_vertices": 4}, "bound": {"time_budget": 10.0}}
+    cfg = tmp_path / "three.toml"
+    cfg.write_text(dumps(d))
+    c = certify(load_config(cfg))
+    assert c.verdict == "certified", c.reasons
+    res = verify_certificate(c.to_dict(), inertia_budget=120.0)
+    assert res.valid, res.message
