@@ -8,9 +8,12 @@ second code path:
   ``G = dP/dq``), not :func:`rctc.model.derive_dynamics`;
 * :func:`rho_at` -- the complete mismatch ``rho`` (DESIGN.md, "Closed loop") at one point, from the
   trajectory strings of the config (parsed and differentiated here) and the parameter values;
-* :func:`inertia_eigen_bounds` -- a rigorous branch-and-bound over the parameter box and the
-  relative joint angles with Arb interval arithmetic (python-flint) and Weyl's inequality,
-  proving ``lambda_min(M) >= mu_lo`` and ``lambda_max(M) <= mu_hi``.
+* :func:`inertia_eigen_bounds` -- a rigorous branch and bound over the parameter box and the
+  relative joint angles proving ``lambda_min(M) >= mu_lo`` and ``lambda_max(M) <= mu_hi``:
+  coordinates in which ``M`` is affine (masses, inertias, ``cos q2`` for two links, each
+  ``(cos q_j, sin q_j)`` pair on a triangle around its arc for three or more) are enumerated at
+  their extreme points (``lambda_min`` is concave, ``lambda_max`` convex in the matrix); the
+  others (lengths) are enclosed with Arb ball arithmetic (python-flint) and split.
 
 Units: SI.
 
@@ -374,13 +377,18 @@ def inertia_eigen_bounds(config: dict, *, nominal_only: bool, mu_lo_claim: float
     config's box of the uncertain parameters that enter ``M`` (masses, lengths, COM distances,
     inertias; with the COM ties).
 
-    Method: ``M`` is linear in the coordinates ``w_k = theta-monomial_k * trig_k(q)``
-    (:func:`_inertia_decomposition`).  On a cell of the domain each ``w_k`` lies in an interval
-    computed with Arb (outward rounded), so ``M(cell)`` lies in the convex hull of ``M`` at the
-    vertices of the ``w``-box; ``lambda_min`` is concave and ``lambda_max`` convex in the matrix,
-    so their extremes over the hull are attained at those vertices (eigenvalues from LAPACK with a
-    safety margin).  Cells that do not prove the claim are bisected along their widest (relative)
-    axis; a tiny failing cell is evaluated at its centre and *falsifies* the claim if violated.
+    Method: ``lambda_min`` is concave and ``lambda_max`` convex in the matrix, so along any
+    coordinate in which ``M`` is affine their extremes are at the end points.  Such coordinates --
+    the masses and inertias (decided symbolically, after the COM ties), ``cos q2`` for two links
+    (``M`` has no ``sin q2``), and for three or more links each pair ``(cos q_j, sin q_j)``
+    (``M`` has degree <= 1 in each pair), which on an angle cell lies on an arc enclosed by the
+    triangle of the chord end points and the tangents' intersection -- are enumerated at their
+    extreme points.  For the rest, ``M`` is linear in ``w_k = theta-monomial_k * trig_k``; on a
+    cell each ``w_k`` is enclosed with Arb (outward rounded) and the ``w``-box vertices are
+    enumerated (coordinates that are exact up to ball radii enter by Weyl's inequality instead).
+    Eigenvalues come from LAPACK with a safety margin.  Cells that do not prove the claim are
+    bisected along their widest (relative) axis; the centre of a failing cell is evaluated and
+    *falsifies* the claim if it violates it, as does any sampled eigenvalue beyond the claim.
 
     Returns a dict with ``proved_lo``, ``proved_hi``, ``falsified_lo``, ``falsified_hi`` (bools),
     ``sampled_min``, ``sampled_max`` (attained eigenvalues at sampled points: the true extrema
