@@ -1431,6 +1431,8 @@ def add_certify_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", dest="out_dir", default=None, metavar="DIR",
                         help="write certificate.json, report.html, report.md and plots/ into DIR")
     parser.add_argument("--quiet", action="store_true", help="no progress display and no summary")
+    parser.epilog = ("exit codes: 0 certified, 1 not certified, 2 bad input (one line on stderr naming "
+                     "the field; nothing written), 3 numerical failure")
 
 
 def run_certify(args) -> int:
@@ -1471,6 +1473,7 @@ def add_verify_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--inertia-budget", type=float, default=30.0, metavar="SECONDS",
                         help="time for each independent re-proof of the inertia bounds (default 30; "
                              "chains of 3+ links may need more)")
+    parser.epilog = "exit codes: 0 valid, 1 invalid (the failed checks are listed), 2 unreadable file"
 
 
 def run_verify(args) -> int:
