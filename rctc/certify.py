@@ -300,7 +300,9 @@ def _step_bound(problem, settings: dict, inertia) -> tuple[dict, Any]:
         from .bound import bound_mismatch
     except ImportError:
         return _step("not_run", "rctc.bound is not available: the mismatch is not bounded"), None
-    inert = None if inertia is None else (float(inertia.mu_min), float(inertia.mu_max))
+    # only certified inertia bounds may enter the tube (else the bound engine derives its own)
+    inert = None if inertia is None or inertia.status != "certified" else \
+        (float(inertia.mu_min), float(inertia.mu_max))
     res = bound_mismatch(problem, rel_gap=settings["rel_gap"], time_budget=settings["time_budget"],
                          inertia=inert, rng=np.random.default_rng(settings["seed"]))
     ok = res.status == "certified"
