@@ -1462,7 +1462,11 @@ def run_certify(args) -> int:
         raise InputError("--json/--out", "a writable output path",
                          f"{err.filename} ({err.strerror})") from None
     if not quiet and args.json_path != "-":
-        print("\n".join(cert.summary_lines()))
+        lines = cert.summary_lines()
+        written = [p for p in (args.json_path, args.out_dir) if p]
+        if written:
+            lines.append(f"  wrote: {', '.join(written)}")
+        print("\n".join(lines))
     return 0 if cert.certified else 1
 
 
