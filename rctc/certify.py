@@ -72,6 +72,7 @@ __all__ = [
 ]
 
 SCHEMA_VERSION = "1.0"
+_MAX_BYTES = 3_000_000
 STEPS = ("model_audit", "inertia", "bound", "simulation")
 _PASS = "passed"
 
@@ -592,6 +593,10 @@ def certify(problem_or_config, *, settings: dict | None = None, out_dir: str | P
     data["verdict"] = "certified" if not reasons else "not_certified"
     data["reasons"] = reasons
     data = _plain(data)
+    if len(canonical_json(data)) > _MAX_BYTES:   # keep the file well under 5 MB: traces go first
+        data["simulation"].pop("traces", None)
+        data["simulation"]["cases"] = data["simulation"].get("cases", [])[:8]
+        data["simulation"]["note"] = "traces dropped to keep the certificate small"
     data["integrity"] = {"algorithm": "sha256", "digest": _digest(data),
                          "covers": "canonical JSON of the certificate without timestamp and integrity"}
     cert = Certificate(data)

@@ -100,6 +100,12 @@ def test_deterministic_except_timestamp(light):
     assert a == b
 
 
+def test_source_date_epoch_pins_the_timestamp(light, monkeypatch):
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", "1700000000")
+    from rctc.certify import _timestamp
+    assert _timestamp() == "2023-11-14T22:13:20+00:00"
+
+
 def test_verify_valid(light, paper):
     for c in (light, paper):
         res = verify_certificate(c.to_dict())
