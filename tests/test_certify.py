@@ -11,6 +11,7 @@ import json
 import sys
 
 import jsonschema
+import numpy as np
 import pytest
 
 from rctc.certify import (Certificate, _digest, certificate_schema, certify, render_report,
@@ -300,3 +301,26 @@ def test_three_link_certify_and_verify(tmp_path):
     assert c.verdict == "certified", c.reasons
     res = verify_certificate(c.to_dict(), inertia_budget=120.0)
     assert res.valid, res.message
+
+
+def test_independent_inertia_reproof_is_sound_and_tight():
+    """The verifier's own inertia re-proof: proves rctc.lmi's bounds for the paper box, refuses a
+    bound 0.1 % above an attained eigenvalue, and dense sampling never goes below a proved bound."""
+    from rctc import _independent as ind
+    from rctc.lmi import inertia_bounds
+    cfg = load_config("paper")
+    p = cfg.problem
+    r = inertia_bounds(p.manipulator, p.box)
+    res = ind.inertia_eigen_bounds(cfg.resolved, nominal_only=False, mu_lo_claim=r.mu_min,
+                                   mu_hi_claim=r.mu_max)
+    assert res["proved_lo"] and res["proved_hi"]
+    bad = ind.inertia_eigen_bounds(cfg.resolved, nominal_only=False,
+                                   mu_lo_claim=res["sampled_min"] * 1.001,
+                                   mu_hi_claim=res["sampled_max"] * 0.999)
+    assert bad["falsified_lo"] and bad["falsified_hi"] and not bad["proved_lo"]
+    rng = np.random.default_rng(7)
+    x = p.box.sample(rng, 20000)
+    th = p.box.full(x)
+    q = rng.uniform(-np.pi, np.pi, (20000, 2))
+    ev = np.linalg.eigvalsh(p.manipulator.M(q, th))
+    assert ev[:, 0].min() >= r.mu_min and ev[:, -1].max() <= r.mu_max
