@@ -260,3 +260,22 @@ def test_relative_and_absolute_overrides():
     assert (box.lo[i], box.hi[i]) == (1.0, 3.0)
     j = box.uncertain_names.index("p1")
     assert (box.lo[j], box.hi[j]) == (20.0, 40.0)
+
+
+def test_round_trip_untied_per_joint_gains():
+    """tie_com = false (lc gets its own interval), per-joint k, non-zero initial set."""
+    d = copy.deepcopy(BASE)
+    d["uncertainty"] = {"tie_com": False, "default_relative": 0.1,
+                        "absolute": {"lc2": [0.5, 0.8]}}
+    d["gains"]["k"] = [100.0, 30.0]
+    d["initial_error"] = {"e": [0.01, 0.02], "de": 0.1}
+    cfg = config_from_dict(d)
+    assert cfg.problem.box.ties == {}
+    assert "lc1" in cfg.problem.box.uncertain_names          # default params include lc when untied
+    assert cfg.problem.gains.k == (100.0, 30.0)
+    np.testing.assert_array_equal(cfg.problem.de0, [0.1, 0.1])
+    again = config_from_dict(cfg.resolved)
+    assert again.resolved == cfg.resolved
+    d2 = problem_to_dict(cfg.problem, simulation=cfg.simulation, bound=cfg.bound)
+    d2["name"], d2["description"] = cfg.resolved["name"], cfg.resolved["description"]
+    assert config_from_dict(d2).resolved["uncertainty"]["absolute"] == cfg.resolved["uncertainty"]["absolute"]
