@@ -1438,13 +1438,17 @@ def add_certify_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", dest="out_dir", default=None, metavar="DIR",
                         help="write certificate.json, report.html, report.md and plots/ into DIR")
     parser.add_argument("--quiet", action="store_true", help="no progress display and no summary")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a config value before validation (TOML syntax; repeatable), "
+                             "e.g. --set gains.k=440.0 --set 'gains.k=[440.0, 81.0]'")
     parser.epilog = ("exit codes: 0 certified, 1 not certified, 2 bad input (one line on stderr naming "
                      "the field; nothing written), 3 numerical failure")
 
 
 def run_certify(args) -> int:
     """``rctc certify``: exit 0 certified, 1 not certified (2 bad input, 3 numerical failure)."""
-    cfg = paper_config() if args.config is None else load_config(args.config)
+    ov = list(getattr(args, "overrides", None) or [])
+    cfg = paper_config(overrides=ov) if args.config is None else load_config(args.config, overrides=ov)
     quiet = bool(getattr(args, "quiet", False))
     progress = _TTYProgress() if (not quiet and sys.stderr.isatty()) else None
     for opt, path in (("--json", args.json_path), ("--out", args.out_dir)):

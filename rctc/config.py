@@ -83,7 +83,7 @@ __all__ = [
     "ResolvedConfig", "BUILTIN_MODELS", "DEFAULT_SIMULATION", "DEFAULT_BOUND",
     "load_config", "load_problem", "config_from_dict", "problem_from_dict", "problem_to_dict",
     "config_to_dict", "canonical_json", "input_hash", "resolve_config_path", "example_names",
-    "paper_config",
+    "paper_config", "apply_overrides",
 ]
 
 _PARAM_KINDS = ("m", "l", "lc", "I", "v", "p")
@@ -850,11 +850,60 @@ def resolve_config_path(spec: str | Path) -> Path:
     return p  # _read_toml reports it
 
 
-def load_config(path: str | Path) -> ResolvedConfig:
-    """Read, validate and resolve a TOML config (a path or a shipped example name)."""
+def load_config(path: str | Path, *, overrides: list[str] | None = None) -> ResolvedConfig:
+    """Read, validate and resolve a TOML config (a path or a shipped example name).
+
+    Parameters
+    ----------
+    overrides : list of str, optional
+        ``"dotted.key=TOML value"`` assignments applied to the raw config before validation,
+        e.g. ``"gains.k=[440.0, 81.0]"`` or ``"uncertainty.default_relative=0.05"``.
+    """
     p = resolve_config_path(path)
     raw = _read_toml(p)
+    if overrides:
+        raw = apply_overrides(raw, overrides)
     return config_from_dict(raw, source=str(path))
+
+
+def apply_overrides(raw: dict, overrides: list[str]) -> dict:
+    """A copy of ``raw`` with ``"dotted.key=TOML value"`` assignments applied (``rctc certify --set``).
+
+    Raises
+    ------
+    ConfigError
+        An assignment that is not ``key=value`` or whose value is not a TOML value (each names
+        ``--set``); the resulting config is validated as usual by :func:`config_from_dict`.
+    """
+    out = copy.deepcopy(raw)
+    problems = []
+    for item in overrides:
+        if not isinstance(item, str) or "=" not in item:
+            problems.append(InputError("--set", "KEY=VALUE with a dotted key, e.g. gains.k=40.0", item))
+            continue
+        key, _, text = item.partition("=")
+        key = key.strip()
+        if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*", key):
+            problems.append(InputError("--set", "a dotted key of letters, digits and _", key))
+            continue
+        try:
+            value = tomllib.loads(f"v = {text.strip()}")["v"]
+        except tomllib.TOMLDecodeError:
+            problems.append(InputError(f"--set {key}", "a TOML value (number, string in quotes, "
+                                       "true/false, [array])", text))
+            continue
+        cur = out
+        parts = key.split(".")
+        for part in parts[:-1]:
+            if not isinstance(cur.get(part, {}), dict):
+                problems.append(InputError(f"--set {key}", f"{part} to be a table", cur.get(part)))
+                break
+            cur = cur.setdefault(part, {})
+        else:
+            cur[parts[-1]] = value
+    if problems:
+        raise ConfigError(problems)
+    return out
 
 
 def load_problem(path: str | Path):
@@ -862,7 +911,7 @@ def load_problem(path: str | Path):
     return load_config(path).problem
 
 
-def paper_config() -> ResolvedConfig:
+def paper_config(*, overrides: list[str] | None = None) -> ResolvedConfig:
     """The paper's setup (Section 5) as a resolved config (what ``rctc certify`` runs by default)."""
     d = {
         "name": "paper",
@@ -876,6 +925,8 @@ def paper_config() -> ResolvedConfig:
         "initial_error": {"e": 0.0, "de": 0.0},
         "gains": {"kp": 5.0, "kv": 3.0, "k": 15.0},
     }
+    if overrides:
+        d = apply_overrides(d, overrides)
     return config_from_dict(d, source="<builtin paper>")
 
 

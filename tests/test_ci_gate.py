@@ -27,3 +27,14 @@ def test_gate_not_certified_example_exits_1(tmp_path, capsys):
     assert d["verdict"] == "not_certified"
     # not a close call: the given k is below the witnessed (attained) |rho_1|
     assert d["k_given"][0] < d["rho"]["per_joint"][0]["lower"]
+
+
+def test_paper_with_k_above_k_star_is_certified(tmp_path, capsys):
+    """The paper's setup with k raised above the certified k* (about 438 and 80.5 N m, see
+    reports/certificates/paper) is certified: the verdict follows the gains, not the setup."""
+    out = tmp_path / "p.json"
+    rc = main(["certify", "--set", "gains.k=[440.0, 81.0]", "--set", "simulation.max_vertices=16",
+               "--json", str(out), "--quiet"])
+    d = json.loads(out.read_text())
+    assert rc == 0 and d["verdict"] == "certified", d["reasons"]
+    assert d["config"]["gains"]["k"] == [440.0, 81.0]

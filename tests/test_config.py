@@ -279,3 +279,25 @@ def test_round_trip_untied_per_joint_gains():
     d2 = problem_to_dict(cfg.problem, simulation=cfg.simulation, bound=cfg.bound)
     d2["name"], d2["description"] = cfg.resolved["name"], cfg.resolved["description"]
     assert config_from_dict(d2).resolved["uncertainty"]["absolute"] == cfg.resolved["uncertainty"]["absolute"]
+
+
+@pytest.mark.parametrize("args,field", [
+    (["--set", "gains.kv=-1"], "gains.kv"),
+    (["--set", "gains.k=[1,"], "--set gains.k"),
+    (["--set", "nokey"], "--set"),
+    (["--set", "gains.kd=3"], "gains.kd"),
+], ids=["negative", "bad-toml", "no-equals", "unknown-key"])
+def test_bad_set_override_exit_2(tmp_path, capsys, args, field):
+    out = tmp_path / "c.json"
+    rc = main(["certify", *args, "--json", str(out), "--quiet"])
+    err = capsys.readouterr().err
+    assert rc == 2 and field in err and len(err.strip().splitlines()) == 1 and not out.exists()
+
+
+def test_set_override_applies_before_validation():
+    from rctc.config import apply_overrides
+    raw = copy.deepcopy(BASE)
+    new = apply_overrides(raw, ["gains.k=[40.0, 15.0]", "simulation.dt=5e-4", 'model.name="x"'])
+    assert raw["gains"]["k"] == 15.0                       # the input is not modified
+    cfg = config_from_dict(new)
+    assert cfg.problem.gains.k == (40.0, 15.0) and cfg.resolved["simulation"]["dt"] == 5e-4
