@@ -734,8 +734,25 @@ def _need(cond: bool, msg: str) -> None:
         raise _Fail(msg)
 
 
+def _resimulate(cert: dict, cfg: ResolvedConfig) -> dict:
+    """Re-run the simulation validation of a certificate from its recorded numbers."""
+    from types import SimpleNamespace as NS
+    bres = None
+    if cert.get("rho") is not None:
+        rho = cert["rho"]
+        bres = NS(per_joint=[NS(witness=jb["witness"]) for jb in rho["per_joint"]],
+                  two_norm=NS(witness=rho["two_norm"]["witness"]),
+                  k_required=np.asarray(cert["k_required"], float),
+                  tube=NS(e_max=np.asarray(cert["tube"]["e_max"], float),
+                          de_max=np.asarray(cert["tube"]["de_max"], float)),
+                  certified=cert["bound"]["status"] == "certified")
+    lt = cert["lmi"]["inertia_true"]
+    inertia = None if lt is None else NS(mu_min=lt["mu_min"], mu_max=lt["mu_max"])
+    return _step_simulation(cfg.problem, cfg.resolved["simulation"], bres, inertia)
+
+
 def verify_certificate(cert: dict, *, inertia_budget: float = 30.0, n_samples: int = 20000,
-                       only: set | None = None) -> VerifyResult:
+                       only: set | None = None, resimulate: bool = True) -> VerifyResult:
     """Re-check a certificate without trusting the generator.
 
     Checks, each reported separately: ``schema``, ``integrity`` (digest over the document),
@@ -759,6 +776,8 @@ def verify_certificate(cert: dict, *, inertia_budget: float = 30.0, n_samples: i
         Independent random samples for the falsification check of the upper bounds.
     only : set of str, optional
         Run only these checks (default: all; the certificate is valid only if all were run).
+    resimulate : bool
+        Re-run the simulation validation (deterministic) and compare its summary.
     """
     from . import _independent as ind
 
@@ -1092,7 +1111,16 @@ def verify_certificate(cert: dict, *, inertia_budget: float = 30.0, n_samples: i
         for c in s["cases"]:
             _need(all(a <= b * (1 + 1e-12) for a, b in zip(c["max_abs_e"], sm["max_abs_e"])),
                   "a case exceeds the summary's max |e|")
-        return f"summary consistent ({sm['cases']} runs)"
+        if not resimulate:
+            return f"summary consistent ({sm['cases']} runs)"
+        # re-run the validation from the recorded config, witnesses, bound and inertia numbers
+        _need("cfg" in ctx, "config invalid")
+        again = _resimulate(cert, ctx["cfg"])
+        _need(again["status"] == st, f"re-run simulation status {again['status']!r} != recorded {st!r}")
+        for key, val in sm.items():
+            _need(_close(_plain(again["summary"][key]), val, rtol=1e-9, atol=1e-12),
+                  f"re-run simulation summary.{key} = {_plain(again['summary'][key])} != recorded {val}")
+        return f"summary consistent and reproduced by re-running the {sm['cases']} runs"
 
     def c_verdict():
         bstep = cert["steps"]["bound"]["status"]
@@ -1120,7 +1148,7 @@ def verify_certificate(cert: dict, *, inertia_budget: float = 30.0, n_samples: i
                      ("model_audit", c_model_audit), ("inertia", c_inertia), ("decay", c_decay),
                      ("witnesses", c_witnesses), ("upper_bounds", c_upper), ("tube", c_tube),
                      ("gains", c_gains), ("simulation", c_simulation), ("verdict", c_verdict)):
-        if only is None or name in only or (name == "config" and "upper_bounds" in only):
+        if only is None or name in only or (name == "config" and {"upper_bounds", "simulation"} & only):
             check(name, fn)
     return VerifyResult(all(c["passed"] for c in checks) and only is None, checks)
 

@@ -146,6 +146,8 @@ TAMPER = [
     ("mu_max-down", ("lmi", "inertia_true", "mu_max"), lambda x: x * 0.95, "inertia"),
     ("tube-e_max", ("tube", "e_max", 0), lambda x: x * 0.5, "tube"),
     ("decay-rate", ("lmi", "decay", "rate_V"), lambda x: x * 2, "decay"),
+    ("sim-iae", ("simulation", "summary", "max_iae", 0), lambda x: x * 1.01, "simulation"),
+    ("sim-peak-tau", ("simulation", "summary", "peak_tau", 1), lambda x: x * 0.9, "simulation"),
     ("config-k", ("config", "gains", "k"), lambda x: [v + 1 for v in x], "config"),
     ("config-box", ("config", "uncertainty", "absolute", "m2"), lambda x: [x[0], x[1] * 1.1], "config"),
     ("verdict", ("verdict",), lambda x: "not_certified", "verdict"),
