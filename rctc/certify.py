@@ -25,7 +25,8 @@ module is missing, or whose answer is ``not_certified``/``inaccurate``, is never
 re-evaluates every witness with its own derivation of the dynamics (:mod:`rctc._independent`),
 recomputes the upper bounds from the recorded partition (:func:`rctc.bound.verify_partition`) and
 checks them against independent random samples, re-proves the inertia eigenvalue bounds by its own
-branch and bound in Arb, re-derives the tube, the gains' margins and the verdict, and checks an
+branch and bound in Arb, re-derives the tube, the decay rate, the gains' margins and the verdict,
+re-runs the (deterministic) simulation validation and compares its summary, and checks an
 integrity digest over the whole document (so that *any* edit is detected, including edits of
 numbers that would still be mathematically true).
 
@@ -763,8 +764,9 @@ def verify_certificate(cert: dict, *, inertia_budget: float = 30.0, n_samples: i
     lower bound), ``upper_bounds`` (recomputed from the partition with
     :func:`rctc.bound.verify_partition`; equal to the recorded ``upper``; no independent random
     sample exceeds them), ``tube`` (re-derived from the invariance argument and the inertia bounds),
-    ``gains`` (k_given from the config, k_required = U, margins), ``simulation`` (summary
-    consistency) and ``verdict`` (re-derived).
+    ``gains`` (k_given from the config, k_required = U, margins), ``decay`` (rates re-derived),
+    ``simulation`` (summary consistency; the runs are repeated and must reproduce it) and
+    ``verdict`` (re-derived).
 
     Parameters
     ----------
