@@ -243,7 +243,7 @@ def test_input_hash_is_canonical():
 def test_examples_ship_and_load():
     names = example_names()
     assert {"paper", "light-payload", "heavy-payload"} <= set(names)
-    assert load_config("paper").resolved["gains"] == paper_config().resolved["gains"]
+    assert load_config("paper").input_hash == paper_config().input_hash   # same as the built-in
     heavy = load_config("heavy-payload")
     assert heavy.resolved["uncertainty"]["absolute"]["m2"] == [2.0, 4.0]
     light = load_config("light-payload")
