@@ -206,6 +206,13 @@ class Certificate:
             lines.append(f"  {s}: {st['status']} - {st['message']}")
         for r in d["reasons"]:
             lines.append(f"  reason: {r}")
+        if kr is not None and all(x is not None for x in kr) and any(a < b for a, b in zip(kg, kr)):
+            up = []
+            for b in kr:   # k_required rounded up to 4 significant digits
+                scale = 10.0 ** (math.floor(math.log10(b)) - 3) if b > 0 else 1.0
+                up.append(float(f"{math.ceil(b / scale * (1 + 1e-12)) * scale:.6g}"))
+            lines.append(f"  hint: the condition needs k_i >= k_required on every joint; try "
+                         f"--set 'gains.k={up}'")
         return lines
 
 
