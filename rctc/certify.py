@@ -447,8 +447,12 @@ def _step_simulation(problem, sim: dict, bound_res, inertia) -> dict:
         "peak_tau": np.max(np.asarray(res.peak_tau), axis=0),
         "max_iae": np.max(np.asarray(res.iae), axis=0),
     }
-    passed = bool(np.all(ok_run) and np.all(kept) and np.all(rho_ok))
+    minimal_k = _minimal_k(problem, bound_res, sim)
+    passed = bool(np.all(ok_run) and np.all(kept) and np.all(rho_ok)
+                  and (minimal_k is None or minimal_k["status"] != "failed"))
     problems = []
+    if minimal_k is not None and minimal_k["status"] == "failed":
+        problems.append(f"the certified k* did not keep S = 0 in simulation: {minimal_k['message']}")
     if not np.all(ok_run):
         problems.append(f"{summary['diverged']} of {len(th_all)} runs diverged")
     if not np.all(kept):
@@ -472,7 +476,20 @@ def _step_simulation(problem, sim: dict, bound_res, inertia) -> dict:
                  settings={"t_final": t_final, "dt": sim["dt"], "disturbance": dist_desc,
                            "s_tol": s_tol, "rho_tolerance": tol, "backend": res.backend,
                            "control_update": res.control_update},
-                 summary=summary, cases=cases, traces=traces)
+                 summary=summary, cases=cases, traces=traces, minimal_k=minimal_k)
+
+
+MINIMAL_K_DT = 1e-4  # step of the k* / k_emp validation runs [s] (sampled-and-held switching law)
+
+
+def _minimal_k(problem, bound_res, sim: dict) -> dict | None:
+    """Simulate the certified k* on vertices + witnesses and bisect k_emp (rctc.validation);
+    evidence only: a failure refutes the bound, a pass proves nothing."""
+    if bound_res is None or not np.all(np.isfinite(np.asarray(bound_res.k_required, float))):
+        return None
+    from .validation import validate_minimal_k
+    dt = min(float(sim["dt"]), MINIMAL_K_DT)
+    return validate_minimal_k(problem, bound_res, dt=dt).to_dict()
 
 
 # ----------------------------------------------------------------------------------------------
@@ -751,8 +768,10 @@ def _resimulate(cert: dict, cfg: ResolvedConfig) -> dict:
         bres = NS(per_joint=[NS(witness=jb["witness"]) for jb in rho["per_joint"]],
                   two_norm=NS(witness=rho["two_norm"]["witness"]),
                   k_required=np.asarray(cert["k_required"], float),
+                  k_scalar_required=float(cert["k_scalar_required"]),
                   tube=NS(e_max=np.asarray(cert["tube"]["e_max"], float),
-                          de_max=np.asarray(cert["tube"]["de_max"], float)),
+                          de_max=np.asarray(cert["tube"]["de_max"], float),
+                          S_max=float(cert["tube"]["S_max"])),
                   certified=cert["bound"]["status"] == "certified")
     lt = cert["lmi"]["inertia_true"]
     inertia = None if lt is None else NS(mu_min=lt["mu_min"], mu_max=lt["mu_max"])
@@ -1129,7 +1148,20 @@ def verify_certificate(cert: dict, *, inertia_budget: float = 30.0, n_samples: i
         for key, val in sm.items():
             _need(_close(_plain(again["summary"][key]), val, rtol=1e-9, atol=1e-12),
                   f"re-run simulation summary.{key} = {_plain(again['summary'][key])} != recorded {val}")
-        return f"summary consistent and reproduced by re-running the {sm['cases']} runs"
+        mk, mk2 = s.get("minimal_k"), _plain(again.get("minimal_k"))
+        _need((mk is None) == (mk2 is None), "minimal_k present in only one of recorded / re-run")
+        if mk is not None:
+            _need(_close(mk["k_star"], cert["k_required"], rtol=0), "minimal_k.k_star != k_required")
+            _need(_close(mk["conservatism"], mk["k_star_scalar"] / mk["k_emp"]),
+                  "minimal_k.conservatism != k_star_scalar / k_emp")
+            for key in ("k_star", "k_star_scalar", "worst_S_ratio_at_k_star", "k_emp", "k_fail",
+                        "k_manifold", "conservatism", "conservatism_manifold", "n_cases", "dt"):
+                _need(_close(mk2[key], mk[key]), f"re-run minimal_k.{key} = {mk2[key]} != recorded {mk[key]}")
+            _need(mk2["status"] == mk["status"]
+                  and mk2["sliding_kept_at_k_star"] == mk["sliding_kept_at_k_star"],
+                  f"re-run minimal_k.status = {mk2['status']!r} != recorded {mk['status']!r}")
+        return (f"summary consistent and reproduced by re-running the {sm['cases']} runs"
+                + ("" if mk is None else f"; k* validation and k_emp = {mk['k_emp']:.6g} reproduced"))
 
     def c_verdict():
         bstep = cert["steps"]["bound"]["status"]
@@ -1357,6 +1389,15 @@ def _report_sections(cert: dict) -> list[tuple[str, str]]:
                 f"max |S| (second half) = {_fmt(sm['max_abs_S_tail'])}",
                 f"- max |rho| along the runs = {_fmt(sm['max_abs_rho'])} N m "
                 f"(ratio to U: {_fmt(sm['max_rho_over_upper'])}); peak torque = {_fmt(sm['peak_tau'])} N m"]
+        mk = sim.get("minimal_k")
+        if mk:
+            rows += ["", f"**Minimal certified gain in simulation** ({mk['status']}): with k = k* = "
+                     f"{_fmt(mk['k_star'])}: {mk['message']}. On all {mk['n_cases']} worst cases (dt = {mk['dt']:g} s, {mk['disturbance']}). "
+                     f"Empirically needed scalar k: k_emp = {_fmt(mk['k_emp'])} (fails at {_fmt(mk['k_fail'])}); "
+                     f"on-surface threshold k_manifold = {_fmt(mk['k_manifold'])}. "
+                     f"**Conservatism** k*/k_emp = {_fmt(mk['conservatism'])}, "
+                     f"k*/k_manifold = {_fmt(mk['conservatism_manifold'])} "
+                     "(k_emp rises towards k_manifold as dt -> 0; simulation is evidence, not proof)."]
         secs.append(("Simulation validation", "\n".join(rows)))
     else:
         secs.append(("Simulation validation", cert["steps"]["simulation"]["message"]))

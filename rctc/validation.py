@@ -42,8 +42,13 @@ class MinimalKValidation:
     k_star : (n,) array
         Certified per-joint gains that were simulated (the bound engine's ``U_i``).
     k_star_scalar : float
+    sliding_kept_at_k_star : bool
+        With zero initial error: ``|S_i| <= s_tol`` (the sampled-data band) throughout every run.
+        With a non-zero initial set (where ``k*`` has no margin, so reaching is not claimed): every
+        run keeps ``|S_i| <= S_max + s_tol``, the tube bound of the invariance argument.
     k_emp : float
-        Smallest scalar gain found by bisection that keeps ``S = 0`` on all cases (at ``dt``).
+        Smallest scalar gain found by bisection that keeps ``S = 0`` on all cases from zero initial
+        error (at ``dt``).
     k_manifold : float
         ``max |rho|_inf + d`` along the desired trajectory at the simulated sets (the exact
         on-surface threshold; ``k_emp -> k_manifold`` as ``dt -> 0``).
@@ -85,7 +90,8 @@ class MinimalKValidation:
 
 
 def validate_minimal_k(problem: Problem, bound, *, dt: float = 1e-4, t_final: float | None = None,
-                       rel_tol: float = 1e-2, backend: str = "auto") -> MinimalKValidation:
+                       rel_tol: float = 1e-2, control_update: str = "stage",
+                       backend: str = "auto") -> MinimalKValidation:
     """Simulate the robust law at the certified ``k*`` on the worst cases and bisect ``k_emp``.
 
     Parameters
@@ -99,6 +105,12 @@ def validate_minimal_k(problem: Problem, bound, *, dt: float = 1e-4, t_final: fl
         Horizon [s]; default one period of the trajectory.
     rel_tol : float
         Relative tolerance of the bisection on ``k``.
+    control_update : {"stage", "zoh"}
+        ``"stage"`` (default) evaluates the law at every RK4 stage, the closest to the continuous-time
+        loop the certificate is about.  ``"zoh"`` holds the control over a step like a digital
+        controller; then the Coulomb compensation ``p0 sgn(dq(t_k))`` can disagree with the plant's
+        ``p sgn(dq(t))`` at a velocity reversal, a mismatch up to ``p + p0`` that the certificate
+        does not cover (see NOTES.md), so ``k*`` may fail there.
 
     Returns
     -------
@@ -123,8 +135,8 @@ def validate_minimal_k(problem: Problem, bound, *, dt: float = 1e-4, t_final: fl
     theta = np.concatenate([problem.box.full(problem.box.vertices()),
                             np.stack(_witness_thetas(problem, witnesses))], axis=0)
     t_final = float(problem.trajectory.t_range[1] if t_final is None else t_final)
+    dt = t_final / max(1, int(np.ceil(t_final / dt - 1e-9)))  # at most dt, dividing the horizon
     zero_start = not (np.any(problem.e0 != 0) or np.any(problem.de0 != 0))
-    tail = 0.0 if zero_start else 0.5 * t_final
     dist = Disturbance.worst_case(problem.disturbance_bound)
 
     # 1. k = k* (per joint) on every case
@@ -133,27 +145,38 @@ def validate_minimal_k(problem: Problem, bound, *, dt: float = 1e-4, t_final: fl
     tol = default_s_tolerance(dt, k_star, mu)
     res = simulate(problem, RobustComputedTorque(problem.gains.kp, problem.gains.kv, k_star), theta,
                    t_final=t_final, dt=dt, disturbance=dist, e0=problem.e0, de0=problem.de0,
-                   control_update="zoh", record=False, s_tol=tol, tail_start=tail, backend=backend)
-    ratio = res.max_abs_S_tail / tol
+                   control_update=control_update, record=False, s_tol=tol, backend=backend)
+    if zero_start:
+        # the certificate claims S stays at 0: sliding within the sampled-data band
+        ratio = np.asarray(res.max_abs_S) / tol
+        claim = "kept S = 0"
+    else:
+        # with eta = 0 the certificate claims only that ||S(t)|| stays below the tube's S_max
+        # (V non-increasing), not that S reaches 0: check that, with the sampled-data band
+        s_max = float(bound.tube.S_max)
+        ratio = np.asarray(res.max_abs_S) / (s_max + tol)
+        claim = f"kept |S_i| <= S_max = {s_max:.4g} (+ band)"
     kept = bool(np.all(res.ok) and np.all(ratio <= 1.0))
     worst_ratio = float(np.max(np.where(np.asarray(res.ok)[:, None], ratio, np.inf)))
 
-    # 2. empirically needed scalar k (bisection on the same cases)
+    # 2. empirically needed scalar k to keep S = 0 from zero initial error (bisection, same cases)
+    zeros = np.zeros(n)
     mk = minimal_k_empirical(problem, theta, t_final=t_final, dt=dt, disturbance=dist,
-                             e0=problem.e0, de0=problem.de0, k_hi=k_star_scalar, rel_tol=rel_tol,
-                             backend=backend)
+                             e0=zeros, de0=zeros, k_hi=k_star_scalar, rel_tol=rel_tol,
+                             control_update=control_update, backend=backend)
     k_emp, k_fail = float(np.max(mk.k_emp)), float(np.max(mk.k_fail))
     k_man = float(np.max(mk.k_manifold))
     cons = k_star_scalar / k_emp if k_emp > 0 else float("inf")
     cons_m = k_star_scalar / k_man if k_man > 0 else float("inf")
     status = "passed" if kept else "failed"
-    msg = (f"k* = {np.round(k_star, 4).tolist()} {'kept' if kept else 'did NOT keep'} S = 0 on "
+    msg = (f"k* = {np.round(k_star, 4).tolist()} {claim if kept else 'did NOT: ' + claim} on "
            f"{theta.shape[0]} cases (vertices + witnesses, worst-case disturbance, dt = {dt:g} s, "
-           f"{t_final:g} s; worst |S|/tol = {worst_ratio:.3g}); k_emp = {k_emp:.4g} "
+           f"{t_final:g} s; worst |S|/allowed = {worst_ratio:.3g}); k_emp (zero initial error) = {k_emp:.4g} "
            f"(k_fail = {k_fail:.4g}), k_manifold = {k_man:.4g}: conservatism k*/k_emp = {cons:.4f}, "
            f"k*/k_manifold = {cons_m:.4f} (simulation: evidence, not proof)")
     return MinimalKValidation(status, msg, k_star, k_star_scalar, kept, worst_ratio, k_emp, k_fail,
                               k_man, cons, cons_m, int(theta.shape[0]), float(dt), t_final,
-                              dist.description, time.perf_counter() - started,
+                              f"{dist.description}; {control_update} control update",
+                              time.perf_counter() - started,
                               {"iterations": mk.iterations, "history": mk.history,
                                "status": mk.status})

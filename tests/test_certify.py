@@ -148,6 +148,8 @@ TAMPER = [
     ("decay-rate", ("lmi", "decay", "rate_V"), lambda x: x * 2, "decay"),
     ("sim-iae", ("simulation", "summary", "max_iae", 0), lambda x: x * 1.01, "simulation"),
     ("sim-peak-tau", ("simulation", "summary", "peak_tau", 1), lambda x: x * 0.9, "simulation"),
+    ("sim-k_emp", ("simulation", "minimal_k", "k_emp"), lambda x: x * 1.01, "simulation"),
+    ("sim-conservatism", ("simulation", "minimal_k", "conservatism"), lambda x: x * 0.9, "simulation"),
     ("config-k", ("config", "gains", "k"), lambda x: [v + 1 for v in x], "config"),
     ("config-box", ("config", "uncertainty", "absolute", "m2"), lambda x: [x[0], x[1] * 1.1], "config"),
     ("verdict", ("verdict",), lambda x: "not_certified", "verdict"),
