@@ -472,6 +472,10 @@ def _step_simulation(problem, sim: dict, bound_res, inertia) -> dict:
            f"t_final = {t_final:g} s, dt = {sim['dt']:g} s ({cu} control update), disturbance {dist_desc}: "
            + ("no divergence, sliding kept, |rho| within the bound" if passed else "; ".join(problems))
            + tube_note)
+    if minimal_k is not None and minimal_k["status"] == "passed":
+        msg += (f"; at k = k* the law kept the certified behaviour on all {minimal_k['n_cases']} worst cases "
+                f"(dt = {minimal_k['dt']:g} s), k_emp = {minimal_k['k_emp']:.4g}, conservatism "
+                f"k*/k_emp = {minimal_k['conservatism']:.3f}")
     return _step(_PASS if passed else "failed", msg,
                  settings={"t_final": t_final, "dt": sim["dt"], "disturbance": dist_desc,
                            "s_tol": s_tol, "rho_tolerance": tol, "backend": res.backend,
