@@ -80,7 +80,7 @@ def main() -> int:
         f"- `verify_partition` (independent arb re-evaluation of the recorded partition): "
         f"{np.array2string(ver, precision=4)} in {t_ver:.2f} s "
         f"({'identical' if np.array_equal(ver, res.k_required) else 'DIFFERENT'}).",
-        f"- Minimal certified gain: k_i* in [L_i, U_i] = "
+        "- Minimal certified gain: k_i* in [L_i, U_i] = "
         + ", ".join(f"[{j.lower:.3f}, {j.upper:.3f}]" for j in res.per_joint)
         + f"; scalar k* <= {res.k_scalar_required:.3f}. Verdict for the paper's k = 15: "
           f"**{res.status}** ({'; '.join(res.reasons)}).",

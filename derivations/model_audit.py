@@ -41,6 +41,7 @@ if str(ROOT) not in sys.path:  # allow `python derivations/model_audit.py` from 
     sys.path.insert(0, str(ROOT))
 
 from rctc.model import derive_dynamics, paper_arm  # noqa: E402
+from rctc.paper import printed_eq37  # noqa: E402
 from rctc.properties import (prove_energy_balance, prove_gravity_gradient,  # noqa: E402
                              prove_mass_matrix_spd, prove_regressor_identity, prove_skew_symmetry,
                              trig_normal_form)
@@ -53,27 +54,9 @@ COMMAND = "python derivations/model_audit.py"
 # The printed model (the only typed-in input)
 # ----------------------------------------------------------------------------------------------
 def printed_model(sd) -> dict:
-    """Eq. (37) of the paper, transcribed, in the symbols of ``derive_dynamics(2)``.
-
-    ``Lc1, Lc2`` of the printed ``G`` are the symbols ``lc1, lc2``; ``L1`` is ``l1``.
-    """
-    m1, m2, l1, l2, lc1, lc2, g = (sd.sym(s) for s in "m1 m2 l1 l2 lc1 lc2 g".split())
-    v1, v2, p1, p2 = (sd.sym(s) for s in "v1 v2 p1 p2".split())
-    q1, q2 = sd.q
-    dq1, dq2 = sd.dq
-    A11 = m1 * l1**2 + m2 * (l1**2 + l2**2 + 2 * l1 * l2 * sp.cos(q2))
-    A12 = m2 * (l1 * l2 * sp.cos(q2) + l2**2)
-    A22 = m2 * l2**2
-    b = 2 * m2 * l1 * l2 * sp.sin(q2)
-    z = m1 * l1 * l2 * sp.sin(q2)
-    bs, zs = sp.symbols("b z", real=True)
-    C_struct = sp.Matrix([[-2 * bs * dq2, -zs * dq2], [bs * dq1, 0]])
-    G1 = m1 * lc1 * g * sp.cos(q1) + m2 * g * (lc2 * sp.cos(q1 + q2) + l1 * sp.cos(q1))
-    G2 = m2 * lc2 * g * sp.cos(q1 + q2)
-    F = sp.Matrix([v1 * dq1 + p1 * sp.sign(dq1), v2 * dq2 + p2 * sp.sign(dq2)])
-    return {"A": sp.Matrix([[A11, A12], [A12, A22]]), "b": b, "z": z, "b_sym": bs, "z_sym": zs,
-            "C_struct": C_struct, "C": C_struct.subs({bs: b, zs: z}),
-            "G": sp.Matrix([G1, G2]), "F": F}
+    """Eq. (37) of the paper, transcribed (:func:`rctc.paper.printed_eq37`), in the symbols of
+    ``derive_dynamics(2)``.  ``Lc1, Lc2`` of the printed ``G`` are the symbols ``lc1, lc2``."""
+    return printed_eq37(sd)
 
 
 # ----------------------------------------------------------------------------------------------

@@ -39,6 +39,7 @@ import numpy as np
 import sympy as sp
 
 from .errors import InputError
+from .paper import printed_eq37
 
 __all__ = [
     "Finding", "ProofAuditResult", "ProofWorkspace", "audit_proof", "christoffel_skew",
@@ -367,21 +368,11 @@ def christoffel_skew(sd) -> dict:
 
 
 def printed_coriolis_matrix(sd) -> tuple[sp.Matrix, sp.Matrix]:
-    """The paper's eq. (37) for ``n = 2``: printed ``M`` (A11, A12, A22) and printed ``C`` matrix.
-
-    ``C = [[-2 b dq2, -z dq2], [b dq1, 0]]`` with ``b = 2 m2 l1 l2 sin q2``, ``z = m1 l1 l2 sin q2``.
-    """
-    if sd.n != 2:
-        raise InputError("n", "2 (eq. 37 is printed for the two-link arm only)", sd.n)
-    m1, m2, l1, l2 = (sd.sym(x) for x in ("m1", "m2", "l1", "l2"))
-    q1, q2 = sd.q
-    dq1, dq2 = sd.dq
-    A11 = m1 * l1 ** 2 + m2 * (l1 ** 2 + l2 ** 2 + 2 * l1 * l2 * sp.cos(q2))
-    A12 = m2 * (l1 * l2 * sp.cos(q2) + l2 ** 2)
-    A22 = m2 * l2 ** 2
-    b = 2 * m2 * l1 * l2 * sp.sin(q2)
-    z = m1 * l1 * l2 * sp.sin(q2)
-    return sp.Matrix([[A11, A12], [A12, A22]]), sp.Matrix([[-2 * b * dq2, -z * dq2], [b * dq1, 0]])
+    """The paper's eq. (37) for ``n = 2``: printed ``M`` (A11, A12, A22) and printed ``C`` matrix
+    (``C = [[-2 b dq2, -z dq2], [b dq1, 0]]``, ``b = 2 m2 l1 l2 sin q2``, ``z = m1 l1 l2 sin q2``),
+    from the one transcription :func:`rctc.paper.printed_eq37`."""
+    pr = printed_eq37(sd)
+    return pr["M"], pr["C"]
 
 
 def _numeric_theta(sd, manipulator) -> dict:

@@ -26,11 +26,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import sympy as sp
 
 from rctc.controllers import ComputedTorque, RobustComputedTorque
 from rctc.errors import InputError
 from rctc.model import derive_dynamics
+from rctc.paper import printed_eq37
 from rctc.problem import Problem
 from rctc.simulate import Disturbance, DynamicsExpressions, simulate
 
@@ -52,21 +52,8 @@ def printed_model() -> DynamicsExpressions:
     :func:`rctc.model.derive_dynamics` (``lc_i`` in ``G``; ``b = 2 m2 l1 l2 sin q2``,
     ``z = m1 l1 l2 sin q2``, ``C = [[-2b dq2, -z dq2], [b dq1, 0]]``)."""
     sd = derive_dynamics(2)
-    th = dict(zip(sd.parameter_names, sd.theta))
-    m1, m2, l1, l2, lc1, lc2 = (th[k] for k in ("m1", "m2", "l1", "l2", "lc1", "lc2"))
-    v1, v2, p1, p2, g = (th[k] for k in ("v1", "v2", "p1", "p2", "g"))
-    q1, q2 = sd.q
-    dq1, dq2 = sd.dq
-    A11 = m1 * l1 ** 2 + m2 * (l1 ** 2 + l2 ** 2 + 2 * l1 * l2 * sp.cos(q2))
-    A12 = m2 * (l1 * l2 * sp.cos(q2) + l2 ** 2)
-    A22 = m2 * l2 ** 2
-    b = 2 * m2 * l1 * l2 * sp.sin(q2)
-    z = m1 * l1 * l2 * sp.sin(q2)
-    M = sp.Matrix([[A11, A12], [A12, A22]])
-    C = sp.Matrix([[-2 * b * dq2, -z * dq2], [b * dq1, 0]])
-    G = sp.Matrix([m1 * lc1 * g * sp.cos(q1) + m2 * g * (lc2 * sp.cos(q1 + q2) + l1 * sp.cos(q1)),
-                   m2 * lc2 * g * sp.cos(q1 + q2)])
-    F = sp.Matrix([v1 * dq1 + p1 * sp.sign(dq1), v2 * dq2 + p2 * sp.sign(dq2)])
+    pr = printed_eq37(sd)
+    M, C, G, F = pr["M"], pr["C"], pr["G"], pr["F"]
     return DynamicsExpressions(tuple(sd.q), tuple(sd.dq), tuple(sd.theta), M, C, G, F,
                                "printed eq. (37)")
 
