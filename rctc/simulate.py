@@ -499,51 +499,53 @@ def _trig_expand(ex: DynamicsExpressions, exprs, sn, cn):
     return out
 
 
-def _c_function(name: str, ex: DynamicsExpressions, with_v: bool) -> str:
+def _c_function(name: str, ex: DynamicsExpressions, with_v: bool, *, lanes: bool = False) -> str:
+    """C source of ``M, h = C dq + G + F`` (``with_v=False``) or ``C v`` (``with_v=True``).
+
+    ``lanes=False``: one sample, arrays indexed ``[k]``.  ``lanes=True``: ``LANES`` samples at once
+    (``#pragma omp simd``), arrays laid out ``[k * LANES + lane]``.
+    """
     n = ex.n
     sn = [sp.Symbol(f"s__{i}") for i in range(n)]
     cn = [sp.Symbol(f"c__{i}") for i in range(n)]
     dqs = [sp.Symbol(f"dq__{i}") for i in range(n)]
     ths = [sp.Symbol(f"th__{j}") for j in range(len(ex.theta))]
     vs = [sp.Symbol(f"v__{i}") for i in range(n)]
+    qual, ptr = ("static inline", "double *restrict ") if lanes else ("static", "double *")
+    ins = ["sn", "cn", "dq"] + (["v"] if with_v else []) + ["th"]
+    outs = ["out"] if with_v else ["M", "h"]
+    sig = (f"{qual} void {name}("
+           + ", ".join([f"const {ptr}{a}" for a in ins] + [f"{ptr}{a}" for a in outs]) + ")")
     if with_v:
         exprs = list(ex.C * sp.Matrix(vs))
-        sig = (f"static void {name}(const double *sn, const double *cn, const double *dq, "
-               f"const double *v, const double *th, double *out)")
     else:
         exprs = list(ex.M) + list(ex.C * sp.Matrix(ex.dq) + ex.G + ex.F)
-        sig = (f"static void {name}(const double *sn, const double *cn, const double *dq, "
-               f"const double *th, double *M, double *h)")
     exprs = _trig_expand(ex, exprs, sn, cn)
     sub = dict(zip(ex.dq, dqs)) | dict(zip(ex.theta, ths))
     exprs = [e.xreplace(sub) for e in exprs]
     repl, red = sp.cse(exprs, symbols=sp.numbered_symbols("x__"), optimizations="basic")
     used = set().union(*[e.free_symbols for e in red], *[e.free_symbols for _, e in repl])
-    lines = [sig + " {"]
+    pr = functools.partial(sp.ccode, user_functions={"sign": "sgn_"})
+    ind = "        " if lanes else "    "
+    at = (lambda k: f"[{k} * LANES + l]") if lanes else (lambda k: f"[{k}]")  # noqa: E731
+    lines = [sig + " {"] + (["#pragma omp simd", "    for (int l = 0; l < LANES; ++l) {"] if lanes else [])
     for i in range(n):
-        if sn[i] in used:
-            lines.append(f"    const double s__{i} = sn[{i}];")
-        if cn[i] in used:
-            lines.append(f"    const double c__{i} = cn[{i}];")
-        if dqs[i] in used:
-            lines.append(f"    const double dq__{i} = dq[{i}];")
-        if with_v and vs[i] in used:
-            lines.append(f"    const double v__{i} = v[{i}];")
-    for j, s in enumerate(ths):
-        if s in used:
-            lines.append(f"    const double th__{j} = th[{j}];")
-    for s, e in repl:
-        lines.append(f"    const double {s} = {sp.ccode(e)};")
+        for sym, arr, nm in ((sn[i], "sn", "s"), (cn[i], "cn", "c"), (dqs[i], "dq", "dq")) + \
+                (((vs[i], "v", "v"),) if with_v else ()):
+            if sym in used:
+                lines.append(f"{ind}const double {nm}__{i} = {arr}{at(i)};")
+    for j, sym in enumerate(ths):
+        if sym in used:
+            lines.append(f"{ind}const double th__{j} = th{at(j)};")
+    for sym, e in repl:
+        lines.append(f"{ind}const double {sym} = {pr(e)};")
     if with_v:
-        for i, e in enumerate(red):
-            lines.append(f"    out[{i}] = {sp.ccode(e)};")
+        lines += [f"{ind}out{at(i)} = {pr(e)};" for i, e in enumerate(red)]
     else:
-        for i, e in enumerate(red[:n * n]):
-            lines.append(f"    M[{i}] = {sp.ccode(e)};")
-        for i, e in enumerate(red[n * n:]):
-            lines.append(f"    h[{i}] = {sp.ccode(e)};")
-    lines.append("    (void)sn; (void)cn; (void)dq; (void)th;" + (" (void)v;" if with_v else ""))
-    lines.append("}")
+        lines += [f"{ind}M{at(i)} = {pr(e)};" for i, e in enumerate(red[:n * n])]
+        lines += [f"{ind}h{at(i)} = {pr(e)};" for i, e in enumerate(red[n * n:])]
+    lines += (["    }"] if lanes else []) + \
+        ["    (void)sn; (void)cn; (void)dq; (void)th;" + (" (void)v;" if with_v else ""), "}"]
     return "\n".join(lines)
 
 
@@ -862,70 +864,18 @@ void rctc_simulate_lanes(int B, int nsteps, double dt, double t0, int zoh, int k
 """
 
 
-def _c_function_lanes(name: str, ex: DynamicsExpressions, with_v: bool) -> str:
-    """Lane-vectorised twin of :func:`_c_function`: arrays laid out ``[k * LANES + lane]``."""
-    n = ex.n
-    sn = [sp.Symbol(f"s__{i}") for i in range(n)]
-    cn = [sp.Symbol(f"c__{i}") for i in range(n)]
-    dqs = [sp.Symbol(f"dq__{i}") for i in range(n)]
-    ths = [sp.Symbol(f"th__{j}") for j in range(len(ex.theta))]
-    vs = [sp.Symbol(f"v__{i}") for i in range(n)]
-    if with_v:
-        exprs = list(ex.C * sp.Matrix(vs))
-        sig = (f"static inline void {name}(const double *restrict sn, const double *restrict cn, "
-               f"const double *restrict dq, const double *restrict v, const double *restrict th, "
-               f"double *restrict out)")
-    else:
-        exprs = list(ex.M) + list(ex.C * sp.Matrix(ex.dq) + ex.G + ex.F)
-        sig = (f"static inline void {name}(const double *restrict sn, const double *restrict cn, "
-               f"const double *restrict dq, const double *restrict th, double *restrict M, "
-               f"double *restrict h)")
-    exprs = _trig_expand(ex, exprs, sn, cn)
-    sub = dict(zip(ex.dq, dqs)) | dict(zip(ex.theta, ths))
-    exprs = [e.xreplace(sub) for e in exprs]
-    repl, red = sp.cse(exprs, symbols=sp.numbered_symbols("x__"), optimizations="basic")
-    used = set().union(*[e.free_symbols for e in red], *[e.free_symbols for _, e in repl])
-    pr = functools.partial(sp.ccode, user_functions={"sign": "sgn_"})
-    lines = [sig + " {", "#pragma omp simd", "    for (int l = 0; l < LANES; ++l) {"]
-    for i in range(n):
-        if sn[i] in used:
-            lines.append(f"        const double s__{i} = sn[{i} * LANES + l];")
-        if cn[i] in used:
-            lines.append(f"        const double c__{i} = cn[{i} * LANES + l];")
-        if dqs[i] in used:
-            lines.append(f"        const double dq__{i} = dq[{i} * LANES + l];")
-        if with_v and vs[i] in used:
-            lines.append(f"        const double v__{i} = v[{i} * LANES + l];")
-    for j, s in enumerate(ths):
-        if s in used:
-            lines.append(f"        const double th__{j} = th[{j} * LANES + l];")
-    for s, e in repl:
-        lines.append(f"        const double {s} = {pr(e)};")
-    if with_v:
-        for i, e in enumerate(red):
-            lines.append(f"        out[{i} * LANES + l] = {pr(e)};")
-    else:
-        for i, e in enumerate(red[:n * n]):
-            lines.append(f"        M[{i} * LANES + l] = {pr(e)};")
-        for i, e in enumerate(red[n * n:]):
-            lines.append(f"        h[{i} * LANES + l] = {pr(e)};")
-    lines += ["    }", "    (void)sn; (void)cn; (void)dq; (void)th;" + (" (void)v;" if with_v else ""),
-              "}"]
-    return "\n".join(lines)
-
-
 def _c_source(plant: DynamicsExpressions, nominal: DynamicsExpressions) -> str:
     funcs = [_c_function("plant_Mh", plant, False), _c_function("plant_Cv", plant, True)]
     if nominal.key == plant.key:
         funcs.append("#define nom_Mh plant_Mh")
     else:
         funcs.append(_c_function("nom_Mh", nominal, False))
-    vfuncs = [_c_function_lanes("plant_Mh_lanes", plant, False),
-              _c_function_lanes("plant_Cv_lanes", plant, True)]
+    vfuncs = [_c_function("plant_Mh_lanes", plant, False, lanes=True),
+              _c_function("plant_Cv_lanes", plant, True, lanes=True)]
     if nominal.key == plant.key:
         vfuncs.append("#define nom_Mh_lanes plant_Mh_lanes")
     else:
-        vfuncs.append(_c_function_lanes("nom_Mh_lanes", nominal, False))
+        vfuncs.append(_c_function("nom_Mh_lanes", nominal, False, lanes=True))
     return (_C_TEMPLATE.format(n=plant.n, p=len(plant.theta), nmet=_N_MET,
                                functions="\n\n".join(funcs))
             + _C_TEMPLATE_V.format(lanes=_LANES, vfunctions="\n\n".join(vfuncs)))
