@@ -1,5 +1,10 @@
 """rctc — verify robust computed-torque control of robot manipulators."""
-__version__ = "0.1.0"
+from importlib.metadata import PackageNotFoundError, version as _version
+
+try:
+    __version__ = _version("rctc")
+except PackageNotFoundError:  # running from a source tree that was never installed
+    __version__ = "0+unknown"
 
 from .errors import ConfigError, InputError, NumericalError, RctcError  # noqa: F401
 from .model import (  # noqa: F401

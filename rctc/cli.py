@@ -3,7 +3,11 @@
 No mathematics here: each subcommand dispatches to ``add_<cmd>_arguments(parser)`` and
 ``run_<cmd>(args) -> int`` of the module that implements it.
 
-Exit codes: 0 certified / valid, 1 not certified / invalid, 2 bad input, 3 numerical failure.
+Exit codes (every command): 0 certified / valid, 1 not certified (the condition provably fails) /
+invalid, 2 bad input (every problem listed on stderr, one per line, no traceback, nothing
+written), 3 numerical failure (a computation broke, a non-finite number, the outer time limit),
+4 inconclusive (the deterministic work budget ran out with ``L_i <= k_i < U_i``: raise
+``bound.work_budget``).
 """
 from __future__ import annotations
 
@@ -13,7 +17,10 @@ import os
 import sys
 
 from . import __version__
-from .errors import InputError, NumericalError
+from .errors import ConfigError, InputError, NumericalError
+
+#: exit codes of every command
+EXIT_OK, EXIT_FAIL, EXIT_INPUT, EXIT_NUMERICAL, EXIT_INCONCLUSIVE = 0, 1, 2, 3, 4
 
 _COMMANDS = {
     "certify": ("rctc.certify", "certify gains for a configuration (default: the paper's setup)"),
@@ -24,6 +31,10 @@ _COMMANDS = {
     "audit": ("rctc.proof_audit", "symbolic audit of the paper's Lyapunov proof"),
     "reproduce": ("rctc.reproduce", "reproduce the paper's Tables 1-2 and Figures 1-2"),
 }
+
+
+def _one_line(text: str) -> str:
+    return " ".join(text.split()) if "\n" in text else text
 
 
 class _Parser(argparse.ArgumentParser):
@@ -37,13 +48,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for name, (modname, helptext) in _COMMANDS.items():
         p = sub.add_parser(name, help=helptext, description=helptext)
-        try:
-            mod = importlib.import_module(modname)
-            adder = getattr(mod, f"add_{name}_arguments")
-        except (ImportError, AttributeError):
-            p.set_defaults(_unavailable=modname)
-            continue
-        adder(p)
+        mod = importlib.import_module(modname)   # a broken import is a bug: let it surface
+        getattr(mod, f"add_{name}_arguments")(p)
         p.set_defaults(_run=getattr(mod, f"run_{name}"))
     return parser
 
@@ -54,17 +60,19 @@ def main(argv: list[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return 2
-    if getattr(args, "_unavailable", None):
-        print(f"rctc {args.command}: error: not available in this build ({args._unavailable})",
-              file=sys.stderr)
-        return 3
     try:
         return int(args._run(args))
+    except ConfigError as exc:
+        for prob in exc.problems:      # every problem, one line each
+            print(f"rctc {args.command}: error: {_one_line(str(prob))}", file=sys.stderr)
+        return 2
     except InputError as exc:
-        print(f"rctc {args.command}: error: {str(exc).splitlines()[0]}", file=sys.stderr)
+        print(f"rctc {args.command}: error: {_one_line(str(exc))}", file=sys.stderr)
         return 2
     except NumericalError as exc:
-        print(f"rctc {args.command}: numerical failure: {exc}", file=sys.stderr)
+        msg = _one_line(str(exc))
+        msg = msg[len("numerical failure:"):].lstrip() if msg.startswith("numerical failure:") else msg
+        print(f"rctc {args.command}: numerical failure: {msg}", file=sys.stderr)
         return 3
     except KeyboardInterrupt:
         print(f"rctc {args.command}: interrupted", file=sys.stderr)
