@@ -8,11 +8,16 @@ Runs exactly what a user runs::
 for ``paper`` (the built-in setup, Section 5 of the paper), ``light-payload`` and
 ``heavy-payload`` (rctc/examples), and writes the index ``reports/certificates/README.md``.
 
+``SOURCE_DATE_EPOCH`` is pinned, so the certificates are byte-reproducible
+(``python analysis/determinism_check.py`` regenerates them on a quiet and on a loaded machine and
+compares the bytes).
+
 Usage: ``python analysis/make_certificates.py``
 """
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import time
@@ -21,11 +26,15 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 OUT = ROOT / "reports" / "certificates"
 EXAMPLES = ("paper", "light-payload", "heavy-payload")
+#: pinned timestamp (2025-12-15T00:00:00Z) so that the committed certificates are byte-reproducible
+EPOCH = "1765756800"
 
 
 def _run(args: list[str]) -> tuple[int, str, float]:
     t0 = time.perf_counter()
-    p = subprocess.run([sys.executable, "-m", "rctc", *args], capture_output=True, text=True, cwd=ROOT)
+    env = dict(os.environ, SOURCE_DATE_EPOCH=EPOCH)
+    p = subprocess.run([sys.executable, "-m", "rctc", *args], capture_output=True, text=True, cwd=ROOT,
+                       env=env)
     return p.returncode, p.stdout + p.stderr, time.perf_counter() - t0
 
 
