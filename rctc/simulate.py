@@ -33,15 +33,25 @@ Backends
 ``backend="c"``: C code generated once per model structure from the symbolic model
 (``sympy.cse`` of ``M`` and ``C dq + G + F`` with sin/cos of sums of joint angles expanded, so that
 one ``sincos`` per joint serves plant, nominal model and ``rho``; closed-form 2x2 solve or a small
-LU), compiled with the system C compiler (``-O3 -march=native``) into a cache directory
-(``$RCTC_CACHE_DIR`` or ``$TMPDIR/rctc-kernels-<uid>``) and called through ``ctypes``.  The whole
+LU), compiled with the system C compiler (``$CC``, else ``gcc``, else ``cc``; ``-O3 -march=native``)
+into a per-user cache directory and called through ``ctypes``.  The cache is a trust boundary (its
+``.so`` files are executed): ``$RCTC_KERNEL_CACHE``, else ``$XDG_CACHE_HOME/rctc/kernels``, else
+``~/.cache/rctc/kernels``, created with mode 0700 and used only if it is a real directory owned by
+the current user and not group/world-writable (else a private ``mkdtemp`` directory, with a
+:class:`KernelCacheWarning`).  File names carry the SHA-256 of the generated C source and of the
+compiler command line; a kernel is compiled into a temporary file and moved into place with
+``os.replace``; the SHA-256 of the built ``.so`` is recorded in ``<name>.so.sha256`` and re-checked
+(with the file's owner and mode) before every load -- a mismatch is rebuilt with a warning.  The
+verified bytes are loaded from a fresh private copy, so what runs is what was hashed.  The whole
 time loop, the metrics and ``rho`` run in C.  Default ``kernel="lanes"``: blocks of 8 samples
 advance together in structure-of-arrays layout, which the compiler vectorises (SIMD across the
 batch); blocks run in parallel with OpenMP.  Inside a step, sin/cos at the RK4 stages come from the
 addition theorem around the sample instant (Taylor series of the small increment, exact to
 round-off); ``kernel="scalar"`` is the one-sample-at-a-time reference.  ``backend="numpy"``: the same
 algorithm vectorised over the batch with NumPy (lambdified fused expressions, closed-form 2x2
-solve).  ``backend="auto"`` uses C when a compiler works, else NumPy.  Both give the same numbers
+solve).  ``backend="auto"`` uses C when a compiler works, else NumPy with one
+:class:`KernelUnavailableWarning` per process (the reason, and that NumPy is ~80x slower);
+``SimulationResult.backend`` records which ran (``"c-lanes"``, ``"c"`` or ``"numpy"``).  Both give the same numbers
 to round-off (tested).
 
 Metrics (per sample and joint, from the sampled instants ``t_n``; integrals by the trapezoidal
@@ -58,14 +68,21 @@ Ahmed, Mary, Jasim, eqs. (1), (8), (11)-(15), (26), (36).  DESIGN.md (convention
 """
 from __future__ import annotations
 
+import atexit
+import contextlib
 import ctypes
 import functools
 import hashlib
+import json
 import os
+import platform
+import shlex
 import shutil
+import stat
 import subprocess
 import tempfile
 import time
+import warnings
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -88,6 +105,9 @@ __all__ = [
     "rho_on_trajectory",
     "default_s_tolerance",
     "kernel_info",
+    "kernel_cache_name",
+    "KernelUnavailableWarning",
+    "KernelCacheWarning",
 ]
 
 _N_MET = 12
@@ -881,61 +901,276 @@ def _c_source(plant: DynamicsExpressions, nominal: DynamicsExpressions) -> str:
             + _C_TEMPLATE_V.format(lanes=_LANES, vfunctions="\n\n".join(vfuncs)))
 
 
+class KernelUnavailableWarning(RuntimeWarning):
+    """The C kernel cannot be used (no compiler, compile or load error): the simulator falls back
+    to the NumPy backend (same numbers, about 80x slower).  Issued once per process."""
+
+
+class KernelCacheWarning(RuntimeWarning):
+    """The on-disk kernel cache was refused (unsafe directory) or a cached kernel failed its
+    integrity check (hash, owner or mode) and was rebuilt."""
+
+
+#: Flag sets tried in order; the first that compiles wins.  Part of the cache key.
+_CC_FLAG_SETS = (("-O3", "-march=native", "-fno-math-errno", "-fopenmp"),
+                 ("-O3", "-fno-math-errno", "-fopenmp"), ("-O3", "-fno-math-errno"), ("-O2",))
+_CACHE_STATE: dict = {}  # "dir" -> resolved cache directory of this process, "private" -> bool
+_FALLBACK_WARNED = False
+
+
+def _default_cache_dir() -> str:
+    env = os.environ.get("RCTC_KERNEL_CACHE")
+    if env:
+        return os.path.abspath(os.path.expanduser(env))
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    base = xdg if xdg and os.path.isabs(xdg) else os.path.join(os.path.expanduser("~"), ".cache")
+    return os.path.join(base, "rctc", "kernels")
+
+
+def _unsafe_dir_reason(path: str) -> str | None:
+    """Why ``path`` must not hold executable code loaded by this process (None: it is safe).
+
+    Safe means: a real directory (not a symlink), owned by the current user, with no group or
+    world write permission.
+    """
+    try:
+        st = os.lstat(path)
+    except OSError as exc:
+        return f"cannot stat it ({exc.strerror})"
+    if stat.S_ISLNK(st.st_mode):
+        return "it is a symbolic link"
+    if not stat.S_ISDIR(st.st_mode):
+        return "it is not a directory"
+    if st.st_uid != os.getuid():
+        return f"it is owned by uid {st.st_uid}, not by the current user (uid {os.getuid()})"
+    if st.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
+        return f"it is group- or world-writable (mode {stat.S_IMODE(st.st_mode):04o})"
+    return None
+
+
+def _private_dir() -> str:
+    d = tempfile.mkdtemp(prefix="rctc-kernels-")  # mode 0700, fresh, owned by us
+    atexit.register(shutil.rmtree, d, True)
+    return d
+
+
 def _cache_dir() -> str:
-    base = os.environ.get("RCTC_CACHE_DIR") or os.path.join(tempfile.gettempdir(),
-                                                            f"rctc-kernels-{os.getuid()}")
-    os.makedirs(base, exist_ok=True)
-    return base
+    """The per-user kernel cache directory, checked before use (see :func:`_unsafe_dir_reason`).
+
+    Default ``$RCTC_KERNEL_CACHE``, else ``$XDG_CACHE_HOME/rctc/kernels``, else
+    ``~/.cache/rctc/kernels``; created with mode 0700.  An unsafe directory is not used: the
+    kernels of this process are then compiled into a fresh private ``tempfile.mkdtemp()``
+    directory (one :class:`KernelCacheWarning`).
+    """
+    want = _default_cache_dir()
+    if _CACHE_STATE.get("wanted") == want and "dir" in _CACHE_STATE:
+        return _CACHE_STATE["dir"]
+    reason = None
+    try:
+        if not os.path.lexists(want):
+            os.makedirs(want, mode=0o700, exist_ok=True)
+            os.chmod(want, 0o700)
+    except OSError as exc:
+        reason = f"cannot create it ({exc.strerror})"
+    reason = reason or _unsafe_dir_reason(want)
+    if reason is None:
+        d, private = want, False
+    else:
+        d, private = _private_dir(), True
+        warnings.warn(f"rctc: kernel cache {want} refused ({reason}); compiling into the private "
+                      f"temporary directory {d} instead", KernelCacheWarning, stacklevel=3)
+    _CACHE_STATE.update(wanted=want, dir=d, private=private, reason=reason)
+    return d
+
+
+def _find_compiler() -> list[str] | None:
+    """The C compiler command (``$CC`` split like a shell word list, else ``gcc``, else ``cc``)."""
+    cc = os.environ.get("CC")
+    if cc:
+        words = shlex.split(cc)
+        exe = shutil.which(words[0]) if words else None
+        return [exe, *words[1:]] if exe else None
+    exe = shutil.which("gcc") or shutil.which("cc")
+    return [exe] if exe else None
+
+
+def _sha256_file_fd(fd: int) -> tuple[str, bytes]:
+    chunks = []
+    while True:
+        b = os.read(fd, 1 << 20)
+        if not b:
+            break
+        chunks.append(b)
+    data = b"".join(chunks)
+    return hashlib.sha256(data).hexdigest(), data
+
+
+def _atomic_write(directory: str, final: str, data: bytes, mode: int = 0o600) -> None:
+    fd, tmp = tempfile.mkstemp(dir=directory, prefix=".tmp-", suffix=".part")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        os.chmod(tmp, mode)
+        os.replace(tmp, final)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+def _read_verified(so: str) -> tuple[bytes | None, str]:
+    """Bytes of the cached kernel ``so`` if it passes the checks, else ``(None, why)``.
+
+    Checks: a regular file (opened without following symlinks), owned by the current user, not
+    group/world-writable, and its SHA-256 equal to the one recorded in ``so + '.sha256'`` at
+    build time.
+    """
+    side = so + ".sha256"
+    if not os.path.lexists(so):
+        return None, "not cached"
+    try:
+        fd = os.open(so, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0))
+    except OSError as exc:
+        return None, f"cannot open it ({exc.strerror})"
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            return None, "not a regular file"
+        if st.st_uid != os.getuid():
+            return None, f"owned by uid {st.st_uid}, not the current user"
+        if st.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
+            return None, f"group- or world-writable (mode {stat.S_IMODE(st.st_mode):04o})"
+        digest, data = _sha256_file_fd(fd)
+    finally:
+        os.close(fd)
+    try:
+        fd = os.open(side, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0))
+        try:
+            st = os.fstat(fd)
+            if (not stat.S_ISREG(st.st_mode) or st.st_uid != os.getuid()
+                    or st.st_mode & (stat.S_IWGRP | stat.S_IWOTH)):
+                return None, "its hash record has the wrong owner or mode"
+            recorded = os.read(fd, 200).decode("ascii", "replace").split()
+        finally:
+            os.close(fd)
+    except OSError:
+        return None, "no hash record"
+    if not recorded or recorded[0] != digest:
+        return None, "its SHA-256 does not match the hash recorded when it was built"
+    return data, ""
+
+
+def _build(cc: list[str], src: str, directory: str, so: str) -> str | None:
+    """Compile ``src`` into ``so`` atomically (temp file in ``directory`` + ``os.replace``) and
+    record its SHA-256 in ``so + '.sha256'``.  Returns an error text, or None on success."""
+    cfd, cpath = tempfile.mkstemp(dir=directory, prefix=".src-", suffix=".c")
+    ofd, opath = tempfile.mkstemp(dir=directory, prefix=".out-", suffix=".so")
+    os.close(ofd)
+    err = ""
+    try:
+        with os.fdopen(cfd, "w") as fh:
+            fh.write(src)
+        for flags in _CC_FLAG_SETS:
+            try:
+                r = subprocess.run([*cc, *flags, "-shared", "-fPIC", "-o", opath, cpath, "-lm"],
+                                   capture_output=True, text=True)
+            except OSError as exc:
+                return f"compiler {cc[0]} could not be run ({exc.strerror})"
+            if r.returncode == 0:
+                os.chmod(opath, 0o700)
+                fd = os.open(opath, os.O_RDONLY)
+                try:
+                    digest, _ = _sha256_file_fd(fd)
+                finally:
+                    os.close(fd)
+                os.replace(opath, so)
+                _atomic_write(directory, so + ".sha256", (digest + "\n").encode())
+                return None
+            err = (r.stderr or r.stdout or "").strip()[-2000:]
+        return f"compilation failed: {err}"
+    finally:
+        for pth in (cpath, opath):
+            with contextlib.suppress(OSError):
+                os.unlink(pth)
+
+
+def _load_bytes(data: bytes, directory: str):
+    """dlopen a private copy of verified bytes (a fresh name, so the dynamic loader cannot hand
+    back an older library loaded under the same path, and the bytes loaded are the bytes hashed)."""
+    fd, path = tempfile.mkstemp(dir=directory, prefix=".load-", suffix=".so")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        os.chmod(path, 0o700)
+        return ctypes.CDLL(path)
+    finally:
+        with contextlib.suppress(OSError):
+            os.unlink(path)
 
 
 _KERNELS: dict = {}
 _KERNEL_ERRORS: dict = {}
 
 
+def kernel_cache_name(src: str, cc: list[str]) -> str:
+    """File name of the kernel built from C source ``src`` with compiler command ``cc``: the
+    SHA-256 of the source and of the compiler command line (compiler path, the flag sets tried,
+    machine and host -- ``-march=native`` code is host specific)."""
+    hs = hashlib.sha256(src.encode()).hexdigest()
+    cmd = json.dumps([os.path.realpath(cc[0]), *cc[1:], [list(f) for f in _CC_FLAG_SETS],
+                      "-shared", "-fPIC", "-lm", platform.machine(), platform.node()])
+    hc = hashlib.sha256(cmd.encode()).hexdigest()
+    return f"rctc_sim_{hs[:32]}_{hc[:16]}.so"
+
+
 def _compile_kernel(plant: DynamicsExpressions, nominal: DynamicsExpressions):
-    """Compile (once, cached on disk by source hash) and load the C kernel; None if impossible."""
+    """Compile (once, cached on disk by source and compiler hash) and load the C kernel.
+
+    Returns the loaded kernel or None (the reason is in ``_KERNEL_ERRORS``).  A cached ``.so`` is
+    loaded only after its owner, mode and SHA-256 (against the record written at build time)
+    were checked; a failure is rebuilt with a :class:`KernelCacheWarning`.
+    """
     key = (plant.key, nominal.key)
     if key in _KERNELS:
         return _KERNELS[key]
     if key in _KERNEL_ERRORS:
         return None
     t0 = time.perf_counter()
-    src = _c_source(plant, nominal)
-    cc = os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
+    cc = _find_compiler()
     if cc is None:
-        _KERNEL_ERRORS[key] = "no C compiler found"
+        _KERNEL_ERRORS[key] = ("no C compiler found ($CC unset or not found, no gcc or cc on "
+                               "PATH)" if not os.environ.get("CC") else
+                               f"the compiler $CC = {os.environ['CC']!r} was not found")
         return None
-    import platform
-
-    h = hashlib.sha256((src + cc + platform.node() + platform.machine()).encode()).hexdigest()[:20]
+    src = _c_source(plant, nominal)
     d = _cache_dir()
-    so = os.path.join(d, f"rctc_sim_{h}.so")
-    if not os.path.exists(so):
-        cpath = os.path.join(d, f"rctc_sim_{h}.c")
-        with open(cpath, "w") as fh:
-            fh.write(src)
-        tmp = f"{so}.{os.getpid()}.tmp"
-        err = ""
-        for flags in (["-O3", "-march=native", "-fno-math-errno", "-fopenmp"],
-                      ["-O3", "-fno-math-errno", "-fopenmp"], ["-O3", "-fno-math-errno"], ["-O2"]):
-            r = subprocess.run([cc, *flags, "-shared", "-fPIC", "-o", tmp, cpath, "-lm"],
-                               capture_output=True, text=True)
-            if r.returncode == 0:
-                os.replace(tmp, so)
-                break
-            err = r.stderr[-2000:]
-        else:
-            _KERNEL_ERRORS[key] = f"compilation failed: {err}"
+    so = os.path.join(d, kernel_cache_name(src, cc))
+    data, why = _read_verified(so)
+    compiled = False
+    if data is None:
+        if why != "not cached":
+            warnings.warn(f"rctc: cached kernel {so} rejected ({why}); recompiling",
+                          KernelCacheWarning, stacklevel=3)
+        err = _build(cc, src, d, so)
+        if err is not None:
+            _KERNEL_ERRORS[key] = err
+            return None
+        compiled = True
+        data, why = _read_verified(so)
+        if data is None:
+            _KERNEL_ERRORS[key] = f"the freshly built kernel {so} failed its check: {why}"
             return None
     try:
-        lib = ctypes.CDLL(so)
-    except OSError as exc:  # pragma: no cover
+        lib = _load_bytes(data, d)
+    except OSError as exc:
         _KERNEL_ERRORS[key] = f"loading failed: {exc}"
         return None
     P = ctypes.POINTER(ctypes.c_double)
     PI = ctypes.POINTER(ctypes.c_int)
     c_int, c_dbl = ctypes.c_int, ctypes.c_double
-    kern = {"lib": lib, "path": so, "compile_seconds": time.perf_counter() - t0}
+    kern = {"lib": lib, "path": so, "compile_seconds": time.perf_counter() - t0,
+            "compiled": compiled, "sha256": hashlib.sha256(data).hexdigest(),
+            "cache_private": bool(_CACHE_STATE.get("private"))}
     for key_, sym in (("scalar", "rctc_simulate"), ("lanes", "rctc_simulate_lanes")):
         fn = getattr(lib, sym)
         fn.restype = None
@@ -946,6 +1181,16 @@ def _compile_kernel(plant: DynamicsExpressions, nominal: DynamicsExpressions):
     return kern
 
 
+def _warn_fallback(reason: str) -> None:
+    global _FALLBACK_WARNED
+    if _FALLBACK_WARNED:
+        return
+    _FALLBACK_WARNED = True
+    warnings.warn(f"rctc: C simulation kernel unavailable ({reason.splitlines()[0][:300]}); using "
+                  "the NumPy backend, about 80x slower (install gcc or set $CC)",
+                  KernelUnavailableWarning, stacklevel=3)
+
+
 def kernel_info(problem=None, plant: DynamicsExpressions | None = None) -> dict:
     """Which backend ``"auto"`` would use, and why (compiler errors are reported here)."""
     if plant is None:
@@ -953,7 +1198,8 @@ def kernel_info(problem=None, plant: DynamicsExpressions | None = None) -> dict:
     k = _compile_kernel(plant, plant)
     if k is None:
         return {"backend": "numpy", "reason": _KERNEL_ERRORS.get((plant.key, plant.key), "")}
-    return {"backend": "c", "path": k["path"], "compile_seconds": k["compile_seconds"]}
+    return {"backend": "c", "path": k["path"], "compile_seconds": k["compile_seconds"],
+            "compiled": k["compiled"], "sha256": k["sha256"], "cache_private": k["cache_private"]}
 
 
 def _ptr(a):
@@ -1086,8 +1332,13 @@ def _mu_min(ex: DynamicsExpressions, thetas: np.ndarray, n_q: int = 32) -> float
     n = ex.n
     qs = np.concatenate([np.zeros((1, n)), rng.uniform(-np.pi, np.pi, (n_q, n))])
     th = thetas[:256] if thetas.shape[0] > 256 else thetas
-    M, _ = ex.numpy_functions.Mh(qs[:, None, :], np.zeros((1, 1, n)), th[None, :, :])
-    return float(np.min(np.linalg.eigvalsh(M)))
+    with np.errstate(over="ignore", invalid="ignore"):
+        M, _ = ex.numpy_functions.Mh(qs[:, None, :], np.zeros((1, 1, n)), th[None, :, :])
+        if not np.all(np.isfinite(M)):
+            raise NumericalError("inertia matrix M(q, theta) overflows (non-finite entries) at "
+                                 "the simulated parameter sets: parameters out of a numerically "
+                                 "representable range")
+        return float(np.min(np.linalg.eigvalsh(M)))
 
 
 def _validate_theta(theta_true, p: int) -> np.ndarray:
@@ -1246,10 +1497,11 @@ def simulate(problem, controller=None, theta_true=None, *, t_final: float | None
     kern = None
     if backend in ("auto", "c"):
         kern = _compile_kernel(plant, nominal)
-        if kern is None and backend == "c":
-            raise NumericalError("C backend unavailable: "
-                                 + _KERNEL_ERRORS.get((plant.key, nominal.key), "?")
-                                 + "; use backend='numpy'")
+        if kern is None:
+            why = _KERNEL_ERRORS.get((plant.key, nominal.key), "?")
+            if backend == "c":
+                raise NumericalError(f"C backend unavailable: {why}; use backend='numpy'")
+            _warn_fallback(why)
     started = time.perf_counter()
     cpu_started = time.process_time()
     if kern is not None:
@@ -1269,12 +1521,19 @@ def simulate(problem, controller=None, theta_true=None, *, t_final: float | None
             rec = [None] * 4
     else:
         used = "numpy"
-        met, xf, status, rec = _simulate_numpy(
-            plant, nominal, controller, theta, th0, des, dist_mode, dist_arr, x0, s_tol, tail_idx,
-            float(abort), dt, float(t0), n_steps, control_update == "zoh", record_every, n_rec)
+        # overflow is possible with absurd (but finite) parameters or gains: such runs end as
+        # "diverged" (non-finite state), without one NumPy warning per step
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            met, xf, status, rec = _simulate_numpy(
+                plant, nominal, controller, theta, th0, des, dist_mode, dist_arr, x0, s_tol,
+                tail_idx, float(abort), dt, float(t0), n_steps, control_update == "zoh",
+                record_every, n_rec)
     elapsed = time.perf_counter() - started
     cpu = time.process_time() - cpu_started
 
+    # a run whose metrics overflowed (e.g. |rho| or |tau| = inf at a finite state) is a numerical
+    # failure of that run, never an "ok" run: mark it diverged at the end
+    status = np.where((status == 0) & ~np.all(np.isfinite(met), axis=(1, 2)), n_steps + 1, status)
     m = {name: met[:, j, :] for j, name in enumerate(_MET)}
     last = m["last_exceed"]
     t_end = t0 + n_steps * dt
@@ -1296,6 +1555,10 @@ def simulate(problem, controller=None, theta_true=None, *, t_final: float | None
         t_final=t_final, n_steps=n_steps, control_update=control_update, backend=used,
         controller=controller.to_dict(), disturbance=dist_desc, elapsed_seconds=elapsed,
         meta={"cpu_seconds": cpu, "plant": plant.name, "nominal": nominal.name, "tail_start": tail_start,
+              "backend_reason": ("requested" if backend == used else
+                                 f"C kernel {kern['sha256'][:16]}" if kern is not None else
+                                 "C kernel unavailable: "
+                                 + _KERNEL_ERRORS.get((plant.key, nominal.key), "?")[:300]),
               "diverged_at_step": status.tolist() if np.any(status) else []})
 
 
@@ -1431,9 +1694,10 @@ def rho_on_trajectory(problem, theta_true, t, *, plant: DynamicsExpressions | No
     qd, dqd, ddqd = (f(t)[:, None, :] for f in (problem.trajectory.q_d, problem.trajectory.dq_d,
                                                 problem.trajectory.ddq_d))
     fn = plant.numpy_functions
-    M, h = fn.Mh(qd, dqd, th[None])
-    M0, h0 = fn.Mh(qd, dqd, th0[None, None])
-    return np.einsum("tbij,tbj->tbi", M - M0, np.broadcast_to(ddqd, M.shape[:-1])) + h - h0
+    with np.errstate(over="ignore", invalid="ignore"):  # overflow shows as inf/nan in the result
+        M, h = fn.Mh(qd, dqd, th[None])
+        M0, h0 = fn.Mh(qd, dqd, th0[None, None])
+        return np.einsum("tbij,tbj->tbi", M - M0, np.broadcast_to(ddqd, M.shape[:-1])) + h - h0
 
 
 # ----------------------------------------------------------------------------------------------

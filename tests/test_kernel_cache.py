@@ -1,0 +1,235 @@
+"""The simulator's generated-C kernel cache is a trust boundary (issue 10, item 11).
+
+The ``.so`` files in the cache are executed by this process, so the cache directory must be
+private to the user (created 0700, owned by us, not group/world-writable, not a symlink), file
+names must identify the exact source and compiler command, and a cached kernel is loaded only
+if its bytes hash to the value recorded when it was built.  Without a compiler the NumPy
+fallback must say so (once per process) and give the same numbers.
+
+References: the checks are identities on file metadata (``os.stat``) and SHA-256 digests
+(``hashlib``); the fallback's numbers are compared with the C backend on the same run.
+"""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import os
+import stat
+import warnings
+
+import numpy as np
+import pytest
+
+import rctc.simulate as sim
+from rctc.controllers import RobustComputedTorque
+from rctc.errors import NumericalError
+from rctc.problem import Problem
+from rctc.simulate import (
+    DynamicsExpressions, KernelCacheWarning, KernelUnavailableWarning, kernel_cache_name,
+    kernel_info, simulate,
+)
+
+HAVE_CC = sim._find_compiler() is not None
+needs_cc = pytest.mark.skipif(not HAVE_CC, reason="no C compiler in this environment")
+
+
+@pytest.fixture()
+def fresh(monkeypatch, tmp_path):
+    """Empty in-process kernel state and a cache directory under tmp_path (restored after)."""
+    monkeypatch.setattr(sim, "_KERNELS", {})
+    monkeypatch.setattr(sim, "_KERNEL_ERRORS", {})
+    monkeypatch.setattr(sim, "_CACHE_STATE", {})
+    monkeypatch.setattr(sim, "_FALLBACK_WARNED", False)
+    cache = tmp_path / "cache" / "rctc" / "kernels"
+    monkeypatch.setenv("RCTC_KERNEL_CACHE", str(cache))
+    return cache
+
+
+@pytest.fixture(scope="module")
+def paper():
+    return Problem.paper()
+
+
+def _short_run(problem, backend="auto", kernel="lanes"):
+    th = problem.box.full(problem.box.vertices()[[0, 5, 255]])
+    return simulate(problem, RobustComputedTorque(5.0, 3.0, 60.0), th, t_final=0.2, dt=1e-3,
+                    de0=[-1.0, 0.5], backend=backend, kernel=kernel, control_update="stage")
+
+
+def _mode(path) -> int:
+    return stat.S_IMODE(os.lstat(path).st_mode)
+
+
+def _sha(path) -> str:
+    with open(path, "rb") as fh:
+        return hashlib.sha256(fh.read()).hexdigest()
+
+
+@needs_cc
+def test_cache_dir_created_private_and_kernel_recorded(fresh, paper):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", KernelCacheWarning)  # a fresh cache raises no warning
+        info = kernel_info(paper)
+    assert info["backend"] == "c" and info["compiled"] and not info["cache_private"]
+    assert os.path.dirname(info["path"]) == str(fresh)
+    assert _mode(fresh) == 0o700
+    assert _mode(info["path"]) & 0o077 == 0
+    assert os.lstat(info["path"]).st_uid == os.getuid()
+    # the sidecar holds the SHA-256 of the built .so, and that is what was loaded
+    with open(info["path"] + ".sha256") as fh:
+        recorded = fh.read().split()[0]
+    assert recorded == _sha(info["path"]) == info["sha256"]
+    # no temporary files are left behind (compile goes to a temp name + os.replace)
+    assert sorted(os.listdir(fresh)) == sorted([os.path.basename(info["path"]),
+                                               os.path.basename(info["path"]) + ".sha256"])
+
+
+@needs_cc
+def test_second_process_state_reuses_verified_kernel(fresh, paper, monkeypatch):
+    first = kernel_info(paper)
+    monkeypatch.setattr(sim, "_KERNELS", {})  # as a new process would: load from disk
+    second = kernel_info(paper)
+    assert first["path"] == second["path"] and not second["compiled"]
+    assert second["sha256"] == first["sha256"]
+
+
+def test_world_writable_cache_dir_refused(fresh):
+    fresh.mkdir(parents=True)
+    os.chmod(fresh, 0o777)
+    with pytest.warns(KernelCacheWarning, match="group- or world-writable"):
+        d = sim._cache_dir()
+    assert d != str(fresh) and _mode(d) == 0o700 and os.lstat(d).st_uid == os.getuid()
+    assert sim._CACHE_STATE["private"] is True
+
+
+def test_group_writable_cache_dir_refused(fresh):
+    fresh.mkdir(parents=True)
+    os.chmod(fresh, 0o770)
+    with pytest.warns(KernelCacheWarning, match="mode 0770"):
+        d = sim._cache_dir()
+    assert d != str(fresh)
+
+
+def test_foreign_owned_cache_dir_refused(fresh, monkeypatch):
+    fresh.mkdir(parents=True, mode=0o700)
+    real = os.getuid()
+    monkeypatch.setattr(os, "getuid", lambda: real + 1)  # the directory now belongs to "someone else"
+    with pytest.warns(KernelCacheWarning, match=f"owned by uid {real}"):
+        d = sim._cache_dir()
+    assert d != str(fresh)
+
+
+def test_symlinked_cache_dir_refused(fresh, tmp_path):
+    target = tmp_path / "elsewhere"
+    target.mkdir(mode=0o700)
+    fresh.parent.mkdir(parents=True)
+    os.symlink(target, fresh)
+    with pytest.warns(KernelCacheWarning, match="symbolic link"):
+        d = sim._cache_dir()
+    assert d not in (str(fresh), str(target))
+
+
+@needs_cc
+def test_refused_cache_dir_gets_no_files_and_kernel_still_works(fresh, paper):
+    fresh.mkdir(parents=True)
+    os.chmod(fresh, 0o777)
+    with pytest.warns(KernelCacheWarning):
+        info = kernel_info(paper)
+    assert info["backend"] == "c" and info["cache_private"]
+    assert os.listdir(fresh) == []
+    assert not info["path"].startswith(str(fresh))
+
+
+@needs_cc
+def test_tampered_kernel_detected_and_rebuilt(fresh, paper, monkeypatch):
+    r1 = _short_run(paper)
+    so = kernel_info(paper)["path"]
+    good = _sha(so)
+    with open(so, "ab") as fh:
+        fh.write(b"\x00tampered")
+    assert _sha(so) != good
+    monkeypatch.setattr(sim, "_KERNELS", {})
+    with pytest.warns(KernelCacheWarning, match="SHA-256 does not match"):
+        r2 = _short_run(paper)
+    # rebuilt from the same source with the same command: the recorded hash holds again
+    with open(so + ".sha256") as fh:
+        assert fh.read().split()[0] == _sha(so)
+    assert r2.backend == r1.backend == "c-lanes"
+    for a in ("e_final", "de_final", "iae", "max_abs_S", "max_abs_rho"):
+        np.testing.assert_array_equal(getattr(r2, a), getattr(r1, a))
+
+
+@needs_cc
+def test_kernel_with_unsafe_mode_or_missing_record_rebuilt(fresh, paper, monkeypatch):
+    so = kernel_info(paper)["path"]
+    os.chmod(so, 0o777)
+    monkeypatch.setattr(sim, "_KERNELS", {})
+    with pytest.warns(KernelCacheWarning, match="world-writable"):
+        info = kernel_info(paper)
+    assert info["compiled"] and _mode(so) & 0o077 == 0
+    os.unlink(so + ".sha256")
+    monkeypatch.setattr(sim, "_KERNELS", {})
+    with pytest.warns(KernelCacheWarning, match="no hash record"):
+        info = kernel_info(paper)
+    assert info["compiled"] and os.path.exists(so + ".sha256")
+
+
+@needs_cc
+def test_different_sources_and_commands_get_different_names(fresh, paper):
+    plant = DynamicsExpressions.from_manipulator(paper.manipulator)
+    other = dataclasses.replace(plant, F=2 * plant.F, name="doubled friction")
+    cc = sim._find_compiler()
+    src_a, src_b = sim._c_source(plant, plant), sim._c_source(other, other)
+    assert src_a != src_b
+    assert kernel_cache_name(src_a, cc) != kernel_cache_name(src_b, cc)
+    assert kernel_cache_name(src_a, cc) != kernel_cache_name(src_a, cc + ["-DX=1"])
+    assert kernel_cache_name(src_a, cc) == kernel_cache_name(src_a, list(cc))  # deterministic
+    # the name carries the SHA-256 of the source
+    assert hashlib.sha256(src_a.encode()).hexdigest()[:32] in kernel_cache_name(src_a, cc)
+    ka, kb = sim._compile_kernel(plant, plant), sim._compile_kernel(other, other)
+    assert ka["path"] != kb["path"] and ka["sha256"] != kb["sha256"]
+    assert len([f for f in os.listdir(fresh) if f.endswith(".so")]) == 2
+
+
+@needs_cc
+def test_no_compiler_falls_back_with_one_warning_and_same_numbers(fresh, paper, monkeypatch):
+    ref = _short_run(paper, backend="c", kernel="scalar")
+    monkeypatch.setattr(sim, "_KERNELS", {})
+    monkeypatch.delenv("CC", raising=False)
+    monkeypatch.setattr(sim.shutil, "which", lambda name, *a, **k: None)
+    with warnings.catch_warnings(record=True) as got:
+        warnings.simplefilter("always")
+        r = _short_run(paper)
+        r_again = _short_run(paper)
+    ours = [w for w in got if issubclass(w.category, KernelUnavailableWarning)]
+    assert len(ours) == 1, [str(w.message) for w in got]
+    msg = str(ours[0].message)
+    assert "no C compiler found" in msg and "80x slower" in msg and "\n" not in msg
+    assert r.backend == r_again.backend == "numpy"
+    assert "no C compiler" in r.meta["backend_reason"]
+    assert kernel_info(paper)["backend"] == "numpy"
+    for a in ("e_final", "de_final", "iae", "max_abs_e", "max_abs_S", "max_abs_rho"):
+        np.testing.assert_allclose(getattr(r, a), getattr(ref, a), rtol=0, atol=1e-12)
+    with pytest.raises(NumericalError, match="no C compiler"):
+        _short_run(paper, backend="c")
+
+
+def test_compile_error_reported_in_fallback_warning(fresh, paper, monkeypatch, tmp_path):
+    fake = tmp_path / "fakecc"
+    fake.write_text("#!/bin/sh\necho 'fakecc: cannot compile' >&2\nexit 1\n")
+    os.chmod(fake, 0o700)
+    monkeypatch.setenv("CC", str(fake))
+    with pytest.warns(KernelUnavailableWarning, match="compilation failed: fakecc: cannot compile"):
+        r = _short_run(paper)
+    assert r.backend == "numpy"
+    assert [f for f in os.listdir(fresh) if not f.startswith(".")] == []  # nothing half-built
+    assert os.listdir(fresh) == []
+
+
+def test_explicit_numpy_backend_does_not_warn(fresh, paper, monkeypatch):
+    monkeypatch.setattr(sim.shutil, "which", lambda name, *a, **k: None)
+    monkeypatch.delenv("CC", raising=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", KernelUnavailableWarning)
+        r = _short_run(paper, backend="numpy")
+    assert r.backend == "numpy" and r.meta["backend_reason"] == "requested"
