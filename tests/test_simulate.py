@@ -48,9 +48,21 @@ def ctc_closed_form(t, e0, de0, kp=KP, kv=KV):
     return np.exp(-a * t) * (c1 * np.cos(w * t) + c2 * np.sin(w * t))
 
 
-def test_backend_c_available():
-    info = kernel_info(Problem.paper())
-    assert info["backend"] in ("c", "numpy")
+def test_backend_is_the_one_the_environment_supports():
+    """With a compiler on PATH (or $CC) the C kernel must build and be used by "auto"; without one
+    the NumPy backend, with the reason.  (A broken kernel build with gcc present fails here.)"""
+    import rctc.simulate as sim
+
+    paper = Problem.paper()
+    info = kernel_info(paper)
+    r = simulate(paper, None, None, t_final=0.01, dt=1e-3)
+    if sim._find_compiler() is not None:
+        assert info["backend"] == "c", info
+        assert r.backend == "c-lanes"
+        assert simulate(paper, None, None, t_final=0.01, dt=1e-3, kernel="scalar").backend == "c"
+    else:
+        assert info["backend"] == "numpy" and "no C compiler" in info["reason"]
+        assert r.backend == "numpy"
 
 
 @pytest.mark.parametrize("B", [1, 7, 8, 9, 20])
@@ -188,7 +200,7 @@ def _k_star(problem):
         from rctc.bound import bound_mismatch
     except ImportError:
         return None
-    res = bound_mismatch(problem, time_budget=20.0)
+    res = bound_mismatch(problem)
     return float(res.k_scalar_required)
 
 
@@ -334,7 +346,7 @@ def test_minimal_k_empirical_quick_with_witness(paper):
     th = paper.box.full(V[[0, 85, 170, 255]])
     try:
         from rctc.bound import bound_mismatch
-        witness = bound_mismatch(paper, time_budget=10.0).inf_norm.witness
+        witness = bound_mismatch(paper).inf_norm.witness
     except ImportError:
         witness = {"theta": {"m1": 11.5, "m2": 2.3, "l1": 1.265, "l2": 0.92, "v1": 8.5,
                              "v2": 10.0, "p1": 25.5, "p2": 30.0}}
