@@ -99,6 +99,7 @@ import sympy as sp
 
 from ._interval import ARB, BALL, FLOAT, IV, Ball, Iv, UnsupportedExpression, arb_interval, casadi_backend, \
     compile_program
+from .budgets import DEFAULT_TIME_LIMIT, DEFAULT_WORK_BUDGET, MAX_WORK_BUDGET
 from .errors import InputError, NumericalError
 from .problem import Problem
 
@@ -292,6 +293,40 @@ class BoundResult:
 
 
 # ----------------------------------------------------------------------------------------------
+# The outer wall-time abort (never changes a result: it only turns a run into a numerical failure)
+# ----------------------------------------------------------------------------------------------
+class _Abort:
+    """Outer wall-time abort: :meth:`check` raises :class:`NumericalError` once ``time_limit``
+    seconds have passed.  Nothing else in this module looks at the clock for a decision."""
+
+    def __init__(self, time_limit):
+        self.time_limit = None if time_limit is None else float(time_limit)
+        self.t0 = time.perf_counter()
+
+    def check(self, where: str) -> None:
+        if self.time_limit is not None and time.perf_counter() - self.t0 > self.time_limit:
+            raise NumericalError(f"numerical failure: time limit of {self.time_limit:g} s exceeded in "
+                                 f"{where}; raise bound.time_limit (CLI --time-limit) or lower "
+                                 "bound.work_budget (CLI --work-budget)")
+
+
+_NO_ABORT = _Abort(None)
+
+
+def _fmt_vec(v, digits: int = 6) -> str:
+    """``[15, 15]``-style formatting of a vector (not NumPy's ``[15. 15.]``)."""
+    return "[" + ", ".join(f"{float(x):.{digits}g}" for x in np.atleast_1d(v)) + "]"
+
+
+def _finite_or_fail(what: str, values) -> None:
+    """NaN/inf in a bound, an enclosure or a witness is a numerical failure, never a verdict."""
+    arr = np.asarray(values, dtype=float)
+    if not np.all(np.isfinite(arr)):
+        raise NumericalError(f"numerical failure: {what} is not finite ({arr.tolist()!r}); the "
+                             "problem overflows float64 or the trajectory is singular on t_range")
+
+
+# ----------------------------------------------------------------------------------------------
 # Validation
 # ----------------------------------------------------------------------------------------------
 def _finite_pos(field_name, x, *, allow_zero=False):
@@ -305,12 +340,25 @@ def _finite_pos(field_name, x, *, allow_zero=False):
     return v
 
 
-def _validate(problem, rel_gap, time_budget, inertia):
-    """Re-check everything the bound relies on (objects may have been built without validation)."""
+def _work_budget(x, field_name="work_budget") -> int:
+    """A work budget: an integer number of box evaluations in ``1..MAX_WORK_BUDGET``."""
+    ok = isinstance(x, (int, np.integer)) and not isinstance(x, (bool, np.bool_))
+    if not ok and isinstance(x, float) and math.isfinite(x) and x == int(x):
+        ok, x = True, int(x)
+    if not ok or not (1 <= int(x) <= MAX_WORK_BUDGET):
+        raise InputError(field_name, f"an integer number of box evaluations in 1..{MAX_WORK_BUDGET}", x,
+                         f"the default is {DEFAULT_WORK_BUDGET}")
+    return int(x)
+
+
+def _validate(problem, rel_gap, work_budget, time_limit, inertia) -> int:
+    """Re-check everything the bound relies on (objects may have been built without validation);
+    returns the work budget as an int."""
     if not isinstance(problem, Problem):
         raise InputError("problem", "a rctc.problem.Problem", type(problem).__name__)
     _finite_pos("rel_gap", rel_gap)
-    _finite_pos("time_budget", time_budget)
+    work_budget = _work_budget(work_budget)
+    _finite_pos("time_limit", time_limit)
     box = problem.box
     for u, a, b in zip(box.uncertain_names, box.lo, box.hi):
         if not (math.isfinite(a) and math.isfinite(b)):
@@ -339,6 +387,7 @@ def _validate(problem, rel_gap, time_budget, inertia):
         hi = _finite_pos("inertia.mu_max", inertia[1])
         if lo > hi:
             raise InputError("inertia", "mu_min <= mu_max", tuple(inertia))
+    return work_budget
 
 
 # ----------------------------------------------------------------------------------------------
@@ -496,6 +545,11 @@ def _build(key) -> _Model:
         + [f"de{i + 1}" for i in range(n)]
     mdl.a_pairs = a_pairs
     mdl.n_val = len(vals)
+    # structural zeros are known symbolically at generation time: only those may be skipped.  (A
+    # generated program returns a Python int for ANY integer constant, e.g. d(dq_i)/d(de_i) = 1,
+    # so the type of a value says nothing about it being zero.)
+    mdl.grad_nz = [not zz for zz in mdl.P_grad.zero]
+    mdl.dqg_nz = [not zz for zz in mdl.P_dqg.zero]
     # which linear parameters enter which joints
     joints_of = {kk: sorted({i for i, k2 in a_pairs if k2 == kk}) for kk in range(len(lin))}
     mdl.shared = [kk for kk, js in joints_of.items() if len(js) > 1]
@@ -602,7 +656,7 @@ def _eval_batch(ctx, lo, hi):
         enc = _as_iv(dqc[i], N, cls)
         for j in range(D):
             gj = dqg[i * D + j]
-            if not isinstance(gj, int):
+            if mdl.dqg_nz[i * D + j]:
                 enc = enc + _as_iv(gj, N, cls) * dev[j]
         S.append(cls(np.where(enc.lo > 0, 1.0, -1.0), np.where(enc.hi < 0, -1.0, 1.0)))
         s_pt.append(np.where(np.asarray(dqc[i]) >= 0, 1.0, -1.0) * np.ones(N))
@@ -613,7 +667,7 @@ def _eval_batch(ctx, lo, hi):
         x = _as_iv(V[o], N, cls)
         for j in range(D):
             g = G[o * D + j]
-            if not isinstance(g, int):
+            if mdl.grad_nz[o * D + j]:
                 x = x + _as_iv(g, N, cls) * dev[j]
         enc.append(x)
     F, A = enc[:n], enc[n:]
@@ -637,7 +691,7 @@ def _eval_batch(ctx, lo, hi):
             sg = np.where(eo.lo > 0, 1.0, np.where(eo.hi < 0, -1.0, np.nan))
             for j in range(D):
                 g = G[o * D + j]
-                if not isinstance(g, int):
+                if mdl.grad_nz[o * D + j]:
                     gi = _as_iv(g, N, cls)
                     score[i, :, j] += w * gi.mag()
                     a_, b_ = w * sg * gi.lo, w * sg * gi.hi
@@ -706,12 +760,30 @@ def _objective_values(out, obj, n):
     return ub2, lb2, score.sum(axis=0), np.zeros_like(mono[0])
 
 
-def _evaluate_with_faces(ctx, obj, lo, hi):
+def _obj_name(ctx, obj):
+    return f"joint{obj + 1}" if obj < ctx.mdl.n else "two_norm"
+
+
+def _clean(ub, lb, sc):
+    """Float search values: a NaN upper bound is +inf (the box stays open, arb decides), a
+    non-finite lower bound is ignored (-inf), NaN scores are 0 (the witnesses are re-evaluated
+    and checked for finiteness later)."""
+    ub = np.where(np.isnan(ub), np.inf, ub)
+    lb = np.where(np.isfinite(lb), lb, -np.inf)
+    sc = np.where(np.isfinite(sc), sc, 0.0)
+    return ub, lb, sc
+
+
+def _evaluate_with_faces(ctx, obj, lo, hi, used=None):
     """Evaluate boxes; where the objective is monotone in some dimensions replace the box by the
     corresponding face and evaluate that.  Returns lo, hi (possibly collapsed), ub, lb, split dims,
-    list of faces per box."""
+    list of faces per box.  ``used[0]`` is incremented by the number of box evaluations."""
     n = ctx.mdl.n
-    ub, lb, sc, mono = _objective_values(_eval_batch(ctx, lo, hi), obj, n)
+    with np.errstate(all="ignore"):   # overflow / 0*inf in float search enclosures: handled below
+        ub, lb, sc, mono = _objective_values(_eval_batch(ctx, lo, hi), obj, n)
+        ub, lb, sc = _clean(ub, lb, sc)
+    if used is not None:
+        used[0] += len(ub)
     faces = [None] * len(ub)
     rows = np.nonzero(np.any(mono != 0, axis=1))[0]
     if len(rows):
@@ -721,7 +793,11 @@ def _evaluate_with_faces(ctx, obj, lo, hi):
         flo = np.where(m > 0, fhi, flo)
         fhi = np.where(m < 0, flo, fhi)
         lo[rows], hi[rows] = flo, fhi
-        ub2, lb2, sc2, _ = _objective_values(_eval_batch(ctx, flo, fhi), obj, n)
+        with np.errstate(all="ignore"):
+            ub2, lb2, sc2, _ = _objective_values(_eval_batch(ctx, flo, fhi), obj, n)
+            ub2, lb2, sc2 = _clean(ub2, lb2, sc2)
+        if used is not None:
+            used[0] += len(rows)
         ub, lb, sc = ub.copy(), lb.copy(), sc.copy()
         ub[rows], lb[rows], sc[rows] = ub2, lb2, sc2
         for r_, mm in zip(rows, m):
@@ -729,15 +805,23 @@ def _evaluate_with_faces(ctx, obj, lo, hi):
     return lo, hi, ub, lb, np.argmax(sc, axis=1), faces
 
 
-def _search(ctx, obj, deadline, rel_gap, max_batch=8192):
-    """Branch and bound for objective ``obj`` (joint index, or ``n`` for the 2-norm)."""
+def _search(ctx, obj, max_boxes, rel_gap, max_batch=8192, abort=_NO_ABORT):
+    """Branch and bound for objective ``obj`` (joint index, or ``n`` for the 2-norm).
+
+    Deterministic: stops when converged (no open leaf above ``best*(1 + rel_gap/2)``) or when the
+    number of float box evaluations (faces included) would exceed ``max_boxes`` (at least the
+    root is evaluated).  Returns (tree, best lower bound, converged, iterations, boxes evaluated).
+    """
     D = ctx.mdl.D
     tree = _Tree(D)
-    lo, hi, ub, lb, sd, faces = _evaluate_with_faces(ctx, obj, ctx.lo0[None, :], ctx.hi0[None, :])
+    used = [0]
+    lo, hi, ub, lb, sd, faces = _evaluate_with_faces(ctx, obj, ctx.lo0[None, :], ctx.hi0[None, :], used)
     tree.add(lo, hi, ub, lb, sd)
     if faces[0]:
         tree.faces[0] = faces[0]
     best = float(lb.max())
+    if not math.isfinite(best):
+        best = 0.0
     gap_eff = 0.5 * rel_gap
     converged = False
     iters = 0
@@ -751,10 +835,14 @@ def _search(ctx, obj, deadline, rel_gap, max_batch=8192):
         if len(open_) == 0:
             converged = True
             break
-        if time.perf_counter() > deadline:
+        abort.check(f"the branch and bound of {_obj_name(ctx, obj)}")
+        # each split costs 2 evaluations, and up to 2 more where faces are taken
+        room = (max_boxes - used[0]) // 4
+        if room <= 0:
             break
-        if len(open_) > max_batch:
-            open_ = open_[np.argsort(-eff[open_])[:max_batch]]
+        cap = min(max_batch, room)
+        if len(open_) > cap:
+            open_ = open_[np.argsort(-eff[open_], kind="stable")[:cap]]
         k = len(open_)
         ar = np.arange(k)
         dims = tree.sdim[open_]
@@ -765,7 +853,7 @@ def _search(ctx, obj, deadline, rel_gap, max_batch=8192):
         lhi[ar, dims] = mid
         rlo[ar, dims] = mid
         clo, chi, ub, lb, sd, faces = _evaluate_with_faces(
-            ctx, obj, np.concatenate([llo, rlo]), np.concatenate([lhi, rhi]))
+            ctx, obj, np.concatenate([llo, rlo]), np.concatenate([lhi, rhi]), used)
         idx = tree.add(clo, chi, ub, lb, sd)
         for r_, fc in enumerate(faces):
             if fc:
@@ -778,7 +866,7 @@ def _search(ctx, obj, deadline, rel_gap, max_batch=8192):
         tree.right[open_] = idx[k:]
         tree.dim[open_] = dims
         best = max(best, float(lb.max()))
-    return tree, best, converged, iters
+    return tree, best, converged, iters, used[0]
 
 
 def _cover(tree):
@@ -845,7 +933,7 @@ class _ArbEval:
             x = arb(dqc[i])
             for j in range(D):
                 g = dqg[i * D + j]
-                if not isinstance(g, int):
+                if mdl.dqg_nz[i * D + j]:
                     x = x + g * dev[j]
             if x > 0:
                 S.append(arb(1))
@@ -861,7 +949,7 @@ class _ArbEval:
             x = arb(V[o])
             for j in range(D):
                 g = G[o * D + j]
-                if not isinstance(g, int):
+                if mdl.grad_nz[o * D + j]:
                     x = x + g * dev[j]
             enc.append(x)
         return enc, G, fixed
@@ -885,8 +973,8 @@ class _ArbEval:
             for o, w in terms:
                 for j in range(D):
                     g = G[o * D + j]
-                    if not isinstance(g, int):
-                        sc[j] += w * float(g.abs_upper())
+                    if self.mdl.grad_nz[o * D + j]:
+                        sc[j] += w * _arb_mag_float(g)
         return sc * rad
 
     def monotone_all(self, lo, hi, obj, faces) -> bool:
@@ -904,7 +992,7 @@ class _ArbEval:
             dh = arb(0)
             for o, w in terms:
                 g = G[o * D + j]
-                if isinstance(g, int):
+                if not self.mdl.grad_nz[o * D + j]:
                     continue
                 e = enc[o]
                 if e > 0:
@@ -918,15 +1006,19 @@ class _ArbEval:
         return True
 
 
-def _arb_code(ctx, code, lo0, hi0, obj, *, target=None, deadline=None, max_extra_depth=14):
+def _arb_code(ctx, code, lo0, hi0, obj, *, target=None, max_boxes=None, max_extra_depth=14,
+              abort=_NO_ABORT):
     """Rigorous (arb) bound of objective ``obj`` over the domain ``[lo0, hi0]`` from a partition code.
 
     Verification mode (``target=None``): evaluate the code as it is.  Refinement mode: a leaf whose
     arb bound exceeds ``target`` is bisected further (ball arithmetic is wider than the float
-    intervals of the search on large boxes), until ``deadline``.  Returns (bound as arb, the code
-    actually evaluated, number of arb box evaluations).
+    intervals of the search on large boxes) while fewer than ``max_boxes`` arb box evaluations
+    have been made (a count, so the result does not depend on the machine; the code itself is
+    always evaluated completely).  Returns (bound as arb, the code actually evaluated, number of
+    arb box evaluations).
     """
     ev = _ArbEval(ctx)
+    where = f"the arb evaluation of {_obj_name(ctx, obj)}"
     D = ctx.mdl.D
     code = list(code)
     pos = 0
@@ -955,9 +1047,10 @@ def _arb_code(ctx, code, lo0, hi0, obj, *, target=None, deadline=None, max_extra
         return (llo, lhi), (rlo, rhi)
 
     def leaf(lo, hi, extra):
+        abort.check(where)
         v, enc, G = ev.bound_and_scores(lo, hi, obj)
         if (target is None or v <= target or extra >= max_extra_depth
-                or (deadline is not None and time.perf_counter() > deadline)):
+                or (max_boxes is not None and ev.n_boxes + 2 > max_boxes)):
             return v, [-1]
         rad = 0.5 * (hi - lo)
         sc = ev.scores(enc, G, rad, obj)
@@ -994,6 +1087,7 @@ def _arb_code(ctx, code, lo0, hi0, obj, *, target=None, deadline=None, max_extra
                 toks.append(code[pos])
                 pos += 1
             faces = [divmod(tk - D, 2) for tk in toks]
+            abort.check(where)
             if ev.monotone_all(lo, hi, obj, faces):
                 flo, fhi = lo.copy(), hi.copy()
                 for j, side in faces:
@@ -1048,6 +1142,13 @@ def _objectives_arb(ctx, F, A, r_arb, d_arb):
     return per, best2
 
 
+def _arb_mag_float(g) -> float:
+    """``|g|`` (upper end) as a float for an arb ball or a Python/NumPy number."""
+    if hasattr(g, "abs_upper"):
+        return float(g.abs_upper())
+    return abs(float(g))
+
+
 def _up(x) -> float:
     """A float >= the arb number ``x`` (one ulp above its upper end point)."""
     return float(np.nextafter(float(x.upper()), np.inf))
@@ -1062,7 +1163,7 @@ def _witness_point(ctx, z, obj):
     n = mdl.n
     K = ctx.K
     zl = [np.array([v]) for v in z]
-    dq = [float(np.asarray(x).ravel()[0]) if not isinstance(x, int) else 0.0
+    dq = [float(np.asarray(x, dtype=float).ravel()[0])
           for x in mdl.P_dq.run(FLOAT, zl + [np.zeros(1)] * n + K)]
     s = [1.0 if v >= 0 else -1.0 for v in dq]
     V = [float(np.asarray(v).ravel()[0]) for v in mdl.P_val.run(FLOAT, zl + [np.array([x]) for x in s] + K)]
@@ -1160,10 +1261,10 @@ def _nlp(key, obj):
     return ca.nlpsol(f"rho_max_{obj}", "ipopt", {"x": w, "p": par, "f": f, "g": ca.vertcat(*g)}, opts)
 
 
-def _polish(ctx, key, obj, start_w, deadline):
-    """IPOPT from a witness; returns (value, witness) re-evaluated with rho_numeric (or None)."""
-    if time.perf_counter() > deadline:
-        return None
+def _polish(ctx, key, obj, start_w, abort=_NO_ABORT):
+    """IPOPT from a witness (a fixed iteration count, ``ipopt.max_iter``, no wall-clock option);
+    returns (value, witness) re-evaluated with rho_numeric (or None)."""
+    abort.check(f"the IPOPT polish of {_obj_name(ctx, obj)}")
     mdl = ctx.mdl
     n, D = mdl.n, mdl.D
     try:
@@ -1241,8 +1342,9 @@ def compute_tube(problem: Problem, inertia=None, *, inflation: float = TUBE_INFL
 # ----------------------------------------------------------------------------------------------
 # Main entry point
 # ----------------------------------------------------------------------------------------------
-def bound_mismatch(problem: Problem, *, rel_gap: float = 0.01, time_budget: float = 10.0,
-                   inertia=None, rng=None, n_starts: int = 4) -> BoundResult:
+def bound_mismatch(problem: Problem, *, rel_gap: float = 0.01, work_budget: int = DEFAULT_WORK_BUDGET,
+                   time_limit: float = DEFAULT_TIME_LIMIT, inertia=None, rng=None,
+                   n_starts: int = 4) -> BoundResult:
     """Certified bound on ``sup |rho_i|`` (per joint), ``sup ||rho||_inf`` and ``sup ||rho||_2``.
 
     Parameters
@@ -1250,10 +1352,16 @@ def bound_mismatch(problem: Problem, *, rel_gap: float = 0.01, time_budget: floa
     problem : Problem
     rel_gap : float
         Target relative gap ``(U - L)/L`` per objective.
-    time_budget : float
-        Wall-time budget [s] of the search (the result is still rigorous if the gap is not
-        reached); the one-off SymPy generation per structure (``stats["build_seconds"]``) comes
-        on top.
+    work_budget : int
+        Box evaluations per objective (a count, so that the same input gives the same partition,
+        bounds and verdict on any machine).  The float search may use half of it (it stops earlier
+        when the gap is reached); the arb re-evaluation always evaluates the whole partition and
+        refines its leaves while the total count of box evaluations of the objective is below
+        ``work_budget``.  The result is rigorous whatever the budget; a small budget only widens
+        ``U`` (and may make the verdict ``inconclusive``).
+    time_limit : float
+        Outer wall-time abort [s]: when exceeded anywhere, :class:`NumericalError` ("numerical
+        failure: time limit ...", CLI exit 3) is raised.  It never changes a result.
     inertia : (mu_min, mu_max), optional
         Bounds on the eigenvalues of the true inertia matrix over the box (for the tube when the
         initial error set is not zero); default from :func:`rctc.lmi.inertia_bounds`.
@@ -1266,99 +1374,131 @@ def bound_mismatch(problem: Problem, *, rel_gap: float = 0.01, time_budget: floa
     Returns
     -------
     BoundResult
+        ``status`` is ``"certified"`` (tube invariant and ``k_i >= U_i`` for every joint),
+        ``"not_certified"`` (some ``k_i < L_i``, i.e. a witness proves the condition fails, or the
+        tube closure fails) or ``"inconclusive"`` (``L_i <= k_i < U_i`` for some joint and none
+        fails: the budget ran out before the gap closed).
+
+    Raises
+    ------
+    InputError
+        Bad arguments.
+    NumericalError
+        A bound, an enclosure or a witness is NaN/inf, the witness exceeds the rigorous bound, or
+        the time limit was exceeded.
 
     References
     ----------
     Paper eqs. (26), (31)–(35); module docstring for the invariance argument.
     """
-    _validate(problem, rel_gap, time_budget, inertia)
+    work_budget = _validate(problem, rel_gap, work_budget, time_limit, inertia)
+    abort = _Abort(time_limit)
     t_start = time.perf_counter()
-    deadline = t_start + time_budget
     key = _structure_key(problem)
     mdl = _build(key)
     t_build = time.perf_counter() - t_start
-    # the one-off symbolic generation (cached per structure) is not charged to the budget
-    deadline += t_build
     n = mdl.n
     tube = compute_tube(problem, inertia)
+    abort.check("the inertia bounds of the tube")
     ctx = _Ctx(problem, mdl, tube)
+    _finite_or_fail("the search domain (box x time x tube)", np.concatenate([ctx.lo0, ctx.hi0]))
     n_obj = n + 1
+    search_cap = max(1, work_budget // 2)
     stats = {"build_seconds": round(t_build, 3), "n_dims_split": mdl.D, "dims": mdl.z_names,
-             "linear_parameters": [mdl.unc[j] for j in mdl.lin],
+             "linear_parameters": [mdl.unc[j] for j in mdl.lin], "work_budget": work_budget,
              "objectives": {}}
     results = []
     partition = {"version": 1, "dims": mdl.z_names, "domain_lo": ctx.lo0.tolist(),
                  "domain_hi": ctx.hi0.tolist(), "tube": tube.to_dict(), "trees": {}}
+    exhausted = {}
     for obj in range(n_obj):
-        name = f"joint{obj + 1}" if obj < n else "two_norm"
-        now = time.perf_counter()
-        weights = [1.0] * n + [0.5]   # the 2-norm (not needed by the sign law) gets half a share
-        share = max(deadline - now, 0.0) * weights[obj] / sum(weights[obj:])
-        t_obj = now
-        tree_, best_lb, converged, iters = _search(ctx, obj, now + 0.6 * share, rel_gap)
+        name = _obj_name(ctx, obj)
+        t_obj = time.perf_counter()
+        tree_, best_lb, converged, iters, n_search = _search(ctx, obj, search_cap, rel_gap, abort=abort)
         t_search = time.perf_counter() - t_obj
         accepted, code, u_search = _cover(tree_)
         target = max(best_lb, 1e-300) * (1 + 0.6 * rel_gap)
         U_arb, code, n_arb = _arb_code(ctx, code, ctx.lo0, ctx.hi0, obj, target=target,
-                                       deadline=now + 0.85 * share)
+                                       max_boxes=max(0, work_budget - n_search), abort=abort)
         U = _up(U_arb)
+        _finite_or_fail(f"{name}: the rigorous upper bound U", U)
         t_arb = time.perf_counter() - t_obj - t_search
         # witnesses: best boxes' centres, then IPOPT from the best few
         m = tree_.size
         leaves = np.nonzero(tree_.left[:m] < 0)[0]
-        top = leaves[np.argsort(-tree_.lb[leaves])[:max(1, n_starts)]]
+        top = leaves[np.argsort(-tree_.lb[leaves], kind="stable")[:max(1, n_starts)]]
         best_val, best_w = -1.0, None
-        for v in top:
-            zc = 0.5 * (tree_.lo[v] + tree_.hi[v])
-            val, w = _witness_point(ctx, zc, obj)
-            if val > best_val:
-                best_val, best_w = val, w
-            pol = _polish(ctx, key, obj, w, deadline + 0.1 * time_budget)
-            if pol is not None and pol[0] > best_val:
-                best_val, best_w = pol
-        if rng is not None:   # a few extra starts at random points of the domain
-            for _ in range(2):
-                z = rng.uniform(ctx.lo0, ctx.hi0)
-                val, w = _witness_point(ctx, z, obj)
-                pol = _polish(ctx, key, obj, w, deadline + 0.1 * time_budget)
-                for cand in ((val, w), pol):
-                    if cand is not None and cand[0] > best_val:
-                        best_val, best_w = cand
+        with np.errstate(all="ignore"):   # overflow is caught by the finiteness check below
+            for v in top:
+                zc = 0.5 * (tree_.lo[v] + tree_.hi[v])
+                val, w = _witness_point(ctx, zc, obj)
+                if best_w is None or val > best_val:
+                    best_val, best_w = val, w
+                pol = _polish(ctx, key, obj, w, abort)
+                if pol is not None and pol[0] > best_val:
+                    best_val, best_w = pol
+            if rng is not None:   # a few extra starts at random points of the domain
+                for _ in range(2):
+                    z = rng.uniform(ctx.lo0, ctx.hi0)
+                    val, w = _witness_point(ctx, z, obj)
+                    pol = _polish(ctx, key, obj, w, abort)
+                    for cand in ((val, w), pol):
+                        if cand is not None and cand[0] > best_val:
+                            best_val, best_w = cand
         L = best_val
+        _finite_or_fail(f"{name}: the witness value L", L)
+        for k_ in ("t", "e", "de", "sigma", "tau_d", "rho"):
+            _finite_or_fail(f"{name}: the witness {k_}", best_w[k_])
+        _finite_or_fail(f"{name}: the witness theta", list(best_w["theta"].values()))
         if L > U * (1 + 1e-9):
             raise NumericalError(f"{name}: witness value {L!r} exceeds the rigorous bound {U!r}; "
                                  "the generated enclosure and the model disagree (please report)")
         gap = (U - L) / L if L > 0 else math.inf
         results.append(JointBound(U, L, gap, best_w))
         partition["trees"][name] = code
+        # the gap was not closed and the budget is what stopped it
+        exhausted[name] = (not converged) or (n_search + n_arb >= work_budget and U > target)
         stats["objectives"][name] = {"search_seconds": round(t_search, 3), "arb_seconds": round(t_arb, 3),
-                                     "boxes": int(m), "partition_leaves": len(accepted),
-                                     "arb_boxes": n_arb, "code_length": len(code),
+                                     "boxes": int(m), "search_boxes": int(n_search),
+                                     "partition_leaves": len(accepted),
+                                     "arb_boxes": n_arb, "work_used": int(n_search + n_arb),
+                                     "code_length": len(code),
                                      "iterations": iters, "search_converged": bool(converged),
-                                     "search_upper": u_search}
+                                     "budget_exhausted": bool(exhausted[name]),
+                                     "search_upper": u_search if math.isfinite(u_search) else None}
     per_joint = results[:n]
     two = results[n]
     ups = np.array([j.upper for j in per_joint])
-    i_inf = int(np.argmax([j.lower for j in per_joint]))
+    lows = np.array([j.lower for j in per_joint])
+    i_inf = int(np.argmax(lows))
     inf_u = float(ups.max())
     inf_l = per_joint[i_inf].lower
     inf = JointBound(inf_u, inf_l, (inf_u - inf_l) / inf_l if inf_l > 0 else math.inf,
                      per_joint[i_inf].witness)
     k_given = problem.gains.k_vector(n)
+    _finite_or_fail("gains.k", k_given)
     reasons = []
     tube_ok = tube.reason == "not yet checked"
     if not tube_ok:
         reasons.append(tube.reason)
+    failed, undecided = [], []
     for i in range(n):
-        if k_given[i] < ups[i]:
-            jb = per_joint[i]
-            if k_given[i] < jb.lower:
-                reasons.append(f"joint {i + 1}: k = {k_given[i]:g} < {jb.lower:.6g} = |rho_{i + 1}| "
-                               "attained at the witness (the theorem's condition fails)")
-            else:
-                reasons.append(f"joint {i + 1}: k = {k_given[i]:g} < certified bound {ups[i]:.6g} "
-                               f"(witness {jb.lower:.6g}; undecided within the gap)")
-    invariant = tube_ok and not reasons
+        if k_given[i] < lows[i]:
+            failed.append(i)
+            reasons.append(f"joint {i + 1}: k = {k_given[i]:.6g} < {lows[i]:.6g} = |rho_{i + 1}| "
+                           "attained at the witness (the theorem's condition provably fails)")
+        elif k_given[i] < ups[i]:
+            undecided.append(i)
+            reasons.append(f"joint {i + 1}: undecided: witnessed {lows[i]:.6g} <= k = {k_given[i]:.6g} "
+                           f"< {ups[i]:.6g} = certified bound (the work budget ran out before the gap "
+                           "closed)")
+    if not tube_ok or failed:
+        status = "not_certified"
+    elif undecided:
+        status = "inconclusive"
+    else:
+        status = "certified"
+    invariant = status == "certified"
     if invariant:
         treason = (f"k_i >= U_i on the tube |e_i| <= E_i, |de_i| <= dE_i (||S|| <= {tube.S_max:.3g}); "
                    "the tube is invariant for the initial set")
@@ -1369,15 +1509,28 @@ def bound_mismatch(problem: Problem, *, rel_gap: float = 0.01, time_budget: floa
     partition["tube"] = tube.to_dict()
     partition["upper"] = {"per_joint": ups.tolist(), "two_norm": two.upper}
     stats["total_seconds"] = round(time.perf_counter() - t_start, 3)
-    status = "certified" if invariant else "not_certified"
     t0_, t1_ = problem.trajectory.t_range
     horizon = ("for all t (periodic trajectory, one period bounded)" if problem.trajectory.periodic
                else f"on the horizon t in [{t0_:g}, {t1_:g}] only (trajectory not periodic)")
     stats["time_domain"] = horizon
-    msg = (f"k = {np.array2string(k_given, precision=4)} {'satisfies' if invariant else 'does not satisfy'}"
-           f" k_i >= sup|rho_i| (certified k_i* <= {np.array2string(ups, precision=6)}, "
-           f"witnessed >= {np.array2string(np.array([j.lower for j in per_joint]), precision=6)}), "
-           + horizon)
+    brackets = f"witnessed sup|rho_i| >= {_fmt_vec(lows)}, certified sup|rho_i| <= {_fmt_vec(ups)}"
+    kk = _fmt_vec(k_given)
+    if status == "certified":
+        msg = f"k = {kk} satisfies k_i >= sup|rho_i| ({brackets}), {horizon}"
+    elif status == "inconclusive":
+        joints = ", ".join(str(i + 1) for i in undecided)
+        msg = (f"inconclusive: k = {kk} is within the bracket [L_i, U_i) of joint(s) {joints} "
+               f"({brackets}); the work budget of {work_budget} box evaluations per objective ran "
+               f"out before the gap closed: raise bound.work_budget (CLI --work-budget, e.g. "
+               f"{min(10 * work_budget, MAX_WORK_BUDGET)}); no gain suggestion is made from an "
+               f"unconverged bound")
+    elif failed:
+        need = _fmt_vec(np.maximum(k_given, lows))
+        msg = (f"k = {kk} does not satisfy k_i >= sup|rho_i|: proved by the witness(es) of joint(s) "
+               f"{', '.join(str(i + 1) for i in failed)} ({brackets}); any certified k needs "
+               f"k_i >= {need}, and k_i >= {_fmt_vec(ups)} is sufficient, {horizon}")
+    else:
+        msg = f"not certified: {tube.reason if tube.reason else 'tube closure failed'} ({brackets})"
     return BoundResult(status, msg, reasons, per_joint, inf, two, ups, inf_u, k_given, tube, partition,
                        stats)
 
@@ -1470,22 +1623,28 @@ def natural_interval_bound(problem: Problem, inertia=None) -> np.ndarray:
     return np.array([_up(u) for u in per])
 
 
-def sample_bound(problem: Problem, *, time_budget: float, rng, batch: int = 20000, inertia=None):
-    """Dense random sampling of box x time x tube (a lower bound): per-joint max |rho_i| found."""
+def sample_bound(problem: Problem, *, n_samples: int, rng, batch: int = 20000, inertia=None):
+    """Dense random sampling of box x time x tube: per-joint max ``|rho_i| + d_i`` found over
+    ``n_samples`` points (a count, not a time) — a LOWER bound of ``sup |rho_i|``, never a
+    certificate.  Returns (per-joint maxima, number of samples)."""
+    n_samples = _work_budget(n_samples, "n_samples")
+    batch = _work_budget(batch, "batch")
     tube = compute_tube(problem, inertia)
     n = problem.n
     box = problem.box
     t0, t1 = problem.trajectory.t_range
     best = np.zeros(n)
     count = 0
-    end = time.perf_counter() + time_budget
-    while time.perf_counter() < end:
+    while count < n_samples:
+        batch = min(batch, n_samples - count)
         x = box.sample(rng, batch)
         th = box.full(x)
         t = rng.uniform(t0, t1, batch)
         e = rng.uniform(-tube.e_max, tube.e_max, (batch, n))
         de = rng.uniform(-tube.de_max, tube.de_max, (batch, n))
-        r = np.abs(rho_numeric(problem, th, t, e, de)) + problem.disturbance_bound
+        with np.errstate(all="ignore"):
+            r = np.abs(rho_numeric(problem, th, t, e, de)) + problem.disturbance_bound
+        _finite_or_fail("sample_bound: |rho| at a sample", r.max(axis=0))
         best = np.maximum(best, r.max(axis=0))
         count += batch
     return best, count
@@ -1501,46 +1660,61 @@ def add_bound_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", dest="json_path", default=None, metavar="FILE",
                         help="write the full result (with the partition) as JSON ('-' for stdout)")
     parser.add_argument("--rel-gap", type=float, default=None, help="target relative gap (default 0.01)")
-    parser.add_argument("--time-budget", type=float, default=None, help="seconds (default 10)")
+    parser.add_argument("--work-budget", type=int, default=None, metavar="N",
+                        help=f"box evaluations per objective (default {DEFAULT_WORK_BUDGET}; "
+                             "deterministic: the verdict does not depend on the machine)")
+    parser.add_argument("--time-limit", type=float, default=None, metavar="S",
+                        help=f"outer wall-time abort in seconds, exit 3 (default {DEFAULT_TIME_LIMIT:g})")
     parser.add_argument("--k", type=float, default=None, help="override the robust gain k (scalar)")
 
 
+_BOUND_KEYS = ("rel_gap", "work_budget", "time_limit", "seed")
+
+
 def _load(args):
-    settings = {"rel_gap": 0.01, "time_budget": 10.0}
+    settings = {"rel_gap": 0.01, "work_budget": DEFAULT_WORK_BUDGET, "time_limit": DEFAULT_TIME_LIMIT,
+                "seed": None}
     if args.config is None:
         return Problem.paper(), settings
-    try:
-        from .config import load_config
-    except ImportError:
-        raise InputError("config", "no config file (rctc.config is not available in this build)",
-                         args.config) from None
+    from .config import load_config
     cfg = load_config(args.config)
     b = getattr(cfg, "bound", None) or {}
-    for k in settings:
-        if k in b:
+    for k in _BOUND_KEYS:
+        if k in b and b[k] is not None:
             settings[k] = b[k]
     return cfg.problem, settings
 
 
+_EXIT = {"certified": 0, "not_certified": 1, "inconclusive": 4}
+
+
 def run_bound(args) -> int:
-    """``rctc bound``: print a summary, write JSON; exit 0 certified, 1 not certified."""
+    """``rctc bound``: print a summary, write JSON; exit 0 certified, 1 not certified (provably),
+    4 inconclusive (the work budget ran out with L_i <= k_i < U_i)."""
     problem, settings = _load(args)
     if getattr(args, "rel_gap", None) is not None:
         settings["rel_gap"] = args.rel_gap
-    if getattr(args, "time_budget", None) is not None:
-        settings["time_budget"] = args.time_budget
+    if getattr(args, "work_budget", None) is not None:
+        settings["work_budget"] = args.work_budget
+    if getattr(args, "time_limit", None) is not None:
+        settings["time_limit"] = args.time_limit
     if getattr(args, "k", None) is not None:
         from .problem import Gains
         problem = problem.with_gains(Gains(problem.gains.kp, problem.gains.kv, args.k))
-    res = bound_mismatch(problem, rel_gap=settings["rel_gap"], time_budget=settings["time_budget"])
+    rng = None if settings["seed"] is None else np.random.default_rng(int(settings["seed"]))
+    res = bound_mismatch(problem, rel_gap=settings["rel_gap"], work_budget=settings["work_budget"],
+                         time_limit=settings["time_limit"], rng=rng)
     lines = [f"rctc bound: {problem.name}: {res.status}", res.message]
     for i, jb in enumerate(res.per_joint):
+        gap = f"{100 * jb.gap:.3f} %" if math.isfinite(jb.gap) else "undefined (L = 0)"
         lines.append(f"  joint {i + 1}: {jb.lower:.6f} <= sup|rho_{i + 1}| <= {jb.upper:.6f}"
-                     f"  (gap {100 * jb.gap:.3f} %)")
+                     f"  (gap {gap})")
     lines.append(f"  ||rho||_inf: [{res.inf_norm.lower:.6f}, {res.inf_norm.upper:.6f}]   "
                  f"||rho||_2: [{res.two_norm.lower:.6f}, {res.two_norm.upper:.6f}]")
-    lines.append(f"  k* per joint <= {np.array2string(res.k_required, precision=6)}; "
-                 f"scalar k* <= {res.k_scalar_required:.6f}; time {res.stats['total_seconds']} s")
+    used = max(o["work_used"] for o in res.stats["objectives"].values())
+    lines.append(f"  certified k_i <= {_fmt_vec(res.k_required)} suffices; scalar k <= "
+                 f"{res.k_scalar_required:.6f}; work {used} of {res.stats['work_budget']} box "
+                 f"evaluations per objective; time {res.stats['total_seconds']} s")
     for r in res.reasons:
         lines.append(f"  reason: {r}")
     # with --json - the JSON owns stdout; the summary goes to stderr
@@ -1550,5 +1724,8 @@ def run_bound(args) -> int:
         if args.json_path == "-":
             sys.stdout.write(text + "\n")
         else:
-            Path(args.json_path).write_text(text + "\n")
-    return 0 if res.certified else 1
+            try:
+                Path(args.json_path).write_text(text + "\n")
+            except OSError as exc:
+                raise InputError("--json", "a writable file path", args.json_path, str(exc)) from None
+    return _EXIT[res.status]

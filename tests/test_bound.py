@@ -27,7 +27,7 @@ def paper():
 
 @pytest.fixture(scope="module")
 def paper_result(paper):
-    return B.bound_mismatch(paper, rel_gap=REL_GAP, time_budget=10.0)
+    return B.bound_mismatch(paper, rel_gap=REL_GAP)
 
 
 def _samples(problem, tube, rng, size):
@@ -174,7 +174,7 @@ def test_one_link_closed_form():
                    Gains(4.0, 2.0, 10.0), [d], [0.0], [0.0])
     ml0 = m0 * l0
     sup = g * max(1.2 * 1.2 * ml0 - ml0, ml0 - 0.8 * 0.8 * ml0) + 0.2 * v0 * w + 0.2 * p0 + d
-    res = B.bound_mismatch(prob, rel_gap=1e-3, time_budget=10.0)
+    res = B.bound_mismatch(prob, rel_gap=1e-3)
     jb = res.per_joint[0]
     assert jb.lower <= sup * (1 + 1e-6)
     assert jb.upper >= sup * (1 - 1e-6)
@@ -188,7 +188,7 @@ def test_nonzero_initial_set_tube_and_certified_k(paper):
     mu = (0.4775, 30.15)  # inertia bounds of the paper box (rctc.lmi.inertia_bounds gives ~0.4775, 30.14)
     prob = Problem(paper.manipulator, paper.box, paper.trajectory, Gains(5.0, 3.0, 600.0),
                    paper.disturbance_bound, [1e-3, 0.0], [0.0, 2e-3])
-    res = B.bound_mismatch(prob, time_budget=10.0, inertia=mu)
+    res = B.bound_mismatch(prob, inertia=mu)
     gam = 5.0 / 3.0
     S0 = math.hypot(gam * 1e-3, 2e-3)
     s = math.sqrt(mu[1] / mu[0]) * S0 * (1 + B.TUBE_INFLATION)
@@ -199,7 +199,7 @@ def test_nonzero_initial_set_tube_and_certified_k(paper):
     per, two = _sampled_max(prob, res, seed=5)
     assert np.all(per <= res.k_required)
     # with k below the witness the verdict flips
-    low = B.bound_mismatch(prob.with_gains(Gains(5.0, 3.0, 100.0)), time_budget=10.0, inertia=mu)
+    low = B.bound_mismatch(prob.with_gains(Gains(5.0, 3.0, 100.0)), inertia=mu)
     assert low.status == "not_certified" and not low.tube.invariant
 
 
@@ -227,7 +227,12 @@ def _field(exc_info):
 @pytest.mark.parametrize("kw,field", [
     ({"rel_gap": -0.1}, "rel_gap"),
     ({"rel_gap": float("nan")}, "rel_gap"),
-    ({"time_budget": 0.0}, "time_budget"),
+    ({"work_budget": 0}, "work_budget"),
+    ({"work_budget": 2.5}, "work_budget"),
+    ({"work_budget": True}, "work_budget"),
+    ({"work_budget": 10 ** 12}, "work_budget"),
+    ({"time_limit": 0.0}, "time_limit"),
+    ({"time_limit": float("inf")}, "time_limit"),
     ({"inertia": (float("nan"), 1.0)}, "inertia.mu_min"),
     ({"inertia": (2.0, 1.0)}, "inertia"),
 ])
@@ -301,7 +306,7 @@ def test_three_link_general_structure():
     prob = Problem(arm, ParameterBox.relative(arm, 0.1),
                    Trajectory(("sin(t)", "0.5*cos(t)", "sin(2*t)"), (0.0, 2 * math.pi)),
                    Gains(4.0, 2.0, 50.0), [0.5] * 3, [1e-3] * 3, [0.0] * 3)
-    res = B.bound_mismatch(prob, time_budget=20.0, inertia=(0.05, 20.0))
+    res = B.bound_mismatch(prob, inertia=(0.05, 20.0))
     per, two = _sampled_max(prob, res, seed=7)
     assert np.all(per <= res.k_required) and two <= res.two_norm.upper
     for jb in res.per_joint:
