@@ -9,6 +9,7 @@ Section 4 (eqs. 11–15, 30: control law, S, gamma = kv^-1 kp), Section 5 (the s
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import Mapping, Sequence
@@ -17,18 +18,43 @@ import numpy as np
 import sympy as sp
 
 from .errors import InputError
+from .expr import T, parse_expression
 from .model import Manipulator, _check_real, paper_arm
 
 __all__ = ["ParameterBox", "Trajectory", "Gains", "Problem"]
 
 
-def _vector(field_name: str, x, n: int, *, nonnegative=False, positive=False) -> np.ndarray:
+#: accepted ranges of the numbers of a problem (finite, so that no computation overflows):
+#: name -> (lower, upper, lower bound included?)
+RANGES = {
+    "gain": (0.0, 1e9, False),            # kp, kv [1/s^2, 1/s]: (0, 1e9]
+    "robust_gain": (0.0, 1e9, True),      # k [N m]: [0, 1e9]
+    "disturbance": (0.0, 1e9, True),      # d_i [N m]: [0, 1e9]
+    "initial_e": (0.0, 10.0, True),       # |e_i(0)| [rad]: [0, 10]
+    "initial_de": (0.0, 1e3, True),       # |de_i(0)| [rad/s]: [0, 1e3]
+}
+
+
+def _in_range(field_name: str, value, kind: str) -> float:
+    lo, hi, closed = RANGES[kind]
+    x = _check_real(field_name, value)
+    if not ((x >= lo if closed else x > lo) and x <= hi):
+        raise InputError(field_name, f"a number in {'[' if closed else '('}{lo:g}, {hi:g}]", value,
+                         hint="values outside this range are not physically meaningful and "
+                              "would overflow the numerics")
+    return x
+
+
+def _vector(field_name: str, x, n: int, *, nonnegative=False, positive=False,
+            kind: str | None = None) -> np.ndarray:
     """A length-``n`` float vector from a scalar or a sequence (validated)."""
     if np.ndim(x) == 0:
         x = [x] * n
     x = list(np.asarray(x, dtype=object).ravel()) if not isinstance(x, (list, tuple)) else list(x)
     if len(x) != n:
         raise InputError(field_name, f"a number or {n} numbers (one per joint)", x)
+    if kind is not None:
+        return np.array([_in_range(f"{field_name}[{i}]", v, kind) for i, v in enumerate(x)])
     return np.array([_check_real(f"{field_name}[{i}]", v, nonnegative=nonnegative, positive=positive)
                      for i, v in enumerate(x)])
 
@@ -207,16 +233,201 @@ class ParameterBox:
 
 
 # ----------------------------------------------------------------------------------------------
-_T = sp.Symbol("t", real=True)
+_T = T
+
+#: accepted range of a trajectory's time values (|t0|, |t1| <= MAX_T_ABS, 0 < t1 - t0 <= MAX_T_SPAN) [s]
+MAX_T_ABS = 1e6
+MAX_T_SPAN = 1e6
+#: largest accepted rigorous bound of |q_d|, |dq_d|, |ddq_d|, |d3q_d| on t_range (rad, rad/s^k)
+MAX_TRAJ_MAGNITUDE = 1e12
+#: bisection depth of the rigorous finiteness check (deterministic; 2**12 pieces at most)
+FINITE_DEPTH = 12
+#: sample times of the search for a periodicity counterexample
+PERIODIC_SAMPLES = 64
+_DERIV_NAMES = ("q_d", "dq_d", "ddq_d", "d3q_d")
+_FINITE_EXPECTED = ("finite with finite derivatives on t_range (q_d, dq_d, ddq_d and d3q_d bounded "
+                    "rigorously by interval arithmetic; Assumption 1, eq. 6)")
+
+
+def _exact(e: sp.Expr) -> sp.Expr:
+    """``e`` with every Float replaced by its exact (binary) rational value."""
+    fl = e.atoms(sp.Float)
+    return e.xreplace({f: sp.Rational(f) for f in fl}) if fl else e
+
+
+def _arb_of_rational(r: sp.Rational):
+    from flint import arb
+    return arb(int(r.p)) / arb(int(r.q))
+
+
+def _prove_periodic(i: int, text: str, e: sp.Expr, t0: float, t1: float) -> InputError | None:
+    """None if ``e(t + T) == e(t)`` is proved symbolically (T = t1 - t0, exactly), else the error
+    (with a counterexample time re-checked in arb when one is found)."""
+    from .expr import enclose
+    period = sp.Rational(t1) - sp.Rational(t0)        # exact values of the two floats
+    ex = _exact(e)
+    d = ex.xreplace({_T: _T + period}) - ex
+    shown_T = f"{t1 - t0!r}"
+    expected = f"q_d(t + {shown_T}) == q_d(t) for all t (t_range is one period)"
+    attempts = (lambda x: sp.expand(x), lambda x: sp.simplify(x),
+                lambda x: sp.trigsimp(sp.expand_trig(x)))
+    for k, f in enumerate(attempts):
+        if k and sp.count_ops(d) > 400:
+            break   # too large to simplify in reasonable time; look for a counterexample
+        try:
+            r = f(d)
+        except Exception:  # noqa: BLE001 - a failed simplification is "not proved"
+            continue
+        if r == 0:
+            return None
+    # deterministic counterexample search at exact rational times, checked in arb
+    for j in range(PERIODIC_SAMPLES):
+        tj = sp.Rational(t0) + period * sp.Rational(2 * j + 1, 2 * PERIODIC_SAMPLES)
+        a = _arb_of_rational(tj)
+        try:
+            v = enclose(d, a, a)
+        except Exception:  # noqa: BLE001 - unsupported node: no counterexample from it
+            v = None
+        if v is not None and v.is_finite() and (v > 0 or v < 0):
+            return InputError("trajectory.periodic", expected, text,
+                              hint=f"joint {i} (trajectory.q_d[{i}]) differs at t = {float(tj):.6g}: "
+                                   f"q_d(t + T) - q_d(t) = {float(v.mid()):.6g} (proved nonzero); "
+                                   "set periodic = false or make t_range one period")
+    return InputError("trajectory.periodic", expected, text,
+                      hint=f"periodicity of joint {i} (trajectory.q_d[{i}]) could not be proved "
+                           "symbolically (nor refuted); set periodic = false to bound over t_range only")
+
+
+def _localise(e: sp.Expr, a: float, b: float, extra: int = 40) -> float:
+    """A time near a non-finite point of ``e`` in [a, b] (bisection keeping the first bad half)."""
+    from .expr import enclose
+    for _ in range(extra):
+        m = 0.5 * (a + b)
+        if not (a < m < b):
+            break
+        if not enclose(e, a, m).is_finite():
+            b = m
+        elif not enclose(e, m, b).is_finite():
+            a = m
+        else:
+            break
+    return 0.5 * (a + b)
+
+
+def _check_finite(i: int, text: str, derivs, t0: float, t1: float) -> InputError | None:
+    from .expr import UnsupportedExpression, finite_on
+    field_ = f"trajectory.q_d[{i}]"
+    for k, e in enumerate(derivs):
+        try:
+            ok, val = finite_on(e, t0, t1, max_depth=FINITE_DEPTH)
+        except UnsupportedExpression as exc:
+            return InputError(field_, _FINITE_EXPECTED, text,
+                              hint=f"{_DERIV_NAMES[k]} cannot be bounded rigorously ({exc})")
+        if not ok:
+            w = (t1 - t0) / 2 ** FINITE_DEPTH
+            where = _localise(e, max(t0, val - w), min(t1, val + w))
+            return InputError(field_, _FINITE_EXPECTED, text,
+                              hint=f"{_DERIV_NAMES[k]} is not finite near t = {where:.6g} (a pole, "
+                                   "log/sqrt of a value <= 0, or a 0/0 such as sin(x)/x: write a "
+                                   "removable singularity without the division)")
+        mag = max(abs(float(val.lower())), abs(float(val.upper())))
+        if not mag <= MAX_TRAJ_MAGNITUDE:
+            return InputError(field_, _FINITE_EXPECTED + f" with |{_DERIV_NAMES[k]}| <= "
+                              f"{MAX_TRAJ_MAGNITUDE:g}", text,
+                              hint=f"the rigorous bound of |{_DERIV_NAMES[k]}| on t_range is {mag:.3g}")
+    return None
+
+
+@functools.lru_cache(maxsize=128)
+def _trajectory_analysis(exprs: tuple, t0: float, t1: float, periodic: bool):
+    """``(sym, problems)``: parsed expressions with their first three derivatives (or None) and
+    every problem found (parse, finiteness on [t0, t1], periodicity).  Cached: pure and
+    deterministic."""
+    problems = []
+    parsed = []
+    for i, s in enumerate(exprs):
+        try:
+            parsed.append(parse_expression(s, field=f"trajectory.q_d[{i}]"))
+        except InputError as err:
+            problems.append(err)
+            parsed.append(None)
+    if problems:
+        return None, tuple(problems)
+    derivs = []
+    for i, (s, e) in enumerate(zip(exprs, parsed)):
+        d = [e]
+        for _ in range(3):
+            d.append(sp.diff(d[-1], _T))
+        derivs.append(d)
+        bad = [nm for nm, x in zip(_DERIV_NAMES, d)
+               if x.has(sp.Abs, sp.sign, sp.DiracDelta, sp.Heaviside)]
+        if bad:
+            problems.append(InputError(f"trajectory.q_d[{i}]", "a smooth expression (three times "
+                                       "continuously differentiable; Assumption 1, eq. 6)", s,
+                                       hint=f"abs() makes {bad[0]} non-smooth; the bound cannot "
+                                            "use it"))
+            continue
+        err = _check_finite(i, s, d, t0, t1)
+        if err is not None:
+            problems.append(err)
+            continue
+        if periodic:
+            err = _prove_periodic(i, s, e, t0, t1)
+            if err is not None:
+                problems.append(err)
+    if problems:
+        return None, tuple(problems)
+    sym = tuple(tuple(d[k] for d in derivs) for k in range(4))
+    return sym, ()
+
+
+def _fresh(err: InputError) -> InputError:
+    return InputError(err.field, err.expected, err.received, err.hint)
+
+
+def trajectory_problems(expressions, t_range, periodic: bool) -> list[InputError]:
+    """Every problem of a trajectory (empty list if it is valid); used by the config layer to
+    collect them with the other field errors.  See :class:`Trajectory` for the checks."""
+    try:
+        Trajectory(expressions, t_range, periodic)
+    except _TrajectoryErrors as errs:
+        return [_fresh(e) for e in errs.problems]
+    except InputError as err:
+        return [err]
+    return []
+
+
+class _TrajectoryErrors(InputError):
+    def __init__(self, problems):
+        self.problems = list(problems)
+        first = self.problems[0]
+        super().__init__(first.field, first.expected, first.received, first.hint)
 
 
 @dataclass(frozen=True, eq=False)
 class Trajectory:
-    """Desired joint trajectory ``q_d(t)`` given as SymPy-parsable expressions in ``t``.
+    """Desired joint trajectory ``q_d(t)`` given as expressions in ``t``.
 
-    Derivatives are exact (symbolic), so ``dq_d`` and ``ddq_d`` are available numerically and to
-    interval arithmetic.  The trajectory is considered on ``t_range``; with ``periodic=True`` the
-    range is one period and the bound over it holds for all time.
+    Expressions are parsed by :func:`rctc.expr.parse_expression` (an AST whitelist: numbers, t,
+    pi, E, ``+ - * / **`` (``^``), sin cos tan exp log sqrt sinh cosh tanh asin acos atan abs);
+    nothing is evaluated as code.  Derivatives are exact (symbolic).
+
+    Checked at construction (so the API is protected, not only the config):
+
+    * ``q_d``, ``dq_d``, ``ddq_d`` and ``d3q_d`` (the bound uses the third derivative) of every joint
+      are **rigorously finite on t_range**: arb interval enclosures on a deterministic bisection
+      of ``t_range`` (at most ``2**FINITE_DEPTH`` pieces); a pole, ``log``/``sqrt`` of a value <= 0
+      or a removable ``0/0`` such as ``sin(x)/x`` is rejected naming the joint and the time;
+      bounds larger than :data:`MAX_TRAJ_MAGNITUDE` are rejected;
+    * with ``periodic=True``, ``q_d(t + T) == q_d(t)`` with ``T = t1 - t0`` is **proved
+      symbolically** (``expand``, ``simplify``, ``trigsimp(expand_trig)`` with every float literal
+      and ``T`` taken at their exact binary values).  If that fails, a counterexample time is
+      searched on a deterministic grid and re-checked in arb (the difference is proved nonzero);
+      either way the trajectory is rejected (``InputError("trajectory.periodic", ...)``);
+    * ``t_range``: finite, ``|t0|, |t1| <= MAX_T_ABS`` and ``0 < t1 - t0 <= MAX_T_SPAN`` seconds.
+
+    The trajectory is considered on ``t_range``; with ``periodic=True`` the range is one period
+    and the bound over it holds for all time.
 
     Parameters
     ----------
@@ -225,53 +436,53 @@ class Trajectory:
     t_range : (float, float)
         Time interval [s] (one period when ``periodic``).
     periodic : bool
+        Default False (the bound then holds on ``t_range`` only).
     """
 
     expressions: tuple
     t_range: tuple = (0.0, 1.0)
-    periodic: bool = True
+    periodic: bool = False
 
     def __post_init__(self):
         exprs = self.expressions
         if isinstance(exprs, str) or not isinstance(exprs, (tuple, list)) or len(exprs) < 1:
             raise InputError("trajectory.q_d", "a list of expressions in t, one per joint", exprs)
-        parsed = []
         for i, s in enumerate(exprs):
             if not isinstance(s, str):
                 raise InputError(f"trajectory.q_d[{i}]", "a string expression in t", s)
-            try:
-                e = sp.sympify(s, locals={"t": _T, "pi": sp.pi, "e": sp.E})
-            except (sp.SympifyError, SyntaxError, TypeError, ValueError):
-                raise InputError(f"trajectory.q_d[{i}]", "a valid expression in t", s) from None
-            if not isinstance(e, sp.Expr) or e.free_symbols - {_T}:
-                raise InputError(f"trajectory.q_d[{i}]", "an expression in t only",
-                                 s if not isinstance(e, sp.Expr) else sorted(map(str, e.free_symbols)))
-            parsed.append(e)
         tr = self.t_range
         if not isinstance(tr, (tuple, list)) or len(tr) != 2:
             raise InputError("trajectory.t_range", "[t0, t1]", tr)
         t0 = _check_real("trajectory.t_range[0]", tr[0])
         t1 = _check_real("trajectory.t_range[1]", tr[1])
+        for j, x in enumerate((t0, t1)):
+            if not abs(x) <= MAX_T_ABS:
+                raise InputError(f"trajectory.t_range[{j}]", f"a time in [-{MAX_T_ABS:g}, "
+                                 f"{MAX_T_ABS:g}] s", tr[j])
         if not t1 > t0:
             raise InputError("trajectory.t_range", "t0 < t1", list(tr))
-        object.__setattr__(self, "expressions", tuple(exprs))
+        if not t1 - t0 <= MAX_T_SPAN:
+            raise InputError("trajectory.t_range", f"t1 - t0 in (0, {MAX_T_SPAN:g}] s", list(tr))
+        if not isinstance(self.periodic, (bool, np.bool_)):
+            raise InputError("trajectory.periodic", "true or false", self.periodic)
+        exprs = tuple(exprs)
+        sym, problems = _trajectory_analysis(exprs, t0, t1, bool(self.periodic))
+        if problems:
+            if len(problems) == 1:
+                raise _fresh(problems[0])
+            raise _TrajectoryErrors([_fresh(p) for p in problems])
+        object.__setattr__(self, "expressions", exprs)
         object.__setattr__(self, "t_range", (t0, t1))
         object.__setattr__(self, "periodic", bool(self.periodic))
-        sym = tuple(parsed)
-        object.__setattr__(self, "_sym", (sym, tuple(sp.diff(e, _T) for e in sym),
-                                          tuple(sp.diff(e, _T, 2) for e in sym)))
+        object.__setattr__(self, "_sym", sym[:3])
+        object.__setattr__(self, "_d3", sym[3])
         f = sp.lambdify(_T, [list(x) for x in self._sym], "numpy")
         object.__setattr__(self, "_f", f)
-        # check finiteness on a grid
-        vals = self._eval(np.linspace(t0, t1, 257))
-        if not np.all(np.isfinite(vals)):
-            raise InputError("trajectory.q_d", "expressions finite (with finite derivatives) on t_range",
-                             list(exprs))
 
     @classmethod
     def paper(cls) -> "Trajectory":
         """``q_d1 = q_d2 = sin(2 pi t)`` (eqs. 38–39); one period ``t in [0, 1]``."""
-        return cls(("sin(2*pi*t)", "sin(2*pi*t)"), (0.0, 1.0), True)
+        return cls(("sin(2*pi*t)", "sin(2*pi*t)"), (0.0, 1.0), periodic=True)
 
     @property
     def t(self) -> sp.Symbol:
@@ -285,6 +496,11 @@ class Trajectory:
     def sym(self) -> tuple:
         """``(q_d, dq_d, ddq_d)``: tuples of SymPy expressions in :attr:`t`."""
         return self._sym
+
+    @property
+    def d3(self) -> tuple:
+        """``d3q_d``: the third derivatives (SymPy expressions in :attr:`t`)."""
+        return self._d3
 
     def _eval(self, t) -> np.ndarray:
         t = np.asarray(t, dtype=float)
@@ -319,9 +535,9 @@ class Gains:
     Parameters
     ----------
     kp, kv : float
-        Scalar PD gains (> 0).  The theorem needs ``gamma = kv^-1 kp`` (eq. 30).
+        Scalar PD gains, in (0, 1e9].  The theorem needs ``gamma = kv^-1 kp`` (eq. 30).
     k : float or (n,) array
-        Robust gain, scalar or per joint (>= 0).
+        Robust gain, scalar or per joint, in [0, 1e9].
     gamma : float, optional
         Sliding-surface slope of ``S = gamma e + de``; default ``kp / kv``; if given it must equal
         ``kp / kv`` (relative tolerance 1e-12).
@@ -333,12 +549,12 @@ class Gains:
     gamma: float | None = None
 
     def __post_init__(self):
-        kp = _check_real("gains.kp", self.kp, positive=True)
-        kv = _check_real("gains.kv", self.kv, positive=True)
+        kp = _in_range("gains.kp", self.kp, "gain")
+        kv = _in_range("gains.kv", self.kv, "gain")
         if np.ndim(self.k) == 0:
-            k = _check_real("gains.k", self.k, nonnegative=True)
+            k = _in_range("gains.k", self.k, "robust_gain")
         else:
-            k = tuple(_check_real(f"gains.k[{i}]", x, nonnegative=True) for i, x in enumerate(self.k))
+            k = tuple(_in_range(f"gains.k[{i}]", x, "robust_gain") for i, x in enumerate(self.k))
             if len(k) == 0:
                 raise InputError("gains.k", "a number or one number per joint", list(self.k))
         gam = kp / kv
@@ -386,9 +602,9 @@ class Problem:
     trajectory : Trajectory
     gains : Gains
     disturbance_bound : (n,) array
-        ``|tau_d,i(t)| <= d_i`` [N m] for all t.
+        ``|tau_d,i(t)| <= d_i`` [N m] for all t, d_i in [0, 1e9].
     e0, de0 : (n,) arrays
-        Initial error set ``|e_i(0)| <= e0_i`` [rad], ``|de_i(0)| <= de0_i`` [rad/s].
+        Initial error set ``|e_i(0)| <= e0_i`` [rad], ``|de_i(0)| <= de0_i`` [rad/s], e0_i in [0, 10], de0_i in [0, 1e3].
     """
 
     manipulator: Manipulator
@@ -416,9 +632,9 @@ class Problem:
             raise InputError("gains", "a Gains", self.gains)
         self.gains.k_vector(n)
         object.__setattr__(self, "disturbance_bound",
-                           _vector("disturbance.bound", self.disturbance_bound, n, nonnegative=True))
-        object.__setattr__(self, "e0", _vector("initial_error.e", self.e0, n, nonnegative=True))
-        object.__setattr__(self, "de0", _vector("initial_error.de", self.de0, n, nonnegative=True))
+                           _vector("disturbance.bound", self.disturbance_bound, n, kind="disturbance"))
+        object.__setattr__(self, "e0", _vector("initial_error.e", self.e0, n, kind="initial_e"))
+        object.__setattr__(self, "de0", _vector("initial_error.de", self.de0, n, kind="initial_de"))
 
     @property
     def n(self) -> int:
