@@ -11,6 +11,13 @@ whitelisted functions).  Accepted grammar::
     expr   := number | name | "(" expr ")" | ("+" | "-") expr
             | expr ("+" | "-" | "*" | "/" | "**") expr | func "(" expr ")"
     number := an int or float literal (finite, |value| <= 1e300; no complex ``1j``, no bool)
+
+A float literal becomes the **exact rational value of the double** it denotes
+(``sympy.Rational(float(text))``; ``0.5`` is ``1/2``, ``0.1`` is ``3602879701896397/2**55``), not a
+``sympy.Float``: constant folding is then exact (``2*pi*t/1.68`` keeps ``1/1.68`` exact instead of
+a rounded reciprocal), so identities such as the periodicity ``q_d(t + 1.68) == q_d(t)`` can be
+proved about the very expression the interval bound evaluates (``RAT(p, q)`` in arb), and the
+numeric value of every literal is the same double as before.
     name   := "t" (or the names in ``variables``) | "pi" | "E"
     func   := one of FUNCTIONS (exactly one positional argument)
 
@@ -64,7 +71,7 @@ MAX_DEPTH = 50
 #: largest accepted |numeric exponent|
 MAX_POWER = 64
 #: largest accepted bit length of the numerator/denominator of an exact number
-MAX_BITS = 1000
+MAX_BITS = 8192
 #: largest accepted magnitude of a float (so that every number is a finite double)
 MAX_FLOAT = 1e300
 
@@ -172,7 +179,7 @@ class _Builder:
             if not math.isfinite(v) or abs(v) > MAX_FLOAT:
                 raise _Reject(f"the number literal is not a finite double of magnitude <= "
                               f"{MAX_FLOAT:g}")
-            return sp.Float(repr(v))
+            return sp.Rational(v)      # the exact (binary) value of the double: see module doc
         raise _Reject(f"the constant {v!r} is not allowed")
 
     def _binop(self, node: ast.BinOp, depth: int) -> sp.Expr:
