@@ -1787,7 +1787,8 @@ def minimal_k_empirical(problem, thetas=None, *, witness=None, t_final: float | 
     Parameters
     ----------
     thetas : (m, p) array, optional
-        Full parameter vectors; default all ``2**n_unc`` vertices of ``problem.box``.
+        Full parameter vectors; default all ``2**n_unc`` vertices of ``problem.box`` when there
+        are at most 256, else a seeded sample of 256 (:func:`rctc.validation.vertex_cases`).
     disturbance : Disturbance, "worst", "none" or None
         ``"worst"`` (default): ``tau_d,i = d_i sign(rho0_i)`` with ``d = problem.disturbance_bound``.
     t_final : float, optional
@@ -1802,7 +1803,10 @@ def minimal_k_empirical(problem, thetas=None, *, witness=None, t_final: float | 
     started = time.perf_counter()
     n = problem.n
     if thetas is None:
-        thetas = problem.box.full(problem.box.vertices())
+        from rctc.validation import DEFAULT_MAX_VERTICES, vertex_cases
+
+        thetas = problem.box.full(vertex_cases(problem.box, max_vertices=DEFAULT_MAX_VERTICES,
+                                               seed=0)[0])
     thetas = [np.atleast_2d(np.asarray(thetas, dtype=float))]
     wt = _witness_thetas(problem, witness)
     if wt:

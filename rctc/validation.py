@@ -27,7 +27,65 @@ import numpy as np
 from .errors import InputError
 from .problem import Problem
 
-__all__ = ["MinimalKValidation", "validate_minimal_k"]
+__all__ = ["MinimalKValidation", "validate_minimal_k", "vertex_cases", "DEFAULT_MAX_VERTICES"]
+
+#: Default cap on the number of box vertices simulated (the config's ``simulation.max_vertices``).
+DEFAULT_MAX_VERTICES = 256
+
+
+def vertex_cases(box, *, max_vertices: int = DEFAULT_MAX_VERTICES, seed: int = 0):
+    """Box vertices to simulate, in uncertain-parameter coordinates, without enumerating ``2**n``.
+
+    If ``2**n <= max_vertices``: all vertices, in the order of ``box.vertices()``.  Otherwise a
+    deterministic sample of ``max_vertices`` distinct vertices: the all-lower and all-upper
+    corners first, then distinct random sign patterns from ``np.random.default_rng(seed)``.
+    Memory and time are ``O(max_vertices * n)``; no array of ``2**n`` rows is ever built.
+
+    Returns
+    -------
+    (X, info) : ((m, n_unc) array, dict)
+        ``info = {"total": 2**n (int), "simulated": m, "sampled": bool, "seed": seed or None}``.
+        A sample is evidence only: it proves nothing about the vertices not drawn.
+    """
+    if isinstance(max_vertices, bool) or not isinstance(max_vertices, (int, np.integer)) \
+            or max_vertices < 0:
+        raise InputError("simulation.max_vertices", "an integer >= 0", max_vertices)
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
+        raise InputError("simulation.seed", "an integer", seed)
+    max_vertices = int(max_vertices)
+    n = int(box.n_uncertain)
+    lo, hi = np.asarray(box.lo, dtype=float), np.asarray(box.hi, dtype=float)
+    total = 1 << n  # a Python int: exact for any n, no array
+    if total <= max_vertices:
+        return np.asarray(box.vertices(), dtype=float).reshape(total, n), \
+            {"total": total, "simulated": total, "sampled": False, "seed": None}
+    rng = np.random.default_rng(int(seed))
+    patterns: list[bytes] = []
+    seen: set[bytes] = set()
+    for corner in (np.zeros(n, dtype=np.uint8), np.ones(n, dtype=np.uint8)):
+        key = corner.tobytes()
+        if len(patterns) < max_vertices and key not in seen:
+            seen.add(key)
+            patterns.append(key)
+    draws = 0
+    while len(patterns) < max_vertices:
+        # total > max_vertices distinct patterns exist, so this terminates; each batch is small
+        batch = rng.integers(0, 2, size=(max(16, 2 * (max_vertices - len(patterns))), n),
+                             dtype=np.uint8)
+        draws += 1
+        for row in batch:
+            key = row.tobytes()
+            if key not in seen:
+                seen.add(key)
+                patterns.append(key)
+                if len(patterns) == max_vertices:
+                    break
+        if draws > 10_000:  # pragma: no cover - would need an astronomically unlucky stream
+            raise RuntimeError("vertex sampling did not find enough distinct sign patterns")
+    bits = np.frombuffer(b"".join(patterns), dtype=np.uint8).reshape(len(patterns), n) \
+        if patterns else np.zeros((0, n), dtype=np.uint8)
+    X = np.where(bits == 1, hi, lo)
+    return X, {"total": total, "simulated": int(X.shape[0]), "sampled": True, "seed": int(seed)}
 
 
 @dataclass(frozen=True)
@@ -75,6 +133,10 @@ class MinimalKValidation:
     disturbance: str
     elapsed_seconds: float
     bisection: dict = field(default_factory=dict)
+    #: ``{"total": 2**n, "simulated": m, "sampled": bool, "seed": int | None}`` (see
+    #: :func:`vertex_cases`); ``sampled`` means the vertices are a seeded sample: evidence only.
+    vertices: dict = field(default_factory=dict)
+    n_diverged: int = 0
 
     def to_dict(self) -> dict:
         f = lambda x: None if x is None or not np.isfinite(x) else float(x)  # noqa: E731
@@ -86,12 +148,18 @@ class MinimalKValidation:
                 "conservatism": f(self.conservatism),
                 "conservatism_manifold": f(self.conservatism_manifold),
                 "n_cases": self.n_cases, "dt": self.dt, "t_final": self.t_final,
-                "disturbance": self.disturbance}
+                "disturbance": self.disturbance,
+                "vertices": {"total": int(self.vertices.get("total", 0)),
+                             "simulated": int(self.vertices.get("simulated", 0)),
+                             "sampled": bool(self.vertices.get("sampled", False)),
+                             "seed": self.vertices.get("seed")},
+                "n_diverged": int(self.n_diverged)}
 
 
 def validate_minimal_k(problem: Problem, bound, *, dt: float = 1e-4, t_final: float | None = None,
                        rel_tol: float = 1e-2, control_update: str = "stage",
-                       backend: str = "auto") -> MinimalKValidation:
+                       backend: str = "auto", max_vertices: int = DEFAULT_MAX_VERTICES,
+                       seed: int = 0) -> MinimalKValidation:
     """Simulate the robust law at the certified ``k*`` on the worst cases and bisect ``k_emp``.
 
     Parameters
@@ -111,6 +179,11 @@ def validate_minimal_k(problem: Problem, bound, *, dt: float = 1e-4, t_final: fl
         controller; then the Coulomb compensation ``p0 sgn(dq(t_k))`` can disagree with the plant's
         ``p sgn(dq(t))`` at a velocity reversal, a mismatch up to ``p + p0`` that the certificate
         does not cover (see NOTES.md), so ``k*`` may fail there.
+    max_vertices, seed : int
+        At most ``max_vertices`` box vertices are simulated (the config's
+        ``simulation.max_vertices`` and ``simulation.seed``): all ``2**n`` when that is no more,
+        else a seeded sample (:func:`vertex_cases`), labelled as such in the result.  The cost is
+        polynomial: ``O((max_vertices + witnesses) * steps)`` per simulation.
 
     Returns
     -------
@@ -120,20 +193,36 @@ def validate_minimal_k(problem: Problem, bound, *, dt: float = 1e-4, t_final: fl
                            minimal_k_empirical, simulate)
     from .simulate import _mu_min, _witness_thetas, DynamicsExpressions  # noqa: PLC2701
 
-    if not (isinstance(dt, (int, float)) and np.isfinite(dt) and dt > 0):
+    if isinstance(dt, bool) or not (isinstance(dt, (int, float)) and np.isfinite(dt) and dt > 0):
         raise InputError("validation.dt", "a positive step [s]", dt)
     started = time.perf_counter()
     n = problem.n
+    V, vinfo = vertex_cases(problem.box, max_vertices=max_vertices, seed=seed)
     k_star = np.asarray(bound.k_required, dtype=float)
     k_star_scalar = float(bound.k_scalar_required)
     if not (np.all(np.isfinite(k_star)) and np.isfinite(k_star_scalar)):
         return MinimalKValidation("skipped", "no finite certified k* to validate", k_star,
                                   k_star_scalar, False, float("nan"), float("nan"), float("nan"),
                                   float("nan"), float("nan"), float("nan"), 0, dt, 0.0, "",
-                                  time.perf_counter() - started)
-    witnesses = [jb.witness for jb in bound.per_joint] + [bound.two_norm.witness]
-    theta = np.concatenate([problem.box.full(problem.box.vertices()),
-                            np.stack(_witness_thetas(problem, witnesses))], axis=0)
+                                  time.perf_counter() - started, vertices=vinfo)
+    witnesses = [jb.witness for jb in bound.per_joint]
+    if getattr(bound, "two_norm", None) is not None and bound.two_norm.witness:
+        witnesses.append(bound.two_norm.witness)
+    witnesses = [w for w in witnesses if w]
+    parts = [problem.box.full(V)] if V.shape[0] else []
+    wt = _witness_thetas(problem, witnesses)
+    if wt:
+        parts.append(np.stack(wt))
+    if not parts:
+        parts.append(problem.box.nominal[None, :])
+    theta = np.concatenate(parts, axis=0)
+    n_wit = len(wt)
+    if vinfo["sampled"]:
+        case_desc = (f"a seeded sample of {vinfo['simulated']} of the 2^{problem.box.n_uncertain} = "
+                     f"{vinfo['total']} box vertices (all-lower, all-upper and random sign "
+                     f"patterns, seed {vinfo['seed']}) + {n_wit} witnesses; a sample: evidence only")
+    else:
+        case_desc = f"all {vinfo['total']} box vertices + {n_wit} witnesses"
     t_final = float(problem.trajectory.t_range[1] if t_final is None else t_final)
     dt = t_final / max(1, int(np.ceil(t_final / dt - 1e-9)))  # at most dt, dividing the horizon
     zero_start = not (np.any(problem.e0 != 0) or np.any(problem.de0 != 0))
@@ -156,8 +245,10 @@ def validate_minimal_k(problem: Problem, bound, *, dt: float = 1e-4, t_final: fl
         s_max = float(bound.tube.S_max)
         ratio = np.asarray(res.max_abs_S) / (s_max + tol)
         claim = f"kept |S_i| <= S_max = {s_max:.4g} (+ band)"
-    kept = bool(np.all(res.ok) and np.all(ratio <= 1.0))
-    worst_ratio = float(np.max(np.where(np.asarray(res.ok)[:, None], ratio, np.inf)))
+    ok_runs = np.asarray(res.ok)
+    n_div = int(np.sum(~ok_runs))
+    kept = bool(np.all(ok_runs) and np.all(ratio <= 1.0))
+    worst_ratio = float(np.max(np.where(ok_runs[:, None], ratio, np.inf)))
 
     # 2. empirically needed scalar k to keep S = 0 from zero initial error (bisection, same cases)
     zeros = np.zeros(n)
@@ -166,17 +257,39 @@ def validate_minimal_k(problem: Problem, bound, *, dt: float = 1e-4, t_final: fl
                              control_update=control_update, backend=backend)
     k_emp, k_fail = float(np.max(mk.k_emp)), float(np.max(mk.k_fail))
     k_man = float(np.max(mk.k_manifold))
-    cons = k_star_scalar / k_emp if k_emp > 0 else float("inf")
-    cons_m = k_star_scalar / k_man if k_man > 0 else float("inf")
+    nan = float("nan")
+    cons = (k_star_scalar / k_emp if k_emp > 0 else float("inf")) if np.isfinite(k_emp) else nan
+    cons_m = (k_star_scalar / k_man if k_man > 0 else float("inf")) if np.isfinite(k_man) else nan
     status = "passed" if kept else "failed"
-    msg = (f"k* = {np.round(k_star, 4).tolist()} {claim if kept else 'did NOT: ' + claim} on "
-           f"{theta.shape[0]} cases (vertices + witnesses, worst-case disturbance, dt = {dt:g} s, "
-           f"{t_final:g} s; worst |S|/allowed = {worst_ratio:.3g}); k_emp (zero initial error) = {k_emp:.4g} "
-           f"(k_fail = {k_fail:.4g}), k_manifold = {k_man:.4g}: conservatism k*/k_emp = {cons:.4f}, "
-           f"k*/k_manifold = {cons_m:.4f} (simulation: evidence, not proof)")
+    n_cases = int(theta.shape[0])
+    setup = (f"{n_cases} cases ({case_desc}; worst-case disturbance, dt = {dt:g} s, "
+             f"{t_final:g} s)")
+    if kept:
+        head = f"k* = {np.round(k_star, 4).tolist()} {claim} on {setup}; worst |S|/allowed = " \
+               f"{worst_ratio:.3g}"
+    elif n_div == n_cases:
+        # nothing stayed finite: no statement about |S| along the runs can be made
+        head = (f"k* = {np.round(k_star, 4).tolist()}: all {n_cases} runs diverged (non-finite "
+                f"or beyond the abort threshold) on {setup}")
+    else:
+        n_ok_exceed = int(np.sum(ok_runs & np.any(ratio > 1.0, axis=1)))
+        head = (f"k* = {np.round(k_star, 4).tolist()} did NOT: {claim}, on {setup}: "
+                + (f"{n_div} of {n_cases} runs diverged" if n_div else "")
+                + ("; " if n_div and n_ok_exceed else "")
+                + (f"{n_ok_exceed} of the {n_cases - n_div} finite runs exceeded the allowed |S| "
+                   f"(worst |S|/allowed among them = "
+                   f"{float(np.max(np.where(ok_runs[:, None], ratio, -np.inf))):.3g})"
+                   if n_ok_exceed else ""))
+    if mk.status != "ok" or not np.isfinite(k_emp):
+        tail = f"k_emp not found ({mk.message})"
+    else:
+        tail = (f"k_emp (zero initial error) = {k_emp:.4g} (k_fail = {k_fail:.4g}), "
+                f"k_manifold = {k_man:.4g}: conservatism k*/k_emp = {cons:.4f}, "
+                f"k*/k_manifold = {cons_m:.4f}")
+    msg = f"{head}; {tail} (simulation: evidence, not proof)"
     return MinimalKValidation(status, msg, k_star, k_star_scalar, kept, worst_ratio, k_emp, k_fail,
-                              k_man, cons, cons_m, int(theta.shape[0]), float(dt), t_final,
+                              k_man, cons, cons_m, n_cases, float(dt), t_final,
                               f"{dist.description}; {control_update} control update",
                               time.perf_counter() - started,
                               {"iterations": mk.iterations, "history": mk.history,
-                               "status": mk.status})
+                               "status": mk.status}, vertices=vinfo, n_diverged=n_div)
