@@ -34,22 +34,40 @@ Keys (``*`` = required; units SI)::
 
     name, description                  strings (optional)
     [model]*        builtin = "paper_arm" | "paper_arm_rods"   or   [[model.links]] tables:
-                    mass* (> 0), length* (> 0), com (>= 0, default length), inertia, viscous,
-                    coulomb (>= 0, default 0); name; gravity (>= 0, default 9.81)
-    [model.parameters]   name = value overrides of the nominal parameters (m1, l2, lc1, I1, v1, p1, g)
+                    mass* (0, 1e6] kg, length* (0, 1e3] m, com [0, 1e3] m (default length),
+                    inertia [0, 1e6] kg m^2, viscous [0, 1e6] N m s/rad, coulomb [0, 1e6] N m
+                    (default 0); name; gravity [0, 1e3] m/s^2 (default 9.81)
+    [model.parameters]   name = value overrides of the nominal parameters (m1, l2, lc1, I1, v1, p1, g),
+                    same ranges
     [uncertainty]*  default_relative (in [0, 1), default 0.15) applied to params (default: every
                     m, l, v, p and every non-zero I); tie_com (default true: lc_i = (lc_i0/l_i0) l_i);
                     [uncertainty.relative] name = r;  [uncertainty.absolute] name = [lower, upper]
-    [trajectory]*   q_d* (one expression in t per joint: + - * / ^, sin cos tan exp log sqrt ...,
-                    pi, E), t_range* = [t0, t1], periodic (default false; if true q_d, dq_d, ddq_d
-                    must agree at both ends)
-    [disturbance]*  bound* (|tau_d,i| <= d_i [N m]; a number or one per joint)
-    [initial_error] e, de (|e_i(0)| <= e_i [rad], |de_i(0)| <= de_i [rad/s]; default 0)
-    [gains]*        kp*, kv* (> 0), k* (>= 0, a number or one per joint), gamma (must be kp/kv)
+                    (bounds in the parameter's range above)
+    [trajectory]*   q_d* (one expression in t per joint, parsed by rctc.expr.parse_expression:
+                    numbers, t, pi, E, + - * / ** (^ means **), sin cos tan exp log sqrt sinh cosh
+                    tanh asin acos atan; no other names, nothing evaluated as code; q_d and its
+                    first three derivatives must be provably finite on t_range (arb bisection)),
+                    t_range* = [t0, t1] (|t0|, |t1| <= 1e6 s, 0 < t1 - t0 <= 1e6 s),
+                    periodic (default false; if true, q_d(t + t1 - t0) == q_d(t) must be proved
+                    symbolically, else the config is rejected, with a counterexample time if found)
+    [disturbance]*  bound* (|tau_d,i| <= d_i [N m], d_i in [0, 1e9]; a number or one per joint)
+    [initial_error] e, de (|e_i(0)| <= e_i [rad] in [0, 10], |de_i(0)| <= de_i [rad/s] in
+                    [0, 1e3]; default 0)
+    [gains]*        kp*, kv* in (0, 1e9], k* in [0, 1e9] (a number or one per joint),
+                    gamma (must be kp/kv)
     [simulation]    enabled, t_final, dt, max_vertices, random_samples, seed,
                     disturbance ("worst_case" | "sin" | "none"), s_tolerance (number | "auto"),
                     rho_tolerance, control_update ("stage" | "zoh")   -- see DEFAULT_SIMULATION
-    [bound]         rel_gap, time_budget [s], seed                    -- see DEFAULT_BOUND
+                    (t_final <= 1e6 s, at most 2e6 steps)
+    [bound]         rel_gap (0, 1]; work_budget (integer in [1, rctc.budgets.MAX_WORK_BUDGET], box
+                    evaluations per objective: the deterministic budget, same verdict on any
+                    machine); time_limit (seconds in (0, 86400], an outer abort: exceeding it is a
+                    numerical failure, exit 3, never a different verdict); seed (integer >= 0)
+                                                                      -- see DEFAULT_BOUND
+                    (the former time_budget is rejected: renamed work_budget / time_limit)
+
+Out-of-range numbers (e.g. a 1e300 kg mass or a 1e300 gain) are rejected naming the field and
+the accepted range: they are valid TOML but would overflow the numerics downstream.
 
 The *resolved* config (:func:`problem_to_dict`, :func:`config_to_dict`) spells out every value,
 including defaults, with the model as an explicit chain and the box as explicit intervals; it loads
@@ -77,7 +95,9 @@ from typing import Any, Callable
 
 import numpy as np
 
+from .budgets import DEFAULT_TIME_LIMIT, DEFAULT_WORK_BUDGET, MAX_WORK_BUDGET
 from .errors import ConfigError, InputError
+from .expr import parse_expression
 
 __all__ = [
     "ResolvedConfig", "BUILTIN_MODELS", "DEFAULT_SIMULATION", "DEFAULT_BOUND",
@@ -106,9 +126,33 @@ DEFAULT_SIMULATION: dict = {
 }
 DEFAULT_BOUND: dict = {
     "rel_gap": 0.01,
-    "time_budget": 10.0,
+    "work_budget": DEFAULT_WORK_BUDGET,   # box evaluations per objective (deterministic)
+    "time_limit": DEFAULT_TIME_LIMIT,     # seconds; outer abort (exit 3), never changes a verdict
     "seed": 0,
 }
+#: largest accepted bound.time_limit [s]
+MAX_TIME_LIMIT = 86400.0
+
+#: accepted ranges of the physical numbers: field kind -> (lower, upper, lower included?)
+RANGES: dict[str, tuple[float, float, bool]] = {
+    "mass": (0.0, 1e6, False),        # kg
+    "length": (0.0, 1e3, False),      # m
+    "com": (0.0, 1e3, True),          # m
+    "inertia": (0.0, 1e6, True),      # kg m^2
+    "viscous": (0.0, 1e6, True),      # N m s/rad
+    "coulomb": (0.0, 1e6, True),      # N m
+    "gravity": (0.0, 1e3, True),      # m/s^2
+    "gain": (0.0, 1e9, False),        # kp, kv
+    "robust_gain": (0.0, 1e9, True),  # k [N m]
+    "disturbance": (0.0, 1e9, True),  # N m
+    "initial_e": (0.0, 10.0, True),   # rad
+    "initial_de": (0.0, 1e3, True),   # rad/s
+    "time": (-1e6, 1e6, True),        # s (t_range ends)
+}
+_KIND_OF_PARAM = {"m": "mass", "l": "length", "lc": "com", "I": "inertia", "v": "viscous",
+                  "p": "coulomb", "g": "gravity"}
+#: largest accepted trajectory horizon t1 - t0 and simulation.t_final [s]
+MAX_HORIZON = 1e6
 _SIM_DISTURBANCES = ("worst_case", "sin", "none")
 
 
@@ -204,6 +248,38 @@ def _number(c: _Collector, path: str, value: Any, *, positive=False, nonnegative
     return x
 
 
+def _fmt(x: float) -> str:
+    return f"{x:g}".replace("e+0", "e").replace("e+", "e")
+
+
+def _range_text(kind: str) -> str:
+    lo, hi, closed = RANGES[kind]
+    return f"a number in {'[' if closed else '('}{_fmt(lo)}, {_fmt(hi)}]"
+
+
+def _in_range(kind: str, x: float) -> bool:
+    lo, hi, closed = RANGES[kind]
+    return (x >= lo if closed else x > lo) and x <= hi
+
+
+def _ranged(c: _Collector, path: str, value: Any, kind: str) -> float | None:
+    """A finite number in the accepted range of ``kind`` (see :data:`RANGES`)."""
+    x = _number(c, path, value, what=_range_text(kind))
+    if x is None:
+        return None
+    lo, hi, closed = RANGES[kind]
+    if not (x >= lo if closed else x > lo):
+        what = ("a positive number" if lo == 0 and not closed else
+                "a non-negative number" if lo == 0 else f"a number >= {_fmt(lo)}")
+        c.add(path, f"{what} (accepted range {_range_text(kind)[12:]})", value)
+        return None
+    if not x <= hi:
+        c.add(path, _range_text(kind), value,
+              "outside the accepted range (not physically meaningful; it would overflow the numerics)")
+        return None
+    return x
+
+
 def _integer(c: _Collector, path: str, value: Any, *, minimum: int = 0) -> int | None:
     if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
         c.add(path, f"an integer >= {minimum}", value)
@@ -229,8 +305,13 @@ def _string(c: _Collector, path: str, value: Any, *, choices=None) -> str | None
 
 
 def _per_joint(c: _Collector, path: str, value: Any, n: int | None, *, positive=False,
-               nonnegative=True) -> float | list | None:
+               nonnegative=True, kind: str | None = None) -> float | list | None:
     """A number or a list of ``n`` numbers; returns a float or a list of floats."""
+    def one(p, v):
+        if kind is not None:
+            return _ranged(c, p, v, kind)
+        return _number(c, p, v, positive=positive, nonnegative=nonnegative)
+
     if isinstance(value, list):
         if n is not None and len(value) != n:
             c.add(path, f"a number or a list of {n} numbers (one per joint)", value)
@@ -238,44 +319,24 @@ def _per_joint(c: _Collector, path: str, value: Any, n: int | None, *, positive=
         if len(value) == 0:
             c.add(path, "a number or a non-empty list of numbers", value)
             return None
-        out = [_number(c, f"{path}[{i}]", v, positive=positive, nonnegative=nonnegative)
-               for i, v in enumerate(value)]
+        out = [one(f"{path}[{i}]", v) for i, v in enumerate(value)]
         return None if any(o is None for o in out) else out
-    return _number(c, path, value, positive=positive, nonnegative=nonnegative)
+    return one(path, value)
 
 
 def _expand(x: float | list, n: int) -> list[float]:
     return [float(v) for v in x] if isinstance(x, list) else [float(x)] * n
 
 
-# Only arithmetic, function calls, numbers and names: no attribute access, indexing, strings.
-_EXPR_OK = re.compile(r"^[0-9A-Za-z_+\-*/^().,\s]*$")
-_EXPR_FUNCS = {"sin", "cos", "tan", "exp", "log", "sqrt", "sinh", "cosh", "tanh", "atan", "asin",
-               "acos", "pi", "t", "E"}
-
-
 def _check_expression(c: _Collector, path: str, s: Any) -> str | None:
+    """A trajectory expression: parsed by the safe parser (never evaluated as code)."""
     if not isinstance(s, str):
         c.add(path, "a string expression in t, e.g. \"sin(2*pi*t)\"", s)
         return None
-    if not s.strip() or not _EXPR_OK.match(s) or "__" in s:
-        c.add(path, "an arithmetic expression in t (digits, + - * / ^ ( ), functions such as sin)", s)
-        return None
-    names = set(re.findall(r"[A-Za-z_][A-Za-z_0-9]*", s))
-    unknown = sorted(names - _EXPR_FUNCS)
-    if unknown:
-        c.add(path, f"an expression in t using only {sorted(_EXPR_FUNCS - {'t'})}", s,
-              f"unknown name(s): {', '.join(unknown)}")
-        return None
-    import sympy as sp
-    t = sp.Symbol("t", real=True)
     try:
-        e = sp.sympify(s.replace("^", "**"), locals={"t": t, "pi": sp.pi, "E": sp.E})
-    except Exception:  # noqa: BLE001 - any parse failure is bad input
-        c.add(path, "a valid expression in t", s)
-        return None
-    if not isinstance(e, sp.Expr) or (e.free_symbols - {t}):
-        c.add(path, "an expression in t only", s)
+        parse_expression(s, field=path)
+    except InputError as err:
+        c.problems.append(err)
         return None
     return s
 
@@ -326,10 +387,10 @@ def _resolve_model(c: _Collector, raw: Any) -> dict | None:
             if lt is None:
                 ok = False
                 continue
-            m = _number(c, f"{p}.mass", lt["mass"], positive=True) if "mass" in lt else None
-            ln = _number(c, f"{p}.length", lt["length"], positive=True) if "length" in lt else None
-            com = _number(c, f"{p}.com", lt["com"], nonnegative=True) if "com" in lt else ln
-            vals = {k: (_number(c, f"{p}.{k}", lt[k], nonnegative=True) if k in lt else 0.0)
+            m = _ranged(c, f"{p}.mass", lt["mass"], "mass") if "mass" in lt else None
+            ln = _ranged(c, f"{p}.length", lt["length"], "length") if "length" in lt else None
+            com = _ranged(c, f"{p}.com", lt["com"], "com") if "com" in lt else ln
+            vals = {k: (_ranged(c, f"{p}.{k}", lt[k], k) if k in lt else 0.0)
                     for k in ("inertia", "viscous", "coulomb")}
             if None in (m, ln, com) or None in vals.values():
                 ok = False
@@ -342,7 +403,7 @@ def _resolve_model(c: _Collector, raw: Any) -> dict | None:
         if nm is not None:
             name = nm
     if "gravity" in t:
-        g = _number(c, "model.gravity", t["gravity"], nonnegative=True)
+        g = _ranged(c, "model.gravity", t["gravity"], "gravity")
         if g is not None:
             gravity = g
     n = len(links)
@@ -359,8 +420,7 @@ def _resolve_model(c: _Collector, raw: Any) -> dict | None:
                     c.add(p, f"a parameter name among {list(names)}", key,
                           f"did you mean '{close[0]}'?" if close else None)
                     continue
-                positive = key[0] in "lm" and not key.startswith("lc")
-                x = _number(c, p, val, positive=positive, nonnegative=not positive)
+                x = _ranged(c, p, val, _KIND_OF_PARAM[_split_name(key)[0] if key != "g" else "g"])
                 if x is None:
                     continue
                 if key == "g":
@@ -507,6 +567,12 @@ def _resolve_uncertainty(c: _Collector, raw: Any, model: dict | None) -> dict | 
                           "masses, lengths and gravity are > 0; friction, inertia, com >= 0")
                     ok = False
                     continue
+                kind = _KIND_OF_PARAM[_split_name(key)[0] if key != "g" else "g"]
+                if not _in_range(kind, hi):
+                    c.add(f"{p}[1]", f"an upper bound in the range of {key}: {_range_text(kind)}",
+                          val[1], "outside the accepted range (it would overflow the numerics)")
+                    ok = False
+                    continue
                 intervals[key] = [lo, hi]
     if not ok:
         return None
@@ -537,12 +603,15 @@ def _resolve_trajectory(c: _Collector, raw: Any, n: int | None) -> dict | None:
             c.add("trajectory.t_range", "[t0, t1] (two numbers, t0 < t1)", v)
             ok = False
         else:
-            a = _number(c, "trajectory.t_range[0]", v[0])
-            b = _number(c, "trajectory.t_range[1]", v[1])
+            a = _ranged(c, "trajectory.t_range[0]", v[0], "time")
+            b = _ranged(c, "trajectory.t_range[1]", v[1], "time")
             if a is None or b is None:
                 ok = False
             elif not b > a:
                 c.add("trajectory.t_range", "t0 < t1", v)
+                ok = False
+            elif not b - a <= MAX_HORIZON:
+                c.add("trajectory.t_range", f"t1 - t0 in (0, {MAX_HORIZON:g}] s", v)
                 ok = False
             else:
                 tr = [a, b]
@@ -553,40 +622,18 @@ def _resolve_trajectory(c: _Collector, raw: Any, n: int | None) -> dict | None:
 
 
 def _check_trajectory_numbers(c: _Collector, traj: dict) -> None:
-    """Finite values and derivatives on t_range; periodicity when claimed."""
-    import sympy as sp
-    t = sp.Symbol("t", real=True)
-    grid = np.linspace(traj["t_range"][0], traj["t_range"][1], 257)
-    for i, s in enumerate(traj["q_d"]):
-        p = f"trajectory.q_d[{i}]"
-        e = sp.sympify(s.replace("^", "**"), locals={"t": t, "pi": sp.pi, "E": sp.E})
-        d1, d2 = sp.diff(e, t), sp.diff(e, t, 2)
-        if any(d.has(sp.DiracDelta, sp.Heaviside, sp.sign, sp.Abs) for d in (e, d1, d2)):
-            c.add(p, "a twice continuously differentiable expression (Assumption 1, eq. 6)", s)
-            continue
-        try:
-            f = sp.lambdify(t, [e, d1, d2], "numpy")
-            with np.errstate(all="ignore"):
-                vals = np.array([np.broadcast_to(np.asarray(v, float), grid.shape) for v in f(grid)])
-        except Exception:  # noqa: BLE001
-            c.add(p, "an expression that evaluates to real numbers on t_range", s)
-            continue
-        if not np.all(np.isfinite(vals)):
-            c.add(p, "finite q_d, dq_d, ddq_d on trajectory.t_range (Assumption 1, eq. 6)", s)
-            continue
-        if traj["periodic"]:
-            scale = 1.0 + np.max(np.abs(vals), axis=1)
-            if np.any(np.abs(vals[:, 0] - vals[:, -1]) > 1e-8 * scale):
-                c.add("trajectory.periodic",
-                      "q_d, dq_d and ddq_d equal at both ends of t_range when periodic = true",
-                      s, "set periodic = false, or make t_range one period")
+    """Rigorous finiteness of q_d .. d3q_d on t_range and, when claimed, proved periodicity
+    (the checks of :class:`rctc.problem.Trajectory`, collected as field errors)."""
+    from .problem import trajectory_problems
+    c.problems.extend(trajectory_problems(tuple(traj["q_d"]), tuple(traj["t_range"]),
+                                          traj["periodic"]))
 
 
 def _resolve_disturbance(c: _Collector, raw: Any, n: int | None) -> list | None:
     t = _table(c, "disturbance", raw, {"bound": True})
     if t is None or "bound" not in t:
         return None
-    v = _per_joint(c, "disturbance.bound", t["bound"], n, nonnegative=True)
+    v = _per_joint(c, "disturbance.bound", t["bound"], n, kind="disturbance")
     return None if v is None or n is None else _expand(v, n)
 
 
@@ -598,7 +645,8 @@ def _resolve_initial(c: _Collector, raw: Any, n: int | None) -> dict | None:
         return None
     out = {}
     for k in ("e", "de"):
-        v = _per_joint(c, f"initial_error.{k}", t[k], n, nonnegative=True) if k in t else 0.0
+        v = (_per_joint(c, f"initial_error.{k}", t[k], n, kind=f"initial_{k}") if k in t
+             else 0.0)
         if v is None or n is None:
             return None
         out[k] = _expand(v, n)
@@ -609,9 +657,9 @@ def _resolve_gains(c: _Collector, raw: Any, n: int | None) -> dict | None:
     t = _table(c, "gains", raw, {"kp": True, "kv": True, "k": True, "gamma": False})
     if t is None:
         return None
-    kp = _number(c, "gains.kp", t["kp"], positive=True) if "kp" in t else None
-    kv = _number(c, "gains.kv", t["kv"], positive=True) if "kv" in t else None
-    k = _per_joint(c, "gains.k", t["k"], n, nonnegative=True) if "k" in t else None
+    kp = _ranged(c, "gains.kp", t["kp"], "gain") if "kp" in t else None
+    kv = _ranged(c, "gains.kv", t["kv"], "gain") if "kv" in t else None
+    k = _per_joint(c, "gains.k", t["k"], n, kind="robust_gain") if "k" in t else None
     gamma = None
     if "gamma" in t:
         gamma = _number(c, "gains.gamma", t["gamma"], positive=True)
@@ -634,7 +682,8 @@ def _resolve_simulation(c: _Collector, raw: Any, traj: dict | None) -> dict | No
             return None
         readers = {
             "enabled": lambda p, v: _boolean(c, p, v),
-            "t_final": lambda p, v: _number(c, p, v, positive=True),
+            "t_final": lambda p, v: _number(c, p, v, positive=True, below=MAX_HORIZON * (1 + 1e-15),
+                                            what=f"a number in (0, {MAX_HORIZON:g}] s"),
             "dt": lambda p, v: _number(c, p, v, positive=True),
             "max_vertices": lambda p, v: _integer(c, p, v, minimum=0),
             "random_samples": lambda p, v: _integer(c, p, v, minimum=0),
@@ -669,6 +718,15 @@ def _resolve_bound(c: _Collector, raw: Any) -> dict | None:
     out = dict(DEFAULT_BOUND)
     if raw is None:
         return out
+    if isinstance(raw, dict) and "time_budget" in raw:
+        c.add("bound.time_budget", "no time_budget (removed: verdicts must not depend on the "
+              "machine's speed)", raw["time_budget"],
+              "renamed: bound.work_budget (box evaluations per objective, deterministic) and "
+              "bound.time_limit (seconds, outer abort)")
+        raw = {k: v for k, v in raw.items() if k != "time_budget"}
+        bad = True
+    else:
+        bad = False
     t = _table(c, "bound", raw, {k: False for k in DEFAULT_BOUND})
     if t is None:
         return None
@@ -678,20 +736,29 @@ def _resolve_bound(c: _Collector, raw: Any) -> dict | None:
         if x is None:
             return None
         out["rel_gap"] = x
-    if "time_budget" in t:
-        x = _number(c, "bound.time_budget", t["time_budget"], positive=True)
+    if "work_budget" in t:
+        v = t["work_budget"]
+        if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= MAX_WORK_BUDGET:
+            c.add("bound.work_budget", f"an integer in [1, {MAX_WORK_BUDGET}] (box evaluations "
+                  "per objective)", v)
+            return None
+        out["work_budget"] = int(v)
+    if "time_limit" in t:
+        x = _number(c, "bound.time_limit", t["time_limit"], positive=True,
+                    what=f"a number of seconds in (0, {MAX_TIME_LIMIT:g}]")
         if x is None:
             return None
-        if x > 3600:
-            c.add("bound.time_budget", "at most 3600 seconds", t["time_budget"])
+        if x > MAX_TIME_LIMIT:
+            c.add("bound.time_limit", f"a number of seconds in (0, {MAX_TIME_LIMIT:g}]",
+                  t["time_limit"])
             return None
-        out["time_budget"] = x
+        out["time_limit"] = x
     if "seed" in t:
         x = _integer(c, "bound.seed", t["seed"], minimum=0)
         if x is None:
             return None
         out["seed"] = x
-    return out
+    return None if bad else out
 
 
 def _resolve(raw: Any) -> dict:

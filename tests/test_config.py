@@ -32,7 +32,7 @@ BASE = {
     "initial_error": {"e": 0.0, "de": 0.0},
     "gains": {"kp": 5.0, "kv": 3.0, "k": 15.0},
     "simulation": {"t_final": 1.0, "dt": 1e-3},
-    "bound": {"rel_gap": 0.01, "time_budget": 5.0},
+    "bound": {"rel_gap": 0.01, "work_budget": 20000, "time_limit": 600.0},
 }
 
 
@@ -107,6 +107,44 @@ CASES = [
     ("seed-float", [("simulation.seed", 1.5)], "simulation.seed"),
     ("rel_gap-zero", [("bound.rel_gap", 0.0)], "bound.rel_gap"),
     ("time_budget-negative", [("bound.time_budget", -1.0)], "bound.time_budget"),
+    ("time_budget-renamed", [("bound.time_budget", 10.0)], "bound.time_budget"),
+    ("work_budget-zero", [("bound.work_budget", 0)], "bound.work_budget"),
+    ("work_budget-float", [("bound.work_budget", 1000.0)], "bound.work_budget"),
+    ("work_budget-huge", [("bound.work_budget", 10**12)], "bound.work_budget"),
+    ("time_limit-negative", [("bound.time_limit", -1.0)], "bound.time_limit"),
+    ("time_limit-huge", [("bound.time_limit", 1e6)], "bound.time_limit"),
+    # numerically absurd but valid TOML (issue 10, item 13): a finite accepted range per field
+    ("mass-1e300", [("model.links[1].mass", 1e300)], "model.links[1].mass"),
+    ("length-1e300", [("model.links[0].length", 1e300)], "model.links[0].length"),
+    ("com-1e300", [("model.links[0].com", 1e300)], "model.links[0].com"),
+    ("inertia-1e300", [("model.links[0].inertia", 1e300)], "model.links[0].inertia"),
+    ("viscous-1e300", [("model.links[0].viscous", 1e300)], "model.links[0].viscous"),
+    ("gravity-1e300", [("model.gravity", 1e300)], "model.gravity"),
+    ("kp-1e300", [("gains.kp", 1e300)], "gains.kp"),
+    ("kv-1e300", [("gains.kv", 1e300)], "gains.kv"),
+    ("k-1e300", [("gains.k", [15.0, 1e300])], "gains.k[1]"),
+    ("disturbance-1e300", [("disturbance.bound", 1e300)], "disturbance.bound"),
+    ("initial-e-large", [("initial_error.e", 11.0)], "initial_error.e"),
+    ("initial-de-1e300", [("initial_error.de", [0.0, 1e300])], "initial_error.de[1]"),
+    ("box-1e300", [("uncertainty.absolute", {"m2": [1.0, 1e300]})], "uncertainty.absolute.m2[1]"),
+    ("param-override-1e300", [("model", {"builtin": "paper_arm", "parameters": {"m2": 1e300}})],
+     "model.parameters.m2"),
+    ("t_range-1e300", [("trajectory.t_range", [0.0, 1e300])], "trajectory.t_range[1]"),
+    ("t_final-1e300", [("simulation.t_final", 1e300)], "simulation.t_final"),
+    # trajectories: rigorous finiteness, proved periodicity (issue 10, items 4 and 10)
+    ("q_d-pole", [("trajectory.periodic", False), ("trajectory.q_d[0]", "0.001/(t - 0.50001)")],
+     "trajectory.q_d[0]"),
+    ("q_d-removable", [("trajectory.periodic", False),
+                       ("trajectory.q_d[1]", "0.5*sin(6*(t - 0.3))/(6*(t - 0.3))")],
+     "trajectory.q_d[1]"),
+    ("q_d-third-derivative-pole", [("trajectory.periodic", False),
+                                   ("trajectory.q_d[0]", "(t - 0.5)^3*log((t-0.5)^2 + 1e-300)")],
+     "trajectory.q_d[0]"),
+    ("periodic-with-drift", [("trajectory.q_d[1]", "sin(2*pi*t) + t")], "trajectory.periodic"),
+    ("periodic-wrong-period", [("trajectory.q_d[0]", "sin(3*t)"), ("trajectory.q_d[1]", "0"),
+                               ("trajectory.t_range", [0.0, 2.0])], "trajectory.periodic"),
+    ("q_d-attribute", [("trajectory.q_d[0]", "t.__class__")], "trajectory.q_d[0]"),
+    ("q_d-huge-power", [("trajectory.q_d[0]", "9**9**9")], "trajectory.q_d[0]"),
     ("empty-links", [("model.links", [])], "model.links"),
     ("param-override-unknown", [("model", {"builtin": "paper_arm", "parameters": {"m3": 1.0}})],
      "model.parameters.m3"),
@@ -153,7 +191,10 @@ def test_malformed_config_exit_2(tmp_path, capsys, case, mutations, field):
 ], ids=["toml-syntax", "section-not-table", "empty-file"])
 def test_malformed_toml_exit_2(tmp_path, capsys, text, field):
     rc, err, out_json, out_dir = _run_cli(tmp_path, capsys, text)
-    assert rc == 2 and len(err.strip().splitlines()) == 1 and field in err and "Traceback" not in err
+    lines = err.strip().splitlines()
+    # one line per problem (the empty file misses several sections), each an error line
+    assert rc == 2 and lines and field in lines[0] and "Traceback" not in err
+    assert all(ln.startswith("rctc certify: error:") for ln in lines)
     assert not out_json.exists() and not out_dir.exists()
 
 
@@ -196,7 +237,7 @@ def test_error_message_has_expected_and_received():
     with pytest.raises(ConfigError) as ei:
         config_from_dict(d)
     msg = str(ei.value)
-    assert msg.startswith("gains.kv: expected a positive number; got -3.0")
+    assert msg.startswith("gains.kv: expected a positive number (accepted range (0, 1e9]); got -3.0")
 
 
 def test_gamma_consistent_is_accepted():
