@@ -207,25 +207,46 @@ def main(argv=None) -> int:
         rows.append((name, B, N, wall, cpu, B * N / wall, B * N / max(cpu, 1e-12), note))
 
     robust = RobustComputedTorque(KP, KV, K)
-    simulate(P, robust, theta[:4], t_final=0.01, dt=dt, record=False)  # compile / warm up
-    for kern, thr, tr in (("lanes", 1, True), ("lanes", 2, True), ("lanes", 2, False),
-                          ("scalar", 1, True), ("scalar", 2, True)):
-        w, c, r = _timed(lambda: simulate(P, robust, theta, t_final=T, dt=dt, record=False,
-                                          threads=thr, track_rho=tr, kernel=kern), args.repeat)
-        add(f"rctc C kernel ({kern}), robust sign law, ZOH, {thr} thread(s)"
-            + ("" if tr else ", rho off"), args.batch, args.steps, w, c)
+    have_c = info["backend"] == "c"
+    if not have_c:
+        print(f"C kernel unavailable ({info.get('reason', '?')}): only the NumPy rows are "
+              "measured", file=sys.stderr)
     Ps = smooth_problem()
     theta_s = Ps.box.full(Ps.box.sample(rng, args.batch))
-    w, c, r_ctc = _timed(lambda: simulate(Ps, ComputedTorque(KP, KV), theta_s, t_final=T, dt=dt,
-                                          record=False, control_update="stage",
-                                          de0=[-1.0, 1.0]), args.repeat)
-    add("rctc C kernel, CTC, control per RK4 stage, 2 threads (no Coulomb)", args.batch,
-        args.steps, w, c)
+    c_rate = {}
+    if have_c:
+        simulate(P, robust, theta[:4], t_final=0.01, dt=dt, record=False, backend="c")  # warm up
+        for kern, thr, tr in (("lanes", 1, True), ("lanes", 2, True), ("lanes", 2, False),
+                              ("scalar", 1, True), ("scalar", 2, True)):
+            w, c, r = _timed(lambda: simulate(P, robust, theta, t_final=T, dt=dt, record=False,
+                                              threads=thr, track_rho=tr, kernel=kern,
+                                              backend="c"), args.repeat)
+            add(f"rctc C kernel ({kern}), robust sign law, ZOH, {thr} thread(s)"
+                + ("" if tr else ", rho off"), args.batch, args.steps, w, c)
+            c_rate[(kern, thr, tr)] = (rows[-1][5], rows[-1][6])
+        w, c, r_ctc = _timed(lambda: simulate(Ps, ComputedTorque(KP, KV), theta_s, t_final=T,
+                                              dt=dt, record=False, control_update="stage",
+                                              de0=[-1.0, 1.0], backend="c"), args.repeat)
+        add("rctc C kernel, CTC, control per RK4 stage, 2 threads (no Coulomb)", args.batch,
+            args.steps, w, c)
+    else:
+        w, c, r_ctc = _timed(lambda: simulate(Ps, ComputedTorque(KP, KV), theta_s, t_final=T,
+                                              dt=dt, record=False, control_update="stage",
+                                              de0=[-1.0, 1.0], backend="numpy"), 1)
+        add("rctc NumPy backend, CTC, control per RK4 stage (no Coulomb)", args.batch,
+            args.steps, w, c)
     c_ctc_per_traj = w / args.batch
     n_np = max(args.steps // 10, 50)
-    w, c, _ = _timed(lambda: simulate(P, robust, theta, t_final=n_np * dt, dt=dt, record=False,
-                                      backend="numpy"), 1)
+    w, c, r_np = _timed(lambda: simulate(P, robust, theta, t_final=n_np * dt, dt=dt,
+                                         record=False, backend="numpy"), 1)
     add("rctc NumPy backend (fused expressions)", args.batch, n_np, w, c)
+    np_rate = (rows[-1][5], rows[-1][6])
+    np_vs_c = None
+    if have_c:
+        r_c = simulate(P, robust, theta, t_final=n_np * dt, dt=dt, record=False, backend="c",
+                       kernel="scalar")
+        np_vs_c = float(np.max(np.abs(np.concatenate([r_np.e_final - r_c.e_final,
+                                                       r_np.de_final - r_c.de_final]))))
     n_gen = max(args.steps // 20, 20)
     w, c, _ = _timed(lambda: generic_rk4(P, theta, n_gen, dt), 1)
     add("RK4 on generic Manipulator NumPy functions", args.batch, n_gen, w, c)
@@ -248,8 +269,9 @@ def main(argv=None) -> int:
     conv = convergence_orders(P)
     load1 = os.getloadavg()
 
-    best_c = max(r[5] for r in rows if r[0].startswith("rctc C kernel (lanes)"))
-    best_c_cpu = max(r[6] for r in rows if r[0].startswith("rctc C kernel (lanes)"))
+    lanes = [r for r in rows if r[0].startswith("rctc C kernel (lanes)")]
+    best_c = max((r[5] for r in lanes), default=float("nan"))
+    best_c_cpu = max((r[6] for r in lanes), default=float("nan"))
     lines = [
         "## Closed-loop simulation throughput (analysis/bench_simulate.py)",
         "",
@@ -258,8 +280,11 @@ def main(argv=None) -> int:
         f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
         f"Python {platform.python_version()}, NumPy {np.__version__}; load average during the run "
         f"{load0[0]:.2f} -> {load1[0]:.2f} (shared machine: other jobs were running).  ",
-        f"Backend: {info['backend']} (C kernel generated from the symbolic model, "
-        f"compile {info.get('compile_seconds', float('nan')):.2f} s once per structure, cached).  ",
+        (f"Backend: C kernel generated from the symbolic model (compile or verified cache "
+         f"load {info.get('compile_seconds', float('nan')):.2f} s once per structure; cache "
+         f"{'private temporary directory' if info.get('cache_private') else 'per-user 0700 directory'}"
+         f", SHA-256 re-checked before loading).  " if have_c else
+         f"Backend: **NumPy only** -- C kernel unavailable: {info.get('reason', '?')}.  "),
         f"Paper arm, {args.batch} parameter sets uniform in the ±15 % box, dt = {dt:g} s, "
         f"T = {T:g} s.",
         "",
@@ -269,8 +294,19 @@ def main(argv=None) -> int:
     for name, B, N, w, c, thr_w, thr_c, note in rows:
         lines.append(f"| {name} | {B} | {N} | {w:.3f} | {c:.3f} | {thr_w:.3g} | {thr_c:.3g} | "
                      f"{note} |")
+    lines += [""]
+    if have_c:
+        cl1 = c_rate[("lanes", 1, True)]
+        cs1 = c_rate[("scalar", 1, True)]
+        lines.append(
+            f"* C kernel vs NumPy backend, same run, robust law, one thread, per CPU-second: "
+            f"lanes **{cl1[1] / np_rate[1]:.0f}x**, scalar {cs1[1] / np_rate[1]:.0f}x "
+            f"(wall, 2-thread lanes vs NumPy: {c_rate[('lanes', 2, True)][0] / np_rate[0]:.0f}x); "
+            f"max difference of the final (e, de) between NumPy and the scalar C kernel on the "
+            f"NumPy rows' {args.batch} x {n_np} run: {np_vs_c:.1e}.  (The fallback warning "
+            f"`KernelUnavailableWarning` quotes 50-80x; issue 10 measured verify of light-payload "
+            f"at 333 s vs 4 s.)")
     lines += [
-        "",
         f"* Best C-kernel (lanes) throughput: **{best_c:.3g} sample-steps/s** wall, "
         f"**{best_c_cpu:.3g} per CPU-second** (one core); target 1e7 on 2 cores.  The wall figure "
         f"is what this shared machine gave during the run (load average above); with both cores "

@@ -50,9 +50,9 @@ addition theorem around the sample instant (Taylor series of the small increment
 round-off); ``kernel="scalar"`` is the one-sample-at-a-time reference.  ``backend="numpy"``: the same
 algorithm vectorised over the batch with NumPy (lambdified fused expressions, closed-form 2x2
 solve).  ``backend="auto"`` uses C when a compiler works, else NumPy with one
-:class:`KernelUnavailableWarning` per process (the reason, and that NumPy is ~80x slower);
-``SimulationResult.backend`` records which ran (``"c-lanes"``, ``"c"`` or ``"numpy"``).  Both give the same numbers
-to round-off (tested).
+:class:`KernelUnavailableWarning` per process (the reason, and that NumPy is 50-80x slower);
+``SimulationResult.backend`` records which ran (``"c-lanes"``, ``"c"`` or ``"numpy"``).  Both give
+the same numbers to round-off (tested).
 
 Metrics (per sample and joint, from the sampled instants ``t_n``; integrals by the trapezoidal
 rule): IAE (paper eq. 36), ISE, ITAE, max|e|, max|de|, max|S|, max|S| on ``t >= tail_start``,
@@ -903,7 +903,8 @@ def _c_source(plant: DynamicsExpressions, nominal: DynamicsExpressions) -> str:
 
 class KernelUnavailableWarning(RuntimeWarning):
     """The C kernel cannot be used (no compiler, compile or load error): the simulator falls back
-    to the NumPy backend (same numbers, about 80x slower).  Issued once per process."""
+    to the NumPy backend (same numbers, 50-80x slower: analysis/bench_simulate.py).  Issued once
+    per process."""
 
 
 class KernelCacheWarning(RuntimeWarning):
@@ -1187,7 +1188,7 @@ def _warn_fallback(reason: str) -> None:
         return
     _FALLBACK_WARNED = True
     warnings.warn(f"rctc: C simulation kernel unavailable ({reason.splitlines()[0][:300]}); using "
-                  "the NumPy backend, about 80x slower (install gcc or set $CC)",
+                  "the NumPy backend, 50-80x slower (install gcc or set $CC)",
                   KernelUnavailableWarning, stacklevel=3)
 
 

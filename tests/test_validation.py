@@ -1,10 +1,15 @@
 """Simulation validation of the certified k* (rctc.validation) on the paper's setup."""
+import tracemalloc
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 
 from rctc.bound import bound_mismatch
-from rctc.problem import Problem
-from rctc.validation import validate_minimal_k
+from rctc.model import planar_arm
+from rctc.problem import Gains, ParameterBox, Problem, Trajectory
+from rctc.simulate import rho_on_trajectory
+from rctc.validation import validate_minimal_k, vertex_cases
 
 
 @pytest.fixture(scope="module")
@@ -37,13 +42,6 @@ def test_empirical_k_below_certified_and_ratio_at_least_one(paper_validation):
 # ------------------------------------------------------------------------------------------------
 # polynomial cost: no 2^n vertex enumeration (issue 10, review finding 12)
 # ------------------------------------------------------------------------------------------------
-import tracemalloc  # noqa: E402
-from types import SimpleNamespace  # noqa: E402
-
-from rctc.model import planar_arm  # noqa: E402
-from rctc.problem import Gains, ParameterBox, Trajectory  # noqa: E402
-from rctc.simulate import rho_on_trajectory  # noqa: E402
-from rctc.validation import vertex_cases  # noqa: E402
 
 
 def _arm4():
