@@ -43,6 +43,7 @@ import argparse
 import base64
 import copy
 import datetime as _dt
+import functools
 import hashlib
 import html
 import io
@@ -61,21 +62,62 @@ from typing import Any, Callable
 import numpy as np
 
 from . import __version__
+from .budgets import DEFAULT_INERTIA_CELLS, DEFAULT_TIME_LIMIT, DEFAULT_WORK_BUDGET
 from .config import (ResolvedConfig, canonical_json, config_from_dict, input_hash, load_config,
                      paper_config, problem_to_dict)
 from .errors import InputError, NumericalError
 
 __all__ = [
-    "SCHEMA_VERSION", "Certificate", "VerifyResult", "certify", "verify_certificate",
-    "render_report", "load_certificate", "certificate_schema", "validate_schema",
-    "add_certify_arguments", "run_certify", "add_verify_arguments", "run_verify",
-    "add_report_arguments", "run_report",
+    "SCHEMA_VERSION", "VERDICTS", "EXIT_CODES", "Certificate", "VerifyResult", "certify",
+    "verify_certificate", "report_checks", "render_report", "load_certificate",
+    "certificate_schema", "validate_schema", "library_versions", "add_certify_arguments",
+    "run_certify", "add_verify_arguments", "run_verify", "add_report_arguments", "run_report",
 ]
 
-SCHEMA_VERSION = "1.0"
+SCHEMA_VERSION = "2.0"
 _MAX_BYTES = 3_000_000
 STEPS = ("model_audit", "inertia", "bound", "simulation")
 _PASS = "passed"
+#: the three outcomes of a certificate, and the exit code of ``rctc certify`` for each
+VERDICTS = ("certified", "not_certified", "inconclusive")
+EXIT_CODES = {"certified": 0, "not_certified": 1, "inconclusive": 4}
+#: the law and condition every certificate is about (constants; the schema pins them)
+LAW = {"name": "robust_ctc_corrected",
+       "formula": "tau = M0(q)(ddq_d - kp e - kv de) + C0 dq + F0 + G0 - k sign(S), "
+                  "S = gamma e + de, gamma = kp/kv",
+       "condition": "k_i >= sup |rho_i| for every joint (componentwise)"}
+INTEGRITY_COVERS = ("canonical JSON of the certificate without timestamp and integrity (a checksum "
+                    "anyone can recompute, not a signature)")
+#: the libraries a result depends on (versions recorded in the certificate; verify warns on a change)
+LIBRARIES = ("python-flint", "sympy", "numpy", "casadi", "cvxpy", "clarabel", "rctc")
+#: the cheap checks of verify (no re-proofs, no simulation): what ``rctc report`` runs first
+CHEAP_CHECKS = ("schema", "integrity", "config", "text", "verdict")
+#: checks whose failure stops verification (nothing later parses or evaluates the config)
+_STRUCTURAL = ("schema", "integrity", "config", "text")
+
+
+def library_versions() -> dict:
+    """Installed versions of :data:`LIBRARIES` (``importlib.metadata``; None if not installed)."""
+    from importlib import metadata
+    out = {}
+    for name in LIBRARIES:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = __version__ if name == "rctc" else None
+    return out
+
+
+def _num(x, nd: int = 6) -> str:
+    """A number for messages: ``15``, ``27.7515``, ``1e+300``."""
+    if x is None:
+        return "n/a"
+    return f"{float(x):.{nd}g}"
+
+
+def _nums(xs, nd: int = 6) -> str:
+    """A list of numbers for messages: ``[15, 15]``."""
+    return "[" + ", ".join(_num(x, nd) for x in xs) + "]"
 
 
 # ----------------------------------------------------------------------------------------------
@@ -193,27 +235,67 @@ class Certificate:
         return cls(copy.deepcopy(d))
 
     def summary_lines(self) -> list[str]:
+        """Console summary; hints only from proven facts (see :func:`_hint`)."""
         d = self.data
         name = d["config"].get("name", "config")
         lines = [f"rctc certify: {name}: {d['verdict'].upper().replace('_', ' ')}"]
         kr, kg = d.get("k_required"), d.get("k_given")
-        if kr is not None:
-            for i, (a, b) in enumerate(zip(kg, kr)):
-                b_s = "n/a" if b is None else f"{b:.6g}"
-                lines.append(f"  joint {i + 1}: k_given = {a:.6g}, k_required = {b_s}")
+        lowers = [jb["lower"] for jb in d["rho"]["per_joint"]] if d.get("rho") else [None] * len(kg)
+        for i, (a, b) in enumerate(zip(kg, kr or [None] * len(kg))):
+            lines.append(f"  joint {i + 1}: k_given = {_num(a)}, k_required = {_num(b)} "
+                         f"(witnessed |rho_{i + 1}| >= {_num(lowers[i])})")
         for s in STEPS:
             st = d["steps"][s]
             lines.append(f"  {s}: {st['status']} - {st['message']}")
         for r in d["reasons"]:
             lines.append(f"  reason: {r}")
-        if kr is not None and all(x is not None for x in kr) and any(a < b for a, b in zip(kg, kr)):
-            up = []
-            for b in kr:   # k_required rounded up to 4 significant digits
-                scale = 10.0 ** (math.floor(math.log10(b)) - 3) if b > 0 else 1.0
-                up.append(float(f"{math.ceil(b / scale * (1 + 1e-12)) * scale:.6g}"))
-            lines.append(f"  hint: the condition needs k_i >= k_required on every joint; try "
-                         f"--set 'gains.k={up}'")
-        return lines
+        hint = _hint(d)
+        if hint:
+            lines.append(f"  hint: {hint}")
+        out = []
+        for ln in lines:              # no line repeats the line above it
+            if not out or out[-1] != ln:
+                out.append(ln)
+        return out
+
+
+def _round_up(x: float) -> float:
+    """``x`` rounded up to 4 significant digits (never below ``x``)."""
+    if not x > 0:
+        return 0.0
+    scale = 10.0 ** (math.floor(math.log10(x)) - 3)
+    y = math.ceil(x / scale * (1 + 1e-12)) * scale
+    y = float(f"{y:.6g}")
+    while y < x:                      # decimal rounding of the printed value must not go below x
+        y = float(f"{y + scale:.6g}")
+    return y
+
+
+def _hint(d: dict) -> str | None:
+    """A suggestion that follows from proven facts only.
+
+    ``not_certified`` because some ``k_i`` is below the witnessed ``L_i`` (the condition provably
+    fails): ``k_i >= U_i`` is certified sufficient on this tube (U is rigorous and the tube does
+    not depend on k), so the hint suggests ``max(k_i, U_i rounded up)``.  ``inconclusive`` (the
+    budget ran out with ``L_i <= k_i < U_i``): a 10x larger work budget, never a gain.
+    """
+    kr, kg = d.get("k_required") or [], d.get("k_given") or []
+    if d["verdict"] == "inconclusive":
+        wb = (d.get("config", {}).get("bound") or {}).get("work_budget", DEFAULT_WORK_BUDGET)
+        return ("the bound's search stopped within its work budget with L_i <= k_i < U_i on some "
+                f"joint (undecided, not a failure of the gains); try --set bound.work_budget={10 * int(wb)}")
+    if d["verdict"] != "not_certified" or not d.get("rho") or len(kr) != len(kg) \
+            or any(x is None for x in kr):
+        return None
+    lowers = [jb["lower"] for jb in d["rho"]["per_joint"]]
+    if not any(a < lo for a, lo in zip(kg, lowers)):
+        return None
+    others = [s for s in STEPS if s != "bound" and d["steps"][s]["status"] not in (_PASS, "skipped")]
+    if others:
+        return None
+    up = [max(float(a), _round_up(b)) for a, b in zip(kg, kr)]
+    return ("k_i >= U_i (the rigorous upper bound) is sufficient on this tube; try "
+            f"--set 'gains.k={_nums(up, 12)}'")
 
 
 def certificate_schema() -> dict:
@@ -222,12 +304,25 @@ def certificate_schema() -> dict:
     return json.loads(text)
 
 
+def _dotted(path) -> str:
+    """``("rho", "per_joint", 0, "upper")`` -> ``rho.per_joint[0].upper``."""
+    out = ""
+    for p in path:
+        out += f"[{p}]" if isinstance(p, int) else (f".{p}" if out else str(p))
+    return out or "<root>"
+
+
 def validate_schema(cert: dict) -> list[str]:
-    """Schema violations of a certificate dict (empty list: valid)."""
+    """Schema violations of a certificate dict (empty list: valid); each names the field
+    (``rho.per_joint[0].upper: ...``)."""
     import jsonschema
     v = jsonschema.Draft202012Validator(certificate_schema())
-    return [f"{'/'.join(map(str, e.absolute_path)) or '<root>'}: {e.message}"
-            for e in sorted(v.iter_errors(cert), key=lambda e: list(map(str, e.absolute_path)))]
+    errs = sorted(v.iter_errors(cert), key=lambda e: [str(x) for x in e.absolute_path])
+    out = []
+    for e in errs:
+        msg = e.message if len(e.message) <= 200 else e.message[:200] + "..."
+        out.append(f"{_dotted(e.absolute_path)}: {msg}")
+    return out
 
 
 # ----------------------------------------------------------------------------------------------
@@ -257,18 +352,34 @@ def _step(status: str, message: str, **data) -> dict:
     return {"status": status, "message": message, **data}
 
 
-def _step_model_audit(problem) -> dict:
+_AUDIT_CHECKS = (("mass_matrix_spd", "symbolic"), ("skew_symmetry", "symbolic"),
+                 ("mass_matrix_spd", "numeric"), ("skew_symmetry", "numeric"),
+                 ("mass_matrix_spd_on_box", "symbolic"))
+
+
+def _audit_message(checks: list) -> str:
+    """The model-audit step message, a function of the recorded checks' names and statuses."""
+    if not checks:
+        return "rctc.properties is not available: model properties not audited"
+    failed = [f"{c['name']} ({c['method']})" for c in checks if c["status"] not in ("proved", "passed")]
+    if not failed:
+        return ("M symmetric positive definite and dM/dt - 2C skew-symmetric (proved symbolically, "
+                "checked at seeded samples)")
+    return f"failed: {', '.join(failed)}"
+
+
+def _step_model_audit(problem) -> tuple[dict, dict]:
+    """(step, unverified notes).  The checks' messages and numbers are informational: verify
+    re-proves the properties with its own derivation, so they go to ``unverified``."""
     try:
         from . import properties as P
     except ImportError:
-        return _step("not_run", "rctc.properties is not available: model properties not audited")
+        return _step("not_run", _audit_message([]), checks=[]), {}
     m = problem.manipulator
     results = [P.prove_mass_matrix_spd(m), P.prove_skew_symmetry(m),
                P.check_mass_matrix_spd(m, box=problem.box, n_samples=200, rng=0),
                P.check_skew_symmetry(m, n_samples=200, rng=0)]
-    checks = [_plain(r.to_dict()) for r in results]
-    for c in checks:
-        c.pop("residual", None)
+    full = [_plain(r.to_dict()) for r in results]
     # positivity over the whole box: every m_i > 0 and (lc_i > 0 or I_i > 0) at the box's lower ends
     box = problem.box
     names = box.names
@@ -276,50 +387,116 @@ def _step_model_audit(problem) -> dict:
     bad = [i for i in range(1, m.n + 1)
            if not (lo_full[names.index(f"m{i}")] > 0 and (lo_full[names.index(f"lc{i}")] > 0
                                                         or lo_full[names.index(f"I{i}")] > 0))]
-    checks.append({"name": "mass_matrix_spd_on_box", "status": "proved" if not bad else "failed",
-                   "method": "symbolic",
-                   "message": ("every box point has m_i > 0 and lc_i > 0 or I_i > 0, so the "
-                               "energy form dq^T M dq is positive definite on the whole box")
-                   if not bad else f"links {bad} can have zero mass or zero lc and I in the box"})
+    full.append({"name": "mass_matrix_spd_on_box", "status": "proved" if not bad else "failed",
+                 "method": "symbolic",
+                 "message": ("every box point has m_i > 0 and lc_i > 0 or I_i > 0, so the "
+                             "energy form dq^T M dq is positive definite on the whole box")
+                 if not bad else f"links {bad} can have zero mass or zero lc and I in the box"})
+    checks = [{"name": c["name"], "method": c["method"], "status": c["status"]} for c in full]
+    notes = [{k: v for k, v in c.items() if k not in ("name", "method", "status", "residual")}
+             for c in full]
     ok = all(c["status"] in ("proved", "passed") for c in checks)
-    failed = [c["name"] + f" ({c['method']})" for c in checks if c["status"] not in ("proved", "passed")]
-    return _step(_PASS if ok else "failed",
-                 "M symmetric positive definite and dM/dt - 2C skew-symmetric (proved symbolically, "
-                 "checked at seeded samples)" if ok else f"failed: {', '.join(failed)}",
-                 checks=checks)
+    return _step(_PASS if ok else "failed", _audit_message(checks), checks=checks), {"checks": notes}
+
+
+_INERTIA_KEEP = ("status", "mu_min", "mu_max", "nominal_only", "witness_min", "witness_max")
+
+
+def _inertia_message(true: dict | None, nom: dict | None) -> str:
+    """The inertia step message, a function of the recorded inertia results."""
+    if true is None or nom is None:
+        return "rctc.lmi is not available: inertia bounds not certified"
+    if _inertia_ok(true, nom):
+        return (f"mu_min(M) = {_num(true['mu_min'])}, mu_max(M) = {_num(true['mu_max'])} over the "
+                f"box; mu_min(M0) = {_num(nom['mu_min'])}, mu_max(M0) = {_num(nom['mu_max'])}")
+    return (f"not certified: true M {true['status']} (mu_min = {_num(true['mu_min'])}), nominal M0 "
+            f"{nom['status']} (mu_min = {_num(nom['mu_min'])}); see unverified.lmi for the solver's notes")
+
+
+def _inertia_ok(true: dict, nom: dict) -> bool:
+    return (true["status"] == "certified" and nom["status"] == "certified"
+            and true["mu_min"] is not None and nom["mu_min"] is not None
+            and true["mu_min"] > 0 and nom["mu_min"] > 0)
 
 
 def _step_inertia(problem) -> tuple[dict, Any, Any]:
     try:
         from .lmi import inertia_bounds
     except ImportError:
-        return _step("not_run", "rctc.lmi is not available: inertia bounds not certified"), None, None
+        return _step("not_run", _inertia_message(None, None)), None, None
     true = inertia_bounds(problem.manipulator, problem.box)
     nom = inertia_bounds(problem.manipulator, problem.box, nominal_only=True)
-    ok = true.status == "certified" and nom.status == "certified" and true.mu_min > 0 and nom.mu_min > 0
-    msg = (f"mu_min(M) = {true.mu_min:.6g}, mu_max(M) = {true.mu_max:.6g} over the box; "
-           f"mu_min(M0) = {nom.mu_min:.6g}, mu_max(M0) = {nom.mu_max:.6g}")
-    if not ok:
-        msg = f"true: {true.status} ({true.message}); nominal: {nom.status} ({nom.message})"
-    return _step(_PASS if ok else "failed", msg), true, nom
+    for r, what in ((true, "true M"), (nom, "nominal M0")):
+        for nm in ("mu_min", "mu_max"):
+            v = getattr(r, nm)
+            if v is None or not math.isfinite(float(v)):
+                raise NumericalError(f"inertia bounds of the {what}: {nm} = {v!r} is not finite")
+    td, nd = _plain(true.to_dict()), _plain(nom.to_dict())
+    ok = _inertia_ok(td, nd)
+    return _step(_PASS if ok else "failed", _inertia_message(td, nd)), true, nom
+
+
+_BOUND_STEP = {"certified": _PASS, "not_certified": "failed", "inconclusive": "inconclusive"}
+
+
+def _bound_message(d: dict) -> str:
+    """The bound step message, a function of the recorded numbers (bound status, k, U, L)."""
+    b = d.get("bound")
+    if b is None or d.get("rho") is None:
+        return "rctc.bound is not available: the mismatch is not bounded"
+    k, U = d["k_given"], d["k_required"]
+    L = [jb["lower"] for jb in d["rho"]["per_joint"]]
+    head = (f"certified sup|rho_i| <= U = {_nums(U)}, witnessed >= L = {_nums(L)}; "
+            f"k = {_nums(k)}")
+    st = b["status"]
+    if st == "certified":
+        return head + ": k_i >= U_i on every joint"
+    if st == "inconclusive":
+        und = [i + 1 for i in range(len(k)) if L[i] <= k[i] < U[i]]
+        return (head + f": undecided on joint(s) {', '.join(map(str, und))} (L_i <= k_i < U_i) "
+                f"within the work budget of {b.get('work_budget')} boxes per objective")
+    bad = [i + 1 for i in range(len(k)) if k[i] < L[i]]
+    if bad:
+        return head + f": k_i < L_i (an attained |rho_i|) on joint(s) {', '.join(map(str, bad))}"
+    return head + ": not certified (the tube is not invariant; see unverified.tube_reason)"
 
 
 def _step_bound(problem, settings: dict, inertia) -> tuple[dict, Any]:
     try:
         from .bound import bound_mismatch
     except ImportError:
-        return _step("not_run", "rctc.bound is not available: the mismatch is not bounded"), None
+        return _step("not_run", _bound_message({})), None
     # only certified inertia bounds may enter the tube (else the bound engine derives its own)
     inert = None if inertia is None or inertia.status != "certified" else \
         (float(inertia.mu_min), float(inertia.mu_max))
-    res = bound_mismatch(problem, rel_gap=settings["rel_gap"], time_budget=settings["time_budget"],
+    res = bound_mismatch(problem, rel_gap=settings["rel_gap"],
+                         work_budget=int(settings.get("work_budget", DEFAULT_WORK_BUDGET)),
+                         time_limit=float(settings.get("time_limit", DEFAULT_TIME_LIMIT)),
                          inertia=inert, rng=np.random.default_rng(settings["seed"]))
-    ok = res.status == "certified"
-    return _step(_PASS if ok else "failed", res.message), res
+    if res.status not in VERDICTS:
+        raise NumericalError(f"bound: unknown status {res.status!r}")
+    vals = [j.upper for j in res.per_joint] + [j.lower for j in res.per_joint] \
+        + [res.two_norm.upper, res.two_norm.lower, res.inf_norm.upper, res.inf_norm.lower]
+    if not all(v is not None and math.isfinite(float(v)) for v in vals):
+        raise NumericalError(f"bound: a non-finite bound {vals!r} (numerical failure, not a verdict)")
+    return _step(_BOUND_STEP[res.status], ""), res
+
+
+def _vertex_sample(box, max_vertices: int, seed: int) -> tuple[np.ndarray, int | None]:
+    """Box vertices for the simulation (:func:`rctc.validation.vertex_cases`): all of them when
+    ``2^n_unc <= max_vertices``, else a deterministic sample (seeded; ``2^n_unc`` is never
+    enumerated).  Returns ``(vertices, total)`` with ``total = 2^n_unc`` if sampled, else None."""
+    from .validation import vertex_cases
+    X, info = vertex_cases(box, max_vertices=int(max_vertices), seed=int(seed))
+    return np.asarray(X, dtype=float), (int(info["total"]) if info["sampled"] else None)
 
 
 def _case_thetas(problem, bound_res, sim: dict):
-    """Worst-case parameter sets: the bound's witnesses, then box vertices, then random samples."""
+    """Worst-case parameter sets: the bound's witnesses, then box vertices (all, or a deterministic
+    sample when there are more than ``max_vertices``), then random samples.
+
+    Returns ``(thetas, labels, vertex_total)``; ``vertex_total`` is ``2^n_unc`` when the vertices
+    are a sample (evidence only), else None."""
     box = problem.box
     names = box.names
     cases, labels = [], []
@@ -331,10 +508,7 @@ def _case_thetas(problem, bound_res, sim: dict):
         if tw:
             cases.append([tw["theta"][nm] for nm in names])
             labels.append("witness two-norm")
-    V = box.vertices() if box.n_uncertain <= 20 else np.zeros((0, box.n_uncertain))
-    if len(V) > sim["max_vertices"]:
-        rng = np.random.default_rng(sim["seed"])
-        V = V[np.sort(rng.choice(len(V), sim["max_vertices"], replace=False))]
+    V, total = _vertex_sample(box, int(sim["max_vertices"]), int(sim["seed"]))
     for j, v in enumerate(V):
         cases.append(box.full(v).tolist())
         labels.append(f"vertex {j}")
@@ -346,18 +520,28 @@ def _case_thetas(problem, bound_res, sim: dict):
     if not cases:
         cases.append(box.nominal.tolist())
         labels.append("nominal")
-    return np.array(cases, dtype=float), labels
+    return np.array(cases, dtype=float), labels, total
+
+
+def _disturbance_desc(kind: str, d) -> str:
+    """Description of the simulated disturbance (a function of the config)."""
+    d = [float(x) for x in d]
+    if kind == "none" or not any(x > 0 for x in d):
+        return "none"
+    if kind == "worst_case":
+        return f"worst case: tau_d,i = d_i sign(rho0_i), d = {_nums(d)}"
+    return f"d_i sin(t), d = {_nums(d)}"
 
 
 def _disturbance(problem, kind: str):
     from .simulate import Disturbance
     d = np.asarray(problem.disturbance_bound, dtype=float)
-    if kind == "none" or not np.any(d > 0):
-        return None, "none"
+    desc = _disturbance_desc(kind, d)
+    if desc == "none":
+        return None, desc
     if kind == "worst_case":
-        return Disturbance.worst_case(d), f"worst case: tau_d,i = d_i sign(rho0_i), d = {d.tolist()}"
-    return (Disturbance.function(lambda t: np.sin(np.asarray(t, float))[..., None] * d,
-                                 f"d_i sin(t), d = {d.tolist()}"), f"d_i sin(t), d = {d.tolist()}")
+        return Disturbance.worst_case(d), desc
+    return Disturbance.function(lambda t: np.sin(np.asarray(t, float))[..., None] * d, desc), desc
 
 
 def _downsample(t, arr, max_points=400):
@@ -365,14 +549,77 @@ def _downsample(t, arr, max_points=400):
     return t[::step], arr[::step]
 
 
-def _step_simulation(problem, sim: dict, bound_res, inertia) -> dict:
+_SIM_SKIPPED = "simulation validation disabled in the config (simulation.enabled = false)"
+_SIM_NOT_RUN = "rctc.simulate is not available: no simulation validation"
+
+
+def _sim_message(sim: dict, bound_status: str | None) -> str:
+    """The simulation step message, a function of the recorded simulation section (summary,
+    settings, case kinds, vertex sample, minimal_k) and the bound's status.  Claims only what the
+    runs showed: nothing about runs in the tube when no run stayed in it."""
+    st, sm = sim["settings"], sim["summary"]
+    N = sm["cases"]
+    head = (f"{N} closed-loop runs ({', '.join(sim['case_kinds'])}), t_final = {_num(st['t_final'])} s, "
+            f"dt = {_num(st['dt'])} s ({st['control_update']} control update), disturbance "
+            f"{st['disturbance']}")
+    parts = [head]
+    vs = sim.get("vertex_sample")
+    if vs:
+        parts.append(f"the vertices are a deterministic sample of {vs['sampled']} of the "
+                     f"{vs['total']} box vertices (evidence only)")
+    mk = sim.get("minimal_k")
+    problems = []
+    if mk is not None and mk["status"] == "failed":
+        problems.append("the certified k* did not keep S = 0 in simulation (see simulation.minimal_k)")
+    if sm["diverged"] == N:
+        problems.append(f"all {N} runs diverged")
+    else:
+        if sm["diverged"]:
+            problems.append(f"{sm['diverged']} of {N} runs diverged")
+        if sm["sliding_lost"]:
+            problems.append(f"sliding (|S_i| <= s_tol in the second half) lost in {sm['sliding_lost']} "
+                            f"of {N} runs")
+        if sm["rho_above_bound"]:
+            problems.append(f"|rho_i| exceeds the certified bound by more than "
+                            f"{_num(st['rho_tolerance'])} (relative) along {sm['rho_above_bound']} of "
+                            f"the {sm['in_tube']} runs that stayed in the tube (max ratio "
+                            f"{_num(sm['max_rho_over_upper_in_tube'], 4)})")
+    passed = not problems
+    if passed:
+        parts.append("no divergence, sliding kept")
+    else:
+        parts.append("; ".join(problems))
+    if sm["diverged"] < N and sm.get("max_rho_over_upper") is not None:
+        it = sm["in_tube"]
+        if it == 0:
+            parts.append("no run stayed in the tube, so |rho| was not compared with U")
+        elif not sm["rho_above_bound"]:
+            parts.append(f"|rho| within U on the {it} of {N} runs that stayed in the tube"
+                         if it < N else f"|rho| within U on all {N} runs (all stayed in the tube)")
+    if bound_status not in (None, "certified") and not passed:
+        parts.append("expected, since k is not certified")
+    if mk is not None and mk["status"] == "passed":
+        parts.append(f"at k = k* the law kept the certified behaviour on all {mk['n_cases']} worst cases "
+                     f"(dt = {_num(mk['dt'])} s), k_emp = {_num(mk['k_emp'], 4)}, conservatism "
+                     f"k*/k_emp = {_num(mk['conservatism'], 4)}")
+    return "; ".join(parts)
+
+
+def _sim_passed(sim: dict) -> bool:
+    sm, mk = sim["summary"], sim.get("minimal_k")
+    return (sm["diverged"] == 0 and sm["sliding_lost"] == 0 and sm["rho_above_bound"] == 0
+            and (mk is None or mk["status"] != "failed"))
+
+
+def _step_simulation(problem, sim: dict, bound_res, inertia) -> tuple[dict, dict]:
+    """(simulation section incl. status and message, unverified notes)."""
     if not sim["enabled"]:
-        return _step("skipped", "simulation validation disabled in the config (simulation.enabled = false)")
+        return {"status": "skipped", "message": _SIM_SKIPPED}, {}
     try:
         from .simulate import default_s_tolerance, simulate
     except ImportError:
-        return _step("not_run", "rctc.simulate is not available: no simulation validation")
-    thetas, labels = _case_thetas(problem, bound_res, sim)
+        return {"status": "not_run", "message": _SIM_NOT_RUN}, {}
+    thetas, labels, v_total = _case_thetas(problem, bound_res, sim)
     n = problem.n
     dist, dist_desc = _disturbance(problem, sim["disturbance"])
     e0, de0 = np.asarray(problem.e0, float), np.asarray(problem.de0, float)
@@ -404,7 +651,7 @@ def _step_simulation(problem, sim: dict, bound_res, inertia) -> dict:
     # U bounds rho only inside the tube; a sampled-time run may leave it by chattering (O(dt)), so
     # the comparison with U is made on the runs whose state stayed inside the tube
     if bound_res is not None:
-        in_tube = (np.all(np.asarray(res.max_abs_e) <= bound_res.tube.e_max, axis=1)
+        in_tube = (ok_run & np.all(np.asarray(res.max_abs_e) <= bound_res.tube.e_max, axis=1)
                    & np.all(np.asarray(res.max_abs_de) <= bound_res.tube.de_max, axis=1))
     else:
         in_tube = np.zeros(len(th_all), bool)
@@ -415,7 +662,7 @@ def _step_simulation(problem, sim: dict, bound_res, inertia) -> dict:
         if labels_all[b].startswith("witness") or not (ok_run[b] and kept[b] and rho_ok[b]) \
                 or b == worst:
             if len(cases) < 64:
-                cases.append({"label": labels_all[b], "status": str(res.status[b]),
+                cases.append({"index": b, "label": labels_all[b], "status": str(res.status[b]),
                               "max_abs_e": res.max_abs_e[b], "max_abs_de": res.max_abs_de[b],
                               "max_abs_S": res.max_abs_S[b], "max_abs_S_tail": res.max_abs_S_tail[b],
                               "max_abs_rho": res.max_abs_rho[b], "iae": res.iae[b],
@@ -448,39 +695,17 @@ def _step_simulation(problem, sim: dict, bound_res, inertia) -> dict:
         "max_iae": np.max(np.asarray(res.iae), axis=0),
     }
     minimal_k = _minimal_k(problem, bound_res, sim)
-    passed = bool(np.all(ok_run) and np.all(kept) and np.all(rho_ok)
-                  and (minimal_k is None or minimal_k["status"] != "failed"))
-    problems = []
-    if minimal_k is not None and minimal_k["status"] == "failed":
-        problems.append(f"the certified k* did not keep S = 0 in simulation: {minimal_k['message']}")
-    if not np.all(ok_run):
-        problems.append(f"{summary['diverged']} of {len(th_all)} runs diverged")
-    if not np.all(kept):
-        problems.append(f"sliding (|S_i| <= s_tol in the second half) lost in {summary['sliding_lost']} "
-                        f"of {len(th_all)} runs")
-    if not np.all(rho_ok):
-        problems.append(f"|rho_i| along {summary['rho_above_bound']} runs that stayed in the tube exceeds "
-                        f"the certified bound by more than {tol:g} "
-                        f"(max ratio {summary['max_rho_over_upper_in_tube']:.4g})")
-    tube_note = (f"; |rho| compared with U on the {summary['in_tube']} runs that stayed in the tube"
-                 + (f" ({len(th_all) - summary['in_tube']} left it"
-                    + (" by sampled-time chattering" if bound_res is not None and bound_res.certified
-                       else "") + ")" if summary["in_tube"] < len(th_all) else ""))
-    if bound_res is not None and not bound_res.certified and not passed:
-        tube_note += "; expected, since k < k_required"
-    msg = (f"{len(th_all)} closed-loop runs ({', '.join(sorted(set(l.split(' ')[0] for l in labels)))}), "
-           f"t_final = {t_final:g} s, dt = {sim['dt']:g} s ({cu} control update), disturbance {dist_desc}: "
-           + ("no divergence, sliding kept, |rho| within the bound" if passed else "; ".join(problems))
-           + tube_note)
-    if minimal_k is not None and minimal_k["status"] == "passed":
-        msg += (f"; at k = k* the law kept the certified behaviour on all {minimal_k['n_cases']} worst cases "
-                f"(dt = {minimal_k['dt']:g} s), k_emp = {minimal_k['k_emp']:.4g}, conservatism "
-                f"k*/k_emp = {minimal_k['conservatism']:.3f}")
-    return _step(_PASS if passed else "failed", msg,
-                 settings={"t_final": t_final, "dt": sim["dt"], "disturbance": dist_desc,
-                           "s_tol": s_tol, "rho_tolerance": tol, "backend": res.backend,
-                           "control_update": res.control_update},
-                 summary=summary, cases=cases, traces=traces, minimal_k=minimal_k)
+    kinds = sorted(set(lab.split(" ")[0] for lab in labels))
+    section = _plain({
+        "settings": {"t_final": t_final, "dt": sim["dt"], "disturbance": dist_desc, "s_tol": s_tol,
+                     "rho_tolerance": tol, "control_update": res.control_update},
+        "summary": summary, "cases": cases, "traces": traces, "minimal_k": minimal_k,
+        "case_kinds": kinds,
+        "vertex_sample": None if v_total is None else {"sampled": int(min(sim["max_vertices"], v_total)),
+                                                       "total": str(v_total)}})
+    section["status"] = _PASS if _sim_passed(section) else "failed"
+    section["message"] = _sim_message(section, None if bound_res is None else bound_res.status)
+    return section, {"backend": res.backend}
 
 
 MINIMAL_K_DT = 1e-4  # step of the k* / k_emp validation runs [s] (sampled-and-held switching law)
@@ -493,7 +718,8 @@ def _minimal_k(problem, bound_res, sim: dict) -> dict | None:
         return None
     from .validation import validate_minimal_k
     dt = min(float(sim["dt"]), MINIMAL_K_DT)
-    return validate_minimal_k(problem, bound_res, dt=dt).to_dict()
+    return validate_minimal_k(problem, bound_res, dt=dt, max_vertices=int(sim["max_vertices"]),
+                              seed=int(sim["seed"])).to_dict()
 
 
 # ----------------------------------------------------------------------------------------------
@@ -568,43 +794,64 @@ def certify(problem_or_config, *, settings: dict | None = None, out_dir: str | P
         prog(name, i, total, st["status"])
         return out
 
-    audit = run(1, "model_audit", lambda: _step_model_audit(problem))
+    audit, audit_notes = run(1, "model_audit", lambda: _step_model_audit(problem))
     inertia_step, inertia_true, inertia_nom = run(2, "inertia", lambda: _step_inertia(problem))
     bound_step, bres = run(3, "bound", lambda: _step_bound(problem, resolved["bound"], inertia_true))
-    sim_step = run(4, "simulation", lambda: _step_simulation(problem, resolved["simulation"], bres,
-                                                             inertia_true))
+    sim_section, sim_notes = run(4, "simulation", lambda: _step_simulation(
+        problem, resolved["simulation"], bres, inertia_true))
     n = problem.n
     k_given = problem.gains.k_vector(n)
+    unverified: dict = {
+        "description": ("informational text and numbers that rctc verify does NOT re-check (solver "
+                        "notes, messages of the bound engine and the LMI module, numbers of the "
+                        "seeded model checks, the simulation backend); never evidence"),
+        "model_audit": audit_notes, "simulation": sim_notes}
     data: dict = {
         "schema_version": SCHEMA_VERSION,
         "rctc_version": __version__,
+        "libraries": library_versions(),
         "timestamp": _timestamp(),
         "input_hash": input_hash(resolved),
         "config": resolved,
-        "law": {"name": "robust_ctc_corrected",
-                "formula": "tau = M0(q)(ddq_d - kp e - kv de) + C0 dq + F0 + G0 - k sign(S), "
-                           "S = gamma e + de, gamma = kp/kv",
-                "condition": "k_i >= sup |rho_i| for every joint (componentwise)"},
+        "law": dict(LAW),
         "k_given": k_given,
     }
-    steps = {"model_audit": audit, "inertia": inertia_step, "bound": bound_step,
-             "simulation": {k: v for k, v in sim_step.items() if k in ("status", "message")}}
-    data["steps"] = {k: {"status": v["status"], "message": v["message"]} for k, v in steps.items()}
+    data["steps"] = {"model_audit": {"status": audit["status"], "message": audit["message"]},
+                     "inertia": inertia_step, "bound": {"status": bound_step["status"], "message": ""},
+                     "simulation": {"status": sim_section["status"], "message": sim_section["message"]}}
     data["model_audit"] = {"checks": audit.get("checks", [])}
-    data["lmi"] = {
-        "inertia_true": None if inertia_true is None else inertia_true.to_dict(),
-        "inertia_nominal": None if inertia_nom is None else inertia_nom.to_dict(),
-        "decay": _decay(problem, bres, inertia_true, inertia_nom),
-    }
+    lmi_notes = {}
+    lmi = {}
+    for key, r in (("inertia_true", inertia_true), ("inertia_nominal", inertia_nom)):
+        if r is None:
+            lmi[key] = None
+            continue
+        rd = _plain(r.to_dict())
+        lmi[key] = {k: rd[k] for k in _INERTIA_KEEP if k in rd}
+        lmi_notes[key] = {k: v for k, v in rd.items() if k not in _INERTIA_KEEP}
+    dec = _decay(problem, bres, inertia_true, inertia_nom)
+    if dec is not None:
+        dec = _plain(dec)
+        lmi_notes["decay"] = {k: v for k, v in dec.items() if k not in _DECAY_KEEP}
+        dec = {k: dec[k] for k in _DECAY_KEEP if k in dec}
+    lmi["decay"] = dec
+    data["lmi"] = lmi
+    unverified["lmi"] = lmi_notes
     if bres is not None:
-        bd = bres.to_dict(include_partition=True)
+        bd = _plain(bres.to_dict(include_partition=True))
         data["rho"] = bd["rho"]
         data["k_required"] = bd["k_required"]
         data["k_scalar_required"] = bd["k_scalar_required"]
+        unverified["tube_reason"] = bd["tube"].pop("reason", "")
         data["tube"] = bd["tube"]
-        data["partition"] = bd["partition"]
-        data["bound"] = {"status": bd["status"], "message": bd["message"], "reasons": bd["reasons"],
-                         "rel_gap_target": resolved["bound"]["rel_gap"]}
+        part = bd["partition"]
+        if isinstance(part, dict) and isinstance(part.get("tube"), dict):
+            part["tube"].pop("reason", None)
+        data["partition"] = part
+        data["bound"] = {"status": bd["status"], "rel_gap_target": resolved["bound"]["rel_gap"],
+                         "work_budget": int(resolved["bound"].get("work_budget", DEFAULT_WORK_BUDGET))}
+        unverified["bound"] = {"message": bd["message"], "reasons": bd["reasons"],
+                               "stats": bd.get("stats", {})}
         kr = np.asarray(bres.k_required, dtype=float)
         data["margins"] = {"absolute": k_given - kr, "relative": (k_given - kr) / kr,
                            "satisfied": [bool(a >= b) for a, b in zip(k_given, kr)]}
@@ -616,18 +863,15 @@ def certify(problem_or_config, *, settings: dict | None = None, out_dir: str | P
         data["partition"] = None
         data["bound"] = None
         data["margins"] = None
-    data["simulation"] = {k: v for k, v in sim_step.items() if k not in ("status", "message")}
-    data["simulation"]["status"] = sim_step["status"]
-    reasons = _verdict_reasons(data)
-    data["verdict"] = "certified" if not reasons else "not_certified"
-    data["reasons"] = reasons
+    data["simulation"] = {k: v for k, v in sim_section.items() if k != "message"}
     data = _plain(data)
+    data["steps"]["bound"]["message"] = _bound_message(data)
+    data["verdict"], data["reasons"] = _verdict(data)
+    data["unverified"] = _plain(unverified)
     if len(canonical_json(data)) > _MAX_BYTES:   # keep the file well under 5 MB: traces go first
         data["simulation"].pop("traces", None)
-        data["simulation"]["cases"] = data["simulation"].get("cases", [])[:8]
-        data["simulation"]["note"] = "traces dropped to keep the certificate small"
-    data["integrity"] = {"algorithm": "sha256", "digest": _digest(data),
-                         "covers": "canonical JSON of the certificate without timestamp and integrity"}
+        data["unverified"]["simulation"]["note"] = "traces dropped to keep the certificate small"
+    data["integrity"] = {"algorithm": "sha256", "digest": _digest(data), "covers": INTEGRITY_COVERS}
     cert = Certificate(data)
     if out_dir is not None:
         write_outputs(cert, out_dir)
@@ -656,26 +900,51 @@ def _decay(problem, bres, inertia_true, inertia_nom) -> dict | None:
                        inertia_nominal=inertia_nom).to_dict()
 
 
-def _verdict_reasons(d: dict) -> list[str]:
-    """Reasons against certification (empty = certified): the verdict logic, shared by certify and
-    re-implemented in :func:`verify_certificate`."""
-    reasons = []
+_DECAY_KEEP = ("status", "rate_V", "rate_S", "eta", "reaching_time", "gamma", "time_constant_e",
+               "time_to_5_percent", "S0", "mu_max_true", "mu_min_true", "mu_min_nominal", "margins")
+
+
+def _verdict(d: dict) -> tuple[str, list[str]]:
+    """``(verdict, reasons)`` from the recorded numbers: shared by certify and re-derived by
+    :func:`verify_certificate` (and ``rctc report``).
+
+    * ``certified``: every step passed (simulation may be skipped) and ``k_i >= U_i`` per joint;
+    * ``not_certified``: the condition provably fails -- some ``k_i < L_i`` (an attained
+      ``|rho_i|``), the tube fails although ``k >= U``, no bound at all, or a step failed/not run;
+    * ``inconclusive``: nothing fails but ``L_i <= k_i < U_i`` on some joint (the search's work
+      budget ran out inside the gap).
+    """
+    proven, undecided = [], []
+    kg = d["k_given"]
     kr = d.get("k_required") or []
-    for i, (kg, k_req) in enumerate(zip(d["k_given"], kr)):
-        if k_req is None:
-            reasons.append(f"joint {i + 1}: no certified k_required")
-        elif not kg >= k_req:
-            reasons.append(f"joint {i + 1}: k_given = {kg:.6g} < k_required = {k_req:.6g}")
-    tube = d.get("tube")
-    if tube is not None and not tube.get("invariant", False):
-        reasons.append(f"tube not invariant: {tube.get('reason', '')}")
-    for s in STEPS:
-        st = d["steps"][s]
-        if st["status"] == "skipped" and s == "simulation":
+    rho = d.get("rho")
+    lowers = [jb["lower"] for jb in rho["per_joint"]] if rho else []
+    if len(kr) != len(kg) or (rho is not None and len(lowers) != len(kg)):
+        proven.append(f"k_required has {len(kr)} entries and rho {len(lowers)} joints for "
+                      f"{len(kg)} gains")
+    for i, (k, U) in enumerate(zip(kg, kr)):
+        L = lowers[i] if i < len(lowers) else None
+        if U is None:
+            proven.append(f"joint {i + 1}: no certified bound on sup|rho_{i + 1}|")
+        elif k >= U:
             continue
-        if st["status"] != _PASS:
-            reasons.append(f"{s}: {st['status']}: {st['message']}")
-    return reasons
+        elif L is not None and k < L:
+            proven.append(f"joint {i + 1}: k_given = {_num(k)} < L = {_num(L)} = |rho_{i + 1}| "
+                          "attained at the witness (the condition k_i >= sup|rho_i| fails)")
+        else:
+            undecided.append(f"joint {i + 1}: L = {_num(L)} <= k_given = {_num(k)} < U = {_num(U)} "
+                             "(undecided within the bound's gap)")
+    tube = d.get("tube")
+    if tube is not None and not tube.get("invariant", False) and not proven and not undecided:
+        proven.append("the error tube is not invariant although k_i >= U_i (see unverified.tube_reason)")
+    for s in STEPS:
+        st = d["steps"][s]["status"]
+        if s == "bound" or st == _PASS or (s == "simulation" and st == "skipped"):
+            continue
+        proven.append(f"{s} step {st} (see steps.{s}.message)")
+    reasons = proven + undecided
+    verdict = "not_certified" if proven else ("inconclusive" if undecided else "certified")
+    return verdict, reasons
 
 
 def write_outputs(cert: Certificate, out_dir: str | Path, *,
@@ -720,13 +989,18 @@ class VerifyResult:
     Attributes
     ----------
     valid : bool
-        True iff every check passed.
+        True iff every check passed (and all checks were run).
     checks : list of dict
-        ``{"name", "passed", "message"}`` per check, in the order run.
+        ``{"name", "passed", "message", "run"}`` per check, in order.  After a structural failure
+        (schema, integrity, config, text) the later checks are listed with ``run = False`` and the
+        message ``"not run: <first failure>"``.
+    warnings : list of str
+        Not failures: e.g. library versions that differ from the recorded ones.
     """
 
     valid: bool
     checks: list = field(default_factory=list)
+    warnings: list = field(default_factory=list)
 
     @property
     def status(self) -> str:
@@ -737,13 +1011,20 @@ class VerifyResult:
         return [c for c in self.checks if not c["passed"]]
 
     @property
+    def first_failure(self) -> dict | None:
+        f = [c for c in self.checks if not c["passed"] and c.get("run", True)]
+        return f[0] if f else None
+
+    @property
     def message(self) -> str:
         if self.valid:
             return f"valid: all {len(self.checks)} checks passed"
-        return "invalid: " + "; ".join(f"{c['name']}: {c['message']}" for c in self.failures)
+        return "invalid: " + "; ".join(f"{c['name']}: {c['message']}" for c in self.failures
+                                       if c.get("run", True))
 
     def to_dict(self) -> dict:
-        return {"status": self.status, "valid": self.valid, "checks": list(self.checks)}
+        return {"status": self.status, "valid": self.valid, "checks": list(self.checks),
+                "warnings": list(self.warnings)}
 
 
 class _Fail(Exception):
@@ -753,9 +1034,14 @@ class _Fail(Exception):
 def _close(a, b, rtol=1e-9, atol=1e-12) -> bool:
     if a is None or b is None:
         return a is None and b is None
-    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    try:
+        a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    except (TypeError, ValueError):
+        return False
+    if a.shape != b.shape or not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
+        return False
     tol = atol + rtol * np.maximum(np.abs(a), np.abs(b))
-    return a.shape == b.shape and bool(np.all(np.abs(a - b) <= tol))
+    return bool(np.all(np.abs(a - b) <= tol))
 
 
 def _need(cond: bool, msg: str) -> None:
@@ -763,167 +1049,411 @@ def _need(cond: bool, msg: str) -> None:
         raise _Fail(msg)
 
 
+def _short(x, n: int = 60) -> str:
+    r = repr(x)
+    return r if len(r) <= n else r[:n] + "..."
+
+
+def _first_diff(rec, new, path: str, rtol: float = 1e-9, atol: float = 1e-12) -> str | None:
+    """The first field (dotted path) where ``rec`` and ``new`` differ (numbers: relative
+    tolerance ``rtol``; lists must have equal lengths; dicts equal keys), else None."""
+    if isinstance(new, bool) or isinstance(rec, bool):
+        return None if rec is new or (type(rec) is type(new) and rec == new) else \
+            f"{path}: recorded {_short(rec)}, recomputed {_short(new)}"
+    if isinstance(new, (int, float)) and isinstance(rec, (int, float)):
+        return None if _close(rec, new, rtol=rtol, atol=atol) else \
+            f"{path}: recorded {_short(rec)}, recomputed {_short(new)}"
+    if isinstance(new, dict) and isinstance(rec, dict):
+        if set(new) != set(rec):
+            extra = sorted(set(rec) - set(new)) + sorted(set(new) - set(rec))
+            return f"{path}.{extra[0]}: present in only one of recorded / recomputed"
+        for k in sorted(new):
+            r = _first_diff(rec[k], new[k], f"{path}.{k}", rtol, atol)
+            if r:
+                return r
+        return None
+    if isinstance(new, list) and isinstance(rec, list):
+        if len(new) != len(rec):
+            return f"{path}: {len(rec)} entries recorded, {len(new)} recomputed"
+        for i, (a, b) in enumerate(zip(rec, new)):
+            r = _first_diff(a, b, f"{path}[{i}]", rtol, atol)
+            if r:
+                return r
+        return None
+    return None if rec == new else f"{path}: recorded {_short(rec)}, recomputed {_short(new)}"
+
+
+@functools.lru_cache(maxsize=32)
+def _traj_funcs(q_d: tuple):
+    """``t -> (q_d, dq_d, ddq_d)`` from the config's strings via the safe parser
+    (:func:`rctc.expr.parse_expression`; nothing in a certificate is evaluated as code)."""
+    import sympy as sp
+    from .expr import T, parse_expression
+    ex = [parse_expression(s, field=f"config.trajectory.q_d[{i}]") for i, s in enumerate(q_d)]
+    d1 = [sp.diff(e, T) for e in ex]
+    d2 = [sp.diff(e, T, 2) for e in ex]
+    return sp.lambdify(T, [ex, d1, d2], "math")
+
+
+def _bres_from_cert(cert: dict):
+    """The recorded bound result as the attribute view the simulation validation reads."""
+    from types import SimpleNamespace as NS
+    if cert.get("rho") is None:
+        return None
+    rho = cert["rho"]
+    return NS(per_joint=[NS(witness=jb["witness"]) for jb in rho["per_joint"]],
+              two_norm=NS(witness=rho["two_norm"]["witness"]),
+              k_required=np.asarray(cert["k_required"], float),
+              k_scalar_required=float(cert["k_scalar_required"]),
+              tube=NS(e_max=np.asarray(cert["tube"]["e_max"], float),
+                      de_max=np.asarray(cert["tube"]["de_max"], float),
+                      S_max=float(cert["tube"]["S_max"])),
+              status=cert["bound"]["status"],
+              certified=cert["bound"]["status"] == "certified")
+
+
 def _resimulate(cert: dict, cfg: ResolvedConfig) -> dict:
     """Re-run the simulation validation of a certificate from its recorded numbers."""
     from types import SimpleNamespace as NS
-    bres = None
-    if cert.get("rho") is not None:
-        rho = cert["rho"]
-        bres = NS(per_joint=[NS(witness=jb["witness"]) for jb in rho["per_joint"]],
-                  two_norm=NS(witness=rho["two_norm"]["witness"]),
-                  k_required=np.asarray(cert["k_required"], float),
-                  k_scalar_required=float(cert["k_scalar_required"]),
-                  tube=NS(e_max=np.asarray(cert["tube"]["e_max"], float),
-                          de_max=np.asarray(cert["tube"]["de_max"], float),
-                          S_max=float(cert["tube"]["S_max"])),
-                  certified=cert["bound"]["status"] == "certified")
     lt = cert["lmi"]["inertia_true"]
     inertia = None if lt is None else NS(mu_min=lt["mu_min"], mu_max=lt["mu_max"])
-    return _step_simulation(cfg.problem, cfg.resolved["simulation"], bres, inertia)
+    section, _notes = _step_simulation(cfg.problem, cfg.resolved["simulation"], _bres_from_cert(cert),
+                                       inertia)
+    return section
 
 
-def verify_certificate(cert: dict, *, inertia_budget: float = 30.0, n_samples: int = 20000,
-                       only: set | None = None, resimulate: bool = True) -> VerifyResult:
-    """Re-check a certificate without trusting the generator.
+def _shapes(cert: dict, n: int) -> None:
+    """Every per-joint array has exactly n entries (NumPy broadcasting would hide a short one)."""
+    def need_len(path: str, x, m: int = n):
+        _need(isinstance(x, list) and len(x) == m,
+              f"{path}: expected {m} entries, got {len(x) if isinstance(x, list) else _short(x)}")
 
-    Checks, each reported separately: ``schema``, ``integrity`` (digest over the document),
-    ``config`` (re-validated; fixed point of the resolution; input hash), ``model_audit`` (own
-    derivation: ``dM/dt - 2C`` skew, positivity on the box), ``inertia`` (own Arb branch and bound
-    proves ``mu_min <= lambda(M) <= mu_max`` over the box and for ``M0``; witnesses), ``witnesses``
-    (every rho witness lies in the domain and re-evaluates, with the own dynamics, to the recorded
-    lower bound), ``upper_bounds`` (recomputed from the partition with
-    :func:`rctc.bound.verify_partition`; equal to the recorded ``upper``; no independent random
-    sample exceeds them), ``tube`` (re-derived from the invariance argument and the inertia bounds),
-    ``gains`` (k_given from the config, k_required = U, margins), ``decay`` (rates re-derived),
-    ``simulation`` (summary consistency; the runs are repeated and must reproduce it) and
-    ``verdict`` (re-derived).
+    need_len("k_given", cert["k_given"])
+    need_len("k_required", cert["k_required"])
+    if cert.get("margins") is not None:
+        for k in ("absolute", "relative", "satisfied"):
+            need_len(f"margins.{k}", cert["margins"][k])
+    rho = cert.get("rho")
+    if rho is not None:
+        need_len("rho.per_joint", rho["per_joint"])
+        entries = [(f"rho.per_joint[{i}]", jb) for i, jb in enumerate(rho["per_joint"])] \
+            + [("rho.inf_norm", rho["inf_norm"]), ("rho.two_norm", rho["two_norm"])]
+        for p, jb in entries:
+            w = jb["witness"]
+            for k in ("e", "de", "sigma", "tau_d"):
+                need_len(f"{p}.witness.{k}", w[k])
+            if "rho" in w:
+                need_len(f"{p}.witness.rho", w["rho"])
+    t = cert.get("tube")
+    if t is not None:
+        for k in ("e_max", "de_max", "e0", "de0"):
+            need_len(f"tube.{k}", t[k])
+    dec = (cert.get("lmi") or {}).get("decay")
+    if dec is not None and "eta" in dec:
+        need_len("lmi.decay.eta", dec["eta"])
+    sim = cert.get("simulation") or {}
+    if sim.get("summary"):
+        for k in ("max_abs_e", "max_abs_de", "max_abs_S", "max_abs_S_tail", "max_abs_rho",
+                  "peak_tau", "max_iae"):
+            need_len(f"simulation.summary.{k}", sim["summary"][k])
+        for i, c in enumerate(sim.get("cases", [])):
+            for k in ("max_abs_e", "max_abs_de", "max_abs_S", "max_abs_S_tail", "max_abs_rho",
+                      "iae", "peak_tau"):
+                need_len(f"simulation.cases[{i}].{k}", c[k])
+        need_len("simulation.settings.s_tol", sim["settings"]["s_tol"])
+
+
+def verify_certificate(cert: dict, *, inertia_cells: int = DEFAULT_INERTIA_CELLS,
+                       n_samples: int = 20000, only: set | None = None,
+                       resimulate: bool = True) -> VerifyResult:
+    """Re-check a certificate.
+
+    What is recomputed: the certificate is untrusted data (nothing in it is evaluated as code;
+    expressions go through :func:`rctc.expr.parse_expression`).  Checks, in order:
+
+    structural (a failure stops verification; the later checks are "not run"):
+    ``schema`` (certificate.schema.json), ``integrity`` (the SHA-256 checksum over the document;
+    anyone can recompute it, so it only detects accidental edits), ``config`` (re-validated,
+    fixed point of the resolution, input hash), ``text`` (every message and reason regenerated
+    from the recorded numbers; settings equal to the config's; every per-joint array has n
+    entries);
+
+    then ``verdict`` (re-derived from the recorded numbers: certified / not_certified /
+    inconclusive), ``model_audit`` (own Lagrangian: ``dM/dt - 2C`` skew, ``M`` symmetric,
+    positivity on the box), ``inertia`` (own Arb branch and bound proves
+    ``mu_min <= lambda(M) <= mu_max`` within ``inertia_cells`` cells; the recorded witnesses
+    re-evaluate and lie within the bounds), ``decay`` (every recorded rate re-derived),
+    ``witnesses`` (in the domain, re-evaluated with the own dynamics to the recorded lower bounds;
+    gaps re-computed), ``upper_bounds`` (the recorded partition re-evaluated twice: by
+    :func:`rctc.bound.verify_partition` -- the generator's enclosures -- and by
+    :func:`rctc._independent.partition_upper_bounds`, the verifier's own model; independent random
+    samples stay below), ``tube`` (re-derived), ``gains`` and ``simulation`` (re-run: the whole
+    section, case by case, must be reproduced).
+
+    What is trusted: python-flint's outward rounding, NumPy/LAPACK for the sampled eigenvalues
+    (with a safety margin), the schema, and SymPy's differentiation of the parsed trajectory.
+    The ``unverified`` object is never read.
 
     Parameters
     ----------
     cert : dict
         The certificate (parsed JSON).
-    inertia_budget : float
-        Seconds for each inertia re-proof.
+    inertia_cells : int
+        Cells (work units, not seconds) of each inertia re-proof.
     n_samples : int
         Independent random samples for the falsification check of the upper bounds.
     only : set of str, optional
-        Run only these checks (default: all; the certificate is valid only if all were run).
+        Run only these checks (plus the structural ones; the result is then never "valid").
     resimulate : bool
-        Re-run the simulation validation (deterministic) and compare its summary.
+        Re-run the simulation validation (deterministic) and compare it.
     """
-    from . import _independent as ind
-
     checks: list[dict] = []
+    warnings: list[str] = []
     ctx: dict = {}
 
     def check(name: str, fn: Callable[[], str]) -> None:
         try:
             msg = fn()
-            checks.append({"name": name, "passed": True, "message": msg})
+            checks.append({"name": name, "passed": True, "message": msg, "run": True})
         except _Fail as err:
-            checks.append({"name": name, "passed": False, "message": str(err)})
-        except (InputError, ValueError, KeyError, TypeError, IndexError, AttributeError,
-                ArithmeticError) as err:
-            checks.append({"name": name, "passed": False,
+            checks.append({"name": name, "passed": False, "message": str(err), "run": True})
+        except (InputError, NumericalError, ValueError, KeyError, TypeError, IndexError,
+                AttributeError, ArithmeticError) as err:
+            checks.append({"name": name, "passed": False, "run": True,
                            "message": f"could not be checked ({type(err).__name__}: {err})"})
 
     if not isinstance(cert, dict):
-        return VerifyResult(False, [{"name": "schema", "passed": False, "message": "not a JSON object"}])
+        return VerifyResult(False, [{"name": "schema", "passed": False, "message": "not a JSON object",
+                                     "run": True}])
+
+    def cfgd() -> dict:
+        return cert["config"]
+
+    def nlinks() -> int:
+        return len(cert["config"]["model"]["links"])
 
     def c_schema():
         errs = validate_schema(cert)
-        _need(not errs, f"{len(errs)} schema violation(s): " + "; ".join(errs[:3]))
-        _need(cert["schema_version"] == SCHEMA_VERSION,
-              f"schema_version {cert['schema_version']!r} != {SCHEMA_VERSION!r}")
+        _need(not errs, f"{errs[0] if errs else ''}" + (f" (and {len(errs) - 1} more schema "
+                                                          "violations)" if len(errs) > 1 else ""))
         return f"conforms to certificate.schema.json (schema_version {SCHEMA_VERSION})"
 
     def c_integrity():
         rec = cert["integrity"]["digest"]
         now = _digest(cert)
-        _need(rec == now, f"digest {now} of the document != recorded {rec} (the file was edited)")
-        return "digest matches"
+        _need(rec == now, f"integrity.digest: the checksum of the document is {now}, recorded "
+              f"{rec} (the file was edited)")
+        rec_lib = cert.get("libraries") or {}
+        for k, v in library_versions().items():
+            if rec_lib.get(k) != v:
+                warnings.append(f"library version differs: {k} {rec_lib.get(k)} recorded, {v} installed")
+        return "checksum matches (detects edits; anyone can recompute it: not a signature)"
 
     def c_config():
-        cfg = config_from_dict(cert["config"])
-        _need(cfg.resolved == cert["config"], "the recorded config is not a resolved config "
-              "(it resolves to different values)")
+        try:
+            cfg = config_from_dict(cert["config"])
+        except InputError as err:
+            raise _Fail(f"config: {str(err).splitlines()[0]}") from None
+        d = _first_diff(cert["config"], cfg.resolved, "config", rtol=0, atol=0)
+        _need(d is None, f"the recorded config is not a resolved config: {d}")
         h = input_hash(cert["config"])
-        _need(h == cert["input_hash"], f"input_hash {cert['input_hash']} != sha256 of the config {h}")
+        _need(h == cert["input_hash"], f"input_hash: {cert['input_hash']} != sha256 of the config "
+              f"{h} (the config was edited after certification)")
         ctx["cfg"] = cfg
         return f"config re-validated; input hash {h[:19]}... matches"
 
+    def c_text():
+        n = nlinks()
+        _shapes(cert, n)
+        c = cfgd()
+        st = cert["steps"]
+        # messages: regenerated from the recorded numbers
+        audit_checks = cert["model_audit"]["checks"]
+        if st["model_audit"]["status"] != "not_run":
+            got = [(x["name"], x["method"]) for x in audit_checks]
+            _need(got == list(_AUDIT_CHECKS), f"model_audit.checks: {got} are not the audit's checks "
+                  f"{list(_AUDIT_CHECKS)}")
+        else:
+            _need(not audit_checks, "model_audit.checks: present although the audit was not run")
+        exp = {"model_audit": _audit_message(audit_checks),
+               "inertia": _inertia_message(cert["lmi"]["inertia_true"], cert["lmi"]["inertia_nominal"]),
+               "bound": _bound_message(cert)}
+        sim = cert["simulation"]
+        if sim["status"] == "skipped":
+            exp["simulation"] = _SIM_SKIPPED
+        elif sim["status"] == "not_run":
+            exp["simulation"] = _SIM_NOT_RUN
+        else:
+            exp["simulation"] = _sim_message(sim, None if cert.get("bound") is None
+                                             else cert["bound"]["status"])
+        for s in STEPS:
+            _need(st[s]["message"] == exp[s], f"steps.{s}.message: recorded "
+                  f"{_short(st[s]['message'])} is not the message of the recorded numbers "
+                  f"{_short(exp[s])}")
+        _, reasons = _verdict(cert)
+        for i in range(max(len(reasons), len(cert["reasons"]))):
+            a = cert["reasons"][i] if i < len(cert["reasons"]) else None
+            b = reasons[i] if i < len(reasons) else None
+            _need(a == b, f"reasons[{i}]: recorded {_short(a)}, regenerated from the numbers {_short(b)}")
+        # statuses that mirror each other
+        exp_audit = _PASS if audit_checks and all(x["status"] in ("proved", "passed")
+                                                  for x in audit_checks) else None
+        if st["model_audit"]["status"] != "not_run":
+            _need(st["model_audit"]["status"] == (exp_audit or "failed"),
+                  f"steps.model_audit.status {st['model_audit']['status']!r} inconsistent with "
+                  "model_audit.checks")
+        b = cert.get("bound")
+        if b is None:
+            _need(st["bound"]["status"] == "not_run" and cert.get("rho") is None,
+                  "steps.bound.status: bound results missing but the step ran")
+        else:
+            _need(st["bound"]["status"] == _BOUND_STEP[b["status"]],
+                  f"steps.bound.status {st['bound']['status']!r} inconsistent with bound.status "
+                  f"{b['status']!r}")
+            _need(b["rel_gap_target"] == c["bound"]["rel_gap"],
+                  f"bound.rel_gap_target {b['rel_gap_target']!r} != config bound.rel_gap")
+            wb = c["bound"].get("work_budget", DEFAULT_WORK_BUDGET)
+            _need(b["work_budget"] == wb, f"bound.work_budget {b['work_budget']!r} != config "
+                  f"bound.work_budget {wb!r}")
+        lt, ln_ = cert["lmi"]["inertia_true"], cert["lmi"]["inertia_nominal"]
+        if lt is None or ln_ is None:
+            _need(st["inertia"]["status"] == "not_run", "steps.inertia.status: no inertia results")
+        else:
+            _need(st["inertia"]["status"] == (_PASS if _inertia_ok(lt, ln_) else "failed"),
+                  f"steps.inertia.status {st['inertia']['status']!r} inconsistent with the LMI statuses")
+            _need(lt.get("nominal_only") in (None, False) and ln_.get("nominal_only") in (None, True),
+                  "lmi.inertia_*.nominal_only: swapped")
+        _need(st["simulation"]["status"] == sim["status"],
+              "steps.simulation.status: differs from simulation.status")
+        cs = c["simulation"]
+        if sim["status"] in ("skipped", "not_run"):
+            _need(set(sim) == {"status"}, f"simulation.{sorted(set(sim) - {'status'})[0] if set(sim) - {'status'} else ''}: "
+                  "recorded although the simulation was not run")
+            _need((sim["status"] == "skipped") == (not cs["enabled"]),
+                  "simulation.status: 'skipped' iff simulation.enabled = false in the config")
+        else:
+            _need(cs["enabled"], "simulation.status: simulated although disabled in the config")
+            se = sim["settings"]
+            _need(isinstance(se["dt"], (int, float)) and se["dt"] > 0 and se["dt"] == cs["dt"],
+                  f"simulation.settings.dt {se['dt']!r} is not the config's dt {cs['dt']!r}")
+            _need(se["t_final"] == float(cs["t_final"]), f"simulation.settings.t_final "
+                  f"{se['t_final']!r} != config {cs['t_final']!r}")
+            _need(se["control_update"] == cs["control_update"], "simulation.settings.control_update "
+                  "!= config simulation.control_update")
+            _need(se["rho_tolerance"] == cs["rho_tolerance"],
+                  "simulation.settings.rho_tolerance != config simulation.rho_tolerance")
+            _need(se["disturbance"] == _disturbance_desc(cs["disturbance"], c["disturbance"]["bound"]),
+                  f"simulation.settings.disturbance {_short(se['disturbance'])} is not the config's "
+                  "disturbance")
+            _need(all(isinstance(x, (int, float)) and x > 0 for x in se["s_tol"]),
+                  "simulation.settings.s_tol: not positive")
+            _need(sim["status"] == (_PASS if _sim_passed(sim) else "failed"),
+                  "simulation.status inconsistent with its summary counts")
+        return "messages and reasons regenerated from the recorded numbers; settings match the " \
+               f"config; every per-joint array has {n} entries"
+
+    def c_verdict():
+        verdict, reasons = _verdict(cert)
+        _need(cert["verdict"] == verdict, f"verdict: recorded {cert['verdict']!r} but the recorded "
+              f"numbers give {verdict!r}" + (f" ({reasons[0]})" if reasons else ""))
+        return f"verdict {verdict!r} re-derived" + (f" ({len(reasons)} reason(s))" if reasons else "")
+
+    from . import _independent as ind
+
     def c_model_audit():
-        n = len(cert["config"]["model"]["links"])
+        n = nlinks()
         _need(ind.skew_identity_holds(n), "own derivation: dM/dt - 2C is not skew-symmetric")
         cd = ind.chain_dynamics(n)
         _need(all(sp_zero(cd.M[i, j] - cd.M[j, i]) for i in range(n) for j in range(n)),
               "own derivation: M is not symmetric")
-        unc = cert["config"]["uncertainty"]["absolute"]
+        c = cfgd()
+        unc = c["uncertainty"]["absolute"]
+        th0 = ind.full_theta(c, {})
+        ok_all = True
         for i in range(1, n + 1):
-            lo_m = unc.get(f"m{i}", [ind.full_theta(cert["config"], {})[f"m{i}"]])[0]
-            th0 = ind.full_theta(cert["config"], {})
+            lo_m = unc[f"m{i}"][0] if f"m{i}" in unc else th0[f"m{i}"]
             lo_lc = th0[f"lc{i}"] if f"lc{i}" not in unc else unc[f"lc{i}"][0]
-            if f"l{i}" in unc and cert["config"]["uncertainty"]["tie_com"] and f"lc{i}" not in unc:
+            if f"l{i}" in unc and c["uncertainty"]["tie_com"] and f"lc{i}" not in unc:
                 lo_lc = th0[f"lc{i}"] / th0[f"l{i}"] * unc[f"l{i}"][0]
             lo_I = th0[f"I{i}"] if f"I{i}" not in unc else unc[f"I{i}"][0]
-            _need(lo_m > 0 and (lo_lc > 0 or lo_I > 0), f"link {i}: M can be singular in the box")
-        st = cert["steps"]["model_audit"]["status"]
-        chk = cert["model_audit"]["checks"]
-        ok = bool(chk) and all(c["status"] in ("proved", "passed") for c in chk)
-        _need((st == _PASS) == ok, f"steps.model_audit.status {st!r} inconsistent with its checks")
+            ok_all = ok_all and lo_m > 0 and (lo_lc > 0 or lo_I > 0)
+        rec = cert["model_audit"]["checks"]
+        if rec:
+            exp = "proved" if ok_all else "failed"
+            _need(rec[4]["status"] == exp, f"model_audit.checks[4].status: recorded "
+                  f"{rec[4]['status']!r}, the box gives {exp!r} (positivity of M on the box)")
+            _need(rec[1]["status"] == "proved", "model_audit.checks[1].status: the skew identity is "
+                  f"proved by the verifier's own derivation, recorded {rec[1]['status']!r}")
+        _need(ok_all or cert["verdict"] != "certified", "M can be singular in the box")
         return "own Lagrangian derivation: M symmetric, dM/dt - 2C skew (exact); M > 0 on the box"
 
     def c_inertia():
         lmi = cert["lmi"]
-        st = cert["steps"]["inertia"]["status"]
         if lmi["inertia_true"] is None or lmi["inertia_nominal"] is None:
-            _need(st != _PASS, "inertia step passed without inertia results")
-            return "no inertia results (step not passed)"
+            return "no inertia results (step not run)"
+        n = nlinks()
+        cd = ind.chain_dynamics(n)
         msgs = []
         for key, nominal_only in (("inertia_true", False), ("inertia_nominal", True)):
             r = lmi[key]
-            res = ind.inertia_eigen_bounds(cert["config"], nominal_only=nominal_only,
+            for wk, side in (("witness_min", 0), ("witness_max", -1)):
+                w = r.get(wk)
+                if not w:
+                    continue
+                _need(isinstance(w.get("q"), list) and len(w["q"]) == n,
+                      f"lmi.{key}.{wk}.q: expected {n} angles")
+                th = ind.full_theta(cfgd(), {k: v for k, v in w["theta"].items()
+                                             if k in cfgd()["uncertainty"]["absolute"]})
+                for k, v in w["theta"].items():
+                    _need(k in th and _close(th[k], v, rtol=1e-9, atol=1e-12),
+                          f"lmi.{key}.{wk}.theta.{k} = {v!r} is not the config's value/tie")
+                for k, (lo, hi) in cfgd()["uncertainty"]["absolute"].items():
+                    if k in w["theta"] and not nominal_only:
+                        _need(lo - 1e-12 * abs(lo) <= w["theta"][k] <= hi + 1e-12 * abs(hi),
+                              f"lmi.{key}.{wk}.theta.{k} outside the box")
+                M = np.array(cd.M_fn(*w["q"], *[th[nm] for nm in ind.names_for(n)]), float)
+                _need(M.shape == (n, n) and np.all(np.isfinite(M)), f"lmi.{key}.{wk}: M not finite")
+                ev = np.linalg.eigvalsh(M)[side]
+                _need(_close(ev, w["value"], rtol=1e-9), f"lmi.{key}.{wk}.value: the eigenvalue at "
+                      f"the witness is {ev!r}, recorded {w['value']!r}")
+                if wk == "witness_max":
+                    _need(w["value"] <= r["mu_max"] * (1 + 1e-12) + 1e-300,
+                          f"lmi.{key}.witness_max.value = {w['value']!r} exceeds mu_max = "
+                          f"{r['mu_max']!r}: the bound is falsified by its own witness")
+                else:
+                    _need(w["value"] >= r["mu_min"] * (1 - 1e-12) - 1e-300,
+                          f"lmi.{key}.witness_min.value = {w['value']!r} is below mu_min = "
+                          f"{r['mu_min']!r}: the bound is falsified by its own witness")
+            res = ind.inertia_eigen_bounds(cfgd(), nominal_only=nominal_only,
                                            mu_lo_claim=r["mu_min"], mu_hi_claim=r["mu_max"],
-                                           time_budget=inertia_budget)
-            _need(not res["falsified_lo"], f"{key}.mu_min = {r['mu_min']!r} is above an attained "
+                                           max_cells=int(inertia_cells))
+            _need(not res["falsified_lo"], f"lmi.{key}.mu_min = {r['mu_min']!r} is above an attained "
                   f"eigenvalue ({res['sampled_min']!r})")
-            _need(not res["falsified_hi"], f"{key}.mu_max = {r['mu_max']!r} is below an attained "
+            _need(not res["falsified_hi"], f"lmi.{key}.mu_max = {r['mu_max']!r} is below an attained "
                   f"eigenvalue ({res['sampled_max']!r})")
             if r["status"] == "certified":
                 _need(res["proved_lo"] and res["proved_hi"],
-                      f"{key}: could not re-prove {r['mu_min']!r} <= lambda(M) <= {r['mu_max']!r} "
-                      f"within {inertia_budget:g} s")
-                _need(r["mu_min"] > 0, f"{key}: certified with mu_min <= 0")
-            for wk, side in (("witness_min", 0), ("witness_max", -1)):
-                w = r.get(wk) or {}
-                if "q" in w and "theta" in w and "value" in w:
-                    n = len(cert["config"]["model"]["links"])
-                    cd = ind.chain_dynamics(n)
-                    th = ind.full_theta(cert["config"], w["theta"])
-                    M = np.array(cd.M_fn(*w["q"], *[th[nm] for nm in ind.names_for(n)]), float)
-                    ev = np.linalg.eigvalsh(M)[side]
-                    _need(_close(ev, w["value"], rtol=1e-9), f"{key}.{wk}: eigenvalue at the witness "
-                          f"is {ev!r}, recorded {w['value']!r}")
+                      f"lmi.{key}: could not re-prove {r['mu_min']!r} <= lambda(M) <= {r['mu_max']!r} "
+                      f"within {int(inertia_cells)} cells (raise --inertia-budget)")
+                _need(r["mu_min"] > 0, f"lmi.{key}: certified with mu_min <= 0")
             msgs.append(f"{key}: [{r['mu_min']:.6g}, {r['mu_max']:.6g}] re-proved ({res['cells']} cells)")
-        ok = (lmi["inertia_true"]["status"] == "certified" and lmi["inertia_nominal"]["status"] == "certified"
-              and lmi["inertia_true"]["mu_min"] > 0 and lmi["inertia_nominal"]["mu_min"] > 0)
-        _need((st == _PASS) == ok, f"steps.inertia.status {st!r} inconsistent with the LMI statuses")
         return "; ".join(msgs)
 
     def c_decay():
         dec = cert["lmi"].get("decay")
         if dec is None:
+            _need(cert.get("rho") is None or cert["lmi"]["inertia_true"] is None,
+                  "lmi.decay: missing although the bound and the inertia bounds exist")
             return "no decay rates recorded"
         lt, ln_ = cert["lmi"]["inertia_true"], cert["lmi"]["inertia_nominal"]
-        g = cert["config"]["gains"]
+        g = cfgd()["gains"]
         kv, gam = g["kv"], g["kp"] / g["kv"]
         rate_V = 2.0 * kv * ln_["mu_min"] / lt["mu_max"]
-        _need(_close(dec["rate_V"], rate_V, rtol=1e-12) and _close(dec["rate_S"], rate_V / 2, rtol=1e-12),
-              f"rate_V {dec['rate_V']!r} != 2 kv mu_min(M0)/mu_max(M) = {rate_V!r}")
-        eta = np.asarray(cert["k_given"]) - np.asarray(cert["k_required"], dtype=float)
-        _need(_close(dec["eta"], eta, rtol=1e-12, atol=1e-12), "decay eta != k_given - k_required")
-        e0 = np.asarray(cert["config"]["initial_error"]["e"], float)
-        de0 = np.asarray(cert["config"]["initial_error"]["de"], float)
+        kg = np.asarray(cert["k_given"], float)
+        U = np.asarray(cert["k_required"], dtype=float)
+        eta = kg - U
+        e0 = np.asarray(cfgd()["initial_error"]["e"], float)
+        de0 = np.asarray(cfgd()["initial_error"]["de"], float)
         S0 = float(np.linalg.norm(gam * e0 + de0))
         # reaching time of dW/dt <= -a W - b, W = sqrt(V) (independent re-statement of the bound)
         if S0 <= 0:
@@ -933,117 +1463,157 @@ def verify_certificate(cert: dict, *, inertia_budget: float = 30.0, n_samples: i
         else:
             a, b = rate_V / 2, float(eta.min()) / math.sqrt(2 * lt["mu_max"])
             T = math.log1p(a * math.sqrt(lt["mu_max"] / 2) * S0 / b) / a
-        _need(_close(dec["reaching_time"], T, rtol=1e-9), f"reaching_time {dec['reaching_time']!r} != {T!r}")
-        _need(_close(dec["gamma"], gam, rtol=1e-12)
-              and _close(dec["time_to_5_percent"], math.log(20) / gam, rtol=1e-12),
-              "sliding rate inconsistent")
-        ok = lt["status"] == "certified" and ln_["status"] == "certified" and bool(np.all(eta >= 0))
-        _need((dec["status"] == "certified") == ok, f"decay status {dec['status']!r} inconsistent")
+        ok = (lt["status"] == "certified" and ln_["status"] == "certified" and bool(np.all(eta >= 0))
+              and (cert.get("bound") or {}).get("status") == "certified")
+        expect = {"status": "certified" if ok else "not_certified", "rate_V": rate_V,
+                  "rate_S": rate_V / 2, "eta": eta.tolist(), "reaching_time": T, "gamma": gam,
+                  "time_constant_e": 1.0 / gam, "time_to_5_percent": math.log(20) / gam, "S0": S0,
+                  "mu_max_true": lt["mu_max"], "mu_min_true": lt["mu_min"],
+                  "mu_min_nominal": ln_["mu_min"],
+                  "margins": {"eta_min": float(eta.min()), "k_over_U_min": float(np.min(kg / U))}}
+        expect = {k: v for k, v in expect.items() if k in dec or k in ("status", "rate_V", "eta")}
+        d = _first_diff(dec, _plain(expect), "lmi.decay", rtol=1e-9, atol=1e-12)
+        _need(d is None, f"{d}")
         return f"V rate {rate_V:.4g}/s, reaching time {T if T is None else f'{T:.4g}'} s re-derived"
 
     def _tube():
         t = cert.get("tube")
-        _need(t is not None, "no tube")
+        _need(t is not None, "tube: missing")
         return t
 
-    def _witness_value(w, joint=None):
-        cfgd = cert["config"]
-        n = len(cfgd["model"]["links"])
+    def _witness_value(w, where: str):
+        c = cfgd()
+        n = nlinks()
         th = w["theta"]
-        unc = cfgd["uncertainty"]["absolute"]
-        full = ind.full_theta(cfgd, {k: th[k] for k in unc})
+        unc = c["uncertainty"]["absolute"]
+        _need(all(k in th for k in unc), f"{where}.theta: an uncertain parameter is missing")
+        full = ind.full_theta(c, {k: th[k] for k in unc})
         for k, v in th.items():
-            _need(k in full, f"unknown parameter {k!r} in a witness")
+            _need(k in full, f"{where}.theta: unknown parameter {k!r}")
             _need(_close(full[k], v, rtol=1e-9, atol=1e-12),
-                  f"witness theta[{k}] = {v!r} is not the config's value/tie ({full[k]!r})")
+                  f"{where}.theta.{k} = {v!r} is not the config's value/tie ({full[k]!r})")
         for k, (lo, hi) in unc.items():
             x = th[k]
             _need(lo - 1e-12 * abs(lo) <= x <= hi + 1e-12 * abs(hi),
-                  f"witness {k} = {x!r} outside [{lo}, {hi}]")
-        t0, t1 = cfgd["trajectory"]["t_range"]
-        _need(t0 <= w["t"] <= t1, f"witness t = {w['t']!r} outside {[t0, t1]}")
+                  f"{where}.theta.{k} = {x!r} outside [{lo}, {hi}]")
+        t0, t1 = c["trajectory"]["t_range"]
+        _need(t0 <= w["t"] <= t1, f"{where}.t = {w['t']!r} outside {[t0, t1]}")
         tube = _tube()
         e, de = np.asarray(w["e"], float), np.asarray(w["de"], float)
+        _need(e.shape == (n,) and de.shape == (n,), f"{where}.e/de: expected {n} entries")
         _need(np.all(np.abs(e) <= np.asarray(tube["e_max"]))
               and np.all(np.abs(de) <= np.asarray(tube["de_max"])),
-              "witness (e, de) outside the tube")
-        d = np.asarray(cfgd["disturbance"]["bound"], float)
+              f"{where}.e/de: outside the tube")
+        d = np.asarray(c["disturbance"]["bound"], float)
         tau = np.asarray(w["tau_d"], float)
-        _need(np.all(np.abs(tau) <= d * (1 + 1e-12)), "witness |tau_d| exceeds the disturbance bound")
-        f = ind.trajectory_functions(tuple(cfgd["trajectory"]["q_d"]))
+        _need(tau.shape == (n,) and np.all(np.abs(tau) <= d * (1 + 1e-12)),
+              f"{where}.tau_d: exceeds the disturbance bound")
+        f = _traj_funcs(tuple(c["trajectory"]["q_d"]))
         dq = np.array(f(float(w["t"]))[1], float) + de
         sig = np.asarray(w["sigma"], float)
+        _need(sig.shape == (n,), f"{where}.sigma: expected {n} entries")
         for i in range(n):
             if dq[i] != 0:
                 _need(sig[i] == np.sign(dq[i]),
-                      f"witness sigma[{i}] = {sig[i]} but sgn(dq_{i + 1}) = {np.sign(dq[i])}")
+                      f"{where}.sigma[{i}] = {sig[i]} but sgn(dq_{i + 1}) = {np.sign(dq[i])}")
             else:
-                _need(abs(sig[i]) <= 1, f"witness sigma[{i}] outside [-1, 1]")
-        rho = ind.rho_at(cfgd, {k: th[k] for k in th}, w["t"], e, de, sig, tau)
+                _need(abs(sig[i]) <= 1, f"{where}.sigma[{i}] outside [-1, 1]")
+        rho = ind.rho_at(c, {k: th[k] for k in th}, w["t"], e, de, sig, tau)
+        rho = np.asarray(rho, float)
+        _need(rho.shape == (n,) and np.all(np.isfinite(rho)), f"{where}: rho not finite at the witness")
         if "rho" in w:
             _need(_close(rho, w["rho"], rtol=1e-8, atol=1e-9),
-                  f"witness rho {w['rho']} re-evaluates to {rho.tolist()}")
+                  f"{where}.rho {w['rho']} re-evaluates to {rho.tolist()}")
         return rho
+
+    def _gap(U, L):
+        return None if not L > 0 else (U - L) / L
 
     def c_witnesses():
         rho_d = cert.get("rho")
         if rho_d is None:
-            _need(cert["steps"]["bound"]["status"] != _PASS, "bound step passed without rho bounds")
-            return "no rho bounds (bound step not passed)"
+            return "no rho bounds (bound step not run)"
         msgs = []
         lowers = []
         for i, jb in enumerate(rho_d["per_joint"]):
-            rho = _witness_value(jb["witness"])
-            val = abs(float(rho[i]))
+            where = f"rho.per_joint[{i}]"
+            rho = _witness_value(jb["witness"], f"{where}.witness")
+            val = abs(float(rho[i])) + 0.0
             _need(_close(val, jb["lower"], rtol=1e-8, atol=1e-9),
-                  f"joint {i + 1}: |rho_{i + 1}| at the witness is {val!r}, recorded lower {jb['lower']!r}")
-            _need(jb["lower"] <= jb["upper"], f"joint {i + 1}: lower {jb['lower']!r} > upper {jb['upper']!r}")
-            _need(_close(jb["gap"], (jb["upper"] - jb["lower"]) / jb["lower"], rtol=1e-9),
-                  f"joint {i + 1}: gap {jb['gap']!r} != (U - L)/L")
+                  f"{where}.lower: |rho_{i + 1}| at the witness is {val!r}, recorded {jb['lower']!r}")
+            _need(jb["lower"] <= jb["upper"], f"{where}: lower {jb['lower']!r} > upper {jb['upper']!r}")
+            _need(_close(jb["gap"], _gap(jb["upper"], jb["lower"]), rtol=1e-9),
+                  f"{where}.gap {jb['gap']!r} != (U - L)/L")
             lowers.append(jb["lower"])
             msgs.append(f"|rho_{i + 1}| = {val:.6g}")
         inf = rho_d["inf_norm"]
-        rho = _witness_value(inf["witness"])
+        rho = _witness_value(inf["witness"], "rho.inf_norm.witness")
         _need(any(_close(abs(r), inf["lower"], rtol=1e-8, atol=1e-9) for r in rho),
-              f"inf_norm: lower {inf['lower']!r} is no |rho_i| at its witness ({np.abs(rho).tolist()})")
+              f"rho.inf_norm.lower {inf['lower']!r} is no |rho_i| at its witness ({np.abs(rho).tolist()})")
         _need(_close(inf["lower"], max(lowers), rtol=1e-12),
-              "inf_norm.lower != max of the joints' lower bounds")
-        _need(inf["lower"] <= inf["upper"], "inf_norm: lower > upper")
+              "rho.inf_norm.lower != max of the joints' lower bounds")
+        _need(inf["lower"] <= inf["upper"], "rho.inf_norm: lower > upper")
+        _need(_close(inf["gap"], _gap(inf["upper"], inf["lower"]), rtol=1e-9),
+              f"rho.inf_norm.gap {inf['gap']!r} != (U - L)/L")
         two = rho_d["two_norm"]
-        rho = _witness_value(two["witness"])
+        rho = _witness_value(two["witness"], "rho.two_norm.witness")
         _need(_close(float(np.linalg.norm(rho)), two["lower"], rtol=1e-8, atol=1e-9),
-              f"two_norm: ||rho||_2 at the witness is {float(np.linalg.norm(rho))!r}, "
+              f"rho.two_norm.lower: ||rho||_2 at the witness is {float(np.linalg.norm(rho))!r}, "
               f"recorded {two['lower']!r}")
-        _need(two["lower"] <= two["upper"], "two_norm: lower > upper")
+        _need(two["lower"] <= two["upper"], "rho.two_norm: lower > upper")
+        _need(_close(two["gap"], _gap(two["upper"], two["lower"]), rtol=1e-9),
+              f"rho.two_norm.gap {two['gap']!r} != (U - L)/L")
         return "witnesses in the domain and re-evaluated independently: " + ", ".join(msgs)
 
     def c_upper():
         rho_d = cert.get("rho")
         if rho_d is None:
-            return "no rho bounds (bound step not passed)"
+            return "no rho bounds (bound step not run)"
         _need("cfg" in ctx, "config invalid")
-        try:
-            from .bound import verify_partition
-        except ImportError:
-            raise _Fail("rctc.bound.verify_partition is not available: upper bounds not re-checked")
-        ups, u2 = verify_partition(ctx["cfg"].problem, cert["partition"], two_norm=True)
+        part = cert["partition"]
+        _need(isinstance(part, dict), "partition: missing although rho bounds are recorded")
         rec = [jb["upper"] for jb in rho_d["per_joint"]]
-        _need(_close(ups, rec, rtol=1e-9), f"per-joint upper bounds recomputed from the partition "
-              f"{np.asarray(ups).tolist()} != recorded {rec}")
+        n = len(rec)
+        # 1. the generator's enclosures (rctc.bound) re-evaluated on the recorded partition
+        from .bound import verify_partition
+        ups, u2 = verify_partition(ctx["cfg"].problem, part, two_norm=True)
+        ups = np.asarray(ups, float)
+        _need(ups.shape == (n,) and np.all(np.isfinite(ups)) and math.isfinite(float(u2)),
+              "upper bounds recomputed from the partition are not finite")
+        _need(_close(ups, rec, rtol=1e-9), f"rho.per_joint[*].upper: recomputed from the partition "
+              f"{ups.tolist()} != recorded {rec}")
         _need(_close(u2, rho_d["two_norm"]["upper"], rtol=1e-9),
-              f"two_norm upper recomputed {u2!r} != recorded {rho_d['two_norm']['upper']!r}")
-        _need(_close(rho_d["inf_norm"]["upper"], max(rec), rtol=1e-12), "inf_norm.upper != max_i U_i")
-        _need(cert["partition"]["tube"] == cert["tube"],
-              "the partition's tube differs from the certificate's tube")
-        # independent falsification: random points of box x time x tube x sigma x tau_d
-        cfgd = cert["config"]
-        n = len(cfgd["model"]["links"])
+              f"rho.two_norm.upper: recomputed {u2!r} != recorded {rho_d['two_norm']['upper']!r}")
+        _need(_close(rho_d["inf_norm"]["upper"], max(rec), rtol=1e-12), "rho.inf_norm.upper != max_i U_i")
+        pu = part.get("upper")
+        if pu is not None:
+            _need(_close(pu.get("per_joint"), ups, rtol=1e-9),
+                  f"partition.upper.per_joint {pu.get('per_joint')} != recomputed {ups.tolist()}")
+            _need(_close(pu.get("two_norm"), u2, rtol=1e-9),
+                  f"partition.upper.two_norm {pu.get('two_norm')!r} != recomputed {u2!r}")
+        d = _first_diff(part["tube"], cert["tube"], "partition.tube", rtol=0, atol=0)
+        _need(d is None, f"the partition's tube differs from the certificate's tube: {d}")
+        # 2. the verifier's own model (own Lagrangian / straight-line program) on the same partition
+        target = [u * (1 + 1e-3) for u in rec]
+        own = ind.partition_upper_bounds(cert["config"], part, refine_to=target)
+        own_u = np.asarray(own["per_joint"], float)
+        _need(own_u.shape == (n,) and np.all(np.isfinite(own_u)),
+              f"independent re-evaluation of the partition: not finite ({own_u.tolist()})")
+        for i in range(n):
+            _need(own_u[i] <= target[i],
+                  f"rho.per_joint[{i}].upper = {rec[i]!r} is not confirmed by the verifier's own model: "
+                  f"its enclosure on the recorded partition gives {own_u[i]!r} > U (1 + 1e-3)")
+            if cert["verdict"] == "certified":
+                _need(own_u[i] <= cert["k_given"][i],
+                      f"k_given[{i}] = {cert['k_given'][i]!r} < the verifier's own bound {own_u[i]!r}")
+        # 3. independent falsification: random points of box x time x tube x sigma x tau_d
+        c = cfgd()
         rng = np.random.default_rng(int(cert["input_hash"].split(":")[1][:8], 16))
-        unc = cfgd["uncertainty"]["absolute"]
+        unc = c["uncertainty"]["absolute"]
         tube = _tube()
-        t0, t1 = cfgd["trajectory"]["t_range"]
-        d = np.asarray(cfgd["disturbance"]["bound"], float)
-        f = ind.trajectory_functions(tuple(cfgd["trajectory"]["q_d"]))
+        t0, t1 = c["trajectory"]["t_range"]
+        dist = np.asarray(c["disturbance"]["bound"], float)
+        f = _traj_funcs(tuple(c["trajectory"]["q_d"]))
         N = int(n_samples)
         vals = {}
         for k, (lo, hi) in unc.items():
@@ -1054,61 +1624,64 @@ def verify_certificate(cert: dict, *, inertia_budget: float = 30.0, n_samples: i
         de = rng.uniform(-1, 1, (N, n)) * np.asarray(tube["de_max"])
         dq = np.array([f(x)[1] for x in t], float) + de
         sig = np.where(dq != 0, np.sign(dq), rng.uniform(-1, 1, (N, n)))
-        r0 = ind.rho_batch(cfgd, vals, t, e, de, sig, np.zeros((N, n)))
-        # cross-check the batched evaluation against the scalar one at a few points
+        r0 = np.asarray(ind.rho_batch(c, vals, t, e, de, sig, np.zeros((N, n))), float)
+        _need(r0.shape == (N, n) and np.all(np.isfinite(r0)), "independent samples of rho not finite")
         for j in range(0, N, max(1, N // 5)):
-            one = ind.rho_at(cfgd, {k: float(v[j]) for k, v in vals.items()}, t[j], e[j], de[j],
+            one = ind.rho_at(c, {k: float(v[j]) for k, v in vals.items()}, t[j], e[j], de[j],
                              sig[j], np.zeros(n))
             _need(_close(one, r0[j], rtol=1e-9, atol=1e-9), "batched and scalar rho disagree")
-        worst = np.max(np.abs(r0), axis=0) + d
+        worst = np.max(np.abs(r0), axis=0) + dist
         _need(np.all(worst <= np.asarray(rec) * (1 + 1e-12)),
               f"an independent sample exceeds the upper bound: {worst.tolist()} > {rec}")
-        return (f"upper bounds recomputed from the partition with arb: {np.asarray(ups).tolist()}; "
-                f"{n_samples} independent samples stay below (max {worst.tolist()})")
+        return (f"upper bounds recomputed from the partition (rctc.bound enclosures: {ups.tolist()}; "
+                f"the verifier's own model: {own_u.tolist()}, refined on {own.get('refined', 0)} of "
+                f"{own.get('boxes', '?')} boxes); {N} independent samples stay below (max {worst.tolist()})")
 
     def c_tube():
         if cert.get("tube") is None:
-            return "no tube (bound step not passed)"
-        cfgd = cert["config"]
+            return "no tube (bound step not run)"
+        c = cfgd()
         t = cert["tube"]
-        gam = cfgd["gains"]["kp"] / cfgd["gains"]["kv"]
-        e0 = np.asarray(cfgd["initial_error"]["e"], float)
-        de0 = np.asarray(cfgd["initial_error"]["de"], float)
-        _need(_close(t["e0"], e0, rtol=0) and _close(t["de0"], de0, rtol=0), "tube initial set != config")
+        gam = c["gains"]["kp"] / c["gains"]["kv"]
+        e0 = np.asarray(c["initial_error"]["e"], float)
+        de0 = np.asarray(c["initial_error"]["de"], float)
+        _need(_close(t["e0"], e0, rtol=0) and _close(t["de0"], de0, rtol=0), "tube.e0/de0 != config")
         S0 = float(np.linalg.norm(gam * e0 + de0))
-        _need(_close(t["S0"], S0, rtol=1e-12), f"tube S0 {t['S0']!r} != ||gamma e0 + de0|| = {S0!r}")
+        _need(_close(t["S0"], S0, rtol=1e-12), f"tube.S0 {t['S0']!r} != ||gamma e0 + de0|| = {S0!r}")
         ratio = 1.0
         if S0 > 0:
             lt = cert["lmi"]["inertia_true"]
             _need(lt is not None and lt["status"] == "certified",
-                  "non-zero initial set without certified inertia bounds")
+                  "tube: non-zero initial set without certified inertia bounds")
             _need(t["mu_min"] is not None and t["mu_min"] <= lt["mu_min"] * (1 + 1e-15)
                   and t["mu_max"] >= lt["mu_max"] * (1 - 1e-15),
-                  "tube uses inertia bounds tighter than the certified ones")
+                  "tube.mu_min/mu_max: tighter than the certified inertia bounds")
             ratio = math.sqrt(t["mu_max"] / t["mu_min"])
         eps, floor = float(t["inflation"]), float(t["floor"])
-        _need(eps >= 0 and floor > 0, "tube inflation/floor not positive")
+        _need(eps >= 0 and floor > 0, "tube.inflation/floor: not positive")
         s = max((1 + eps) * ratio * S0, floor)
         E = (1 + eps) * np.maximum(e0, s / gam)
         dE = s + gam * E
-        _need(t["S_max"] >= s * (1 - 1e-12), f"tube S_max {t['S_max']!r} < {s!r}")
+        _need(t["S_max"] >= s * (1 - 1e-12), f"tube.S_max {t['S_max']!r} < {s!r}")
         _need(np.all(np.asarray(t["e_max"]) >= E * (1 - 1e-12))
               and np.all(np.asarray(t["de_max"]) >= dE * (1 - 1e-12)),
-              "the tube does not contain the invariant set of the argument")
+              "tube.e_max/de_max: the tube does not contain the invariant set of the argument")
         _need(np.all(np.asarray(t["e_max"]) > e0) and np.all(np.asarray(t["de_max"]) > de0),
-              "initial set not strictly inside the tube")
+              "tube: initial set not strictly inside the tube")
         kr = cert["k_required"]
         inv = all(a >= b for a, b in zip(cert["k_given"], kr))
         _need(bool(t["invariant"]) == inv, f"tube.invariant = {t['invariant']} but k_given >= U is {inv}")
         return f"tube re-derived (||S|| <= {s:.3g}); invariant = {inv}"
 
     def c_gains():
-        cfgd = cert["config"]
-        n = len(cfgd["model"]["links"])
-        k = cfgd["gains"]["k"]
+        c = cfgd()
+        n = nlinks()
+        k = c["gains"]["k"]
         kv = [float(x) for x in k] if isinstance(k, list) else [float(k)] * n
         _need(cert["k_given"] == kv, f"k_given {cert['k_given']} != config gains.k {kv}")
         if cert.get("rho") is None:
+            _need(cert["margins"] is None and all(x is None for x in cert["k_required"])
+                  and cert["k_scalar_required"] is None, "k_required/margins recorded without a bound")
             return "k_given matches the config (no k_required)"
         ups = [jb["upper"] for jb in cert["rho"]["per_joint"]]
         _need(_close(cert["k_required"], ups, rtol=0),
@@ -1118,84 +1691,64 @@ def verify_certificate(cert: dict, *, inertia_budget: float = 30.0, n_samples: i
         m = cert["margins"]
         _need(_close(m["absolute"], kg - kr, rtol=1e-12) and _close(m["relative"], (kg - kr) / kr, rtol=1e-12)
               and m["satisfied"] == [bool(a >= b) for a, b in zip(kg, kr)],
-              "margins inconsistent with k_given and k_required")
+              "margins: inconsistent with k_given and k_required")
         return "k_given from the config; k_required = U per joint; margins consistent"
 
     def c_simulation():
         s = cert["simulation"]
-        st = cert["steps"]["simulation"]["status"]
-        _need(st == s["status"], "simulation status differs between steps and simulation sections")
+        st = s["status"]
         if st in ("skipped", "not_run"):
             return f"simulation {st}"
         sm = s["summary"]
-        ok = sm["diverged"] == 0 and sm["sliding_lost"] == 0 and sm["rho_above_bound"] == 0
-        _need((st == _PASS) == ok, "simulation status inconsistent with its summary counts")
         if cert.get("k_required") and sm.get("max_rho_over_upper") is not None:
             ratio = max(a / b for a, b in zip(sm["max_abs_rho"], cert["k_required"]))
             _need(_close(ratio, sm["max_rho_over_upper"], rtol=1e-9),
-                  "max_rho_over_upper inconsistent with max_abs_rho and k_required")
-            tol = s["settings"]["rho_tolerance"]
-            m_in = sm.get("max_rho_over_upper_in_tube")
-            _need((sm["rho_above_bound"] == 0) == (m_in is None or m_in <= 1 + tol),
-                  "rho_above_bound inconsistent with max_rho_over_upper_in_tube")
-            _need(m_in is None or m_in <= sm["max_rho_over_upper"] * (1 + 1e-12),
-                  "max_rho_over_upper_in_tube exceeds max_rho_over_upper")
-        for c in s["cases"]:
-            _need(all(a <= b * (1 + 1e-12) for a, b in zip(c["max_abs_e"], sm["max_abs_e"])),
-                  "a case exceeds the summary's max |e|")
+                  "simulation.summary.max_rho_over_upper inconsistent with max_abs_rho and k_required")
         if not resimulate:
-            return f"summary consistent ({sm['cases']} runs)"
-        # re-run the validation from the recorded config, witnesses, bound and inertia numbers
+            return f"summary consistent ({sm['cases']} runs); not re-run"
         _need("cfg" in ctx, "config invalid")
-        again = _resimulate(cert, ctx["cfg"])
-        _need(again["status"] == st, f"re-run simulation status {again['status']!r} != recorded {st!r}")
-        for key, val in sm.items():
-            _need(_close(_plain(again["summary"][key]), val, rtol=1e-9, atol=1e-12),
-                  f"re-run simulation summary.{key} = {_plain(again['summary'][key])} != recorded {val}")
-        mk, mk2 = s.get("minimal_k"), _plain(again.get("minimal_k"))
-        _need((mk is None) == (mk2 is None), "minimal_k present in only one of recorded / re-run")
+        again = _plain(_resimulate(cert, ctx["cfg"]))
+        again.pop("message", None)
+        rec = {k: v for k, v in s.items()}
+        rec_tr, new_tr = rec.pop("traces", None), again.pop("traces", None)
+        d = _first_diff(rec, again, "simulation", rtol=1e-9, atol=1e-12)
+        _need(d is None, f"re-run simulation differs: {d}")
+        if rec_tr is not None:      # rounded to 6 significant digits in the certificate
+            d = _first_diff(rec_tr, new_tr, "simulation.traces", rtol=2e-6, atol=1e-12)
+            _need(d is None, f"re-run simulation differs: {d}")
+        mk = s.get("minimal_k")
         if mk is not None:
-            _need(_close(mk["k_star"], cert["k_required"], rtol=0), "minimal_k.k_star != k_required")
+            _need(_close(mk["k_star"], cert["k_required"], rtol=0), "simulation.minimal_k.k_star != k_required")
             _need(_close(mk["conservatism"], mk["k_star_scalar"] / mk["k_emp"]),
-                  "minimal_k.conservatism != k_star_scalar / k_emp")
-            for key in ("k_star", "k_star_scalar", "worst_S_ratio_at_k_star", "k_emp", "k_fail",
-                        "k_manifold", "conservatism", "conservatism_manifold", "n_cases", "dt"):
-                _need(_close(mk2[key], mk[key]), f"re-run minimal_k.{key} = {mk2[key]} != recorded {mk[key]}")
-            _need(mk2["status"] == mk["status"]
-                  and mk2["sliding_kept_at_k_star"] == mk["sliding_kept_at_k_star"],
-                  f"re-run minimal_k.status = {mk2['status']!r} != recorded {mk['status']!r}")
-        return (f"summary consistent and reproduced by re-running the {sm['cases']} runs"
+                  "simulation.minimal_k.conservatism != k_star_scalar / k_emp")
+        return (f"re-ran the {sm['cases']} runs: every case, the summary and the traces reproduced"
                 + ("" if mk is None else f"; k* validation and k_emp = {mk['k_emp']:.6g} reproduced"))
 
-    def c_verdict():
-        bstep = cert["steps"]["bound"]["status"]
-        if cert.get("bound") is not None:
-            _need((bstep == _PASS) == (cert["bound"]["status"] == "certified"),
-                  "steps.bound.status inconsistent with bound.status")
-        reasons = []
-        for sname in STEPS:
-            st = cert["steps"][sname]["status"]
-            if not (st == _PASS or (sname == "simulation" and st == "skipped")):
-                reasons.append(sname)
-        kr = cert.get("k_required") or []
-        if len(kr) != len(cert["k_given"]) or any(b is None or not a >= b
-                                                  for a, b in zip(cert["k_given"], kr)):
-            reasons.append("k")
-        if cert.get("tube") is None or not cert["tube"]["invariant"]:
-            reasons.append("tube")
-        expect = "certified" if not reasons else "not_certified"
-        _need(cert["verdict"] == expect, f"verdict {cert['verdict']!r} but the evidence gives {expect!r} "
-              f"({', '.join(reasons) or 'all conditions hold'})")
-        _need((not cert["reasons"]) == (expect == "certified"), "reasons inconsistent with the verdict")
-        return f"verdict {expect!r} re-derived" + (f" (fails: {', '.join(reasons)})" if reasons else "")
-
-    for name, fn in (("schema", c_schema), ("integrity", c_integrity), ("config", c_config),
-                     ("model_audit", c_model_audit), ("inertia", c_inertia), ("decay", c_decay),
-                     ("witnesses", c_witnesses), ("upper_bounds", c_upper), ("tube", c_tube),
-                     ("gains", c_gains), ("simulation", c_simulation), ("verdict", c_verdict)):
-        if only is None or name in only or (name == "config" and {"upper_bounds", "simulation"} & only):
+    order = (("schema", c_schema), ("integrity", c_integrity), ("config", c_config),
+             ("text", c_text), ("verdict", c_verdict), ("model_audit", c_model_audit),
+             ("inertia", c_inertia), ("decay", c_decay), ("witnesses", c_witnesses),
+             ("upper_bounds", c_upper), ("tube", c_tube), ("gains", c_gains),
+             ("simulation", c_simulation))
+    stop = None
+    for name, fn in order:
+        if stop is not None:
+            checks.append({"name": name, "passed": False, "run": False, "message": f"not run: {stop}"})
+            continue
+        if only is None or name in only or name in _STRUCTURAL:
             check(name, fn)
-    return VerifyResult(all(c["passed"] for c in checks) and only is None, checks)
+            last = checks[-1]
+            if name in _STRUCTURAL and not last["passed"]:
+                stop = f"{name}: {last['message']}"
+    valid = all(c["passed"] for c in checks) and only is None
+    return VerifyResult(valid, checks, warnings)
+
+
+def report_checks(cert: dict) -> VerifyResult:
+    """The cheap checks of :func:`verify_certificate` (:data:`CHEAP_CHECKS`: schema, integrity,
+    config, text, verdict recomputed from the recorded numbers; no re-proofs, no simulation)."""
+    res = verify_certificate(cert, only=set(CHEAP_CHECKS))
+    run = [c for c in res.checks if c["name"] in CHEAP_CHECKS]
+    return VerifyResult(all(c["passed"] for c in run), run, res.warnings)
 
 
 def sp_zero(expr) -> bool:
@@ -1280,7 +1833,7 @@ def _plots(cert: dict) -> dict[str, bytes]:
         cfgd = cert["config"]
         t0, t1 = cfgd["trajectory"]["t_range"]
         tt = np.linspace(t0, t1, 400)
-        f = ind.trajectory_functions(tuple(cfgd["trajectory"]["q_d"]))
+        f = _traj_funcs(tuple(cfgd["trajectory"]["q_d"]))
         dqd = np.array([f(x)[1] for x in tt], float)
         d_b = np.asarray(cfgd["disturbance"]["bound"], float)
         fig, axes = plt.subplots(n, 1, figsize=(7.5, 2.4 * n), sharex=True, squeeze=False)
@@ -1313,7 +1866,7 @@ def _plots(cert: dict) -> dict[str, bytes]:
         for i in range(n):
             ax.plot([i - 0.45, i + 0.45], [kg[i]] * 2, color="g", lw=2, label="k_given" if i == 0 else None)
         for xi, e in zip(x, entries):
-            ax.text(xi, e["upper"], f"gap {100 * e['gap']:.2g} %", ha="center", va="bottom", fontsize=7)
+            ax.text(xi, e["upper"], f"gap {_pct(e['gap'], 2)}", ha="center", va="bottom", fontsize=7)
         ax.set_xticks(x, labels)
         ax.set_ylabel("N m")
         ax.set_title("sup of the mismatch: bracket [L, U] and the given gain")
@@ -1335,6 +1888,9 @@ def _report_sections(cert: dict) -> list[tuple[str, str]]:
         head += ["Reasons:", ""] + [f"- {r}" for r in cert["reasons"]]
     else:
         head += ["Every step passed and k_i >= k_i* on every joint."]
+    hint = _hint(cert)
+    if hint:
+        head += ["", f"Hint: {hint}"]
     head += ["", f"- config: `{cfgd['name']}` — {cfgd.get('description') or ''}",
              f"- input hash: `{cert['input_hash']}`", f"- rctc {cert['rctc_version']}, "
              f"schema {cert['schema_version']}, generated {cert['timestamp']}",
@@ -1352,12 +1908,12 @@ def _report_sections(cert: dict) -> list[tuple[str, str]]:
                 "|---|---|---|---|---|---|---|"]
         for i, jb in enumerate(rho["per_joint"]):
             rows.append(f"| sup abs(rho_{i + 1}) | {_fmt(jb['lower'])} | {_fmt(jb['upper'])} | "
-                        f"{100 * jb['gap']:.3g} % | {_fmt(cert['k_given'][i])} | "
+                        f"{_pct(jb['gap'])} | {_fmt(cert['k_given'][i])} | "
                         f"{_fmt(cert['k_required'][i])} | {_fmt(cert['margins']['absolute'][i])} |")
         for nm in ("inf_norm", "two_norm"):
             jb = rho[nm]
             rows.append(f"| sup {nm} | {_fmt(jb['lower'])} | {_fmt(jb['upper'])} | "
-                        f"{100 * jb['gap']:.3g} % | | | |")
+                        f"{_pct(jb['gap'])} | | | |")
         w = rho["per_joint"][0]["witness"]
         rows += ["", f"Witness of joint 1 (re-evaluable): t = {_fmt(w['t'])} s, e = {_fmt(w['e'])}, "
                  f"de = {_fmt(w['de'])}, sigma = {_fmt(w['sigma'])}, tau_d = {_fmt(w['tau_d'])}, "
@@ -1366,19 +1922,19 @@ def _report_sections(cert: dict) -> list[tuple[str, str]]:
         rows += ["", f"Tube: |e_i| <= {_fmt(t['e_max'])} rad, |de_i| <= {_fmt(t['de_max'])} rad/s, "
                  f"||S|| <= {_fmt(t['S_max'])}; initial set |e(0)| <= {_fmt(t['e0'])}, "
                  f"|de(0)| <= {_fmt(t['de0'])}; "
-                 f"invariant: {_fmt(t['invariant'])} — {t['reason']}"]
+                 f"invariant: {_fmt(t['invariant'])}"]
         secs.append(("Mismatch bound and required gain", "\n".join(rows)))
     lmi = cert["lmi"]
-    rows = ["| matrix | status | mu_min | mu_max | gap_min | message |", "|---|---|---|---|---|---|"]
+    rows = ["| matrix | status | mu_min | mu_max |", "|---|---|---|---|"]
     for key in ("inertia_true", "inertia_nominal"):
         r = lmi.get(key)
         if r:
-            rows.append(f"| {key} | {r['status']} | {_fmt(r['mu_min'])} | {_fmt(r['mu_max'])} | "
-                        f"{_fmt((r.get('margins') or {}).get('gap_min'))} | "
-                        f"{_cell(r['message'])} |")
+            rows.append(f"| {key} | {r['status']} | {_fmt(r['mu_min'])} | {_fmt(r['mu_max'])} |")
     dec = lmi.get("decay")
     if dec:
-        rows += ["", f"Decay ({dec['status']}): {dec['message']}"]
+        rt = dec.get("reaching_time")
+        rows += ["", f"Decay ({dec['status']}): V decays at rate >= {_fmt(dec['rate_V'], 4)}/s; "
+                 f"reaching time <= {_fmt(rt, 4)} s; on S = 0, e decays as exp(-{_fmt(dec['gamma'], 4)} t)."]
     secs.append(("Inertia bounds and decay (LMI, re-verified)", "\n".join(rows)))
     sim = cert["simulation"]
     if sim.get("summary"):
@@ -1405,7 +1961,30 @@ def _report_sections(cert: dict) -> list[tuple[str, str]]:
         secs.append(("Simulation validation", "\n".join(rows)))
     else:
         secs.append(("Simulation validation", cert["steps"]["simulation"]["message"]))
+    secs.append(("Unverified notes", _unverified_text(cert.get("unverified"))))
     return secs
+
+
+def _pct(g, nd: int = 3) -> str:
+    return "n/a" if g is None else f"{100 * g:.{nd}g} %"
+
+
+def _unverified_text(u) -> str:
+    """The ``unverified`` notes as plain text (never parsed; escaped when rendered)."""
+    head = ("Informational notes that `rctc verify` does **not** re-check (messages of the bound "
+            "engine and the LMI module, solver statistics); they are not evidence.")
+    if not isinstance(u, dict):
+        return head + "\n\n(none)"
+    rows = [head, ""]
+    b = u.get("bound") or {}
+    if isinstance(b, dict) and isinstance(b.get("message"), str):
+        rows.append(f"- bound engine: {b['message']}")
+    if isinstance(u.get("tube_reason"), str):
+        rows.append(f"- tube: {u['tube_reason']}")
+    for key, v in sorted((u.get("lmi") or {}).items()):
+        if isinstance(v, dict) and isinstance(v.get("message"), str):
+            rows.append(f"- lmi {key}: {v['message']}")
+    return "\n".join(rows)
 
 
 _PLOT_CAPTIONS = {
@@ -1421,18 +2000,45 @@ _PLOT_CAPTIONS = {
 }
 
 
-def render_report(cert: Certificate | dict, out_dir: str | Path, *, _write: bool = True) -> dict:
+def render_report(cert: Certificate | dict, out_dir: str | Path, *, checks: VerifyResult | None = None,
+                  _write: bool = True) -> dict:
     """Self-contained HTML report (plots embedded as base64 PNG) and a Markdown report with plots.
+
+    The cheap checks of :func:`verify_certificate` run first (:func:`report_checks`: schema,
+    checksum, config, messages, verdict recomputed from the recorded numbers; no re-proofs, no
+    simulation).  If any fails, the reports carry a red "INVALID CERTIFICATE -- <first failure>"
+    banner at the top, show the recorded content as escaped text only (nothing of it is
+    evaluated; no plots) and ``rctc report`` exits 1.
 
     Writes ``report.html``, ``report.md`` and ``plots/*.png`` into ``out_dir`` (atomically per
     file).  Returns ``{relative file name: content}``.
     """
     d = cert.data if isinstance(cert, Certificate) else cert
-    raw = _plots(d)
-    plots = {k: raw[k] for k in _PLOT_CAPTIONS if k in raw}
-    secs = _report_sections(d)
-    title = f"rctc certificate: {d['config']['name']} — {d['verdict'].replace('_', ' ')}"
-    md = [f"# {title}", ""]
+    if checks is None:
+        checks = report_checks(d)
+    first = checks.first_failure
+    banner = None if first is None else f"INVALID CERTIFICATE — {first['name']}: {first['message']}"
+    if banner is None:
+        raw = _plots(d)
+        plots = {k: raw[k] for k in _PLOT_CAPTIONS if k in raw}
+        secs = _report_sections(d)
+    else:
+        plots = {}
+        try:
+            secs = _report_sections(d)
+        except Exception as err:  # noqa: BLE001 - a forged document: show what can be shown
+            secs = [("Recorded content", f"the recorded content could not be rendered "
+                                         f"({type(err).__name__})")]
+        secs = [("Verification", "The cheap checks of `rctc verify` failed; the content below is "
+                                 "what the file claims, NOT verified:\n\n"
+                 + "\n".join(f"- {c['name']}: {'ok' if c['passed'] else 'FAILED'} — {c['message']}"
+                             for c in checks.checks))] + secs
+    cfg_name = (d.get("config") or {}).get("name", "?") if isinstance(d.get("config"), dict) else "?"
+    verdict = str(d.get("verdict", "?"))
+    title = f"rctc certificate: {cfg_name} — {verdict.replace('_', ' ')}"
+    if banner is not None:
+        title = f"INVALID CERTIFICATE: {cfg_name} (claims: {verdict.replace('_', ' ')})"
+    md = ([f"> **<span style='color:#c00'>{html.escape(banner)}</span>**", ""] if banner else []) + [f"# {title}", ""]
     for t_, body in secs:
         md += [f"## {t_}", "", body, ""]
     if plots:
@@ -1474,8 +2080,12 @@ def render_report(cert: Certificate | dict, out_dir: str | Path, *, _write: bool
              "<style>body{font-family:sans-serif;max-width:60em;margin:2em auto;padding:0 1em}"
              "table{border-collapse:collapse;margin:.5em 0}td,th{border:1px solid #bbb;padding:.2em .5em;"
              "font-size:.9em}code{background:#f3f3f3}.certified{color:#070}"
-             ".not_certified{color:#a00}</style>",
-             f"</head><body><h1 class='{d['verdict']}'>{html.escape(title)}</h1>"]
+             ".not_certified{color:#a00}.inconclusive{color:#a60}",
+             ".invalid{background:#c00;color:#fff;padding:.6em 1em;font-weight:bold}",
+             "</style></head><body>"
+             + (f"<div class='invalid'>{html.escape(banner)}</div>" if banner else "")
+             + f"<h1 class='{html.escape(verdict if banner is None else 'not_certified')}'>"
+             f"{html.escape(title)}</h1>"]
     for t_, body in secs:
         parts.append(f"<h2>{html.escape(t_)}</h2>\n{md_to_html(body)}")
     if plots:
@@ -1522,24 +2132,25 @@ def add_certify_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress display and no summary")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                         help="override a config value before validation (TOML syntax; repeatable), "
-                             "e.g. --set gains.k=440.0 --set 'gains.k=[440.0, 81.0]'")
-    parser.epilog = ("exit codes: 0 certified, 1 not certified, 2 bad input (one line on stderr naming "
-                     "the field; nothing written), 3 numerical failure")
+                             "e.g. --set gains.k=440.0 --set 'gains.k=[440.0, 81.0]' "
+                             "--set bound.work_budget=2000000")
+    parser.epilog = ("exit codes: 0 certified, 1 not certified (the condition provably fails: some "
+                     "k_i below an attained |rho_i|, or a step failed), 4 inconclusive (the bound's "
+                     "work budget ran out with L_i <= k_i < U_i: raise bound.work_budget), 2 bad "
+                     "input (one line on stderr naming the field; nothing written), 3 numerical "
+                     "failure (incl. the bound.time_limit abort)")
 
 
 def run_certify(args) -> int:
-    """``rctc certify``: exit 0 certified, 1 not certified (2 bad input, 3 numerical failure)."""
+    """``rctc certify``: exit 0 certified, 1 not certified, 4 inconclusive (2 bad input, 3 numerical
+    failure)."""
     ov = list(getattr(args, "overrides", None) or [])
     cfg = paper_config(overrides=ov) if args.config is None else load_config(args.config, overrides=ov)
     quiet = bool(getattr(args, "quiet", False))
     progress = _TTYProgress() if (not quiet and sys.stderr.isatty()) else None
     for opt, path in (("--json", args.json_path), ("--out", args.out_dir)):
         if path and path != "-":
-            parent = Path(path).resolve().parent if opt == "--json" else Path(path).resolve()
-            while not parent.exists():
-                parent = parent.parent
-            if not os.access(parent, os.W_OK):
-                raise InputError(opt, "a path in a writable directory", path)
+            _check_writable(opt, path, is_dir=opt == "--out")
     cert = certify(cfg, progress=progress)
     # outputs only at the end, each atomically
     try:
@@ -1558,7 +2169,18 @@ def run_certify(args) -> int:
         if written:
             lines.append(f"  wrote: {', '.join(written)}")
         print("\n".join(lines))
-    return 0 if cert.certified else 1
+    return EXIT_CODES[cert.verdict]
+
+
+def _check_writable(opt: str, path: str, *, is_dir: bool) -> None:
+    """Bad output path -> InputError (exit 2) before anything is computed."""
+    p = Path(path).resolve()
+    parent = p if is_dir else p.parent
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir() or not os.access(parent, os.W_OK) or (is_dir and p.exists() and not p.is_dir()):
+        raise InputError(opt, "a path in a writable directory", path,
+                         f"{parent} is not a writable directory")
 
 
 def add_verify_arguments(parser: argparse.ArgumentParser) -> None:
@@ -1567,48 +2189,74 @@ def add_verify_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", dest="json_path", default=None, metavar="FILE",
                         help="write the check results as JSON ('-' for stdout)")
     parser.add_argument("--quiet", action="store_true", help="print only failures")
-    parser.add_argument("--inertia-budget", type=float, default=30.0, metavar="SECONDS",
-                        help="time for each independent re-proof of the inertia bounds (default 30; "
-                             "chains of 3+ links may need more)")
-    parser.epilog = "exit codes: 0 valid, 1 invalid (the failed checks are listed), 2 unreadable file"
+    parser.add_argument("--inertia-budget", dest="inertia_budget", type=int,
+                        default=DEFAULT_INERTIA_CELLS, metavar="CELLS",
+                        help="cells (work units, not seconds: the same answer on any machine) of "
+                             f"each independent re-proof of the inertia bounds (default "
+                             f"{DEFAULT_INERTIA_CELLS})")
+    parser.epilog = ("exit codes: 0 valid, 1 invalid (the failed checks are listed; after a failed "
+                     "schema/checksum/config/text check nothing else runs), 2 unreadable file")
 
 
 def run_verify(args) -> int:
     """``rctc verify``: exit 0 valid, 1 invalid (listing what failed)."""
     d = load_certificate(args.certificate)
-    budget = getattr(args, "inertia_budget", 30.0)
-    if not (isinstance(budget, (int, float)) and math.isfinite(budget) and budget > 0):
-        raise InputError("--inertia-budget", "a positive number of seconds", budget)
-    res = verify_certificate(d, inertia_budget=float(budget))
+    cells = getattr(args, "inertia_budget", DEFAULT_INERTIA_CELLS)
+    if isinstance(cells, bool) or not isinstance(cells, int) or cells <= 0:
+        raise InputError("--inertia-budget", "a positive integer number of cells", cells)
+    res = verify_certificate(d, inertia_cells=int(cells))
     if args.json_path == "-":
         sys.stdout.write(_dumps(res.to_dict()))
     elif args.json_path:
-        _atomic_write(Path(args.json_path), _dumps(res.to_dict()))
+        try:
+            _atomic_write(Path(args.json_path), _dumps(res.to_dict()))
+        except OSError as err:
+            raise InputError("--json", "a writable output path",
+                             f"{err.filename} ({err.strerror})") from None
     if args.json_path != "-":
         verdict = d.get("verdict", "?")
         print(f"rctc verify: {args.certificate}: {res.status.upper()} "
-              f"(certificate verdict: {verdict})")
+              f"(certificate verdict: {_short(verdict, 40)})")
+        for w in res.warnings:
+            print(f"  warning: {w}")
         for c in res.checks:
             if not args.quiet or not c["passed"]:
-                print(f"  [{'ok' if c['passed'] else 'FAIL'}] {c['name']}: {c['message']}")
+                tag = "ok" if c["passed"] else ("FAIL" if c.get("run", True) else "not run")
+                print(f"  [{tag}] {c['name']}: {c['message']}")
     return 0 if res.valid else 1
+
+
+_REPORT_HELP = ("Render report.html and report.md (+ plots/) from a certificate.  The cheap checks "
+                "of rctc verify run first (schema, checksum, config, messages, the verdict "
+                "recomputed from the recorded numbers; no re-proofs, no simulation).  A certificate "
+                "that fails them is still rendered, with a red 'INVALID CERTIFICATE - <first "
+                "failure>' banner at the top of both reports and no plots; the failure is printed "
+                "on stderr and the exit code is 1.  Run rctc verify for the full re-check.")
 
 
 def add_report_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``rctc report``."""
+    parser.description = _REPORT_HELP
     parser.add_argument("certificate", metavar="CERT.json", help="certificate written by rctc certify")
     parser.add_argument("--out", dest="out_dir", required=True, metavar="DIR",
                         help="directory for report.html, report.md and plots/")
+    parser.epilog = ("exit codes: 0 report written (cheap checks passed), 1 report written with the "
+                     "INVALID CERTIFICATE banner, 2 unreadable certificate or unwritable --out")
 
 
 def run_report(args) -> int:
-    """``rctc report``: render the reports; exit 0 (2 on a bad certificate file)."""
+    """``rctc report``: exit 0 (cheap checks passed), 1 (forged/invalid: banner), 2 bad file/path."""
     d = load_certificate(args.certificate)
-    errs = validate_schema(d)
-    if errs:
-        raise InputError("certificate", "a certificate conforming to certificate.schema.json",
-                         args.certificate, errs[0])
-    files = render_report(d, args.out_dir)
+    _check_writable("--out", args.out_dir, is_dir=True)
+    checks = report_checks(d)
+    try:
+        files = render_report(d, args.out_dir, checks=checks)
+    except OSError as err:
+        raise InputError("--out", "a writable directory", f"{args.out_dir} ({err.strerror})") from None
     print(f"rctc report: wrote {', '.join(sorted(k for k in files if not k.startswith('plots/')))} "
           f"and {sum(k.startswith('plots/') for k in files)} plots to {args.out_dir}")
+    first = checks.first_failure
+    if first is not None:
+        sys.stderr.write(f"rctc report: INVALID CERTIFICATE: {first['name']}: {first['message']}\n")
+        return 1
     return 0
