@@ -27,11 +27,12 @@ from __future__ import annotations
 import functools
 import itertools
 import math
-import time
 from dataclasses import dataclass
 
 import numpy as np
 import sympy as sp
+
+from .budgets import DEFAULT_INERTIA_CELLS
 
 _KINDS = ("m", "l", "lc", "I", "v", "p")
 
@@ -101,12 +102,17 @@ def chain_dynamics(n: int) -> ChainDynamics:
     return ChainDynamics(n, q, dq, theta, M, C, G, M_np, C_np, G_np, M_fn, C_fn, G_fn, M_arb)
 
 
+def _parse_all(expressions: tuple[str, ...]) -> list:
+    """The trajectory strings as SymPy expressions through the one safe parser (never sympify)."""
+    from .expr import parse_expression
+    return [parse_expression(s, field=f"trajectory.q_d[{i}]") for i, s in enumerate(expressions)]
+
+
 @functools.lru_cache(maxsize=64)
 def trajectory_functions(expressions: tuple[str, ...]):
     """``t -> (q_d, dq_d, ddq_d)`` (lists) from the config strings, parsed and differentiated here."""
-    t = sp.Symbol("t", real=True)
-    ex = [sp.sympify(s.replace("^", "**"), locals={"t": t, "pi": sp.pi, "E": sp.E})
-          for s in expressions]
+    from .expr import T as t
+    ex = _parse_all(expressions)
     d1 = [sp.diff(e, t) for e in ex]
     d2 = [sp.diff(e, t, 2) for e in ex]
     f = sp.lambdify(t, [ex, d1, d2], "math")
@@ -187,7 +193,8 @@ def rho_batch(config: dict, theta_true: dict, t, e, de, sigma, tau_d) -> np.ndar
     th_true = full_theta(config, theta_true)
     gamma = config["gains"]["kp"] / config["gains"]["kv"]
     exprs = _traj_exprs(tuple(config["trajectory"]["q_d"]))
-    f = sp.lambdify(sp.Symbol("t", real=True), [list(x) for x in exprs], "numpy")
+    from .expr import T as tsym
+    f = sp.lambdify(tsym, [list(x) for x in exprs], "numpy")
     qd, dqd, ddqd = (_stack(list(r), (N,)) for r in f(t))
     e, de = np.asarray(e, float), np.asarray(de, float)
     q, dq = qd + e, dqd + de
@@ -210,8 +217,8 @@ def rho_batch(config: dict, theta_true: dict, t, e, de, sigma, tau_d) -> np.ndar
 
 @functools.lru_cache(maxsize=64)
 def _traj_exprs(expressions: tuple[str, ...]):
-    t = sp.Symbol("t", real=True)
-    ex = [sp.sympify(s.replace("^", "**"), locals={"t": t, "pi": sp.pi, "E": sp.E}) for s in expressions]
+    from .expr import T as t
+    ex = _parse_all(expressions)
     return ex, [sp.diff(x, t) for x in ex], [sp.diff(x, t, 2) for x in ex]
 
 
@@ -369,13 +376,17 @@ def _arb_endpoints(x) -> tuple[float, float]:
 
 
 def inertia_eigen_bounds(config: dict, *, nominal_only: bool, mu_lo_claim: float | None = None,
-                         mu_hi_claim: float | None = None, max_cells: int = 200000,
-                         time_budget: float = 30.0) -> dict:
+                         mu_hi_claim: float | None = None,
+                         max_cells: int = DEFAULT_INERTIA_CELLS) -> dict:
     """Prove ``mu_lo_claim <= lambda_min(M(q, theta))`` and ``lambda_max <= mu_hi_claim``.
 
     Domain: all relative angles ``q_2..q_n`` in ``[-pi, pi]`` and (unless ``nominal_only``) the
     config's box of the uncertain parameters that enter ``M`` (masses, lengths, COM distances,
-    inertias; with the COM ties).
+    inertias; with the COM ties).  A degenerate range ``[a, a]`` is a *fixed* parameter at ``a``
+    (not at its nominal value); with ``nominal_only`` the nominal model is used.
+
+    Budget: deterministic, at most ``max_cells`` cells per claim (no wall clock); a claim neither
+    proved nor falsified within it is reported with ``proved`` and ``falsified`` both False.
 
     Method: ``lambda_min`` is concave and ``lambda_max`` convex in the matrix, so along any
     coordinate in which ``M`` is affine their extremes are at the end points.  Such coordinates --
@@ -401,9 +412,11 @@ def inertia_eigen_bounds(config: dict, *, nominal_only: bool, mu_lo_claim: float
     cd = chain_dynamics(n)
     E, mono_fns, trig_fns, _ = _inertia_decomposition(n)
     names = names_for(n)
-    nominal = full_theta(config, {})
-    unc = {} if nominal_only else {k: v for k, v in config["uncertainty"]["absolute"].items()
-                                   if v[1] > v[0] and k[0] in "mlI"}
+    absolute = {} if nominal_only else config["uncertainty"]["absolute"]
+    # parameters with a degenerate range are fixed at their box value, not at the nominal one
+    fixed = {k: float(v[0]) for k, v in absolute.items() if not float(v[1]) > float(v[0])}
+    nominal = full_theta(config, fixed)
+    unc = {k: v for k, v in absolute.items() if float(v[1]) > float(v[0]) and k[0] in "mlI"}
     tie_com = config["uncertainty"]["tie_com"]
     tied = tuple(i for i in range(1, n + 1) if tie_com and f"l{i}" in unc and f"lc{i}" not in unc)
     affine_params, q2_affine = _affine_structure(n, tied)
@@ -515,7 +528,6 @@ def inertia_eigen_bounds(config: dict, *, nominal_only: bool, mu_lo_claim: float
             a, b = point_eigs(np.concatenate([p, qa]))
             samp_min, samp_max = min(samp_min, a), max(samp_max, b)
 
-    t0 = time.perf_counter()
     out = {}
     for side, claim in (("lo", mu_lo_claim), ("hi", mu_hi_claim)):
         if claim is None:
@@ -544,7 +556,7 @@ def inertia_eigen_bounds(config: dict, *, nominal_only: bool, mu_lo_claim: float
             if (side == "lo" and a < claim) or (side == "hi" and b > claim):
                 proved, falsified = False, True
                 break
-            if cells >= max_cells or time.perf_counter() - t0 > time_budget:
+            if cells >= max_cells:
                 proved = False
                 break
             j = int(np.argmax((hi - lo) / width0))
@@ -558,3 +570,7 @@ def inertia_eigen_bounds(config: dict, *, nominal_only: bool, mu_lo_claim: float
             "falsified_lo": out["lo"]["falsified"], "falsified_hi": out["hi"]["falsified"],
             "sampled_min": samp_min, "sampled_max": samp_max,
             "cells": out["lo"]["cells"] + out["hi"]["cells"]}
+
+
+# the verifier's own rigorous re-evaluation of a recorded rho partition (separate module)
+from ._independent_rho import partition_upper_bounds  # noqa: E402,F401

@@ -59,6 +59,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import sympy as sp
 
+from .budgets import DEFAULT_WORK_BUDGET, MAX_WORK_BUDGET
 from .errors import InputError, NumericalError
 
 __all__ = [
@@ -198,12 +199,18 @@ def _self_check_structure(manipulator, st: _InertiaStructure) -> None:
 
 def _basis_values(st: _InertiaStructure, q: np.ndarray) -> np.ndarray:
     """Trig basis ``b_t(q)``, shape ``(..., T)``."""
-    env = {f"q{i + 1}": q[..., i] for i in range(st.n)}
+    q = np.asarray(q, dtype=float)
     out = [np.ones(q.shape[:-1])]
-    for lab in st.basis[1:]:
-        kind, arg = lab[:3], lab[4:-1]
-        ang = eval(arg, {"__builtins__": {}}, env)   # arg is a sum of q symbols (from SymPy)
-        out.append(np.cos(ang) if kind == "cos" else np.sin(ang))
+    # each basis function is cos or sin of an integer linear form in q (st.circle_coeffs, exact
+    # from SymPy's Poly); no text is evaluated
+    for t in range(1, len(st.basis)):
+        for c, ((_arg, ci, si), row) in enumerate(zip(st.circles, st.circle_coeffs)):
+            if t in (ci, si):
+                ang = q @ np.asarray(row, dtype=float)
+                out.append(np.cos(ang) if t == ci else np.sin(ang))
+                break
+        else:
+            raise NumericalError(f"inertia_bounds: trig basis function {st.basis[t]} has no argument")
     return np.stack(out, -1)
 
 
@@ -630,8 +637,7 @@ class _Leaves:
 
 
 def inertia_bounds(manipulator, box=None, *, nominal_only: bool = False, rel_gap: float = 0.005,
-                   method: str = "eig", max_leaves: int = 4096, time_budget: float = 20.0,
-                   max_vertex_checks: int = 100_000,
+                   method: str = "eig", max_leaves: int = 4096, max_vertex_checks: int = 100_000,
                    polygon_sides: int | None = None) -> InertiaBoundsResult:
     """Certified bounds ``mu_min I <= M(q, theta) <= mu_max I`` over all q and the parameter box.
 
@@ -648,8 +654,9 @@ def inertia_bounds(manipulator, box=None, *, nominal_only: bool = False, rel_gap
     method : {"eig", "sdp"}
         How the vertex bound is computed: closed-form eigenvalues (exact, default) or the SDP
         ``max t s.t. V_i - t I >= 0`` (and ``min s s.t. s I - V_i >= 0``) solved by Clarabel.
-    max_leaves, time_budget, max_vertex_checks : int, float, int
-        Branch-and-bound budget (leaves, seconds, vertex matrices to re-verify in ball arithmetic).
+    max_leaves, max_vertex_checks : int, int
+        Deterministic branch-and-bound budget (leaves; vertex matrices to re-verify in ball
+        arithmetic) -- no wall clock, so the same input gives the same bounds on any machine.
         On exhaustion the bounds are still certified; only the gap is larger (reported).
     polygon_sides : int, optional
         Sides of the polygon circumscribing each unit circle that carries both a cosine and a sine
@@ -684,7 +691,13 @@ def inertia_bounds(manipulator, box=None, *, nominal_only: bool = False, rel_gap
         raise InputError("polygon_sides", "an integer >= 3", polygon_sides)
 
     use_box = box if (box is not None and not nominal_only) else None
-    theta0 = np.array(box.nominal_theta if box is not None else manipulator.theta, dtype=float)
+    # parameters that do not vary here take their *box* value: a degenerate range [a, a] away from
+    # the nominal value is the plant's value a (every other uncertain parameter is either branched
+    # over below or does not enter M); only the nominal model M0 uses the nominal values
+    if use_box is not None:
+        theta0 = np.array(use_box.full(np.asarray(use_box.center, dtype=float)), dtype=float)
+    else:
+        theta0 = np.array(box.nominal_theta if box is not None else manipulator.theta, dtype=float)
     rel_idx = np.zeros(0, dtype=int)
     if use_box is not None and use_box.n_uncertain:
         used = np.any(st.exponents > 0, axis=0)
@@ -746,8 +759,7 @@ def inertia_bounds(manipulator, box=None, *, nominal_only: bool = False, rel_gap
         if len(todo) == 0:
             break
         n_next = len(leaves_lo) + min(len(todo), 64)
-        if n_next > max_leaves or n_next * per_leaf > max_vertex_checks or \
-                time.perf_counter() - t_start > time_budget:
+        if n_next > max_leaves or n_next * per_leaf > max_vertex_checks:
             exhausted = True
             break
         todo = todo[np.argsort(-exc[todo])][:64]
@@ -1267,6 +1279,8 @@ def decay_rates(problem, *, rho_bound=None, inertia_true=None, inertia_nominal=N
     if bound_status is not None and bound_status != "certified" and not bad:
         reasons.append(f"rho bound status {bound_status!r}")
         ok = False
+    # k_i < U_i with an inconclusive bound (L_i <= k_i < U_i) is undecided, not a failure
+    undecided = (not ok) and inertia_ok and bound_status == "inconclusive"
     if ok:
         msg = (f"V decays at rate >= {rate_V:.4g}/s (||S|| at {rate_V / 2:.4g}/s); reaching time "
                f"<= {T:.4g} s for ||S(0)|| <= {S0:.3g}; on S = 0, e decays as exp(-{gam:.4g} t) "
@@ -1276,7 +1290,8 @@ def decay_rates(problem, *, rho_bound=None, inertia_true=None, inertia_nominal=N
         msg = "not certified: " + "; ".join(reasons) + (
             f". (If it held: V rate {rate_V:.4g}/s; sliding e-rate gamma = {gam:.4g}/s, "
             f"5 % after {t5:.3g} s vs the paper's ~{PAPER_CLAIMED_CONVERGENCE_S} s)")
-    return DecayResult("certified" if ok else "not_certified", msg, float(rate_V), float(rate_V / 2),
+    status = "certified" if ok else ("inconclusive" if undecided else "not_certified")
+    return DecayResult(status, msg, float(rate_V), float(rate_V / 2),
                        eta, float(T), float(S0), float(gam), float(1.0 / gam), float(t5), float(need),
                        float(mu0), float(mumax), float(mumin),
                        {"eta_min": float(eta.min()), "k_over_U_min": float(np.min(k / U))},
@@ -1293,8 +1308,9 @@ def add_lmi_arguments(parser) -> None:
                         help="TOML config (default: the paper's setup, Section 5)")
     parser.add_argument("--json", dest="json_path", default=None, metavar="FILE",
                         help="write the results as JSON ('-' for stdout)")
-    parser.add_argument("--time-budget", type=float, default=5.0,
-                        help="seconds for the rho bound (default 5)")
+    parser.add_argument("--work-budget", type=int, default=DEFAULT_WORK_BUDGET,
+                        help="box evaluations per objective of the rho bound (deterministic; "
+                             f"default {DEFAULT_WORK_BUDGET})")
     parser.add_argument("--margin", action="store_true",
                         help="also compute the robustness margin of the gains (bisection, slower)")
 
@@ -1302,7 +1318,9 @@ def add_lmi_arguments(parser) -> None:
 def run_lmi(args) -> int:
     """``rctc lmi``: certified inertia bounds, decay/reaching time and plain-CTC linear analysis.
 
-    Exit 0 when the inertia bounds and the decay certificate (k_i >= sup|rho_i|) hold, else 1.
+    Exit 0 when the inertia bounds and the decay certificate (k_i >= sup|rho_i|) hold; 4 when the
+    inertia bounds hold and the rho bound is inconclusive (its work budget ran out with
+    ``L_i <= k_i < U_i``: a larger ``--work-budget`` may decide it); 1 otherwise.
     """
     import json
     import sys
@@ -1313,14 +1331,14 @@ def run_lmi(args) -> int:
     else:
         from .config import load_config
         problem = load_config(args.config).problem
-    tb = args.time_budget
-    if not (isinstance(tb, (int, float)) and math.isfinite(tb) and tb > 0):
-        raise InputError("--time-budget", "a positive number of seconds", tb)
+    wb = args.work_budget
+    if isinstance(wb, bool) or not isinstance(wb, int) or not 1 <= wb <= MAX_WORK_BUDGET:
+        raise InputError("--work-budget", f"an integer in [1, {MAX_WORK_BUDGET}] (box evaluations)", wb)
     from .bound import bound_mismatch
     from .robust_linear import nominal_error_dynamics
     ib = inertia_bounds(problem.manipulator, problem.box)
     ib0 = inertia_bounds(problem.manipulator, problem.box, nominal_only=True)
-    b = bound_mismatch(problem, time_budget=tb)
+    b = bound_mismatch(problem, work_budget=wb)
     dec = decay_rates(problem, rho_bound=b, inertia_true=ib, inertia_nominal=ib0)
     g = problem.gains
     nom = nominal_error_dynamics(g.kp, g.kv, problem.n)
@@ -1333,7 +1351,7 @@ def run_lmi(args) -> int:
              f"  nominal CTC error dynamics: {nom.message}"]
     if args.margin:
         from .synthesis import robustness_margin
-        m = robustness_margin(problem, time_budget=tb)
+        m = robustness_margin(problem, work_budget=wb)
         out["margin"] = m.to_dict()
         lines.append(f"  robustness margin: {m.message}")
     print("\n".join(lines))
@@ -1345,5 +1363,9 @@ def run_lmi(args) -> int:
         else:
             with open(args.json_path, "w") as fh:
                 fh.write(text + "\n")
-    ok = ib.status == "certified" and ib0.status == "certified" and dec.status == "certified"
-    return 0 if ok else 1
+    inertia_ok = ib.status == "certified" and ib0.status == "certified"
+    if inertia_ok and dec.status == "certified":
+        return 0
+    if inertia_ok and dec.status == "inconclusive":
+        return 4
+    return 1

@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .budgets import DEFAULT_WORK_BUDGET, MAX_WORK_BUDGET
 from .errors import InputError
 from .lmi import inertia_bounds, reaching_time_bound
 from .problem import Gains
@@ -38,12 +39,19 @@ from .problem import Gains
 __all__ = ["MarginResult", "robustness_margin", "SynthesisResult", "synthesize_gains"]
 
 
-def _default_bound(time_budget):
+def _default_bound(work_budget):
     from .bound import bound_mismatch
 
     def fn(problem):
-        return bound_mismatch(problem, time_budget=time_budget)
+        return bound_mismatch(problem, work_budget=work_budget)
     return fn
+
+
+def _check_work_budget(work_budget) -> None:
+    if isinstance(work_budget, bool) or not isinstance(work_budget, (int, np.integer)) \
+            or not 1 <= work_budget <= MAX_WORK_BUDGET:
+        raise InputError("work_budget", f"an integer in [1, {MAX_WORK_BUDGET}] (box evaluations)",
+                         work_budget)
 
 
 def _box_percent(box, scale: float) -> float:
@@ -81,7 +89,8 @@ class MarginResult:
 
 
 def robustness_margin(problem, *, lo: float = 0.0, hi: float = 1.0, tol: float = 0.01,
-                      bound_fn=None, time_budget: float = 5.0, max_evals: int = 16) -> MarginResult:
+                      bound_fn=None, work_budget: int = DEFAULT_WORK_BUDGET,
+                      max_evals: int = 16) -> MarginResult:
     """Largest scale ``s`` in ``[lo, hi]`` of ``problem.box`` for which ``problem.gains`` stay certified.
 
     Parameters
@@ -92,15 +101,23 @@ def robustness_margin(problem, *, lo: float = 0.0, hi: float = 1.0, tol: float =
     tol : float
         Bisection stops when ``failed - certified <= tol`` (in scale units).
     bound_fn : callable(Problem) -> BoundResult-like, optional
-        Default :func:`rctc.bound.bound_mismatch` with ``time_budget``.  Anything with ``status``
+        Default :func:`rctc.bound.bound_mismatch` with ``work_budget``.  Anything with ``status``
         and ``k_required`` works (tests pass a closed-form stand-in).
+    work_budget : int
+        Box evaluations per objective of each bound (deterministic; no wall clock).
+
+    Only a bound with status ``"certified"`` (and certified inertia bounds) counts as certified;
+    an ``"inconclusive"`` bound (budget ran out with ``L_i <= k_i < U_i``) is recorded as such and
+    counts as not certified.  ``status`` is ``"inconclusive"`` when no scale was certified and the
+    evaluation at ``lo`` was inconclusive (not a proof that the gains fail there).
     """
     for nm, v in (("lo", lo), ("hi", hi), ("tol", tol)):
         if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
             raise InputError(f"margin.{nm}", "a finite number >= 0", v)
     if not hi > lo:
         raise InputError("margin.hi", f"> lo = {lo}", hi)
-    fn = bound_fn if bound_fn is not None else _default_bound(time_budget)
+    _check_work_budget(work_budget)
+    fn = bound_fn if bound_fn is not None else _default_bound(work_budget)
     t0 = time.perf_counter()
     evals = []
 
@@ -131,7 +148,11 @@ def robustness_margin(problem, *, lo: float = 0.0, hi: float = 1.0, tol: float =
     pb = None if b is None else _box_percent(problem.box, b)
     k = problem.gains.k_vector(problem.n)
     if a is None:
-        status, msg = "not_certified", f"gains k = {k.tolist()} not certified even at scale {lo:g}"
+        status = "inconclusive" if evals[-1]["bound"] == "inconclusive" and evals[-1]["inertia"] == \
+            "certified" else "not_certified"
+        msg = f"gains k = {k.tolist()} not certified even at scale {lo:g}" + (
+            " (bound inconclusive within the work budget: increase work_budget)"
+            if status == "inconclusive" else "")
     elif b is None:
         status, msg = "certified", f"certified on the whole bracket (scale {hi:g}, ±{pa:.4g} %)"
     else:
@@ -170,7 +191,8 @@ class SynthesisResult:
 
 def synthesize_gains(problem, *, gammas=None, kvs=None, k_margin: float = 0.01,
                      reach_time: float | None = None, S0: float | None = None,
-                     per_joint: bool = True, bound_fn=None, time_budget: float = 5.0) -> SynthesisResult:
+                     per_joint: bool = True, bound_fn=None,
+                     work_budget: int = DEFAULT_WORK_BUDGET) -> SynthesisResult:
     """Gains minimising ``sum_i k_i`` subject to the certificate (see the module docstring).
 
     Parameters
@@ -189,6 +211,11 @@ def synthesize_gains(problem, *, gammas=None, kvs=None, k_margin: float = 0.01,
         Diagonal ``k`` (default) or one scalar ``k`` for all joints.
     bound_fn : callable, optional
         As in :func:`robustness_margin`.
+    work_budget : int
+        Box evaluations per objective of each bound (deterministic).
+
+    ``status`` is ``"certified"`` only if the final gains are re-certified (bound status
+    ``"certified"``); ``"inconclusive"`` if that re-check ran out of budget undecided.
     """
     g0 = problem.gains
     gammas = [g0.gamma, 3 * g0.gamma] if gammas is None else [float(x) for x in gammas]
@@ -198,7 +225,8 @@ def synthesize_gains(problem, *, gammas=None, kvs=None, k_margin: float = 0.01,
             raise InputError(nm, "a non-empty list of positive numbers", seq)
     if not (isinstance(k_margin, (int, float)) and k_margin >= 0):
         raise InputError("synthesis.k_margin", "a number >= 0", k_margin)
-    fn = bound_fn if bound_fn is not None else _default_bound(time_budget)
+    _check_work_budget(work_budget)
+    fn = bound_fn if bound_fn is not None else _default_bound(work_budget)
     t0 = time.perf_counter()
     n = problem.n
     ib_true = inertia_bounds(problem.manipulator, problem.box)
@@ -241,7 +269,8 @@ def synthesize_gains(problem, *, gammas=None, kvs=None, k_margin: float = 0.01,
            f"(gamma = {rec['gamma']:.4g}), k = {np.array2string(np.array(rec['k']), precision=6)}; "
            + ("re-certified by bound_mismatch at the final gains" if ok else
               f"NOT re-certified at the final gains ({fb.status}: {fb.message})"))
-    return SynthesisResult("certified" if ok else "not_certified", msg, final_gains, rec["objective"],
+    status = "certified" if ok else ("inconclusive" if fb.status == "inconclusive" else "not_certified")
+    return SynthesisResult(status, msg, final_gains, rec["objective"],
                            "sum_i k_i", np.array(rec["U"]), cands, fb,
                            {"k_margin": k_margin, "reaching_time": rec["reaching_time"]},
                            {"candidates": len(cands), "seconds": round(time.perf_counter() - t0, 3)})

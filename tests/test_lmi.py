@@ -321,18 +321,19 @@ def test_margin_and_synthesis_with_bound_mismatch(paper):
     (reports/lmi-checks.md): the margin lies in (0, 0.1); the synthesised k is re-certified."""
     from rctc.bound import bound_mismatch
     from rctc.synthesis import robustness_margin, synthesize_gains
-    m = robustness_margin(paper, lo=0.0, hi=0.1, tol=0.01, time_budget=2.0)
+    m = robustness_margin(paper, lo=0.0, hi=0.1, tol=0.01, work_budget=50_000)
     assert m.status == "certified" and 0 < m.certified_scale < m.failed_scale <= 0.1
     ok = [e for e in m.evaluations if e["certified"]]
     assert all(max(e["k_required"]) <= 15.0 for e in ok)
-    syn = synthesize_gains(paper, gammas=[5 / 3], kvs=[3.0], time_budget=2.0)
+    syn = synthesize_gains(paper, gammas=[5 / 3], kvs=[3.0], work_budget=50_000)
     assert syn.status == "certified"
-    b = bound_mismatch(paper.with_gains(syn.gains), time_budget=2.0)
+    b = bound_mismatch(paper.with_gains(syn.gains), work_budget=50_000)
     assert b.status == "certified" and np.all(syn.gains.k_vector(2) >= b.k_required)
 
 
 def test_run_lmi_cli_hook(tmp_path, capsys):
-    """``rctc lmi`` (the paper's setup): k = 15 < sup|rho| -> exit 1, JSON written."""
+    """``rctc lmi`` (the paper's setup): k = 15 < L_i <= sup|rho| (provably fails) -> exit 1, JSON
+    written; a non-positive work budget is bad input."""
     import argparse
     import json
 
@@ -340,11 +341,95 @@ def test_run_lmi_cli_hook(tmp_path, capsys):
     p = argparse.ArgumentParser()
     add_lmi_arguments(p)
     out = tmp_path / "lmi.json"
-    rc = run_lmi(p.parse_args(["--json", str(out), "--time-budget", "1.0"]))
+    rc = run_lmi(p.parse_args(["--json", str(out), "--work-budget", "20000"]))
     assert rc == 1
     d = json.loads(out.read_text())
     assert d["inertia_true"]["status"] == "certified" and d["decay"]["status"] == "not_certified"
     assert min(d["rho_upper"]) > 15.0
     assert "rctc lmi" in capsys.readouterr().out
-    with pytest.raises(ValueError, match="time-budget"):
-        run_lmi(p.parse_args(["--time-budget", "-1"]))
+    with pytest.raises(ValueError, match="work-budget"):
+        run_lmi(p.parse_args(["--work-budget", "0"]))
+    with pytest.raises(SystemExit):      # argparse: seconds are no longer accepted
+        p.parse_args(["--time-budget", "1.0"])
+
+
+# ---------------------------------------------------------------------------------------------
+# issue 10 item 2: a degenerate range away from the nominal value is the plant's value
+def _paper_point_mass_lambda_max_q2_0(m1, m2, l1=1.1, l2=0.8):
+    """Closed form: point masses at the link ends (eq. 37), q2 = 0 (c = 1):
+    M = [[m1 l1^2 + m2 (l1 + l2)^2, m2 l2 (l1 + l2)], [m2 l2 (l1 + l2), m2 l2^2]]."""
+    M = np.array([[m1 * l1 ** 2 + m2 * (l1 + l2) ** 2, m2 * l2 * (l1 + l2)],
+                  [m2 * l2 * (l1 + l2), m2 * l2 ** 2]])
+    return float(np.linalg.eigvalsh(M)[-1])
+
+
+def _paper_with_m2(m2_range):
+    from rctc.config import config_from_dict
+    d = {"name": "degenerate-m2", "model": {"builtin": "paper_arm"},
+         "uncertainty": {"params": ["m1"], "default_relative": 0.05,
+                         "absolute": {"m2": list(m2_range)}},
+         "trajectory": {"q_d": ["sin(2*pi*t)", "sin(2*pi*t)"], "t_range": [0.0, 1.0], "periodic": False},
+         "disturbance": {"bound": 1.0}, "initial_error": {"e": 0.0, "de": 0.0},
+         "gains": {"kp": 5.0, "kv": 3.0, "k": 15.0}}
+    return config_from_dict(d)
+
+
+@pytest.mark.parametrize("m2_range", [(6.0, 6.0), (6.0, 6.000000001)])
+def test_degenerate_parameter_range_uses_box_value(m2_range):
+    """m1 in [9.5, 10.5], m2 = 6 (nominal 2): lambda_max(M) at m1 = 10.5, m2 = 6, q2 = 0 is 36.88
+    (closed form); the certified mu_max must be >= it (was 20.41 with the nominal m2 = 2)."""
+    cfg = _paper_with_m2(m2_range)
+    lam = _paper_point_mass_lambda_max_q2_0(10.5, 6.0)
+    assert lam == pytest.approx(36.8822, abs=1e-4)
+    res = inertia_bounds(cfg.problem.manipulator, cfg.problem.box)
+    assert res.status == "certified"
+    assert res.mu_max >= lam and res.mu_max <= lam * (1 + 1e-6)
+    # the witness is an attained eigenvalue at the box value of m2, inside the certified bounds
+    assert res.witness_max["theta"]["m2"] >= 6.0 and res.witness_max["value"] <= res.mu_max
+    # the nominal model M0 (m2 = 2) is unchanged
+    nom = inertia_bounds(cfg.problem.manipulator, cfg.problem.box, nominal_only=True)
+    assert nom.mu_max == pytest.approx(_paper_point_mass_lambda_max_q2_0(10.0, 2.0), rel=1e-6)
+    assert nom.mu_max >= _paper_point_mass_lambda_max_q2_0(10.0, 2.0)
+
+
+def test_inertia_bounds_has_no_wall_clock_budget():
+    import inspect
+    assert "time_budget" not in inspect.signature(inertia_bounds).parameters
+
+
+def test_basis_values_match_numpy_trig(paper):
+    """The trig basis is evaluated from the exact integer forms of its arguments (no eval):
+    cos(q2) at random q equals numpy's."""
+    from rctc.lmi import _basis_values, _inertia_structure
+    st = _inertia_structure(paper.manipulator)
+    q = np.random.default_rng(3).uniform(-np.pi, np.pi, (50, 2))
+    B = _basis_values(st, q)
+    for t, lab in enumerate(st.basis):
+        if lab == "1":
+            np.testing.assert_array_equal(B[:, t], 1.0)
+        else:
+            assert lab in ("cos(q2)", "sin(q2)")
+            ref = np.cos(q[:, 1]) if lab.startswith("cos") else np.sin(q[:, 1])
+            np.testing.assert_allclose(B[:, t], ref, rtol=0, atol=1e-15)
+
+
+def test_inconclusive_bound_is_not_counted_as_certified(paper):
+    """A bound that ran out of budget undecided (status "inconclusive") is neither certified nor a
+    failure: the margin does not count it, synthesis and decay report "inconclusive"."""
+    from types import SimpleNamespace
+
+    from rctc.lmi import decay_rates
+    from rctc.synthesis import robustness_margin, synthesize_gains
+
+    def undecided(problem):
+        return SimpleNamespace(status="inconclusive", k_required=np.array([20.0, 20.0]),
+                               message="stand-in: budget ran out")
+    m = robustness_margin(paper, lo=0.0, hi=1.0, tol=0.1, bound_fn=undecided)
+    assert m.status == "inconclusive" and m.certified_scale is None
+    assert not any(e["certified"] for e in m.evaluations)
+    syn = synthesize_gains(paper, bound_fn=undecided, gammas=[5 / 3], kvs=[3.0])
+    assert syn.status == "inconclusive"
+    d = decay_rates(paper, rho_bound=undecided(paper))     # k = 15 < U = 20, undecided
+    assert d.status == "inconclusive"
+    with pytest.raises(ValueError, match="work_budget"):
+        robustness_margin(paper, work_budget=0)
