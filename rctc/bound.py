@@ -112,6 +112,7 @@ TUBE_INFLATION = 1e-3      # eps of the strict inflation
 TUBE_FLOOR = 1e-6          # s_floor [rad/s]
 _SEARCH_ARITH = "ball"   # "ball" (midpoint-radius, like arb: default) or "interval" (end points)
 _MAX_SHARED = 10           # at most 2**10 sign patterns for the 2-norm
+_POLISH_MAX = 1e100        # no IPOPT polish from a witness with |rho| above this (float overflow)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -1265,6 +1266,13 @@ def _polish(ctx, key, obj, start_w, abort=_NO_ABORT):
     """IPOPT from a witness (a fixed iteration count, ``ipopt.max_iter``, no wall-clock option);
     returns (value, witness) re-evaluated with rho_numeric (or None)."""
     abort.check(f"the IPOPT polish of {_obj_name(ctx, obj)}")
+    with np.errstate(all="ignore"):
+        start = np.concatenate([np.ravel(start_w[k_]) for k_ in ("t", "e", "de", "rho")]
+                               + [np.array(list(start_w["theta"].values()), dtype=float)])
+    if not (np.all(np.isfinite(start)) and np.abs(start_w["rho"]).max() < _POLISH_MAX):
+        # IPOPT squares rho: beyond ~1e100 its gradients overflow (and CasADi floods stderr);
+        # the branch-and-bound witness stands, and a non-finite one is reported later
+        return None
     mdl = ctx.mdl
     n, D = mdl.n, mdl.D
     try:
@@ -1403,7 +1411,8 @@ def bound_mismatch(problem: Problem, *, rel_gap: float = 0.01, work_budget: int 
     ctx = _Ctx(problem, mdl, tube)
     _finite_or_fail("the search domain (box x time x tube)", np.concatenate([ctx.lo0, ctx.hi0]))
     n_obj = n + 1
-    search_cap = max(1, work_budget // 2)
+    # the 2-norm (not needed by the sign law, and ~3x dearer per box) gets half the budget
+    budgets = [work_budget] * n + [max(1, work_budget // 2)]
     stats = {"build_seconds": round(t_build, 3), "n_dims_split": mdl.D, "dims": mdl.z_names,
              "linear_parameters": [mdl.unc[j] for j in mdl.lin], "work_budget": work_budget,
              "objectives": {}}
@@ -1414,12 +1423,13 @@ def bound_mismatch(problem: Problem, *, rel_gap: float = 0.01, work_budget: int 
     for obj in range(n_obj):
         name = _obj_name(ctx, obj)
         t_obj = time.perf_counter()
-        tree_, best_lb, converged, iters, n_search = _search(ctx, obj, search_cap, rel_gap, abort=abort)
+        W = budgets[obj]
+        tree_, best_lb, converged, iters, n_search = _search(ctx, obj, max(1, W // 2), rel_gap, abort=abort)
         t_search = time.perf_counter() - t_obj
         accepted, code, u_search = _cover(tree_)
         target = max(best_lb, 1e-300) * (1 + 0.6 * rel_gap)
         U_arb, code, n_arb = _arb_code(ctx, code, ctx.lo0, ctx.hi0, obj, target=target,
-                                       max_boxes=max(0, work_budget - n_search), abort=abort)
+                                       max_boxes=max(0, W - n_search), abort=abort)
         U = _up(U_arb)
         _finite_or_fail(f"{name}: the rigorous upper bound U", U)
         t_arb = time.perf_counter() - t_obj - t_search
@@ -1457,11 +1467,11 @@ def bound_mismatch(problem: Problem, *, rel_gap: float = 0.01, work_budget: int 
         results.append(JointBound(U, L, gap, best_w))
         partition["trees"][name] = code
         # the gap was not closed and the budget is what stopped it
-        exhausted[name] = (not converged) or (n_search + n_arb >= work_budget and U > target)
+        exhausted[name] = (not converged) or (n_search + n_arb >= W and U > target)
         stats["objectives"][name] = {"search_seconds": round(t_search, 3), "arb_seconds": round(t_arb, 3),
                                      "boxes": int(m), "search_boxes": int(n_search),
                                      "partition_leaves": len(accepted),
-                                     "arb_boxes": n_arb, "work_used": int(n_search + n_arb),
+                                     "arb_boxes": n_arb, "work_used": int(n_search + n_arb), "work_budget": W,
                                      "code_length": len(code),
                                      "iterations": iters, "search_converged": bool(converged),
                                      "budget_exhausted": bool(exhausted[name]),

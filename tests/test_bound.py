@@ -338,3 +338,126 @@ def test_generated_gradients_match_finite_differences(paper):
             zm[j] -= h
             fd = (vals(zp, s) - vals(zm, s)) / (2 * h)
             np.testing.assert_allclose(g[:, j], fd, rtol=1e-5, atol=1e-6 * (1 + np.abs(fd).max()))
+
+
+# -- issue 10: soundness of constant gradients, three outcomes, finiteness ----------------------
+# issue 10, item 1 ("false-cert-d1"): certified with U_2 = 13.946 < k_2 = 14.5 because the
+# constant gradient d(dq_i)/d(de_i) = 1 (a Python int in the generated code) was taken for a
+# structural zero.
+FALSE_CERT_D1 = {
+    "name": "false-cert-d1",
+    "model": {"gravity": 9.81, "links": [
+        {"mass": 14.210680848948163, "length": 0.8295648102020167, "com": 0.8295648102020167,
+         "inertia": 0.0, "viscous": 3.3169785942664616, "coulomb": 6.132084879178424},
+        {"mass": 1.5451705086128342, "length": 0.7137480989756605, "com": 0.09193741205053332,
+         "inertia": 0.0, "viscous": 8.534672302368886, "coulomb": 5.973921113844493}]},
+    "uncertainty": {"tie_com": True, "params": ["m1", "p2"], "default_relative": 0.0,
+                    "relative": {"m1": 0.05}, "absolute": {"p2": [5.973921113844493, 8.034930102988744]}},
+    "trajectory": {"q_d": ["0.0 + 0.8147*sin(2*pi*1*t/1.68 + (-1.5916))",
+                           "0.0 + 0.5136*sin(2*pi*1*t/1.68 + (1.2243))"],
+                   "t_range": [0.0, 1.68], "periodic": True},
+    "disturbance": {"bound": 1.0},
+    "initial_error": {"e": [0.0191, 0.026], "de": [0.0115, 0.055]},
+    "gains": {"kp": 34.766, "kv": 19.839, "k": [200.0, 14.5]},
+    "simulation": {"enabled": False},
+}
+# inertia bounds of this box as returned by rctc.lmi.inertia_bounds (they only set the tube; the
+# test checks that the reference point lies in it)
+D1_INERTIA = (0.011442505384645571, 11.58203653334109)
+# issue 10: |rho_2| = 15.839 (Pinocchio, with |tau_d| <= 1) at this point
+D1_POINT = {"t": 0.43648, "m1": 13.50015, "p2": 8.03493, "e": (2.00396, 1.31490), "de": (7.02000, 1.83935)}
+
+
+def test_constant_gradients_are_not_structural_zeros():
+    """The generated gradient programs return the int 1 for d(dq_i)/d(de_i); it must be used."""
+    prob = Problem.paper()
+    mdl = B._build(B._structure_key(prob))
+    D = mdl.D
+    j_de1 = mdl.z_names.index("de1")
+    assert mdl.dqg_nz[0 * D + j_de1]                 # d(dq_1)/d(de_1) = 1 is not a zero
+    ctx = B._Ctx(prob, mdl, B.compute_tube(prob))
+    z = [np.array([0.5 * (a + b)]) for a, b in zip(ctx.lo0, ctx.hi0)]
+    g = mdl.P_dqg.run(B.FLOAT, z + [np.zeros(1)] * 2 + ctx.K)
+    assert g[0 * D + j_de1] == 1 and isinstance(g[0 * D + j_de1], int)
+    # and the structural-zero mask is exactly the symbolic one: d(dq_1)/d(de_2) = 0
+    assert not mdl.dqg_nz[0 * D + mdl.z_names.index("de2")]
+
+
+def test_false_cert_d1_is_not_certified():
+    from rctc.config import config_from_dict
+    prob = config_from_dict(FALSE_CERT_D1).problem
+    res = B.bound_mismatch(prob, work_budget=20_000, inertia=D1_INERTIA)
+    box = prob.box
+    names = list(box.uncertain_names)
+    x = box.center.copy()
+    x[names.index("m1")], x[names.index("p2")] = D1_POINT["m1"], D1_POINT["p2"]
+    # the issue's point is printed to 5 digits: clip it into the box and the tube
+    x = np.clip(x, box.lo, box.hi)
+    e = np.clip(D1_POINT["e"], -res.tube.e_max, res.tube.e_max)
+    de = np.clip(D1_POINT["de"], -res.tube.de_max, res.tube.de_max)
+    assert np.allclose(e, D1_POINT["e"], rtol=1e-6) and np.allclose(de, D1_POINT["de"], rtol=1e-6)
+    rho = B.rho_numeric(prob, box.full(x), D1_POINT["t"], e, de)
+    ref = abs(rho[1]) + prob.disturbance_bound[1]
+    assert ref == pytest.approx(15.839, abs=2e-3)                # the issue's Pinocchio value
+    assert res.k_required[1] >= ref and res.k_required[1] >= 15.839
+    assert res.status == "not_certified"                         # L_2 > 14.5 = k_2
+    assert res.per_joint[1].lower > 14.5
+    assert not res.certified
+
+
+def test_nan_bound_is_a_numerical_failure(paper, monkeypatch):
+    """issue 10, item 3: a NaN upper bound must not count as certified."""
+    from flint import arb
+    from rctc.errors import NumericalError
+    orig = B._ArbEval.bound_and_scores
+
+    def nan_joint2(self, lo, hi, obj):
+        v, enc, G = orig(self, lo, hi, obj)
+        return (arb("nan") if obj == 1 else v), enc, G
+
+    monkeypatch.setattr(B._ArbEval, "bound_and_scores", nan_joint2)
+    with pytest.raises(NumericalError, match="joint2"):
+        B.bound_mismatch(paper.with_gains(Gains(5.0, 3.0, 1e6)), work_budget=200)
+
+
+def test_overflowing_masses_fail_cleanly(paper, capfd):
+    """m2 = 1e300 passes the (model-level) validation and overflows float64: one NumericalError,
+    no NumPy or CasADi warnings."""
+    import warnings
+    from rctc.errors import NumericalError
+    arm = planar_arm([10.0, 1e300], [1.1, 0.8], viscous=[10.0, 10.0], coulomb=[30.0, 30.0])
+    prob = Problem(arm, ParameterBox.relative(arm, 0.15), paper.trajectory, paper.gains,
+                   paper.disturbance_bound, paper.e0, paper.de0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(NumericalError, match="not finite"):
+            B.bound_mismatch(prob, work_budget=500)
+    captured = capfd.readouterr()
+    assert "WARNING" not in captured.err and "Warning" not in captured.err
+
+
+def test_cli_inconclusive_small_budget(tmp_path, capsys):
+    """issue 10, item 7: an out-of-budget search is inconclusive (exit 4), not a gain failure.
+    light-payload: k = [40, 15], true requirement ~ [27.7, 8.4]; work_budget = 1 evaluates the
+    root box only (L from its centre + IPOPT)."""
+    from rctc.cli import main
+    out = tmp_path / "b.json"
+    assert main(["bound", "light-payload", "--work-budget", "1", "--json", str(out)]) == 4
+    text = capsys.readouterr().out
+    assert "inconclusive" in text and "--work-budget" in text and "bound.work_budget" in text
+    assert "does not satisfy" not in text and "k = [40, 15]" in text
+    d = json.loads(out.read_text())
+    assert d["status"] == "inconclusive"
+    k = np.array(d["k_given"])
+    lo = np.array([j["lower"] for j in d["rho"]["per_joint"]])
+    up = np.array([j["upper"] for j in d["rho"]["per_joint"]])
+    assert np.all(lo <= k) and np.any(k < up)
+    assert d["stats"]["objectives"]["joint1"]["budget_exhausted"] is True
+
+
+def test_sample_bound_counts_samples(paper):
+    """sample_bound is limited by a count; its maxima are lower bounds of the certified U."""
+    res_u = np.array([437.98312332, 80.49294917])    # the paper's U (test_determinism)
+    best, count = B.sample_bound(paper, n_samples=5000, rng=np.random.default_rng(2), batch=2000)
+    assert count == 5000
+    assert np.all(best <= res_u) and np.all(best > 0.5 * res_u)
