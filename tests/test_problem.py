@@ -44,6 +44,9 @@ def test_gains_gamma_is_kp_over_kv_eq30():
     (dict(kp=5, kv=3, k=-1), "gains.k"),
     (dict(kp=5, kv=3, k=15, gamma=2.0), "gains.gamma"),
     (dict(kp=float("nan"), kv=3, k=15), "gains.kp"),
+    (dict(kp=1e300, kv=3, k=15), "gains.kp"),           # absurd but finite: outside (0, 1e9]
+    (dict(kp=5, kv=3, k=1e300), "gains.k"),
+    (dict(kp=5, kv=3, k=[15, 1e10]), "gains.k[1]"),
 ])
 def test_bad_gains_name_the_field(kwargs, field):
     with pytest.raises(InputError) as ei:
@@ -68,3 +71,131 @@ def test_trajectory_bad_expression():
         Trajectory(("sin(t)", "sin(x)"))
     with pytest.raises(InputError, match="trajectory.t_range"):
         Trajectory(("sin(t)",), (1.0, 0.0))
+
+
+# ----------------------------------------------------------------------------------------------
+# issue 10: no code from strings, rigorous finiteness, proved periodicity, finite ranges
+# ----------------------------------------------------------------------------------------------
+def test_trajectory_strings_are_never_run(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    for bad in ("__import__('os').system('touch pwned')", "t.__class__", "exec('1')"):
+        with pytest.raises(InputError) as ei:
+            Trajectory(("sin(t)", bad))
+        assert ei.value.field == "trajectory.q_d[1]"
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_periodic_defaults_to_false_and_paper_is_proved_periodic():
+    assert Trajectory(("sin(t)",)).periodic is False
+    assert Trajectory.paper().periodic is True      # sin(2 pi t) on [0, 1]: proved, not assumed
+    assert Trajectory(("sin(2*pi*t)",), (0.0, 1.0), periodic=True).periodic
+
+
+@pytest.mark.parametrize("q, t_range", [
+    (("sin(2*pi*t) + t",), (0.0, 1.0)),        # drifts by T = 1 every period
+    (("sin(3*t)",), (0.0, 2.0)),               # period 2 pi / 3, not 2
+])
+def test_non_periodic_declared_periodic_is_rejected_with_a_counterexample(q, t_range):
+    with pytest.raises(InputError) as ei:
+        Trajectory(q, t_range, periodic=True)
+    err = ei.value
+    assert err.field == "trajectory.periodic"
+    assert "differs at t = " in err.hint and "proved nonzero" in err.hint
+    # the reported time is a real counterexample (closed form of q(t + T) - q(t))
+    tc = float(err.hint.split("differs at t = ")[1].split(":")[0])
+    T = t_range[1] - t_range[0]
+    f = {"sin(2*pi*t) + t": lambda x: np.sin(2 * np.pi * x) + x, "sin(3*t)": lambda x: np.sin(3 * x)}[q[0]]
+    assert abs(f(tc + T) - f(tc)) > 1e-3
+
+
+def test_float_period_that_is_not_exact_is_rejected():
+    # sin(t) with t_range = [0, float(2 pi)]: the double 2 pi is not the period; the difference
+    # (~1e-15) is proved nonzero in arb, so the claim "for all t" is refused
+    with pytest.raises(InputError) as ei:
+        Trajectory(("sin(t)",), (0.0, 2 * np.pi), periodic=True)
+    assert ei.value.field == "trajectory.periodic"
+
+
+def test_issue_trajectory_with_float_period_is_proved_periodic():
+    # issue 10 config: q_d = a sin(2 pi t / 1.68 + phi) on [0, 1.68]; float literals are exact
+    # rationals, so t / 1.68 with T = 1.68 shifts the argument by exactly 2 pi
+    tr = Trajectory(("0.0 + 0.8147*sin(2*pi*1*t/1.68 + (-1.5916))",
+                     "0.0 + 0.5136*sin(2*pi*1*t/1.68 + (1.2243))"), (0.0, 1.68), periodic=True)
+    t = np.linspace(0, 1.68, 7)
+    np.testing.assert_allclose(tr.q_d(t + 1.68), tr.q_d(t), atol=1e-12)
+    np.testing.assert_allclose(tr.q_d(t)[:, 0], 0.8147 * np.sin(2 * np.pi * t / 1.68 - 1.5916),
+                               atol=1e-14)
+
+
+@pytest.mark.parametrize("q, joint, near", [
+    (("0.0", "0.001/(t - 0.50001)"), 1, 0.50001),                 # pole
+    (("0.5*sin(6*(t - 0.3))/(6*(t - 0.3))", "0.0"), 0, 0.3),      # removable 0/0
+    (("log(t + 0.25) + log(0.75 - t)", "0"), 0, 0.75),            # log of a value <= 0
+    (("0", "tan(pi*t)"), 1, 0.5),                                  # tan across its pole
+    (("sqrt(t - 0.25)", "0"), 0, 0.0),                             # undefined on [0, 0.25)
+])
+def test_singular_trajectories_are_rejected_naming_joint_and_time(q, joint, near):
+    with pytest.raises(InputError) as ei:
+        Trajectory(q, (0.0, 1.0))
+    err = ei.value
+    assert err.field == f"trajectory.q_d[{joint}]"
+    t_found = float(err.hint.split("near t = ")[1].split(" ")[0])
+    assert abs(t_found - near) < 1e-3
+
+
+def test_third_derivative_is_checked():
+    # q = sin(2e4 t): |q| <= 1, |dq| <= 2e4, |ddq| <= 4e8 but |d3q| = 8e12 > MAX_TRAJ_MAGNITUDE
+    from rctc.problem import MAX_TRAJ_MAGNITUDE
+    assert 4e8 < MAX_TRAJ_MAGNITUDE < 8e12
+    with pytest.raises(InputError) as ei:
+        Trajectory(("sin(20000*t)",), (0.0, 1.0))
+    assert "d3q_d" in ei.value.hint
+    Trajectory(("sin(2000*t)",), (0.0, 1.0))        # |d3q| = 8e9: accepted
+    # (t - 0.5)^2.5 is defined on [0.6, 1] and accepted; on [0.5, 1] the enclosure of the
+    # power at its base 0 is not finite: rejected at t = 0.5 (sound, if conservative)
+    Trajectory(("(t - 0.5)^2.5",), (0.6, 1.0))
+    with pytest.raises(InputError, match="near t = 0.5"):
+        Trajectory(("(t - 0.5)^2.5",), (0.5, 1.0))
+
+
+def test_abs_is_rejected_as_non_smooth():
+    with pytest.raises(InputError) as ei:
+        Trajectory(("abs(t - 0.5)",), (0.0, 1.0))
+    assert ei.value.field == "trajectory.q_d[0]" and "abs()" in ei.value.hint
+
+
+def test_paper_trajectory_is_accepted_fast_with_exact_third_derivative():
+    import time
+    from rctc import problem as P
+    P._trajectory_analysis.cache_clear()
+    Trajectory(("t",))                                # warm imports
+    P._trajectory_analysis.cache_clear()
+    t0 = time.perf_counter()
+    tr = Trajectory.paper()
+    dt = time.perf_counter() - t0
+    assert dt < 2.0          # measured ~0.01 s; generous for a loaded CI machine
+    assert len(tr.d3) == 2 and sp.simplify(tr.d3[0] + 8 * sp.pi ** 3 * sp.cos(2 * sp.pi * tr.t)) == 0
+
+
+@pytest.mark.parametrize("t_range, field", [
+    ((0.0, 1e300), "trajectory.t_range[1]"),
+    ((-2e6, 0.0), "trajectory.t_range[0]"),
+    ((0.0, float("inf")), "trajectory.t_range[1]"),
+])
+def test_t_range_must_be_finite_and_moderate(t_range, field):
+    with pytest.raises(InputError) as ei:
+        Trajectory(("sin(t)",), t_range)
+    assert ei.value.field == field
+
+
+def test_absurd_problem_numbers_name_the_field():
+    p = Problem.paper()
+    for kw, field in [(dict(disturbance_bound=np.array([1.0, 1e300])), "disturbance.bound[1]"),
+                      (dict(e0=np.array([11.0, 0.0])), "initial_error.e[0]"),
+                      (dict(de0=np.array([0.0, 1e4])), "initial_error.de[1]")]:
+        args = dict(disturbance_bound=p.disturbance_bound, e0=p.e0, de0=p.de0)
+        args.update(kw)
+        with pytest.raises(InputError) as ei:
+            Problem(p.manipulator, p.box, p.trajectory, p.gains, **args)
+        assert ei.value.field == field
+        assert "[0, " in ei.value.expected
