@@ -965,7 +965,12 @@ def _cache_dir() -> str:
     """
     want = _default_cache_dir()
     if _CACHE_STATE.get("wanted") == want and "dir" in _CACHE_STATE:
-        return _CACHE_STATE["dir"]
+        if _CACHE_STATE["private"]:
+            return _CACHE_STATE["dir"]
+        # re-checked at every use (one lstat): a directory swapped after the first check is
+        # refused from then on
+        if _unsafe_dir_reason(want) is None:
+            return want
     reason = None
     try:
         if not os.path.lexists(want):
@@ -1062,43 +1067,57 @@ def _read_verified(so: str) -> tuple[bytes | None, str]:
 
 
 def _build(cc: list[str], src: str, directory: str, so: str) -> str | None:
-    """Compile ``src`` into ``so`` atomically (temp file in ``directory`` + ``os.replace``) and
-    record its SHA-256 in ``so + '.sha256'``.  Returns an error text, or None on success."""
-    cfd, cpath = tempfile.mkstemp(dir=directory, prefix=".src-", suffix=".c")
-    ofd, opath = tempfile.mkstemp(dir=directory, prefix=".out-", suffix=".so")
-    os.close(ofd)
+    """Compile ``src`` into ``so`` atomically and record its SHA-256 in ``so + '.sha256'``.
+
+    The compiler runs in a fresh private work directory inside ``directory`` on fixed relative
+    file names (so the bytes of the ``.so`` do not depend on a random temporary name and two
+    processes building the same kernel produce the same file); the result is moved into place
+    with ``os.replace`` after its hash record.  Returns an error text, or None on success.
+    """
+    work = tempfile.mkdtemp(dir=directory, prefix=".build-")
+    base = os.path.basename(so)[:-3]
+    cname, oname = base + ".c", base + ".so"
     err = ""
     try:
-        with os.fdopen(cfd, "w") as fh:
+        with open(os.path.join(work, cname), "w") as fh:
             fh.write(src)
         for flags in _CC_FLAG_SETS:
             try:
-                r = subprocess.run([*cc, *flags, "-shared", "-fPIC", "-o", opath, cpath, "-lm"],
-                                   capture_output=True, text=True)
+                r = subprocess.run([*cc, *flags, "-shared", "-fPIC", "-o", oname, cname, "-lm"],
+                                   capture_output=True, text=True, cwd=work, check=False)
             except OSError as exc:
                 return f"compiler {cc[0]} could not be run ({exc.strerror})"
             if r.returncode == 0:
+                opath = os.path.join(work, oname)
                 os.chmod(opath, 0o700)
-                fd = os.open(opath, os.O_RDONLY)
+                fd = os.open(opath, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0))
                 try:
                     digest, _ = _sha256_file_fd(fd)
                 finally:
                     os.close(fd)
-                os.replace(opath, so)
+                # record first, then the file: a reader never sees a new .so without its record
                 _atomic_write(directory, so + ".sha256", (digest + "\n").encode())
+                os.replace(opath, so)
                 return None
             err = (r.stderr or r.stdout or "").strip()[-2000:]
         return f"compilation failed: {err}"
     finally:
-        for pth in (cpath, opath):
-            with contextlib.suppress(OSError):
-                os.unlink(pth)
+        shutil.rmtree(work, ignore_errors=True)
 
 
-def _load_bytes(data: bytes, directory: str):
-    """dlopen a private copy of verified bytes (a fresh name, so the dynamic loader cannot hand
-    back an older library loaded under the same path, and the bytes loaded are the bytes hashed)."""
-    fd, path = tempfile.mkstemp(dir=directory, prefix=".load-", suffix=".so")
+def _load_dir() -> str:
+    d = _CACHE_STATE.get("load_dir")
+    if d is None or _unsafe_dir_reason(d) is not None:
+        d = _private_dir()
+        _CACHE_STATE["load_dir"] = d
+    return d
+
+
+def _load_bytes(data: bytes):
+    """dlopen a copy of verified bytes written to this process's private ``mkdtemp`` directory
+    under a fresh name: the bytes loaded are the bytes hashed (nobody else can write there), and
+    the dynamic loader cannot hand back an older library loaded under the same path."""
+    fd, path = tempfile.mkstemp(dir=_load_dir(), prefix="load-", suffix=".so")
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
@@ -1162,7 +1181,7 @@ def _compile_kernel(plant: DynamicsExpressions, nominal: DynamicsExpressions):
             _KERNEL_ERRORS[key] = f"the freshly built kernel {so} failed its check: {why}"
             return None
     try:
-        lib = _load_bytes(data, d)
+        lib = _load_bytes(data)
     except OSError as exc:
         _KERNEL_ERRORS[key] = f"loading failed: {exc}"
         return None

@@ -15,6 +15,8 @@ import dataclasses
 import hashlib
 import os
 import stat
+import subprocess
+import sys
 import warnings
 
 import numpy as np
@@ -151,9 +153,10 @@ def test_tampered_kernel_detected_and_rebuilt(fresh, paper, monkeypatch):
     monkeypatch.setattr(sim, "_KERNELS", {})
     with pytest.warns(KernelCacheWarning, match="SHA-256 does not match"):
         r2 = _short_run(paper)
-    # rebuilt from the same source with the same command: the recorded hash holds again
+    # rebuilt from the same source with the same command: the recorded hash holds again, and
+    # the build is byte-reproducible (fixed file names in a private work directory)
     with open(so + ".sha256") as fh:
-        assert fh.read().split()[0] == _sha(so)
+        assert fh.read().split()[0] == _sha(so) == good
     assert r2.backend == r1.backend == "c-lanes"
     for a in ("e_final", "de_final", "iae", "max_abs_S", "max_abs_rho"):
         np.testing.assert_array_equal(getattr(r2, a), getattr(r1, a))
@@ -233,3 +236,32 @@ def test_explicit_numpy_backend_does_not_warn(fresh, paper, monkeypatch):
         warnings.simplefilter("error", KernelUnavailableWarning)
         r = _short_run(paper, backend="numpy")
     assert r.backend == "numpy" and r.meta["backend_reason"] == "requested"
+
+
+@needs_cc
+def test_concurrent_first_builds_agree(fresh, tmp_path):
+    """Two processes building the same kernel into an empty cache at the same time: both load a
+    verified kernel without any cache warning, and the file left behind matches its record."""
+    code = ("import warnings, rctc.simulate as s; from rctc.problem import Problem; "
+            "warnings.simplefilter('error', s.KernelCacheWarning); "
+            "i = s.kernel_info(Problem.paper()); assert i['backend'] == 'c', i; print(i['sha256'])")
+    env = dict(os.environ, RCTC_KERNEL_CACHE=str(fresh))
+    procs = [subprocess.Popen([sys.executable, "-c", code], env=env, stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True) for _ in range(2)]
+    outs = [p.communicate(timeout=300) for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], outs
+    digests = {o[0].strip() for o in outs}
+    sos = [f for f in os.listdir(fresh) if f.endswith(".so")]
+    assert len(sos) == 1 and digests == {_sha(fresh / sos[0])}
+    with open(fresh / (sos[0] + ".sha256")) as fh:
+        assert fh.read().split()[0] in digests
+
+
+def test_cache_dir_rechecked_at_every_use(fresh):
+    """A directory that was safe at the first use and is opened up later is refused from then on."""
+    assert sim._cache_dir() == str(fresh) and _mode(fresh) == 0o700
+    os.chmod(fresh, 0o777)
+    with pytest.warns(KernelCacheWarning, match="world-writable"):
+        d = sim._cache_dir()
+    assert d != str(fresh)
+    assert sim._cache_dir() == d  # the private directory is kept for the rest of the process
