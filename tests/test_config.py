@@ -327,12 +327,62 @@ def test_round_trip_untied_per_joint_gains():
     (["--set", "gains.k=[1,"], "--set gains.k"),
     (["--set", "nokey"], "--set"),
     (["--set", "gains.kd=3"], "gains.kd"),
-], ids=["negative", "bad-toml", "no-equals", "unknown-key"])
-def test_bad_set_override_exit_2(tmp_path, capsys, args, field):
+    (["--set", "gains.kp=1e300"], "gains.kp"),
+    (["--set", "model.parameters.m2=1e300"], "model.parameters.m2"),
+    (["--set", "bound.time_budget=10.0"], "bound.time_budget"),
+    (["--set", "bound.work_budget=0"], "bound.work_budget"),
+    (["--set", """trajectory.q_d=["__import__('os').system('touch pwned')", "sin(t)"]"""],
+     "trajectory.q_d[0]"),
+    (["--set", 'trajectory.q_d=["sin(2*pi*t)", "t.__class__"]'], "trajectory.q_d[1]"),
+    (["--set", 'trajectory.q_d=["sin(2*pi*t) + t", "sin(2*pi*t)"]'], "trajectory.periodic"),
+    (["--set", 'trajectory.q_d=["0.001/(t - 0.50001)", "0"]', "--set", "trajectory.periodic=false"],
+     "trajectory.q_d[0]"),
+], ids=["negative", "bad-toml", "no-equals", "unknown-key", "kp-1e300", "m2-1e300",
+        "time_budget", "work_budget-0", "injection", "attribute", "not-periodic", "pole"])
+def test_bad_set_override_exit_2(tmp_path, capsys, args, field, monkeypatch):
+    monkeypatch.chdir(tmp_path)          # the injection case must not create ./pwned
     out = tmp_path / "c.json"
     rc = main(["certify", *args, "--json", str(out), "--quiet"])
     err = capsys.readouterr().err
     assert rc == 2 and field in err and len(err.strip().splitlines()) == 1 and not out.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
+def test_set_work_budget_and_time_limit_are_resolved():
+    cfg = paper_config(overrides=["bound.work_budget=1234", "bound.time_limit=60"])
+    assert cfg.bound == {"rel_gap": 0.01, "work_budget": 1234, "time_limit": 60.0, "seed": 0}
+    from rctc.budgets import DEFAULT_TIME_LIMIT, DEFAULT_WORK_BUDGET
+    assert paper_config().bound["work_budget"] == DEFAULT_WORK_BUDGET
+    assert paper_config().bound["time_limit"] == DEFAULT_TIME_LIMIT
+    assert "time_budget" not in paper_config().bound
+
+
+def test_issue_config_trajectory_is_proved_periodic_and_old_budget_key_named():
+    d = copy.deepcopy(BASE)
+    d["trajectory"] = {"q_d": ["0.0 + 0.8147*sin(2*pi*1*t/1.68 + (-1.5916))",
+                               "0.0 + 0.5136*sin(2*pi*1*t/1.68 + (1.2243))"],
+                       "t_range": [0.0, 1.68], "periodic": True}
+    cfg = config_from_dict(d)
+    assert cfg.problem.trajectory.periodic
+    d["bound"] = {"time_budget": 15.0, "rel_gap": 0.01, "seed": 0}
+    with pytest.raises(ConfigError) as ei:
+        config_from_dict(d)
+    assert [p.field for p in ei.value.problems] == ["bound.time_budget"]
+    assert "bound.work_budget" in ei.value.hint and "bound.time_limit" in ei.value.hint
+
+
+def test_trajectory_problems_are_collected_with_the_others():
+    d = copy.deepcopy(BASE)
+    d["trajectory"]["periodic"] = False
+    d["trajectory"]["q_d"] = ["0.001/(t - 0.50001)", "0.5*sin(6*(t - 0.3))/(6*(t - 0.3))"]
+    d["gains"]["kp"] = 1e300
+    with pytest.raises(ConfigError) as ei:
+        config_from_dict(d)
+    fields = sorted(p.field for p in ei.value.problems)
+    assert fields == ["gains.kp", "trajectory.q_d[0]", "trajectory.q_d[1]"]
+    hints = {p.field: p.hint for p in ei.value.problems}
+    assert "near t = 0.50001" in hints["trajectory.q_d[0]"]
+    assert "near t = 0.3" in hints["trajectory.q_d[1]"]
 
 
 def test_set_override_applies_before_validation():
