@@ -1236,7 +1236,10 @@ class SimulationResult:
     Arrays are time-first: ``e, de, tau, rho`` have shape ``(n_rec, B, n)`` (``None`` when not
     recorded), ``t`` is ``(n_rec,)``.  Metrics are ``(B, n)`` (``reaching_time`` ``(B,)``).
     ``status[b]`` is ``"ok"`` or ``"diverged"`` (non-finite state or ``|x| > abort``: a
-    mathematical outcome, not an exception; its metrics cover the part before divergence).
+    mathematical outcome, not an exception; its metrics cover the part before divergence; a run
+    whose metrics overflowed to inf/NaN is marked diverged too).  ``backend`` is the backend
+    that ran (``"c-lanes"``, ``"c"`` or ``"numpy"``); ``meta["backend_reason"]`` says why
+    (``"requested"``, the SHA-256 prefix of the verified C kernel, or why C was unavailable).
     """
 
     t: np.ndarray
