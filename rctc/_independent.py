@@ -572,5 +572,12 @@ def inertia_eigen_bounds(config: dict, *, nominal_only: bool, mu_lo_claim: float
             "cells": out["lo"]["cells"] + out["hi"]["cells"]}
 
 
-# the verifier's own rigorous re-evaluation of a recorded rho partition (separate module)
-from ._independent_rho import partition_upper_bounds  # noqa: E402,F401
+def partition_upper_bounds(config: dict, partition: dict, *, refine_to=None,
+                           max_extra_boxes: int = 20000) -> dict:
+    """The verifier's own rigorous re-evaluation of a recorded rho partition.
+
+    See :func:`rctc._independent_rho.partition_upper_bounds` (own Lagrangian, own derivatives,
+    arb; no use of rctc.model / rctc.bound / rctc._interval / rctc.problem).
+    """
+    from ._independent_rho import partition_upper_bounds as _pub
+    return _pub(config, partition, refine_to=refine_to, max_extra_boxes=max_extra_boxes)

@@ -1,0 +1,314 @@
+"""Tests of the verifier's independent code path (rctc._independent, rctc._independent_rho).
+
+References used:
+* the generator's recorded upper bounds U_i (rctc.bound.bound_mismatch) on the paper setup and the
+  shipped light-payload example: an independent rigorous re-evaluation of the same partition must
+  give >= U_i (up to outward-rounding noise) and, refined, <= U_i (1 + 1e-3);
+* issue 10, item 1: at t = 0.43648, m1 = 13.50015, p2 = 8.03493, e = (2.00396, 1.31490),
+  de = (7.02, 1.83935) the plant gives |rho_2| = 14.839 (+ d_2 = 1): any sound U_2 >= 15.83;
+* a deliberately wrong model (m2's inertia contribution scaled by 0.8) injected into the generator
+  gives a smaller recorded U that the independent re-check does not confirm;
+* issue 10, item 2: paper arm, m1 in [9.5, 10.5], m2 = [6, 6]: lambda_max(M) at m1 = 10.5, m2 = 6,
+  q2 = 0 from the closed-form 2x2 point-mass matrix (eq. 37 structure) is 36.882.
+"""
+from __future__ import annotations
+
+import ast
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rctc import _independent as ind
+from rctc._independent_rho import partition_upper_bounds
+from rctc.errors import InputError
+
+TINY = 1e-9          # relative: outward rounding differences between two rigorous evaluators
+REFINED = 1e-3       # relative: refined independent bound vs the recorded U (issue 10 acceptance)
+
+
+def _bound(cfg, **kw):
+    from rctc.bound import bound_mismatch
+    return bound_mismatch(cfg.problem, **kw)
+
+
+@pytest.fixture(scope="module")
+def paper_run():
+    from rctc.config import paper_config
+    cfg = paper_config()
+    return cfg.resolved, _bound(cfg)
+
+
+@pytest.fixture(scope="module")
+def light_run():
+    from rctc.config import load_config
+    cfg = load_config("light-payload")
+    return cfg.resolved, _bound(cfg)
+
+
+@pytest.mark.parametrize("run", ["paper_run", "light_run"])
+def test_recorded_partition_is_confirmed_independently(run, request):
+    config, res = request.getfixturevalue(run)
+    U = np.array([j.upper for j in res.per_joint])
+    L = np.array([j.lower for j in res.per_joint])
+    plain = partition_upper_bounds(config, res.partition, max_extra_boxes=0)
+    got = np.array(plain["per_joint"])
+    assert plain["refined"] == 0 and plain["two_norm"] is None
+    assert np.all(got >= U * (1 - TINY)), (got, U)          # the same enclosure quality ...
+    assert np.all(got >= L)                                  # ... and sound against the witnesses
+    ref = partition_upper_bounds(config, res.partition, refine_to=U * (1 + REFINED))
+    assert np.all(np.array(ref["per_joint"]) <= U * (1 + REFINED))
+    assert np.all(np.array(ref["per_joint"]) >= L)
+    # deterministic: the same input gives the same numbers
+    assert partition_upper_bounds(config, res.partition, max_extra_boxes=0) == plain
+
+
+def test_independent_module_imports_no_generator_code():
+    """The re-check may not use rctc.model, rctc.bound, rctc._interval or rctc.problem."""
+    import rctc._independent_rho as mod
+    forbidden = {"model", "bound", "_interval", "problem"}
+    for path in (Path(mod.__file__), Path(ind.__file__)):
+        tree = ast.parse(path.read_text())
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom):
+                name = (node.module or "").split(".")[-1]
+                assert not (node.level >= 1 and name in forbidden), (path.name, node.module)
+                assert not (node.module or "").startswith(tuple(f"rctc.{f}" for f in forbidden))
+            if isinstance(node, ast.Import):
+                assert not any(a.name.startswith(tuple(f"rctc.{f}" for f in forbidden))
+                               for a in node.names)
+            if isinstance(node, ast.Call) and getattr(node.func, "attr", None) == "sympify":
+                raise AssertionError(f"{path.name}: sympify of input")
+
+
+_WRONG_MODEL = r"""
+import dataclasses, functools, json, sys
+import sympy as sp
+import rctc.model as model
+orig = model.derive_dynamics
+
+@functools.lru_cache(maxsize=None)
+def wrong(n):
+    sd = orig(n)
+    m2 = sd.sym("m2")
+    return dataclasses.replace(sd, M=sd.M.xreplace({m2: sp.Rational(4, 5) * m2}))
+
+model.derive_dynamics = wrong
+model._compiled.cache_clear()
+import rctc.bound as bound
+bound._build.cache_clear()
+bound._nlp.cache_clear()
+from rctc.config import paper_config
+from rctc._independent_rho import partition_upper_bounds
+cfg = paper_config()
+res = bound.bound_mismatch(cfg.problem)
+U = [j.upper for j in res.per_joint]
+# evaluated in the patched process: the verifier must not be affected by rctc.model
+mine = partition_upper_bounds(cfg.resolved, res.partition, refine_to=[u * 1.001 for u in U])
+json.dump({"U": U, "mine": mine["per_joint"], "config": cfg.resolved, "partition": res.partition},
+          sys.stdout)
+"""
+
+
+def test_wrong_model_in_the_generator_is_caught(paper_run):
+    """m2's inertia contribution scaled by 0.8 in rctc.model: the generator confirms itself
+    (its own witnesses come from the same wrong model) and records a smaller U; the independent
+    re-check does not confirm it and reproduces the correct run's U instead."""
+    out = subprocess.run([sys.executable, "-c", _WRONG_MODEL], capture_output=True, text=True,
+                         timeout=600, cwd=str(Path(__file__).resolve().parents[1]))
+    assert out.returncode == 0, out.stderr[-2000:]
+    d = json.loads(out.stdout)
+    U_wrong, mine = np.array(d["U"]), np.array(d["mine"])
+    config, res = paper_run
+    U_right = np.array([j.upper for j in res.per_joint])
+    L_right = np.array([j.lower for j in res.per_joint])
+    assert np.all(U_wrong < L_right)                     # the wrong generator under-estimates
+    assert np.all(mine > U_wrong * (1 + REFINED))        # ... and verify does not confirm it
+    assert np.all(mine >= L_right)                       # the independent value is sound
+    np.testing.assert_allclose(mine, U_right, rtol=REFINED)
+    # the correct run is confirmed (same tolerance)
+    ok = partition_upper_bounds(config, res.partition, refine_to=U_right * (1 + REFINED))
+    assert np.all(np.array(ok["per_joint"]) <= U_right * (1 + REFINED))
+
+
+_ISSUE10_ITEM1 = {
+    "name": "false-cert-d1",
+    "model": {"gravity": 9.81, "links": [
+        {"mass": 14.210680848948163, "length": 0.8295648102020167, "com": 0.8295648102020167,
+         "inertia": 0.0, "viscous": 3.3169785942664616, "coulomb": 6.132084879178424},
+        {"mass": 1.5451705086128342, "length": 0.7137480989756605, "com": 0.09193741205053332,
+         "inertia": 0.0, "viscous": 8.534672302368886, "coulomb": 5.973921113844493}]},
+    "uncertainty": {"tie_com": True, "params": ["m1", "p2"], "default_relative": 0.0,
+                    "relative": {"m1": 0.05},
+                    "absolute": {"p2": [5.973921113844493, 8.034930102988744]}},
+    "trajectory": {"q_d": ["0.0 + 0.8147*sin(2*pi*1*t/1.68 + (-1.5916))",
+                           "0.0 + 0.5136*sin(2*pi*1*t/1.68 + (1.2243))"],
+                   "t_range": [0.0, 1.68], "periodic": False},
+    "disturbance": {"bound": 1.0},
+    "initial_error": {"e": [0.0191, 0.026], "de": [0.0115, 0.055]},
+    "gains": {"kp": 34.766, "kv": 19.839, "k": [200.0, 14.5]},
+    "simulation": {"enabled": False},
+}
+
+
+def test_issue10_item1_config_bound_covers_the_counterexample():
+    """Issue 10 item 1: |rho_2| = 14.839 (+1 disturbance) at a point of box x tube; the
+    independent bound of the generator's partition is >= that value (computed here by the
+    verifier's own float evaluator rho_at)."""
+    from rctc.config import config_from_dict
+    cfg = config_from_dict(dict(_ISSUE10_ITEM1))
+    res = _bound(cfg, work_budget=20_000)
+    config = cfg.resolved
+    tube = res.partition["tube"]
+    e = np.minimum([2.00396, 1.31490], tube["e_max"])
+    de = np.minimum([7.02000, 1.83935], tube["de_max"])
+    t, theta = 0.43648, {"m1": 13.50015, "p2": 8.03493}
+    qd, dqd, _ = ind.trajectory_functions(tuple(config["trajectory"]["q_d"]))(t)
+    sigma = np.sign(np.array(dqd) + de)
+    rho = ind.rho_at(config, theta, t, e, de, sigma, [0.0, 0.0])
+    assert abs(rho[1]) == pytest.approx(14.839, abs=2e-3)
+    ref = abs(rho[1]) + 1.0
+    mine = partition_upper_bounds(config, res.partition, max_extra_boxes=0)
+    assert mine["per_joint"][1] >= ref >= 15.83
+    assert mine["per_joint"][1] >= res.per_joint[1].upper * (1 - TINY)
+
+
+def test_leaf_bounds_contain_point_values(light_run):
+    """Every box bound encloses |rho_i| + d_i at random points of the box, with the affine
+    parameters at random vertices and sigma = sign(dq) (reference: the verifier's float
+    evaluator rho_batch, a different code path: math/numpy lambdify, no arb)."""
+    from rctc._independent_rho import _Evaluator, _structure
+    from flint import arb
+    config, res = light_run
+    part = res.partition
+    n = 2
+    unc = config["uncertainty"]["absolute"]
+    st = _structure(n, tuple(config["trajectory"]["q_d"]), (), tuple(unc), (), )
+    g = config["gains"]
+    names = ind.names_for(n)
+    nom = ind.full_theta(config, {})
+    const = [(arb(g["kp"]) / arb(g["kv"])).union(arb(g["gamma"]))] + [arb(float(nom[nm])) for nm in names]
+    x_c = [arb(0.5 * (unc[nm][0] + unc[nm][1])) for nm in st.lin]
+    r = [max((arb(unc[nm][1]) - c).upper(), (c - arb(unc[nm][0])).upper()) for nm, c in zip(st.lin, x_c)]
+    nums = {"const": const, "x_lin_c": x_c, "r_lin": r, "d": [arb(x) for x in config["disturbance"]["bound"]]}
+    rng = np.random.default_rng(7)
+    lo0, hi0 = np.array(part["domain_lo"]), np.array(part["domain_hi"])
+    for trial in range(6):
+        a = rng.uniform(lo0, hi0)
+        b = np.minimum(a + rng.uniform(0, 0.2, a.shape) * (hi0 - lo0), hi0)
+        N = 300
+        z = rng.uniform(a, b, (N, len(a)))
+        z[:4] = np.where(rng.integers(0, 2, (4, len(a))) == 1, b, a)     # some corners
+        th = {nm: np.where(rng.integers(0, 2, N) == 1, unc[nm][1], unc[nm][0]) for nm in st.lin}
+        t, e, de = z[:, 0], z[:, 1:3], z[:, 3:5]
+        exprs = ind._traj_exprs(tuple(config["trajectory"]["q_d"]))
+        import sympy as sp
+        from rctc.expr import T
+        f = sp.lambdify(T, list(exprs[1]), "numpy")
+        dqd = np.stack([np.broadcast_to(np.asarray(x, float), (N,)) for x in f(t)], -1)
+        sigma = np.where(dqd + de >= 0, 1.0, -1.0)
+        tau = np.zeros((N, n))
+        rho = ind.rho_batch(config, th, t, e, de, sigma, tau)
+        for i in range(n):
+            ev = _Evaluator(st, nums, i)
+            v, _, _ = ev.bound(a, b)
+            assert float(v.upper()) >= np.max(np.abs(rho[:, i])) + config["disturbance"]["bound"][i]
+
+
+def test_arb_printer_keeps_constants_exact():
+    """Rationals become exact arb quotients, pi an arb ball, a Float a ball containing both its
+    decimal text and its binary value (never a silently rounded float)."""
+    import sympy as sp
+    from flint import arb
+
+    from rctc._independent_rho import _lambdify_arb
+    x = sp.Symbol("x", real=True)
+    f = _lambdify_arb([x], [sp.Rational(1, 3) * x, sp.pi * x, sp.Float("0.1") * x, x ** 2])
+    third, pi_, tenth, sq = f(arb(3))
+    assert third.contains(arb(1)) and third.rad() < 1e-15
+    assert pi_.contains(arb.pi() * 3) and pi_.rad() < 1e-14
+    assert tenth.contains(arb(3) * arb(0.1)) and tenth.contains(arb(3) / 10)
+    sq0 = f(arb(0, 2))[3]           # arb's ** is NaN on a ball containing 0; ours is not
+    assert sq0.is_finite() and sq0.contains(arb(4)) and sq0.contains(arb(0))
+
+
+def test_malformed_or_short_partitions_are_rejected_or_sound(light_run):
+    config, res = light_run
+    part = json.loads(json.dumps(res.partition))
+    U = np.array([j.upper for j in res.per_joint])
+    D = len(part["dims"])
+    bad = json.loads(json.dumps(part))
+    bad["domain_hi"][0] = config["trajectory"]["t_range"][1] * 0.5        # misses half a period
+    with pytest.raises(InputError, match="partition.domain"):
+        partition_upper_bounds(config, bad)
+    bad = json.loads(json.dumps(part))
+    bad["tube"]["e_max"] = [x * 2 for x in bad["tube"]["e_max"]]           # tube wider than domain
+    with pytest.raises(InputError, match="partition.domain"):
+        partition_upper_bounds(config, bad)
+    bad = json.loads(json.dumps(part))
+    bad["dims"] = ["t", "e1", "de1", "e2", "de2"]
+    with pytest.raises(InputError, match="partition.dims"):
+        partition_upper_bounds(config, bad)
+    for code in ([0, -1], [3 * D, -1], [-1, -1]):                           # truncated / bad / trailing
+        bad = json.loads(json.dumps(part))
+        bad["trees"]["joint1"] = code
+        with pytest.raises(InputError, match="partition.trees"):
+            partition_upper_bounds(config, bad)
+    # a false face claim ("monotone in t, take t = t0") is not believed: the box is bounded whole
+    coarse = json.loads(json.dumps(part))
+    coarse["trees"]["joint1"] = [D + 0, -1]
+    coarse["trees"]["joint2"] = [-1]
+    got = partition_upper_bounds(config, coarse, max_extra_boxes=0)["per_joint"]
+    assert got[0] >= U[0] and got[1] >= U[1]
+
+
+# ---------------------------------------------------------------------------------------------
+# inertia re-proof (issue 10 items 2 and 6)
+def _degenerate_m2_config(m2):
+    from rctc.config import config_from_dict
+    return config_from_dict({
+        "name": "degenerate-m2", "model": {"builtin": "paper_arm"},
+        "uncertainty": {"params": ["m1"], "default_relative": 0.05, "absolute": {"m2": list(m2)}},
+        "trajectory": {"q_d": ["sin(2*pi*t)", "sin(2*pi*t)"], "t_range": [0.0, 1.0], "periodic": False},
+        "disturbance": {"bound": 1.0}, "initial_error": {"e": 0.0, "de": 0.0},
+        "gains": {"kp": 5.0, "kv": 3.0, "k": 15.0}}).resolved
+
+
+def _lam_max_q2_0(m1, m2, l1=1.1, l2=0.8):
+    M = np.array([[m1 * l1 ** 2 + m2 * (l1 + l2) ** 2, m2 * l2 * (l1 + l2)],
+                  [m2 * l2 * (l1 + l2), m2 * l2 ** 2]])
+    return float(np.linalg.eigvalsh(M)[-1])
+
+
+@pytest.mark.parametrize("m2", [(6.0, 6.0), (6.0, 6.000000001)])
+def test_inertia_reproof_uses_the_box_value_of_a_degenerate_range(m2):
+    config = _degenerate_m2_config(m2)
+    lam = _lam_max_q2_0(10.5, 6.0)
+    assert lam == pytest.approx(36.8822, abs=1e-4)
+    # the unsound claim of issue 10 (20.41) is falsified by an attained eigenvalue
+    r = ind.inertia_eigen_bounds(config, nominal_only=False, mu_hi_claim=20.41)
+    assert r["falsified_hi"] and not r["proved_hi"] and r["sampled_max"] >= lam * (1 - 1e-12)
+    # a sound claim just above the closed form is proved; one just below it is falsified
+    r = ind.inertia_eigen_bounds(config, nominal_only=False, mu_lo_claim=1.0, mu_hi_claim=lam * (1 + 1e-6))
+    assert r["proved_hi"] and r["proved_lo"]
+    r = ind.inertia_eigen_bounds(config, nominal_only=False, mu_hi_claim=lam * (1 - 1e-6))
+    assert r["falsified_hi"] and not r["proved_hi"]
+    # nominal-only: m2 at its nominal 2 (the controller's M0)
+    r = ind.inertia_eigen_bounds(config, nominal_only=True, mu_hi_claim=_lam_max_q2_0(10.0, 2.0) * (1 + 1e-6))
+    assert r["proved_hi"]
+
+
+def test_inertia_reproof_budget_is_cells_not_seconds():
+    import inspect
+    params = inspect.signature(ind.inertia_eigen_bounds).parameters
+    assert "time_budget" not in params and "max_cells" in params
+    config = _degenerate_m2_config((6.0, 6.0))
+    lam = _lam_max_q2_0(10.5, 6.0)
+    a = ind.inertia_eigen_bounds(config, nominal_only=False, mu_hi_claim=lam * (1 + 1e-9), max_cells=1)
+    b = ind.inertia_eigen_bounds(config, nominal_only=False, mu_hi_claim=lam * (1 + 1e-9), max_cells=1)
+    assert a == b and a["cells"] <= 1 and not a["falsified_hi"]
+    assert not math.isnan(a["sampled_max"])
