@@ -983,8 +983,8 @@ def _cache_dir() -> str:
         d, private = want, False
     else:
         d, private = _private_dir(), True
-        warnings.warn(f"rctc: kernel cache {want} refused ({reason}); compiling into the private "
-                      f"temporary directory {d} instead", KernelCacheWarning, stacklevel=3)
+        _warn_line(f"kernel cache {want} refused ({reason}); compiling into the private "
+                   f"temporary directory {d} instead", KernelCacheWarning)
     _CACHE_STATE.update(wanted=want, dir=d, private=private, reason=reason)
     return d
 
@@ -1169,8 +1169,7 @@ def _compile_kernel(plant: DynamicsExpressions, nominal: DynamicsExpressions):
     compiled = False
     if data is None:
         if why != "not cached":
-            warnings.warn(f"rctc: cached kernel {so} rejected ({why}); recompiling",
-                          KernelCacheWarning, stacklevel=3)
+            _warn_line(f"cached kernel {so} rejected ({why}); recompiling", KernelCacheWarning)
         err = _build(cc, src, d, so)
         if err is not None:
             _KERNEL_ERRORS[key] = err
@@ -1201,14 +1200,22 @@ def _compile_kernel(plant: DynamicsExpressions, nominal: DynamicsExpressions):
     return kern
 
 
+def _warn_line(message: str, category: type[Warning]) -> None:
+    """Issue a warning that prints as exactly one line on stderr (``rctc.simulate: Category:
+    message``; no source line is attached because the location is not a file)."""
+    message = " ".join(str(message).split())  # never more than one line
+    warnings.warn_explicit(message, category, filename="rctc.simulate", lineno=0,
+                           module="rctc.simulate")
+
+
 def _warn_fallback(reason: str) -> None:
     global _FALLBACK_WARNED
     if _FALLBACK_WARNED:
         return
     _FALLBACK_WARNED = True
-    warnings.warn(f"rctc: C simulation kernel unavailable ({reason.splitlines()[0][:300]}); using "
-                  "the NumPy backend, 50-80x slower (install gcc or set $CC)",
-                  KernelUnavailableWarning, stacklevel=3)
+    first = (reason.strip().splitlines() or ["unknown reason"])[0][:300]
+    _warn_line(f"C simulation kernel unavailable ({first}); using the NumPy backend, 50-80x "
+               "slower (install gcc or set $CC)", KernelUnavailableWarning)
 
 
 def kernel_info(problem=None, plant: DynamicsExpressions | None = None) -> dict:

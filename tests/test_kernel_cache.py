@@ -265,3 +265,20 @@ def test_cache_dir_rechecked_at_every_use(fresh):
         d = sim._cache_dir()
     assert d != str(fresh)
     assert sim._cache_dir() == d  # the private directory is kept for the rest of the process
+
+
+def test_fallback_warning_is_one_line_on_stderr_once_per_process(fresh, tmp_path):
+    """A fresh interpreter without any compiler on PATH: two simulations print exactly one line
+    on stderr (the KernelUnavailableWarning), and both ran on the NumPy backend."""
+    code = ("import rctc.simulate as s; from rctc.problem import Problem; p = Problem.paper(); "
+            "print(s.simulate(p, None, None, t_final=0.01, dt=1e-3).backend); "
+            "print(s.simulate(p, None, None, t_final=0.01, dt=1e-3).backend)")
+    env = {k: v for k, v in os.environ.items() if k not in ("CC", "PYTHONWARNINGS")}
+    env.update(PATH=str(tmp_path / "empty-bin"), RCTC_KERNEL_CACHE=str(fresh))
+    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                       timeout=300, check=False)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == ["numpy", "numpy"]
+    lines = r.stderr.splitlines()
+    assert len(lines) == 1, lines
+    assert "KernelUnavailableWarning" in lines[0] and "no C compiler found" in lines[0]
