@@ -1800,7 +1800,7 @@ def _witness_thetas(problem, witness) -> list[np.ndarray]:
 
 
 def minimal_k_empirical(problem, thetas=None, *, witness=None, t_final: float | None = None,
-                        dt: float = 1e-4, disturbance: Disturbance | str | None = "worst",
+                        t0: float | None = None, dt: float = 1e-4, disturbance: Disturbance | str | None = "worst",
                         e0=None, de0=None, per_joint: bool = False, k_hi: float | None = None,
                         rel_tol: float = 1e-3, control_update: str = "zoh",
                         s_tol_beta: float = 1.0, reach_by: float | None = None,
@@ -1821,8 +1821,8 @@ def minimal_k_empirical(problem, thetas=None, *, witness=None, t_final: float | 
         are at most 256, else a seeded sample of 256 (:func:`rctc.validation.vertex_cases`).
     disturbance : Disturbance, "worst", "none" or None
         ``"worst"`` (default): ``tau_d,i = d_i sign(rho0_i)`` with ``d = problem.disturbance_bound``.
-    t_final : float, optional
-        Horizon; default one trajectory period (``t_range``).
+    t_final, t0 : float, optional
+        End and start time [s]; default the trajectory's ``t_range`` (where it was validated).
     per_joint : bool
         Bisect each joint's gain separately (others held at ``k_hi``).
     k_hi : float, optional
@@ -1849,28 +1849,31 @@ def minimal_k_empirical(problem, thetas=None, *, witness=None, t_final: float | 
             disturbance = None
         else:
             raise InputError("disturbance", "a Disturbance, 'worst' or 'none'", disturbance)
+    t0 = float(problem.trajectory.t_range[0] if t0 is None else t0)
     t_final = float(problem.trajectory.t_range[1] if t_final is None else t_final)
+    if not t_final > t0:
+        raise InputError("t_final", f"a time > t0 = {t0}", t_final)
     e0 = problem.e0 * 0 if e0 is None else e0
     de0 = problem.de0 * 0 if de0 is None else de0
     zero_start = not (np.any(np.asarray(e0) != 0) or np.any(np.asarray(de0) != 0))
-    reach_by = 0.0 if (reach_by is None and zero_start) else (
-        0.5 * t_final if reach_by is None else float(reach_by))
+    reach_by = t0 if (reach_by is None and zero_start) else (
+        t0 + 0.5 * (t_final - t0) if reach_by is None else float(reach_by))
     plant = DynamicsExpressions.from_manipulator(problem.manipulator)
     mu = _mu_min(plant, theta)
     history: list = []
     d_man = np.zeros(n) if disturbance is None else (
         disturbance.amplitude if disturbance.kind == "worst_case" else
-        np.max(np.abs(disturbance.func(np.linspace(0, t_final, 2001))), axis=0))
-    rho_m = rho_on_trajectory(problem, theta, np.linspace(0.0, t_final, 4001))
+        np.max(np.abs(disturbance.func(np.linspace(t0, t_final, 2001))), axis=0))
+    rho_m = rho_on_trajectory(problem, theta, np.linspace(t0, t_final, 4001))
     k_man_j = np.max(np.abs(rho_m), axis=(0, 1)) + d_man
     k_man = k_man_j if per_joint else float(np.max(k_man_j))
 
     def run(kvec):
         ctrl = RobustComputedTorque(problem.gains.kp, problem.gains.kv, np.asarray(kvec, float))
         tol = default_s_tolerance(dt, kvec, mu, beta=s_tol_beta)
-        res = simulate(problem, ctrl, theta, t_final=t_final, dt=dt, disturbance=disturbance,
-                       e0=e0, de0=de0, control_update=control_update, record=False, s_tol=tol,
-                       tail_start=reach_by, backend=backend)
+        res = simulate(problem, ctrl, theta, t_final=t_final, t0=t0, dt=dt,
+                       disturbance=disturbance, e0=e0, de0=de0, control_update=control_update,
+                       record=False, s_tol=tol, tail_start=reach_by, backend=backend)
         viol = res.max_abs_S_tail / tol  # (B, n)
         ok = res.ok & np.all(viol <= 1.0, axis=1)
         history.append({"k": np.asarray(kvec).tolist(), "pass": bool(np.all(ok)),

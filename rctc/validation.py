@@ -170,7 +170,8 @@ def validate_minimal_k(problem: Problem, bound, *, dt: float = 1e-4, t_final: fl
     dt : float
         Step of the sampled-and-held switching law [s].
     t_final : float, optional
-        Horizon [s]; default one period of the trajectory.
+        Horizon [s], simulated from ``t_range[0]``; default the length of ``t_range`` (one period
+        of a periodic trajectory).
     rel_tol : float
         Relative tolerance of the bisection on ``k``.
     control_update : {"stage", "zoh"}
@@ -223,7 +224,12 @@ def validate_minimal_k(problem: Problem, bound, *, dt: float = 1e-4, t_final: fl
                      f"patterns, seed {vinfo['seed']}) + {n_wit} witnesses; a sample: evidence only")
     else:
         case_desc = f"all {vinfo['total']} box vertices + {n_wit} witnesses"
-    t_final = float(problem.trajectory.t_range[1] if t_final is None else t_final)
+    # simulated on the trajectory's t_range, where q_d was validated (finite; periodic if
+    # declared): from t0 = t_range[0] over the horizon t_final (default the t_range length)
+    tr0, tr1 = (float(x) for x in problem.trajectory.t_range)
+    t_final = float(tr1 - tr0 if t_final is None else t_final)
+    if not (np.isfinite(t_final) and t_final > 0):
+        raise InputError("validation.t_final", "a positive horizon [s]", t_final)
     dt = t_final / max(1, int(np.ceil(t_final / dt - 1e-9)))  # at most dt, dividing the horizon
     zero_start = not (np.any(problem.e0 != 0) or np.any(problem.de0 != 0))
     dist = Disturbance.worst_case(problem.disturbance_bound)
@@ -233,8 +239,9 @@ def validate_minimal_k(problem: Problem, bound, *, dt: float = 1e-4, t_final: fl
     mu = _mu_min(plant, theta)
     tol = default_s_tolerance(dt, k_star, mu)
     res = simulate(problem, RobustComputedTorque(problem.gains.kp, problem.gains.kv, k_star), theta,
-                   t_final=t_final, dt=dt, disturbance=dist, e0=problem.e0, de0=problem.de0,
-                   control_update=control_update, record=False, s_tol=tol, backend=backend)
+                   t_final=tr0 + t_final, t0=tr0, dt=dt, disturbance=dist, e0=problem.e0,
+                   de0=problem.de0, control_update=control_update, record=False, s_tol=tol,
+                   backend=backend)
     if zero_start:
         # the certificate claims S stays at 0: sliding within the sampled-data band
         ratio = np.asarray(res.max_abs_S) / tol
@@ -252,7 +259,7 @@ def validate_minimal_k(problem: Problem, bound, *, dt: float = 1e-4, t_final: fl
 
     # 2. empirically needed scalar k to keep S = 0 from zero initial error (bisection, same cases)
     zeros = np.zeros(n)
-    mk = minimal_k_empirical(problem, theta, t_final=t_final, dt=dt, disturbance=dist,
+    mk = minimal_k_empirical(problem, theta, t_final=tr0 + t_final, t0=tr0, dt=dt, disturbance=dist,
                              e0=zeros, de0=zeros, k_hi=k_star_scalar, rel_tol=rel_tol,
                              control_update=control_update, backend=backend)
     k_emp, k_fail = float(np.max(mk.k_emp)), float(np.max(mk.k_fail))

@@ -144,3 +144,23 @@ def test_all_diverged_message_makes_no_claim_about_the_runs():
     assert "kept" not in v.message and "worst |S|/allowed" not in v.message
     assert "k_emp not found" in v.message
     assert v.to_dict()["worst_S_ratio_at_k_star"] is None  # inf -> None, never a number
+
+
+def test_validation_simulates_on_t_range_only():
+    """q_d = 0.05/(t - 0.5) is finite on t_range = [1, 2] (where the config validated it) but has
+    a pole at t = 0.5: the validation must simulate on [1, 2], not from t = 0 (where the runs
+    would pass through the pole and end as NaN)."""
+    p0 = Problem.paper()
+    traj = Trajectory(("0.05/(t - 0.5)", "0.0"), (1.0, 2.0), periodic=False)
+    p = Problem(p0.manipulator, p0.box, traj, p0.gains, p0.disturbance_bound, p0.e0, p0.de0)
+    wit = np.stack([p.box.lo, p.box.hi, p.box.center])
+    # k* = 2 x max |rho| on the trajectory at these sets + d: comfortably sufficient
+    th = p.box.full(np.concatenate([vertex_cases(p.box, max_vertices=4, seed=0)[0], wit]))
+    rho = rho_on_trajectory(p, th, np.linspace(1.0, 2.0, 1001))
+    assert np.all(np.isfinite(rho))
+    k_star = 2.0 * np.max(np.abs(rho), axis=(0, 1)) + 1.0 + 5.0
+    v = validate_minimal_k(p, _fake_bound(p, k_star, wit), dt=1e-3, rel_tol=0.1,
+                           max_vertices=4, seed=0)  # default horizon: the t_range length
+    assert v.t_final == 1.0
+    assert v.n_diverged == 0 and v.status == "passed", v.message
+    assert np.isfinite(v.k_emp) and np.isfinite(v.k_manifold) and v.k_emp <= v.k_star_scalar
