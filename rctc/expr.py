@@ -216,7 +216,9 @@ class _Builder:
     @staticmethod
     def _check_exponent(ex: sp.Expr) -> None:
         if ex.is_Number and not (abs(ex) <= MAX_POWER):
-            raise _Reject(f"exponent {ex} is too large (|exponent| <= {MAX_POWER})")
+            txt = str(ex)
+            txt = txt if len(txt) <= 24 else f"{txt[:12]}...({len(txt)} digits)"
+            raise _Reject(f"exponent {txt} is too large (|exponent| <= {MAX_POWER})")
 
     def _call(self, node: ast.Call, depth: int) -> sp.Expr:
         if not isinstance(node.func, ast.Name):
@@ -276,10 +278,16 @@ def parse_expression(text: str, *, field: str, variables=("t",)) -> sp.Expr:
         expr = _Builder(symbols).build(tree.body, 0)
         if not isinstance(expr, sp.Expr):
             raise _Reject("not an expression")
-        if not expr.free_symbols:  # a constant: must be a finite real number
-            v = sp.N(expr, 30)
-            if not (v.is_real and v.is_finite):
-                raise _Reject(f"the constant value {v} is not a finite real number")
+        if not expr.free_symbols:  # a constant: a finite real number (bounded in arb, not N())
+            try:
+                v = enclose(expr, 0, 0)
+            except UnsupportedExpression as exc:
+                raise _Reject(f"the constant cannot be evaluated rigorously ({exc})") from None
+            if not v.is_finite():
+                raise _Reject("the constant is not a finite real number (undefined, complex or "
+                              "too large)")
+            if not (abs(float(v.mid())) + float(v.rad()) <= MAX_FLOAT):
+                raise _Reject(f"the constant is too large (|value| > {MAX_FLOAT:g})")
     except _Reject as r:
         raise InputError(field, expected, _shown(text), hint=r.hint) from None
     except RecursionError:

@@ -35,6 +35,11 @@ HOSTILE = [
     "open('pwned', 'w')",
     "9**9**9",
     "t" * 10**5,
+    "exp(exp(exp(100)))",        # sympy's N() would hang on it: bounded in arb instead
+    "exp(t)^64^64",
+    "(-8)^(1/3)",
+    "asin(2)",
+    "exp(1000)",
     "().__class__.__bases__[0].__subclasses__()",
     "sin(*[t])",
     "sin(x=t)",
