@@ -290,7 +290,8 @@ def _hint(d: dict) -> str | None:
     lowers = [jb["lower"] for jb in d["rho"]["per_joint"]]
     if not any(a < lo for a, lo in zip(kg, lowers)):
         return None
-    others = [s for s in STEPS if s != "bound" and d["steps"][s]["status"] not in (_PASS, "skipped")]
+    # the hint is about the bound; a simulation failing at k < L is expected, not an obstacle
+    others = [s for s in ("model_audit", "inertia") if d["steps"][s]["status"] != _PASS]
     if others:
         return None
     up = [max(float(a), _round_up(b)) for a, b in zip(kg, kr)]
@@ -1217,8 +1218,7 @@ def verify_certificate(cert: dict, *, inertia_cells: int = DEFAULT_INERTIA_CELLS
             checks.append({"name": name, "passed": True, "message": msg, "run": True})
         except _Fail as err:
             checks.append({"name": name, "passed": False, "message": str(err), "run": True})
-        except (InputError, NumericalError, ValueError, KeyError, TypeError, IndexError,
-                AttributeError, ArithmeticError) as err:
+        except Exception as err:  # noqa: BLE001 - a document that breaks a check fails it
             checks.append({"name": name, "passed": False, "run": True,
                            "message": f"could not be checked ({type(err).__name__}: {err})"})
 
@@ -1267,34 +1267,8 @@ def verify_certificate(cert: dict, *, inertia_cells: int = DEFAULT_INERTIA_CELLS
         _shapes(cert, n)
         c = cfgd()
         st = cert["steps"]
-        # messages: regenerated from the recorded numbers
         audit_checks = cert["model_audit"]["checks"]
-        if st["model_audit"]["status"] != "not_run":
-            got = [(x["name"], x["method"]) for x in audit_checks]
-            _need(got == list(_AUDIT_CHECKS), f"model_audit.checks: {got} are not the audit's checks "
-                  f"{list(_AUDIT_CHECKS)}")
-        else:
-            _need(not audit_checks, "model_audit.checks: present although the audit was not run")
-        exp = {"model_audit": _audit_message(audit_checks),
-               "inertia": _inertia_message(cert["lmi"]["inertia_true"], cert["lmi"]["inertia_nominal"]),
-               "bound": _bound_message(cert)}
         sim = cert["simulation"]
-        if sim["status"] == "skipped":
-            exp["simulation"] = _SIM_SKIPPED
-        elif sim["status"] == "not_run":
-            exp["simulation"] = _SIM_NOT_RUN
-        else:
-            exp["simulation"] = _sim_message(sim, None if cert.get("bound") is None
-                                             else cert["bound"]["status"])
-        for s in STEPS:
-            _need(st[s]["message"] == exp[s], f"steps.{s}.message: recorded "
-                  f"{_short(st[s]['message'])} is not the message of the recorded numbers "
-                  f"{_short(exp[s])}")
-        _, reasons = _verdict(cert)
-        for i in range(max(len(reasons), len(cert["reasons"]))):
-            a = cert["reasons"][i] if i < len(cert["reasons"]) else None
-            b = reasons[i] if i < len(reasons) else None
-            _need(a == b, f"reasons[{i}]: recorded {_short(a)}, regenerated from the numbers {_short(b)}")
         # statuses that mirror each other
         exp_audit = _PASS if audit_checks and all(x["status"] in ("proved", "passed")
                                                   for x in audit_checks) else None
@@ -1349,6 +1323,35 @@ def verify_certificate(cert: dict, *, inertia_cells: int = DEFAULT_INERTIA_CELLS
                   "simulation.settings.s_tol: not positive")
             _need(sim["status"] == (_PASS if _sim_passed(sim) else "failed"),
                   "simulation.status inconsistent with its summary counts")
+        # messages: regenerated from the recorded numbers
+        if st["model_audit"]["status"] != "not_run":
+            got = [(x["name"], x["method"]) for x in audit_checks]
+            _need(got == list(_AUDIT_CHECKS), f"model_audit.checks: {got} are not the audit's checks "
+                  f"{list(_AUDIT_CHECKS)}")
+        else:
+            _need(not audit_checks, "model_audit.checks: present although the audit was not run")
+        exp = {"model_audit": _audit_message(audit_checks),
+               "inertia": _inertia_message(cert["lmi"]["inertia_true"], cert["lmi"]["inertia_nominal"]),
+               "bound": _bound_message(cert)}
+        if sim["status"] == "skipped":
+            exp["simulation"] = _SIM_SKIPPED
+        elif sim["status"] == "not_run":
+            exp["simulation"] = _SIM_NOT_RUN
+        else:
+            exp["simulation"] = _sim_message(sim, None if cert.get("bound") is None
+                                             else cert["bound"]["status"])
+        quotes = {"model_audit": "model_audit.checks", "inertia": "lmi.inertia_*.mu_min/mu_max",
+                  "bound": "k_given, k_required, rho.per_joint[*].lower, bound.status",
+                  "simulation": "simulation.summary/settings/minimal_k"}
+        for s in STEPS:
+            _need(st[s]["message"] == exp[s], f"steps.{s}.message: recorded "
+                  f"{_short(st[s]['message'])} is not the message of the recorded numbers "
+                  f"{_short(exp[s])} (the message or a number it quotes was edited: {quotes[s]})")
+        _, reasons = _verdict(cert)
+        for i in range(max(len(reasons), len(cert["reasons"]))):
+            a = cert["reasons"][i] if i < len(cert["reasons"]) else None
+            b = reasons[i] if i < len(reasons) else None
+            _need(a == b, f"reasons[{i}]: recorded {_short(a)}, regenerated from the numbers {_short(b)}")
         return "messages and reasons regenerated from the recorded numbers; settings match the " \
                f"config; every per-joint array has {n} entries"
 
@@ -1463,9 +1466,12 @@ def verify_certificate(cert: dict, *, inertia_cells: int = DEFAULT_INERTIA_CELLS
         else:
             a, b = rate_V / 2, float(eta.min()) / math.sqrt(2 * lt["mu_max"])
             T = math.log1p(a * math.sqrt(lt["mu_max"] / 2) * S0 / b) / a
-        ok = (lt["status"] == "certified" and ln_["status"] == "certified" and bool(np.all(eta >= 0))
-              and (cert.get("bound") or {}).get("status") == "certified")
-        expect = {"status": "certified" if ok else "not_certified", "rate_V": rate_V,
+        inertia_ok = lt["status"] == "certified" and ln_["status"] == "certified"
+        bst = (cert.get("bound") or {}).get("status")
+        ok = inertia_ok and bool(np.all(eta >= 0)) and bst == "certified"
+        status = "certified" if ok else ("inconclusive" if inertia_ok and bst == "inconclusive"
+                                         else "not_certified")
+        expect = {"status": status, "rate_V": rate_V,
                   "rate_S": rate_V / 2, "eta": eta.tolist(), "reaching_time": T, "gamma": gam,
                   "time_constant_e": 1.0 / gam, "time_to_5_percent": math.log(20) / gam, "S0": S0,
                   "mu_max_true": lt["mu_max"], "mu_min_true": lt["mu_min"],
@@ -1474,7 +1480,8 @@ def verify_certificate(cert: dict, *, inertia_cells: int = DEFAULT_INERTIA_CELLS
         expect = {k: v for k, v in expect.items() if k in dec or k in ("status", "rate_V", "eta")}
         d = _first_diff(dec, _plain(expect), "lmi.decay", rtol=1e-9, atol=1e-12)
         _need(d is None, f"{d}")
-        return f"V rate {rate_V:.4g}/s, reaching time {T if T is None else f'{T:.4g}'} s re-derived"
+        return (f"V rate {rate_V:.4g}/s, " + ("no reaching-time bound (some k_i < U_i)" if T is None
+                                              else f"reaching time {T:.4g} s") + " re-derived")
 
     def _tube():
         t = cert.get("tube")
@@ -2220,9 +2227,11 @@ def run_verify(args) -> int:
         for w in res.warnings:
             print(f"  warning: {w}")
         for c in res.checks:
-            if not args.quiet or not c["passed"]:
-                tag = "ok" if c["passed"] else ("FAIL" if c.get("run", True) else "not run")
-                print(f"  [{tag}] {c['name']}: {c['message']}")
+            if c.get("run", True) and (not args.quiet or not c["passed"]):
+                print(f"  [{'ok' if c['passed'] else 'FAIL'}] {c['name']}: {c['message']}")
+        skipped = [c["name"] for c in res.checks if not c.get("run", True)]
+        if skipped:
+            print(f"  [not run] {', '.join(skipped)}: verification stops at the first structural failure")
     return 0 if res.valid else 1
 
 

@@ -19,8 +19,7 @@ from rctc.certify import (Certificate, _digest, certificate_schema, certify, ren
 from rctc.cli import main
 from rctc.config import config_from_dict, load_config, resolve_config_path
 
-SMALL = {"simulation": {"max_vertices": 8, "t_final": 1.0, "dt": 1e-3},
-         "bound": {"time_budget": 60.0}}   # an upper limit: the search stops at rel_gap
+SMALL = {"simulation": {"max_vertices": 8, "t_final": 1.0, "dt": 1e-3}}   # default work budget
 
 
 def _light_config():
@@ -37,8 +36,7 @@ def light():
 
 @pytest.fixture(scope="module")
 def paper():
-    return certify(load_config("paper"), settings={"simulation": {"max_vertices": 4},
-                                                   "bound": {"time_budget": 5.0}})
+    return certify(load_config("paper"), settings={"simulation": {"max_vertices": 4}})
 
 
 def _reseal(d: dict) -> dict:
@@ -48,7 +46,8 @@ def _reseal(d: dict) -> dict:
 
 
 def _failed(res) -> set:
-    return {c["name"] for c in res.failures}
+    """Checks that ran and failed (after a structural failure the rest is 'not run')."""
+    return {c["name"] for c in res.failures if c.get("run", True)}
 
 
 def test_light_payload_is_certified(light):
@@ -92,8 +91,8 @@ def test_json_round_trip(light, tmp_path):
 
 
 def test_deterministic_except_timestamp(light):
-    """Two runs give the same certificate except the timestamp.  (Determinism of the bound needs its
-    branch and bound to reach rel_gap within the wall-clock budget; hence the generous budget.)"""
+    """Two runs give the same certificate except the timestamp (the bound's budget is counted in
+    work units, the inertia re-proof in cells: nothing depends on the clock)."""
     a = light.to_dict()
     b = certify(_light_config(), settings=SMALL).to_dict()
     assert all(jb["gap"] <= 0.01 for jb in a["rho"]["per_joint"])  # converged: deterministic search
@@ -132,46 +131,108 @@ def _tamper(d, path, fn):
 
 
 TAMPER = [
-    # (id, path, change, a mathematical check that must fail even after re-sealing the digest)
-    ("upper-down", ("rho", "per_joint", 0, "upper"), lambda x: x * 0.999, "upper_bounds"),
-    ("upper-up", ("rho", "per_joint", 1, "upper"), lambda x: x * 1.001, "upper_bounds"),
-    ("lower-up", ("rho", "per_joint", 0, "lower"), lambda x: x * 1.001, "witnesses"),
-    ("witness-t", ("rho", "per_joint", 0, "witness", "t"), lambda x: x + 1e-3, "witnesses"),
-    ("witness-theta", ("rho", "per_joint", 1, "witness", "theta", "m1"), lambda x: x * 0.99, "witnesses"),
-    ("two-norm-upper", ("rho", "two_norm", "upper"), lambda x: x * 0.99, "upper_bounds"),
-    ("k_required", ("k_required", 0), lambda x: x * 0.9, "gains"),
-    ("k_given", ("k_given", 1), lambda x: x + 1.0, "gains"),
-    ("margin", ("margins", "absolute", 0), lambda x: x + 1.0, "gains"),
-    ("mu_min-up", ("lmi", "inertia_true", "mu_min"), lambda x: x * 1.05, "inertia"),
-    ("mu_max-down", ("lmi", "inertia_true", "mu_max"), lambda x: x * 0.95, "inertia"),
-    ("tube-e_max", ("tube", "e_max", 0), lambda x: x * 0.5, "tube"),
-    ("decay-rate", ("lmi", "decay", "rate_V"), lambda x: x * 2, "decay"),
-    ("sim-iae", ("simulation", "summary", "max_iae", 0), lambda x: x * 1.01, "simulation"),
-    ("sim-peak-tau", ("simulation", "summary", "peak_tau", 1), lambda x: x * 0.9, "simulation"),
-    ("sim-k_emp", ("simulation", "minimal_k", "k_emp"), lambda x: x * 1.01, "simulation"),
-    ("sim-conservatism", ("simulation", "minimal_k", "conservatism"), lambda x: x * 0.9, "simulation"),
-    ("config-k", ("config", "gains", "k"), lambda x: [v + 1 for v in x], "config"),
-    ("config-box", ("config", "uncertainty", "absolute", "m2"), lambda x: [x[0], x[1] * 1.1], "config"),
-    ("verdict", ("verdict",), lambda x: "not_certified", "verdict"),
-    ("partition", ("partition", "domain_hi", 0), lambda x: x * 0.5, "upper_bounds"),
+    # (id, path, change, the check that must fail first even after re-sealing the checksum, and a
+    # part of its message naming the field)
+    ("upper-down", ("rho", "per_joint", 0, "upper"), lambda x: x * 0.999, "upper_bounds", "upper"),
+    ("upper-up", ("rho", "per_joint", 1, "upper"), lambda x: x * 1.001, "upper_bounds", "upper"),
+    ("lower-up", ("rho", "per_joint", 0, "lower"), lambda x: x * 1.001, "text", "rho.per_joint[*].lower"),
+    ("witness-t", ("rho", "per_joint", 0, "witness", "t"), lambda x: x + 1e-3, "witnesses",
+     "rho.per_joint[0]"),
+    ("witness-theta", ("rho", "per_joint", 1, "witness", "theta", "m1"), lambda x: x * 0.99,
+     "witnesses", "rho.per_joint[1].witness"),
+    ("two-norm-upper", ("rho", "two_norm", "upper"), lambda x: x * 0.99, "upper_bounds", "two_norm"),
+    ("k_required", ("k_required", 0), lambda x: x * 0.9, "text", "steps.bound.message"),
+    ("k_given", ("k_given", 1), lambda x: x + 1.0, "text", "steps.bound.message"),
+    ("margin", ("margins", "absolute", 0), lambda x: x + 1.0, "gains", "margins"),
+    ("mu_min-up", ("lmi", "inertia_true", "mu_min"), lambda x: x * 1.05, "text", "steps.inertia.message"),
+    ("mu_max-down", ("lmi", "inertia_true", "mu_max"), lambda x: x * 0.95, "text", "steps.inertia.message"),
+    ("tube-e_max", ("tube", "e_max", 0), lambda x: x * 0.5, "upper_bounds", "partition.tube"),
+    ("decay-rate", ("lmi", "decay", "rate_V"), lambda x: x * 2, "decay", "lmi.decay.rate_V"),
+    ("sim-iae", ("simulation", "summary", "max_iae", 0), lambda x: x * 1.01, "simulation",
+     "simulation.summary.max_iae[0]"),
+    ("sim-peak-tau", ("simulation", "summary", "peak_tau", 1), lambda x: x * 0.9, "simulation",
+     "simulation.summary.peak_tau[1]"),
+    ("sim-k_emp", ("simulation", "minimal_k", "k_emp"), lambda x: x * 1.01, "text",
+     "steps.simulation.message"),
+    ("sim-conservatism", ("simulation", "minimal_k", "conservatism"), lambda x: x * 0.9, "text",
+     "steps.simulation.message"),
+    ("config-k", ("config", "gains", "k"), lambda x: [v + 1 for v in x], "config", "input_hash"),
+    ("config-box", ("config", "uncertainty", "absolute", "m2"), lambda x: [x[0], x[1] * 1.1], "config",
+     "input_hash"),
+    ("verdict", ("verdict",), lambda x: "not_certified", "verdict", "verdict"),
+    ("partition", ("partition", "domain_hi", 0), lambda x: x * 0.5, "upper_bounds", "partition.domain"),
+    # issue 10, item 12: fields that used to be accepted as edited
+    ("sim-case-iae", ("simulation", "cases", 0, "iae", 0), lambda x: x * 1.01, "simulation",
+     "simulation.cases[0].iae[0]"),
+    ("sim-case-sliding", ("simulation", "cases", 0, "sliding_kept"), lambda x: not x, "simulation",
+     "simulation.cases[0].sliding_kept"),
+    ("sim-case-label", ("simulation", "cases", 0, "label"), lambda x: "vertex 3", "simulation",
+     "simulation.cases[0].label"),
+    ("sim-dt-negative", ("simulation", "settings", "dt"), lambda x: -x, "schema", "simulation.settings.dt"),
+    ("sim-dt-other", ("simulation", "settings", "dt"), lambda x: x * 2, "text", "simulation.settings.dt"),
+    ("sim-s_tol", ("simulation", "settings", "s_tol", 0), lambda x: x * 2, "simulation",
+     "simulation.settings.s_tol[0]"),
+    ("sim-trace", ("simulation", "traces", "rho", 0, 5, 0), lambda x: x + 1.0, "simulation",
+     "simulation.traces.rho[0][5][0]"),
+    ("decay-copy-mu", ("lmi", "decay", "mu_max_true"), lambda x: x * 1.01, "decay",
+     "lmi.decay.mu_max_true"),
+    ("decay-margin", ("lmi", "decay", "margins", "eta_min"), lambda x: x + 1.0, "decay",
+     "lmi.decay.margins.eta_min"),
+    ("decay-eta", ("lmi", "decay", "eta", 1), lambda x: x + 1.0, "decay", "lmi.decay.eta[1]"),
+    ("inertia-witness", ("lmi", "inertia_true", "witness_max", "value"), lambda x: x * 1.01, "inertia",
+     "lmi.inertia_true.witness_max.value"),
+    ("inertia-flag", ("lmi", "inertia_true", "nominal_only"), lambda x: True, "text",
+     "lmi.inertia_*.nominal_only"),
+    ("audit-status", ("model_audit", "checks", 1, "status"), lambda x: "failed", "text",
+     "steps.model_audit.status"),
+    ("partition-upper", ("partition", "upper", "per_joint", 0), lambda x: x * 1.01, "upper_bounds",
+     "partition.upper.per_joint"),
+    ("gap-joint", ("rho", "per_joint", 1, "gap"), lambda x: x * 1.1, "witnesses", "rho.per_joint[1].gap"),
+    ("gap-inf", ("rho", "inf_norm", "gap"), lambda x: x * 1.1, "witnesses", "rho.inf_norm.gap"),
+    ("gap-two", ("rho", "two_norm", "gap"), lambda x: x * 1.1, "witnesses", "rho.two_norm.gap"),
+    ("witness-e-short", ("rho", "per_joint", 0, "witness", "e"), lambda x: x[:1], "text",
+     "rho.per_joint[0].witness.e"),
+    ("witness-de-short", ("rho", "two_norm", "witness", "de"), lambda x: x[:1], "text",
+     "rho.two_norm.witness.de"),
+    ("step-message", ("steps", "bound", "message"), lambda x: x.replace("k_i >= U_i", "k >= U"), "text",
+     "steps.bound.message"),
+    ("reasons", ("reasons",), lambda x: x + ["all fine"], "text", "reasons[0]"),
 ]
 
 
-@pytest.mark.parametrize("tid,path,fn,check", TAMPER, ids=[t[0] for t in TAMPER])
-def test_tampered_certificate_is_invalid(light, tid, path, fn, check):
+@pytest.mark.parametrize("tid,path,fn,check,field", TAMPER, ids=[t[0] for t in TAMPER])
+def test_tampered_certificate_is_invalid(light, tid, path, fn, check, field):
     d = _reseal(_tamper(light.to_dict(), path, fn))
     res = verify_certificate(d, only={check})        # the check that must catch it (speed)
-    assert check in _failed(res), res.message
+    first = res.first_failure
+    assert first is not None and first["name"] == check, res.message
+    assert field in first["message"], first
     untouched = verify_certificate(light.to_dict(), only={check})
-    assert check not in _failed(untouched), untouched.message
+    assert untouched.first_failure is None, untouched.message
+
+
+def test_library_version_mismatch_is_a_warning(light, capsys, tmp_path):
+    """Recorded library versions differ from the installed ones: a warning line, not a failure."""
+    d = light.to_dict()
+    assert set(d["libraries"]) == {"python-flint", "sympy", "numpy", "casadi", "cvxpy", "clarabel", "rctc"}
+    import numpy
+    assert d["libraries"]["numpy"] == numpy.__version__
+    d["libraries"]["numpy"] = "0.0.1"
+    res = verify_certificate(_reseal(d), only={"integrity"})
+    assert res.first_failure is None
+    assert any("numpy 0.0.1 recorded" in w for w in res.warnings)
+    (tmp_path / "c.json").write_text(json.dumps(d))
+    main(["verify", str(tmp_path / "c.json"), "--quiet"])
+    assert "warning: library version differs: numpy 0.0.1" in capsys.readouterr().out
 
 
 def test_tampered_verdict_of_not_certified(paper):
     d = _reseal(_tamper(paper.to_dict(), ("verdict",), lambda x: "certified"))
-    d["reasons"] = []
-    d = _reseal(d)
     res = verify_certificate(d, only={"verdict"})
-    assert "verdict" in _failed(res)
+    assert res.first_failure["name"] == "verdict" and "'not_certified'" in res.first_failure["message"]
+    d["reasons"] = []                                 # a forger also clears the reasons
+    res = verify_certificate(_reseal(d), only={"verdict"})
+    assert res.first_failure["name"] == "text" and "reasons[0]" in res.first_failure["message"]
 
 
 def test_config_hash_recomputed_still_caught(light):
@@ -181,7 +242,14 @@ def test_config_hash_recomputed_still_caught(light):
     d["config"]["disturbance"]["bound"] = [0.0, 0.0]
     d["input_hash"] = input_hash(d["config"])
     res = verify_certificate(_reseal(d), only={"witnesses", "upper_bounds"})
-    assert _failed(res) & {"upper_bounds", "witnesses"}
+    assert _failed(res) & {"upper_bounds", "witnesses", "text"}   # text: the simulated disturbance
+    d["simulation"] = {"status": "skipped"}                        # without the simulation section
+    d["steps"]["simulation"] = {"status": "skipped", "message": "simulation validation disabled in "
+                                "the config (simulation.enabled = false)"}
+    d["config"]["simulation"]["enabled"] = False
+    d["input_hash"] = input_hash(d["config"])
+    res = verify_certificate(_reseal(d), only={"witnesses", "upper_bounds"})
+    assert res.first_failure["name"] in {"upper_bounds", "witnesses"}, res.message
 
 
 def test_missing_step_is_never_a_pass(monkeypatch):
@@ -250,7 +318,7 @@ def test_cli_certify_verify_report(tmp_path, capsys, light):
 def test_cli_not_certified_exit_1(tmp_path, capsys):
     cfg = tmp_path / "p.toml"
     text = (resolve_config_path("paper").read_text()
-            + "\n[simulation]\nmax_vertices = 2\n\n[bound]\ntime_budget = 3.0\n")
+            + "\n[simulation]\nmax_vertices = 2\n")
     cfg.write_text(text)
     rc = main(["certify", str(cfg), "--json", str(tmp_path / "c.json")])
     cap = capsys.readouterr()
@@ -261,7 +329,9 @@ def test_cli_not_certified_exit_1(tmp_path, capsys):
 
 def test_progress_only_on_a_tty(monkeypatch, tmp_path, capsys):
     """Progress lines go to stderr on a terminal, and never with --quiet."""
-    monkeypatch.setitem(sys.modules, "rctc.bound", None)      # fast: the bound step is not run
+    import rctc.certify as C
+    # fast: the bound step is not run (as when rctc.bound is missing; the CLI imports rctc.bound)
+    monkeypatch.setattr(C, "_step_bound", lambda *a: (C._step("not_run", C._bound_message({})), None))
     cfg = tmp_path / "p.toml"
     cfg.write_text(resolve_config_path("light-payload").read_text()
                    .replace("[simulation]", "[simulation]\nenabled = false"))
@@ -298,12 +368,12 @@ def test_three_link_certify_and_verify(tmp_path):
         "trajectory": {"q_d": ["0.3*sin(t)"] * 3, "t_range": [0.0, 2 * 3.141592653589793],
                        "periodic": True},
         "disturbance": {"bound": 0.1}, "gains": {"kp": 4.0, "kv": 4.0, "k": 20.0},
-        "simulation": {"t_final": 1.0, "max_vertices": 4}, "bound": {"time_budget": 10.0}}
+        "simulation": {"t_final": 1.0, "max_vertices": 4}}
     cfg = tmp_path / "three.toml"
     cfg.write_text(dumps(d))
     c = certify(load_config(cfg))
     assert c.verdict == "certified", c.reasons
-    res = verify_certificate(c.to_dict(), inertia_budget=120.0)
+    res = verify_certificate(c.to_dict(), inertia_cells=400_000)
     assert res.valid, res.message
 
 
