@@ -1,7 +1,8 @@
-"""CI gate (issue 7): the shipped examples, unmodified, give the documented exit codes.
+"""CI gate (issues 7 and 10): the shipped examples, unmodified, give the documented exit codes.
 
 ``rctc certify light-payload`` must exit 0 (certified) and ``rctc certify heavy-payload`` must exit 1
 (not certified: k = 60 against a certified k_1* of several hundred N m, rctc/examples/heavy-payload.toml).
+A work budget too small to decide (L_i <= k_i < U_i) exits 4 (inconclusive), never 1.
 This is the check the README's CI section recommends for users' own configs.
 """
 from __future__ import annotations
@@ -27,6 +28,30 @@ def test_gate_not_certified_example_exits_1(tmp_path, capsys):
     assert d["verdict"] == "not_certified"
     # not a close call: the given k is below the witnessed (attained) |rho_1|
     assert d["k_given"][0] < d["rho"]["per_joint"][0]["lower"]
+    # the hint (proven facts only): k_i >= U_i, U rounded up to 4 significant digits
+    out_txt = capsys.readouterr().out
+    assert out_txt == ""                                        # --quiet
+    from rctc.certify import Certificate
+    hint = [ln for ln in Certificate(d).summary_lines() if ln.startswith("  hint:")]
+    assert len(hint) == 1 and "gains.k=[" in hint[0]
+    k_hint = [float(x) for x in hint[0].split("gains.k=[", 1)[1].split("]", 1)[0].split(",")]
+    assert all(u <= k <= u * 1.001 for k, u in zip(k_hint, d["k_required"]))
+
+
+def test_gate_inconclusive_exits_4(tmp_path, capsys):
+    """light-payload (k = [40, 15], witnessed L ~ [27.7, 8.0]) with a 30-box work budget: the
+    search stops with L_i <= k_i < U_i, which is undecided, not a failure of the gains."""
+    out = tmp_path / "inc.json"
+    rc = main(["certify", "light-payload", "--set", "bound.work_budget=30", "--set",
+               "simulation.enabled=false", "--json", str(out)])
+    text = capsys.readouterr().out
+    assert rc == 4
+    d = json.loads(out.read_text())
+    assert d["verdict"] == "inconclusive" and d["bound"]["status"] == "inconclusive"
+    assert "INCONCLUSIVE" in text and "--set bound.work_budget=300" in text and "gains.k=" not in text
+    lines = text.splitlines()
+    assert all(a != b for a, b in zip(lines, lines[1:]))        # no line repeats the one above
+    assert verify_certificate(d).valid
 
 
 def test_paper_with_k_above_k_star_is_certified(tmp_path, capsys):
