@@ -913,8 +913,12 @@ class KernelCacheWarning(RuntimeWarning):
 
 
 #: Flag sets tried in order; the first that compiles wins.  Part of the cache key.
-_CC_FLAG_SETS = (("-O3", "-march=native", "-fno-math-errno", "-fopenmp"),
-                 ("-O3", "-fno-math-errno", "-fopenmp"), ("-O3", "-fno-math-errno"), ("-O2",))
+#: ``-ffp-contract=off``: no fused multiply-add contraction, so ``-march=native`` on a CPU with
+#: FMA gives the same floating-point results as on one without (about 10 % slower; measured
+#: 2.2e7 vs 2.45e7 sample-steps per CPU-second on the paper arm).
+_CC_FLAG_SETS = (("-O3", "-march=native", "-fno-math-errno", "-ffp-contract=off", "-fopenmp"),
+                 ("-O3", "-fno-math-errno", "-ffp-contract=off", "-fopenmp"),
+                 ("-O3", "-fno-math-errno", "-ffp-contract=off"), ("-O2", "-ffp-contract=off"))
 _CACHE_STATE: dict = {}  # "dir" -> resolved cache directory of this process, "private" -> bool
 _FALLBACK_WARNED = False
 
