@@ -975,9 +975,9 @@ def _cache_dir() -> str:
         # refused from then on
         if _unsafe_dir_reason(want) is None:
             return want
-    reason = None
+    reason = None if os.path.isabs(want) else "no absolute path ($HOME unknown)"
     try:
-        if not os.path.lexists(want):
+        if reason is None and not os.path.lexists(want):
             os.makedirs(want, mode=0o700, exist_ok=True)
             os.chmod(want, 0o700)
     except OSError as exc:

@@ -282,3 +282,21 @@ def test_fallback_warning_is_one_line_on_stderr_once_per_process(fresh, tmp_path
     lines = r.stderr.splitlines()
     assert len(lines) == 1, lines
     assert "KernelUnavailableWarning" in lines[0] and "no C compiler found" in lines[0]
+
+
+def test_uncreatable_cache_dir_falls_back_to_private(fresh, tmp_path, monkeypatch):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a directory")
+    monkeypatch.setenv("RCTC_KERNEL_CACHE", str(blocker / "kernels"))
+    with pytest.warns(KernelCacheWarning, match="cannot create it"):
+        d = sim._cache_dir()
+    assert os.path.isdir(d) and _mode(d) == 0o700 and not d.startswith(str(blocker))
+
+
+def test_default_location_follows_xdg_cache_home(monkeypatch, tmp_path):
+    monkeypatch.delenv("RCTC_KERNEL_CACHE", raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert sim._default_cache_dir() == str(tmp_path / "xdg" / "rctc" / "kernels")
+    monkeypatch.setenv("XDG_CACHE_HOME", "relative/ignored")  # XDG spec: relative paths ignored
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    assert sim._default_cache_dir() == str(tmp_path / "home" / ".cache" / "rctc" / "kernels")
