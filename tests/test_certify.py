@@ -398,3 +398,66 @@ def test_independent_inertia_reproof_is_sound_and_tight():
     q = rng.uniform(-np.pi, np.pi, (20000, 2))
     ev = np.linalg.eigvalsh(p.manipulator.M(q, th))
     assert ev[:, 0].min() >= r.mu_min and ev[:, -1].max() <= r.mu_max
+
+
+def test_wrong_generator_model_is_caught_by_the_independent_recheck(monkeypatch):
+    """Issue 10: a deliberately wrong model in the generator (the bound engine sees the viscous
+    coefficients halved, so its rho and U are too small) gives a self-consistent certificate that
+    rctc.bound.verify_partition -- which shares the generator's model -- re-confirms; the verifier's
+    own model (rctc._independent.partition_upper_bounds on the recorded partition) refuses it."""
+    import dataclasses
+
+    import rctc.bound as B
+    import rctc.model as Mdl
+    real = Mdl.derive_dynamics
+
+    def wrong(n):
+        sd = real(n)
+        half = {sd.theta[sd.parameter_names.index(f"v{i}")]:
+                sd.theta[sd.parameter_names.index(f"v{i}")] / 2 for i in range(1, n + 1)}
+        return dataclasses.replace(sd, F=sd.F.xreplace(half), pi=sd.pi.xreplace(half))
+
+    d = copy.deepcopy(load_config("light-payload").resolved)
+    d["simulation"]["enabled"] = False
+    honest = certify(config_from_dict(d)).data["k_required"]
+    # the bound engine's own point re-evaluation (rho_numeric) gets the same wrong model, so the
+    # generator's internal cross-check passes: the only defence left is the verifier
+    d_half = copy.deepcopy(d)
+    for i, lk in enumerate(d_half["model"]["links"], start=1):
+        lk["viscous"] /= 2
+        d_half["uncertainty"]["absolute"][f"v{i}"] = [x / 2 for x in d["uncertainty"]["absolute"][f"v{i}"]]
+    p_half = config_from_dict(d_half).problem
+    iv = [p_half.box.names.index(f"v{i}") for i in (1, 2)]
+    real_rho = B.rho_numeric
+
+    def wrong_rho(problem, theta_full, t, e, de, **kw):
+        th = np.array(theta_full, dtype=float)
+        th[..., iv] /= 2
+        return real_rho(p_half, th, t, e, de, **kw)
+
+    monkeypatch.setattr(B, "rho_numeric", wrong_rho)
+    monkeypatch.setattr(Mdl, "derive_dynamics", wrong)
+    B._build.cache_clear()
+    try:
+        forged = certify(config_from_dict(d)).to_dict()
+        assert forged["k_required"][0] < honest[0] * 0.99     # the wrong model under-estimates U
+        res = verify_certificate(forged, only={"upper_bounds"}, n_samples=10)
+    finally:
+        B._build.cache_clear()
+    first = res.first_failure
+    assert first["name"] == "upper_bounds", res.message
+    assert "not confirmed by the verifier's own model" in first["message"], first["message"]
+
+
+def test_certificate_does_not_depend_on_the_clock(monkeypatch):
+    """Budgets are work units: with a clock running 100x fast (every step 'takes' 100x longer,
+    still inside the outer time limit) the certificate is byte-identical (timestamp pinned)."""
+    import time as _time
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", "1700000000")
+    d = copy.deepcopy(load_config("light-payload").resolved)
+    d["simulation"]["enabled"] = False
+    a = certify(config_from_dict(d)).to_json()
+    real, t0 = _time.perf_counter, _time.perf_counter()
+    monkeypatch.setattr(_time, "perf_counter", lambda: t0 + 100.0 * (real() - t0))
+    b = certify(config_from_dict(d)).to_json()
+    assert a == b
