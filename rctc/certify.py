@@ -17,18 +17,45 @@ Pipeline of :func:`certify` (each step a frozen result of the previous one; DESI
    resolved config and its hash, the verdict and reasons, every number above, and the partition
    that lets :func:`verify_certificate` re-check the upper bounds.
 
-Verdict: ``"certified"`` iff every step passed and ``k_i(given) >= k_i(required)`` for every joint
-(the componentwise condition the corrected Lyapunov argument needs, DESIGN.md).  A step whose
-module is missing, or whose answer is ``not_certified``/``inaccurate``, is never a pass.
+Verdict (three outcomes, :func:`_verdict`; ``rctc certify`` exit code in brackets):
 
-:func:`verify_certificate` trusts nothing in the file: it re-validates the config and its hash,
-re-evaluates every witness with its own derivation of the dynamics (:mod:`rctc._independent`),
-recomputes the upper bounds from the recorded partition (:func:`rctc.bound.verify_partition`) and
-checks them against independent random samples, re-proves the inertia eigenvalue bounds by its own
-branch and bound in Arb, re-derives the tube, the decay rate, the gains' margins and the verdict,
-re-runs the (deterministic) simulation validation and compares its summary, and checks an
-integrity digest over the whole document (so that *any* edit is detected, including edits of
-numbers that would still be mathematically true).
+* ``"certified"`` (0): every step passed (the simulation may be disabled) and
+  ``k_i(given) >= U_i`` for every joint (the componentwise condition of the corrected Lyapunov
+  argument, DESIGN.md; ``U_i`` is the rigorous upper bound of ``sup |rho_i|``);
+* ``"not_certified"`` (1): the condition *provably* fails -- some ``k_i < L_i`` (``L_i`` is an
+  attained ``|rho_i|`` at a re-evaluable witness), or the tube is not invariant although
+  ``k >= U``, or a step failed or could not run (a missing module is never a pass);
+* ``"inconclusive"`` (4): nothing fails but ``L_i <= k_i < U_i`` on some joint: the bound's work
+  budget (``bound.work_budget``, box evaluations -- never seconds) ran out inside the gap.
+
+Hints suggest gains only from proven facts (``k_i >= U_i`` when ``k_i < L_i``) and a larger work
+budget when inconclusive.  Bad input is exit 2, a numerical failure (NaN/inf anywhere, the outer
+``bound.time_limit`` abort) exit 3.
+
+:func:`verify_certificate` treats the file as untrusted data: nothing in it is evaluated as code
+(trajectory strings go through :func:`rctc.expr.parse_expression`), and verification stops at the
+first structural failure (schema, checksum, config, text) so that nothing downstream parses or
+evaluates an unvalidated config.  It then re-derives the verdict, re-proves the inertia eigenvalue
+bounds by its own branch and bound in Arb (a cell budget), re-evaluates every witness with its
+own Lagrangian (:mod:`rctc._independent`), re-evaluates the recorded partition twice -- with the
+generator's enclosures (:func:`rctc.bound.verify_partition`) and with the verifier's own model
+(:func:`rctc._independent.partition_upper_bounds`) -- and checks it against independent random
+samples, re-derives the tube, the decay rates and the margins, and re-runs the (deterministic)
+simulation validation, comparing it case by case.  Every message and reason in the certificate is
+regenerated from the recorded numbers; informational text it cannot re-check (solver notes,
+messages of the bound engine and the LMI module) lives under ``unverified`` and is never read.
+It trusts python-flint's outward rounding, LAPACK eigenvalues with a safety margin, SymPy's
+differentiation and the schema.  The SHA-256 ``integrity.digest`` is a checksum anyone can
+recompute (it detects edits, it is not a signature): the mathematics must catch a forgery.
+
+``rctc report`` runs the cheap checks first (:func:`report_checks`: schema, checksum, config,
+messages, verdict recomputed from the recorded numbers; no re-proofs, no simulation).  A
+certificate that fails them is still rendered, with a red "INVALID CERTIFICATE -- <first
+failure>" banner at the top of both reports, its content shown as escaped text and no plots; the
+failure goes to stderr and the exit code is 1.
+
+Certificates record the versions of the libraries the result depends on (``libraries``, inside
+the checksum, outside the input hash); ``verify`` prints a warning line on a mismatch.
 
 Units: SI (N m, kg m², rad, rad/s, s).
 
@@ -1712,7 +1739,8 @@ def verify_certificate(cert: dict, *, inertia_cells: int = DEFAULT_INERTIA_CELLS
             _need(_close(ratio, sm["max_rho_over_upper"], rtol=1e-9),
                   "simulation.summary.max_rho_over_upper inconsistent with max_abs_rho and k_required")
         if not resimulate:
-            return f"summary consistent ({sm['cases']} runs); not re-run"
+            return (f"summary consistent ({sm['cases']} runs); not re-run (resimulate=False: the "
+                    "result is not 'valid')")
         _need("cfg" in ctx, "config invalid")
         again = _plain(_resimulate(cert, ctx["cfg"]))
         again.pop("message", None)
@@ -1746,7 +1774,10 @@ def verify_certificate(cert: dict, *, inertia_cells: int = DEFAULT_INERTIA_CELLS
             last = checks[-1]
             if name in _STRUCTURAL and not last["passed"]:
                 stop = f"{name}: {last['message']}"
-    valid = all(c["passed"] for c in checks) and only is None
+    sim_ran = isinstance(cert.get("simulation"), dict) and \
+        cert["simulation"].get("status") not in ("skipped", "not_run")
+    # a partial run (only=..., or the simulation not re-run) is never "valid"
+    valid = all(c["passed"] for c in checks) and only is None and (resimulate or not sim_ran)
     return VerifyResult(valid, checks, warnings)
 
 
