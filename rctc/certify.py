@@ -998,9 +998,12 @@ def load_certificate(path: str | Path) -> dict:
         raise InputError("certificate", "an existing certificate JSON file", str(p)) from None
     except (OSError, UnicodeDecodeError) as err:
         raise InputError("certificate", "a readable UTF-8 JSON file", f"{p} ({err})") from None
+    def _no_constants(name):
+        raise ValueError(f"non-finite number {name} (a certificate holds finite numbers only)")
+
     try:
-        d = json.loads(text)
-    except json.JSONDecodeError as err:
+        d = json.loads(text, parse_constant=_no_constants)
+    except ValueError as err:   # JSONDecodeError is a ValueError
         raise InputError("certificate", "valid JSON", str(p), f"JSON error: {err}") from None
     if not isinstance(d, dict):
         raise InputError("certificate", "a JSON object", type(d).__name__)
@@ -1150,6 +1153,23 @@ def _resimulate(cert: dict, cfg: ResolvedConfig) -> dict:
     return section
 
 
+def _non_finite(x, path=()) -> str | None:
+    """Dotted path of the first NaN/inf number in a JSON document, else None."""
+    if isinstance(x, float) and not math.isfinite(x):
+        return _dotted(path)
+    if isinstance(x, dict):
+        for k, v in x.items():
+            r = _non_finite(v, path + (k,))
+            if r:
+                return r
+    elif isinstance(x, list):
+        for i, v in enumerate(x):
+            r = _non_finite(v, path + (i,))
+            if r:
+                return r
+    return None
+
+
 def _shapes(cert: dict, n: int) -> None:
     """Every per-joint array has exactly n entries (NumPy broadcasting would hide a short one)."""
     def need_len(path: str, x, m: int = n):
@@ -1260,6 +1280,9 @@ def verify_certificate(cert: dict, *, inertia_cells: int = DEFAULT_INERTIA_CELLS
         return len(cert["config"]["model"]["links"])
 
     def c_schema():
+        bad = _non_finite(cert)
+        _need(bad is None, f"{bad}: not a finite number (NaN/inf is a numerical failure, never data "
+              "of a certificate)")
         errs = validate_schema(cert)
         _need(not errs, f"{errs[0] if errs else ''}" + (f" (and {len(errs) - 1} more schema "
                                                           "violations)" if len(errs) > 1 else ""))

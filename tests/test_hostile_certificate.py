@@ -137,3 +137,18 @@ def test_unverified_notes_are_inert(cert, tmp_path, monkeypatch):
             h = files["report.html"]
             assert html.escape(INJ) in h and INJ not in h        # shown as text, escaped
             assert "Unverified notes" in files["report.md"]
+
+
+def test_non_finite_numbers_are_rejected(cert, tmp_path, capsys):
+    """NaN/inf is never data: the CLI refuses the file (exit 2, one line), the API names the field."""
+    d = copy.deepcopy(cert)
+    d["rho"]["per_joint"][0]["upper"] = float("nan")
+    f = tmp_path / "nan.json"
+    f.write_text(json.dumps(d))                       # Python writes the non-standard NaN literal
+    assert main(["verify", str(f)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "non-finite" in err[0]
+    d["integrity"]["digest"] = _digest(copy.deepcopy(cert))
+    res = verify_certificate(d)
+    assert res.first_failure["name"] == "schema"
+    assert "rho.per_joint[0].upper" in res.first_failure["message"]
