@@ -117,14 +117,39 @@ _NODE_HINTS = {
 }
 
 
+def _check_constant(x: sp.Expr) -> None:
+    """A constant sub-expression must be a finite real of moderate size, bounded in arb.
+
+    SymPy's assumption system evaluates constants numerically (``evalf``) when differentiating
+    or simplifying; a constant such as ``exp(exp(exp(10)))`` would make it hang or overflow."""
+    try:
+        v = enclose(x, 0, 0)
+    except UnsupportedExpression as exc:
+        raise _Reject(f"a constant cannot be evaluated rigorously ({exc})") from None
+    if not v.is_finite():
+        raise _Reject(f"the constant {_short(x)} is not a finite real number (undefined, complex "
+                      "or too large)")
+    if not (abs(float(v.mid())) + float(v.rad()) <= MAX_FLOAT):
+        raise _Reject(f"the constant {_short(x)} is too large (|value| > {MAX_FLOAT:g})")
+
+
+def _short(x) -> str:
+    txt = str(x)
+    return txt if len(txt) <= 40 else txt[:30] + "..."
+
+
 def _check_number(x: sp.Expr) -> sp.Expr:
     """Reject undefined / complex / too large constants."""
     if x.has(*_BAD):
         raise _Reject("the expression contains an undefined, infinite or complex value "
                       "(division by zero, log(0), sqrt of a negative number, ...)")
+    if not x.is_Number and not x.free_symbols and not x.is_NumberSymbol:
+        _check_constant(x)
     if x.is_Rational:
         if int(x.p).bit_length() > MAX_BITS or int(x.q).bit_length() > MAX_BITS:
             raise _Reject(f"a number is too large (more than {MAX_BITS} bits)")
+        if abs(int(x.p)) > MAX_FLOAT * int(x.q):
+            raise _Reject(f"a number is too large (|value| > {MAX_FLOAT:g})")
     elif x.is_Float:
         if not (abs(x) <= MAX_FLOAT):
             raise _Reject(f"a number is too large (|value| > {MAX_FLOAT:g})")
@@ -279,15 +304,7 @@ def parse_expression(text: str, *, field: str, variables=("t",)) -> sp.Expr:
         if not isinstance(expr, sp.Expr):
             raise _Reject("not an expression")
         if not expr.free_symbols:  # a constant: a finite real number (bounded in arb, not N())
-            try:
-                v = enclose(expr, 0, 0)
-            except UnsupportedExpression as exc:
-                raise _Reject(f"the constant cannot be evaluated rigorously ({exc})") from None
-            if not v.is_finite():
-                raise _Reject("the constant is not a finite real number (undefined, complex or "
-                              "too large)")
-            if not (abs(float(v.mid())) + float(v.rad()) <= MAX_FLOAT):
-                raise _Reject(f"the constant is too large (|value| > {MAX_FLOAT:g})")
+            _check_constant(expr)
     except _Reject as r:
         raise InputError(field, expected, _shown(text), hint=r.hint) from None
     except RecursionError:

@@ -269,18 +269,15 @@ def _prove_periodic(i: int, text: str, e: sp.Expr, t0: float, t1: float) -> Inpu
     d = ex.xreplace({_T: _T + period}) - ex
     shown_T = f"{t1 - t0!r}"
     expected = f"q_d(t + {shown_T}) == q_d(t) for all t (t_range is one period)"
-    attempts = (lambda x: sp.expand(x), lambda x: sp.simplify(x),
-                lambda x: sp.trigsimp(sp.expand_trig(x)))
-    for k, f in enumerate(attempts):
-        if k and sp.count_ops(d) > 400:
-            break   # too large to simplify in reasonable time; look for a counterexample
-        try:
-            r = f(d)
-        except Exception:  # noqa: BLE001 - a failed simplification is "not proved"
-            continue
-        if r == 0:
+    # 1. cheap: expand the arguments of the functions only (sin(2 pi (t + 1)) -> sin(2 pi t)
+    #    by SymPy's automatic reduction); then a full expand if the expression is small
+    try:
+        r = _expand_args(ex.xreplace({_T: _T + period})) - ex
+        if r == 0 or (sp.count_ops(r) <= _SIMPLIFY_OPS and sp.expand(r) == 0):
             return None
-    # deterministic counterexample search at exact rational times, checked in arb
+    except Exception:  # noqa: BLE001 - a failed rewrite is "not proved yet"
+        pass
+    # 2. deterministic counterexample search at exact rational times, checked in arb
     for j in range(PERIODIC_SAMPLES):
         tj = sp.Rational(t0) + period * sp.Rational(2 * j + 1, 2 * PERIODIC_SAMPLES)
         a = _arb_of_rational(tj)
@@ -293,9 +290,31 @@ def _prove_periodic(i: int, text: str, e: sp.Expr, t0: float, t1: float) -> Inpu
                               hint=f"joint {i} (trajectory.q_d[{i}]) differs at t = {float(tj):.6g}: "
                                    f"q_d(t + T) - q_d(t) = {float(v.mid()):.6g} (proved nonzero); "
                                    "set periodic = false or make t_range one period")
+    # 3. expensive proofs, only on small expressions
+    if sp.count_ops(d) <= _SIMPLIFY_OPS:
+        for f in (sp.simplify, lambda x: sp.trigsimp(sp.expand_trig(x))):
+            try:
+                if f(d) == 0:
+                    return None
+            except Exception:  # noqa: BLE001
+                continue
     return InputError("trajectory.periodic", expected, text,
                       hint=f"periodicity of joint {i} (trajectory.q_d[{i}]) could not be proved "
                            "symbolically (nor refuted); set periodic = false to bound over t_range only")
+
+
+#: largest expression (count_ops) given to sympy.simplify in the periodicity proof
+_SIMPLIFY_OPS = 120
+
+
+def _expand_args(e: sp.Expr) -> sp.Expr:
+    """``e`` with the arguments of every function expanded (bottom up)."""
+    if not e.args:
+        return e
+    args = [_expand_args(a) for a in e.args]
+    if isinstance(e, sp.Function):
+        args = [sp.expand(a) for a in args]
+    return e.func(*args)
 
 
 def _localise(e: sp.Expr, a: float, b: float, extra: int = 40) -> float:
@@ -338,6 +357,22 @@ def _check_finite(i: int, text: str, derivs, t0: float, t1: float) -> InputError
     return None
 
 
+def _check_float_grid(i: int, text: str, derivs, t0: float, t1: float) -> InputError | None:
+    """Defence in depth: the float (NumPy) evaluation used by the simulation must be finite too
+    (e.g. a constant whose double overflows although its arb value is finite)."""
+    grid = np.linspace(t0, t1, 257)
+    f = sp.lambdify(_T, list(derivs), "numpy")
+    with np.errstate(all="ignore"):
+        vals = np.array([np.broadcast_to(np.asarray(v, dtype=float), grid.shape) for v in f(grid)])
+    bad = ~np.isfinite(vals)
+    if bad.any():
+        k, j = np.argwhere(bad)[0]
+        return InputError(f"trajectory.q_d[{i}]", _FINITE_EXPECTED, text,
+                          hint=f"{_DERIV_NAMES[k]} is not finite in floating point at "
+                               f"t = {grid[j]:.6g}")
+    return None
+
+
 @functools.lru_cache(maxsize=128)
 def _trajectory_analysis(exprs: tuple, t0: float, t1: float, periodic: bool):
     """``(sym, problems)``: parsed expressions with their first three derivatives (or None) and
@@ -355,9 +390,16 @@ def _trajectory_analysis(exprs: tuple, t0: float, t1: float, periodic: bool):
         return None, tuple(problems)
     derivs = []
     for i, (s, e) in enumerate(zip(exprs, parsed)):
-        d = [e]
-        for _ in range(3):
-            d.append(sp.diff(d[-1], _T))
+        try:
+            d = [e]
+            for _ in range(3):
+                d.append(sp.diff(d[-1], _T))
+        except Exception as exc:  # noqa: BLE001 - SymPy failed on odd input: bad input
+            problems.append(InputError(f"trajectory.q_d[{i}]", _FINITE_EXPECTED, s,
+                                       hint=f"its derivatives could not be formed "
+                                            f"({type(exc).__name__})"))
+            derivs.append(None)
+            continue
         derivs.append(d)
         bad = [nm for nm, x in zip(_DERIV_NAMES, d)
                if x.has(sp.Abs, sp.sign, sp.DiracDelta, sp.Heaviside)]
@@ -367,12 +409,21 @@ def _trajectory_analysis(exprs: tuple, t0: float, t1: float, periodic: bool):
                                        hint=f"abs() makes {bad[0]} non-smooth; the bound cannot "
                                             "use it"))
             continue
-        err = _check_finite(i, s, d, t0, t1)
+        try:
+            err = _check_finite(i, s, d, t0, t1) or _check_float_grid(i, s, d, t0, t1)
+        except Exception as exc:  # noqa: BLE001 - SymPy/mpmath failure on odd input is bad input
+            err = InputError(f"trajectory.q_d[{i}]", _FINITE_EXPECTED, s,
+                             hint=f"the expression could not be analysed ({type(exc).__name__})")
         if err is not None:
             problems.append(err)
             continue
         if periodic:
-            err = _prove_periodic(i, s, e, t0, t1)
+            try:
+                err = _prove_periodic(i, s, e, t0, t1)
+            except Exception as exc:  # noqa: BLE001
+                err = InputError("trajectory.periodic", "a provably periodic trajectory", s,
+                                 hint=f"the periodicity proof failed ({type(exc).__name__}); "
+                                      "set periodic = false")
             if err is not None:
                 problems.append(err)
     if problems:
