@@ -75,6 +75,7 @@ MAX_BITS = 8192
 #: largest accepted magnitude of a float (so that every number is a finite double)
 MAX_FLOAT = 1e300
 
+_MAX_FLOAT_INT = int(MAX_FLOAT)
 _BAD = (sp.zoo, sp.nan, sp.oo, -sp.oo, sp.I)
 
 
@@ -148,7 +149,7 @@ def _check_number(x: sp.Expr) -> sp.Expr:
     if x.is_Rational:
         if int(x.p).bit_length() > MAX_BITS or int(x.q).bit_length() > MAX_BITS:
             raise _Reject(f"a number is too large (more than {MAX_BITS} bits)")
-        if abs(int(x.p)) > MAX_FLOAT * int(x.q):
+        if abs(int(x.p)) > _MAX_FLOAT_INT * int(x.q):
             raise _Reject(f"a number is too large (|value| > {MAX_FLOAT:g})")
     elif x.is_Float:
         if not (abs(x) <= MAX_FLOAT):
