@@ -304,7 +304,7 @@ def main(argv=None) -> int:
             f"(wall, 2-thread lanes vs NumPy: {c_rate[('lanes', 2, True)][0] / np_rate[0]:.0f}x); "
             f"max difference of the final (e, de) between NumPy and the scalar C kernel on the "
             f"NumPy rows' {args.batch} x {n_np} run: {np_vs_c:.1e}.  (The fallback warning "
-            f"`KernelUnavailableWarning` quotes 50-80x; issue 10 measured verify of light-payload "
+            f"`KernelUnavailableWarning` quotes 40-80x; issue 10 measured verify of light-payload "
             f"at 333 s vs 4 s.)")
     lines += [
         f"* Best C-kernel (lanes) throughput: **{best_c:.3g} sample-steps/s** wall, "

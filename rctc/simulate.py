@@ -50,7 +50,7 @@ addition theorem around the sample instant (Taylor series of the small increment
 round-off); ``kernel="scalar"`` is the one-sample-at-a-time reference.  ``backend="numpy"``: the same
 algorithm vectorised over the batch with NumPy (lambdified fused expressions, closed-form 2x2
 solve).  ``backend="auto"`` uses C when a compiler works, else NumPy with one
-:class:`KernelUnavailableWarning` per process (the reason, and that NumPy is 50-80x slower);
+:class:`KernelUnavailableWarning` per process (the reason, and that NumPy is 40-80x slower);
 ``SimulationResult.backend`` records which ran (``"c-lanes"``, ``"c"`` or ``"numpy"``).  Both give
 the same numbers to round-off (tested).
 
@@ -903,7 +903,7 @@ def _c_source(plant: DynamicsExpressions, nominal: DynamicsExpressions) -> str:
 
 class KernelUnavailableWarning(RuntimeWarning):
     """The C kernel cannot be used (no compiler, compile or load error): the simulator falls back
-    to the NumPy backend (same numbers, 50-80x slower: analysis/bench_simulate.py).  Issued once
+    to the NumPy backend (same numbers, 40-80x slower: analysis/bench_simulate.py).  Issued once
     per process."""
 
 
@@ -1218,7 +1218,7 @@ def _warn_fallback(reason: str) -> None:
         return
     _FALLBACK_WARNED = True
     first = (reason.strip().splitlines() or ["unknown reason"])[0][:300]
-    _warn_line(f"C simulation kernel unavailable ({first}); using the NumPy backend, 50-80x "
+    _warn_line(f"C simulation kernel unavailable ({first}); using the NumPy backend, 40-80x "
                "slower (install gcc or set $CC)", KernelUnavailableWarning)
 
 

@@ -207,7 +207,7 @@ def test_no_compiler_falls_back_with_one_warning_and_same_numbers(fresh, paper, 
     ours = [w for w in got if issubclass(w.category, KernelUnavailableWarning)]
     assert len(ours) == 1, [str(w.message) for w in got]
     msg = str(ours[0].message)
-    assert "no C compiler found" in msg and "50-80x slower" in msg and "\n" not in msg
+    assert "no C compiler found" in msg and "40-80x slower" in msg and "\n" not in msg
     assert r.backend == r_again.backend == "numpy"
     assert "no C compiler" in r.meta["backend_reason"]
     assert kernel_info(paper)["backend"] == "numpy"
