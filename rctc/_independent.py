@@ -64,24 +64,33 @@ def chain_dynamics(n: int) -> ChainDynamics:
     """Euler–Lagrange dynamics of an ``n``-link planar chain, derived here from energies.
 
     Geometry: absolute link angle ``phi_i = q_1 + ... + q_i`` from the x-axis, gravity along -y.
+    COM of link i: ``p_i = sum_{j<i} l_j u(phi_j) + lc_i u(phi_i)``, ``u(a) = (cos a, sin a)``, so
+    its velocity is ``sum_j a_j dphi_j u'(phi_j)`` (``a_j = l_j`` for ``j < i``, ``lc_i`` for
+    ``j = i``) and, with ``u'(a).u'(b) = cos(a - b)``, ``|v_i|^2 = sum_{j,k<=i} a_j a_k dphi_j dphi_k
+    cos(phi_j - phi_k)`` -- the kinetic energy in closed form, so ``M`` (its Hessian in ``dq``)
+    needs no trigonometric simplification (``phi_j - phi_k = q_{k+1} + ... + q_j``).
     """
     q = sp.symbols(f"vq1:{n + 1}", real=True)
     dq = sp.symbols(f"vdq1:{n + 1}", real=True)
     th = {nm: sp.Symbol("v_" + nm, real=True) for nm in names_for(n)}
     phi = [sum(q[:i + 1]) for i in range(n)]
+    dphi = [sum(dq[:i + 1]) for i in range(n)]
+
+    def cos_diff(j, k):   # cos(phi_j - phi_k)
+        a, b = max(j, k), min(j, k)
+        return sp.Integer(1) if a == b else sp.cos(sum(q[b + 1:a + 1]))
+
     T = sp.Integer(0)
     P = sp.Integer(0)
     for i in range(n):
-        x = sum(th[f"l{j + 1}"] * sp.cos(phi[j]) for j in range(i)) + th[f"lc{i + 1}"] * sp.cos(phi[i])
+        arm = [th[f"l{j + 1}"] for j in range(i)] + [th[f"lc{i + 1}"]]
+        v2 = sum(arm[j] * arm[k] * dphi[j] * dphi[k] * cos_diff(j, k)
+                 for j in range(i + 1) for k in range(i + 1))
         y = sum(th[f"l{j + 1}"] * sp.sin(phi[j]) for j in range(i)) + th[f"lc{i + 1}"] * sp.sin(phi[i])
-        vx = sum(sp.diff(x, q[k]) * dq[k] for k in range(n))
-        vy = sum(sp.diff(y, q[k]) * dq[k] for k in range(n))
-        dphi = sum(dq[:i + 1])
-        T += sp.Rational(1, 2) * th[f"m{i + 1}"] * (vx ** 2 + vy ** 2) \
-            + sp.Rational(1, 2) * th[f"I{i + 1}"] * dphi ** 2
+        T += sp.Rational(1, 2) * th[f"m{i + 1}"] * v2 + sp.Rational(1, 2) * th[f"I{i + 1}"] * dphi[i] ** 2
         P += th[f"m{i + 1}"] * th["g"] * y
     T = sp.expand(T)
-    M = sp.Matrix(n, n, lambda i, j: sp.simplify(sp.diff(T, dq[i], dq[j])))
+    M = sp.Matrix(n, n, lambda i, j: sp.expand(sp.diff(T, dq[i], dq[j])))
     C = sp.zeros(n, n)
     for k in range(n):
         for j in range(n):

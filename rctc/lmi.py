@@ -823,6 +823,15 @@ def inertia_bounds(manipulator, box=None, *, nominal_only: bool = False, rel_gap
         return {"value": float(val), "q": [float(x) for x in q],
                 "theta": {nm: float(v) for nm, v in zip(names, th)}}
 
+    vals = (mu_min, mu_max, best_min[0], best_max[0])
+    if not all(np.isfinite(v) for v in vals):
+        raise NumericalError(f"inertia_bounds: non-finite bound or witness eigenvalue {vals}")
+    # an attained eigenvalue outside the certified interval falsifies it: a numerical failure of
+    # this computation, never a certificate
+    if best_max[0] > mu_max or best_min[0] < mu_min:
+        raise NumericalError(f"inertia_bounds: attained eigenvalue outside the certified bounds "
+                             f"(witness min {best_min[0]!r} / max {best_max[0]!r} vs "
+                             f"[{mu_min!r}, {mu_max!r}]); please report")
     gap_max = float((mu_max - best_max[0]) / abs(best_max[0]))
     gap_min = float((best_min[0] - mu_min) / abs(best_min[0])) if best_min[0] != 0 else float("inf")
     margins = {"safety_rel": _SAFETY_REL, "min_vertex_margin_min": margin_min,
