@@ -815,8 +815,8 @@ def _build_problem(res: dict):
                     ties[f"lc{i}"] = (f"l{i}", float(nominal[names.index(f"lc{i}")] / l0))
         box = ParameterBox(names, nominal, unc_names, lo, hi, ties)
         tr = res["trajectory"]
-        traj = Trajectory(tuple(s.replace("^", "**") for s in tr["q_d"]), tuple(tr["t_range"]),
-                          tr["periodic"])
+        traj = Trajectory(tuple(tr["q_d"]), tuple(tr["t_range"]), tr["periodic"])  # same key as
+        # the check in _check_trajectory_numbers (cached); parse_expression reads ^ as **
         g = res["gains"]
         gains = Gains(g["kp"], g["kv"], g["k"] if not isinstance(g["k"], list) else tuple(g["k"]))
         ie = res["initial_error"]

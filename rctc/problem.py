@@ -21,7 +21,8 @@ from .errors import InputError
 from .expr import T, parse_expression
 from .model import Manipulator, _check_real, paper_arm
 
-__all__ = ["ParameterBox", "Trajectory", "Gains", "Problem"]
+__all__ = ["ParameterBox", "Trajectory", "Gains", "Problem", "trajectory_symbols",
+           "trajectory_problems"]
 
 
 #: accepted ranges of the numbers of a problem (finite, so that no computation overflows):
@@ -430,6 +431,30 @@ def _trajectory_analysis(exprs: tuple, t0: float, t1: float, periodic: bool):
         return None, tuple(problems)
     sym = tuple(tuple(d[k] for d in derivs) for k in range(4))
     return sym, ()
+
+
+@functools.lru_cache(maxsize=128)
+def trajectory_symbols(expressions: tuple) -> tuple:
+    """``(q_d, dq_d, ddq_d, d3q_d)`` (tuples of SymPy expressions in :data:`rctc.expr.T`) of
+    trajectory strings, parsed by :func:`rctc.expr.parse_expression` and differentiated, with
+    **no** range checks.
+
+    For code that already holds a validated :class:`Trajectory` (whose ``t_range`` it does not
+    know), e.g. a cache keyed on the expressions: building ``Trajectory(exprs)`` there would check
+    finiteness on the default ``t_range = (0, 1)`` instead of the problem's own range.
+
+    Raises
+    ------
+    InputError
+        If a string is not a valid expression.
+    """
+    out = [[], [], [], []]
+    for i, s in enumerate(expressions):
+        e = parse_expression(s, field=f"trajectory.q_d[{i}]")
+        for k in range(4):
+            out[k].append(e)
+            e = sp.diff(e, _T)
+    return tuple(tuple(x) for x in out)
 
 
 def _fresh(err: InputError) -> InputError:

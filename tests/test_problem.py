@@ -199,3 +199,15 @@ def test_absurd_problem_numbers_name_the_field():
             Problem(p.manipulator, p.box, p.trajectory, p.gains, **args)
         assert ei.value.field == field
         assert "[0, " in ei.value.expected
+
+
+def test_trajectory_symbols_without_range_checks():
+    from rctc.problem import trajectory_symbols
+    q, dq, ddq, d3 = trajectory_symbols(("log(t - 1)", "t^3"))
+    t = sp.Symbol("t", real=True)
+    assert q == (sp.log(t - 1), t ** 3) and d3 == (2 / (t - 1) ** 3, sp.Integer(6))
+    Trajectory(("log(t - 1)", "t^3"), (2.0, 3.0))            # valid on its own range
+    with pytest.raises(InputError):
+        Trajectory(("log(t - 1)", "t^3"))                     # but not on the default (0, 1)
+    with pytest.raises(InputError):
+        trajectory_symbols(("t.__class__",))
