@@ -265,7 +265,8 @@ def test_finite_on_finds_poles_and_proves_smooth_functions():
 
 
 _ATOMS = ["t", "pi", "E", "0.5", "2", "-1.25", "3"]
-_UNARY = ["sin", "cos", "exp", "atan", "tanh", "sinh", "cosh"]
+_UNARY = ["sin", "cos", "exp", "atan", "tanh", "sinh", "cosh", "tan", "log", "sqrt", "asin", "acos",
+          "abs"]
 
 
 @st.composite
@@ -277,14 +278,17 @@ def _expr_text(draw, depth=3):
         return f"{draw(st.sampled_from(_UNARY))}({draw(_expr_text(depth - 1))})"
     if kind == "pow":
         return f"({draw(_expr_text(depth - 1))})^{draw(st.integers(0, 4))}"
-    op = draw(st.sampled_from(["+", "-", "*"]))
+    op = draw(st.sampled_from(["+", "-", "*", "/"]))
     return f"({draw(_expr_text(depth - 1))}) {op} ({draw(_expr_text(depth - 1))})"
 
 
-@settings(max_examples=150, deadline=None, derandomize=True)
+@settings(max_examples=300, deadline=None, derandomize=True)
 @given(text=_expr_text(), a=st.floats(-3, 3), w=st.floats(0, 1), u=st.floats(0, 1))
 def test_property_enclosure_contains_the_value_at_points_of_the_interval(text, a, w, u):
-    e = parse_expression(text, field="f")
+    try:
+        e = parse_expression(text, field="f")
+    except InputError:
+        return   # e.g. a constant division by zero: rejected, nothing to enclose
     lo, hi = a, a + w
     t = lo + u * (hi - lo)
     t = min(max(t, lo), hi)
