@@ -365,7 +365,7 @@ def test_three_link_certify_and_verify(tmp_path):
         {"mass": 2.0, "length": 0.5, "viscous": 1.0, "coulomb": 1.0},
         {"mass": 1.0, "length": 0.4, "viscous": 1.0, "coulomb": 1.0}]},
         "uncertainty": {"params": ["m1", "m2", "m3"], "default_relative": 0.05},
-        "trajectory": {"q_d": ["0.3*sin(t)"] * 3, "t_range": [0.0, 2 * 3.141592653589793],
+        "trajectory": {"q_d": ["0.3*sin(pi*t)"] * 3, "t_range": [0.0, 2.0],   # one exact period
                        "periodic": True},
         "disturbance": {"bound": 0.1}, "gains": {"kp": 4.0, "kv": 4.0, "k": 20.0},
         "simulation": {"t_final": 1.0, "max_vertices": 4}}
