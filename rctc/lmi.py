@@ -1300,7 +1300,7 @@ def decay_rates(problem, *, rho_bound=None, inertia_true=None, inertia_nominal=N
             f". (If it held: V rate {rate_V:.4g}/s; sliding e-rate gamma = {gam:.4g}/s, "
             f"5 % after {t5:.3g} s vs the paper's ~{PAPER_CLAIMED_CONVERGENCE_S} s)")
     if undecided:
-        msg = ("inconclusive: the rho bound ran out of its work budget with L_i <= k_i < U_i "
+        msg = ("the rho bound ran out of its work budget with L_i <= k_i < U_i "
                f"(k = {np.array2string(k, precision=4)}, U = {np.array2string(U, precision=6)}); "
                "a larger work budget may decide it")
     status = "certified" if ok else ("inconclusive" if undecided else "not_certified")
