@@ -45,7 +45,8 @@ Keys (``*`` = required; units SI)::
                     (bounds in the parameter's range above)
     [trajectory]*   q_d* (one expression in t per joint, parsed by rctc.expr.parse_expression:
                     numbers, t, pi, E, + - * / ** (^ means **), sin cos tan exp log sqrt sinh cosh
-                    tanh asin acos atan; no other names, nothing evaluated as code; q_d and its
+                    tanh asin acos atan (abs parses but is rejected: not smooth); no other
+                    names, nothing evaluated as code; q_d and its
                     first three derivatives must be provably finite on t_range (arb bisection)),
                     t_range* = [t0, t1] (|t0|, |t1| <= 1e6 s, 0 < t1 - t0 <= 1e6 s),
                     periodic (default false; if true, q_d(t + t1 - t0) == q_d(t) must be proved
