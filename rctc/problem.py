@@ -246,7 +246,7 @@ FINITE_DEPTH = 12
 #: sample times of the search for a periodicity counterexample
 PERIODIC_SAMPLES = 64
 _DERIV_NAMES = ("q_d", "dq_d", "ddq_d", "d3q_d")
-_FINITE_EXPECTED = ("finite with finite derivatives on t_range (q_d, dq_d, ddq_d and d3q_d bounded "
+_FINITE_EXPECTED = ("an expression finite on t_range with finite derivatives (q_d, dq_d, ddq_d, d3q_d bounded "
                     "rigorously by interval arithmetic; Assumption 1, eq. 6)")
 
 
