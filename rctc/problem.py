@@ -246,8 +246,8 @@ FINITE_DEPTH = 12
 #: sample times of the search for a periodicity counterexample
 PERIODIC_SAMPLES = 64
 _DERIV_NAMES = ("q_d", "dq_d", "ddq_d", "d3q_d")
-_FINITE_EXPECTED = ("an expression finite on t_range with finite derivatives (q_d, dq_d, ddq_d, d3q_d bounded "
-                    "rigorously by interval arithmetic; Assumption 1, eq. 6)")
+_FINITE_EXPECTED = ("an expression finite on t_range with finite derivatives (q_d, dq_d, ddq_d, "
+                    "d3q_d bounded rigorously by interval arithmetic; Assumption 1, eq. 6)")
 
 
 def _exact(e: sp.Expr) -> sp.Expr:
@@ -680,7 +680,8 @@ class Problem:
     disturbance_bound : (n,) array
         ``|tau_d,i(t)| <= d_i`` [N m] for all t, d_i in [0, 1e9].
     e0, de0 : (n,) arrays
-        Initial error set ``|e_i(0)| <= e0_i`` [rad], ``|de_i(0)| <= de0_i`` [rad/s], e0_i in [0, 10], de0_i in [0, 1e3].
+        Initial error set ``|e_i(0)| <= e0_i`` [rad], ``|de_i(0)| <= de0_i`` [rad/s];
+        e0_i in [0, 10], de0_i in [0, 1e3].
     """
 
     manipulator: Manipulator
