@@ -81,7 +81,10 @@ class Program:
     """Straight-line code for a list of expressions in given input symbols.
 
     ``program.run(backend, inputs)`` evaluates all outputs with the arithmetic of ``backend`` and
-    returns a list (exact zeros are returned as the Python int ``0``).
+    returns a list.  Structural (symbolic) zeros are returned as the Python int ``0`` and listed in
+    ``program.zero``; but ANY output that is an integer constant (e.g. a derivative equal to 1) is
+    a Python int too, so callers must use ``program.zero`` — never the type of a value — to decide
+    that an output may be skipped (issue 10: treating every int as zero made a bound unsound).
     """
 
     def __init__(self, inputs, prelude, outputs):
@@ -110,6 +113,7 @@ class Program:
         self.n_inputs = len(inputs)
         self.n_outputs = len(outputs)
         self.n_ops = len(repl) + len(prelude)
+        #: True exactly for the outputs that are zero symbolically (the only ones callers may skip)
         self.zero = [o == 0 for o in outputs]
         self._code = compile(src, "<rctc.bound generated>", "exec")
         self._cache: dict = {}

@@ -50,10 +50,28 @@ but not outward rounded) only to *find* the partition; the reported ``U_i`` is t
 covering partition of the same enclosures re-evaluated in python-flint ``arb`` ball arithmetic
 (outward rounded, ``pi`` and rationals as balls), with every face reduction proved again in arb
 (if a proof fails the whole box is bounded instead) and leaves refined further where arb is wider
-than the search predicted.  The partition is recorded so that :func:`verify_partition` can recompute everything with
-arb from scratch.  The lower bound ``L_i`` is the best witness (box centres, then CasADi/IPOPT
-multistart); it is re-evaluated with :func:`rho_numeric`, which uses only the compiled model
-(:class:`~rctc.model.Manipulator`), not the code generated here.
+than the search predicted.  Only the gradients that are zero *symbolically* (known when the code
+is generated, ``Program.zero``) are skipped in the centred forms; every other gradient, including
+integer constants such as ``d(dq_i)/d(de_i) = 1``, is used.  The partition is recorded so that
+:func:`verify_partition` can recompute everything with arb from scratch.  The lower bound ``L_i``
+is the best witness (box centres, then CasADi/IPOPT multistart); it is re-evaluated with
+:func:`rho_numeric`, which uses only the compiled model (:class:`~rctc.model.Manipulator`), not the
+code generated here.  NaN or inf in ``U``, ``L`` or a witness is a numerical failure
+(:class:`~rctc.errors.NumericalError`), never a verdict.
+
+Budgets and outcomes
+--------------------
+Every decision is taken on counts, never on the clock, so the same input gives the same partition,
+bounds and verdict on any machine: ``work_budget`` box evaluations per per-joint objective (half of
+it for the 2-norm), of which the float search may use half (it stops earlier once the gap
+``rel_gap`` is reached); the arb pass evaluates the whole recorded partition and refines leaves
+while the objective's count is below the budget; IPOPT runs a fixed ``max_iter``.  ``time_limit``
+is only an outer abort (:class:`~rctc.errors.NumericalError`, CLI exit 3).  Timings are reported
+under ``stats`` keys ending in ``_seconds`` (stripped from certificates).  The verdict has three
+values: ``certified`` (tube invariant and ``k_i >= U_i`` for all joints, exit 0), ``not_certified``
+(a witness proves ``k_i < |rho_i|`` somewhere on the tube, or the tube closure fails, exit 1) and
+``inconclusive`` (``L_i <= k_i < U_i``: the budget or the target gap stopped before the question
+was decided, exit 4; a larger ``work_budget`` or smaller ``rel_gap`` may decide it).
 
 Invariance closure (the error tube)
 -----------------------------------
@@ -245,8 +263,10 @@ class BoundResult:
 
     Attributes
     ----------
-    status : {"certified", "not_certified"}
-        ``certified`` iff the tube is invariant, i.e. ``k_given_i >= U_i`` for every joint.
+    status : {"certified", "not_certified", "inconclusive"}
+        ``certified`` iff the tube is invariant, i.e. ``k_given_i >= U_i`` for every joint;
+        ``not_certified`` iff some ``k_given_i < L_i`` (a witness proves the condition fails) or the
+        tube closure fails; ``inconclusive`` otherwise (``L_i <= k_given_i < U_i`` for some joint).
     message : str
     reasons : list of str
         Why it is not certified (empty when certified).
@@ -262,7 +282,9 @@ class BoundResult:
     partition : dict
         What :func:`verify_partition` needs to re-check the upper bounds.
     stats : dict
-        Timings and box counts.
+        Work counts (``work_budget``, per objective ``search_boxes``, ``arb_boxes``,
+        ``work_used``, ``budget_exhausted``) and timings (keys ending in ``_seconds``; never part
+        of a verdict).
     """
 
     status: str
@@ -1500,8 +1522,7 @@ def bound_mismatch(problem: Problem, *, rel_gap: float = 0.01, work_budget: int 
         elif k_given[i] < ups[i]:
             undecided.append(i)
             reasons.append(f"joint {i + 1}: undecided: witnessed {lows[i]:.6g} <= k = {k_given[i]:.6g} "
-                           f"< {ups[i]:.6g} = certified bound (the work budget ran out before the gap "
-                           "closed)")
+                           f"< {ups[i]:.6g} = certified bound (raise bound.work_budget / --work-budget)")
     if not tube_ok or failed:
         status = "not_certified"
     elif undecided:
@@ -1529,11 +1550,15 @@ def bound_mismatch(problem: Problem, *, rel_gap: float = 0.01, work_budget: int 
         msg = f"k = {kk} satisfies k_i >= sup|rho_i| ({brackets}), {horizon}"
     elif status == "inconclusive":
         joints = ", ".join(str(i + 1) for i in undecided)
+        if any(exhausted[f"joint{i + 1}"] for i in undecided):
+            why = (f"the work budget of {work_budget} box evaluations per objective ran out before "
+                   f"the gap closed: raise bound.work_budget (CLI --work-budget, e.g. "
+                   f"{min(10 * work_budget, MAX_WORK_BUDGET)})")
+        else:
+            why = (f"the target gap rel_gap = {rel_gap:g} was reached with k inside it: lower "
+                   f"bound.rel_gap (CLI --rel-gap) and raise bound.work_budget (CLI --work-budget)")
         msg = (f"inconclusive: k = {kk} is within the bracket [L_i, U_i) of joint(s) {joints} "
-               f"({brackets}); the work budget of {work_budget} box evaluations per objective ran "
-               f"out before the gap closed: raise bound.work_budget (CLI --work-budget, e.g. "
-               f"{min(10 * work_budget, MAX_WORK_BUDGET)}); no gain suggestion is made from an "
-               f"unconverged bound")
+               f"({brackets}); {why}; no gain suggestion is made from an undecided bound")
     elif failed:
         need = _fmt_vec(np.maximum(k_given, lows))
         msg = (f"k = {kk} does not satisfy k_i >= sup|rho_i|: proved by the witness(es) of joint(s) "
@@ -1608,6 +1633,7 @@ def verify_partition(problem: Problem, partition: dict, *, two_norm: bool = Fals
         except (TypeError, ValueError):
             raise InputError(f"partition.trees.{name}", "a list of integers", code) from None
         out.append(_up(_arb_code(ctx, code, lo, hi, obj)[0]))
+        _finite_or_fail(f"verify_partition: {name}: the re-evaluated upper bound", out[-1])
     ups = np.array(out[:n])
     return (ups, out[n]) if two_norm else ups
 
@@ -1676,6 +1702,7 @@ def add_bound_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--time-limit", type=float, default=None, metavar="S",
                         help=f"outer wall-time abort in seconds, exit 3 (default {DEFAULT_TIME_LIMIT:g})")
     parser.add_argument("--k", type=float, default=None, help="override the robust gain k (scalar)")
+    parser.add_argument("--time-budget", dest="removed_time_budget", default=None, help=argparse.SUPPRESS)
 
 
 _BOUND_KEYS = ("rel_gap", "work_budget", "time_limit", "seed")
@@ -1701,6 +1728,11 @@ _EXIT = {"certified": 0, "not_certified": 1, "inconclusive": 4}
 def run_bound(args) -> int:
     """``rctc bound``: print a summary, write JSON; exit 0 certified, 1 not certified (provably),
     4 inconclusive (the work budget ran out with L_i <= k_i < U_i)."""
+    if getattr(args, "removed_time_budget", None) is not None:
+        raise InputError("--time-budget", "no such option (removed: budgets are counted in work units)",
+                         args.removed_time_budget,
+                         "use --work-budget N (box evaluations per objective, deterministic) and "
+                         "--time-limit S (outer abort, exit 3)")
     problem, settings = _load(args)
     if getattr(args, "rel_gap", None) is not None:
         settings["rel_gap"] = args.rel_gap
