@@ -733,7 +733,9 @@ def _step_simulation(problem, sim: dict, bound_res, inertia) -> tuple[dict, dict
                                                        "total": str(v_total)}})
     section["status"] = _PASS if _sim_passed(section) else "failed"
     section["message"] = _sim_message(section, None if bound_res is None else bound_res.status)
-    return section, {"backend": res.backend}
+    # the backend (C kernel or NumPy fallback) is machine-dependent and not recorded: the
+    # certificate's bytes must not depend on the machine (the numbers agree, rctc.simulate)
+    return section, {}
 
 
 MINIMAL_K_DT = 1e-4  # step of the k* / k_emp validation runs [s] (sampled-and-held switching law)
@@ -832,7 +834,7 @@ def certify(problem_or_config, *, settings: dict | None = None, out_dir: str | P
     unverified: dict = {
         "description": ("informational text and numbers that rctc verify does NOT re-check (solver "
                         "notes, messages of the bound engine and the LMI module, numbers of the "
-                        "seeded model checks, the simulation backend); never evidence"),
+                        "seeded model checks); never evidence"),
         "model_audit": audit_notes, "simulation": sim_notes}
     data: dict = {
         "schema_version": SCHEMA_VERSION,
