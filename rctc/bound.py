@@ -1427,6 +1427,7 @@ def bound_mismatch(problem: Problem, *, rel_gap: float = 0.01, work_budget: int 
     key = _structure_key(problem)
     mdl = _build(key)
     t_build = time.perf_counter() - t_start
+    abort.check("the symbolic generation of the bound programs")
     n = mdl.n
     tube = compute_tube(problem, inertia)
     abort.check("the inertia bounds of the tube")
