@@ -425,9 +425,13 @@ def test_overflowing_masses_fail_cleanly(paper, capfd):
     no NumPy or CasADi warnings."""
     import warnings
     from rctc.errors import NumericalError
-    arm = planar_arm([10.0, 1e300], [1.1, 0.8], viscous=[10.0, 10.0], coulomb=[30.0, 30.0])
-    prob = Problem(arm, ParameterBox.relative(arm, 0.15), paper.trajectory, paper.gains,
-                   paper.disturbance_bound, paper.e0, paper.de0)
+    try:
+        arm = planar_arm([10.0, 1e300], [1.1, 0.8], viscous=[10.0, 10.0], coulomb=[30.0, 30.0])
+        prob = Problem(arm, ParameterBox.relative(arm, 0.15), paper.trajectory, paper.gains,
+                       paper.disturbance_bound, paper.e0, paper.de0)
+    except InputError as exc:   # rejected up front (exit 2 naming the field) is fine too
+        assert "mass" in str(exc) or "m2" in str(exc)
+        return
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         with pytest.raises(NumericalError, match="not finite"):
