@@ -2015,7 +2015,8 @@ def _report_sections(cert: dict) -> list[tuple[str, str]]:
         mk = sim.get("minimal_k")
         if mk:
             rows += ["", f"**Minimal certified gain in simulation** ({mk['status']}): with k = k* = "
-                     f"{_fmt(mk['k_star'])}: {mk['message']}. On all {mk['n_cases']} worst cases (dt = {mk['dt']:g} s, {mk['disturbance']}). "
+                     f"{_fmt(mk['k_star'])}: sliding kept at k* = {_fmt(mk['sliding_kept_at_k_star'])} on all "
+                     f"{mk['n_cases']} worst cases (dt = {mk['dt']:g} s, worst-case disturbance). "
                      f"Empirically needed scalar k: k_emp = {_fmt(mk['k_emp'])} (fails at {_fmt(mk['k_fail'])}); "
                      f"on-surface threshold k_manifold = {_fmt(mk['k_manifold'])}. "
                      f"**Conservatism** k*/k_emp = {_fmt(mk['conservatism'])}, "
