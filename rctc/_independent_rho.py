@@ -512,39 +512,9 @@ def _evaluate_code(ev, code, lo0, hi0, D, *, target, budget):
     return v, refined
 
 
-def partition_upper_bounds(config: dict, partition: dict, *, refine_to=None,
-                           max_extra_boxes: int = 20000) -> dict:
-    """The verifier's own rigorous per-joint upper bounds of ``sup |rho_i|`` from a partition.
-
-    Parameters
-    ----------
-    config : dict
-        The resolved config (as stored in a certificate: ``cert["config"]``).
-    partition : dict
-        ``{"dims", "domain_lo", "domain_hi", "tube": {"e_max", "de_max", ...}, "trees":
-        {"joint1": code, ...}}`` as recorded by :func:`rctc.bound.bound_mismatch`.  The tube is
-        taken as recorded (re-derive it from the re-proved inertia bounds separately); the
-        domain must contain ``[t0, t1]`` x the config ranges of the dims' parameters x the tube.
-    refine_to : sequence of float, optional
-        Per-joint targets (e.g. the recorded ``U_i``): a leaf whose bound exceeds its target is
-        bisected further (widest scaled dimension first), at most ``max_extra_boxes`` extra box
-        evaluations in all (a deterministic work budget, no wall clock).
-    max_extra_boxes : int
-
-    Returns
-    -------
-    dict
-        ``per_joint`` (floats, outward rounded up), ``two_norm`` (always ``None``: not
-        re-evaluated), ``boxes`` (arb box evaluations), ``refined`` (extra boxes spent),
-        ``affine`` (parameters proved affine here), ``interval`` (parameters enclosed as
-        intervals).
-
-    Raises
-    ------
-    InputError
-        Malformed partition, a domain that does not cover the config's, or an expression the
-        verifier cannot enclose.
-    """
+def _prepare(config: dict, partition: dict):
+    """Validate the partition against the config; the structure, the numbers (arb) and the
+    extended domain (partition dims + interval parameters)."""
     arb = _arb()
     if not isinstance(partition, dict):
         raise InputError("partition", "a dict recorded by bound_mismatch", type(partition).__name__)
@@ -603,6 +573,45 @@ def partition_upper_bounds(config: dict, partition: dict, *, refine_to=None,
     nums = {"const": const, "x_lin_c": x_lin_c, "r_lin": r_lin, "d": [arb(float(x)) for x in d]}
     ext_lo = np.concatenate([lo, [float(unc_cfg[nm][0]) for nm in st.extra]])
     ext_hi = np.concatenate([hi, [float(unc_cfg[nm][1]) for nm in st.extra]])
+    return st, nums, ext_lo, ext_hi, D, trees
+
+
+def partition_upper_bounds(config: dict, partition: dict, *, refine_to=None,
+                           max_extra_boxes: int = 20000) -> dict:
+    """The verifier's own rigorous per-joint upper bounds of ``sup |rho_i|`` from a partition.
+
+    Parameters
+    ----------
+    config : dict
+        The resolved config (as stored in a certificate: ``cert["config"]``).
+    partition : dict
+        ``{"dims", "domain_lo", "domain_hi", "tube": {"e_max", "de_max", ...}, "trees":
+        {"joint1": code, ...}}`` as recorded by :func:`rctc.bound.bound_mismatch`.  The tube is
+        taken as recorded (re-derive it from the re-proved inertia bounds separately); the
+        domain must contain ``[t0, t1]`` x the config ranges of the dims' parameters x the tube.
+    refine_to : sequence of float, optional
+        Per-joint targets (e.g. the recorded ``U_i``): a leaf whose bound exceeds its target is
+        bisected further (widest scaled dimension first), at most ``max_extra_boxes`` extra box
+        evaluations in all (a deterministic work budget, no wall clock).
+    max_extra_boxes : int
+
+    Returns
+    -------
+    dict
+        ``per_joint`` (floats, outward rounded up), ``two_norm`` (always ``None``: not
+        re-evaluated), ``boxes`` (arb box evaluations), ``refined`` (extra boxes spent),
+        ``affine`` (parameters proved affine here), ``interval`` (parameters enclosed as
+        intervals).
+
+    Raises
+    ------
+    InputError
+        Malformed partition, a domain that does not cover the config's, or an expression the
+        verifier cannot enclose.
+    """
+    arb = _arb()
+    st, nums, ext_lo, ext_hi, D, trees = _prepare(config, partition)
+    n = st.n
     if refine_to is not None:
         refine_to = np.broadcast_to(np.asarray(refine_to, dtype=float), (n,))
     budget = {"left": int(max_extra_boxes)}

@@ -177,46 +177,73 @@ def test_issue10_item1_config_bound_covers_the_counterexample():
     assert mine["per_joint"][1] >= res.per_joint[1].upper * (1 - TINY)
 
 
-def test_leaf_bounds_contain_point_values(light_run):
-    """Every box bound encloses |rho_i| + d_i at random points of the box, with the affine
-    parameters at random vertices and sigma = sign(dq) (reference: the verifier's float
-    evaluator rho_batch, a different code path: math/numpy lambdify, no arb)."""
-    from rctc._independent_rho import _Evaluator, _structure
-    from flint import arb
-    config, res = light_run
-    part = res.partition
-    n = 2
+def _point_values(config, partition, a, b, rng, N=200):
+    """max over N random points (corners included) of the box [a, b] (partition dims) of
+    |rho_i| + d_i, with the affine parameters at random vertices of their ranges and
+    sigma = sign(dq): the verifier's float evaluator rho_batch (math/numpy lambdify, no arb)."""
+    import sympy as sp
+
+    from rctc.expr import T
+    from rctc._independent_rho import _prepare
+    st, _, _, _, _, _ = _prepare(config, partition)
+    n = st.n
     unc = config["uncertainty"]["absolute"]
-    st = _structure(n, tuple(config["trajectory"]["q_d"]), (), tuple(unc), (), )
-    g = config["gains"]
-    names = ind.names_for(n)
-    nom = ind.full_theta(config, {})
-    const = [(arb(g["kp"]) / arb(g["kv"])).union(arb(g["gamma"]))] + [arb(float(nom[nm])) for nm in names]
-    x_c = [arb(0.5 * (unc[nm][0] + unc[nm][1])) for nm in st.lin]
-    r = [max((arb(unc[nm][1]) - c).upper(), (c - arb(unc[nm][0])).upper()) for nm, c in zip(st.lin, x_c)]
-    nums = {"const": const, "x_lin_c": x_c, "r_lin": r, "d": [arb(x) for x in config["disturbance"]["bound"]]}
+    z = rng.uniform(a, b, (N, len(a)))
+    z[:4] = np.where(rng.integers(0, 2, (4, len(a))) == 1, b, a)
+    th = {nm: np.where(rng.integers(0, 2, N) == 1, unc[nm][1], unc[nm][0]) for nm in st.lin}
+    k = len(st.nl)
+    th.update({nm: z[:, 1 + j] for j, nm in enumerate(st.nl)})
+    t, e, de = z[:, 0], z[:, 1 + k:1 + k + n], z[:, 1 + k + n:1 + k + 2 * n]
+    f = sp.lambdify(T, list(ind._traj_exprs(tuple(config["trajectory"]["q_d"]))[1]), "numpy")
+    dqd = np.stack([np.broadcast_to(np.asarray(x, float), (N,)) for x in f(t)], -1)
+    sigma = np.where(dqd + de >= 0, 1.0, -1.0)
+    rho = ind.rho_batch(config, th, t, e, de, sigma, np.zeros((N, n)))
+    dist = np.broadcast_to(np.asarray(config["disturbance"]["bound"], float), (n,))
+    return np.max(np.abs(rho), axis=0) + dist
+
+
+def _box_bounds(config, partition, a, b):
+    from rctc._independent_rho import _Evaluator, _prepare
+    st, nums, _, _, _, _ = _prepare(config, partition)
+    return np.array([float(_Evaluator(st, nums, i).bound(a, b)[0].upper()) for i in range(st.n)])
+
+
+@pytest.mark.parametrize("run", ["paper_run", "light_run"])
+def test_leaf_bounds_contain_point_values(run, request):
+    """Every box bound encloses |rho_i| + d_i at random points of the box (seeded boxes of up to
+    20 % of the domain per dimension; the paper's dims include the tied lengths l1, l2)."""
+    config, res = request.getfixturevalue(run)
+    part = res.partition
     rng = np.random.default_rng(7)
     lo0, hi0 = np.array(part["domain_lo"]), np.array(part["domain_hi"])
-    for trial in range(6):
+    for _ in range(6):
         a = rng.uniform(lo0, hi0)
         b = np.minimum(a + rng.uniform(0, 0.2, a.shape) * (hi0 - lo0), hi0)
-        N = 300
-        z = rng.uniform(a, b, (N, len(a)))
-        z[:4] = np.where(rng.integers(0, 2, (4, len(a))) == 1, b, a)     # some corners
-        th = {nm: np.where(rng.integers(0, 2, N) == 1, unc[nm][1], unc[nm][0]) for nm in st.lin}
-        t, e, de = z[:, 0], z[:, 1:3], z[:, 3:5]
-        exprs = ind._traj_exprs(tuple(config["trajectory"]["q_d"]))
-        import sympy as sp
-        from rctc.expr import T
-        f = sp.lambdify(T, list(exprs[1]), "numpy")
-        dqd = np.stack([np.broadcast_to(np.asarray(x, float), (N,)) for x in f(t)], -1)
-        sigma = np.where(dqd + de >= 0, 1.0, -1.0)
-        tau = np.zeros((N, n))
-        rho = ind.rho_batch(config, th, t, e, de, sigma, tau)
-        for i in range(n):
-            ev = _Evaluator(st, nums, i)
-            v, _, _ = ev.bound(a, b)
-            assert float(v.upper()) >= np.max(np.abs(rho[:, i])) + config["disturbance"]["bound"][i]
+        assert np.all(_box_bounds(config, part, a, b) >= _point_values(config, part, a, b, rng))
+
+
+def test_enclosures_contain_point_values_property(paper_run):
+    """Property (hypothesis, derandomized): for any sub-box of the paper partition's domain the
+    verifier's arb bound is >= the float values of |rho_i| + d_i at points in it."""
+    from hypothesis import HealthCheck, given, settings
+    from hypothesis import strategies as st_
+
+    config, res = paper_run
+    part = res.partition
+    lo0, hi0 = np.array(part["domain_lo"]), np.array(part["domain_hi"])
+    D = len(lo0)
+    frac = st_.lists(st_.floats(0.0, 1.0), min_size=2 * D, max_size=2 * D)
+
+    @settings(max_examples=25, deadline=None, derandomize=True,
+              suppress_health_check=[HealthCheck.too_slow])
+    @given(frac, st_.integers(0, 2 ** 31 - 1))
+    def check(fr, seed):
+        u, w = np.array(fr[:D]), np.array(fr[D:])
+        a = lo0 + u * (hi0 - lo0)
+        b = np.minimum(a + w * 0.5 * (hi0 - lo0), hi0)
+        rng = np.random.default_rng(seed)
+        assert np.all(_box_bounds(config, part, a, b) >= _point_values(config, part, a, b, rng, N=50))
+    check()
 
 
 def test_arb_printer_keeps_constants_exact():
