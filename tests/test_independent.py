@@ -339,3 +339,24 @@ def test_inertia_reproof_budget_is_cells_not_seconds():
     b = ind.inertia_eigen_bounds(config, nominal_only=False, mu_hi_claim=lam * (1 + 1e-9), max_cells=1)
     assert a == b and a["cells"] <= 1 and not a["falsified_hi"]
     assert not math.isnan(a["sampled_max"])
+
+
+def test_parameters_outside_the_dims_that_are_not_affine_are_intervals(paper_run):
+    """A partition over (t, e, de) only, on the paper config whose lengths l1, l2 are uncertain:
+    rho is not affine in the lengths, so they are enclosed as extra interval dimensions (and
+    split when refining); the bound stays >= the generator's witnessed lower bound L."""
+    config, res = paper_run
+    part = json.loads(json.dumps(res.partition))
+    keep = [j for j, nm in enumerate(part["dims"]) if nm not in ("l1", "l2")]
+    part["dims"] = [part["dims"][j] for j in keep]
+    part["domain_lo"] = [part["domain_lo"][j] for j in keep]
+    part["domain_hi"] = [part["domain_hi"][j] for j in keep]
+    part["trees"] = {"joint1": [-1], "joint2": [-1]}
+    U = np.array([j.upper for j in res.per_joint])
+    L = np.array([j.lower for j in res.per_joint])
+    coarse = partition_upper_bounds(config, part, max_extra_boxes=0)
+    assert coarse["interval"] == ["l1", "l2"] and "l1" not in coarse["affine"]
+    assert np.all(np.array(coarse["per_joint"]) >= U * (1 - TINY))
+    fine = partition_upper_bounds(config, part, refine_to=U * (1 + REFINED), max_extra_boxes=3000)
+    got = np.array(fine["per_joint"])
+    assert fine["refined"] > 0 and np.all(got >= L) and np.all(got < np.array(coarse["per_joint"]))
