@@ -465,3 +465,17 @@ def test_sample_bound_counts_samples(paper):
     best, count = B.sample_bound(paper, n_samples=5000, rng=np.random.default_rng(2), batch=2000)
     assert count == 5000
     assert np.all(best <= res_u) and np.all(best > 0.5 * res_u)
+
+
+def test_cli_removed_time_budget_and_time_limit(capsys):
+    """--time-budget is gone (exit 2, one line naming the new flags); --time-limit is an outer
+    abort: exceeded -> exit 3 "numerical failure: time limit", never a verdict."""
+    from rctc.cli import main
+    assert main(["bound", "--time-budget", "3"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--work-budget" in err[0] and "--time-limit" in err[0]
+    assert main(["bound", "--time-limit", "1e-9"]) == 3
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "time limit of 1e-09 s exceeded" in err[0]
+    assert main(["bound", "--work-budget", "0"]) == 2
+    assert "work_budget" in capsys.readouterr().err
