@@ -479,3 +479,18 @@ def test_cli_removed_time_budget_and_time_limit(capsys):
     assert len(err) == 1 and "time limit of 1e-09 s exceeded" in err[0]
     assert main(["bound", "--work-budget", "0"]) == 2
     assert "work_budget" in capsys.readouterr().err
+
+
+def test_budget_limited_partition_reverifies():
+    """A run stopped by the work budget records a partition (with its arb refinements) from which
+    verify_partition recomputes exactly the same rigorous U (the certificate's re-check)."""
+    from rctc.config import load_config
+    prob = load_config("light-payload").problem
+    res = B.bound_mismatch(prob, work_budget=300)
+    assert any(o["budget_exhausted"] for o in res.stats["objectives"].values())
+    part = json.loads(json.dumps(res.partition))
+    ups, two = B.verify_partition(prob, part, two_norm=True)
+    np.testing.assert_array_equal(ups, res.k_required)
+    assert two == res.two_norm.upper
+    for jb in res.per_joint:
+        assert jb.lower <= jb.upper
