@@ -113,6 +113,11 @@ class _ArbPrinter(PythonCodePrinter):
     _print_sin = _print_cos = _print_tan = _print_exp = _print_log = _print_Function
     _print_asin = _print_acos = _print_atan = _print_sinh = _print_cosh = _print_tanh = _print_Function
 
+    _print_sign = _print_Function   # (d/dx |x|): not enclosed here -> InputError
+    _print_Piecewise = _print_Function
+    _print_Heaviside = _print_Function
+    _print_DiracDelta = _print_Function
+
     def _print_Abs(self, e):
         return f"abs(_A({self._print(e.args[0])}))"
 
