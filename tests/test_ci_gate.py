@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from rctc.certify import verify_certificate
 from rctc.cli import main
 
@@ -63,3 +65,66 @@ def test_paper_with_k_above_k_star_is_certified(tmp_path, capsys):
     d = json.loads(out.read_text())
     assert rc == 0 and d["verdict"] == "certified", d["reasons"]
     assert d["config"]["gains"]["k"] == [440.0, 81.0]
+
+
+FALSE_CERT_D1 = """name = "false-cert-d1"
+[model]
+gravity = 9.81
+[[model.links]]
+mass = 14.210680848948163
+length = 0.8295648102020167
+com = 0.8295648102020167
+inertia = 0.0
+viscous = 3.3169785942664616
+coulomb = 6.132084879178424
+[[model.links]]
+mass = 1.5451705086128342
+length = 0.7137480989756605
+com = 0.09193741205053332
+inertia = 0.0
+viscous = 8.534672302368886
+coulomb = 5.973921113844493
+[uncertainty]
+tie_com = true
+params = ["m1", "p2"]
+default_relative = 0.0
+[uncertainty.relative]
+m1 = 0.05
+[uncertainty.absolute]
+p2 = [5.973921113844493, 8.034930102988744]
+[trajectory]
+q_d = ["0.0 + 0.8147*sin(2*pi*1*t/1.68 + (-1.5916))", "0.0 + 0.5136*sin(2*pi*1*t/1.68 + (1.2243))"]
+t_range = [0.0, 1.68]
+periodic = true
+[disturbance]
+bound = 1.0
+[initial_error]
+e = [0.0191, 0.026]
+de = [0.0115, 0.055]
+[gains]
+kp = 34.766
+kv = 19.839
+k = [200.0, 14.5]
+[simulation]
+enabled = false
+"""
+
+
+@pytest.mark.slow
+def test_issue_10_false_certificate_is_not_certified_and_the_hint_certifies(tmp_path, capsys):
+    """The config of issue 10 (once certified with U_2 = 13.946 < k_2 = 14.5, unsound): the plant
+    attains |rho_2| = 15.839 with |tau_d| <= 1 inside the box and tube (Pinocchio, issue 10), so it
+    must exit 1 with U_2 >= 15.839; the hint's gains (k_i >= U_i, proven sufficient for this
+    tube) then certify (exit 0)."""
+    cfg = tmp_path / "d1.toml"
+    cfg.write_text(FALSE_CERT_D1)
+    out = tmp_path / "d1.json"
+    assert main(["certify", str(cfg), "--json", str(out)]) == 1
+    text = capsys.readouterr().out
+    d = json.loads(out.read_text())
+    assert d["verdict"] == "not_certified" and d["k_required"][1] >= 15.839
+    assert d["rho"]["per_joint"][1]["lower"] > 14.5          # provably fails: k_2 below an attained value
+    hint = [ln for ln in text.splitlines() if ln.startswith("  hint:")]
+    assert len(hint) == 1
+    k = hint[0].split("gains.k=", 1)[1].strip().strip("'")
+    assert main(["certify", str(cfg), "--set", f"gains.k={k}", "--quiet"]) == 0
