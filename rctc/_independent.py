@@ -3,9 +3,12 @@
 Everything here is derived again from first principles so that a certificate is checked by a
 second code path:
 
-* :func:`chain_dynamics` -- its own Euler–Lagrange derivation of the planar chain (COM positions ->
-  Jacobians -> kinetic energy -> ``M`` as the Hessian of ``T`` in ``dq``, Christoffel ``C``,
-  ``G = dP/dq``), not :func:`rctc.model.derive_dynamics`;
+* :func:`chain_dynamics` -- its own Euler–Lagrange derivation of the planar chain (COM velocities
+  -> kinetic energy in closed form ``|v_i|^2 = sum a_j a_k dphi_j dphi_k cos(phi_j - phi_k)`` ->
+  ``M`` as the Hessian of ``T`` in ``dq``, Christoffel ``C``, ``G = dP/dq``), not
+  :func:`rctc.model.derive_dynamics`;
+* :func:`partition_upper_bounds` -- the verifier's own rigorous re-evaluation of a recorded rho
+  partition (:mod:`rctc._independent_rho`);
 * :func:`rho_at` -- the complete mismatch ``rho`` (DESIGN.md, "Closed loop") at one point, from the
   trajectory strings of the config (parsed and differentiated here) and the parameter values;
 * :func:`inertia_eigen_bounds` -- a rigorous branch and bound over the parameter box and the

@@ -5,8 +5,8 @@ certificate from the recorded partition (the tree codes of :func:`rctc.bound.bou
 using nothing of the generator's code path: not :mod:`rctc.model`, :mod:`rctc.bound`,
 :mod:`rctc._interval` or :mod:`rctc.problem`.  It uses
 
-* its own Lagrangian (:func:`rctc._independent.chain_dynamics`: COM positions -> Jacobians ->
-  kinetic energy -> ``M``, Christoffel ``C``, ``G = dP/dq``);
+* its own Lagrangian (:func:`rctc._independent.chain_dynamics`: COM velocities -> kinetic
+  energy -> ``M``, Christoffel ``C``, ``G = dP/dq``);
 * the resolved config dict (as stored in a certificate) for every number;
 * the safe trajectory parser :func:`rctc.expr.parse_expression` and its own SymPy
   differentiation;
