@@ -617,8 +617,16 @@ def partition_upper_bounds(config: dict, partition: dict, *, refine_to=None,
     arb = _arb()
     st, nums, ext_lo, ext_hi, D, trees = _prepare(config, partition)
     n = st.n
+    if isinstance(max_extra_boxes, bool) or not isinstance(max_extra_boxes, (int, np.integer)) \
+            or max_extra_boxes < 0:
+        raise InputError("max_extra_boxes", "an integer >= 0 (box evaluations)", max_extra_boxes)
     if refine_to is not None:
-        refine_to = np.broadcast_to(np.asarray(refine_to, dtype=float), (n,))
+        try:
+            refine_to = np.broadcast_to(np.asarray(refine_to, dtype=float), (n,))
+        except (TypeError, ValueError):
+            raise InputError("refine_to", f"{n} per-joint targets", refine_to) from None
+        if not np.all(np.isfinite(refine_to)):
+            raise InputError("refine_to", "finite per-joint targets", refine_to.tolist())
     budget = {"left": int(max_extra_boxes)}
     per, boxes, refined = [], 0, 0
     for i in range(n):
