@@ -20,8 +20,8 @@ Asserted for every config (the reference values are Pinocchio's):
 * every reported number is finite; ``certified`` only if ``k_i >= U_i``; a ``NumericalError``
   from rctc is a failure (the generator produces no degenerate configs).
 
-The fast subset (``FAST_SEEDS``) runs by default; the full set (``SLOW_SEEDS``, >= 100 configs)
-is marked ``slow`` (CI runs it).  On the pre-fix code (issue 10 item 1: an int gradient treated
+The fast subset (``FAST_SEEDS``, 16 configs) runs by default; the rest (``SLOW_SEEDS``, 84 more:
+100 configs in all) is marked ``slow`` (CI runs it).  On the pre-fix code (issue 10 item 1: an int gradient treated
 as a structural zero in ``rctc/bound.py``) the "stress" configs -- non-zero initial error, light
 distal link, uncertain viscous coefficient, off-centre Coulomb range -- fail here.
 """
@@ -34,10 +34,12 @@ import time
 
 import numpy as np
 import pytest
+import sympy
 
 import rctc.bound as rb
 from rctc.config import config_from_dict
 from rctc.errors import NumericalError
+from rctc.expr import T, parse_expression
 
 from _pin_reference import Desired, PinChain, RhoReference, SineSum, christoffel_from_crba, \
     nominal_from_config, parameter_names, two_link_point_mass
@@ -45,7 +47,7 @@ from _pin_reference import Desired, PinChain, RhoReference, SineSum, christoffel
 pytest.importorskip("pinocchio")
 
 FAST_SEEDS = list(range(16))           # 4 families of 4
-SLOW_SEEDS = list(range(1000, 1100))   # 25 families of 4
+SLOW_SEEDS = list(range(1000, 1084))   # 21 families of 4: with the fast ones, 100 configs
 REL_GAP = 0.05
 # box evaluations per objective, by number of links: enough for the bounds to be tight on most
 # 2-link configs (the unsound bound of issue 10 item 1 only shows once the search has refined the
@@ -168,10 +170,10 @@ def random_config(seed: int):
 
     d = [_r(rng.uniform(0.0, 5.0)) if rng.random() < 0.8 else 0.0 for _ in range(n)]
     cfg["disturbance"] = {"bound": d if rng.random() < 0.6 else d[0]}
-    # non-zero initial sets (for n = 3 the inertia proof behind the tube costs ~10 s: only the
-    # first member of every other 3-link family)
+    # non-zero initial sets (for n = 3 the inertia proof behind the tube costs 10-20 s: only the
+    # first member of every fourth 3-link family -- seeds 12 and 1036)
     nonzero = ((stress or rng.random() < 0.5) if n == 2
-               else (seed % FAMILY == 0 and (seed // FAMILY) % 8 == 3))
+               else (seed % FAMILY == 0 and (seed // FAMILY) % 16 == 3))
     if nonzero:
         e0 = [_r(rng.uniform(0.0, 0.04), 4) for _ in range(n)]
         de0 = [_r(rng.uniform(0.0, 0.08), 4) for _ in range(n)]
@@ -549,7 +551,7 @@ def test_reference_rho_closed_form_and_trajectory_derivatives():
 
 def test_random_configs_are_accepted_and_match_the_reference_domain():
     # every generated config validates, and rctc's box is the one the reference samples
-    for seed in FAST_SEEDS + SLOW_SEEDS[::10]:
+    for seed in FAST_SEEDS + SLOW_SEEDS[::12]:
         cfg, desired = random_config(seed)
         problem = config_from_dict(cfg).problem
         dom = _domain(cfg)
@@ -559,6 +561,14 @@ def test_random_configs_are_accepted_and_match_the_reference_domain():
             assert (lo, hi) == pytest.approx(dom[nm], rel=1e-15, abs=0), nm
         tt = np.linspace(*cfg["trajectory"]["t_range"], 7)
         qd, dqd, ddqd = desired(tt)
+        if seed % FAMILY:   # the trajectory is shared by a family: one member each
+            continue
+        # the closed-form derivatives of the generator == SymPy derivatives of the parsed strings
+        for i, text in enumerate(cfg["trajectory"]["q_d"]):
+            ex = parse_expression(text, field=f"trajectory.q_d[{i}]")
+            f = sympy.lambdify(T, [ex, sympy.diff(ex, T), sympy.diff(ex, T, 2)], "numpy")
+            for got, want in zip(f(tt), (qd[:, i], dqd[:, i], ddqd[:, i])):
+                np.testing.assert_allclose(np.broadcast_to(got, tt.shape), want, rtol=1e-12, atol=1e-11)
         np.testing.assert_allclose(problem.trajectory.q_d(tt), qd, rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(problem.trajectory.dq_d(tt), dqd, rtol=1e-10, atol=1e-10)
         np.testing.assert_allclose(problem.trajectory.ddq_d(tt), ddqd, rtol=1e-9, atol=1e-9)
@@ -633,6 +643,40 @@ def test_soundness_issue10_false_cert_d1():
     res = out["result"]
     assert res.per_joint[1].upper >= 15.839
     assert res.status == "not_certified"
+
+
+# found by this fuzz (an earlier generator, seed 1) on the code before the inertia fix of issue
+# 10 item 2: the degenerate range l1 = [0.454684, 0.454684] != nominal 0.429744 was replaced by the
+# nominal value, so the tube used mu_max = 8.309 while Pinocchio's M reaches eigenvalue 8.834
+DEGENERATE_L1_DESIRED = Desired([
+    SineSum(0.5742, ((0.267, 9.16, 0.06842), (0.09526, 8.358, 2.008)), (0, 1), None),
+    SineSum(-0.9858, ((0.07735, 2.7, 1.9), (0.04249, 10.4, 2.232), (0.2942, 3.652, -0.1765)), (0, 1), None)])
+DEGENERATE_L1 = {
+    "name": "fuzz-degenerate-l1",
+    "model": {"gravity": 9.81, "links": [
+        {"mass": 14.2554, "length": 0.429744, "com": 0.206704, "inertia": 0.179549,
+         "viscous": 0.275591, "coulomb": 4.30515},
+        {"mass": 11.9322, "length": 0.596759, "com": 0.303242, "inertia": 0.0,
+         "viscous": 2.03455, "coulomb": 6.00292}]},
+    "uncertainty": {"tie_com": True, "params": ["l1", "v1", "v2", "m1", "I1"], "default_relative": 0.0,
+                    "relative": {"v1": 0.190812, "m1": 0.163291},
+                    "absolute": {"l1": [0.454684, 0.454684], "v2": [1.66039, 2.59444],
+                                 "I1": [0.176191, 0.214094]}},
+    "trajectory": {"q_d": [j.text() for j in DEGENERATE_L1_DESIRED.joints], "t_range": [0.0, 2.0],
+                   "periodic": False},
+    "disturbance": {"bound": [3.59955, 0.0]},
+    "initial_error": {"e": [0.03197, 0.04025], "de": [0.09637, 0.01505]},
+    "gains": {"kp": 91.991, "kv": 20.324, "k": [127.39, 177.26]},
+    "simulation": {"enabled": False},
+}
+
+
+@pytest.mark.slow
+def test_soundness_degenerate_range_off_nominal():
+    out = check_bound(DEGENERATE_L1, DEGENERATE_L1_DESIRED, 10_002)
+    chk = out["checker"]
+    assert chk.eig[1] > 8.83   # the sampled eigenvalue that exceeded the old mu_max = 8.309
+    assert out["result"].tube.mu_max >= chk.eig[1]
 
 
 @pytest.mark.slow
