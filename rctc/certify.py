@@ -2102,9 +2102,10 @@ def render_report(cert: Certificate | dict, out_dir: str | Path, *, checks: Veri
     title = f"rctc certificate: {cfg_name} — {verdict.replace('_', ' ')}"
     if banner is not None:
         title = f"INVALID CERTIFICATE: {cfg_name} (claims: {verdict.replace('_', ' ')})"
-    md = ([f"> **<span style='color:#c00'>{html.escape(banner)}</span>**", ""] if banner else []) + [f"# {title}", ""]
-    for t_, body in secs:
-        md += [f"## {t_}", "", body, ""]
+    md = ([f"> **<span style='color:#c00'>{html.escape(banner)}</span>**", ""] if banner else []) \
+        + [f"# {_md_escape(title)}", ""]
+    for t_, body in secs:      # text from the certificate is data: no raw HTML in the Markdown
+        md += [f"## {t_}", "", _md_escape(body), ""]
     if plots:
         md += ["## Plots", ""]
         for name in plots:
@@ -2167,6 +2168,12 @@ def render_report(cert: Certificate | dict, out_dir: str | Path, *, checks: Veri
         for name, content in files.items():
             _atomic_write(out / name, content)
     return files
+
+
+def _md_escape(s: str) -> str:
+    """No raw HTML from a certificate in the Markdown report: a ``<`` that could open a tag or a
+    comment becomes ``&lt;`` (``<=`` stays readable)."""
+    return re.sub(r"<(?=[A-Za-z/!?])", "&lt;", s)
 
 
 def _cell(s: str) -> str:

@@ -137,3 +137,14 @@ def test_simulation_message_when_every_run_diverged():
     msg = _sim_message(sim, "certified")
     assert "no run stayed in the tube, so |rho| was not compared with U" in msg
     assert "within U" not in msg
+
+
+def test_no_raw_html_from_a_certificate(paper, tmp_path):
+    """Text in a (forged) certificate is shown as text: no tag reaches either report."""
+    d = copy.deepcopy(paper)
+    d["config"]["name"] = "<script>alert(1)</script>"
+    d["reasons"] = ["<img src=x onerror=alert(1)>"] + d["reasons"][1:]
+    files = render_report(d, tmp_path, _write=False)
+    for f in ("report.md", "report.html"):
+        assert "<script" not in files[f] and "<img" not in files[f], f
+    assert "INVALID CERTIFICATE" in files["report.md"].splitlines()[0]
