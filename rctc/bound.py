@@ -69,9 +69,10 @@ while the objective's count is below the budget; IPOPT runs a fixed ``max_iter``
 is only an outer abort (:class:`~rctc.errors.NumericalError`, CLI exit 3).  Timings are reported
 under ``stats`` keys ending in ``_seconds`` (stripped from certificates).  The verdict has three
 values: ``certified`` (tube invariant and ``k_i >= U_i`` for all joints, exit 0), ``not_certified``
-(a witness proves ``k_i < |rho_i|`` somewhere on the tube, or the tube closure fails, exit 1) and
-``inconclusive`` (``L_i <= k_i < U_i``: the budget or the target gap stopped before the question
-was decided, exit 4; a larger ``work_budget`` or smaller ``rel_gap`` may decide it).
+(a witness proves ``k_i < |rho_i|`` somewhere on the tube, exit 1) and ``inconclusive``
+(``L_i <= k_i < U_i``: the budget or the target gap stopped before the question was decided — a
+larger ``work_budget`` or smaller ``rel_gap`` may decide it — or the tube closure is unproved
+because the inertia bounds are not certified; exit 4).
 
 Invariance closure (the error tube)
 -----------------------------------
@@ -265,8 +266,9 @@ class BoundResult:
     ----------
     status : {"certified", "not_certified", "inconclusive"}
         ``certified`` iff the tube is invariant, i.e. ``k_given_i >= U_i`` for every joint;
-        ``not_certified`` iff some ``k_given_i < L_i`` (a witness proves the condition fails) or the
-        tube closure fails; ``inconclusive`` otherwise (``L_i <= k_given_i < U_i`` for some joint).
+        ``not_certified`` iff some ``k_given_i < L_i`` (a witness proves the condition fails);
+        ``inconclusive`` otherwise (``L_i <= k_given_i < U_i`` for some joint, or the inertia bounds
+        of the tube are not certified).
     message : str
     reasons : list of str
         Why it is not certified (empty when certified).
@@ -1405,9 +1407,10 @@ def bound_mismatch(problem: Problem, *, rel_gap: float = 0.01, work_budget: int 
     -------
     BoundResult
         ``status`` is ``"certified"`` (tube invariant and ``k_i >= U_i`` for every joint),
-        ``"not_certified"`` (some ``k_i < L_i``, i.e. a witness proves the condition fails, or the
-        tube closure fails) or ``"inconclusive"`` (``L_i <= k_i < U_i`` for some joint and none
-        fails: the budget ran out before the gap closed).
+        ``"not_certified"`` (some ``k_i < L_i``, i.e. a witness proves the condition fails) or
+        ``"inconclusive"`` (none fails, but ``L_i <= k_i < U_i`` for some joint — the budget or the
+        target gap stopped first — or the tube closure is unproved because the inertia bounds are
+        not certified).
 
     Raises
     ------
@@ -1524,9 +1527,11 @@ def bound_mismatch(problem: Problem, *, rel_gap: float = 0.01, work_budget: int 
             undecided.append(i)
             reasons.append(f"joint {i + 1}: undecided: witnessed {lows[i]:.6g} <= k = {k_given[i]:.6g} "
                            f"< {ups[i]:.6g} = certified bound (raise bound.work_budget / --work-budget)")
-    if not tube_ok or failed:
+    # a missing / uncertified inertia bound leaves the tube closure unproved, which is not a proof
+    # that it fails: only a witness (k_i < L_i on the tube) proves failure
+    if failed:
         status = "not_certified"
-    elif undecided:
+    elif undecided or not tube_ok:
         status = "inconclusive"
     else:
         status = "certified"
@@ -1549,6 +1554,10 @@ def bound_mismatch(problem: Problem, *, rel_gap: float = 0.01, work_budget: int 
     kk = _fmt_vec(k_given)
     if status == "certified":
         msg = f"k = {kk} satisfies k_i >= sup|rho_i| ({brackets}), {horizon}"
+    elif status == "inconclusive" and not undecided:
+        msg = (f"inconclusive: the error tube is not established ({tube.reason}); the bound on it is "
+               f"{brackets}, but k = {kk} is certified only with certified inertia bounds (pass "
+               f"inertia=(mu_min, mu_max) or fix the inertia proof)")
     elif status == "inconclusive":
         joints = ", ".join(str(i + 1) for i in undecided)
         if any(exhausted[f"joint{i + 1}"] for i in undecided):
@@ -1565,8 +1574,8 @@ def bound_mismatch(problem: Problem, *, rel_gap: float = 0.01, work_budget: int 
         msg = (f"k = {kk} does not satisfy k_i >= sup|rho_i|: proved by the witness(es) of joint(s) "
                f"{', '.join(str(i + 1) for i in failed)} ({brackets}); any certified k needs "
                f"k_i >= {need}, and k_i >= {_fmt_vec(ups)} is sufficient, {horizon}")
-    else:
-        msg = f"not certified: {tube.reason if tube.reason else 'tube closure failed'} ({brackets})"
+    else:   # unreachable: every non-certified status is handled above
+        msg = f"not certified ({brackets})"
     return BoundResult(status, msg, reasons, per_joint, inf, two, ups, inf_u, k_given, tube, partition,
                        stats)
 

@@ -494,3 +494,22 @@ def test_budget_limited_partition_reverifies():
     assert two == res.two_norm.upper
     for jb in res.per_joint:
         assert jb.lower <= jb.upper
+
+
+def test_uncertified_inertia_is_inconclusive_not_a_failure(paper, monkeypatch):
+    """Without certified inertia bounds the tube closure is unproved -- that is not a proof that
+    the condition fails: inconclusive (exit 4), with the inertia problem named.  A witness above k
+    on the (smaller, ratio-1) tube still proves failure, since every valid tube contains it."""
+    import types
+    import rctc.lmi
+    fake = types.SimpleNamespace(status="inaccurate", message="fake solver failure", mu_min=None,
+                                 mu_max=None)
+    monkeypatch.setattr(rctc.lmi, "inertia_bounds", lambda *a, **k: fake)
+    prob = Problem(paper.manipulator, paper.box, paper.trajectory, Gains(5.0, 3.0, 600.0),
+                   paper.disturbance_bound, [1e-3, 0.0], [0.0, 2e-3])
+    res = B.bound_mismatch(prob, work_budget=5000)
+    assert np.all(res.k_given >= res.k_required)        # k is large enough on this tube ...
+    assert res.status == "inconclusive" and not res.certified    # ... but the tube is unproved
+    assert "fake solver failure" in res.message and not res.tube.invariant
+    low = B.bound_mismatch(prob.with_gains(Gains(5.0, 3.0, 100.0)), work_budget=5000)
+    assert low.status == "not_certified"                 # 100 < L_1 ~ 436: proved by the witness
