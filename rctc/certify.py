@@ -572,11 +572,6 @@ def _disturbance(problem, kind: str):
     return Disturbance.function(lambda t: np.sin(np.asarray(t, float))[..., None] * d, desc), desc
 
 
-def _downsample(t, arr, max_points=400):
-    step = max(1, int(math.ceil(len(t) / max_points)))
-    return t[::step], arr[::step]
-
-
 _SIM_SKIPPED = "simulation validation disabled in the config (simulation.enabled = false)"
 _SIM_NOT_RUN = "rctc.simulate is not available: no simulation validation"
 
@@ -1942,7 +1937,6 @@ def _plots(cert: dict) -> dict[str, bytes]:
 def _report_sections(cert: dict) -> list[tuple[str, str]]:
     """(title, markdown body) sections shared by the Markdown and the HTML report."""
     cfgd = cert["config"]
-    n = len(cfgd["model"]["links"])
     secs = []
     v = cert["verdict"]
     head = [f"**Verdict: {v.upper().replace('_', ' ')}** for the corrected robust CTC law "
@@ -1957,7 +1951,7 @@ def _report_sections(cert: dict) -> list[tuple[str, str]]:
     head += ["", f"- config: `{cfgd['name']}` — {cfgd.get('description') or ''}",
              f"- input hash: `{cert['input_hash']}`", f"- rctc {cert['rctc_version']}, "
              f"schema {cert['schema_version']}, generated {cert['timestamp']}",
-             f"- re-check with `rctc verify certificate.json`"]
+             "- re-check with `rctc verify certificate.json`"]
     secs.append(("Summary", "\n".join(head)))
     rows = ["| step | status | message |", "|---|---|---|"]
     for s in STEPS:
