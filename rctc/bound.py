@@ -120,7 +120,8 @@ from ._interval import ARB, BALL, FLOAT, IV, Ball, Iv, UnsupportedExpression, ar
     compile_program
 from .budgets import DEFAULT_TIME_LIMIT, DEFAULT_WORK_BUDGET, MAX_WORK_BUDGET
 from .errors import InputError, NumericalError
-from .problem import Problem
+from .expr import T as T_SYMBOL
+from .problem import Problem, trajectory_symbols
 
 __all__ = [
     "rho_numeric", "bound_mismatch", "verify_partition", "compute_tube", "BoundResult",
@@ -532,8 +533,10 @@ def _build(key) -> _Model:
     vals = f + a_exprs
 
     # z = (t, x_N, e, de)
-    traj = Trajectory(exprs)
-    tsym = traj.t
+    # the expressions were validated on the problem's own t_range by Trajectory; building a
+    # Trajectory here would re-check them on the default range (0, 1)
+    qsym, dqsym, ddqsym, d3qsym = trajectory_symbols(exprs)
+    tsym = T_SYMBOL
     zsyms = [tsym] + [xs[j] for j in nl] + list(e) + list(de)
     D = len(zsyms)
 
@@ -550,10 +553,9 @@ def _build(key) -> _Model:
     const_syms = [Kgam] + [K0[nm] for nm in names if nm not in zero] + [KT[nm] for nm in ties] \
         + [KC[unc[j]] for j in lin]
     inputs = zsyms + list(s) + const_syms
-    qsym, dqsym, ddqsym = traj.sym
     prelude = ([(qd[i], qsym[i]) for i in range(n)] + [(dqd[i], dqsym[i]) for i in range(n)]
                + [(ddqd[i], ddqsym[i]) for i in range(n)]
-               + [(d3qd[i], sp.diff(ddqsym[i], tsym)) for i in range(n)])
+               + [(d3qd[i], d3qsym[i]) for i in range(n)])
     try:
         mdl = _Model()
         mdl.P_val = compile_program(inputs, vals, prelude)

@@ -461,6 +461,25 @@ def _fresh(err: InputError) -> InputError:
     return InputError(err.field, err.expected, err.received, err.hint)
 
 
+#: functions the rigorous bound engine (rctc.bound), the verifier and the kernels implement
+ENGINE_FUNCTIONS = (sp.sin, sp.cos, sp.exp)
+
+
+def _engine_problems(exprs, q_syms) -> list[InputError]:
+    """A trajectory the parser accepts but the bound engine cannot enclose is bad input *now*
+    (exit 2 before anything runs), not a failure half-way through a certify."""
+    out = []
+    for i, (text, e) in enumerate(zip(exprs, q_syms, strict=True)):
+        bad = sorted({type(f).__name__ for f in e.atoms(sp.Function) if not isinstance(f, ENGINE_FUNCTIONS)})
+        bad += sorted({str(p.exp) for p in e.atoms(sp.Pow)
+                       if not (p.exp.is_Integer or p.exp in (sp.Rational(1, 2), sp.Rational(-1, 2)))})
+        if bad:
+            out.append(InputError(f"trajectory.q_d[{i}]", "an expression built from + - * /, integer "
+                                  "powers, sqrt, sin, cos and exp (what the rigorous bound engine encloses)",
+                                  text, f"not supported: {', '.join(bad)}"))
+    return out
+
+
 def trajectory_problems(expressions, t_range, periodic: bool) -> list[InputError]:
     """Every problem of a trajectory (empty list if it is valid); used by the config layer to
     collect them with the other field errors.  See :class:`Trajectory` for the checks."""
@@ -543,6 +562,8 @@ class Trajectory:
             raise InputError("trajectory.periodic", "true or false", self.periodic)
         exprs = tuple(exprs)
         sym, problems = _trajectory_analysis(exprs, t0, t1, bool(self.periodic))
+        if not problems:
+            problems = _engine_problems(exprs, sym[0])
         if problems:
             if len(problems) == 1:
                 raise _fresh(problems[0])

@@ -151,11 +151,18 @@ def test_third_derivative_is_checked():
         Trajectory(("sin(20000*t)",), (0.0, 1.0))
     assert "d3q_d" in ei.value.hint
     Trajectory(("sin(2000*t)",), (0.0, 1.0))        # |d3q| = 8e9: accepted
-    # (t - 0.5)^2.5 is defined on [0.6, 1] and accepted; on [0.5, 1] the enclosure of the
-    # power at its base 0 is not finite: rejected at t = 0.5 (sound, if conservative)
-    Trajectory(("(t - 0.5)^2.5",), (0.6, 1.0))
+    # (t - 0.5)^2.5 on [0.5, 1]: the enclosure of the power at its base 0 is not finite: rejected
+    # at t = 0.5 (sound, if conservative); on [0.6, 1] it is finite but a non-integer power the
+    # bound engine does not enclose: rejected up front, naming what is not supported
     with pytest.raises(InputError, match="near t = 0.5"):
         Trajectory(("(t - 0.5)^2.5",), (0.5, 1.0))
+    with pytest.raises(InputError, match="not supported: 5/2"):
+        Trajectory(("(t - 0.5)^2.5",), (0.6, 1.0))
+    for text in ("tan(t)", "log(t + 2)", "atan(t)"):
+        with pytest.raises(InputError, match="not supported") as ei:
+            Trajectory((text,), (0.0, 1.0))
+        assert ei.value.field == "trajectory.q_d[0]"
+    Trajectory(("sqrt(t + 1)*exp(-t)*cos(t)",), (0.0, 1.0))     # supported end to end
 
 
 def test_abs_is_rejected_as_non_smooth():
@@ -206,8 +213,8 @@ def test_trajectory_symbols_without_range_checks():
     q, dq, ddq, d3 = trajectory_symbols(("log(t - 1)", "t^3"))
     t = sp.Symbol("t", real=True)
     assert q == (sp.log(t - 1), t ** 3) and d3 == (2 / (t - 1) ** 3, sp.Integer(6))
-    Trajectory(("log(t - 1)", "t^3"), (2.0, 3.0))            # valid on its own range
-    with pytest.raises(InputError):
-        Trajectory(("log(t - 1)", "t^3"))                     # but not on the default (0, 1)
+    Trajectory(("sqrt(t - 1)", "t^3"), (2.0, 3.0))           # valid on its own range
+    with pytest.raises(InputError, match="near t"):
+        Trajectory(("sqrt(t - 1)", "t^3"))                    # but not on the default (0, 1)
     with pytest.raises(InputError):
         trajectory_symbols(("t.__class__",))
