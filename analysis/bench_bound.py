@@ -24,6 +24,9 @@ from rctc import bound as B  # noqa: E402
 from rctc.problem import Problem  # noqa: E402
 
 
+N_SAMPLES = 2_000_000   # dense sampling, a lower bound (fixed count: deterministic)
+
+
 def _fmt(x, d=4):
     return f"{x:.{d}f}"
 
@@ -31,16 +34,18 @@ def _fmt(x, d=4):
 def main() -> int:
     p = Problem.paper()
     t0 = time.perf_counter()
-    res_cold = B.bound_mismatch(p, rel_gap=0.01, time_budget=10.0)
+    res_cold = B.bound_mismatch(p, rel_gap=0.01)
     t_cold = time.perf_counter() - t0
     t0 = time.perf_counter()
-    res = B.bound_mismatch(p, rel_gap=0.01, time_budget=10.0)
+    res = B.bound_mismatch(p, rel_gap=0.01)
     t_warm = time.perf_counter() - t0
     t0 = time.perf_counter()
     ver = B.verify_partition(p, res.partition)
     t_ver = time.perf_counter() - t0
     rng = np.random.default_rng(0)
-    samp, n_samp = B.sample_bound(p, time_budget=t_warm, rng=rng)
+    t0 = time.perf_counter()
+    samp, n_samp = B.sample_bound(p, n_samples=N_SAMPLES, rng=rng)
+    t_samp = time.perf_counter() - t0
     t0 = time.perf_counter()
     nat = B.natural_interval_bound(p)
     t_nat = time.perf_counter() - t0
@@ -49,16 +54,16 @@ def main() -> int:
     p2 = Problem(p.manipulator, p.box, p.trajectory, p.gains, p.disturbance_bound, [1e-3, 1e-3],
                  [1e-3, 1e-3], name="paper, |e0|,|de0| <= 1e-3")
     t0 = time.perf_counter()
-    res2 = B.bound_mismatch(p2, rel_gap=0.01, time_budget=10.0)
+    res2 = B.bound_mismatch(p2, rel_gap=0.01)
     t2 = time.perf_counter() - t0
 
     lines = [
         "## Mismatch bound `rho` (issue 4) — `python analysis/bench_bound.py`",
         "",
         f"Machine: {os.cpu_count()} cores, Python {platform.python_version()}, "
-        f"numpy {np.__version__}. Paper setup (`Problem.paper()`), target gap 1 %, budget 10 s.",
+        f"numpy {np.__version__}. Paper setup (`Problem.paper()`), target gap 1 %, default work budget (`rctc.budgets.DEFAULT_WORK_BUDGET` box evaluations per objective).",
         "",
-        "| joint | rigorous upper U_i (arb) | witness lower L_i | gap | dense sampling, same time | "
+        "| joint | rigorous upper U_i (arb) | witness lower L_i | gap | dense sampling (2e6 samples) | "
         "plain interval, no splitting |",
         "|---|---|---|---|---|---|",
     ]
@@ -73,7 +78,7 @@ def main() -> int:
         "",
         f"- Wall time: **{t_warm:.2f} s** (structure already generated), {t_cold:.2f} s cold "
         f"(includes {res_cold.stats['build_seconds']:.2f} s of one-off SymPy generation per structure). "
-        f"Dense sampling ran for the same {t_warm:.2f} s; plain interval took {t_nat:.3f} s.",
+        f"Dense sampling ({n_samp} samples) took {t_samp:.2f} s; plain interval took {t_nat:.3f} s.",
         f"- Sampling stays *below* L_i (it is a lower bound only) — max shortfall "
         f"{100 * np.max((res.k_required - samp) / res.k_required):.2f} % of U_i; plain interval "
         f"evaluation is {np.max(nat / res.k_required):.0f}x too large.",

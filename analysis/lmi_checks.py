@@ -19,6 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
+from rctc.budgets import DEFAULT_WORK_BUDGET
+
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
@@ -39,7 +41,7 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=str(ROOT / "reports" / "lmi-checks.md"))
     ap.add_argument("--json", default=None, help="also write the raw results as JSON")
     args = ap.parse_args(argv)
-    budget = 2.0 if args.quick else 5.0
+    budget = 20_000 if args.quick else DEFAULT_WORK_BUDGET   # box evaluations per objective
     t_all = time.perf_counter()
     P = Problem.paper()
     arm, box = P.manipulator, P.box
@@ -62,7 +64,7 @@ def main(argv=None) -> int:
 
     # 2. rho bound, decay, reaching time ----------------------------------------------------------
     t = time.perf_counter()
-    b = bound_mismatch(P, time_budget=budget)
+    b = bound_mismatch(P, work_budget=budget)
     t_b = time.perf_counter() - t
     U = np.asarray(b.k_required)
     dec_paper = decay_rates(P, rho_bound=b, inertia_true=ib, inertia_nominal=ib0)
@@ -112,19 +114,19 @@ def main(argv=None) -> int:
 
     # 4. robustness margin of the paper's gains, synthesis -----------------------------------------
     t = time.perf_counter()
-    marg = robustness_margin(P, lo=0.0, hi=1.0, tol=0.005 if not args.quick else 0.02, time_budget=budget)
+    marg = robustness_margin(P, lo=0.0, hi=1.0, tol=0.005 if not args.quick else 0.02, work_budget=budget)
     t_m = time.perf_counter() - t
     t = time.perf_counter()
-    syn = synthesize_gains(P, gammas=[5 / 3, 5.0], kvs=[3.0, 10.0], time_budget=budget)
+    syn = synthesize_gains(P, gammas=[5 / 3, 5.0], kvs=[3.0, 10.0], work_budget=budget)
     t_s = time.perf_counter() - t
     t = time.perf_counter()
     syn_r = synthesize_gains(P, gammas=[5 / 3], kvs=[3.0], reach_time=0.06, S0=S0_example,
-                             time_budget=budget)
+                             work_budget=budget)
     t_sr = time.perf_counter() - t
     marg_syn = None
     if syn.gains is not None:
         t = time.perf_counter()
-        marg_syn = robustness_margin(P.with_gains(syn.gains), lo=1.0, hi=1.5, tol=0.01, time_budget=budget)
+        marg_syn = robustness_margin(P.with_gains(syn.gains), lo=1.0, hi=1.5, tol=0.01, work_budget=budget)
         t_ms = time.perf_counter() - t
         out["margin_synthesised_gains"] = marg_syn.to_dict()
     out["margin_paper_gains"] = marg.to_dict()

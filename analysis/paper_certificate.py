@@ -22,7 +22,7 @@ OUT = Path(__file__).resolve().parent.parent / "reports" / "paper-certificate.md
 
 
 def _bound(problem, **kw):
-    return B.bound_mismatch(problem, rel_gap=kw.pop("rel_gap", 0.01), time_budget=10.0, **kw)
+    return B.bound_mismatch(problem, rel_gap=kw.pop("rel_gap", 0.01), **kw)
 
 
 def _level(p, rel):

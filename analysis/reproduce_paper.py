@@ -40,11 +40,8 @@ REPORTS = ROOT / "reports"
 
 
 def _k_star(problem):
-    try:
-        from rctc.bound import bound_mismatch
-    except ImportError:
-        return None
-    r = bound_mismatch(problem, time_budget=30.0)
+    from rctc.bound import bound_mismatch
+    r = bound_mismatch(problem)
     return {"status": r.status, "k_scalar_required": float(r.k_scalar_required),
             "k_required": np.asarray(r.k_required, float).tolist(),
             "inf_norm_lower": float(r.inf_norm.lower)}

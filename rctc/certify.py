@@ -659,10 +659,12 @@ def _step_simulation(problem, sim: dict, bound_res, inertia) -> tuple[dict, dict
         s_tol = default_s_tolerance(sim["dt"], k, mu_min) if mu_min else None
     else:
         s_tol = np.full(n, float(sim["s_tolerance"]))
-    t_final = float(sim["t_final"])
+    # simulate on the validated time range: from t_range[0] for simulation.t_final seconds
+    t_start = float(problem.trajectory.t_range[0])
+    t_final = t_start + float(sim["t_final"])
     cu = sim["control_update"]
     res = simulate(problem, None, th_all, t_final=t_final, dt=sim["dt"], disturbance=dist,
-                   e0=E0, de0=DE0, record=False, s_tol=s_tol, control_update=cu)
+                   e0=E0, de0=DE0, record=False, s_tol=s_tol, control_update=cu, t0=t_start)
     s_tol = np.asarray(res.s_tol, dtype=float)
     U = None if bound_res is None else np.asarray(bound_res.k_required, dtype=float)
     ok_run = np.asarray(res.status) == "ok"
@@ -694,10 +696,10 @@ def _step_simulation(problem, sim: dict, bound_res, inertia) -> tuple[dict, dict
                               "rho_over_upper": None if rho_ratio is None else rho_ratio[b]})
     # traces of the worst cases for the report (witnesses, or the first cases)
     n_tr = min(len(th_all), (n + 1) if bound_res is not None else 1)
-    rec_every = max(1, int(round(t_final / sim["dt"] / 400)))
+    rec_every = max(1, int(round(float(sim["t_final"]) / sim["dt"] / 400)))
     tr = simulate(problem, None, th_all[:n_tr], t_final=t_final, dt=sim["dt"], disturbance=dist,
                   e0=E0[:n_tr], de0=DE0[:n_tr], record=True, record_every=rec_every, s_tol=s_tol,
-                  control_update=cu)
+                  control_update=cu, t0=t_start)
     r6 = np.vectorize(lambda x: float(f"{x:.6g}"), otypes=[float])  # compact, deterministic
     traces = {"t": r6(tr.t), "labels": labels_all[:n_tr], "e": r6(np.swapaxes(tr.e, 0, 1)),
               "S": r6(np.swapaxes(tr.S, 0, 1)), "tau": r6(np.swapaxes(tr.tau, 0, 1)),
@@ -720,7 +722,7 @@ def _step_simulation(problem, sim: dict, bound_res, inertia) -> tuple[dict, dict
     minimal_k = _minimal_k(problem, bound_res, sim)
     kinds = sorted(set(lab.split(" ")[0] for lab in labels))
     section = _plain({
-        "settings": {"t_final": t_final, "dt": sim["dt"], "disturbance": dist_desc, "s_tol": s_tol,
+        "settings": {"t_final": float(sim["t_final"]), "dt": sim["dt"], "disturbance": dist_desc, "s_tol": s_tol,
                      "rho_tolerance": tol, "control_update": res.control_update},
         "summary": summary, "cases": cases, "traces": traces, "minimal_k": minimal_k,
         "case_kinds": kinds,

@@ -704,6 +704,12 @@ def _resolve_simulation(c: _Collector, raw: Any, traj: dict | None) -> dict | No
                 out[key] = x
     if out["t_final"] is None and traj is not None:
         out["t_final"] = float(traj["t_range"][1] - traj["t_range"][0])
+    if out["t_final"] is not None and traj is not None and not traj["periodic"]:
+        span = float(traj["t_range"][1] - traj["t_range"][0])
+        if out["t_final"] > span * (1 + 1e-12):
+            c.add("simulation.t_final", f"at most the length {span!r} s of trajectory.t_range "
+                  "(a non-periodic trajectory is validated on its t_range only)", out["t_final"])
+            return None
     if out["t_final"] is not None:
         if not out["dt"] < out["t_final"]:
             c.add("simulation.dt", f"a step smaller than simulation.t_final = {out['t_final']!r}",
