@@ -35,14 +35,21 @@ import time
 import numpy as np
 import pytest
 import sympy
+from _pin_reference import (
+    Desired,
+    PinChain,
+    RhoReference,
+    SineSum,
+    christoffel_from_crba,
+    nominal_from_config,
+    parameter_names,
+    two_link_point_mass,
+)
 
 import rctc.bound as rb
 from rctc.config import config_from_dict
 from rctc.errors import NumericalError
 from rctc.expr import T, parse_expression
-
-from _pin_reference import Desired, PinChain, RhoReference, SineSum, christoffel_from_crba, \
-    nominal_from_config, parameter_names, two_link_point_mass
 
 pytest.importorskip("pinocchio")
 
@@ -284,7 +291,7 @@ class _Checker:
         return np.where(self.rng.random(self.n) < 0.5, -w, w)
 
     def sample(self, n_points):
-        rng, n = self.rng, self.n
+        rng = self.rng
         nA = n_points * 2 // 5
         nB = n_points * 3 // 10
         nC = n_points - nA - nB
@@ -418,9 +425,9 @@ class _Checker:
             if np.any(self.E < Emin * (1 - 1e-12)) or np.any(self.dE < dEmin * (1 - 1e-12)):
                 problems.append(f"tube (E, dE) = ({self.E}, {self.dE}) smaller than the invariance "
                                 f"tube ({Emin}, {dEmin}) from mu = [{mu_min}, {mu_max}]")
-        elif np.any(e0 > 0) or np.any(de0 > 0):   # no inertia bounds: the tube is not invariant
-            if self.res.status == "certified" or tube.invariant:
-                problems.append("non-zero initial set, no inertia bounds, yet certified/invariant")
+        elif (np.any(e0 > 0) or np.any(de0 > 0)) and (self.res.status == "certified" or tube.invariant):
+            # no inertia bounds for a non-zero initial set: the tube cannot be invariant
+            problems.append("non-zero initial set, no inertia bounds, yet certified/invariant")
         return problems
 
 
@@ -604,7 +611,7 @@ def inject_int_gradient_bug(monkeypatch):
     import copy
 
     def int_outputs(prog):
-        ret = [nd for nd in ast.walk(ast.parse(prog.source)) if isinstance(nd, ast.Return)][0].value
+        ret = next(nd for nd in ast.walk(ast.parse(prog.source)) if isinstance(nd, ast.Return)).value
 
         def is_int(e):
             if isinstance(e, ast.UnaryOp) and isinstance(e.op, (ast.USub, ast.UAdd)):
