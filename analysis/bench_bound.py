@@ -21,7 +21,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
 from analysis._common import write_section  # noqa: E402
 from rctc import bound as B  # noqa: E402
-from rctc.problem import Problem  # noqa: E402
+from rctc.problem.core import Problem  # noqa: E402
 
 
 N_SAMPLES = 2_000_000   # dense sampling, a lower bound (fixed count: deterministic)

@@ -39,13 +39,13 @@ for p in (ROOT, ROOT / "analysis"):
 
 from _common import write_section  # noqa: E402
 
-from rctc.model import paper_arm, planar_arm  # noqa: E402
+from rctc.model.planar import paper_arm, planar_arm  # noqa: E402
 
 SECTION = "bench_dynamics"
 SCRIPT = "python analysis/bench_dynamics.py"
 
 _DERIVE_SNIPPET = (
-    "import json,time;c=time.process_time;w=time.perf_counter;c0,w0=c(),w();import rctc.model as m;"
+    "import json,time;c=time.process_time;w=time.perf_counter;c0,w0=c(),w();import rctc.model.planar as m;"
     "c1,w1=c(),w();sd=m.derive_dynamics({n});c2,w2=c(),w();a=m.planar_arm([1.0]*{n},[1.0]*{n});"
     "c3,w3=c(),w();print(json.dumps(dict(import_s=c1-c0,derive_s=c2-c1,compile_s=c3-c2,"
     "derive_wall_s=w2-w1,compile_wall_s=w3-w2)))"
@@ -204,7 +204,7 @@ def render(results: list, derive: dict, args) -> str:
     L += ["", "Derivation (`derive_dynamics(n)`, SymPy Euler–Lagrange + Christoffel + regressor) and "
           "compilation (`planar_arm(...)`: NumPy lambdify + CasADi Functions), each in a fresh "
           "interpreter (no warm cache); once per structure n, shared by every parameter set:", "",
-          "| n | import rctc.model, CPU [s] | derivation, CPU (wall) [s] | compilation, CPU (wall) [s] "
+          "| n | import rctc.model.planar, CPU [s] | derivation, CPU (wall) [s] | compilation, CPU (wall) [s] "
           "| command |", "|---|---|---|---|---|"]
     for n, d in derive.items():
         L.append(f"| {n} | {d['import_s']:.2f} | {d['derive_s']:.2f} ({d['derive_wall_s']:.2f}) | "

@@ -8,7 +8,7 @@ Writes the ``bench_simulate`` section of ``reports/benchmarks.md`` (``analysis/_
 write_section``) and prints it.  All in one run, paper arm (``Problem.paper()``), 2-link,
 parameter sets drawn uniformly from the +-15 % box (seeded), ``dt = 1e-3`` s:
 
-* ``rctc.simulate`` C kernel, robust law (sign, sampled and held), batched over ``--batch`` sets:
+* ``rctc.sim.closed_loop`` C kernel, robust law (sign, sampled and held), batched over ``--batch`` sets:
   the lane-vectorised kernel (default) and the scalar one, 1 and 2 OpenMP threads, with and
   without the per-sample ``rho`` evaluation; the CTC law with the control re-evaluated per stage;
 * the NumPy backend of the same algorithm (fused lambdified expressions, closed-form 2x2 solve);
@@ -41,9 +41,9 @@ for p in (ROOT, ROOT / "analysis"):
 
 from _common import write_section  # noqa: E402
 
-from rctc.controllers import ComputedTorque, RobustComputedTorque  # noqa: E402
-from rctc.problem import Problem  # noqa: E402
-from rctc.simulate import simulate, kernel_info  # noqa: E402
+from rctc.sim.controllers import ComputedTorque, RobustComputedTorque  # noqa: E402
+from rctc.problem.core import Problem  # noqa: E402
+from rctc.sim.closed_loop import simulate, kernel_info  # noqa: E402
 
 KP, KV, K = 5.0, 3.0, 15.0
 
@@ -131,8 +131,8 @@ def pinocchio_rk4(problem, theta, n_steps, dt):
 
 def smooth_problem():
     """The paper arm without Coulomb friction (smooth closed loop for CTC)."""
-    from rctc.model import planar_arm
-    from rctc.problem import Gains, ParameterBox, Trajectory
+    from rctc.model.planar import planar_arm
+    from rctc.problem.core import Gains, ParameterBox, Trajectory
 
     arm = planar_arm((10.0, 2.0), (1.1, 0.8), (1.1, 0.8), (0.0, 0.0), (10.0, 10.0), (0.0, 0.0))
     box = ParameterBox.relative(arm, 0.15, params=["m1", "m2", "l1", "l2", "v1", "v2"])

@@ -24,11 +24,11 @@ from rctc.budgets import DEFAULT_WORK_BUDGET
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from rctc.bound import bound_mismatch  # noqa: E402
-from rctc.lmi import decay_rates, inertia_bounds  # noqa: E402
-from rctc.problem import Problem  # noqa: E402
-from rctc.robust_linear import ctc_robust_analysis, ctc_stability_margin, nominal_error_dynamics  # noqa: E402
-from rctc.synthesis import robustness_margin, synthesize_gains  # noqa: E402
+from rctc.bound.engine import bound_mismatch  # noqa: E402
+from rctc.lmi.core import decay_rates, inertia_bounds  # noqa: E402
+from rctc.problem.core import Problem  # noqa: E402
+from rctc.lmi.robust_linear import ctc_robust_analysis, ctc_stability_margin, nominal_error_dynamics  # noqa: E402
+from rctc.lmi.synthesis import robustness_margin, synthesize_gains  # noqa: E402
 
 
 def fmt(x, p=6):
@@ -93,13 +93,13 @@ def main(argv=None) -> int:
             gains_at.append((sc, r_))
         rob_at = gains_at[-1][1]
     # sampled-hull check at +-15 % (not rigorous; shows whether the entrywise model can work at all)
-    from rctc.lmi import lyapunov_lmi
-    from rctc.robust_linear import MismatchPolytope, error_dynamics_matrices, sampled_mismatch_hull
+    from rctc.lmi.core import lyapunov_lmi
+    from rctc.lmi.robust_linear import MismatchPolytope, error_dynamics_matrices, sampled_mismatch_hull
     s_lo, s_hi = sampled_mismatch_hull(arm, box)
     samp_pol = MismatchPolytope(s_lo, s_hi, s_lo, s_hi, 0, 0.0)
     qs_samp = lyapunov_lmi(np.array([error_dynamics_matrices(5, 3, D)[0] for D in samp_pol.vertices()]))
     # LMIs on actual points of D at +-15 % (box vertices x 13 values of q2): necessary conditions
-    from rctc.robust_linear import bounded_real_lmi, sampled_mismatch_points
+    from rctc.lmi.robust_linear import bounded_real_lmi, sampled_mismatch_points
     pts = sampled_mismatch_points(arm, box)
     As_pts = np.array([error_dynamics_matrices(5, 3, D)[0] for D in pts])
     t = time.perf_counter()
@@ -252,7 +252,7 @@ def main(argv=None) -> int:
     w("## 4. Robustness margin of the paper's gains and synthesised gains")
     w("")
     w("Certificate: inertia bounds certified and k_i ≥ U_i = certified sup|ρ_i| over box × period × "
-      "invariant tube (rctc.bound). Margin = largest box (the ±15 % box scaled about nominal) for which "
+      "invariant tube (rctc.bound.engine). Margin = largest box (the ±15 % box scaled about nominal) for which "
       "(kp, kv, k) = (5, 3, 15) stay certified, by bisection:")
     w("")
     w(f"* **{marg.message}** ({t_m:.0f} s, {len(marg.evaluations)} bound evaluations).")

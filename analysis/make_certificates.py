@@ -52,7 +52,7 @@ def main() -> int:
         "Written by `python analysis/make_certificates.py`, which runs, for each config,",
         "`rctc certify <name> --out reports/certificates/<name> --quiet` and",
         "`rctc verify reports/certificates/<name>/certificate.json`.  Each directory holds",
-        "`certificate.json` (schema `rctc/schema/certificate.schema.json`), `report.html`",
+        "`certificate.json` (schema `rctc/certificate/schema/certificate.schema.json`), `report.html`",
         "(self-contained) and `report.md` with `plots/`.  Law: the corrected robust CTC",
         "(`- k sign(S)`, DESIGN.md); condition `k_i >= sup |rho_i|` per joint.",
         "",

@@ -16,7 +16,7 @@ from pathlib import Path
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
 from rctc import bound as B  # noqa: E402
-from rctc.problem import ParameterBox, Problem  # noqa: E402
+from rctc.problem.core import ParameterBox, Problem  # noqa: E402
 
 OUT = Path(__file__).resolve().parent.parent / "reports" / "paper-certificate.md"
 
@@ -124,7 +124,7 @@ def main() -> int:
         f"filter `ė = −γe + S` keep `(e, ė)` in the tube `|e_i| ≤ max(e0_i, s/γ)`, "
         f"`|ė_i| ≤ s + γE_i`; the bound is taken over a strictly inflated tube (here, with zero initial "
         f"error: `|e_i| ≤ {res.tube.e_max[0]:.3g}` rad, `|ė_i| ≤ {res.tube.de_max[0]:.3g}` rad/s), and the "
-        "first-exit-time argument (module docstring of `rctc/bound.py`) shows the state never leaves it "
+        "first-exit-time argument (module docstring of `rctc/bound/engine.py`) shows the state never leaves it "
         "**provided** `k_i ≥ U_i`. For `k = 15` this proviso fails, so nothing is certified: "
         f"`invariant = {res.tube.invariant}`.",
         "",

@@ -11,9 +11,9 @@ Writes ``reports/paper-reproduction.md``, ``reports/paper-reproduction.json`` an
 Sections of the report:
 
 1. the interpretations of the ambiguous setup, each with its eight IAE numbers next to the paper's,
-   and which comes closest (:func:`rctc.reproduce.reproduce_paper`);
+   and which comes closest (:func:`rctc.papers.ahmed_robust_ctc.reproduce.reproduce_paper`);
 2. the empirical minimal switching gain ``k_emp`` (bisection over the 256 box vertices with the
-   worst-case disturbance, :func:`rctc.simulate.minimal_k_empirical`) at several step sizes, the
+   worst-case disturbance, :func:`rctc.sim.minimal_k_empirical`) at several step sizes, the
    on-surface threshold ``k_manifold`` it converges to, and the certified ``k*`` of
    :func:`rctc.bound.bound_mismatch` (if that module is present): the conservatism ratio
    ``k*/k_emp``.
@@ -32,15 +32,15 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from rctc.problem import Problem  # noqa: E402
-from rctc.reproduce import PAPER_TABLES, plot_figures, reproduce_paper  # noqa: E402
-from rctc.simulate import minimal_k_empirical  # noqa: E402
+from rctc.problem.core import Problem  # noqa: E402
+from rctc.papers.ahmed_robust_ctc.reproduce import PAPER_TABLES, plot_figures, reproduce_paper  # noqa: E402
+from rctc.sim.closed_loop import minimal_k_empirical  # noqa: E402
 
 REPORTS = ROOT / "reports"
 
 
 def _k_star(problem):
-    from rctc.bound import bound_mismatch
+    from rctc.bound.engine import bound_mismatch
     r = bound_mismatch(problem)
     return {"status": r.status, "k_scalar_required": float(r.k_scalar_required),
             "k_required": np.asarray(r.k_required, float).tolist(),
@@ -55,8 +55,8 @@ def plot_rho_against_bound(problem, kstar, path):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from rctc.controllers import RobustComputedTorque
-    from rctc.simulate import Disturbance, simulate
+    from rctc.sim.controllers import RobustComputedTorque
+    from rctc.sim.closed_loop import Disturbance, simulate
 
     th = problem.box.full(problem.box.vertices())
     k = kstar["k_scalar_required"] if kstar else 440.0
@@ -132,8 +132,8 @@ def main(argv=None) -> int:
     L = ["# Reproduction of the paper's Tables 1-2 and Figures 1-2", "",
          "Written by `python analysis/reproduce_paper.py` "
          f"(dt = {args.dt:g} s; {time.perf_counter() - t_start:.0f} s on this machine). "
-         "Same numbers: `rctc reproduce --json FILE`.  Library: `rctc.reproduce.reproduce_paper`, "
-         "simulator `rctc.simulate.simulate` (RK4 in error coordinates, control sampled and held "
+         "Same numbers: `rctc reproduce --json FILE`.  Library: `rctc.papers.ahmed_robust_ctc.reproduce.reproduce_paper`, "
+         "simulator `rctc.sim.simulate` (RK4 in error coordinates, control sampled and held "
          "over each step, C kernel generated from the symbolic model).", "",
          "Controllers: **Proposed** = robust CTC, eqs. (11)-(13) with the corrected sign "
          "`-k sign(S)` (DESIGN.md), kp = 5, kv = 3, k = 15 unless stated; **CTC** = eq. (8), "
@@ -193,7 +193,7 @@ def main(argv=None) -> int:
           "worst-case disturbance tau_d,i = d_i sign(rho0_i) with d = 1 N m, one period "
           "(t in [0, 1] s), zero initial error; a gain passes when every run keeps "
           "|S_i| <= s_tol = dt * n * k / mu_min (the sampled-data chattering band; "
-          "`rctc.simulate.default_s_tolerance`).  k_manifold = max_t |rho_i(t)| on q = q_d plus d "
+          "`rctc.sim.default_s_tolerance`).  k_manifold = max_t |rho_i(t)| on q = q_d plus d "
           "(the Filippov equivalent control must stay inside [-k, k]); k_emp -> k_manifold as "
           "dt -> 0.", "",
           "| dt [s] | k_emp [N m] | largest failing k | k_manifold | max observed rho at k_emp | "
@@ -217,7 +217,7 @@ def main(argv=None) -> int:
               f"Conservatism: k*/k_manifold = {ks / kemp[0].k_manifold:.4f}; "
               + ", ".join(f"k*/k_emp(dt={r.dt:g}) = {ks / r.k_emp:.3f}" for r in kemp) + ".", ""]
     else:
-        L += ["rctc.bound is not available in this checkout: k* not computed.", ""]
+        L += ["rctc.bound.engine is not available in this checkout: k* not computed.", ""]
     L += [f"Along the closed-loop runs at k = k* (all vertices, worst-case disturbance) the largest "
           f"|rho| met is {rho_run[0]:.2f} / {rho_run[1]:.2f} N m (joints 1 / 2), below the "
           "certified per-joint bounds:", "", "![rho along the run](figures/rho-vs-bound.png)", ""]

@@ -5,7 +5,7 @@ Usage::
     python derivations/model_audit.py [--out reports/model-audit.md] [--json FILE]
 
 Every finding in the report is computed here with SymPy (exact trigonometric normal forms, see
-:func:`rctc.properties.trig_normal_form`); nothing in the findings is typed in.  The only typed-in
+:func:`rctc.model.properties.trig_normal_form`); nothing in the findings is typed in.  The only typed-in
 input is the transcription of eq. (37) in :func:`printed_model`.
 
 Steps
@@ -40,9 +40,9 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:  # allow `python derivations/model_audit.py` from a checkout
     sys.path.insert(0, str(ROOT))
 
-from rctc.model import derive_dynamics, paper_arm  # noqa: E402
-from rctc.paper import printed_eq37  # noqa: E402
-from rctc.properties import (prove_energy_balance, prove_gravity_gradient,  # noqa: E402
+from rctc.model.planar import derive_dynamics, paper_arm  # noqa: E402
+from rctc.papers.ahmed_robust_ctc.eq37 import printed_eq37  # noqa: E402
+from rctc.model.properties import (prove_energy_balance, prove_gravity_gradient,  # noqa: E402
                              prove_mass_matrix_spd, prove_regressor_identity, prove_skew_symmetry,
                              trig_normal_form)
 
@@ -54,7 +54,7 @@ COMMAND = "python derivations/model_audit.py"
 # The printed model (the only typed-in input)
 # ----------------------------------------------------------------------------------------------
 def printed_model(sd) -> dict:
-    """Eq. (37) of the paper, transcribed (:func:`rctc.paper.printed_eq37`), in the symbols of
+    """Eq. (37) of the paper, transcribed (:func:`rctc.papers.ahmed_robust_ctc.eq37.printed_eq37`), in the symbols of
     ``derive_dynamics(2)``.  ``Lc1, Lc2`` of the printed ``G`` are the symbols ``lc1, lc2``."""
     return printed_eq37(sd)
 
@@ -284,7 +284,7 @@ def render_markdown(audit: ModelAudit) -> str:
          "below is computed by SymPy from the transcription of eq. (37) in "
          "`derivations/model_audit.py:printed_model` and the Euler–Lagrange derivation "
          "`rctc.model.derive_dynamics(2)`; identities are decided exactly with the trigonometric "
-         "normal form of `rctc.properties.trig_normal_form`.", "",
+         "normal form of `rctc.model.properties.trig_normal_form`.", "",
          "Conventions (DESIGN.md): `q_i` relative joint angles, link angle `q1 + ... + qi` from the "
          "x-axis, gravity along -y; `lc_i` joint-to-COM distance, `I_i` inertia about the COM.", ""]
 

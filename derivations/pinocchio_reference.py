@@ -1,4 +1,4 @@
-"""The same planar chain built by hand in Pinocchio: an independent reference for rctc.model.
+"""The same planar chain built by hand in Pinocchio: an independent reference for rctc.model.planar.
 
 Not part of the rctc library (Pinocchio, PyPI package ``pin``, is only a test dependency); used by
 ``tests/test_model.py`` and ``analysis/bench_dynamics.py``.
@@ -8,7 +8,7 @@ Construction: joint ``i`` is a revolute joint about ``z`` (``JointModelRZ``) pla
 its centre of mass at ``(lc_i, 0, 0)`` and rotational inertia ``I_i`` about the ``z`` axis through
 the centre of mass.  The link frame ``x`` axis points along the link, so the absolute link angle is
 ``q_1 + ... + q_i`` from the world ``x`` axis, and gravity is ``(0, -g, 0)`` -- the conventions of
-``rctc.model``.  Pinocchio has no friction, so ``rnea``/``aba`` compare with ``F = 0``.
+``rctc.model.planar``.  Pinocchio has no friction, so ``rnea``/``aba`` compare with ``F = 0``.
 
 Pinocchio API used (4.x): ``pin.Model``, ``Model.addJoint(parent, JointModelRZ(), SE3, name)``,
 ``Model.appendBodyToJoint(joint_id, Inertia(mass, lever, I3), SE3.Identity())``, ``Model.gravity``,

@@ -4,7 +4,7 @@ Usage::
 
     python derivations/proof_audit.py [--out reports/proof-audit.md] [--json FILE] [--no-n3]
 
-Runs :func:`rctc.proof_audit.audit_proof` for the paper's two-link arm (n = 2) and for the 3-link
+Runs :func:`rctc.audit.audit_proof` for the paper's two-link arm (n = 2) and for the 3-link
 planar model (n = 3, to show the identities do not depend on n = 2) and renders the Markdown
 report.  The inertia bounds used for the convergence numbers are the certified ones of
 :func:`rctc.lmi.inertia_bounds` when that module is available (nominal ``M0`` for ``mu_min``, the
@@ -24,7 +24,7 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:  # allow `python derivations/proof_audit.py` from a checkout
     sys.path.insert(0, str(ROOT))
 
-from rctc.proof_audit import audit_proof, format_table, render_markdown  # noqa: E402
+from rctc.audit.proof import audit_proof, format_table, render_markdown  # noqa: E402
 
 DEFAULT_OUT = ROOT / "reports" / "proof-audit.md"
 
@@ -35,8 +35,8 @@ def paper_inertia_bounds() -> dict:
     Returns a dict with ``mu_min``, ``mu_max`` (floats or None) and ``source`` (str).
     """
     try:
-        from rctc.lmi import inertia_bounds
-        from rctc.problem import Problem
+        from rctc.lmi.core import inertia_bounds
+        from rctc.problem.core import Problem
 
         prob = Problem.paper()
         nom = inertia_bounds(prob.manipulator, prob.box, nominal_only=True)

@@ -6,7 +6,7 @@ try:
 except PackageNotFoundError:  # running from a source tree that was never installed
     __version__ = "0+unknown"
 
-from .errors import ConfigError, InputError, NumericalError, RctcError  # noqa: F401
-from .model import (  # noqa: F401
+from rctc.errors import ConfigError, InputError, NumericalError, RctcError  # noqa: F401
+from rctc.model.planar import (  # noqa: F401
     ChainDescription, Link, Manipulator, SymbolicDynamics, derive_dynamics, paper_arm, planar_arm,
 )

@@ -47,7 +47,7 @@ import math
 
 import sympy as sp
 
-from .errors import InputError
+from rctc.errors import InputError
 
 __all__ = ["T", "FUNCTIONS", "MAX_LENGTH", "MAX_DEPTH", "MAX_POWER", "MAX_BITS",
            "parse_expression", "enclose", "finite_on", "arb_interval", "UnsupportedExpression"]

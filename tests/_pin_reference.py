@@ -1,7 +1,7 @@
 """An evaluation of the complete mismatch ``rho`` that shares no code with rctc's evaluators.
 
-Used by ``tests/test_soundness_fuzz.py`` to check rctc's rigorous bounds (``rctc.bound``) against
-values computed by Pinocchio.  Nothing here imports ``rctc.model`` or ``rctc.bound``: the
+Used by ``tests/test_soundness_fuzz.py`` to check rctc's rigorous bounds (``rctc.bound.engine``) against
+values computed by Pinocchio.  Nothing here imports ``rctc.model.planar`` or ``rctc.bound.engine``: the
 dynamics come from Pinocchio (``crba``, ``computeCoriolisMatrix``, ``computeGeneralizedGravity``)
 on a planar chain built from the *raw config dict* (link masses, lengths, COMs, inertias,
 friction, gravity), and the desired trajectory is a sum of sines whose derivatives are written out

@@ -21,7 +21,7 @@ def bench():
 
 
 def test_bench_arm_small(bench):
-    from rctc.model import paper_arm
+    from rctc.model.planar import paper_arm
     for arm in (paper_arm(), bench.three_link_arm()):
         r = bench.bench_arm(arm, batch=300, single=20, repeat=1)
         assert r["max_abs_diff_vs_aba"] <= 1e-9            # issue 2 tolerance vs Pinocchio

@@ -1,4 +1,4 @@
-"""Tests of the certified mismatch bound (rctc.bound, issue 4).
+"""Tests of the certified mismatch bound (rctc.bound.engine, issue 4).
 
 References: the paper's setup (Section 5), the closed-form supremum of a one-link arm derived in
 ``test_one_link_closed_form``, and the definition of rho (paper eq. 26 plus tau_d, DESIGN.md).
@@ -11,10 +11,10 @@ import math
 import numpy as np
 import pytest
 
-from rctc import bound as B
+from rctc.bound import engine as B
 from rctc.errors import InputError
-from rctc.model import planar_arm
-from rctc.problem import Gains, ParameterBox, Problem, Trajectory
+from rctc.model.planar import planar_arm
+from rctc.problem.core import Gains, ParameterBox, Problem, Trajectory
 
 N_SAMPLES = 100_000
 REL_GAP = 0.01
@@ -384,7 +384,7 @@ def test_constant_gradients_are_not_structural_zeros():
 
 
 def test_false_cert_d1_is_not_certified():
-    from rctc.config import config_from_dict
+    from rctc.problem.config import config_from_dict
     prob = config_from_dict(FALSE_CERT_D1).problem
     res = B.bound_mismatch(prob, work_budget=20_000, inertia=D1_INERTIA)
     box = prob.box
@@ -484,7 +484,7 @@ def test_cli_removed_time_budget_and_time_limit(capsys):
 def test_budget_limited_partition_reverifies():
     """A run stopped by the work budget records a partition (with its arb refinements) from which
     verify_partition recomputes exactly the same rigorous U (the certificate's re-check)."""
-    from rctc.config import load_config
+    from rctc.problem.config import load_config
     prob = load_config("light-payload").problem
     res = B.bound_mismatch(prob, work_budget=300)
     assert any(o["budget_exhausted"] for o in res.stats["objectives"].values())
@@ -501,10 +501,10 @@ def test_uncertified_inertia_is_inconclusive_not_a_failure(paper, monkeypatch):
     the condition fails: inconclusive (exit 4), with the inertia problem named.  A witness above k
     on the (smaller, ratio-1) tube still proves failure, since every valid tube contains it."""
     import types
-    import rctc.lmi
+    import rctc.lmi.core
     fake = types.SimpleNamespace(status="inaccurate", message="fake solver failure", mu_min=None,
                                  mu_max=None)
-    monkeypatch.setattr(rctc.lmi, "inertia_bounds", lambda *a, **k: fake)
+    monkeypatch.setattr(rctc.lmi.core, "inertia_bounds", lambda *a, **k: fake)
     prob = Problem(paper.manipulator, paper.box, paper.trajectory, Gains(5.0, 3.0, 600.0),
                    paper.disturbance_bound, [1e-3, 0.0], [0.0, 2e-3])
     res = B.bound_mismatch(prob, work_budget=5000)

@@ -1,8 +1,8 @@
-"""The verdict of rctc.bound must not depend on the speed of the machine (issue 10, item 6).
+"""The verdict of rctc.bound.engine must not depend on the speed of the machine (issue 10, item 6).
 
 Every decision of the bound engine is taken on work-unit counts (box evaluations, a fixed IPOPT
 ``max_iter``); wall time is only an outer abort (``time_limit``) that raises NumericalError.  The
-tests replace the clock that ``rctc.bound`` sees by one that runs 10x faster or 10x slower than the
+tests replace the clock that ``rctc.bound.engine`` sees by one that runs 10x faster or 10x slower than the
 real one and require bit-identical results (everything but the ``*_seconds`` timing keys, which
 the certificate writer strips).  Reference for the paper's numbers: the committed bound of the
 paper setup (NOTES.md, "sup|rho_1| in [436.32, 437.98], sup|rho_2| in [80.20, 80.49]").
@@ -16,9 +16,9 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from rctc import bound as B
+from rctc.bound import engine as B
 from rctc.errors import NumericalError
-from rctc.problem import Problem
+from rctc.problem.core import Problem
 
 PAPER_U = np.array([437.98312332, 80.49294917])
 
@@ -54,7 +54,7 @@ def _run(monkeypatch, factor, problem, **kw):
 
 @pytest.fixture(scope="module")
 def light():
-    from rctc.config import load_config
+    from rctc.problem.config import load_config
     return load_config("light-payload").problem
 
 

@@ -2,7 +2,7 @@
 reports, CLI exit codes, and "a missing step is never a pass".
 
 References: the paper's setup (Ahmed, Mary, Jasim, Section 5) needs k_1* > 400 N m, so k = 15 is
-not certified (NOTES.md and rctc.bound); ``light-payload`` (rctc/examples) is certified by design.
+not certified (NOTES.md and rctc.bound.engine); ``light-payload`` (rctc/examples) is certified by design.
 """
 from __future__ import annotations
 
@@ -14,10 +14,12 @@ import jsonschema
 import numpy as np
 import pytest
 
-from rctc.certify import (Certificate, _digest, certificate_schema, certify, render_report,
+from rctc.errors import NumericalError
+
+from rctc.certificate.pipeline import (Certificate, _digest, certificate_schema, certify, render_report,
                           validate_schema, verify_certificate)
 from rctc.cli import main
-from rctc.config import config_from_dict, load_config, resolve_config_path
+from rctc.problem.config import config_from_dict, load_config, resolve_config_path
 
 SMALL = {"simulation": {"max_vertices": 8, "t_final": 1.0, "dt": 1e-3}}   # default work budget
 
@@ -102,7 +104,7 @@ def test_deterministic_except_timestamp(light):
 
 def test_source_date_epoch_pins_the_timestamp(light, monkeypatch):
     monkeypatch.setenv("SOURCE_DATE_EPOCH", "1700000000")
-    from rctc.certify import _timestamp
+    from rctc.certificate.pipeline import _timestamp
     assert _timestamp() == "2023-11-14T22:13:20+00:00"
 
 
@@ -237,7 +239,7 @@ def test_tampered_verdict_of_not_certified(paper):
 
 def test_config_hash_recomputed_still_caught(light):
     """Change the config and its hash consistently: the numbers no longer follow from it."""
-    from rctc.config import input_hash
+    from rctc.problem.config import input_hash
     d = light.to_dict()
     d["config"]["disturbance"]["bound"] = [0.0, 0.0]
     d["input_hash"] = input_hash(d["config"])
@@ -253,19 +255,16 @@ def test_config_hash_recomputed_still_caught(light):
 
 
 def test_missing_step_is_never_a_pass(monkeypatch):
-    """If rctc.bound is unavailable the bound step is 'not_run' and the verdict not certified."""
-    monkeypatch.setitem(sys.modules, "rctc.bound", None)
+    """A broken import of a pipeline stage is a numerical failure (exit 3), never a soft 'not
+    available' step and never a pass (issue 11: no ImportError fallbacks)."""
+    monkeypatch.setitem(sys.modules, "rctc.bound.engine", None)
     calls = []
-    c = certify(load_config("light-payload"), settings={"simulation": {"enabled": False}},
+    with pytest.raises(NumericalError, match="bound step failed"):
+        certify(load_config("light-payload"), settings={"simulation": {"enabled": False}},
                 progress=lambda *a: calls.append(a))
-    assert c.data["steps"]["bound"]["status"] == "not_run"
-    assert c.verdict == "not_certified"
-    assert validate_schema(c.data) == []
-    # the progress callback sees every step start and end
-    assert [a[0] for a in calls if a[3] == "start"] == ["model_audit", "inertia", "bound", "simulation"]
-    assert ("bound", 3, 4, "not_run") in calls
-    res = verify_certificate(c.to_dict())
-    assert res.valid, res.message            # a truthful "not certified" certificate is valid
+    # the progress callback saw the steps before it start and end, and the bound step error
+    assert [a[0] for a in calls if a[3] == "start"] == ["model_audit", "inertia", "bound"]
+    assert ("bound", 3, 4, "error") in calls
 
 
 def test_verify_malformed_documents(tmp_path, capsys):
@@ -329,8 +328,8 @@ def test_cli_not_certified_exit_1(tmp_path, capsys):
 
 def test_progress_only_on_a_tty(monkeypatch, tmp_path, capsys):
     """Progress lines go to stderr on a terminal, and never with --quiet."""
-    import rctc.certify as C
-    # fast: the bound step is not run (as when rctc.bound is missing; the CLI imports rctc.bound)
+    import rctc.certificate.pipeline as C
+    # fast: the bound step is not run (as when rctc.bound.engine is missing; the CLI imports rctc.bound.engine)
     monkeypatch.setattr(C, "_step_bound", lambda *a: (C._step("not_run", C._bound_message({})), None))
     cfg = tmp_path / "p.toml"
     cfg.write_text(resolve_config_path("light-payload").read_text()
@@ -346,9 +345,11 @@ def test_progress_only_on_a_tty(monkeypatch, tmp_path, capsys):
 
 def test_certify_accepts_a_problem(monkeypatch):
     """certify(Problem) resolves the problem into the certificate's config (default settings)."""
-    from rctc.config import problem_to_dict
-    from rctc.problem import Problem
-    monkeypatch.setitem(sys.modules, "rctc.bound", None)       # fast; the bound is tested above
+    from rctc.problem.config import problem_to_dict
+    from rctc.problem.core import Problem
+    from rctc.certificate import pipeline as C
+    # fast: the bound is tested above; a step that did not run can never give "certified"
+    monkeypatch.setattr(C, "_step_bound", lambda *a: (C._step("not_run", C._bound_message({})), None))
     c = certify(Problem.paper(), settings={"simulation": {"enabled": False}})
     ref = problem_to_dict(Problem.paper(), simulation={"enabled": False})
     assert c.data["config"] == ref
@@ -378,10 +379,10 @@ def test_three_link_certify_and_verify(tmp_path):
 
 
 def test_independent_inertia_reproof_is_sound_and_tight():
-    """The verifier's own inertia re-proof: proves rctc.lmi's bounds for the paper box, refuses a
+    """The verifier's own inertia re-proof: proves rctc.lmi.core's bounds for the paper box, refuses a
     bound 0.1 % above an attained eigenvalue, and dense sampling never goes below a proved bound."""
-    from rctc import _independent as ind
-    from rctc.lmi import inertia_bounds
+    from rctc.certificate import independent as ind
+    from rctc.lmi.core import inertia_bounds
     cfg = load_config("paper")
     p = cfg.problem
     r = inertia_bounds(p.manipulator, p.box)
@@ -404,11 +405,11 @@ def test_wrong_generator_model_is_caught_by_the_independent_recheck(monkeypatch)
     """Issue 10: a deliberately wrong model in the generator (the bound engine sees the viscous
     coefficients halved, so its rho and U are too small) gives a self-consistent certificate that
     rctc.bound.verify_partition -- which shares the generator's model -- re-confirms; the verifier's
-    own model (rctc._independent.partition_upper_bounds on the recorded partition) refuses it."""
+    own model (rctc.certificate.independent.partition_upper_bounds on the recorded partition) refuses it."""
     import dataclasses
 
-    import rctc.bound as B
-    import rctc.model as Mdl
+    import rctc.bound.engine as B
+    import rctc.model.planar as Mdl
     real = Mdl.derive_dynamics
 
     def wrong(n):

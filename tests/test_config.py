@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 
 from rctc.cli import main
-from rctc.config import (config_from_dict, example_names, input_hash, load_config, paper_config,
+from rctc.problem.config import (config_from_dict, example_names, input_hash, load_config, paper_config,
                          problem_from_dict, problem_to_dict)
 from rctc.errors import ConfigError, InputError
-from rctc.problem import Problem
+from rctc.problem.core import Problem
 
 from _tomlw import dumps
 
@@ -386,7 +386,7 @@ def test_trajectory_problems_are_collected_with_the_others():
 
 
 def test_set_override_applies_before_validation():
-    from rctc.config import apply_overrides
+    from rctc.problem.config import apply_overrides
     raw = copy.deepcopy(BASE)
     new = apply_overrides(raw, ["gains.k=[40.0, 15.0]", "simulation.dt=5e-4", 'model.name="x"'])
     assert raw["gains"]["k"] == 15.0                       # the input is not modified

@@ -161,15 +161,15 @@ def test_non_string_is_rejected():
 # ----------------------------------------------------------------------------------------------
 #: (file, enclosing function) -> why this call is safe.  A new call anywhere fails the test.
 ALLOWED_DYNAMIC_CALLS = {
-    ("rctc/_interval.py", "Program.__init__", "sympify"):
+    ("rctc/model/program.py", "Program.__init__", "sympify"):
         "converts the outputs handed in by rctc's own code (SymPy expressions and Python int 0 "
         "from the bound engine), never text from a file",
-    ("rctc/_interval.py", "Program.function", "exec"):
+    ("rctc/model/program.py", "Program.function", "exec"):
         "executes the code object compiled from the straight-line program this class generated "
         "itself from SymPy trees (_print emits only arithmetic and hook calls)",
-    ("rctc/proof_audit.py", "ProofWorkspace.reduce", "sympify"):
+    ("rctc/audit/proof.py", "ProofWorkspace.reduce", "sympify"):
         "converts SymPy expressions/matrices built by the proof audit itself (no text input)",
-    ("rctc/properties.py", "trig_normal_form", "sympify"):
+    ("rctc/model/properties.py", "trig_normal_form", "sympify"):
         "an API helper called by rctc with SymPy expressions of the model (no config/certificate "
         "text reaches it)",
 }
@@ -215,7 +215,7 @@ def _dynamic_calls(root=None):
 def test_no_eval_exec_sympify_of_data_in_the_package():
     found = _dynamic_calls()
     new = [c for c in found if c[:3] not in ALLOWED_DYNAMIC_CALLS
-           and not (c[0] == "rctc/_interval.py" and c[1] == "Program.__init__" and c[2] == "compile")]
+           and not (c[0] == "rctc/model/program.py" and c[1] == "Program.__init__" and c[2] == "compile")]
     assert new == [], ("new eval/exec/sympify/parse_expr/sp.S/compile call(s): use "
                        f"rctc.expr.parse_expression for text, or justify here: {new}")
 

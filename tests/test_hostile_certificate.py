@@ -17,9 +17,9 @@ from pathlib import Path
 
 import pytest
 
-from rctc.certify import _digest, certify, render_report, report_checks, verify_certificate
+from rctc.certificate.pipeline import _digest, certify, render_report, report_checks, verify_certificate
 from rctc.cli import main
-from rctc.config import config_from_dict, input_hash, load_config
+from rctc.problem.config import config_from_dict, input_hash, load_config
 
 INJ = "__import__('os').system('touch pwned')"
 

@@ -1,4 +1,4 @@
-"""Tests of the verifier's independent code path (rctc._independent, rctc._independent_rho).
+"""Tests of the verifier's independent code path (rctc.certificate.independent, rctc.certificate.independent_rho).
 
 References used:
 * the generator's recorded upper bounds U_i (rctc.bound.bound_mismatch) on the paper setup and the
@@ -23,8 +23,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rctc import _independent as ind
-from rctc._independent_rho import partition_upper_bounds
+from rctc.certificate import independent as ind
+from rctc.certificate.independent_rho import partition_upper_bounds
 from rctc.errors import InputError
 
 TINY = 1e-9          # relative: outward rounding differences between two rigorous evaluators
@@ -32,20 +32,20 @@ REFINED = 1e-3       # relative: refined independent bound vs the recorded U (is
 
 
 def _bound(cfg, **kw):
-    from rctc.bound import bound_mismatch
+    from rctc.bound.engine import bound_mismatch
     return bound_mismatch(cfg.problem, **kw)
 
 
 @pytest.fixture(scope="module")
 def paper_run():
-    from rctc.config import paper_config
+    from rctc.problem.config import paper_config
     cfg = paper_config()
     return cfg.resolved, _bound(cfg)
 
 
 @pytest.fixture(scope="module")
 def light_run():
-    from rctc.config import load_config
+    from rctc.problem.config import load_config
     cfg = load_config("light-payload")
     return cfg.resolved, _bound(cfg)
 
@@ -68,8 +68,8 @@ def test_recorded_partition_is_confirmed_independently(run, request):
 
 
 def test_independent_module_imports_no_generator_code():
-    """The re-check may not use rctc.model, rctc.bound, rctc._interval or rctc.problem."""
-    import rctc._independent_rho as mod
+    """The re-check may not use rctc.model.planar, rctc.bound.engine, rctc.model.program or rctc.problem.core."""
+    import rctc.certificate.independent_rho as mod
     forbidden = {"model", "bound", "_interval", "problem"}
     for path in (Path(mod.__file__), Path(ind.__file__)):
         tree = ast.parse(path.read_text())
@@ -88,7 +88,7 @@ def test_independent_module_imports_no_generator_code():
 _WRONG_MODEL = r"""
 import dataclasses, functools, json, sys
 import sympy as sp
-import rctc.model as model
+import rctc.model.planar as model
 orig = model.derive_dynamics
 
 @functools.lru_cache(maxsize=None)
@@ -99,15 +99,15 @@ def wrong(n):
 
 model.derive_dynamics = wrong
 model._compiled.cache_clear()
-import rctc.bound as bound
+import rctc.bound.engine as bound
 bound._build.cache_clear()
 bound._nlp.cache_clear()
-from rctc.config import paper_config
-from rctc._independent_rho import partition_upper_bounds
+from rctc.problem.config import paper_config
+from rctc.certificate.independent_rho import partition_upper_bounds
 cfg = paper_config()
 res = bound.bound_mismatch(cfg.problem)
 U = [j.upper for j in res.per_joint]
-# evaluated in the patched process: the verifier must not be affected by rctc.model
+# evaluated in the patched process: the verifier must not be affected by rctc.model.planar
 mine = partition_upper_bounds(cfg.resolved, res.partition, refine_to=[u * 1.001 for u in U])
 json.dump({"U": U, "mine": mine["per_joint"], "config": cfg.resolved, "partition": res.partition},
           sys.stdout)
@@ -115,7 +115,7 @@ json.dump({"U": U, "mine": mine["per_joint"], "config": cfg.resolved, "partition
 
 
 def test_wrong_model_in_the_generator_is_caught(paper_run):
-    """m2's inertia contribution scaled by 0.8 in rctc.model: the generator confirms itself
+    """m2's inertia contribution scaled by 0.8 in rctc.model.planar: the generator confirms itself
     (its own witnesses come from the same wrong model) and records a smaller U; the independent
     re-check does not confirm it and reproduces the correct run's U instead."""
     out = subprocess.run([sys.executable, "-c", _WRONG_MODEL], capture_output=True, text=True,
@@ -159,7 +159,7 @@ def test_issue10_item1_config_bound_covers_the_counterexample():
     """Issue 10 item 1: |rho_2| = 14.839 (+1 disturbance) at a point of box x tube; the
     independent bound of the generator's partition is >= that value (computed here by the
     verifier's own float evaluator rho_at)."""
-    from rctc.config import config_from_dict
+    from rctc.problem.config import config_from_dict
     cfg = config_from_dict(dict(_ISSUE10_ITEM1))
     res = _bound(cfg, work_budget=20_000)
     config = cfg.resolved
@@ -184,7 +184,7 @@ def _point_values(config, partition, a, b, rng, N=200):
     import sympy as sp
 
     from rctc.expr import T
-    from rctc._independent_rho import _prepare
+    from rctc.certificate.independent_rho import _prepare
     st, _, _, _, _, _ = _prepare(config, partition)
     n = st.n
     unc = config["uncertainty"]["absolute"]
@@ -203,7 +203,7 @@ def _point_values(config, partition, a, b, rng, N=200):
 
 
 def _box_bounds(config, partition, a, b):
-    from rctc._independent_rho import _Evaluator, _prepare
+    from rctc.certificate.independent_rho import _Evaluator, _prepare
     st, nums, _, _, _, _ = _prepare(config, partition)
     return np.array([float(_Evaluator(st, nums, i).bound(a, b)[0].upper()) for i in range(st.n)])
 
@@ -252,7 +252,7 @@ def test_arb_printer_keeps_constants_exact():
     import sympy as sp
     from flint import arb
 
-    from rctc._independent_rho import _lambdify_arb
+    from rctc.certificate.independent_rho import _lambdify_arb
     x = sp.Symbol("x", real=True)
     f = _lambdify_arb([x], [sp.Rational(1, 3) * x, sp.pi * x, sp.Float("0.1") * x, x ** 2])
     third, pi_, tenth, sq = f(arb(3))
@@ -296,7 +296,7 @@ def test_malformed_or_short_partitions_are_rejected_or_sound(light_run):
 # ---------------------------------------------------------------------------------------------
 # inertia re-proof (issue 10 items 2 and 6)
 def _degenerate_m2_config(m2):
-    from rctc.config import config_from_dict
+    from rctc.problem.config import config_from_dict
     return config_from_dict({
         "name": "degenerate-m2", "model": {"builtin": "paper_arm"},
         "uncertainty": {"params": ["m1"], "default_relative": 0.05, "absolute": {"m2": list(m2)}},

@@ -1,7 +1,7 @@
 """Property tests (hypothesis) of the enclosures behind the rigorous bound (issue 10).
 
 1. For random expressions built from ``+ - * /``, integer powers, ``sin``, ``cos``, ``exp``,
-   ``sqrt`` and rational/float/pi constants, compiled once by :func:`rctc._interval.compile_program`,
+   ``sqrt`` and rational/float/pi constants, compiled once by :func:`rctc.model.program.compile_program`,
    every enclosure over a random box produced by the back ends ``IV`` and ``BALL`` (float search
    arithmetic, not outward rounded: a relative slack of 1e-9 is allowed) and ``ARB`` (outward
    rounded) contains the FLOAT value at random points of the box; for ``ARB`` the box ball must
@@ -24,10 +24,10 @@ import sympy as sp
 from hypothesis import HealthCheck, Phase, assume, given, settings
 from hypothesis import strategies as st
 
-from rctc import bound as B
-from rctc._interval import ARB, BALL, FLOAT, IV, Ball, Iv, UnsupportedExpression, arb_interval, \
+from rctc.bound import engine as B
+from rctc.model.program import ARB, BALL, FLOAT, IV, Ball, Iv, UnsupportedExpression, arb_interval, \
     compile_program
-from rctc.problem import Gains, Problem
+from rctc.problem.core import Gains, Problem
 
 X = sp.symbols("x0:3", real=True)
 
@@ -123,7 +123,7 @@ def _setup(which):
         mu = (0.4775, 30.15)
     else:
         # issue 10's "false-cert-d1": light distal link, off-centre Coulomb range, wide tube
-        from rctc.config import config_from_dict
+        from rctc.problem.config import config_from_dict
         from test_bound import D1_INERTIA, FALSE_CERT_D1
         prob, mu = config_from_dict(FALSE_CERT_D1).problem, D1_INERTIA
     mdl = B._build(B._structure_key(prob))

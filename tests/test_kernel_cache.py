@@ -22,11 +22,11 @@ import warnings
 import numpy as np
 import pytest
 
-import rctc.simulate as sim
-from rctc.controllers import RobustComputedTorque
+import rctc.sim.closed_loop as sim
+from rctc.sim.controllers import RobustComputedTorque
 from rctc.errors import NumericalError
-from rctc.problem import Problem
-from rctc.simulate import (
+from rctc.problem.core import Problem
+from rctc.sim.closed_loop import (
     DynamicsExpressions, KernelCacheWarning, KernelUnavailableWarning, kernel_cache_name,
     kernel_info, simulate,
 )
@@ -242,7 +242,7 @@ def test_explicit_numpy_backend_does_not_warn(fresh, paper, monkeypatch):
 def test_concurrent_first_builds_agree(fresh, tmp_path):
     """Two processes building the same kernel into an empty cache at the same time: both load a
     verified kernel without any cache warning, and the file left behind matches its record."""
-    code = ("import warnings, rctc.simulate as s; from rctc.problem import Problem; "
+    code = ("import warnings, rctc.sim.closed_loop as s; from rctc.problem.core import Problem; "
             "warnings.simplefilter('error', s.KernelCacheWarning); "
             "i = s.kernel_info(Problem.paper()); assert i['backend'] == 'c', i; print(i['sha256'])")
     env = dict(os.environ, RCTC_KERNEL_CACHE=str(fresh))
@@ -270,7 +270,7 @@ def test_cache_dir_rechecked_at_every_use(fresh):
 def test_fallback_warning_is_one_line_on_stderr_once_per_process(fresh, tmp_path):
     """A fresh interpreter without any compiler on PATH: two simulations print exactly one line
     on stderr (the KernelUnavailableWarning), and both ran on the NumPy backend."""
-    code = ("import rctc.simulate as s; from rctc.problem import Problem; p = Problem.paper(); "
+    code = ("import rctc.sim.closed_loop as s; from rctc.problem.core import Problem; p = Problem.paper(); "
             "print(s.simulate(p, None, None, t_final=0.01, dt=1e-3).backend); "
             "print(s.simulate(p, None, None, t_final=0.01, dt=1e-3).backend)")
     env = {k: v for k, v in os.environ.items() if k not in ("CC", "PYTHONWARNINGS")}

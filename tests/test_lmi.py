@@ -1,4 +1,4 @@
-"""Tests of rctc.lmi: certified inertia bounds and re-verified LMIs.
+"""Tests of rctc.lmi.core: certified inertia bounds and re-verified LMIs.
 
 References used as golden values:
 * equal-mass, equal-length point-mass 2-link arm (m1 = m2 = m, l1 = l2 = lc1 = lc2 = l):
@@ -17,9 +17,9 @@ import math
 import numpy as np
 import pytest
 
-from rctc.lmi import certify_psd, inertia_bounds, lyapunov_lmi, solve_vertex_eigen_sdp
-from rctc.model import planar_arm
-from rctc.problem import ParameterBox, Problem
+from rctc.lmi.core import certify_psd, inertia_bounds, lyapunov_lmi, solve_vertex_eigen_sdp
+from rctc.model.planar import planar_arm
+from rctc.problem.core import ParameterBox, Problem
 
 RTOL_CLOSED_FORM = 1e-8      # certified bound vs exact closed form (safety margin is 1e-9 relative)
 TIGHT = 0.01                 # issue 5: certified bounds tight to dense sampling within 1 %
@@ -170,11 +170,11 @@ def test_certify_psd_and_vertex_sdp():
 
 
 # ---------------------------------------------------------------------------------------------
-# robust linear analysis (rctc.robust_linear)
+# robust linear analysis (rctc.lmi.robust_linear)
 def test_nominal_error_dynamics_closed_form():
     """dde + kv de + kp e = w: poles (-kv +- sqrt(kv^2 - 4 kp))/2, wn = sqrt(kp), zeta = kv/(2 sqrt kp),
     H-inf norm 1/(kv sqrt(kp - kv^2/4)) for kp > kv^2/2 (peak of 1/|kp - w^2 + j kv w|)."""
-    from rctc.robust_linear import nominal_error_dynamics
+    from rctc.lmi.robust_linear import nominal_error_dynamics
     res = nominal_error_dynamics(5.0, 3.0)
     assert res.status == "stable"
     np.testing.assert_allclose(np.sort_complex(res.poles)[[0, -1]],
@@ -188,7 +188,7 @@ def test_nominal_error_dynamics_closed_form():
 
 
 def test_ctc_robust_analysis_small_box_certified_and_P_checked(paper):
-    from rctc.robust_linear import ctc_robust_analysis, error_dynamics_matrices
+    from rctc.lmi.robust_linear import ctc_robust_analysis, error_dynamics_matrices
     prob = paper.with_box(paper.box.scaled(0.25))                   # +-3.75 %
     res = ctc_robust_analysis(prob)
     pol = res.polytope
@@ -202,7 +202,7 @@ def test_ctc_robust_analysis_small_box_certified_and_P_checked(paper):
 
 
 # ---------------------------------------------------------------------------------------------
-# margins and synthesis (rctc.synthesis) with a closed-form stand-in for the rho bound
+# margins and synthesis (rctc.lmi.synthesis) with a closed-form stand-in for the rho bound
 class _AffineBound:
     """Stand-in for rctc.bound.bound_mismatch: U_i(s) = d + a_i s, s = box scale relative to +-15 %.
 
@@ -225,7 +225,7 @@ class _AffineBound:
 
 
 def test_robustness_margin_bisection_matches_closed_form(paper):
-    from rctc.synthesis import robustness_margin
+    from rctc.lmi.synthesis import robustness_margin
     fb = _AffineBound()
     res = robustness_margin(paper, lo=0.0, hi=1.0, tol=1e-3, bound_fn=fb)
     s_star = min((15.0 - fb.d) / fb.a)                      # = 14/29.3
@@ -237,7 +237,7 @@ def test_robustness_margin_bisection_matches_closed_form(paper):
 
 
 def test_synthesis_minimises_sum_k_and_meets_reaching_time(paper):
-    from rctc.synthesis import synthesize_gains
+    from rctc.lmi.synthesis import synthesize_gains
     fb = _AffineBound()
     res = synthesize_gains(paper, bound_fn=fb, k_margin=0.01)
     U = fb.d + fb.a * 1.0
@@ -253,7 +253,7 @@ def test_synthesis_minimises_sum_k_and_meets_reaching_time(paper):
 def test_decay_rates_and_reaching_time(paper):
     """rate_V = 2 kv mu_min(M0)/mu_max(M) (corrected eq. 33-34); the reaching time solves
     dW/dt = -a W - b, W(0) = sqrt(mu_max/2) S0 (compared with explicit Euler integration)."""
-    from rctc.lmi import decay_rates, reaching_time_bound
+    from rctc.lmi.core import decay_rates, reaching_time_bound
     U = np.array([100.0, 20.0])
     d_bad = decay_rates(paper, rho_bound=U)                      # k = 15 < U: no guarantee
     assert d_bad.status == "not_certified" and np.all(d_bad.eta < 0)
@@ -277,7 +277,7 @@ def test_decay_rates_and_reaching_time(paper):
 # ---------------------------------------------------------------------------------------------
 # trig enclosures used by the joint-angle branching (n >= 3) and by circles carrying cos and sin
 def test_cos_range_encloses_dense_samples():
-    from rctc.lmi import _cos_range_arb, _cos_range_float
+    from rctc.lmi.core import _cos_range_arb, _cos_range_float
     rng = np.random.default_rng(7)
     a = rng.uniform(-7, 7, 200)
     b = a + rng.uniform(0, 4, 200)
@@ -293,7 +293,7 @@ def test_cos_range_encloses_dense_samples():
 
 def test_arc_polygon_contains_the_arc():
     """Every point of the arc lies in the convex polygon (float and Arb vertices agree)."""
-    from rctc.lmi import _circle_points_arb, _circle_points_float
+    from rctc.lmi.core import _circle_points_arb, _circle_points_float
     rng = np.random.default_rng(8)
     for w in (0.3, 1.5, 3.0, 7.0):
         a0 = rng.uniform(-3, 3)
@@ -319,8 +319,8 @@ def test_arc_polygon_contains_the_arc():
 def test_margin_and_synthesis_with_bound_mismatch(paper):
     """Reference: the paper's k = 15 against sup|rho| ~ 1 + 29 s (joint 1) for box scale s
     (reports/lmi-checks.md): the margin lies in (0, 0.1); the synthesised k is re-certified."""
-    from rctc.bound import bound_mismatch
-    from rctc.synthesis import robustness_margin, synthesize_gains
+    from rctc.bound.engine import bound_mismatch
+    from rctc.lmi.synthesis import robustness_margin, synthesize_gains
     m = robustness_margin(paper, lo=0.0, hi=0.1, tol=0.01, work_budget=50_000)
     assert m.status == "certified" and 0 < m.certified_scale < m.failed_scale <= 0.1
     ok = [e for e in m.evaluations if e["certified"]]
@@ -337,7 +337,7 @@ def test_run_lmi_cli_hook(tmp_path, capsys):
     import argparse
     import json
 
-    from rctc.lmi import add_lmi_arguments, run_lmi
+    from rctc.lmi.core import add_lmi_arguments, run_lmi
     p = argparse.ArgumentParser()
     add_lmi_arguments(p)
     out = tmp_path / "lmi.json"
@@ -364,7 +364,7 @@ def _paper_point_mass_lambda_max_q2_0(m1, m2, l1=1.1, l2=0.8):
 
 
 def _paper_with_m2(m2_range):
-    from rctc.config import config_from_dict
+    from rctc.problem.config import config_from_dict
     d = {"name": "degenerate-m2", "model": {"builtin": "paper_arm"},
          "uncertainty": {"params": ["m1"], "default_relative": 0.05,
                          "absolute": {"m2": list(m2_range)}},
@@ -400,7 +400,7 @@ def test_inertia_bounds_has_no_wall_clock_budget():
 def test_basis_values_match_numpy_trig(paper):
     """The trig basis is evaluated from the exact integer forms of its arguments (no eval):
     cos(q2) at random q equals numpy's."""
-    from rctc.lmi import _basis_values, _inertia_structure
+    from rctc.lmi.core import _basis_values, _inertia_structure
     st = _inertia_structure(paper.manipulator)
     q = np.random.default_rng(3).uniform(-np.pi, np.pi, (50, 2))
     B = _basis_values(st, q)
@@ -418,8 +418,8 @@ def test_inconclusive_bound_is_not_counted_as_certified(paper):
     failure: the margin does not count it, synthesis and decay report "inconclusive"."""
     from types import SimpleNamespace
 
-    from rctc.lmi import decay_rates
-    from rctc.synthesis import robustness_margin, synthesize_gains
+    from rctc.lmi.core import decay_rates
+    from rctc.lmi.synthesis import robustness_margin, synthesize_gains
 
     def undecided(problem):
         return SimpleNamespace(status="inconclusive", k_required=np.array([20.0, 20.0]),

@@ -1,4 +1,4 @@
-"""Tests of rctc.model: exact symbolic identities, closed forms, Pinocchio cross-check, CasADi
+"""Tests of rctc.model.planar: exact symbolic identities, closed forms, Pinocchio cross-check, CasADi
 agreement, batching and input validation.
 
 References used below:
@@ -24,9 +24,9 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from rctc.errors import InputError  # noqa: E402
-from rctc.model import (ChainDescription, Link, Manipulator, derive_dynamics,  # noqa: E402
+from rctc.model.planar import (ChainDescription, Link, Manipulator, derive_dynamics,  # noqa: E402
                         paper_arm, parameter_names, planar_arm)
-from rctc.properties import trig_is_zero  # noqa: E402
+from rctc.model.properties import trig_is_zero  # noqa: E402
 
 PIN_ATOL = 1e-9       # issue 2: max abs difference vs Pinocchio
 CASADI_ATOL = 1e-12   # issue 2: NumPy vs CasADi

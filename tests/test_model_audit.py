@@ -37,7 +37,7 @@ def test_printed_inertia_and_gravity_match(audit):
 
 
 def test_printed_coriolis_entries_do_not_match(audit):
-    from rctc.model import derive_dynamics
+    from rctc.model.planar import derive_dynamics
     sd = derive_dynamics(2)
     m2, l1, l2 = (sd.sym(s) for s in ("m2", "l1", "l2"))
     h = m2 * l1 * l2 * sp.sin(sd.q[1])
@@ -69,7 +69,7 @@ def test_skew_symmetry_findings(audit):
 
 
 def test_lc_choice_is_what_the_printed_inertia_implies(audit):
-    from rctc.model import derive_dynamics
+    from rctc.model.planar import derive_dynamics
     sd = derive_dynamics(2)
     ch = {str(k): v for k, v in audit.lc_choice.items()}
     assert ch["lc1"] == sd.sym("l1") and ch["lc2"] == sd.sym("l2")

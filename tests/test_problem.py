@@ -1,11 +1,11 @@
-"""Tests of rctc.problem: box, trajectory, gains, the paper setup."""
+"""Tests of rctc.problem.core: box, trajectory, gains, the paper setup."""
 import numpy as np
 import pytest
 import sympy as sp
 
 from rctc import InputError
-from rctc.model import paper_arm
-from rctc.problem import Gains, ParameterBox, Problem, Trajectory
+from rctc.model.planar import paper_arm
+from rctc.problem.core import Gains, ParameterBox, Problem, Trajectory
 
 
 def test_paper_box_is_plus_minus_15_percent_with_tied_com():
@@ -145,7 +145,7 @@ def test_singular_trajectories_are_rejected_naming_joint_and_time(q, joint, near
 
 def test_third_derivative_is_checked():
     # q = sin(2e4 t): |q| <= 1, |dq| <= 2e4, |ddq| <= 4e8 but |d3q| = 8e12 > MAX_TRAJ_MAGNITUDE
-    from rctc.problem import MAX_TRAJ_MAGNITUDE
+    from rctc.problem.core import MAX_TRAJ_MAGNITUDE
     assert 4e8 < MAX_TRAJ_MAGNITUDE < 8e12
     with pytest.raises(InputError) as ei:
         Trajectory(("sin(20000*t)",), (0.0, 1.0))
@@ -173,7 +173,7 @@ def test_abs_is_rejected_as_non_smooth():
 
 def test_paper_trajectory_is_accepted_fast_with_exact_third_derivative():
     import time
-    from rctc import problem as P
+    from rctc.problem import core as P
     P._trajectory_analysis.cache_clear()
     Trajectory(("t",))                                # warm imports
     P._trajectory_analysis.cache_clear()
@@ -209,7 +209,7 @@ def test_absurd_problem_numbers_name_the_field():
 
 
 def test_trajectory_symbols_without_range_checks():
-    from rctc.problem import trajectory_symbols
+    from rctc.problem.core import trajectory_symbols
     q, dq, ddq, d3 = trajectory_symbols(("log(t - 1)", "t^3"))
     t = sp.Symbol("t", real=True)
     assert q == (sp.log(t - 1), t ** 3) and d3 == (2 / (t - 1) ** 3, sp.Integer(6))

@@ -1,4 +1,4 @@
-"""Tests of rctc.proof_audit: the identities the corrected proof rests on, the failing printed steps,
+"""Tests of rctc.audit.proof: the identities the corrected proof rests on, the failing printed steps,
 and the numbers (paper: Ahmed, Mary, Jasim, Section 4, eqs. 8-35; Section 5).
 
 References used below:
@@ -18,8 +18,8 @@ import pytest
 import sympy as sp
 
 from rctc import InputError
-from rctc.model import derive_dynamics, paper_arm
-from rctc.proof_audit import (
+from rctc.model.planar import derive_dynamics, paper_arm
+from rctc.audit.proof import (
     STATUSES, ProofWorkspace, audit_proof, christoffel_skew, format_table, inertia_extrema,
     printed_coriolis_matrix, reaching_time_bound, render_markdown, run_audit,
 )
@@ -266,7 +266,7 @@ def test_bad_input():
 
 
 def test_cli_audit_json(tmp_path, monkeypatch, audit2):
-    import rctc.proof_audit as pa
+    import rctc.audit.proof as pa
     from rctc.cli import main
 
     monkeypatch.setattr(pa, "audit_proof", lambda n=2, **kw: audit2)

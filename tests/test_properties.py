@@ -1,4 +1,4 @@
-"""Tests of rctc.properties: every property holds for the derived models (2 and 3 links) and each
+"""Tests of rctc.model.properties: every property holds for the derived models (2 and 3 links) and each
 check *fails* on a model or factorisation built to violate it.
 
 References: the identities are textbook facts of Euler–Lagrange models (Spong, Hutchinson,
@@ -16,9 +16,9 @@ import pytest
 import sympy as sp
 
 from rctc.errors import InputError
-from rctc.model import Manipulator, derive_dynamics, paper_arm, planar_arm
-from rctc.problem import ParameterBox
-from rctc.properties import (check_coriolis_vector, check_energy_balance, check_mass_matrix_spd,
+from rctc.model.planar import Manipulator, derive_dynamics, paper_arm, planar_arm
+from rctc.problem.core import ParameterBox
+from rctc.model.properties import (check_coriolis_vector, check_energy_balance, check_mass_matrix_spd,
                              check_properties, check_regressor_identity, check_skew_symmetry,
                              prove_coriolis_vector, prove_energy_balance, prove_gravity_gradient,
                              prove_mass_matrix_spd, prove_regressor_identity, prove_skew_symmetry,

@@ -11,10 +11,10 @@ import json
 
 import pytest
 
-from rctc.certify import (_digest, _sim_message, certify, render_report, report_checks,
+from rctc.certificate.pipeline import (_digest, _sim_message, certify, render_report, report_checks,
                           verify_certificate)
 from rctc.cli import build_parser, main
-from rctc.config import config_from_dict, load_config
+from rctc.problem.config import config_from_dict, load_config
 
 
 def _cfg(name: str):

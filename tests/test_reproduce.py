@@ -1,4 +1,4 @@
-"""Tests of rctc.reproduce (paper's Tables 1-2): JSON shape, the printed model, CLI exit codes.
+"""Tests of rctc.papers.ahmed_robust_ctc.reproduce (paper's Tables 1-2): JSON shape, the printed model, CLI exit codes.
 
 References: the paper's Tables 1-2 (numbers copied in PAPER_TABLES) and eq. (37) for the printed
 model; the CTC law does not depend on k, so its IAE is the same in readings that differ only in k.
@@ -11,8 +11,8 @@ import numpy as np
 import sympy as sp
 
 from rctc.cli import main
-from rctc.model import derive_dynamics
-from rctc.reproduce import INTERPRETATIONS, PAPER_TABLES, printed_model, reproduce_paper
+from rctc.model.planar import derive_dynamics
+from rctc.papers.ahmed_robust_ctc.reproduce import INTERPRETATIONS, PAPER_TABLES, printed_model, reproduce_paper
 
 
 def test_paper_tables_as_printed():
@@ -76,9 +76,9 @@ def test_cli_reproduce(tmp_path, capsys):
 def test_mixed_plant_and_nominal_models():
     """Plant = printed eq. (37), controller = derived model (separate generated nominal code):
     C kernel and NumPy backend agree, and differ from the all-derived run."""
-    from rctc.problem import Problem
-    from rctc.controllers import ComputedTorque
-    from rctc.simulate import DynamicsExpressions, simulate
+    from rctc.problem.core import Problem
+    from rctc.sim.controllers import ComputedTorque
+    from rctc.sim.closed_loop import DynamicsExpressions, simulate
 
     P = Problem.paper()
     derived = DynamicsExpressions.from_manipulator(P.manipulator)

@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from rctc.controllers import ComputedTorque, PDGravity, RobustComputedTorque
+from rctc.sim.controllers import ComputedTorque, PDGravity, RobustComputedTorque
 from rctc.errors import InputError
-from rctc.model import planar_arm
-from rctc.problem import Gains, ParameterBox, Problem, Trajectory
-from rctc.simulate import (
+from rctc.model.planar import planar_arm
+from rctc.problem.core import Gains, ParameterBox, Problem, Trajectory
+from rctc.sim.closed_loop import (
     Disturbance, default_s_tolerance, kernel_info, minimal_k_empirical, rho_on_trajectory,
     simulate,
 )
@@ -51,7 +51,7 @@ def ctc_closed_form(t, e0, de0, kp=KP, kv=KV):
 def test_backend_is_the_one_the_environment_supports():
     """With a compiler on PATH (or $CC) the C kernel must build and be used by "auto"; without one
     the NumPy backend, with the reason.  (A broken kernel build with gcc present fails here.)"""
-    import rctc.simulate as sim
+    import rctc.sim.closed_loop as sim
 
     paper = Problem.paper()
     info = kernel_info(paper)
@@ -185,7 +185,7 @@ def test_backends_agree_discontinuous(paper):
 
 def test_recorded_rho_matches_bound_rho_numeric(paper):
     """The kernel's rho equals rctc.bound.rho_numeric (an independent implementation)."""
-    bound = pytest.importorskip("rctc.bound")
+    bound = pytest.importorskip("rctc.bound.engine")
     th = paper.box.full(paper.box.vertices()[[3]])
     r = simulate(paper, RobustComputedTorque(KP, KV, 15.0), th, t_final=0.5, dt=1e-3,
                  de0=[-1.0, 0.5], record_every=10)
@@ -197,7 +197,7 @@ def test_recorded_rho_matches_bound_rho_numeric(paper):
 def _k_star(problem):
     """Certified k* from the bound engine; fallback: 1.2 x the on-surface threshold."""
     try:
-        from rctc.bound import bound_mismatch
+        from rctc.bound.engine import bound_mismatch
     except ImportError:
         return None
     res = bound_mismatch(problem)
@@ -211,7 +211,7 @@ def test_sliding_kept_above_certified_k_and_lost_below(paper):
     k_man = float(np.max(np.abs(rho_on_trajectory(paper, th, np.linspace(0, 1, 4001))))) + 1.0
     k_star = _k_star(paper)
     if k_star is None:
-        k_star = 1.2 * k_man  # to be replaced by the certified k* once rctc.bound lands
+        k_star = 1.2 * k_man  # to be replaced by the certified k* once rctc.bound.engine lands
     assert k_star >= k_man - 1e-6  # certified upper bound >= attained on-surface value
     dist = Disturbance.worst_case(paper.disturbance_bound)
     hi = simulate(paper, RobustComputedTorque(KP, KV, k_star), th, t_final=1.0, dt=1e-4,
@@ -243,7 +243,7 @@ def test_boundary_layer_ultimate_bound(paper):
     ctrl = RobustComputedTorque(KP, KV, k, boundary_layer=0.2)
     r = simulate(paper, ctrl, th, t_final=2.0, dt=2e-4, disturbance=Disturbance.paper(0.0),
                  record=False, control_update="stage")
-    # inertia eigenvalue range sampled over q and the vertices (rctc.lmi certifies it); 10 % margin
+    # inertia eigenvalue range sampled over q and the vertices (rctc.lmi.core certifies it); 10 % margin
     M = paper.manipulator.M(np.stack([np.zeros(64), np.linspace(-np.pi, np.pi, 64)], -1)[:, None],
                             th[None])
     ev = np.linalg.eigvalsh(M)
@@ -340,12 +340,12 @@ def test_minimal_k_empirical_paper(paper):
 
 def test_minimal_k_empirical_quick_with_witness(paper):
     """Coarse bisection (dt = 5e-4) on 4 vertices plus the bound engine's witness (or the vertex
-    (+15 % m, l) if rctc.bound is absent): k_emp brackets below the on-surface threshold, and the
+    (+15 % m, l) if rctc.bound.engine is absent): k_emp brackets below the on-surface threshold, and the
     per-joint variant finds a smaller joint-2 gain (|rho_2| << |rho_1| on the paper arm)."""
     V = paper.box.vertices()
     th = paper.box.full(V[[0, 85, 170, 255]])
     try:
-        from rctc.bound import bound_mismatch
+        from rctc.bound.engine import bound_mismatch
         witness = bound_mismatch(paper).inf_norm.witness
     except ImportError:
         witness = {"theta": {"m1": 11.5, "m2": 2.3, "l1": 1.265, "l2": 0.92, "v1": 8.5,

@@ -16,13 +16,13 @@ Asserted for every config (the reference values are Pinocchio's):
 * each witness lies in the domain (box, t_range, tube, ``sigma in sgn(dq)``, ``|tau_d| <= d``)
   and re-evaluates in Pinocchio to the reported lower bound within 1e-6 (relative);
 * the eigenvalues of Pinocchio's ``M`` at every point lie in the tube's ``[mu_min, mu_max]``, and
-  the tube is at least the one the invariance argument (rctc.bound docstring) gives from them;
+  the tube is at least the one the invariance argument (rctc.bound.engine docstring) gives from them;
 * every reported number is finite; ``certified`` only if ``k_i >= U_i``; a ``NumericalError``
   from rctc is a failure (the generator produces no degenerate configs).
 
 The fast subset (``FAST_SEEDS``, 16 configs) runs by default; the rest (``SLOW_SEEDS``, 84 more:
 100 configs in all) is marked ``slow`` (CI runs it).  On the pre-fix code (issue 10 item 1: an int gradient treated
-as a structural zero in ``rctc/bound.py``) the "stress" configs -- non-zero initial error, light
+as a structural zero in ``rctc/bound/engine.py``) the "stress" configs -- non-zero initial error, light
 distal link, uncertain viscous coefficient, off-centre Coulomb range -- fail here.
 """
 from __future__ import annotations
@@ -46,8 +46,8 @@ from _pin_reference import (
     two_link_point_mass,
 )
 
-import rctc.bound as rb
-from rctc.config import config_from_dict
+import rctc.bound.engine as rb
+from rctc.problem.config import config_from_dict
 from rctc.errors import NumericalError
 from rctc.expr import T, parse_expression
 
@@ -604,7 +604,7 @@ FALSE_CERT_D1_DESIRED = Desired([SineSum(0.0, ((0.8147, 1, -1.5916),), (0, 1), (
 
 
 def inject_int_gradient_bug(monkeypatch):
-    """Re-create the bug of issue 10 item 1 in the current rctc.bound (a mutation test of this
+    """Re-create the bug of issue 10 item 1 in the current rctc.bound.engine (a mutation test of this
     fuzz): a gradient that the generated program returns as a Python ``int`` -- e.g.
     ``d(dq_i)/d(de_i) = 1`` -- is treated as a structural zero, as ``isinstance(g, int)`` did."""
     import ast
@@ -621,7 +621,7 @@ def inject_int_gradient_bug(monkeypatch):
 
     orig = rb._build
     if not hasattr(orig(rb._structure_key(config_from_dict(FALSE_CERT_D1).problem)), "grad_nz"):
-        pytest.skip("rctc.bound has no structural-zero masks (pre-issue-10 code)")
+        pytest.skip("rctc.bound.engine has no structural-zero masks (pre-issue-10 code)")
 
     def buggy(key):
         m = copy.copy(orig(key))
@@ -688,7 +688,7 @@ def test_soundness_degenerate_range_off_nominal():
 
 @pytest.mark.slow
 def test_fuzz_catches_the_int_gradient_bug(monkeypatch):
-    # mutation test: with the bug of issue 10 item 1 put back into rctc.bound, the Pinocchio
+    # mutation test: with the bug of issue 10 item 1 put back into rctc.bound.engine, the Pinocchio
     # points of this fuzz find the unsound U_2 = 13.946 < 15.839 on the issue's config (measured:
     # 77 of 1204 points above U_2, the worst |rho_2| = 15.285), and the fuzz's stress configs fail
     # (there rctc's own witness check usually trips first: NumericalError "witness exceeds")

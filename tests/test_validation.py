@@ -1,15 +1,15 @@
-"""Simulation validation of the certified k* (rctc.validation) on the paper's setup."""
+"""Simulation validation of the certified k* (rctc.sim.validation) on the paper's setup."""
 import tracemalloc
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
-from rctc.bound import bound_mismatch
-from rctc.model import planar_arm
-from rctc.problem import Gains, ParameterBox, Problem, Trajectory
-from rctc.simulate import rho_on_trajectory
-from rctc.validation import validate_minimal_k, vertex_cases
+from rctc.bound.engine import bound_mismatch
+from rctc.model.planar import planar_arm
+from rctc.problem.core import Gains, ParameterBox, Problem, Trajectory
+from rctc.sim.closed_loop import rho_on_trajectory
+from rctc.sim.validation import validate_minimal_k, vertex_cases
 
 
 @pytest.fixture(scope="module")

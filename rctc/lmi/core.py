@@ -59,8 +59,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import sympy as sp
 
-from .budgets import DEFAULT_WORK_BUDGET, MAX_WORK_BUDGET
-from .errors import InputError, NumericalError
+from rctc.budgets import DEFAULT_WORK_BUDGET, MAX_WORK_BUDGET
+from rctc.errors import InputError, NumericalError
 
 __all__ = [
     "InertiaBoundsResult", "inertia_bounds",
@@ -1259,7 +1259,7 @@ def decay_rates(problem, *, rho_bound=None, inertia_true=None, inertia_nominal=N
     if inertia_nominal is None:
         inertia_nominal = inertia_bounds(problem.manipulator, problem.box, nominal_only=True)
     if rho_bound is None:
-        from .bound import bound_mismatch
+        from rctc.bound.engine import bound_mismatch
         rho_bound = bound_mismatch(problem)
     U = np.asarray(getattr(rho_bound, "k_required", rho_bound), dtype=float).reshape(-1)
     if U.shape != (n,) or not np.all(np.isfinite(U)):
@@ -1313,7 +1313,7 @@ def decay_rates(problem, *, rho_bound=None, inertia_true=None, inertia_nominal=N
 
 
 # ==============================================================================================
-# CLI hook (``rctc lmi``): add_lmi_arguments / run_lmi, registered by rctc/cli.py
+# CLI hook (``rctc lmi``): add_lmi_arguments / run_lmi, registered by rctc/cli/__init__.py
 # ==============================================================================================
 def add_lmi_arguments(parser) -> None:
     """Arguments of ``rctc lmi``."""
@@ -1338,17 +1338,17 @@ def run_lmi(args) -> int:
     import json
     import sys
 
-    from .problem import Problem
+    from rctc.problem.core import Problem
     if args.config is None:
         problem = Problem.paper()
     else:
-        from .config import load_config
+        from rctc.problem.config import load_config
         problem = load_config(args.config).problem
     wb = args.work_budget
     if isinstance(wb, bool) or not isinstance(wb, int) or not 1 <= wb <= MAX_WORK_BUDGET:
         raise InputError("--work-budget", f"an integer in [1, {MAX_WORK_BUDGET}] (box evaluations)", wb)
-    from .bound import bound_mismatch
-    from .robust_linear import nominal_error_dynamics
+    from rctc.bound.engine import bound_mismatch
+    from rctc.lmi.robust_linear import nominal_error_dynamics
     ib = inertia_bounds(problem.manipulator, problem.box)
     ib0 = inertia_bounds(problem.manipulator, problem.box, nominal_only=True)
     b = bound_mismatch(problem, work_budget=wb)
@@ -1363,7 +1363,7 @@ def run_lmi(args) -> int:
              f"  decay: {dec.status}: {dec.message}",
              f"  nominal CTC error dynamics: {nom.message}"]
     if args.margin:
-        from .synthesis import robustness_margin
+        from rctc.lmi.synthesis import robustness_margin
         m = robustness_margin(problem, work_budget=wb)
         out["margin"] = m.to_dict()
         lines.append(f"  robustness margin: {m.message}")

@@ -37,7 +37,7 @@ from typing import Sequence
 import numpy as np
 import sympy as sp
 
-from .errors import InputError
+from rctc.errors import InputError
 
 __all__ = [
     "Link", "ChainDescription", "SymbolicDynamics", "Manipulator",

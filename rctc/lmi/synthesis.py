@@ -31,16 +31,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .budgets import DEFAULT_WORK_BUDGET, MAX_WORK_BUDGET
-from .errors import InputError
-from .lmi import inertia_bounds, reaching_time_bound
-from .problem import Gains
+from rctc.budgets import DEFAULT_WORK_BUDGET, MAX_WORK_BUDGET
+from rctc.errors import InputError
+from rctc.lmi.core import inertia_bounds, reaching_time_bound
+from rctc.problem.core import Gains
 
 __all__ = ["MarginResult", "robustness_margin", "SynthesisResult", "synthesize_gains"]
 
 
 def _default_bound(work_budget):
-    from .bound import bound_mismatch
+    from rctc.bound.engine import bound_mismatch
 
     def fn(problem):
         return bound_mismatch(problem, work_budget=work_budget)

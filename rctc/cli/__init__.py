@@ -16,20 +16,20 @@ import importlib
 import os
 import sys
 
-from . import __version__
-from .errors import ConfigError, InputError, NumericalError
+from rctc import __version__
+from rctc.errors import ConfigError, InputError, NumericalError
 
 #: exit codes of every command
 EXIT_OK, EXIT_FAIL, EXIT_INPUT, EXIT_NUMERICAL, EXIT_INCONCLUSIVE = 0, 1, 2, 3, 4
 
 _COMMANDS = {
-    "certify": ("rctc.certify", "certify gains for a configuration (default: the paper's setup)"),
-    "verify": ("rctc.certify", "independently re-check a certificate JSON"),
-    "report": ("rctc.certify", "render HTML and Markdown reports from a certificate"),
-    "bound": ("rctc.bound", "rigorous bound on the mismatch rho and the minimal gain k"),
-    "lmi": ("rctc.lmi", "certified inertia bounds, decay/reaching time, plain-CTC linear analysis"),
-    "audit": ("rctc.proof_audit", "symbolic audit of the paper's Lyapunov proof"),
-    "reproduce": ("rctc.reproduce", "reproduce the paper's Tables 1-2 and Figures 1-2"),
+    "certify": ("rctc.certificate.pipeline", "certify gains for a configuration (default: the paper's setup)"),
+    "verify": ("rctc.certificate.pipeline", "independently re-check a certificate JSON"),
+    "report": ("rctc.certificate.pipeline", "render HTML and Markdown reports from a certificate"),
+    "bound": ("rctc.bound.engine", "rigorous bound on the mismatch rho and the minimal gain k"),
+    "lmi": ("rctc.lmi.core", "certified inertia bounds, decay/reaching time, plain-CTC linear analysis"),
+    "audit": ("rctc.audit.proof", "symbolic audit of the paper's Lyapunov proof"),
+    "reproduce": ("rctc.papers.ahmed_robust_ctc.reproduce", "reproduce the paper's Tables 1-2 and Figures 1-2"),
 }
 
 

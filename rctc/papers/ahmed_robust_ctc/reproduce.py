@@ -10,7 +10,7 @@ next to ours, the differences, and which reading comes closest (mean ``|ln(ours/
 the eight numbers).
 
 Controllers: "Proposed" = robust CTC eqs. (11)-(13) with the corrected sign (DESIGN.md), ``kp = 5,
-kv = 3, k = 15``; "CTC" = eq. (8) with ``kp = 5, kv = 3``.  Simulation: :func:`rctc.simulate.simulate`
+kv = 3, k = 15``; "CTC" = eq. (8) with ``kp = 5, kv = 3``.  Simulation: :func:`rctc.sim.simulate`
 (RK4, sampled-and-held control, ``dt = 1e-4`` s by default).  Units: SI.
 
 References
@@ -27,12 +27,12 @@ from pathlib import Path
 
 import numpy as np
 
-from rctc.controllers import ComputedTorque, RobustComputedTorque
+from rctc.sim.controllers import ComputedTorque, RobustComputedTorque
 from rctc.errors import InputError
-from rctc.model import derive_dynamics
-from rctc.paper import printed_eq37
-from rctc.problem import Problem
-from rctc.simulate import Disturbance, DynamicsExpressions, simulate
+from rctc.model.planar import derive_dynamics
+from rctc.papers.ahmed_robust_ctc.eq37 import printed_eq37
+from rctc.problem.core import Problem
+from rctc.sim.closed_loop import Disturbance, DynamicsExpressions, simulate
 
 __all__ = [
     "PAPER_TABLES", "Interpretation", "INTERPRETATIONS", "ReproductionResult", "printed_model",
@@ -131,7 +131,7 @@ INTERPRETATIONS: tuple[Interpretation, ...] = (
     Interpretation("J_printed_sign", "as A with the robust term's sign as printed (+k sign S)",
                    factors=_PLUS, sign_convention="printed"),
     Interpretation("K_at_rest_k_certified", "as C, but with k = 440 N m (above the certified "
-                   "k* = 438.8 of rctc.bound for the paper's box, not the paper's k = 15)",
+                   "k* = 438.8 of rctc.bound.engine for the paper's box, not the paper's k = 15)",
                    factors=_PLUS, initial="at_rest", k=440.0),
     Interpretation("L_printed_at_rest_k440", "as H (printed eq. 37, at rest), with k = 440 N m",
                    model="printed", factors=_PLUS, initial="at_rest", k=440.0),

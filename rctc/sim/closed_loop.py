@@ -2,7 +2,7 @@
 
 The plant is the true model ``M(q) ddq + C(q,dq) dq + F(dq) + G(q) + tau_d = tau`` (paper eq. 1)
 with any parameter set ``theta_true`` from the box; the controller
-(:mod:`rctc.controllers`) uses the nominal model ``theta_nominal`` (default ``box.nominal``).
+(:mod:`rctc.sim.controllers`) uses the nominal model ``theta_nominal`` (default ``box.nominal``).
 Units: SI (rad, rad/s, N m, s).
 
 Integration
@@ -89,7 +89,7 @@ from typing import Callable
 import numpy as np
 import sympy as sp
 
-from rctc.controllers import (
+from rctc.sim.controllers import (
     ComputedTorque, NominalModel, PDGravity, RobustComputedTorque, controller_from_gains,
 )
 from rctc.errors import InputError, NumericalError
@@ -124,7 +124,7 @@ class DynamicsExpressions:
     """Symbolic ``M, C, G, F`` in ``(q, dq, theta)`` used to generate the simulator kernel.
 
     Built from a :class:`rctc.model.Manipulator` (:meth:`from_manipulator`) or by hand (e.g. the
-    paper's printed eq. 37, see :func:`rctc.reproduce.printed_model`).  ``theta`` must be the
+    paper's printed eq. 37, see :func:`rctc.papers.ahmed_robust_ctc.reproduce.printed_model`).  ``theta`` must be the
     same ordered parameter symbols for plant and nominal model.
     """
 
@@ -1205,11 +1205,11 @@ def _compile_kernel(plant: DynamicsExpressions, nominal: DynamicsExpressions):
 
 
 def _warn_line(message: str, category: type[Warning]) -> None:
-    """Issue a warning that prints as exactly one line on stderr (``rctc.simulate: Category:
+    """Issue a warning that prints as exactly one line on stderr (``rctc.sim.closed_loop: Category:
     message``; no source line is attached because the location is not a file)."""
     message = " ".join(str(message).split())  # never more than one line
-    warnings.warn_explicit(message, category, filename="rctc.simulate", lineno=0,
-                           module="rctc.simulate")
+    warnings.warn_explicit(message, category, filename="rctc.sim.closed_loop", lineno=0,
+                           module="rctc.sim.closed_loop")
 
 
 def _warn_fallback(reason: str) -> None:
@@ -1704,10 +1704,7 @@ def rho_along(problem, result: SimulationResult, theta_true, index: int = 0) -> 
     """
     if result.e is None:
         raise InputError("result", "a SimulationResult with record=True", "record=False")
-    try:
-        from rctc.bound import rho_numeric  # type: ignore
-    except ImportError:
-        return result.rho[:, index, :]
+    from rctc.bound.engine import rho_numeric  # type: ignore
     th = np.asarray(theta_true, dtype=float)
     n = result.e.shape[-1]
     return rho_numeric(problem, th, result.t, result.e[:, index], result.de[:, index],
@@ -1822,7 +1819,7 @@ def minimal_k_empirical(problem, thetas=None, *, witness=None, t_final: float | 
     ----------
     thetas : (m, p) array, optional
         Full parameter vectors; default all ``2**n_unc`` vertices of ``problem.box`` when there
-        are at most 256, else a seeded sample of 256 (:func:`rctc.validation.vertex_cases`).
+        are at most 256, else a seeded sample of 256 (:func:`rctc.sim.validation.vertex_cases`).
     disturbance : Disturbance, "worst", "none" or None
         ``"worst"`` (default): ``tau_d,i = d_i sign(rho0_i)`` with ``d = problem.disturbance_bound``.
     t_final, t0 : float, optional
@@ -1837,7 +1834,7 @@ def minimal_k_empirical(problem, thetas=None, *, witness=None, t_final: float | 
     started = time.perf_counter()
     n = problem.n
     if thetas is None:
-        from rctc.validation import DEFAULT_MAX_VERTICES, vertex_cases
+        from rctc.sim.validation import DEFAULT_MAX_VERTICES, vertex_cases
 
         thetas = problem.box.full(vertex_cases(problem.box, max_vertices=DEFAULT_MAX_VERTICES,
                                                seed=0)[0])

@@ -2,10 +2,10 @@
 
 :func:`partition_upper_bounds` recomputes the per-joint upper bounds ``U_i >= sup |rho_i|`` of a
 certificate from the recorded partition (the tree codes of :func:`rctc.bound.bound_mismatch`)
-using nothing of the generator's code path: not :mod:`rctc.model`, :mod:`rctc.bound`,
-:mod:`rctc._interval` or :mod:`rctc.problem`.  It uses
+using nothing of the generator's code path: not :mod:`rctc.model.planar`, :mod:`rctc.bound.engine`,
+:mod:`rctc.model.program` or :mod:`rctc.problem.core`.  It uses
 
-* its own Lagrangian (:func:`rctc._independent.chain_dynamics`: COM velocities -> kinetic
+* its own Lagrangian (:func:`rctc.certificate.independent.chain_dynamics`: COM velocities -> kinetic
   energy -> ``M``, Christoffel ``C``, ``G = dP/dq``);
 * the resolved config dict (as stored in a certificate) for every number;
 * the safe trajectory parser :func:`rctc.expr.parse_expression` and its own SymPy
@@ -46,8 +46,8 @@ import numpy as np
 import sympy as sp
 from sympy.printing.pycode import PythonCodePrinter
 
-from ._independent import chain_dynamics, names_for
-from .errors import InputError, NumericalError
+from rctc.certificate.independent import chain_dynamics, names_for
+from rctc.errors import InputError, NumericalError
 
 __all__ = ["partition_upper_bounds"]
 
@@ -178,8 +178,8 @@ class _Structure:
 
 
 def _parse_trajectory(exprs: tuple) -> list:
-    from .expr import T as _T
-    from .expr import parse_expression
+    from rctc.expr import T as _T
+    from rctc.expr import parse_expression
     out = []
     for i, s in enumerate(exprs):
         ex = parse_expression(s, field=f"trajectory.q_d[{i}]")

@@ -17,9 +17,9 @@ from typing import Mapping, Sequence
 import numpy as np
 import sympy as sp
 
-from .errors import InputError
-from .expr import T, parse_expression
-from .model import Manipulator, _check_real, paper_arm
+from rctc.errors import InputError
+from rctc.expr import T, parse_expression
+from rctc.model.planar import Manipulator, _check_real, paper_arm
 
 __all__ = ["ParameterBox", "Trajectory", "Gains", "Problem", "trajectory_symbols",
            "trajectory_problems"]
@@ -264,7 +264,7 @@ def _arb_of_rational(r: sp.Rational):
 def _prove_periodic(i: int, text: str, e: sp.Expr, t0: float, t1: float) -> InputError | None:
     """None if ``e(t + T) == e(t)`` is proved symbolically (T = t1 - t0, exactly), else the error
     (with a counterexample time re-checked in arb when one is found)."""
-    from .expr import enclose
+    from rctc.expr import enclose
     period = sp.Rational(t1) - sp.Rational(t0)        # exact values of the two floats
     ex = _exact(e)
     d = ex.xreplace({_T: _T + period}) - ex
@@ -320,7 +320,7 @@ def _expand_args(e: sp.Expr) -> sp.Expr:
 
 def _localise(e: sp.Expr, a: float, b: float, extra: int = 40) -> float:
     """A time near a non-finite point of ``e`` in [a, b] (bisection keeping the first bad half)."""
-    from .expr import enclose
+    from rctc.expr import enclose
     for _ in range(extra):
         m = 0.5 * (a + b)
         if not (a < m < b):
@@ -335,7 +335,7 @@ def _localise(e: sp.Expr, a: float, b: float, extra: int = 40) -> float:
 
 
 def _check_finite(i: int, text: str, derivs, t0: float, t1: float) -> InputError | None:
-    from .expr import UnsupportedExpression, finite_on
+    from rctc.expr import UnsupportedExpression, finite_on
     field_ = f"trajectory.q_d[{i}]"
     for k, e in enumerate(derivs):
         try:
@@ -461,7 +461,7 @@ def _fresh(err: InputError) -> InputError:
     return InputError(err.field, err.expected, err.received, err.hint)
 
 
-#: functions the rigorous bound engine (rctc.bound), the verifier and the kernels implement
+#: functions the rigorous bound engine (rctc.bound.engine), the verifier and the kernels implement
 ENGINE_FUNCTIONS = (sp.sin, sp.cos, sp.exp)
 
 

@@ -1,6 +1,6 @@
 """TOML configuration of a certification problem: strict validation, resolution and round trip.
 
-A config describes everything :func:`rctc.certify.certify` needs: the model (a built-in name or a
+A config describes everything :func:`rctc.certificate.certify` needs: the model (a built-in name or a
 chain of links), the nominal parameters, the uncertainty box, the desired trajectory, the
 disturbance bound, the initial error set, the gains, and the settings of the bound engine and of
 the simulation validation.  Units: SI (kg, m, kg m², N m s/rad, N m, rad, rad/s, s).
@@ -96,9 +96,9 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .budgets import DEFAULT_TIME_LIMIT, DEFAULT_WORK_BUDGET, MAX_WORK_BUDGET
-from .errors import ConfigError, InputError
-from .expr import parse_expression
+from rctc.budgets import DEFAULT_TIME_LIMIT, DEFAULT_WORK_BUDGET, MAX_WORK_BUDGET
+from rctc.errors import ConfigError, InputError
+from rctc.expr import parse_expression
 
 __all__ = [
     "ResolvedConfig", "BUILTIN_MODELS", "DEFAULT_SIMULATION", "DEFAULT_BOUND",
@@ -120,7 +120,7 @@ DEFAULT_SIMULATION: dict = {
     "random_samples": 0,      # extra uniform samples of the box
     "seed": 0,
     "disturbance": "worst_case",  # tau_d,i = d_i sign(rho0_i) (adversarial); or "sin" (d_i sin t), "none"
-    "s_tolerance": "auto",    # band |S_i| <= s_tol counted as S = 0 (auto: rctc.simulate.default_s_tolerance)
+    "s_tolerance": "auto",    # band |S_i| <= s_tol counted as S = 0 (auto: rctc.sim.default_s_tolerance)
     "rho_tolerance": 0.02,    # allowed relative excess of |rho_i| along the sampled runs over U_i
     "control_update": "stage",  # "stage": control re-evaluated at every RK4 stage (approximates the
                                 # continuous-time law of the theorem); "zoh": sampled and held per step
@@ -166,13 +166,13 @@ MISSING = _Missing()
 
 
 def _builtin_paper_arm():
-    from .model import paper_arm
+    from rctc.model.planar import paper_arm
     return paper_arm().description
 
 
 def _builtin_paper_arm_rods():
     """The paper's masses, lengths and friction with uniform rods (lc = l/2, I = m l^2 / 12)."""
-    from .model import ChainDescription, Link
+    from rctc.model.planar import ChainDescription, Link
     m, ln = (10.0, 2.0), (1.1, 0.8)
     links = tuple(Link(mi, li, li / 2, mi * li * li / 12.0, 10.0, 30.0) for mi, li in zip(m, ln))
     return ChainDescription(links, 9.81, "paper_arm_rods")
@@ -625,7 +625,7 @@ def _resolve_trajectory(c: _Collector, raw: Any, n: int | None) -> dict | None:
 def _check_trajectory_numbers(c: _Collector, traj: dict) -> None:
     """Rigorous finiteness of q_d .. d3q_d on t_range and, when claimed, proved periodicity
     (the checks of :class:`rctc.problem.Trajectory`, collected as field errors)."""
-    from .problem import trajectory_problems
+    from rctc.problem.core import trajectory_problems
     c.problems.extend(trajectory_problems(tuple(traj["q_d"]), tuple(traj["t_range"]),
                                           traj["periodic"]))
 
@@ -800,8 +800,8 @@ def _resolve(raw: Any) -> dict:
 # building foundation objects
 # ----------------------------------------------------------------------------------------------
 def _build_problem(res: dict):
-    from .model import ChainDescription, Link, Manipulator
-    from .problem import Gains, ParameterBox, Problem, Trajectory
+    from rctc.model.planar import ChainDescription, Link, Manipulator
+    from rctc.problem.core import Gains, ParameterBox, Problem, Trajectory
 
     try:
         m = res["model"]

@@ -36,8 +36,8 @@ from typing import Any, Callable
 import numpy as np
 import sympy as sp
 
-from .errors import InputError
-from .model import Manipulator, SymbolicDynamics, derive_dynamics
+from rctc.errors import InputError
+from rctc.model.planar import Manipulator, SymbolicDynamics, derive_dynamics
 
 __all__ = [
     "PropertyResult", "PropertyReport", "trig_normal_form", "trig_is_zero",

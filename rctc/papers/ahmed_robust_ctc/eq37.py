@@ -1,7 +1,7 @@
 """The paper's printed two-link model, transcribed once (Ahmed, Mary, Jasim, Section 5, eq. 37).
 
-Every audit of the printed model (``derivations/model_audit.py``, :mod:`rctc.proof_audit`) and the
-"printed model as plant" reading of the reproduction (:mod:`rctc.reproduce`) use this one
+Every audit of the printed model (``derivations/model_audit.py``, :mod:`rctc.audit.proof`) and the
+"printed model as plant" reading of the reproduction (:mod:`rctc.papers.ahmed_robust_ctc.reproduce`) use this one
 transcription, in the parameter symbols of :func:`rctc.model.derive_dynamics` (``Lc_i`` of the
 printed ``G`` are ``lc_i``; ``L1`` is ``l1``)::
 
@@ -14,8 +14,8 @@ from __future__ import annotations
 
 import sympy as sp
 
-from .errors import InputError
-from .model import SymbolicDynamics, derive_dynamics
+from rctc.errors import InputError
+from rctc.model.planar import SymbolicDynamics, derive_dynamics
 
 __all__ = ["printed_eq37"]
 

@@ -8,7 +8,7 @@ second code path:
   ``M`` as the Hessian of ``T`` in ``dq``, Christoffel ``C``, ``G = dP/dq``), not
   :func:`rctc.model.derive_dynamics`;
 * :func:`partition_upper_bounds` -- the verifier's own rigorous re-evaluation of a recorded rho
-  partition (:mod:`rctc._independent_rho`);
+  partition (:mod:`rctc.certificate.independent_rho`);
 * :func:`rho_at` -- the complete mismatch ``rho`` (DESIGN.md, "Closed loop") at one point, from the
   trajectory strings of the config (parsed and differentiated here) and the parameter values;
 * :func:`inertia_eigen_bounds` -- a rigorous branch and bound over the parameter box and the
@@ -35,7 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 import sympy as sp
 
-from .budgets import DEFAULT_INERTIA_CELLS
+from rctc.budgets import DEFAULT_INERTIA_CELLS
 
 _KINDS = ("m", "l", "lc", "I", "v", "p")
 
@@ -116,14 +116,14 @@ def chain_dynamics(n: int) -> ChainDynamics:
 
 def _parse_all(expressions: tuple[str, ...]) -> list:
     """The trajectory strings as SymPy expressions through the one safe parser (never sympify)."""
-    from .expr import parse_expression
+    from rctc.expr import parse_expression
     return [parse_expression(s, field=f"trajectory.q_d[{i}]") for i, s in enumerate(expressions)]
 
 
 @functools.lru_cache(maxsize=64)
 def trajectory_functions(expressions: tuple[str, ...]):
     """``t -> (q_d, dq_d, ddq_d)`` (lists) from the config strings, parsed and differentiated here."""
-    from .expr import T as t
+    from rctc.expr import T as t
     ex = _parse_all(expressions)
     d1 = [sp.diff(e, t) for e in ex]
     d2 = [sp.diff(e, t, 2) for e in ex]
@@ -205,7 +205,7 @@ def rho_batch(config: dict, theta_true: dict, t, e, de, sigma, tau_d) -> np.ndar
     th_true = full_theta(config, theta_true)
     gamma = config["gains"]["kp"] / config["gains"]["kv"]
     exprs = _traj_exprs(tuple(config["trajectory"]["q_d"]))
-    from .expr import T as tsym
+    from rctc.expr import T as tsym
     f = sp.lambdify(tsym, [list(x) for x in exprs], "numpy")
     qd, dqd, ddqd = (_stack(list(r), (N,)) for r in f(t))
     e, de = np.asarray(e, float), np.asarray(de, float)
@@ -229,7 +229,7 @@ def rho_batch(config: dict, theta_true: dict, t, e, de, sigma, tau_d) -> np.ndar
 
 @functools.lru_cache(maxsize=64)
 def _traj_exprs(expressions: tuple[str, ...]):
-    from .expr import T as t
+    from rctc.expr import T as t
     ex = _parse_all(expressions)
     return ex, [sp.diff(x, t) for x in ex], [sp.diff(x, t, 2) for x in ex]
 
@@ -588,8 +588,8 @@ def partition_upper_bounds(config: dict, partition: dict, *, refine_to=None,
                            max_extra_boxes: int = 20000) -> dict:
     """The verifier's own rigorous re-evaluation of a recorded rho partition.
 
-    See :func:`rctc._independent_rho.partition_upper_bounds` (own Lagrangian, own derivatives,
-    arb; no use of rctc.model / rctc.bound / rctc._interval / rctc.problem).
+    See :func:`rctc.certificate.independent_rho.partition_upper_bounds` (own Lagrangian, own derivatives,
+    arb; no use of rctc.model.planar / rctc.bound.engine / rctc.model.program / rctc.problem.core).
     """
-    from ._independent_rho import partition_upper_bounds as _pub
+    from rctc.certificate.independent_rho import partition_upper_bounds as _pub
     return _pub(config, partition, refine_to=refine_to, max_extra_boxes=max_extra_boxes)

@@ -1,4 +1,4 @@
-"""Private helpers for :mod:`rctc.bound`: straight-line code generation from SymPy and the
+"""Private helpers for :mod:`rctc.bound.engine`: straight-line code generation from SymPy and the
 arithmetic back ends it runs on.
 
 One SymPy expression list is compiled (``sympy.cse`` + a small printer) into Python source that
@@ -115,7 +115,7 @@ class Program:
         self.n_ops = len(repl) + len(prelude)
         #: True exactly for the outputs that are zero symbolically (the only ones callers may skip)
         self.zero = [o == 0 for o in outputs]
-        self._code = compile(src, "<rctc.bound generated>", "exec")
+        self._code = compile(src, "<rctc.bound.engine generated>", "exec")
         self._cache: dict = {}
 
     def function(self, backend: SimpleNamespace):

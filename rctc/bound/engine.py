@@ -116,12 +116,12 @@ from pathlib import Path
 import numpy as np
 import sympy as sp
 
-from ._interval import ARB, BALL, FLOAT, IV, Ball, Iv, UnsupportedExpression, arb_interval, casadi_backend, \
+from rctc.model.program import ARB, BALL, FLOAT, IV, Ball, Iv, UnsupportedExpression, arb_interval, casadi_backend, \
     compile_program
-from .budgets import DEFAULT_TIME_LIMIT, DEFAULT_WORK_BUDGET, MAX_WORK_BUDGET
-from .errors import InputError, NumericalError
-from .expr import T as T_SYMBOL
-from .problem import Problem, trajectory_symbols
+from rctc.budgets import DEFAULT_TIME_LIMIT, DEFAULT_WORK_BUDGET, MAX_WORK_BUDGET
+from rctc.errors import InputError, NumericalError
+from rctc.expr import T as T_SYMBOL
+from rctc.problem.core import Problem, trajectory_symbols
 
 __all__ = [
     "rho_numeric", "bound_mismatch", "verify_partition", "compute_tube", "BoundResult",
@@ -444,8 +444,8 @@ def _structure_key(problem):
 @functools.lru_cache(maxsize=16)
 def _build(key) -> _Model:
     n, exprs, unc, ties, zero = key
-    from .model import derive_dynamics
-    from .problem import Trajectory
+    from rctc.model.planar import derive_dynamics
+    from rctc.problem.core import Trajectory
     sd = derive_dynamics(n)
     names = sd.parameter_names
     sym = dict(zip(names, sd.theta))
@@ -1352,15 +1352,12 @@ def compute_tube(problem: Problem, inertia=None, *, inflation: float = TUBE_INFL
     ratio = 1.0
     if S0 > 0:
         if inertia is None:
-            try:
-                from .lmi import inertia_bounds
-                res = inertia_bounds(problem.manipulator, problem.box)
-                if res.status == "certified":
-                    inertia = (float(res.mu_min), float(res.mu_max))
-                else:
-                    reason = f"inertia bounds not certified ({res.status}): {res.message}"
-            except ImportError:
-                reason = "inertia bounds unavailable (rctc.lmi not installed); pass inertia=(mu_min, mu_max)"
+            from rctc.lmi.core import inertia_bounds   # lmi imports this module: import on use
+            res = inertia_bounds(problem.manipulator, problem.box)
+            if res.status == "certified":
+                inertia = (float(res.mu_min), float(res.mu_max))
+            else:
+                reason = f"inertia bounds not certified ({res.status}): {res.message}"
         if inertia is not None:
             mu = (float(inertia[0]), float(inertia[1]))
             ratio = math.sqrt(mu[1] / mu[0])
@@ -1725,7 +1722,7 @@ def _load(args):
                 "seed": None}
     if args.config is None:
         return Problem.paper(), settings
-    from .config import load_config
+    from rctc.problem.config import load_config
     cfg = load_config(args.config)
     b = getattr(cfg, "bound", None) or {}
     for k in _BOUND_KEYS:
@@ -1753,7 +1750,7 @@ def run_bound(args) -> int:
     if getattr(args, "time_limit", None) is not None:
         settings["time_limit"] = args.time_limit
     if getattr(args, "k", None) is not None:
-        from .problem import Gains
+        from rctc.problem.core import Gains
         problem = problem.with_gains(Gains(problem.gains.kp, problem.gains.kv, args.k))
     rng = None if settings["seed"] is None else np.random.default_rng(int(settings["seed"]))
     res = bound_mismatch(problem, rel_gap=settings["rel_gap"], work_budget=settings["work_budget"],

@@ -45,8 +45,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import InputError, NumericalError
-from .lmi import LMIResult, _pd_arb, _solve, lyapunov_lmi
+from rctc.errors import InputError, NumericalError
+from rctc.lmi.core import LMIResult, _pd_arb, _solve, lyapunov_lmi
 
 __all__ = [
     "NominalLinearResult", "nominal_error_dynamics", "MismatchPolytope", "mismatch_polytope",
@@ -179,7 +179,7 @@ def mismatch_polytope(manipulator, box, *, q_cells: int = 128, x_cells: int = 2,
     """
     from flint import arb, arb_mat
 
-    from .lmi import _inertia_structure
+    from rctc.lmi.core import _inertia_structure
 
     t0 = time.perf_counter()
     st = _inertia_structure(manipulator)
@@ -457,9 +457,9 @@ def ctc_robust_analysis(problem, *, polytope: MismatchPolytope | None = None, mu
         Default :func:`mismatch_polytope(problem.manipulator, problem.box)`.
     mu_min_true : float, optional
         Certified ``mu_min(M)`` over the box (for the torque-unit gain ``g / mu_min``); default
-        from :func:`rctc.lmi.inertia_bounds`.
+        from :func:`rctc.lmi.core.inertia_bounds`.
     """
-    from .lmi import inertia_bounds
+    from rctc.lmi.core import inertia_bounds
 
     g = problem.gains
     n = problem.n

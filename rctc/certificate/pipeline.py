@@ -5,15 +5,15 @@ Pipeline of :func:`certify` (each step a frozen result of the previous one; DESI
 
 1. **model audit** -- properties of the derived model the proof uses: ``M`` symmetric positive
    definite (eq. 18), ``dM/dt - 2C`` skew-symmetric (eq. 20) -- symbolic proofs and seeded
-   numeric checks (:mod:`rctc.properties`), and ``M > 0`` on the whole box (positive masses);
+   numeric checks (:mod:`rctc.model.properties`), and ``M > 0`` on the whole box (positive masses);
 2. **inertia / LMI** -- certified ``mu_min I <= M(q, theta) <= mu_max I`` over the box and for the
    nominal ``M0`` (:func:`rctc.lmi.inertia_bounds`, re-verified in ball arithmetic);
 3. **bound** -- rigorous upper bound and witnessed lower bound of ``sup |rho_i|`` per joint over
    box x time x the invariant error tube, the certified ``k_i*`` (:func:`rctc.bound.bound_mismatch`);
 4. **simulation validation** -- closed-loop runs of the corrected law at the worst cases (the bound's
-   witnesses and the box vertices, :func:`rctc.simulate.simulate`): no divergence, sliding kept,
+   witnesses and the box vertices, :func:`rctc.sim.simulate`): no divergence, sliding kept,
    ``|rho|`` along the runs within the certified bound;
-5. **certificate** -- a JSON document (schema ``rctc/schema/certificate.schema.json``) with the
+5. **certificate** -- a JSON document (schema ``rctc/certificate/schema/certificate.schema.json``) with the
    resolved config and its hash, the verdict and reasons, every number above, and the partition
    that lets :func:`verify_certificate` re-check the upper bounds.
 
@@ -37,9 +37,9 @@ budget when inconclusive.  Bad input is exit 2, a numerical failure (NaN/inf any
 first structural failure (schema, checksum, config, text) so that nothing downstream parses or
 evaluates an unvalidated config.  It then re-derives the verdict, re-proves the inertia eigenvalue
 bounds by its own branch and bound in Arb (a cell budget), re-evaluates every witness with its
-own Lagrangian (:mod:`rctc._independent`), re-evaluates the recorded partition twice -- with the
+own Lagrangian (:mod:`rctc.certificate.independent`), re-evaluates the recorded partition twice -- with the
 generator's enclosures (:func:`rctc.bound.verify_partition`) and with the verifier's own model
-(:func:`rctc._independent.partition_upper_bounds`) -- and checks it against independent random
+(:func:`rctc.certificate.independent.partition_upper_bounds`) -- and checks it against independent random
 samples, re-derives the tube, the decay rates and the margins, and re-runs the (deterministic)
 simulation validation, comparing it case by case.  Every message and reason in the certificate is
 regenerated from the recorded numbers; informational text it cannot re-check (solver notes,
@@ -88,11 +88,11 @@ from typing import Any, Callable
 
 import numpy as np
 
-from . import __version__
-from .budgets import DEFAULT_INERTIA_CELLS, DEFAULT_TIME_LIMIT, DEFAULT_WORK_BUDGET
-from .config import (ResolvedConfig, canonical_json, config_from_dict, input_hash, load_config,
+from rctc import __version__
+from rctc.budgets import DEFAULT_INERTIA_CELLS, DEFAULT_TIME_LIMIT, DEFAULT_WORK_BUDGET
+from rctc.problem.config import (ResolvedConfig, canonical_json, config_from_dict, input_hash, load_config,
                      paper_config, problem_to_dict)
-from .errors import InputError, NumericalError
+from rctc.errors import InputError, NumericalError
 
 __all__ = [
     "SCHEMA_VERSION", "VERDICTS", "EXIT_CODES", "Certificate", "VerifyResult", "certify",
@@ -219,7 +219,7 @@ class Certificate:
     Attributes
     ----------
     data : dict
-        The certificate (see ``rctc/schema/certificate.schema.json``).
+        The certificate (see ``rctc/certificate/schema/certificate.schema.json``).
     """
 
     data: dict
@@ -328,7 +328,7 @@ def _hint(d: dict) -> str | None:
 
 def certificate_schema() -> dict:
     """The shipped JSON Schema (draft 2020-12) of certificates."""
-    text = resources.files("rctc").joinpath("schema", "certificate.schema.json").read_text("utf-8")
+    text = resources.files("rctc.certificate").joinpath("schema", "certificate.schema.json").read_text("utf-8")
     return json.loads(text)
 
 
@@ -388,7 +388,7 @@ _AUDIT_CHECKS = (("mass_matrix_spd", "symbolic"), ("skew_symmetry", "symbolic"),
 def _audit_message(checks: list) -> str:
     """The model-audit step message, a function of the recorded checks' names and statuses."""
     if not checks:
-        return "rctc.properties is not available: model properties not audited"
+        return "rctc.model.properties is not available: model properties not audited"
     failed = [f"{c['name']} ({c['method']})" for c in checks if c["status"] not in ("proved", "passed")]
     if not failed:
         return ("M symmetric positive definite and dM/dt - 2C skew-symmetric (proved symbolically, "
@@ -399,10 +399,7 @@ def _audit_message(checks: list) -> str:
 def _step_model_audit(problem) -> tuple[dict, dict]:
     """(step, unverified notes).  The checks' messages and numbers are informational: verify
     re-proves the properties with its own derivation, so they go to ``unverified``."""
-    try:
-        from . import properties as P
-    except ImportError:
-        return _step("not_run", _audit_message([]), checks=[]), {}
+    from rctc.model import properties as P
     m = problem.manipulator
     results = [P.prove_mass_matrix_spd(m), P.prove_skew_symmetry(m),
                P.check_mass_matrix_spd(m, box=problem.box, n_samples=200, rng=0),
@@ -433,7 +430,7 @@ _INERTIA_KEEP = ("status", "mu_min", "mu_max", "nominal_only", "witness_min", "w
 def _inertia_message(true: dict | None, nom: dict | None) -> str:
     """The inertia step message, a function of the recorded inertia results."""
     if true is None or nom is None:
-        return "rctc.lmi is not available: inertia bounds not certified"
+        return "rctc.lmi.core is not available: inertia bounds not certified"
     if _inertia_ok(true, nom):
         return (f"mu_min(M) = {_num(true['mu_min'])}, mu_max(M) = {_num(true['mu_max'])} over the "
                 f"box; mu_min(M0) = {_num(nom['mu_min'])}, mu_max(M0) = {_num(nom['mu_max'])}")
@@ -448,10 +445,7 @@ def _inertia_ok(true: dict, nom: dict) -> bool:
 
 
 def _step_inertia(problem) -> tuple[dict, Any, Any]:
-    try:
-        from .lmi import inertia_bounds
-    except ImportError:
-        return _step("not_run", _inertia_message(None, None)), None, None
+    from rctc.lmi.core import inertia_bounds
     true = inertia_bounds(problem.manipulator, problem.box)
     nom = inertia_bounds(problem.manipulator, problem.box, nominal_only=True)
     for r, what in ((true, "true M"), (nom, "nominal M0")):
@@ -471,7 +465,7 @@ def _bound_message(d: dict) -> str:
     """The bound step message, a function of the recorded numbers (bound status, k, U, L)."""
     b = d.get("bound")
     if b is None or d.get("rho") is None:
-        return "rctc.bound is not available: the mismatch is not bounded"
+        return "rctc.bound.engine is not available: the mismatch is not bounded"
     k, U = d["k_given"], d["k_required"]
     L = [jb["lower"] for jb in d["rho"]["per_joint"]]
     head = (f"certified sup|rho_i| <= U = {_nums(U)}, witnessed >= L = {_nums(L)}; "
@@ -490,10 +484,7 @@ def _bound_message(d: dict) -> str:
 
 
 def _step_bound(problem, settings: dict, inertia) -> tuple[dict, Any]:
-    try:
-        from .bound import bound_mismatch
-    except ImportError:
-        return _step("not_run", _bound_message({})), None
+    from rctc.bound.engine import bound_mismatch
     # only certified inertia bounds may enter the tube (else the bound engine derives its own)
     inert = None if inertia is None or inertia.status != "certified" else \
         (float(inertia.mu_min), float(inertia.mu_max))
@@ -511,10 +502,10 @@ def _step_bound(problem, settings: dict, inertia) -> tuple[dict, Any]:
 
 
 def _vertex_sample(box, max_vertices: int, seed: int) -> tuple[np.ndarray, int | None]:
-    """Box vertices for the simulation (:func:`rctc.validation.vertex_cases`): all of them when
+    """Box vertices for the simulation (:func:`rctc.sim.validation.vertex_cases`): all of them when
     ``2^n_unc <= max_vertices``, else a deterministic sample (seeded; ``2^n_unc`` is never
     enumerated).  Returns ``(vertices, total)`` with ``total = 2^n_unc`` if sampled, else None."""
-    from .validation import vertex_cases
+    from rctc.sim.validation import vertex_cases
     X, info = vertex_cases(box, max_vertices=int(max_vertices), seed=int(seed))
     return np.asarray(X, dtype=float), (int(info["total"]) if info["sampled"] else None)
 
@@ -562,7 +553,7 @@ def _disturbance_desc(kind: str, d) -> str:
 
 
 def _disturbance(problem, kind: str):
-    from .simulate import Disturbance
+    from rctc.sim.closed_loop import Disturbance
     d = np.asarray(problem.disturbance_bound, dtype=float)
     desc = _disturbance_desc(kind, d)
     if desc == "none":
@@ -573,7 +564,7 @@ def _disturbance(problem, kind: str):
 
 
 _SIM_SKIPPED = "simulation validation disabled in the config (simulation.enabled = false)"
-_SIM_NOT_RUN = "rctc.simulate is not available: no simulation validation"
+_SIM_NOT_RUN = "rctc.sim.closed_loop is not available: no simulation validation"
 
 
 def _sim_message(sim: dict, bound_status: str | None) -> str:
@@ -638,10 +629,7 @@ def _step_simulation(problem, sim: dict, bound_res, inertia) -> tuple[dict, dict
     """(simulation section incl. status and message, unverified notes)."""
     if not sim["enabled"]:
         return {"status": "skipped", "message": _SIM_SKIPPED}, {}
-    try:
-        from .simulate import default_s_tolerance, simulate
-    except ImportError:
-        return {"status": "not_run", "message": _SIM_NOT_RUN}, {}
+    from rctc.sim.closed_loop import default_s_tolerance, simulate
     thetas, labels, v_total = _case_thetas(problem, bound_res, sim)
     n = problem.n
     dist, dist_desc = _disturbance(problem, sim["disturbance"])
@@ -731,7 +719,7 @@ def _step_simulation(problem, sim: dict, bound_res, inertia) -> tuple[dict, dict
     section["status"] = _PASS if _sim_passed(section) else "failed"
     section["message"] = _sim_message(section, None if bound_res is None else bound_res.status)
     # the backend (C kernel or NumPy fallback) is machine-dependent and not recorded: the
-    # certificate's bytes must not depend on the machine (the numbers agree, rctc.simulate)
+    # certificate's bytes must not depend on the machine (the numbers agree, rctc.sim.closed_loop)
     return section, {}
 
 
@@ -739,11 +727,11 @@ MINIMAL_K_DT = 1e-4  # step of the k* / k_emp validation runs [s] (sampled-and-h
 
 
 def _minimal_k(problem, bound_res, sim: dict) -> dict | None:
-    """Simulate the certified k* on vertices + witnesses and bisect k_emp (rctc.validation);
+    """Simulate the certified k* on vertices + witnesses and bisect k_emp (rctc.sim.validation);
     evidence only: a failure refutes the bound, a pass proves nothing."""
     if bound_res is None or not np.all(np.isfinite(np.asarray(bound_res.k_required, float))):
         return None
-    from .validation import validate_minimal_k
+    from rctc.sim.validation import validate_minimal_k
     dt = min(float(sim["dt"]), MINIMAL_K_DT)
     return validate_minimal_k(problem, bound_res, dt=dt, max_vertices=int(sim["max_vertices"]),
                               seed=int(sim["seed"])).to_dict()
@@ -765,7 +753,7 @@ def _coerce(problem_or_config, settings: dict | None) -> ResolvedConfig:
         return _coerce(load_config(problem_or_config), settings)
     if isinstance(problem_or_config, dict):
         return _coerce(config_from_dict(problem_or_config), settings)
-    from .problem import Problem
+    from rctc.problem.core import Problem
     if isinstance(problem_or_config, Problem):
         s = settings or {}
         d = problem_to_dict(problem_or_config, simulation=s.get("simulation"), bound=s.get("bound"))
@@ -919,10 +907,7 @@ def _decay(problem, bres, inertia_true, inertia_nom) -> dict | None:
     """Certified decay rate of V and reaching-time bound (rctc.lmi.decay_rates); informational."""
     if bres is None or inertia_true is None or inertia_nom is None:
         return None
-    try:
-        from .lmi import decay_rates
-    except ImportError:
-        return None
+    from rctc.lmi.core import decay_rates
     return decay_rates(problem, rho_bound=bres, inertia_true=inertia_true,
                        inertia_nominal=inertia_nom).to_dict()
 
@@ -1118,7 +1103,7 @@ def _traj_funcs(q_d: tuple):
     """``t -> (q_d, dq_d, ddq_d)`` from the config's strings via the safe parser
     (:func:`rctc.expr.parse_expression`; nothing in a certificate is evaluated as code)."""
     import sympy as sp
-    from .expr import T, parse_expression
+    from rctc.expr import T, parse_expression
     ex = [parse_expression(s, field=f"config.trajectory.q_d[{i}]") for i, s in enumerate(q_d)]
     d1 = [sp.diff(e, T) for e in ex]
     d2 = [sp.diff(e, T, 2) for e in ex]
@@ -1233,7 +1218,7 @@ def verify_certificate(cert: dict, *, inertia_cells: int = DEFAULT_INERTIA_CELLS
     ``witnesses`` (in the domain, re-evaluated with the own dynamics to the recorded lower bounds;
     gaps re-computed), ``upper_bounds`` (the recorded partition re-evaluated twice: by
     :func:`rctc.bound.verify_partition` -- the generator's enclosures -- and by
-    :func:`rctc._independent.partition_upper_bounds`, the verifier's own model; independent random
+    :func:`rctc.certificate.independent.partition_upper_bounds`, the verifier's own model; independent random
     samples stay below), ``tube`` (re-derived), ``gains`` and ``simulation`` (re-run: the whole
     section, case by case, must be reproduced).
 
@@ -1410,7 +1395,7 @@ def verify_certificate(cert: dict, *, inertia_cells: int = DEFAULT_INERTIA_CELLS
               f"numbers give {verdict!r}" + (f" ({reasons[0]})" if reasons else ""))
         return f"verdict {verdict!r} re-derived" + (f" ({len(reasons)} reason(s))" if reasons else "")
 
-    from . import _independent as ind
+    from rctc.certificate import independent as ind
 
     def c_model_audit():
         n = nlinks()
@@ -1630,8 +1615,8 @@ def verify_certificate(cert: dict, *, inertia_cells: int = DEFAULT_INERTIA_CELLS
         _need(isinstance(part, dict), "partition: missing although rho bounds are recorded")
         rec = [jb["upper"] for jb in rho_d["per_joint"]]
         n = len(rec)
-        # 1. the generator's enclosures (rctc.bound) re-evaluated on the recorded partition
-        from .bound import verify_partition
+        # 1. the generator's enclosures (rctc.bound.engine) re-evaluated on the recorded partition
+        from rctc.bound.engine import verify_partition
         ups, u2 = verify_partition(ctx["cfg"].problem, part, two_norm=True)
         ups = np.asarray(ups, float)
         _need(ups.shape == (n,) and np.all(np.isfinite(ups)) and math.isfinite(float(u2)),
@@ -1689,7 +1674,7 @@ def verify_certificate(cert: dict, *, inertia_cells: int = DEFAULT_INERTIA_CELLS
         worst = np.max(np.abs(r0), axis=0) + dist
         _need(np.all(worst <= np.asarray(rec) * (1 + 1e-12)),
               f"an independent sample exceeds the upper bound: {worst.tolist()} > {rec}")
-        return (f"upper bounds recomputed from the partition (rctc.bound enclosures: {ups.tolist()}; "
+        return (f"upper bounds recomputed from the partition (rctc.bound.engine enclosures: {ups.tolist()}; "
                 f"the verifier's own model: {own_u.tolist()}, refined on {own.get('refined', 0)} of "
                 f"{own.get('boxes', '?')} boxes); {N} independent samples stay below (max {worst.tolist()})")
 
@@ -1889,7 +1874,7 @@ def _plots(cert: dict) -> dict[str, bytes]:
     if rho is not None:
         # |rho_i(t)| along the desired trajectory (e = de = 0) at each joint's witness parameters,
         # with the worst disturbance sign: the sup over t of these curves is what U_i bounds
-        from . import _independent as ind
+        from rctc.certificate import independent as ind
         cfgd = cert["config"]
         t0, t1 = cfgd["trajectory"]["t_range"]
         tt = np.linspace(t0, t1, 400)

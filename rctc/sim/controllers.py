@@ -18,7 +18,7 @@ Four laws, all expressed in the error coordinates of the paper
 
 A controller is a frozen description (gains and options).  It is evaluated either by
 :meth:`torque` (NumPy, batched, used as reference and by the NumPy backend of
-:func:`rctc.simulate.simulate`) or by the generated C kernel of the simulator, which reads
+:func:`rctc.sim.simulate`) or by the generated C kernel of the simulator, which reads
 the same numbers from :meth:`kernel_parameters`.  Units: SI (rad, rad/s, N m).
 
 References
@@ -45,7 +45,7 @@ __all__ = [
     "sat",
 ]
 
-#: Integer codes shared with the generated C kernel (rctc/simulate.py).
+#: Integer codes shared with the generated C kernel (rctc/sim/closed_loop.py).
 KIND_CTC, KIND_SIGN, KIND_SAT, KIND_PDG = 0, 1, 2, 3
 
 GainLike = Union[float, "np.ndarray", tuple]

@@ -1,7 +1,7 @@
 """Simulation validation of the minimal certified gain, and the conservatism of the certificate.
 
-The bound engine (:mod:`rctc.bound`) gives ``k_i* = U_i >= sup |rho_i|``.  This module checks by
-closed-loop simulation (:mod:`rctc.simulate`) that the robust law with ``k = k*`` keeps ``S = 0`` on
+The bound engine (:mod:`rctc.bound.engine`) gives ``k_i* = U_i >= sup |rho_i|``.  This module checks by
+closed-loop simulation (:mod:`rctc.sim.closed_loop`) that the robust law with ``k = k*`` keeps ``S = 0`` on
 the worst cases (all box vertices plus the bound engine's witnesses, worst-case disturbance), and
 bisects the empirically needed gain ``k_emp`` on the same cases.  The ratio ``k*/k_emp`` measures
 how conservative the certificate is.
@@ -24,8 +24,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import InputError
-from .problem import Problem
+from rctc.errors import InputError
+from rctc.problem.core import Problem
 
 __all__ = ["MinimalKValidation", "validate_minimal_k", "vertex_cases", "DEFAULT_MAX_VERTICES"]
 
@@ -190,9 +190,9 @@ def validate_minimal_k(problem: Problem, bound, *, dt: float = 1e-4, t_final: fl
     -------
     MinimalKValidation
     """
-    from .simulate import (Disturbance, RobustComputedTorque, default_s_tolerance,
+    from rctc.sim.closed_loop import (Disturbance, RobustComputedTorque, default_s_tolerance,
                            minimal_k_empirical, simulate)
-    from .simulate import _mu_min, _witness_thetas, DynamicsExpressions  # noqa: PLC2701
+    from rctc.sim.closed_loop import _mu_min, _witness_thetas, DynamicsExpressions  # noqa: PLC2701
 
     if isinstance(dt, bool) or not (isinstance(dt, (int, float)) and np.isfinite(dt) and dt > 0):
         raise InputError("validation.dt", "a positive step [s]", dt)

@@ -1,0 +1,13 @@
+"""LMI layer: certified inertia bounds and decay rates (:mod:`rctc.lmi.core`), plain-CTC robust
+linear analysis (:mod:`rctc.lmi.robust_linear`), robustness margin and gain synthesis
+(:mod:`rctc.lmi.synthesis`).
+"""
+from rctc.lmi.core import (  # noqa: F401
+    InertiaBoundsResult, inertia_bounds, LMIResult, certify_psd, lyapunov_lmi,
+    solve_vertex_eigen_sdp, DecayResult, decay_rates, reaching_time_bound,
+)
+
+__all__ = [
+    'InertiaBoundsResult', 'inertia_bounds', 'LMIResult', 'certify_psd', 'lyapunov_lmi',
+    'solve_vertex_eigen_sdp', 'DecayResult', 'decay_rates', 'reaching_time_bound',
+]

@@ -1,0 +1,2 @@
+"""Everything specific to one paper lives here, one subpackage per paper.
+"""

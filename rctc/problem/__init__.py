@@ -1,0 +1,10 @@
+"""The certification problem: parameter box, trajectory, gains (:mod:`rctc.problem.core`) and
+the TOML configuration (:mod:`rctc.problem.config`).
+"""
+from rctc.problem.core import (  # noqa: F401
+    ParameterBox, Trajectory, Gains, Problem, trajectory_symbols, trajectory_problems,
+)
+
+__all__ = [
+    'ParameterBox', 'Trajectory', 'Gains', 'Problem', 'trajectory_symbols', 'trajectory_problems',
+]
