@@ -5,7 +5,7 @@ import sympy as sp
 
 from rctc import InputError
 from rctc.model.planar import paper_arm
-from rctc.problem.core import Gains, ParameterBox, Problem, Trajectory
+from rctc.problem.core import Gains, ParameterBox, Problem, Trajectory, com_ties
 
 
 def test_paper_box_is_plus_minus_15_percent_with_tied_com():
@@ -218,3 +218,59 @@ def test_trajectory_symbols_without_range_checks():
         Trajectory(("sqrt(t - 1)", "t^3"))                    # but not on the default (0, 1)
     with pytest.raises(InputError):
         trajectory_symbols(("t.__class__",))
+
+
+def test_one_tie_rule_com_moves_with_its_link():
+    """com_ties is the tie rule used by ParameterBox.relative and the config (issue 11 item 3)."""
+    from rctc.problem.config import BUILTIN_MODELS, config_from_dict, paper_config
+    arm = paper_arm()
+    names, nom = arm.parameter_names, arm.theta
+    assert com_ties(names, nom, ("m1", "l1", "l2")) == {"lc1": ("l1", 1.0), "lc2": ("l2", 1.0)}
+    assert com_ties(names, nom, ("l1", "lc1", "l2")) == {"lc2": ("l2", 1.0)}   # lc1 has its own interval
+    assert com_ties(names, nom, ("m1", "m2")) == {}                            # no length uncertain
+    rods = BUILTIN_MODELS["paper_arm_rods"]()
+    cfg = config_from_dict({"model": {"builtin": "paper_arm_rods"},
+                            "uncertainty": {"default_relative": 0.1}, **{
+                                k: paper_config().resolved[k] for k in ("trajectory", "gains")},
+                            "disturbance": {"bound": 1.0}})
+    assert [lk.com / lk.length for lk in rods.links] == [0.5, 0.5]
+    assert cfg.problem.box.ties == {"lc1": ("l1", 0.5), "lc2": ("l2", 0.5)}
+
+
+def test_resolved_config_records_the_relative_width_of_the_box():
+    """ParameterBox.relative(arm, 0.10) is recorded as 0.10 (not a hard-coded 0.15, issue 11 item 7)."""
+    from rctc.problem.config import config_from_dict, problem_to_dict
+    p = Problem.paper()
+    d = problem_to_dict(p.with_box(ParameterBox.relative(p.manipulator, 0.10)))
+    assert d["uncertainty"]["default_relative"] == 0.10
+    assert d["uncertainty"]["absolute"]["m1"] == [9.0, 11.0]
+    assert config_from_dict(d).problem.box.default_relative == 0.10      # and it loads back
+    b = p.box
+    given = ParameterBox(b.names, b.nominal, b.uncertain_names, b.lo, b.hi, b.ties)
+    assert given.default_relative is None
+    assert problem_to_dict(p.with_box(given))["uncertainty"]["default_relative"] == 0.0
+    with pytest.raises(InputError, match="box.default_relative"):
+        ParameterBox(b.names, b.nominal, b.uncertain_names, b.lo, b.hi, b.ties, 1.0)
+
+
+def test_paper_problem_is_the_shipped_config():
+    """One paper setup: Problem.paper() is the problem of rctc/papers/ahmed_robust_ctc/paper.toml."""
+    from rctc.problem.config import load_config, resolve_config_path
+    path = resolve_config_path("paper")
+    assert path.parts[-3:] == ("papers", "ahmed_robust_ctc", "paper.toml")
+    p, q = Problem.paper(), load_config(path).problem
+    np.testing.assert_array_equal(p.box.lo, q.box.lo)
+    assert (p.gains.kp, p.gains.kv, p.gains.k) == (5.0, 3.0, 15.0)
+    assert p.trajectory.expressions == q.trajectory.expressions == Trajectory.paper().expressions
+    k40 = Problem.paper(40.0)
+    assert k40.gains.k == 40.0 and k40.gains.kp == 5.0 and k40.box is not None
+
+
+def test_numbers_in_box_messages_are_plain():
+    arm = paper_arm()
+    with pytest.raises(InputError) as ei:
+        ParameterBox(arm.parameter_names, arm.theta, ("m1",), np.array([2.0]), np.array([1.0]))
+    assert str(ei.value).endswith("got [2.0, 1.0]")
+    with pytest.raises(InputError) as ei:
+        ParameterBox(arm.parameter_names, arm.theta[:3], ("m1",), [1.0], [2.0])
+    assert "got [10.0, 2.0, 1.1]" in str(ei.value) and "array" not in str(ei.value)

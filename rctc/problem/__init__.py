@@ -2,9 +2,10 @@
 the TOML configuration (:mod:`rctc.problem.config`).
 """
 from rctc.problem.core import (  # noqa: F401
-    ParameterBox, Trajectory, Gains, Problem, trajectory_symbols, trajectory_problems,
+    ParameterBox, Trajectory, Gains, Problem, com_ties, trajectory_symbols, trajectory_problems,
 )
 
 __all__ = [
-    'ParameterBox', 'Trajectory', 'Gains', 'Problem', 'trajectory_symbols', 'trajectory_problems',
+    'ParameterBox', 'Trajectory', 'Gains', 'Problem', 'com_ties', 'trajectory_symbols',
+    'trajectory_problems',
 ]

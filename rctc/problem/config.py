@@ -11,7 +11,7 @@ unknown keys, wrong types, missing fields, non-physical values (negative masses,
 paper, which the proof needs), and malformed TOML.  Every problem names its field path, e.g.
 ``gains.kv`` or ``model.links[1].mass``, what was expected and what was received.
 
-Example (the paper's setup, Section 5; ``rctc/examples/paper.toml``)::
+Example (the paper's setup, Section 5; ``rctc/papers/ahmed_robust_ctc/paper.toml``)::
 
     name = "paper"
     [model]
@@ -84,8 +84,6 @@ from __future__ import annotations
 
 import copy
 import difflib
-import hashlib
-import json
 import math
 import re
 import tomllib
@@ -99,6 +97,9 @@ import numpy as np
 from rctc.budgets import DEFAULT_TIME_LIMIT, DEFAULT_WORK_BUDGET, MAX_WORK_BUDGET
 from rctc.errors import ConfigError, InputError
 from rctc.expr import parse_expression
+from rctc.jsonio import canonical_json, sha256_of
+from rctc.model.planar import ChainDescription, Link, Manipulator, paper_arm
+from rctc.problem.core import Gains, ParameterBox, Problem, Trajectory, com_ties, trajectory_problems
 
 __all__ = [
     "ResolvedConfig", "BUILTIN_MODELS", "DEFAULT_SIMULATION", "DEFAULT_BOUND",
@@ -166,15 +167,14 @@ MISSING = _Missing()
 
 
 def _builtin_paper_arm():
-    from rctc.model.planar import paper_arm
     return paper_arm().description
 
 
 def _builtin_paper_arm_rods():
     """The paper's masses, lengths and friction with uniform rods (lc = l/2, I = m l^2 / 12)."""
-    from rctc.model.planar import ChainDescription, Link
     m, ln = (10.0, 2.0), (1.1, 0.8)
-    links = tuple(Link(mi, li, li / 2, mi * li * li / 12.0, 10.0, 30.0) for mi, li in zip(m, ln))
+    links = tuple(Link(mi, li, li / 2, mi * li * li / 12.0, 10.0, 30.0)
+                  for mi, li in zip(m, ln, strict=True))
     return ChainDescription(links, 9.81, "paper_arm_rods")
 
 
@@ -625,7 +625,6 @@ def _resolve_trajectory(c: _Collector, raw: Any, n: int | None) -> dict | None:
 def _check_trajectory_numbers(c: _Collector, traj: dict) -> None:
     """Rigorous finiteness of q_d .. d3q_d on t_range and, when claimed, proved periodicity
     (the checks of :class:`rctc.problem.Trajectory`, collected as field errors)."""
-    from rctc.problem.core import trajectory_problems
     c.problems.extend(trajectory_problems(tuple(traj["q_d"]), tuple(traj["t_range"]),
                                           traj["periodic"]))
 
@@ -800,8 +799,6 @@ def _resolve(raw: Any) -> dict:
 # building foundation objects
 # ----------------------------------------------------------------------------------------------
 def _build_problem(res: dict):
-    from rctc.model.planar import ChainDescription, Link, Manipulator
-    from rctc.problem.core import Gains, ParameterBox, Problem, Trajectory
 
     try:
         m = res["model"]
@@ -814,13 +811,8 @@ def _build_problem(res: dict):
         unc_names = tuple(unc["absolute"])
         lo = np.array([unc["absolute"][u][0] for u in unc_names], dtype=float)
         hi = np.array([unc["absolute"][u][1] for u in unc_names], dtype=float)
-        ties = {}
-        if unc["tie_com"]:
-            for i in range(1, manip.n + 1):
-                if f"l{i}" in unc_names and f"lc{i}" not in unc_names:
-                    l0 = nominal[names.index(f"l{i}")]
-                    ties[f"lc{i}"] = (f"l{i}", float(nominal[names.index(f"lc{i}")] / l0))
-        box = ParameterBox(names, nominal, unc_names, lo, hi, ties)
+        ties = com_ties(names, nominal, unc_names) if unc["tie_com"] else {}
+        box = ParameterBox(names, nominal, unc_names, lo, hi, ties, unc["default_relative"])
         tr = res["trajectory"]
         traj = Trajectory(tuple(tr["q_d"]), tuple(tr["t_range"]), tr["periodic"])  # same key as
         # the check in _check_trajectory_numbers (cached); parse_expression reads ^ as **
@@ -903,13 +895,22 @@ def _read_toml(path: Path) -> dict:
                                       f"TOML syntax error: {msg}")]) from None
 
 
+#: shipped configs that live with their paper: name -> path inside the rctc package
+_PAPER_CONFIGS = {"paper": ("papers", "ahmed_robust_ctc", "paper.toml")}
+
+
+def _shipped_configs() -> dict[str, Path]:
+    """Name -> path of every shipped config: ``rctc/examples/*.toml`` and the papers' setups."""
+    root = resources.files("rctc")
+    out = {p.name[:-5]: Path(str(p)) for p in root.joinpath("examples").iterdir()
+           if p.name.endswith(".toml")}
+    out.update({name: Path(str(root.joinpath(*parts))) for name, parts in _PAPER_CONFIGS.items()})
+    return out
+
+
 def example_names() -> list[str]:
-    """Names of the example configs shipped in ``rctc/examples``."""
-    try:
-        files = resources.files("rctc").joinpath("examples").iterdir()
-        return sorted(p.name[:-5] for p in files if p.name.endswith(".toml"))
-    except (FileNotFoundError, NotADirectoryError):
-        return []
+    """Names of the shipped configs (``rctc/examples/*.toml`` and ``paper``, the paper's setup)."""
+    return sorted(_shipped_configs())
 
 
 def resolve_config_path(spec: str | Path) -> Path:
@@ -919,8 +920,9 @@ def resolve_config_path(spec: str | Path) -> Path:
         return p
     name = str(spec)
     name = name[:-5] if name.endswith(".toml") else name
-    if re.fullmatch(r"[A-Za-z0-9_\-]+", name) and name in example_names():
-        return Path(str(resources.files("rctc").joinpath("examples", f"{name}.toml")))
+    shipped = _shipped_configs()
+    if re.fullmatch(r"[A-Za-z0-9_\-]+", name) and name in shipped:
+        return shipped[name]
     return p  # _read_toml reports it
 
 
@@ -986,19 +988,12 @@ def load_problem(path: str | Path):
 
 
 def paper_config(*, overrides: list[str] | None = None) -> ResolvedConfig:
-    """The paper's setup (Section 5) as a resolved config (what ``rctc certify`` runs by default)."""
-    d = {
-        "name": "paper",
-        "description": "Ahmed, Mary, Jasim, Section 5: two-link arm, +-15 % on m, l, v, p, "
-                       "q_d = sin(2 pi t), kp = 5, kv = 3, k = 15, |tau_d| <= 1 (sin t).",
-        "model": {"builtin": "paper_arm"},
-        "uncertainty": {"default_relative": 0.15, "tie_com": True},
-        "trajectory": {"q_d": ["sin(2*pi*t)", "sin(2*pi*t)"], "t_range": [0.0, 1.0],
-                       "periodic": True},
-        "disturbance": {"bound": 1.0},
-        "initial_error": {"e": 0.0, "de": 0.0},
-        "gains": {"kp": 5.0, "kv": 3.0, "k": 15.0},
-    }
+    """The paper's setup (Section 5) as a resolved config (what ``rctc certify`` runs by default).
+
+    The single source is the shipped ``rctc/papers/ahmed_robust_ctc/paper.toml`` (``rctc certify
+    paper``); :meth:`rctc.problem.Problem.paper` is its problem.
+    """
+    d = _read_toml(_shipped_configs()["paper"])
     if overrides:
         d = apply_overrides(d, overrides)
     return config_from_dict(d, source="<builtin paper>")
@@ -1026,8 +1021,7 @@ def problem_to_dict(problem, *, simulation: dict | None = None, bound: dict | No
     nom = box.nominal
     tie_com = False
     if box.ties:
-        expected = {f"lc{i}": (f"l{i}", float(nom[names.index(f"lc{i}")] / nom[names.index(f"l{i}")]))
-                    for i in range(1, manip.n + 1) if f"l{i}" in box.uncertain_names}
+        expected = com_ties(names, nom, box.uncertain_names)
         if {k: (s, float(f)) for k, (s, f) in box.ties.items()} != expected:
             raise InputError("box.ties", "ties lc_i = (lc_i0/l_i0) l_i only (tie_com)", dict(box.ties))
         tie_com = True
@@ -1050,7 +1044,9 @@ def problem_to_dict(problem, *, simulation: dict | None = None, bound: dict | No
         "name": str(getattr(problem, "name", "problem")),
         "description": description,
         "model": {"name": desc.name, "gravity": float(desc.gravity), "links": links},
-        "uncertainty": {"tie_com": tie_com, "default_relative": 0.15, "params": order,
+        # a box given by its bounds (no uniform width) records 0: every interval is in "absolute"
+        "uncertainty": {"tie_com": tie_com, "params": order,
+                        "default_relative": 0.0 if box.default_relative is None else box.default_relative,
                         "relative": {}, "absolute": {u: absolute[u] for u in order}},
         "trajectory": {"q_d": list(traj.expressions), "t_range": [float(x) for x in traj.t_range],
                        "periodic": bool(traj.periodic)},
@@ -1068,11 +1064,7 @@ def config_to_dict(cfg: ResolvedConfig) -> dict:
     return copy.deepcopy(cfg.resolved)
 
 
-def canonical_json(obj: Any) -> str:
-    """Canonical JSON: sorted keys, no whitespace, floats as Python's shortest round-trip repr."""
-    return json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=False, ensure_ascii=True)
-
-
 def input_hash(resolved: dict) -> str:
-    """``"sha256:<hex>"`` of the canonical JSON of a resolved config."""
-    return "sha256:" + hashlib.sha256(canonical_json(resolved).encode("ascii")).hexdigest()
+    """``"sha256:<hex>"`` of the canonical JSON (:func:`rctc.jsonio.canonical_json`) of a
+    resolved config."""
+    return sha256_of(resolved)

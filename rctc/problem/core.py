@@ -19,9 +19,10 @@ import sympy as sp
 
 from rctc.errors import InputError
 from rctc.expr import T, parse_expression
-from rctc.model.planar import Manipulator, _check_real, paper_arm
+from rctc.model import Manipulator
+from rctc.model import check_real as _check_real
 
-__all__ = ["ParameterBox", "Trajectory", "Gains", "Problem", "trajectory_symbols",
+__all__ = ["ParameterBox", "Trajectory", "Gains", "Problem", "com_ties", "trajectory_symbols",
            "trajectory_problems"]
 
 
@@ -36,11 +37,23 @@ RANGES = {
 }
 
 
+def _shown(x):
+    """``x`` with NumPy scalars and arrays as plain Python numbers and lists, for messages
+    (``[15.0, 15.0]``, not ``array([15., 15.])`` or ``np.float64(15.0)``); non-finite values kept."""
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, (list, tuple)):
+        return [_shown(v) for v in x]
+    return x
+
+
 def _in_range(field_name: str, value, kind: str) -> float:
     lo, hi, closed = RANGES[kind]
     x = _check_real(field_name, value)
     if not ((x >= lo if closed else x > lo) and x <= hi):
-        raise InputError(field_name, f"a number in {'[' if closed else '('}{lo:g}, {hi:g}]", value,
+        raise InputError(field_name, f"a number in {'[' if closed else '('}{lo:g}, {hi:g}]", _shown(value),
                          hint="values outside this range are not physically meaningful and "
                               "would overflow the numerics")
     return x
@@ -53,7 +66,7 @@ def _vector(field_name: str, x, n: int, *, nonnegative=False, positive=False,
         x = [x] * n
     x = list(np.asarray(x, dtype=object).ravel()) if not isinstance(x, (list, tuple)) else list(x)
     if len(x) != n:
-        raise InputError(field_name, f"a number or {n} numbers (one per joint)", x)
+        raise InputError(field_name, f"a number or {n} numbers (one per joint)", _shown(x))
     if kind is not None:
         return np.array([_in_range(f"{field_name}[{i}]", v, kind) for i, v in enumerate(x)])
     return np.array([_check_real(f"{field_name}[{i}]", v, nonnegative=nonnegative, positive=positive)
@@ -61,6 +74,24 @@ def _vector(field_name: str, x, n: int, *, nonnegative=False, positive=False,
 
 
 # ----------------------------------------------------------------------------------------------
+def com_ties(names: Sequence[str], nominal, uncertain_names: Sequence[str]) -> dict:
+    """The tie rule ``lc_i = (lc_i0 / l_i0) * l_i``: the centre of mass moves with its link.
+
+    One tie per joint ``i`` whose length ``l_i`` is uncertain and whose ``lc_i`` is not (an
+    uncertain ``lc_i`` has its own interval).  Returns ``{"lc<i>": ("l<i>", lc_i0 / l_i0)}``, the
+    ``ties`` of :class:`ParameterBox`.  (The verifier keeps its own deliberately independent copy
+    in :func:`rctc.certificate.independent.full_theta`.)
+    """
+    names = tuple(names)
+    nom = np.asarray(nominal, dtype=float)
+    unc = set(uncertain_names)
+    ties = {}
+    for i in range(1, sum(1 for nm in names if nm.startswith("lc")) + 1):
+        if f"l{i}" in unc and f"lc{i}" not in unc:
+            ties[f"lc{i}"] = (f"l{i}", float(nom[names.index(f"lc{i}")] / nom[names.index(f"l{i}")]))
+    return ties
+
+
 @dataclass(frozen=True, eq=False)
 class ParameterBox:
     """Box of uncertain physical parameters, with ties (e.g. ``lc_i = (lc_i0 / l_i0) * l_i``).
@@ -78,7 +109,11 @@ class ParameterBox:
     lo, hi : (n_unc,) arrays
         Box bounds of the uncertain parameters (``lo <= hi``; ``lo == hi`` is allowed).
     ties : dict name -> (source name, factor)
-        ``theta[name] = factor * theta[source]`` for every point of the box.
+        ``theta[name] = factor * theta[source]`` for every point of the box (see :func:`com_ties`).
+    default_relative : float, optional
+        The uniform relative half-width the box was made with (:meth:`relative` with one number,
+        or a config's ``uncertainty.default_relative``); recorded in the resolved config only,
+        the bounds are ``lo``/``hi``.  ``None`` when the box was given by its bounds.
     """
 
     names: tuple
@@ -87,12 +122,13 @@ class ParameterBox:
     lo: np.ndarray
     hi: np.ndarray
     ties: Mapping = field(default_factory=dict)
+    default_relative: float | None = None
 
     def __post_init__(self):
         names = tuple(self.names)
         nom = np.asarray(self.nominal, dtype=float)
         if nom.shape != (len(names),) or not np.all(np.isfinite(nom)):
-            raise InputError("box.nominal", f"{len(names)} finite numbers", self.nominal)
+            raise InputError("box.nominal", f"{len(names)} finite numbers", _shown(self.nominal))
         unc = tuple(self.uncertain_names)
         for u in unc:
             if u not in names:
@@ -105,14 +141,16 @@ class ParameterBox:
             raise InputError("box.lower/upper", f"{len(unc)} values each", (lo.shape, hi.shape))
         for i, u in enumerate(unc):
             if not (math.isfinite(lo[i]) and math.isfinite(hi[i])):
-                raise InputError(f"box.{u}", "finite bounds", (lo[i], hi[i]))
+                raise InputError(f"box.{u}", "finite bounds", _shown([lo[i], hi[i]]))
             if lo[i] > hi[i]:
-                raise InputError(f"box.{u}", "lower <= upper (a non-empty interval)", (lo[i], hi[i]))
+                raise InputError(f"box.{u}", "lower <= upper (a non-empty interval)",
+                                 _shown([lo[i], hi[i]]))
             if u[0] in "mlg" and lo[i] <= 0:
-                raise InputError(f"box.{u}", "a positive lower bound (masses, lengths are > 0)", lo[i])
+                raise InputError(f"box.{u}", "a positive lower bound (masses, lengths are > 0)",
+                                 float(lo[i]))
             if u[0] in "Ivp" or u.startswith("lc"):
                 if lo[i] < 0:
-                    raise InputError(f"box.{u}", "a non-negative lower bound", lo[i])
+                    raise InputError(f"box.{u}", "a non-negative lower bound", float(lo[i]))
         ties = dict(self.ties)
         for k, (src, fac) in ties.items():
             if k not in names or src not in names:
@@ -120,6 +158,11 @@ class ParameterBox:
             if k in unc:
                 raise InputError(f"box.ties.{k}", "a parameter that is not itself uncertain", k)
             _check_real(f"box.ties.{k}", fac, nonnegative=True)
+        if self.default_relative is not None:
+            r = _check_real("box.default_relative", self.default_relative, nonnegative=True)
+            if not r < 1.0:
+                raise InputError("box.default_relative", "a number in [0, 1)", r)
+            object.__setattr__(self, "default_relative", r)
         for arr in (nom, lo, hi):
             arr.setflags(write=False)
         object.__setattr__(self, "names", names)
@@ -163,13 +206,9 @@ class ParameterBox:
             raise InputError("box.relative", "relative uncertainty < 1 (100 %)", float(rels.max()))
         c = np.array([nom[names.index(p)] for p in params])
         lo, hi = c * (1 - rels), c * (1 + rels)
-        ties = {}
-        if tie_com:
-            for i in range(1, n + 1):
-                if f"l{i}" in params and f"lc{i}" not in params:
-                    l0 = nom[names.index(f"l{i}")]
-                    ties[f"lc{i}"] = (f"l{i}", float(nom[names.index(f"lc{i}")] / l0))
-        return cls(names, nom, tuple(params), lo, hi, ties)
+        ties = com_ties(names, nom, params) if tie_com else {}
+        return cls(names, nom, tuple(params), lo, hi, ties,
+                   None if isinstance(rel, Mapping) else float(rel))
 
     # -- derived quantities ----------------------------------------------------------------------
     @property
@@ -578,8 +617,9 @@ class Trajectory:
 
     @classmethod
     def paper(cls) -> "Trajectory":
-        """``q_d1 = q_d2 = sin(2 pi t)`` (eqs. 38–39); one period ``t in [0, 1]``."""
-        return cls(("sin(2*pi*t)", "sin(2*pi*t)"), (0.0, 1.0), periodic=True)
+        """``q_d1 = q_d2 = sin(2 pi t)`` (eqs. 38–39); one period ``t in [0, 1]`` (the trajectory of
+        :meth:`Problem.paper`, read from the shipped paper config)."""
+        return Problem.paper().trajectory
 
     @property
     def t(self) -> sp.Symbol:
@@ -739,12 +779,17 @@ class Problem:
         return self.manipulator.n
 
     @classmethod
-    def paper(cls, k: float = 15.0) -> "Problem":
+    def paper(cls, k: float | Sequence[float] | None = None) -> "Problem":
         """The paper's setup (Section 5): ±15 % on m, l, v, p (lc tied to l), q_d = sin 2πt,
-        kp = 5, kv = 3, k = 15, |tau_d| <= 1 (the sin t disturbance), zero initial error."""
-        arm = paper_arm()
-        return cls(arm, ParameterBox.relative(arm, 0.15), Trajectory.paper(), Gains(5.0, 3.0, k),
-                   np.ones(2), np.zeros(2), np.zeros(2), name="paper")
+        kp = 5, kv = 3, k = 15, |tau_d| <= 1 (the sin t disturbance), zero initial error.
+
+        Loaded from the shipped config (:func:`rctc.problem.config.paper_config`, the single
+        source); ``k`` [N m] replaces its robust gain.
+        """
+        # import cycle: rctc.problem.config builds this module's classes
+        from rctc.problem.config import paper_config
+        problem = paper_config().problem
+        return problem if k is None else problem.with_gains(problem.gains.with_k(k))
 
     def with_gains(self, gains: Gains) -> "Problem":
         return Problem(self.manipulator, self.box, self.trajectory, gains, self.disturbance_bound,
