@@ -22,14 +22,19 @@ import warnings
 import numpy as np
 import pytest
 
-import rctc.sim.closed_loop as sim
-from rctc.sim.controllers import RobustComputedTorque
+import rctc.sim.kernels as sim
 from rctc.errors import NumericalError
 from rctc.problem.core import Problem
-from rctc.sim.closed_loop import (
-    DynamicsExpressions, KernelCacheWarning, KernelUnavailableWarning, kernel_cache_name,
-    kernel_info, simulate,
+from rctc.sim import (
+    DynamicsExpressions,
+    KernelCacheWarning,
+    KernelUnavailableWarning,
+    kernel_cache_name,
+    kernel_info,
+    simulate,
 )
+from rctc.sim.controllers import RobustComputedTorque
+from rctc.sim.kernel_source import c_source
 
 HAVE_CC = sim._find_compiler() is not None
 needs_cc = pytest.mark.skipif(not HAVE_CC, reason="no C compiler in this environment")
@@ -182,14 +187,14 @@ def test_different_sources_and_commands_get_different_names(fresh, paper):
     plant = DynamicsExpressions.from_manipulator(paper.manipulator)
     other = dataclasses.replace(plant, F=2 * plant.F, name="doubled friction")
     cc = sim._find_compiler()
-    src_a, src_b = sim._c_source(plant, plant), sim._c_source(other, other)
+    src_a, src_b = c_source(plant, plant), c_source(other, other)
     assert src_a != src_b
     assert kernel_cache_name(src_a, cc) != kernel_cache_name(src_b, cc)
     assert kernel_cache_name(src_a, cc) != kernel_cache_name(src_a, cc + ["-DX=1"])
     assert kernel_cache_name(src_a, cc) == kernel_cache_name(src_a, list(cc))  # deterministic
     # the name carries the SHA-256 of the source
     assert hashlib.sha256(src_a.encode()).hexdigest()[:32] in kernel_cache_name(src_a, cc)
-    ka, kb = sim._compile_kernel(plant, plant), sim._compile_kernel(other, other)
+    ka, kb = sim.compile_kernel(plant, plant), sim.compile_kernel(other, other)
     assert ka["path"] != kb["path"] and ka["sha256"] != kb["sha256"]
     assert len([f for f in os.listdir(fresh) if f.endswith(".so")]) == 2
 
@@ -242,7 +247,7 @@ def test_explicit_numpy_backend_does_not_warn(fresh, paper, monkeypatch):
 def test_concurrent_first_builds_agree(fresh, tmp_path):
     """Two processes building the same kernel into an empty cache at the same time: both load a
     verified kernel without any cache warning, and the file left behind matches its record."""
-    code = ("import warnings, rctc.sim.closed_loop as s; from rctc.problem.core import Problem; "
+    code = ("import warnings, rctc.sim as s; from rctc.problem.core import Problem; "
             "warnings.simplefilter('error', s.KernelCacheWarning); "
             "i = s.kernel_info(Problem.paper()); assert i['backend'] == 'c', i; print(i['sha256'])")
     env = dict(os.environ, RCTC_KERNEL_CACHE=str(fresh))
@@ -270,7 +275,7 @@ def test_cache_dir_rechecked_at_every_use(fresh):
 def test_fallback_warning_is_one_line_on_stderr_once_per_process(fresh, tmp_path):
     """A fresh interpreter without any compiler on PATH: two simulations print exactly one line
     on stderr (the KernelUnavailableWarning), and both ran on the NumPy backend."""
-    code = ("import rctc.sim.closed_loop as s; from rctc.problem.core import Problem; p = Problem.paper(); "
+    code = ("import rctc.sim as s; from rctc.problem.core import Problem; p = Problem.paper(); "
             "print(s.simulate(p, None, None, t_final=0.01, dt=1e-3).backend); "
             "print(s.simulate(p, None, None, t_final=0.01, dt=1e-3).backend)")
     env = {k: v for k, v in os.environ.items() if k not in ("CC", "PYTHONWARNINGS")}

@@ -14,14 +14,20 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from rctc.sim.controllers import ComputedTorque, PDGravity, RobustComputedTorque
+import rctc.sim.kernels as kernels
+from rctc.bound import engine as bound_engine
 from rctc.errors import InputError
 from rctc.model.planar import planar_arm
 from rctc.problem.core import Gains, ParameterBox, Problem, Trajectory
-from rctc.sim.closed_loop import (
-    Disturbance, default_s_tolerance, kernel_info, minimal_k_empirical, rho_on_trajectory,
+from rctc.sim import (
+    Disturbance,
+    default_s_tolerance,
+    kernel_info,
+    minimal_k_empirical,
+    rho_on_trajectory,
     simulate,
 )
+from rctc.sim.controllers import ComputedTorque, PDGravity, RobustComputedTorque
 
 KP, KV = 5.0, 3.0
 
@@ -51,12 +57,10 @@ def ctc_closed_form(t, e0, de0, kp=KP, kv=KV):
 def test_backend_is_the_one_the_environment_supports():
     """With a compiler on PATH (or $CC) the C kernel must build and be used by "auto"; without one
     the NumPy backend, with the reason.  (A broken kernel build with gcc present fails here.)"""
-    import rctc.sim.closed_loop as sim
-
     paper = Problem.paper()
     info = kernel_info(paper)
     r = simulate(paper, None, None, t_final=0.01, dt=1e-3)
-    if sim._find_compiler() is not None:
+    if kernels._find_compiler() is not None:
         assert info["backend"] == "c", info
         assert r.backend == "c-lanes"
         assert simulate(paper, None, None, t_final=0.01, dt=1e-3, kernel="scalar").backend == "c"
@@ -185,23 +189,17 @@ def test_backends_agree_discontinuous(paper):
 
 def test_recorded_rho_matches_bound_rho_numeric(paper):
     """The kernel's rho equals rctc.bound.rho_numeric (an independent implementation)."""
-    bound = pytest.importorskip("rctc.bound.engine")
     th = paper.box.full(paper.box.vertices()[[3]])
     r = simulate(paper, RobustComputedTorque(KP, KV, 15.0), th, t_final=0.5, dt=1e-3,
                  de0=[-1.0, 0.5], record_every=10)
-    ref = bound.rho_numeric(paper, th[0], r.t, r.e[:, 0], r.de[:, 0],
+    ref = bound_engine.rho_numeric(paper, th[0], r.t, r.e[:, 0], r.de[:, 0],
                             sigma=np.sign(r.dq[:, 0]), tau_d=np.zeros((r.t.size, 2)))
     np.testing.assert_allclose(r.rho[:, 0], ref, rtol=1e-9, atol=1e-8)
 
 
 def _k_star(problem):
-    """Certified k* from the bound engine; fallback: 1.2 x the on-surface threshold."""
-    try:
-        from rctc.bound.engine import bound_mismatch
-    except ImportError:
-        return None
-    res = bound_mismatch(problem)
-    return float(res.k_scalar_required)
+    """Certified k* (scalar) from the bound engine."""
+    return float(bound_engine.bound_mismatch(problem).k_scalar_required)
 
 
 def test_sliding_kept_above_certified_k_and_lost_below(paper):
@@ -210,8 +208,6 @@ def test_sliding_kept_above_certified_k_and_lost_below(paper):
     th = paper.box.full(paper.box.vertices())
     k_man = float(np.max(np.abs(rho_on_trajectory(paper, th, np.linspace(0, 1, 4001))))) + 1.0
     k_star = _k_star(paper)
-    if k_star is None:
-        k_star = 1.2 * k_man  # to be replaced by the certified k* once rctc.bound.engine lands
     assert k_star >= k_man - 1e-6  # certified upper bound >= attained on-surface value
     dist = Disturbance.worst_case(paper.disturbance_bound)
     hi = simulate(paper, RobustComputedTorque(KP, KV, k_star), th, t_final=1.0, dt=1e-4,
@@ -339,17 +335,11 @@ def test_minimal_k_empirical_paper(paper):
 
 
 def test_minimal_k_empirical_quick_with_witness(paper):
-    """Coarse bisection (dt = 5e-4) on 4 vertices plus the bound engine's witness (or the vertex
-    (+15 % m, l) if rctc.bound.engine is absent): k_emp brackets below the on-surface threshold, and the
+    """Coarse bisection (dt = 5e-4) on 4 vertices plus the bound engine's witness: k_emp brackets below the on-surface threshold, and the
     per-joint variant finds a smaller joint-2 gain (|rho_2| << |rho_1| on the paper arm)."""
     V = paper.box.vertices()
     th = paper.box.full(V[[0, 85, 170, 255]])
-    try:
-        from rctc.bound.engine import bound_mismatch
-        witness = bound_mismatch(paper).inf_norm.witness
-    except ImportError:
-        witness = {"theta": {"m1": 11.5, "m2": 2.3, "l1": 1.265, "l2": 0.92, "v1": 8.5,
-                             "v2": 10.0, "p1": 25.5, "p2": 30.0}}
+    witness = bound_engine.bound_mismatch(paper).inf_norm.witness
     r = minimal_k_empirical(paper, th, witness=witness, dt=5e-4, rel_tol=1e-2, k_hi=480.0)
     assert r.status == "ok" and r.n_sets == 5
     assert 0.6 * r.k_manifold <= r.k_emp <= 1.02 * r.k_manifold

@@ -26,67 +26,14 @@ import numpy as np
 
 from rctc.errors import InputError
 from rctc.problem.core import Problem
+from rctc.sim.cases import DEFAULT_MAX_VERTICES, vertex_cases
+from rctc.sim.closed_loop import default_s_tolerance, sampled_mu_min, simulate
+from rctc.sim.controllers import RobustComputedTorque
+from rctc.sim.disturbance import Disturbance
+from rctc.sim.empirical import minimal_k_empirical, witness_thetas
+from rctc.sim.expressions import DynamicsExpressions
 
 __all__ = ["MinimalKValidation", "validate_minimal_k", "vertex_cases", "DEFAULT_MAX_VERTICES"]
-
-#: Default cap on the number of box vertices simulated (the config's ``simulation.max_vertices``).
-DEFAULT_MAX_VERTICES = 256
-
-
-def vertex_cases(box, *, max_vertices: int = DEFAULT_MAX_VERTICES, seed: int = 0):
-    """Box vertices to simulate, in uncertain-parameter coordinates, without enumerating ``2**n``.
-
-    If ``2**n <= max_vertices``: all vertices, in the order of ``box.vertices()``.  Otherwise a
-    deterministic sample of ``max_vertices`` distinct vertices: the all-lower and all-upper
-    corners first, then distinct random sign patterns from ``np.random.default_rng(seed)``.
-    Memory and time are ``O(max_vertices * n)``; no array of ``2**n`` rows is ever built.
-
-    Returns
-    -------
-    (X, info) : ((m, n_unc) array, dict)
-        ``info = {"total": 2**n (int), "simulated": m, "sampled": bool, "seed": seed or None}``.
-        A sample is evidence only: it proves nothing about the vertices not drawn.
-    """
-    if isinstance(max_vertices, bool) or not isinstance(max_vertices, (int, np.integer)) \
-            or max_vertices < 0:
-        raise InputError("simulation.max_vertices", "an integer >= 0", max_vertices)
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
-        raise InputError("simulation.seed", "an integer", seed)
-    max_vertices = int(max_vertices)
-    n = int(box.n_uncertain)
-    lo, hi = np.asarray(box.lo, dtype=float), np.asarray(box.hi, dtype=float)
-    total = 1 << n  # a Python int: exact for any n, no array
-    if total <= max_vertices:
-        return np.asarray(box.vertices(), dtype=float).reshape(total, n), \
-            {"total": total, "simulated": total, "sampled": False, "seed": None}
-    rng = np.random.default_rng(int(seed))
-    patterns: list[bytes] = []
-    seen: set[bytes] = set()
-    for corner in (np.zeros(n, dtype=np.uint8), np.ones(n, dtype=np.uint8)):
-        key = corner.tobytes()
-        if len(patterns) < max_vertices and key not in seen:
-            seen.add(key)
-            patterns.append(key)
-    draws = 0
-    while len(patterns) < max_vertices:
-        # total > max_vertices distinct patterns exist, so this terminates; each batch is small
-        batch = rng.integers(0, 2, size=(max(16, 2 * (max_vertices - len(patterns))), n),
-                             dtype=np.uint8)
-        draws += 1
-        for row in batch:
-            key = row.tobytes()
-            if key not in seen:
-                seen.add(key)
-                patterns.append(key)
-                if len(patterns) == max_vertices:
-                    break
-        if draws > 10_000:  # pragma: no cover - would need an astronomically unlucky stream
-            raise RuntimeError("vertex sampling did not find enough distinct sign patterns")
-    bits = np.frombuffer(b"".join(patterns), dtype=np.uint8).reshape(len(patterns), n) \
-        if patterns else np.zeros((0, n), dtype=np.uint8)
-    X = np.where(bits == 1, hi, lo)
-    return X, {"total": total, "simulated": int(X.shape[0]), "sampled": True, "seed": int(seed)}
-
 
 @dataclass(frozen=True)
 class MinimalKValidation:
@@ -156,6 +103,74 @@ class MinimalKValidation:
                 "n_diverged": int(self.n_diverged)}
 
 
+def _validation_cases(problem: Problem, bound, max_vertices: int, seed: int):
+    """``(theta (m, p), vertex info, description)``: the box vertices (all or a seeded sample)
+    followed by the bound engine's witnesses (per joint and of the two-norm search)."""
+    V, vinfo = vertex_cases(problem.box, max_vertices=max_vertices, seed=seed)
+    witnesses = [jb.witness for jb in bound.per_joint]
+    if getattr(bound, "two_norm", None) is not None and bound.two_norm.witness:
+        witnesses.append(bound.two_norm.witness)
+    witnesses = [w for w in witnesses if w]
+    parts = [problem.box.full(V)] if V.shape[0] else []
+    wt = witness_thetas(problem, witnesses)
+    if wt:
+        parts.append(np.stack(wt))
+    if not parts:
+        parts.append(problem.box.nominal[None, :])
+    theta = np.concatenate(parts, axis=0)
+    n_wit = len(wt)
+    if vinfo["sampled"]:
+        case_desc = (f"a seeded sample of {vinfo['simulated']} of the 2^{problem.box.n_uncertain} = "
+                     f"{vinfo['total']} box vertices (all-lower, all-upper and random sign "
+                     f"patterns, seed {vinfo['seed']}) + {n_wit} witnesses; a sample: evidence only")
+    else:
+        case_desc = f"all {vinfo['total']} box vertices + {n_wit} witnesses"
+    return theta, vinfo, case_desc
+
+
+def _k_star_kept(problem: Problem, bound, res, tol, zero_start: bool):
+    """Did the run at ``k*`` keep what the certificate claims?  ``(kept, worst ratio, number
+    diverged, ratio (B, n), ok runs (B,), claim text)``.
+
+    From zero initial error the claim is ``S = 0`` within the sampled-data band; otherwise (with
+    ``eta = 0``) only ``|S_i| <= S_max`` of the tube (V non-increasing), plus the band.
+    """
+    if zero_start:
+        ratio = np.asarray(res.max_abs_S) / tol
+        claim = "kept S = 0"
+    else:
+        s_max = float(bound.tube.S_max)
+        ratio = np.asarray(res.max_abs_S) / (s_max + tol)
+        claim = f"kept |S_i| <= S_max = {s_max:.4g} (+ band)"
+    ok_runs = np.asarray(res.ok)
+    n_div = int(np.sum(~ok_runs))
+    kept = bool(np.all(ok_runs) and np.all(ratio <= 1.0))
+    worst_ratio = float(np.max(np.where(ok_runs[:, None], ratio, np.inf)))
+    return kept, worst_ratio, n_div, ratio, ok_runs, claim
+
+
+def _k_star_text(k_star, kept: bool, claim: str, setup: str, worst_ratio: float, n_div: int,
+                 ratio, ok_runs) -> str:
+    """First half of the validation message: what the run at ``k*`` showed."""
+    n_cases = int(ok_runs.shape[0])
+    if kept:
+        return f"k* = {np.round(k_star, 4).tolist()} {claim} on {setup}; worst |S|/allowed = " \
+               f"{worst_ratio:.3g}"
+    if n_div == n_cases:
+        # nothing stayed finite: no statement about |S| along the runs can be made
+        return (f"k* = {np.round(k_star, 4).tolist()}: all {n_cases} runs diverged (non-finite "
+                f"or beyond the abort threshold) on {setup}")
+    n_ok_exceed = int(np.sum(ok_runs & np.any(ratio > 1.0, axis=1)))
+    return (f"k* = {np.round(k_star, 4).tolist()} did NOT: {claim}, on {setup}: "
+            + (f"{n_div} of {n_cases} runs diverged" if n_div else "")
+            + ("; " if n_div and n_ok_exceed else "")
+            + (f"{n_ok_exceed} of the {n_cases - n_div} finite runs exceeded the allowed |S| "
+               f"(worst |S|/allowed among them = "
+               f"{float(np.max(np.where(ok_runs[:, None], ratio, -np.inf))):.3g})"
+               if n_ok_exceed else ""))
+
+
+# long: the public entry point's parameter documentation; the steps are in the helpers above
 def validate_minimal_k(problem: Problem, bound, *, dt: float = 1e-4, t_final: float | None = None,
                        rel_tol: float = 1e-2, control_update: str = "stage",
                        backend: str = "auto", max_vertices: int = DEFAULT_MAX_VERTICES,
@@ -190,40 +205,19 @@ def validate_minimal_k(problem: Problem, bound, *, dt: float = 1e-4, t_final: fl
     -------
     MinimalKValidation
     """
-    from rctc.sim.closed_loop import (Disturbance, RobustComputedTorque, default_s_tolerance,
-                           minimal_k_empirical, simulate)
-    from rctc.sim.closed_loop import _mu_min, _witness_thetas, DynamicsExpressions  # noqa: PLC2701
-
     if isinstance(dt, bool) or not (isinstance(dt, (int, float)) and np.isfinite(dt) and dt > 0):
         raise InputError("validation.dt", "a positive step [s]", dt)
     started = time.perf_counter()
     n = problem.n
-    V, vinfo = vertex_cases(problem.box, max_vertices=max_vertices, seed=seed)
     k_star = np.asarray(bound.k_required, dtype=float)
     k_star_scalar = float(bound.k_scalar_required)
     if not (np.all(np.isfinite(k_star)) and np.isfinite(k_star_scalar)):
+        vinfo = vertex_cases(problem.box, max_vertices=max_vertices, seed=seed)[1]
         return MinimalKValidation("skipped", "no finite certified k* to validate", k_star,
                                   k_star_scalar, False, float("nan"), float("nan"), float("nan"),
                                   float("nan"), float("nan"), float("nan"), 0, dt, 0.0, "",
                                   time.perf_counter() - started, vertices=vinfo)
-    witnesses = [jb.witness for jb in bound.per_joint]
-    if getattr(bound, "two_norm", None) is not None and bound.two_norm.witness:
-        witnesses.append(bound.two_norm.witness)
-    witnesses = [w for w in witnesses if w]
-    parts = [problem.box.full(V)] if V.shape[0] else []
-    wt = _witness_thetas(problem, witnesses)
-    if wt:
-        parts.append(np.stack(wt))
-    if not parts:
-        parts.append(problem.box.nominal[None, :])
-    theta = np.concatenate(parts, axis=0)
-    n_wit = len(wt)
-    if vinfo["sampled"]:
-        case_desc = (f"a seeded sample of {vinfo['simulated']} of the 2^{problem.box.n_uncertain} = "
-                     f"{vinfo['total']} box vertices (all-lower, all-upper and random sign "
-                     f"patterns, seed {vinfo['seed']}) + {n_wit} witnesses; a sample: evidence only")
-    else:
-        case_desc = f"all {vinfo['total']} box vertices + {n_wit} witnesses"
+    theta, vinfo, case_desc = _validation_cases(problem, bound, max_vertices, seed)
     # simulated on the trajectory's t_range, where q_d was validated (finite; periodic if
     # declared): from t0 = t_range[0] over the horizon t_final (default the t_range length)
     tr0, tr1 = (float(x) for x in problem.trajectory.t_range)
@@ -236,26 +230,13 @@ def validate_minimal_k(problem: Problem, bound, *, dt: float = 1e-4, t_final: fl
 
     # 1. k = k* (per joint) on every case
     plant = DynamicsExpressions.from_manipulator(problem.manipulator)
-    mu = _mu_min(plant, theta)
-    tol = default_s_tolerance(dt, k_star, mu)
+    tol = default_s_tolerance(dt, k_star, sampled_mu_min(plant, theta))
     res = simulate(problem, RobustComputedTorque(problem.gains.kp, problem.gains.kv, k_star), theta,
                    t_final=tr0 + t_final, t0=tr0, dt=dt, disturbance=dist, e0=problem.e0,
                    de0=problem.de0, control_update=control_update, record=False, s_tol=tol,
                    backend=backend)
-    if zero_start:
-        # the certificate claims S stays at 0: sliding within the sampled-data band
-        ratio = np.asarray(res.max_abs_S) / tol
-        claim = "kept S = 0"
-    else:
-        # with eta = 0 the certificate claims only that ||S(t)|| stays below the tube's S_max
-        # (V non-increasing), not that S reaches 0: check that, with the sampled-data band
-        s_max = float(bound.tube.S_max)
-        ratio = np.asarray(res.max_abs_S) / (s_max + tol)
-        claim = f"kept |S_i| <= S_max = {s_max:.4g} (+ band)"
-    ok_runs = np.asarray(res.ok)
-    n_div = int(np.sum(~ok_runs))
-    kept = bool(np.all(ok_runs) and np.all(ratio <= 1.0))
-    worst_ratio = float(np.max(np.where(ok_runs[:, None], ratio, np.inf)))
+    kept, worst_ratio, n_div, ratio, ok_runs, claim = _k_star_kept(problem, bound, res, tol,
+                                                                   zero_start)
 
     # 2. empirically needed scalar k to keep S = 0 from zero initial error (bisection, same cases)
     zeros = np.zeros(n)
@@ -267,26 +248,10 @@ def validate_minimal_k(problem: Problem, bound, *, dt: float = 1e-4, t_final: fl
     nan = float("nan")
     cons = (k_star_scalar / k_emp if k_emp > 0 else float("inf")) if np.isfinite(k_emp) else nan
     cons_m = (k_star_scalar / k_man if k_man > 0 else float("inf")) if np.isfinite(k_man) else nan
-    status = "passed" if kept else "failed"
     n_cases = int(theta.shape[0])
     setup = (f"{n_cases} cases ({case_desc}; worst-case disturbance, dt = {dt:g} s, "
              f"{t_final:g} s)")
-    if kept:
-        head = f"k* = {np.round(k_star, 4).tolist()} {claim} on {setup}; worst |S|/allowed = " \
-               f"{worst_ratio:.3g}"
-    elif n_div == n_cases:
-        # nothing stayed finite: no statement about |S| along the runs can be made
-        head = (f"k* = {np.round(k_star, 4).tolist()}: all {n_cases} runs diverged (non-finite "
-                f"or beyond the abort threshold) on {setup}")
-    else:
-        n_ok_exceed = int(np.sum(ok_runs & np.any(ratio > 1.0, axis=1)))
-        head = (f"k* = {np.round(k_star, 4).tolist()} did NOT: {claim}, on {setup}: "
-                + (f"{n_div} of {n_cases} runs diverged" if n_div else "")
-                + ("; " if n_div and n_ok_exceed else "")
-                + (f"{n_ok_exceed} of the {n_cases - n_div} finite runs exceeded the allowed |S| "
-                   f"(worst |S|/allowed among them = "
-                   f"{float(np.max(np.where(ok_runs[:, None], ratio, -np.inf))):.3g})"
-                   if n_ok_exceed else ""))
+    head = _k_star_text(k_star, kept, claim, setup, worst_ratio, n_div, ratio, ok_runs)
     if mk.status != "ok" or not np.isfinite(k_emp):
         tail = f"k_emp not found ({mk.message})"
     else:
@@ -294,9 +259,9 @@ def validate_minimal_k(problem: Problem, bound, *, dt: float = 1e-4, t_final: fl
                 f"k_manifold = {k_man:.4g}: conservatism k*/k_emp = {cons:.4f}, "
                 f"k*/k_manifold = {cons_m:.4f}")
     msg = f"{head}; {tail} (simulation: evidence, not proof)"
-    return MinimalKValidation(status, msg, k_star, k_star_scalar, kept, worst_ratio, k_emp, k_fail,
-                              k_man, cons, cons_m, n_cases, float(dt), t_final,
-                              f"{dist.description}; {control_update} control update",
+    return MinimalKValidation("passed" if kept else "failed", msg, k_star, k_star_scalar, kept,
+                              worst_ratio, k_emp, k_fail, k_man, cons, cons_m, n_cases, float(dt),
+                              t_final, f"{dist.description}; {control_update} control update",
                               time.perf_counter() - started,
                               {"iterations": mk.iterations, "history": mk.history,
                                "status": mk.status}, vertices=vinfo, n_diverged=n_div)
