@@ -117,7 +117,9 @@ def test_derivation_is_cached_and_compilation_shared():
     assert derive_dynamics(2) is derive_dynamics(2)
     a, b = paper_arm(), paper_arm(lc=(0.5, 0.4))
     assert a.symbolic is b.symbolic
-    assert a.casadi is b.casadi
+    assert a.casadi.functions is b.casadi.functions  # one CasADi graph per structure
+    assert a.casadi is not b.casadi  # ... bound to each arm's own default theta
+    assert a.model.dynamics is b.model.dynamics
 
 
 def test_parameter_order_and_paper_values():

@@ -1,13 +1,22 @@
-"""Dynamics models: the planar Euler-Lagrange source (:mod:`rctc.model.planar`), the
-straight-line programs the evaluators are generated from (:mod:`rctc.model.program`) and the
-structural property checks (:mod:`rctc.model.properties`).
+"""Dynamics models.
+
+* :mod:`rctc.model.interface` -- :class:`DynamicsModel`, the interface every later stage consumes
+  (exact SymPy expressions, straight-line programs, metadata);
+* :mod:`rctc.model.planar` -- the planar Euler-Lagrange source (:func:`planar_model`) and the
+  numeric :class:`Manipulator` (``arm.model`` is its DynamicsModel);
+* :mod:`rctc.model.program` -- the straight-line programs and their arithmetic back ends;
+* :mod:`rctc.model.properties` -- the structural property checks.
 """
+from rctc.model.interface import (  # noqa: F401
+    DynamicsModel, affine_parameters, casadi_functions, check_real, make_model,
+)
 from rctc.model.planar import (  # noqa: F401
     Link, ChainDescription, SymbolicDynamics, Manipulator, derive_dynamics, paper_arm, planar_arm,
-    parameter_names,
+    parameter_names, planar_model,
 )
 
 __all__ = [
+    'DynamicsModel', 'affine_parameters', 'casadi_functions', 'check_real', 'make_model',
     'Link', 'ChainDescription', 'SymbolicDynamics', 'Manipulator', 'derive_dynamics', 'paper_arm',
-    'planar_arm', 'parameter_names',
+    'planar_arm', 'parameter_names', 'planar_model',
 ]

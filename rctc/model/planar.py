@@ -28,7 +28,6 @@ symbols, linearity in the parameters).
 from __future__ import annotations
 
 import functools
-import math
 import time
 from dataclasses import dataclass
 from types import SimpleNamespace
@@ -38,10 +37,12 @@ import numpy as np
 import sympy as sp
 
 from rctc.errors import InputError
+from rctc.model.interface import DynamicsModel, casadi_functions, make_model
+from rctc.model.interface import check_real as _check_real
 
 __all__ = [
     "Link", "ChainDescription", "SymbolicDynamics", "Manipulator",
-    "derive_dynamics", "paper_arm", "planar_arm", "parameter_names",
+    "derive_dynamics", "planar_model", "paper_arm", "planar_arm", "parameter_names",
 ]
 
 _PARAM_KINDS = ("m", "l", "lc", "I", "v", "p")
@@ -53,20 +54,6 @@ def parameter_names(n: int) -> tuple[str, ...]:
     ``m1..mn, l1..ln, lc1..lcn, I1..In, v1..vn, p1..pn, g``.
     """
     return tuple(f"{k}{i}" for k in _PARAM_KINDS for i in range(1, n + 1)) + ("g",)
-
-
-def _check_real(field_name: str, value, *, positive=False, nonnegative=False) -> float:
-    try:
-        x = float(value)
-    except (TypeError, ValueError):
-        raise InputError(field_name, "a real number", value) from None
-    if isinstance(value, bool) or not math.isfinite(x):
-        raise InputError(field_name, "a finite real number", value)
-    if positive and not x > 0:
-        raise InputError(field_name, "a positive number", value)
-    if nonnegative and not x >= 0:
-        raise InputError(field_name, "a non-negative number", value)
-    return x
 
 
 @dataclass(frozen=True)
@@ -327,6 +314,20 @@ def _regressor(M, C, G, F, q, dq, v, a, theta):
     return Y, pi
 
 
+@functools.lru_cache(maxsize=None)
+def planar_model(n: int) -> DynamicsModel:
+    """The planar Euler–Lagrange chain as a :class:`~rctc.model.interface.DynamicsModel` (cached
+    per ``n``; no nominal parameters: :attr:`Manipulator.model` adds its own ``theta0``).
+
+    Same SymPy objects as :func:`derive_dynamics`; revolute joints with range ``[-pi, pi]``;
+    ``structure_key = ("planar", n)`` (the derivation depends on nothing else).
+    """
+    sd = derive_dynamics(n)
+    return make_model(source="planar", structure_key=("planar", sd.n),
+                      parameter_names=sd.parameter_names, q=sd.q, dq=sd.dq, v=sd.v, a=sd.a,
+                      theta=sd.theta, M=sd.M, C=sd.C, G=sd.G, F=sd.F, Y=sd.Y, pi=sd.pi)
+
+
 # ----------------------------------------------------------------------------------------------
 # Compilation (cached per structure)
 # ----------------------------------------------------------------------------------------------
@@ -347,7 +348,7 @@ def _compiled(n: int) -> SimpleNamespace:
     ns.Y = _lambdify_flat(q + dq + v + a, list(sd.Y))
     ns.pi = _lambdify_flat(th, list(sd.pi))
     ns.fd_coef, ns.fd_state, ns.fd_n_coef = _forward_dynamics_kernel(sd)
-    ns.casadi = _casadi_functions(sd)
+    ns.casadi = casadi_functions(planar_model(n))
     ns.compile_seconds = time.perf_counter() - t0
     return ns
 
@@ -438,38 +439,38 @@ def _ldl_solve(Ml: dict, b: list, n: int):
     return x, D
 
 
-def _casadi_functions(sd: SymbolicDynamics) -> SimpleNamespace:
-    import casadi as ca
+class _CasadiArm:
+    """``arm.casadi``: the CasADi functions of :func:`rctc.model.interface.casadi_functions` with the
+    call signatures of the NumPy methods (``theta`` optional, default the arm's parameters).
 
-    n, p = sd.n, len(sd.theta)
-    qs, dqs, ths = ca.SX.sym("q", n), ca.SX.sym("dq", n), ca.SX.sym("theta", p)
-    dds, taus = ca.SX.sym("ddq", n), ca.SX.sym("tau", n)
-    csign = sp.Function("csign")
-    mods = [{"cos": ca.cos, "sin": ca.sin, "csign": ca.sign, "sqrt": ca.sqrt}, "math"]
-    subs_args = list(sd.q) + list(sd.dq) + list(sd.theta)
-    sx_args = [qs[i] for i in range(n)] + [dqs[i] for i in range(n)] + [ths[i] for i in range(p)]
+    Arguments may be numbers, NumPy arrays or CasADi ``SX``/``MX``; results are CasADi matrices.
+    The raw ``casadi.Function`` objects (shared per structure) are in :attr:`functions`.
+    """
 
-    def conv(mat: sp.Matrix):
-        f = sp.lambdify(subs_args, [x.replace(sp.sign, csign) for x in mat], modules=mods)
-        vals = f(*sx_args)
-        out = ca.SX(mat.rows, mat.cols)
-        for k, val in enumerate(vals):
-            out[k // mat.cols, k % mat.cols] = val
-        return out
+    def __init__(self, functions: SimpleNamespace, theta: np.ndarray):
+        self.functions = functions
+        self._theta0 = theta
 
-    M, C, G, F = conv(sd.M), conv(sd.C), conv(sd.G), conv(sd.F)
-    tau_id = M @ dds + C @ dqs + F + G
-    ddq_fd = ca.solve(M, taus - C @ dqs - F - G)
-    return SimpleNamespace(
-        M=ca.Function("M", [qs, ths], [M], ["q", "theta"], ["M"]),
-        C=ca.Function("C", [qs, dqs, ths], [C], ["q", "dq", "theta"], ["C"]),
-        G=ca.Function("G", [qs, ths], [G], ["q", "theta"], ["G"]),
-        F=ca.Function("F", [dqs, ths], [F], ["dq", "theta"], ["F"]),
-        inverse_dynamics=ca.Function("inverse_dynamics", [qs, dqs, dds, ths], [tau_id],
-                                     ["q", "dq", "ddq", "theta"], ["tau"]),
-        forward_dynamics=ca.Function("forward_dynamics", [qs, dqs, taus, ths], [ddq_fd],
-                                     ["q", "dq", "tau", "theta"], ["ddq"]),
-    )
+    def _th(self, theta):
+        return self._theta0 if theta is None else theta
+
+    def M(self, q, theta=None):
+        return self.functions.M(q, self._th(theta))
+
+    def C(self, q, dq, theta=None):
+        return self.functions.C(q, dq, self._th(theta))
+
+    def G(self, q, theta=None):
+        return self.functions.G(q, self._th(theta))
+
+    def F(self, dq, theta=None):
+        return self.functions.F(dq, self._th(theta))
+
+    def inverse_dynamics(self, q, dq, ddq, theta=None):
+        return self.functions.inverse_dynamics(q, dq, ddq, self._th(theta))
+
+    def forward_dynamics(self, q, dq, tau, theta=None):
+        return self.functions.forward_dynamics(q, dq, tau, self._th(theta))
 
 
 def _stack(vals, shape, out_shape):
@@ -498,6 +499,9 @@ class Manipulator:
         self._fns = _compiled(self.n)
         self.theta = description.theta()
         self.theta.setflags(write=False)
+        #: the :class:`~rctc.model.interface.DynamicsModel` every stage consumes (``theta0`` = theta)
+        self.model: DynamicsModel = planar_model(self.n).with_theta0(self.theta)
+        self._casadi = _CasadiArm(self._fns.casadi, self.theta)
 
     # -- names and parameters ------------------------------------------------------------------
     @property
@@ -517,10 +521,11 @@ class Manipulator:
         return self.symbolic.pi.rows
 
     @property
-    def casadi(self) -> SimpleNamespace:
-        """CasADi Functions ``M(q,theta)``, ``C(q,dq,theta)``, ``G``, ``F(dq,theta)``,
-        ``inverse_dynamics(q,dq,ddq,theta)``, ``forward_dynamics(q,dq,tau,theta)``."""
-        return self._fns.casadi
+    def casadi(self) -> _CasadiArm:
+        """CasADi versions of :meth:`M`, :meth:`C`, :meth:`G`, :meth:`F`, :meth:`inverse_dynamics`
+        and :meth:`forward_dynamics` with the same signatures (``theta`` optional), generated from
+        ``self.model.dynamics``; the shared ``casadi.Function`` objects are ``.casadi.functions``."""
+        return self._casadi
 
     def params(self, **overrides) -> np.ndarray:
         """Full parameter vector with named overrides, e.g. ``arm.params(m2=2.3)``."""
