@@ -337,18 +337,18 @@ def test_run_lmi_cli_hook(tmp_path, capsys):
     import argparse
     import json
 
-    from rctc.lmi.core import add_lmi_arguments, run_lmi
+    from rctc.cli import lmi as cli_lmi
     p = argparse.ArgumentParser()
-    add_lmi_arguments(p)
+    cli_lmi.add_arguments(p)
     out = tmp_path / "lmi.json"
-    rc = run_lmi(p.parse_args(["--json", str(out), "--work-budget", "20000"]))
+    rc = cli_lmi.run(p.parse_args(["--json", str(out), "--work-budget", "20000"]))
     assert rc == 1
     d = json.loads(out.read_text())
     assert d["inertia_true"]["status"] == "certified" and d["decay"]["status"] == "not_certified"
     assert min(d["rho_upper"]) > 15.0
     assert "rctc lmi" in capsys.readouterr().out
     with pytest.raises(ValueError, match="work-budget"):
-        run_lmi(p.parse_args(["--work-budget", "0"]))
+        cli_lmi.run(p.parse_args(["--work-budget", "0"]))
     with pytest.raises(SystemExit):      # argparse: seconds are no longer accepted
         p.parse_args(["--time-budget", "1.0"])
 

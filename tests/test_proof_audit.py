@@ -1,4 +1,4 @@
-"""Tests of rctc.audit.proof: the identities the corrected proof rests on, the failing printed steps,
+"""Tests of the proof audit (rctc.audit machinery, rctc.papers.ahmed_robust_ctc.findings): the identities the corrected proof rests on, the failing printed steps,
 and the numbers (paper: Ahmed, Mary, Jasim, Section 4, eqs. 8-35; Section 5).
 
 References used below:
@@ -12,6 +12,7 @@ References used below:
 import argparse
 import json
 import math
+import re
 
 import numpy as np
 import pytest
@@ -19,10 +20,12 @@ import sympy as sp
 
 from rctc import InputError
 from rctc.model.planar import derive_dynamics, paper_arm
-from rctc.audit.proof import (
-    STATUSES, ProofWorkspace, audit_proof, christoffel_skew, format_table, inertia_extrema,
-    printed_coriolis_matrix, reaching_time_bound, render_markdown, run_audit,
+from rctc.audit import (
+    STATUSES, Finding, FindingRegistry, ProofWorkspace, christoffel_skew, format_table,
+    reaching_time_derivation, recheck, render_markdown,
 )
+from rctc.lmi import inertia_bounds
+from rctc.papers.ahmed_robust_ctc.findings import audit_proof, printed_coriolis_matrix
 
 
 @pytest.fixture(scope="module")
@@ -102,14 +105,20 @@ def test_printed_coriolis_matrix_is_not_skew():
                                                                                                     rel=1e-12)
 
 
-def test_printed_model_transcription_agrees_with_model_audit():
-    """Two independent transcriptions of eq. (37) (this module and derivations/model_audit.py)."""
-    model_audit = pytest.importorskip("derivations.model_audit")
+def test_printed_eq37_entries_as_printed():
+    """Eq. (37) entry by entry, as printed in the paper (Section 5): C11 = -2 b dq2, C12 = -z dq2,
+    C21 = b dq1, C22 = 0 with b = 2 m2 l1 l2 sin q2, z = m1 l1 l2 sin q2; A22 = m2 l2^2; and the
+    paper arm's A11 at q2 = 0: 10 * 1.1^2 + 2 (1.1^2 + 0.8^2 + 2 * 1.1 * 0.8) = 19.32 kg m^2."""
     sd = derive_dynamics(2)
     Mp, Cp = printed_coriolis_matrix(sd)
-    other = model_audit.printed_model(sd)
-    assert all(sp.expand(x) == 0 for x in Mp - other["A"])
-    assert all(sp.expand(x) == 0 for x in Cp - other["C"])
+    m1, m2, l1, l2 = (sd.sym(s) for s in ("m1", "m2", "l1", "l2"))
+    s2, (dq1, dq2) = sp.sin(sd.q[1]), sd.dq
+    expected_C = sp.Matrix([[-4 * m2 * l1 * l2 * s2 * dq2, -m1 * l1 * l2 * s2 * dq2],
+                            [2 * m2 * l1 * l2 * s2 * dq1, 0]])
+    assert all(sp.expand(x) == 0 for x in Cp - expected_C)
+    assert sp.expand(Mp[1, 1] - m2 * l2 ** 2) == 0
+    a11 = Mp[0, 0].subs({m1: 10, m2: 2, l1: sp.Rational(11, 10), l2: sp.Rational(4, 5), sd.q[1]: 0})
+    assert a11 == sp.Rational(1932, 100)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -174,10 +183,53 @@ def test_every_failing_step_has_a_nonzero_residual_or_counterexample(audit2):
             assert f.residual_expr is not None or f.counterexample, f.equation
             if f.residual_expr is not None:
                 assert sp.expand(f.residual_expr) != 0, f.equation
+                assert f.residual_text == sp.sstr(f.residual_expr), f.equation
+            if f.counterexample is not None:   # re-checked: the exact residual there is nonzero
+                assert sp.sympify(f.counterexample["residual"]) != 0, f.equation
     # holds: no residual is reported
     for f in audit2.findings:
         if f.status == "holds":
-            assert f.residual is None
+            assert f.residual_text is None and f.residual_expr is None, f.equation
+    assert {f.equation for f in audit2.findings if f.numeric} == {"18", "33", "34", "Sec. 5"}
+
+
+def test_counterexample_recheck_exact():
+    x, y = sp.symbols("x y")
+    assert recheck(x ** 2 - 2 * y, {x: 2, y: 1}) == 2
+    assert recheck(x ** 2 - 2 * y, {x: 2, y: 2}) is None            # residual 0 there: no counterexample
+    assert recheck(x ** 2 - 2 * y, {x: 2}) is None                  # y left free: not a point
+    assert recheck(sp.sin(x) - 1, {x: sp.pi / 2}) is None           # exactly 0 (not 1e-16)
+    assert recheck(sp.sin(x), {x: sp.pi / 3}) == sp.sqrt(3) / 2
+
+
+def test_registry_turns_a_sympy_failure_into_undetermined():
+    reg = FindingRegistry()
+
+    @reg.register("1", "x = x")
+    def _ok(ctx):
+        return Finding("1", "holds", "x = x")
+
+    @reg.register("2", "1/0 = 0")
+    def _broken(ctx):
+        raise ZeroDivisionError("division by zero")
+
+    found, _ = reg.run(None)
+    assert [f.status for f in found] == ["holds", "undetermined"]
+    assert "ZeroDivisionError" in found[1].detail
+    with pytest.raises(ValueError):
+        Finding("3", "maybe", "x")
+
+
+def test_no_paper_specific_text_in_the_audit_machinery():
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent / "rctc" / "audit"
+    for path in root.glob("*.py"):
+        if path.name == "proof.py":          # CLI glue of `rctc audit` (moves to rctc.cli)
+            continue
+        text = path.read_text()
+        for word in (r"eq\. \(", r"\bTable", r"\bpaper\b"):        # "rctc.papers" is a path
+            assert re.search(word, text) is None, (path.name, word)
 
 
 def test_step_validity_is_computed(audit2):
@@ -199,22 +251,22 @@ def test_convergence_numbers(audit2):
     assert c["reaching_time_bound_s"] == pytest.approx(tr, rel=1e-12)
 
 
-def test_inertia_extrema_exact_vs_grid():
-    sd, arm = derive_dynamics(2), paper_arm()
-    ext = inertia_extrema(sd, arm)
-    # closed form at q2 = 0: M = [[19.32, 3.04], [3.04, 1.28]] (eq. 37, paper arm)
+def test_inertia_numbers_are_the_certified_bounds(audit2):
+    """The audit uses rctc.lmi.inertia_bounds (one implementation); the bounds enclose the closed
+    form at q2 = 0, M = [[19.32, 3.04], [3.04, 1.28]] (eq. 37, paper arm), where both extrema are
+    attained (cos q2 = 1), to 1e-7 relative."""
+    ib = inertia_bounds(paper_arm(), None, nominal_only=True)
+    inert = audit2.numbers["inertia"]
+    assert (inert["mu_min_nominal"], inert["mu_max"]) == (ib.mu_min, ib.mu_max)
     tr, det = 20.6, 19.32 * 1.28 - 3.04 ** 2
-    assert ext["mu_min"] == pytest.approx((tr - math.sqrt(tr ** 2 - 4 * det)) / 2, rel=1e-12)
-    assert ext["mu_max"] == pytest.approx((tr + math.sqrt(tr ** 2 - 4 * det)) / 2, rel=1e-12)
-    q = np.stack([np.zeros(2001), np.linspace(-np.pi, np.pi, 2001)], axis=-1)
-    w = np.linalg.eigvalsh(arm.M(q))
-    assert w[:, 0].min() >= ext["mu_min"] - 1e-12 and w[:, -1].max() <= ext["mu_max"] + 1e-12
+    lo, hi = (tr - math.sqrt(tr ** 2 - 4 * det)) / 2, (tr + math.sqrt(tr ** 2 - 4 * det)) / 2
+    assert lo * (1 - 1e-7) <= ib.mu_min <= lo and hi <= ib.mu_max <= hi * (1 + 1e-7)
 
 
 def test_reaching_time_bound_against_numeric_comparison_ode():
     from scipy.integrate import solve_ivp
 
-    rt = reaching_time_bound()
+    rt = reaching_time_derivation()
     assert rt["verified"]
     kv, mu0, mumax, eta, s0 = 3.0, 0.78, 19.8, 2.0, 1.5
     a, b = 2 * kv * mu0 / mumax, eta * math.sqrt(2 / mumax)
@@ -230,11 +282,17 @@ def test_reaching_time_bound_against_numeric_comparison_ode():
 
 def test_counterexamples_violate_the_printed_statements(audit2):
     c33 = audit2.finding("33").counterexample
-    assert c33["-kv S^T M0 S"] > c33["-kv ||M0|| ||S||^2"]
+    assert c33["-kv S^T M0 S"] > c33["-kv lambda_max(M0) ||S||^2 <="]
     assert c33["-sum k_i|S_i|"] > c33["-||k|| ||S||"]
+    # the exact residual kv (R(w) ||S||^2 - S^T M0 S) is close to kv (lambda_max - lambda_min) of
+    # M0(q = 0) = [[19.32, 3.04], [3.04, 1.28]] for the unit S (closed form)
+    tr, det = 20.6, 19.32 * 1.28 - 3.04 ** 2
+    assert float(sp.Rational(c33["residual"])) == pytest.approx(3 * math.sqrt(tr ** 2 - 4 * det), rel=1e-5)
     c34 = audit2.finding("34 (k > rho)").counterexample
     k, rho = np.array(c34["per_joint_k"]), np.array(c34["rho"])
-    assert np.linalg.norm(k) > np.linalg.norm(rho) and c34["dV/dt"] > 0
+    # S = (0, -0.1), k = (15, 1), rho = (0.5, 2): dV/dt = -3 * 0.01 * 1.28 - 0.1 + 0.2 = 0.0616
+    assert np.linalg.norm(k) > np.linalg.norm(rho)
+    assert sp.Rational(c34["dV/dt"]) == sp.Rational(616, 10000)
     # eq. 13, exact model, S = (0.1, 0), de = S, dq = 0 at q = 0: rho = -gamma M0 S, so
     # dV/dt = (gamma - kv) S^T M0 S + k |S_1| = -(4/3) * 0.01 * 19.32 + 1.5 (hand computation)
     c13 = audit2.finding("13").counterexample
@@ -247,7 +305,7 @@ def test_to_dict_json_and_rendering(audit2):
     d = json.loads(json.dumps(audit2.to_dict()))
     assert set(d) >= {"findings"}
     for f in d["findings"]:
-        assert {"equation", "status", "statement", "detail", "corrected"} <= set(f)
+        assert {"equation", "status", "statement", "detail", "corrected", "numeric"} <= set(f)
         assert f["status"] in STATUSES
     assert [f["equation"] for f in d["findings"]] == [f.equation for f in audit2.findings]
     table = format_table(audit2)
@@ -266,7 +324,7 @@ def test_bad_input():
 
 
 def test_cli_audit_json(tmp_path, monkeypatch, audit2):
-    import rctc.audit.proof as pa
+    import rctc.cli.audit as pa
     from rctc.cli import main
 
     monkeypatch.setattr(pa, "audit_proof", lambda n=2, **kw: audit2)
@@ -276,7 +334,7 @@ def test_cli_audit_json(tmp_path, monkeypatch, audit2):
     assert {f["equation"]: f["status"] for f in d["findings"]}["13"] == "fails"
     assert main(["audit", "--strict"]) == 1          # the printed proof has failing steps
     ns = argparse.Namespace(n=2, json=None, strict=False)
-    assert run_audit(ns) == 0
+    assert pa.run(ns) == 0
 
 
 def test_cli_audit_bad_n_exit_2(capsys):
@@ -307,6 +365,8 @@ def test_derivation_script_writes_report(tmp_path):
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     out = tmp_path / "proof-audit.md"
-    assert mod.main(["--out", str(out), "--no-n3"]) == 0
+    assert mod.main(["--out", str(out)]) == 0
     text = out.read_text()
-    assert "| 13 | **fails** |" in text and "## Identities the corrected proof rests on" in text
+    assert "| 13 | **fails** | **fails** |" in text and "## Identities the corrected proof rests on" in text
+    committed = path.parent.parent / "reports" / "proof-audit.md"
+    assert committed.read_text() == text, "reports/proof-audit.md is stale: run " + mod.COMMAND

@@ -103,15 +103,11 @@ Johansson, "Arb: efficient arbitrary-precision midpoint-radius interval arithmet
 """
 from __future__ import annotations
 
-import argparse
 import functools
 import itertools
-import json
 import math
-import sys
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 import sympy as sp
@@ -125,7 +121,7 @@ from rctc.problem.core import Problem, trajectory_symbols
 
 __all__ = [
     "rho_numeric", "bound_mismatch", "verify_partition", "compute_tube", "BoundResult",
-    "JointBound", "NormBound", "TubeResult", "add_bound_arguments", "run_bound",
+    "JointBound", "NormBound", "TubeResult",
 ]
 
 TUBE_INFLATION = 1e-3      # eps of the strict inflation
@@ -438,15 +434,15 @@ def _structure_key(problem):
     nom = box.nominal
     zero = tuple(nm for nm, v in zip(box.names, nom) if v == 0.0)
     ties = tuple(sorted((k, s) for k, (s, _f) in box.ties.items()))
-    return (problem.n, tuple(problem.trajectory.expressions), tuple(box.uncertain_names), ties, zero)
+    # the DynamicsModel hashes and compares by its structure_key (its theta0 plays no part here)
+    return (problem.manipulator.model, tuple(problem.trajectory.expressions),
+            tuple(box.uncertain_names), ties, zero)
 
 
 @functools.lru_cache(maxsize=16)
 def _build(key) -> _Model:
-    n, exprs, unc, ties, zero = key
-    from rctc.model.planar import derive_dynamics
-    from rctc.problem.core import Trajectory
-    sd = derive_dynamics(n)
+    sd, exprs, unc, ties, zero = key   # sd: the problem's DynamicsModel (rctc.model.interface)
+    n = sd.n
     names = sd.parameter_names
     sym = dict(zip(names, sd.theta))
     ties = dict(ties)
@@ -1693,90 +1689,3 @@ def sample_bound(problem: Problem, *, n_samples: int, rng, batch: int = 20000, i
         best = np.maximum(best, r.max(axis=0))
         count += batch
     return best, count
-
-
-# ----------------------------------------------------------------------------------------------
-# CLI: rctc bound [CONFIG] --json FILE
-# ----------------------------------------------------------------------------------------------
-def add_bound_arguments(parser: argparse.ArgumentParser) -> None:
-    """Arguments of ``rctc bound``."""
-    parser.add_argument("config", nargs="?", default=None,
-                        help="TOML config (default: the paper's setup, Section 5)")
-    parser.add_argument("--json", dest="json_path", default=None, metavar="FILE",
-                        help="write the full result (with the partition) as JSON ('-' for stdout)")
-    parser.add_argument("--rel-gap", type=float, default=None, help="target relative gap (default 0.01)")
-    parser.add_argument("--work-budget", type=int, default=None, metavar="N",
-                        help=f"box evaluations per objective (default {DEFAULT_WORK_BUDGET}; "
-                             "deterministic: the verdict does not depend on the machine)")
-    parser.add_argument("--time-limit", type=float, default=None, metavar="S",
-                        help=f"outer wall-time abort in seconds, exit 3 (default {DEFAULT_TIME_LIMIT:g})")
-    parser.add_argument("--k", type=float, default=None, help="override the robust gain k (scalar)")
-    parser.add_argument("--time-budget", dest="removed_time_budget", default=None, help=argparse.SUPPRESS)
-
-
-_BOUND_KEYS = ("rel_gap", "work_budget", "time_limit", "seed")
-
-
-def _load(args):
-    settings = {"rel_gap": 0.01, "work_budget": DEFAULT_WORK_BUDGET, "time_limit": DEFAULT_TIME_LIMIT,
-                "seed": None}
-    if args.config is None:
-        return Problem.paper(), settings
-    from rctc.problem.config import load_config
-    cfg = load_config(args.config)
-    b = getattr(cfg, "bound", None) or {}
-    for k in _BOUND_KEYS:
-        if k in b and b[k] is not None:
-            settings[k] = b[k]
-    return cfg.problem, settings
-
-
-_EXIT = {"certified": 0, "not_certified": 1, "inconclusive": 4}
-
-
-def run_bound(args) -> int:
-    """``rctc bound``: print a summary, write JSON; exit 0 certified, 1 not certified (provably),
-    4 inconclusive (the work budget ran out with L_i <= k_i < U_i)."""
-    if getattr(args, "removed_time_budget", None) is not None:
-        raise InputError("--time-budget", "no such option (removed: budgets are counted in work units)",
-                         args.removed_time_budget,
-                         "use --work-budget N (box evaluations per objective, deterministic) and "
-                         "--time-limit S (outer abort, exit 3)")
-    problem, settings = _load(args)
-    if getattr(args, "rel_gap", None) is not None:
-        settings["rel_gap"] = args.rel_gap
-    if getattr(args, "work_budget", None) is not None:
-        settings["work_budget"] = args.work_budget
-    if getattr(args, "time_limit", None) is not None:
-        settings["time_limit"] = args.time_limit
-    if getattr(args, "k", None) is not None:
-        from rctc.problem.core import Gains
-        problem = problem.with_gains(Gains(problem.gains.kp, problem.gains.kv, args.k))
-    rng = None if settings["seed"] is None else np.random.default_rng(int(settings["seed"]))
-    res = bound_mismatch(problem, rel_gap=settings["rel_gap"], work_budget=settings["work_budget"],
-                         time_limit=settings["time_limit"], rng=rng)
-    lines = [f"rctc bound: {problem.name}: {res.status}", res.message]
-    for i, jb in enumerate(res.per_joint):
-        gap = f"{100 * jb.gap:.3f} %" if math.isfinite(jb.gap) else "undefined (L = 0)"
-        lines.append(f"  joint {i + 1}: {jb.lower:.6f} <= sup|rho_{i + 1}| <= {jb.upper:.6f}"
-                     f"  (gap {gap})")
-    lines.append(f"  ||rho||_inf: [{res.inf_norm.lower:.6f}, {res.inf_norm.upper:.6f}]   "
-                 f"||rho||_2: [{res.two_norm.lower:.6f}, {res.two_norm.upper:.6f}]")
-    used = max(o["work_used"] for o in res.stats["objectives"].values())
-    lines.append(f"  certified k_i <= {_fmt_vec(res.k_required)} suffices; scalar k <= "
-                 f"{res.k_scalar_required:.6f}; work {used} of {res.stats['work_budget']} box "
-                 f"evaluations per objective; time {res.stats['total_seconds']} s")
-    for r in res.reasons:
-        lines.append(f"  reason: {r}")
-    # with --json - the JSON owns stdout; the summary goes to stderr
-    print("\n".join(lines), file=sys.stderr if args.json_path == "-" else sys.stdout)
-    if args.json_path:
-        text = json.dumps(res.to_dict(), indent=1, allow_nan=False)
-        if args.json_path == "-":
-            sys.stdout.write(text + "\n")
-        else:
-            try:
-                Path(args.json_path).write_text(text + "\n")
-            except OSError as exc:
-                raise InputError("--json", "a writable file path", args.json_path, str(exc)) from None
-    return _EXIT[res.status]

@@ -1,7 +1,8 @@
 """Command-line front end: ``rctc certify | verify | report | bound | lmi | audit | reproduce``.
 
-No mathematics here: each subcommand dispatches to ``add_<cmd>_arguments(parser)`` and
-``run_<cmd>(args) -> int`` of the module that implements it.
+No mathematics here and none in the command modules: each subcommand is a module
+``rctc.cli.<command>`` with ``add_arguments(parser)`` and ``run(args) -> int`` that parses, calls
+the computation (which knows nothing of argparse) and prints / writes the results.
 
 Exit codes (every command): 0 certified / valid, 1 not certified (the condition provably fails) /
 invalid, 2 bad input (every problem listed on stderr, one per line, no traceback, nothing
@@ -17,19 +18,18 @@ import os
 import sys
 
 from rctc import __version__
+from rctc.cli._common import EXIT_INPUT, EXIT_NUMERICAL
 from rctc.errors import ConfigError, InputError, NumericalError
 
-#: exit codes of every command
-EXIT_OK, EXIT_FAIL, EXIT_INPUT, EXIT_NUMERICAL, EXIT_INCONCLUSIVE = 0, 1, 2, 3, 4
-
+#: subcommand -> one-line help; the implementation is the module ``rctc.cli.<subcommand>``
 _COMMANDS = {
-    "certify": ("rctc.certificate.pipeline", "certify gains for a configuration (default: the paper's setup)"),
-    "verify": ("rctc.certificate.pipeline", "independently re-check a certificate JSON"),
-    "report": ("rctc.certificate.pipeline", "render HTML and Markdown reports from a certificate"),
-    "bound": ("rctc.bound.engine", "rigorous bound on the mismatch rho and the minimal gain k"),
-    "lmi": ("rctc.lmi.core", "certified inertia bounds, decay/reaching time, plain-CTC linear analysis"),
-    "audit": ("rctc.audit.proof", "symbolic audit of the paper's Lyapunov proof"),
-    "reproduce": ("rctc.papers.ahmed_robust_ctc.reproduce", "reproduce the paper's Tables 1-2 and Figures 1-2"),
+    "certify": "certify gains for a configuration (default: the paper's setup)",
+    "verify": "independently re-check a certificate JSON",
+    "report": "render HTML and Markdown reports from a certificate",
+    "bound": "rigorous bound on the mismatch rho and the minimal gain k",
+    "lmi": "certified inertia bounds, decay/reaching time, plain-CTC linear analysis",
+    "audit": "symbolic audit of the paper's Lyapunov proof",
+    "reproduce": "reproduce the paper's Tables 1-2 and Figures 1-2",
 }
 
 
@@ -46,11 +46,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="rctc", description="Verify robust computed-torque control.")
     parser.add_argument("--version", action="version", version=f"rctc {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-    for name, (modname, helptext) in _COMMANDS.items():
+    for name, helptext in _COMMANDS.items():
         p = sub.add_parser(name, help=helptext, description=helptext)
-        mod = importlib.import_module(modname)   # a broken import is a bug: let it surface
-        getattr(mod, f"add_{name}_arguments")(p)
-        p.set_defaults(_run=getattr(mod, f"run_{name}"))
+        mod = importlib.import_module(f"rctc.cli.{name}")   # a broken import is a bug: let it surface
+        mod.add_arguments(p)
+        p.set_defaults(_run=mod.run)
     return parser
 
 
@@ -59,21 +59,21 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.command is None:
         parser.print_help()
-        return 2
+        return EXIT_INPUT
     try:
         return int(args._run(args))
     except ConfigError as exc:
         for prob in exc.problems:      # every problem, one line each
             print(f"rctc {args.command}: error: {_one_line(str(prob))}", file=sys.stderr)
-        return 2
+        return EXIT_INPUT
     except InputError as exc:
         print(f"rctc {args.command}: error: {_one_line(str(exc))}", file=sys.stderr)
-        return 2
+        return EXIT_INPUT
     except NumericalError as exc:
         msg = _one_line(str(exc))
         msg = msg[len("numerical failure:"):].lstrip() if msg.startswith("numerical failure:") else msg
         print(f"rctc {args.command}: numerical failure: {msg}", file=sys.stderr)
-        return 3
+        return EXIT_NUMERICAL
     except KeyboardInterrupt:
         print(f"rctc {args.command}: interrupted", file=sys.stderr)
         return 130

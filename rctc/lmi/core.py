@@ -59,7 +59,6 @@ from dataclasses import dataclass, field
 import numpy as np
 import sympy as sp
 
-from rctc.budgets import DEFAULT_WORK_BUDGET, MAX_WORK_BUDGET
 from rctc.errors import InputError, NumericalError
 
 __all__ = [
@@ -102,11 +101,11 @@ _STRUCTURES: dict = {}
 
 
 def _inertia_structure(manipulator) -> _InertiaStructure:
-    sd = manipulator.symbolic
-    key = id(sd)
+    sd = manipulator.model      # rctc.model.interface.DynamicsModel: M, q, theta
+    key = sd.structure_key
     hit = _STRUCTURES.get(key)
-    if hit is not None and hit[0] is sd:
-        return hit[1]
+    if hit is not None:
+        return hit
     from sympy.simplify.fu import TR8
 
     n = sd.n
@@ -179,7 +178,7 @@ def _inertia_structure(manipulator) -> _InertiaStructure:
                            tuple((arg, ci, si) for arg, (ci, si) in circle_of.items()), mono_str,
                            np.array(coeffs, dtype=int).reshape(len(coeffs), n))
     _self_check_structure(manipulator, st)
-    _STRUCTURES[key] = (sd, st)
+    _STRUCTURES[key] = st
     return st
 
 
@@ -1310,75 +1309,3 @@ def decay_rates(problem, *, rho_bound=None, inertia_true=None, inertia_nominal=N
                        {"eta_min": float(eta.min()), "k_over_U_min": float(np.min(k / U))},
                        {"inertia_true": inertia_true.status, "inertia_nominal": inertia_nominal.status,
                         "rho_bound": bound_status})
-
-
-# ==============================================================================================
-# CLI hook (``rctc lmi``): add_lmi_arguments / run_lmi, registered by rctc/cli/__init__.py
-# ==============================================================================================
-def add_lmi_arguments(parser) -> None:
-    """Arguments of ``rctc lmi``."""
-    parser.add_argument("config", nargs="?", default=None,
-                        help="TOML config (default: the paper's setup, Section 5)")
-    parser.add_argument("--json", dest="json_path", default=None, metavar="FILE",
-                        help="write the results as JSON ('-' for stdout)")
-    parser.add_argument("--work-budget", type=int, default=DEFAULT_WORK_BUDGET,
-                        help="box evaluations per objective of the rho bound (deterministic; "
-                             f"default {DEFAULT_WORK_BUDGET})")
-    parser.add_argument("--margin", action="store_true",
-                        help="also compute the robustness margin of the gains (bisection, slower)")
-
-
-def run_lmi(args) -> int:
-    """``rctc lmi``: certified inertia bounds, decay/reaching time and plain-CTC linear analysis.
-
-    Exit 0 when the inertia bounds and the decay certificate (k_i >= sup|rho_i|) hold; 4 when the
-    inertia bounds hold and the rho bound is inconclusive (its work budget ran out with
-    ``L_i <= k_i < U_i``: a larger ``--work-budget`` may decide it); 1 otherwise.
-    """
-    import json
-    import sys
-
-    from rctc.problem.core import Problem
-    if args.config is None:
-        problem = Problem.paper()
-    else:
-        from rctc.problem.config import load_config
-        problem = load_config(args.config).problem
-    wb = args.work_budget
-    if isinstance(wb, bool) or not isinstance(wb, int) or not 1 <= wb <= MAX_WORK_BUDGET:
-        raise InputError("--work-budget", f"an integer in [1, {MAX_WORK_BUDGET}] (box evaluations)", wb)
-    from rctc.bound.engine import bound_mismatch
-    from rctc.lmi.robust_linear import nominal_error_dynamics
-    ib = inertia_bounds(problem.manipulator, problem.box)
-    ib0 = inertia_bounds(problem.manipulator, problem.box, nominal_only=True)
-    b = bound_mismatch(problem, work_budget=wb)
-    dec = decay_rates(problem, rho_bound=b, inertia_true=ib, inertia_nominal=ib0)
-    g = problem.gains
-    nom = nominal_error_dynamics(g.kp, g.kv, problem.n)
-    out = {"inertia_true": ib.to_dict(), "inertia_nominal": ib0.to_dict(), "decay": dec.to_dict(),
-           "rho_upper": [float(x) for x in b.k_required], "nominal_linear": nom.to_dict()}
-    lines = [f"rctc lmi: {problem.name}",
-             f"  inertia over the box: {ib.status}: {ib.mu_min:.6g} I <= M <= {ib.mu_max:.6g} I",
-             f"  nominal inertia M0:   {ib0.status}: {ib0.mu_min:.6g} I <= M0 <= {ib0.mu_max:.6g} I",
-             f"  decay: {dec.status}: {dec.message}",
-             f"  nominal CTC error dynamics: {nom.message}"]
-    if args.margin:
-        from rctc.lmi.synthesis import robustness_margin
-        m = robustness_margin(problem, work_budget=wb)
-        out["margin"] = m.to_dict()
-        lines.append(f"  robustness margin: {m.message}")
-    print("\n".join(lines))
-    if args.json_path:
-        text = json.dumps(out, indent=1,
-                          default=lambda o: o.tolist() if isinstance(o, np.ndarray) else str(o))
-        if args.json_path == "-":
-            sys.stdout.write(text + "\n")
-        else:
-            with open(args.json_path, "w") as fh:
-                fh.write(text + "\n")
-    inertia_ok = ib.status == "certified" and ib0.status == "certified"
-    if inertia_ok and dec.status == "certified":
-        return 0
-    if inertia_ok and dec.status == "inconclusive":
-        return 4
-    return 1

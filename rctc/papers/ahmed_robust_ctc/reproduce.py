@@ -19,8 +19,6 @@ Ahmed, Mary, Jasim, Section 5, eqs. (36)-(39), Tables 1-2, Figures 1-2.
 """
 from __future__ import annotations
 
-import argparse
-import json
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -36,7 +34,7 @@ from rctc.sim.closed_loop import Disturbance, DynamicsExpressions, simulate
 
 __all__ = [
     "PAPER_TABLES", "Interpretation", "INTERPRETATIONS", "ReproductionResult", "printed_model",
-    "reproduce_paper", "add_reproduce_arguments", "run_reproduce",
+    "reproduce_paper",
 ]
 
 #: The paper's IAE values: {table: {controller: (link 1, link 2)}}.
@@ -317,43 +315,3 @@ def plot_figures(result: ReproductionResult, directory, run_name: str | None = N
         plt.close(fig)
         out.append(path)
     return out
-
-
-# ----------------------------------------------------------------------------------------------
-# CLI: rctc reproduce
-# ----------------------------------------------------------------------------------------------
-def add_reproduce_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--json", metavar="FILE", help="write the result as JSON ('-' = stdout)")
-    parser.add_argument("--dt", type=float, default=1e-4, help="RK4 step / sampling period [s]")
-    parser.add_argument("--k", type=float, default=15.0, help="switching gain of the proposed law")
-    parser.add_argument("--figures", metavar="DIR", help="write paper-fig1.png, paper-fig2.png")
-    parser.add_argument("--interpretation", action="append", metavar="NAME",
-                        help="run only these interpretations (repeatable); default all: "
-                        + ", ".join(i.name for i in INTERPRETATIONS))
-
-
-def run_reproduce(args) -> int:
-    if not (args.dt > 0 and np.isfinite(args.dt)):
-        raise InputError("--dt", "a positive step [s]", args.dt)
-    chosen = None
-    if args.interpretation:
-        byname = {i.name: i for i in INTERPRETATIONS}
-        for nm in args.interpretation:
-            if nm not in byname:
-                raise InputError("--interpretation", f"one of {list(byname)}", nm)
-        chosen = [byname[nm] for nm in args.interpretation]
-    res = reproduce_paper(interpretations=chosen, dt=args.dt, k=args.k)
-    if args.figures:
-        plot_figures(res, args.figures)
-    if args.json:
-        txt = json.dumps(res.to_dict(), indent=1)
-        if args.json == "-":
-            print(txt)
-        else:
-            Path(args.json).write_text(txt + "\n")
-    if args.json != "-":
-        print(f"closest interpretation: {res.closest}")
-        print(res.markdown_table())
-        for r in res.runs:
-            print(f"  {r['name']:<24} score {r['score']:.3f}  (CTC only {r['score_ctc_only']:.3f})")
-    return 0

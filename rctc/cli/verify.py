@@ -1,0 +1,58 @@
+"""``rctc verify CERT.json``: independently re-check a certificate.
+
+Exit 0 valid, 1 invalid (the failed checks are listed), 2 unreadable file or bad option.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+
+from rctc.budgets import DEFAULT_INERTIA_CELLS
+from rctc.certificate.pipeline import load_certificate, verify_certificate
+from rctc.cli._common import EXIT_FAIL, EXIT_OK, emit
+from rctc.errors import InputError
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``rctc verify``."""
+    parser.add_argument("certificate", metavar="CERT.json", help="certificate written by rctc certify")
+    parser.add_argument("--json", dest="json_path", default=None, metavar="FILE",
+                        help="write the check results as JSON ('-' for stdout)")
+    parser.add_argument("--quiet", action="store_true", help="print only failures")
+    parser.add_argument("--inertia-budget", dest="inertia_budget", type=int,
+                        default=DEFAULT_INERTIA_CELLS, metavar="CELLS",
+                        help="cells (work units, not seconds: the same answer on any machine) of "
+                             f"each independent re-proof of the inertia bounds (default "
+                             f"{DEFAULT_INERTIA_CELLS})")
+    parser.epilog = ("exit codes: 0 valid, 1 invalid (the failed checks are listed; after a failed "
+                     "schema/checksum/config/text check nothing else runs), 2 unreadable file")
+
+
+def _short(x, n: int = 40) -> str:
+    """``repr(x)`` cut to ``n`` characters (a forged verdict may be anything)."""
+    r = repr(x)
+    return r if len(r) <= n else r[:n] + "..."
+
+
+def run(args) -> int:
+    """``rctc verify``: exit 0 valid, 1 invalid (listing what failed)."""
+    d = load_certificate(args.certificate)
+    cells = getattr(args, "inertia_budget", DEFAULT_INERTIA_CELLS)
+    if isinstance(cells, bool) or not isinstance(cells, int) or cells <= 0:
+        raise InputError("--inertia-budget", "a positive integer number of cells", cells)
+    res = verify_certificate(d, inertia_cells=int(cells))
+    if args.json_path:
+        emit("--json", args.json_path, json.dumps(res.to_dict(), sort_keys=True, indent=1,
+                                                  allow_nan=False, ensure_ascii=False))
+    if args.json_path != "-":
+        print(f"rctc verify: {args.certificate}: {res.status.upper()} "
+              f"(certificate verdict: {_short(d.get('verdict', '?'))})")
+        for w in res.warnings:
+            print(f"  warning: {w}")
+        for c in res.checks:
+            if c.get("run", True) and (not args.quiet or not c["passed"]):
+                print(f"  [{'ok' if c['passed'] else 'FAIL'}] {c['name']}: {c['message']}")
+        skipped = [c["name"] for c in res.checks if not c.get("run", True)]
+        if skipped:
+            print(f"  [not run] {', '.join(skipped)}: verification stops at the first structural failure")
+    return EXIT_OK if res.valid else EXIT_FAIL
