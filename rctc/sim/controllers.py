@@ -45,7 +45,7 @@ __all__ = [
     "sat",
 ]
 
-#: Integer codes shared with the generated C kernel (rctc/sim/closed_loop.py).
+#: Integer codes shared with the generated C kernel (rctc/sim/kernel_source.py).
 KIND_CTC, KIND_SIGN, KIND_SAT, KIND_PDG = 0, 1, 2, 3
 
 GainLike = Union[float, "np.ndarray", tuple]
