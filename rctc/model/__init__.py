@@ -8,11 +8,22 @@
 * :mod:`rctc.model.properties` -- the structural property checks.
 """
 from rctc.model.interface import (  # noqa: F401
-    DynamicsModel, affine_parameters, casadi_functions, check_real, make_model,
+    DynamicsModel,
+    affine_parameters,
+    casadi_functions,
+    check_real,
+    make_model,
 )
 from rctc.model.planar import (  # noqa: F401
-    Link, ChainDescription, SymbolicDynamics, Manipulator, derive_dynamics, paper_arm, planar_arm,
-    parameter_names, planar_model,
+    ChainDescription,
+    Link,
+    Manipulator,
+    SymbolicDynamics,
+    derive_dynamics,
+    paper_arm,
+    parameter_names,
+    planar_arm,
+    planar_model,
 )
 
 __all__ = [

@@ -230,7 +230,8 @@ def casadi_functions(model: DynamicsModel) -> SimpleNamespace:
     is linear in ``v``), ``G(q, theta)``, ``F(dq, theta)`` (``sign`` is ``casadi.sign``),
     ``inverse_dynamics(q, dq, ddq, theta)``, ``forward_dynamics(q, dq, tau, theta)``.
     """
-    import casadi as ca  # local: importing CasADi costs ~0.2 s (measured, -X importtime) and only IPOPT users need it
+    # local: importing CasADi costs ~0.2 s (measured, -X importtime); only its users pay it
+    import casadi as ca
 
     n, p = model.n, len(model.theta)
     qs, dqs, vs, ths = ca.SX.sym("q", n), ca.SX.sym("dq", n), ca.SX.sym("v", n), ca.SX.sym("theta", p)

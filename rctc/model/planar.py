@@ -223,7 +223,7 @@ def derive_dynamics(n: int) -> SymbolicDynamics:
     names = parameter_names(n)
     theta = tuple(sp.Symbol(nm, positive=True) if nm[0] in "mlg" else sp.Symbol(nm, nonnegative=True)
                   for nm in names)
-    th = dict(zip(names, theta))
+    th = dict(zip(names, theta, strict=True))
     m = [th[f"m{i}"] for i in range(1, n + 1)]
     ln = [th[f"l{i}"] for i in range(1, n + 1)]
     lc = [th[f"lc{i}"] for i in range(1, n + 1)]
@@ -279,7 +279,7 @@ def _regressor(M, C, G, F, q, dq, v, a, theta):
     for i in range(n):
         poly = sp.Poly(expr[i], *theta)
         for monom, coeff in poly.terms():
-            mono = sp.Mul(*[s ** k for s, k in zip(theta, monom)])
+            mono = sp.Mul(*[s ** k for s, k in zip(theta, monom, strict=True)])
             if mono not in cols:
                 cols[mono] = [sp.Integer(0)] * n
                 order.append(mono)
@@ -287,7 +287,7 @@ def _regressor(M, C, G, F, q, dq, v, a, theta):
     # group monomials whose columns are rational multiples of each other
     rng = np.random.default_rng(12345)
     args = list(q) + list(dq) + list(v) + list(a)
-    pts = [dict(zip(args, rng.uniform(-2.0, 2.0, len(args)))) for _ in range(3)]
+    pts = [dict(zip(args, rng.uniform(-2.0, 2.0, len(args)), strict=True)) for _ in range(3)]
 
     def num(col):
         return np.array([[complex(sp.N(c.subs(p), 30)).real for c in col] for p in pts]).ravel()
@@ -303,7 +303,7 @@ def _regressor(M, C, G, F, q, dq, v, a, theta):
             r = x[j] / y[j]
             if np.allclose(x, r * y, rtol=1e-10, atol=1e-12):
                 rr = sp.nsimplify(r, rational=True, tolerance=1e-12)
-                if all(sp.expand(cx - rr * cy) == 0 for cx, cy in zip(cols[mono], cols[rep])):
+                if all(sp.expand(cx - rr * cy) == 0 for cx, cy in zip(cols[mono], cols[rep], strict=True)):
                     members.append((mono, rr))
                     placed = True
                     break
@@ -348,7 +348,6 @@ def _compiled(n: int) -> SimpleNamespace:
     ns.Y = _lambdify_flat(q + dq + v + a, list(sd.Y))
     ns.pi = _lambdify_flat(th, list(sd.pi))
     ns.fd_coef, ns.fd_state, ns.fd_n_coef = _forward_dynamics_kernel(sd)
-    ns.casadi = casadi_functions(planar_model(n))
     ns.compile_seconds = time.perf_counter() - t0
     return ns
 
@@ -370,7 +369,7 @@ def _forward_dynamics_kernel(sd: SymbolicDynamics):
     rhs = sp.Matrix(tau) - sd.C * sp.Matrix(sd.dq) - sd.F - sd.G
     exprs = [sd.M[i, j] for i in range(n) for j in range(i + 1)] + list(rhs)
     rep = {}
-    for qi, si, ci, dqi, sgi in zip(sd.q, s, c, sd.dq, sg):
+    for qi, si, ci, dqi, sgi in zip(sd.q, s, c, sd.dq, sg, strict=True):
         rep[sp.sin(qi)] = si
         rep[sp.cos(qi)] = ci
         rep[sp.sign(dqi)] = sgi
@@ -388,7 +387,7 @@ def _forward_dynamics_kernel(sd: SymbolicDynamics):
                 if co not in coeffs:
                     coeffs[co] = sp.Symbol(f"_k{len(coeffs)}")
                 k = coeffs[co]
-            terms.append(k * sp.Mul(*[v ** p for v, p in zip(state, mon)]))
+            terms.append(k * sp.Mul(*[v ** p for v, p in zip(state, mon, strict=True)]))
         # group by velocity products (fewer array operations than the flat sum)
         out.append(sp.collect(sp.Add(*terms), dq_products))
     ks = list(coeffs.values())
@@ -439,6 +438,11 @@ def _ldl_solve(Ml: dict, b: list, n: int):
     return x, D
 
 
+@functools.lru_cache(maxsize=None)
+def _casadi_of(model: DynamicsModel) -> SimpleNamespace:
+    return casadi_functions(model)   # cached per structure_key (DynamicsModel equality)
+
+
 class _CasadiArm:
     """``arm.casadi``: the CasADi functions of :func:`rctc.model.interface.casadi_functions` with the
     call signatures of the NumPy methods (``theta`` optional, default the arm's parameters).
@@ -447,9 +451,14 @@ class _CasadiArm:
     The raw ``casadi.Function`` objects (shared per structure) are in :attr:`functions`.
     """
 
-    def __init__(self, functions: SimpleNamespace, theta: np.ndarray):
-        self.functions = functions
+    def __init__(self, model: DynamicsModel, theta: np.ndarray):
+        self._model = model
         self._theta0 = theta
+
+    @property
+    def functions(self) -> SimpleNamespace:
+        """The ``casadi.Function`` objects of the structure (built on first use, then shared)."""
+        return _casadi_of(self._model)
 
     def _th(self, theta):
         return self._theta0 if theta is None else theta
@@ -501,7 +510,7 @@ class Manipulator:
         self.theta.setflags(write=False)
         #: the :class:`~rctc.model.interface.DynamicsModel` every stage consumes (``theta0`` = theta)
         self.model: DynamicsModel = planar_model(self.n).with_theta0(self.theta)
-        self._casadi = _CasadiArm(self._fns.casadi, self.theta)
+        self._casadi = _CasadiArm(self.model, self.theta)
 
     # -- names and parameters ------------------------------------------------------------------
     @property
@@ -683,7 +692,7 @@ def planar_arm(masses: Sequence[float], lengths: Sequence[float], coms: Sequence
     cs = col(coms, "coms", None)
     links = tuple(Link(m, length, c, i, v, p) for m, length, c, i, v, p in zip(
         masses, lengths, cs, col(inertias, "inertias", 0.0), col(viscous, "viscous", 0.0),
-        col(coulomb, "coulomb", 0.0)))
+        col(coulomb, "coulomb", 0.0), strict=True))
     return Manipulator(ChainDescription(links, gravity, name))
 
 

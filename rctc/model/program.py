@@ -104,7 +104,7 @@ class Program:
             lines.append(f"    {nm} = {_print(expr, names)}")
             names[sym] = nm
         outs = ["0"] * len(outputs)
-        for k, r in zip(nonzero, red):
+        for k, r in zip(nonzero, red, strict=True):
             outs[k] = _print(r, names)
         src = ("def _f(" + ", ".join(f"x{i}" for i in range(len(inputs))) + "):\n"
                + "\n".join(lines) + ("\n" if lines else "")

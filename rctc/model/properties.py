@@ -186,7 +186,7 @@ def trig_normal_form(expr, angles) -> sp.Expr:
     s = sp.symbols(f"_s0:{len(angles)}")
     c = sp.symbols(f"_c0:{len(angles)}")
     rep = {}
-    for qi, si, ci in zip(angles, s, c):
+    for qi, si, ci in zip(angles, s, c, strict=True):
         rep[sp.sin(qi)] = si
         rep[sp.cos(qi)] = ci
     poly_expr = sp.expand(expr.xreplace(rep))
@@ -207,7 +207,7 @@ def trig_normal_form(expr, angles) -> sp.Expr:
         out += term
     out = sp.expand(out)
     back = {}
-    for qi, si, ci in zip(angles, s, c):
+    for qi, si, ci in zip(angles, s, c, strict=True):
         back[si] = sp.sin(qi)
         back[ci] = sp.cos(qi)
     return sp.expand(out.xreplace(back) / den)
@@ -328,7 +328,7 @@ def _state_dict(**kw) -> dict:
 def _planar_gram(sd: SymbolicDynamics):
     """Independent planar-chain kinematics: ``2T = sum_i m_i |v_ci|^2 + I_i w_i^2``."""
     n = sd.n
-    th = dict(zip(sd.parameter_names, sd.theta))
+    th = dict(zip(sd.parameter_names, sd.theta, strict=True))
     q, dq = sd.q, sd.dq
     x = y = sp.Integer(0)  # position of joint i
     total = sp.Integer(0)
@@ -383,7 +383,7 @@ def prove_mass_matrix_spd(model) -> PropertyResult:
     msg = ("M(q) is symmetric and dq^T M(q) dq = sum_i m_i |v_ci|^2 + I_i w_i^2 exactly (SymPy); "
            "hence M(q) > 0 for all q whenever every link has m_i > 0 and lc_i > 0, or I_i > 0")
     if isinstance(model, Manipulator):
-        th = dict(zip(model.parameter_names, model.theta))
+        th = dict(zip(model.parameter_names, model.theta, strict=True))
         bad = [i for i in range(1, sd.n + 1)
                if not ((th[f"m{i}"] > 0 and th[f"lc{i}"] > 0) or th[f"I{i}"] > 0)]
         numbers["links_violating_condition"] = bad
@@ -467,13 +467,13 @@ def _numeric_counterexample(sd, expr_mat: sp.Matrix, theta_values, rng, extra_sy
     if theta_values is None:
         return None, None
     best = (0.0, None)
-    subs_th = dict(zip(sd.theta, theta_values))
+    subs_th = dict(zip(sd.theta, theta_values, strict=True))
     for _ in range(20):
         qv = rng.uniform(-np.pi, np.pi, sd.n)
         dqv = rng.uniform(-2.0, 2.0, sd.n)
         rep = dict(subs_th)
-        rep.update(zip(sd.q, qv))
-        rep.update(zip(sd.dq, dqv))
+        rep.update(zip(sd.q, qv, strict=True))
+        rep.update(zip(sd.dq, dqv, strict=True))
         val = np.array(expr_mat.subs(rep).evalf(), dtype=float)
         m = float(np.max(np.abs(val)))
         if m > best[0]:
@@ -778,7 +778,7 @@ def check_energy_balance(manip: Manipulator, *, n_trajectories: int = 8, t_final
         if nm[0] in "vp" and nm[1:].isdigit():
             th[i] = 0.0  # zero friction
     q0, dq0 = _states(rng, n_traj, manip.n, dq_max)
-    pd = dict(zip(names, th))
+    pd = dict(zip(names, th, strict=True))
     pot_scale = sum(pd[f"m{i}"] * pd["g"] * sum(pd[f"l{j}"] for j in range(1, i + 1))
                     for i in range(1, manip.n + 1))
     T0 = 0.5 * np.einsum("...i,...ij,...j->...", dq0, manip.M(q0, th), dq0)
