@@ -6,20 +6,42 @@ model; the CTC law does not depend on k, so its IAE is the same in readings that
 from __future__ import annotations
 
 import json
+import math
 
 import numpy as np
+import pytest
 import sympy as sp
 
 from rctc.cli import main
 from rctc.model.planar import derive_dynamics
-from rctc.papers.ahmed_robust_ctc.reproduce import INTERPRETATIONS, PAPER_TABLES, printed_model, reproduce_paper
+from rctc.papers.ahmed_robust_ctc.reproduce import (
+    INTERPRETATIONS, PAPER_TABLES, SCORE_DEFINITION, plot_figures, printed_model, reproduce_paper,
+    score_against_paper,
+)
 
 
-def test_paper_tables_as_printed():
-    assert PAPER_TABLES["table1"]["Proposed"] == (0.3464, 0.0419)
-    assert PAPER_TABLES["table1"]["CTC"] == (2.1859, 1.7772)
-    assert PAPER_TABLES["table2"]["Proposed"] == (0.4679, 0.0485)
-    assert PAPER_TABLES["table2"]["CTC"] == (2.7099, 2.2542)
+# The paper's printed IAE values (Table 1: system uncertainty, Table 2: disturbance rejection;
+# rows Proposed / CTC, columns link 1 / link 2), typed here from the paper, not from PAPER_TABLES.
+PRINTED = {"table1": {"Proposed": (0.3464, 0.0419), "CTC": (2.1859, 1.7772)},
+           "table2": {"Proposed": (0.4679, 0.0485), "CTC": (2.7099, 2.2542)}}
+
+
+def _tables(scale: dict) -> list:
+    """JSON tables whose IAE is ``scale[controller]`` times the printed value."""
+    return [{"name": tb, "rows": [{"controller": c, "link": j + 1, "iae": scale[c] * PRINTED[tb][c][j],
+                                   "paper": PAPER_TABLES[tb][c][j]} for c in ("Proposed", "CTC")
+                                  for j in range(2)]} for tb in ("table1", "table2")]
+
+
+def test_score_against_the_printed_tables():
+    """score = mean |ln(ours/paper)| (SCORE_DEFINITION): 0 when ours equals Tables 1-2 as printed,
+    ln 2 when every entry is twice (or half) the printed one; CTC-only ignores the Proposed rows."""
+    assert score_against_paper(_tables({"Proposed": 1.0, "CTC": 1.0})) == pytest.approx(0.0, abs=1e-12)
+    assert score_against_paper(_tables({"Proposed": 2.0, "CTC": 0.5})) == pytest.approx(math.log(2), rel=1e-12)
+    mixed = _tables({"Proposed": 4.0, "CTC": 1.0})
+    assert score_against_paper(mixed) == pytest.approx(math.log(4) / 2, rel=1e-12)
+    assert score_against_paper(mixed, controllers=("CTC",)) == pytest.approx(0.0, abs=1e-12)
+    assert "ln 2" in SCORE_DEFINITION and "8 table entries" in SCORE_DEFINITION
 
 
 def test_printed_model_vs_derived():
@@ -61,6 +83,22 @@ def test_reproduce_json_shape_and_consistency():
     assert prop_k[0] < 0.5 * ctc(runs["K_at_rest_k_certified"])[0]
     assert prop_k[1] < 0.1 * ctc(runs["K_at_rest_k_certified"])[1]
     assert d["closest"] == min(d["interpretations"], key=lambda r: r["score"])["name"]
+    lines = res.summary_lines()
+    assert lines[0] == "score = " + SCORE_DEFINITION and res.closest in lines[1]
+    assert sum(line.startswith("*") for line in lines) == 1
+
+
+def test_figures_with_the_figure_api(tmp_path):
+    """Two PNG files, written without touching pyplot's global state or the backend."""
+    import sys
+
+    chosen = [i for i in INTERPRETATIONS if i.name == "A_plus15"]
+    res = reproduce_paper(interpretations=chosen, dt=1e-3)
+    had_pyplot = "matplotlib.pyplot" in sys.modules
+    paths = plot_figures(res, tmp_path)
+    assert [p.name for p in paths] == ["paper-fig1.png", "paper-fig2.png"]
+    assert all(p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for p in paths)
+    assert ("matplotlib.pyplot" in sys.modules) == had_pyplot
 
 
 def test_cli_reproduce(tmp_path, capsys):

@@ -33,8 +33,8 @@ from rctc.problem.core import Problem
 from rctc.sim.closed_loop import Disturbance, DynamicsExpressions, simulate
 
 __all__ = [
-    "PAPER_TABLES", "Interpretation", "INTERPRETATIONS", "ReproductionResult", "printed_model",
-    "reproduce_paper",
+    "PAPER_TABLES", "SCORE_DEFINITION", "Interpretation", "INTERPRETATIONS", "ReproductionResult",
+    "printed_model", "reproduce_paper", "score_against_paper", "plot_figures",
 ]
 
 #: The paper's IAE values: {table: {controller: (link 1, link 2)}}.
@@ -42,6 +42,9 @@ PAPER_TABLES = {
     "table1": {"Proposed": (0.3464, 0.0419), "CTC": (2.1859, 1.7772)},
     "table2": {"Proposed": (0.4679, 0.0485), "CTC": (2.7099, 2.2542)},
 }
+#: How a reading is scored against the paper (also in the JSON ``settings.score``).
+SCORE_DEFINITION = ("mean |ln(ours / paper)| over the 8 table entries (0 = exact; ln 2 = off by a "
+                    "factor 2 on average); score_ctc_only: CTC entries")
 _TABLE_TITLES = {"table1": "Table 1 (system uncertainty)", "table2": "Table 2 (disturbance rejection)"}
 
 
@@ -158,6 +161,17 @@ class ReproductionResult:
                 "paper": PAPER_TABLES, "interpretations": self.runs,
                 "elapsed_seconds": self.elapsed_seconds}
 
+    def summary_lines(self) -> list:
+        """What ``rctc reproduce`` prints about the scores: the definition, then one line per run
+        (best first), the closest reading marked."""
+        lines = ["score = " + SCORE_DEFINITION,
+                 f"closest interpretation: {self.closest} (smallest score)"]
+        for r in sorted(self.runs, key=lambda r: (r["score"], r["name"])):
+            mark = "*" if r["name"] == self.closest else " "
+            lines.append(f"{mark} {r['name']:<24} score {r['score']:.3f} (factor "
+                         f"{np.exp(r['score']):.2f} on average), CTC rows only {r['score_ctc_only']:.3f}")
+        return lines
+
     def markdown_table(self, run: dict | None = None) -> str:
         run = run or next(r for r in self.runs if r["name"] == self.closest)
         lines = ["| table | controller | link | IAE (ours) | IAE (paper) | difference | rel. |",
@@ -190,6 +204,15 @@ def _rows(table: str, iae: dict) -> list:
             rows.append({"controller": ctrl, "link": link, "iae": ours, "paper": ref,
                          "difference": ours - ref, "relative_difference": (ours - ref) / ref})
     return rows
+
+
+def score_against_paper(tables: list, controllers=("Proposed", "CTC")) -> float:
+    """:data:`SCORE_DEFINITION`: mean ``|ln(ours / paper)|`` over the rows of ``tables`` (the
+    JSON tables of :func:`reproduce_paper`) whose controller is in ``controllers``; an IAE below
+    1e-6 counts as 1e-6 (the logarithm stays finite)."""
+    logs = [abs(np.log(max(row["iae"], 1e-6) / row["paper"])) for tb in tables for row in tb["rows"]
+            if row["controller"] in controllers]
+    return float(np.mean(logs))
 
 
 def reproduce_paper(*, interpretations=None, dt: float = 1e-4, k: float = 15.0,
@@ -257,12 +280,9 @@ def reproduce_paper(*, interpretations=None, dt: float = 1e-4, k: float = 15.0,
                                      "reaching_time": float(res.reaching_time[0])}
         tables = [{"name": tb, "title": _TABLE_TITLES[tb], "interpretation": it.name,
                    "rows": _rows(tb, iae[tb])} for tb in ("table1", "table2")]
-        logs = [abs(np.log(max(row["iae"], 1e-6) / row["paper"])) for tb in tables
-                for row in tb["rows"]]
         runs.append({"name": it.name, "interpretation": it.to_dict() | {"factors": factors},
-                     "tables": tables, "score": float(np.mean(logs)),
-                     "score_ctc_only": float(np.mean([lg for lg, row in zip(logs, [
-                         r for tb in tables for r in tb["rows"]]) if row["controller"] == "CTC"])),
+                     "tables": tables, "score": score_against_paper(tables),
+                     "score_ctc_only": score_against_paper(tables, controllers=("CTC",)),
                      "status": {f"{tb}/{c}": tr[(tb, c)]["status"] for tb, c in tr},
                      "max_abs_rho": {f"{tb}/{c}": tr[(tb, c)]["max_abs_rho"] for tb, c in tr},
                      "peak_tau": {f"{tb}/{c}": tr[(tb, c)]["peak_tau"] for tb, c in tr}})
@@ -271,18 +291,20 @@ def reproduce_paper(*, interpretations=None, dt: float = 1e-4, k: float = 15.0,
     settings = {"dt": dt, "k": k, "kp": base.gains.kp, "kv": base.gains.kv,
                 "control_update": control_update, "trajectory": list(base.trajectory.expressions),
                 "metric": "IAE = int_0^t_f |e_i| dt (eq. 36), trapezoidal on the step grid",
-                "score": "mean |ln(ours / paper)| over the 8 table entries (0 = exact; "
-                         "ln 2 = off by a factor 2 on average); score_ctc_only: CTC entries"}
+                "score": SCORE_DEFINITION}
     return ReproductionResult(runs, best["name"], best["tables"], settings, traces,
                               time.perf_counter() - started)
 
 
 def plot_figures(result: ReproductionResult, directory, run_name: str | None = None) -> list:
-    """Figures 1 and 2 (PNG): joint angles with the desired one, and errors, Proposed vs CTC."""
-    import matplotlib
+    """Figures 1 and 2 (PNG): joint angles with the desired one, and errors, Proposed vs CTC.
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    Drawn with the :class:`matplotlib.figure.Figure` object API (no pyplot state, no backend
+    switch); the legends sit outside the axes, so they never cover data.  Returns the paths.
+    """
+    # local import: matplotlib.figure costs 1.5-2.2 s to import here (python -X importtime,
+    # measured under load), and only this function needs it
+    from matplotlib.figure import Figure
 
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
@@ -290,7 +312,8 @@ def plot_figures(result: ReproductionResult, directory, run_name: str | None = N
     tr = result.traces[run_name]
     out = []
     for fig_no, table in ((1, "table1"), (2, "table2")):
-        fig, ax = plt.subplots(2, 2, figsize=(11, 7), sharex=True)
+        fig = Figure(figsize=(12, 7))
+        ax = fig.subplots(2, 2, sharex=True)
         for j in range(2):
             a = tr[(table, "Proposed")]
             b = tr[(table, "CTC")]
@@ -305,13 +328,12 @@ def plot_figures(result: ReproductionResult, directory, run_name: str | None = N
             ax[1, j].set_xlabel("t [s]")
             for r in (0, 1):
                 ax[r, j].grid(alpha=0.3)
-        ax[0, 0].legend(loc="lower left", fontsize=8)
-        ax[1, 0].legend(loc="lower left", fontsize=8)
+        ax[0, 1].legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8)
+        ax[1, 1].legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8)
         what = "system uncertainty" if fig_no == 1 else "disturbance rejection (sin t from t = 3 s)"
         fig.suptitle(f"Fig. {fig_no} reproduced: {what} — interpretation {run_name}")
         fig.tight_layout()
         path = directory / f"paper-fig{fig_no}.png"
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
+        fig.savefig(path, dpi=110, bbox_inches="tight")
         out.append(path)
     return out
