@@ -16,8 +16,9 @@ import pytest
 
 from rctc.errors import NumericalError
 
-from rctc.certificate.pipeline import (Certificate, _digest, certificate_schema, certify, render_report,
-                          validate_schema, verify_certificate)
+from rctc.certificate import (Certificate, certificate_schema, certify, render_report, validate_schema,
+                              verify_certificate)
+from rctc.certificate.document import _digest
 from rctc.cli import main
 from rctc.problem.config import config_from_dict, load_config, resolve_config_path
 
@@ -104,7 +105,7 @@ def test_deterministic_except_timestamp(light):
 
 def test_source_date_epoch_pins_the_timestamp(light, monkeypatch):
     monkeypatch.setenv("SOURCE_DATE_EPOCH", "1700000000")
-    from rctc.certificate.pipeline import _timestamp
+    from rctc.certificate.document import _timestamp
     assert _timestamp() == "2023-11-14T22:13:20+00:00"
 
 
@@ -257,7 +258,11 @@ def test_config_hash_recomputed_still_caught(light):
 def test_missing_step_is_never_a_pass(monkeypatch):
     """A broken import of a pipeline stage is a numerical failure (exit 3), never a soft 'not
     available' step and never a pass (issue 11: no ImportError fallbacks)."""
-    monkeypatch.setitem(sys.modules, "rctc.bound.engine", None)
+    from rctc.certificate import steps as C
+
+    def broken(*a, **k):
+        raise ImportError("rctc.bound.engine: simulated broken stage")
+    monkeypatch.setattr(C, "bound_mismatch", broken)
     calls = []
     with pytest.raises(NumericalError, match="bound step failed"):
         certify(load_config("light-payload"), settings={"simulation": {"enabled": False}},
@@ -328,7 +333,7 @@ def test_cli_not_certified_exit_1(tmp_path, capsys):
 
 def test_progress_only_on_a_tty(monkeypatch, tmp_path, capsys):
     """Progress lines go to stderr on a terminal, and never with --quiet."""
-    import rctc.certificate.pipeline as C
+    from rctc.certificate import steps as C
     # fast: the bound step is not run (as when rctc.bound.engine is missing; the CLI imports rctc.bound.engine)
     monkeypatch.setattr(C, "_step_bound", lambda *a: (C._step("not_run", C._bound_message({})), None))
     cfg = tmp_path / "p.toml"
@@ -347,7 +352,7 @@ def test_certify_accepts_a_problem(monkeypatch):
     """certify(Problem) resolves the problem into the certificate's config (default settings)."""
     from rctc.problem.config import problem_to_dict
     from rctc.problem.core import Problem
-    from rctc.certificate import pipeline as C
+    from rctc.certificate import steps as C
     # fast: the bound is tested above; a step that did not run can never give "certified"
     monkeypatch.setattr(C, "_step_bound", lambda *a: (C._step("not_run", C._bound_message({})), None))
     c = certify(Problem.paper(), settings={"simulation": {"enabled": False}})
@@ -462,3 +467,16 @@ def test_certificate_does_not_depend_on_the_clock(monkeypatch):
     monkeypatch.setattr(_time, "perf_counter", lambda: t0 + 100.0 * (real() - t0))
     b = certify(config_from_dict(d)).to_json()
     assert a == b
+
+
+def test_verify_accepts_a_certificate_object(light):
+    """verify_certificate takes the Certificate as well as its dict, with the same checks."""
+    a = verify_certificate(light, only={"verdict", "gains"})
+    b = verify_certificate(light.to_dict(), only={"verdict", "gains"})
+    assert a.checks == b.checks and [c["name"] for c in a.checks if c["run"]][:4] == [
+        "schema", "integrity", "config", "text"]
+    assert all(c["passed"] for c in a.checks if c["run"])
+    forged = Certificate(light.to_dict())
+    forged.data["verdict"] = "not_certified"
+    res = verify_certificate(forged, only={"verdict"})
+    assert not res.valid and res.first_failure["name"] == "integrity"

@@ -11,7 +11,7 @@ import json
 
 import pytest
 
-from rctc.certificate.pipeline import verify_certificate
+from rctc.certificate import verify_certificate
 from rctc.cli import main
 
 
@@ -33,7 +33,7 @@ def test_gate_not_certified_example_exits_1(tmp_path, capsys):
     # the hint (proven facts only): k_i >= U_i, U rounded up to 4 significant digits
     out_txt = capsys.readouterr().out
     assert out_txt == ""                                        # --quiet
-    from rctc.certificate.pipeline import Certificate
+    from rctc.certificate import Certificate
     hint = [ln for ln in Certificate(d).summary_lines() if ln.startswith("  hint:")]
     assert len(hint) == 1 and "gains.k=[" in hint[0]
     k_hint = [float(x) for x in hint[0].split("gains.k=[", 1)[1].split("]", 1)[0].split(",")]

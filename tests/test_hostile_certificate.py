@@ -17,7 +17,8 @@ from pathlib import Path
 
 import pytest
 
-from rctc.certificate.pipeline import _digest, certify, render_report, report_checks, verify_certificate
+from rctc.certificate import certify, render_report, report_checks, verify_certificate
+from rctc.certificate.document import _digest
 from rctc.cli import main
 from rctc.problem.config import config_from_dict, input_hash, load_config
 
@@ -88,7 +89,7 @@ def test_every_string_field_is_inert_and_named(cert, tmp_path, monkeypatch):
         files = render_report(d, tmp_path / f"r{i}", _write=False)
         assert not Path("pwned").exists(), f"report ran code from {_dotted(path)}"
         assert "INVALID CERTIFICATE" in files["report.md"].split("\n", 1)[0]
-        assert "<div class='invalid'>INVALID CERTIFICATE" in files["report.html"]
+        assert '<div class="invalid">INVALID CERTIFICATE' in files["report.html"]
         assert not any(k.startswith("plots/") for k in files)      # nothing evaluated for plots
 
 

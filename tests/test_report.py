@@ -8,11 +8,14 @@ from __future__ import annotations
 
 import copy
 import json
+import subprocess
+import sys
 
 import pytest
 
-from rctc.certificate.pipeline import (_digest, _sim_message, certify, render_report, report_checks,
-                          verify_certificate)
+from rctc.certificate import certify, render_report, report_checks, verify_certificate
+from rctc.certificate.document import _digest
+from rctc.certificate.messages import _sim_message
 from rctc.cli import build_parser, main
 from rctc.problem.config import config_from_dict, load_config
 
@@ -62,9 +65,9 @@ def test_forged_verdict_is_flagged(paper, tmp_path, capsys, reseal, clear, check
     assert md.splitlines()[0].startswith("> **") and "INVALID CERTIFICATE" in md.splitlines()[0]
     assert f"INVALID CERTIFICATE — {check}:" in md.splitlines()[0]
     body = h.split("<body>", 1)[1]
-    assert body.startswith("<div class='invalid'>INVALID CERTIFICATE")       # at the top, red
+    assert body.startswith('<div class="invalid">INVALID CERTIFICATE')       # at the top, red
     assert ".invalid{background:#c00" in h
-    assert "<h1 class='certified'>" not in h and "# rctc certificate" not in md
+    assert '<h1 class="certified">' not in h and "# rctc certificate" not in md
     assert not (out / "plots").exists()                                       # nothing evaluated
     # the full verify agrees
     assert not verify_certificate(json.loads(f.read_text())).valid
@@ -148,3 +151,49 @@ def test_no_raw_html_from_a_certificate(paper, tmp_path):
     for f in ("report.md", "report.html"):
         assert "<script" not in files[f] and "<img" not in files[f], f
     assert "INVALID CERTIFICATE" in files["report.md"].splitlines()[0]
+
+
+def test_report_opens_with_the_configuration_table(paper, tmp_path):
+    """The first section is the configuration: nominal parameters, the box, gains, trajectory,
+    disturbance and initial set, as tables in both reports."""
+    files = render_report(paper, tmp_path, _write=False)
+    md, h = files["report.md"], files["report.html"]
+    heads = [ln for ln in md.splitlines() if ln.startswith("## ")]
+    assert heads[:2] == ["## Configuration", "## Summary"]
+    cfg_md = md.split("## Configuration", 1)[1].split("## Summary", 1)[0]
+    assert "| m1 | 10 | 8.5 | 11.5 |" in cfg_md and "| 1 | 10 | 1.1 | 1.1 | 0 | 10 | 30 |" in cfg_md
+    assert "kp = 5, kv = 3" in cfg_md and "sin(2\\*pi\\*t)" in cfg_md and "\\|tau_d,i\\| <= [1, 1]" in cfg_md
+    assert h.index("<h2>Configuration</h2>") < h.index("<h2>Summary</h2>")
+    assert "<tr><td>m1</td><td>10</td><td>8.5</td><td>11.5</td></tr>" in h
+
+
+def test_html_escapes_every_certificate_string(paper, tmp_path):
+    """autoescape: a quote or an ampersand in a string of the document is an entity in the HTML."""
+    d = copy.deepcopy(paper)
+    d["config"]["description"] = "a \"quoted\" & <b>bold</b> description"
+    files = render_report(d, tmp_path, _write=False, checks=report_checks(paper))
+    h = files["report.html"]
+    assert "a &#34;quoted&#34; &amp; &lt;b&gt;bold&lt;/b&gt; description" in h and "<b>bold</b>" not in h
+
+
+def test_curve_colours_are_distinct():
+    """The bounds, the gain and the simulated runs never share a colour (k_given and a run were
+    both green)."""
+    from rctc.certificate import report as R
+    assert len({R.U_COLOR, R.L_COLOR, R.K_COLOR}) == 3
+    assert set(R.TRACE_COLORS).isdisjoint({R.U_COLOR, R.L_COLOR, R.K_COLOR})
+    assert len(set(R.TRACE_COLORS)) == len(R.TRACE_COLORS)
+
+
+def test_plots_leave_pyplot_and_the_backend_alone(paper, tmp_path):
+    """Rendering uses the Figure API: pyplot is never imported and matplotlib.use never called."""
+    f = _write(tmp_path, paper)
+    code = ("import sys, matplotlib\n"
+            "matplotlib.use = lambda *a, **k: sys.exit('matplotlib.use called')\n"
+            "from rctc.certificate import load_certificate, render_report\n"
+            f"files = render_report(load_certificate({str(f)!r}), {str(tmp_path / 'rep')!r})\n"
+            "assert any(k.startswith('plots/') for k in files), sorted(files)\n"
+            "assert 'matplotlib.pyplot' not in sys.modules\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "rep" / "plots" / "gap.png").stat().st_size > 1000

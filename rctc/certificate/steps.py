@@ -1,0 +1,304 @@
+"""The certification pipeline: one function per step and :func:`certify`, which runs them in
+order and assembles the certificate document.
+
+Steps (each a frozen result of the previous ones; DESIGN.md):
+
+1. ``model_audit`` -- ``M`` symmetric positive definite (eq. 18), ``dM/dt - 2C`` skew-symmetric
+   (eq. 20): symbolic proofs and seeded numeric checks (:mod:`rctc.model.properties`), and
+   ``M > 0`` on the whole box (positive masses);
+2. ``inertia`` -- certified ``mu_min I <= M(q, theta) <= mu_max I`` over the box and for the
+   nominal ``M0`` (:func:`rctc.lmi.core.inertia_bounds`);
+3. ``bound`` -- rigorous upper and witnessed lower bounds of ``sup |rho_i|`` and the certified
+   ``k_i*`` (:func:`rctc.bound.engine.bound_mismatch`);
+4. ``simulation`` -- closed-loop runs of the corrected law at the worst cases (the bound's
+   witnesses, box vertices, random samples; :func:`rctc.sim.closed_loop.simulate`);
+
+plus the decay rates (:func:`rctc.lmi.core.decay_rates`, informational).  Messages, step statuses
+and the verdict are functions of the recorded numbers (:mod:`rctc.certificate.messages`), so
+that the verifier can regenerate them.  Units: SI (N m, kg m^2, rad, rad/s, s).
+"""
+from __future__ import annotations
+
+import copy
+import math
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from rctc import __version__
+from rctc.bound.engine import bound_mismatch
+from rctc.budgets import DEFAULT_TIME_LIMIT, DEFAULT_WORK_BUDGET
+from rctc.certificate.document import (
+    _MAX_BYTES,
+    _PASS,
+    INTEGRITY_COVERS,
+    LAW,
+    SCHEMA_VERSION,
+    STEPS,
+    VERDICTS,
+    Certificate,
+    _digest,
+    _plain,
+    _timestamp,
+    library_versions,
+)
+from rctc.certificate.messages import (
+    _BOUND_STEP,
+    _audit_message,
+    _bound_message,
+    _inertia_message,
+    _inertia_ok,
+    _verdict,
+)
+from rctc.certificate.report import write_outputs
+from rctc.certificate.simulation_step import _step_simulation
+from rctc.errors import InputError, NumericalError
+from rctc.lmi.core import decay_rates, inertia_bounds
+from rctc.model import properties as P
+from rctc.problem.config import (
+    ResolvedConfig,
+    canonical_json,
+    config_from_dict,
+    input_hash,
+    load_config,
+    problem_to_dict,
+)
+from rctc.problem.core import Problem
+
+
+def _step(status: str, message: str, **data) -> dict:
+    return {"status": status, "message": message, **data}
+
+
+def _step_model_audit(problem) -> tuple[dict, dict]:
+    """(step, unverified notes).  The checks' messages and numbers are informational: verify
+    re-proves the properties with its own derivation, so they go to ``unverified``."""
+    m = problem.manipulator
+    results = [P.prove_mass_matrix_spd(m), P.prove_skew_symmetry(m),
+               P.check_mass_matrix_spd(m, box=problem.box, n_samples=200, rng=0),
+               P.check_skew_symmetry(m, n_samples=200, rng=0)]
+    full = [_plain(r.to_dict()) for r in results]
+    # positivity over the whole box: every m_i > 0 and (lc_i > 0 or I_i > 0) at the box's lower ends
+    box = problem.box
+    names = box.names
+    lo_full = box.full(box.lo)
+    bad = [i for i in range(1, m.n + 1)
+           if not (lo_full[names.index(f"m{i}")] > 0 and (lo_full[names.index(f"lc{i}")] > 0
+                                                        or lo_full[names.index(f"I{i}")] > 0))]
+    full.append({"name": "mass_matrix_spd_on_box", "status": "proved" if not bad else "failed",
+                 "method": "symbolic",
+                 "message": ("every box point has m_i > 0 and lc_i > 0 or I_i > 0, so the "
+                             "energy form dq^T M dq is positive definite on the whole box")
+                 if not bad else f"links {bad} can have zero mass or zero lc and I in the box"})
+    checks = [{"name": c["name"], "method": c["method"], "status": c["status"]} for c in full]
+    notes = [{k: v for k, v in c.items() if k not in ("name", "method", "status", "residual")}
+             for c in full]
+    ok = all(c["status"] in ("proved", "passed") for c in checks)
+    return _step(_PASS if ok else "failed", _audit_message(checks), checks=checks), {"checks": notes}
+
+
+_INERTIA_KEEP = ("status", "mu_min", "mu_max", "nominal_only", "witness_min", "witness_max")
+
+
+def _step_inertia(problem) -> tuple[dict, Any, Any]:
+    true = inertia_bounds(problem.manipulator, problem.box)
+    nom = inertia_bounds(problem.manipulator, problem.box, nominal_only=True)
+    for r, what in ((true, "true M"), (nom, "nominal M0")):
+        for nm in ("mu_min", "mu_max"):
+            v = getattr(r, nm)
+            if v is None or not math.isfinite(float(v)):
+                raise NumericalError(f"inertia bounds of the {what}: {nm} = {v!r} is not finite")
+    td, nd = _plain(true.to_dict()), _plain(nom.to_dict())
+    ok = _inertia_ok(td, nd)
+    return _step(_PASS if ok else "failed", _inertia_message(td, nd)), true, nom
+
+
+def _step_bound(problem, settings: dict, inertia) -> tuple[dict, Any]:
+    # only certified inertia bounds may enter the tube (else the bound engine derives its own)
+    inert = None if inertia is None or inertia.status != "certified" else \
+        (float(inertia.mu_min), float(inertia.mu_max))
+    res = bound_mismatch(problem, rel_gap=settings["rel_gap"],
+                         work_budget=int(settings.get("work_budget", DEFAULT_WORK_BUDGET)),
+                         time_limit=float(settings.get("time_limit", DEFAULT_TIME_LIMIT)),
+                         inertia=inert, rng=np.random.default_rng(settings["seed"]))
+    if res.status not in VERDICTS:
+        raise NumericalError(f"bound: unknown status {res.status!r}")
+    vals = [j.upper for j in res.per_joint] + [j.lower for j in res.per_joint] \
+        + [res.two_norm.upper, res.two_norm.lower, res.inf_norm.upper, res.inf_norm.lower]
+    if not all(v is not None and math.isfinite(float(v)) for v in vals):
+        raise NumericalError(f"bound: a non-finite bound {vals!r} (numerical failure, not a verdict)")
+    return _step(_BOUND_STEP[res.status], ""), res
+
+
+
+def _coerce(problem_or_config, settings: dict | None) -> ResolvedConfig:
+    if isinstance(problem_or_config, ResolvedConfig):
+        cfg = problem_or_config
+        if settings:
+            d = copy.deepcopy(cfg.resolved)
+            for sec in ("simulation", "bound"):
+                d[sec].update(settings.get(sec, {}))
+            cfg = config_from_dict(d, source=cfg.source)
+        return cfg
+    if isinstance(problem_or_config, (str, Path)):
+        return _coerce(load_config(problem_or_config), settings)
+    if isinstance(problem_or_config, dict):
+        return _coerce(config_from_dict(problem_or_config), settings)
+    if isinstance(problem_or_config, Problem):
+        s = settings or {}
+        d = problem_to_dict(problem_or_config, simulation=s.get("simulation"), bound=s.get("bound"))
+        return config_from_dict(d)
+    raise InputError("problem", "a Problem, a ResolvedConfig, a config dict or a TOML path",
+                     type(problem_or_config).__name__)
+
+
+def certify(problem_or_config, *, settings: dict | None = None, out_dir: str | Path | None = None,
+            progress: Callable | None = None) -> Certificate:
+    """Run the certification pipeline and return the certificate.
+
+    Parameters
+    ----------
+    problem_or_config : Problem, ResolvedConfig, dict or path
+        What to certify; a ``Problem`` gets the default pipeline settings.
+    settings : dict, optional
+        Overrides ``{"simulation": {...}, "bound": {...}}`` of the config's settings.
+    out_dir : path, optional
+        If given, ``certificate.json`` and the reports are written there (atomically, at the end).
+    progress : callable, optional
+        ``progress(step, index, total, state, message)`` with ``state`` ``"start"`` or the status.
+
+    Returns
+    -------
+    Certificate
+
+    Raises
+    ------
+    ConfigError
+        Bad input (nothing is computed or written).
+    NumericalError
+        A computation broke.
+    """
+    cfg = _coerce(problem_or_config, settings)
+    problem = cfg.problem
+    resolved = cfg.resolved
+    prog = progress or (lambda *a, **k: None)
+    audit, audit_notes = _run_step(prog, 1, "model_audit", lambda: _step_model_audit(problem))
+    inertia_step, inertia_true, inertia_nom = _run_step(prog, 2, "inertia", lambda: _step_inertia(problem))
+    bound_step, bres = _run_step(prog, 3, "bound",
+                                 lambda: _step_bound(problem, resolved["bound"], inertia_true))
+    sim_section, sim_notes = _run_step(prog, 4, "simulation", lambda: _step_simulation(
+        problem, resolved["simulation"], bres, inertia_true))
+    k_given = problem.gains.k_vector(problem.n)
+    unverified: dict = {
+        "description": ("informational text and numbers that rctc verify does NOT re-check (solver "
+                        "notes, messages of the bound engine and the LMI module, numbers of the "
+                        "seeded model checks); never evidence"),
+        "model_audit": audit_notes, "simulation": sim_notes}
+    data: dict = {
+        "schema_version": SCHEMA_VERSION,
+        "rctc_version": __version__,
+        "libraries": library_versions(),
+        "timestamp": _timestamp(),
+        "input_hash": input_hash(resolved),
+        "config": resolved,
+        "law": dict(LAW),
+        "k_given": k_given,
+    }
+    data["steps"] = {"model_audit": {"status": audit["status"], "message": audit["message"]},
+                     "inertia": inertia_step, "bound": {"status": bound_step["status"], "message": ""},
+                     "simulation": {"status": sim_section["status"], "message": sim_section["message"]}}
+    data["model_audit"] = {"checks": audit.get("checks", [])}
+    data["lmi"], unverified["lmi"] = _lmi_section(problem, bres, inertia_true, inertia_nom)
+    data.update(_bound_section(bres, resolved, k_given, unverified))
+    data["simulation"] = {k: v for k, v in sim_section.items() if k != "message"}
+    cert = Certificate(_finish(data, unverified))
+    if out_dir is not None:
+        write_outputs(cert, out_dir)
+    return cert
+
+
+def _run_step(prog: Callable, i: int, name: str, fn: Callable):
+    """Run step ``i`` (of :data:`STEPS`) with progress; a broken computation is exit 3, never a pass."""
+    total = len(STEPS)
+    prog(name, i, total, "start")
+    try:
+        out = fn()
+    except (InputError, NumericalError):
+        prog(name, i, total, "error")
+        raise
+    except Exception as err:  # noqa: BLE001 - a broken computation is exit 3, never a pass
+        prog(name, i, total, "error")
+        raise NumericalError(f"{name} step failed: {type(err).__name__}: {err}; try a smaller "
+                             "uncertainty box or other settings, or report the bug") from err
+    st = out[0] if isinstance(out, tuple) else out
+    prog(name, i, total, st["status"])
+    return out
+
+
+def _lmi_section(problem, bres, inertia_true, inertia_nom) -> tuple[dict, dict]:
+    """(``lmi`` section: the kept inertia and decay fields, their other fields as unverified notes)."""
+    lmi_notes = {}
+    lmi = {}
+    for key, r in (("inertia_true", inertia_true), ("inertia_nominal", inertia_nom)):
+        if r is None:
+            lmi[key] = None
+            continue
+        rd = _plain(r.to_dict())
+        lmi[key] = {k: rd[k] for k in _INERTIA_KEEP if k in rd}
+        lmi_notes[key] = {k: v for k, v in rd.items() if k not in _INERTIA_KEEP}
+    dec = _decay(problem, bres, inertia_true, inertia_nom)
+    if dec is not None:
+        dec = _plain(dec)
+        lmi_notes["decay"] = {k: v for k, v in dec.items() if k not in _DECAY_KEEP}
+        dec = {k: dec[k] for k in _DECAY_KEEP if k in dec}
+    lmi["decay"] = dec
+    return lmi, lmi_notes
+
+
+def _bound_section(bres, resolved: dict, k_given, unverified: dict) -> dict:
+    """The fields of the bound step: rho, k_required, tube, partition, bound, margins (all None
+    without a bound).  The bound engine's text goes to ``unverified`` (updated in place)."""
+    if bres is None:
+        return {"rho": None, "k_required": [None] * len(k_given), "k_scalar_required": None,
+                "tube": None, "partition": None, "bound": None, "margins": None}
+    bd = _plain(bres.to_dict(include_partition=True))
+    unverified["tube_reason"] = bd["tube"].pop("reason", "")
+    part = bd["partition"]
+    if isinstance(part, dict) and isinstance(part.get("tube"), dict):
+        part["tube"].pop("reason", None)
+    unverified["bound"] = {"message": bd["message"], "reasons": bd["reasons"],
+                           "stats": bd.get("stats", {})}
+    kr = np.asarray(bres.k_required, dtype=float)
+    return {"rho": bd["rho"], "k_required": bd["k_required"],
+            "k_scalar_required": bd["k_scalar_required"], "tube": bd["tube"], "partition": part,
+            "bound": {"status": bd["status"], "rel_gap_target": resolved["bound"]["rel_gap"],
+                      "work_budget": int(resolved["bound"].get("work_budget", DEFAULT_WORK_BUDGET))},
+            "margins": {"absolute": k_given - kr, "relative": (k_given - kr) / kr,
+                        "satisfied": [bool(a >= b) for a, b in zip(k_given, kr, strict=True)]}}
+
+
+def _finish(data: dict, unverified: dict) -> dict:
+    """Plain JSON types, the bound message, the verdict and reasons, the unverified notes, the size
+    cap (traces go first) and the checksum."""
+    data = _plain(data)
+    data["steps"]["bound"]["message"] = _bound_message(data)
+    data["verdict"], data["reasons"] = _verdict(data)
+    data["unverified"] = _plain(unverified)
+    if len(canonical_json(data)) > _MAX_BYTES:   # keep the file well under 5 MB: traces go first
+        data["simulation"].pop("traces", None)
+        data["unverified"]["simulation"]["note"] = "traces dropped to keep the certificate small"
+    data["integrity"] = {"algorithm": "sha256", "digest": _digest(data), "covers": INTEGRITY_COVERS}
+    return data
+
+
+def _decay(problem, bres, inertia_true, inertia_nom) -> dict | None:
+    """Certified decay rate of V and reaching-time bound (rctc.lmi.decay_rates); informational."""
+    if bres is None or inertia_true is None or inertia_nom is None:
+        return None
+    return decay_rates(problem, rho_bound=bres, inertia_true=inertia_true,
+                       inertia_nominal=inertia_nom).to_dict()
+
+
+_DECAY_KEEP = ("status", "rate_V", "rate_S", "eta", "reaching_time", "gamma", "time_constant_e",
+               "time_to_5_percent", "S0", "mu_max_true", "mu_min_true", "mu_min_nominal", "margins")

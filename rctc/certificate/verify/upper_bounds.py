@@ -1,0 +1,104 @@
+"""Check ``upper_bounds``: the recorded partition re-evaluated twice -- with the generator's
+enclosures (:func:`rctc.bound.engine.verify_partition`) and with the verifier's own model
+(:func:`rctc.certificate.independent.partition_upper_bounds`) -- and independent random samples of
+box x time x tube x sigma x tau_d stay below the upper bounds.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from rctc.bound.engine import verify_partition
+from rctc.certificate import independent as ind
+from rctc.certificate.verify.context import (
+    Context,
+    close,
+    first_diff,
+    need,
+    traj_funcs,
+)
+
+
+def check(ctx: Context) -> str:
+    cert = ctx.cert
+    rho_d = cert.get("rho")
+    if rho_d is None:
+        return "no rho bounds (bound step not run)"
+    need(ctx.cfg is not None, "config invalid")
+    part = cert["partition"]
+    need(isinstance(part, dict), "partition: missing although rho bounds are recorded")
+    rec = [jb["upper"] for jb in rho_d["per_joint"]]
+    n = len(rec)
+    # 1. the generator's enclosures (rctc.bound.engine) re-evaluated on the recorded partition
+    ups, u2 = verify_partition(ctx.cfg.problem, part, two_norm=True)
+    ups = np.asarray(ups, float)
+    need(ups.shape == (n,) and np.all(np.isfinite(ups)) and math.isfinite(float(u2)),
+          "upper bounds recomputed from the partition are not finite")
+    need(close(ups, rec, rtol=1e-9), f"rho.per_joint[*].upper: recomputed from the partition "
+          f"{ups.tolist()} != recorded {rec}")
+    need(close(u2, rho_d["two_norm"]["upper"], rtol=1e-9),
+          f"rho.two_norm.upper: recomputed {u2!r} != recorded {rho_d['two_norm']['upper']!r}")
+    need(close(rho_d["inf_norm"]["upper"], max(rec), rtol=1e-12), "rho.inf_norm.upper != max_i U_i")
+    pu = part.get("upper")
+    if pu is not None:
+        need(close(pu.get("per_joint"), ups, rtol=1e-9),
+              f"partition.upper.per_joint {pu.get('per_joint')} != recomputed {ups.tolist()}")
+        need(close(pu.get("two_norm"), u2, rtol=1e-9),
+              f"partition.upper.two_norm {pu.get('two_norm')!r} != recomputed {u2!r}")
+    d = first_diff(part["tube"], cert["tube"], "partition.tube", rtol=0, atol=0)
+    need(d is None, f"the partition's tube differs from the certificate's tube: {d}")
+    # 2. the verifier's own model (own Lagrangian / straight-line program) on the same partition
+    target = [u * (1 + 1e-3) for u in rec]
+    own = ind.partition_upper_bounds(cert["config"], part, refine_to=target)
+    own_u = np.asarray(own["per_joint"], float)
+    need(own_u.shape == (n,) and np.all(np.isfinite(own_u)),
+          f"independent re-evaluation of the partition: not finite ({own_u.tolist()})")
+    for i in range(n):
+        need(own_u[i] <= target[i],
+              f"rho.per_joint[{i}].upper = {rec[i]!r} is not confirmed by the verifier's own model: "
+              f"its enclosure on the recorded partition gives {own_u[i]!r} > U (1 + 1e-3)")
+        if cert["verdict"] == "certified":
+            need(own_u[i] <= cert["k_given"][i],
+                  f"k_given[{i}] = {cert['k_given'][i]!r} < the verifier's own bound {own_u[i]!r}")
+    # 3. independent falsification: random points of box x time x tube x sigma x tau_d
+    worst = _falsify(ctx, rec)
+    N = int(ctx.n_samples)
+    return (f"upper bounds recomputed from the partition (rctc.bound.engine enclosures: {ups.tolist()}; "
+            f"the verifier's own model: {own_u.tolist()}, refined on {own.get('refined', 0)} of "
+            f"{own.get('boxes', '?')} boxes); {N} independent samples stay below (max {worst.tolist()})")
+
+
+def _falsify(ctx: Context, rec: list) -> np.ndarray:
+    """``max |rho_i| + d_i`` over ``n_samples`` independent random points of box x time x tube x
+    sigma (a quarter of each parameter at each end of its range), seeded by the input hash; a
+    failure if a sample exceeds the recorded upper bound ``rec`` or batched and scalar
+    evaluations disagree."""
+    cert, n = ctx.cert, ctx.n
+    c = ctx.config
+    rng = np.random.default_rng(int(cert["input_hash"].split(":")[1][:8], 16))
+    unc = c["uncertainty"]["absolute"]
+    tube = ctx.tube()
+    t0, t1 = c["trajectory"]["t_range"]
+    dist = np.asarray(c["disturbance"]["bound"], float)
+    f = traj_funcs(tuple(c["trajectory"]["q_d"]))
+    N = int(ctx.n_samples)
+    vals = {}
+    for k, (lo, hi) in unc.items():
+        u = rng.random(N)
+        vals[k] = np.where(u < 0.25, lo, np.where(u < 0.5, hi, rng.uniform(lo, hi, N)))
+    t = rng.uniform(t0, t1, N)
+    e = rng.uniform(-1, 1, (N, n)) * np.asarray(tube["e_max"])
+    de = rng.uniform(-1, 1, (N, n)) * np.asarray(tube["de_max"])
+    dq = np.array([f(x)[1] for x in t], float) + de
+    sig = np.where(dq != 0, np.sign(dq), rng.uniform(-1, 1, (N, n)))
+    r0 = np.asarray(ind.rho_batch(c, vals, t, e, de, sig, np.zeros((N, n))), float)
+    need(r0.shape == (N, n) and np.all(np.isfinite(r0)), "independent samples of rho not finite")
+    for j in range(0, N, max(1, N // 5)):
+        one = ind.rho_at(c, {k: float(v[j]) for k, v in vals.items()}, t[j], e[j], de[j],
+                         sig[j], np.zeros(n))
+        need(close(one, r0[j], rtol=1e-9, atol=1e-9), "batched and scalar rho disagree")
+    worst = np.max(np.abs(r0), axis=0) + dist
+    need(np.all(worst <= np.asarray(rec) * (1 + 1e-12)),
+          f"an independent sample exceeds the upper bound: {worst.tolist()} > {rec}")
+    return worst
