@@ -25,7 +25,7 @@ if str(ROOT) not in sys.path:  # allow `python derivations/proof_audit.py` from 
     sys.path.insert(0, str(ROOT))
 
 from rctc.audit import format_table, render_markdown  # noqa: E402
-from rctc.lmi.core import inertia_bounds  # noqa: E402
+from rctc.lmi import inertia_bounds  # noqa: E402
 from rctc.papers.ahmed_robust_ctc.findings import audit_proof, report_preamble  # noqa: E402
 from rctc.problem.core import Problem  # noqa: E402
 

@@ -1,4 +1,5 @@
-"""Tests of the proof audit (rctc.audit machinery, rctc.papers.ahmed_robust_ctc.findings): the identities the corrected proof rests on, the failing printed steps,
+"""Tests of the proof audit (rctc.audit; the paper's checks in rctc.papers.ahmed_robust_ctc.findings):
+the identities the corrected proof rests on, the failing printed steps,
 and the numbers (paper: Ahmed, Mary, Jasim, Section 4, eqs. 8-35; Section 5).
 
 References used below:
@@ -19,12 +20,19 @@ import pytest
 import sympy as sp
 
 from rctc import InputError
-from rctc.model.planar import derive_dynamics, paper_arm
 from rctc.audit import (
-    STATUSES, Finding, FindingRegistry, ProofWorkspace, christoffel_skew, format_table,
-    reaching_time_derivation, recheck, render_markdown,
+    STATUSES,
+    Finding,
+    FindingRegistry,
+    ProofWorkspace,
+    christoffel_skew,
+    format_table,
+    reaching_time_derivation,
+    recheck,
+    render_markdown,
 )
 from rctc.lmi import inertia_bounds
+from rctc.model.planar import derive_dynamics, paper_arm
 from rctc.papers.ahmed_robust_ctc.findings import audit_proof, printed_coriolis_matrix
 
 
@@ -225,8 +233,6 @@ def test_no_paper_specific_text_in_the_audit_machinery():
 
     root = Path(__file__).resolve().parent.parent / "rctc" / "audit"
     for path in root.glob("*.py"):
-        if path.name == "proof.py":          # CLI glue of `rctc audit` (moves to rctc.cli)
-            continue
         text = path.read_text()
         for word in (r"eq\. \(", r"\bTable", r"\bpaper\b"):        # "rctc.papers" is a path
             assert re.search(word, text) is None, (path.name, word)

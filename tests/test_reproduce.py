@@ -15,10 +15,14 @@ import sympy as sp
 from rctc.cli import main
 from rctc.model.planar import derive_dynamics
 from rctc.papers.ahmed_robust_ctc.reproduce import (
-    INTERPRETATIONS, PAPER_TABLES, SCORE_DEFINITION, plot_figures, printed_model, reproduce_paper,
+    INTERPRETATIONS,
+    PAPER_TABLES,
+    SCORE_DEFINITION,
+    plot_figures,
+    printed_model,
+    reproduce_paper,
     score_against_paper,
 )
-
 
 # The paper's printed IAE values (Table 1: system uncertainty, Table 2: disturbance rejection;
 # rows Proposed / CTC, columns link 1 / link 2), typed here from the paper, not from PAPER_TABLES.
@@ -115,8 +119,8 @@ def test_mixed_plant_and_nominal_models():
     """Plant = printed eq. (37), controller = derived model (separate generated nominal code):
     C kernel and NumPy backend agree, and differ from the all-derived run."""
     from rctc.problem.core import Problem
-    from rctc.sim.controllers import ComputedTorque
     from rctc.sim.closed_loop import DynamicsExpressions, simulate
+    from rctc.sim.controllers import ComputedTorque
 
     P = Problem.paper()
     derived = DynamicsExpressions.from_manipulator(P.manipulator)

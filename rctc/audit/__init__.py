@@ -3,11 +3,17 @@
 :mod:`.registry` (Finding, FindingRegistry, exact re-checks), :mod:`.workspace` (generic symbols
 of a robust-CTC proof), :mod:`.identities` (Christoffel skew symmetry, the reaching-time
 derivation), :mod:`.render` (table and Markdown).  The audit of one published proof is in
-:mod:`rctc.papers.ahmed_robust_ctc.findings`; ``rctc audit`` is :mod:`rctc.audit.proof`.
+:mod:`rctc.papers.ahmed_robust_ctc.findings`; ``rctc audit`` is :mod:`rctc.cli.audit`.
 """
 from rctc.audit.identities import christoffel_skew, reaching_time_derivation, trig_zero
 from rctc.audit.registry import (
-    STATUSES, Finding, FindingRegistry, ProofAuditResult, arb_exceeds, is_zero, recheck,
+    STATUSES,
+    Finding,
+    FindingRegistry,
+    ProofAuditResult,
+    arb_exceeds,
+    is_zero,
+    recheck,
 )
 from rctc.audit.render import format_table, render_markdown
 from rctc.audit.workspace import ProofWorkspace

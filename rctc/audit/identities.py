@@ -15,7 +15,7 @@ import time
 
 import sympy as sp
 
-__all__ = ["trig_zero", "christoffel_skew", "reaching_time_derivation"]
+__all__ = ["christoffel_skew", "reaching_time_derivation", "trig_zero"]
 
 
 def trig_zero(expr) -> bool:

@@ -22,8 +22,17 @@ import flint
 import numpy as np
 import sympy as sp
 
-__all__ = ["STATUSES", "Finding", "ProofAuditResult", "FindingRegistry", "recheck", "is_zero",
-           "arb_exceeds", "to_arb", "jsonable"]
+__all__ = [
+    "STATUSES",
+    "Finding",
+    "FindingRegistry",
+    "ProofAuditResult",
+    "arb_exceeds",
+    "is_zero",
+    "jsonable",
+    "recheck",
+    "to_arb",
+]
 
 #: ``undetermined``: the check could not decide (SymPy failed, or a counterexample did not re-check).
 STATUSES = ("holds", "fails", "conditional", "undetermined")

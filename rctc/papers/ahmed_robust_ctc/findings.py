@@ -33,16 +33,29 @@ import sympy as sp
 
 from rctc.audit.identities import christoffel_skew, reaching_time_derivation
 from rctc.audit.registry import (
-    Finding, FindingRegistry, ProofAuditResult, arb_exceeds, is_zero, recheck,
+    Finding,
+    FindingRegistry,
+    ProofAuditResult,
+    arb_exceeds,
+    is_zero,
+    recheck,
 )
 from rctc.audit.workspace import ProofWorkspace
 from rctc.errors import InputError
-from rctc.lmi.core import inertia_bounds
+from rctc.lmi import inertia_bounds
 from rctc.model.planar import SymbolicDynamics, derive_dynamics, paper_arm, planar_arm
 from rctc.papers.ahmed_robust_ctc.eq37 import printed_eq37
 
-__all__ = ["TITLE", "PAPER_GAINS", "CLAIMED_CONVERGENCE_S", "REGISTRY", "AuditSetup", "audit_proof",
-           "printed_coriolis_matrix", "report_preamble"]
+__all__ = [
+    "CLAIMED_CONVERGENCE_S",
+    "PAPER_GAINS",
+    "REGISTRY",
+    "TITLE",
+    "AuditSetup",
+    "audit_proof",
+    "printed_coriolis_matrix",
+    "report_preamble",
+]
 
 TITLE = "Audit of the paper's Lyapunov proof (Theorem 1)"
 #: Section 5 gains: kv = 3, kp = 5, k = 15, so gamma = kp/kv = 5/3 (eq. 30).
@@ -406,7 +419,8 @@ def eq20(ctx: AuditSetup) -> Finding:
     r20_form = is_zero(r20 - W.dot(S, (W.Mdot - 2 * W.C) * S) / 2)
     cs = christoffel_skew(ctx.sd)
     ctx.identities[f"eq20: Mdot - 2C skew for the Christoffel C of the derived {n}-link model"] = cs["skew"]
-    ctx.identities["eq20: with Mdot = C + C^T the residual of (20) vanishes"] = is_zero(r20.subs(W.christoffel))
+    ctx.identities["eq20: with Mdot = C + C^T the residual of (20) vanishes"] = \
+        is_zero(r20.subs(W.christoffel))
     generic_nonzero = r20 != 0
     status = ("conditional" if (generic_nonzero and cs["skew"])
               else ("holds" if not generic_nonzero else "undetermined"))
@@ -631,7 +645,8 @@ def eq31(ctx: AuditSetup) -> Finding:
 def eq32(ctx: AuditSetup) -> Finding:
     W, n = ctx.W, ctx.n
     ones = sp.Matrix([1] * n)
-    p32 = sp.expand(-W.kv * W.dot(W.S, W.M0 * W.S) + W.dot(W.S, W.rho_printed - W.k.multiply_elementwise(ones)))
+    p32 = sp.expand(-W.kv * W.dot(W.S, W.M0 * W.S)
+                    + W.dot(W.S, W.rho_printed - W.k.multiply_elementwise(ones)))
     l32 = sp.expand(p32 - ctx.p31)
     form = is_zero(l32 - sum(W.k[i] * W.S[i] * (W.sigma[i] - 1) for i in range(n)))
     point = {W.sigma[i]: (-1 if i == 0 else 0) for i in range(n)}   # S = (-1, 0, ...)

@@ -25,16 +25,23 @@ from pathlib import Path
 
 import numpy as np
 
-from rctc.sim.controllers import ComputedTorque, RobustComputedTorque
 from rctc.errors import InputError
 from rctc.model.planar import derive_dynamics
 from rctc.papers.ahmed_robust_ctc.eq37 import printed_eq37
 from rctc.problem.core import Problem
 from rctc.sim.closed_loop import Disturbance, DynamicsExpressions, simulate
+from rctc.sim.controllers import ComputedTorque, RobustComputedTorque
 
 __all__ = [
-    "PAPER_TABLES", "SCORE_DEFINITION", "Interpretation", "INTERPRETATIONS", "ReproductionResult",
-    "printed_model", "reproduce_paper", "score_against_paper", "plot_figures",
+    "INTERPRETATIONS",
+    "PAPER_TABLES",
+    "SCORE_DEFINITION",
+    "Interpretation",
+    "ReproductionResult",
+    "plot_figures",
+    "printed_model",
+    "reproduce_paper",
+    "score_against_paper",
 ]
 
 #: The paper's IAE values: {table: {controller: (link 1, link 2)}}.
