@@ -18,7 +18,10 @@ import pytest
 
 from rctc.errors import InputError
 from rctc.lmi.robust_linear import (
-    bounded_real_lmi, error_dynamics_matrices, mismatch_polytope, nominal_error_dynamics,
+    bounded_real_lmi,
+    error_dynamics_matrices,
+    mismatch_polytope,
+    nominal_error_dynamics,
 )
 from rctc.model.planar import paper_arm, planar_arm
 from rctc.problem.core import ParameterBox
