@@ -67,6 +67,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from rctc.bound.engine import rho_numeric
 from rctc.errors import InputError, NumericalError
 from rctc.sim.controllers import (
     ComputedTorque,
@@ -494,8 +495,8 @@ def simulate(problem, controller=None, theta_true=None, *, t_final: float | None
 
 
 def rho_along(problem, result: SimulationResult, theta_true, index: int = 0) -> np.ndarray:
-    """``rho(t)`` of one recorded run re-evaluated by ``rctc.bound.rho_numeric`` (an independent
-    implementation) when that module is available, else the kernel's recorded values.
+    """``rho(t)`` of one recorded run re-evaluated by :func:`rctc.bound.engine.rho_numeric` (an
+    implementation independent of the simulator's kernels).
 
     Parameters
     ----------
@@ -508,7 +509,6 @@ def rho_along(problem, result: SimulationResult, theta_true, index: int = 0) -> 
     """
     if result.e is None:
         raise InputError("result", "a SimulationResult with record=True", "record=False")
-    from rctc.bound.engine import rho_numeric  # type: ignore
     th = np.asarray(theta_true, dtype=float)
     n = result.e.shape[-1]
     return rho_numeric(problem, th, result.t, result.e[:, index], result.de[:, index],
