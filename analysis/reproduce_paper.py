@@ -22,25 +22,28 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+from matplotlib.figure import Figure
 
 ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from rctc.problem.core import Problem  # noqa: E402
+from rctc.bound.engine import bound_mismatch  # noqa: E402
 from rctc.papers.ahmed_robust_ctc.reproduce import PAPER_TABLES, plot_figures, reproduce_paper  # noqa: E402
-from rctc.sim.closed_loop import minimal_k_empirical  # noqa: E402
+from rctc.problem.core import Problem  # noqa: E402
+from rctc.sim import Disturbance, minimal_k_empirical, simulate  # noqa: E402
+from rctc.sim.controllers import RobustComputedTorque  # noqa: E402
 
 REPORTS = ROOT / "reports"
 
 
 def _k_star(problem):
-    from rctc.bound.engine import bound_mismatch
     r = bound_mismatch(problem)
     return {"status": r.status, "k_scalar_required": float(r.k_scalar_required),
             "k_required": np.asarray(r.k_required, float).tolist(),
@@ -49,22 +52,16 @@ def _k_star(problem):
 
 def plot_rho_against_bound(problem, kstar, path):
     """|rho_i(t)| along closed-loop runs (box vertices, worst-case disturbance, k = k*) against the
-    certified per-joint bound and the on-surface threshold."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from rctc.sim.controllers import RobustComputedTorque
-    from rctc.sim.closed_loop import Disturbance, simulate
-
+    certified per-joint bound and the on-surface threshold (matplotlib Figure API: no pyplot state,
+    no backend switch; legends below the axes, off the data)."""
     th = problem.box.full(problem.box.vertices())
     k = kstar["k_scalar_required"] if kstar else 440.0
     r = simulate(problem, RobustComputedTorque(problem.gains.kp, problem.gains.kv, k), th,
                  t_final=1.0, dt=1e-4, disturbance=Disturbance.worst_case(problem.disturbance_bound),
                  record_every=10)
     worst = np.argmax(r.max_abs_rho, axis=0)
-    fig, ax = plt.subplots(1, 2, figsize=(11, 4))
+    fig = Figure(figsize=(11, 5))
+    ax = fig.subplots(1, 2)
     for j in range(2):
         env = np.max(np.abs(r.rho[:, :, j]), axis=1)
         ax[j].plot(r.t, env, lw=1.0, label="max over the 256 vertices of |rho|")
@@ -77,15 +74,14 @@ def plot_rho_against_bound(problem, kstar, path):
         ax[j].set_ylabel(f"|rho_{j + 1}| [N m]")
         ax[j].set_title(f"joint {j + 1}")
         ax[j].grid(alpha=0.3)
-        ax[j].legend(fontsize=8, loc="lower right")
+        ax[j].legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.15), ncol=1)
     fig.suptitle(f"Mismatch rho(t) along the closed loop (k = {k:.1f}, worst-case disturbance, "
                  "dt = 1e-4 s) vs the certified bound")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    fig.savefig(path, dpi=110, bbox_inches="tight")
     return float(np.max(r.max_abs_rho[:, 0])), float(np.max(r.max_abs_rho[:, 1]))
 
 
+# long: a report script: runs, then writes the Markdown section by section in order
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--dt", type=float, default=1e-4)
@@ -96,8 +92,6 @@ def main(argv=None) -> int:
     figs = REPORTS / "figures"
     plot_figures(res, figs)
     # the paper's own gains (k = 15), robot at rest
-    import shutil
-
     tmp = figs / "_k15"
     plot_figures(res, tmp, run_name="C_plus15_at_rest")
     for i in (1, 2):

@@ -150,6 +150,7 @@ def _solve_lc(sd, printed) -> tuple[list, dict, bool]:
     return sols, choice, len(pm) == 1
 
 
+# long: one entry per printed term of eq. (37), in the order of the report
 def audit_printed_model(*, with_three_link: bool = True) -> ModelAudit:
     """Compare eq. (37) with the derivation; return every finding (all computed by SymPy)."""
     t0 = time.perf_counter()
@@ -277,6 +278,7 @@ def _cell(text: str) -> str:
     return str(text).replace("|", "\\|")
 
 
+# long: a report template written section by section
 def render_markdown(audit: ModelAudit) -> str:
     """The Markdown report ``reports/model-audit.md``."""
     L = ["# Audit of the printed two-link model (paper eq. 37)", "",

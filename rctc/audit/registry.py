@@ -198,19 +198,24 @@ def recheck(residual_expr, point: dict):
     Returns the exact value when it is proved nonzero, else ``None`` (free symbols left, or
     SymPy cannot decide): a counterexample that does not re-check is no counterexample.
     """
-    value = sp.expand(sp.sympify(residual_expr).subs(point))
+    if not isinstance(residual_expr, sp.Basic):
+        raise TypeError(f"recheck: a SymPy expression, got {type(residual_expr).__name__}")
+    value = sp.expand(residual_expr.subs(point))
     if value.free_symbols:
         return None
     if value.is_zero is False:
         return value
-    value = sp.nsimplify(sp.simplify(value))
+    value = sp.simplify(value)
     return value if value.is_zero is False else None
 
 
 def to_arb(x) -> flint.arb:
-    """An arb ball enclosing the exact SymPy number ``x`` (rational, or evaluated at 80 bits
-    beyond the ball radius for algebraic / transcendental numbers)."""
-    x = sp.nsimplify(x) if isinstance(x, float) else sp.sympify(x)
+    """An arb ball enclosing the exact number ``x``: a rational (a Python float is read as the
+    nearby short rational), or ``exp`` of a rational; anything else raises ``ValueError``."""
+    if isinstance(x, (int, float)):
+        x = sp.nsimplify(x)
+    if not isinstance(x, sp.Basic):
+        raise TypeError(f"to_arb: a number or SymPy number, got {type(x).__name__}")
     if x.is_Rational:
         return flint.arb(flint.fmpq(int(x.p), int(x.q)))
     if x.func == sp.exp and x.args[0].is_Rational:

@@ -146,7 +146,7 @@ class ProofWorkspace:
 
     def reduce(self, expr, s=None, *, eq30=False):
         """Impose the closed loop (and ``kp = gamma kv`` if asked) and expand."""
-        out = sp.sympify(expr).subs(self.closed_loop(s))
+        out = expr.subs(self.closed_loop(s))      # expr: a SymPy expression or matrix
         if eq30:
             out = out.subs(self.eq30)
         return out.applyfunc(sp.expand) if isinstance(out, sp.MatrixBase) else sp.expand(out)

@@ -883,7 +883,7 @@ def _eq37_counterexample(ctx: AuditSetup, quad, x):
                 cex = _counterexample(quad, point, {"q": [0.0, float(q2)], "dq": list(map(float, dqv)),
                                                     "S": list(map(float, xv))})
                 if cex is not None:
-                    cex["S^T (dM/dt - 2C) S"] = _f(sp.sympify(cex["residual"]))
+                    cex["S^T (dM/dt - 2C) S"] = _f(recheck(quad, point))
                     return cex
     return None
 
