@@ -501,10 +501,9 @@ def test_uncertified_inertia_is_inconclusive_not_a_failure(paper, monkeypatch):
     the condition fails: inconclusive (exit 4), with the inertia problem named.  A witness above k
     on the (smaller, ratio-1) tube still proves failure, since every valid tube contains it."""
     import types
-    import rctc.lmi.core
     fake = types.SimpleNamespace(status="inaccurate", message="fake solver failure", mu_min=None,
                                  mu_max=None)
-    monkeypatch.setattr(rctc.lmi.core, "inertia_bounds", lambda *a, **k: fake)
+    monkeypatch.setattr(B, "inertia_bounds", lambda *a, **k: fake)
     prob = Problem(paper.manipulator, paper.box, paper.trajectory, Gains(5.0, 3.0, 600.0),
                    paper.disturbance_bound, [1e-3, 0.0], [0.0, 2e-3])
     res = B.bound_mismatch(prob, work_budget=5000)

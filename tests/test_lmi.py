@@ -17,7 +17,8 @@ import math
 import numpy as np
 import pytest
 
-from rctc.lmi.core import certify_psd, inertia_bounds, lyapunov_lmi, solve_vertex_eigen_sdp
+from rctc.bound.inertia import inertia_bounds, solve_vertex_eigen_sdp
+from rctc.lmi.core import certify_psd, lyapunov_lmi
 from rctc.model.planar import planar_arm
 from rctc.problem.core import ParameterBox, Problem
 
@@ -277,7 +278,7 @@ def test_decay_rates_and_reaching_time(paper):
 # ---------------------------------------------------------------------------------------------
 # trig enclosures used by the joint-angle branching (n >= 3) and by circles carrying cos and sin
 def test_cos_range_encloses_dense_samples():
-    from rctc.lmi.core import _cos_range_arb, _cos_range_float
+    from rctc.bound.inertia import _cos_range_arb, _cos_range_float
     rng = np.random.default_rng(7)
     a = rng.uniform(-7, 7, 200)
     b = a + rng.uniform(0, 4, 200)
@@ -293,7 +294,7 @@ def test_cos_range_encloses_dense_samples():
 
 def test_arc_polygon_contains_the_arc():
     """Every point of the arc lies in the convex polygon (float and Arb vertices agree)."""
-    from rctc.lmi.core import _circle_points_arb, _circle_points_float
+    from rctc.bound.inertia import _circle_points_arb, _circle_points_float
     rng = np.random.default_rng(8)
     for w in (0.3, 1.5, 3.0, 7.0):
         a0 = rng.uniform(-3, 3)
@@ -400,8 +401,8 @@ def test_inertia_bounds_has_no_wall_clock_budget():
 def test_basis_values_match_numpy_trig(paper):
     """The trig basis is evaluated from the exact integer forms of its arguments (no eval):
     cos(q2) at random q equals numpy's."""
-    from rctc.lmi.core import _basis_values, _inertia_structure
-    st = _inertia_structure(paper.manipulator)
+    from rctc.bound.inertia import _basis_values, inertia_structure
+    st = inertia_structure(paper.manipulator)
     q = np.random.default_rng(3).uniform(-np.pi, np.pi, (50, 2))
     B = _basis_values(st, q)
     for t, lab in enumerate(st.basis):

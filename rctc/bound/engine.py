@@ -117,6 +117,7 @@ from rctc.model.program import ARB, BALL, FLOAT, IV, Ball, Iv, UnsupportedExpres
 from rctc.budgets import DEFAULT_TIME_LIMIT, DEFAULT_WORK_BUDGET, MAX_WORK_BUDGET
 from rctc.errors import InputError, NumericalError
 from rctc.expr import T as T_SYMBOL
+from rctc.bound.inertia import inertia_bounds
 from rctc.problem.core import Problem, trajectory_symbols
 
 __all__ = [
@@ -1337,7 +1338,7 @@ def compute_tube(problem: Problem, inertia=None, *, inflation: float = TUBE_INFL
     ----------
     inertia : (mu_min, mu_max), optional
         Certified bounds on the eigenvalues of the true ``M(q, theta)`` over the box; obtained from
-        :func:`rctc.lmi.inertia_bounds` when omitted and needed (``S0 > 0``).
+        :func:`rctc.bound.inertia.inertia_bounds` when omitted and needed (``S0 > 0``).
     """
     gam = problem.gains.gamma
     e0 = np.asarray(problem.e0, dtype=float)
@@ -1348,7 +1349,6 @@ def compute_tube(problem: Problem, inertia=None, *, inflation: float = TUBE_INFL
     ratio = 1.0
     if S0 > 0:
         if inertia is None:
-            from rctc.lmi.core import inertia_bounds   # lmi imports this module: import on use
             res = inertia_bounds(problem.manipulator, problem.box)
             if res.status == "certified":
                 inertia = (float(res.mu_min), float(res.mu_max))

@@ -1,4 +1,5 @@
-"""``rctc audit [--n N] [--json FILE] [--strict]``: symbolic audit of the paper's Lyapunov proof.
+"""``rctc audit [--n N] [--json FILE] [--strict]``: symbolic audit of the paper's Lyapunov proof
+(the registered findings of :func:`rctc.papers.ahmed_robust_ctc.findings.audit_proof`).
 
 Exit 0 when every identity of the corrected proof is verified (1 otherwise, or with ``--strict``
 when a printed step fails); bad input is exit 2.
@@ -8,8 +9,9 @@ from __future__ import annotations
 import argparse
 import json
 
-from rctc.audit.proof import audit_proof, format_table
+from rctc.audit.render import format_table
 from rctc.cli._common import EXIT_FAIL, EXIT_OK, write_file
+from rctc.papers.ahmed_robust_ctc.findings import audit_proof
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -44,9 +44,11 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+from flint import arb, arb_mat
 
 from rctc.errors import InputError, NumericalError
-from rctc.lmi.core import LMIResult, _pd_arb, _solve, lyapunov_lmi
+from rctc.bound.inertia import ball_positive_definite, inertia_bounds, inertia_structure, solve_clarabel
+from rctc.lmi.core import LMIResult, lyapunov_lmi
 
 __all__ = [
     "NominalLinearResult", "nominal_error_dynamics", "MismatchPolytope", "mismatch_polytope",
@@ -99,7 +101,7 @@ def nominal_error_dynamics(kp: float, kv: float, n: int = 2) -> NominalLinearRes
     The H-infinity norm of ``1/(s^2 + kv s + kp)`` (per joint, decoupled) is computed on a dense
     frequency grid refined around the peak, and cross-checked with the bounded-real LMI.
     """
-    import control
+    import control   # local: importing python-control costs seconds, only this check needs it
 
     for nm, v in (("gains.kp", kp), ("gains.kv", kv)):
         if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
@@ -177,12 +179,10 @@ def mismatch_polytope(manipulator, box, *, q_cells: int = 128, x_cells: int = 2,
     balls).  The sampled hull (vertices of the box and random points, seeded) shows the
     conservatism.
     """
-    from flint import arb, arb_mat
 
-    from rctc.lmi.core import _inertia_structure
 
     t0 = time.perf_counter()
-    st = _inertia_structure(manipulator)
+    st = inertia_structure(manipulator)
     n = st.n
     names = list(box.names)
     theta0 = np.asarray(box.nominal_theta, dtype=float)
@@ -352,7 +352,7 @@ def bounded_real_lmi(A_vertices, B, C, *, eps: float = 1e-7) -> LMIResult:
     The returned ``g`` is re-verified: the LMI is re-checked in ball arithmetic with
     ``g_cert = g (1 + 1e-6)`` (then ``1e-4``, ``1e-2``) and the returned ``P``; ``value`` is ``g_cert``.
     """
-    import cvxpy as cp
+    import cvxpy as cp   # local: importing cvxpy costs 1-3 s, only the SDP paths need it
 
     A_vertices = np.asarray(A_vertices, dtype=float)
     B, C = np.asarray(B, dtype=float), np.asarray(C, dtype=float)
@@ -369,7 +369,7 @@ def bounded_real_lmi(A_vertices, B, C, *, eps: float = 1e-7) -> LMIResult:
                        [C, np.zeros((nz, nw)), -g * np.eye(nz)]])
         cons.append(0.5 * (blk + blk.T) << -eps * np.eye(N + nw + nz))
     prob = cp.Problem(cp.Minimize(g), cons)
-    stats = _solve(prob)
+    stats = solve_clarabel(prob)
     if stats["status"] in ("infeasible", "infeasible_inaccurate"):
         return LMIResult("infeasible" if stats["status"] == "infeasible" else "inaccurate",
                          f"bounded-real LMI infeasible (solver: {stats['status']})", None, None, {}, stats)
@@ -389,11 +389,10 @@ def bounded_real_lmi(A_vertices, B, C, *, eps: float = 1e-7) -> LMIResult:
 
 
 def _verify_brl(A_vertices, B, C, P, g) -> bool:
-    from flint import arb
     N = P.shape[0]
     nw, nz = B.shape[1], C.shape[0]
     Pb = [[arb(float(P[min(i, j), max(i, j)])) for j in range(N)] for i in range(N)]
-    if not _pd_arb(Pb, N):
+    if not ball_positive_definite(Pb, N):
         return False
     gb = arb(float(g))
     for A in A_vertices:
@@ -417,7 +416,7 @@ def _verify_brl(A_vertices, B, C, P, g) -> bool:
         for j in range(nz):
             W[N + nw + j][N + nw + j] = -gb
         neg = [[-x for x in row] for row in W]
-        if not _pd_arb(neg, S):
+        if not ball_positive_definite(neg, S):
             return False
     return True
 
@@ -457,10 +456,8 @@ def ctc_robust_analysis(problem, *, polytope: MismatchPolytope | None = None, mu
         Default :func:`mismatch_polytope(problem.manipulator, problem.box)`.
     mu_min_true : float, optional
         Certified ``mu_min(M)`` over the box (for the torque-unit gain ``g / mu_min``); default
-        from :func:`rctc.lmi.core.inertia_bounds`.
+        from :func:`rctc.bound.inertia.inertia_bounds`.
     """
-    from rctc.lmi.core import inertia_bounds
-
     g = problem.gains
     n = problem.n
     if polytope is None:

@@ -31,17 +31,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from rctc.bound.engine import bound_mismatch
+from rctc.bound.inertia import inertia_bounds
 from rctc.budgets import DEFAULT_WORK_BUDGET, MAX_WORK_BUDGET
 from rctc.errors import InputError
-from rctc.lmi.core import inertia_bounds, reaching_time_bound
+from rctc.lmi.core import reaching_time_bound
 from rctc.problem.core import Gains
 
 __all__ = ["MarginResult", "robustness_margin", "SynthesisResult", "synthesize_gains"]
 
 
 def _default_bound(work_budget):
-    from rctc.bound.engine import bound_mismatch
-
     def fn(problem):
         return bound_mismatch(problem, work_budget=work_budget)
     return fn
