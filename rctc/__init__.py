@@ -7,6 +7,6 @@ except PackageNotFoundError:  # running from a source tree that was never instal
     __version__ = "0+unknown"
 
 from rctc.errors import ConfigError, InputError, NumericalError, RctcError  # noqa: F401
-from rctc.model.planar import (  # noqa: F401
+from rctc.model import (  # noqa: F401
     ChainDescription, Link, Manipulator, SymbolicDynamics, derive_dynamics, paper_arm, planar_arm,
 )

@@ -84,7 +84,6 @@ from __future__ import annotations
 
 import copy
 import difflib
-import math
 import re
 import tomllib
 from dataclasses import dataclass
@@ -94,12 +93,13 @@ from typing import Any, Callable
 
 import numpy as np
 
-from rctc.budgets import DEFAULT_TIME_LIMIT, DEFAULT_WORK_BUDGET, MAX_WORK_BUDGET
+from rctc.budgets import DEFAULT_TIME_LIMIT, DEFAULT_WORK_BUDGET
 from rctc.errors import ConfigError, InputError
 from rctc.expr import parse_expression
 from rctc.jsonio import canonical_json, sha256_of
-from rctc.model.planar import ChainDescription, Link, Manipulator, paper_arm
+from rctc.model import ChainDescription, Link, Manipulator, paper_arm
 from rctc.problem.core import Gains, ParameterBox, Problem, Trajectory, com_ties, trajectory_problems
+from rctc.problem.structure import structural_problems
 
 __all__ = [
     "ResolvedConfig", "BUILTIN_MODELS", "DEFAULT_SIMULATION", "DEFAULT_BOUND",
@@ -111,7 +111,6 @@ __all__ = [
 _PARAM_KINDS = ("m", "l", "lc", "I", "v", "p")
 _LINK_FIELDS = {"mass": "m", "length": "l", "com": "lc", "inertia": "I", "viscous": "v",
                 "coulomb": "p"}
-_MAX_LINKS = 6
 
 DEFAULT_SIMULATION: dict = {
     "enabled": True,
@@ -132,38 +131,12 @@ DEFAULT_BOUND: dict = {
     "time_limit": DEFAULT_TIME_LIMIT,     # seconds; outer abort (exit 3), never changes a verdict
     "seed": 0,
 }
-#: largest accepted bound.time_limit [s]
+#: largest accepted bound.time_limit [s] (the schema's bound.time_limit maximum)
 MAX_TIME_LIMIT = 86400.0
-
-#: accepted ranges of the physical numbers: field kind -> (lower, upper, lower included?)
-RANGES: dict[str, tuple[float, float, bool]] = {
-    "mass": (0.0, 1e6, False),        # kg
-    "length": (0.0, 1e3, False),      # m
-    "com": (0.0, 1e3, True),          # m
-    "inertia": (0.0, 1e6, True),      # kg m^2
-    "viscous": (0.0, 1e6, True),      # N m s/rad
-    "coulomb": (0.0, 1e6, True),      # N m
-    "gravity": (0.0, 1e3, True),      # m/s^2
-    "gain": (0.0, 1e9, False),        # kp, kv
-    "robust_gain": (0.0, 1e9, True),  # k [N m]
-    "disturbance": (0.0, 1e9, True),  # N m
-    "initial_e": (0.0, 10.0, True),   # rad
-    "initial_de": (0.0, 1e3, True),   # rad/s
-    "time": (-1e6, 1e6, True),        # s (t_range ends)
-}
-_KIND_OF_PARAM = {"m": "mass", "l": "length", "lc": "com", "I": "inertia", "v": "viscous",
-                  "p": "coulomb", "g": "gravity"}
 #: largest accepted trajectory horizon t1 - t0 and simulation.t_final [s]
 MAX_HORIZON = 1e6
-_SIM_DISTURBANCES = ("worst_case", "sin", "none")
-
-
-class _Missing:
-    def __repr__(self) -> str:
-        return "<missing>"
-
-
-MISSING = _Missing()
+#: simulation settings that are floats in the resolved config (the rest keep their JSON type)
+_SIM_FLOATS = ("t_final", "dt", "rho_tolerance")
 
 
 def _builtin_paper_arm():
@@ -178,6 +151,7 @@ def _builtin_paper_arm_rods():
     return ChainDescription(links, 9.81, "paper_arm_rods")
 
 
+#: the built-in models (``model.builtin``; the schema's enum lists the same names)
 BUILTIN_MODELS: dict[str, Callable] = {
     "paper_arm": _builtin_paper_arm,
     "paper_arm_rods": _builtin_paper_arm_rods,
@@ -185,7 +159,7 @@ BUILTIN_MODELS: dict[str, Callable] = {
 
 
 # ----------------------------------------------------------------------------------------------
-# small typed readers that record problems instead of raising
+# the physics checks (the structure is checked by the schema first: rctc.problem.structure)
 # ----------------------------------------------------------------------------------------------
 class _Collector:
     def __init__(self):
@@ -199,237 +173,51 @@ class _Collector:
             raise ConfigError(self.problems)
 
 
-def _typename(x: Any) -> str:
-    return {bool: "boolean", int: "integer", float: "float", str: "string", list: "array",
-            dict: "table"}.get(type(x), type(x).__name__)
-
-
-def _table(c: _Collector, path: str, value: Any, allowed: dict[str, bool]) -> dict | None:
-    """Check a table: a dict with only ``allowed`` keys, all required ones present.
-
-    ``allowed`` maps key -> required.  Returns the dict (or None if it is not a table).
-    """
-    if not isinstance(value, dict):
-        c.add(path or "config", "a table", value if not isinstance(value, dict) else _typename(value))
+def _per_joint(c: _Collector, path: str, value: float | list, n: int | None) -> float | list | None:
+    """A number or a list of ``n`` numbers (structure and ranges checked by the schema)."""
+    if not isinstance(value, list):
+        return float(value)
+    if n is not None and len(value) != n:
+        c.add(path, f"a number or a list of {n} numbers (one per joint)", value)
         return None
-    for key in value:
-        if key not in allowed:
-            close = difflib.get_close_matches(str(key), list(allowed), n=1)
-            hint = f"did you mean '{close[0]}'?" if close else None
-            c.add(_join(path, key), f"no unknown key (allowed in [{path or 'top level'}]: "
-                  f"{', '.join(allowed)})", key, hint)
-    for key, req in allowed.items():
-        if req and key not in value:
-            c.add(_join(path, key), "a value (required field)", MISSING)
-    return value
-
-
-def _join(path: str, key: Any) -> str:
-    return f"{path}.{key}" if path else str(key)
-
-
-def _number(c: _Collector, path: str, value: Any, *, positive=False, nonnegative=False,
-            below: float | None = None, what: str | None = None) -> float | None:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        c.add(path, what or "a number", value)
-        return None
-    x = float(value)
-    if not math.isfinite(x):
-        c.add(path, "a finite number", value)
-        return None
-    if positive and not x > 0:
-        c.add(path, what or "a positive number", value)
-        return None
-    if nonnegative and not x >= 0:
-        c.add(path, what or "a non-negative number", value)
-        return None
-    if below is not None and not x < below:
-        c.add(path, what or f"a number < {below}", value)
-        return None
-    return x
-
-
-def _fmt(x: float) -> str:
-    return f"{x:g}".replace("e+0", "e").replace("e+", "e")
-
-
-def _range_text(kind: str) -> str:
-    lo, hi, closed = RANGES[kind]
-    return f"a number in {'[' if closed else '('}{_fmt(lo)}, {_fmt(hi)}]"
-
-
-def _in_range(kind: str, x: float) -> bool:
-    lo, hi, closed = RANGES[kind]
-    return (x >= lo if closed else x > lo) and x <= hi
-
-
-def _ranged(c: _Collector, path: str, value: Any, kind: str) -> float | None:
-    """A finite number in the accepted range of ``kind`` (see :data:`RANGES`)."""
-    x = _number(c, path, value, what=_range_text(kind))
-    if x is None:
-        return None
-    lo, hi, closed = RANGES[kind]
-    if not (x >= lo if closed else x > lo):
-        what = ("a positive number" if lo == 0 and not closed else
-                "a non-negative number" if lo == 0 else f"a number >= {_fmt(lo)}")
-        c.add(path, f"{what} (accepted range {_range_text(kind)[12:]})", value)
-        return None
-    if not x <= hi:
-        c.add(path, _range_text(kind), value,
-              "outside the accepted range (not physically meaningful; it would overflow the numerics)")
-        return None
-    return x
-
-
-def _integer(c: _Collector, path: str, value: Any, *, minimum: int = 0) -> int | None:
-    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-        c.add(path, f"an integer >= {minimum}", value)
-        return None
-    return int(value)
-
-
-def _boolean(c: _Collector, path: str, value: Any) -> bool | None:
-    if not isinstance(value, bool):
-        c.add(path, "true or false", value)
-        return None
-    return value
-
-
-def _string(c: _Collector, path: str, value: Any, *, choices=None) -> str | None:
-    if not isinstance(value, str):
-        c.add(path, "a string" if choices is None else f"one of {list(choices)}", value)
-        return None
-    if choices is not None and value not in choices:
-        c.add(path, f"one of {list(choices)}", value)
-        return None
-    return value
-
-
-def _per_joint(c: _Collector, path: str, value: Any, n: int | None, *, positive=False,
-               nonnegative=True, kind: str | None = None) -> float | list | None:
-    """A number or a list of ``n`` numbers; returns a float or a list of floats."""
-    def one(p, v):
-        if kind is not None:
-            return _ranged(c, p, v, kind)
-        return _number(c, p, v, positive=positive, nonnegative=nonnegative)
-
-    if isinstance(value, list):
-        if n is not None and len(value) != n:
-            c.add(path, f"a number or a list of {n} numbers (one per joint)", value)
-            return None
-        if len(value) == 0:
-            c.add(path, "a number or a non-empty list of numbers", value)
-            return None
-        out = [one(f"{path}[{i}]", v) for i, v in enumerate(value)]
-        return None if any(o is None for o in out) else out
-    return one(path, value)
+    return [float(v) for v in value]
 
 
 def _expand(x: float | list, n: int) -> list[float]:
     return [float(v) for v in x] if isinstance(x, list) else [float(x)] * n
 
 
-def _check_expression(c: _Collector, path: str, s: Any) -> str | None:
-    """A trajectory expression: parsed by the safe parser (never evaluated as code)."""
-    if not isinstance(s, str):
-        c.add(path, "a string expression in t, e.g. \"sin(2*pi*t)\"", s)
-        return None
-    try:
-        parse_expression(s, field=path)
-    except InputError as err:
-        c.problems.append(err)
-        return None
-    return s
+def _unknown_name(c: _Collector, path: str, key: str, names: tuple[str, ...]) -> None:
+    close = difflib.get_close_matches(str(key), list(names), n=1)
+    c.add(path, f"a parameter name among {list(names)}", key,
+          f"did you mean '{close[0]}'?" if close else None)
 
 
-# ----------------------------------------------------------------------------------------------
-# resolution: raw dict -> fully spelled-out resolved dict (no foundation objects yet)
-# ----------------------------------------------------------------------------------------------
-_TOP = {"name": False, "description": False, "model": True, "uncertainty": True,
-        "trajectory": True, "disturbance": True, "initial_error": False, "gains": True,
-        "simulation": False, "bound": False}
-
-
-def _resolve_model(c: _Collector, raw: Any) -> dict | None:
-    t = _table(c, "model", raw, {"builtin": False, "links": False, "name": False, "gravity": False,
-                                 "parameters": False})
-    if t is None:
-        return None
-    has_b, has_l = "builtin" in t, "links" in t
-    if has_b == has_l:
-        c.add("model", "exactly one of 'builtin' (a name) or 'links' (a list of [[model.links]])",
-              sorted(k for k in t if k in ("builtin", "links")) or MISSING)
-        return None
-    links: list[dict] | None = None
-    name = "chain"
-    gravity = 9.81
-    if has_b:
-        b = _string(c, "model.builtin", t["builtin"], choices=tuple(BUILTIN_MODELS))
-        if b is None:
-            return None
-        desc = BUILTIN_MODELS[b]()
-        name, gravity = b, float(desc.gravity)
+def _resolve_model(c: _Collector, t: dict) -> dict:
+    """The model as an explicit chain; parameter names of ``model.parameters`` vs the links."""
+    if "builtin" in t:
+        desc = BUILTIN_MODELS[t["builtin"]]()
+        name, gravity = t["builtin"], float(desc.gravity)
         links = [{"mass": lk.mass, "length": lk.length, "com": lk.com, "inertia": lk.inertia,
                   "viscous": lk.viscous, "coulomb": lk.coulomb} for lk in desc.links]
     else:
-        raw_links = t["links"]
-        if not isinstance(raw_links, list) or not raw_links:
-            c.add("model.links", "a non-empty array of tables ([[model.links]])", raw_links)
-            return None
-        if len(raw_links) > _MAX_LINKS:
-            c.add("model.links", f"at most {_MAX_LINKS} links", len(raw_links))
-            return None
-        links = []
-        ok = True
-        for i, lk in enumerate(raw_links):
-            p = f"model.links[{i}]"
-            lt = _table(c, p, lk, {"mass": True, "length": True, "com": False, "inertia": False,
-                                   "viscous": False, "coulomb": False})
-            if lt is None:
-                ok = False
-                continue
-            m = _ranged(c, f"{p}.mass", lt["mass"], "mass") if "mass" in lt else None
-            ln = _ranged(c, f"{p}.length", lt["length"], "length") if "length" in lt else None
-            com = _ranged(c, f"{p}.com", lt["com"], "com") if "com" in lt else ln
-            vals = {k: (_ranged(c, f"{p}.{k}", lt[k], k) if k in lt else 0.0)
-                    for k in ("inertia", "viscous", "coulomb")}
-            if None in (m, ln, com) or None in vals.values():
-                ok = False
-                continue
-            links.append({"mass": m, "length": ln, "com": com, **vals})
-        if not ok:
-            return None
-    if "name" in t:
-        nm = _string(c, "model.name", t["name"])
-        if nm is not None:
-            name = nm
-    if "gravity" in t:
-        g = _ranged(c, "model.gravity", t["gravity"], "gravity")
-        if g is not None:
-            gravity = g
-    n = len(links)
-    if "parameters" in t:
-        pt = t["parameters"]
-        names = _param_names(n)
-        if not isinstance(pt, dict):
-            c.add("model.parameters", "a table of parameter name = value", pt)
+        name, gravity = "chain", 9.81
+        links = [{"mass": float(lk["mass"]), "length": float(lk["length"]),
+                  "com": float(lk.get("com", lk["length"])),
+                  **{k: float(lk.get(k, 0.0)) for k in ("inertia", "viscous", "coulomb")}}
+                 for lk in t["links"]]
+    name = t.get("name", name)
+    gravity = float(t.get("gravity", gravity))
+    names = _param_names(len(links))
+    field_of_kind = {v: k for k, v in _LINK_FIELDS.items()}
+    for key, val in t.get("parameters", {}).items():
+        if key not in names:
+            _unknown_name(c, f"model.parameters.{key}", key, names)
+        elif key == "g":
+            gravity = float(val)
         else:
-            for key, val in pt.items():
-                p = f"model.parameters.{key}"
-                if key not in names:
-                    close = difflib.get_close_matches(str(key), list(names), n=1)
-                    c.add(p, f"a parameter name among {list(names)}", key,
-                          f"did you mean '{close[0]}'?" if close else None)
-                    continue
-                x = _ranged(c, p, val, _KIND_OF_PARAM[_split_name(key)[0] if key != "g" else "g"])
-                if x is None:
-                    continue
-                if key == "g":
-                    gravity = x
-                    continue
-                kind, idx = _split_name(key)
-                fld = {v: k for k, v in _LINK_FIELDS.items()}[kind]
-                links[idx - 1][fld] = x
+            kind, idx = _split_name(key)
+            links[idx - 1][field_of_kind[kind]] = float(val)
     return {"name": name, "gravity": gravity, "links": links}
 
 
@@ -463,33 +251,20 @@ def _default_params(model: dict, tie_com: bool) -> list[str]:
     return ps
 
 
-def _lower_ok(name: str, lo: float) -> bool:
-    if name[0] in "mg" or (name[0] == "l" and not name.startswith("lc")):
-        return lo > 0
-    return lo >= 0
-
-
-def _resolve_uncertainty(c: _Collector, raw: Any, model: dict | None) -> dict | None:
-    t = _table(c, "uncertainty", raw, {"default_relative": False, "params": False, "tie_com": False,
-                                       "relative": False, "absolute": False})
-    if t is None:
+def _resolve_uncertainty(c: _Collector, t: dict, model: dict | None) -> dict | None:
+    """The box as explicit intervals: names vs the model, the tie rule, one entry per parameter,
+    lower <= upper (positivity and the accepted ranges are in the schema)."""
+    tie_com = t.get("tie_com", True)
+    default_rel = float(t.get("default_relative", 0.15))
+    if model is None:
         return None
-    tie_com = _boolean(c, "uncertainty.tie_com", t["tie_com"]) if "tie_com" in t else True
-    default_rel = 0.15
-    if "default_relative" in t:
-        default_rel = _number(c, "uncertainty.default_relative", t["default_relative"],
-                              nonnegative=True, below=1.0, what="a number in [0, 1)")
-    if model is None or tie_com is None or default_rel is None:
-        return None
-    n = len(model["links"])
-    names = _param_names(n)
+    names = _param_names(len(model["links"]))
     nom = _nominal_of(model)
+    n_before = len(c.problems)
 
-    def check_name(p: str, key: Any) -> bool:
-        if not isinstance(key, str) or key not in names:
-            close = difflib.get_close_matches(str(key), list(names), n=1)
-            c.add(p, f"a parameter name among {list(names)}", key,
-                  f"did you mean '{close[0]}'?" if close else None)
+    def check_name(p: str, key: str) -> bool:
+        if key not in names:
+            _unknown_name(c, p, key, names)
             return False
         if tie_com and key.startswith("lc"):
             c.add(p, "no centre-of-mass entry while uncertainty.tie_com = true (lc_i moves with l_i)",
@@ -497,210 +272,85 @@ def _resolve_uncertainty(c: _Collector, raw: Any, model: dict | None) -> dict | 
             return False
         return True
 
-    ok = True
     if "params" in t:
-        pl = t["params"]
-        if not isinstance(pl, list):
-            c.add("uncertainty.params", "a list of parameter names", pl)
-            return None
         params = []
-        for i, key in enumerate(pl):
-            if check_name(f"uncertainty.params[{i}]", key):
-                if key in params:
-                    c.add(f"uncertainty.params[{i}]", "distinct names", key)
-                    ok = False
-                params.append(key)
-            else:
-                ok = False
+        for i, key in enumerate(t["params"]):
+            if check_name(f"uncertainty.params[{i}]", key) and key in params:
+                c.add(f"uncertainty.params[{i}]", "distinct names", key)
+            params.append(key)
     else:
         params = _default_params(model, tie_com)
-    intervals: dict[str, list[float]] = {}
-    for p in params:
-        intervals[p] = [nom[p] * (1 - default_rel), nom[p] * (1 + default_rel)]
-    if "relative" in t:
-        rt = t["relative"]
-        if not isinstance(rt, dict):
-            c.add("uncertainty.relative", "a table of parameter name = relative half-width", rt)
-            ok = False
+    intervals = {p: [nom[p] * (1 - default_rel), nom[p] * (1 + default_rel)]
+                 for p in params if p in nom}
+    relative = t.get("relative", {})
+    for key, r in relative.items():
+        if check_name(f"uncertainty.relative.{key}", key):
+            intervals[key] = [nom[key] * (1 - r), nom[key] * (1 + r)]
+    for key, (lo, hi) in t.get("absolute", {}).items():
+        p = f"uncertainty.absolute.{key}"
+        if not check_name(p, key):
+            continue
+        if key in relative:
+            c.add(p, "one of uncertainty.relative or uncertainty.absolute per parameter", key)
+        elif lo > hi:
+            c.add(p, "lower <= upper (a non-empty interval)", [lo, hi])
         else:
-            for key, val in rt.items():
-                p = f"uncertainty.relative.{key}"
-                if not check_name(p, key):
-                    ok = False
-                    continue
-                r = _number(c, p, val, nonnegative=True, below=1.0, what="a number in [0, 1)")
-                if r is None:
-                    ok = False
-                    continue
-                intervals[key] = [nom[key] * (1 - r), nom[key] * (1 + r)]
-    if "absolute" in t:
-        at = t["absolute"]
-        if not isinstance(at, dict):
-            c.add("uncertainty.absolute", "a table of parameter name = [lower, upper]", at)
-            ok = False
-        else:
-            for key, val in at.items():
-                p = f"uncertainty.absolute.{key}"
-                if not check_name(p, key):
-                    ok = False
-                    continue
-                if "relative" in t and isinstance(t["relative"], dict) and key in t["relative"]:
-                    c.add(p, "one of uncertainty.relative or uncertainty.absolute per parameter",
-                          key)
-                    ok = False
-                    continue
-                if not isinstance(val, list) or len(val) != 2:
-                    c.add(p, "[lower, upper] (two numbers)", val)
-                    ok = False
-                    continue
-                lo = _number(c, f"{p}[0]", val[0])
-                hi = _number(c, f"{p}[1]", val[1])
-                if lo is None or hi is None:
-                    ok = False
-                    continue
-                if lo > hi:
-                    c.add(p, "lower <= upper (a non-empty interval)", val)
-                    ok = False
-                    continue
-                if not _lower_ok(key, lo):
-                    c.add(f"{p}[0]", "a positive lower bound" if key[0] in "mlg" and not
-                          key.startswith("lc") else "a non-negative lower bound", val[0],
-                          "masses, lengths and gravity are > 0; friction, inertia, com >= 0")
-                    ok = False
-                    continue
-                kind = _KIND_OF_PARAM[_split_name(key)[0] if key != "g" else "g"]
-                if not _in_range(kind, hi):
-                    c.add(f"{p}[1]", f"an upper bound in the range of {key}: {_range_text(kind)}",
-                          val[1], "outside the accepted range (it would overflow the numerics)")
-                    ok = False
-                    continue
-                intervals[key] = [lo, hi]
-    if not ok:
+            intervals[key] = [lo, hi]
+    if len(c.problems) > n_before:
         return None
     order = [nm for nm in names if nm in intervals]
     absolute = {nm: [float(intervals[nm][0]), float(intervals[nm][1])] for nm in order}
-    return {"tie_com": bool(tie_com), "default_relative": float(default_rel), "params": order,
+    return {"tie_com": bool(tie_com), "default_relative": default_rel, "params": order,
             "relative": {}, "absolute": absolute}
 
 
-def _resolve_trajectory(c: _Collector, raw: Any, n: int | None) -> dict | None:
-    t = _table(c, "trajectory", raw, {"q_d": True, "t_range": True, "periodic": False})
-    if t is None:
-        return None
+def _resolve_trajectory(c: _Collector, t: dict, n: int | None) -> dict | None:
+    """q_d: one expression per joint, each parsed by the safe parser (never evaluated as code);
+    t0 < t1 and the horizon; then rigorous finiteness and proved periodicity."""
     ok = True
-    q_d = None
-    if "q_d" in t:
-        v = t["q_d"]
-        if not isinstance(v, list) or (n is not None and len(v) != n) or not v:
-            c.add("trajectory.q_d", f"a list of {n if n else 'n'} expression strings (one per joint)", v)
-            ok = False
-        else:
-            q_d = [_check_expression(c, f"trajectory.q_d[{i}]", s) for i, s in enumerate(v)]
-            ok = ok and all(x is not None for x in q_d)
-    tr = None
-    if "t_range" in t:
-        v = t["t_range"]
-        if not isinstance(v, list) or len(v) != 2:
-            c.add("trajectory.t_range", "[t0, t1] (two numbers, t0 < t1)", v)
-            ok = False
-        else:
-            a = _ranged(c, "trajectory.t_range[0]", v[0], "time")
-            b = _ranged(c, "trajectory.t_range[1]", v[1], "time")
-            if a is None or b is None:
+    q_d = t["q_d"]
+    if n is not None and len(q_d) != n:
+        c.add("trajectory.q_d", f"a list of {n} expression strings (one per joint)", q_d)
+        ok = False
+    else:
+        for i, s in enumerate(q_d):
+            try:
+                parse_expression(s, field=f"trajectory.q_d[{i}]")
+            except InputError as err:
+                c.problems.append(err)
                 ok = False
-            elif not b > a:
-                c.add("trajectory.t_range", "t0 < t1", v)
-                ok = False
-            elif not b - a <= MAX_HORIZON:
-                c.add("trajectory.t_range", f"t1 - t0 in (0, {MAX_HORIZON:g}] s", v)
-                ok = False
-            else:
-                tr = [a, b]
-    periodic = _boolean(c, "trajectory.periodic", t["periodic"]) if "periodic" in t else False
-    if not ok or periodic is None or q_d is None or tr is None:
+    a, b = (float(x) for x in t["t_range"])
+    if not b > a:
+        c.add("trajectory.t_range", "t0 < t1", t["t_range"])
+        ok = False
+    elif not b - a <= MAX_HORIZON:
+        c.add("trajectory.t_range", f"t1 - t0 in (0, {MAX_HORIZON:g}] s", t["t_range"])
+        ok = False
+    if not ok:
         return None
-    return {"q_d": q_d, "t_range": tr, "periodic": periodic}
+    traj = {"q_d": list(q_d), "t_range": [a, b], "periodic": t.get("periodic", False)}
+    # the checks of rctc.problem.Trajectory, collected as field errors
+    c.problems.extend(trajectory_problems(tuple(traj["q_d"]), tuple(traj["t_range"]), traj["periodic"]))
+    return traj
 
 
-def _check_trajectory_numbers(c: _Collector, traj: dict) -> None:
-    """Rigorous finiteness of q_d .. d3q_d on t_range and, when claimed, proved periodicity
-    (the checks of :class:`rctc.problem.Trajectory`, collected as field errors)."""
-    c.problems.extend(trajectory_problems(tuple(traj["q_d"]), tuple(traj["t_range"]),
-                                          traj["periodic"]))
-
-
-def _resolve_disturbance(c: _Collector, raw: Any, n: int | None) -> list | None:
-    t = _table(c, "disturbance", raw, {"bound": True})
-    if t is None or "bound" not in t:
+def _resolve_gains(c: _Collector, t: dict, n: int | None) -> dict | None:
+    """kp, kv, k (per joint: n values); gamma, if given, must be kp/kv (eq. 30)."""
+    kp, kv = float(t["kp"]), float(t["kv"])
+    k = _per_joint(c, "gains.k", t["k"], n)
+    if "gamma" in t and abs(t["gamma"] - kp / kv) > 1e-12 * (kp / kv):
+        c.add("gains.gamma", f"kp/kv = {kp / kv!r} (eq. 30: kv^-1 kp = gamma)", t["gamma"],
+              "omit gamma or make kp = gamma*kv")
         return None
-    v = _per_joint(c, "disturbance.bound", t["bound"], n, kind="disturbance")
-    return None if v is None or n is None else _expand(v, n)
+    return None if k is None else {"kp": kp, "kv": kv, "k": k, "gamma": kp / kv}
 
 
-def _resolve_initial(c: _Collector, raw: Any, n: int | None) -> dict | None:
-    if raw is None:
-        return None if n is None else {"e": [0.0] * n, "de": [0.0] * n}
-    t = _table(c, "initial_error", raw, {"e": False, "de": False})
-    if t is None:
-        return None
-    out = {}
-    for k in ("e", "de"):
-        v = (_per_joint(c, f"initial_error.{k}", t[k], n, kind=f"initial_{k}") if k in t
-             else 0.0)
-        if v is None or n is None:
-            return None
-        out[k] = _expand(v, n)
-    return out
-
-
-def _resolve_gains(c: _Collector, raw: Any, n: int | None) -> dict | None:
-    t = _table(c, "gains", raw, {"kp": True, "kv": True, "k": True, "gamma": False})
-    if t is None:
-        return None
-    kp = _ranged(c, "gains.kp", t["kp"], "gain") if "kp" in t else None
-    kv = _ranged(c, "gains.kv", t["kv"], "gain") if "kv" in t else None
-    k = _per_joint(c, "gains.k", t["k"], n, kind="robust_gain") if "k" in t else None
-    gamma = None
-    if "gamma" in t:
-        gamma = _number(c, "gains.gamma", t["gamma"], positive=True)
-        if gamma is None:
-            return None
-        if kp is not None and kv is not None and abs(gamma - kp / kv) > 1e-12 * (kp / kv):
-            c.add("gains.gamma", f"kp/kv = {kp / kv!r} (eq. 30: kv^-1 kp = gamma)", t["gamma"],
-                  "omit gamma or make kp = gamma*kv")
-            return None
-    if kp is None or kv is None or k is None:
-        return None
-    return {"kp": kp, "kv": kv, "k": k, "gamma": kp / kv}
-
-
-def _resolve_simulation(c: _Collector, raw: Any, traj: dict | None) -> dict | None:
+def _resolve_simulation(c: _Collector, t: dict, traj: dict | None) -> dict | None:
+    """Defaults filled in; t_final within a non-periodic trajectory's range; dt < t_final and at
+    most 2e6 steps."""
     out = dict(DEFAULT_SIMULATION)
-    if raw is not None:
-        t = _table(c, "simulation", raw, {k: False for k in DEFAULT_SIMULATION})
-        if t is None:
-            return None
-        readers = {
-            "enabled": lambda p, v: _boolean(c, p, v),
-            "t_final": lambda p, v: _number(c, p, v, positive=True, below=MAX_HORIZON * (1 + 1e-15),
-                                            what=f"a number in (0, {MAX_HORIZON:g}] s"),
-            "dt": lambda p, v: _number(c, p, v, positive=True),
-            "max_vertices": lambda p, v: _integer(c, p, v, minimum=0),
-            "random_samples": lambda p, v: _integer(c, p, v, minimum=0),
-            "seed": lambda p, v: _integer(c, p, v, minimum=0),
-            "disturbance": lambda p, v: _string(c, p, v, choices=_SIM_DISTURBANCES),
-            "s_tolerance": lambda p, v: v if v == "auto" else _number(
-                c, p, v, positive=True, what='a positive number or "auto"'),
-            "control_update": lambda p, v: _string(c, p, v, choices=("stage", "zoh")),
-            "rho_tolerance": lambda p, v: _number(c, p, v, nonnegative=True, below=1.0,
-                                                  what="a number in [0, 1)"),
-        }
-        for key, val in t.items():
-            if key in readers:
-                x = readers[key](f"simulation.{key}", val)
-                if x is None:
-                    return None
-                out[key] = x
+    out.update({k: float(v) if k in _SIM_FLOATS or (k == "s_tolerance" and v != "auto") else v
+                for k, v in t.items()})
     if out["t_final"] is None and traj is not None:
         out["t_final"] = float(traj["t_range"][1] - traj["t_range"][0])
     if out["t_final"] is not None and traj is not None and not traj["periodic"]:
@@ -720,78 +370,43 @@ def _resolve_simulation(c: _Collector, raw: Any, traj: dict | None) -> dict | No
     return out
 
 
-def _resolve_bound(c: _Collector, raw: Any) -> dict | None:
+def _resolve_bound(t: dict) -> dict:
     out = dict(DEFAULT_BOUND)
-    if raw is None:
-        return out
-    if isinstance(raw, dict) and "time_budget" in raw:
-        c.add("bound.time_budget", "no time_budget (removed: verdicts must not depend on the "
-              "machine's speed)", raw["time_budget"],
-              "renamed: bound.work_budget (box evaluations per objective, deterministic) and "
-              "bound.time_limit (seconds, outer abort)")
-        raw = {k: v for k, v in raw.items() if k != "time_budget"}
-        bad = True
-    else:
-        bad = False
-    t = _table(c, "bound", raw, {k: False for k in DEFAULT_BOUND})
-    if t is None:
-        return None
-    if "rel_gap" in t:
-        x = _number(c, "bound.rel_gap", t["rel_gap"], positive=True, below=1.0 + 1e-300,
-                    what="a number in (0, 1]")
-        if x is None:
-            return None
-        out["rel_gap"] = x
-    if "work_budget" in t:
-        v = t["work_budget"]
-        if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= MAX_WORK_BUDGET:
-            c.add("bound.work_budget", f"an integer in [1, {MAX_WORK_BUDGET}] (box evaluations "
-                  "per objective)", v)
-            return None
-        out["work_budget"] = int(v)
-    if "time_limit" in t:
-        x = _number(c, "bound.time_limit", t["time_limit"], positive=True,
-                    what=f"a number of seconds in (0, {MAX_TIME_LIMIT:g}]")
-        if x is None:
-            return None
-        if x > MAX_TIME_LIMIT:
-            c.add("bound.time_limit", f"a number of seconds in (0, {MAX_TIME_LIMIT:g}]",
-                  t["time_limit"])
-            return None
-        out["time_limit"] = x
-    if "seed" in t:
-        x = _integer(c, "bound.seed", t["seed"], minimum=0)
-        if x is None:
-            return None
-        out["seed"] = x
-    return None if bad else out
+    out.update({k: float(v) if k in ("rel_gap", "time_limit") else int(v) for k, v in t.items()})
+    return out
 
 
 def _resolve(raw: Any) -> dict:
+    """Schema first (every structural problem), then the physics checks of the sections whose
+    structure is valid; every problem is raised at once (ConfigError)."""
     c = _Collector()
-    top = _table(c, "", raw, _TOP)
-    if top is None:
+    problems, bad = structural_problems(raw)
+    c.problems.extend(problems)
+    if not isinstance(raw, dict):
         c.raise_if_any()
-    name = "config"
-    if "name" in top:
-        name = _string(c, "name", top["name"]) or name
-    description = ""
-    if "description" in top:
-        description = _string(c, "description", top["description"]) or ""
-    model = _resolve_model(c, top["model"]) if "model" in top else None
+
+    def section(key: str, default: Any = None) -> Any:
+        return None if key in bad else raw.get(key, default)
+
+    model = _resolve_model(c, raw["model"]) if section("model") is not None else None
     n = len(model["links"]) if model is not None else None
-    unc = _resolve_uncertainty(c, top["uncertainty"], model) if "uncertainty" in top else None
-    traj = _resolve_trajectory(c, top["trajectory"], n) if "trajectory" in top else None
-    dist = _resolve_disturbance(c, top["disturbance"], n) if "disturbance" in top else None
-    init = _resolve_initial(c, top.get("initial_error"), n)
-    gains = _resolve_gains(c, top["gains"], n) if "gains" in top else None
-    sim = _resolve_simulation(c, top.get("simulation"), traj)
-    bnd = _resolve_bound(c, top.get("bound"))
-    if traj is not None:
-        _check_trajectory_numbers(c, traj)
+    unc = _resolve_uncertainty(c, raw["uncertainty"], model) if section("uncertainty") is not None else None
+    traj = _resolve_trajectory(c, raw["trajectory"], n) if section("trajectory") is not None else None
+    dist = section("disturbance")
+    dist = None if dist is None else _per_joint(c, "disturbance.bound", dist["bound"], n)
+    init = section("initial_error", {})
+    init = None if init is None else {k: _per_joint(c, f"initial_error.{k}", init.get(k, 0.0), n)
+                                      for k in ("e", "de")}
+    gains = _resolve_gains(c, raw["gains"], n) if section("gains") is not None else None
+    sim = section("simulation", {})
+    sim = None if sim is None else _resolve_simulation(c, sim, traj)
+    bnd = section("bound", {})
+    bnd = None if bnd is None else _resolve_bound(bnd)
     c.raise_if_any()
-    return {"name": name, "description": description, "model": model, "uncertainty": unc,
-            "trajectory": traj, "disturbance": {"bound": dist}, "initial_error": init,
+    return {"name": raw.get("name", "config"), "description": raw.get("description", ""),
+            "model": model, "uncertainty": unc, "trajectory": traj,
+            "disturbance": {"bound": _expand(dist, n)},
+            "initial_error": {k: _expand(v, n) for k, v in init.items()},
             "gains": gains, "simulation": sim, "bound": bnd}
 
 
