@@ -237,7 +237,7 @@ def test_error_message_has_expected_and_received():
     with pytest.raises(ConfigError) as ei:
         config_from_dict(d)
     msg = str(ei.value)
-    assert msg.startswith("gains.kv: expected a positive number (accepted range (0, 1e9]); got -3.0")
+    assert msg.startswith("gains.kv: expected a positive number (accepted range (0, 1e9] 1/s); got -3.0")
 
 
 def test_gamma_consistent_is_accepted():
@@ -392,3 +392,56 @@ def test_set_override_applies_before_validation():
     assert raw["gains"]["k"] == 15.0                       # the input is not modified
     cfg = config_from_dict(new)
     assert cfg.problem.gains.k == (40.0, 15.0) and cfg.resolved["simulation"]["dt"] == 5e-4
+
+
+def test_schema_constants_match_the_code():
+    """The JSON Schema's enums and limits are the code's (one source each, checked here)."""
+    from rctc.budgets import MAX_WORK_BUDGET
+    from rctc.problem.config import BUILTIN_MODELS, MAX_HORIZON, MAX_TIME_LIMIT
+    from rctc.problem.structure import config_schema
+    s = config_schema()
+    props = s["properties"]
+    assert props["model"]["properties"]["builtin"]["enum"] == list(BUILTIN_MODELS)
+    assert props["bound"]["properties"]["work_budget"]["maximum"] == MAX_WORK_BUDGET
+    assert str(MAX_WORK_BUDGET) in props["bound"]["properties"]["work_budget"]["x-expected"]
+    assert props["bound"]["properties"]["time_limit"]["maximum"] == MAX_TIME_LIMIT
+    assert props["simulation"]["properties"]["t_final"]["maximum"] == MAX_HORIZON
+    assert s["$defs"]["time"]["maximum"] == MAX_HORIZON
+    assert set(props["simulation"]["properties"]) == set(config_from_dict(copy.deepcopy(BASE)).simulation)
+    assert set(props["bound"]["properties"]) - {"time_budget"} == set(config_from_dict(copy.deepcopy(BASE)).bound)
+
+
+def test_schema_problems_are_all_reported_sorted_with_units_and_hints():
+    d = copy.deepcopy(BASE)
+    d["model"]["links"][1]["mass"] = 2e6
+    d["model"]["links"][0]["lenght"] = 1.0
+    d["gains"]["k"] = [15, "15"]
+    d["simulation"]["seed"] = 1.0                # a float is not an integer
+    d["bound"]["work_budget"] = True             # a boolean is not a number
+    d["disturbance"]["bound"] = 10 ** 400        # a huge TOML integer: no overflow, a range error
+    with pytest.raises(ConfigError) as ei:
+        config_from_dict(d)
+    got = [(p.field, p.expected, p.hint) for p in ei.value.problems]
+    assert [g[0] for g in got] == ["bound.work_budget", "disturbance.bound", "gains.k[1]",
+                                   "model.links[0].lenght", "model.links[1].mass", "simulation.seed"]
+    by = {f: (e, h) for f, e, h in got}
+    assert by["model.links[1].mass"][0] == "a number in (0, 1e6] kg"
+    assert "overflow" in by["model.links[1].mass"][1]
+    assert by["model.links[0].lenght"][1] == "did you mean 'length'?"
+    assert by["gains.k[1]"][0] == "a number in [0, 1e9] N m"
+    assert by["simulation.seed"][0] == "an integer >= 0"
+    assert by["bound.work_budget"][0].startswith("an integer in [1, ")
+    assert by["disturbance.bound"][0] == "a number in [0, 1e9] N m"
+
+
+def test_same_input_same_problems():
+    d = copy.deepcopy(BASE)
+    d["gains"] = {"kp": -1, "kv": "x", "k": [1, 2, 3], "kd": 1}
+    d["extra"] = 1
+    msgs = []
+    for _ in range(2):
+        with pytest.raises(ConfigError) as ei:
+            config_from_dict(copy.deepcopy(d))
+        msgs.append(str(ei.value))
+    assert msgs[0] == msgs[1]
+    assert msgs[0].splitlines()[0].startswith("extra: expected no unknown key")
