@@ -9,7 +9,12 @@ Validation is strict and collects **every** problem before raising once (:class:
 unknown keys, wrong types, missing fields, non-physical values (negative masses, an inverted box,
 ``relative >= 1``), non-finite numbers (TOML ``inf``/``nan``), ``gamma != kp/kv`` (eq. 30 of the
 paper, which the proof needs), and malformed TOML.  Every problem names its field path, e.g.
-``gains.kv`` or ``model.links[1].mass``, what was expected and what was received.
+``gains.kv`` or ``model.links[1].mass``, what was expected and what was received.  The structure
+(keys, types, required fields, enums, static lengths, constant ranges with their units) is the
+JSON Schema ``rctc/problem/schema/config.schema.json`` (:mod:`rctc.problem.structure`); this
+module keeps the checks that need other fields or physics (parameter names vs the links, per-joint
+lengths, the tie rule, lower <= upper, gamma, t0 < t1, trajectory finiteness and periodicity, the
+simulation's step count).
 
 Example (the paper's setup, Section 5; ``rctc/papers/ahmed_robust_ctc/paper.toml``)::
 
