@@ -408,7 +408,7 @@ def _resolve(raw: Any) -> dict:
     bnd = section("bound", {})
     bnd = None if bnd is None else _resolve_bound(bnd)
     c.raise_if_any()
-    return {"name": raw.get("name", "config"), "description": raw.get("description", ""),
+    return {"name": raw.get("name") or "config", "description": raw.get("description", ""),
             "model": model, "uncertainty": unc, "trajectory": traj,
             "disturbance": {"bound": _expand(dist, n)},
             "initial_error": {k: _expand(v, n) for k, v in init.items()},
