@@ -650,7 +650,7 @@ def problem_to_dict(problem, *, simulation: dict | None = None, bound: dict | No
             not any(u.startswith("l") and not u.startswith("lc") for u in box.uncertain_names)
     if not np.allclose(nom, manip.theta, rtol=0, atol=0):
         raise InputError("box.nominal", "the manipulator's own parameters", list(map(float, nom)))
-    absolute = {u: [float(a), float(b)] for u, a, b in zip(box.uncertain_names, box.lo, box.hi)}
+    absolute = {u: [float(a), float(b)] for u, a, b in zip(box.uncertain_names, box.lo, box.hi, strict=True)}
     order = [nm for nm in names if nm in absolute]
     g = problem.gains
     traj = problem.trajectory

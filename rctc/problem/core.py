@@ -267,9 +267,9 @@ class ParameterBox:
 
     def to_dict(self) -> dict:
         return {"parameters": {u: [float(a), float(b)] for u, a, b in
-                               zip(self.uncertain_names, self.lo, self.hi)},
+                               zip(self.uncertain_names, self.lo, self.hi, strict=True)},
                 "ties": {k: [s, float(f)] for k, (s, f) in self.ties.items()},
-                "nominal": {nm: float(v) for nm, v in zip(self.names, self.nominal)}}
+                "nominal": {nm: float(v) for nm, v in zip(self.names, self.nominal, strict=True)}}
 
 
 # ----------------------------------------------------------------------------------------------
@@ -429,7 +429,7 @@ def _trajectory_analysis(exprs: tuple, t0: float, t1: float, periodic: bool):
     if problems:
         return None, tuple(problems)
     derivs = []
-    for i, (s, e) in enumerate(zip(exprs, parsed)):
+    for i, (s, e) in enumerate(zip(exprs, parsed, strict=True)):
         try:
             d = [e]
             for _ in range(3):
@@ -441,7 +441,7 @@ def _trajectory_analysis(exprs: tuple, t0: float, t1: float, periodic: bool):
             derivs.append(None)
             continue
         derivs.append(d)
-        bad = [nm for nm, x in zip(_DERIV_NAMES, d)
+        bad = [nm for nm, x in zip(_DERIV_NAMES, d, strict=True)
                if x.has(sp.Abs, sp.sign, sp.DiracDelta, sp.Heaviside)]
         if bad:
             problems.append(InputError(f"trajectory.q_d[{i}]", "a smooth expression (three times "
