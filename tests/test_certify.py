@@ -443,6 +443,9 @@ def test_wrong_generator_model_is_caught_by_the_independent_recheck(monkeypatch)
 
     monkeypatch.setattr(B, "rho_numeric", wrong_rho)
     monkeypatch.setattr(Mdl, "derive_dynamics", wrong)
+    # the problem's DynamicsModel (Manipulator.model) comes from the cached planar_model: rebuild
+    # it uncached so that it picks up the wrong derivation
+    monkeypatch.setattr(Mdl, "planar_model", Mdl.planar_model.__wrapped__)
     B._build.cache_clear()
     try:
         forged = certify(config_from_dict(d)).to_dict()

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import copy
 import datetime as _dt
-import hashlib
 import json
 import math
 import os
@@ -23,10 +22,9 @@ from typing import Any
 import jsonschema
 import numpy as np
 
-from rctc import __version__
+from rctc import __version__, jsonio
 from rctc.budgets import DEFAULT_WORK_BUDGET
 from rctc.errors import InputError
-from rctc.problem.config import canonical_json
 
 SCHEMA_VERSION = "2.0"
 _MAX_BYTES = 3_000_000
@@ -104,12 +102,13 @@ def _plain(x: Any, *, strip_timing: bool = True) -> Any:
 
 
 def _dumps(d: dict) -> str:
-    return json.dumps(d, sort_keys=True, indent=1, allow_nan=False, ensure_ascii=False) + "\n"
+    """The file form of a certificate (:func:`rctc.jsonio.dumps`, UTF-8, one trailing newline)."""
+    return jsonio.dumps(d, indent=1, ensure_ascii=False) + "\n"
 
 
 def _digest(cert: dict) -> str:
-    body = {k: v for k, v in cert.items() if k not in ("timestamp", "integrity")}
-    return "sha256:" + hashlib.sha256(canonical_json(body).encode("ascii")).hexdigest()
+    """``integrity.digest``: SHA-256 of the canonical JSON without ``timestamp`` and ``integrity``."""
+    return jsonio.sha256_of({k: v for k, v in cert.items() if k not in ("timestamp", "integrity")})
 
 
 def _atomic_write(path: Path, data: str | bytes) -> None:

@@ -54,11 +54,11 @@ from rctc.certificate.messages import (
 from rctc.certificate.report import write_outputs
 from rctc.certificate.simulation_step import _step_simulation
 from rctc.errors import InputError, NumericalError
+from rctc.jsonio import canonical_json
 from rctc.lmi.core import decay_rates, inertia_bounds
 from rctc.model import properties as P
 from rctc.problem.config import (
     ResolvedConfig,
-    canonical_json,
     config_from_dict,
     input_hash,
     load_config,
