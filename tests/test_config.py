@@ -445,3 +445,17 @@ def test_same_input_same_problems():
         msgs.append(str(ei.value))
     assert msgs[0] == msgs[1]
     assert msgs[0].splitlines()[0].startswith("extra: expected no unknown key")
+
+
+def test_schema_ranges_equal_the_python_api_ranges():
+    """A Problem built in Python (rctc.problem.core.RANGES) accepts exactly the config's ranges."""
+    from rctc.problem import core
+    from rctc.problem.structure import config_schema
+    defs = config_schema()["$defs"]
+    kinds = {"gain": "kp", "robust_gain": "robust_gain", "disturbance": "disturbance",
+             "initial_e": "initial_e", "initial_de": "initial_de"}
+    for kind, (lo, hi, closed) in core.RANGES.items():
+        s = defs[kinds[kind]]
+        assert s.get("minimum" if closed else "exclusiveMinimum") == lo and s["maximum"] == hi, kind
+    assert defs["kv"]["exclusiveMinimum"] == defs["kp"]["exclusiveMinimum"] and defs["kv"]["maximum"] == defs["kp"]["maximum"]
+    assert defs["time"]["maximum"] == core.MAX_T_ABS == -defs["time"]["minimum"]
