@@ -32,10 +32,12 @@ import itertools
 import math
 from dataclasses import dataclass
 
+import flint
 import numpy as np
 import sympy as sp
 
 from rctc.budgets import DEFAULT_INERTIA_CELLS
+from rctc.expr import T, parse_expression
 
 _KINDS = ("m", "l", "lc", "I", "v", "p")
 
@@ -116,19 +118,16 @@ def chain_dynamics(n: int) -> ChainDynamics:
 
 def _parse_all(expressions: tuple[str, ...]) -> list:
     """The trajectory strings as SymPy expressions through the one safe parser (never sympify)."""
-    from rctc.expr import parse_expression
     return [parse_expression(s, field=f"trajectory.q_d[{i}]") for i, s in enumerate(expressions)]
 
 
 @functools.lru_cache(maxsize=64)
 def trajectory_functions(expressions: tuple[str, ...]):
     """``t -> (q_d, dq_d, ddq_d)`` (lists) from the config strings, parsed and differentiated here."""
-    from rctc.expr import T as t
     ex = _parse_all(expressions)
-    d1 = [sp.diff(e, t) for e in ex]
-    d2 = [sp.diff(e, t, 2) for e in ex]
-    f = sp.lambdify(t, [ex, d1, d2], "math")
-    return f
+    d1 = [sp.diff(e, T) for e in ex]
+    d2 = [sp.diff(e, T, 2) for e in ex]
+    return sp.lambdify(T, [ex, d1, d2], "math")
 
 
 def full_theta(config: dict, values: dict) -> dict:
@@ -205,8 +204,7 @@ def rho_batch(config: dict, theta_true: dict, t, e, de, sigma, tau_d) -> np.ndar
     th_true = full_theta(config, theta_true)
     gamma = config["gains"]["kp"] / config["gains"]["kv"]
     exprs = _traj_exprs(tuple(config["trajectory"]["q_d"]))
-    from rctc.expr import T as tsym
-    f = sp.lambdify(tsym, [list(x) for x in exprs], "numpy")
+    f = sp.lambdify(T, [list(x) for x in exprs], "numpy")
     qd, dqd, ddqd = (_stack(list(r), (N,)) for r in f(t))
     e, de = np.asarray(e, float), np.asarray(de, float)
     q, dq = qd + e, dqd + de
@@ -229,9 +227,8 @@ def rho_batch(config: dict, theta_true: dict, t, e, de, sigma, tau_d) -> np.ndar
 
 @functools.lru_cache(maxsize=64)
 def _traj_exprs(expressions: tuple[str, ...]):
-    from rctc.expr import T as t
     ex = _parse_all(expressions)
-    return ex, [sp.diff(x, t) for x in ex], [sp.diff(x, t, 2) for x in ex]
+    return ex, [sp.diff(x, T) for x in ex], [sp.diff(x, T, 2) for x in ex]
 
 
 def skew_identity_holds(n: int) -> bool:
@@ -372,7 +369,6 @@ def _arc_triangle(a: float, b: float):
     The chord end points and the intersection of the end tangents, ``(cos m, sin m) / cos h`` with
     ``m = (a + b)/2``, ``h = (b - a)/2 < pi/2``, pushed outward by 1e-12 (a larger triangle).
     """
-    import flint
     A, B = flint.arb(a), flint.arb(b)
     m, h = (A + B) / 2, (B - A) / 2
     r = flint.arb(1 + 1e-12) / h.cos()
@@ -381,10 +377,195 @@ def _arc_triangle(a: float, b: float):
 
 def _arb_endpoints(x) -> tuple[float, float]:
     """Float endpoints enclosing the Arb ball ``x`` (outward by one ulp)."""
-    import flint
     x = x if isinstance(x, flint.arb) else flint.arb(x)
     m, r = float(x.mid()), float(x.rad())
     return float(np.nextafter(m - r, -np.inf)), float(np.nextafter(m + r, np.inf))
+
+
+def _arb_of(a: float, b: float):
+    """The Arb ball ``[a, b]`` (a point if ``a == b``)."""
+    return flint.arb(0.5 * (a + b), 0.5 * (b - a)) if b > a else flint.arb(a)
+
+
+class _InertiaDomain:
+    """The domain of :func:`inertia_eigen_bounds` and the cell tests on it.
+
+    Cell coordinates: the uncertain parameters that enter ``M`` non-affinely (``unc_names``),
+    then (if any) the relative angles ``q_2..q_n``.  ``vertices``: the enumerated end points of
+    the affine coordinates (masses, inertias, and ``q2 in {0, pi}`` for two links).
+    """
+
+    def __init__(self, config: dict, nominal_only: bool):
+        links = config["model"]["links"]
+        n = self.n = len(links)
+        self.cd = chain_dynamics(n)
+        E, mono_fns, trig_fns, _ = _inertia_decomposition(n)
+        self.names = names_for(n)
+        absolute = {} if nominal_only else config["uncertainty"]["absolute"]
+        # parameters with a degenerate range are fixed at their box value, not at the nominal one
+        fixed = {k: float(v[0]) for k, v in absolute.items() if not float(v[1]) > float(v[0])}
+        self.nominal = full_theta(config, fixed)
+        unc = {k: v for k, v in absolute.items() if float(v[1]) > float(v[0]) and k[0] in "mlI"}
+        self.tie_com = config["uncertainty"]["tie_com"]
+        tied = tuple(i for i in range(1, n + 1)
+                     if self.tie_com and f"l{i}" in unc and f"lc{i}" not in unc)
+        affine_params, q2_affine = _affine_structure(n, tied)
+        # coordinates in which M is affine are enumerated at their end points (lambda_min is
+        # concave, lambda_max convex along them); the others are split into cells
+        A_names = [k for k in unc if k in affine_params]
+        self.unc_names = [k for k in unc if k not in affine_params]
+        self.k_unc = len(self.unc_names)
+        self.q_cells = 0 if (n == 1 or q2_affine) else n - 1
+        self.tri = False
+        if self.q_cells:
+            E3, mono3, trig3, self.tri = _trig_poly_decomposition(n)
+            if self.tri:  # (cos q_j, sin q_j) pairs enumerated at triangles around arcs of cells
+                E, mono_fns, trig_fns = E3, mono3, trig3
+        self.E, self.mono_fns, self.trig_fns = E, mono_fns, trig_fns
+        self.dims_lo = np.array([float(unc[k][0]) for k in self.unc_names] + [-math.pi] * self.q_cells)
+        self.dims_hi = np.array([float(unc[k][1]) for k in self.unc_names] + [math.pi] * self.q_cells)
+        self.width0 = np.where(self.dims_hi > self.dims_lo, self.dims_hi - self.dims_lo, 1.0)
+        self.E_fro = np.sqrt(np.sum(E * E, axis=(1, 2)))
+        self.vertices = []
+        for idx in range(2 ** len(A_names)):
+            av = {k: float(unc[k][(idx >> j) & 1]) for j, k in enumerate(A_names)}
+            for q2 in ((0.0, math.pi) if q2_affine and n == 2 else (None,)):
+                self.vertices.append((av, q2))
+
+    def theta_args(self, lo, hi, av: dict, as_arb: bool) -> list:
+        """Full parameter vector on the cell (Arb balls) or at its centre (floats), with the
+        affine coordinates at ``av`` and the COM ties applied."""
+        n, nominal = self.n, self.nominal
+        vals = {k: (_arb_of(lo[j], hi[j]) if as_arb else 0.5 * (lo[j] + hi[j]))
+                for j, k in enumerate(self.unc_names)}
+        for k, x in av.items():
+            vals[k] = flint.arb(x) if as_arb else x
+        th = {nm: vals.get(nm, flint.arb(nominal[nm]) if as_arb else nominal[nm]) for nm in self.names}
+        if self.tie_com:
+            for i in range(1, n + 1):
+                if f"l{i}" in vals and f"lc{i}" not in vals:
+                    r = (flint.arb(nominal[f"lc{i}"]) / flint.arb(nominal[f"l{i}"]) if as_arb
+                         else nominal[f"lc{i}"] / nominal[f"l{i}"])
+                    th[f"lc{i}"] = r * th[f"l{i}"]
+        return [th[nm] for nm in self.names]
+
+    def _triangle_points(self, lo, hi) -> list:
+        """Argument tuples ``(cos, sin)`` of every angle at the corners of the arc triangles of
+        the cell (three or more links)."""
+        k_unc = self.k_unc
+        tris = [_arc_triangle(lo[k_unc + j], hi[k_unc + j]) for j in range(self.n - 1)]
+        return [tuple(x for cs_ in combo for x in cs_) for combo in itertools.product(*tris)]
+
+    def cell_extremes(self, lo, hi) -> tuple[float, float]:
+        """Rigorous ``(lower bound of lambda_min, upper bound of lambda_max)`` over the cell."""
+        n, k_unc = self.n, self.k_unc
+        lmin, lmax = math.inf, -math.inf
+        tps = self._triangle_points(lo, hi) if self.tri else None
+        for av, q2 in self.vertices:
+            th = self.theta_args(lo, hi, av, True)
+            if self.tri:
+                arg_sets = tps
+            elif q2 is not None:
+                arg_sets = [[flint.arb(0) if q2 == 0.0 else flint.arb.pi()]]
+            else:
+                arg_sets = [[_arb_of(lo[k_unc + j], hi[k_unc + j]) for j in range(n - 1)]]
+            for qs in arg_sets:
+                a_, b_ = self._extremes_at(th, qs)
+                lmin, lmax = min(lmin, a_), max(lmax, b_)
+        return lmin, lmax
+
+    def _extremes_at(self, th, qs) -> tuple[float, float]:
+        """Eigenvalue bounds of ``M = sum_k w_k E_k`` over the box of the enclosed ``w_k``."""
+        n, E = self.n, self.E
+        ivs = np.array([_arb_endpoints(mf(*th) * (tf(*qs) if n > 1 else 1))
+                        for mf, tf in zip(self.mono_fns, self.trig_fns, strict=True)])
+        width = ivs[:, 1] - ivs[:, 0]
+        scale = np.maximum(np.abs(ivs).max(axis=1), 1e-300)
+        # wide coordinates are enumerated at their end points; narrow ones (ball radii of
+        # exact values, relative width < 1e-9) enter through Weyl: |dlambda| <= sum r_k ||E_k||_F
+        free = np.nonzero(width > 1e-9 * scale)[0]
+        narrow = np.nonzero((width > 0) & (width <= 1e-9 * scale))[0]
+        K = len(free)
+        if K > 16:
+            raise ValueError("too many inertia coordinates for vertex enumeration")
+        bits = (np.arange(2 ** K)[:, None] >> np.arange(K)[None, :]) & 1
+        W = np.broadcast_to(0.5 * (ivs[:, 0] + ivs[:, 1]), (2 ** K, len(ivs))).copy()
+        W[:, free] = np.where(bits == 1, ivs[free, 1], ivs[free, 0])
+        Ms = np.einsum("vk,kij->vij", W, E)
+        Ms = 0.5 * (Ms + np.swapaxes(Ms, 1, 2))
+        ev = np.linalg.eigvalsh(Ms)
+        err = 1e-12 * max(1.0, float(np.abs(Ms).max())) * n
+        err += float(np.sum(0.5 * width[narrow] * self.E_fro[narrow])) * (1 + 1e-9)
+        return float(ev[:, 0].min() - err), float(ev[:, -1].max() + err)
+
+    def point_eigs(self, x) -> tuple[float, float]:
+        """Attained ``(lambda_min, lambda_max)`` at the point ``x`` (over the affine vertices)."""
+        n, k_unc = self.n, self.k_unc
+        a_, b_ = math.inf, -math.inf
+        for av, q2 in self.vertices:
+            th = self.theta_args(x, x, av, False)
+            qv = [0.0] + ([q2] if q2 is not None else [float(v) for v in x[k_unc:]])
+            w = np.linalg.eigvalsh(np.array(self.cd.M_fn(*qv[:n], *th), dtype=float))
+            a_, b_ = min(a_, float(w[0])), max(b_, float(w[-1]))
+        return a_, b_
+
+    def sampled_extrema(self) -> tuple[float, float]:
+        """Attained extrema at the corners of the parameter box x a grid of relative angles."""
+        n, k_unc = self.n, self.k_unc
+        samp_min, samp_max = math.inf, -math.inf
+        rng = np.random.default_rng(0)
+        angles = np.linspace(-math.pi, math.pi, 17)
+        for idx in range(min(2 ** k_unc, 256)):
+            p = np.array([self.dims_hi[j] if (idx >> j) & 1 else self.dims_lo[j]
+                          for j in range(k_unc)])
+            if self.q_cells == 0:  # the angle is enumerated at its extreme points by point_eigs
+                a, b = self.point_eigs(p)
+                samp_min, samp_max = min(samp_min, a), max(samp_max, b)
+                continue
+            for a_ in (angles if n == 2 else range(20)):
+                qa = np.array([a_]) if n == 2 else rng.uniform(-math.pi, math.pi, n - 1)
+                a, b = self.point_eigs(np.concatenate([p, qa]))
+                samp_min, samp_max = min(samp_min, a), max(samp_max, b)
+        return samp_min, samp_max
+
+    def initial_cells(self) -> list:
+        """The whole domain, or with arc triangles angle cells of width pi/2 (they need h < pi/2)."""
+        if not self.tri:
+            return [(self.dims_lo.copy(), self.dims_hi.copy())]
+        stack = []
+        edges = np.linspace(-math.pi, math.pi, 5)
+        for combo in itertools.product(range(4), repeat=self.n - 1):
+            lo0, hi0 = self.dims_lo.copy(), self.dims_hi.copy()
+            for j, c in enumerate(combo):
+                lo0[self.k_unc + j], hi0[self.k_unc + j] = edges[c], edges[c + 1]
+            stack.append((lo0, hi0))
+        return stack
+
+    def prove(self, side: str, claim: float, max_cells: int) -> dict:
+        """Branch and bound on the cells for one claim (``side`` "lo": ``lambda_min >= claim``,
+        "hi": ``lambda_max <= claim``); a failing cell centre falsifies it."""
+        stack = self.initial_cells()
+        cells, proved, falsified = 0, True, False
+        while stack:
+            lo, hi = stack.pop()
+            cells += 1
+            lmin, lmax = self.cell_extremes(lo, hi)
+            if (side == "lo" and lmin >= claim) or (side == "hi" and lmax <= claim):
+                continue
+            a, b = self.point_eigs(0.5 * (lo + hi))
+            if (side == "lo" and a < claim) or (side == "hi" and b > claim):
+                proved, falsified = False, True
+                break
+            if cells >= max_cells:
+                proved = False
+                break
+            j = int(np.argmax((hi - lo) / self.width0))
+            m = 0.5 * (lo[j] + hi[j])
+            for a_, b_ in ((lo[j], m), (m, hi[j])):
+                nlo, nhi = lo.copy(), hi.copy()
+                nlo[j], nhi[j] = a_, b_
+                stack.append((nlo, nhi))
+        return {"proved": proved, "falsified": falsified, "cells": cells}
 
 
 def inertia_eigen_bounds(config: dict, *, nominal_only: bool, mu_lo_claim: float | None = None,
@@ -417,167 +598,16 @@ def inertia_eigen_bounds(config: dict, *, nominal_only: bool, mu_lo_claim: float
     ``sampled_min``, ``sampled_max`` (attained eigenvalues at sampled points: the true extrema
     lie beyond them), ``cells``.
     """
-    import flint
-
-    links = config["model"]["links"]
-    n = len(links)
-    cd = chain_dynamics(n)
-    E, mono_fns, trig_fns, _ = _inertia_decomposition(n)
-    names = names_for(n)
-    absolute = {} if nominal_only else config["uncertainty"]["absolute"]
-    # parameters with a degenerate range are fixed at their box value, not at the nominal one
-    fixed = {k: float(v[0]) for k, v in absolute.items() if not float(v[1]) > float(v[0])}
-    nominal = full_theta(config, fixed)
-    unc = {k: v for k, v in absolute.items() if float(v[1]) > float(v[0]) and k[0] in "mlI"}
-    tie_com = config["uncertainty"]["tie_com"]
-    tied = tuple(i for i in range(1, n + 1) if tie_com and f"l{i}" in unc and f"lc{i}" not in unc)
-    affine_params, q2_affine = _affine_structure(n, tied)
-    # coordinates in which M is affine are enumerated at their end points (lambda_min is concave,
-    # lambda_max convex along them); the others are split into cells
-    A_names = [k for k in unc if k in affine_params]
-    unc_names = [k for k in unc if k not in affine_params]
-    k_unc = len(unc_names)
-    q_cells = 0 if (n == 1 or q2_affine) else n - 1
-    tri = False
-    if q_cells:
-        E3, mono3, trig3, tri = _trig_poly_decomposition(n)
-        if tri:  # (cos q_j, sin q_j) pairs enumerated at triangles around arcs of the angle cells
-            E, mono_fns, trig_fns = E3, mono3, trig3
-    dims_lo = np.array([float(unc[k][0]) for k in unc_names] + [-math.pi] * q_cells)
-    dims_hi = np.array([float(unc[k][1]) for k in unc_names] + [math.pi] * q_cells)
-    width0 = np.where(dims_hi > dims_lo, dims_hi - dims_lo, 1.0)
-    E_fro = np.sqrt(np.sum(E * E, axis=(1, 2)))
-    vertices = []
-    for idx in range(2 ** len(A_names)):
-        av = {k: float(unc[k][(idx >> j) & 1]) for j, k in enumerate(A_names)}
-        for q2 in ((0.0, math.pi) if q2_affine and n == 2 else (None,)):
-            vertices.append((av, q2))
-
-    def arb_of(a: float, b: float):
-        return flint.arb(0.5 * (a + b), 0.5 * (b - a)) if b > a else flint.arb(a)
-
-    def theta_args(lo, hi, av: dict, as_arb: bool):
-        vals = {k: (arb_of(lo[j], hi[j]) if as_arb else 0.5 * (lo[j] + hi[j]))
-                for j, k in enumerate(unc_names)}
-        for k, x in av.items():
-            vals[k] = flint.arb(x) if as_arb else x
-        th = {nm: vals.get(nm, flint.arb(nominal[nm]) if as_arb else nominal[nm]) for nm in names}
-        if tie_com:
-            for i in range(1, n + 1):
-                if f"l{i}" in vals and f"lc{i}" not in vals:
-                    r = (flint.arb(nominal[f"lc{i}"]) / flint.arb(nominal[f"l{i}"]) if as_arb
-                         else nominal[f"lc{i}"] / nominal[f"l{i}"])
-                    th[f"lc{i}"] = r * th[f"l{i}"]
-        return [th[nm] for nm in names]
-
-    def trig_points(lo, hi):
-        """Argument tuples of the trig functions at which the cell's matrices are enumerated."""
-        if not tri:
-            return None
-        tris = [_arc_triangle(lo[k_unc + j], hi[k_unc + j]) for j in range(n - 1)]
-        return [tuple(x for cs_ in combo for x in cs_) for combo in itertools.product(*tris)]
-
-    def cell_extremes(lo, hi):
-        lmin, lmax = math.inf, -math.inf
-        tps = trig_points(lo, hi)
-        for av, q2 in vertices:
-            th = theta_args(lo, hi, av, True)
-            if tri:
-                arg_sets = tps
-            elif q2 is not None:
-                arg_sets = [[flint.arb(0) if q2 == 0.0 else flint.arb.pi()]]
-            else:
-                arg_sets = [[arb_of(lo[k_unc + j], hi[k_unc + j]) for j in range(n - 1)]]
-            for qs in arg_sets:
-                a_, b_ = _extremes_at(th, qs)
-                lmin, lmax = min(lmin, a_), max(lmax, b_)
-        return lmin, lmax
-
-    def _extremes_at(th, qs):
-        if True:
-            ivs = np.array([_arb_endpoints(mf(*th) * (tf(*qs) if n > 1 else 1))
-                            for mf, tf in zip(mono_fns, trig_fns)])
-            width = ivs[:, 1] - ivs[:, 0]
-            scale = np.maximum(np.abs(ivs).max(axis=1), 1e-300)
-            # wide coordinates are enumerated at their end points; narrow ones (ball radii of
-            # exact values, relative width < 1e-9) enter through Weyl: |dlambda| <= sum r_k ||E_k||_F
-            free = np.nonzero(width > 1e-9 * scale)[0]
-            narrow = np.nonzero((width > 0) & (width <= 1e-9 * scale))[0]
-            K = len(free)
-            if K > 16:
-                raise ValueError("too many inertia coordinates for vertex enumeration")
-            bits = (np.arange(2 ** K)[:, None] >> np.arange(K)[None, :]) & 1
-            W = np.broadcast_to(0.5 * (ivs[:, 0] + ivs[:, 1]), (2 ** K, len(ivs))).copy()
-            W[:, free] = np.where(bits == 1, ivs[free, 1], ivs[free, 0])
-            Ms = np.einsum("vk,kij->vij", W, E)
-            Ms = 0.5 * (Ms + np.swapaxes(Ms, 1, 2))
-            ev = np.linalg.eigvalsh(Ms)
-            err = 1e-12 * max(1.0, float(np.abs(Ms).max())) * n
-            err += float(np.sum(0.5 * width[narrow] * E_fro[narrow])) * (1 + 1e-9)
-            return float(ev[:, 0].min() - err), float(ev[:, -1].max() + err)
-
-    def point_eigs(x):
-        a_, b_ = math.inf, -math.inf
-        for av, q2 in vertices:
-            th = theta_args(x, x, av, False)
-            qv = [0.0] + ([q2] if q2 is not None else [float(v) for v in x[k_unc:]])
-            w = np.linalg.eigvalsh(np.array(cd.M_fn(*qv[:n], *th), dtype=float))
-            a_, b_ = min(a_, float(w[0])), max(b_, float(w[-1]))
-        return a_, b_
-
-    # sampled extrema: corners of the parameter box x a grid of relative angles (attained values)
-    samp_min, samp_max = math.inf, -math.inf
-    rng = np.random.default_rng(0)
-    angles = np.linspace(-math.pi, math.pi, 17)
-    for idx in range(min(2 ** k_unc, 256)):
-        p = np.array([dims_hi[j] if (idx >> j) & 1 else dims_lo[j] for j in range(k_unc)])
-        if q_cells == 0:  # the angle is enumerated at its extreme points by point_eigs
-            a, b = point_eigs(p)
-            samp_min, samp_max = min(samp_min, a), max(samp_max, b)
-            continue
-        for a_ in (angles if n == 2 else range(20)):
-            qa = np.array([a_]) if n == 2 else rng.uniform(-math.pi, math.pi, n - 1)
-            a, b = point_eigs(np.concatenate([p, qa]))
-            samp_min, samp_max = min(samp_min, a), max(samp_max, b)
-
+    dom = _InertiaDomain(config, nominal_only)
+    samp_min, samp_max = dom.sampled_extrema()
     out = {}
     for side, claim in (("lo", mu_lo_claim), ("hi", mu_hi_claim)):
         if claim is None:
             out[side] = {"proved": False, "falsified": False, "cells": 0}
-            continue
-        if (side == "lo" and claim > samp_min) or (side == "hi" and claim < samp_max):
+        elif (side == "lo" and claim > samp_min) or (side == "hi" and claim < samp_max):
             out[side] = {"proved": False, "falsified": True, "cells": 0}
-            continue
-        stack = [(dims_lo.copy(), dims_hi.copy())]
-        if tri:  # start from angle cells of width pi/2 (the arc triangles need h < pi/2)
-            stack = []
-            edges = np.linspace(-math.pi, math.pi, 5)
-            for combo in itertools.product(range(4), repeat=n - 1):
-                lo0, hi0 = dims_lo.copy(), dims_hi.copy()
-                for j, c in enumerate(combo):
-                    lo0[k_unc + j], hi0[k_unc + j] = edges[c], edges[c + 1]
-                stack.append((lo0, hi0))
-        cells, proved, falsified = 0, True, False
-        while stack:
-            lo, hi = stack.pop()
-            cells += 1
-            lmin, lmax = cell_extremes(lo, hi)
-            if (side == "lo" and lmin >= claim) or (side == "hi" and lmax <= claim):
-                continue
-            a, b = point_eigs(0.5 * (lo + hi))
-            if (side == "lo" and a < claim) or (side == "hi" and b > claim):
-                proved, falsified = False, True
-                break
-            if cells >= max_cells:
-                proved = False
-                break
-            j = int(np.argmax((hi - lo) / width0))
-            m = 0.5 * (lo[j] + hi[j])
-            for a_, b_ in ((lo[j], m), (m, hi[j])):
-                nlo, nhi = lo.copy(), hi.copy()
-                nlo[j], nhi[j] = a_, b_
-                stack.append((nlo, nhi))
-        out[side] = {"proved": proved, "falsified": falsified, "cells": cells}
+        else:
+            out[side] = dom.prove(side, claim, max_cells)
     return {"proved_lo": out["lo"]["proved"], "proved_hi": out["hi"]["proved"],
             "falsified_lo": out["lo"]["falsified"], "falsified_hi": out["hi"]["falsified"],
             "sampled_min": samp_min, "sampled_max": samp_max,
@@ -591,5 +621,6 @@ def partition_upper_bounds(config: dict, partition: dict, *, refine_to=None,
     See :func:`rctc.certificate.independent_rho.partition_upper_bounds` (own Lagrangian, own derivatives,
     arb; no use of rctc.model.planar / rctc.bound.engine / rctc.model.program / rctc.problem.core).
     """
+    # local import: rctc.certificate.independent_rho imports this module (chain_dynamics)
     from rctc.certificate.independent_rho import partition_upper_bounds as _pub
     return _pub(config, partition, refine_to=refine_to, max_extra_boxes=max_extra_boxes)

@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import functools
 import sys
+from types import SimpleNamespace
 
 import numpy as np
 import sympy as sp
@@ -48,6 +49,8 @@ from sympy.printing.pycode import PythonCodePrinter
 
 from rctc.certificate.independent import chain_dynamics, names_for
 from rctc.errors import InputError, NumericalError
+from rctc.expr import T as _T
+from rctc.expr import parse_expression
 
 __all__ = ["partition_upper_bounds"]
 
@@ -178,8 +181,6 @@ class _Structure:
 
 
 def _parse_trajectory(exprs: tuple) -> list:
-    from rctc.expr import T as _T
-    from rctc.expr import parse_expression
     out = []
     for i, s in enumerate(exprs):
         ex = parse_expression(s, field=f"trajectory.q_d[{i}]")
@@ -187,18 +188,17 @@ def _parse_trajectory(exprs: tuple) -> list:
     return out, _T
 
 
-@functools.lru_cache(maxsize=16)
-def _structure(n: int, exprs: tuple, nl: tuple, others: tuple, tied: tuple) -> _Structure:
-    """rho's value and gradient programs for one structure.
+def _rho_expressions(n: int, unc: set, tied: tuple) -> SimpleNamespace:
+    """rho_i as SymPy expressions in the verifier's own symbols (DESIGN.md)::
 
-    ``nl``: uncertain parameters that are partition dims; ``others``: the remaining uncertain
-    parameters (split here into jointly-affine and interval ones); ``tied``: links ``i`` with
-    ``lc_i = R_i l_i``.
+        rho = M ddq_r + C dq_r + G - (M0 ddq_d + C0 dq + G0) + (v - v0) dq + (p - p0) sigma
+
+    with ``q = q_d + e``, ``dq = dq_d + de``, ``dq_r = dq_d - gamma e``, ``ddq_r = ddq_d - gamma de``;
+    true parameters ``X_nm`` (uncertain), ``R_i l_i`` (tied ``lc_i``) or nominal ``N_nm``.
     """
     cd = chain_dynamics(n)
     names = names_for(n)
-    th = dict(zip(names, cd.theta))
-    unc = set(nl) | set(others)
+    th = dict(zip(names, cd.theta, strict=True))
     X = {nm: sp.Symbol(f"X_{nm}", real=True) for nm in unc}
     N = {nm: sp.Symbol(f"N_{nm}", real=True) for nm in names}
     R = {i: sp.Symbol(f"R_{i}", real=True) for i in tied}
@@ -213,13 +213,10 @@ def _structure(n: int, exprs: tuple, nl: tuple, others: tuple, tied: tuple) -> _
 
     true = {th[nm]: true_value(nm) for nm in names}
     nom = {th[nm]: N[nm] for nm in names}
-    e = sp.symbols(f"E1:{n + 1}", real=True)
-    de = sp.symbols(f"DE1:{n + 1}", real=True)
-    s = sp.symbols(f"S1:{n + 1}", real=True)
-    qd = sp.symbols(f"QD1:{n + 1}", real=True)
-    dqd = sp.symbols(f"DQD1:{n + 1}", real=True)
-    ddqd = sp.symbols(f"DDQD1:{n + 1}", real=True)
-    d3qd = sp.symbols(f"D3QD1:{n + 1}", real=True)
+    sym = SimpleNamespace(**{k: sp.symbols(f"{p}1:{n + 1}", real=True) for k, p in (
+        ("e", "E"), ("de", "DE"), ("s", "S"), ("qd", "QD"), ("dqd", "DQD"), ("ddqd", "DDQD"),
+        ("d3qd", "D3QD"))})
+    e, de, qd, dqd, ddqd = sym.e, sym.de, sym.qd, sym.dqd, sym.ddqd
     st = {cd.q[i]: qd[i] + e[i] for i in range(n)}
     st.update({cd.dq[i]: dqd[i] + de[i] for i in range(n)})
     dq = [dqd[i] + de[i] for i in range(n)]
@@ -239,9 +236,14 @@ def _structure(n: int, exprs: tuple, nl: tuple, others: tuple, tied: tuple) -> _
         v_t, v_0 = true_value(f"v{i + 1}"), N[f"v{i + 1}"]
         p_t, p_0 = true_value(f"p{i + 1}"), N[f"p{i + 1}"]
         # friction mismatch kept factored: (v - v0) dq + (p - p0) sigma (no cancellation in arb)
-        rho.append((sp.expand(rho_mech[i]) if n <= _EXPAND_UP_TO else rho_mech[i]) + (v_t - v_0) * dq[i] + (p_t - p_0) * s[i])
+        rho.append((sp.expand(rho_mech[i]) if n <= _EXPAND_UP_TO else rho_mech[i])
+                   + (v_t - v_0) * dq[i] + (p_t - p_0) * sym.s[i])
+    return SimpleNamespace(rho=rho, X=X, N=N, R=R, Kg=Kg, names=names, sym=sym)
 
-    # jointly affine parameters among `others` (greedy, decided exactly)
+
+def _jointly_affine(rho, others: tuple, X: dict) -> tuple[list, list]:
+    """Split ``others`` into parameters entering every rho_i jointly affinely (greedy in
+    :data:`_AFFINE_ORDER`, decided exactly by second derivatives) and the rest (intervals)."""
     order = sorted(others, key=lambda nm: (_AFFINE_ORDER.index(_kind(nm)) if _kind(nm) in _AFFINE_ORDER
                                            else 99, nm))
     lin: list = []
@@ -250,10 +252,24 @@ def _structure(n: int, exprs: tuple, nl: tuple, others: tuple, tied: tuple) -> _
         if ok:
             lin.append(nm)
     lin = [nm for nm in others if nm in lin]
-    extra = [nm for nm in others if nm not in lin]
+    return lin, [nm for nm in others if nm not in lin]
+
+
+@functools.lru_cache(maxsize=16)
+def _structure(n: int, exprs: tuple, nl: tuple, others: tuple, tied: tuple) -> _Structure:
+    """rho's value and gradient programs for one structure.
+
+    ``nl``: uncertain parameters that are partition dims; ``others``: the remaining uncertain
+    parameters (split here into jointly-affine and interval ones); ``tied``: links ``i`` with
+    ``lc_i = R_i l_i``.
+    """
+    rx = _rho_expressions(n, set(nl) | set(others), tied)
+    rho, X, sym = rx.rho, rx.X, rx.sym
+    qd, dqd, ddqd, d3qd = sym.qd, sym.dqd, sym.ddqd, sym.d3qd
+    lin, extra = _jointly_affine(rho, others, X)
 
     # box dimensions: t, x_N, e, de, then the extra (interval) parameters
-    zsyms = [None] + [X[nm] for nm in nl] + list(e) + list(de) + [X[nm] for nm in extra]
+    zsyms = [None] + [X[nm] for nm in nl] + list(sym.e) + list(sym.de) + [X[nm] for nm in extra]
 
     def grad(ex):
         g = [sum((sp.diff(ex, qd[i]) * dqd[i] + sp.diff(ex, dqd[i]) * ddqd[i]
@@ -261,9 +277,9 @@ def _structure(n: int, exprs: tuple, nl: tuple, others: tuple, tied: tuple) -> _
         g += [sp.diff(ex, z) for z in zsyms[1:]]
         return g
 
-    const = [Kg] + [N[nm] for nm in names] + [R[i] for i in tied]
-    args = list(qd) + list(dqd) + list(ddqd) + list(d3qd) + [X[nm] for nm in nl] + list(e) + list(de) \
-        + [X[nm] for nm in extra] + [X[nm] for nm in lin] + list(s) + const
+    const = [rx.Kg] + [rx.N[nm] for nm in rx.names] + [rx.R[i] for i in tied]
+    args = list(qd) + list(dqd) + list(ddqd) + list(d3qd) + [X[nm] for nm in nl] + list(sym.e) \
+        + list(sym.de) + [X[nm] for nm in extra] + [X[nm] for nm in lin] + list(sym.s) + const
     st_ = _Structure()
     st_.n, st_.lin, st_.extra, st_.nl = n, lin, extra, list(nl)
     st_.D_full = len(zsyms)
@@ -278,7 +294,7 @@ def _structure(n: int, exprs: tuple, nl: tuple, others: tuple, tied: tuple) -> _
                 lin_i.append(k)
         grads = [g for v in vals for g in grad(v)]
         # which sigma enter rho_i (all must be fixed for a monotonicity proof)
-        sig_i = [j for j in range(n) if rho[i].has(s[j])]
+        sig_i = [j for j in range(n) if rho[i].has(sym.s[j])]
         st_.joint.append((_lambdify_arb(args, vals), _lambdify_arb(args, grads), lin_i, sig_i, len(vals)))
     ex, tsym = _parse_trajectory(exprs)
     d1 = [sp.diff(x, tsym) for x in ex]
@@ -416,20 +432,39 @@ class _Evaluator:
         return True
 
 
-def _evaluate_code(ev, code, lo0, hi0, D, *, target, budget):
-    """Bound over [lo0, hi0] (extended box) from a preorder code over its first D dims."""
-    pos = 0
-    n_tok = len(code)
-    refined = 0
+def _split(lo, hi, d):
+    """The two halves of the box ``[lo, hi]`` bisected along dimension ``d``."""
+    mid = 0.5 * (lo[d] + hi[d])
+    llo, lhi, rlo, rhi = lo.copy(), hi.copy(), lo.copy(), hi.copy()
+    lhi[d] = mid
+    rlo[d] = mid
+    return (llo, lhi), (rlo, rhi)
 
-    def skip():
-        nonlocal pos
+
+class _CodeWalker:
+    """Walks a recorded preorder partition code over its first ``D`` dimensions and bounds each
+    leaf with the evaluator ``ev`` (tokens: ``-1`` leaf, ``0..D-1`` split along that dimension,
+    ``D..3D-1`` a monotone face ``divmod(tok - D, 2) = (dim, side)``)."""
+
+    def __init__(self, ev, code, D: int, target, budget: dict):
+        self.ev, self.code, self.D = ev, code, D
+        self.target, self.budget = target, budget
+        self.pos = 0
+        self.refined = 0
+
+    def _next(self) -> int:
+        if self.pos >= len(self.code):
+            raise InputError("partition.trees", "a complete preorder code", "truncated code")
+        tok = self.code[self.pos]
+        self.pos += 1
+        return tok
+
+    def skip(self) -> None:
+        """Skip one complete subtree of the code."""
+        D = self.D
         need = 1
         while need:
-            if pos >= n_tok:
-                raise InputError("partition.trees", "a complete preorder code", "truncated code")
-            tok = code[pos]
-            pos += 1
+            tok = self._next()
             if tok == -1:
                 need -= 1
             elif 0 <= tok < D:
@@ -437,16 +472,9 @@ def _evaluate_code(ev, code, lo0, hi0, D, *, target, budget):
             elif not (D <= tok < 3 * D):
                 raise InputError("partition.trees", f"tokens in -1..{3 * D - 1}", tok)
 
-    def split(lo, hi, d):
-        mid = 0.5 * (lo[d] + hi[d])
-        llo, lhi, rlo, rhi = lo.copy(), hi.copy(), lo.copy(), hi.copy()
-        lhi[d] = mid
-        rlo[d] = mid
-        return (llo, lhi), (rlo, rhi)
-
-    def leaf(lo, hi):
+    def leaf(self, lo, hi):
         """Bound of a leaf; refined (bisected) while above target and budget remains."""
-        nonlocal refined
+        ev, target, budget = self.ev, self.target, self.budget
         v, enc, G = ev.bound(lo, hi)
         if target is None or v <= target:
             return v
@@ -454,7 +482,7 @@ def _evaluate_code(ev, code, lo0, hi0, D, *, target, budget):
         best = None
         while work:
             blo, bhi, bv, benc, bG = work.pop()
-            if bv <= target or refined + 2 > budget["left"]:
+            if bv <= target or self.refined + 2 > budget["left"]:
                 best = bv if best is None else best.max(bv)
                 continue
             sc = ev.scores(benc, bG, blo, bhi)
@@ -462,9 +490,9 @@ def _evaluate_code(ev, code, lo0, hi0, D, *, target, budget):
             if not (bhi[d] > blo[d]) or not sc[d] > 0:
                 best = bv if best is None else best.max(bv)
                 continue
-            (alo, ahi), (clo, chi) = split(blo, bhi, d)
+            (alo, ahi), (clo, chi) = _split(blo, bhi, d)
             budget["left"] -= 2
-            refined += 2
+            self.refined += 2
             va, ea, Ga = ev.bound(alo, ahi)
             vc, ec, Gc = ev.bound(clo, chi)
             work.append((clo, chi, vc, ec, Gc))
@@ -473,48 +501,57 @@ def _evaluate_code(ev, code, lo0, hi0, D, *, target, budget):
         # maximum are upper bounds: keep the smaller
         return best if best < v else v
 
-    def node(lo, hi, depth):
-        nonlocal pos
+    def _face(self, lo, hi, tok, depth):
+        """A run of face tokens: restrict to the faces if ``ev`` proves monotonicity there, else
+        skip the subtree and bound the whole box as a leaf."""
+        D, code = self.D, self.code
+        toks = [tok]
+        while self.pos < len(code) and D <= code[self.pos] < 3 * D:
+            toks.append(code[self.pos])
+            self.pos += 1
+        faces = [divmod(tk - D, 2) for tk in toks]
+        if len({j for j, _ in faces}) == len(faces) and self.ev.monotone_all(lo, hi, faces):
+            flo, fhi = lo.copy(), hi.copy()
+            for j, side in faces:
+                if side:
+                    flo[j] = hi[j]
+                else:
+                    fhi[j] = lo[j]
+            return self.node(flo, fhi, depth + 1)
+        self.skip()
+        return self.leaf(lo, hi)
+
+    def node(self, lo, hi, depth):
+        """Upper bound over the box ``[lo, hi]`` of the subtree starting at the current token."""
+        D = self.D
         if depth > 2000:
             raise InputError("partition.trees", "a tree of depth <= 2000", depth)
-        if pos >= n_tok:
-            raise InputError("partition.trees", "a complete preorder code", "truncated code")
-        tok = code[pos]
-        pos += 1
+        tok = self._next()
         if tok == -1:
-            return leaf(lo, hi)
+            return self.leaf(lo, hi)
         if 0 <= tok < D:
-            (a_lo, a_hi), (b_lo, b_hi) = split(lo, hi, tok)
-            va = node(a_lo, a_hi, depth + 1)
-            vb = node(b_lo, b_hi, depth + 1)
+            (a_lo, a_hi), (b_lo, b_hi) = _split(lo, hi, tok)
+            va = self.node(a_lo, a_hi, depth + 1)
+            vb = self.node(b_lo, b_hi, depth + 1)
             return va.max(vb)
         if D <= tok < 3 * D:
-            toks = [tok]
-            while pos < n_tok and D <= code[pos] < 3 * D:
-                toks.append(code[pos])
-                pos += 1
-            faces = [divmod(tk - D, 2) for tk in toks]
-            if len({j for j, _ in faces}) == len(faces) and ev.monotone_all(lo, hi, faces):
-                flo, fhi = lo.copy(), hi.copy()
-                for j, side in faces:
-                    if side:
-                        flo[j] = hi[j]
-                    else:
-                        fhi[j] = lo[j]
-                return node(flo, fhi, depth + 1)
-            skip()
-            return leaf(lo, hi)
+            return self._face(lo, hi, tok, depth)
         raise InputError("partition.trees", f"tokens in -1..{3 * D - 1}", tok)
 
+
+def _evaluate_code(ev, code, lo0, hi0, D, *, target, budget):
+    """Bound over [lo0, hi0] (extended box) from a preorder code over its first D dims;
+    returns ``(bound, number of refinement evaluations)``."""
+    walker = _CodeWalker(ev, code, D, target, budget)
     old = sys.getrecursionlimit()
     sys.setrecursionlimit(max(old, 20000))
     try:
-        v = node(np.array(lo0, dtype=float), np.array(hi0, dtype=float), 0)
+        v = walker.node(np.array(lo0, dtype=float), np.array(hi0, dtype=float), 0)
     finally:
         sys.setrecursionlimit(old)
-    if pos != n_tok:
+    if walker.pos != len(code):
         raise InputError("partition.trees", "a complete preorder code", "trailing tokens")
-    return v, refined
+    return v, walker.refined
 
 
 def _prepare(config: dict, partition: dict):
