@@ -5,8 +5,8 @@ The import graph is read from the source (AST), not by importing: every ``import
 module it loads (``from rctc.bound import engine`` is an edge to ``rctc.bound.engine``;
 ``from rctc.bound import bound_mismatch`` is an edge to the package ``rctc.bound``).
 
-Layering (lowest first): ``errors/budgets/expr/jsonio -> model -> problem -> bound -> lmi -> sim
--> audit -> certificate -> papers -> cli``.  A module may import its own layer or a lower one,
+Layering (lowest first): ``errors/budgets/expr/jsonio/numfmt -> model -> problem -> bound -> lmi
+-> sim -> audit -> certificate -> papers -> cli``.  A module may import its own layer or a lower one,
 never a higher one, at module level or in a function.  The root package ``rctc`` (version and the
 model re-exports) sits with ``model``; ``rctc.__main__`` with ``cli``.
 """
@@ -20,7 +20,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1] / "rctc"
 
 LAYERS = (
-    ("errors", "budgets", "expr", "jsonio"),
+    ("errors", "budgets", "expr", "jsonio", "numfmt"),
     ("model", ""),            # "" = the root package rctc/__init__.py
     ("problem",),
     ("bound",),
@@ -41,13 +41,7 @@ LONG_ALLOWLIST: dict[str, str] = {
     "rctc.bound.engine:_build": "to be split (B1: code generation per structure)",
     "rctc.bound.engine:_arb_code": "to be split",
     "rctc.bound.engine:bound_mismatch": "to be split",
-    "rctc.bound.inertia:inertia_bounds": "to be split",
-    "rctc.certificate.independent:inertia_eigen_bounds": "to be split (the verifier's own code path)",
-    "rctc.certificate.independent_rho:_structure": "to be split (the verifier's own code path)",
-    "rctc.certificate.independent_rho:_evaluate_code": "to be split (the verifier's own code path)",
-    "rctc.lmi.core:decay_rates": "to be split",
     "rctc.lmi.robust_linear:mismatch_polytope": "to be split",
-    "rctc.lmi.synthesis:synthesize_gains": "to be split",
     "rctc.sim.closed_loop:simulate": "to be split",
 }
 
@@ -144,7 +138,8 @@ def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
 def test_graph_sees_the_known_imports():
     """The scanner is not vacuous: it finds imports we know exist, at the right level."""
     found = {(a, b, top) for a, b, top, _ in EDGES}
-    assert ("rctc.cli.bound", "rctc.bound.engine", True) in found
+    assert ("rctc.cli.bound", "rctc.bound", True) in found
+    assert ("rctc.bound.engine", "rctc.bound.inertia", True) in found
     assert ("rctc.bound", "rctc.bound.engine", True) in found
     assert all(m in MODULES for m in ("rctc.cli", "rctc.bound.engine", "rctc.lmi.core"))
     assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
@@ -174,9 +169,21 @@ def test_layering_allowlist_entries_are_needed():
     assert [k for k in LAYERING_ALLOWLIST if k not in used] == []
 
 
+def _code_lines(fn: ast.FunctionDef) -> int:
+    """Lines of ``fn`` from its ``def`` to its last line, without its docstring (documentation,
+    with units and references, is not what makes a function hard to follow)."""
+    n = fn.end_lineno - fn.lineno + 1
+    body = fn.body
+    if body and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant) \
+            and isinstance(body[0].value.value, str):
+        n -= body[0].end_lineno - body[0].lineno + 1
+    return n
+
+
 def long_functions() -> list[tuple[str, int]]:
-    """``(module:qualname, lines)`` of functions over :data:`MAX_LINES` lines without a
-    ``# long: <reason>`` comment on the line right above the ``def`` (or its decorators)."""
+    """``(module:qualname, lines)`` of functions over :data:`MAX_LINES` code lines (docstring not
+    counted) without a ``# long: <reason>`` comment on the line right above the ``def`` (or its
+    decorators)."""
     out = []
     for mod, path in MODULES.items():
         lines = path.read_text(encoding="utf-8").splitlines()
@@ -186,7 +193,7 @@ def long_functions() -> list[tuple[str, int]]:
             for ch in ast.iter_child_nodes(node):
                 if isinstance(ch, (ast.FunctionDef, ast.AsyncFunctionDef)):
                     first = min([ch.lineno] + [d.lineno for d in ch.decorator_list])
-                    n = ch.end_lineno - ch.lineno + 1
+                    n = _code_lines(ch)
                     above = lines[first - 2].strip() if first >= 2 else ""
                     if n > MAX_LINES and not above.startswith("# long:"):
                         out.append((f"{mod}:{prefix}{ch.name}", n))

@@ -133,10 +133,6 @@ def test_mismatch_polytope_two_link_encloses_independent_samples():
     assert pol.vertices().shape == (16, 2, 2)
 
 
-@pytest.mark.xfail(strict=True, raises=IndexError,
-                   reason="known bug (reported to the rctc.lmi owner): for n = 1 python-control "
-                          "returns a 1-D SISO frequency response and nominal_error_dynamics "
-                          "indexes it as (n, n, n_w); remove this marker with the fix")
 def test_nominal_error_dynamics_one_joint():
     r = nominal_error_dynamics(KP, KV, 1)
     assert r.hinf_norm == pytest.approx(1.0 / (KV * math.sqrt(KP - KV ** 2 / 4)), rel=1e-12)

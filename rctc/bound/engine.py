@@ -117,6 +117,7 @@ from rctc.model.program import ARB, BALL, FLOAT, IV, Ball, Iv, UnsupportedExpres
 from rctc.budgets import DEFAULT_TIME_LIMIT, DEFAULT_WORK_BUDGET, MAX_WORK_BUDGET
 from rctc.errors import InputError, NumericalError
 from rctc.expr import T as T_SYMBOL
+from rctc.numfmt import vector
 from rctc.bound.inertia import inertia_bounds
 from rctc.problem.core import Problem, trajectory_symbols
 
@@ -334,11 +335,6 @@ class _Abort:
 
 
 _NO_ABORT = _Abort(None)
-
-
-def _fmt_vec(v, digits: int = 6) -> str:
-    """``[15, 15]``-style formatting of a vector (not NumPy's ``[15. 15.]``)."""
-    return "[" + ", ".join(f"{float(x):.{digits}g}" for x in np.atleast_1d(v)) + "]"
 
 
 def _finite_or_fail(what: str, values) -> None:
@@ -1545,8 +1541,8 @@ def bound_mismatch(problem: Problem, *, rel_gap: float = 0.01, work_budget: int 
     horizon = ("for all t (periodic trajectory, one period bounded)" if problem.trajectory.periodic
                else f"on the horizon t in [{t0_:g}, {t1_:g}] only (trajectory not periodic)")
     stats["time_domain"] = horizon
-    brackets = f"witnessed sup|rho_i| >= {_fmt_vec(lows)}, certified sup|rho_i| <= {_fmt_vec(ups)}"
-    kk = _fmt_vec(k_given)
+    brackets = f"witnessed sup|rho_i| >= {vector(lows)}, certified sup|rho_i| <= {vector(ups)}"
+    kk = vector(k_given)
     if status == "certified":
         msg = f"k = {kk} satisfies k_i >= sup|rho_i| ({brackets}), {horizon}"
     elif status == "inconclusive" and not undecided:
@@ -1565,10 +1561,10 @@ def bound_mismatch(problem: Problem, *, rel_gap: float = 0.01, work_budget: int 
         msg = (f"inconclusive: k = {kk} is within the bracket [L_i, U_i) of joint(s) {joints} "
                f"({brackets}); {why}; no gain suggestion is made from an undecided bound")
     elif failed:
-        need = _fmt_vec(np.maximum(k_given, lows))
+        need = vector(np.maximum(k_given, lows))
         msg = (f"k = {kk} does not satisfy k_i >= sup|rho_i|: proved by the witness(es) of joint(s) "
                f"{', '.join(str(i + 1) for i in failed)} ({brackets}); any certified k needs "
-               f"k_i >= {need}, and k_i >= {_fmt_vec(ups)} is sufficient, {horizon}")
+               f"k_i >= {need}, and k_i >= {vector(ups)} is sufficient, {horizon}")
     else:   # unreachable: every non-certified status is handled above
         msg = f"not certified ({brackets})"
     return BoundResult(status, msg, reasons, per_joint, inf, two, ups, inf_u, k_given, tube, partition,

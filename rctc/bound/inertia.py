@@ -679,18 +679,8 @@ def inertia_bounds(manipulator, box=None, *, nominal_only: bool = False, rel_gap
     Ahmed, Mary, Jasim, eqs. (18), (33)-(34) and (37).
     """
     t_start = time.perf_counter()
-    if method not in ("eig", "sdp"):
-        raise InputError("method", '"eig" or "sdp"', method)
-    if isinstance(rel_gap, bool) or not (isinstance(rel_gap, (int, float)) and 0 < rel_gap < 1):
-        raise InputError("rel_gap", "a number in (0, 1)", rel_gap)
-    if box is not None and tuple(box.names) != tuple(manipulator.parameter_names):
-        raise InputError("box", f"a box over {list(manipulator.parameter_names)}", list(box.names))
+    N = _check_inertia_arguments(manipulator, box, method, rel_gap, polygon_sides)
     st = inertia_structure(manipulator)
-    names = manipulator.parameter_names
-    N = polygon_sides if polygon_sides is not None else _polygon_sides(rel_gap)
-    if isinstance(N, bool) or not (isinstance(N, int) and N >= 3):
-        raise InputError("polygon_sides", "an integer >= 3", polygon_sides)
-
     use_box = box if (box is not None and not nominal_only) else None
     # parameters that do not vary here take their *box* value: a degenerate range [a, a] away from
     # the nominal value is the plant's value a (every other uncertain parameter is either branched
@@ -699,6 +689,71 @@ def inertia_bounds(manipulator, box=None, *, nominal_only: bool = False, rel_gap
         theta0 = np.array(use_box.full(np.asarray(use_box.center, dtype=float)), dtype=float)
     else:
         theta0 = np.array(box.nominal_theta if box is not None else manipulator.theta, dtype=float)
+    rel_idx = _relevant_parameters(st, use_box)
+    q_idx = np.zeros(0, dtype=int) if st.separable else \
+        np.flatnonzero(np.any(st.circle_coeffs != 0, axis=0))
+    lv = _Leaves(st, manipulator, use_box if len(rel_idx) else None, rel_idx, q_idx, N, theta0,
+                 _witness_configurations(st))
+    if lv.U > 14:
+        raise NumericalError(f"inertia_bounds: {lv.U} uncertain power variables (> 14) give too many "
+                             "vertices; shrink the set of uncertain parameters")
+    per_leaf = (2 ** lv.U) * lv.n_trig_vertices
+    bb = _BranchAndBound(lv, use_box, rel_idx, theta0)
+    bb.run(rel_gap, max_leaves, max_vertex_checks, per_leaf)
+    t_bb = time.perf_counter() - t_start
+    cand = _candidate_bounds(lv, bb.leaves_lo, bb.leaves_hi, method)
+
+    # ---------------- rigorous re-verification in Arb -------------------------------------------
+    t_v = time.perf_counter()
+    n_needed = len(bb.leaves_lo) * per_leaf
+    if n_needed > 2 * max_vertex_checks:
+        ok, n_checked, fail = False, 0, (f"{n_needed} vertex matrices exceed the verification budget "
+                                         f"2*max_vertex_checks = {2 * max_vertex_checks}")
+        skipped = True
+    else:
+        ok, n_checked, fail = _verify_arb(lv, bb.leaves_lo, bb.leaves_hi, cand["mu_min"], cand["mu_max"])
+        skipped = False
+    t_verify = time.perf_counter() - t_v
+    margins = _inertia_margins(cand, bb.best_min[0], bb.best_max[0])
+    stats = {"method": method, "solver": "CLARABEL" if method == "sdp" else "closed-form eigenvalues",
+             "leaves": int(len(bb.leaves_lo)), "iterations": bb.iterations,
+             "budget_exhausted": bb.exhausted,
+             "relevant_parameters": [use_box.uncertain_names[i] for i in rel_idx] if lv.r else [],
+             "branched_angles": [f"q{i + 1}" for i in q_idx],
+             "uncertain_monomials": [m for m, v in zip(st.monomials, lv.vary, strict=True) if v],
+             "power_variables": [f"{use_box.uncertain_names[rel_idx[a]]}^{e}" for a, e in lv.u_vars],
+             "trig_basis": list(st.basis), "polygon_sides": N if any(
+                 c is not None and s is not None for _, c, s in st.circles) else None,
+             "trig_vertices_per_leaf": lv.n_trig_vertices, "vertex_matrices_checked": n_checked,
+             "verification": "arb ball arithmetic, Sylvester criterion", "verified": ok,
+             "time_branch_and_bound_s": round(t_bb, 4), "time_verify_s": round(t_verify, 4),
+             "time_total_s": round(time.perf_counter() - t_start, 4)}
+    if cand["sdp_stats"]:
+        stats["sdp"] = cand["sdp_stats"]
+    what = "nominal M0" if use_box is None else "M over the box"
+    status, msg = _inertia_verdict(what, use_box is None, cand, margins, bb, ok, skipped, fail, n_checked)
+    names = manipulator.parameter_names
+    return InertiaBoundsResult(status, msg, float(cand["mu_min"]), float(cand["mu_max"]), margins, stats,
+                               _witness_dict(bb.best_min, names), _witness_dict(bb.best_max, names),
+                               use_box is None)
+
+
+def _check_inertia_arguments(manipulator, box, method, rel_gap, polygon_sides) -> int:
+    """Validate the arguments of :func:`inertia_bounds`; the number of polygon sides."""
+    if method not in ("eig", "sdp"):
+        raise InputError("method", '"eig" or "sdp"', method)
+    if isinstance(rel_gap, bool) or not (isinstance(rel_gap, (int, float)) and 0 < rel_gap < 1):
+        raise InputError("rel_gap", "a number in (0, 1)", rel_gap)
+    if box is not None and tuple(box.names) != tuple(manipulator.parameter_names):
+        raise InputError("box", f"a box over {list(manipulator.parameter_names)}", list(box.names))
+    N = polygon_sides if polygon_sides is not None else _polygon_sides(rel_gap)
+    if isinstance(N, bool) or not (isinstance(N, int) and N >= 3):
+        raise InputError("polygon_sides", "an integer >= 3", polygon_sides)
+    return N
+
+
+def _relevant_parameters(st: _InertiaStructure, use_box) -> np.ndarray:
+    """Indices of the uncertain parameters of ``use_box`` that actually move ``M``."""
     rel_idx = np.zeros(0, dtype=int)
     if use_box is not None and use_box.n_uncertain:
         used = np.any(st.exponents > 0, axis=0)
@@ -710,83 +765,95 @@ def inertia_bounds(manipulator, box=None, *, nominal_only: bool = False, rel_gap
             if use_box.hi[i] > use_box.lo[i] and np.any((d[0] != d[1]) & used):
                 cols.append(i)
         rel_idx = np.array(cols, dtype=int)
-    q_idx = np.zeros(0, dtype=int) if st.separable else \
-        np.flatnonzero(np.any(st.circle_coeffs != 0, axis=0))
-    lv = _Leaves(st, manipulator, use_box if len(rel_idx) else None, rel_idx, q_idx, N, theta0,
-                 _witness_configurations(st))
-    n_vary = lv.U
-    if n_vary > 14:
-        raise NumericalError(f"inertia_bounds: {n_vary} uncertain power variables (> 14) give too many "
-                             "vertices; shrink the set of uncertain parameters")
-    r, d = lv.r, lv.d
-    per_leaf = (2 ** n_vary) * lv.n_trig_vertices
+    return rel_idx
 
-    # ---------------- root leaves ---------------------------------------------------------------
-    x_lo = use_box.lo[rel_idx] if r else np.zeros(0)
-    x_hi = use_box.hi[rel_idx] if r else np.zeros(0)
-    n_q0 = 4 if d else 1
-    edges = np.linspace(_Q_ROOT[0], _Q_ROOT[1], n_q0 + 1)
-    qcells = list(itertools.product(range(n_q0), repeat=d))
-    leaves_lo = np.array([np.concatenate([x_lo, edges[list(c)]]) for c in qcells],
-                         dtype=float).reshape(len(qcells), r + d)
-    leaves_hi = np.array([np.concatenate([x_hi, edges[[k + 1 for k in c]]]) for c in qcells],
-                         dtype=float).reshape(len(qcells), r + d)
-    width0 = np.concatenate([np.where(x_hi > x_lo, x_hi - x_lo, 1.0), np.full(d, 2 * np.pi)])
-    # parameters entering M only linearly are exact at the u-box corners: never split them
-    split_ok = np.ones(r + d, dtype=bool)
-    for a in range(r):
-        split_ok[a] = any(e >= 2 for (aa, e) in lv.u_vars if aa == a)
-    ub_max, lb_min, w_max, w_min, wmax_pts, wmin_pts, _ = lv.evaluate(leaves_lo, leaves_hi)
-    k1, k2 = int(w_max.argmax()), int(w_min.argmin())
-    best_max, best_min = (w_max[k1], wmax_pts[k1]), (w_min[k2], wmin_pts[k2])
-    if d:   # global witness grid once (cheap, improves the first gap)
-        th_v = use_box.full(use_box.vertices()) if use_box is not None else theta0[None]
-        Mw = manipulator.M(lv.Q[None], th_v[:, None])
-        emin, emax = _extreme_eigs(Mw)
-        i1, i2 = np.unravel_index(emax.argmax(), emax.shape), np.unravel_index(emin.argmin(), emin.shape)
-        if emax[i1] > best_max[0]:
-            best_max = (emax[i1], (th_v[i1[0]], lv.Q[i1[1]]))
-        if emin[i2] < best_min[0]:
-            best_min = (emin[i2], (th_v[i2[0]], lv.Q[i2[1]]))
 
-    # ---------------- branch and bound ----------------------------------------------------------
-    iterations, exhausted = 0, False
-    while r + d > 0:
-        scale_max = max(abs(ub_max.max()), 1e-300)
-        scale_min = max(abs(best_min[0]), 1e-300)
-        exc = np.maximum((ub_max - best_max[0]) / scale_max, (best_min[0] - lb_min) / scale_min)
-        relw = np.where(split_ok, (leaves_hi - leaves_lo) / width0, 0.0).max(1)
+class _BranchAndBound:
+    """Leaves of (relevant parameters x coupled angles), their float eigenvalue bounds and the best
+    witnesses; :meth:`run` refines until the gap to the witnesses is below ``rel_gap`` or the
+    deterministic budget is used."""
+
+    def __init__(self, lv: _Leaves, use_box, rel_idx, theta0):
+        r, d = lv.r, lv.d
+        self.lv = lv
+        x_lo = use_box.lo[rel_idx] if r else np.zeros(0)
+        x_hi = use_box.hi[rel_idx] if r else np.zeros(0)
+        n_q0 = 4 if d else 1
+        edges = np.linspace(_Q_ROOT[0], _Q_ROOT[1], n_q0 + 1)
+        qcells = list(itertools.product(range(n_q0), repeat=d))
+        self.leaves_lo = np.array([np.concatenate([x_lo, edges[list(c)]]) for c in qcells],
+                                  dtype=float).reshape(len(qcells), r + d)
+        self.leaves_hi = np.array([np.concatenate([x_hi, edges[[k + 1 for k in c]]]) for c in qcells],
+                                  dtype=float).reshape(len(qcells), r + d)
+        self.width0 = np.concatenate([np.where(x_hi > x_lo, x_hi - x_lo, 1.0), np.full(d, 2 * np.pi)])
+        # parameters entering M only linearly are exact at the u-box corners: never split them
+        self.split_ok = np.ones(r + d, dtype=bool)
+        for a in range(r):
+            self.split_ok[a] = any(e >= 2 for (aa, e) in lv.u_vars if aa == a)
+        ub_max, lb_min, w_max, w_min, wmax_pts, wmin_pts, _ = lv.evaluate(self.leaves_lo, self.leaves_hi)
+        self.ub_max, self.lb_min = ub_max, lb_min
+        k1, k2 = int(w_max.argmax()), int(w_min.argmin())
+        self.best_max, self.best_min = (w_max[k1], wmax_pts[k1]), (w_min[k2], wmin_pts[k2])
+        if d:   # global witness grid once (cheap, improves the first gap)
+            th_v = use_box.full(use_box.vertices()) if use_box is not None else theta0[None]
+            Mw = lv.manip.M(lv.Q[None], th_v[:, None])
+            emin, emax = _extreme_eigs(Mw)
+            i1, i2 = np.unravel_index(emax.argmax(), emax.shape), np.unravel_index(emin.argmin(), emin.shape)
+            if emax[i1] > self.best_max[0]:
+                self.best_max = (emax[i1], (th_v[i1[0]], lv.Q[i1[1]]))
+            if emin[i2] < self.best_min[0]:
+                self.best_min = (emin[i2], (th_v[i2[0]], lv.Q[i2[1]]))
+        self.iterations, self.exhausted = 0, False
+
+    def run(self, rel_gap, max_leaves, max_vertex_checks, per_leaf) -> None:
+        """Split the worst leaves (up to 64 per round) until done or out of budget."""
+        while self.lv.r + self.lv.d > 0:
+            todo = self._to_split(rel_gap)
+            if len(todo) == 0:
+                break
+            n_next = len(self.leaves_lo) + min(len(todo), 64)
+            if n_next > max_leaves or n_next * per_leaf > max_vertex_checks:
+                self.exhausted = True
+                break
+            self._split(todo)
+            self.iterations += 1
+
+    def _to_split(self, rel_gap) -> np.ndarray:
+        """Leaves whose bound is farther than ``rel_gap`` from the witnesses, worst first."""
+        scale_max = max(abs(self.ub_max.max()), 1e-300)
+        scale_min = max(abs(self.best_min[0]), 1e-300)
+        exc = np.maximum((self.ub_max - self.best_max[0]) / scale_max,
+                         (self.best_min[0] - self.lb_min) / scale_min)
+        relw = np.where(self.split_ok, (self.leaves_hi - self.leaves_lo) / self.width0, 0.0).max(1)
         todo = np.flatnonzero((exc > rel_gap) & (relw > 1e-4))
-        if len(todo) == 0:
-            break
-        n_next = len(leaves_lo) + min(len(todo), 64)
-        if n_next > max_leaves or n_next * per_leaf > max_vertex_checks:
-            exhausted = True
-            break
-        todo = todo[np.argsort(-exc[todo])][:64]
-        keep = np.setdiff1d(np.arange(len(leaves_lo)), todo)
-        lo_s, hi_s = leaves_lo[todo], leaves_hi[todo]
+        return todo[np.argsort(-exc[todo])][:64] if len(todo) else todo
+
+    def _split(self, todo) -> None:
+        """Bisect the leaves ``todo`` along their widest splittable dimension."""
+        keep = np.setdiff1d(np.arange(len(self.leaves_lo)), todo)
+        lo_s, hi_s = self.leaves_lo[todo], self.leaves_hi[todo]
         ar = np.arange(len(todo))
-        dim = np.where(split_ok, (hi_s - lo_s) / width0, -1.0).argmax(1)
+        dim = np.where(self.split_ok, (hi_s - lo_s) / self.width0, -1.0).argmax(1)
         mid = 0.5 * (lo_s[ar, dim] + hi_s[ar, dim])
         a_hi, b_lo = hi_s.copy(), lo_s.copy()
         a_hi[ar, dim] = mid
         b_lo[ar, dim] = mid
         new_lo, new_hi = np.concatenate([lo_s, b_lo]), np.concatenate([a_hi, hi_s])
-        res = lv.evaluate(new_lo, new_hi)
-        leaves_lo = np.concatenate([leaves_lo[keep], new_lo])
-        leaves_hi = np.concatenate([leaves_hi[keep], new_hi])
-        ub_max = np.concatenate([ub_max[keep], res[0]])
-        lb_min = np.concatenate([lb_min[keep], res[1]])
+        res = self.lv.evaluate(new_lo, new_hi)
+        self.leaves_lo = np.concatenate([self.leaves_lo[keep], new_lo])
+        self.leaves_hi = np.concatenate([self.leaves_hi[keep], new_hi])
+        self.ub_max = np.concatenate([self.ub_max[keep], res[0]])
+        self.lb_min = np.concatenate([self.lb_min[keep], res[1]])
         k1, k2 = int(res[2].argmax()), int(res[3].argmin())
-        if res[2][k1] > best_max[0]:
-            best_max = (res[2][k1], res[4][k1])
-        if res[3][k2] < best_min[0]:
-            best_min = (res[3][k2], res[5][k2])
-        iterations += 1
-    t_bb = time.perf_counter() - t_start
+        if res[2][k1] > self.best_max[0]:
+            self.best_max = (res[2][k1], res[4][k1])
+        if res[3][k2] < self.best_min[0]:
+            self.best_min = (res[3][k2], res[5][k2])
 
-    # ---------------- candidate bounds (closed form or SDP) -------------------------------------
+
+def _candidate_bounds(lv: _Leaves, leaves_lo, leaves_hi, method: str) -> dict:
+    """Candidate ``mu_min, mu_max`` over the final leaves (closed form or SDP) with the safety
+    margins applied, the float vertex margins and the SDP status."""
     A_all, _ = lv.vertex_matrices(leaves_lo, leaves_hi)
     ev_min, ev_max = _extreme_eigs(A_all)
     sdp_stats = {}
@@ -794,7 +861,7 @@ def inertia_bounds(manipulator, box=None, *, nominal_only: bool = False, rel_gap
     if method == "eig":
         cand_max, cand_min = float(ev_max.max()), float(ev_min.min())
     else:
-        sdp = solve_vertex_eigen_sdp(A_all.reshape(-1, st.n, st.n))
+        sdp = solve_vertex_eigen_sdp(A_all.reshape(-1, lv.st.n, lv.st.n))
         sdp_stats = sdp["solver_stats"]
         status_ok = sdp["status"] == "optimal"
         cand_min, cand_max = sdp["t_min"], sdp["t_max"]
@@ -804,78 +871,58 @@ def inertia_bounds(manipulator, box=None, *, nominal_only: bool = False, rel_gap
     scale = max(abs(cand_max), abs(cand_min), 1e-300)
     mu_max = cand_max + _SAFETY_REL * abs(cand_max) + _SAFETY_ABS * scale
     mu_min = cand_min - _SAFETY_REL * abs(cand_min) - _SAFETY_ABS * scale
-    margin_max = float(mu_max - ev_max.max())
-    margin_min = float(ev_min.min() - mu_min)
+    return {"mu_min": mu_min, "mu_max": mu_max, "margin_min": float(ev_min.min() - mu_min),
+            "margin_max": float(mu_max - ev_max.max()), "status_ok": status_ok, "sdp_stats": sdp_stats}
 
-    # ---------------- rigorous re-verification in Arb -------------------------------------------
-    t_v = time.perf_counter()
-    n_needed = len(leaves_lo) * per_leaf
-    if n_needed > 2 * max_vertex_checks:
-        ok, n_checked, fail = False, 0, (f"{n_needed} vertex matrices exceed the verification budget "
-                                         f"2*max_vertex_checks = {2 * max_vertex_checks}")
-        skipped = True
-    else:
-        ok, n_checked, fail = _verify_arb(lv, leaves_lo, leaves_hi, mu_min, mu_max)
-        skipped = False
-    t_verify = time.perf_counter() - t_v
 
-    def wit(best):
-        val, (th, q) = best
-        return {"value": float(val), "q": [float(x) for x in q],
-                "theta": {nm: float(v) for nm, v in zip(names, th)}}
-
-    vals = (mu_min, mu_max, best_min[0], best_max[0])
+def _inertia_margins(cand: dict, w_min: float, w_max: float) -> dict:
+    """Safety and vertex margins and the gaps to the attained values; an attained eigenvalue
+    outside the certified interval (or a non-finite number) is a :class:`NumericalError`."""
+    mu_min, mu_max = cand["mu_min"], cand["mu_max"]
+    vals = (mu_min, mu_max, w_min, w_max)
     if not all(np.isfinite(v) for v in vals):
         raise NumericalError(f"inertia_bounds: non-finite bound or witness eigenvalue {vals}")
     # an attained eigenvalue outside the certified interval falsifies it: a numerical failure of
     # this computation, never a certificate
-    if best_max[0] > mu_max or best_min[0] < mu_min:
+    if w_max > mu_max or w_min < mu_min:
         raise NumericalError(f"inertia_bounds: attained eigenvalue outside the certified bounds "
-                             f"(witness min {best_min[0]!r} / max {best_max[0]!r} vs "
+                             f"(witness min {w_min!r} / max {w_max!r} vs "
                              f"[{mu_min!r}, {mu_max!r}]); please report")
-    gap_max = float((mu_max - best_max[0]) / abs(best_max[0]))
-    gap_min = float((best_min[0] - mu_min) / abs(best_min[0])) if best_min[0] != 0 else float("inf")
-    margins = {"safety_rel": _SAFETY_REL, "min_vertex_margin_min": margin_min,
-               "min_vertex_margin_max": margin_max, "gap_min": gap_min, "gap_max": gap_max}
-    stats = {"method": method, "solver": "CLARABEL" if method == "sdp" else "closed-form eigenvalues",
-             "leaves": int(len(leaves_lo)), "iterations": iterations, "budget_exhausted": exhausted,
-             "relevant_parameters": [use_box.uncertain_names[i] for i in rel_idx] if r else [],
-             "branched_angles": [f"q{i + 1}" for i in q_idx],
-             "uncertain_monomials": [m for m, v in zip(st.monomials, lv.vary) if v],
-             "power_variables": [f"{use_box.uncertain_names[rel_idx[a]]}^{e}" for a, e in lv.u_vars],
-             "trig_basis": list(st.basis), "polygon_sides": N if any(
-                 c is not None and s is not None for _, c, s in st.circles) else None,
-             "trig_vertices_per_leaf": lv.n_trig_vertices, "vertex_matrices_checked": n_checked,
-             "verification": "arb ball arithmetic, Sylvester criterion", "verified": ok,
-             "time_branch_and_bound_s": round(t_bb, 4), "time_verify_s": round(t_verify, 4),
-             "time_total_s": round(time.perf_counter() - t_start, 4)}
-    if sdp_stats:
-        stats["sdp"] = sdp_stats
-    what = "nominal M0" if use_box is None else "M over the box"
-    if not status_ok:
-        status = "inaccurate"
-        msg = f"SDP solver status {sdp_stats.get('status')!r} for {what}: bounds not certified"
-    elif skipped:
-        status = "not_certified"
-        msg = f"{what}: bounds not re-verified ({fail}); increase max_vertex_checks"
-    elif not ok:
-        status = "inaccurate"
-        msg = f"ball-arithmetic re-check failed for {what} ({fail}): bounds not certified"
-    elif not mu_min > 0:
-        status = "not_certified"
-        msg = (f"{what}: certified mu_min = {mu_min:.6g} <= 0 (positive definiteness not shown; "
-               f"attained minimum {best_min[0]:.6g}" + ("; refinement budget exhausted" if exhausted else "")
-               + ")")
-    else:
-        status = "certified"
-        msg = (f"{what}: {mu_min:.6g} I <= M <= {mu_max:.6g} I for all q"
-               + ("" if use_box is None else " and all parameters in the box")
-               + f" (re-verified in ball arithmetic on {n_checked} vertex matrices; "
-               f"gaps to attained values {gap_min:.2%} / {gap_max:.2%})")
-        if exhausted:
-            msg += "; refinement budget exhausted, gap above target"
-    return InertiaBoundsResult(status, msg, float(mu_min), float(mu_max), margins, stats,
-                               wit(best_min), wit(best_max), use_box is None)
+    gap_max = float((mu_max - w_max) / abs(w_max))
+    gap_min = float((w_min - mu_min) / abs(w_min)) if w_min != 0 else float("inf")
+    return {"safety_rel": _SAFETY_REL, "min_vertex_margin_min": cand["margin_min"],
+            "min_vertex_margin_max": cand["margin_max"], "gap_min": gap_min, "gap_max": gap_max}
+
+
+def _inertia_verdict(what, nominal, cand, margins, bb, ok, skipped, fail, n_checked) -> tuple[str, str]:
+    """``(status, message)`` of :func:`inertia_bounds`."""
+    mu_min, mu_max = cand["mu_min"], cand["mu_max"]
+    if not cand["status_ok"]:
+        return "inaccurate", (f"SDP solver status {cand['sdp_stats'].get('status')!r} for {what}: "
+                              "bounds not certified")
+    if skipped:
+        return "not_certified", f"{what}: bounds not re-verified ({fail}); increase max_vertex_checks"
+    if not ok:
+        return "inaccurate", f"ball-arithmetic re-check failed for {what} ({fail}): bounds not certified"
+    if not mu_min > 0:
+        return "not_certified", (
+            f"{what}: certified mu_min = {mu_min:.6g} <= 0 (positive definiteness not shown; "
+            f"attained minimum {bb.best_min[0]:.6g}"
+            + ("; refinement budget exhausted" if bb.exhausted else "") + ")")
+    msg = (f"{what}: {mu_min:.6g} I <= M <= {mu_max:.6g} I for all q"
+           + ("" if nominal else " and all parameters in the box")
+           + f" (re-verified in ball arithmetic on {n_checked} vertex matrices; "
+           f"gaps to attained values {margins['gap_min']:.2%} / {margins['gap_max']:.2%})")
+    if bb.exhausted:
+        msg += "; refinement budget exhausted, gap above target"
+    return "certified", msg
+
+
+def _witness_dict(best, names) -> dict:
+    """``{"value", "q", "theta": {name: value}}`` of a witness ``(value, (theta, q))``."""
+    val, (th, q) = best
+    return {"value": float(val), "q": [float(x) for x in q],
+            "theta": {nm: float(v) for nm, v in zip(names, th, strict=True)}}
 
 
 def ball_positive_definite(A, n) -> bool:

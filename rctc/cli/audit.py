@@ -7,8 +7,8 @@ when a printed step fails); bad input is exit 2.
 from __future__ import annotations
 
 import argparse
-import json
 
+from rctc import jsonio
 from rctc.audit.render import format_table
 from rctc.cli._common import EXIT_FAIL, EXIT_OK, write_file
 from rctc.papers.ahmed_robust_ctc.findings import audit_proof
@@ -30,7 +30,7 @@ def run(args) -> int:
     result = audit_proof(getattr(args, "n", 2))
     path = getattr(args, "json", None)
     if path:  # written before printing, so a closed stdout cannot lose it
-        write_file("--json", path, json.dumps(result.to_dict(), indent=2, sort_keys=False) + "\n")
+        write_file("--json", path, jsonio.dumps(result.to_dict(), indent=2) + "\n")
     print(format_table(result))
     if path:
         print(f"wrote {path}")

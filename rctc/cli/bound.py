@@ -7,16 +7,17 @@ failure or the ``--time-limit`` abort.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 
 import numpy as np
 
-from rctc.bound.engine import _fmt_vec, bound_mismatch
+from rctc import jsonio
+from rctc.bound import bound_mismatch
 from rctc.budgets import DEFAULT_TIME_LIMIT, DEFAULT_WORK_BUDGET
 from rctc.cli._common import VERDICT_EXIT, emit
 from rctc.errors import InputError
+from rctc.numfmt import vector
 from rctc.problem.config import load_config
 from rctc.problem.core import Gains, Problem
 
@@ -71,7 +72,7 @@ def _summary(problem: Problem, res) -> list[str]:
     lines.append(f"  ||rho||_inf: [{res.inf_norm.lower:.6f}, {res.inf_norm.upper:.6f}]   "
                  f"||rho||_2: [{res.two_norm.lower:.6f}, {res.two_norm.upper:.6f}]")
     used = max(o["work_used"] for o in res.stats["objectives"].values())
-    lines.append(f"  certified k_i <= {_fmt_vec(res.k_required)} suffices; scalar k <= "
+    lines.append(f"  certified k_i <= {vector(res.k_required)} suffices; scalar k <= "
                  f"{res.k_scalar_required:.6f}; work {used} of {res.stats['work_budget']} box "
                  f"evaluations per objective; time {res.stats['total_seconds']} s")
     lines += [f"  reason: {r}" for r in res.reasons]
@@ -93,5 +94,5 @@ def run(args) -> int:
     # with --json - the JSON owns stdout; the summary goes to stderr
     print("\n".join(_summary(problem, res)), file=sys.stderr if args.json_path == "-" else sys.stdout)
     if args.json_path:
-        emit("--json", args.json_path, json.dumps(res.to_dict(), indent=1, allow_nan=False))
+        emit("--json", args.json_path, jsonio.dumps(res.to_dict()))
     return VERDICT_EXIT[res.status]

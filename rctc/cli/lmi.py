@@ -7,15 +7,13 @@ inertia bounds hold and the rho bound is inconclusive (its work budget ran out w
 from __future__ import annotations
 
 import argparse
-import json
 
-import numpy as np
-
-from rctc.bound.engine import bound_mismatch
+from rctc import jsonio
+from rctc.bound import bound_mismatch, inertia_bounds
 from rctc.budgets import DEFAULT_WORK_BUDGET, MAX_WORK_BUDGET
 from rctc.cli._common import EXIT_FAIL, EXIT_INCONCLUSIVE, EXIT_OK, emit
 from rctc.errors import InputError
-from rctc.lmi.core import decay_rates, inertia_bounds
+from rctc.lmi import decay_rates
 from rctc.lmi.robust_linear import nominal_error_dynamics
 from rctc.lmi.synthesis import robustness_margin
 from rctc.problem.config import load_config
@@ -60,8 +58,7 @@ def run(args) -> int:
         lines.append(f"  robustness margin: {m.message}")
     print("\n".join(lines))
     if args.json_path:
-        emit("--json", args.json_path, json.dumps(
-            out, indent=1, default=lambda o: o.tolist() if isinstance(o, np.ndarray) else str(o)))
+        emit("--json", args.json_path, jsonio.dumps(out))
     inertia_ok = ib.status == "certified" and ib0.status == "certified"
     if inertia_ok and dec.status == "certified":
         return EXIT_OK

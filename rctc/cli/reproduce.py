@@ -6,10 +6,10 @@ Exit 0 (a reproduction is a measurement, not a verdict); bad input is exit 2.
 from __future__ import annotations
 
 import argparse
-import json
 
 import numpy as np
 
+from rctc import jsonio
 from rctc.cli._common import EXIT_OK, emit
 from rctc.errors import InputError
 from rctc.papers.ahmed_robust_ctc.reproduce import INTERPRETATIONS, plot_figures, reproduce_paper
@@ -45,7 +45,7 @@ def run(args) -> int:
     if args.figures:
         plot_figures(res, args.figures)
     if args.json:
-        emit("--json", args.json, json.dumps(res.to_dict(), indent=1))
+        emit("--json", args.json, jsonio.dumps(res.to_dict()))
     if args.json != "-":
         print(f"closest interpretation: {res.closest}")
         print(res.markdown_table())

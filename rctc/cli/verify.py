@@ -5,8 +5,8 @@ Exit 0 valid, 1 invalid (the failed checks are listed), 2 unreadable file or bad
 from __future__ import annotations
 
 import argparse
-import json
 
+from rctc import jsonio
 from rctc.budgets import DEFAULT_INERTIA_CELLS
 from rctc.certificate.pipeline import load_certificate, verify_certificate
 from rctc.cli._common import EXIT_FAIL, EXIT_OK, emit
@@ -42,8 +42,7 @@ def run(args) -> int:
         raise InputError("--inertia-budget", "a positive integer number of cells", cells)
     res = verify_certificate(d, inertia_cells=int(cells))
     if args.json_path:
-        emit("--json", args.json_path, json.dumps(res.to_dict(), sort_keys=True, indent=1,
-                                                  allow_nan=False, ensure_ascii=False))
+        emit("--json", args.json_path, jsonio.dumps(res.to_dict(), ensure_ascii=False))
     if args.json_path != "-":
         print(f"rctc verify: {args.certificate}: {res.status.upper()} "
               f"(certificate verdict: {_short(d.get('verdict', '?'))})")

@@ -24,6 +24,7 @@ from flint import arb
 from rctc.bound.engine import bound_mismatch
 from rctc.bound.inertia import ball_positive_definite, inertia_bounds, solve_clarabel
 from rctc.errors import InputError
+from rctc.numfmt import vector
 
 __all__ = [
     "LMIResult", "certify_psd", "lyapunov_lmi", "DecayResult", "decay_rates", "reaching_time_bound",
@@ -179,7 +180,9 @@ class DecayResult:
     def to_dict(self) -> dict:
         return {"status": self.status, "message": self.message, "rate_V": self.rate_V,
                 "rate_S": self.rate_S, "eta": [float(x) for x in self.eta],
-                "reaching_time": self.reaching_time, "S0": self.S0, "gamma": self.gamma,
+                # no reaching-time bound (inf: some k_i <= U_i with S0 > 0) is null in JSON
+                "reaching_time": self.reaching_time if math.isfinite(self.reaching_time) else None,
+                "S0": self.S0, "gamma": self.gamma,
                 "time_constant_e": self.time_constant_e, "time_to_5_percent": self.time_to_5_percent,
                 "gamma_needed_for_paper_claim": self.gamma_needed_for_paper_claim,
                 "mu_min_nominal": self.mu_min_nominal, "mu_max_true": self.mu_max_true,
@@ -259,7 +262,7 @@ def decay_rates(problem, *, rho_bound=None, inertia_true=None, inertia_nominal=N
     bad = [i + 1 for i in range(n) if eta[i] < 0]
     if bad:
         reasons.append("k_i < U_i on joint(s) " + ", ".join(map(str, bad))
-                       + f" (k = {np.array2string(k, precision=4)}, U = {np.array2string(U, precision=6)}): "
+                       + f" (k = {vector(k, 4)}, U = {vector(U)}): "
                        "dV/dt <= 0 is not guaranteed, no rate holds")
     if bound_status is not None and bound_status != "certified" and not bad:
         reasons.append(f"rho bound status {bound_status!r}")
@@ -272,12 +275,12 @@ def decay_rates(problem, *, rho_bound=None, inertia_true=None, inertia_nominal=N
                f"(5 % after {t5:.3g} s; the paper's ~{PAPER_CLAIMED_CONVERGENCE_S} s needs "
                f"gamma >= {need:.3g}/s)")
     else:
-        msg = "not certified: " + "; ".join(reasons) + (
+        msg = "; ".join(reasons) + (
             f". (If it held: V rate {rate_V:.4g}/s; sliding e-rate gamma = {gam:.4g}/s, "
             f"5 % after {t5:.3g} s vs the paper's ~{PAPER_CLAIMED_CONVERGENCE_S} s)")
     if undecided:
         msg = ("the rho bound ran out of its work budget with L_i <= k_i < U_i "
-               f"(k = {np.array2string(k, precision=4)}, U = {np.array2string(U, precision=6)}); "
+               f"(k = {vector(k, 4)}, U = {vector(U)}); "
                "a larger work budget may decide it")
     status = "certified" if ok else ("inconclusive" if undecided else "not_certified")
     return DecayResult(status, msg, float(rate_V), float(rate_V / 2),

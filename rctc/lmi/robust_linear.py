@@ -71,7 +71,11 @@ def error_dynamics_matrices(kp: float, kv: float, Delta) -> tuple[np.ndarray, np
 
 @dataclass(frozen=True, eq=False)
 class NominalLinearResult:
-    """Poles, damping and gains of the nominal CTC error dynamics ``dde + kv de + kp e = w``."""
+    """Poles, damping and gains of the nominal CTC error dynamics ``dde + kv de + kp e = w``.
+
+    ``natural_frequency`` (``sqrt(kp)``, rad/s) and ``damping`` (``kv / (2 sqrt(kp))``) hold one
+    value per joint; ``poles`` are the ``2 n`` poles of the closed loop.
+    """
 
     status: str
     message: str
@@ -98,6 +102,9 @@ class NominalLinearResult:
 def nominal_error_dynamics(kp: float, kv: float, n: int = 2) -> NominalLinearResult:
     """Nominal closed loop (``Delta = I``) with python-control: poles, damping, H-infinity norm.
 
+    Every joint has the error dynamics ``e'' + kv e' + kp e = w``: natural frequency
+    ``omega_n = sqrt(kp)`` [rad/s] and damping ratio ``zeta = kv / (2 sqrt(kp))`` (closed form, one
+    value per joint; for ``zeta > 1`` the two real poles are ``omega_n (-zeta +- sqrt(zeta^2 - 1))``).
     The H-infinity norm of ``1/(s^2 + kv s + kp)`` (per joint, decoupled) is computed on a dense
     frequency grid refined around the peak, and cross-checked with the bounded-real LMI.
     """
@@ -108,11 +115,12 @@ def nominal_error_dynamics(kp: float, kv: float, n: int = 2) -> NominalLinearRes
             raise InputError(nm, "a positive finite number", v)
     A, B, C = error_dynamics_matrices(kp, kv, np.eye(n))
     sys = control.ss(A, B, C, np.zeros((n, n)))
-    wn, zeta, poles = control.damp(sys, doprint=False)
+    poles = control.poles(sys)
+    wn, zeta = math.sqrt(kp), kv / (2.0 * math.sqrt(kp))
     # per joint the transfer function is 1/(s^2 + kv s + kp); |H(jw)|^2 = 1/((kp - w^2)^2 + kv^2 w^2)
     w = np.concatenate([[0.0], np.logspace(-3, 3, 4001)])
     resp = control.frequency_response(sys, w)
-    H = np.asarray(resp.complex)                                   # (n, n, n_w)
+    H = np.asarray(resp.complex).reshape(n, n, len(w))            # SISO (n = 1) comes back 1-D
     sv = np.array([np.linalg.svd(H[:, :, i], compute_uv=False)[0] for i in range(len(w))])
     i = int(np.argmax(sv))
     hinf, w_peak = float(sv[i]), float(w[i])
@@ -121,11 +129,12 @@ def nominal_error_dynamics(kp: float, kv: float, n: int = 2) -> NominalLinearRes
     exact = 1.0 / (kv * math.sqrt(kp - kv * kv / 4)) if w2 > 0 else 1.0 / kp
     brl = bounded_real_lmi(A[None], B, C)
     stable = bool(np.all(np.real(poles) < 0))
-    msg = (f"poles {', '.join(sorted({f'{p.real:.4g}{p.imag:+.4g}j' for p in poles}))}; "
-           f"wn = {wn[0]:.4g} rad/s, zeta = {zeta[0]:.4g}; H-inf norm w -> e = {exact:.4g} s^2 "
-           f"(peak at {math.sqrt(max(w2, 0)):.4g} rad/s)")
+    msg = (f"e'' + kv e' + kp e = 0 per joint: omega_n = sqrt(kp) = {wn:.4g} rad/s, "
+           f"zeta = kv/(2 sqrt(kp)) = {zeta:.4g}, poles "
+           f"{', '.join(sorted({f'{p.real:.4g}{p.imag:+.4g}j' for p in poles}))}; H-inf norm w -> e "
+           f"= {exact:.4g} s^2 (peak at {math.sqrt(max(w2, 0)):.4g} rad/s)")
     return NominalLinearResult("stable" if stable else "unstable", msg, np.asarray(poles),
-                               np.asarray(wn), np.asarray(zeta), float(exact),
+                               np.full(n, wn), np.full(n, zeta), float(exact),
                                float(math.sqrt(max(w2, 0.0))), float(1.0 / kp),
                                brl.value if brl.feasible else None,
                                {"hinf_sweep": hinf, "hinf_sweep_frequency": w_peak,
