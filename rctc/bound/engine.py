@@ -1179,7 +1179,7 @@ def _up(x) -> float:
 # ----------------------------------------------------------------------------------------------
 def _witness_point(ctx, z, obj):
     """Maximising choice of the linear parameters, sigma and tau_d at ``z``; returns dict."""
-    mdl, problem = ctx.mdl, ctx.problem
+    mdl = ctx.mdl
     n = mdl.n
     K = ctx.K
     zl = [np.array([v]) for v in z]
@@ -1301,7 +1301,6 @@ def _polish(ctx, key, obj, start_w, abort=_NO_ABORT):
     box = ctx.problem.box
     th = start_w["theta"]
     xfull = np.array([th[u] for u in box.uncertain_names])
-    nn = len(mdl.nl)
     z0 = np.concatenate([[start_w["t"]], [xfull[j] for j in mdl.nl], start_w["e"], start_w["de"]])
     x0 = np.concatenate([z0, [xfull[j] for j in mdl.lin]])
     sig = np.array(start_w["sigma"])
@@ -1427,7 +1426,6 @@ def bound_mismatch(problem: Problem, *, rel_gap: float = 0.01, work_budget: int 
     abort.check("the inertia bounds of the tube")
     ctx = _Ctx(problem, mdl, tube)
     _finite_or_fail("the search domain (box x time x tube)", np.concatenate([ctx.lo0, ctx.hi0]))
-    n_obj = n + 1
     # the 2-norm (not needed by the sign law, and ~3x dearer per box) gets half the budget
     budgets = [work_budget] * n + [max(1, work_budget // 2)]
     stats = {"build_seconds": round(t_build, 3), "n_dims_split": mdl.D, "dims": mdl.z_names,
@@ -1437,62 +1435,12 @@ def bound_mismatch(problem: Problem, *, rel_gap: float = 0.01, work_budget: int 
     partition = {"version": 1, "dims": mdl.z_names, "domain_lo": ctx.lo0.tolist(),
                  "domain_hi": ctx.hi0.tolist(), "tube": tube.to_dict(), "trees": {}}
     exhausted = {}
-    for obj in range(n_obj):
+    for obj in range(n + 1):
         name = _obj_name(ctx, obj)
-        t_obj = time.perf_counter()
-        W = budgets[obj]
-        tree_, best_lb, converged, iters, n_search = _search(ctx, obj, max(1, W // 2), rel_gap, abort=abort)
-        t_search = time.perf_counter() - t_obj
-        accepted, code, u_search = _cover(tree_)
-        target = max(best_lb, 1e-300) * (1 + 0.6 * rel_gap)
-        U_arb, code, n_arb = _arb_code(ctx, code, ctx.lo0, ctx.hi0, obj, target=target,
-                                       max_boxes=max(0, W - n_search), abort=abort)
-        U = _up(U_arb)
-        _finite_or_fail(f"{name}: the rigorous upper bound U", U)
-        t_arb = time.perf_counter() - t_obj - t_search
-        # witnesses: best boxes' centres, then IPOPT from the best few
-        m = tree_.size
-        leaves = np.nonzero(tree_.left[:m] < 0)[0]
-        top = leaves[np.argsort(-tree_.lb[leaves], kind="stable")[:max(1, n_starts)]]
-        best_val, best_w = -1.0, None
-        with np.errstate(all="ignore"):   # overflow is caught by the finiteness check below
-            for v in top:
-                zc = 0.5 * (tree_.lo[v] + tree_.hi[v])
-                val, w = _witness_point(ctx, zc, obj)
-                if best_w is None or val > best_val:
-                    best_val, best_w = val, w
-                pol = _polish(ctx, key, obj, w, abort)
-                if pol is not None and pol[0] > best_val:
-                    best_val, best_w = pol
-            if rng is not None:   # a few extra starts at random points of the domain
-                for _ in range(2):
-                    z = rng.uniform(ctx.lo0, ctx.hi0)
-                    val, w = _witness_point(ctx, z, obj)
-                    pol = _polish(ctx, key, obj, w, abort)
-                    for cand in ((val, w), pol):
-                        if cand is not None and cand[0] > best_val:
-                            best_val, best_w = cand
-        L = best_val
-        _finite_or_fail(f"{name}: the witness value L", L)
-        for k_ in ("t", "e", "de", "sigma", "tau_d", "rho"):
-            _finite_or_fail(f"{name}: the witness {k_}", best_w[k_])
-        _finite_or_fail(f"{name}: the witness theta", list(best_w["theta"].values()))
-        if L > U * (1 + 1e-9):
-            raise NumericalError(f"{name}: witness value {L!r} exceeds the rigorous bound {U!r}; "
-                                 "the generated enclosure and the model disagree (please report)")
-        gap = (U - L) / L if L > 0 else math.inf
-        results.append(JointBound(U, L, gap, best_w))
+        jb, code, exhausted[name], stats["objectives"][name] = _bound_objective(
+            ctx, key, obj, budgets[obj], rel_gap, n_starts, rng, abort)
+        results.append(jb)
         partition["trees"][name] = code
-        # the gap was not closed and the budget is what stopped it
-        exhausted[name] = (not converged) or (n_search + n_arb >= W and U > target)
-        stats["objectives"][name] = {"search_seconds": round(t_search, 3), "arb_seconds": round(t_arb, 3),
-                                     "boxes": int(m), "search_boxes": int(n_search),
-                                     "partition_leaves": len(accepted),
-                                     "arb_boxes": n_arb, "work_used": int(n_search + n_arb), "work_budget": W,
-                                     "code_length": len(code),
-                                     "iterations": iters, "search_converged": bool(converged),
-                                     "budget_exhausted": bool(exhausted[name]),
-                                     "search_upper": u_search if math.isfinite(u_search) else None}
     per_joint = results[:n]
     two = results[n]
     ups = np.array([j.upper for j in per_joint])
@@ -1504,28 +1452,7 @@ def bound_mismatch(problem: Problem, *, rel_gap: float = 0.01, work_budget: int 
                      per_joint[i_inf].witness)
     k_given = problem.gains.k_vector(n)
     _finite_or_fail("gains.k", k_given)
-    reasons = []
-    tube_ok = tube.reason == "not yet checked"
-    if not tube_ok:
-        reasons.append(tube.reason)
-    failed, undecided = [], []
-    for i in range(n):
-        if k_given[i] < lows[i]:
-            failed.append(i)
-            reasons.append(f"joint {i + 1}: k = {k_given[i]:.6g} < {lows[i]:.6g} = |rho_{i + 1}| "
-                           "attained at the witness (the theorem's condition provably fails)")
-        elif k_given[i] < ups[i]:
-            undecided.append(i)
-            reasons.append(f"joint {i + 1}: undecided: witnessed {lows[i]:.6g} <= k = {k_given[i]:.6g} "
-                           f"< {ups[i]:.6g} = certified bound (raise bound.work_budget / --work-budget)")
-    # a missing / uncertified inertia bound leaves the tube closure unproved, which is not a proof
-    # that it fails: only a witness (k_i < L_i on the tube) proves failure
-    if failed:
-        status = "not_certified"
-    elif undecided or not tube_ok:
-        status = "inconclusive"
-    else:
-        status = "certified"
+    status, reasons, failed, undecided = _verdict(tube, k_given, lows, ups)
     invariant = status == "certified"
     if invariant:
         treason = (f"k_i >= U_i on the tube |e_i| <= E_i, |de_i| <= dE_i (||S|| <= {tube.S_max:.3g}); "
@@ -1541,15 +1468,116 @@ def bound_mismatch(problem: Problem, *, rel_gap: float = 0.01, work_budget: int 
     horizon = ("for all t (periodic trajectory, one period bounded)" if problem.trajectory.periodic
                else f"on the horizon t in [{t0_:g}, {t1_:g}] only (trajectory not periodic)")
     stats["time_domain"] = horizon
+    msg = _bound_message(status, tube, k_given, lows, ups, failed, undecided, exhausted, horizon,
+                         work_budget, rel_gap)
+    return BoundResult(status, msg, reasons, per_joint, inf, two, ups, inf_u, k_given, tube, partition,
+                       stats)
+
+
+def _bound_objective(ctx, key, obj: int, W: int, rel_gap: float, n_starts: int, rng, abort):
+    """One objective (joint ``obj``, or the 2-norm for ``obj = n``): float search, arb cover and
+    witnesses.  Returns ``(JointBound, partition code, budget exhausted, stats)``."""
+    name = _obj_name(ctx, obj)
+    t_obj = time.perf_counter()
+    tree_, best_lb, converged, iters, n_search = _search(ctx, obj, max(1, W // 2), rel_gap, abort=abort)
+    t_search = time.perf_counter() - t_obj
+    accepted, code, u_search = _cover(tree_)
+    target = max(best_lb, 1e-300) * (1 + 0.6 * rel_gap)
+    U_arb, code, n_arb = _arb_code(ctx, code, ctx.lo0, ctx.hi0, obj, target=target,
+                                   max_boxes=max(0, W - n_search), abort=abort)
+    U = _up(U_arb)
+    _finite_or_fail(f"{name}: the rigorous upper bound U", U)
+    t_arb = time.perf_counter() - t_obj - t_search
+    L, best_w = _best_witness(ctx, key, obj, tree_, n_starts, rng, abort)
+    _finite_or_fail(f"{name}: the witness value L", L)
+    for k_ in ("t", "e", "de", "sigma", "tau_d", "rho"):
+        _finite_or_fail(f"{name}: the witness {k_}", best_w[k_])
+    _finite_or_fail(f"{name}: the witness theta", list(best_w["theta"].values()))
+    if L > U * (1 + 1e-9):
+        raise NumericalError(f"{name}: witness value {L!r} exceeds the rigorous bound {U!r}; "
+                             "the generated enclosure and the model disagree (please report)")
+    gap = (U - L) / L if L > 0 else math.inf
+    # the gap was not closed and the budget is what stopped it
+    exhausted = (not converged) or (n_search + n_arb >= W and U > target)
+    stats = {"search_seconds": round(t_search, 3), "arb_seconds": round(t_arb, 3),
+             "boxes": int(tree_.size), "search_boxes": int(n_search),
+             "partition_leaves": len(accepted),
+             "arb_boxes": n_arb, "work_used": int(n_search + n_arb), "work_budget": W,
+             "code_length": len(code),
+             "iterations": iters, "search_converged": bool(converged),
+             "budget_exhausted": bool(exhausted),
+             "search_upper": u_search if math.isfinite(u_search) else None}
+    return JointBound(U, L, gap, best_w), code, exhausted, stats
+
+
+def _best_witness(ctx, key, obj: int, tree_, n_starts: int, rng, abort):
+    """The best attained value and its witness: the centres of the ``n_starts`` best leaves of the
+    search tree, each polished by IPOPT, plus two random starts when ``rng`` is given."""
+    m = tree_.size
+    leaves = np.nonzero(tree_.left[:m] < 0)[0]
+    top = leaves[np.argsort(-tree_.lb[leaves], kind="stable")[:max(1, n_starts)]]
+    best_val, best_w = -1.0, None
+    with np.errstate(all="ignore"):   # overflow is caught by the finiteness check of the caller
+        for v in top:
+            zc = 0.5 * (tree_.lo[v] + tree_.hi[v])
+            val, w = _witness_point(ctx, zc, obj)
+            if best_w is None or val > best_val:
+                best_val, best_w = val, w
+            pol = _polish(ctx, key, obj, w, abort)
+            if pol is not None and pol[0] > best_val:
+                best_val, best_w = pol
+        if rng is not None:   # a few extra starts at random points of the domain
+            for _ in range(2):
+                z = rng.uniform(ctx.lo0, ctx.hi0)
+                val, w = _witness_point(ctx, z, obj)
+                pol = _polish(ctx, key, obj, w, abort)
+                for cand in ((val, w), pol):
+                    if cand is not None and cand[0] > best_val:
+                        best_val, best_w = cand
+    return best_val, best_w
+
+
+def _verdict(tube: TubeResult, k_given, lows, ups):
+    """``(status, reasons, failed joints, undecided joints)`` from the brackets ``L_i <= U_i``.
+
+    Only a witness (``k_i < L_i`` on the tube) proves failure; a missing or uncertified inertia
+    bound leaves the tube closure unproved, which is inconclusive, not a failure.
+    """
+    reasons = []
+    tube_ok = tube.reason == "not yet checked"
+    if not tube_ok:
+        reasons.append(tube.reason)
+    failed, undecided = [], []
+    for i in range(len(k_given)):
+        if k_given[i] < lows[i]:
+            failed.append(i)
+            reasons.append(f"joint {i + 1}: k = {k_given[i]:.6g} < {lows[i]:.6g} = |rho_{i + 1}| "
+                           "attained at the witness (the theorem's condition provably fails)")
+        elif k_given[i] < ups[i]:
+            undecided.append(i)
+            reasons.append(f"joint {i + 1}: undecided: witnessed {lows[i]:.6g} <= k = {k_given[i]:.6g} "
+                           f"< {ups[i]:.6g} = certified bound (raise bound.work_budget / --work-budget)")
+    if failed:
+        status = "not_certified"
+    elif undecided or not tube_ok:
+        status = "inconclusive"
+    else:
+        status = "certified"
+    return status, reasons, failed, undecided
+
+
+def _bound_message(status, tube, k_given, lows, ups, failed, undecided, exhausted, horizon,
+                   work_budget, rel_gap) -> str:
+    """The one-paragraph message of a :class:`BoundResult` (a function of its numbers)."""
     brackets = f"witnessed sup|rho_i| >= {vector(lows)}, certified sup|rho_i| <= {vector(ups)}"
     kk = vector(k_given)
     if status == "certified":
-        msg = f"k = {kk} satisfies k_i >= sup|rho_i| ({brackets}), {horizon}"
-    elif status == "inconclusive" and not undecided:
-        msg = (f"inconclusive: the error tube is not established ({tube.reason}); the bound on it is "
-               f"{brackets}, but k = {kk} is certified only with certified inertia bounds (pass "
-               f"inertia=(mu_min, mu_max) or fix the inertia proof)")
-    elif status == "inconclusive":
+        return f"k = {kk} satisfies k_i >= sup|rho_i| ({brackets}), {horizon}"
+    if status == "inconclusive" and not undecided:
+        return (f"inconclusive: the error tube is not established ({tube.reason}); the bound on it is "
+                f"{brackets}, but k = {kk} is certified only with certified inertia bounds (pass "
+                f"inertia=(mu_min, mu_max) or fix the inertia proof)")
+    if status == "inconclusive":
         joints = ", ".join(str(i + 1) for i in undecided)
         if any(exhausted[f"joint{i + 1}"] for i in undecided):
             why = (f"the work budget of {work_budget} box evaluations per objective ran out before "
@@ -1558,17 +1586,12 @@ def bound_mismatch(problem: Problem, *, rel_gap: float = 0.01, work_budget: int 
         else:
             why = (f"the target gap rel_gap = {rel_gap:g} was reached with k inside it: lower "
                    f"bound.rel_gap (CLI --rel-gap) and raise bound.work_budget (CLI --work-budget)")
-        msg = (f"inconclusive: k = {kk} is within the bracket [L_i, U_i) of joint(s) {joints} "
-               f"({brackets}); {why}; no gain suggestion is made from an undecided bound")
-    elif failed:
-        need = vector(np.maximum(k_given, lows))
-        msg = (f"k = {kk} does not satisfy k_i >= sup|rho_i|: proved by the witness(es) of joint(s) "
-               f"{', '.join(str(i + 1) for i in failed)} ({brackets}); any certified k needs "
-               f"k_i >= {need}, and k_i >= {vector(ups)} is sufficient, {horizon}")
-    else:   # unreachable: every non-certified status is handled above
-        msg = f"not certified ({brackets})"
-    return BoundResult(status, msg, reasons, per_joint, inf, two, ups, inf_u, k_given, tube, partition,
-                       stats)
+        return (f"inconclusive: k = {kk} is within the bracket [L_i, U_i) of joint(s) {joints} "
+                f"({brackets}); {why}; no gain suggestion is made from an undecided bound")
+    need = vector(np.maximum(k_given, lows))     # not_certified: some k_i < L_i
+    return (f"k = {kk} does not satisfy k_i >= sup|rho_i|: proved by the witness(es) of joint(s) "
+            f"{', '.join(str(i + 1) for i in failed)} ({brackets}); any certified k needs "
+            f"k_i >= {need}, and k_i >= {vector(ups)} is sufficient, {horizon}")
 
 
 # ----------------------------------------------------------------------------------------------
