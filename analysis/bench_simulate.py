@@ -41,9 +41,9 @@ for p in (ROOT, ROOT / "analysis"):
 
 from _common import write_section  # noqa: E402
 
-from rctc.sim.controllers import ComputedTorque, RobustComputedTorque  # noqa: E402
 from rctc.problem.core import Problem  # noqa: E402
 from rctc.sim import kernel_info, simulate  # noqa: E402
+from rctc.sim.controllers import ComputedTorque, RobustComputedTorque  # noqa: E402
 
 KP, KV, K = 5.0, 3.0, 15.0
 

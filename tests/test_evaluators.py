@@ -60,10 +60,10 @@ def test_interval_back_ends_enclose_samples():
     iv = PROG.run(IV, [Iv(np.array(a), np.array(b)) for a, b in BOX])[0]
     ball = PROG.run(BALL, [Ball(np.array(a), np.array(b)) for a, b in BOX])[0]
     ab = PROG.run(ARB, [arb_interval(a, b) for a, b in BOX])[0]
-    for name, (l, h) in {"iv": (iv.lo, iv.hi), "ball": (ball.lo, ball.hi),
-                         "arb": (float(ab.lower()), float(ab.upper()))}.items():
-        assert l <= lo + 1e-12 and h >= hi - 1e-12, (name, l, h, lo, hi)
-        assert h - l < 50 * (hi - lo), name  # an enclosure, not [-inf, inf]
+    for name, (e_lo, e_hi) in {"iv": (iv.lo, iv.hi), "ball": (ball.lo, ball.hi),
+                               "arb": (float(ab.lower()), float(ab.upper()))}.items():
+        assert e_lo <= lo + 1e-12 and e_hi >= hi - 1e-12, (name, e_lo, e_hi, lo, hi)
+        assert e_hi - e_lo < 50 * (hi - lo), name  # an enclosure, not [-inf, inf]
 
 
 def test_interval_of_monotone_function_is_exact():

@@ -6,7 +6,7 @@ References used below:
 * scipy's ``solve_ivp`` (DOP853, rtol 1e-11) on smooth closed loops (no Coulomb friction, no sign);
 * the Filippov sliding condition on ``S = 0`` from zero error: the surface is kept iff
   ``|rho_i(t)| <= k_i`` on ``q = q_d`` (``rho_on_trajectory``), and the certified ``k*`` of
-  ``rctc.bound.bound_mismatch`` when that module is available.
+  ``rctc.bound.bound_mismatch``.
 """
 from __future__ import annotations
 
@@ -335,8 +335,9 @@ def test_minimal_k_empirical_paper(paper):
 
 
 def test_minimal_k_empirical_quick_with_witness(paper):
-    """Coarse bisection (dt = 5e-4) on 4 vertices plus the bound engine's witness: k_emp brackets below the on-surface threshold, and the
-    per-joint variant finds a smaller joint-2 gain (|rho_2| << |rho_1| on the paper arm)."""
+    """Coarse bisection (dt = 5e-4) on 4 vertices plus the bound engine's witness: k_emp brackets
+    below the on-surface threshold, and the per-joint variant finds a smaller joint-2 gain
+    (|rho_2| << |rho_1| on the paper arm)."""
     V = paper.box.vertices()
     th = paper.box.full(V[[0, 85, 170, 255]])
     witness = bound_engine.bound_mismatch(paper).inf_norm.witness

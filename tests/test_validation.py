@@ -95,7 +95,7 @@ def _fake_bound(problem, k_star, witnesses):
     """Stand-in for a BoundResult (only the fields validate_minimal_k reads)."""
     k_star = np.asarray(k_star, dtype=float)
     names = problem.box.uncertain_names
-    w = [{"theta": dict(zip(names, x.tolist()))} for x in witnesses]
+    w = [{"theta": dict(zip(names, x.tolist(), strict=True))} for x in witnesses]
     return SimpleNamespace(k_required=k_star, k_scalar_required=float(np.max(k_star)),
                            per_joint=[SimpleNamespace(witness=wi) for wi in w[:-1]],
                            two_norm=SimpleNamespace(witness=w[-1]),

@@ -306,10 +306,10 @@ def _affine_structure(n: int, tied: tuple = ()) -> tuple[frozenset, bool]:
     on ``q2`` only affinely through ``cos(q2)`` -- decided exactly with SymPy."""
     cd = chain_dynamics(n)
     names = names_for(n)
-    th = dict(zip(names, cd.theta))
+    th = dict(zip(names, cd.theta, strict=True))
     subs = {th[f"lc{i}"]: sp.Symbol(f"r_tie{i}", positive=True) * th[f"l{i}"] for i in tied}
     Mt = cd.M.subs(subs) if subs else cd.M
-    affine = frozenset(nm for nm, s in zip(names, cd.theta)
+    affine = frozenset(nm for nm, s in zip(names, cd.theta, strict=True)
                        if not (nm.startswith("lc") and int(nm[2:]) in tied)
                        and all(sp.diff(x, s, 2) == 0 for x in Mt))
     q2_affine = False

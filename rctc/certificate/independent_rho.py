@@ -352,7 +352,7 @@ class _Evaluator:
         self.boxes += 1
         D = len(lo)
         zc = np.minimum(np.maximum(0.5 * (lo + hi), lo), hi)
-        Z = [_iv(float(a), float(b)) for a, b in zip(lo, hi)]
+        Z = [_iv(float(a), float(b)) for a, b in zip(lo, hi, strict=True)]
         zca = [arb(float(x)) for x in zc]
         dev = [Z[j] - zca[j] for j in range(D)]
         tr_c = list(self.st.traj(zca[0]))

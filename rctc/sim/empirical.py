@@ -202,7 +202,8 @@ class _GainSearch:
 
 
 def minimal_k_empirical(problem, thetas=None, *, witness=None, t_final: float | None = None,
-                        t0: float | None = None, dt: float = 1e-4, disturbance: Disturbance | str | None = "worst",
+                        t0: float | None = None, dt: float = 1e-4,
+                        disturbance: Disturbance | str | None = "worst",
                         e0=None, de0=None, per_joint: bool = False, k_hi: float | None = None,
                         rel_tol: float = 1e-3, control_update: str = "zoh",
                         s_tol_beta: float = 1.0, reach_by: float | None = None,

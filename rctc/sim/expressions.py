@@ -22,7 +22,8 @@ class DynamicsExpressions:
     """Symbolic ``M, C, G, F`` in ``(q, dq, theta)`` used to generate the simulator kernel.
 
     Built from a :class:`rctc.model.Manipulator` (:meth:`from_manipulator`) or by hand (e.g. the
-    paper's printed eq. 37, see :func:`rctc.papers.ahmed_robust_ctc.reproduce.printed_model`).  ``theta`` must be the
+    paper's printed eq. 37, see :func:`rctc.papers.ahmed_robust_ctc.reproduce.printed_model`).
+    ``theta`` must be the
     same ordered parameter symbols for plant and nominal model.
     """
 

@@ -274,7 +274,8 @@ def _trig_expand(ex: DynamicsExpressions, exprs, sn, cn):
         for f in e.atoms(sp.sin, sp.cos):
             rep[f] = sp.expand_trig(f)
     out = [sp.expand(e.xreplace(rep)) if rep else e for e in exprs]
-    sc = {sp.sin(q): s for q, s in zip(ex.q, sn, strict=True)} | {sp.cos(q): c for q, c in zip(ex.q, cn, strict=True)}
+    sc = ({sp.sin(q): s for q, s in zip(ex.q, sn, strict=True)}
+          | {sp.cos(q): c for q, c in zip(ex.q, cn, strict=True)})
     out = [e.xreplace(sc) for e in out]
     for e in out:
         if e.free_symbols & set(ex.q):
