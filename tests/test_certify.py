@@ -14,12 +14,17 @@ import jsonschema
 import numpy as np
 import pytest
 
-from rctc.errors import NumericalError
-
-from rctc.certificate import (Certificate, certificate_schema, certify, render_report, validate_schema,
-                              verify_certificate)
+from rctc.certificate import (
+    Certificate,
+    certificate_schema,
+    certify,
+    render_report,
+    validate_schema,
+    verify_certificate,
+)
 from rctc.certificate.document import _digest
 from rctc.cli import main
+from rctc.errors import NumericalError
 from rctc.problem.config import config_from_dict, load_config, resolve_config_path
 
 SMALL = {"simulation": {"max_vertices": 8, "t_final": 1.0, "dt": 1e-3}}   # default work budget
@@ -350,9 +355,9 @@ def test_progress_only_on_a_tty(monkeypatch, tmp_path, capsys):
 
 def test_certify_accepts_a_problem(monkeypatch):
     """certify(Problem) resolves the problem into the certificate's config (default settings)."""
+    from rctc.certificate import steps as C
     from rctc.problem.config import problem_to_dict
     from rctc.problem.core import Problem
-    from rctc.certificate import steps as C
     # fast: the bound is tested above; a step that did not run can never give "certified"
     monkeypatch.setattr(C, "_step_bound", lambda *a: (C._step("not_run", C._bound_message({})), None))
     c = certify(Problem.paper(), settings={"simulation": {"enabled": False}})

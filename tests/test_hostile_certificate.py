@@ -11,11 +11,11 @@ verify: there the payload must be inert (no file) and rendered escaped.
 from __future__ import annotations
 
 import copy
-import html
 import json
 from pathlib import Path
 
 import pytest
+from markupsafe import escape
 
 from rctc.certificate import certify, render_report, report_checks, verify_certificate
 from rctc.certificate.document import _digest
@@ -136,7 +136,7 @@ def test_unverified_notes_are_inert(cert, tmp_path, monkeypatch):
         assert not Path("pwned").exists()
         if path in (("unverified", "bound", "message"), ("unverified", "tube_reason")):
             h = files["report.html"]
-            assert html.escape(INJ) in h and INJ not in h        # shown as text, escaped
+            assert str(escape(INJ)) in h and INJ not in h        # shown as text, escaped (jinja2)
             assert "Unverified notes" in files["report.md"]
 
 
