@@ -357,8 +357,21 @@ def _reaching_and_status(met, status, t0: float, dt: float, n_steps: int):
     return status, stat, m, reaching
 
 
-# long: the documented public entry point (parameter list and its docstring); the work is in the
-# helpers above and in the two back ends
+def _desired_table(trajectory, tgrid: np.ndarray) -> np.ndarray:
+    """``(q_d, dq_d, ddq_d)`` at the stage times, ``(len(tgrid), 3n)`` C-contiguous."""
+    return np.ascontiguousarray(np.concatenate(
+        [trajectory.q_d(tgrid), trajectory.dq_d(tgrid), trajectory.ddq_d(tgrid)], axis=1))
+
+
+def _backend_reason(backend: str, used: str, kern, plant, nominal) -> str:
+    """Why ``used`` ran: requested, the verified kernel's SHA-256 prefix, or why C was missing."""
+    if backend == used:
+        return "requested"
+    if kern is not None:
+        return f"C kernel {kern['sha256'][:16]}"
+    return "C kernel unavailable: " + kernel_error(plant, nominal)[:300]
+
+
 def simulate(problem, controller=None, theta_true=None, *, t_final: float | None = None,
              dt: float = 1e-3, disturbance: Disturbance | None = None, e0=None, de0=None,
              control_update: str = "zoh", record: bool = True, record_every: int = 1,
@@ -440,9 +453,7 @@ def simulate(problem, controller=None, theta_true=None, *, t_final: float | None
     record_every, n_rec = _recording(record, record_every, n_steps, B, n)
     x0 = _initial_errors(e0, de0, B, n)
     tgrid = t0 + 0.5 * dt * np.arange(2 * n_steps + 1)
-    des = np.ascontiguousarray(np.concatenate(
-        [problem.trajectory.q_d(tgrid), problem.trajectory.dq_d(tgrid),
-         problem.trajectory.ddq_d(tgrid)], axis=1))
+    des = _desired_table(problem.trajectory, tgrid)
     dist_mode, dist_arr, dist_desc = _disturbance_table(disturbance, tgrid, n)
     kvec = controller.k_vector(n)
     if s_tol is None:
@@ -476,9 +487,6 @@ def simulate(problem, controller=None, theta_true=None, *, t_final: float | None
     status, stat, m, reaching = _reaching_and_status(met, status, float(t0), dt, n_steps)
     t_rec = t0 + dt * record_every * np.arange(n_rec) if record else np.zeros(0)
     idx = 2 * record_every * np.arange(n_rec) if record else None
-    reason = ("requested" if backend == used else f"C kernel {kern['sha256'][:16]}"
-              if kern is not None else
-              "C kernel unavailable: " + kernel_error(plant, nominal)[:300])
     return SimulationResult(
         t=t_rec, e=rec[0], de=rec[1], tau=rec[2], rho=rec[3],
         q_d=des[idx, :n] if record else None, dq_d=des[idx, n:2 * n] if record else None,
@@ -490,7 +498,8 @@ def simulate(problem, controller=None, theta_true=None, *, t_final: float | None
         dt=dt, t_final=t_final, n_steps=n_steps, control_update=control_update, backend=used,
         controller=controller.to_dict(), disturbance=dist_desc, elapsed_seconds=elapsed,
         meta={"cpu_seconds": cpu, "plant": plant.name, "nominal": nominal.name,
-              "tail_start": tail_start, "backend_reason": reason,
+              "tail_start": tail_start,
+              "backend_reason": _backend_reason(backend, used, kern, plant, nominal),
               "diverged_at_step": status.tolist() if np.any(status) else []})
 
 
