@@ -39,7 +39,6 @@ LAYERING_ALLOWLIST: dict[tuple[str, str], str] = {}
 #: (qualified name -> reason); every entry is a debt, listed rather than hidden
 LONG_ALLOWLIST: dict[str, str] = {
     "rctc.bound.engine:_build": "to be split (B1: code generation per structure)",
-    "rctc.bound.engine:_arb_code": "to be split",
     "rctc.lmi.robust_linear:mismatch_polytope": "to be split",
     "rctc.sim.closed_loop:simulate": "to be split",
 }

@@ -106,6 +106,7 @@ from __future__ import annotations
 import functools
 import itertools
 import math
+import sys
 import time
 from dataclasses import dataclass, field
 
@@ -1037,100 +1038,121 @@ def _arb_code(ctx, code, lo0, hi0, obj, *, target=None, max_boxes=None, max_extr
     always evaluated completely).  Returns (bound as arb, the code actually evaluated, number of
     arb box evaluations).
     """
-    ev = _ArbEval(ctx)
-    where = f"the arb evaluation of {_obj_name(ctx, obj)}"
-    D = ctx.mdl.D
-    code = list(code)
-    pos = 0
-    n_tok = len(code)
+    walker = _CodeWalker(ctx, code, obj, target, max_boxes, max_extra_depth, abort)
+    old = sys.getrecursionlimit()
+    sys.setrecursionlimit(max(old, 20000))
+    try:
+        v, new_code = walker.node(np.array(lo0, dtype=float), np.array(hi0, dtype=float), 0)
+    finally:
+        sys.setrecursionlimit(old)
+    if walker.pos != walker.n_tok:
+        raise InputError("partition.code", "a complete preorder code", "trailing tokens")
+    return v, new_code, walker.ev.n_boxes
 
-    def skip():
-        nonlocal pos
+
+def _split_box(lo, hi, d):
+    """The two halves of the box ``[lo, hi]`` bisected in dimension ``d``."""
+    mid = 0.5 * (lo[d] + hi[d])
+    llo, lhi, rlo, rhi = lo.copy(), hi.copy(), lo.copy(), hi.copy()
+    lhi[d] = mid
+    rlo[d] = mid
+    return (llo, lhi), (rlo, rhi)
+
+
+class _CodeWalker:
+    """Evaluates a preorder partition code in arb (see :func:`_arb_code`): token ``-1`` a leaf,
+    ``0 <= d < D`` a bisection in dimension ``d``, ``D <= tok < 3 D`` a face reduction (dimension
+    ``(tok - D) // 2`` at its lower / upper end), proved again before it is applied."""
+
+    def __init__(self, ctx, code, obj, target, max_boxes, max_extra_depth, abort):
+        self.ev = _ArbEval(ctx)
+        self.where = f"the arb evaluation of {_obj_name(ctx, obj)}"
+        self.D = ctx.mdl.D
+        self.code = list(code)
+        self.pos = 0
+        self.n_tok = len(self.code)
+        self.obj, self.target, self.max_boxes = obj, target, max_boxes
+        self.max_extra_depth, self.abort = max_extra_depth, abort
+
+    def _bad_token(self, tok):
+        return InputError("partition.code", f"tokens in -1..{3 * self.D - 1}", tok)
+
+    def skip(self) -> None:
+        """Move past one complete subtree of the code."""
         need = 1
         while need:
-            if pos >= n_tok:
+            if self.pos >= self.n_tok:
                 raise InputError("partition.code", "a complete preorder code", "truncated code")
-            tok = code[pos]
-            pos += 1
+            tok = self.code[self.pos]
+            self.pos += 1
             if tok == -1:
                 need -= 1
-            elif 0 <= tok < D:
+            elif 0 <= tok < self.D:
                 need += 1
-            elif not (D <= tok < 3 * D):
-                raise InputError("partition.code", f"tokens in -1..{3 * D - 1}", tok)
+            elif not (self.D <= tok < 3 * self.D):
+                raise self._bad_token(tok)
 
-    def split(lo, hi, d):
-        mid = 0.5 * (lo[d] + hi[d])
-        llo, lhi, rlo, rhi = lo.copy(), hi.copy(), lo.copy(), hi.copy()
-        lhi[d] = mid
-        rlo[d] = mid
-        return (llo, lhi), (rlo, rhi)
-
-    def leaf(lo, hi, extra):
-        abort.check(where)
+    def leaf(self, lo, hi, extra):
+        """Bound of a leaf, refined (up to ``max_extra_depth`` more levels) while above ``target``."""
+        self.abort.check(self.where)
+        ev, obj = self.ev, self.obj
         v, enc, G = ev.bound_and_scores(lo, hi, obj)
-        if (target is None or v <= target or extra >= max_extra_depth
-                or (max_boxes is not None and ev.n_boxes + 2 > max_boxes)):
+        if (self.target is None or v <= self.target or extra >= self.max_extra_depth
+                or (self.max_boxes is not None and ev.n_boxes + 2 > self.max_boxes)):
             return v, [-1]
         rad = 0.5 * (hi - lo)
         sc = ev.scores(enc, G, rad, obj)
         d = int(np.argmax(sc))
         if not rad[d] > 0:
             return v, [-1]
-        (a_lo, a_hi), (b_lo, b_hi) = split(lo, hi, d)
-        va, ca = leaf(a_lo, a_hi, extra + 1)
-        vb, cb = leaf(b_lo, b_hi, extra + 1)
+        (a_lo, a_hi), (b_lo, b_hi) = _split_box(lo, hi, d)
+        va, ca = self.leaf(a_lo, a_hi, extra + 1)
+        vb, cb = self.leaf(b_lo, b_hi, extra + 1)
         w = va.max(vb)  # arb max: an upper bound of both
         if not w < v:   # refinement did not help: keep the coarser box
             return v, [-1]
         return w, [d] + ca + cb
 
-    def node(lo, hi, depth):
-        nonlocal pos
+    def node(self, lo, hi, depth):
+        """Bound over the subtree of the code that starts at ``self.pos`` (box ``[lo, hi]``)."""
         if depth > 2000:
             raise InputError("partition.code", "a tree of depth <= 2000", depth)
-        if pos >= n_tok:
+        if self.pos >= self.n_tok:
             raise InputError("partition.code", "a complete preorder code", "truncated code")
-        tok = code[pos]
-        pos += 1
+        tok = self.code[self.pos]
+        self.pos += 1
         if tok == -1:
-            return leaf(lo, hi, 0)
-        if 0 <= tok < D:
-            (a_lo, a_hi), (b_lo, b_hi) = split(lo, hi, tok)
-            va, ca = node(a_lo, a_hi, depth + 1)
-            vb, cb = node(b_lo, b_hi, depth + 1)
+            return self.leaf(lo, hi, 0)
+        if 0 <= tok < self.D:
+            (a_lo, a_hi), (b_lo, b_hi) = _split_box(lo, hi, tok)
+            va, ca = self.node(a_lo, a_hi, depth + 1)
+            vb, cb = self.node(b_lo, b_hi, depth + 1)
             return va.max(vb), [tok] + ca + cb
-        if D <= tok < 3 * D:
-            # a run of face tokens: every one is proved on the current box, then all are applied
-            toks = [tok]
-            while pos < n_tok and D <= code[pos] < 3 * D:
-                toks.append(code[pos])
-                pos += 1
-            faces = [divmod(tk - D, 2) for tk in toks]
-            abort.check(where)
-            if ev.monotone_all(lo, hi, obj, faces):
-                flo, fhi = lo.copy(), hi.copy()
-                for j, side in faces:
-                    if side:
-                        flo[j] = hi[j]
-                    else:
-                        fhi[j] = lo[j]
-                v, c = node(flo, fhi, depth + 1)
-                return v, toks + c
-            skip()     # the subtree after the run of faces
-            return leaf(lo, hi, 0)
-        raise InputError("partition.code", f"tokens in -1..{3 * D - 1}", tok)
+        if self.D <= tok < 3 * self.D:
+            return self._faces(tok, lo, hi, depth)
+        raise self._bad_token(tok)
 
-    import sys as _sys
-    old = _sys.getrecursionlimit()
-    _sys.setrecursionlimit(max(old, 20000))
-    try:
-        v, new_code = node(np.array(lo0, dtype=float), np.array(hi0, dtype=float), 0)
-    finally:
-        _sys.setrecursionlimit(old)
-    if pos != n_tok:
-        raise InputError("partition.code", "a complete preorder code", "trailing tokens")
-    return v, new_code, ev.n_boxes
+    def _faces(self, tok, lo, hi, depth):
+        """A run of face tokens: every one is proved on the current box, then all are applied; if
+        the proof fails, the subtree after the run is skipped and the whole box is bounded."""
+        D = self.D
+        toks = [tok]
+        while self.pos < self.n_tok and D <= self.code[self.pos] < 3 * D:
+            toks.append(self.code[self.pos])
+            self.pos += 1
+        faces = [divmod(tk - D, 2) for tk in toks]
+        self.abort.check(self.where)
+        if self.ev.monotone_all(lo, hi, self.obj, faces):
+            flo, fhi = lo.copy(), hi.copy()
+            for j, side in faces:
+                if side:
+                    flo[j] = hi[j]
+                else:
+                    fhi[j] = lo[j]
+            v, c = self.node(flo, fhi, depth + 1)
+            return v, toks + c
+        self.skip()     # the subtree after the run of faces
+        return self.leaf(lo, hi, 0)
 
 
 def _objectives_arb(ctx, F, A, r_arb, d_arb):
