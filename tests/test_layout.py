@@ -40,7 +40,6 @@ LAYERING_ALLOWLIST: dict[tuple[str, str], str] = {}
 LONG_ALLOWLIST: dict[str, str] = {
     "rctc.bound.engine:_build": "to be split (B1: code generation per structure)",
     "rctc.lmi.robust_linear:mismatch_polytope": "to be split",
-    "rctc.sim.closed_loop:simulate": "to be split",
 }
 
 MAX_LINES = 80
