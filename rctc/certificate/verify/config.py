@@ -14,6 +14,8 @@ from rctc.problem.config import config_from_dict, input_hash
 
 
 def check(ctx: Context) -> str:
+    """The ``config`` check (what it re-derives: the module docstring); returns the message of a
+    pass, raises :class:`Fail` naming the field."""
     cert = ctx.cert
     try:
         cfg = config_from_dict(cert["config"])
@@ -23,6 +25,6 @@ def check(ctx: Context) -> str:
     need(d is None, f"the recorded config is not a resolved config: {d}")
     h = input_hash(cert["config"])
     need(h == cert["input_hash"], f"input_hash: {cert['input_hash']} != sha256 of the config "
-          f"{h} (the config was edited after certification)")
+         f"{h} (the config was edited after certification)")
     ctx.cfg = cfg
     return f"config re-validated; input hash {h[:19]}... matches"

@@ -17,11 +17,13 @@ from rctc.certificate.verify.context import (
 
 
 def check(ctx: Context) -> str:
+    """The ``decay`` check (what it re-derives: the module docstring); returns the message of a
+    pass, raises :class:`Fail` naming the field."""
     cert = ctx.cert
     dec = cert["lmi"].get("decay")
     if dec is None:
         need(cert.get("rho") is None or cert["lmi"]["inertia_true"] is None,
-              "lmi.decay: missing although the bound and the inertia bounds exist")
+             "lmi.decay: missing although the bound and the inertia bounds exist")
         return "no decay rates recorded"
     lt, ln_ = cert["lmi"]["inertia_true"], cert["lmi"]["inertia_nominal"]
     g = ctx.config["gains"]

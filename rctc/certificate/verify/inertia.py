@@ -16,6 +16,8 @@ from rctc.certificate.verify.context import (
 
 
 def check(ctx: Context) -> str:
+    """The ``inertia`` check (what it re-derives: the module docstring); returns the message of a
+    pass, raises :class:`Fail` naming the field."""
     cert = ctx.cert
     lmi = cert["lmi"]
     if lmi["inertia_true"] is None or lmi["inertia_nominal"] is None:
@@ -30,40 +32,40 @@ def check(ctx: Context) -> str:
             if not w:
                 continue
             need(isinstance(w.get("q"), list) and len(w["q"]) == n,
-                  f"lmi.{key}.{wk}.q: expected {n} angles")
+                 f"lmi.{key}.{wk}.q: expected {n} angles")
             th = ind.full_theta(ctx.config, {k: v for k, v in w["theta"].items()
                                          if k in ctx.config["uncertainty"]["absolute"]})
             for k, v in w["theta"].items():
                 need(k in th and close(th[k], v, rtol=1e-9, atol=1e-12),
-                      f"lmi.{key}.{wk}.theta.{k} = {v!r} is not the config's value/tie")
+                     f"lmi.{key}.{wk}.theta.{k} = {v!r} is not the config's value/tie")
             for k, (lo, hi) in ctx.config["uncertainty"]["absolute"].items():
                 if k in w["theta"] and not nominal_only:
                     need(lo - 1e-12 * abs(lo) <= w["theta"][k] <= hi + 1e-12 * abs(hi),
-                          f"lmi.{key}.{wk}.theta.{k} outside the box")
+                         f"lmi.{key}.{wk}.theta.{k} outside the box")
             M = np.array(cd.M_fn(*w["q"], *[th[nm] for nm in ind.names_for(n)]), float)
             need(M.shape == (n, n) and np.all(np.isfinite(M)), f"lmi.{key}.{wk}: M not finite")
             ev = np.linalg.eigvalsh(M)[side]
             need(close(ev, w["value"], rtol=1e-9), f"lmi.{key}.{wk}.value: the eigenvalue at "
-                  f"the witness is {ev!r}, recorded {w['value']!r}")
+                 f"the witness is {ev!r}, recorded {w['value']!r}")
             if wk == "witness_max":
                 need(w["value"] <= r["mu_max"] * (1 + 1e-12) + 1e-300,
-                      f"lmi.{key}.witness_max.value = {w['value']!r} exceeds mu_max = "
-                      f"{r['mu_max']!r}: the bound is falsified by its own witness")
+                     f"lmi.{key}.witness_max.value = {w['value']!r} exceeds mu_max = "
+                     f"{r['mu_max']!r}: the bound is falsified by its own witness")
             else:
                 need(w["value"] >= r["mu_min"] * (1 - 1e-12) - 1e-300,
-                      f"lmi.{key}.witness_min.value = {w['value']!r} is below mu_min = "
-                      f"{r['mu_min']!r}: the bound is falsified by its own witness")
+                     f"lmi.{key}.witness_min.value = {w['value']!r} is below mu_min = "
+                     f"{r['mu_min']!r}: the bound is falsified by its own witness")
         res = ind.inertia_eigen_bounds(ctx.config, nominal_only=nominal_only,
                                        mu_lo_claim=r["mu_min"], mu_hi_claim=r["mu_max"],
                                        max_cells=int(ctx.inertia_cells))
         need(not res["falsified_lo"], f"lmi.{key}.mu_min = {r['mu_min']!r} is above an attained "
-              f"eigenvalue ({res['sampled_min']!r})")
+             f"eigenvalue ({res['sampled_min']!r})")
         need(not res["falsified_hi"], f"lmi.{key}.mu_max = {r['mu_max']!r} is below an attained "
-              f"eigenvalue ({res['sampled_max']!r})")
+             f"eigenvalue ({res['sampled_max']!r})")
         if r["status"] == "certified":
             need(res["proved_lo"] and res["proved_hi"],
-                  f"lmi.{key}: could not re-prove {r['mu_min']!r} <= lambda(M) <= {r['mu_max']!r} "
-                  f"within {int(ctx.inertia_cells)} cells (raise --inertia-budget)")
+                 f"lmi.{key}: could not re-prove {r['mu_min']!r} <= lambda(M) <= {r['mu_max']!r} "
+                 f"within {int(ctx.inertia_cells)} cells (raise --inertia-budget)")
             need(r["mu_min"] > 0, f"lmi.{key}: certified with mu_min <= 0")
         msgs.append(f"{key}: [{r['mu_min']:.6g}, {r['mu_max']:.6g}] re-proved ({res['cells']} cells)")
     return "; ".join(msgs)

@@ -12,11 +12,13 @@ from rctc.certificate.verify.context import (
 
 
 def check(ctx: Context) -> str:
+    """The ``integrity`` check (what it re-derives: the module docstring); returns the message of a
+    pass, raises :class:`Fail` naming the field."""
     cert = ctx.cert
     rec = cert["integrity"]["digest"]
     now = _digest(cert)
     need(rec == now, f"integrity.digest: the checksum of the document is {now}, recorded "
-          f"{rec} (the file was edited)")
+         f"{rec} (the file was edited)")
     rec_lib = cert.get("libraries") or {}
     for k, v in library_versions().items():
         if rec_lib.get(k) != v:

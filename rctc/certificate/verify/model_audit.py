@@ -19,12 +19,14 @@ def sp_zero(expr) -> bool:
 
 
 def check(ctx: Context) -> str:
+    """The ``model_audit`` check (what it re-derives: the module docstring); returns the message of a
+    pass, raises :class:`Fail` naming the field."""
     cert = ctx.cert
     n = ctx.n
     need(ind.skew_identity_holds(n), "own derivation: dM/dt - 2C is not skew-symmetric")
     cd = ind.chain_dynamics(n)
     need(all(sp_zero(cd.M[i, j] - cd.M[j, i]) for i in range(n) for j in range(n)),
-          "own derivation: M is not symmetric")
+         "own derivation: M is not symmetric")
     c = ctx.config
     unc = c["uncertainty"]["absolute"]
     th0 = ind.full_theta(c, {})
@@ -40,8 +42,8 @@ def check(ctx: Context) -> str:
     if rec:
         exp = "proved" if ok_all else "failed"
         need(rec[4]["status"] == exp, f"model_audit.checks[4].status: recorded "
-              f"{rec[4]['status']!r}, the box gives {exp!r} (positivity of M on the box)")
+             f"{rec[4]['status']!r}, the box gives {exp!r} (positivity of M on the box)")
         need(rec[1]["status"] == "proved", "model_audit.checks[1].status: the skew identity is "
-              f"proved by the verifier's own derivation, recorded {rec[1]['status']!r}")
+             f"proved by the verifier's own derivation, recorded {rec[1]['status']!r}")
     need(ok_all or cert["verdict"] != "certified", "M can be singular in the box")
     return "own Lagrangian derivation: M symmetric, dM/dt - 2C skew (exact); M > 0 on the box"

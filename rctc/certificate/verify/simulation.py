@@ -45,6 +45,8 @@ def _resimulate(cert: dict, cfg: ResolvedConfig) -> dict:
 
 
 def check(ctx: Context) -> str:
+    """The ``simulation`` check (what it re-derives: the module docstring); returns the message of a
+    pass, raises :class:`Fail` naming the field."""
     cert = ctx.cert
     s = cert["simulation"]
     st = s["status"]
@@ -54,7 +56,7 @@ def check(ctx: Context) -> str:
     if cert.get("k_required") and sm.get("max_rho_over_upper") is not None:
         ratio = max(a / b for a, b in zip(sm["max_abs_rho"], cert["k_required"], strict=True))
         need(close(ratio, sm["max_rho_over_upper"], rtol=1e-9),
-              "simulation.summary.max_rho_over_upper inconsistent with max_abs_rho and k_required")
+             "simulation.summary.max_rho_over_upper inconsistent with max_abs_rho and k_required")
     if not ctx.resimulate:
         return (f"summary consistent ({sm['cases']} runs); not re-run (resimulate=False: the "
                 "result is not 'valid')")
@@ -72,6 +74,6 @@ def check(ctx: Context) -> str:
     if mk is not None:
         need(close(mk["k_star"], cert["k_required"], rtol=0), "simulation.minimal_k.k_star != k_required")
         need(close(mk["conservatism"], mk["k_star_scalar"] / mk["k_emp"]),
-              "simulation.minimal_k.conservatism != k_star_scalar / k_emp")
+             "simulation.minimal_k.conservatism != k_star_scalar / k_emp")
     return (f"re-ran the {sm['cases']} runs: every case, the summary and the traces reproduced"
             + ("" if mk is None else f"; k* validation and k_emp = {mk['k_emp']:.6g} reproduced"))

@@ -28,7 +28,7 @@ def shapes(cert: dict, n: int) -> None:
     """Every per-joint array has exactly n entries (NumPy broadcasting would hide a short one)."""
     def need_len(path: str, x, m: int = n):
         need(isinstance(x, list) and len(x) == m,
-              f"{path}: expected {m} entries, got {len(x) if isinstance(x, list) else short(x)}")
+             f"{path}: expected {m} entries, got {len(x) if isinstance(x, list) else short(x)}")
 
     need_len("k_given", cert["k_given"])
     need_len("k_required", cert["k_required"])
@@ -75,29 +75,29 @@ def _statuses(ctx: Context) -> None:
                                               for x in audit_checks) else None
     if st["model_audit"]["status"] != "not_run":
         need(st["model_audit"]["status"] == (exp_audit or "failed"),
-              f"steps.model_audit.status {st['model_audit']['status']!r} inconsistent with "
-              "model_audit.checks")
+             f"steps.model_audit.status {st['model_audit']['status']!r} inconsistent with "
+             "model_audit.checks")
     b = cert.get("bound")
     if b is None:
         need(st["bound"]["status"] == "not_run" and cert.get("rho") is None,
-              "steps.bound.status: bound results missing but the step ran")
+             "steps.bound.status: bound results missing but the step ran")
     else:
         need(st["bound"]["status"] == _BOUND_STEP[b["status"]],
-              f"steps.bound.status {st['bound']['status']!r} inconsistent with bound.status "
-              f"{b['status']!r}")
+             f"steps.bound.status {st['bound']['status']!r} inconsistent with bound.status "
+             f"{b['status']!r}")
         need(b["rel_gap_target"] == c["bound"]["rel_gap"],
-              f"bound.rel_gap_target {b['rel_gap_target']!r} != config bound.rel_gap")
+             f"bound.rel_gap_target {b['rel_gap_target']!r} != config bound.rel_gap")
         wb = c["bound"].get("work_budget", DEFAULT_WORK_BUDGET)
         need(b["work_budget"] == wb, f"bound.work_budget {b['work_budget']!r} != config "
-              f"bound.work_budget {wb!r}")
+             f"bound.work_budget {wb!r}")
     lt, ln_ = cert["lmi"]["inertia_true"], cert["lmi"]["inertia_nominal"]
     if lt is None or ln_ is None:
         need(st["inertia"]["status"] == "not_run", "steps.inertia.status: no inertia results")
     else:
         need(st["inertia"]["status"] == (_PASS if _inertia_ok(lt, ln_) else "failed"),
-              f"steps.inertia.status {st['inertia']['status']!r} inconsistent with the LMI statuses")
+             f"steps.inertia.status {st['inertia']['status']!r} inconsistent with the LMI statuses")
         need(lt.get("nominal_only") in (None, False) and ln_.get("nominal_only") in (None, True),
-              "lmi.inertia_*.nominal_only: swapped")
+             "lmi.inertia_*.nominal_only: swapped")
 
 
 def _simulation_settings(ctx: Context) -> None:
@@ -106,30 +106,30 @@ def _simulation_settings(ctx: Context) -> None:
     st = cert["steps"]
     sim = cert["simulation"]
     need(st["simulation"]["status"] == sim["status"],
-          "steps.simulation.status: differs from simulation.status")
+         "steps.simulation.status: differs from simulation.status")
     cs = c["simulation"]
     if sim["status"] in ("skipped", "not_run"):
         extra = sorted(set(sim) - {"status"})
         need(not extra, f"simulation.{extra[0] if extra else ''}: recorded although the simulation "
              "was not run")
         need((sim["status"] == "skipped") == (not cs["enabled"]),
-              "simulation.status: 'skipped' iff simulation.enabled = false in the config")
+             "simulation.status: 'skipped' iff simulation.enabled = false in the config")
     else:
         need(cs["enabled"], "simulation.status: simulated although disabled in the config")
         se = sim["settings"]
         need(isinstance(se["dt"], (int, float)) and se["dt"] > 0 and se["dt"] == cs["dt"],
-              f"simulation.settings.dt {se['dt']!r} is not the config's dt {cs['dt']!r}")
+             f"simulation.settings.dt {se['dt']!r} is not the config's dt {cs['dt']!r}")
         need(se["t_final"] == float(cs["t_final"]), f"simulation.settings.t_final "
-              f"{se['t_final']!r} != config {cs['t_final']!r}")
+             f"{se['t_final']!r} != config {cs['t_final']!r}")
         need(se["control_update"] == cs["control_update"], "simulation.settings.control_update "
-              "!= config simulation.control_update")
+             "!= config simulation.control_update")
         need(se["rho_tolerance"] == cs["rho_tolerance"],
-              "simulation.settings.rho_tolerance != config simulation.rho_tolerance")
+             "simulation.settings.rho_tolerance != config simulation.rho_tolerance")
         need(se["disturbance"] == _disturbance_desc(cs["disturbance"], c["disturbance"]["bound"]),
-              f"simulation.settings.disturbance {short(se['disturbance'])} is not the config's "
-              "disturbance")
+             f"simulation.settings.disturbance {short(se['disturbance'])} is not the config's "
+             "disturbance")
         need(all(isinstance(x, (int, float)) and x > 0 for x in se["s_tol"]),
-              "simulation.settings.s_tol: not positive")
+             "simulation.settings.s_tol: not positive")
         need(sim["status"] == (_PASS if _sim_passed(sim) else "failed"),
              "simulation.status inconsistent with its summary counts")
 
@@ -144,7 +144,7 @@ def _messages(ctx: Context) -> None:
     if st["model_audit"]["status"] != "not_run":
         got = [(x["name"], x["method"]) for x in audit_checks]
         need(got == list(_AUDIT_CHECKS), f"model_audit.checks: {got} are not the audit's checks "
-              f"{list(_AUDIT_CHECKS)}")
+             f"{list(_AUDIT_CHECKS)}")
     else:
         need(not audit_checks, "model_audit.checks: present although the audit was not run")
     exp = {"model_audit": _audit_message(audit_checks),
@@ -162,8 +162,8 @@ def _messages(ctx: Context) -> None:
               "simulation": "simulation.summary/settings/minimal_k"}
     for s in STEPS:
         need(st[s]["message"] == exp[s], f"steps.{s}.message: recorded "
-              f"{short(st[s]['message'])} is not the message of the recorded numbers "
-              f"{short(exp[s])} (the message or a number it quotes was edited: {quotes[s]})")
+             f"{short(st[s]['message'])} is not the message of the recorded numbers "
+             f"{short(exp[s])} (the message or a number it quotes was edited: {quotes[s]})")
     _, reasons = _verdict(cert)
     for i in range(max(len(reasons), len(cert["reasons"]))):
         a = cert["reasons"][i] if i < len(cert["reasons"]) else None
@@ -172,6 +172,8 @@ def _messages(ctx: Context) -> None:
 
 
 def check(ctx: Context) -> str:
+    """The ``text`` check (what it re-derives: the module docstring); returns the message of a
+    pass, raises :class:`Fail` naming the field."""
     n = ctx.n
     shapes(ctx.cert, n)
     _statuses(ctx)

@@ -15,6 +15,8 @@ from rctc.certificate.verify.context import (
 
 
 def check(ctx: Context) -> str:
+    """The ``tube`` check (what it re-derives: the module docstring); returns the message of a
+    pass, raises :class:`Fail` naming the field."""
     cert = ctx.cert
     if cert.get("tube") is None:
         return "no tube (bound step not run)"
@@ -30,10 +32,10 @@ def check(ctx: Context) -> str:
     if S0 > 0:
         lt = cert["lmi"]["inertia_true"]
         need(lt is not None and lt["status"] == "certified",
-              "tube: non-zero initial set without certified inertia bounds")
+             "tube: non-zero initial set without certified inertia bounds")
         need(t["mu_min"] is not None and t["mu_min"] <= lt["mu_min"] * (1 + 1e-15)
-              and t["mu_max"] >= lt["mu_max"] * (1 - 1e-15),
-              "tube.mu_min/mu_max: tighter than the certified inertia bounds")
+             and t["mu_max"] >= lt["mu_max"] * (1 - 1e-15),
+             "tube.mu_min/mu_max: tighter than the certified inertia bounds")
         ratio = math.sqrt(t["mu_max"] / t["mu_min"])
     eps, floor = float(t["inflation"]), float(t["floor"])
     need(eps >= 0 and floor > 0, "tube.inflation/floor: not positive")
@@ -42,10 +44,10 @@ def check(ctx: Context) -> str:
     dE = s + gam * E
     need(t["S_max"] >= s * (1 - 1e-12), f"tube.S_max {t['S_max']!r} < {s!r}")
     need(np.all(np.asarray(t["e_max"]) >= E * (1 - 1e-12))
-          and np.all(np.asarray(t["de_max"]) >= dE * (1 - 1e-12)),
-          "tube.e_max/de_max: the tube does not contain the invariant set of the argument")
+         and np.all(np.asarray(t["de_max"]) >= dE * (1 - 1e-12)),
+         "tube.e_max/de_max: the tube does not contain the invariant set of the argument")
     need(np.all(np.asarray(t["e_max"]) > e0) and np.all(np.asarray(t["de_max"]) > de0),
-          "tube: initial set not strictly inside the tube")
+         "tube: initial set not strictly inside the tube")
     kr = cert["k_required"]
     inv = all(a >= b for a, b in zip(cert["k_given"], kr, strict=True))
     need(bool(t["invariant"]) == inv, f"tube.invariant = {t['invariant']} but k_given >= U is {inv}")

@@ -21,6 +21,8 @@ from rctc.certificate.verify.context import (
 
 
 def check(ctx: Context) -> str:
+    """The ``upper_bounds`` check (what it re-derives: the module docstring); returns the message of a
+    pass, raises :class:`Fail` naming the field."""
     cert = ctx.cert
     rho_d = cert.get("rho")
     if rho_d is None:
@@ -34,18 +36,18 @@ def check(ctx: Context) -> str:
     ups, u2 = verify_partition(ctx.cfg.problem, part, two_norm=True)
     ups = np.asarray(ups, float)
     need(ups.shape == (n,) and np.all(np.isfinite(ups)) and math.isfinite(float(u2)),
-          "upper bounds recomputed from the partition are not finite")
+         "upper bounds recomputed from the partition are not finite")
     need(close(ups, rec, rtol=1e-9), f"rho.per_joint[*].upper: recomputed from the partition "
-          f"{ups.tolist()} != recorded {rec}")
+         f"{ups.tolist()} != recorded {rec}")
     need(close(u2, rho_d["two_norm"]["upper"], rtol=1e-9),
-          f"rho.two_norm.upper: recomputed {u2!r} != recorded {rho_d['two_norm']['upper']!r}")
+         f"rho.two_norm.upper: recomputed {u2!r} != recorded {rho_d['two_norm']['upper']!r}")
     need(close(rho_d["inf_norm"]["upper"], max(rec), rtol=1e-12), "rho.inf_norm.upper != max_i U_i")
     pu = part.get("upper")
     if pu is not None:
         need(close(pu.get("per_joint"), ups, rtol=1e-9),
-              f"partition.upper.per_joint {pu.get('per_joint')} != recomputed {ups.tolist()}")
+             f"partition.upper.per_joint {pu.get('per_joint')} != recomputed {ups.tolist()}")
         need(close(pu.get("two_norm"), u2, rtol=1e-9),
-              f"partition.upper.two_norm {pu.get('two_norm')!r} != recomputed {u2!r}")
+             f"partition.upper.two_norm {pu.get('two_norm')!r} != recomputed {u2!r}")
     d = first_diff(part["tube"], cert["tube"], "partition.tube", rtol=0, atol=0)
     need(d is None, f"the partition's tube differs from the certificate's tube: {d}")
     # 2. the verifier's own model (own Lagrangian / straight-line program) on the same partition
@@ -53,14 +55,14 @@ def check(ctx: Context) -> str:
     own = ind.partition_upper_bounds(cert["config"], part, refine_to=target)
     own_u = np.asarray(own["per_joint"], float)
     need(own_u.shape == (n,) and np.all(np.isfinite(own_u)),
-          f"independent re-evaluation of the partition: not finite ({own_u.tolist()})")
+         f"independent re-evaluation of the partition: not finite ({own_u.tolist()})")
     for i in range(n):
         need(own_u[i] <= target[i],
-              f"rho.per_joint[{i}].upper = {rec[i]!r} is not confirmed by the verifier's own model: "
-              f"its enclosure on the recorded partition gives {own_u[i]!r} > U (1 + 1e-3)")
+             f"rho.per_joint[{i}].upper = {rec[i]!r} is not confirmed by the verifier's own model: "
+             f"its enclosure on the recorded partition gives {own_u[i]!r} > U (1 + 1e-3)")
         if cert["verdict"] == "certified":
             need(own_u[i] <= cert["k_given"][i],
-                  f"k_given[{i}] = {cert['k_given'][i]!r} < the verifier's own bound {own_u[i]!r}")
+                 f"k_given[{i}] = {cert['k_given'][i]!r} < the verifier's own bound {own_u[i]!r}")
     # 3. independent falsification: random points of box x time x tube x sigma x tau_d
     worst = _falsify(ctx, rec)
     N = int(ctx.n_samples)
@@ -100,5 +102,5 @@ def _falsify(ctx: Context, rec: list) -> np.ndarray:
         need(close(one, r0[j], rtol=1e-9, atol=1e-9), "batched and scalar rho disagree")
     worst = np.max(np.abs(r0), axis=0) + dist
     need(np.all(worst <= np.asarray(rec) * (1 + 1e-12)),
-          f"an independent sample exceeds the upper bound: {worst.tolist()} > {rec}")
+         f"an independent sample exceeds the upper bound: {worst.tolist()} > {rec}")
     return worst
