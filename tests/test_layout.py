@@ -39,7 +39,6 @@ LAYERING_ALLOWLIST: dict[tuple[str, str], str] = {}
 #: (qualified name -> reason); every entry is a debt, listed rather than hidden
 LONG_ALLOWLIST: dict[str, str] = {
     "rctc.bound.engine:_build": "to be split (B1: code generation per structure)",
-    "rctc.lmi.robust_linear:mismatch_polytope": "to be split",
 }
 
 MAX_LINES = 80

@@ -68,7 +68,8 @@ import sympy as sp
 from rctc.errors import InputError, NumericalError
 
 __all__ = [
-    "InertiaBoundsResult", "inertia_bounds", "inertia_structure", "ball_positive_definite",
+    "InertiaBoundsResult", "inertia_bounds", "inertia_structure", "relevant_parameters",
+    "ball_positive_definite",
     "solve_vertex_eigen_sdp", "solve_clarabel",
 ]
 
@@ -689,7 +690,7 @@ def inertia_bounds(manipulator, box=None, *, nominal_only: bool = False, rel_gap
         theta0 = np.array(use_box.full(np.asarray(use_box.center, dtype=float)), dtype=float)
     else:
         theta0 = np.array(box.nominal_theta if box is not None else manipulator.theta, dtype=float)
-    rel_idx = _relevant_parameters(st, use_box)
+    rel_idx = relevant_parameters(st, use_box)
     q_idx = np.zeros(0, dtype=int) if st.separable else \
         np.flatnonzero(np.any(st.circle_coeffs != 0, axis=0))
     lv = _Leaves(st, manipulator, use_box if len(rel_idx) else None, rel_idx, q_idx, N, theta0,
@@ -752,7 +753,7 @@ def _check_inertia_arguments(manipulator, box, method, rel_gap, polygon_sides) -
     return N
 
 
-def _relevant_parameters(st: _InertiaStructure, use_box) -> np.ndarray:
+def relevant_parameters(st: _InertiaStructure, use_box) -> np.ndarray:
     """Indices of the uncertain parameters of ``use_box`` that actually move ``M``."""
     rel_idx = np.zeros(0, dtype=int)
     if use_box is not None and use_box.n_uncertain:

@@ -47,7 +47,9 @@ import numpy as np
 from flint import arb, arb_mat
 
 from rctc.errors import InputError, NumericalError
-from rctc.bound.inertia import ball_positive_definite, inertia_bounds, inertia_structure, solve_clarabel
+from rctc.bound.inertia import (
+    ball_positive_definite, inertia_bounds, inertia_structure, relevant_parameters, solve_clarabel,
+)
 from rctc.lmi.core import LMIResult, lyapunov_lmi
 
 __all__ = [
@@ -188,48 +190,75 @@ def mismatch_polytope(manipulator, box, *, q_cells: int = 128, x_cells: int = 2,
     balls).  The sampled hull (vertices of the box and random points, seeded) shows the
     conservatism.
     """
-
-
     t0 = time.perf_counter()
     st = inertia_structure(manipulator)
     n = st.n
-    names = list(box.names)
-    theta0 = np.asarray(box.nominal_theta, dtype=float)
-    used = np.any(st.exponents > 0, axis=0)
-    rel = []
-    for i in range(box.n_uncertain):
-        a, b = box.center.copy(), box.center.copy()
-        a[i], b[i] = box.lo[i], box.hi[i]
-        d = box.full(np.stack([a, b]))
-        if box.hi[i] > box.lo[i] and np.any((d[0] != d[1]) & used):
-            rel.append(i)
+    rel = relevant_parameters(st, box)
     q_idx = [k for k in range(n) if np.any(st.circle_coeffs[:, k] != 0)] if st.circle_coeffs.size else []
     Kb = [[[[arb(p) / q for (p, q) in row] for row in mat] for mat in tt] for tt in st.K_exact]
     J, T = st.exponents.shape[0], len(st.basis)
-    phi0 = [float(np.prod(theta0 ** st.exponents[j])) for j in range(J)]
     two_pi = 2 * arb.pi()
     q_edges = [two_pi * k / q_cells for k in range(q_cells + 1)]
     lo = np.full((n, n), np.inf)
     hi = np.full((n, n), -np.inf)
-    x_edges = [np.linspace(box.lo[i], box.hi[i], x_cells + 1) for i in rel]
+    phis = _cell_monomials(st, box, rel, x_cells)
+    phi0_b = [arb(1) for _ in range(J)]
+    for j in range(J):
+        v = arb(1)
+        for k in np.flatnonzero(st.exponents[j]):
+            v = v * arb(float(box.nominal_theta[k])) ** int(st.exponents[j, k])
+        phi0_b[j] = v
+    K_t = [[arb_mat([[Kb[j][t][a][b] for b in range(n)] for a in range(n)]) for t in range(T)]
+           for j in range(J)]
+    varying = [j for j in range(J) if any(bool(p.rad() > 0) for p in [phis[c][j] for c in range(len(phis))])]
     ncell = 0
+    for qc in itertools.product(range(q_cells), repeat=len(q_idx)):
+        qb = [arb(0)] * n
+        for a, k in enumerate(q_idx):
+            qb[k] = q_edges[qc[a]].union(q_edges[qc[a] + 1])
+        trig = _trig_enclosure(st, qb)
+        trig_c = [arb(t.mid()) for t in trig]
+        M0b = arb_mat(_arb_matrix(st, Kb, phi0_b, trig))
+        M0c = arb_mat(_arb_matrix(st, Kb, phi0_b, trig_c))
+        Bj_Z = [sum((K_t[j][t] * trig[t] for t in range(T) if np.any(st.K[j, t])), arb_mat(n, n))
+                for j in range(J)]
+        for phi_b in phis:
+            ncell += 1
+            l_, h_ = _cell_delta_bounds(st, Kb, K_t, Bj_Z, phi_b, phi0_b, trig, trig_c, M0b, M0c, varying)
+            lo, hi = np.fmin(lo, l_), np.fmax(hi, h_)
+    # outward by one ulp-level relative margin (float conversion of the Arb endpoints)
+    lo = np.nextafter(np.nextafter(lo, -np.inf), -np.inf)
+    hi = np.nextafter(np.nextafter(hi, np.inf), np.inf)
+    s_lo, s_hi = sampled_mismatch_hull(manipulator, box, rng=rng, n_samples=n_samples)
+    if np.any(s_lo < lo) or np.any(s_hi > hi):
+        raise NumericalError("mismatch_polytope: a sampled M^-1 M0 lies outside the rigorous "
+                             "enclosure (please report)")
+    return MismatchPolytope(lo, hi, s_lo, s_hi, ncell, round(time.perf_counter() - t0, 3))
 
-    def mat_from(phi_b, trig_b):
-        Mb = [[arb(0)] * n for _ in range(n)]
-        for j in range(J):
-            for t in range(T):
-                if not np.any(st.K[j, t]):
-                    continue
-                f = phi_b[j] * trig_b[t]
-                for a in range(n):
-                    for b in range(n):
-                        if st.K[j, t, a, b] != 0:
-                            Mb[a][b] = Mb[a][b] + f * Kb[j][t][a][b]
-        return Mb
 
-    x_cells_list = list(itertools.product(*[range(x_cells)] * len(rel)))
+def _arb_matrix(st, Kb, phi_b, trig_b) -> list:
+    """``M = sum_j phi_j sum_t b_t K_jt`` in ball arithmetic (a list of rows of arb)."""
+    n, J, T = st.n, st.exponents.shape[0], len(st.basis)
+    Mb = [[arb(0)] * n for _ in range(n)]
+    for j in range(J):
+        for t in range(T):
+            if not np.any(st.K[j, t]):
+                continue
+            f = phi_b[j] * trig_b[t]
+            for a in range(n):
+                for b in range(n):
+                    if st.K[j, t, a, b] != 0:
+                        Mb[a][b] = Mb[a][b] + f * Kb[j][t][a][b]
+    return Mb
+
+
+def _cell_monomials(st, box, rel, x_cells: int) -> list:
+    """Ball enclosures of the monomials ``phi_j(theta)`` on every cell of the relevant parameters
+    (each in ``x_cells`` pieces; ties are exact products in Arb)."""
+    names = list(box.names)
+    x_edges = [np.linspace(box.lo[i], box.hi[i], x_cells + 1) for i in rel]
     phis = []
-    for xc in x_cells_list:
+    for xc in itertools.product(*[range(x_cells)] * len(rel)):
         xl = box.center.copy()
         xh = box.center.copy()
         for a, i in enumerate(rel):
@@ -246,77 +275,62 @@ def mismatch_polytope(manipulator, box, *, q_cells: int = 128, x_cells: int = 2,
                 tb.append(arb(float(tlo[k])).union(arb(float(thi[k]))))
         tb = [x if not isinstance(x, tuple) else arb(float(x[1])) * tb[x[0]] for x in tb]
         phi_b = []
-        for j in range(J):
+        for j in range(st.exponents.shape[0]):
             v = arb(1)
             for k in np.flatnonzero(st.exponents[j]):
                 v = v * tb[k] ** int(st.exponents[j, k])
             phi_b.append(v)
         phis.append(phi_b)
-    phi0_b = [arb(1) for _ in range(J)]
-    for j in range(J):
-        v = arb(1)
-        for k in np.flatnonzero(st.exponents[j]):
-            v = v * arb(float(theta0[k])) ** int(st.exponents[j, k])
-        phi0_b[j] = v
-    q_cells_list = list(itertools.product(range(q_cells), repeat=len(q_idx)))
-    K_t = [[arb_mat([[Kb[j][t][a][b] for b in range(n)] for a in range(n)]) for t in range(T)]
-           for j in range(J)]
-    varying = [j for j in range(J) if any(bool(p.rad() > 0) for p in [phis[c][j] for c in range(len(phis))])]
-    for qc in q_cells_list:
-        qb = [arb(0)] * n
-        for a, k in enumerate(q_idx):
-            qb[k] = q_edges[qc[a]].union(q_edges[qc[a] + 1])
-        trig = [arb(1)]
-        for lab in st.basis[1:]:
-            kind, arg = lab[:3], lab[4:-1]
-            c = next(cc for (ag, ci, si), cc in zip(st.circles, st.circle_coeffs) if ag == arg)
-            ang = sum((int(c[k]) * qb[k] for k in range(n) if c[k]), arb(0))
-            trig.append(ang.cos() if kind == "cos" else ang.sin())
-        trig_c = [arb(t.mid()) for t in trig]
-        M0b = arb_mat(mat_from(phi0_b, trig))
-        M0c = arb_mat(mat_from(phi0_b, trig_c))
-        Bj_Z = [sum((K_t[j][t] * trig[t] for t in range(T) if np.any(st.K[j, t])), arb_mat(n, n))
-                for j in range(J)]
-        for phi_b in phis:
-            ncell += 1
-            Mb = arb_mat(mat_from(phi_b, trig))
-            try:
-                Minv = Mb.inv()
-            except ZeroDivisionError:
-                raise NumericalError("mismatch_polytope: a cell's inertia enclosure is not invertible; "
-                                     "increase q_cells / x_cells") from None
-            DZ = Mb.solve(M0b)                                        # naive enclosure on the cell
-            phi_c = [arb(p.mid()) for p in phi_b]
-            Dc = arb_mat(mat_from(phi_c, trig_c)).solve(M0c)          # centre value (tight ball)
-            # mean-value form: Delta(Z) in Dc + sum_k dDelta/dz_k(Z) * [-r_k, r_k]
-            rad = [[arb(0)] * n for _ in range(n)]
-            terms = []
-            for jv in varying:
-                terms.append((-(Minv * Bj_Z[jv] * DZ), phi_b[jv].rad()))
-            for t in range(1, T):
-                dM = sum((K_t[j][t] * phi_b[j] for j in range(J) if np.any(st.K[j, t])), arb_mat(n, n))
-                dM0 = sum((K_t[j][t] * phi0_b[j] for j in range(J) if np.any(st.K[j, t])), arb_mat(n, n))
-                terms.append((Minv * (dM0 - dM * DZ), trig[t].rad()))
-            for a in range(n):
-                for b in range(n):
-                    acc = arb(0)
-                    for Dk, r in terms:
-                        acc = acc + abs(Dk[a, b]).upper() * arb(r)
-                    mv_lo = (Dc[a, b] - acc).lower()
-                    mv_hi = (Dc[a, b] + acc).upper()
-                    nv_lo, nv_hi = DZ[a, b].lower(), DZ[a, b].upper()
-                    l_ = mv_lo if bool(mv_lo > nv_lo) else nv_lo
-                    h_ = mv_hi if bool(mv_hi < nv_hi) else nv_hi
-                    lo[a, b] = min(lo[a, b], float(l_.mid()))
-                    hi[a, b] = max(hi[a, b], float(h_.mid()))
-    # outward by one ulp-level relative margin (float conversion of the Arb endpoints)
-    lo = np.nextafter(np.nextafter(lo, -np.inf), -np.inf)
-    hi = np.nextafter(np.nextafter(hi, np.inf), np.inf)
-    s_lo, s_hi = sampled_mismatch_hull(manipulator, box, rng=rng, n_samples=n_samples)
-    if np.any(s_lo < lo) or np.any(s_hi > hi):
-        raise NumericalError("mismatch_polytope: a sampled M^-1 M0 lies outside the rigorous "
-                             "enclosure (please report)")
-    return MismatchPolytope(lo, hi, s_lo, s_hi, ncell, round(time.perf_counter() - t0, 3))
+    return phis
+
+
+def _trig_enclosure(st, qb) -> list:
+    """Ball enclosures of the trig basis ``b_t`` on the angle box ``qb``."""
+    trig = [arb(1)]
+    for lab in st.basis[1:]:
+        kind, arg = lab[:3], lab[4:-1]
+        c = next(cc for (ag, ci, si), cc in zip(st.circles, st.circle_coeffs, strict=True) if ag == arg)
+        ang = sum((int(c[k]) * qb[k] for k in range(st.n) if c[k]), arb(0))
+        trig.append(ang.cos() if kind == "cos" else ang.sin())
+    return trig
+
+
+def _cell_delta_bounds(st, Kb, K_t, Bj_Z, phi_b, phi0_b, trig, trig_c, M0b, M0c, varying):
+    """Entrywise float bounds of ``M^-1 M0`` on one cell: the tighter of the naive enclosure
+    (``arb_mat.solve``) and the mean-value form around the cell centre."""
+    n, J, T = st.n, st.exponents.shape[0], len(st.basis)
+    Mb = arb_mat(_arb_matrix(st, Kb, phi_b, trig))
+    try:
+        Minv = Mb.inv()
+    except ZeroDivisionError:
+        raise NumericalError("mismatch_polytope: a cell's inertia enclosure is not invertible; "
+                             "increase q_cells / x_cells") from None
+    DZ = Mb.solve(M0b)                                        # naive enclosure on the cell
+    phi_c = [arb(p.mid()) for p in phi_b]
+    Dc = arb_mat(_arb_matrix(st, Kb, phi_c, trig_c)).solve(M0c)   # centre value (tight ball)
+    # mean-value form: Delta(Z) in Dc + sum_k dDelta/dz_k(Z) * [-r_k, r_k]
+    terms = []
+    for jv in varying:
+        terms.append((-(Minv * Bj_Z[jv] * DZ), phi_b[jv].rad()))
+    for t in range(1, T):
+        dM = sum((K_t[j][t] * phi_b[j] for j in range(J) if np.any(st.K[j, t])), arb_mat(n, n))
+        dM0 = sum((K_t[j][t] * phi0_b[j] for j in range(J) if np.any(st.K[j, t])), arb_mat(n, n))
+        terms.append((Minv * (dM0 - dM * DZ), trig[t].rad()))
+    lo = np.empty((n, n))
+    hi = np.empty((n, n))
+    for a in range(n):
+        for b in range(n):
+            acc = arb(0)
+            for Dk, r in terms:
+                acc = acc + abs(Dk[a, b]).upper() * arb(r)
+            mv_lo = (Dc[a, b] - acc).lower()
+            mv_hi = (Dc[a, b] + acc).upper()
+            nv_lo, nv_hi = DZ[a, b].lower(), DZ[a, b].upper()
+            l_ = mv_lo if bool(mv_lo > nv_lo) else nv_lo
+            h_ = mv_hi if bool(mv_hi < nv_hi) else nv_hi
+            lo[a, b] = float(l_.mid())
+            hi[a, b] = float(h_.mid())
+    return lo, hi
 
 
 def sampled_mismatch_hull(manipulator, box, *, rng=None, n_samples: int = 4000):
