@@ -112,6 +112,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import sympy as sp
+from flint import arb
 
 from rctc.model.program import ARB, BALL, FLOAT, IV, Ball, Iv, UnsupportedExpression, arb_interval, casadi_backend, \
     compile_program
@@ -924,7 +925,6 @@ class _ArbEval:
     """arb enclosures of the objectives on boxes (outward rounded)."""
 
     def __init__(self, ctx):
-        from flint import arb
         self.arb = arb
         mdl = ctx.mdl
         self.ctx, self.mdl = ctx, mdl
@@ -1156,7 +1156,6 @@ class _CodeWalker:
 
 
 def _objectives_arb(ctx, F, A, r_arb, d_arb):
-    from flint import arb
     n = ctx.mdl.n
     mag = lambda x: x.abs_upper()  # noqa: E731
     per = []
@@ -1269,7 +1268,7 @@ def _make_witness(ctx, z, xlin, s, obj):
 @functools.lru_cache(maxsize=32)
 def _nlp(key, obj):
     """CasADi/IPOPT problem maximising objective ``obj`` (cached per structure)."""
-    import casadi as ca
+    import casadi as ca   # local: `rctc --help` imports this module; casadi costs ~0.3 s to import
     mdl = _build(key)
     n, D = mdl.n, mdl.D
     nlin = len(mdl.lin)
@@ -1318,7 +1317,7 @@ def _polish(ctx, key, obj, start_w, abort=_NO_ABORT):
     n, D = mdl.n, mdl.D
     try:
         solver = _nlp(key, obj)
-    except Exception:  # casadi/ipopt unavailable: the B&B witness stands
+    except Exception:  # CasADi cannot build this NLP: the B&B witness stands (L is a lower bound only)
         return None
     box = ctx.problem.box
     th = start_w["theta"]
@@ -1335,7 +1334,7 @@ def _polish(ctx, key, obj, start_w, abort=_NO_ABORT):
     ng = n if obj < n else 2 * n
     try:
         sol = solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=np.zeros(ng), ubg=np.full(ng, np.inf))
-    except Exception:
+    except Exception:  # IPOPT failed from this start: the B&B witness stands (L is a lower bound only)
         return None
     x = np.array(sol["x"]).ravel()
     if not np.all(np.isfinite(x)):
@@ -1690,7 +1689,6 @@ def verify_partition(problem: Problem, partition: dict, *, two_norm: bool = Fals
 def natural_interval_bound(problem: Problem, inertia=None) -> np.ndarray:
     """Per-joint bound from one arb evaluation over the whole domain without splitting (natural
     interval extension of ``f`` and ``a``, no mean-value form) — the baseline "plain interval"."""
-    from flint import arb
     mdl = _build(_structure_key(problem))
     tube = compute_tube(problem, inertia)
     ctx = _Ctx(problem, mdl, tube)

@@ -62,8 +62,9 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-from flint import arb, ctx
 import sympy as sp
+from flint import arb, ctx
+from sympy.simplify.fu import TR8
 
 from rctc.errors import InputError, NumericalError
 
@@ -112,8 +113,6 @@ def inertia_structure(manipulator) -> _InertiaStructure:
     hit = _STRUCTURES.get(key)
     if hit is not None:
         return hit
-    from sympy.simplify.fu import TR8
-
     n = sd.n
     qset = set(sd.q)
     theta = list(sd.theta)
