@@ -191,12 +191,36 @@ class DecayResult:
 
 
 def reaching_time_bound(S0: float, rate_V: float, eta_min: float, mu_max: float) -> float:
-    """Time bound for ``S`` to reach 0 (corrected law, ``k_i >= U_i + eta_i``).
+    """Certified upper bound [s] on the time for the sliding variable ``S`` to reach 0 (the
+    corrected law with ``k_i >= U_i + eta_i``): a number computed from certified quantities.
+
+    (Not the proof audit's ``rctc.audit.reaching_time_derivation``, which re-derives the paper's
+    symbolic reaching-time argument.)
 
     With ``W = sqrt(V)``: ``dV/dt <= -kv S^T M0 S - eta_min ||S||_1 <= -alpha V - eta_min sqrt(2 V / mu_max)``
     (``||S||_1 >= ||S||_2`` and ``||S||_2^2 >= 2V/mu_max``), so ``dW/dt <= -a W - b`` with
     ``a = alpha/2``, ``b = eta_min / sqrt(2 mu_max)``, hence ``W = 0`` by
     ``T = ln(1 + a W0 / b) / a`` with ``W0 = sqrt(mu_max / 2) S0``.
+
+    Parameters
+    ----------
+    S0 : float
+        ``||S(0)||`` [rad/s].
+    rate_V : float
+        Certified decay rate ``alpha = 2 kv mu_min(M0) / mu_max(M)`` of ``V`` [1/s].
+    eta_min : float
+        ``min_i (k_i - U_i)`` [N m]; no bound (``inf``) unless it is positive.
+    mu_max : float
+        Certified ``mu_max(M)`` over the box [kg m^2].
+
+    Returns
+    -------
+    float
+        ``T`` [s]; 0 for ``S0 = 0``, ``inf`` when ``eta_min <= 0``.
+
+    References
+    ----------
+    Paper eqs. (31)-(35) (corrected).
     """
     if S0 <= 0:
         return 0.0
