@@ -106,3 +106,17 @@ def test_parser_builds_every_subcommand():
         args = parser.parse_args([command] + (["x.json"] if command == "verify" else [])
                                  + (["x.json", "--out", "d"] if command == "report" else []))
         assert args.command == command and callable(args._run)
+
+
+def test_lmi_json_to_stdout_is_pure_json(capsys):
+    """``rctc lmi --json -``: the JSON owns stdout (the summary goes to stderr); omega_n = sqrt(kp)
+    and zeta = kv / (2 sqrt(kp)) of the paper's kp = 5, kv = 3, numbers formatted like [15, 15]."""
+    assert main(["lmi", "--work-budget", "2000", "--json", "-"]) == 1     # k = 15 provably fails
+    out, err = capsys.readouterr()
+    d = json.loads(out)
+    assert d["nominal_linear"]["natural_frequency"] == pytest.approx([5 ** 0.5] * 2, rel=1e-15)
+    assert d["nominal_linear"]["damping"] == pytest.approx([3 / (2 * 5 ** 0.5)] * 2, rel=1e-15)
+    assert "omega_n = sqrt(kp) = 2.236 rad/s" in err and "k = [15, 15]" in err
+    lines = err.splitlines()
+    assert all(a != b for a, b in zip(lines, lines[1:]))              # no line repeats the one above
+    assert "not_certified: not certified" not in err

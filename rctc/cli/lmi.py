@@ -7,6 +7,7 @@ inertia bounds hold and the rho bound is inconclusive (its work budget ran out w
 from __future__ import annotations
 
 import argparse
+import sys
 
 from rctc import jsonio
 from rctc.bound import bound_mismatch, inertia_bounds
@@ -56,7 +57,8 @@ def run(args) -> int:
         m = robustness_margin(problem, work_budget=wb)
         out["margin"] = m.to_dict()
         lines.append(f"  robustness margin: {m.message}")
-    print("\n".join(lines))
+    # with --json - the JSON owns stdout; the summary goes to stderr
+    print("\n".join(lines), file=sys.stderr if args.json_path == "-" else sys.stdout)
     if args.json_path:
         emit("--json", args.json_path, jsonio.dumps(out))
     inertia_ok = ib.status == "certified" and ib0.status == "certified"
