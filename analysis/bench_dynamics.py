@@ -96,7 +96,7 @@ def bench_arm(arm, *, batch: int, single: int, repeat: int, seed: int = 0) -> di
     dq = rng.uniform(-3, 3, (batch, n))
     tau = rng.uniform(-20, 20, (batch, n))
     model, data = build_pinocchio_model(n, th)
-    fd_ca = arm.casadi.forward_dynamics
+    fd_ca = arm.casadi.functions.forward_dynamics   # the raw casadi.Function (for .map)
     k = min(single, batch)
 
     # one state per call
