@@ -73,7 +73,7 @@ def main() -> int:
     for ex, *_, d in rows:
         for r in d["reasons"]:
             lines.append(f"- `{ex}`: {r}")
-    lines += ["", "Configs: `paper` = `rctc certify` without a config (`rctc/examples/paper.toml`); "
+    lines += ["", "Configs: `paper` = `rctc certify` without a config (`rctc/papers/ahmed_robust_ctc/paper.toml`); "
               "`light-payload`, `heavy-payload` = `rctc/examples/*.toml` (comments in the files say what "
               "they model).", ""]
     (OUT / "README.md").write_text("\n".join(lines))
