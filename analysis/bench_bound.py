@@ -23,7 +23,6 @@ from analysis._common import write_section  # noqa: E402
 from rctc import bound as B  # noqa: E402
 from rctc.problem.core import Problem  # noqa: E402
 
-
 N_SAMPLES = 2_000_000   # dense sampling, a lower bound (fixed count: deterministic)
 
 

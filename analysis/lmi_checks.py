@@ -26,9 +26,9 @@ sys.path.insert(0, str(ROOT))
 
 from rctc.bound.engine import bound_mismatch  # noqa: E402
 from rctc.lmi.core import decay_rates, inertia_bounds  # noqa: E402
-from rctc.problem.core import Problem  # noqa: E402
 from rctc.lmi.robust_linear import ctc_robust_analysis, ctc_stability_margin, nominal_error_dynamics  # noqa: E402
 from rctc.lmi.synthesis import robustness_margin, synthesize_gains  # noqa: E402
+from rctc.problem.core import Problem  # noqa: E402
 
 
 def fmt(x, p=6):
@@ -80,7 +80,6 @@ def main(argv=None) -> int:
     nom = nominal_error_dynamics(P.gains.kp, P.gains.kv, 2)
     t = time.perf_counter()
     rob15 = ctc_robust_analysis(P, mu_min_true=ib.mu_min)
-    t_rob = time.perf_counter() - t
     t = time.perf_counter()
     qs_margin = ctc_stability_margin(P, lo=0.0, hi=1.0, tol=0.02 if not args.quick else 0.05)
     t_qsm = time.perf_counter() - t

@@ -12,7 +12,6 @@ import sys
 import time
 from pathlib import Path
 
-
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
 from rctc import bound as B  # noqa: E402
@@ -46,7 +45,7 @@ def main() -> int:
             hi_c = mid
         mid = 0.5 * (lo_v + hi_v)
         r = _bound(_level(p, mid), rel_gap=0.002)
-        if max(j.lower - k for j, k in zip(r.per_joint, r.k_given)) > 0:
+        if max(j.lower - k for j, k in zip(r.per_joint, r.k_given, strict=True)) > 0:
             hi_v = mid
         else:
             lo_v = mid

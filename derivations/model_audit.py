@@ -41,10 +41,15 @@ if str(ROOT) not in sys.path:  # allow `python derivations/model_audit.py` from 
     sys.path.insert(0, str(ROOT))
 
 from rctc.model.planar import derive_dynamics, paper_arm  # noqa: E402
+from rctc.model.properties import (  # noqa: E402
+    prove_energy_balance,
+    prove_gravity_gradient,
+    prove_mass_matrix_spd,
+    prove_regressor_identity,
+    prove_skew_symmetry,
+    trig_normal_form,
+)
 from rctc.papers.ahmed_robust_ctc.eq37 import printed_eq37  # noqa: E402
-from rctc.model.properties import (prove_energy_balance, prove_gravity_gradient,  # noqa: E402
-                             prove_mass_matrix_spd, prove_regressor_identity, prove_skew_symmetry,
-                             trig_normal_form)
 
 DEFAULT_OUT = ROOT / "reports" / "model-audit.md"
 COMMAND = "python derivations/model_audit.py"
@@ -54,7 +59,8 @@ COMMAND = "python derivations/model_audit.py"
 # The printed model (the only typed-in input)
 # ----------------------------------------------------------------------------------------------
 def printed_model(sd) -> dict:
-    """Eq. (37) of the paper, transcribed (:func:`rctc.papers.ahmed_robust_ctc.eq37.printed_eq37`), in the symbols of
+    """Eq. (37) of the paper, transcribed
+    (:func:`rctc.papers.ahmed_robust_ctc.eq37.printed_eq37`), in the symbols of
     ``derive_dynamics(2)``.  ``Lc1, Lc2`` of the printed ``G`` are the symbols ``lc1, lc2``."""
     return printed_eq37(sd)
 
@@ -215,7 +221,7 @@ def audit_printed_model(*, with_three_link: bool = True) -> ModelAudit:
     audit.coriolis_vector_printed_ok = printed_diff == sp.zeros(2, 1)
     # size of the error along the paper's trajectory q = sin(2 pi t) at the paper's parameters
     arm = paper_arm()
-    subs_th = dict(zip(sd.theta, arm.theta))
+    subs_th = dict(zip(sd.theta, arm.theta, strict=True))
     f = sp.lambdify(list(q) + list(dq), list(printed_diff.subs(subs_th)), "numpy")
     t = np.linspace(0.0, 1.0, 2001)
     qd, dqd = np.sin(2 * np.pi * t), 2 * np.pi * np.cos(2 * np.pi * t)

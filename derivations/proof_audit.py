@@ -4,7 +4,8 @@ Usage::
 
     python derivations/proof_audit.py [--out reports/proof-audit.md] [--json FILE] [--no-n3]
 
-Runs :func:`rctc.papers.ahmed_robust_ctc.findings.audit_proof` for the paper's two-link arm (n = 2) and for the 3-link
+Runs :func:`rctc.papers.ahmed_robust_ctc.findings.audit_proof` for the paper's two-link arm (n = 2)
+and for the 3-link
 planar model (n = 3, to show the identities do not depend on n = 2) and renders the Markdown
 report.  The inertia bounds used for the convergence numbers are the certified ones of
 :func:`rctc.lmi.inertia_bounds` (nominal ``M0`` for ``mu_min``, the paper's ±15 % box for

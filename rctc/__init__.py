@@ -1,5 +1,6 @@
 """rctc — verify robust computed-torque control of robot manipulators."""
-from importlib.metadata import PackageNotFoundError, version as _version
+from importlib.metadata import PackageNotFoundError
+from importlib.metadata import version as _version
 
 try:
     __version__ = _version("rctc")
@@ -8,5 +9,11 @@ except PackageNotFoundError:  # running from a source tree that was never instal
 
 from rctc.errors import ConfigError, InputError, NumericalError, RctcError  # noqa: F401
 from rctc.model import (  # noqa: F401
-    ChainDescription, Link, Manipulator, SymbolicDynamics, derive_dynamics, paper_arm, planar_arm,
+    ChainDescription,
+    Link,
+    Manipulator,
+    SymbolicDynamics,
+    derive_dynamics,
+    paper_arm,
+    planar_arm,
 )

@@ -376,7 +376,7 @@ def test_constant_gradients_are_not_structural_zeros():
     j_de1 = mdl.z_names.index("de1")
     assert mdl.dqg_nz[0 * D + j_de1]                 # d(dq_1)/d(de_1) = 1 is not a zero
     ctx = B._Ctx(prob, mdl, B.compute_tube(prob))
-    z = [np.array([0.5 * (a + b)]) for a, b in zip(ctx.lo0, ctx.hi0)]
+    z = [np.array([0.5 * (a + b)]) for a, b in zip(ctx.lo0, ctx.hi0, strict=True)]
     g = mdl.P_dqg.run(B.FLOAT, z + [np.zeros(1)] * 2 + ctx.K)
     assert g[0 * D + j_de1] == 1 and isinstance(g[0 * D + j_de1], int)
     # and the structural-zero mask is exactly the symbolic one: d(dq_1)/d(de_2) = 0
@@ -408,6 +408,7 @@ def test_false_cert_d1_is_not_certified():
 def test_nan_bound_is_a_numerical_failure(paper, monkeypatch):
     """issue 10, item 3: a NaN upper bound must not count as certified."""
     from flint import arb
+
     from rctc.errors import NumericalError
     orig = B._ArbEval.bound_and_scores
 
@@ -424,6 +425,7 @@ def test_overflowing_masses_fail_cleanly(paper, capfd):
     """m2 = 1e300 passes the (model-level) validation and overflows float64: one NumericalError,
     no NumPy or CasADi warnings."""
     import warnings
+
     from rctc.errors import NumericalError
     try:
         arm = planar_arm([10.0, 1e300], [1.1, 0.8], viscous=[10.0, 10.0], coulomb=[30.0, 30.0])

@@ -61,7 +61,7 @@ def _failed(res) -> set:
 def test_light_payload_is_certified(light):
     d = light.data
     assert d["verdict"] == "certified" and d["reasons"] == []
-    assert all(a >= b for a, b in zip(d["k_given"], d["k_required"]))
+    assert all(a >= b for a, b in zip(d["k_given"], d["k_required"], strict=True))
     assert d["tube"]["invariant"] is True
     for jb in d["rho"]["per_joint"]:
         assert 0 < jb["lower"] <= jb["upper"]
@@ -339,7 +339,8 @@ def test_cli_not_certified_exit_1(tmp_path, capsys):
 def test_progress_only_on_a_tty(monkeypatch, tmp_path, capsys):
     """Progress lines go to stderr on a terminal, and never with --quiet."""
     from rctc.certificate import steps as C
-    # fast: the bound step is not run (as when rctc.bound.engine is missing; the CLI imports rctc.bound.engine)
+    # fast: the bound step is not run (as when rctc.bound.engine is missing;
+    # the CLI imports rctc.bound.engine)
     monkeypatch.setattr(C, "_step_bound", lambda *a: (C._step("not_run", C._bound_message({})), None))
     cfg = tmp_path / "p.toml"
     cfg.write_text(resolve_config_path("light-payload").read_text()

@@ -37,7 +37,7 @@ def test_gate_not_certified_example_exits_1(tmp_path, capsys):
     hint = [ln for ln in Certificate(d).summary_lines() if ln.startswith("  hint:")]
     assert len(hint) == 1 and "gains.k=[" in hint[0]
     k_hint = [float(x) for x in hint[0].split("gains.k=[", 1)[1].split("]", 1)[0].split(",")]
-    assert all(u <= k <= u * 1.001 for k, u in zip(k_hint, d["k_required"]))
+    assert all(u <= k <= u * 1.001 for k, u in zip(k_hint, d["k_required"], strict=True))
 
 
 def test_gate_inconclusive_exits_4(tmp_path, capsys):
@@ -52,7 +52,7 @@ def test_gate_inconclusive_exits_4(tmp_path, capsys):
     assert d["verdict"] == "inconclusive" and d["bound"]["status"] == "inconclusive"
     assert "INCONCLUSIVE" in text and "--set bound.work_budget=300" in text and "gains.k=" not in text
     lines = text.splitlines()
-    assert all(a != b for a, b in zip(lines, lines[1:]))        # no line repeats the one above
+    assert all(a != b for a, b in zip(lines, lines[1:], strict=False))        # no line repeats the one above
     assert verify_certificate(d).valid
 
 

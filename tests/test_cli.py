@@ -118,5 +118,6 @@ def test_lmi_json_to_stdout_is_pure_json(capsys):
     assert d["nominal_linear"]["damping"] == pytest.approx([3 / (2 * 5 ** 0.5)] * 2, rel=1e-15)
     assert "omega_n = sqrt(kp) = 2.236 rad/s" in err and "k = [15, 15]" in err
     lines = err.splitlines()
-    assert all(a != b for a, b in zip(lines, lines[1:]))              # no line repeats the one above
+    # no line repeats the one above
+    assert all(a != b for a, b in zip(lines, lines[1:], strict=False))
     assert "not_certified: not certified" not in err

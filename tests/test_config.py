@@ -12,14 +12,20 @@ import sys
 
 import numpy as np
 import pytest
+from _tomlw import dumps
 
 from rctc.cli import main
-from rctc.problem.config import (config_from_dict, example_names, input_hash, load_config, paper_config,
-                         problem_from_dict, problem_to_dict)
 from rctc.errors import ConfigError, InputError
+from rctc.problem.config import (
+    config_from_dict,
+    example_names,
+    input_hash,
+    load_config,
+    paper_config,
+    problem_from_dict,
+    problem_to_dict,
+)
 from rctc.problem.core import Problem
-
-from _tomlw import dumps
 
 BASE = {
     "name": "t",
@@ -408,7 +414,8 @@ def test_schema_constants_match_the_code():
     assert props["simulation"]["properties"]["t_final"]["maximum"] == MAX_HORIZON
     assert s["$defs"]["time"]["maximum"] == MAX_HORIZON
     assert set(props["simulation"]["properties"]) == set(config_from_dict(copy.deepcopy(BASE)).simulation)
-    assert set(props["bound"]["properties"]) - {"time_budget"} == set(config_from_dict(copy.deepcopy(BASE)).bound)
+    resolved = set(config_from_dict(copy.deepcopy(BASE)).bound)
+    assert set(props["bound"]["properties"]) - {"time_budget"} == resolved
 
 
 def test_schema_problems_are_all_reported_sorted_with_units_and_hints():
@@ -457,5 +464,6 @@ def test_schema_ranges_equal_the_python_api_ranges():
     for kind, (lo, hi, closed) in core.RANGES.items():
         s = defs[kinds[kind]]
         assert s.get("minimum" if closed else "exclusiveMinimum") == lo and s["maximum"] == hi, kind
-    assert defs["kv"]["exclusiveMinimum"] == defs["kp"]["exclusiveMinimum"] and defs["kv"]["maximum"] == defs["kp"]["maximum"]
+    assert defs["kv"]["exclusiveMinimum"] == defs["kp"]["exclusiveMinimum"]
+    assert defs["kv"]["maximum"] == defs["kp"]["maximum"]
     assert defs["time"]["maximum"] == core.MAX_T_ABS == -defs["time"]["minimum"]

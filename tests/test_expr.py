@@ -14,12 +14,21 @@ import pathlib
 import flint
 import pytest
 import sympy as sp
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import rctc
 from rctc.errors import InputError
-from rctc.expr import (FUNCTIONS, MAX_LENGTH, MAX_POWER, T, UnsupportedExpression, enclose,
-                       finite_on, parse_expression)
+from rctc.expr import (
+    FUNCTIONS,
+    MAX_LENGTH,
+    MAX_POWER,
+    T,
+    UnsupportedExpression,
+    enclose,
+    finite_on,
+    parse_expression,
+)
 
 HOSTILE = [
     "__import__('os').system('touch pwned')",

@@ -1,4 +1,5 @@
-"""Tests of the verifier's independent code path (rctc.certificate.independent, rctc.certificate.independent_rho).
+"""Tests of the verifier's independent code path (rctc.certificate.independent,
+rctc.certificate.independent_rho).
 
 References used:
 * the generator's recorded upper bounds U_i (rctc.bound.bound_mismatch) on the paper setup and the
@@ -68,7 +69,8 @@ def test_recorded_partition_is_confirmed_independently(run, request):
 
 
 def test_independent_module_imports_no_generator_code():
-    """The re-check may not use rctc.model.planar, rctc.bound.engine, rctc.model.program or rctc.problem.core."""
+    """The re-check may not use rctc.model.planar, rctc.bound.engine, rctc.model.program or
+    rctc.problem.core."""
     import rctc.certificate.independent_rho as mod
     forbidden = {"model", "bound", "_interval", "problem"}
     for path in (Path(mod.__file__), Path(ind.__file__)):
@@ -183,8 +185,8 @@ def _point_values(config, partition, a, b, rng, N=200):
     sigma = sign(dq): the verifier's float evaluator rho_batch (math/numpy lambdify, no arb)."""
     import sympy as sp
 
-    from rctc.expr import T
     from rctc.certificate.independent_rho import _prepare
+    from rctc.expr import T
     st, _, _, _, _, _ = _prepare(config, partition)
     n = st.n
     unc = config["uncertainty"]["absolute"]

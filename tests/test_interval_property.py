@@ -19,14 +19,22 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import pytest
 import sympy as sp
-from hypothesis import HealthCheck, Phase, assume, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from rctc.bound import engine as B
-from rctc.model.program import ARB, BALL, FLOAT, IV, Ball, Iv, UnsupportedExpression, arb_interval, \
-    compile_program
+from rctc.model.program import (
+    ARB,
+    BALL,
+    FLOAT,
+    IV,
+    Ball,
+    Iv,
+    UnsupportedExpression,
+    arb_interval,
+    compile_program,
+)
 from rctc.problem.core import Gains, Problem
 
 X = sp.symbols("x0:3", real=True)
@@ -123,8 +131,9 @@ def _setup(which):
         mu = (0.4775, 30.15)
     else:
         # issue 10's "false-cert-d1": light distal link, off-centre Coulomb range, wide tube
-        from rctc.problem.config import config_from_dict
         from test_bound import D1_INERTIA, FALSE_CERT_D1
+
+        from rctc.problem.config import config_from_dict
         prob, mu = config_from_dict(FALSE_CERT_D1).problem, D1_INERTIA
     mdl = B._build(B._structure_key(prob))
     ctx = B._Ctx(prob, mdl, B.compute_tube(prob, mu))

@@ -310,7 +310,7 @@ def test_arc_polygon_contains_the_arc():
                 assert cross.min() >= -1e-12
         pa = _circle_points_arb(a0, a0 + w, 16)
         ordered = pts if w >= 2 * np.pi else pts
-        for (cx, sx), (fx, fy) in zip(pa, ordered):
+        for (cx, sx), (fx, fy) in zip(pa, ordered, strict=True):
             assert abs(float(cx.mid()) - fx) < 1e-12 and abs(float(sx.mid()) - fy) < 1e-12
 
 

@@ -24,8 +24,15 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from rctc.errors import InputError  # noqa: E402
-from rctc.model.planar import (ChainDescription, Link, Manipulator, derive_dynamics,  # noqa: E402
-                        paper_arm, parameter_names, planar_arm)
+from rctc.model.planar import (  # noqa: E402
+    ChainDescription,
+    Link,
+    Manipulator,
+    derive_dynamics,
+    paper_arm,
+    parameter_names,
+    planar_arm,
+)
 from rctc.model.properties import trig_is_zero  # noqa: E402
 
 PIN_ATOL = 1e-9       # issue 2: max abs difference vs Pinocchio
@@ -96,7 +103,7 @@ def test_one_link_is_a_pendulum():
 def test_three_link_inertia_matches_jacobian_form():
     # M = sum_i m_i Jv_i^T Jv_i + I_i Jw_i^T Jw_i built here from the COM positions
     sd = derive_dynamics(3)
-    th = dict(zip(sd.parameter_names, sd.theta))
+    th = dict(zip(sd.parameter_names, sd.theta, strict=True))
     q = sd.q
     M_ref = sp.zeros(3, 3)
     x = y = sp.Integer(0)

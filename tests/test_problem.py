@@ -173,6 +173,7 @@ def test_abs_is_rejected_as_non_smooth():
 
 def test_paper_trajectory_is_accepted_fast_with_exact_third_derivative():
     import time
+
     from rctc.problem import core as P
     P._trajectory_analysis.cache_clear()
     Trajectory(("t",))                                # warm imports

@@ -71,7 +71,7 @@ def test_closed_loop_needs_tau_d_in_rho():
     assert all(x == 0 for x in full)
     printed = W.reduce(lhs - (-W.kv * W.M0 * W.S - W.k_sign_S - W.rho_printed), -1, eq30=True)
     assert any(x != 0 for x in printed)
-    assert all(sp.expand(a - b) == 0 for a, b in zip(printed, W.reduce(-W.tau_d, -1, eq30=True)))
+    assert all(sp.expand(a - b) == 0 for a, b in zip(printed, W.reduce(-W.tau_d, -1, eq30=True), strict=True))
 
 
 def test_rho_is_not_zero_for_an_exact_model():
@@ -89,7 +89,7 @@ def test_sliding_variable_sign_eq16():
     W = ProofWorkspace(2)
     assert all(sp.expand(x) == 0 for x in W.S - (W.dq - W.dq_r))          # derived S = dq - dq_r
     r = (W.S - (W.dq_r - W.dq)).applyfunc(sp.expand)                       # printed reading
-    assert all(sp.expand(a - 2 * b) == 0 for a, b in zip(r, W.S)) and any(x != 0 for x in r)
+    assert all(sp.expand(a - 2 * b) == 0 for a, b in zip(r, W.S, strict=True)) and any(x != 0 for x in r)
 
 
 @pytest.mark.parametrize("n", [2, 3])

@@ -17,12 +17,23 @@ import sympy as sp
 
 from rctc.errors import InputError
 from rctc.model.planar import Manipulator, derive_dynamics, paper_arm, planar_arm
+from rctc.model.properties import (
+    check_coriolis_vector,
+    check_energy_balance,
+    check_mass_matrix_spd,
+    check_properties,
+    check_regressor_identity,
+    check_skew_symmetry,
+    prove_coriolis_vector,
+    prove_energy_balance,
+    prove_gravity_gradient,
+    prove_mass_matrix_spd,
+    prove_regressor_identity,
+    prove_skew_symmetry,
+    trig_is_zero,
+    trig_normal_form,
+)
 from rctc.problem.core import ParameterBox
-from rctc.model.properties import (check_coriolis_vector, check_energy_balance, check_mass_matrix_spd,
-                             check_properties, check_regressor_identity, check_skew_symmetry,
-                             prove_coriolis_vector, prove_energy_balance, prove_gravity_gradient,
-                             prove_mass_matrix_spd, prove_regressor_identity, prove_skew_symmetry,
-                             trig_is_zero, trig_normal_form)
 
 
 def three_link_arm() -> Manipulator:

@@ -118,7 +118,8 @@ def test_inconclusive_report(tmp_path):
     assert c.verdict == "inconclusive", c.reasons
     kg, U = c.data["k_given"], c.data["k_required"]
     L = [jb["lower"] for jb in c.data["rho"]["per_joint"]]
-    assert all(lo <= k for lo, k in zip(L, kg)) and any(k < u for k, u in zip(kg, U))
+    assert all(lo <= k for lo, k in zip(L, kg, strict=True))
+    assert any(k < u for k, u in zip(kg, U, strict=True))
     files = render_report(c, tmp_path, _write=False)
     md = files["report.md"]
     assert "**Verdict: INCONCLUSIVE**" in md and "bound.work_budget=300" in md

@@ -1,4 +1,5 @@
-"""Tests of rctc.papers.ahmed_robust_ctc.reproduce (paper's Tables 1-2): JSON shape, the printed model, CLI exit codes.
+"""Tests of rctc.papers.ahmed_robust_ctc.reproduce (paper's Tables 1-2): JSON shape, the printed
+model, CLI exit codes.
 
 References: the paper's Tables 1-2 (numbers copied in PAPER_TABLES) and eq. (37) for the printed
 model; the CTC law does not depend on k, so its IAE is the same in readings that differ only in k.
@@ -41,7 +42,8 @@ def test_score_against_the_printed_tables():
     """score = mean |ln(ours/paper)| (SCORE_DEFINITION): 0 when ours equals Tables 1-2 as printed,
     ln 2 when every entry is twice (or half) the printed one; CTC-only ignores the Proposed rows."""
     assert score_against_paper(_tables({"Proposed": 1.0, "CTC": 1.0})) == pytest.approx(0.0, abs=1e-12)
-    assert score_against_paper(_tables({"Proposed": 2.0, "CTC": 0.5})) == pytest.approx(math.log(2), rel=1e-12)
+    twice_half = _tables({"Proposed": 2.0, "CTC": 0.5})
+    assert score_against_paper(twice_half) == pytest.approx(math.log(2), rel=1e-12)
     mixed = _tables({"Proposed": 4.0, "CTC": 1.0})
     assert score_against_paper(mixed) == pytest.approx(math.log(4) / 2, rel=1e-12)
     assert score_against_paper(mixed, controllers=("CTC",)) == pytest.approx(0.0, abs=1e-12)
@@ -52,7 +54,7 @@ def test_printed_model_vs_derived():
     """eq. (37): M and G equal the Euler-Lagrange ones (point masses, lc = l); C dq does not:
     printed C dq = [-4h dq1 dq2 - (m1/m2) h dq2^2, 2h dq1^2] with h = m2 l1 l2 sin q2."""
     pm, sd = printed_model(), derive_dynamics(2)
-    th = dict(zip(sd.parameter_names, sd.theta))
+    th = dict(zip(sd.parameter_names, sd.theta, strict=True))
     sub = {th["lc1"]: th["l1"], th["lc2"]: th["l2"], th["I1"]: 0, th["I2"]: 0}
     assert sp.simplify(pm.M - sd.M.subs(sub)) == sp.zeros(2, 2)
     assert sp.simplify(pm.G - sd.G) == sp.zeros(2, 1)

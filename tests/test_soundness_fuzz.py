@@ -21,7 +21,8 @@ Asserted for every config (the reference values are Pinocchio's):
   from rctc is a failure (the generator produces no degenerate configs).
 
 The fast subset (``FAST_SEEDS``, 16 configs) runs by default; the rest (``SLOW_SEEDS``, 84 more:
-100 configs in all) is marked ``slow`` (CI runs it).  On the pre-fix code (issue 10 item 1: an int gradient treated
+100 configs in all) is marked ``slow`` (CI runs it).  On the pre-fix code (issue 10 item 1: an int
+gradient treated
 as a structural zero in ``rctc/bound/engine.py``) the "stress" configs -- non-zero initial error, light
 distal link, uncertain viscous coefficient, off-centre Coulomb range -- fail here.
 """
@@ -47,9 +48,9 @@ from _pin_reference import (
 )
 
 import rctc.bound.engine as rb
-from rctc.problem.config import config_from_dict
 from rctc.errors import NumericalError
 from rctc.expr import T, parse_expression
+from rctc.problem.config import config_from_dict
 
 pytest.importorskip("pinocchio")
 
@@ -257,7 +258,7 @@ class _Checker:
 
     # one point: x (uncertain values), t, e, de -> per-joint worst-case |rho_i| (+ bookkeeping)
     def value(self, x, t, e, de):
-        th = self.ref.full_theta(dict(zip(self.names, x)))
+        th = self.ref.full_theta(dict(zip(self.names, x, strict=True)))
         rho0, sigma, M = self.ref.rho(th, t, e, de, rng=self.rng)
         tau = np.where(rho0 >= 0, 1.0, -1.0) * self.d
         absr = np.abs(rho0 + tau)
@@ -268,7 +269,8 @@ class _Checker:
         lim = self.U * (1 + TOL_REL) + TOL_ABS
         bad = absr > lim
         if np.any(bad) or float(np.linalg.norm(absr)) > self.U2 * (1 + TOL_REL) + TOL_ABS:
-            self.violations.append({"theta_unc": dict(zip(self.names, map(float, x))), "t": float(t),
+            theta_unc = dict(zip(self.names, map(float, x), strict=True))
+            self.violations.append({"theta_unc": theta_unc, "t": float(t),
                                     "e": list(map(float, e)), "de": list(map(float, de)),
                                     "sigma": sigma.tolist(), "tau_d": tau.tolist(),
                                     "abs_rho": absr.tolist(), "U": self.U.tolist(),
@@ -359,7 +361,8 @@ class _Checker:
         problems = []
         res, n = self.res, self.n
         full_nom = self.ref.nominal
-        objs = [(f"joint{i + 1}", jb, i) for i, jb in enumerate(res.per_joint)] + [("two_norm", res.two_norm, None)]
+        objs = [(f"joint{i + 1}", jb, i) for i, jb in enumerate(res.per_joint)]
+        objs.append(("two_norm", res.two_norm, None))
         for name, jb, i in objs:
             w = jb.witness
             if w is None:
@@ -392,11 +395,13 @@ class _Checker:
             for j in range(n):
                 ok = abs(sigma[j]) <= 1 if dq[j] == 0 else sigma[j] == np.sign(dq[j])
                 if not ok:
-                    problems.append(f"{name}: witness sigma_{j + 1} = {sigma[j]} not in sgn(dq) (dq = {dq[j]!r})")
+                    problems.append(f"{name}: witness sigma_{j + 1} = {sigma[j]} not in sgn(dq) "
+                                    f"(dq = {dq[j]!r})")
             rho, _, _ = self.ref.rho(expect, t, e, de, sigma=sigma, tau_d=tau)
             val = float(abs(rho[i])) if i is not None else float(np.linalg.norm(rho))
             if not abs(val - jb.lower) <= WITNESS_REL * max(abs(jb.lower), 1e-9):
-                problems.append(f"{name}: witness re-evaluates to {val!r} in Pinocchio, reported lower {jb.lower!r}")
+                problems.append(f"{name}: witness re-evaluates to {val!r} in Pinocchio, "
+                                f"reported lower {jb.lower!r}")
             if val > jb.upper * (1 + TOL_REL) + TOL_ABS:
                 problems.append(f"{name}: witness value {val!r} above the upper bound {jb.upper!r}")
         return problems
@@ -475,7 +480,7 @@ def check_bound(cfg: dict, desired: Desired, seed: int, *, n_points: int = N_POI
     problems = chk.check_witnesses() + chk.check_tube()
     t_ref = time.perf_counter() - t1
     if chk.violations:
-        v = max(chk.violations, key=lambda v: max(a / u for a, u in zip(v["abs_rho"], v["U"])))
+        v = max(chk.violations, key=lambda v: max(a / u for a, u in zip(v["abs_rho"], v["U"], strict=True)))
         problems.append(f"{len(chk.violations)} of {chk.points} Pinocchio points exceed the rigorous "
                         f"bound; worst: {v!r}")
     if problems:
@@ -564,7 +569,7 @@ def test_random_configs_are_accepted_and_match_the_reference_domain():
         dom = _domain(cfg)
         box = problem.box
         assert tuple(box.uncertain_names) == tuple(nm for nm in parameter_names(problem.n) if nm in dom)
-        for nm, lo, hi in zip(box.uncertain_names, box.lo, box.hi):
+        for nm, lo, hi in zip(box.uncertain_names, box.lo, box.hi, strict=True):
             assert (lo, hi) == pytest.approx(dom[nm], rel=1e-15, abs=0), nm
         tt = np.linspace(*cfg["trajectory"]["t_range"], 7)
         qd, dqd, ddqd = desired(tt)
@@ -574,7 +579,7 @@ def test_random_configs_are_accepted_and_match_the_reference_domain():
         for i, text in enumerate(cfg["trajectory"]["q_d"]):
             ex = parse_expression(text, field=f"trajectory.q_d[{i}]")
             f = sympy.lambdify(T, [ex, sympy.diff(ex, T), sympy.diff(ex, T, 2)], "numpy")
-            for got, want in zip(f(tt), (qd[:, i], dqd[:, i], ddqd[:, i])):
+            for got, want in zip(f(tt), (qd[:, i], dqd[:, i], ddqd[:, i]), strict=True):
                 np.testing.assert_allclose(np.broadcast_to(got, tt.shape), want, rtol=1e-12, atol=1e-11)
         np.testing.assert_allclose(problem.trajectory.q_d(tt), qd, rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(problem.trajectory.dq_d(tt), dqd, rtol=1e-10, atol=1e-10)

@@ -3,8 +3,14 @@ error tube (:mod:`rctc.bound.engine`), and the inertia bounds ``mu_min I <= M <=
 tube needs (:mod:`rctc.bound.inertia`, also re-exported by :mod:`rctc.lmi`).
 """
 from rctc.bound.engine import (  # noqa: F401
-    rho_numeric, bound_mismatch, verify_partition, compute_tube, BoundResult, JointBound, NormBound,
+    BoundResult,
+    JointBound,
+    NormBound,
     TubeResult,
+    bound_mismatch,
+    compute_tube,
+    rho_numeric,
+    verify_partition,
 )
 from rctc.bound.inertia import InertiaBoundsResult, inertia_bounds  # noqa: F401
 

@@ -114,13 +114,23 @@ import numpy as np
 import sympy as sp
 from flint import arb
 
-from rctc.model.program import ARB, BALL, FLOAT, IV, Ball, Iv, UnsupportedExpression, arb_interval, casadi_backend, \
-    compile_program
+from rctc.bound.inertia import inertia_bounds
 from rctc.budgets import DEFAULT_TIME_LIMIT, DEFAULT_WORK_BUDGET, MAX_WORK_BUDGET
 from rctc.errors import InputError, NumericalError
 from rctc.expr import T as T_SYMBOL
+from rctc.model.program import (
+    ARB,
+    BALL,
+    FLOAT,
+    IV,
+    Ball,
+    Iv,
+    UnsupportedExpression,
+    arb_interval,
+    casadi_backend,
+    compile_program,
+)
 from rctc.numfmt import vector
-from rctc.bound.inertia import inertia_bounds
 from rctc.problem.core import Problem, trajectory_symbols
 
 __all__ = [
@@ -381,7 +391,7 @@ def _validate(problem, rel_gap, work_budget, time_limit, inertia) -> int:
     work_budget = _work_budget(work_budget)
     _finite_pos("time_limit", time_limit)
     box = problem.box
-    for u, a, b in zip(box.uncertain_names, box.lo, box.hi):
+    for u, a, b in zip(box.uncertain_names, box.lo, box.hi, strict=True):
         if not (math.isfinite(a) and math.isfinite(b)):
             raise InputError(f"box.{u}", "finite bounds", (float(a), float(b)))
         if a > b:
@@ -431,7 +441,7 @@ class _Model:
 def _structure_key(problem):
     box = problem.box
     nom = box.nominal
-    zero = tuple(nm for nm, v in zip(box.names, nom) if v == 0.0)
+    zero = tuple(nm for nm, v in zip(box.names, nom, strict=True) if v == 0.0)
     ties = tuple(sorted((k, s) for k, (s, _f) in box.ties.items()))
     # the DynamicsModel hashes and compares by its structure_key (its theta0 plays no part here)
     return (problem.manipulator.model, tuple(problem.trajectory.expressions),
@@ -443,7 +453,7 @@ def _build(key) -> _Model:
     sd, exprs, unc, ties, zero = key   # sd: the problem's DynamicsModel (rctc.model.interface)
     n = sd.n
     names = sd.parameter_names
-    sym = dict(zip(names, sd.theta))
+    sym = dict(zip(names, sd.theta, strict=True))
     ties = dict(ties)
     t0 = time.perf_counter()
 
@@ -632,7 +642,7 @@ def _objectives(ctx, F, A, mag, absf, sqrt):
     best2 = None
     for pat in ctx.patterns:
         tot = 0
-        sh = dict(zip(ctx.shared, pat))
+        sh = dict(zip(ctx.shared, pat, strict=True))
         for i in range(n):
             x = F[i]
             priv = 0
@@ -822,7 +832,7 @@ def _evaluate_with_faces(ctx, obj, lo, hi, used=None):
             used[0] += len(rows)
         ub, lb, sc = ub.copy(), lb.copy(), sc.copy()
         ub[rows], lb[rows], sc[rows] = ub2, lb2, sc2
-        for r_, mm in zip(rows, m):
+        for r_, mm in zip(rows, m, strict=True):
             faces[r_] = [(int(j), 1 if mm[j] > 0 else 0) for j in np.nonzero(mm)[0]]
     return lo, hi, ub, lb, np.argmax(sc, axis=1), faces
 
@@ -932,7 +942,7 @@ class _ArbEval:
         self.fdq, self.fdqg = mdl.P_dq.function(ARB), mdl.P_dqg.function(ARB)
         self.K = [arb(k) for k in ctx.K]
         self.r = [max((arb(h) - arb(c)).upper(), (arb(c) - arb(lo)).upper())
-                  for lo, h, c in zip(ctx.lo_lin, ctx.hi_lin, ctx.c)]
+                  for lo, h, c in zip(ctx.lo_lin, ctx.hi_lin, ctx.c, strict=True)]
         self.d = [arb(x) for x in ctx.d]
         self.n_boxes = 0
 
@@ -942,7 +952,7 @@ class _ArbEval:
         n, D = mdl.n, mdl.D
         self.n_boxes += 1
         zc = np.minimum(np.maximum(0.5 * (lo + hi), lo), hi)
-        Z = [arb_interval(float(a), float(b)) for a, b in zip(lo, hi)]
+        Z = [arb_interval(float(a), float(b)) for a, b in zip(lo, hi, strict=True)]
         zca = [arb(float(x)) for x in zc]
         dev = [Z[j] - zca[j] for j in range(D)]
         zeros = [arb(0)] * n
@@ -1167,7 +1177,7 @@ def _objectives_arb(ctx, F, A, r_arb, d_arb):
     best2 = None
     for pat in ctx.patterns:
         tot = arb(0)
-        sh = dict(zip(ctx.shared, pat))
+        sh = dict(zip(ctx.shared, pat, strict=True))
         for i in range(n):
             x = F[i]
             priv = arb(0)
@@ -1217,7 +1227,7 @@ def _witness_point(ctx, z, obj):
     else:
         best, bx = -1.0, None
         for pat in ctx.patterns:
-            sh = dict(zip(ctx.shared, pat))
+            sh = dict(zip(ctx.shared, pat, strict=True))
             x = ctx.c.copy()
             for kk, sg in sh.items():
                 x[kk] = ctx.hi_lin[kk] if sg > 0 else ctx.lo_lin[kk]
@@ -1260,7 +1270,7 @@ def _make_witness(ctx, z, xlin, s, obj):
         tau = np.where(np.arange(n) == obj, tau, 0.0)
     rho = r0 + tau
     value = float(abs(rho[obj])) if obj < n else float(np.linalg.norm(rho))
-    w = {"theta": {nm: float(v) for nm, v in zip(box.names, theta)}, "t": t, "e": e.tolist(),
+    w = {"theta": {nm: float(v) for nm, v in zip(box.names, theta, strict=True)}, "t": t, "e": e.tolist(),
          "de": de.tolist(), "sigma": sig.tolist(), "tau_d": tau.tolist(), "rho": rho.tolist()}
     return value, w
 
@@ -1268,7 +1278,7 @@ def _make_witness(ctx, z, xlin, s, obj):
 @functools.lru_cache(maxsize=32)
 def _nlp(key, obj):
     """CasADi/IPOPT problem maximising objective ``obj`` (cached per structure)."""
-    import casadi as ca   # local: `rctc --help` imports this module; casadi costs ~0.3 s to import
+    import casadi as ca  # local: `rctc --help` imports this module; casadi costs ~0.3 s to import
     mdl = _build(key)
     n, D = mdl.n, mdl.D
     nlin = len(mdl.lin)
@@ -1693,7 +1703,7 @@ def natural_interval_bound(problem: Problem, inertia=None) -> np.ndarray:
     tube = compute_tube(problem, inertia)
     ctx = _Ctx(problem, mdl, tube)
     n = mdl.n
-    Z = [arb_interval(float(a), float(b)) for a, b in zip(ctx.lo0, ctx.hi0)]
+    Z = [arb_interval(float(a), float(b)) for a, b in zip(ctx.lo0, ctx.hi0, strict=True)]
     K = [arb(k) for k in ctx.K]
     S = [arb(0, 1)] * n
     V = mdl.P_val.run(ARB, Z + S + K)

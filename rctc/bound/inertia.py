@@ -168,7 +168,8 @@ def inertia_structure(manipulator) -> _InertiaStructure:
             K[j, t, x, y] = float(r)
             Kx[j][t][x][y] = (int(r.p), int(r.q))
     exps = np.array(list(monos.keys()), dtype=int).reshape(J, len(theta))
-    mono_str = tuple(str(sp.Mul(*[s ** int(e) for s, e in zip(theta, row) if e])) for row in exps)
+    mono_str = tuple(str(sp.Mul(*[s ** int(e) for s, e in zip(theta, row, strict=True) if e]))
+                     for row in exps)
     Kx_t = tuple(tuple(tuple(tuple(row) for row in mat) for mat in tt) for tt in Kx)
     coeffs = []
     for arg in circle_of:
@@ -208,7 +209,7 @@ def _basis_values(st: _InertiaStructure, q: np.ndarray) -> np.ndarray:
     # each basis function is cos or sin of an integer linear form in q (st.circle_coeffs, exact
     # from SymPy's Poly); no text is evaluated
     for t in range(1, len(st.basis)):
-        for c, ((_arg, ci, si), row) in enumerate(zip(st.circles, st.circle_coeffs)):
+        for c, ((_arg, ci, si), row) in enumerate(zip(st.circles, st.circle_coeffs, strict=True)):
             if t in (ci, si):
                 ang = q @ np.asarray(row, dtype=float)
                 out.append(np.cos(ang) if t == ci else np.sin(ang))
@@ -385,7 +386,7 @@ def _trig_vertices_leaves(st: _InertiaStructure, n_sides: int, qlo, qhi) -> np.n
     out = np.zeros((L, V, T))
     out[:, :, 0] = 1.0
     for v, combo in enumerate(itertools.product(*[range(k) for k in counts])):
-        for (idx, pts), kk in zip(per, combo):
+        for (idx, pts), kk in zip(per, combo, strict=True):
             for d, t in enumerate(idx):
                 out[:, v, t] = pts[:, kk, d]
     return out
@@ -414,7 +415,7 @@ def _trig_vertices_arb(st: _InertiaStructure, n_sides: int, qlo_row, qhi_row) ->
     for combo in itertools.product(*[p[1] for p in per]) if per else [()]:
         row = [arb(0)] * T
         row[0] = arb(1)
-        for (idx, _), vals in zip(per, combo):
+        for (idx, _), vals in zip(per, combo, strict=True):
             for d, t in enumerate(idx):
                 row[t] = vals[d]
         rows.append(row)
@@ -1064,7 +1065,7 @@ def _solver_stats(prob) -> dict:
 
 
 def solve_clarabel(prob) -> dict:
-    import cvxpy as cp   # local: importing cvxpy costs 1-3 s, only the SDP paths need it
+    import cvxpy as cp  # local: importing cvxpy costs 1-3 s, only the SDP paths need it
     try:
         prob.solve(solver=cp.CLARABEL)
     except cp.error.SolverError as exc:          # solver crashed: report as inaccurate, not a pass
@@ -1084,7 +1085,7 @@ def solve_vertex_eigen_sdp(mats) -> dict:
     dict with ``status`` ("optimal" only if both SDPs are optimal), ``t_min``, ``t_max``,
     ``solver_stats``.
     """
-    import cvxpy as cp   # local: importing cvxpy costs 1-3 s, only the SDP paths need it
+    import cvxpy as cp  # local: importing cvxpy costs 1-3 s, only the SDP paths need it
     mats = np.asarray(mats, dtype=float)
     n = mats.shape[-1]
     I = np.eye(n)

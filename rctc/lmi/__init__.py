@@ -4,7 +4,12 @@ linear analysis (:mod:`rctc.lmi.robust_linear`), robustness margin and gain synt
 """
 from rctc.bound.inertia import InertiaBoundsResult, inertia_bounds, solve_vertex_eigen_sdp  # noqa: F401
 from rctc.lmi.core import (  # noqa: F401
-    LMIResult, certify_psd, lyapunov_lmi, DecayResult, decay_rates, reaching_time_bound,
+    DecayResult,
+    LMIResult,
+    certify_psd,
+    decay_rates,
+    lyapunov_lmi,
+    reaching_time_bound,
 )
 
 __all__ = [

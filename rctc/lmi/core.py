@@ -82,7 +82,7 @@ def lyapunov_lmi(A_vertices, *, eps: float = 1e-6) -> LMIResult:
     The LMI is homogeneous, so ``P >= I`` is a normalisation, not a restriction.  A returned ``P``
     is re-verified in ball arithmetic: ``P > 0`` and ``-(A_i^T P + P A_i) > 0`` for every vertex.
     """
-    import cvxpy as cp   # local: importing cvxpy costs 1-3 s, only the LMI paths need it
+    import cvxpy as cp  # local: importing cvxpy costs 1-3 s, only the LMI paths need it
     A_vertices = np.asarray(A_vertices, dtype=float)
     if A_vertices.ndim == 2:
         A_vertices = A_vertices[None]

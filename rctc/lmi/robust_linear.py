@@ -46,10 +46,14 @@ from dataclasses import dataclass, field
 import numpy as np
 from flint import arb, arb_mat
 
-from rctc.errors import InputError, NumericalError
 from rctc.bound.inertia import (
-    ball_positive_definite, inertia_bounds, inertia_structure, relevant_parameters, solve_clarabel,
+    ball_positive_definite,
+    inertia_bounds,
+    inertia_structure,
+    relevant_parameters,
+    solve_clarabel,
 )
+from rctc.errors import InputError, NumericalError
 from rctc.lmi.core import LMIResult, lyapunov_lmi
 
 __all__ = [
@@ -110,7 +114,7 @@ def nominal_error_dynamics(kp: float, kv: float, n: int = 2) -> NominalLinearRes
     The H-infinity norm of ``1/(s^2 + kv s + kp)`` (per joint, decoupled) is computed on a dense
     frequency grid refined around the peak, and cross-checked with the bounded-real LMI.
     """
-    import control   # local: importing python-control costs seconds, only this check needs it
+    import control  # local: importing python-control costs seconds, only this check needs it
 
     for nm, v in (("gains.kp", kp), ("gains.kv", kv)):
         if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
@@ -169,7 +173,7 @@ class MismatchPolytope:
         out = []
         for bits in itertools.product((0, 1), repeat=len(free)):
             D = self.lo.copy()
-            for (i, j), b in zip(free, bits):
+            for (i, j), b in zip(free, bits, strict=True):
                 if b:
                     D[i, j] = self.hi[i, j]
             out.append(D)
@@ -375,7 +379,7 @@ def bounded_real_lmi(A_vertices, B, C, *, eps: float = 1e-7) -> LMIResult:
     The returned ``g`` is re-verified: the LMI is re-checked in ball arithmetic with
     ``g_cert = g (1 + 1e-6)`` (then ``1e-4``, ``1e-2``) and the returned ``P``; ``value`` is ``g_cert``.
     """
-    import cvxpy as cp   # local: importing cvxpy costs 1-3 s, only the SDP paths need it
+    import cvxpy as cp  # local: importing cvxpy costs 1-3 s, only the SDP paths need it
 
     A_vertices = np.asarray(A_vertices, dtype=float)
     B, C = np.asarray(B, dtype=float), np.asarray(C, dtype=float)

@@ -2,7 +2,13 @@
 the TOML configuration (:mod:`rctc.problem.config`).
 """
 from rctc.problem.core import (  # noqa: F401
-    ParameterBox, Trajectory, Gains, Problem, com_ties, trajectory_symbols, trajectory_problems,
+    Gains,
+    ParameterBox,
+    Problem,
+    Trajectory,
+    com_ties,
+    trajectory_problems,
+    trajectory_symbols,
 )
 
 __all__ = [

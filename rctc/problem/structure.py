@@ -117,7 +117,8 @@ def _base_text(s: dict) -> str:
             return (f"a number in {'[' if lo_in else '('}{_fmt(lo)}, {_fmt(hi)}{']' if hi_in else ')'}"
                     f"{unit}")
         if lo == 0:
-            return ("a non-negative number" if lo_in else "a positive number") + (f" ({unit[1:]})" if unit else "")
+            what = "a non-negative number" if lo_in else "a positive number"
+            return what + (f" ({unit[1:]})" if unit else "")
         return "a number" + (f" ({unit[1:]})" if unit else "")
     if types == ["boolean"]:
         return "true or false"
@@ -147,7 +148,8 @@ def _unknown_keys(err) -> list[InputError]:
             continue
         close = difflib.get_close_matches(str(key), allowed, n=1)
         out.append(InputError(_join(where, key), f"no unknown key (allowed in [{where or 'top level'}]: "
-                              f"{', '.join(allowed)})", key, f"did you mean '{close[0]}'?" if close else None))
+                              f"{', '.join(allowed)})", key,
+                              f"did you mean '{close[0]}'?" if close else None))
     return out
 
 

@@ -2,7 +2,8 @@
 
 Every audit of the printed model (``derivations/model_audit.py``,
 :mod:`rctc.papers.ahmed_robust_ctc.findings`) and the "printed model as plant" reading of the
-reproduction (:mod:`rctc.papers.ahmed_robust_ctc.reproduce`) use this one transcription, in the parameter symbols of :func:`rctc.model.derive_dynamics` (``Lc_i`` of the
+reproduction (:mod:`rctc.papers.ahmed_robust_ctc.reproduce`) use this one transcription, in the
+parameter symbols of :func:`rctc.model.derive_dynamics` (``Lc_i`` of the
 printed ``G`` are ``lc_i``; ``L1`` is ``l1``)::
 
     A11 = m1 l1² + m2 (l1² + l2² + 2 l1 l2 cos q2),  A12 = m2 (l1 l2 cos q2 + l2²),  A22 = m2 l2²
