@@ -170,17 +170,9 @@ def test_non_string_is_rejected():
 # ----------------------------------------------------------------------------------------------
 #: (file, enclosing function) -> why this call is safe.  A new call anywhere fails the test.
 ALLOWED_DYNAMIC_CALLS = {
-    ("rctc/model/program.py", "Program.__init__", "sympify"):
-        "converts the outputs handed in by rctc's own code (SymPy expressions and Python int 0 "
-        "from the bound engine), never text from a file",
     ("rctc/model/program.py", "Program.function", "exec"):
         "executes the code object compiled from the straight-line program this class generated "
         "itself from SymPy trees (_print emits only arithmetic and hook calls)",
-    ("rctc/audit/proof.py", "ProofWorkspace.reduce", "sympify"):
-        "converts SymPy expressions/matrices built by the proof audit itself (no text input)",
-    ("rctc/model/properties.py", "trig_normal_form", "sympify"):
-        "an API helper called by rctc with SymPy expressions of the model (no config/certificate "
-        "text reaches it)",
 }
 _DANGEROUS = {"eval", "exec", "sympify", "parse_expr", "S", "__import__", "compile"}
 

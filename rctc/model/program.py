@@ -23,6 +23,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import sympy as sp
+from sympy.core.sympify import _sympify
 
 __all__ = ["Program", "compile_program", "Iv", "FLOAT", "IV", "ARB", "casadi_backend", "arb_interval"]
 
@@ -96,7 +97,7 @@ class Program:
             nm = f"p{j}"
             lines.append(f"    {nm} = {_print(expr, names)}")
             names[sym] = nm
-        outputs = [sp.sympify(o) for o in outputs]
+        outputs = [_sympify(o) for o in outputs]   # strict: never parses a string
         nonzero = [k for k, o in enumerate(outputs) if o != 0]
         repl, red = sp.cse([outputs[k] for k in nonzero], symbols=sp.numbered_symbols("_c"))
         for j, (sym, expr) in enumerate(repl):

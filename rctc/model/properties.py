@@ -35,6 +35,7 @@ from typing import Any, Callable
 
 import numpy as np
 import sympy as sp
+from sympy.core.sympify import _sympify
 
 from rctc.errors import InputError
 from rctc.model.planar import Manipulator, SymbolicDynamics, derive_dynamics
@@ -174,11 +175,11 @@ def trig_normal_form(expr, angles) -> sp.Expr:
 
     Parameters
     ----------
-    expr : sympy expression (or something ``sympify`` accepts)
+    expr : sympy expression (or a Python number; strings are refused)
     angles : sequence of Symbol
         The angle symbols ``q_i``.
     """
-    expr = sp.sympify(expr)
+    expr = _sympify(expr)   # strict: SymPy objects and numbers only, a string is refused
     angles = tuple(angles)
     if not angles:
         return sp.expand(expr)
