@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _configs import FALSE_CERT_D1
 
 from rctc.certificate import independent as ind
 from rctc.certificate.independent_rho import partition_upper_bounds
@@ -137,24 +138,8 @@ def test_wrong_model_in_the_generator_is_caught(paper_run):
     assert np.all(np.array(ok["per_joint"]) <= U_right * (1 + REFINED))
 
 
-_ISSUE10_ITEM1 = {
-    "name": "false-cert-d1",
-    "model": {"gravity": 9.81, "links": [
-        {"mass": 14.210680848948163, "length": 0.8295648102020167, "com": 0.8295648102020167,
-         "inertia": 0.0, "viscous": 3.3169785942664616, "coulomb": 6.132084879178424},
-        {"mass": 1.5451705086128342, "length": 0.7137480989756605, "com": 0.09193741205053332,
-         "inertia": 0.0, "viscous": 8.534672302368886, "coulomb": 5.973921113844493}]},
-    "uncertainty": {"tie_com": True, "params": ["m1", "p2"], "default_relative": 0.0,
-                    "relative": {"m1": 0.05},
-                    "absolute": {"p2": [5.973921113844493, 8.034930102988744]}},
-    "trajectory": {"q_d": ["0.0 + 0.8147*sin(2*pi*1*t/1.68 + (-1.5916))",
-                           "0.0 + 0.5136*sin(2*pi*1*t/1.68 + (1.2243))"],
-                   "t_range": [0.0, 1.68], "periodic": False},
-    "disturbance": {"bound": 1.0},
-    "initial_error": {"e": [0.0191, 0.026], "de": [0.0115, 0.055]},
-    "gains": {"kp": 34.766, "kv": 19.839, "k": [200.0, 14.5]},
-    "simulation": {"enabled": False},
-}
+# issue 10 item 1, declared non-periodic (the bound is then taken on t_range only)
+_ISSUE10_ITEM1 = {**FALSE_CERT_D1, "trajectory": {**FALSE_CERT_D1["trajectory"], "periodic": False}}
 
 
 def test_issue10_item1_config_bound_covers_the_counterexample():

@@ -36,6 +36,7 @@ import time
 import numpy as np
 import pytest
 import sympy
+from _configs import FALSE_CERT_D1
 from _pin_reference import (
     Desired,
     PinChain,
@@ -586,24 +587,7 @@ def test_random_configs_are_accepted_and_match_the_reference_domain():
         np.testing.assert_allclose(problem.trajectory.ddq_d(tt), ddqd, rtol=1e-9, atol=1e-9)
 
 
-# issue 10 item 1 ("false-cert-d1"): certified with U_2 = 13.946 < k_2 = 14.5 before the fix
-FALSE_CERT_D1 = {
-    "name": "false-cert-d1",
-    "model": {"gravity": 9.81, "links": [
-        {"mass": 14.210680848948163, "length": 0.8295648102020167, "com": 0.8295648102020167,
-         "inertia": 0.0, "viscous": 3.3169785942664616, "coulomb": 6.132084879178424},
-        {"mass": 1.5451705086128342, "length": 0.7137480989756605, "com": 0.09193741205053332,
-         "inertia": 0.0, "viscous": 8.534672302368886, "coulomb": 5.973921113844493}]},
-    "uncertainty": {"tie_com": True, "params": ["m1", "p2"], "default_relative": 0.0,
-                    "relative": {"m1": 0.05}, "absolute": {"p2": [5.973921113844493, 8.034930102988744]}},
-    "trajectory": {"q_d": ["0.0 + 0.8147*sin(2*pi*1*t/1.68 + (-1.5916))",
-                           "0.0 + 0.5136*sin(2*pi*1*t/1.68 + (1.2243))"],
-                   "t_range": [0.0, 1.68], "periodic": True},
-    "disturbance": {"bound": 1.0},
-    "initial_error": {"e": [0.0191, 0.026], "de": [0.0115, 0.055]},
-    "gains": {"kp": 34.766, "kv": 19.839, "k": [200.0, 14.5]},
-    "simulation": {"enabled": False},
-}
+# issue 10 item 1: FALSE_CERT_D1 (tests/_configs.py), its trajectory as sums of sines
 FALSE_CERT_D1_DESIRED = Desired([SineSum(0.0, ((0.8147, 1, -1.5916),), (0, 1), (168, 100)),
                                  SineSum(0.0, ((0.5136, 1, 1.2243),), (0, 1), (168, 100))])
 
