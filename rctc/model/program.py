@@ -110,16 +110,31 @@ class Program:
         src = ("def _f(" + ", ".join(f"x{i}" for i in range(len(inputs))) + "):\n"
                + "\n".join(lines) + ("\n" if lines else "")
                + "    return [" + ", ".join(outs) + "]\n")
+        self._finish(src, len(inputs), [o == 0 for o in outputs], len(repl) + len(prelude))
+
+    def _finish(self, src: str, n_inputs: int, zero, n_ops: int) -> None:
         self.source = src
-        self.n_inputs = len(inputs)
-        self.n_outputs = len(outputs)
-        self.n_ops = len(repl) + len(prelude)
+        self.n_inputs = n_inputs
+        self.n_outputs = len(zero)
+        self.n_ops = n_ops
         #: True exactly for the outputs that are zero symbolically (the only ones callers may skip)
-        self.zero = [o == 0 for o in outputs]
-        self._code = compile(src, "<rctc.bound.engine generated>", "exec")
+        self.zero = list(zero)
+        self._code = compile(src, "<rctc generated program>", "exec")
         self._cache: dict = {}
 
+    @classmethod
+    def from_source(cls, src: str, n_inputs: int, zero, n_ops: int) -> "Program":
+        """A program from generated source (``def _f(x0, ...): ... return [...]``), as written by
+        :meth:`rctc.model.tape.Tape.program`; ``zero`` flags the symbolically zero outputs."""
+        prog = cls.__new__(cls)
+        prog._finish(src, int(n_inputs), zero, int(n_ops))
+        return prog
+
     def function(self, backend: SimpleNamespace):
+        if getattr(backend, "nocache", False):   # recording back ends (rctc.model.tape): one use
+            ns = dict(backend.hooks)
+            exec(self._code, ns)
+            return ns["_f"]
         key = backend.name
         f = self._cache.get(key)
         if f is None:
