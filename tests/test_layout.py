@@ -5,8 +5,8 @@ The import graph is read from the source (AST), not by importing: every ``import
 module it loads (``from rctc.bound import engine`` is an edge to ``rctc.bound.engine``;
 ``from rctc.bound import bound_mismatch`` is an edge to the package ``rctc.bound``).
 
-Layering (lowest first): ``errors/budgets/expr/jsonio/numfmt -> model -> problem -> bound -> lmi
--> sim -> audit -> certificate -> papers -> cli``.  A module may import its own layer or a lower one,
+Layering (lowest first): ``errors/budgets/expr/jsonio/numfmt/progress -> model -> problem -> bound
+-> lmi -> sim -> audit -> certificate -> papers -> sweep -> cli``.  A module may import its own layer or a lower one,
 never a higher one, at module level or in a function.  The root package ``rctc`` (version and the
 model re-exports) sits with ``model``; ``rctc.__main__`` with ``cli``.
 """
@@ -20,7 +20,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1] / "rctc"
 
 LAYERS = (
-    ("errors", "budgets", "expr", "jsonio", "numfmt"),
+    ("errors", "budgets", "expr", "jsonio", "numfmt", "progress"),
     ("model", ""),            # "" = the root package rctc/__init__.py
     ("problem",),
     ("bound",),
@@ -29,6 +29,7 @@ LAYERS = (
     ("audit",),
     ("certificate",),
     ("papers",),
+    ("sweep",),
     ("cli", "__main__"),
 )
 

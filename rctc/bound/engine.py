@@ -114,7 +114,10 @@ import numpy as np
 import sympy as sp
 from flint import arb
 
+from rctc import progress as _progress
 from rctc.bound.inertia import inertia_bounds
+from rctc.bound.program_build import build_from_program, has_exact_expressions, rho_from_dynamics
+from rctc.bound.parallel import ReplayStarts, check_workers, map_ordered
 from rctc.budgets import DEFAULT_TIME_LIMIT, DEFAULT_WORK_BUDGET, MAX_WORK_BUDGET
 from rctc.errors import InputError, NumericalError
 from rctc.expr import T as T_SYMBOL
@@ -185,6 +188,10 @@ def rho_numeric(problem: Problem, theta_full, t, e, de, *, sigma=None, tau_d=Non
     dqr = dqd - gam * e
     ddqr = ddqd - gam * de
     th0 = problem.box.nominal
+    if not has_exact_expressions(man.model):   # program-only model (URDF): its dynamics program
+        sig = np.sign(dq) if sigma is None else np.asarray(sigma, dtype=float)
+        out = rho_from_dynamics(man.model, th, th0, q, dq, dqr, ddqr, ddqd, sig)
+        return out if tau_d is None else out + np.asarray(tau_d, dtype=float)
     pidx = [names.index(f"p{i}") for i in range(1, n + 1)]
     th_np = np.array(th, copy=True)
     th_np[..., pidx] = 0.0
@@ -451,6 +458,8 @@ def _structure_key(problem):
 @functools.lru_cache(maxsize=16)
 def _build(key) -> _Model:
     sd, exprs, unc, ties, zero = key   # sd: the problem's DynamicsModel (rctc.model.interface)
+    if not has_exact_expressions(sd):   # no exact M, C, G, F (e.g. URDF): record model.dynamics
+        return build_from_program(key)
     n = sd.n
     names = sd.parameter_names
     sym = dict(zip(names, sd.theta, strict=True))
@@ -868,6 +877,7 @@ def _search(ctx, obj, max_boxes, rel_gap, max_batch=8192, abort=_NO_ABORT):
             converged = True
             break
         abort.check(f"the branch and bound of {_obj_name(ctx, obj)}")
+        _search_progress(ctx, obj, used[0], max_boxes, best, eff[open_])
         # each split costs 2 evaluations, and up to 2 more where faces are taken
         room = (max_boxes - used[0]) // 4
         if room <= 0:
@@ -899,6 +909,15 @@ def _search(ctx, obj, max_boxes, rel_gap, max_batch=8192, abort=_NO_ABORT):
         tree.dim[open_] = dims
         best = max(best, float(lb.max()))
     return tree, best, converged, iters, used[0]
+
+
+def _search_progress(ctx, obj, used: int, max_boxes: int, best: float, eff_open) -> None:
+    """Display only (:mod:`rctc.progress`): boxes evaluated and the current gap of the search."""
+    rep = _progress.current()
+    if rep.active:
+        ub = float(np.max(eff_open))
+        gap = f"gap {100 * (ub - best) / best:.3g} %" if best > 0 and math.isfinite(ub) else "gap undefined"
+        rep.update(f"bound {_obj_name(ctx, obj)}: boxes", used, max_boxes, gap)
 
 
 def _cover(tree):
@@ -1397,7 +1416,7 @@ def compute_tube(problem: Problem, inertia=None, *, inflation: float = TUBE_INFL
 # ----------------------------------------------------------------------------------------------
 def bound_mismatch(problem: Problem, *, rel_gap: float = 0.01, work_budget: int = DEFAULT_WORK_BUDGET,
                    time_limit: float = DEFAULT_TIME_LIMIT, inertia=None, rng=None,
-                   n_starts: int = 4) -> BoundResult:
+                   n_starts: int = 4, workers: int = 1) -> BoundResult:
     """Certified bound on ``sup |rho_i|`` (per joint), ``sup ||rho||_inf`` and ``sup ||rho||_2``.
 
     Parameters
@@ -1423,6 +1442,9 @@ def bound_mismatch(problem: Problem, *, rel_gap: float = 0.01, work_budget: int 
         is deterministic).
     n_starts : int
         IPOPT starts per objective (from the best boxes of the branch and bound).
+    workers : int
+        Worker processes for the independent objectives (joints, 2-norm; :mod:`rctc.bound.parallel`).
+        The result (bounds, witnesses, partition, verdict) is identical for every value.
 
     Returns
     -------
@@ -1446,6 +1468,7 @@ def bound_mismatch(problem: Problem, *, rel_gap: float = 0.01, work_budget: int 
     Paper eqs. (26), (31)–(35); module docstring for the invariance argument.
     """
     work_budget = _validate(problem, rel_gap, work_budget, time_limit, inertia)
+    workers = check_workers(workers)
     abort = _Abort(time_limit)
     t_start = time.perf_counter()
     key = _structure_key(problem)
@@ -1466,10 +1489,12 @@ def bound_mismatch(problem: Problem, *, rel_gap: float = 0.01, work_budget: int 
     partition = {"version": 1, "dims": mdl.z_names, "domain_lo": ctx.lo0.tolist(),
                  "domain_hi": ctx.hi0.tolist(), "tube": tube.to_dict(), "trees": {}}
     exhausted = {}
-    for obj in range(n + 1):
+    # the random IPOPT starts are drawn here, in the serial order, so workers change nothing
+    starts = ReplayStarts.draw(rng, ctx.lo0, ctx.hi0, n + 1, _RANDOM_STARTS)
+    for obj, (jb, code, exh, st) in enumerate(_run_objectives(
+            ctx, key, problem, tube, budgets, rel_gap, n_starts, starts, abort, workers)):
         name = _obj_name(ctx, obj)
-        jb, code, exhausted[name], stats["objectives"][name] = _bound_objective(
-            ctx, key, obj, budgets[obj], rel_gap, n_starts, rng, abort)
+        exhausted[name], stats["objectives"][name] = exh, st
         results.append(jb)
         partition["trees"][name] = code
     per_joint = results[:n]
@@ -1503,6 +1528,31 @@ def bound_mismatch(problem: Problem, *, rel_gap: float = 0.01, work_budget: int 
                          work_budget, rel_gap)
     return BoundResult(status, msg, reasons, per_joint, inf, two, ups, inf_u, k_given, tube, partition,
                        stats)
+
+
+def _run_objectives(ctx, key, problem, tube, budgets, rel_gap, n_starts, starts, abort, workers):
+    """``_bound_objective`` for every objective, in order: in this process, or on ``workers``
+    processes (:mod:`rctc.bound.parallel`; each rebuilds the context from the problem)."""
+    if workers == 1:
+        return [_bound_objective(ctx, key, obj, budgets[obj], rel_gap, n_starts, starts[obj], abort)
+                for obj in range(len(budgets))]
+    left = None if abort.time_limit is None else \
+        max(1e-9, abort.time_limit - (time.perf_counter() - abort.t0))
+    tasks = [(problem, tube, obj, budgets[obj], rel_gap, n_starts, starts[obj], left)
+             for obj in range(len(budgets))]
+    return map_ordered(_objective_job, tasks, workers)
+
+
+def _objective_job(problem, tube, obj, W, rel_gap, n_starts, starts, time_limit):
+    """One objective in a worker process: the same context as the parent's (the per-structure
+    programs are cached per process) and the parent's pre-drawn random starts."""
+    key = _structure_key(problem)
+    ctx = _Ctx(problem, _build(key), tube)
+    return _bound_objective(ctx, key, obj, W, rel_gap, n_starts, starts, _Abort(time_limit))
+
+
+#: random IPOPT starts per objective (``_best_witness``), drawn up front by ``bound_mismatch``
+_RANDOM_STARTS = 2
 
 
 def _bound_objective(ctx, key, obj: int, W: int, rel_gap: float, n_starts: int, rng, abort):
@@ -1558,7 +1608,7 @@ def _best_witness(ctx, key, obj: int, tree_, n_starts: int, rng, abort):
             if pol is not None and pol[0] > best_val:
                 best_val, best_w = pol
         if rng is not None:   # a few extra starts at random points of the domain
-            for _ in range(2):
+            for _ in range(_RANDOM_STARTS):
                 z = rng.uniform(ctx.lo0, ctx.hi0)
                 val, w = _witness_point(ctx, z, obj)
                 pol = _polish(ctx, key, obj, w, abort)

@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from rctc import progress as _progress
 from rctc.certificate.document import _PASS, _plain
 from rctc.certificate.messages import _SIM_SKIPPED, _disturbance_desc, _sim_message, _sim_passed
 from rctc.sim.closed_loop import Disturbance, default_s_tolerance, simulate
@@ -190,6 +191,8 @@ def _step_simulation(problem, sim: dict, bound_res, inertia) -> tuple[dict, dict
     if not sim["enabled"]:
         return {"status": "skipped", "message": _SIM_SKIPPED}, {}
     runs = _runs(problem, sim, bound_res, inertia)
+    rep = _progress.current()   # display only: runs done (one batch)
+    rep.update("simulation: runs", 0, len(runs.thetas), "batched RK4")
     res = simulate(problem, None, runs.thetas, t_final=runs.t_final, dt=sim["dt"],
                    disturbance=runs.disturbance, e0=runs.e0, de0=runs.de0, record=False,
                    s_tol=runs.s_tol, control_update=sim["control_update"], t0=runs.t0)
@@ -199,9 +202,11 @@ def _step_simulation(problem, sim: dict, bound_res, inertia) -> tuple[dict, dict
     cases = _cases(res, runs, cl)
     # traces of the worst cases for the report (witnesses, or the first cases)
     n_tr = min(len(runs.thetas), (problem.n + 1) if bound_res is not None else 1)
+    rep.update("simulation: runs", len(runs.thetas), len(runs.thetas), "traces and k* validation next")
     traces = _traces(problem, sim, runs, n_tr, s_tol)
     summary = _summary(res, cl)
     minimal_k = _minimal_k(problem, bound_res, sim)
+    rep.finish("simulation: runs", f"{len(runs.thetas)} runs, k* validation done")
     v_total = runs.vertex_total
     section = _plain({
         "settings": {"t_final": float(sim["t_final"]), "dt": sim["dt"], "disturbance": runs.disturbance_desc,

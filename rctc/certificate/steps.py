@@ -114,14 +114,14 @@ def _step_inertia(problem) -> tuple[dict, Any, Any]:
     return _step(_PASS if ok else "failed", _inertia_message(td, nd)), true, nom
 
 
-def _step_bound(problem, settings: dict, inertia) -> tuple[dict, Any]:
+def _step_bound(problem, settings: dict, inertia, workers: int = 1) -> tuple[dict, Any]:
     # only certified inertia bounds may enter the tube (else the bound engine derives its own)
     inert = None if inertia is None or inertia.status != "certified" else \
         (float(inertia.mu_min), float(inertia.mu_max))
     res = bound_mismatch(problem, rel_gap=settings["rel_gap"],
                          work_budget=int(settings.get("work_budget", DEFAULT_WORK_BUDGET)),
                          time_limit=float(settings.get("time_limit", DEFAULT_TIME_LIMIT)),
-                         inertia=inert, rng=np.random.default_rng(settings["seed"]))
+                         inertia=inert, rng=np.random.default_rng(settings["seed"]), workers=workers)
     if res.status not in VERDICTS:
         raise NumericalError(f"bound: unknown status {res.status!r}")
     vals = [j.upper for j in res.per_joint] + [j.lower for j in res.per_joint] \
@@ -154,7 +154,7 @@ def _coerce(problem_or_config, settings: dict | None) -> ResolvedConfig:
 
 
 def certify(problem_or_config, *, settings: dict | None = None, out_dir: str | Path | None = None,
-            progress: Callable | None = None) -> Certificate:
+            progress: Callable | None = None, workers: int | None = None) -> Certificate:
     """Run the certification pipeline and return the certificate.
 
     Parameters
@@ -167,6 +167,9 @@ def certify(problem_or_config, *, settings: dict | None = None, out_dir: str | P
         If given, ``certificate.json`` and the reports are written there (atomically, at the end).
     progress : callable, optional
         ``progress(step, index, total, state, message)`` with ``state`` ``"start"`` or the status.
+    workers : int, optional
+        Processes for the bound's independent objectives (default: the config's ``bound.workers``,
+        else 1); the certificate is the same for every value.
 
     Returns
     -------
@@ -180,13 +183,15 @@ def certify(problem_or_config, *, settings: dict | None = None, out_dir: str | P
         A computation broke.
     """
     cfg = _coerce(problem_or_config, settings)
+    if workers is None:
+        workers = getattr(problem_or_config, "execution", {}).get("workers", 1)
     problem = cfg.problem
     resolved = cfg.resolved
     prog = progress or (lambda *a, **k: None)
     audit, audit_notes = _run_step(prog, 1, "model_audit", lambda: _step_model_audit(problem))
     inertia_step, inertia_true, inertia_nom = _run_step(prog, 2, "inertia", lambda: _step_inertia(problem))
     bound_step, bres = _run_step(prog, 3, "bound",
-                                 lambda: _step_bound(problem, resolved["bound"], inertia_true))
+                                 lambda: _step_bound(problem, resolved["bound"], inertia_true, workers))
     sim_section, sim_notes = _run_step(prog, 4, "simulation", lambda: _step_simulation(
         problem, resolved["simulation"], bres, inertia_true))
     k_given = problem.gains.k_vector(problem.n)

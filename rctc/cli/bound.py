@@ -13,7 +13,9 @@ import sys
 import numpy as np
 
 from rctc import jsonio
+from rctc import progress as _progress
 from rctc.bound import bound_mismatch
+from rctc.bound.parallel import check_workers
 from rctc.budgets import DEFAULT_TIME_LIMIT, DEFAULT_WORK_BUDGET
 from rctc.cli._common import VERDICT_EXIT, emit
 from rctc.errors import InputError
@@ -38,13 +40,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--time-limit", type=float, default=None, metavar="S",
                         help=f"outer wall-time abort in seconds, exit 3 (default {DEFAULT_TIME_LIMIT:g})")
     parser.add_argument("--k", type=float, default=None, help="override the robust gain k (scalar)")
+    parser.add_argument("--workers", type=int, default=None, metavar="N",
+                        help="processes for the independent objectives (joints, 2-norm; default: the "
+                             "config's bound.workers, else 1); the result is the same for every N")
+    parser.add_argument("--progress", action="store_true", default=None,
+                        help="show progress on stderr even when it is not a terminal "
+                             "(default: on a terminal only; RCTC_PROGRESS=1/0 also sets it)")
     parser.add_argument("--time-budget", dest="removed_time_budget", default=None, help=argparse.SUPPRESS)
 
 
 def _load(args) -> tuple[Problem, dict]:
     """The problem and the bound settings: defaults < the config's ``[bound]`` < the options."""
     settings = {"rel_gap": 0.01, "work_budget": DEFAULT_WORK_BUDGET, "time_limit": DEFAULT_TIME_LIMIT,
-                "seed": None}
+                "seed": None, "workers": 1}
     if args.config is None:
         problem = Problem.paper()
     else:
@@ -54,6 +62,9 @@ def _load(args) -> tuple[Problem, dict]:
             if k in b and b[k] is not None:
                 settings[k] = b[k]
         problem = cfg.problem
+        settings["workers"] = cfg.execution.get("workers", 1)
+    if getattr(args, "workers", None) is not None:
+        settings["workers"] = check_workers(args.workers, "--workers")
     for k in ("rel_gap", "work_budget", "time_limit"):
         if getattr(args, k, None) is not None:
             settings[k] = getattr(args, k)
@@ -89,8 +100,9 @@ def run(args) -> int:
                          "--time-limit S (outer abort, exit 3)")
     problem, settings = _load(args)
     rng = None if settings["seed"] is None else np.random.default_rng(int(settings["seed"]))
-    res = bound_mismatch(problem, rel_gap=settings["rel_gap"], work_budget=settings["work_budget"],
-                         time_limit=settings["time_limit"], rng=rng)
+    with _progress.using(_progress.reporter(getattr(args, "progress", None))):
+        res = bound_mismatch(problem, rel_gap=settings["rel_gap"], work_budget=settings["work_budget"],
+                             time_limit=settings["time_limit"], rng=rng, workers=settings["workers"])
     # with --json - the JSON owns stdout; the summary goes to stderr
     print("\n".join(_summary(problem, res)), file=sys.stderr if args.json_path == "-" else sys.stdout)
     if args.json_path:

@@ -9,6 +9,8 @@ import argparse
 import sys
 import time
 
+from rctc import progress as _progress
+from rctc.bound.parallel import check_workers
 from rctc.certificate.pipeline import EXIT_CODES, certify, write_outputs
 from rctc.cli._common import check_writable
 from rctc.errors import InputError
@@ -25,6 +27,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", dest="out_dir", default=None, metavar="DIR",
                         help="write certificate.json, report.html, report.md and plots/ into DIR")
     parser.add_argument("--quiet", action="store_true", help="no progress display and no summary")
+    parser.add_argument("--progress", action="store_true", default=None,
+                        help="show progress on stderr even when it is not a terminal "
+                             "(default: on a terminal only; RCTC_PROGRESS=1/0 also sets it)")
+    parser.add_argument("--workers", type=int, default=None, metavar="N",
+                        help="processes for the bound's independent objectives (default: the "
+                             "config's bound.workers, else 1); the certificate is the same for every N")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                         help="override a config value before validation (TOML syntax; repeatable), "
                              "e.g. --set gains.k=440.0 --set 'gains.k=[440.0, 81.0]' "
@@ -42,11 +50,21 @@ class TTYProgress:
     The durations are display only: nothing is decided on the clock.
     """
 
-    def __init__(self, stream=None):
+    def __init__(self, stream=None, live=None):
         self.stream = stream or sys.stderr
         self.t0 = None
+        self.live = live   # an rctc.progress reporter: the step lines are printed through it
 
     def __call__(self, step: str, index: int, total: int, state: str, message: str = "") -> None:
+        if self.live is not None:
+            if state == "start":
+                self.t0 = time.perf_counter()
+                self.live.message(f"[{index}/{total}] {step} ...")
+            else:
+                dt = time.perf_counter() - (self.t0 or time.perf_counter())
+                self.live.message(f"[{index}/{total}] {step} {state} ({dt:.1f} s)"
+                                  f"{': ' + message if message else ''}")
+            return
         if state == "start":
             self.t0 = time.perf_counter()
             self.stream.write(f"[{index}/{total}] {step} ...")
@@ -62,11 +80,16 @@ def run(args) -> int:
     ov = list(getattr(args, "overrides", None) or [])
     cfg = paper_config(overrides=ov) if args.config is None else load_config(args.config, overrides=ov)
     quiet = bool(getattr(args, "quiet", False))
-    progress = TTYProgress() if (not quiet and sys.stderr.isatty()) else None
+    live = _progress.reporter(False if quiet else getattr(args, "progress", None))
+    progress = TTYProgress(live=live) if live.active else None
+    workers = getattr(args, "workers", None)
+    if workers is not None:
+        check_workers(workers, "--workers")
     for opt, path in (("--json", args.json_path), ("--out", args.out_dir)):
         if path and path != "-":
             check_writable(opt, path, is_dir=opt == "--out")
-    cert = certify(cfg, progress=progress)
+    with _progress.using(live):
+        cert = certify(cfg, progress=progress, workers=workers)
     # outputs only at the end, each atomically
     try:
         if args.json_path == "-":

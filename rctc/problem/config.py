@@ -68,7 +68,10 @@ Keys (``*`` = required; units SI)::
     [bound]         rel_gap (0, 1]; work_budget (integer in [1, rctc.budgets.MAX_WORK_BUDGET], box
                     evaluations per objective: the deterministic budget, same verdict on any
                     machine); time_limit (seconds in (0, 86400], an outer abort: exceeding it is a
-                    numerical failure, exit 3, never a different verdict); seed (integer >= 0)
+                    numerical failure, exit 3, never a different verdict); seed (integer >= 0);
+                    workers (integer in [1, 256], processes for the independent objectives: how,
+                    never what -- not in the resolved config, its hash or the certificate;
+                    ResolvedConfig.execution)
                                                                       -- see DEFAULT_BOUND
                     (the former time_budget is rejected: renamed work_budget / time_limit)
 
@@ -91,7 +94,7 @@ import copy
 import difflib
 import re
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any, Callable
@@ -136,6 +139,8 @@ DEFAULT_BOUND: dict = {
     "time_limit": DEFAULT_TIME_LIMIT,     # seconds; outer abort (exit 3), never changes a verdict
     "seed": 0,
 }
+#: keys of ``[bound]`` that change how a bound is computed, never its result (not resolved/hashed)
+_EXECUTION_KEYS = ("workers",)
 #: largest accepted bound.time_limit [s] (the schema's bound.time_limit maximum)
 MAX_TIME_LIMIT = 86400.0
 #: largest accepted trajectory horizon t1 - t0 and simulation.t_final [s]
@@ -377,7 +382,8 @@ def _resolve_simulation(c: _Collector, t: dict, traj: dict | None) -> dict | Non
 
 def _resolve_bound(t: dict) -> dict:
     out = dict(DEFAULT_BOUND)
-    out.update({k: float(v) if k in ("rel_gap", "time_limit") else int(v) for k, v in t.items()})
+    out.update({k: float(v) if k in ("rel_gap", "time_limit") else int(v) for k, v in t.items()
+                if k not in _EXECUTION_KEYS})
     return out
 
 
@@ -465,6 +471,9 @@ class ResolvedConfig:
     problem: Any
     resolved: dict
     source: str = "<dict>"
+    #: how to run, never what: ``{"workers": int}`` from ``bound.workers`` (not in ``resolved``,
+    #: so neither in the input hash nor in the certificate)
+    execution: dict = field(default_factory=lambda: {"workers": 1})
 
     @property
     def simulation(self) -> dict:
@@ -488,7 +497,9 @@ def config_from_dict(d: dict, *, source: str = "<dict>") -> ResolvedConfig:
         With every problem found (each naming its field path).
     """
     res = _resolve(copy.deepcopy(d))
-    return ResolvedConfig(_build_problem(res), res, source)
+    bnd = d.get("bound") if isinstance(d, dict) else None
+    execution = {"workers": int(bnd.get("workers", 1)) if isinstance(bnd, dict) else 1}
+    return ResolvedConfig(_build_problem(res), res, source, execution)
 
 
 def problem_from_dict(d: dict):
