@@ -1,0 +1,352 @@
+"""The bound's programs for ``rho`` recorded from the model's straight-line program (issue 12).
+
+:func:`rctc.bound.engine._build` derives ``rho`` with SymPy from a model's exact expressions
+(``M, C, G, F``).  A model without them (a URDF arm: ``M = C = G = F = None``, only the program
+``model.dynamics``) gets the *same* generated object from :func:`build_from_program`: the
+programs ``P_val`` (``f_i`` and ``a_ik``), ``P_grad`` (their gradients in ``z``), ``P_dq`` and
+``P_dqg`` (``dq_i`` and its gradient) with the input layout ``z + sigma + constants`` and the
+trajectory computed from ``t`` inside, so that everything downstream (the float search, the arb
+re-evaluation, witnesses, IPOPT, :func:`~rctc.bound.engine.verify_partition`) runs unchanged.
+
+How ``rho`` is recorded (on a :class:`rctc.model.tape.Tape`, exact rational constants)::
+
+    q = q_d(t) + e,  dq = dq_d + de,  dq_r = dq_d - gamma e,  ddq_r = ddq_d - gamma de,
+    rho = [M_t ddq_r + (C v)_t(v = dq_r) + G_t + F_t] - [M_0 ddq_d + (C v)_0(v = dq) + G_0 + F_0]
+
+with ``model.dynamics`` run twice (true parameters, nominal constants).  ``rho`` is affine in the
+linear parameters ``x_L`` (``model.affine_parameters`` among the uncertain ones, checked again
+numerically here), so ``rho = f(z) + sum_k a_k(z) (x_k - c_k)``:
+
+* ``a_ik = d rho_i / d x_k`` are forward-mode tangents (:class:`~rctc.model.tape.Dual` seeded on
+  ``x_L``, recorded on the tape): for the inertial parameters these are the regressor columns of
+  ``model.dynamics``, computed by the sparse tangents without a separate regressor program;
+* ``f = rho(x_L = c)`` is recorded with the Coulomb sign factored out: ``F`` is affine in ``sgn``
+  (checked numerically), so ``f = f|_{sigma=0} + sum_j sigma_j (dF_t/dsgn_j - dF_0/dsgn_j)``
+  where the coefficient difference is ONE recorded subtraction (``KC_p - K0_p`` for the planar
+  arm, exactly zero on a box centred at the nominal value); an interval ``sigma = [-1, 1]`` then
+  multiplies that difference, not two large coefficients separately;
+* the gradients in ``z = (t, x_N, e, de)`` are forward-mode duals over ``z`` applied to the
+  recorded value program (re-recorded on a second tape); ``d/dt`` goes through the trajectory
+  program exactly.
+
+Structural zeros come from the tape's exact constant folding (``Program.zero``); every other
+output, integer constants included, is used by the engine.
+
+:func:`rho_from_dynamics` is the point evaluation of ``rho`` (NumPy, batched) from the model's
+program alone, used by :func:`rctc.bound.engine.rho_numeric` for program-only models.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from rctc.errors import InputError, NumericalError
+from rctc.expr import T as T_SYMBOL
+from rctc.model.program import FLOAT, UnsupportedExpression, compile_program
+from rctc.model.tape import Dual, Tape, dual_backend, is_const, seed
+from rctc.problem.core import trajectory_symbols
+
+__all__ = ["ProgramModel", "build_from_program", "rho_from_dynamics", "linear_parameter_indices",
+           "has_exact_expressions"]
+
+
+class ProgramModel:
+    """Generated programs for one structure, recorded from ``model.dynamics`` (same attributes
+    as the SymPy-built object of :func:`rctc.bound.engine._build`; ``source = "program"``)."""
+
+    source = "program"
+
+
+def has_exact_expressions(model) -> bool:
+    """True iff the model carries exact SymPy ``M, C, G, F`` (the SymPy derivation applies)."""
+    sym = getattr(model, "symbolic", None)
+    if sym is False:
+        return False
+    return all(getattr(model, k, None) is not None for k in ("M", "C", "G", "F"))
+
+
+# ----------------------------------------------------------------------------------------------
+# Numeric checks of the structure the recording relies on
+# ----------------------------------------------------------------------------------------------
+def _probe_theta(model, rng) -> np.ndarray:
+    th0 = getattr(model, "theta0", None)
+    base = np.ones(len(model.parameter_names)) if th0 is None else np.asarray(th0, dtype=float)
+    base = np.where(base == 0.0, 0.1, base)
+    return base * rng.uniform(0.8, 1.2, base.shape)
+
+
+def _residual(model, q, dq, v, a, sg, th) -> np.ndarray:
+    n = model.n
+    out = [float(x) for x in model.dynamics.run(FLOAT, [*q, *dq, *v, *sg, *th])]
+    M = np.array(out[:n * n]).reshape(n, n)
+    return M @ a + np.array(out[n * n:n * n + n]) + np.array(out[n * n + n:n * n + 2 * n]) \
+        + np.array(out[n * n + 2 * n:])
+
+
+def _close(x, y, scale) -> bool:
+    return bool(np.all(np.abs(np.asarray(x) - np.asarray(y)) <= 1e-8 * (scale + 1.0)))
+
+
+def _check_sign_affine(model, rng) -> None:
+    """``M, C v, G`` do not depend on ``sgn`` and ``F`` is affine in it (at random points)."""
+    n = model.n
+    for _ in range(3):
+        q, dq, v = rng.uniform(-2, 2, (3, n))
+        th = _probe_theta(model, rng)
+        run = lambda s: np.array([float(x) for x in model.dynamics.run(  # noqa: E731
+            FLOAT, [*q, *dq, *v, *s, *th])])
+        o0 = run(np.zeros(n))
+        J = [run(np.eye(n)[i]) - o0 for i in range(n)]
+        s = rng.uniform(-1, 1, n)
+        pred = o0 + sum(s[i] * J[i] for i in range(n))
+        got = run(s)
+        scale = float(np.abs(o0).max() + max(np.abs(j).max() for j in J))
+        sgn_free = all(_close(j[:n * n + 2 * n], 0.0, scale) for j in J)
+        if not (_close(got, pred, scale) and sgn_free):
+            raise NumericalError("numerical failure: the model's dynamics program is not affine in "
+                                 "sgn (only F may depend on sign(dq), affinely); the program-based "
+                                 "bound cannot factor the Coulomb sign")
+
+
+def _tie_closure(name, ties) -> list:
+    out, frontier = [], [name]
+    while frontier:
+        src = frontier.pop()
+        for k, s in ties.items():   # ties: tied name -> source name (the factor is a constant input)
+            if s == src and k not in out:
+                out.append(k)
+                frontier.append(k)
+    return out
+
+
+def linear_parameter_indices(model, unc, ties, rng=None) -> list:
+    """Indices into ``unc`` of the parameters ``rho`` is jointly affine in: the model's
+    ``affine_parameters`` (with every parameter tied to them affine too), checked numerically —
+    second differences of ``M a + C v + G + F`` along random directions in them vanish at random
+    points; a failure is a :class:`NumericalError` (the model's metadata is wrong)."""
+    rng = np.random.default_rng(12) if rng is None else rng
+    aff = set(model.affine_parameters)
+    lin = [j for j, u in enumerate(unc) if u in aff and all(k in aff for k in _tie_closure(u, ties))]
+    if not lin:
+        return lin
+    names = list(model.parameter_names)
+    n = model.n
+    for _ in range(3):
+        q, dq, v, a = rng.uniform(-2, 2, (4, n))
+        sg = np.sign(rng.uniform(-1, 1, n))
+        th = _probe_theta(model, rng)
+        u = np.zeros(len(names))
+        for j in lin:
+            d = rng.uniform(-1, 1) * max(abs(th[names.index(unc[j])]), 1.0)
+            u[names.index(unc[j])] = d
+            for k in _tie_closure(unc[j], ties):
+                u[names.index(k)] = d   # a tie is a constant factor: affinity holds for any factor
+        rp, r0, rm = (_residual(model, q, dq, v, a, sg, th + s * u) for s in (1.0, 0.0, -1.0))
+        scale = float(np.abs(rp).max() + np.abs(rm).max() + np.abs(r0).max())
+        if not _close(rp + rm, 2 * r0, scale):
+            raise NumericalError(
+                "numerical failure: the model's affine_parameters "
+                f"{[unc[j] for j in lin]} are not jointly affine in its dynamics program "
+                "(second differences do not vanish); fix the model source")
+    return lin
+
+
+# ----------------------------------------------------------------------------------------------
+# Recording
+# ----------------------------------------------------------------------------------------------
+class _Layout:
+    """Input layout ``z + sigma + constants`` and the parameter vectors on a tape."""
+
+    def __init__(self, model, unc, ties, zero, lin):
+        self.n = n = model.n
+        self.names = names = tuple(model.parameter_names)
+        self.unc, self.ties, self.zero, self.lin = unc, ties, zero, lin
+        self.nl = [j for j in range(len(unc)) if j not in lin]
+        self.D = 1 + len(self.nl) + 2 * n
+        self.k0_names = [nm for nm in names if nm not in zero]
+        self.nK = 1 + len(self.k0_names) + len(ties) + len(lin)
+        self.n_in = self.D + n + self.nK
+
+    def split(self, X):
+        n, D = self.n, self.D
+        nn = len(self.nl)
+        z = dict(t=X[0], xnl=X[1:1 + nn], e=X[1 + nn:1 + nn + n], de=X[1 + nn + n:D])
+        sig = X[D:D + n]
+        K = X[D + n:]
+        gam = K[0]
+        K0 = {nm: (0 if nm in self.zero else None) for nm in self.names}
+        for i, nm in enumerate(self.k0_names):
+            K0[nm] = K[1 + i]
+        p = 1 + len(self.k0_names)
+        KT = {nm: K[p + i] for i, nm in enumerate(self.ties)}
+        KC = list(K[p + len(self.ties):])
+        return z, sig, gam, K0, KT, KC
+
+    def theta_true(self, z, K0, KT, lin_values):
+        """Full true parameters: uncertain ones from ``z`` / ``lin_values``, ties, nominal rest."""
+        pos = {u: j for j, u in enumerate(self.unc)}
+        nl_pos = {j: m for m, j in enumerate(self.nl)}
+        lin_pos = {j: kk for kk, j in enumerate(self.lin)}
+        memo = {}
+
+        def value(nm):
+            if nm not in memo:
+                if nm in pos:
+                    j = pos[nm]
+                    memo[nm] = lin_values[lin_pos[j]] if j in lin_pos else z["xnl"][nl_pos[j]]
+                elif nm in self.ties:
+                    memo[nm] = KT[nm] * value(self.ties[nm])
+                else:
+                    memo[nm] = K0[nm]
+            return memo[nm]
+
+        return [value(nm) for nm in self.names]
+
+
+def _trajectory(exprs, tape, t):
+    """``q_d, dq_d, ddq_d`` as Duals in ``t`` over the tape (``d/dt`` is the next derivative)."""
+    qs, dqs, ddqs, d3qs = trajectory_symbols(exprs)
+    try:
+        prog = compile_program([T_SYMBOL], list(qs) + list(dqs) + list(ddqs) + list(d3qs))
+    except UnsupportedExpression as exc:
+        raise InputError("trajectory.q_d", "expressions built from + - * / integer powers, sin, cos, exp",
+                         list(exprs), str(exc)) from None
+    n = len(exprs)
+    vals = prog.run(tape.backend(), [t])
+    return [vals[k * n:(k + 1) * n] for k in range(4)]
+
+
+def _side(model, ops, q, dq, v, acc, sgn, theta):
+    """``M acc + C v + G + F`` (a list of n scalars of the back end ``ops``)."""
+    n = model.n
+    out = model.dynamics.run(ops, [*q, *dq, *v, *sgn, *theta])
+    res = []
+    for i in range(n):
+        r = out[n * n + i] + out[n * n + n + i] + out[n * n + 2 * n + i]
+        for j in range(n):
+            r = r + out[i * n + j] * acc[j]
+        res.append(r)
+    return res
+
+
+def _tangent(x, k):
+    return x.tan.get(k, 0) if isinstance(x, Dual) else 0
+
+
+def _value(x):
+    return x.val if isinstance(x, Dual) else x
+
+
+def _record_values(model, lay, exprs):
+    """The value tape: ``f`` (n), the non-zero ``a_ik`` and ``dq`` (n)."""
+    n = lay.n
+    tp = Tape(lay.n_in)
+    z, sig, gam, K0, KT, KC = lay.split(tp.inputs)
+    qd, dqd, ddqd, _ = _trajectory(exprs, tp, z["t"])
+    q = [qd[i] + z["e"][i] for i in range(n)]
+    dq = [dqd[i] + z["de"][i] for i in range(n)]
+    dqr = [dqd[i] - gam * z["e"][i] for i in range(n)]
+    ddqr = [ddqd[i] - gam * z["de"][i] for i in range(n)]
+    th0 = [K0[nm] for nm in lay.names]
+    # f: sgn as a Dual at 0 (F is affine in it), linear parameters at their centres
+    dbs = dual_backend(tp.backend())
+    sgn = [Dual(0, {i: 1}, dbs) for i in range(n)]
+    rt = _side(model, dbs, q, dq, dqr, ddqr, sgn, lay.theta_true(z, K0, KT, KC))
+    r0 = _side(model, dbs, q, dq, dq, ddqd, sgn, th0)
+    f = []
+    for i in range(n):
+        x = tp.sub(_value(rt[i]), _value(r0[i]))
+        for j in range(n):
+            c = tp.sub(_tangent(rt[i], j), _tangent(r0[i], j))   # one subtraction: (c_t - c_0)
+            x = x + sig[j] * c
+        f.append(x)
+    # a_ik = d rho_i / d x_k: tangents seeded on the linear parameters (sgn = sigma)
+    dbl = dual_backend(tp.backend())
+    xl = [Dual(KC[kk], {kk: 1}, dbl) for kk in range(len(lay.lin))]
+    ra = _side(model, dbl, q, dq, dqr, ddqr, list(sig), lay.theta_true(z, K0, KT, xl))
+    a_pairs, a_vals = [], []
+    for i in range(n):
+        for kk in range(len(lay.lin)):
+            g = _tangent(ra[i], kk)
+            if not (is_const(g) and g == 0):
+                a_pairs.append((i, kk))
+                a_vals.append(g)
+    return tp, f, a_pairs, a_vals, dq
+
+
+def _record_gradients(lay, programs):
+    """Gradient programs in ``z`` (forward mode, one re-recording per program)."""
+    D = lay.D
+    out = []
+    for prog in programs:
+        tp = Tape(lay.n_in)
+        db = dual_backend(tp.backend())
+        vals = prog.run(db, seed(list(tp.inputs), db, which=range(D)))
+        grads = [_tangent(v, j) for v in vals for j in range(D)]
+        out.append(tp.program(grads))
+    return out
+
+
+def build_from_program(key) -> ProgramModel:
+    """The bound's programs for ``key = (model, trajectory expressions, uncertain names, ties,
+    zero-nominal names)`` (see :func:`rctc.bound.engine._structure_key`) from ``model.dynamics``."""
+    sd, exprs, unc, ties, zero = key
+    ties = dict(ties)
+    t0 = time.perf_counter()
+    if sd.dynamics is None:
+        raise InputError("model.dynamics", "a straight-line program (M, C v, G, F)", None)
+    _check_sign_affine(sd, np.random.default_rng(11))
+    lin = linear_parameter_indices(sd, unc, ties)
+    lay = _Layout(sd, unc, ties, zero, lin)
+    tp, f, a_pairs, a_vals, dq = _record_values(sd, lay, exprs)
+    mdl = ProgramModel()
+    mdl.P_val = tp.program(f + a_vals)
+    mdl.P_dq = tp.program(dq)
+    mdl.P_grad, mdl.P_dqg = _record_gradients(lay, (mdl.P_val, mdl.P_dq))
+    n = lay.n
+    mdl.nK = lay.nK
+    mdl.n, mdl.D, mdl.unc, mdl.lin, mdl.nl = n, lay.D, unc, lin, lay.nl
+    mdl.names, mdl.zero, mdl.ties = lay.names, zero, ties
+    mdl.z_names = ["t"] + [unc[j] for j in lay.nl] + [f"e{i + 1}" for i in range(n)] \
+        + [f"de{i + 1}" for i in range(n)]
+    mdl.a_pairs = a_pairs
+    mdl.n_val = n + len(a_vals)
+    mdl.grad_nz = [not zz for zz in mdl.P_grad.zero]
+    mdl.dqg_nz = [not zz for zz in mdl.P_dqg.zero]
+    joints_of = {kk: sorted({i for i, k2 in a_pairs if k2 == kk}) for kk in range(len(lin))}
+    mdl.shared = [kk for kk, js in joints_of.items() if len(js) > 1]
+    mdl.build_seconds = time.perf_counter() - t0
+    mdl.n_ops = mdl.P_val.n_ops + mdl.P_grad.n_ops + mdl.P_dq.n_ops + mdl.P_dqg.n_ops
+    return mdl
+
+
+# ----------------------------------------------------------------------------------------------
+# Point evaluation from the model's program
+# ----------------------------------------------------------------------------------------------
+def rho_from_dynamics(model, theta, theta0, q, dq, dqr, ddqr, ddqd, sigma) -> np.ndarray:
+    """``rho`` without ``tau_d`` from ``model.dynamics`` on NumPy floats (batched over leading
+    axes): ``[M ddq_r + C(q, dq) dq_r + G + F](theta) - [M ddq_d + C(q, dq) dq + G + F](theta0)``
+    with ``sgn = sigma`` in both ``F`` (shared sign).  Shapes ``(..., n)`` / ``(..., p)``."""
+    n = model.n
+    th = np.asarray(theta, dtype=float)
+    th0 = np.asarray(theta0, dtype=float)
+    arrs = [np.asarray(x, dtype=float) for x in (q, dq, dqr, ddqr, ddqd, sigma)]
+    lead = np.broadcast_shapes(th.shape[:-1], th0.shape[:-1], *(x.shape[:-1] for x in arrs))
+    q, dq, dqr, ddqr, ddqd, sig = (np.broadcast_to(x, lead + (n,)) for x in arrs)
+    th = np.broadcast_to(th, lead + th.shape[-1:])
+    th0 = np.broadcast_to(th0, lead + th0.shape[-1:])
+
+    def side(v, acc, par):
+        cols = lambda x: [x[..., i] for i in range(x.shape[-1])]  # noqa: E731
+        out = model.dynamics.run(FLOAT, cols(q) + cols(dq) + cols(v) + cols(sig) + cols(par))
+        out = [np.broadcast_to(np.asarray(o, dtype=float), lead) for o in out]
+        res = []
+        for i in range(n):
+            r = out[n * n + i] + out[n * n + n + i] + out[n * n + 2 * n + i]
+            for j in range(n):
+                r = r + out[i * n + j] * acc[..., j]
+            res.append(r)
+        return np.stack(res, axis=-1)
+
+    return side(dqr, ddqr, th) - side(dq, ddqd, th0)
