@@ -415,7 +415,10 @@ def test_schema_constants_match_the_code():
     assert s["$defs"]["time"]["maximum"] == MAX_HORIZON
     assert set(props["simulation"]["properties"]) == set(config_from_dict(copy.deepcopy(BASE)).simulation)
     resolved = set(config_from_dict(copy.deepcopy(BASE)).bound)
-    assert set(props["bound"]["properties"]) - {"time_budget"} == resolved
+    # bound.workers is execution only (how, never what): not in the resolved config or its hash
+    assert set(props["bound"]["properties"]) - {"time_budget", "workers"} == resolved
+    from rctc.bound.parallel import MAX_WORKERS
+    assert props["bound"]["properties"]["workers"]["maximum"] == MAX_WORKERS
 
 
 def test_schema_problems_are_all_reported_sorted_with_units_and_hints():
