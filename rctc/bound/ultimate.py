@@ -1,0 +1,534 @@
+r"""Certified ultimate bounds of the boundary-layer robust CTC loop (issue 13).
+
+Units: SI (rad, rad/s, N m, kg m^2, s).
+
+The controller
+--------------
+``tau = M0(q)(ddq_d - kp e - kv de) + C0(q,dq) dq + F0(dq) + G0(q) - k_i sat(S_i/phi_i)``
+(``phi_i = 0`` is the sign law).  With the complete mismatch ``rho`` (DESIGN.md) the closed loop is
+``M dS + C S = -kv M0 S - k sat(S/phi) - rho`` and, with ``V = S^T M S / 2`` and the skew-symmetry
+of ``dM - 2C``,
+
+    dV/dt = -kv S^T M0 S - sum_i (k_i S_i sat(S_i/phi_i) + rho_i S_i)
+          <= -sum_i h_i(|S_i|),     h_i(s) = c s^2 - R_i s + k_i min(s, s^2/phi_i),
+
+on any set where ``|rho_i| <= R_i``, with ``c = kv mu_min(M0)`` (``S_i sat(S_i/phi_i) =
+min(|S_i|, S_i^2/phi_i)``; for ``phi_i = 0`` the Filippov set gives ``S_i sgn(S_i) = |S_i|``).
+
+The bounds (every inequality below is evaluated in arb and rounded outward)
+--------------------------------------------------------------------------
+``Omega = {S : sum_i h_i(|S_i|) < 0}`` is the only place where V can grow; ``r_Omega >=
+sup_Omega ||S||_2`` is the smaller of two rigorous bounds:
+
+* per joint: ``h_j >= -H_j`` with ``H_j = max(R_j^2/(4(c + k_j/phi_j)), ((R_j - k_j)^+)^2/(4c))``,
+  so on Omega ``h_i(|S_i|) < sum_{j != i} H_j`` and ``|S_i| < rho_i(sum_{j != i} H_j)``, the largest
+  root of ``h_i(s) = b`` (two quadratics, one on each side of ``phi_i``); ``r_Omega^2 <= sum rho_i^2``.
+  For one joint this is exact: ``|S| < R phi / (k + c phi)`` when ``R <= k + c phi`` (the stationary
+  value of ``m dS = -kv m S - (k/phi) S + r`` inside the layer);
+* dual: for ``0 <= mu < c``, ``(c - mu) ||S||^2 <= sum_i G_i(mu)`` on Omega with ``G_i(mu) =
+  sup_s (R_i s - k_i min(s, s^2/phi_i) - mu s^2) <= max(R_i^2/(4(k_i/phi_i + mu)),
+  ((R_i - k_i)^+)^2/(4 mu))``; ``mu`` is chosen by a float search and the bound evaluated in arb.
+
+Outside the sub-level set ``{V <= V_ult}``, ``V_ult = mu_max r_Omega^2 / 2``, ``dV/dt < 0``, so
+``V(t) <= max(V(0), V_ult)`` and for **all t**
+
+    ||S(t)|| <= S_all = sqrt(mu_max/mu_min) max(S0, r_Omega),   S0 = max ||gamma e0 + de0||,
+    |e_i(t)| <= max(|e0_i|, S_all/gamma),   |de_i(t)| <= S_all + gamma |e_i|     (e' = -gamma e + S).
+
+With ``r_1 = (1 + delta) r_Omega`` the level ``V_1 = mu_max r_1^2 / 2`` is reached by ``T_S``: while
+``V > V_1``, ``||S|| >= r_1`` and ``sum h_i >= beta > 0`` (``beta`` from the per-joint bound with a
+raised budget, or the dual: ``(c - mu) r_1^2 - sum G_i(mu)``), so ``T_S <= mu_max (S0^2 - r_1^2) /
+(2 beta)``; for ``t >= T_S``: ``||S|| <= S_ult = sqrt(mu_max/mu_min) r_1``; for ``t >= T_e = T_S +
+max(0, ln(gamma E_all,i / (delta S_ult)) / gamma)``: ``|e_i| <= (1 + delta) S_ult/gamma`` and
+``|de_i| <= (2 + delta) S_ult``.  With ``r_Omega = 0`` (sign law, ``k_i >= R_i``) the ultimate
+bounds are 0, reached asymptotically (``T`` is reported as None).
+
+Closing the tube
+----------------
+``R`` is a rigorous ``sup |rho_i|`` (:mod:`rctc.bound.engine`) over a tube ``T(s) = {|e_i| <= E_i,
+|de_i| <= dE_i}``, ``E_i = (1 + eps) max(|e0_i|, s/gamma)``, ``dE_i = s + gamma E_i``.  If the
+bound computed from ``R(T(s))`` gives ``S_all <= s``, the tube is invariant (the state starts in
+its interior; up to the first exit time every bound above holds, and they put the state strictly
+inside ``T(s)``: contradiction).  :func:`certify_ultimate` iterates ``s`` upwards from the initial
+set (``s <- (1 + growth) S_all``) until it closes or ``max_iterations`` / ``max_tube`` stop it
+(``inconclusive``), then tries once to shrink the tube to the bound it found.
+
+References
+----------
+Slotine and Li, *Applied Nonlinear Control* (1991), sec. 7.2 (boundary layer); Khalil, *Nonlinear
+Systems* (3rd ed.), sec. 4.8 (ultimate boundedness); Ahmed, Mary, Jasim, eqs. (13)-(35).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from flint import arb
+
+from rctc.bound import engine as en  # same layer: the engine's branch and bound is reused as is
+from rctc.bound.inertia import inertia_bounds
+from rctc.budgets import DEFAULT_TIME_LIMIT
+from rctc.errors import InputError, NumericalError
+
+__all__ = ["UltimateBounds", "ultimate_bounds", "UltimateResult", "certify_ultimate",
+           "rho_over_tube", "tube_of", "omega_radius"]
+
+DELTA = 1e-2          # relative margin of the "reached" level sets (r_1 = (1 + delta) r_Omega)
+TUBE_EPS = 1e-3       # strict inflation of the tube
+TUBE_FLOOR = 1e-6     # [rad/s]
+
+
+def _a(x) -> arb:
+    return x if isinstance(x, arb) else arb(float(x))
+
+
+def _up(x: arb) -> float:
+    """A float >= every point of the ball (outward)."""
+    u = float(x.upper())
+    return math.nextafter(u, math.inf) if u != 0.0 else 0.0
+
+
+def _lo(x: arb) -> float:
+    lo = float(x.lower())
+    return math.nextafter(lo, -math.inf) if lo != 0.0 else 0.0
+
+
+def _pos(x: arb) -> arb:
+    return x if x > 0 else (arb(0) if x <= 0 else x.nonnegative_part())
+
+
+def _amax(*xs: arb) -> arb:
+    out = xs[0]
+    for x in xs[1:]:
+        out = out.max(x) if hasattr(out, "max") else (x if x > out else out)
+    return out
+
+
+def _sq(x: arb) -> arb:
+    return (x * x).nonnegative_part()
+
+
+def _sqrt(x: arb) -> arb:
+    return _pos(x).sqrt()
+
+
+def _root(a: arb, b: arb, c: arb) -> arb:
+    """Largest root of ``a s^2 - b s - c = 0`` with a > 0, c >= 0: (b + sqrt(b^2 + 4 a c)) / (2a)."""
+    if c == 0:                        # exactly: max(0, b/a) (avoids b + |b| != 0 from rounding)
+        return _pos(b) / a
+    return (b + _sqrt(b * b + 4 * a * c)) / (2 * a)
+
+
+def _largest_root(c: arb, R: arb, k: arb, phi: arb, b: arb) -> arb:
+    """Upper bound on the largest ``s >= 0`` with ``h(s) <= b`` (``b >= 0``), ``h(s) = c s^2 - R s +
+    k min(s, s^2/phi)``: on ``s >= phi`` it is ``c s^2 - (R - k) s``, on ``[0, phi]`` it is
+    ``(c + k/phi) s^2 - R s``; the largest root is one of the two quadratic roots (their maximum
+    is a valid bound whichever piece it lies on)."""
+    r2 = _root(c, R - k, b)
+    if phi == 0:
+        return r2
+    r1 = _root(c + k / phi, R, b)
+    return _amax(r1, r2)
+
+
+def _H(c: arb, R: arb, k: arb, phi: arb) -> arb:
+    """``H >= -min_{s >= 0} h(s)`` (the unconstrained vertex values of both pieces)."""
+    out = _sq(_pos(R - k)) / (4 * c)
+    if phi != 0:
+        out = _amax(out, R * R / (4 * (c + k / phi)))
+    return out
+
+
+def _G(R: arb, k: arb, phi: arb, mu: arb) -> arb | None:
+    """``G(mu) >= sup_s (R s - k min(s, s^2/phi) - mu s^2)``; None when unbounded/unknown."""
+    ex = _pos(R - k)
+    if not ex == 0:
+        if not mu > 0:
+            return None
+        out = ex * ex / (4 * mu)
+    else:
+        out = arb(0)
+    if phi != 0:
+        out = _amax(out, R * R / (4 * (k / phi + mu)))
+    return out
+
+
+def _perjoint_sq(c, R, k, phi, beta) -> arb:
+    """Upper bound on sup ||S||^2 over {sum_i h_i(|S_i|) <= beta}."""
+    n = len(R)
+    H = [_H(c, R[i], k[i], phi[i]) for i in range(n)]
+    tot = arb(0)
+    for i in range(n):
+        b = beta + sum((H[j] for j in range(n) if j != i), arb(0))
+        tot += _sq(_largest_root(c, R[i], k[i], phi[i], b))
+    return tot
+
+
+def _dual_sq(c, R, k, phi, mu) -> arb | None:
+    Gs = [_G(R[i], k[i], phi[i], mu) for i in range(len(R))]
+    if any(g is None for g in Gs) or not (c - mu > 0):
+        return None
+    return sum(Gs, arb(0)) / (c - mu)
+
+
+def _best_mu(c: float, R, k, phi) -> float:
+    """Float golden-section search for the dual parameter (only a choice; the bound is arb)."""
+    def f(mu):
+        v = _dual_sq(arb(c), [arb(x) for x in R], [arb(x) for x in k], [arb(x) for x in phi], arb(mu))
+        return math.inf if v is None else float(v.mid())
+    lo, hi = 0.0, c * (1 - 1e-9)
+    gr = (math.sqrt(5) - 1) / 2
+    a, b = lo + (1 - gr) * (hi - lo), lo + gr * (hi - lo)
+    fa, fb = f(a), f(b)
+    for _ in range(60):
+        if fa <= fb:
+            hi, b, fb = b, a, fa
+            a = lo + (1 - gr) * (hi - lo)
+            fa = f(a)
+        else:
+            lo, a, fa = a, b, fb
+            b = lo + gr * (hi - lo)
+            fb = f(b)
+    cands = [(f(x), x) for x in (a, b, 0.0)]
+    return min(cands)[1]
+
+
+def omega_radius(c, R, k, phi) -> tuple[float, dict]:
+    """Rigorous ``r_Omega >= sup ||S||_2`` over ``Omega = {sum_i h_i(|S_i|) < 0}`` (module docstring).
+
+    Returns ``(r_Omega, detail)`` with the per-joint and the dual bounds and the dual ``mu``.
+    """
+    ca = _a(c)
+    Ra, ka, pa = [_a(x) for x in R], [_a(x) for x in k], [_a(x) for x in phi]
+    pj = _perjoint_sq(ca, Ra, ka, pa, arb(0))
+    mu = _best_mu(float(c), [float(x) for x in R], [float(x) for x in k], [float(x) for x in phi])
+    du = _dual_sq(ca, Ra, ka, pa, arb(mu))
+    best = pj if du is None or not du < pj else du
+    detail = {"per_joint": _up(_sqrt(pj)), "dual": None if du is None else _up(_sqrt(du)), "mu": mu}
+    return _up(_sqrt(best)), detail
+
+
+def _reach_margin(c, R, k, phi, r1: float, mu: float) -> float:
+    """A rigorous lower bound ``beta > 0`` on ``sum_i h_i(|S_i|)`` over ``||S|| >= r1`` (0 if none
+    was found)."""
+    ca = _a(c)
+    Ra, ka, pa = [_a(x) for x in R], [_a(x) for x in k], [_a(x) for x in phi]
+    best = 0.0
+    du = [_G(Ra[i], ka[i], pa[i], arb(mu)) for i in range(len(R))]
+    if all(g is not None for g in du) and ca - arb(mu) > 0:
+        b = (ca - arb(mu)) * _sq(arb(r1)) - sum(du, arb(0))
+        if b > 0:
+            best = _lo(b)
+    # per joint: if sup ||S||^2 over {sum h <= beta} < r1^2 then sum h > beta on ||S|| >= r1
+    hi = c * r1 * r1
+    lo = 0.0
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        if _perjoint_sq(ca, Ra, ka, pa, arb(mid)) < _sq(arb(r1)):
+            lo = mid
+        else:
+            hi = mid
+    return max(best, lo)
+
+
+def _reach_time(c, R, k, phi, r1: float, S0: float, mu_max: float, mu: float, pieces: int = 24):
+    """``(beta at r1, T_S)``: levels ``r_0 = r1 < r_1 < ... < r_N = S0`` (geometric); while
+    ``||S|| >= r_j`` (i.e. ``V > mu_max r_j^2 / 2`` forces it), ``dV/dt <= -beta_j``, so the level
+    ``mu_max r_j^2 / 2`` is reached from ``mu_max r_{j+1}^2 / 2`` within ``mu_max (r_{j+1}^2 -
+    r_j^2) / (2 beta_j)``; ``T_S`` is the sum (arb, rounded up; inf if some ``beta_j = 0``)."""
+    levels = [r1 * (S0 / r1) ** (j / pieces) for j in range(pieces)] + [S0]
+    levels[0] = r1
+    T = arb(0)
+    beta0 = None
+    for j in range(pieces):
+        b = _reach_margin(c, R, k, phi, levels[j], mu)
+        if beta0 is None:
+            beta0 = b
+        if not b > 0:
+            return beta0, math.inf
+        T += arb(mu_max) * (_sq(arb(levels[j + 1])) - _sq(arb(levels[j]))) / (2 * arb(b))
+    return beta0, _up(T)
+
+
+@dataclass(frozen=True)
+class UltimateBounds:
+    """The bounds of the module docstring for given ``R`` (all rigorous upper bounds except
+    ``beta``, a rigorous lower bound).  ``T_S``/``T_e`` None: reached asymptotically; inf: no
+    reaching time certified."""
+
+    r_omega: float
+    S_all: float
+    e_all: np.ndarray
+    de_all: np.ndarray
+    S_ult: float
+    e_ult: np.ndarray
+    de_ult: np.ndarray
+    T_S: float | None
+    T_e: float | None
+    beta: float | None
+    detail: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        return {"r_omega": self.r_omega, "S_all": self.S_all, "e_all": self.e_all.tolist(),
+                "de_all": self.de_all.tolist(), "S_ult": self.S_ult, "e_ult": self.e_ult.tolist(),
+                "de_ult": self.de_ult.tolist(), "T_S": self.T_S, "T_e": self.T_e, "beta": self.beta,
+                "detail": dict(self.detail)}
+
+
+def ultimate_bounds(R, k, phi, *, kv: float, gamma: float, mu0_min: float, mu_min: float,
+                    mu_max: float, S0: float, e0, delta: float = DELTA) -> UltimateBounds:
+    """Certified all-time and ultimate bounds on ``||S||``, ``|e_i|``, ``|de_i|`` given
+    ``|rho_i| <= R_i`` on the tube (module docstring).  Every number is computed in arb and rounded
+    outward."""
+    R = np.asarray(R, dtype=float)
+    n = R.size
+    k = np.broadcast_to(np.asarray(k, dtype=float), (n,))
+    phi = np.broadcast_to(np.asarray(phi, dtype=float), (n,))
+    e0 = np.abs(np.broadcast_to(np.asarray(e0, dtype=float), (n,)))
+    if not (mu_min > 0 and mu0_min > 0 and mu_max >= mu_min and kv > 0 and gamma > 0):
+        raise InputError("ultimate_bounds", "mu_min, mu0_min, kv, gamma > 0 and mu_max >= mu_min",
+                         (mu_min, mu0_min, mu_max, kv, gamma))
+    for nm, v in (("R", R), ("k", k), ("phi", phi), ("e0", e0)):
+        if not np.all(np.isfinite(v)) or np.any(v < 0):
+            raise NumericalError(f"ultimate_bounds: {nm} must be finite and >= 0, got {v.tolist()}")
+    c = arb(kv) * arb(mu0_min)
+    c_f = _lo(c)
+    r_om, detail = omega_radius(c_f, R, k, phi)
+    ratio = _sqrt(arb(mu_max) / arb(mu_min))
+    S0a = arb(S0)
+    S_all = _up(ratio * _amax(S0a, arb(r_om)))
+    ga = arb(gamma)
+    e_all = np.array([_up(_amax(arb(e0[i]), arb(S_all) / ga)) for i in range(n)])
+    de_all = np.array([_up(arb(S_all) + ga * arb(e_all[i])) for i in range(n)])
+    if r_om == 0.0:
+        z = np.zeros(n)
+        return UltimateBounds(0.0, S_all, e_all, de_all, 0.0, z, z.copy(), None, None, None, detail)
+    r1 = _up(arb(r_om) * (1 + arb(delta)))
+    S_ult = _up(ratio * arb(r1))
+    e_ult = np.array([_up((1 + arb(delta)) * arb(S_ult) / ga)] * n)
+    de_ult = np.array([_up((2 + arb(delta)) * arb(S_ult))] * n)
+    beta = None
+    if S0 <= r1:
+        T_S = 0.0
+    else:
+        beta, T_S = _reach_time(c_f, R, k, phi, r1, S0, mu_max, detail["mu"])
+    T_e = math.inf
+    if math.isfinite(T_S):
+        waits = [arb(0)]
+        for i in range(n):
+            x = ga * arb(e_all[i]) / (arb(delta) * arb(S_ult))
+            if x > 1:
+                waits.append(x.log() / ga)
+            elif not x <= 1:
+                waits.append(_pos(x.log()) / ga)
+        T_e = _up(arb(T_S) + _amax(*waits))
+    return UltimateBounds(r_om, S_all, e_all, de_all, S_ult, e_ult, de_ult, T_S, T_e, beta, detail)
+
+
+# ----------------------------------------------------------------------------------------------
+# rho over a given tube (the engine's branch and bound, per joint only)
+# ----------------------------------------------------------------------------------------------
+def tube_of(problem, s: float, *, eps: float = TUBE_EPS, floor: float = TUBE_FLOOR):
+    """``(E, dE)`` of the tube ``T(s)`` (module docstring)."""
+    gam = problem.gains.gamma
+    e0 = np.abs(np.asarray(problem.e0, dtype=float))
+    s = max(float(s), floor)
+    E = np.array([_up((1 + arb(eps)) * _amax(arb(x), arb(s) / arb(gam))) for x in e0])
+    dE = np.array([_up(arb(s) + arb(gam) * arb(x)) for x in E])
+    return E, dE
+
+
+def rho_over_tube(problem, e_max, de_max, *, work_budget: int = 20000, rel_gap: float = 0.01,
+                  time_limit: float = DEFAULT_TIME_LIMIT):
+    """Per-joint ``(U, L, witnesses, partition trees)`` of ``sup |rho_i|`` over box x time x the tube
+    ``|e| <= e_max, |de| <= de_max`` (rigorous ``U`` in arb, attained ``L``), with the engine of
+    :func:`rctc.bound.engine.bound_mismatch`."""
+    key = en._structure_key(problem)
+    mdl = en._build(key)
+    n = mdl.n
+    tube = en.TubeResult(np.asarray(e_max, float), np.asarray(de_max, float), 0.0,
+                         np.asarray(problem.e0, float), np.asarray(problem.de0, float), 0.0,
+                         None, None, False, "given")
+    ctx = en._Ctx(problem, mdl, tube)
+    abort = en._Abort(time_limit)
+    U, L, W, trees = [], [], [], {}
+    for obj in range(n):
+        jb, code, _ex, _st = en._bound_objective(ctx, key, obj, work_budget, rel_gap, 2, None, abort)
+        U.append(jb.upper)
+        L.append(jb.lower)
+        W.append(jb.witness)
+        trees[f"joint{obj + 1}"] = code
+    return np.array(U), np.array(L), W, {"dims": mdl.z_names, "domain_lo": ctx.lo0.tolist(),
+                                         "domain_hi": ctx.hi0.tolist(), "trees": trees}
+
+
+def verify_rho_over_tube(problem, partition: dict) -> np.ndarray:
+    """Re-evaluate the recorded per-joint trees of :func:`rho_over_tube` in arb (no refinement);
+    the domain must be box x time x the recorded tube."""
+    key = en._structure_key(problem)
+    mdl = en._build(key)
+    n = mdl.n
+    lo0 = np.asarray(partition["domain_lo"], float)
+    hi0 = np.asarray(partition["domain_hi"], float)
+    E = hi0[-2 * n:-n]
+    dE = hi0[-n:]
+    tube = en.TubeResult(E, dE, 0.0, np.asarray(problem.e0, float), np.asarray(problem.de0, float),
+                         0.0, None, None, False, "given")
+    ctx = en._Ctx(problem, mdl, tube)
+    if not (np.array_equal(ctx.lo0, lo0) and np.array_equal(ctx.hi0, hi0)):
+        raise InputError("ultimate.partition.domain", "box x time x the recorded tube",
+                         [lo0.tolist(), hi0.tolist()])
+    out = []
+    for obj in range(n):
+        code = partition["trees"][f"joint{obj + 1}"]
+        U_arb, _c, _nb = en._arb_code(ctx, code, ctx.lo0, ctx.hi0, obj)
+        out.append(en._up(U_arb))
+    return np.array(out)
+
+
+# ----------------------------------------------------------------------------------------------
+# The closed tube
+# ----------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class UltimateResult:
+    """Result of :func:`certify_ultimate`.
+
+    ``status``: ``certified`` (an invariant tube was closed: every bound in ``bounds`` holds for
+    every parameter in the box and every admissible initial state), ``inconclusive`` (no closed
+    tube found within the iteration budget, or the inertia bounds are not certified).
+    """
+
+    status: str
+    message: str
+    phi: np.ndarray
+    k: np.ndarray
+    kv: float
+    gamma: float
+    mu0_min: float | None
+    mu_min: float | None
+    mu_max: float | None
+    S0: float
+    s_tube: float | None
+    e_tube: np.ndarray | None
+    de_tube: np.ndarray | None
+    R: np.ndarray | None
+    R_lower: np.ndarray | None
+    bounds: UltimateBounds | None
+    iterations: list
+    partition: dict | None = None
+
+    @property
+    def certified(self) -> bool:
+        return self.status == "certified"
+
+    def to_dict(self, *, include_partition: bool = True) -> dict:
+        d = {"status": self.status, "message": self.message, "phi": self.phi.tolist(),
+             "k": self.k.tolist(), "kv": self.kv, "gamma": self.gamma, "mu0_min": self.mu0_min,
+             "mu_min": self.mu_min, "mu_max": self.mu_max, "S0": self.S0, "s_tube": self.s_tube,
+             "e_tube": None if self.e_tube is None else self.e_tube.tolist(),
+             "de_tube": None if self.de_tube is None else self.de_tube.tolist(),
+             "R": None if self.R is None else self.R.tolist(),
+             "R_lower": None if self.R_lower is None else self.R_lower.tolist(),
+             "bounds": None if self.bounds is None else self.bounds.to_dict(),
+             "iterations": list(self.iterations)}
+        if include_partition:
+            d["partition"] = self.partition
+        return d
+
+
+def initial_S0(problem) -> float:
+    """``max ||gamma e0 + de0||_2`` over the initial box ``|e_i(0)| <= e0_i, |de_i(0)| <= de0_i``."""
+    gam = arb(problem.gains.gamma)
+    tot = arb(0)
+    for a, b in zip(problem.e0, problem.de0, strict=True):
+        x = gam * arb(abs(float(a))) + arb(abs(float(b)))
+        tot += x * x
+    return _up(tot.sqrt())
+
+
+def _inertia(problem, inertia):
+    if inertia is not None:
+        return tuple(float(x) for x in inertia), None
+    it = inertia_bounds(problem.manipulator, problem.box)
+    i0 = inertia_bounds(problem.manipulator, problem.box, nominal_only=True)
+    if not (it.certified and i0.certified):
+        return None, f"inertia bounds not certified ({it.status}/{i0.status})"
+    return (float(i0.mu_min), float(it.mu_min), float(it.mu_max)), None
+
+
+def certify_ultimate(problem, phi=0.0, *, inertia=None, work_budget: int = 20000, rel_gap: float = 0.01,
+                     max_iterations: int = 12, growth: float = 0.05, max_tube: float = 10.0,
+                     delta: float = DELTA, time_limit: float = DEFAULT_TIME_LIMIT,
+                     rho_fn=None) -> UltimateResult:  # long: the closure loop and its result in one place
+    """Close the tube (module docstring) and return the certified all-time and ultimate bounds of
+    the boundary-layer loop with ``k = problem.gains.k``, ``phi`` (scalar or per joint, >= 0).
+
+    Parameters
+    ----------
+    inertia : (mu0_min, mu_min, mu_max), optional
+        Certified ``mu_min(M0)``, ``mu_min(M)``, ``mu_max(M)``; default from
+        :func:`rctc.bound.inertia.inertia_bounds`.
+    work_budget, rel_gap : the engine's budget per joint and target gap for each ``R``.
+    max_iterations, growth, max_tube : the closure iteration (``s <- (1 + growth) S_all``; stop
+        when ``E_i`` exceeds ``max_tube`` rad).
+    rho_fn : callable(problem, E, dE) -> (U, L, witnesses, partition), optional (tests).
+    """
+    n = problem.n
+    g = problem.gains
+    k = np.asarray(g.k_vector(n), dtype=float)
+    phi_v = np.broadcast_to(np.asarray(phi, dtype=float), (n,)).copy()
+    if not np.all(np.isfinite(phi_v)) or np.any(phi_v < 0):
+        raise InputError("controller.boundary_layer", "phi >= 0 (number or one per joint)", phi)
+    S0 = initial_S0(problem)
+    mus, why = _inertia(problem, inertia)
+    base = dict(phi=phi_v, k=k, kv=float(g.kv), gamma=float(g.gamma), S0=S0)
+    if mus is None:
+        return UltimateResult("inconclusive", why, mu0_min=None, mu_min=None, mu_max=None, s_tube=None,
+                              e_tube=None, de_tube=None, R=None, R_lower=None, bounds=None, iterations=[],
+                              **base)
+    mu0, mumin, mumax = mus
+    fn = rho_fn or (lambda p, E, dE: rho_over_tube(p, E, dE, work_budget=work_budget, rel_gap=rel_gap,
+                                                   time_limit=time_limit))
+    ratio = math.sqrt(mumax / mumin)
+    s = (1 + TUBE_EPS) * max(ratio * S0, TUBE_FLOOR)
+    its = []
+    closed = None
+    for _ in range(max_iterations):
+        E, dE = tube_of(problem, s)
+        if E.max() > max_tube:
+            break
+        U, L, W, part = fn(problem, E, dE)
+        b = ultimate_bounds(U, k, phi_v, kv=g.kv, gamma=g.gamma, mu0_min=mu0, mu_min=mumin,
+                            mu_max=mumax, S0=S0, e0=problem.e0, delta=delta)
+        its.append({"s_tube": s, "R": U.tolist(), "S_all": b.S_all})
+        if b.S_all <= s:
+            closed = (s, E, dE, U, L, b, part)
+            break
+        s = (1 + growth) * b.S_all
+    if closed is not None:   # one attempt to shrink the tube onto the bound just found
+        s2 = (1 + TUBE_EPS) * max(closed[5].S_all, TUBE_FLOOR)
+        if s2 < closed[0]:
+            E, dE = tube_of(problem, s2)
+            U, L, W, part = fn(problem, E, dE)
+            b = ultimate_bounds(U, k, phi_v, kv=g.kv, gamma=g.gamma, mu0_min=mu0, mu_min=mumin,
+                                mu_max=mumax, S0=S0, e0=problem.e0, delta=delta)
+            its.append({"s_tube": s2, "R": U.tolist(), "S_all": b.S_all})
+            if b.S_all <= s2 and b.S_all <= closed[5].S_all:
+                closed = (s2, E, dE, U, L, b, part)
+    if closed is None:
+        last = its[-1] if its else None
+        msg = ("inconclusive: no invariant tube found: the bound grows with the tube "
+               f"(last: tube ||S|| <= {last['s_tube']:.4g} gives S_all = {last['S_all']:.4g})" if last
+               else "inconclusive: the initial tube already exceeds max_tube")
+        return UltimateResult("inconclusive", msg, mu0_min=mu0, mu_min=mumin, mu_max=mumax, s_tube=None,
+                              e_tube=None, de_tube=None, R=None, R_lower=None, bounds=None,
+                              iterations=its, **base)
+    s, E, dE, U, L, b, part = closed
+    asym = "asymptotically" if b.T_e is None else f"for t >= {b.T_e:.4g} s"
+    msg = (f"certified: invariant tube |e_i| <= {np.array2string(E, precision=4)}, |de_i| <= "
+           f"{np.array2string(dE, precision=4)} with sup|rho_i| <= {np.array2string(U, precision=5)}; "
+           f"for all t ||S|| <= {b.S_all:.4g}, |e_i| <= {np.array2string(b.e_all, precision=4)}; "
+           f"ultimate ||S|| <= {b.S_ult:.4g}, |e_i| <= {np.array2string(b.e_ult, precision=4)} rad {asym}")
+    return UltimateResult("certified", msg, mu0_min=mu0, mu_min=mumin, mu_max=mumax, s_tube=s, e_tube=E,
+                          de_tube=dE, R=U, R_lower=L, bounds=b, iterations=its, partition=part, **base)

@@ -1,0 +1,155 @@
+"""Certified ultimate bounds of the boundary-layer loop (rctc.bound.ultimate, issue 13).
+
+References: the 1-DOF closed form (m dS = -kv m S - k sat(S/phi) + r, |r| <= R: inside the layer
+the worst case r = R sgn(S) has the stationary value S* = R phi / (k + kv m phi)), the sign law's
+(R - k)/(kv m) when k < R, direct integration of the scalar ODE, and the definition of Omega.
+"""
+import math
+
+import numpy as np
+import pytest
+
+from rctc.bound.ultimate import certify_ultimate, omega_radius, tube_of, ultimate_bounds
+from rctc.errors import InputError
+
+
+def _h(c, R, k, phi, s):
+    lay = np.minimum(s, s * s / phi) if phi > 0 else s
+    return c * s * s - R * s + k * lay
+
+
+@pytest.mark.parametrize("R,k,phi,c", [(10.0, 12.0, 0.1, 6.0), (3.0, 50.0, 0.01, 0.5),
+                                       (10.0, 10.0, 0.2, 1.0), (7.0, 9.0, 1e-4, 30.0)])
+def test_one_dof_closed_form_inside_layer(R, k, phi, c):
+    r, det = omega_radius(c, [R], [k], [phi])
+    exact = R * phi / (k + c * phi)
+    assert exact <= phi                      # the stationary point lies inside the layer
+    assert r >= exact                        # rigorous (outward rounded) ...
+    assert r <= exact * (1 + 1e-12)          # ... and exact: the 1-DOF Omega is one interval
+
+
+def test_one_dof_sign_law_below_rho():
+    # k < R, phi = 0: h(s) = c s^2 - (R - k) s < 0 on (0, (R - k)/c)
+    r, _ = omega_radius(4.0, [10.0], [6.0], [0.0])
+    assert 1.0 <= r <= 1.0 * (1 + 1e-12)
+    r0, _ = omega_radius(4.0, [10.0], [10.0], [0.0])
+    assert r0 == 0.0                          # k >= R: S -> 0
+
+
+def _simulate_scalar(m, kv, k, phi, R, S0, e0, gam, t_end, dt=2e-5):
+    """RK4 of m dS = -kv m S - k sat(S/phi) + R sgn(S) (the worst-case bounded r) and
+    de = -gam e + S; returns times, S, e."""
+    def f(x):
+        S, e = x
+        sat = np.clip(S / phi, -1, 1)
+        return np.array([(-kv * m * S - k * sat + R * np.sign(S)) / m, -gam * e + S])
+    n = int(round(t_end / dt))
+    x = np.array([S0, e0])
+    out = np.empty((n + 1, 2))
+    out[0] = x
+    for i in range(n):
+        k1 = f(x)
+        k2 = f(x + 0.5 * dt * k1)
+        k3 = f(x + 0.5 * dt * k2)
+        k4 = f(x + dt * k3)
+        x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        out[i + 1] = x
+    return np.arange(n + 1) * dt, out[:, 0], out[:, 1]
+
+
+def test_one_dof_bounds_hold_and_are_tight_on_the_ode():
+    m, kv, k, phi, R, gam = 2.0, 3.0, 12.0, 0.1, 10.0, 4.0
+    S0, e0 = 1.0, 0.3
+    b = ultimate_bounds([R], [k], [phi], kv=kv, gamma=gam, mu0_min=m, mu_min=m, mu_max=m, S0=S0,
+                        e0=[e0])
+    t, S, e = _simulate_scalar(m, kv, k, phi, R, S0, e0, gam, t_end=b.T_e + 1.0, dt=2e-4)
+    assert np.abs(S).max() <= b.S_all
+    assert np.abs(e).max() <= b.e_all[0]
+    after_S = t >= b.T_S
+    assert np.abs(S[after_S]).max() <= b.S_ult
+    after_e = t >= b.T_e
+    assert np.abs(e[after_e]).max() <= b.e_ult[0]
+    # the worst-case r drives S to the closed form R phi/(k + kv m phi): the bound is tight
+    star = R * phi / (k + kv * m * phi)
+    assert abs(S[-1] - star) < 1e-6
+    assert b.S_ult / abs(S[-1]) < 1.02       # = 1 + delta
+    assert b.T_S < 5.0
+
+
+def test_omega_radius_contains_omega_two_joints():
+    rng = np.random.default_rng(3)
+    for _ in range(30):
+        c = rng.uniform(0.2, 5)
+        R = rng.uniform(0, 20, 2)
+        k = rng.uniform(0, 25, 2)
+        phi = rng.choice([0.0, 0.01, 0.3], 2)
+        r, _ = omega_radius(c, R, k, phi)
+        S = rng.uniform(0, 3 * max(r, 1e-3), (4000, 2))
+        inside = (_h(c, R[0], k[0], phi[0], S[:, 0]) + _h(c, R[1], k[1], phi[1], S[:, 1])) < 0
+        if inside.any():
+            assert np.linalg.norm(S[inside], axis=1).max() <= r
+
+
+def test_monotone_in_phi_and_k():
+    rng = np.random.default_rng(5)
+    kw = dict(kv=3.0, gamma=2.0, mu0_min=0.6, mu_min=0.6, mu_max=18.0, S0=0.03, e0=[0.01, 0.01])
+    for _ in range(20):
+        R = rng.uniform(1, 30, 2)
+        k = R * rng.uniform(0.5, 2.0, 2)
+        phis = sorted(rng.uniform(0, 0.2, 4)) + [0.0]
+        prev = None
+        for phi in sorted(phis):
+            b = ultimate_bounds(R, k, [phi, phi], **kw)
+            if prev is not None:
+                assert b.S_ult >= prev.S_ult and np.all(b.e_ult >= prev.e_ult)
+                assert b.S_all >= prev.S_all
+            prev = b
+        b1 = ultimate_bounds(R, k, [0.05, 0.05], **kw)
+        b2 = ultimate_bounds(R, 1.3 * k, [0.05, 0.05], **kw)
+        assert b2.S_ult <= b1.S_ult
+
+
+def test_bad_phi_is_input_error():
+    from rctc.problem.config import load_config
+    p = load_config("light-payload").problem
+    with pytest.raises(InputError) as ei:
+        certify_ultimate(p, -0.1, rho_fn=lambda *a: None)
+    assert ei.value.field == "controller.boundary_layer"
+
+
+def test_closure_iteration_with_a_model_rho():
+    """R(s) = 5 + a s per joint (a model of the engine): the loop closes for small a and reports
+    inconclusive for large a; the closed tube contains the all-time bound."""
+    from rctc.problem.config import load_config
+    p = load_config("light-payload").problem
+    inertia = (0.65, 0.62, 18.7)
+
+    def model(a):
+        def fn(problem, E, dE):
+            s = float(dE[0] - problem.gains.gamma * E[0])
+            U = np.full(2, 5.0 + a * s)
+            return U, U, [None, None], {"trees": {}}
+        return fn
+    ok = certify_ultimate(p, 0.01, inertia=inertia, rho_fn=model(1.0))
+    assert ok.certified
+    assert ok.bounds.S_all <= ok.s_tube
+    E, dE = tube_of(p, ok.s_tube)
+    assert np.all(ok.bounds.e_all <= E) and np.all(ok.bounds.de_all <= dE)
+    bad = certify_ultimate(p, 0.05, inertia=inertia, rho_fn=model(1e4))
+    assert bad.status == "inconclusive" and bad.bounds is None
+
+
+def test_light_payload_sign_law_matches_engine_tube():
+    """phi = 0, k >= R: S -> 0 and the tube is the engine's (compute_tube) tube."""
+    from rctc.bound.engine import compute_tube
+    from rctc.problem.config import load_config
+    p = load_config("light-payload").problem
+    r = certify_ultimate(p, 0.0, work_budget=4000)
+    assert r.certified
+    assert r.bounds.S_ult == 0.0 and r.bounds.T_e is None
+    t = compute_tube(p)
+    assert r.bounds.S_all <= t.S_max * (1 + 2e-3)
+    # the engine's k* = [27.75, 8.44] (reports/certificates/light-payload); a small budget widens U
+    assert np.all(r.R_lower <= r.R)
+    assert 27.7 <= r.R[0] <= 27.75 * 1.05 and 8.4 <= r.R[1] <= 8.44 * 1.05
+    assert math.isclose(r.R_lower[0], 27.75, rel_tol=0.01)
