@@ -15,7 +15,9 @@ A :class:`DynamicsModel` describes a rigid manipulator
     ``source`` and a hashable ``structure_key`` for caches.
 
 Models come from *sources*: :func:`rctc.model.planar.planar_model` (the planar Euler–Lagrange
-derivation) today.  Stages below the model (bound, LMI, simulation, certificate) take what they
+derivation, exact expressions: :func:`make_model`) and :func:`rctc.model.urdf.urdf_arm` (spatial
+serial arms from URDF; programs only, no SymPy expressions: :func:`make_program_model`,
+``model.symbolic`` is False).  Stages below the model (bound, LMI, simulation, certificate) take what they
 need from a ``DynamicsModel`` (usually ``problem.manipulator.model``), never from a source.
 
 Units: SI (rad, rad/s, rad/s², N·m and the parameters' own units).
@@ -33,7 +35,8 @@ import sympy as sp
 from rctc.errors import InputError
 from rctc.model.program import FLOAT, Program, casadi_backend, compile_program
 
-__all__ = ["DynamicsModel", "make_model", "affine_parameters", "casadi_functions", "check_real"]
+__all__ = ["DynamicsModel", "make_model", "make_program_model", "affine_parameters", "casadi_functions",
+           "check_real"]
 
 
 def check_real(field_name: str, value, *, positive=False, nonnegative=False) -> float:
@@ -61,7 +64,7 @@ class DynamicsModel:
     n : int
         Number of joints.
     source : str
-        Where the model comes from (``"planar"``; ``"urdf"`` next).
+        Where the model comes from (``"planar"``, ``"urdf"``).
     structure_key : tuple
         Hashable identity of the structure (everything but ``theta0``).  Two models with equal
         keys have identical expressions and programs: equality and hashing use only this key, so
@@ -74,21 +77,34 @@ class DynamicsModel:
     sgn : tuple of Symbol
         ``sg_i``: stands for ``sign(dq_i)`` in the programs (an interval back end can bind it to
         ``[-1, 1]``).
-    M, C : Matrix (n, n);  G, F : Matrix (n, 1)
+    M, C : Matrix (n, n);  G, F : Matrix (n, 1)  (or all None: :attr:`symbolic` is False)
         Exact expressions; ``F`` contains ``sympy.sign(dq_i)``.
-    Y : Matrix (n, n_base);  pi : Matrix (n_base, 1)
+    Y : Matrix (n, n_base);  pi : Matrix (n_base, 1)  (or None)
         Regressor in ``(q, dq, v, a)`` (with ``sign(dq)``) and base parameters in ``theta``.
     dynamics : Program
         Inputs :attr:`dynamics_inputs` = ``q, dq, v, sgn, theta``; outputs ``M`` row-major
         (``n*n``), then ``C v`` (``n``), ``G`` (``n``), ``F`` (``n``, with ``sgn`` for the sign).
     regressor_program : Program
-        Inputs :attr:`regressor_inputs` = ``q, dq, v, a, sgn``; outputs ``Y`` row-major.
+        Inputs :attr:`regressor_inputs` = ``q, dq, v, a, sgn`` (then ``theta`` if
+        :attr:`regressor_theta`); outputs ``Y`` row-major.
     affine_parameters : tuple of str
         Parameters that enter ``M a + C v + G + F`` jointly affinely (:func:`affine_parameters`).
     joint_lower, joint_upper : tuple of float
         Joint ranges [rad].
     theta0 : tuple of float or None
         Nominal parameter values (a manipulator's own parameters), or None for a bare structure.
+    pi_program : Program or None
+        Inputs ``theta``; outputs ``pi`` (program models; None for symbolic models, whose
+        base parameters are the expressions :attr:`pi`).
+    regressor_theta : bool
+        True if ``Y`` also depends on ``theta`` (a URDF model's kinematic parameters: joint
+        offsets and ``g`` are in ``Y``, not in ``pi``); its inputs are then ``q, dq, v, a, sgn,
+        theta``.
+    joint_names : tuple of str
+        Joint names in order (URDF models; ``()`` for planar chains).
+    velocity_limit, effort_limit : tuple of float or None
+        Per-joint limits read from the source (URDF ``<limit velocity effort>``), [rad/s or m/s],
+        [N m or N].
     """
 
     n: int
@@ -101,18 +117,23 @@ class DynamicsModel:
     a: tuple
     theta: tuple
     sgn: tuple
-    M: sp.Matrix
-    C: sp.Matrix
-    G: sp.Matrix
-    F: sp.Matrix
-    Y: sp.Matrix
-    pi: sp.Matrix
+    M: sp.Matrix | None
+    C: sp.Matrix | None
+    G: sp.Matrix | None
+    F: sp.Matrix | None
+    Y: sp.Matrix | None
+    pi: sp.Matrix | None
     dynamics: Program
     regressor_program: Program
     affine_parameters: tuple
     joint_lower: tuple
     joint_upper: tuple
     theta0: tuple | None = None
+    pi_program: Program | None = None
+    regressor_theta: bool = False
+    joint_names: tuple = ()
+    velocity_limit: tuple | None = None
+    effort_limit: tuple | None = None
 
     def __eq__(self, other) -> bool:
         return isinstance(other, DynamicsModel) and self.structure_key == other.structure_key
@@ -121,8 +142,14 @@ class DynamicsModel:
         return hash(self.structure_key)
 
     @property
+    def symbolic(self) -> bool:
+        """True if the exact SymPy expressions ``M, C, G, F, Y, pi`` exist (planar); False for
+        models given by programs only (URDF)."""
+        return self.M is not None
+
+    @property
     def n_base(self) -> int:
-        return self.pi.rows
+        return self.pi.rows if self.pi is not None else self.pi_program.n_outputs
 
     @property
     def dynamics_inputs(self) -> tuple:
@@ -130,7 +157,7 @@ class DynamicsModel:
 
     @property
     def regressor_inputs(self) -> tuple:
-        return self.q + self.dq + self.v + self.a + self.sgn
+        return self.q + self.dq + self.v + self.a + self.sgn + (self.theta if self.regressor_theta else ())
 
     def sym(self, name: str) -> sp.Symbol:
         """The parameter symbol called ``name`` (e.g. ``"m2"``)."""
@@ -140,8 +167,14 @@ class DynamicsModel:
             raise InputError("parameter name", f"one of {list(self.parameter_names)}", name) from None
 
     def residual(self) -> sp.Matrix:
-        """``M a + C v + G + F`` (n, 1), the left side of the regressor identity."""
+        """``M a + C v + G + F`` (n, 1), the left side of the regressor identity (symbolic models)."""
+        self._need_symbolic("residual()")
         return self.M * sp.Matrix(self.a) + self.C * sp.Matrix(self.v) + self.G + self.F
+
+    def _need_symbolic(self, what: str) -> None:
+        if self.M is None:
+            raise InputError(f"model.{what}", "a model with exact SymPy expressions (model.symbolic)",
+                             f"a {self.source} model given by programs only")
 
     def with_theta0(self, theta0) -> "DynamicsModel":
         """The same structure with nominal parameters ``theta0`` (shares expressions/programs)."""
@@ -221,6 +254,57 @@ def make_model(*, source: str, structure_key: tuple, parameter_names, q, dq, v, 
     return DynamicsModel(n, source, tuple(structure_key), names, q, dq, v, a, theta, sgn,
                          M, C, G, F, Y, pi, dyn, reg, affine_parameters(resid, theta, names),
                          lo, hi)
+
+
+def _symbols(n: int):
+    q = tuple(sp.symbols(f"q1:{n + 1}", real=True))
+    dq = tuple(sp.symbols(f"dq1:{n + 1}", real=True))
+    v = tuple(sp.symbols(f"nu1:{n + 1}", real=True))
+    a = tuple(sp.symbols(f"alpha1:{n + 1}", real=True))
+    sgn = tuple(sp.symbols(f"sg1:{n + 1}", real=True))
+    return q, dq, v, a, sgn
+
+
+def make_program_model(*, source: str, structure_key: tuple, parameter_names, n: int,
+                       dynamics: Program, regressor_program: Program, pi_program: Program,
+                       affine_parameters, joint_lower, joint_upper, regressor_theta: bool = True,
+                       joint_names=(), velocity_limit=None, effort_limit=None) -> DynamicsModel:
+    """Assemble a :class:`DynamicsModel` from straight-line programs (sources without exact
+    expressions, e.g. :mod:`rctc.model.urdf`): ``M, C, G, F, Y, pi`` are None
+    (``model.symbolic`` is False); the symbols ``q, dq, v, a, sgn, theta`` still name the
+    program inputs.  ``affine_parameters`` is declared by the source (its tests check it).
+
+    Shapes are checked: ``dynamics`` has ``4 n + p`` inputs and ``n*n + 3 n`` outputs,
+    ``regressor_program`` ``5 n (+ p)`` inputs and ``n * n_base`` outputs, ``pi_program`` ``p``
+    inputs and ``n_base`` outputs.
+    """
+    names = tuple(parameter_names)
+    p = len(names)
+    n = int(n)
+    nb = pi_program.n_outputs
+    shapes = {"dynamics": (dynamics.n_inputs, dynamics.n_outputs),
+              "regressor_program": (regressor_program.n_inputs, regressor_program.n_outputs),
+              "pi_program": (pi_program.n_inputs, nb)}
+    want = {"dynamics": (4 * n + p, n * n + 3 * n),
+            "regressor_program": (5 * n + (p if regressor_theta else 0), n * nb),
+            "pi_program": (p, nb)}
+    if shapes != want:
+        raise InputError("model", f"program (inputs, outputs) {want}", shapes)
+    unknown = [x for x in affine_parameters if x not in names]
+    if unknown:
+        raise InputError("affine_parameters", f"names among {list(names)}", unknown)
+    lo = tuple(float(x) for x in joint_lower)
+    hi = tuple(float(x) for x in joint_upper)
+    if len(lo) != n or len(hi) != n or not all(x < y for x, y in zip(lo, hi, strict=True)):
+        raise InputError("joint_lower, joint_upper", f"{n} ranges with lower < upper", (lo, hi))
+    q, dq, v, a, sgn = _symbols(n)
+    theta = tuple(sp.Symbol(nm, real=True) for nm in names)
+    return DynamicsModel(n, source, tuple(structure_key), names, q, dq, v, a, theta, sgn,
+                         None, None, None, None, None, None, dynamics, regressor_program,
+                         tuple(affine_parameters), lo, hi, None, pi_program, bool(regressor_theta),
+                         tuple(joint_names),
+                         None if velocity_limit is None else tuple(float(x) for x in velocity_limit),
+                         None if effort_limit is None else tuple(float(x) for x in effort_limit))
 
 
 def casadi_functions(model: DynamicsModel) -> SimpleNamespace:

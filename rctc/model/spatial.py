@@ -1,0 +1,327 @@
+"""Spatial rigid-body algorithms for serial chains, written once over generic scalars (issue 12).
+
+Every function here uses only ``+ - * /`` on its scalars and the ``sin`` / ``cos`` it is given,
+so the same code runs on Python floats, NumPy arrays, or the :class:`~rctc.model.tape.Node` s of
+a :class:`~rctc.model.tape.Tape` (which records it as a straight-line
+:class:`~rctc.model.program.Program` with constants folded exactly and structural zeros dropped).
+
+Conventions (those of Pinocchio, so that it can serve as the independent reference):
+
+* joint ``i`` (0-based here) has a constant placement ``(R0_i, t0_i)`` of its frame in the frame
+  of joint ``i-1`` (the base frame for ``i = 0``), then its motion: a rotation by ``q_i`` about
+  the unit ``axis_i`` (revolute) or a translation ``q_i * axis_i`` (prismatic), the axis given in
+  the joint frame.  The pose of frame ``i`` in frame ``i-1`` is ``R_i = R0_i Rj(q_i)``,
+  ``p_i = t0_i + d_i (+ R0_i axis_i q_i)`` (``d_i``: an optional offset of the placement).
+* spatial motion vectors ``[omega; v]`` (angular velocity, linear velocity of the frame origin)
+  and forces ``[n; f]`` (moment about the frame origin, force), all in body coordinates;
+* a body's spatial inertia is ``(m, h, Ibar)``: mass, first moment ``h = m c`` (``c`` the COM),
+  rotational inertia ``Ibar`` about the *frame origin* as 6 entries ``xx, xy, xz, yy, yz, zz``
+  (matrix entries, as in URDF); :func:`inertia_from_com` converts from the COM form;
+* gravity: the base frame accelerates with ``-gravity`` (Pinocchio: ``gravity = (0, 0, -g)``).
+
+The Christoffel-consistent ``C(q, dq) v``: the Christoffel symbols ``Gamma_ijk`` are symmetric in
+``j, k``, so ``(C(q, dq) v)_i = sum_jk Gamma_ijk v_j dq_k`` is the *symmetric bilinear form* whose
+quadratic form is the velocity-product term of the RNEA, ``C(q, dq) dq``.  :func:`rnea` computes
+that bilinear form directly: it propagates the two velocity fields ``x = dq`` and ``y = v``
+separately (each is linear) and replaces every product of two velocities ``P(x) P'(x)`` by
+``(P(x) P'(y) + P(y) P'(x)) / 2`` (no polarisation by differences, so no cancellation and no
+interval dependency blow-up).  With ``x = y`` it is the ordinary RNEA.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from fractions import Fraction
+
+__all__ = ["Joint", "Inertia", "inertia_from_com", "point_mass", "add_inertia", "kinematics",
+           "rnea", "crba", "regressor", "INERTIA_FIELDS"]
+
+HALF = Fraction(1, 2)
+#: order of the 10 standard inertial parameters of one body (the regressor's columns per body)
+INERTIA_FIELDS = ("m", "hx", "hy", "hz", "Ixx", "Ixy", "Ixz", "Iyy", "Iyz", "Izz")
+
+
+@dataclass(frozen=True)
+class Joint:
+    """One joint of a serial chain: ``kind`` ``"R"`` (revolute) or ``"P"`` (prismatic), the unit
+    ``axis`` in the joint frame and the placement ``rotation`` (3x3 rows) / ``translation`` of the
+    joint frame in the previous joint's frame.  Plain floats (the model's numbers)."""
+
+    kind: str
+    axis: tuple
+    rotation: tuple
+    translation: tuple
+
+
+@dataclass(frozen=True)
+class Inertia:
+    """Spatial inertia ``(m, h, Ibar)`` in a body frame (generic scalars, see the module doc)."""
+
+    m: object
+    h: tuple
+    Ibar: tuple   # xx, xy, xz, yy, yz, zz about the frame origin
+
+    def params(self) -> list:
+        """The 10 standard parameters in :data:`INERTIA_FIELDS` order."""
+        return [self.m, *self.h, *self.Ibar]
+
+
+# ----------------------------------------------------------------------------------------------
+# 3-vector algebra on generic scalars
+# ----------------------------------------------------------------------------------------------
+def _add(a, b):
+    return [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
+
+
+def _sub(a, b):
+    return [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+
+
+def _scale(s, a):
+    return [s * a[0], s * a[1], s * a[2]]
+
+
+def _cross(a, b):
+    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+
+
+def _dot(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _matvec(R, a):
+    return [R[i][0] * a[0] + R[i][1] * a[1] + R[i][2] * a[2] for i in range(3)]
+
+
+def _matTvec(R, a):
+    return [R[0][i] * a[0] + R[1][i] * a[1] + R[2][i] * a[2] for i in range(3)]
+
+
+def _matmul(A, B):
+    return [[A[i][0] * B[0][j] + A[i][1] * B[1][j] + A[i][2] * B[2][j] for j in range(3)]
+            for i in range(3)]
+
+
+def _sym(I6):
+    xx, xy, xz, yy, yz, zz = I6
+    return [[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]]
+
+
+def _unsym(S):
+    return (S[0][0], S[0][1], S[0][2], S[1][1], S[1][2], S[2][2])
+
+
+def _symvec(I6, w):
+    return _matvec(_sym(I6), w)
+
+
+def _rodrigues(axis, s, c):
+    """Rotation by the angle with sine ``s``, cosine ``c`` about the unit ``axis`` (floats):
+    ``R = c (I - a a^T) + s [a]x + a a^T`` with the constant coefficients folded exactly."""
+    a = [Fraction(float(x)) for x in axis]
+    ax = [[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]]
+    R = []
+    for i in range(3):
+        row = []
+        for j in range(3):
+            aa = a[i] * a[j]
+            row.append(c * ((1 if i == j else 0) - aa) + s * ax[i][j] + aa)
+        R.append(row)
+    return R
+
+
+# ----------------------------------------------------------------------------------------------
+# Inertias
+# ----------------------------------------------------------------------------------------------
+def inertia_from_com(m, c, Ic) -> Inertia:
+    """Spatial inertia of a body with mass ``m``, COM ``c`` (3) and rotational inertia ``Ic``
+    about the COM (6 entries ``xx, xy, xz, yy, yz, zz``), all in the body frame:
+    ``Ibar = Ic + m (|c|^2 I - c c^T)`` (parallel axis)."""
+    cx, cy, cz = c
+    xx, xy, xz, yy, yz, zz = Ic
+    mx, my, mz = m * cx, m * cy, m * cz
+    return Inertia(m, (mx, my, mz), (xx + (my * cy + mz * cz), xy - mx * cy, xz - mx * cz,
+                                     yy + (mx * cx + mz * cz), yz - my * cz, zz + (mx * cx + my * cy)))
+
+
+def point_mass(m, c) -> Inertia:
+    """A point mass ``m`` at ``c`` (body frame)."""
+    return inertia_from_com(m, c, (0, 0, 0, 0, 0, 0))
+
+
+def add_inertia(a: Inertia, b: Inertia) -> Inertia:
+    return Inertia(a.m + b.m, tuple(_add(a.h, b.h)), tuple(x + y for x, y in zip(a.Ibar, b.Ibar,
+                                                                               strict=True)))
+
+
+def transform_inertia(R, p, I: Inertia) -> Inertia:
+    """``I`` (given in a child frame with orientation ``R`` and origin ``p`` in the parent frame)
+    expressed in the parent frame: ``h' = R h + m p``,
+    ``Ibar' = R Ibar R^T - [p][Rh] - [Rh][p] - m [p]^2``."""
+    Rh = _matvec(R, I.h)
+    S = _matmul(_matmul(R, _sym(I.Ibar)), [[R[j][i] for j in range(3)] for i in range(3)])
+    # -[p][u] - [u][p] = 2 (p.u) I - (p u^T + u p^T) ... written out: entry (i, j)
+    #   -([p][u] + [u][p])_ij = 2 (p.u) delta_ij - p_i u_j - u_i p_j   (symmetric)
+    #   -m [p]^2 = m (|p|^2 I - p p^T)
+    pu = _dot(p, Rh)
+    pp = _dot(p, p)
+    m = I.m
+    out = []
+    for i, j in ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)):
+        e = S[i][j] - (p[i] * Rh[j] + Rh[i] * p[j]) - m * (p[i] * p[j])
+        if i == j:
+            e = e + (2 * pu + m * pp)
+        out.append(e)
+    return Inertia(m, tuple(_add(Rh, _scale(m, p))), tuple(out))
+
+
+def _inertia_times(I: Inertia, w, v):
+    """Spatial momentum ``I [w; v]`` = ``[Ibar w + h x v; m v - h x w]``."""
+    hxv = _cross(I.h, v)
+    hxw = _cross(I.h, w)
+    return _add(_symvec(I.Ibar, w), hxv), _sub(_scale(I.m, v), hxw)
+
+
+# ----------------------------------------------------------------------------------------------
+# Kinematics
+# ----------------------------------------------------------------------------------------------
+def kinematics(joints, q, sin, cos, offsets=None):
+    """Per joint ``(R_i, p_i, s_w, s_v)``: pose of frame ``i`` in frame ``i-1`` and the joint's
+    motion subspace ``S_i = [s_w; s_v]`` in frame ``i`` (``offsets[i]``: 3 scalars or None)."""
+    out = []
+    for i, jt in enumerate(joints):
+        R0 = [list(r) for r in jt.rotation]
+        t0 = list(jt.translation)
+        if offsets is not None and offsets[i] is not None:
+            t0 = _add(t0, offsets[i])
+        ax = list(jt.axis)
+        if jt.kind == "R":
+            R = _matmul(R0, _rodrigues(ax, sin(q[i]), cos(q[i])))
+            out.append((R, t0, ax, [0, 0, 0]))
+        elif jt.kind == "P":
+            p = _add(t0, _scale(q[i], _matvec(R0, ax)))
+            out.append((R0, p, [0, 0, 0], ax))
+        else:
+            raise ValueError(f"joint kind {jt.kind!r}")
+    return out
+
+
+def _motion_to_child(R, p, w, v):
+    """Motion vector ``[w; v]`` at the parent origin (parent coordinates) -> child frame."""
+    return _matTvec(R, w), _matTvec(R, _add(v, _cross(w, p)))
+
+
+def _force_to_parent(R, p, n, f):
+    """Force ``[n; f]`` in the child frame -> parent frame (moment about the parent origin)."""
+    Rf = _matvec(R, f)
+    return _add(_matvec(R, n), _cross(p, Rf)), Rf
+
+
+def _velocities(kin, x):
+    """Body velocities ``[w_i; v_i]`` for joint rates ``x`` (linear in ``x``)."""
+    out, w, v = [], [0, 0, 0], [0, 0, 0]
+    for (R, p, sw, sv), xi in zip(kin, x, strict=True):
+        w, v = _motion_to_child(R, p, w, v)
+        w, v = _add(w, _scale(xi, sw)), _add(v, _scale(xi, sv))
+        out.append((w, v))
+    return out
+
+
+def _accelerations(kin, x, y, a, gravity):
+    """Spatial accelerations with the symmetrised bilinear velocity products (``x``, ``y``) and
+    joint accelerations ``a`` (or None), the base accelerating with ``-gravity`` (or None)."""
+    vx, vy = _velocities(kin, x), _velocities(kin, y)
+    al, ac = [0, 0, 0], ([0, 0, 0] if gravity is None else [-g for g in gravity])
+    out = []
+    for i, (R, p, sw, sv) in enumerate(kin):
+        al, ac = _motion_to_child(R, p, al, ac)
+        if a is not None:
+            al, ac = _add(al, _scale(a[i], sw)), _add(ac, _scale(a[i], sv))
+        (wx, lx), (wy, ly) = vx[i], vy[i]
+        swy, svy, swx, svx = _scale(y[i], sw), _scale(y[i], sv), _scale(x[i], sw), _scale(x[i], sv)
+        # [w; l] x [sw; sv] = [w x sw; w x sv + l x sw], symmetrised in (x, y)
+        al = _add(al, _scale(HALF, _add(_cross(wx, swy), _cross(wy, swx))))
+        ac = _add(ac, _scale(HALF, _add(_add(_cross(wx, svy), _cross(lx, swy)),
+                                        _add(_cross(wy, svx), _cross(ly, swx)))))
+        out.append((al, ac))
+    return vx, vy, out
+
+
+def _body_force(I: Inertia, acc, velx, vely):
+    """``I a + (vx x* I vy + vy x* I vx) / 2`` with ``[w; l] x* [n; f] = [w x n + l x f; w x f]``."""
+    n, f = _inertia_times(I, *acc)
+    for (w1, l1), (w2, l2) in ((velx, vely), (vely, velx)):
+        hn, hf = _inertia_times(I, w2, l2)
+        n = _add(n, _scale(HALF, _add(_cross(w1, hn), _cross(l1, hf))))
+        f = _add(f, _scale(HALF, _cross(w1, hf)))
+    return n, f
+
+
+def rnea(kin, inertias, x, y, a=None, gravity=None):
+    """Joint torques ``M(q) a + C(q, x) y + G(q)`` (``C`` Christoffel; ``a=None``: no inertial
+    term, ``gravity=None``: no gravity) by the recursive Newton–Euler algorithm in body frames.
+    ``kin`` from :func:`kinematics`, ``inertias`` one :class:`Inertia` per body."""
+    vx, vy, acc = _accelerations(kin, x, y, a, gravity)
+    n_j = len(kin)
+    forces = [_body_force(inertias[i], acc[i], vx[i], vy[i]) for i in range(n_j)]
+    tau = [0] * n_j
+    for i in range(n_j - 1, -1, -1):
+        R, p, sw, sv = kin[i]
+        nn, ff = forces[i]
+        tau[i] = _dot(sw, nn) + _dot(sv, ff)
+        if i > 0:
+            pn, pf = _force_to_parent(R, p, nn, ff)
+            forces[i - 1] = (_add(forces[i - 1][0], pn), _add(forces[i - 1][1], pf))
+    return tau
+
+
+def crba(kin, inertias):
+    """The joint-space inertia matrix ``M(q)`` (nested lists, symmetric) by the composite-rigid-
+    body algorithm."""
+    n_j = len(kin)
+    comp = list(inertias)
+    for i in range(n_j - 1, 0, -1):
+        R, p = kin[i][0], kin[i][1]
+        comp[i - 1] = add_inertia(comp[i - 1], transform_inertia(R, p, comp[i]))
+    M = [[0] * n_j for _ in range(n_j)]
+    for i in range(n_j):
+        sw, sv = kin[i][2], kin[i][3]
+        nn, ff = _inertia_times(comp[i], sw, sv)
+        M[i][i] = _dot(sw, nn) + _dot(sv, ff)
+        for j in range(i - 1, -1, -1):
+            R, p = kin[j + 1][0], kin[j + 1][1]
+            nn, ff = _force_to_parent(R, p, nn, ff)
+            swj, svj = kin[j][2], kin[j][3]
+            M[i][j] = M[j][i] = _dot(swj, nn) + _dot(svj, ff)
+    return M
+
+
+def _basis_inertia(k: int) -> Inertia:
+    e = [0] * 10
+    e[k] = 1
+    return Inertia(e[0], tuple(e[1:4]), tuple(e[4:]))
+
+
+def regressor(kin, x, y, a, gravity):
+    """``Y`` (n x 10 n, nested lists) with ``rnea(kin, I, x, y, a, gravity) = Y pi``, ``pi`` the
+    10 standard parameters (:data:`INERTIA_FIELDS`) of body 1, then body 2, ...  (each body's
+    force is linear in its inertia: the columns are :func:`rnea`'s body force for the unit
+    inertias, carried to every joint at or before the body)."""
+    vx, vy, acc = _accelerations(kin, x, y, a, gravity)
+    n_j = len(kin)
+    Y = [[0] * (10 * n_j) for _ in range(n_j)]
+    for b in range(n_j):
+        for k in range(10):
+            nn, ff = _body_force(_basis_inertia(k), acc[b], vx[b], vy[b])
+            for j in range(b, -1, -1):
+                if j < b:
+                    R, p = kin[j + 1][0], kin[j + 1][1]
+                    nn, ff = _force_to_parent(R, p, nn, ff)
+                sw, sv = kin[j][2], kin[j][3]
+                Y[j][10 * b + k] = _dot(sw, nn) + _dot(sv, ff)
+    return Y
+
+
+def float_ops():
+    """``(sin, cos)`` for plain float / NumPy use of this module."""
+    return math.sin, math.cos
