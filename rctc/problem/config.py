@@ -94,6 +94,7 @@ import copy
 import difflib
 import re
 import tomllib
+import weakref
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -106,8 +107,18 @@ from rctc.errors import ConfigError, InputError
 from rctc.expr import parse_expression
 from rctc.jsonio import canonical_json, sha256_of
 from rctc.model import ChainDescription, Link, Manipulator, paper_arm
-from rctc.problem.core import Gains, ParameterBox, Problem, Trajectory, com_ties, trajectory_problems
+from rctc.problem.core import (
+    Gains,
+    ParameterBox,
+    Problem,
+    Trajectory,
+    com_ties,
+    trajectory_problems,
+    trajectory_symbols,
+)
+from rctc.problem.physical import box_problems
 from rctc.problem.structure import structural_problems
+from rctc.problem.trajectories import joint_limit_problems, quintic, sine
 
 __all__ = [
     "ResolvedConfig", "BUILTIN_MODELS", "DEFAULT_SIMULATION", "DEFAULT_BOUND",
@@ -205,6 +216,10 @@ def _unknown_name(c: _Collector, path: str, key: str, names: tuple[str, ...]) ->
 
 def _resolve_model(c: _Collector, t: dict) -> dict:
     """The model as an explicit chain; parameter names of ``model.parameters`` vs the links."""
+    for key in _URDF_ONLY:
+        if key in t:
+            c.add(f"model.{key}", "a key of a URDF arm only (model.urdf or model.robot), not of a planar "
+                  "model (model.builtin / model.links)", t[key])
     if "builtin" in t:
         desc = BUILTIN_MODELS[t["builtin"]]()
         name, gravity = t["builtin"], float(desc.gravity)
@@ -268,6 +283,10 @@ def _resolve_uncertainty(c: _Collector, t: dict, model: dict | None) -> dict | N
     default_rel = float(t.get("default_relative", 0.15))
     if model is None:
         return None
+    for key in _URDF_UNCERTAINTY:
+        if key in t:
+            c.add(f"uncertainty.{key}", "a key for a URDF arm only (model.urdf or model.robot); a planar "
+                  "model uses params / relative / absolute", t[key])
     names = _param_names(len(model["links"]))
     nom = _nominal_of(model)
     n_before = len(c.problems)
@@ -316,7 +335,11 @@ def _resolve_uncertainty(c: _Collector, t: dict, model: dict | None) -> dict | N
 
 def _resolve_trajectory(c: _Collector, t: dict, n: int | None) -> dict | None:
     """q_d: one expression per joint, each parsed by the safe parser (never evaluated as code);
-    t0 < t1 and the horizon; then rigorous finiteness and proved periodicity."""
+    t0 < t1 and the horizon; then rigorous finiteness and proved periodicity.  ``kind = "quintic"``
+    / ``"sine"`` generate q_d first (:mod:`rctc.problem.trajectories`)."""
+    t = _generated_trajectory(c, t, n)
+    if t is None:
+        return None
     ok = True
     q_d = t["q_d"]
     if n is not None and len(q_d) != n:
@@ -342,6 +365,39 @@ def _resolve_trajectory(c: _Collector, t: dict, n: int | None) -> dict | None:
     # the checks of rctc.problem.Trajectory, collected as field errors
     c.problems.extend(trajectory_problems(tuple(traj["q_d"]), tuple(traj["t_range"]), traj["periodic"]))
     return traj
+
+
+#: the keys of each trajectory kind (besides kind, t_range, periodic)
+_KIND_KEYS = {"expressions": ("q_d",), "quintic": ("q0", "q1"),
+              "sine": ("center", "amplitude", "frequency", "phase")}
+
+
+def _generated_trajectory(c: _Collector, t: dict, n: int | None) -> dict | None:
+    """``t`` with ``q_d`` (and ``t_range``, ``periodic``) generated for ``kind = "quintic"`` /
+    ``"sine"``; keys of another kind are bad input."""
+    kind = t.get("kind", "expressions")
+    bad = [k for other, keys in _KIND_KEYS.items() if other != kind for k in keys if k in t]
+    for k in bad:
+        c.add(f"trajectory.{k}", f"no {k} with trajectory.kind = {kind!r} (keys: "
+              f"{', '.join(_KIND_KEYS[kind])}, t_range, periodic)", t[k])
+    if bad:
+        return None
+    if kind == "expressions":
+        return t
+    try:
+        if kind == "quintic":
+            if t.get("periodic", False):
+                c.add("trajectory.periodic", "false (a rest-to-rest quintic is not periodic)", True)
+                return None
+            q_d = quintic(t["q0"], t["q1"], t["t_range"], n)
+            return {"q_d": list(q_d), "t_range": list(t["t_range"]), "periodic": False}
+        q_d, t_range, periodic = sine(t.get("center", 0.0), t["amplitude"], t["frequency"],
+                                      t.get("phase", 0.0), n=n, t_range=t.get("t_range"),
+                                      periodic=t.get("periodic", True))
+    except InputError as err:
+        c.problems.append(err)
+        return None
+    return {"q_d": list(q_d), "t_range": list(t_range), "periodic": periodic}
 
 
 def _resolve_gains(c: _Collector, t: dict, n: int | None) -> dict | None:
@@ -387,9 +443,311 @@ def _resolve_bound(t: dict) -> dict:
     return out
 
 
-def _resolve(raw: Any) -> dict:
+# ----------------------------------------------------------------------------------------------
+# URDF arms ([model] urdf = "path" | robot = "name"; issue 12)
+# ----------------------------------------------------------------------------------------------
+#: keys of [model] that only a URDF arm has (a planar model with one of them is bad input)
+_URDF_ONLY = ("tip", "lock", "payload", "offsets", "friction", "sha256", "joints", "mapping")
+#: keys of [uncertainty] that only a URDF arm has
+_URDF_UNCERTAINTY = ("mass", "com", "com_absolute", "inertia", "friction", "payload_mass", "payload_com",
+                     "offsets", "ties")
+_COMP = ("xx", "xy", "xz", "yy", "yz", "zz")
+
+
+@dataclass
+class _Urdf:
+    """What the resolution of a URDF model keeps besides the resolved dict: the loaded chain and
+    the nominal arm (not JSON)."""
+
+    chain: Any
+    arm: Any
+
+
+def _is_urdf(t: dict) -> bool:
+    return isinstance(t, dict) and ("urdf" in t or "robot" in t)
+
+
+def _link_label(chain, i: int) -> str:
+    """``link 3 (body of panda_joint3)``: the body moved by joint ``i`` (1-based)."""
+    return f"link {i} (body of {chain.joint_names[i - 1]})"
+
+
+def parameter_mapping(arm) -> dict[str, str]:
+    """Parameter name -> meaning (with unit and the joint/body it belongs to) of a URDF arm: what
+    the resolved config and the certificate record next to the numbers."""
+    chain = arm.chain
+    out = {}
+    for nm in arm.parameter_names:
+        m = re.fullmatch(r"(m|v|p)(\d+)|c(\d+)([xyz])|I(\d+)(xx|xy|xz|yy|yz|zz)|d(\d+)([xyz])", nm)
+        if nm == "g":
+            out[nm] = "gravity along -z of the base frame [m/s^2]"
+        elif nm == "mp":
+            out[nm] = f"payload point mass at the tip frame {chain.tip!r} [kg]"
+        elif nm.startswith("cp"):
+            out[nm] = f"payload COM {nm[2]} in the tip frame {chain.tip!r} [m]"
+        elif m and m.group(1):
+            i = int(m.group(2))
+            what = {"m": "mass of {} [kg]", "v": "viscous friction of joint {} [N m s/rad]",
+                    "p": "Coulomb friction of joint {} [N m]"}[m.group(1)]
+            joint = f"{i} ({chain.joint_names[i - 1]})"
+            out[nm] = what.format(_link_label(chain, i) if m.group(1) == "m" else joint)
+        elif m and m.group(3):
+            i = int(m.group(3))
+            out[nm] = f"COM {m.group(4)} of {_link_label(chain, i)} in its joint frame [m]"
+        elif m and m.group(5):
+            i = int(m.group(5))
+            out[nm] = f"rotational inertia {m.group(6)} of {_link_label(chain, i)} about its COM [kg m^2]"
+        elif m and m.group(7):
+            i = int(m.group(7))
+            out[nm] = (f"offset {m.group(8)} of the placement of joint {i} ({chain.joint_names[i - 1]}) "
+                       "in its parent frame [m]")
+        else:
+            out[nm] = "parameter"
+    return out
+
+
+def _urdf_path(t: dict, base_dir: Path | None) -> Path | None:
+    if "urdf" not in t:
+        return None
+    p = Path(t["urdf"])
+    return p if p.is_absolute() else (base_dir or Path.cwd()) / p
+
+
+def _resolve_urdf_model(c: _Collector, t: dict, base_dir: Path | None):
+    """``(resolved model dict, _Urdf)`` or ``(None, None)`` with the problems collected."""
+    # function-level import: Pinocchio is loaded only for configs that use a URDF
+    from rctc.model.urdf import load_urdf, urdf_arm
+    for key in ("builtin", "links"):
+        if key in t:      # the schema's oneOf reports it too; this names the pair
+            return None, None
+    where = "model.urdf" if "urdf" in t else "model.robot"
+    try:
+        chain = load_urdf(_urdf_path(t, base_dir), robot=t.get("robot"), tip=t.get("tip"),
+                          lock=t.get("lock"))
+    except InputError as err:
+        c.problems.append(err)
+        return None, None
+    n_before = len(c.problems)
+    if "sha256" in t and t["sha256"] != chain.sha256:
+        c.add(where, f"the URDF whose sha256 is {t['sha256']} (recorded in this resolved config)",
+              f"{t.get('urdf', t.get('robot'))} with sha256 {chain.sha256}",
+              "the URDF file changed since the config was resolved (or the certificate was written)")
+    n = chain.n
+    if "joints" in t and list(t["joints"]) != list(chain.joint_names):
+        c.add("model.joints", f"the joints of the URDF in order {list(chain.joint_names)}", t["joints"])
+    fr = t.get("friction", {})
+    vis = _per_joint(c, "model.friction.viscous", fr.get("viscous", 0.0), n)
+    cou = _per_joint(c, "model.friction.coulomb", fr.get("coulomb", 0.0), n)
+    offsets = list(t.get("offsets", []))
+    for k, i in enumerate(offsets):
+        if not 1 <= i <= n:
+            c.add(f"model.offsets[{k}]", f"a joint index in 1..{n} ({list(chain.joint_names)})", i)
+        elif i in offsets[:k]:
+            c.add(f"model.offsets[{k}]", "distinct joint indices", i)
+    if len(c.problems) > n_before:
+        return None, None
+    gravity = float(t.get("gravity", 9.81))
+    payload = bool(t.get("payload", False))
+    try:
+        arm = urdf_arm(chain, viscous=_expand(vis, n), coulomb=_expand(cou, n), payload=payload,
+                       offsets=tuple(offsets), gravity=gravity, name=t.get("name"))
+    except InputError as err:
+        c.problems.append(err)
+        return None, None
+    names = arm.parameter_names
+    over = {}
+    for key, val in t.get("parameters", {}).items():
+        if key not in names:
+            _unknown_name(c, f"model.parameters.{key}", key, names)
+        else:
+            over[key] = float(val)
+    if len(c.problems) > n_before:
+        return None, None
+    if over:
+        arm = arm.with_params(**over)
+    mapping = parameter_mapping(arm)
+    if "mapping" in t and dict(t["mapping"]) != mapping:
+        c.add("model.mapping", "the parameter mapping of this URDF model (recorded by the resolved "
+              "config)", sorted(set(t["mapping"]) ^ set(mapping)) or "different meanings")
+    model = {"name": arm.name}
+    model.update({"urdf": t["urdf"]} if "urdf" in t else {"robot": t["robot"]})
+    model.update({"sha256": chain.sha256, "tip": chain.tip, "lock": list(chain.locked),
+                  "joints": list(chain.joint_names), "payload": payload, "offsets": sorted(offsets),
+                  "gravity": float(arm.theta[names.index("g")]),
+                  "friction": {"viscous": [float(arm.theta[names.index(f"v{i}")]) for i in range(1, n + 1)],
+                               "coulomb": [float(arm.theta[names.index(f"p{i}")]) for i in range(1, n + 1)]},
+                  "parameters": {nm: float(v) for nm, v in zip(names, arm.theta, strict=True)},
+                  "mapping": mapping})
+    return model, _Urdf(chain, arm)
+
+
+def _rel(nom: float, r: float) -> list[float]:
+    """``nom * (1 -+ r)`` ordered (a negative nominal, e.g. a COM coordinate, flips the ends)."""
+    a, b = nom * (1 - r), nom * (1 + r)
+    return [a, b] if a <= b else [b, a]
+
+
+def _per_link(c: _Collector, path: str, value, n: int) -> list[float] | None:
+    v = _per_joint(c, path, value, n)
+    return None if v is None else _expand(v, n)
+
+
+def _urdf_words(c: _Collector, t: dict, model: dict, u: _Urdf, intervals: dict, ties: dict,
+                source: dict) -> None:
+    """The [uncertainty] keys in the words a user means (module doc) -> intervals / ties."""
+    nom = model["parameters"]
+    n = u.chain.n
+
+    def put(name: str, lo_hi, key: str) -> None:
+        intervals[name] = [float(lo_hi[0]), float(lo_hi[1])]
+        source[name] = f"uncertainty.{key}"
+
+    for key, kinds in (("mass", ("m",)), ("friction", ("v", "p"))):
+        if key in t:
+            rs = _per_link(c, f"uncertainty.{key}", t[key], n)
+            for i in range(1, n + 1):
+                for k in kinds:
+                    if rs is not None and rs[i - 1] > 0 and nom[f"{k}{i}"] != 0.0:
+                        put(f"{k}{i}", _rel(nom[f"{k}{i}"], rs[i - 1]), key)
+    if "com" in t and "com_absolute" in t:
+        c.add("uncertainty.com_absolute", "one of uncertainty.com (relative to |c_i|) or "
+              "uncertainty.com_absolute (metres)", t["com_absolute"])
+    elif "com" in t or "com_absolute" in t:
+        for i in range(1, n + 1):
+            cvec = [nom[f"c{i}{a}"] for a in "xyz"]
+            if "com" in t:
+                half = [float(t["com"]) * float(np.sqrt(sum(x * x for x in cvec)))] * 3
+            else:
+                half = _expand(t["com_absolute"], 3)
+            for a, x, h in zip("xyz", cvec, half, strict=True):
+                if h > 0:
+                    put(f"c{i}{a}", [x - h, x + h], "com" if "com" in t else "com_absolute")
+    if "inertia" in t:
+        rs = _per_link(c, "uncertainty.inertia", t["inertia"], n)
+        for i in range(1, n + 1):
+            if rs is None or rs[i - 1] == 0:
+                continue
+            comps = {k: nom[f"I{i}{k}"] for k in _COMP}
+            src = max(("xx", "yy", "zz"), key=lambda k: comps[k])
+            if comps[src] <= 0:
+                continue
+            put(f"I{i}{src}", _rel(comps[src], rs[i - 1]), "inertia")
+            for k in _COMP:     # the tensor scaled by one factor: shape kept, physical for factor > 0
+                if k != src and comps[k] != 0.0:
+                    ties[f"I{i}{k}"] = (f"I{i}{src}", comps[k] / comps[src])
+                    source[f"I{i}{k}"] = "uncertainty.inertia"
+    for key in ("payload_mass", "payload_com"):
+        if key in t and not model["payload"]:
+            c.add(f"uncertainty.{key}", "model.payload = true (a payload at the tip frame)", t[key])
+    if "payload_mass" in t and model["payload"]:
+        lo, hi = t["payload_mass"]
+        if lo > hi:
+            c.add("uncertainty.payload_mass", "lower <= upper (a non-empty interval)", [lo, hi])
+        else:
+            put("mp", [lo, hi], "payload_mass")
+    if "payload_com" in t and model["payload"]:
+        pc = t["payload_com"]
+        for k, a in enumerate("xyz"):
+            x = nom[f"cp{a}"]
+            lo, hi = (x - pc, x + pc) if not isinstance(pc, list) else pc[k]
+            if lo > hi:
+                c.add(f"uncertainty.payload_com[{k}]", "lower <= upper (a non-empty interval)", [lo, hi])
+            elif hi > lo:
+                put(f"cp{a}", [lo, hi], "payload_com")
+    if "offsets" in t:
+        offs = model["offsets"]
+        if not offs:
+            c.add("uncertainty.offsets", "model.offsets = [joint indices] (the joints whose placement "
+                  "gets an offset)", t["offsets"])
+            return
+        hs = _per_joint(c, "uncertainty.offsets", t["offsets"], len(offs))
+        if hs is None:
+            return
+        for i, h in zip(offs, _expand(hs, len(offs)), strict=True):
+            for a in "xyz":
+                if h > 0:
+                    put(f"d{i}{a}", [nom[f"d{i}{a}"] - h, nom[f"d{i}{a}"] + h], "offsets")
+
+
+def _resolve_urdf_uncertainty(c: _Collector, t: dict, model: dict, u: _Urdf) -> dict | None:
+    """The box of a URDF arm as explicit intervals (and the inertia ties), physically checked."""
+    names = u.arm.parameter_names
+    nom = model["parameters"]
+    n_before = len(c.problems)
+    if t.get("tie_com", False):
+        c.add("uncertainty.tie_com", "false or absent for a URDF arm (the COM tie lc_i = f l_i is planar)",
+              True)
+    default_rel = float(t.get("default_relative", 0.15))
+    intervals: dict = {}
+    ties: dict = {}
+    source: dict = {}
+
+    def known(p: str, key: str) -> bool:
+        if key not in names:
+            _unknown_name(c, p, key, names)
+            return False
+        return True
+
+    for i, key in enumerate(t.get("params", [])):
+        if known(f"uncertainty.params[{i}]", key):
+            intervals[key] = _rel(nom[key], default_rel)
+            source[key] = f"uncertainty.params[{i}]"
+    _urdf_words(c, t, model, u, intervals, ties, source)
+    relative = t.get("relative", {})
+    for key, r in relative.items():
+        if known(f"uncertainty.relative.{key}", key):
+            intervals[key] = _rel(nom[key], r)
+            source[key] = f"uncertainty.relative.{key}"
+    for key, (lo, hi) in t.get("absolute", {}).items():
+        p = f"uncertainty.absolute.{key}"
+        if not known(p, key):
+            continue
+        if key in relative:
+            c.add(p, "one of uncertainty.relative or uncertainty.absolute per parameter", key)
+        elif lo > hi:
+            c.add(p, "lower <= upper (a non-empty interval)", [lo, hi])
+        else:
+            intervals[key] = [float(lo), float(hi)]
+            source[key] = p
+    for key, (src, fac) in t.get("ties", {}).items():
+        p = f"uncertainty.ties.{key}"
+        if known(p, key) and known(p, src):
+            ties[key] = (src, float(fac))
+            source.setdefault(key, p)
+    for key, (src, _f) in ties.items():
+        if key in intervals:
+            c.add(source.get(key, "uncertainty"), f"no own interval for {key}: it is tied to {src} "
+                  "(uncertainty.inertia scales the whole tensor)", key)
+        elif src not in intervals:
+            c.add(f"uncertainty.ties.{key}", f"a tie to an uncertain parameter ({src} has no interval)", src)
+    if len(c.problems) > n_before:
+        return None
+    order = [nm for nm in names if nm in intervals]
+    lo = [intervals[nm][0] for nm in order]
+    hi = [intervals[nm][1] for nm in order]
+    c.problems.extend(box_problems(
+        names, [nom[nm] for nm in names], order, lo, hi, ties,
+        link_label=lambda i: _link_label(u.chain, i),
+        field_of=lambda nm: source.get(nm, "uncertainty")))
+    if len(c.problems) > n_before:
+        return None
+    return {"tie_com": False, "default_relative": default_rel, "params": order, "relative": {},
+            "absolute": {nm: [float(a), float(b)] for nm, a, b in zip(order, lo, hi, strict=True)},
+            "ties": {k: [s, float(f)] for k, (s, f) in
+                     sorted(ties.items(), key=lambda kv: names.index(kv[0]))}}
+
+
+def _joint_limit_problems(traj: dict, u: _Urdf) -> list[InputError]:
+    """The trajectory against the URDF joint limits, rigorously (rctc.problem.trajectories)."""
+    q = trajectory_symbols(tuple(traj["q_d"]))[0]
+    return joint_limit_problems(q, traj["t_range"], u.chain.lower, u.chain.upper, u.chain.joint_names,
+                                traj["q_d"])
+
+
+def _resolve(raw: Any, base_dir: Path | None = None) -> tuple[dict, "_Urdf | None"]:
     """Schema first (every structural problem), then the physics checks of the sections whose
-    structure is valid; every problem is raised at once (ConfigError)."""
+    structure is valid; every problem is raised at once (ConfigError).  Returns the resolved dict
+    and, for a URDF arm, its loaded chain and nominal arm."""
     c = _Collector()
     problems, bad = structural_problems(raw)
     c.problems.extend(problems)
@@ -399,10 +757,22 @@ def _resolve(raw: Any) -> dict:
     def section(key: str, default: Any = None) -> Any:
         return None if key in bad else raw.get(key, default)
 
-    model = _resolve_model(c, raw["model"]) if section("model") is not None else None
-    n = len(model["links"]) if model is not None else None
-    unc = _resolve_uncertainty(c, raw["uncertainty"], model) if section("uncertainty") is not None else None
+    urdf = None
+    if section("model") is not None and _is_urdf(raw["model"]):
+        model, urdf = _resolve_urdf_model(c, raw["model"], base_dir)
+    else:
+        model = _resolve_model(c, raw["model"]) if section("model") is not None else None
+    n = None if model is None else len(model["joints"]) if urdf is not None else len(model["links"])
+    if section("uncertainty") is None:
+        unc = None
+    elif urdf is not None:
+        unc = _resolve_urdf_uncertainty(c, raw["uncertainty"], model, urdf)
+    else:
+        unc = _resolve_uncertainty(c, raw["uncertainty"], model)
+    n_before = len(c.problems)
     traj = _resolve_trajectory(c, raw["trajectory"], n) if section("trajectory") is not None else None
+    if urdf is not None and traj is not None and len(c.problems) == n_before:
+        c.problems.extend(_joint_limit_problems(traj, urdf))
     dist = section("disturbance")
     dist = None if dist is None else _per_joint(c, "disturbance.bound", dist["bound"], n)
     init = section("initial_error", {})
@@ -418,19 +788,23 @@ def _resolve(raw: Any) -> dict:
             "model": model, "uncertainty": unc, "trajectory": traj,
             "disturbance": {"bound": _expand(dist, n)},
             "initial_error": {k: _expand(v, n) for k, v in init.items()},
-            "gains": gains, "simulation": sim, "bound": bnd}
+            "gains": gains, "simulation": sim, "bound": bnd}, urdf
 
 
 # ----------------------------------------------------------------------------------------------
 # building foundation objects
 # ----------------------------------------------------------------------------------------------
-def _build_problem(res: dict):
+def _build_problem(res: dict, urdf: "_Urdf | None" = None):
 
     try:
         m = res["model"]
-        links = tuple(Link(lk["mass"], lk["length"], lk["com"], lk["inertia"], lk["viscous"],
-                           lk["coulomb"]) for lk in m["links"])
-        manip = Manipulator(ChainDescription(links, m["gravity"], m["name"]))
+        if urdf is not None:
+            manip = urdf.arm
+            _URDF_MODELS[manip] = copy.deepcopy(m)
+        else:
+            links = tuple(Link(lk["mass"], lk["length"], lk["com"], lk["inertia"], lk["viscous"],
+                               lk["coulomb"]) for lk in m["links"])
+            manip = Manipulator(ChainDescription(links, m["gravity"], m["name"]))
         names = manip.parameter_names
         nominal = manip.theta.copy()
         unc = res["uncertainty"]
@@ -438,6 +812,7 @@ def _build_problem(res: dict):
         lo = np.array([unc["absolute"][u][0] for u in unc_names], dtype=float)
         hi = np.array([unc["absolute"][u][1] for u in unc_names], dtype=float)
         ties = com_ties(names, nominal, unc_names) if unc["tie_com"] else {}
+        ties.update({k: (s, float(f)) for k, (s, f) in unc.get("ties", {}).items()})
         box = ParameterBox(names, nominal, unc_names, lo, hi, ties, unc["default_relative"])
         tr = res["trajectory"]
         traj = Trajectory(tuple(tr["q_d"]), tuple(tr["t_range"]), tr["periodic"])  # same key as
@@ -488,18 +863,22 @@ class ResolvedConfig:
         return input_hash(self.resolved)
 
 
-def config_from_dict(d: dict, *, source: str = "<dict>") -> ResolvedConfig:
+def config_from_dict(d: dict, *, source: str = "<dict>",
+                     base_dir: str | Path | None = None) -> ResolvedConfig:
     """Validate a raw config dict (as parsed from TOML) and build the problem.
+
+    ``base_dir``: the directory a relative ``model.urdf`` path is taken from (:func:`load_config`
+    passes the config file's directory; default: the current directory).
 
     Raises
     ------
     ConfigError
         With every problem found (each naming its field path).
     """
-    res = _resolve(copy.deepcopy(d))
+    res, urdf = _resolve(copy.deepcopy(d), None if base_dir is None else Path(base_dir))
     bnd = d.get("bound") if isinstance(d, dict) else None
     execution = {"workers": int(bnd.get("workers", 1)) if isinstance(bnd, dict) else 1}
-    return ResolvedConfig(_build_problem(res), res, source, execution)
+    return ResolvedConfig(_build_problem(res, urdf), res, source, execution)
 
 
 def problem_from_dict(d: dict):
@@ -570,7 +949,7 @@ def load_config(path: str | Path, *, overrides: list[str] | None = None) -> Reso
     raw = _read_toml(p)
     if overrides:
         raw = apply_overrides(raw, overrides)
-    return config_from_dict(raw, source=str(path))
+    return config_from_dict(raw, source=str(path), base_dir=p.parent)
 
 
 def apply_overrides(raw: dict, overrides: list[str]) -> dict:
@@ -644,25 +1023,39 @@ def problem_to_dict(problem, *, simulation: dict | None = None, bound: dict | No
         Pipeline settings (defaults: :data:`DEFAULT_SIMULATION`, :data:`DEFAULT_BOUND`).
     """
     manip, box = problem.manipulator, problem.box
-    desc = manip.description
-    links = [{"mass": float(lk.mass), "length": float(lk.length), "com": float(lk.com),
-              "inertia": float(lk.inertia), "viscous": float(lk.viscous),
-              "coulomb": float(lk.coulomb)} for lk in desc.links]
     names = box.names
     nom = box.nominal
-    tie_com = False
-    if box.ties:
-        expected = com_ties(names, nom, box.uncertain_names)
-        if {k: (s, float(f)) for k, (s, f) in box.ties.items()} != expected:
-            raise InputError("box.ties", "ties lc_i = (lc_i0/l_i0) l_i only (tie_com)", dict(box.ties))
-        tie_com = True
+    if hasattr(manip, "chain"):                  # a URDF arm: its source, hash, joints, mapping
+        if not np.array_equal(nom, manip.theta):
+            raise InputError("box.nominal", "the manipulator's own parameters", list(map(float, nom)))
+        model = _urdf_model_dict(manip)
+        tie_com = False
     else:
-        tie_com = not any(u.startswith("lc") for u in box.uncertain_names) and \
-            not any(u.startswith("l") and not u.startswith("lc") for u in box.uncertain_names)
-    if not np.allclose(nom, manip.theta, rtol=0, atol=0):
-        raise InputError("box.nominal", "the manipulator's own parameters", list(map(float, nom)))
+        desc = manip.description
+        links = [{"mass": float(lk.mass), "length": float(lk.length), "com": float(lk.com),
+                  "inertia": float(lk.inertia), "viscous": float(lk.viscous),
+                  "coulomb": float(lk.coulomb)} for lk in desc.links]
+        model = {"name": desc.name, "gravity": float(desc.gravity), "links": links}
+        tie_com = False
+        if box.ties:
+            expected = com_ties(names, nom, box.uncertain_names)
+            if {k: (s, float(f)) for k, (s, f) in box.ties.items()} != expected:
+                raise InputError("box.ties", "ties lc_i = (lc_i0/l_i0) l_i only (tie_com)", dict(box.ties))
+            tie_com = True
+        else:
+            tie_com = not any(u.startswith("lc") for u in box.uncertain_names) and \
+                not any(u.startswith("l") and not u.startswith("lc") for u in box.uncertain_names)
+        if not np.allclose(nom, manip.theta, rtol=0, atol=0):
+            raise InputError("box.nominal", "the manipulator's own parameters", list(map(float, nom)))
     absolute = {u: [float(a), float(b)] for u, a, b in zip(box.uncertain_names, box.lo, box.hi, strict=True)}
     order = [nm for nm in names if nm in absolute]
+    # a box given by its bounds (no uniform width) records 0: every interval is in "absolute"
+    unc = {"tie_com": tie_com, "params": order,
+           "default_relative": 0.0 if box.default_relative is None else box.default_relative,
+           "relative": {}, "absolute": {u: absolute[u] for u in order}}
+    if hasattr(manip, "chain"):
+        unc["ties"] = {k: [s, float(f)] for k, (s, f) in sorted(box.ties.items(),
+                                                                 key=lambda kv: names.index(kv[0]))}
     g = problem.gains
     traj = problem.trajectory
     sim = dict(DEFAULT_SIMULATION)
@@ -674,11 +1067,8 @@ def problem_to_dict(problem, *, simulation: dict | None = None, bound: dict | No
     return {
         "name": str(getattr(problem, "name", "problem")),
         "description": description,
-        "model": {"name": desc.name, "gravity": float(desc.gravity), "links": links},
-        # a box given by its bounds (no uniform width) records 0: every interval is in "absolute"
-        "uncertainty": {"tie_com": tie_com, "params": order,
-                        "default_relative": 0.0 if box.default_relative is None else box.default_relative,
-                        "relative": {}, "absolute": {u: absolute[u] for u in order}},
+        "model": model,
+        "uncertainty": unc,
         "trajectory": {"q_d": list(traj.expressions), "t_range": [float(x) for x in traj.t_range],
                        "periodic": bool(traj.periodic)},
         "disturbance": {"bound": [float(x) for x in problem.disturbance_bound]},
@@ -688,6 +1078,34 @@ def problem_to_dict(problem, *, simulation: dict | None = None, bound: dict | No
         "simulation": sim,
         "bound": bnd,
     }
+
+
+#: the resolved model dict of every URDF arm built from a config (how its URDF was named: the
+#: path as written, relative to the config file; problem_to_dict records it)
+_URDF_MODELS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+
+
+def _urdf_model_dict(arm) -> dict:
+    """The resolved model dict of a URDF arm (the config's own, or one from the chain: its
+    path, or ``robot`` for a named robot)."""
+    if arm in _URDF_MODELS:
+        out = copy.deepcopy(_URDF_MODELS[arm])
+    else:
+        chain = arm.chain
+        src = chain.source
+        out = {"name": arm.name}
+        out.update({"robot": src[len("robot:"):]} if src.startswith("robot:") else {"urdf": src})
+        out.update({"sha256": chain.sha256, "tip": chain.tip, "lock": list(chain.locked),
+                    "joints": list(chain.joint_names), "payload": bool(arm.payload),
+                    "offsets": list(arm.offsets)})
+    names = arm.parameter_names
+    th = [float(x) for x in arm.theta]
+    out["gravity"] = th[names.index("g")]
+    out["friction"] = {"viscous": [th[names.index(f"v{i}")] for i in range(1, arm.n + 1)],
+                       "coulomb": [th[names.index(f"p{i}")] for i in range(1, arm.n + 1)]}
+    out["parameters"] = dict(zip(names, th, strict=True))
+    out["mapping"] = parameter_mapping(arm)
+    return out
 
 
 def config_to_dict(cfg: ResolvedConfig) -> dict:

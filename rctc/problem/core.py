@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import functools
 import math
+import re
 from dataclasses import dataclass, field
 from typing import Mapping, Sequence
 
@@ -71,6 +72,13 @@ def _vector(field_name: str, x, n: int, *, nonnegative=False, positive=False,
         return np.array([_in_range(f"{field_name}[{i}]", v, kind) for i, v in enumerate(x)])
     return np.array([_check_real(f"{field_name}[{i}]", v, nonnegative=nonnegative, positive=positive)
                      for i, v in enumerate(x)])
+
+
+#: parameter names whose box must stay > 0 (link masses, lengths, gravity) and >= 0 (inertias
+#: of the planar links, principal-axis moments of spatial links, friction, COM distances, the
+#: payload mass); COM coordinates, products of inertia and offsets of spatial links have any sign
+_POSITIVE = re.compile(r"(m|l)\d+|g")
+_NONNEGATIVE = re.compile(r"(I|v|p|lc)\d+|I\d+(xx|yy|zz)|mp")
 
 
 # ----------------------------------------------------------------------------------------------
@@ -145,10 +153,10 @@ class ParameterBox:
             if lo[i] > hi[i]:
                 raise InputError(f"box.{u}", "lower <= upper (a non-empty interval)",
                                  _shown([lo[i], hi[i]]))
-            if u[0] in "mlg" and lo[i] <= 0:
+            if _POSITIVE.fullmatch(u) and lo[i] <= 0:
                 raise InputError(f"box.{u}", "a positive lower bound (masses, lengths are > 0)",
                                  float(lo[i]))
-            if u[0] in "Ivp" or u.startswith("lc"):
+            if _NONNEGATIVE.fullmatch(u):
                 if lo[i] < 0:
                     raise InputError(f"box.{u}", "a non-negative lower bound", float(lo[i]))
         ties = dict(self.ties)
@@ -157,7 +165,7 @@ class ParameterBox:
                 raise InputError(f"box.ties.{k}", f"names among {list(names)}", (k, src))
             if k in unc:
                 raise InputError(f"box.ties.{k}", "a parameter that is not itself uncertain", k)
-            _check_real(f"box.ties.{k}", fac, nonnegative=True)
+            _check_real(f"box.ties.{k}", fac)    # a product of inertia tied to a moment: any sign
         if self.default_relative is not None:
             r = _check_real("box.default_relative", self.default_relative, nonnegative=True)
             if not r < 1.0:
@@ -179,13 +187,18 @@ class ParameterBox:
         """Box ``nominal * (1 ± rel)``.
 
         Default ``params``: every mass, length, viscous and Coulomb coefficient, and every nonzero
-        inertia; ``g`` exact.  With ``tie_com`` the centre-of-mass distance moves with its link:
+        inertia; ``g`` exact (a spatial arm: every nonzero mass and friction coefficient, no ties;
+        its inertias and COMs in the words of :mod:`rctc.problem.config`'s ``[uncertainty]``).
+        With ``tie_com`` the centre-of-mass distance moves with its link:
         ``lc_i = (lc_i0 / l_i0) * l_i`` (as in the printed model, where ``lc_i = l_i``).
         """
         names = manipulator.parameter_names
         nom = manipulator.theta if nominal is None else np.asarray(nominal, dtype=float)
         n = manipulator.n
-        if params is None:
+        spatial = "l1" not in names          # a spatial (URDF) arm: no lengths, no COM ties
+        if params is None and spatial:
+            params = [nm for nm in names if re.fullmatch(r"(m|v|p)\d+", nm) and nom[names.index(nm)] != 0.0]
+        elif params is None:
             params = [f"{k}{i}" for k in ("m", "l", "I", "v", "p") for i in range(1, n + 1)
                       if not (k == "I" and nom[names.index(f"I{i}")] == 0.0)]
             if not tie_com:
@@ -206,7 +219,8 @@ class ParameterBox:
             raise InputError("box.relative", "relative uncertainty < 1 (100 %)", float(rels.max()))
         c = np.array([nom[names.index(p)] for p in params])
         lo, hi = c * (1 - rels), c * (1 + rels)
-        ties = com_ties(names, nom, params) if tie_com else {}
+        lo, hi = np.minimum(lo, hi), np.maximum(lo, hi)     # a negative nominal (a COM coordinate)
+        ties = com_ties(names, nom, params) if tie_com and not spatial else {}
         return cls(names, nom, tuple(params), lo, hi, ties,
                    None if isinstance(rel, Mapping) else float(rel))
 
