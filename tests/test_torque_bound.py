@@ -1,0 +1,69 @@
+"""Rigorous peak torque of the boundary-layer law (rctc.bound.torque, issue 13).
+
+References: the manipulator's NumPy inverse dynamics (generated from the exact SymPy M, C, G, F,
+a code path independent of the straight-line program the bound evaluates), dense sampling of the
+tube (an attained value can never exceed a rigorous bound), and the gravity torque of eq. (37).
+"""
+import numpy as np
+import pytest
+
+from rctc.bound.torque import _TauEval, check_torque_limit, gravity_at_rest, peak_torque
+from rctc.errors import InputError
+from rctc.problem.config import load_config
+
+
+@pytest.fixture(scope="module")
+def light():
+    return load_config("light-payload").problem
+
+
+def test_zero_tube_is_the_nominal_inverse_dynamics(light):
+    p = light
+    n = p.n
+    tb = peak_torque(p, np.zeros(n), np.zeros(n), k=0.0, phi=0.0, rel_gap=1e-3, max_cells=4000)
+    ts = np.linspace(*p.trajectory.t_range, 4001)
+    th = p.manipulator.theta
+    tau = p.manipulator.inverse_dynamics(p.trajectory.q_d(ts), p.trajectory.dq_d(ts), p.trajectory.ddq_d(ts),
+                                         th)
+    ref = np.abs(tau).max(axis=0)
+    assert np.all(tb.upper >= ref)                       # rigorous
+    assert np.all(tb.upper <= ref * (1 + 2e-3))          # and tight (gap 1e-3 reached)
+    assert np.all(tb.lower <= ref * (1 + 1e-9))
+
+
+def test_upper_bound_dominates_samples_of_the_tube(light):
+    p = light
+    E, dE, S = np.array([0.02, 0.02]), np.array([0.1, 0.1]), 0.1
+    k, phi = np.array([40.0, 15.0]), np.array([0.01, 0.02])
+    tb = peak_torque(p, E, dE, k=k, phi=phi, S_bound=S, max_cells=3000)
+    ev = _TauEval(p, k, phi, S)
+    rng = np.random.default_rng(11)
+    m = np.zeros(2)
+    for _ in range(3000):
+        z = np.concatenate([[rng.uniform(*p.trajectory.t_range)], rng.uniform(-E, E), rng.uniform(-dE, dE)])
+        if np.linalg.norm(p.gains.gamma * z[1:3] + z[3:]) <= S:
+            m = np.maximum(m, np.abs(ev.point(z)))
+    assert np.all(m <= tb.upper)
+    assert np.all(tb.reachable <= tb.upper) and np.all(tb.lower <= tb.upper)
+    # robust term adds at most k_i: without it the bound drops by no more than k_i (+ the gap)
+    tb0 = peak_torque(p, E, dE, k=0.0, phi=phi, S_bound=S, max_cells=3000)
+    assert np.all(tb.upper <= tb0.upper + k + 0.05 * tb0.upper)
+
+
+def test_gravity_at_rest_closed_form(light):
+    # paper arm, point masses at the link ends (eq. 37): G1 = (m1 + m2) g l1 cos q1 + m2 g l2 cos(q1 + q2);
+    # q_d = 0.5 sin(pi t) has max cos at q = 0 (t = 0): G1 = ((10 + 1.5) 1.1 + 1.5 0.8) 9.81
+    g = gravity_at_rest(light)
+    assert g[0] == pytest.approx((11.5 * 1.1 + 1.5 * 0.8) * 9.81, rel=1e-9)
+    assert g[1] == pytest.approx(1.5 * 0.8 * 9.81, rel=1e-9)
+
+
+def test_torque_limit_below_gravity_is_input_error(light):
+    with pytest.raises(InputError) as ei:
+        check_torque_limit(light, [100.0, 50.0])
+    assert ei.value.field == "controller.torque_limit[0]"
+    assert "gravity" in str(ei.value)
+    with pytest.raises(InputError) as ei:
+        check_torque_limit(light, -1.0)
+    assert ei.value.field == "controller.torque_limit"
+    assert np.all(check_torque_limit(light, [500.0, 100.0]) == [500.0, 100.0])
