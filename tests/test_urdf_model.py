@@ -16,7 +16,6 @@ import pytest
 from rctc.errors import InputError
 from rctc.model import casadi_functions, load_urdf, urdf_arm, urdf_arm_from
 from rctc.model.program import ARB, FLOAT, arb_interval
-from rctc.model.tape import Dual, dual_backend
 from rctc.model.urdf import OWN_ROBOTS_DIR
 
 REL = 1e-9
@@ -123,19 +122,12 @@ def _check_against_pinocchio(arm, seed, n_states=3):
         Y = arm.regressor(q, dq, v, a, th)
         lhs = M @ a + arm.Cv(q, dq, v, th) + G + F
         _close(Y @ arm.base_parameters(th), lhs)
-        # Mdot - 2 C skew, Mdot by forward-mode duals over the M program (direction dq)
-        Md = _mdot(arm, q, dq, th)
+        # Mdot - 2 C skew, Mdot by forward-mode duals over the M program (direction dq), C checked
+        # against Pinocchio above: an independent check of both
+        Md = arm.Mdot(q, dq, th)
         N = Md - 2 * C
         _close(N + N.T, np.zeros((n, n)))
     return model, data, q, dq
-
-
-def _mdot(arm, q, dq, th):
-    ops = dual_backend(FLOAT)
-    n = arm.n
-    ins = [Dual(float(q[i]), {0: float(dq[i])}, ops) for i in range(n)] + [0.0] * (3 * n) + list(th)
-    out = arm._s.parts.M.run(ops, ins)
-    return np.array([o.tan.get(0, 0.0) if isinstance(o, Dual) else 0.0 for o in out]).reshape(n, n)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -408,3 +400,33 @@ def test_sha256_is_of_the_parsed_bytes(tmp_path):
     (tmp_path / "t.urdf").write_text(t)
     ch = load_urdf(tmp_path / "t.urdf")
     assert ch.tip == "only" and ch.continuous == (True,) and ch.lower == (-math.pi,)
+
+
+# ----------------------------------------------------------------------------------------------
+# sampled property checks for program models
+# ----------------------------------------------------------------------------------------------
+def test_program_properties_pass_and_can_fail():
+    from rctc.model.program_properties import check_program_properties
+
+    arm = urdf_arm_from(robot="ur5", viscous=1.0, coulomb=0.5, payload=(1.0, (0.0, 0.0, 0.1)), offsets=(3,))
+    rep = check_program_properties(arm, n_samples=50, rng=1)
+    assert rep.ok, rep.to_markdown()
+    assert rep["mass_matrix_spd"].numbers["min_eigenvalue"] > 0
+    assert rep["skew_symmetry"].numbers["max_rel_error"] < 1e-12
+    # a non-physical inertia (negative I6xx) makes M indefinite somewhere: found and reported
+    bad = arm.params(I6xx=-1.0)
+    res = check_program_properties(arm, theta=bad, n_samples=50, rng=1)["mass_matrix_spd"]
+    assert res.status == "failed" and res.counterexample["theta"][arm.parameter_names.index("I6xx")] == -1.0
+
+    class WrongC:   # a C that is not the Christoffel one (scaled): Mdot - 2C is not skew
+        def __init__(self, inner):
+            self._a = inner
+
+        def __getattr__(self, k):
+            return getattr(self._a, k)
+
+        def C(self, q, dq, theta=None):
+            return 1.01 * self._a.C(q, dq, theta)
+
+    res = check_program_properties(WrongC(arm), n_samples=20, rng=2)["skew_symmetry"]
+    assert res.status == "failed" and res.numbers["max_rel_error"] > 1e-4

@@ -597,6 +597,23 @@ class SpatialArm:
         return self._run(self._s.parts.Cv, self._batch(q=q, dq=dq, v=v, theta=th), (self.n,),
                          q=q, dq=dq, v=v, th=th)
 
+    def Mdot(self, q, dq, theta=None) -> np.ndarray:
+        """``dM/dt = sum_k dM/dq_k dq_k`` ``(..., n, n)``: the M program run on forward-mode duals
+        (:mod:`rctc.model.tape`) with tangent ``dq`` (exact derivative of the program, no
+        differences)."""
+        from rctc.model.tape import Dual, dual_backend
+
+        q, dq, th = self._arr("q", q, self.n), self._arr("dq", dq, self.n), self._theta(theta)
+        shape = self._batch(q=q, dq=dq, theta=th)
+        ops = dual_backend(FLOAT)
+        ins = [Dual(qi, {0: di}, ops) for qi, di in zip(np.moveaxis(q, -1, 0), np.moveaxis(dq, -1, 0),
+                                                        strict=True)]
+        # theta rows as tangent-free Duals: Dual * ndarray would try to fold the array as a constant
+        ins += [0.0] * (3 * self.n) + [Dual(t, {}, ops) for t in np.moveaxis(th, -1, 0)]
+        out = self._s.parts.M.run(ops, ins)
+        return _stack([o.tan.get(0, 0.0) if isinstance(o, Dual) else 0.0 for o in out], shape,
+                      (self.n, self.n))
+
     def C(self, q, dq, theta=None) -> np.ndarray:
         """Christoffel Coriolis/centripetal matrix ``(..., n, n)`` (columns ``C e_j``)."""
         eye = np.eye(self.n)
