@@ -223,6 +223,13 @@ def test_program_model_metadata_and_caching():
         m.residual()
     # the programs are small: constant folding removes the zeros of aligned axes
     assert m.dynamics.n_ops < 1500
+    # the part programs (same inputs as dynamics) agree with it
+    rng = np.random.default_rng(12)
+    x = [*rng.uniform(-1, 1, 12), *arm.theta]
+    full = np.array(m.dynamics.run(FLOAT, x), dtype=float)
+    parts = np.concatenate([np.array(getattr(m.programs, k).run(FLOAT, x), dtype=float)
+                            for k in ("M", "Cv", "G", "F")])
+    np.testing.assert_array_equal(full, parts)
 
 
 def test_casadi_functions_work_for_program_models():

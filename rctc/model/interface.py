@@ -105,6 +105,10 @@ class DynamicsModel:
     velocity_limit, effort_limit : tuple of float or None
         Per-joint limits read from the source (URDF ``<limit velocity effort>``), [rad/s or m/s],
         [N m or N].
+    programs : SimpleNamespace or None
+        Optional parts of :attr:`dynamics` as separate programs with the *same inputs*
+        (``q, dq, v, sgn, theta``): ``M`` (n*n outputs), ``Cv``, ``G``, ``F`` (n each); cheaper
+        when only one part is needed (e.g. ``M`` for inertia bounds).  None for planar models.
     """
 
     n: int
@@ -134,6 +138,7 @@ class DynamicsModel:
     joint_names: tuple = ()
     velocity_limit: tuple | None = None
     effort_limit: tuple | None = None
+    programs: SimpleNamespace | None = None
 
     def __eq__(self, other) -> bool:
         return isinstance(other, DynamicsModel) and self.structure_key == other.structure_key
@@ -268,7 +273,8 @@ def _symbols(n: int):
 def make_program_model(*, source: str, structure_key: tuple, parameter_names, n: int,
                        dynamics: Program, regressor_program: Program, pi_program: Program,
                        affine_parameters, joint_lower, joint_upper, regressor_theta: bool = True,
-                       joint_names=(), velocity_limit=None, effort_limit=None) -> DynamicsModel:
+                       joint_names=(), velocity_limit=None, effort_limit=None,
+                       programs: SimpleNamespace | None = None) -> DynamicsModel:
     """Assemble a :class:`DynamicsModel` from straight-line programs (sources without exact
     expressions, e.g. :mod:`rctc.model.urdf`): ``M, C, G, F, Y, pi`` are None
     (``model.symbolic`` is False); the symbols ``q, dq, v, a, sgn, theta`` still name the
@@ -276,7 +282,8 @@ def make_program_model(*, source: str, structure_key: tuple, parameter_names, n:
 
     Shapes are checked: ``dynamics`` has ``4 n + p`` inputs and ``n*n + 3 n`` outputs,
     ``regressor_program`` ``5 n (+ p)`` inputs and ``n * n_base`` outputs, ``pi_program`` ``p``
-    inputs and ``n_base`` outputs.
+    inputs and ``n_base`` outputs; the optional ``programs`` (parts ``M, Cv, G, F``) have the
+    inputs of ``dynamics``.
     """
     names = tuple(parameter_names)
     p = len(names)
@@ -288,6 +295,10 @@ def make_program_model(*, source: str, structure_key: tuple, parameter_names, n:
     want = {"dynamics": (4 * n + p, n * n + 3 * n),
             "regressor_program": (5 * n + (p if regressor_theta else 0), n * nb),
             "pi_program": (p, nb)}
+    if programs is not None:
+        for part, k in (("M", n * n), ("Cv", n), ("G", n), ("F", n)):
+            shapes[f"programs.{part}"] = (getattr(programs, part).n_inputs, getattr(programs, part).n_outputs)
+            want[f"programs.{part}"] = (4 * n + p, k)
     if shapes != want:
         raise InputError("model", f"program (inputs, outputs) {want}", shapes)
     unknown = [x for x in affine_parameters if x not in names]
@@ -304,7 +315,8 @@ def make_program_model(*, source: str, structure_key: tuple, parameter_names, n:
                          tuple(affine_parameters), lo, hi, None, pi_program, bool(regressor_theta),
                          tuple(joint_names),
                          None if velocity_limit is None else tuple(float(x) for x in velocity_limit),
-                         None if effort_limit is None else tuple(float(x) for x in effort_limit))
+                         None if effort_limit is None else tuple(float(x) for x in effort_limit),
+                         programs)
 
 
 def casadi_functions(model: DynamicsModel) -> SimpleNamespace:

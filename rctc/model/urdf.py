@@ -465,7 +465,8 @@ def _structure(chain: UrdfChain, payload: bool, offsets: tuple) -> SimpleNamespa
         source="urdf", structure_key=key, parameter_names=names, n=n, dynamics=dyn,
         regressor_program=reg, pi_program=pi_prog, affine_parameters=_affine_names(n, payload),
         joint_lower=chain.lower, joint_upper=chain.upper, regressor_theta=True,
-        joint_names=chain.joint_names, velocity_limit=chain.velocity, effort_limit=chain.effort)
+        joint_names=chain.joint_names, velocity_limit=chain.velocity, effort_limit=chain.effort,
+        programs=parts)
     return SimpleNamespace(model=model, parts=parts, names=names,
                            build_seconds=time.perf_counter() - t0, dynamics_seconds=t_dyn)
 
@@ -588,13 +589,13 @@ class SpatialArm:
     def M(self, q, theta=None) -> np.ndarray:
         """Joint-space inertia matrix ``(..., n, n)`` (CRBA program)."""
         q, th = self._arr("q", q, self.n), self._theta(theta)
-        return self._run(self._s.parts.M, self._batch(q=q, theta=th), (self.n, self.n), q=q, th=th)
+        return self._run(self.model.programs.M, self._batch(q=q, theta=th), (self.n, self.n), q=q, th=th)
 
     def Cv(self, q, dq, v, theta=None) -> np.ndarray:
         """``C(q, dq) v`` (Christoffel), ``(..., n)``."""
         q, dq, v, th = (self._arr("q", q, self.n), self._arr("dq", dq, self.n),
                         self._arr("v", v, self.n), self._theta(theta))
-        return self._run(self._s.parts.Cv, self._batch(q=q, dq=dq, v=v, theta=th), (self.n,),
+        return self._run(self.model.programs.Cv, self._batch(q=q, dq=dq, v=v, theta=th), (self.n,),
                          q=q, dq=dq, v=v, th=th)
 
     def Mdot(self, q, dq, theta=None) -> np.ndarray:
@@ -610,7 +611,7 @@ class SpatialArm:
                                                         strict=True)]
         # theta rows as tangent-free Duals: Dual * ndarray would try to fold the array as a constant
         ins += [0.0] * (3 * self.n) + [Dual(t, {}, ops) for t in np.moveaxis(th, -1, 0)]
-        out = self._s.parts.M.run(ops, ins)
+        out = self.model.programs.M.run(ops, ins)
         return _stack([o.tan.get(0, 0.0) if isinstance(o, Dual) else 0.0 for o in out], shape,
                       (self.n, self.n))
 
@@ -622,12 +623,12 @@ class SpatialArm:
 
     def G(self, q, theta=None) -> np.ndarray:
         q, th = self._arr("q", q, self.n), self._theta(theta)
-        return self._run(self._s.parts.G, self._batch(q=q, theta=th), (self.n,), q=q, th=th)
+        return self._run(self.model.programs.G, self._batch(q=q, theta=th), (self.n,), q=q, th=th)
 
     def F(self, dq, theta=None) -> np.ndarray:
         """Friction ``v_i dq_i + p_i sign(dq_i)`` (``sign(0) = 0``), ``(..., n)``."""
         dq, th = self._arr("dq", dq, self.n), self._theta(theta)
-        return self._run(self._s.parts.F, self._batch(dq=dq, theta=th), (self.n,), dq=dq, th=th)
+        return self._run(self.model.programs.F, self._batch(dq=dq, theta=th), (self.n,), dq=dq, th=th)
 
     def _all(self, q, dq, theta):
         q, dq, th = self._arr("q", q, self.n), self._arr("dq", dq, self.n), self._theta(theta)
