@@ -12,6 +12,7 @@ import textwrap
 import numpy as np
 import pinocchio as pin
 import pytest
+from _pin_urdf import friction, pinocchio_reference
 
 from rctc.errors import InputError
 from rctc.model import casadi_functions, load_urdf, urdf_arm, urdf_arm_from
@@ -19,33 +20,6 @@ from rctc.model.program import ARB, FLOAT, arb_interval
 from rctc.model.urdf import OWN_ROBOTS_DIR
 
 REL = 1e-9
-
-
-def _pin_reference(arm, theta):
-    """A Pinocchio model of ``arm``'s chain with parameters ``theta`` (inertias, offsets,
-    payload, gravity), built from the chain's URDF bytes; friction is added by the caller."""
-    T = dict(zip(arm.parameter_names, theta, strict=True))
-    model = arm.chain.pinocchio_model()
-    n = arm.n
-    for i in range(1, n + 1):
-        I6 = [T[f"I{i}{k}"] for k in ("xx", "xy", "xz", "yy", "yz", "zz")]
-        I3 = np.array([[I6[0], I6[1], I6[2]], [I6[1], I6[3], I6[4]], [I6[2], I6[4], I6[5]]])
-        model.inertias[i] = pin.Inertia(T[f"m{i}"], np.array([T[f"c{i}{a}"] for a in "xyz"]), I3)
-    for i in arm.offsets:
-        pl = model.jointPlacements[i]
-        model.jointPlacements[i] = pin.SE3(pl.rotation, pl.translation + np.array(
-            [T[f"d{i}{a}"] for a in "xyz"]))
-    if arm.payload:
-        frame = model.frames[model.getFrameId(arm.chain.tip)]
-        model.appendBodyToJoint(n, pin.Inertia(T["mp"], np.array([T["cpx"], T["cpy"], T["cpz"]]),
-                                               np.zeros((3, 3))), frame.placement)
-    model.gravity = pin.Motion(np.array([0, 0, -T["g"]]), np.zeros(3))
-    return model, model.createData()
-
-
-def _friction(arm, theta, dq):
-    T = dict(zip(arm.parameter_names, theta, strict=True))
-    return np.array([T[f"v{i + 1}"] * dq[i] + T[f"p{i + 1}"] * np.sign(dq[i]) for i in range(arm.n)])
 
 
 def _perturbed(arm, rng, rel=0.2):
@@ -96,7 +70,7 @@ def _check_against_pinocchio(arm, seed, n_states=3):
     n = arm.n
     for _ in range(n_states):
         th = _perturbed(arm, rng)
-        model, data = _pin_reference(arm, th)
+        model, data = pinocchio_reference(arm, th)
         lo, hi = np.maximum(arm.model.joint_lower, -3.0), np.minimum(arm.model.joint_upper, 3.0)
         q = rng.uniform(lo, hi)
         dq, v, a = rng.uniform(-2, 2, (3, n))
@@ -113,7 +87,7 @@ def _check_against_pinocchio(arm, seed, n_states=3):
         C = arm.C(q, dq, th)
         _close(C, Cp)
         _close(arm.Cv(q, dq, v, th), Cp @ v)
-        F = _friction(arm, th, dq)
+        F = friction(arm, th, dq)
         _close(arm.F(dq, th), F)
         _close(arm.inverse_dynamics(q, dq, a, th), pin.rnea(model, data, pq, dq, a) + F)
         tau = rng.uniform(-5, 5, n)
@@ -166,7 +140,7 @@ def test_pinocchio_coriolis_is_christoffel_for_spatial_chains():
     # entrywise: C from finite differences of crba (Christoffel symbols) vs rctc's C and Pinocchio's
     arm = urdf_arm_from(robot="ur5")
     rng = np.random.default_rng(5)
-    model, data = _pin_reference(arm, arm.theta)
+    model, data = pinocchio_reference(arm, arm.theta)
     q, dq = rng.uniform(-2, 2, (2, arm.n))
     Cfd = _christoffel_fd(model, data, arm.chain, q, dq)
     _close(arm.C(q, dq), Cfd, rel=1e-6)
