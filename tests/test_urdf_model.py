@@ -133,6 +133,9 @@ def test_panda_matches_pinocchio():
     arm = urdf_arm_from(robot="panda", viscous=0.3, coulomb=0.4, payload=True, offsets=(3, 5))
     assert arm.n == 7 and arm.chain.tip == "panda_link8"
     assert arm.chain.locked == ("panda_finger_joint1", "panda_finger_joint2")
+    with pytest.raises(InputError) as e:      # unlocked fingers branch from the hand
+        load_urdf(robot="panda", lock=())
+    assert e.value.field == "model.urdf" and "panda_finger_joint2" in str(e.value)
     _check_against_pinocchio(arm, seed=4, n_states=3)
 
 
@@ -411,3 +414,26 @@ def test_program_properties_pass_and_can_fail():
 
     res = check_program_properties(WrongC(arm), n_samples=20, rng=2)["skew_symmetry"]
     assert res.status == "failed" and res.numbers["max_rel_error"] > 1e-4
+
+
+def test_closed_forms_pendulum_and_vertical_slider(tmp_path):
+    # 1-DOF pendulum about x with COM (0, 0, l): P = m g l cos q, so G = -m g l sin q and
+    # M = Ixx + m l^2 (parallel axis); a vertical slider: M = m, G = m g, C = 0
+    m, l, Ixx = 2.5, 0.4, 0.03
+    pend = (f"<robot name='p'><link name='a'/><link name='b'><inertial><origin xyz='0 0 {l}'/>"
+            f"<mass value='{m}'/><inertia ixx='{Ixx}' ixy='0' ixz='0' iyy='0.02' iyz='0' izz='0.01'/>"
+            "</inertial></link><joint name='j' type='revolute'><parent link='a'/><child link='b'/>"
+            "<axis xyz='1 0 0'/><limit lower='-3' upper='3' effort='1' velocity='1'/></joint></robot>")
+    (tmp_path / "p.urdf").write_text(pend)
+    arm = urdf_arm_from(tmp_path / "p.urdf", gravity=9.81)
+    for q in (-2.0, 0.3, 1.1):
+        assert arm.M([q])[0, 0] == pytest.approx(Ixx + m * l * l, rel=1e-14)
+        assert arm.G([q])[0] == pytest.approx(-m * 9.81 * l * math.sin(q), rel=1e-13, abs=1e-15)
+        assert arm.Cv([q], [1.3], [0.7])[0] == 0.0        # 1-DOF: C = dM/dq / 2 = 0
+    slider = pend.replace("type='revolute'", "type='prismatic'").replace("xyz='1 0 0'", "xyz='0 0 1'")
+    (tmp_path / "s.urdf").write_text(slider)
+    arm = urdf_arm_from(tmp_path / "s.urdf", gravity=9.81, viscous=0.5, coulomb=0.25)
+    assert arm.M([0.2])[0, 0] == pytest.approx(m, rel=1e-15)
+    assert arm.G([0.2])[0] == pytest.approx(m * 9.81, rel=1e-15)
+    assert arm.inverse_dynamics([0.2], [-2.0], [1.5])[0] == pytest.approx(
+        m * 1.5 + m * 9.81 + 0.5 * -2.0 - 0.25, rel=1e-14)
