@@ -1,4 +1,5 @@
-"""Command-line front end: ``rctc certify | verify | report | bound | lmi | audit | reproduce``.
+"""Command-line front end: ``rctc certify | verify | report | bound | lmi | audit | reproduce |
+sweep | validate``.
 
 No mathematics here and none in the command modules: each subcommand is a module
 ``rctc.cli.<command>`` with ``add_arguments(parser)`` and ``run(args) -> int`` that parses, calls
@@ -30,6 +31,9 @@ _COMMANDS = {
     "lmi": "certified inertia bounds, decay/reaching time, plain-CTC linear analysis",
     "audit": "symbolic audit of the paper's Lyapunov proof",
     "reproduce": "reproduce the paper's Tables 1-2 and Figures 1-2",
+    "synthesize": "certified boundary-layer gains for a tracking-error bound within torque limits",
+    "sweep": "certify a grid / random sample of config overrides (joblib or Dask; resumable)",
+    "validate": "Monte-Carlo evidence for a config: sharded closed-loop runs (never a certificate)",
 }
 
 
