@@ -38,7 +38,8 @@ from rctc.errors import InputError
 from rctc.lmi.core import reaching_time_bound
 from rctc.problem.core import Gains
 
-__all__ = ["MarginResult", "robustness_margin", "SynthesisResult", "synthesize_gains"]
+__all__ = ["MarginResult", "robustness_margin", "SynthesisResult", "synthesize_gains", "ControllerSynthesis",
+           "synthesize_controller"]
 
 
 def _default_bound(work_budget):
@@ -274,3 +275,237 @@ def synthesize_gains(problem, *, gammas=None, kvs=None, k_margin: float = 0.01,
                            "sum_i k_i", np.array(rec["U"]), cands, fb,
                            {"k_margin": k_margin, "reaching_time": rec["reaching_time"]},
                            {"candidates": len(cands), "seconds": round(time.perf_counter() - t0, 3)})
+
+
+# ==============================================================================================
+# Boundary-layer synthesis (issue 13): certified tracking error within torque limits
+# ==============================================================================================
+@dataclass(frozen=True, eq=False)
+class ControllerSynthesis:
+    """Result of :func:`synthesize_controller`.
+
+    ``status`` is ``certified`` only when the final gains were re-certified from scratch
+    (:func:`rctc.bound.ultimate.certify_ultimate` closes its own tube, the ultimate ``|e_i|`` bound
+    is at most ``eps_i`` and the rigorous peak torque over the closed tube is at most ``tau_max``);
+    ``not_certified`` when the requirement cannot be met by this method (e.g. the minimal peak
+    torque at ``phi = 0`` already exceeds the limit); ``inconclusive`` when the re-certification
+    did not close.
+    """
+
+    status: str
+    message: str
+    gains: Gains | None
+    phi: np.ndarray | None
+    eps: np.ndarray
+    tau_max: np.ndarray | None
+    peak_torque: np.ndarray | None
+    ultimate: object = None
+    torque: object = None
+    curve: list = field(default_factory=list)
+    kv_search: list = field(default_factory=list)
+    design: dict = field(default_factory=dict)
+    sample_period: float | None = None
+
+    def toml_fragment(self) -> str:
+        """The gains as a TOML fragment to paste into a config."""
+        if self.gains is None:
+            return "# no certified gains\n"
+        g = self.gains
+
+        def vec(x):
+            return "[" + ", ".join(repr(float(v)) for v in np.atleast_1d(x)) + "]"
+        lines = ["# rctc synthesize: certified " + ("" if self.status == "certified" else "(NOT) ")
+                 + f"ultimate |e_i| <= {vec(self.eps)} rad", "[gains]", f"kp = {float(g.kp)!r}",
+                 f"kv = {float(g.kv)!r}", f"k = {vec(g.k)}", "", "[controller]",
+                 f"boundary_layer = {vec(self.phi)}"]
+        if self.tau_max is not None:
+            lines.append(f"torque_limit = {vec(self.tau_max)}")
+        if self.sample_period is not None:
+            lines.append(f"sample_period = {self.sample_period!r}")
+        lines += ["", "[requirements]", f"tracking_error = {vec(self.eps)}"]
+        return "\n".join(lines) + "\n"
+
+    def to_dict(self) -> dict:
+        return {"status": self.status, "message": self.message,
+                "gains": None if self.gains is None else self.gains.to_dict(),
+                "phi": None if self.phi is None else self.phi.tolist(), "eps": self.eps.tolist(),
+                "tau_max": None if self.tau_max is None else self.tau_max.tolist(),
+                "peak_torque": None if self.peak_torque is None else self.peak_torque.tolist(),
+                "ultimate": None if self.ultimate is None else self.ultimate.to_dict(include_partition=False),
+                "torque": None if self.torque is None else self.torque.to_dict(),
+                "curve": list(self.curve), "kv_search": list(self.kv_search), "design": dict(self.design),
+                "sample_period": self.sample_period}
+
+
+def _kappa_min(R, phi, S_target, bkw, tol=1e-4):
+    """Smallest ``kappa`` (bisection; ``S_ult`` is non-increasing in ``k``) with ``S_ult(k = kappa R,
+    phi) <= S_target``; the bound is evaluated rigorously at every probe."""
+    from rctc.bound.ultimate import ultimate_bounds
+
+    def ok(kap):
+        return ultimate_bounds(R, kap * R, phi, **bkw).S_ult <= S_target
+    hi = 1.0
+    while not ok(hi):
+        hi *= 2.0
+        if hi > 1e6:
+            return math.inf
+    lo = 0.0
+    if ok(lo):
+        return 0.0
+    while hi - lo > tol * hi:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if ok(mid) else (mid, hi)
+    return hi
+
+
+def _golden(f, a, b, iters):
+    """Golden-section minimisation of a scalar function on [a, b]; returns (x, f(x), evaluations)."""
+    gr = (math.sqrt(5) - 1) / 2
+    c, d = b - gr * (b - a), a + gr * (b - a)
+    fc, fd = f(c), f(d)
+    evals = [(c, fc), (d, fd)]
+    for _ in range(iters):
+        if fc <= fd:
+            b, d, fd = d, c, fc
+            c = b - gr * (b - a)
+            fc = f(c)
+            evals.append((c, fc))
+        else:
+            a, c, fc = c, d, fd
+            d = a + gr * (b - a)
+            fd = f(d)
+            evals.append((d, fd))
+    x, fx = min(evals, key=lambda p: p[1])
+    return x, fx, evals
+
+
+def synthesize_controller(problem, eps, *, tau_max=None, kv_range=None, kv_iters: int = 8,
+                          phi_points: int = 9, work_budget: int = 20000, torque_cells: int = 8000,
+                          extra_rho=None, sample_period=None,
+                          inertia=None):  # long: the synthesis pipeline end to end, in the docstring's order
+    """Gains ``(kp, kv, k_i, phi_i)`` with a certified ultimate tracking bound ``|e_i| <= eps_i``
+    and a rigorous peak torque below ``tau_max``, smoothest (largest boundary layer) first.
+
+    The method (every step on certified numbers, no grid in the decision):
+
+    1. ``gamma = problem.gains.gamma`` is kept (it sets the sliding rate and the tube of ``rho``);
+       the requirement fixes a *design tube* ``T(s_d)``, ``s_d = max(sqrt(mu_max/mu_min) S0,
+       gamma min eps / (1 + delta)^2)``, that contains the all-time tube of every design meeting
+       it, and ``R_i >= sup |rho_i|`` over it (``+ extra_rho``: the sampled-data perturbation).
+    2. For ``k = kappa R`` the certified ``S_ult`` is non-increasing in ``kappa`` and
+       non-decreasing in ``phi``: ``kappa_min(phi)`` by bisection.
+    3. The peak torque is ``N_i(kv) + kappa R_i`` with ``N_i(kv)`` the rigorous bound of the
+       CTC part (:func:`rctc.bound.torque.peak_torque` with ``k = 0``) over the design tube;
+       ``kv`` minimises ``max_i peak_i / tau_max_i`` (golden section on ``kv_range``) at ``phi = 0``.
+    4. ``phi`` = the largest boundary layer whose peak torque stays within ``tau_max`` (bisection;
+       without ``tau_max``: within 5 % of the minimum peak torque).
+    5. The result is re-certified from scratch: tube closure, ultimate bound, peak torque.
+    """
+    from rctc.bound.torque import peak_torque
+    from rctc.bound.ultimate import DELTA, certify_ultimate, initial_S0, rho_over_tube, tube_of
+
+    n = problem.n
+    eps = np.broadcast_to(np.asarray(eps, dtype=float), (n,)).copy()
+    if not np.all(np.isfinite(eps)) or np.any(eps <= 0):
+        raise InputError("requirements.tracking_error", "a number or one per joint > 0 [rad]", eps.tolist())
+    tm = None if tau_max is None else np.broadcast_to(np.asarray(tau_max, dtype=float), (n,)).copy()
+    t0 = time.perf_counter()
+    g0 = problem.gains
+    gam = float(g0.gamma)
+    if inertia is None:
+        ib_true = inertia_bounds(problem.manipulator, problem.box)
+        ib_nom = inertia_bounds(problem.manipulator, problem.box, nominal_only=True)
+        if not (ib_true.certified and ib_nom.certified):
+            return ControllerSynthesis("inconclusive", "inertia bounds not certified", None, None, eps, tm,
+                                       None)
+        inertia = (float(ib_nom.mu_min), float(ib_true.mu_min), float(ib_true.mu_max))
+    mu0, mumin, mumax = inertia
+    ratio = math.sqrt(mumax / mumin)
+    S0 = initial_S0(problem)
+    s_target = gam * float(eps.min()) / (1 + DELTA)           # S_ult <= s_target <=> e_ult <= eps_min
+    s_d = (1 + 1e-3) * max(ratio * S0, s_target / (1 + DELTA), 1e-6)
+    E, dE = tube_of(problem, s_d)
+    R, R_low, _w, _part = rho_over_tube(problem, E, dE, work_budget=work_budget)
+    R = R + (0.0 if extra_rho is None else np.asarray(extra_rho, dtype=float))
+    design = {"s_design": s_d, "e_tube": E.tolist(), "de_tube": dE.tolist(), "R": R.tolist(),
+              "R_lower": R_low.tolist(), "S0": S0, "mu0_min": mu0, "mu_min": mumin, "mu_max": mumax,
+              "s_target": s_target}
+
+    def bkw(kv):
+        return dict(kv=kv, gamma=gam, mu0_min=mu0, mu_min=mumin, mu_max=mumax, S0=S0, e0=problem.e0)
+
+    N_cache = {}
+
+    def N_of(kv):
+        if kv not in N_cache:
+            pk = problem.with_gains(Gains(gam * kv, kv, 0.0))
+            N_cache[kv] = peak_torque(pk, E, dE, k=0.0, phi=0.0, S_bound=s_d, max_cells=torque_cells).upper
+        return N_cache[kv]
+
+    def peak(kv, phi):
+        kap = _kappa_min(R, np.full(n, phi), s_target, bkw(kv))
+        return N_of(kv) + kap * R, kap
+
+    def objective(kv):
+        pk, _ = peak(kv, 0.0)
+        return float(np.max(pk / tm)) if tm is not None else float(pk.sum())
+
+    kv0 = float(g0.kv)
+    lo_kv, hi_kv = (kv0 / 4, kv0 * 4) if kv_range is None else (float(kv_range[0]), float(kv_range[1]))
+    if not (0 < lo_kv < hi_kv and math.isfinite(hi_kv)):
+        raise InputError("synthesis.kv_range", "0 < kv_lo < kv_hi", kv_range)
+    kv, fbest, evals = _golden(objective, lo_kv, hi_kv, kv_iters)
+    kv_search = [{"kv": a, "objective": b} for a, b in evals]
+    pk0, kap0 = peak(kv, 0.0)
+    if tm is not None and np.any(pk0 > tm):
+        msg = (f"not certified: even the sign law (phi = 0) at the best kv = {kv:.4g} needs a peak "
+               f"torque of {np.array2string(pk0, precision=5)} N m > torque_limit "
+               f"{np.array2string(tm, precision=5)} for ultimate |e| <= {eps.min():.4g} rad (a rigorous "
+               "upper bound of this method; a smaller peak may exist)")
+        return ControllerSynthesis("not_certified", msg, None, None, eps, tm, pk0, kv_search=kv_search,
+                                   design=design, sample_period=sample_period)
+    limit = tm if tm is not None else 1.05 * pk0
+    # largest phi within the limit: peak(phi) is non-decreasing in phi
+    phi_hi = s_target
+    while np.all(peak(kv, phi_hi)[0] <= limit) and phi_hi < 1e3:
+        phi_hi *= 2.0
+    lo, hi = 0.0, phi_hi
+    for _ in range(30):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if np.all(peak(kv, mid)[0] <= limit) else (lo, mid)
+    phi = lo
+    pk, kap = peak(kv, phi)
+    curve = []
+    for ph in np.linspace(0.0, 2 * max(phi, s_target), phi_points):
+        pc, kc = peak(kv, float(ph))
+        curve.append({"phi": float(ph), "kappa": kc, "k": (kc * R).tolist(), "peak_torque": pc.tolist(),
+                      "control_variation": (kc * R / ph).tolist() if ph > 0 else None,
+                      "e_ult": float(eps.min())})
+    # re-certification from scratch at the final gains
+    k = kap * R * (1 + 1e-9)
+    final = problem.with_gains(Gains(gam * kv, kv, tuple(float(x) for x in k)))
+    ult = certify_ultimate(final, np.full(n, phi), inertia=inertia, work_budget=work_budget,
+                           rho_fn=None if extra_rho is None else
+                           (lambda p, E_, dE_: _with_extra(rho_over_tube(p, E_, dE_, work_budget=work_budget),
+                                                           extra_rho)))
+    tq = None
+    ok = ult.certified and bool(np.all(ult.bounds.e_ult <= eps))
+    if ult.certified:
+        tq = peak_torque(final, ult.e_tube, ult.de_tube, k=k, phi=np.full(n, phi), S_bound=ult.bounds.S_all,
+                         max_cells=torque_cells)
+        ok = ok and (tm is None or bool(np.all(tq.upper <= tm)))
+    status = "certified" if ok else ("inconclusive" if not ult.certified else "not_certified")
+    msg = (f"{status}: kp = {gam * kv:.6g}, kv = {kv:.6g} (gamma = {gam:.6g}), k = "
+           f"{np.array2string(k, precision=6)}, phi = {phi:.4g}: ultimate |e_i| <= "
+           + (np.array2string(ult.bounds.e_ult, precision=4) if ult.certified else "?")
+           + " rad, peak |tau_i| <= " + (np.array2string(tq.upper, precision=5) if tq is not None else "?")
+           + " N m" + ("" if ok else f" (re-certification: {ult.message})"))
+    design["seconds"] = round(time.perf_counter() - t0, 3)
+    return ControllerSynthesis(status, msg, final.gains, np.full(n, phi), eps, tm,
+                               None if tq is None else tq.upper, ult, tq, curve, kv_search, design,
+                               sample_period)
+
+
+def _with_extra(res, extra):
+    U, L, W, part = res
+    return U + np.asarray(extra, dtype=float), L, W, part
