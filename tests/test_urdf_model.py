@@ -87,6 +87,9 @@ def _check_against_pinocchio(arm, seed, n_states=3):
         C = arm.C(q, dq, th)
         _close(C, Cp)
         _close(arm.Cv(q, dq, v, th), Cp @ v)
+        # C(q, x) y = C(q, y) x: with C(q, dq) dq = the Coriolis vector this characterises the
+        # Christoffel factorisation (Gamma_ijk symmetric in j, k), independently of Pinocchio's C
+        _close(arm.Cv(q, dq, v, th), arm.Cv(q, v, dq, th), rel=1e-13)
         F = friction(arm, th, dq)
         _close(arm.F(dq, th), F)
         _close(arm.inverse_dynamics(q, dq, a, th), pin.rnea(model, data, pq, dq, a) + F)
