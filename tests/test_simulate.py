@@ -55,18 +55,20 @@ def ctc_closed_form(t, e0, de0, kp=KP, kv=KV):
 
 
 def test_backend_is_the_one_the_environment_supports():
-    """With a compiler on PATH (or $CC) the C kernel must build and be used by "auto"; without one
-    the NumPy backend, with the reason.  (A broken kernel build with gcc present fails here.)"""
+    """numba is a dependency: "auto" runs the numba kernels (issue 15).  With a compiler on PATH
+    (or $CC) the C kernel must build and be used by backend="c"; without one the NumPy backend,
+    with the reason.  (A broken kernel build with gcc present fails here.)"""
     paper = Problem.paper()
     info = kernel_info(paper)
     r = simulate(paper, None, None, t_final=0.01, dt=1e-3)
+    assert r.backend == "numba" and "numba module" in r.meta["backend_reason"]
     if kernels._find_compiler() is not None:
         assert info["backend"] == "c", info
-        assert r.backend == "c-lanes"
-        assert simulate(paper, None, None, t_final=0.01, dt=1e-3, kernel="scalar").backend == "c"
+        assert simulate(paper, None, None, t_final=0.01, dt=1e-3, backend="c").backend == "c-lanes"
+        assert simulate(paper, None, None, t_final=0.01, dt=1e-3, kernel="scalar",
+                        backend="c").backend == "c"
     else:
         assert info["backend"] == "numpy" and "no C compiler" in info["reason"]
-        assert r.backend == "numpy"
 
 
 @pytest.mark.parametrize("B", [1, 7, 8, 9, 20])
@@ -76,9 +78,10 @@ def test_lanes_kernel_batch_sizes(paper, B):
         pytest.skip("no C compiler")
     th = paper.box.full(paper.box.vertices()[:B])
     kw = dict(t_final=0.3, dt=1e-3, de0=[-1.0, 0.5])
-    r = simulate(paper, RobustComputedTorque(KP, KV, 50.0), th, **kw)
+    r = simulate(paper, RobustComputedTorque(KP, KV, 50.0), th, backend="c", **kw)
     for b in (0, B - 1):
-        one = simulate(paper, RobustComputedTorque(KP, KV, 50.0), th[b], kernel="scalar", **kw)
+        one = simulate(paper, RobustComputedTorque(KP, KV, 50.0), th[b], kernel="scalar",
+                       backend="c", **kw)
         np.testing.assert_allclose(r.e[:, b], one.e[:, 0], atol=1e-10)
         np.testing.assert_allclose(r.iae[b], one.iae[0], rtol=1e-9)
 
@@ -103,7 +106,7 @@ def test_ctc_perfect_model_tracks_at_roundoff(paper):
     assert np.max(r.iae) < 1e-12
 
 
-@pytest.mark.parametrize("backend", ["c", "numpy"])
+@pytest.mark.parametrize("backend", ["numba", "c", "numpy"])
 def test_rk4_order_four_against_closed_form(paper, backend):
     """Halving dt divides the global error by ~16 (classical RK4)."""
     if backend == "c" and kernel_info(paper)["backend"] != "c":
@@ -185,6 +188,16 @@ def test_backends_agree_discontinuous(paper):
     d = simulate(paper, RobustComputedTorque(KP, KV, 15.0), th, backend="numpy",
                  control_update="stage", **kw)
     np.testing.assert_allclose(c.e, d.e, atol=1e-9)
+    # the numba kernels (issue 15; generated from the model's program): the same numbers
+    for mode, ref in (("zoh", a), ("stage", c)):
+        f = simulate(paper, RobustComputedTorque(KP, KV, 15.0), th, backend="numba",
+                     control_update=mode, **kw)
+        assert f.backend == "numba"
+        np.testing.assert_allclose(f.e, ref.e, atol=1e-9)
+        np.testing.assert_allclose(f.rho, ref.rho, atol=1e-7)
+        for name in ("iae", "ise", "itae", "tv_tau", "peak_tau", "max_abs_rho", "sign_switches"):
+            np.testing.assert_allclose(getattr(f, name), getattr(ref, name), rtol=1e-7, atol=1e-9,
+                                       err_msg=name)
 
 
 def test_recorded_rho_matches_bound_rho_numeric(paper):

@@ -77,8 +77,10 @@ from rctc.sim.controllers import (
 )
 from rctc.sim.disturbance import Disturbance
 from rctc.sim.expressions import DynamicsExpressions
+from rctc.sim.fast import fast_dynamics, numba_available
+from rctc.sim.fast import threads as numba_threads
 from rctc.sim.kernel_source import METRICS, N_METRICS
-from rctc.sim.kernels import as_double_pointer, compile_kernel, kernel_error, warn_fallback
+from rctc.sim.kernels import as_double_pointer, compile_kernel, kernel_error, warn_fallback, warn_no_numba
 from rctc.sim.numpy_backend import simulate_numpy
 
 __all__ = [
@@ -243,8 +245,8 @@ def _check_choices(controller, control_update: str, backend: str, kernel: str) -
                          controller)
     if control_update not in ("zoh", "stage"):
         raise InputError("control_update", "'zoh' or 'stage'", control_update)
-    if backend not in ("auto", "c", "numpy"):
-        raise InputError("backend", "'auto', 'c' or 'numpy'", backend)
+    if backend not in ("auto", "numba", "c", "numpy"):
+        raise InputError("backend", "'auto', 'numba', 'c' or 'numpy'", backend)
     if kernel not in ("lanes", "scalar"):
         raise InputError("kernel", "'lanes' or 'scalar'", kernel)
 
@@ -372,6 +374,103 @@ def _backend_reason(backend: str, used: str, kern, plant, nominal) -> str:
     return "C kernel unavailable: " + kernel_error(plant, nominal)[:300]
 
 
+def _hold_steps(control_update: str, sample_period, dt: float) -> int:
+    """Steps the control is held: 0 = per-stage update, 1 = held over one step (``"zoh"``), ``m``
+    = held over ``sample_period = m dt``."""
+    if sample_period is None:
+        return 1 if control_update == "zoh" else 0
+    if control_update != "zoh":
+        raise InputError("sample_period", "None with control_update='stage' (a sample period "
+                         "is a zero-order hold)", sample_period)
+    h = float(sample_period) if isinstance(sample_period, (int, float, np.floating)) else np.nan
+    if not (np.isfinite(h) and h > 0):
+        raise InputError("sample_period", "a positive sample period h [s]", sample_period)
+    m = int(round(h / dt))
+    if m < 1 or abs(m * dt - h) > 1e-9 * h:
+        raise InputError("sample_period", f"a positive integer multiple of dt = {dt}", sample_period,
+                         "Choose dt = h/N")
+    return m
+
+
+def _torque_limits(torque_limit, n: int) -> np.ndarray | None:
+    """``tau_max (n,)`` [N m] (inf = no limit on that joint), or None."""
+    if torque_limit is None:
+        return None
+    a = np.asarray(torque_limit, dtype=float)
+    if a.ndim > 1 or (a.ndim == 1 and a.shape[0] != n) or np.any(np.isnan(a)) or np.any(a <= 0):
+        raise InputError("torque_limit", f"a positive scalar or an array of shape ({n},) [N m]",
+                         torque_limit)
+    return np.ascontiguousarray(np.broadcast_to(a, (n,)).astype(float))
+
+
+def _choose_engine(backend: str, extras: bool) -> tuple[str, str]:
+    """``(engine, reason)``: numba when importable (``"auto"``/``"numba"``), else C or NumPy
+    with one warning; ``extras`` (sample period > dt or torque limit) excludes the C kernel."""
+    if backend in ("auto", "numba"):
+        why = numba_available()
+        if why is None:
+            return "numba", "requested" if backend == "numba" else "numba importable"
+        if backend == "numba":
+            raise NumericalError(f"numba backend unavailable: {why}; use backend='numpy'")
+        warn_no_numba(why)
+        return ("numpy" if extras else "c"), f"numba unavailable: {why}"
+    if backend == "c" and extras:
+        raise InputError("backend", "'auto', 'numba' or 'numpy' with sample_period or torque_limit "
+                         "(the C kernel holds the control over one step and has no torque limit)",
+                         backend)
+    return backend, "requested"
+
+
+def _fast_mu_min(fd, thetas: np.ndarray, n_q: int = 32) -> float:
+    """:func:`sampled_mu_min` on the compiled kernels (same seeded joint angles): an estimate."""
+    rng = np.random.default_rng(0)
+    n = fd.n
+    qs = np.concatenate([np.zeros((1, n)), rng.uniform(-np.pi, np.pi, (n_q, n))])
+    th = thetas[:256] if thetas.shape[0] > 256 else thetas
+    with np.errstate(over="ignore", invalid="ignore"):
+        M = fd.M(qs[:, None, :], th[None, :, :])
+        if not np.all(np.isfinite(M)):
+            raise NumericalError("inertia matrix M(q, theta) overflows (non-finite entries) at "
+                                 "the simulated parameter sets: parameters out of a numerically "
+                                 "representable range")
+        return float(np.min(np.linalg.eigvalsh(M)))
+
+
+def _run_numba(fd, a: dict, B: int, n: int, record: bool, n_rec: int, threads: int | None,
+               track_rho: bool):
+    """Run the numba closed-loop kernel; same return as :func:`_run_c`."""
+    met = np.zeros((B, N_METRICS, n))
+    xf = np.zeros((B, 2 * n))
+    status = np.zeros(B, dtype=np.int32)
+    shp = (n_rec, B, n) if record else (1, 1, n)
+    rec = [np.zeros(shp) for _ in range(4)]
+    dist = a["dist_arr"].reshape(-1, n)
+    tmax = a["tmax"] if a["tmax"] is not None else np.full(n, np.inf)
+    args = (a["n_steps"], a["dt"], a["t0"], a["hold"], a["kind_code"], a["cp"], tmax, a["theta"],
+            a["th0"], a["des"], a["dist_mode"], np.ascontiguousarray(dist), a["x0"], a["s_tol"],
+            a["tail_idx"], a["abort"], a["record_every"], n_rec, *rec, met, xf, status,
+            bool(track_rho))
+    with numba_threads(threads):
+        fd._call("simulate_batch", *args)
+    return met, xf, status, (rec if record else [None] * 4)
+
+
+def _numpy_extras(controller, hold: int, tmax):
+    """The controller seen by the NumPy backend with a torque limit (clipped torque)."""
+    if tmax is None:
+        return controller
+
+    class _Clipped:
+        def __getattr__(self, item):
+            return getattr(controller, item)
+
+        def torque(self, *args):
+            return np.clip(controller.torque(*args), -tmax, tmax)
+
+    return _Clipped()
+
+
+# long: the one entry point: argument checks, engine choice and result assembly in sequence
 def simulate(problem, controller=None, theta_true=None, *, t_final: float | None = None,
              dt: float = 1e-3, disturbance: Disturbance | None = None, e0=None, de0=None,
              control_update: str = "zoh", record: bool = True, record_every: int = 1,
@@ -379,27 +478,45 @@ def simulate(problem, controller=None, theta_true=None, *, t_final: float | None
              plant: DynamicsExpressions | None = None,
              nominal: DynamicsExpressions | None = None, backend: str = "auto",
              threads: int | None = None, t0: float = 0.0, abort: float = 1e6,
-             track_rho: bool = True, kernel: str = "lanes") -> SimulationResult:
+             track_rho: bool = True, kernel: str = "lanes", sample_period: float | None = None,
+             torque_limit=None) -> SimulationResult:
     """Simulate the closed loop for a batch of true parameter sets (fixed-step RK4).
 
     Parameters
     ----------
     problem : rctc.problem.Problem
-        Manipulator (nominal model structure), box (nominal parameters), trajectory, gains.
+        Manipulator (nominal model structure: ``problem.manipulator.model``, planar or URDF),
+        box (nominal parameters), trajectory, gains.
     controller : Controller, optional
-        Default: the robust law from ``problem.gains`` with the corrected sign.
+        Default: the robust law from ``problem.gains`` with the corrected sign.  The boundary
+        layer ``u = -k sat(S/phi)`` is ``RobustComputedTorque(..., boundary_layer=phi)``.
     theta_true : (B, p) or (p,) array, optional
         Full parameter vectors of the plant; default: the nominal parameters (B = 1).
     t_final : float
         End time [s]; default: end of the trajectory's ``t_range``.
     dt : float
-        Step [s] (also the sampling period of the controller with ``control_update="zoh"``).
+        RK4 step [s] (also the sampling period of the controller with ``control_update="zoh"``
+        when ``sample_period`` is None).
     disturbance : Disturbance, optional
         ``tau_d``; default none.
     e0, de0 : (n,) or (B, n) arrays, optional
         Initial errors ``e(0) = q(0) - q_d(0)`` [rad], ``de(0)`` [rad/s]; default zero.
     control_update : {"zoh", "stage"}
         Sampled-and-held control (default) or re-evaluation at every RK4 stage (module docstring).
+    sample_period : float, optional
+        Sampled-data controller with period ``h`` [s], an integer multiple ``m`` of ``dt``
+        (``control_update="zoh"`` only; default ``h = dt``).  At ``t_k = t0 + j h`` the WHOLE
+        control is computed from the sampled state ``(q(t_k), dq(t_k))`` -- the CTC part
+        ``M0(q_k)(ddq_d(t_k) - kp e_k - kv de_k) + C0(q_k, dq_k) dq_k + G0(q_k)``, the friction
+        compensation ``F0`` with the sign of the *sampled* velocity ``sign(dq_k)``, and the
+        robust term ``-k sign(S_k)`` or ``-k sat(S_k/phi)`` -- then clipped to the torque limit
+        and held constant over ``[t_k, t_k + h)``; the plant (with its own Coulomb friction at
+        the current velocity) is integrated with ``m`` RK4 steps of ``dt`` in between.  Metrics
+        use the applied (held) torque at every step ``t_n``; ``rho`` at ``t_n`` is the
+        continuous-time mismatch at the current state.
+    torque_limit : float or (n,) array, optional
+        Actuator limit ``tau_max`` [N m]: the applied torque is ``clip(tau, -tau_max, tau_max)``
+        (at every evaluation of the control); ``inf`` = no limit on that joint.
     record, record_every : bool, int
         Store ``e, de, tau, rho`` every ``record_every`` steps.
     s_tol : float or (n,) array, optional
@@ -409,20 +526,20 @@ def simulate(problem, controller=None, theta_true=None, *, t_final: float | None
     theta_nominal : (p,) array, optional
         Controller's parameters; default ``problem.box.nominal``.
     plant, nominal : DynamicsExpressions, optional
-        Symbolic plant / controller model; default the manipulator's derived model.
-    backend : {"auto", "c", "numpy"}
+        Symbolic plant / controller model; default the manipulator's model (its program).
+    backend : {"auto", "numba", "c", "numpy"}
+        ``"auto"``: the numba kernels (:mod:`rctc.sim.fast`) when numba imports (it is a
+        dependency), else the C kernel / NumPy with one warning.  ``SimulationResult.backend``
+        says what ran (``"numba"``, ``"c-lanes"``, ``"c"``, ``"numpy"``).
     threads : int, optional
-        OpenMP threads of the C backend (default: all cores).
+        Threads of the numba / C backend (default: all cores); results do not depend on it.
     track_rho : bool
         Evaluate ``rho`` at every sample (``max_abs_rho`` and the recorded ``rho``); off saves
-        about a fifth of the C kernel's time (``rho`` is then reported as 0).
+        about a fifth of the kernel's time (``rho`` is then reported as 0).
     abort : float
         A run whose ``|e|`` or ``|de|`` exceeds this is stopped and marked ``"diverged"``.
     kernel : {"lanes", "scalar"}
-        C backend variant: ``"lanes"`` advances 8 samples together so that the compiler vectorises
-        across the batch (SIMD); ``"scalar"`` one sample at a time.  Same algorithm; results agree
-        to round-off (sin/cos at the sample instants come from the addition theorem, re-synced
-        with libm every 16 steps, in ``"lanes"``).
+        C backend variant (``"lanes"``: 8 samples together, SIMD; ``"scalar"``: one at a time).
 
     Returns
     -------
@@ -436,11 +553,21 @@ def simulate(problem, controller=None, theta_true=None, *, t_final: float | None
     if controller is None:
         controller = controller_from_gains(problem.gains, "robust")
     _check_choices(controller, control_update, backend, kernel)
-    plant = plant or DynamicsExpressions.from_manipulator(problem.manipulator)
-    nominal = nominal or plant
-    if plant.n != n or nominal.n != n:
-        raise InputError("plant", f"a model with {n} joints", plant.n)
-    p = len(plant.theta)
+    dt = float(dt)
+    hold = _hold_steps(control_update, sample_period, dt)
+    tmax = _torque_limits(torque_limit, n)
+    engine, reason = _choose_engine(backend, hold > 1 or tmax is not None)
+    fd = None
+    if engine == "numba":
+        pm = plant if plant is not None else problem.manipulator.model
+        fd = fast_dynamics(pm, nominal if nominal is not None else pm)
+        p, pname, nname = fd.p, getattr(pm, "name", "derived"), getattr(nominal or pm, "name", "derived")
+    else:
+        plant = plant or DynamicsExpressions.from_manipulator(problem.manipulator)
+        nominal = nominal or plant
+        p, pname, nname = len(plant.theta), plant.name, nominal.name
+    if fd is not None and fd.n != n or fd is None and (plant.n != n or nominal.n != n):
+        raise InputError("plant", f"a model with {n} joints", fd.n if fd is not None else plant.n)
     th0 = np.ascontiguousarray(problem.box.nominal if theta_nominal is None else theta_nominal,
                                dtype=float)
     if th0.shape != (p,):
@@ -448,7 +575,6 @@ def simulate(problem, controller=None, theta_true=None, *, t_final: float | None
     theta = validate_theta(th0 if theta_true is None else theta_true, p)
     B = theta.shape[0]
     t_final = float(problem.trajectory.t_range[1] if t_final is None else t_final)
-    dt = float(dt)
     n_steps = _step_count(t0, t_final, dt)
     record_every, n_rec = _recording(record, record_every, n_steps, B, n)
     x0 = _initial_errors(e0, de0, B, n)
@@ -457,36 +583,53 @@ def simulate(problem, controller=None, theta_true=None, *, t_final: float | None
     dist_mode, dist_arr, dist_desc = _disturbance_table(disturbance, tgrid, n)
     kvec = controller.k_vector(n)
     if s_tol is None:
-        s_tol = default_s_tolerance(dt, kvec, sampled_mu_min(plant, theta)) if np.any(kvec > 0) \
+        mu = _fast_mu_min(fd, theta) if fd is not None else sampled_mu_min(plant, theta)
+        s_tol = default_s_tolerance(dt * max(hold, 1), kvec, mu) if np.any(kvec > 0) \
             else np.full(n, 1e-9)
     s_tol = np.ascontiguousarray(np.broadcast_to(np.asarray(s_tol, dtype=float), (n,)))
     tail_start = t0 + 0.5 * (t_final - t0) if tail_start is None else float(tail_start)
     tail_idx = int(np.ceil((tail_start - t0) / dt - 1e-9))
-    kern = _select_kernel(backend, plant, nominal)
+    kern = None
+    if engine == "c" or (engine == "numpy" and backend == "auto" and hold <= 1 and tmax is None):
+        kern = _select_kernel("c" if backend == "c" else "auto", plant, nominal)
+    args = {"n_steps": n_steps, "dt": dt, "t0": float(t0), "zoh": control_update == "zoh",
+            "hold": hold, "tmax": tmax, "kind_code": controller.kind_code,
+            "cp": np.ascontiguousarray(controller.kernel_parameters(n)), "theta": theta,
+            "th0": th0, "des": des, "dist_mode": dist_mode, "dist_arr": dist_arr, "x0": x0,
+            "s_tol": s_tol, "tail_idx": tail_idx, "abort": float(abort),
+            "record_every": record_every}
     started, cpu_started = time.perf_counter(), time.process_time()
-    if kern is not None:
+    if fd is not None:
+        used = "numba"
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            met, xf, status, rec = _run_numba(fd, args, B, n, record, n_rec, threads, track_rho)
+        reason = f"{reason}; numba module {fd.info['sha256'][:16]}"
+    elif kern is not None:
         used = "c" if kernel == "scalar" else "c-lanes"
-        args = {"n_steps": n_steps, "dt": dt, "t0": float(t0), "zoh": control_update == "zoh",
-                "kind_code": controller.kind_code,
-                "cp": np.ascontiguousarray(controller.kernel_parameters(n)), "theta": theta,
-                "th0": th0, "des": des, "dist_mode": dist_mode, "dist_arr": dist_arr, "x0": x0,
-                "s_tol": s_tol, "tail_idx": tail_idx, "abort": float(abort),
-                "record_every": record_every}
         met, xf, status, rec = _run_c(kern, kernel, args, B, n, record, n_rec, threads, track_rho)
+        reason = _backend_reason(backend, used, kern, plant, nominal) if engine != "c" or \
+            backend == "c" else f"{reason}; C kernel {kern['sha256'][:16]}"
     else:
         used = "numpy"
+        if engine != "numpy" or backend == "auto":
+            reason = f"{reason}; " + _backend_reason("auto", used, None, plant, nominal)
         # overflow is possible with absurd (but finite) parameters or gains: such runs end as
         # "diverged" (non-finite state), without one NumPy warning per step
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
             met, xf, status, rec = simulate_numpy(
-                plant, nominal, controller, theta, th0, des, dist_mode, dist_arr, x0, s_tol,
-                tail_idx, float(abort), dt, float(t0), n_steps, control_update == "zoh",
-                record_every, n_rec)
+                plant, nominal, _numpy_extras(controller, hold, tmax), theta, th0, des, dist_mode,
+                dist_arr, x0, s_tol, tail_idx, float(abort), dt, float(t0), n_steps,
+                control_update == "zoh", record_every, n_rec, hold=hold)
     elapsed = time.perf_counter() - started
     cpu = time.process_time() - cpu_started
     status, stat, m, reaching = _reaching_and_status(met, status, float(t0), dt, n_steps)
     t_rec = t0 + dt * record_every * np.arange(n_rec) if record else np.zeros(0)
     idx = 2 * record_every * np.arange(n_rec) if record else None
+    ctrl = controller.to_dict()
+    if hold > 1:
+        ctrl["sample_period"] = hold * dt
+    if tmax is not None:
+        ctrl["torque_limit"] = tmax.tolist()
     return SimulationResult(
         t=t_rec, e=rec[0], de=rec[1], tau=rec[2], rho=rec[3],
         q_d=des[idx, :n] if record else None, dq_d=des[idx, n:2 * n] if record else None,
@@ -496,10 +639,9 @@ def simulate(problem, controller=None, theta_true=None, *, t_final: float | None
         peak_tau=m["peak_tau"], max_abs_rho=m["max_abs_rho"], status=stat,
         e_final=xf[:, :n], de_final=xf[:, n:], s_tol=s_tol.copy(), gamma=controller.gamma_vector(n),
         dt=dt, t_final=t_final, n_steps=n_steps, control_update=control_update, backend=used,
-        controller=controller.to_dict(), disturbance=dist_desc, elapsed_seconds=elapsed,
-        meta={"cpu_seconds": cpu, "plant": plant.name, "nominal": nominal.name,
-              "tail_start": tail_start,
-              "backend_reason": _backend_reason(backend, used, kern, plant, nominal),
+        controller=ctrl, disturbance=dist_desc, elapsed_seconds=elapsed,
+        meta={"cpu_seconds": cpu, "plant": pname, "nominal": nname,
+              "tail_start": tail_start, "backend_reason": reason, "sample_steps": hold,
               "diverged_at_step": status.tolist() if np.any(status) else []})
 
 

@@ -33,7 +33,7 @@ from rctc.sim.expressions import DynamicsExpressions
 from rctc.sim.kernel_source import c_source
 
 __all__ = ["KernelUnavailableWarning", "KernelCacheWarning", "kernel_cache_name", "kernel_info",
-           "compile_kernel", "kernel_error", "warn_fallback", "as_double_pointer"]
+           "compile_kernel", "kernel_error", "warn_fallback", "warn_no_numba", "as_double_pointer"]
 
 
 class KernelUnavailableWarning(RuntimeWarning):
@@ -355,6 +355,20 @@ def warn_fallback(reason: str) -> None:
     first = (reason.strip().splitlines() or ["unknown reason"])[0][:300]
     _warn_line(f"C simulation kernel unavailable ({first}); using the NumPy backend, 40-80x "
                "slower (install gcc or set $CC)", KernelUnavailableWarning)
+
+
+_NO_NUMBA_WARNED = False
+
+
+def warn_no_numba(reason: str) -> None:
+    """One :class:`KernelUnavailableWarning` per process: numba (the default compiled backend of
+    :func:`rctc.sim.simulate`) cannot be used, the C kernel (if a compiler works) or NumPy runs."""
+    global _NO_NUMBA_WARNED
+    if _NO_NUMBA_WARNED:
+        return
+    _NO_NUMBA_WARNED = True
+    _warn_line(f"numba simulation kernels unavailable ({reason[:300]}); using the C kernel if a "
+               "compiler works, else NumPy (40-80x slower)", KernelUnavailableWarning)
 
 
 def kernel_error(plant: DynamicsExpressions, nominal: DynamicsExpressions) -> str:

@@ -123,10 +123,12 @@ def _update_metrics(met, k, t, dt, alive, x, tau, rho, S, prev, s_tol, tail_idx)
 
 
 def simulate_numpy(plant, nominal, controller, theta, th0, des, dist_mode, dist_arr, x0, s_tol,
-                   tail_idx, abort, dt, t0, n_steps, zoh, record_every, n_rec):
-    """Run the batch; returns ``(met (B, N_METRICS, n), x_final (B, 2n), status (B,), rec)`` with
-    ``status[b]`` = 0 or the step at which run ``b`` diverged, ``rec = [e, de, tau, rho]``
-    recordings (``(n_rec, B, n)`` each, or None)."""
+                   tail_idx, abort, dt, t0, n_steps, zoh, record_every, n_rec, hold=None):
+    """Run the batch (``hold``: with ``zoh``, the control is recomputed every ``hold`` steps and
+    held in between -- a sample period of ``hold * dt``; default 1); returns
+    ``(met (B, N_METRICS, n), x_final (B, 2n), status (B,), rec)`` with ``status[b]`` = 0 or the
+    step at which run ``b`` diverged, ``rec = [e, de, tau, rho]`` recordings (``(n_rec, B, n)``
+    each, or None)."""
     B, n = x0.shape[0], x0.shape[1] // 2
     loop = _BatchLoop(plant, nominal, controller, theta, th0)
     met = np.zeros((B, N_METRICS, n))
@@ -142,7 +144,8 @@ def simulate_numpy(plant, nominal, controller, theta, th0, des, dist_mode, dist_
         rho = loop.rho0(x, d0)
         taud = _sample_disturbance(dist_mode, dist_arr, rho, k, B, n)
         rho = rho + taud
-        tau = loop.ctrl(x, d0)
+        if not zoh or k % max(int(hold or 1), 1) == 0:
+            tau = loop.ctrl(x, d0)
         S = loop.gam * x[:, :n] + x[:, n:]
         prev = _update_metrics(met, k, t, dt, alive, x, tau, rho, S, prev, s_tol, tail_idx)
         if record_every > 0 and k % record_every == 0 and k // record_every < n_rec:

@@ -1,0 +1,349 @@
+"""Compiled batched dynamics and closed loop for any :class:`~rctc.model.interface.DynamicsModel`,
+generated from the model's straight-line program and compiled with numba (issue 15).
+
+Why numba: it ships LLVM in its wheel, so ``pip install rctc`` gives compiled kernels on a
+machine without a C compiler; ``numba.prange`` spreads a batch over the cores; ``cache=True``
+stores the machine code so that a second process does not recompile.  (The C kernels of
+:mod:`rctc.sim.kernels` need gcc at run time; CasADi's code generation needs a compiler too, and
+its interpreted ``Function.map`` is 3-10x slower than these kernels: analysis/bench_dynamics.py.)
+
+Pipeline per structure (a plant program and a controller/nominal program):
+
+1. :func:`rctc.sim.numba_codegen.program_function` translates each program's text (parsed and
+   whitelisted, never executed) into a numba function ``plant_dyn`` / ``nom_dyn``;
+2. the module = a header, those functions and the generic kernels of
+   :data:`rctc.sim.fast_template.KERNEL_TEMPLATE` (Cholesky solve, batched terms / forward /
+   inverse dynamics / rho, the RK4 closed loop of every controller);
+3. the module is written into the per-user kernel cache of :mod:`rctc.sim.kernels` (0700
+   directory, owner and mode checked) as ``rctc_numba_<sha256 of the source>.py``; before use its
+   bytes are re-read without following symlinks, owner/mode checked and re-hashed against the
+   name, and *those* bytes are compiled and executed (what runs is what was hashed); numba's own
+   cache (``cache=True``: ``__pycache__`` next to the file, inside the checked directory; its
+   ``.nbi/.nbc`` files are pickles, so the subdirectory is owner/mode checked too, and numba's
+   cache is switched off for the process if it is not safe) makes later processes skip the
+   LLVM compilation.
+
+Parallelism: every batch row (a state or a closed-loop run) is computed by the same
+instructions whatever the thread count, so results for 1 and 2 threads are bit-identical
+(tested); :func:`set_threads` / the ``threads`` argument of :func:`rctc.sim.simulate`.
+
+Units: SI throughout (rad, rad/s, rad/s^2, N m).
+"""
+from __future__ import annotations
+
+import contextlib
+import functools
+import hashlib
+import os
+import stat
+import sys
+import threading
+import time
+import types
+
+import numpy as np
+import sympy as sp
+
+from rctc.errors import InputError
+from rctc.model.program import compile_program
+from rctc.sim.fast_template import KERNEL_TEMPLATE
+from rctc.sim.kernels import KernelCacheWarning, _atomic_write, _cache_dir, _unsafe_dir_reason, _warn_line
+from rctc.sim.numba_codegen import DYNAMICS_GROUPS, program_function
+
+__all__ = ["FastDynamics", "fast_dynamics", "numba_available", "set_threads", "expressions_program",
+           "module_source", "threads"]
+
+_LOCK = threading.Lock()
+_MODULES: dict = {}
+
+
+@functools.lru_cache(maxsize=1)
+def numba_available() -> str | None:
+    """None if numba imports, else why not (one line)."""
+    try:
+        import numba  # noqa: F401
+    except Exception as exc:  # ImportError, or a broken LLVM: the reason is reported
+        return f"numba cannot be imported ({type(exc).__name__}: {exc})".splitlines()[0]
+    return None
+
+
+def set_threads(k: int | None) -> int:
+    """Use ``k`` threads (default: all of numba's) for the parallel kernels; returns the count."""
+    import numba
+    top = int(numba.config.NUMBA_NUM_THREADS)
+    k = top if k is None else int(k)
+    if k < 1:
+        raise InputError("threads", "an integer >= 1", k)
+    numba.set_num_threads(min(k, top))
+    return min(k, top)
+
+
+@contextlib.contextmanager
+def threads(k: int | None):
+    """Context manager: :func:`set_threads` ``k`` inside, the previous count restored after."""
+    import numba
+    old = numba.get_num_threads()
+    set_threads(k)
+    try:
+        yield
+    finally:
+        numba.set_num_threads(old)
+
+
+# ----------------------------------------------------------------------------------------------
+# programs
+# ----------------------------------------------------------------------------------------------
+@functools.lru_cache(maxsize=64)
+def _expressions_program(ex):
+    n = ex.n
+    v = sp.symbols(f"_fv1:{n + 1}", real=True)
+    sg = sp.symbols(f"_fsg1:{n + 1}", real=True)
+    rep = {sp.sign(d): s for d, s in zip(ex.dq, sg, strict=True)}
+    F = [f.xreplace(rep) for f in ex.F]
+    outs = list(ex.M) + list(ex.C * sp.Matrix(v)) + list(ex.G) + F
+    return compile_program(tuple(ex.q) + tuple(ex.dq) + tuple(v) + tuple(sg) + tuple(ex.theta), outs)
+
+
+def expressions_program(ex):
+    """The dynamics program (inputs ``q, dq, v, sgn, theta``; outputs ``M`` row-major, ``C v``,
+    ``G``, ``F``) of a :class:`rctc.sim.expressions.DynamicsExpressions` (e.g. the paper's
+    printed eq. 37, which is not a :class:`~rctc.model.interface.DynamicsModel`)."""
+    return _expressions_program(ex)
+
+
+def module_source(plant_program, nominal_program, n: int, p: int) -> str:
+    """The complete generated module (see the module docstring)."""
+    n_out = n * n + 3 * n
+    for prog in (plant_program, nominal_program):
+        if prog.n_inputs != 4 * n + p or prog.n_outputs != n_out:
+            raise InputError("model.dynamics", f"a program with {4 * n + p} inputs and {n_out} "
+                             "outputs (q, dq, v, sgn, theta -> M, C v, G, F)",
+                             (prog.n_inputs, prog.n_outputs))
+    sizes = (n, n, n, n, p)
+    plant = program_function(plant_program, "plant_dyn", DYNAMICS_GROUPS, sizes)
+    if nominal_program.source == plant_program.source and nominal_program.zero == plant_program.zero:
+        nom = "nom_dyn = plant_dyn\n"
+    else:
+        nom = "@njit(**_JIT)\n" + program_function(nominal_program, "nom_dyn", DYNAMICS_GROUPS, sizes)
+    head = ('"""Generated by rctc.sim.fast (issue 15); do not edit: the file name is the SHA-256 of '
+            'this text."""\nimport math\n\nimport numpy as np\nfrom numba import njit, prange\n\n'
+            f"N = {n}\nNP = {p}\nNN = {n * n}\nNO = {n_out}\n")
+    parts = [head, KERNEL_TEMPLATE.split("\n\n\n", 1)[0], "\n\n@njit(**_JIT)\n" + plant, "\n" + nom,
+             "\n\n" + KERNEL_TEMPLATE.split("\n\n\n", 1)[1]]
+    return "".join(parts)
+
+
+# ----------------------------------------------------------------------------------------------
+# cache: write, verify, load
+# ----------------------------------------------------------------------------------------------
+def _read_checked(path: str) -> tuple[bytes | None, str]:
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0))
+    except OSError as exc:
+        return None, f"cannot open it ({exc.strerror})"
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            return None, "not a regular file"
+        if st.st_uid != os.getuid():
+            return None, f"owned by uid {st.st_uid}, not the current user"
+        if st.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
+            return None, f"group- or world-writable (mode {stat.S_IMODE(st.st_mode):04o})"
+        chunks = []
+        while True:
+            b = os.read(fd, 1 << 20)
+            if not b:
+                break
+            chunks.append(b)
+        return b"".join(chunks), ""
+    finally:
+        os.close(fd)
+
+
+def _pycache_safe(directory: str) -> str | None:
+    """Why numba's cache subdirectory must not be used (None: safe or absent)."""
+    pc = os.path.join(directory, "__pycache__")
+    if not os.path.lexists(pc):
+        return None
+    return _unsafe_dir_reason(pc)
+
+
+def _load(src: str) -> dict:
+    """Write (if needed), verify and execute the generated module; returns its namespace."""
+    digest = hashlib.sha256(src.encode()).hexdigest()
+    d = _cache_dir()
+    path = os.path.join(d, f"rctc_numba_{digest[:40]}.py")
+    t0 = time.perf_counter()
+    data, why = _read_checked(path) if os.path.lexists(path) else (None, "not cached")
+    if data is not None and hashlib.sha256(data).hexdigest() != digest:
+        data, why = None, "its SHA-256 does not match its name"
+    written = False
+    if data is None:
+        if why != "not cached":
+            _warn_line(f"cached numba module {path} rejected ({why}); rewriting it", KernelCacheWarning)
+            with contextlib.suppress(OSError):
+                os.unlink(path)
+        _atomic_write(d, path, src.encode())
+        written = True
+        data, why = _read_checked(path)
+        if data is None or hashlib.sha256(data).hexdigest() != digest:
+            raise RuntimeError(f"the generated numba module {path} failed its check: {why or 'hash'}")
+    pc_reason = _pycache_safe(d)
+    use_cache = pc_reason is None
+    if not use_cache:
+        _warn_line(f"numba cache {os.path.join(d, '__pycache__')} refused ({pc_reason}); compiling "
+                   "without numba's on-disk cache", KernelCacheWarning)
+    mod = types.ModuleType(f"rctc_numba_{digest[:40]}")
+    mod.__file__ = path
+    ns = mod.__dict__
+    ns["_RCTC_CACHE"] = use_cache
+    # registered so that numba's cache can re-import the module by name when it rebuilds a
+    # cached function's environment; the code executed is the verified bytes
+    sys.modules[mod.__name__] = mod
+    exec(compile(data, path, "exec"), ns)   # noqa: S102 -- our generated, hash-verified module
+    return {"ns": ns, "path": path, "sha256": digest, "written": written, "numba_cache": use_cache,
+            "load_seconds": time.perf_counter() - t0}
+
+
+class FastDynamics:
+    """Compiled batched dynamics of one plant structure and one nominal (controller) structure.
+
+    Build with :func:`fast_dynamics`.  All methods broadcast over leading axes:
+    ``q, dq, v, ddq, tau (..., n)``; ``theta (..., p)`` or ``(p,)``.
+
+    * :meth:`terms` -> ``M (..., n, n)``, ``C v``, ``G``, ``F`` ``(..., n)`` (``F`` with
+      ``sign(dq)``, ``numpy.sign`` convention: 0 at 0);
+    * :meth:`M`, :meth:`Cv`, :meth:`G`, :meth:`F`;
+    * :meth:`inverse_dynamics` ``tau = M ddq + C dq + G + F``;
+    * :meth:`forward_dynamics` ``ddq = M^-1 (tau - C dq - G - F)`` (Cholesky solve);
+    * :meth:`rho` the complete mismatch without ``tau_d`` (DESIGN.md).
+
+    ``info`` records the SHA-256 of the generated module, its cache path, whether it was
+    written, and the code-generation / load / first-call compile times [s].
+    """
+
+    def __init__(self, plant_program, nominal_program, n: int, p: int):
+        self.n, self.p = int(n), int(p)
+        t0 = time.perf_counter()
+        src = module_source(plant_program, nominal_program, self.n, self.p)
+        t1 = time.perf_counter()
+        with _LOCK:
+            loaded = _MODULES.get(src)
+            if loaded is None:
+                loaded = _MODULES[src] = _load(src)
+        self.source = src
+        self._ns = loaded["ns"]
+        self.info = {"sha256": loaded["sha256"], "path": loaded["path"], "written": loaded["written"],
+                     "numba_cache": loaded["numba_cache"], "codegen_seconds": t1 - t0,
+                     "load_seconds": loaded["load_seconds"], "compile_seconds": {}}
+
+    def _call(self, name: str, *args):
+        f = self._ns[name]
+        if name not in self.info["compile_seconds"]:
+            t0 = time.perf_counter()
+            f(*args)
+            self.info["compile_seconds"][name] = time.perf_counter() - t0
+            return
+        f(*args)
+
+    def kernel(self, name: str):
+        """The raw numba dispatcher ``name`` of the generated module (e.g. ``simulate_batch``)."""
+        return self._ns[name]
+
+    # ----- argument handling -----------------------------------------------------------------
+    def _rows(self, arrays, widths, names):
+        arrs = [np.asarray(a, dtype=float) for a in arrays]
+        for a, w, nm in zip(arrs, widths, names, strict=True):
+            if a.ndim < 1 or a.shape[-1] != w:
+                raise InputError(nm, f"an array of shape (..., {w})", a.shape)
+        lead = np.broadcast_shapes(*[a.shape[:-1] for a in arrs])
+        B = int(np.prod(lead)) if lead else 1
+        rows = [np.ascontiguousarray(np.broadcast_to(a, lead + (w,)).reshape(B, w))
+                for a, w in zip(arrs, widths, strict=True)]
+        return lead, B, rows
+
+    def _theta(self, theta):
+        if theta is None:
+            raise InputError("theta", f"a parameter vector of shape ({self.p},) or (..., {self.p})", None)
+        return theta
+
+    def terms(self, q, dq, v, theta, sign=None):
+        """``(M, C v, G, F)`` at the states (``sign`` overrides ``numpy.sign(dq)`` in ``F``)."""
+        n = self.n
+        sg = np.sign(np.asarray(dq, dtype=float)) if sign is None else sign
+        lead, B, (Q, DQ, V, SG, TH) = self._rows((q, dq, v, sg, self._theta(theta)),
+                                                 (n, n, n, n, self.p), ("q", "dq", "v", "sign", "theta"))
+        out = np.empty((B, n * n + 3 * n))
+        self._call("batch_terms", Q, DQ, V, SG, TH, out)
+        nn = n * n
+        return (out[:, :nn].reshape(lead + (n, n)), out[:, nn:nn + n].reshape(lead + (n,)),
+                out[:, nn + n:nn + 2 * n].reshape(lead + (n,)), out[:, nn + 2 * n:].reshape(lead + (n,)))
+
+    def M(self, q, theta):
+        z = np.zeros(np.shape(q))
+        return self.terms(q, z, z, theta)[0]
+
+    def Cv(self, q, dq, v, theta):
+        return self.terms(q, dq, v, theta)[1]
+
+    def G(self, q, theta):
+        z = np.zeros(np.shape(q))
+        return self.terms(q, z, z, theta)[2]
+
+    def F(self, dq, theta):
+        dq = np.asarray(dq, dtype=float)
+        return self.terms(np.zeros(dq.shape), dq, np.zeros(dq.shape), theta)[3]
+
+    def forward_dynamics(self, q, dq, tau, theta):
+        n = self.n
+        lead, B, (Q, DQ, T, TH) = self._rows((q, dq, tau, self._theta(theta)), (n, n, n, self.p),
+                                             ("q", "dq", "tau", "theta"))
+        out = np.empty((B, n))
+        self._call("batch_forward", Q, DQ, T, TH, out)
+        return out.reshape(lead + (n,))
+
+    def inverse_dynamics(self, q, dq, ddq, theta):
+        n = self.n
+        lead, B, (Q, DQ, A, TH) = self._rows((q, dq, ddq, self._theta(theta)), (n, n, n, self.p),
+                                             ("q", "dq", "ddq", "theta"))
+        out = np.empty((B, n))
+        self._call("batch_inverse", Q, DQ, A, TH, out)
+        return out.reshape(lead + (n,))
+
+    def rho(self, q, dq, dq_r, ddq_r, ddq_d, theta, theta0, sign=None):
+        """``rho = M ddq_r + C dq_r + F + G - (M0 ddq_d + C0 dq + F0 + G0)`` (without ``tau_d``),
+        plant at ``theta``, nominal at ``theta0``; both use ``sign`` (default ``sign(dq)``)."""
+        n = self.n
+        sg = np.sign(np.asarray(dq, dtype=float)) if sign is None else sign
+        lead, B, rows = self._rows((q, dq, dq_r, ddq_r, ddq_d, sg, self._theta(theta), theta0),
+                                   (n,) * 6 + (self.p, self.p),
+                                   ("q", "dq", "dq_r", "ddq_r", "ddq_d", "sign", "theta", "theta0"))
+        out = np.empty((B, n))
+        self._call("batch_rho", *rows, out)
+        return out.reshape(lead + (n,))
+
+
+_FAST: dict = {}
+
+
+def fast_dynamics(plant, nominal=None) -> FastDynamics:
+    """The compiled kernels for ``plant`` (and the controller's ``nominal`` structure, default the
+    plant's): each a :class:`~rctc.model.interface.DynamicsModel` (its ``dynamics`` program) or a
+    :class:`~rctc.sim.expressions.DynamicsExpressions`.  Cached per structure in the process."""
+    nominal = plant if nominal is None else nominal
+
+    def prog(m):
+        dyn = getattr(m, "dynamics", None)
+        if dyn is not None and hasattr(dyn, "source"):
+            return dyn, m.n, len(m.theta)
+        return expressions_program(m), m.n, len(m.theta)
+
+    pp, n, p = prog(plant)
+    npg, n2, p2 = prog(nominal)
+    if (n2, p2) != (n, p):
+        raise InputError("nominal", f"a model with {n} joints and {p} parameters", (n2, p2))
+    key = (pp.source, tuple(pp.zero), npg.source, tuple(npg.zero))
+    fd = _FAST.get(key)
+    if fd is None:
+        fd = _FAST[key] = FastDynamics(pp, npg, n, p)
+    return fd

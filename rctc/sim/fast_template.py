@@ -1,0 +1,402 @@
+"""The generic part of the generated numba module (:mod:`rctc.sim.fast`): batched dynamics and
+the closed-loop RK4 kernel, written against the per-structure functions ``plant_dyn`` and
+``nom_dyn`` (:func:`rctc.sim.numba_codegen.program_function`) and the constants ``N`` (joints),
+``NP`` (parameters), ``NN = N*N``, ``NO = N*N + 3*N`` (outputs of ``dyn``: ``M`` row-major,
+``C v``, ``G``, ``F``).  This text is data for the code generator (it is written into the
+per-user cache together with the generated functions and compiled there by numba); the
+semantics are documented in :func:`rctc.sim.closed_loop.simulate`.
+"""
+from __future__ import annotations
+
+__all__ = ["KERNEL_TEMPLATE", "N_METRICS_TEMPLATE"]
+
+N_METRICS_TEMPLATE = 12
+
+KERNEL_TEMPLATE = r'''
+_JIT = dict(cache=_RCTC_CACHE, nogil=True, error_model="numpy", boundscheck=False)
+_JITI = dict(_JIT, inline="always")
+NMET = 12
+CHUNK = 64
+
+
+@njit(**_JIT)
+def sgn(x):
+    return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
+
+
+@njit(**_JIT)
+def trig(q, sn, cn):
+    for i in range(N):
+        sn[i] = math.sin(q[i])
+        cn[i] = math.cos(q[i])
+
+
+@njit(**_JIT)
+def trig_from(q, qr, sr, cr, sn, cn):
+    # sin, cos of q = qr + d from those of qr (addition theorem); Taylor series of sin d, cos d
+    # for |d| < 0.05 (truncation < 0.05**9/9! ~ 5e-18, below round-off), libm otherwise
+    for i in range(N):
+        d = q[i] - qr[i]
+        if abs(d) < 0.05:
+            d2 = d * d
+            sd = d * (1.0 + d2 * (-1.0 / 6.0 + d2 * (1.0 / 120.0 + d2 * (-1.0 / 5040.0
+                                                                          + d2 * (1.0 / 362880.0)))))
+            cd = 1.0 + d2 * (-0.5 + d2 * (1.0 / 24.0 + d2 * (-1.0 / 720.0 + d2 * (1.0 / 40320.0))))
+        else:
+            sd = math.sin(d)
+            cd = math.cos(d)
+        sn[i] = sr[i] * cd + cr[i] * sd
+        cn[i] = cr[i] * cd - sr[i] * sd
+
+
+@njit(**_JIT)
+def chol_solve(A, b):
+    # A (NN,) row-major symmetric positive definite: overwritten by its Cholesky factor L (lower
+    # triangle); b overwritten by A^-1 b (forward and back substitution, no inverse).  A matrix
+    # that is not positive definite gives NaN (sqrt of a negative pivot).
+    for j in range(N):
+        s = A[j * N + j]
+        for k in range(j):
+            s -= A[j * N + k] * A[j * N + k]
+        d = math.sqrt(s) if s > 0.0 else math.nan
+        A[j * N + j] = d
+        for i in range(j + 1, N):
+            s = A[i * N + j]
+            for k in range(j):
+                s -= A[i * N + k] * A[j * N + k]
+            A[i * N + j] = s / d
+    for i in range(N):
+        s = b[i]
+        for k in range(i):
+            s -= A[i * N + k] * b[k]
+        b[i] = s / A[i * N + i]
+    for i in range(N - 1, -1, -1):
+        s = b[i]
+        for k in range(i + 1, N):
+            s -= A[k * N + i] * b[k]
+        b[i] = s / A[i * N + i]
+
+
+@njit(**_JIT)
+def signs(dq, sg):
+    for i in range(N):
+        sg[i] = sgn(dq[i])
+
+
+# ---------------------------------------------------------------------------------------------
+# batched model terms (prange over chunks of CHUNK states: the work arrays are allocated once per
+# chunk; every state is computed by the same instructions whatever the thread count)
+# ---------------------------------------------------------------------------------------------
+@njit(**_JIT)
+def load_row(src, b, dst):
+    for i in range(dst.shape[0]):
+        dst[i] = src[b, i]
+
+
+@njit(parallel=True, **_JIT)
+def batch_terms(Q, DQ, V, SG, TH, OUT):
+    B = Q.shape[0]
+    for c in prange((B + CHUNK - 1) // CHUNK):
+        sn = np.empty(N)
+        cn = np.empty(N)
+        q = np.empty(N)
+        dq = np.empty(N)
+        v = np.empty(N)
+        sg = np.empty(N)
+        th = np.empty(NP)
+        o = np.empty(NO)
+        for b in range(c * CHUNK, min(B, (c + 1) * CHUNK)):
+            load_row(Q, b, q)
+            load_row(DQ, b, dq)
+            load_row(V, b, v)
+            load_row(SG, b, sg)
+            load_row(TH, b, th)
+            trig(q, sn, cn)
+            plant_dyn(sn, cn, q, dq, v, sg, th, o)
+            for k in range(NO):
+                OUT[b, k] = o[k]
+
+
+@njit(parallel=True, **_JIT)
+def batch_forward(Q, DQ, TAU, TH, DDQ):
+    B = Q.shape[0]
+    for c in prange((B + CHUNK - 1) // CHUNK):
+        sn = np.empty(N)
+        cn = np.empty(N)
+        q = np.empty(N)
+        dq = np.empty(N)
+        sg = np.empty(N)
+        th = np.empty(NP)
+        o = np.empty(NO)
+        M = np.empty(NN)
+        r = np.empty(N)
+        for b in range(c * CHUNK, min(B, (c + 1) * CHUNK)):
+            load_row(Q, b, q)
+            load_row(DQ, b, dq)
+            load_row(TH, b, th)
+            trig(q, sn, cn)
+            signs(dq, sg)
+            plant_dyn(sn, cn, q, dq, dq, sg, th, o)
+            for i in range(N):
+                r[i] = TAU[b, i] - o[NN + i] - o[NN + N + i] - o[NN + 2 * N + i]
+            for k in range(NN):
+                M[k] = o[k]
+            chol_solve(M, r)
+            for i in range(N):
+                DDQ[b, i] = r[i]
+
+
+@njit(parallel=True, **_JIT)
+def batch_inverse(Q, DQ, DDQ, TH, TAU):
+    B = Q.shape[0]
+    for c in prange((B + CHUNK - 1) // CHUNK):
+        sn = np.empty(N)
+        cn = np.empty(N)
+        q = np.empty(N)
+        dq = np.empty(N)
+        sg = np.empty(N)
+        th = np.empty(NP)
+        o = np.empty(NO)
+        for b in range(c * CHUNK, min(B, (c + 1) * CHUNK)):
+            load_row(Q, b, q)
+            load_row(DQ, b, dq)
+            load_row(TH, b, th)
+            trig(q, sn, cn)
+            signs(dq, sg)
+            plant_dyn(sn, cn, q, dq, dq, sg, th, o)
+            for i in range(N):
+                s = o[NN + i] + o[NN + N + i] + o[NN + 2 * N + i]
+                for j in range(N):
+                    s += o[i * N + j] * DDQ[b, j]
+                TAU[b, i] = s
+
+
+@njit(parallel=True, **_JIT)
+def batch_rho(Q, DQ, DQR, DDQR, DDQD, SG, TH, TH0, RHO):
+    # rho = M ddq_r + C dq_r + F + G - (M0 ddq_d + C0 dq + F0 + G0)   (without tau_d)
+    B = Q.shape[0]
+    for c in prange((B + CHUNK - 1) // CHUNK):
+        sn = np.empty(N)
+        cn = np.empty(N)
+        q = np.empty(N)
+        dq = np.empty(N)
+        dqr = np.empty(N)
+        sg = np.empty(N)
+        th = np.empty(NP)
+        th0 = np.empty(NP)
+        o = np.empty(NO)
+        o0 = np.empty(NO)
+        for b in range(c * CHUNK, min(B, (c + 1) * CHUNK)):
+            load_row(Q, b, q)
+            load_row(DQ, b, dq)
+            load_row(DQR, b, dqr)
+            load_row(SG, b, sg)
+            load_row(TH, b, th)
+            load_row(TH0, b, th0)
+            trig(q, sn, cn)
+            plant_dyn(sn, cn, q, dq, dqr, sg, th, o)
+            nom_dyn(sn, cn, q, dq, dq, sg, th0, o0)
+            for i in range(N):
+                s = (o[NN + i] + o[NN + N + i] + o[NN + 2 * N + i]
+                     - (o0[NN + i] + o0[NN + N + i] + o0[NN + 2 * N + i]))
+                for j in range(N):
+                    s += o[i * N + j] * DDQR[b, j] - o0[i * N + j] * DDQD[b, j]
+                RHO[b, i] = s
+
+
+# ---------------------------------------------------------------------------------------------
+# closed loop: one flat function (numba calls that pass many arrays cost ~0.1-1 us each, so the
+# RK4 stages are one loop over the four evaluation points and the control law is written once)
+# ---------------------------------------------------------------------------------------------
+@njit(parallel=True, **_JIT)
+def simulate_batch(nsteps, dt, t0, hold, kind, cp, tmax, theta, th0, des, dist_mode, dist, x0,
+                   stol, tail_start, abort_e, record_every, nrec, rec_e, rec_de, rec_tau,
+                   rec_rho, met, xf, status, want_rho):
+    # hold = 0: control re-evaluated at every RK4 stage; hold = m >= 1: the control computed at
+    # steps 0, m, 2m, ... from the sampled state and held (zero-order hold over m steps).
+    # Evaluation point st of a step: 0 = the sample instant t_n (state x; metrics, rho,
+    # disturbance, control update), 1, 2 = t_n + dt/2, 3 = t_n + dt.
+    B = theta.shape[0]
+    stage = hold == 0
+    wr = want_rho or dist_mode == 2
+    ssign = cp[4 * N]
+    phi = cp[4 * N + 1]
+    for b in prange(B):
+        th = theta[b]
+        x = x0[b].copy()
+        xs = np.empty(2 * N)
+        kst = np.zeros((4, 2 * N))
+        tau = np.zeros(N)
+        taud = np.zeros(N)
+        tds = np.zeros((4, N))
+        rho = np.zeros(N)
+        prev = np.zeros((3, N))
+        q = np.empty(N)
+        dq = np.empty(N)
+        sn = np.empty(N)
+        cn = np.empty(N)
+        qr = np.empty(N)
+        sr = np.empty(N)
+        cr = np.empty(N)
+        sg = np.empty(N)
+        o = np.empty(NO)
+        o0 = np.empty(NO)
+        orr = np.empty(NO)
+        a = np.empty(N)
+        r = np.empty(N)
+        M = np.empty(NN)
+        m = met[b]
+        m[:, :] = 0.0
+        m[7, :] = -1.0
+        status[b] = 0
+        done = False
+        for n in range(nsteps + 1):
+            t = t0 + n * dt
+            for st in range(4):
+                di = 2 * n + (0 if st == 0 else (1 if st < 3 else 2))
+                if st == 0:
+                    for i in range(2 * N):
+                        xs[i] = x[i]
+                else:
+                    c = 0.5 * dt if st < 3 else dt
+                    for i in range(2 * N):
+                        xs[i] = x[i] + c * kst[st - 1, i]
+                for i in range(N):
+                    q[i] = des[di, i] + xs[i]
+                    dq[i] = des[di, N + i] + xs[N + i]
+                    sg[i] = sgn(dq[i])
+                if st == 0:
+                    for i in range(N):
+                        qr[i] = q[i]
+                        sr[i] = math.sin(q[i])
+                        cr[i] = math.cos(q[i])
+                        sn[i] = sr[i]
+                        cn[i] = cr[i]
+                else:
+                    trig_from(q, qr, sr, cr, sn, cn)
+                upd = stage or (st == 0 and n % hold == 0)
+                if upd or (st == 0 and wr):
+                    nom_dyn(sn, cn, q, dq, dq, sg, th0, o0)
+                if upd:
+                    # the control law at (xs, q, dq, sign(dq)), clipped to +-tmax
+                    if kind == 3:
+                        for i in range(N):
+                            tau[i] = -cp[i] * xs[i] - cp[N + i] * xs[N + i] + o0[NN + N + i]
+                    else:
+                        for i in range(N):
+                            a[i] = des[di, 2 * N + i] - cp[i] * xs[i] - cp[N + i] * xs[N + i]
+                        for i in range(N):
+                            s = o0[NN + i] + o0[NN + N + i] + o0[NN + 2 * N + i]
+                            for j in range(N):
+                                s += o0[i * N + j] * a[j]
+                            S = cp[3 * N + i] * xs[i] + xs[N + i]
+                            if kind == 1:
+                                s += ssign * cp[2 * N + i] * sgn(S)
+                            elif kind == 2:
+                                rr = S / phi
+                                rr = 1.0 if rr > 1.0 else (-1.0 if rr < -1.0 else rr)
+                                s += ssign * cp[2 * N + i] * rr
+                            tau[i] = s
+                    for i in range(N):
+                        if tau[i] > tmax[i]:
+                            tau[i] = tmax[i]
+                        elif tau[i] < -tmax[i]:
+                            tau[i] = -tmax[i]
+                plant_dyn(sn, cn, q, dq, dq, sg, th, o)
+                if st == 0:
+                    if not wr:
+                        for i in range(N):
+                            rho[i] = 0.0
+                    else:
+                        # rho = M ddq_r + C dq_r + F + G - (M0 ddq_d + C0 dq + F0 + G0)
+                        for i in range(N):
+                            a[i] = des[di, N + i] - cp[3 * N + i] * x[i]
+                        plant_dyn(sn, cn, q, dq, a, sg, th, orr)
+                        for i in range(N):
+                            s = (orr[NN + i] + o[NN + N + i] + o[NN + 2 * N + i]
+                                 - (o0[NN + i] + o0[NN + N + i] + o0[NN + 2 * N + i]))
+                            for j in range(N):
+                                s += (o[i * N + j] * (des[di, 2 * N + j] - cp[3 * N + j] * x[N + j])
+                                      - o0[i * N + j] * des[di, 2 * N + j])
+                            rho[i] = s
+                    for i in range(N):
+                        if dist_mode == 2:
+                            taud[i] = dist[0, i] * sgn(rho[i])
+                        elif dist_mode == 1:
+                            taud[i] = dist[2 * n, i]
+                        else:
+                            taud[i] = 0.0
+                        rho[i] += taud[i]
+                        if dist_mode == 1 and n < nsteps:
+                            tds[0, i] = taud[i]
+                            tds[1, i] = dist[2 * n + 1, i]
+                            tds[2, i] = dist[2 * n + 1, i]
+                            tds[3, i] = dist[2 * n + 2, i]
+                        else:
+                            for j in range(4):
+                                tds[j, i] = taud[i]
+                    # metrics at t_n
+                    for i in range(N):
+                        ae = abs(x[i])
+                        ade = abs(x[N + i])
+                        S = cp[3 * N + i] * x[i] + x[N + i]
+                        aS = abs(S)
+                        if n > 0:
+                            m[0, i] += 0.5 * dt * (ae + prev[0, i])
+                            m[1, i] += 0.5 * dt * (ae * ae + prev[0, i] * prev[0, i])
+                            m[2, i] += 0.5 * dt * (t * ae + (t - dt) * prev[0, i])
+                            m[8, i] += abs(tau[i] - prev[2, i])
+                            if S * prev[1, i] < 0:
+                                m[9, i] += 1.0
+                        if ae > m[3, i]:
+                            m[3, i] = ae
+                        if ade > m[4, i]:
+                            m[4, i] = ade
+                        if aS > m[5, i]:
+                            m[5, i] = aS
+                        if n >= tail_start and aS > m[6, i]:
+                            m[6, i] = aS
+                        if aS > stol[i]:
+                            m[7, i] = t
+                        if abs(tau[i]) > m[10, i]:
+                            m[10, i] = abs(tau[i])
+                        if abs(rho[i]) > m[11, i]:
+                            m[11, i] = abs(rho[i])
+                        prev[0, i] = ae
+                        prev[1, i] = S
+                        prev[2, i] = tau[i]
+                    if record_every > 0 and n % record_every == 0 and n // record_every < nrec:
+                        kk = n // record_every
+                        for i in range(N):
+                            rec_e[kk, b, i] = x[i]
+                            rec_de[kk, b, i] = x[N + i]
+                            rec_tau[kk, b, i] = tau[i]
+                            rec_rho[kk, b, i] = rho[i]
+                    if n == nsteps:
+                        done = True
+                        break
+                # stage derivative: ddq = M^-1 (tau - C dq - G - F - tau_d)
+                for i in range(NN):
+                    M[i] = o[i]
+                for i in range(N):
+                    r[i] = tau[i] - o[NN + i] - o[NN + N + i] - o[NN + 2 * N + i] - tds[st, i]
+                chol_solve(M, r)
+                for i in range(N):
+                    kst[st, i] = xs[N + i]
+                    kst[st, N + i] = r[i] - des[di, 2 * N + i]
+            if done:
+                break
+            bad = False
+            for i in range(2 * N):
+                v = x[i] + dt / 6.0 * (kst[0, i] + 2.0 * kst[1, i] + 2.0 * kst[2, i] + kst[3, i])
+                xs[i] = v
+                if not (abs(v) <= abort_e):
+                    bad = True
+            if bad:
+                status[b] = n + 1
+                break
+            for i in range(2 * N):
+                x[i] = xs[i]
+        for i in range(2 * N):
+            xf[b, i] = x[i]
+'''
