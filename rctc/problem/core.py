@@ -22,6 +22,8 @@ from rctc.errors import InputError
 from rctc.expr import T, parse_expression
 from rctc.model import Manipulator
 from rctc.model import check_real as _check_real
+from rctc.problem.physical import box_problems
+from rctc.problem.trajectories import joint_limit_problems
 
 __all__ = ["ParameterBox", "Trajectory", "Gains", "Problem", "com_ties", "trajectory_symbols",
            "trajectory_problems"]
@@ -740,6 +742,27 @@ class Gains:
 
 
 # ----------------------------------------------------------------------------------------------
+def _spatial_problems(arm, box: ParameterBox, traj: Trajectory) -> list[InputError]:
+    """A URDF arm's problem: the trajectory inside the joint limits (rigorous) and a physically
+    consistent box (:func:`rctc.problem.physical.box_problems`); cached on the values."""
+    chain = arm.chain
+    return list(_spatial_cached(traj.expressions, traj.t_range, tuple(arm.model.joint_lower),
+                                tuple(arm.model.joint_upper), tuple(chain.joint_names), box.names,
+                                tuple(box.nominal), box.uncertain_names, tuple(box.lo), tuple(box.hi),
+                                tuple(sorted((k, s, float(f)) for k, (s, f) in box.ties.items()))))
+
+
+@functools.lru_cache(maxsize=64)
+def _spatial_cached(exprs, t_range, lower, upper, joint_names, names, nominal, unc, lo, hi, ties):
+    q = trajectory_symbols(exprs)[0]
+    out = joint_limit_problems(q, t_range, lower, upper, joint_names, exprs)
+    out += box_problems(names, nominal, unc, lo, hi, {k: (s, f) for k, s, f in ties},
+                        link_label=lambda i: f"link {i} (body of {joint_names[i - 1]})",
+                        field_of=lambda nm: f"box.{nm}")
+    return tuple(out)
+
+
+# ----------------------------------------------------------------------------------------------
 @dataclass(frozen=True, eq=False)
 class Problem:
     """Everything a certificate is about.
@@ -787,6 +810,10 @@ class Problem:
                            _vector("disturbance.bound", self.disturbance_bound, n, kind="disturbance"))
         object.__setattr__(self, "e0", _vector("initial_error.e", self.e0, n, kind="initial_e"))
         object.__setattr__(self, "de0", _vector("initial_error.de", self.de0, n, kind="initial_de"))
+        if getattr(getattr(self.manipulator, "model", None), "source", None) == "urdf":
+            problems = _spatial_problems(self.manipulator, self.box, self.trajectory)
+            if problems:
+                raise _fresh(problems[0]) if len(problems) == 1 else _TrajectoryErrors(problems)
 
     @property
     def n(self) -> int:

@@ -164,7 +164,7 @@ def box_problems(names: Sequence[str], nominal: Sequence[float], uncertain_names
     ``ties`` maps ``name -> (source, factor)`` (``theta[name] = factor * theta[source]``).
     ``link_label(i)`` words a link (default ``link i``); ``field_of(name)`` the config field of a
     parameter's interval (default ``uncertainty``); the error of a link is attached to the field
-    of the first uncertain parameter that moves it.
+    of the uncertain parameter that moves it most (half-width times its coefficients).
     """
     ties = dict(ties or {})
     nom = {nm: Fraction(float(v)) for nm, v in zip(names, nominal, strict=True)}
@@ -199,7 +199,8 @@ def box_problems(names: Sequence[str], nominal: Sequence[float], uncertain_names
         terms = [(_matrix(co), (unc[u][1] - unc[u][0]) / 2) for u, co in coeffs.items()]
         mc, mco = affine(f"m{i}")
         mr = sum(abs(k) * (unc[u][1] - unc[u][0]) / 2 for u, k in mco.items())
-        movers = [u for u in coeffs if unc[u][1] != unc[u][0]]
+        weight = {u: (unc[u][1] - unc[u][0]) * sum(abs(k) for k in co.values()) for u, co in coeffs.items()}
+        movers = sorted((u for u in coeffs if weight[u] > 0), key=lambda u: -weight[u])   # largest first
         mmovers = [u for u in mco if unc[u][1] != unc[u][0]]
         field = field_of(movers[0]) if movers else "model.parameters"
         mfield = field_of(mmovers[0]) if mmovers else "model.parameters"
