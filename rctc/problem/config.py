@@ -783,12 +783,36 @@ def _resolve(raw: Any, base_dir: Path | None = None) -> tuple[dict, "_Urdf | Non
     sim = None if sim is None else _resolve_simulation(c, sim, traj)
     bnd = section("bound", {})
     bnd = None if bnd is None else _resolve_bound(bnd)
+    ctl_req = _resolve_controller(c, section, n)
     c.raise_if_any()
     return {"name": raw.get("name") or "config", "description": raw.get("description", ""),
             "model": model, "uncertainty": unc, "trajectory": traj,
             "disturbance": {"bound": _expand(dist, n)},
             "initial_error": {k: _expand(v, n) for k, v in init.items()},
-            "gains": gains, "simulation": sim, "bound": bnd}, urdf
+            "gains": gains, "simulation": sim, "bound": bnd, **ctl_req}, urdf
+
+
+def _resolve_controller(c: _Collector, section, n: int | None) -> dict:
+    """``[controller]`` (boundary_layer phi_i >= 0, sample_period h > 0, torque_limit > 0) and
+    ``[requirements]`` (tracking_error eps_i > 0), per-joint values expanded; a section is in the
+    resolved dict only when the config has it (so older configs keep their input hash).  The
+    torque limit against the gravity torque is checked where the model is built
+    (:func:`rctc.bound.torque.check_torque_limit`)."""
+    out = {}
+    for name, keys in (("controller", ("boundary_layer", "torque_limit")),
+                       ("requirements", ("tracking_error",))):
+        t = section(name)
+        if t is None:
+            continue
+        r = {}
+        for key in keys:
+            if key in t:
+                v = _per_joint(c, f"{name}.{key}", t[key], n)
+                r[key] = v if v is None or n is None else _expand(v, n)
+        if name == "controller" and "sample_period" in t:
+            r["sample_period"] = float(t["sample_period"])
+        out[name] = r
+    return out
 
 
 # ----------------------------------------------------------------------------------------------
