@@ -297,3 +297,32 @@ def test_cli_bad_urdf_input_exit_2(tmp_path, capsys, change, field):
     assert rc == 2 and len(lines) == 1 and "Traceback" not in err, err
     assert field in lines[0], lines[0]
     assert not out_json.exists() and not out_dir.exists()
+
+
+def test_problem_api_arm_round_trips_through_its_resolved_dict():
+    """A Problem built in Python (not from a config) records its URDF by robot name and loads back."""
+    from rctc.problem.core import Gains, Problem, Trajectory
+    arm = urdf.urdf_arm_from(robot="arm3", payload=True, offsets=(2,), viscous=0.1)
+    box = ParameterBox.relative(arm, 0.1)
+    # a spatial arm's default box: every nonzero mass and friction coefficient, no COM ties
+    assert box.uncertain_names == ("m1", "m2", "m3", "v1", "v2", "v3") and box.ties == {}
+    traj = Trajectory(("0.1*sin(2*pi*t)", "0.2", "-0.3"), (0.0, 1.0), True)
+    p = Problem(arm, box, traj, Gains(4.0, 2.0, 5.0), 0.0, 0.0, 0.0, name="api")
+    d = problem_to_dict(p)
+    assert d["model"]["robot"] == "arm3" and d["model"]["offsets"] == [2]
+    assert "d2x" in d["model"]["mapping"] and d["model"]["parameters"]["v1"] == 0.1
+    again = config_from_dict(d)
+    assert config_to_dict(again) == d
+    assert np.array_equal(again.problem.manipulator.theta, arm.theta)
+
+
+def test_relative_box_orders_a_negative_nominal():
+    """A COM coordinate below zero: nominal * (1 -+ r) must still give lower <= upper."""
+    arm = urdf.urdf_arm_from(robot="panda")
+    names = arm.parameter_names
+    neg = [nm for nm in names if nm.startswith("c") and arm.theta[names.index(nm)] < 0]
+    assert neg
+    box = ParameterBox.relative(arm, 0.1, params=neg)
+    assert np.all(box.lo < box.hi)
+    c0 = np.array([arm.theta[names.index(nm)] for nm in neg])
+    assert np.allclose(box.lo, 1.1 * c0) and np.allclose(box.hi, 0.9 * c0)

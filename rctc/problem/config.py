@@ -42,12 +42,33 @@ Keys (``*`` = required; units SI)::
                     mass* (0, 1e6] kg, length* (0, 1e3] m, com [0, 1e3] m (default length),
                     inertia [0, 1e6] kg m^2, viscous [0, 1e6] N m s/rad, coulomb [0, 1e6] N m
                     (default 0); name; gravity [0, 1e3] m/s^2 (default 9.81)
-    [model.parameters]   name = value overrides of the nominal parameters (m1, l2, lc1, I1, v1, p1, g),
-                    same ranges
+                    or a spatial arm from URDF (rctc.model.urdf): urdf = "path" (relative to
+                    the config file's directory) or robot = "panda" | "ur5" | "arm3" | "arm3p";
+                    tip (the payload's frame), lock = [joint names held at 0], payload (true:
+                    a point mass mp at cp in the tip frame), offsets = [1-based joints whose
+                    placement gets an offset d_i], gravity; [model.friction] viscous, coulomb
+                    (a number or one per joint; URDF <dynamics> is not read).  Exactly one of
+                    builtin, links, urdf, robot.  The resolved config records the URDF's sha256,
+                    tip, locked joints, the joint names in order and the parameter mapping
+                    (name -> meaning); a resolved config whose URDF bytes changed is rejected
+                    (model.urdf / model.robot)
+    [model.parameters]   name = value overrides of the nominal parameters (m1, l2, lc1, I1, v1, p1, g;
+                    URDF arms: m1, c1x, I1xx .. I1zz, v1, p1, mp, cpx, d2x, g), same ranges
     [uncertainty]*  default_relative (in [0, 1), default 0.15) applied to params (default: every
                     m, l, v, p and every non-zero I); tie_com (default true: lc_i = (lc_i0/l_i0) l_i);
                     [uncertainty.relative] name = r;  [uncertainty.absolute] name = [lower, upper]
-                    (bounds in the parameter's range above)
+                    (bounds in the parameter's range above).  URDF arms (default params: none;
+                    tie_com must be false or absent), in the words a user means: mass = r,
+                    inertia = r, friction = r (relative, a number or one per link/joint;
+                    inertia scales each link's whole tensor by one factor in [1 - r, 1 + r], the
+                    other components tied to its largest principal-axis moment); com = r
+                    (relative to the link's |c|, on every axis) or com_absolute = a | [ax, ay, az]
+                    (metres); payload_mass = [lo, hi] kg; payload_com = a (m) or
+                    [[lo, hi], [lo, hi], [lo, hi]]; offsets = a (m, or one per model.offsets
+                    joint); ties = {name = [source, factor]} (the resolved form).  The box must be
+                    physical (rctc.problem.physical: masses > 0, every link inertia positive
+                    definite with triangle inequalities on the whole box, a sufficient polynomial
+                    check) or it is rejected naming the link
     [trajectory]*   q_d* (one expression in t per joint, parsed by rctc.expr.parse_expression:
                     numbers, t, pi, E, + - * / ** (^ means **), sin cos tan exp log sqrt sinh cosh
                     tanh asin acos atan (abs parses but is rejected: not smooth); no other
@@ -55,7 +76,12 @@ Keys (``*`` = required; units SI)::
                     first three derivatives must be provably finite on t_range (arb bisection)),
                     t_range* = [t0, t1] (|t0|, |t1| <= 1e6 s, 0 < t1 - t0 <= 1e6 s),
                     periodic (default false; if true, q_d(t + t1 - t0) == q_d(t) must be proved
-                    symbolically, else the config is rejected, with a counterexample time if found)
+                    symbolically, else the config is rejected, with a counterexample time if found);
+                    or kind = "quintic" with q0*, q1*, t_range* (rest to rest) or kind = "sine" with
+                    center, amplitude*, frequency* [Hz], phase (periodic by default, t_range
+                    default one common period) -- rctc.problem.trajectories; the resolved config
+                    holds the generated q_d.  URDF arms: q_d must stay inside the joint limits on
+                    t_range (rigorous, arb bisection) or the joint and a time are named
     [disturbance]*  bound* (|tau_d,i| <= d_i [N m], d_i in [0, 1e9]; a number or one per joint)
     [initial_error] e, de (|e_i(0)| <= e_i [rad] in [0, 10], |de_i(0)| <= de_i [rad/s] in
                     [0, 1e3]; default 0)
