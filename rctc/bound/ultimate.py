@@ -277,10 +277,10 @@ class UltimateBounds:
 
 
 def ultimate_bounds(R, k, phi, *, kv: float, gamma: float, mu0_min: float, mu_min: float,
-                    mu_max: float, S0: float, e0, delta: float = DELTA) -> UltimateBounds:
+                    mu_max: float, S0: float, e0, delta: float = DELTA, times: bool = True) -> UltimateBounds:
     """Certified all-time and ultimate bounds on ``||S||``, ``|e_i|``, ``|de_i|`` given
     ``|rho_i| <= R_i`` on the tube (module docstring).  Every number is computed in arb and rounded
-    outward."""
+    outward.  ``times=False`` skips the reaching times (``T_S = T_e = inf``: not certified)."""
     R = np.asarray(R, dtype=float)
     n = R.size
     k = np.broadcast_to(np.asarray(k, dtype=float), (n,))
@@ -309,6 +309,9 @@ def ultimate_bounds(R, k, phi, *, kv: float, gamma: float, mu0_min: float, mu_mi
     e_ult = np.array([_up((1 + arb(delta)) * arb(S_ult) / ga)] * n)
     de_ult = np.array([_up((2 + arb(delta)) * arb(S_ult))] * n)
     beta = None
+    if not times:
+        return UltimateBounds(r_om, S_all, e_all, de_all, S_ult, e_ult, de_ult, math.inf, math.inf, None,
+                              detail)
     if S0 <= r1:
         T_S = 0.0
     else:

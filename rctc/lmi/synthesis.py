@@ -343,7 +343,7 @@ def _kappa_min(R, phi, S_target, bkw, tol=1e-4):
     from rctc.bound.ultimate import ultimate_bounds
 
     def ok(kap):
-        return ultimate_bounds(R, kap * R, phi, **bkw).S_ult <= S_target
+        return ultimate_bounds(R, kap * R, phi, times=False, **bkw).S_ult <= S_target
     hi = 1.0
     while not ok(hi):
         hi *= 2.0
