@@ -1,0 +1,285 @@
+"""The numba kernels generated from the model's straight-line program (issue 15).
+
+References: the SymPy/NumPy model of the planar arm (``Manipulator.M``, ``.C``, ``.G``, ``.F``,
+``.forward_dynamics``: lambdified exact expressions), the FLOAT back end of the program itself,
+Pinocchio's ``aba`` (URDF arms, same URDF bytes), the NumPy backend of the simulator (same
+algorithm, independent code), and identities (a held control is piecewise constant, a clipped
+torque never exceeds its limit, 1 and 2 threads give the same bits).
+"""
+from __future__ import annotations
+
+import math
+import os
+import stat
+from fractions import Fraction
+
+import numpy as np
+import pytest
+import sympy as sp
+
+from rctc.errors import InputError
+from rctc.model.planar import paper_arm, planar_arm
+from rctc.model.program import FLOAT, Program, compile_program
+from rctc.problem.core import Problem
+from rctc.sim import simulate
+from rctc.sim.controllers import ComputedTorque, RobustComputedTorque
+from rctc.sim.fast import fast_dynamics, module_source, set_threads
+from rctc.sim.numba_codegen import UnsupportedProgram, program_function
+
+KP, KV = 5.0, 3.0
+
+
+def _exec_plain(src: str, name: str):
+    """The generated function run as plain Python (it uses only ``math`` and indexing)."""
+    ns = {"math": math}
+    exec(compile(src, "<generated>", "exec"), ns)   # our translator's output, in a test
+    return ns[name]
+
+
+def test_codegen_constants_powers_and_trig_match_float_backend():
+    """RAT -> correctly rounded float, integer powers -> products, cos/sin of joint-angle sums by
+    the addition theorem: the same values as the FLOAT back end to round-off."""
+    q1, q2, a = sp.symbols("q1 q2 a", real=True)
+    outs = [sp.Rational(1, 3) * a, a ** 7, sp.cos(q1 + q2), sp.sin(q1 - q2), sp.sin(2 * q1),
+            sp.exp(a) * sp.sqrt(a ** 2 + 1), sp.pi * a, sp.Float(0.1) * q2, sp.Integer(0), a / (1 + a)]
+    prog = compile_program((q1, q2, a), outs)
+    src = program_function(prog, "f", ("q", "th"), (2, 1))
+    assert "RAT(" not in src and "POW(" not in src and "PI" not in src
+    assert repr(float(Fraction(1, 3))) in src
+    f = _exec_plain(src, "f")
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        q = rng.uniform(-3, 3, 2)
+        th = rng.uniform(-2, 2, 1)
+        out = np.zeros(len(outs))
+        f(np.sin(q), np.cos(q), q, th, out)
+        ref = np.array(prog.run(FLOAT, [q[0], q[1], th[0]]), dtype=float)
+        np.testing.assert_allclose(out, ref, rtol=1e-13, atol=1e-15)
+    assert out[8] == 0.0 and prog.zero[8]
+
+
+@pytest.mark.parametrize("body", [
+    "    c0 = __import__('os')\n    return [c0]\n",
+    "    return [x0.real]\n",
+    "    return [x0[0]]\n",
+    "    return ['a']\n",
+    "    c0 = (lambda: 1)()\n    return [c0]\n",
+    "    return [POW(x0, -1)]\n",
+    "    return [RAT(1, 0)]\n",
+    "    return [open(x0)]\n",
+    "    import os\n    return [x0]\n",
+])
+def test_codegen_refuses_what_generators_never_emit(body):
+    """Program text is data: anything but the printers' arithmetic is refused, never executed."""
+    prog = Program.from_source("def _f(x0):\n" + body, 1, [False], 0)
+    with pytest.raises(UnsupportedProgram):
+        program_function(prog, "f", ("q",), (1,))
+
+
+def _planar_refs(arm, q, dq, v, th):
+    M = arm.M(q, th)
+    return M, np.einsum("...ij,...j->...i", arm.C(q, dq, th), v), arm.G(q, th), arm.F(dq, th)
+
+
+@pytest.mark.parametrize("which", ["paper", "three"])
+def test_planar_kernels_agree_with_sympy_numpy_model(which):
+    """M, C v, G, F, inverse and forward dynamics and rho within 1e-12 relative of the
+    lambdified exact SymPy model on random states and random parameters of the box."""
+    arm = paper_arm() if which == "paper" else planar_arm(
+        (3.0, 2.0, 1.0), (1.0, 0.8, 0.6), coms=(0.45, 0.35, 0.3), inertias=(0.25, 0.11, 0.03),
+        viscous=(1.0, 2.0, 0.5), coulomb=(0.5, 0.3, 0.2))
+    fd = fast_dynamics(arm.model)
+    n, p = arm.n, len(arm.theta)
+    rng = np.random.default_rng(7)
+    B = 64
+    q, dq, v, ddq = (rng.uniform(-3, 3, (B, n)) for _ in range(4))
+    th = np.asarray(arm.theta) * rng.uniform(0.8, 1.2, (B, p))
+    got = fd.terms(q, dq, v, th)
+    for g, r in zip(got, _planar_refs(arm, q, dq, v, th), strict=True):
+        np.testing.assert_allclose(g, r, rtol=1e-12, atol=1e-12 * np.max(np.abs(r)))
+    tau = arm.inverse_dynamics(q, dq, ddq, th)
+    np.testing.assert_allclose(fd.inverse_dynamics(q, dq, ddq, th), tau, rtol=1e-12,
+                               atol=1e-12 * np.max(np.abs(tau)))
+    np.testing.assert_allclose(fd.forward_dynamics(q, dq, tau, th), ddq, rtol=1e-11, atol=1e-11)
+    ref_fd = arm.forward_dynamics(q, dq, tau, th)
+    np.testing.assert_allclose(fd.forward_dynamics(q, dq, tau, th), ref_fd, rtol=1e-12, atol=1e-12)
+    # rho = M ddq_r + C dq_r + F + G - (M0 ddq_d + C0 dq + F0 + G0)
+    th0 = np.asarray(arm.theta)
+    dqr, ddqr, ddqd = (rng.uniform(-2, 2, (B, n)) for _ in range(3))
+    M, Cr, G, F = _planar_refs(arm, q, dq, dqr, th)
+    M0, C0, G0, F0 = _planar_refs(arm, q, dq, dq, np.broadcast_to(th0, th.shape))
+    rho_ref = (np.einsum("bij,bj->bi", M, ddqr) + Cr + F + G
+               - (np.einsum("bij,bj->bi", M0, ddqd) + C0 + F0 + G0))
+    np.testing.assert_allclose(fd.rho(q, dq, dqr, ddqr, ddqd, th, th0), rho_ref, rtol=1e-12,
+                               atol=1e-12 * np.max(np.abs(rho_ref)))
+    # broadcasting: one theta for all states, leading shape kept
+    np.testing.assert_allclose(fd.M(q.reshape(8, 8, n), th0), arm.M(q, th0).reshape(8, 8, n, n),
+                               rtol=1e-12, atol=1e-12)
+
+
+def test_one_and_two_threads_bit_identical():
+    """Each batch row runs the same instructions whatever the thread count: identical bits."""
+    P = Problem.paper()
+    th = P.box.full(P.box.vertices()[::4])
+    kw = dict(t_final=0.3, dt=1e-3, de0=[-1.0, 0.5], record_every=7, backend="numba")
+    a = simulate(P, RobustComputedTorque(KP, KV, 50.0), th, threads=1, **kw)
+    b = simulate(P, RobustComputedTorque(KP, KV, 50.0), th, threads=2, **kw)
+    for name in ("e", "de", "tau", "rho", "iae", "max_abs_S", "sign_switches", "e_final"):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+    fd = fast_dynamics(P.manipulator.model)
+    rng = np.random.default_rng(1)
+    q, dq, tau = (rng.uniform(-2, 2, (1000, 2)) for _ in range(3))
+    set_threads(1)
+    x1 = fd.forward_dynamics(q, dq, tau, P.box.nominal)
+    set_threads(2)
+    x2 = fd.forward_dynamics(q, dq, tau, P.box.nominal)
+    set_threads(None)
+    assert np.array_equal(x1, x2)
+
+
+def test_sample_period_holds_the_whole_control_and_matches_numpy():
+    """With h = 10 dt the applied torque is constant on [t_k, t_k + h) and recomputed at t_k;
+    the numba and NumPy backends agree (same algorithm, independent code)."""
+    P = Problem.paper()
+    th = P.box.full(P.box.vertices()[[0, 9]])
+    ctrl = RobustComputedTorque(KP, KV, 60.0, boundary_layer=0.05)
+    kw = dict(t_final=0.2, dt=1e-4, sample_period=1e-3, de0=[-1.0, 0.5])
+    a = simulate(P, ctrl, th, backend="numba", **kw)
+    b = simulate(P, ctrl, th, backend="numpy", **kw)
+    tau = a.tau[:-1].reshape(-1, 10, 2, 2)              # (samples, steps per sample, B, n)
+    assert np.array_equal(tau, np.broadcast_to(tau[:, :1], tau.shape))
+    assert np.all(np.abs(np.diff(tau[:, 0], axis=0)) > 0)
+    np.testing.assert_allclose(a.e, b.e, atol=1e-10)
+    np.testing.assert_allclose(a.tau, b.tau, rtol=1e-9, atol=1e-8)
+    assert a.controller["sample_period"] == pytest.approx(1e-3)
+    # h = dt is today's zero-order hold
+    c = simulate(P, ctrl, th, backend="numba", t_final=0.2, dt=1e-3, de0=[-1.0, 0.5])
+    d = simulate(P, ctrl, th, backend="numba", t_final=0.2, dt=1e-3, de0=[-1.0, 0.5],
+                 sample_period=1e-3)
+    assert np.array_equal(c.e, d.e)
+
+
+def test_torque_limit_clips_applied_torque():
+    """|tau_i| <= tau_max,i at every step, the limit is reached, numba == NumPy."""
+    P = Problem.paper()
+    th = P.box.full(P.box.vertices()[[3]])
+    lim = np.array([150.0, 40.0])
+    kw = dict(t_final=0.3, dt=1e-3, de0=[-2.0, 1.0], torque_limit=lim, control_update="stage")
+    a = simulate(P, RobustComputedTorque(KP, KV, 50.0), th, backend="numba", **kw)
+    b = simulate(P, RobustComputedTorque(KP, KV, 50.0), th, backend="numpy", **kw)
+    assert np.all(np.abs(a.tau) <= lim) and np.all(a.peak_tau <= lim)
+    assert np.any(np.abs(a.tau[:, 0, 0]) == lim[0])
+    np.testing.assert_allclose(a.e, b.e, atol=1e-9)
+    free = simulate(P, RobustComputedTorque(KP, KV, 50.0), th, backend="numba", t_final=0.3,
+                    dt=1e-3, de0=[-2.0, 1.0], control_update="stage")
+    assert np.max(free.peak_tau[0, 0]) > lim[0]
+
+
+def test_bad_sample_period_and_torque_limit():
+    P = Problem.paper()
+    with pytest.raises(InputError, match="sample_period"):
+        simulate(P, None, None, t_final=0.01, dt=1e-3, sample_period=1.5e-3)
+    with pytest.raises(InputError, match="sample_period"):
+        simulate(P, None, None, t_final=0.01, dt=1e-3, sample_period=-1e-3)
+    with pytest.raises(InputError, match="sample_period"):
+        simulate(P, None, None, t_final=0.01, dt=1e-3, sample_period=2e-3, control_update="stage")
+    with pytest.raises(InputError, match="torque_limit"):
+        simulate(P, None, None, t_final=0.01, dt=1e-3, torque_limit=[10.0, -1.0])
+    with pytest.raises(InputError, match="backend"):
+        simulate(P, None, None, t_final=0.01, dt=1e-3, torque_limit=10.0, backend="c")
+
+
+def test_generated_module_cached_by_hash_and_checked(tmp_path, monkeypatch):
+    """The module file is named by the SHA-256 of its text, is 0600 in a 0700 directory, and a
+    tampered file is refused (rewritten, with a KernelCacheWarning) -- never executed."""
+    import rctc.sim.fast as fast
+    import rctc.sim.kernels as kernels
+    from rctc.sim.kernels import KernelCacheWarning
+
+    monkeypatch.setenv("RCTC_KERNEL_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setattr(kernels, "_CACHE_STATE", {})
+    src = module_source(paper_arm().model.dynamics, paper_arm().model.dynamics, 2, 13)
+    first = fast._load(src)
+    path = first["path"]
+    assert first["written"] and os.path.basename(path).startswith("rctc_numba_" + first["sha256"][:40])
+    assert stat.S_IMODE(os.stat(path).st_mode) == 0o600
+    assert stat.S_IMODE(os.stat(tmp_path / "cache").st_mode) == 0o700
+    assert not fast._load(src)["written"]                # second load: verified, not rewritten
+    with open(path, "a") as fh:
+        fh.write("\nraise SystemExit('tampered code ran')\n")
+    with pytest.warns(KernelCacheWarning, match="rejected"):
+        again = fast._load(src)
+    assert again["written"] and open(path).read() == src
+
+
+# ---------------------------------------------------------------------------------------------
+# URDF arms (programs only, no SymPy expressions)
+# ---------------------------------------------------------------------------------------------
+@pytest.mark.slow
+@pytest.mark.parametrize("robot", ["ur5", "panda"])
+def test_urdf_forward_dynamics_against_pinocchio_aba(robot):
+    """Batched forward dynamics of a URDF arm vs Pinocchio aba (same URDF bytes): 1e-9; vs the
+    FLOAT back end of the program: 1e-12 relative."""
+    pin = pytest.importorskip("pinocchio")
+    from rctc.model.urdf import load_urdf, urdf_arm
+    chain = load_urdf(robot=robot)
+    arm = urdf_arm(chain)
+    fd = fast_dynamics(arm.model)
+    rng = np.random.default_rng(11)
+    n, B = arm.n, 40
+    q = rng.uniform(np.maximum(chain.lower, -3), np.minimum(chain.upper, 3), (B, n))
+    dq, tau = rng.uniform(-1, 1, (B, n)), rng.uniform(-5, 5, (B, n))
+    got = fd.forward_dynamics(q, dq, tau, arm.theta)
+    model = chain.pinocchio_model()
+    data = model.createData()
+    ref = np.array([pin.aba(model, data, chain.pinocchio_q(q[b]), dq[b], tau[b]) for b in range(B)])
+    np.testing.assert_allclose(got, ref, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(got, arm.forward_dynamics(q, dq, tau), rtol=1e-12, atol=1e-12)
+    M = fd.M(q, arm.theta)
+    np.testing.assert_allclose(M, arm.M(q), rtol=1e-12, atol=1e-12 * np.max(np.abs(M)))
+
+
+def _rk4_reference(arm, P, th, th0, x0, dt, steps):
+    """Plain-Python RK4 of the CTC closed loop with per-stage control on the arm's own (FLOAT
+    program) methods: the reference for the compiled closed loop of a URDF arm."""
+    n = arm.n
+    traj = P.trajectory
+
+    def f(t, x):
+        e, de = x[:n], x[n:]
+        qd, dqd, ddqd = traj.q_d(np.array([t]))[0], traj.dq_d(np.array([t]))[0], traj.ddq_d(np.array([t]))[0]
+        q, dq = qd + e, dqd + de
+        tau = arm.M(q, th0) @ (ddqd - KP * e - KV * de) + arm.inverse_dynamics(q, dq, np.zeros(n), th0)
+        return np.concatenate([de, arm.forward_dynamics(q, dq, tau, th) - ddqd])
+
+    x = np.array(x0, dtype=float)
+    for k in range(steps):
+        t = k * dt
+        k1 = f(t, x)
+        k2 = f(t + dt / 2, x + dt / 2 * k1)
+        k3 = f(t + dt / 2, x + dt / 2 * k2)
+        k4 = f(t + dt, x + dt * k3)
+        x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return x
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("config", ["ur5", "panda-payload"])
+def test_urdf_closed_loop_matches_python_rk4(config):
+    """The compiled closed loop of a URDF arm (CTC, per-stage update, mismatched plant) equals a
+    plain-Python RK4 on the arm's FLOAT program to 1e-10 after 30 steps; a perfect model tracks
+    at round-off."""
+    from rctc.problem.config import load_config
+    P = load_config(config).problem
+    arm = P.manipulator
+    th0 = np.asarray(P.box.nominal)
+    th = P.box.full(P.box.hi)
+    n = arm.n
+    e0, de0 = np.full(n, 0.01), np.full(n, -0.02)
+    r = simulate(P, ComputedTorque(KP, KV), th, t_final=0.03, dt=1e-3, e0=e0, de0=de0,
+                 control_update="stage", record=False)
+    assert r.backend == "numba"
+    ref = _rk4_reference(arm, P, th, th0, np.concatenate([e0, de0]), 1e-3, 30)
+    np.testing.assert_allclose(np.concatenate([r.e_final[0], r.de_final[0]]), ref, rtol=1e-9, atol=1e-10)
+    perfect = simulate(P, ComputedTorque(KP, KV), None, t_final=0.2, dt=1e-3, control_update="stage")
+    assert np.max(perfect.max_abs_e) < 1e-11
