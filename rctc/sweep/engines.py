@@ -72,7 +72,11 @@ class DaskEngine:
 
     def __init__(self, address: str | None = None, *, local_workers: int | None = None,
                  timeout: float = 10.0):
-        import distributed  # local: ~1 s import
+        try:
+            import distributed  # local: ~1 s import; the optional extra rctc[dask]
+        except ImportError:
+            raise InputError("--scheduler/--dask-local", "Dask distributed installed (pip install 'rctc[dask]')",
+                             "no module named distributed") from None
         self.cluster = None
         if address is None:
             n = check_workers(local_workers if local_workers is not None else DEFAULT_WORKERS, "--dask-local")
