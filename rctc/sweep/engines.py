@@ -75,7 +75,8 @@ class DaskEngine:
         try:
             import distributed  # local: ~1 s import; the optional extra rctc[dask]
         except ImportError:
-            raise InputError("--scheduler/--dask-local", "Dask distributed installed (pip install 'rctc[dask]')",
+            raise InputError("--scheduler/--dask-local",
+                             "Dask distributed installed (pip install 'rctc[dask]')",
                              "no module named distributed") from None
         self.cluster = None
         if address is None:
