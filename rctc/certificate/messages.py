@@ -19,6 +19,10 @@ def _audit_message(checks: list) -> str:
     if not checks:
         return "rctc.model.properties is not available: model properties not audited"
     failed = [f"{c['name']} ({c['method']})" for c in checks if c["status"] not in ("proved", "passed")]
+    if not failed and not any(c["method"] == "symbolic" for c in checks):   # a program (URDF) model
+        return ("M symmetric positive definite, dM/dt - 2C skew-symmetric and M a + C v + G + F = Y pi "
+                "checked at seeded samples (sampled: evidence, not proofs); link masses positive on the "
+                "box; M > 0 over the box is the inertia step's certified mu_min")
     if not failed:
         return ("M symmetric positive definite and dM/dt - 2C skew-symmetric (proved symbolically, "
                 "checked at seeded samples)")

@@ -113,9 +113,93 @@ _LINK_KEYS = (("m", "mass", "m [kg]"), ("l", "length", "l [m]"), ("lc", "com", "
               ("I", "inertia", "I [kg m²]"), ("v", "viscous", "v [N m s]"), ("p", "coulomb", "p [N m]"))
 
 
+def _is_urdf(cert: dict) -> bool:
+    m = cert["config"]["model"]
+    return "urdf" in m or "robot" in m
+
+
+def _n_joints(cert: dict) -> int:
+    m = cert["config"]["model"]
+    return len(m["joints"]) if _is_urdf(cert) else len(m["links"])
+
+
+def _common_rows(c: dict) -> list:
+    g, tr = c["gains"], c["trajectory"]
+    return [["gains", f"kp = {_fmt(g['kp'])}, kv = {_fmt(g['kv'])}, gamma = kp/kv = {_fmt(g['gamma'])}, "
+                      f"k = {_fmt(g['k'])}"],
+            ["trajectory", "q_d(t) = " + _fmt(tr["q_d"]) + f", t in {_fmt(tr['t_range'])} s, "
+                           f"periodic: {_fmt(tr.get('periodic'))}"],
+            ["disturbance", f"|tau_d,i| <= {_fmt(c['disturbance']['bound'])} N m"],
+            ["initial set", f"|e(0)| <= {_fmt(c['initial_error']['e'])} rad, "
+                            f"|de(0)| <= {_fmt(c['initial_error']['de'])} rad/s"]]
+
+
+def _urdf_config_section(cert: dict) -> dict:
+    """A URDF arm's configuration: the robot (path or name), its SHA-256, tip frame, locked joints,
+    joint order, payload / offsets, and the parameter mapping with the uncertainty box."""
+    c = cert["config"]
+    m = c["model"]
+    src = f"robot {m['robot']!r}" if "robot" in m else f"URDF file {m['urdf']!r}"
+    unc = c["uncertainty"]
+    ties = unc.get("ties", {})
+    rows = [["model", f"{m.get('name', '?')}: {src}, {len(m['joints'])} joints, gravity "
+                      f"{_fmt(m.get('gravity'))} m/s² along -z"],
+            ["URDF sha256", m["sha256"]],
+            ["joint order", ", ".join(f"{i + 1}: {j}" for i, j in enumerate(m["joints"]))],
+            ["tip frame", f"{m['tip']} (payload: {_fmt(m.get('payload'))})"],
+            ["locked joints", ", ".join(m.get("lock", [])) or "none"],
+            ["offset joints", _fmt(m.get("offsets", [])) if m.get("offsets") else "none"],
+            ["uncertainty", f"{len(unc['absolute'])} independent uncertain parameters, {len(ties)} tied "
+                            "(theta = factor * source)"]] + _common_rows(c)
+    nom = m["parameters"]
+    box_rows = [[k, m["mapping"].get(k, "?"), _fmt(nom.get(k)), _fmt(lo), _fmt(hi)]
+                for k, (lo, hi) in unc["absolute"].items()]
+    box_rows += [[k, m["mapping"].get(k, "?"), _fmt(nom.get(k)), f"= {_fmt(f)} * {src_}", ""]
+                 for k, (src_, f) in ties.items()]
+    fixed = [[k, m["mapping"].get(k, "?"), _fmt(v)] for k, v in nom.items()
+             if k not in unc["absolute"] and k not in ties]
+    return {"title": "Configuration", "blocks": [
+        _p(("b", f"{c['name']}"), f" — {c.get('description') or ''}"),
+        _table(["item", "value"], rows),
+        _p("Uncertain parameters (mapping: name -> meaning; absolute bounds; ties):"),
+        _table(["parameter", "meaning", "nominal", "lower", "upper"], box_rows),
+        _p("Fixed parameters (the URDF's values or [model.parameters] overrides):"),
+        _table(["parameter", "meaning", "value"], fixed)]}
+
+
+def _witness_section(cert: dict) -> dict:
+    """Per joint: the witness of the lower bound L_i -- the instant, the error state and which
+    uncertain parameters sit at an end of their range (URDF arms; any model)."""
+    unc = cert["config"]["uncertainty"]["absolute"]
+    rows = []
+    for i, jb in enumerate(cert["rho"]["per_joint"]):
+        w = jb["witness"]
+        ends = []
+        for k, (lo, hi) in unc.items():
+            x = w["theta"].get(k)
+            if x is None:
+                continue
+            tol = 1e-9 * max(1.0, abs(lo), abs(hi))
+            if abs(x - lo) <= tol:
+                ends.append(f"{k} low")
+            elif abs(x - hi) <= tol:
+                ends.append(f"{k} high")
+            else:
+                ends.append(f"{k} = {_fmt(x)}")
+        rows.append([f"joint {i + 1}", _fmt(jb["lower"]), _fmt(jb["upper"]), _fmt(w["t"]),
+                     _fmt(w["e"]), _fmt(w["de"]), "; ".join(ends) or "nominal"])
+    return {"title": "Worst cases (witnesses of the lower bounds)", "blocks": [
+        _p("At each witness |rho_i| = L_i exactly (verify re-evaluates it; for URDF arms with Pinocchio on "
+           "the re-read URDF); the parameters listed as low/high sit at an end of their range."),
+        _table(["joint", "L_i = |rho_i| at the witness", "U_i (certified)", "t [s]", "e [rad]",
+                "de [rad/s]", "uncertain parameters"], rows)]}
+
+
 def _config_section(cert: dict) -> dict:
     """The configuration: nominal parameters, the uncertainty box, gains, trajectory,
     disturbance, initial set."""
+    if _is_urdf(cert):
+        return _urdf_config_section(cert)
     c = cert["config"]
     links = c["model"]["links"]
     nominal = _table(["link"] + [h for _, _, h in _LINK_KEYS],
@@ -249,6 +333,8 @@ def _report_sections(cert: dict) -> list[dict]:
     secs = [_config_section(cert), _summary_section(cert)]
     if cert.get("rho") is not None:
         secs.append(_bound_section(cert))
+        if _is_urdf(cert):
+            secs.append(_witness_section(cert))
     secs += [_lmi_section(cert), _simulation_section(cert), _unverified_section(cert.get("unverified"))]
     return secs
 
@@ -370,7 +456,7 @@ def _gap_plot(cert: dict) -> bytes:
 def _plots(cert: dict) -> dict[str, bytes]:
     """PNG plots (name -> bytes): rho vs bounds, tracking errors, torques, S, the gap."""
     out: dict[str, bytes] = {}
-    n = len(cert["config"]["model"]["links"])
+    n = _n_joints(cert)
     tr = (cert.get("simulation") or {}).get("traces")
     if tr:
         out["rho.png"] = _rho_runs_plot(cert, tr)

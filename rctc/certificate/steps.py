@@ -71,10 +71,35 @@ def _step(status: str, message: str, **data) -> dict:
     return {"status": status, "message": message, **data}
 
 
+def _step_model_audit_program(problem) -> tuple[dict, dict]:
+    """The model audit of an arm given by programs only (a URDF arm: no exact SymPy ``M``):
+    sampled checks (:func:`rctc.model.program_properties.check_program_properties`, seeded, at
+    parameter sets drawn from the box) and positive masses on the box; ``M > 0`` over the box is
+    the inertia step's certified ``mu_min > 0``.  Verify re-checks them with Pinocchio."""
+    from rctc.model.program_properties import check_program_properties
+    box = problem.box
+    th = box.full(box.sample(np.random.default_rng(0), 200))
+    rep = check_program_properties(problem.manipulator, theta=th, n_samples=200, rng=0)
+    full = [_plain(r.to_dict()) for r in rep.results]
+    lo = dict(zip(box.names, box.full(box.lo), strict=True))
+    bad = [i for i in range(1, problem.n + 1) if not lo[f"m{i}"] > 0]
+    full.append({"name": "positive_masses_on_box", "status": "proved" if not bad else "failed",
+                 "method": "box",
+                 "message": "every link mass is positive on the whole box" if not bad
+                 else f"links {bad} can have zero mass in the box"})
+    checks = [{"name": c["name"], "method": c["method"], "status": c["status"]} for c in full]
+    notes = [{k: v for k, v in c.items() if k not in ("name", "method", "status", "residual")}
+             for c in full]
+    ok = all(c["status"] in ("proved", "passed") for c in checks)
+    return _step(_PASS if ok else "failed", _audit_message(checks), checks=checks), {"checks": notes}
+
+
 def _step_model_audit(problem) -> tuple[dict, dict]:
     """(step, unverified notes).  The checks' messages and numbers are informational: verify
     re-proves the properties with its own derivation, so they go to ``unverified``."""
     m = problem.manipulator
+    if getattr(m.model, "M", None) is None:        # a program model (URDF arm)
+        return _step_model_audit_program(problem)
     results = [P.prove_mass_matrix_spd(m), P.prove_skew_symmetry(m),
                P.check_mass_matrix_spd(m, box=problem.box, n_samples=200, rng=0),
                P.check_skew_symmetry(m, n_samples=200, rng=0)]

@@ -5,6 +5,7 @@ Exit 0 valid, 1 invalid (the failed checks are listed), 2 unreadable file or bad
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 from rctc import jsonio
 from rctc.budgets import DEFAULT_INERTIA_CELLS
@@ -40,7 +41,7 @@ def run(args) -> int:
     cells = getattr(args, "inertia_budget", DEFAULT_INERTIA_CELLS)
     if isinstance(cells, bool) or not isinstance(cells, int) or cells <= 0:
         raise InputError("--inertia-budget", "a positive integer number of cells", cells)
-    res = verify_certificate(d, inertia_cells=int(cells))
+    res = verify_certificate(d, inertia_cells=int(cells), base_dir=Path(args.certificate).parent)
     if args.json_path:
         emit("--json", args.json_path, jsonio.dumps(res.to_dict(), ensure_ascii=False))
     if args.json_path != "-":

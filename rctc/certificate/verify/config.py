@@ -18,7 +18,7 @@ def check(ctx: Context) -> str:
     pass, raises :class:`Fail` naming the field."""
     cert = ctx.cert
     try:
-        cfg = config_from_dict(cert["config"])
+        cfg = config_from_dict(cert["config"], base_dir=ctx.urdf_base)
     except InputError as err:
         raise Fail(f"config: {str(err).splitlines()[0]}") from None
     d = first_diff(cert["config"], cfg.resolved, "config", rtol=0, atol=0)

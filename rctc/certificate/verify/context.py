@@ -50,6 +50,16 @@ class Context:
     resimulate: bool = True
     cfg: ResolvedConfig | None = None
     warnings: list = field(default_factory=list)
+    #: directories a relative ``config.model.urdf`` is looked up in (the certificate's, ...)
+    base_dirs: tuple = ()
+    #: the directory the URDF was found relative to (set by the ``urdf`` check)
+    urdf_base: str | None = None
+
+    @property
+    def urdf(self) -> bool:
+        """The recorded model is a URDF arm (``config.model.urdf`` or ``config.model.robot``)."""
+        m = self.cert.get("config", {}).get("model", {})
+        return isinstance(m, dict) and ("urdf" in m or "robot" in m)
 
     @property
     def config(self) -> dict:
@@ -58,8 +68,9 @@ class Context:
 
     @property
     def n(self) -> int:
-        """Number of links of the recorded model."""
-        return len(self.cert["config"]["model"]["links"])
+        """Number of links (joints) of the recorded model."""
+        m = self.cert["config"]["model"]
+        return len(m["joints"]) if self.urdf else len(m["links"])
 
     def tube(self) -> dict:
         """The recorded tube (a failure if missing)."""

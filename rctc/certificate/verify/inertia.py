@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from rctc.certificate import independent as ind
+from rctc.certificate import independent_spatial as isp
 from rctc.certificate.verify.context import (
     Context,
     close,
@@ -22,6 +23,8 @@ def check(ctx: Context) -> str:
     lmi = cert["lmi"]
     if lmi["inertia_true"] is None or lmi["inertia_nominal"] is None:
         return "no inertia results (step not run)"
+    if ctx.urdf:
+        return _check_urdf(ctx)
     n = ctx.n
     cd = ind.chain_dynamics(n)
     msgs = []
@@ -69,3 +72,47 @@ def check(ctx: Context) -> str:
             need(r["mu_min"] > 0, f"lmi.{key}: certified with mu_min <= 0")
         msgs.append(f"{key}: [{r['mu_min']:.6g}, {r['mu_max']:.6g}] re-proved ({res['cells']} cells)")
     return "; ".join(msgs)
+
+
+def _check_urdf(ctx: Context, n_samples: int = 400) -> str:
+    """URDF arms: the recorded witnesses re-evaluated with Pinocchio's ``crba`` (LAPACK
+    eigenvalues) on the verifier's own parse, and ``n_samples`` seeded points of the box at
+    configurations on the desired trajectory (inside every inertia domain: joint ranges or tube)
+    inside ``[mu_min, mu_max]``.  The bounds are NOT re-proved independently (said so)."""
+    c, n = ctx.config, ctx.n
+    unc = c["uncertainty"]["absolute"]
+    rng = np.random.default_rng(int(ctx.cert["input_hash"].split(":")[1][:8], 16) + 7)
+    f = ind.trajectory_functions(tuple(c["trajectory"]["q_d"]))
+    t0, t1 = c["trajectory"]["t_range"]
+    msgs = []
+    for key, nominal_only in (("inertia_true", False), ("inertia_nominal", True)):
+        r = ctx.cert["lmi"][key]
+        for wk, side in (("witness_min", 0), ("witness_max", -1)):
+            w = r.get(wk)
+            if not w:
+                continue
+            need(isinstance(w.get("q"), list) and len(w["q"]) == n, f"lmi.{key}.{wk}.q: expected {n} angles")
+            th = {k: v for k, v in w.get("theta", {}).items() if k in unc and not nominal_only}
+            if not nominal_only:
+                for k, (lo, hi) in unc.items():
+                    need(k in th and lo - 1e-12 * abs(lo) <= th[k] <= hi + 1e-12 * abs(hi),
+                         f"lmi.{key}.{wk}.theta.{k}: missing or outside the box")
+            ev = np.linalg.eigvalsh(isp.mass_matrix(c, w["q"], th, ctx.base_dirs))[side]
+            need(close(ev, w["value"], rtol=1e-9), f"lmi.{key}.{wk}.value: Pinocchio's eigenvalue at "
+                 f"the witness is {ev!r}, recorded {w['value']!r}")
+        lo_s, hi_s = np.inf, -np.inf
+        for _ in range(n_samples):
+            th = {} if nominal_only else {k: float(rng.uniform(a, b)) for k, (a, b) in unc.items()}
+            q = np.array(f(float(rng.uniform(t0, t1)))[0], float)
+            ev = np.linalg.eigvalsh(isp.mass_matrix(c, q, th, ctx.base_dirs))
+            lo_s, hi_s = min(lo_s, ev[0]), max(hi_s, ev[-1])
+        need(lo_s >= r["mu_min"] * (1 - 1e-12), f"lmi.{key}.mu_min = {r['mu_min']!r} is above an "
+             f"eigenvalue Pinocchio attains ({lo_s!r})")
+        need(hi_s <= r["mu_max"] * (1 + 1e-12), f"lmi.{key}.mu_max = {r['mu_max']!r} is below an "
+             f"eigenvalue Pinocchio attains ({hi_s!r})")
+        if r["status"] == "certified":
+            need(r["mu_min"] > 0, f"lmi.{key}: certified with mu_min <= 0")
+        msgs.append(f"{key}: [{r['mu_min']:.6g}, {r['mu_max']:.6g}], sampled [{lo_s:.6g}, {hi_s:.6g}]")
+    return ("independent rigorous re-proof: not available for URDF models (the generator's certified "
+            f"bounds); witnesses re-evaluated with Pinocchio's crba and {n_samples} seeded samples per "
+            "bound inside them: " + "; ".join(msgs))

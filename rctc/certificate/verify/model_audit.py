@@ -7,6 +7,7 @@ from __future__ import annotations
 import sympy as sp
 
 from rctc.certificate import independent as ind
+from rctc.certificate import independent_spatial as isp
 from rctc.certificate.verify.context import (
     Context,
     need,
@@ -21,6 +22,8 @@ def sp_zero(expr) -> bool:
 def check(ctx: Context) -> str:
     """The ``model_audit`` check (what it re-derives: the module docstring); returns the message of a
     pass, raises :class:`Fail` naming the field."""
+    if ctx.urdf:
+        return _check_urdf(ctx)
     cert = ctx.cert
     n = ctx.n
     need(ind.skew_identity_holds(n), "own derivation: dM/dt - 2C is not skew-symmetric")
@@ -47,3 +50,30 @@ def check(ctx: Context) -> str:
              f"proved by the verifier's own derivation, recorded {rec[1]['status']!r}")
     need(ok_all or cert["verdict"] != "certified", "M can be singular in the box")
     return "own Lagrangian derivation: M symmetric, dM/dt - 2C skew (exact); M > 0 on the box"
+
+
+def _check_urdf(ctx: Context) -> str:
+    """URDF arms: the properties sampled with Pinocchio on the verifier's own parse of the URDF
+    (evidence, not proofs; ``M > 0`` over the box is the certified ``mu_min`` of the inertia
+    check); the link masses positive on the box; the recorded statuses consistent."""
+    c, n = ctx.config, ctx.n
+    r = isp.sampled_properties(c, ctx.base_dirs, n_samples=64, seed=0)
+    need(r["min_eigenvalue"] > 0, f"Pinocchio: M not positive definite at a sampled point "
+         f"(min eigenvalue {r['min_eigenvalue']!r})")
+    need(r["max_skew_residual"] <= 1e-6, f"Pinocchio: dM/dt - 2C not skew-symmetric at a sampled "
+         f"point (relative residual {r['max_skew_residual']!r})")
+    unc = c["uncertainty"]["absolute"]
+    th0 = c["model"]["parameters"]
+    ok = all((unc[f"m{i}"][0] if f"m{i}" in unc else th0[f"m{i}"]) > 0 for i in range(1, n + 1))
+    rec = {x["name"]: x["status"] for x in ctx.cert["model_audit"]["checks"]}
+    if rec:
+        exp = "proved" if ok else "failed"
+        need(rec.get("positive_masses_on_box") == exp, f"model_audit.checks: positive_masses_on_box "
+             f"recorded {rec.get('positive_masses_on_box')!r}, the box gives {exp!r}")
+        for k in ("mass_matrix_spd", "skew_symmetry"):
+            need(rec.get(k) == "passed", f"model_audit.checks: {k} recorded {rec.get(k)!r}, Pinocchio's "
+                 "sampled check passes")
+    need(ok or ctx.cert["verdict"] != "certified", "a link mass can be zero in the box")
+    return (f"Pinocchio on the re-read URDF at {r['n_samples']} seeded samples (evidence, not proofs): "
+            f"M symmetric positive definite (min eigenvalue {r['min_eigenvalue']:.4g}), dM/dt - 2C "
+            f"skew (relative residual {r['max_skew_residual']:.2g}); link masses > 0 on the box")

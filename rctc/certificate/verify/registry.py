@@ -8,6 +8,7 @@ parses or evaluates an unvalidated config.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from rctc.budgets import DEFAULT_INERTIA_CELLS
 from rctc.certificate.document import Certificate
@@ -23,21 +24,23 @@ from rctc.certificate.verify import (
     text,
     tube,
     upper_bounds,
+    urdf,
     verdict,
     witnesses,
 )
 from rctc.certificate.verify.context import Context, Fail
 
 #: every check in the order it runs: (name, check function)
-CHECKS = (("schema", schema.check), ("integrity", integrity.check), ("config", config.check),
+CHECKS = (("schema", schema.check), ("integrity", integrity.check), ("urdf", urdf.check),
+          ("config", config.check),
           ("text", text.check), ("verdict", verdict.check), ("model_audit", model_audit.check),
           ("inertia", inertia.check), ("decay", decay.check), ("witnesses", witnesses.check),
           ("upper_bounds", upper_bounds.check), ("tube", tube.check), ("gains", gains.check),
           ("simulation", simulation.check))
 #: the cheap checks of verify (no re-proofs, no simulation): what ``rctc report`` runs first
-CHEAP_CHECKS = ("schema", "integrity", "config", "text", "verdict")
+CHEAP_CHECKS = ("schema", "integrity", "urdf", "config", "text", "verdict")
 #: checks whose failure stops verification (nothing later parses or evaluates the config)
-STRUCTURAL = ("schema", "integrity", "config", "text")
+STRUCTURAL = ("schema", "integrity", "urdf", "config", "text")
 
 
 @dataclass
@@ -99,7 +102,7 @@ def _run(name: str, fn, ctx: Context) -> dict:
 
 def verify_certificate(cert: dict | Certificate, *, inertia_cells: int = DEFAULT_INERTIA_CELLS,
                        n_samples: int = 20000, only: set | None = None,
-                       resimulate: bool = True) -> VerifyResult:
+                       resimulate: bool = True, base_dir=None) -> VerifyResult:
     """Re-check a certificate.
 
     What is recomputed: the certificate is untrusted data (nothing in it is evaluated as code;
@@ -107,7 +110,9 @@ def verify_certificate(cert: dict | Certificate, *, inertia_cells: int = DEFAULT
 
     structural (a failure stops verification; the later checks are "not run"):
     ``schema`` (certificate.schema.json), ``integrity`` (the SHA-256 checksum over the document;
-    anyone can recompute it, so it only detects accidental edits), ``config`` (re-validated,
+    anyone can recompute it, so it only detects accidental edits), ``urdf`` (URDF arms: the
+    verifier re-reads the URDF file, compares its SHA-256 with the recorded one, parses it with
+    Pinocchio itself and checks joints, tip and parameter names; :mod:`.urdf`), ``config`` (re-validated,
     fixed point of the resolution, input hash), ``text`` (every message and reason regenerated
     from the recorded numbers; settings equal to the config's; every per-joint array has n
     entries);
@@ -140,13 +145,19 @@ def verify_certificate(cert: dict | Certificate, *, inertia_cells: int = DEFAULT
         Run only these checks (plus the structural ones; the result is then never "valid").
     resimulate : bool
         Re-run the simulation validation (deterministic) and compare it.
+    base_dir : path, optional
+        Where a relative ``config.model.urdf`` of a URDF arm is looked up first (the certificate's
+        directory; then its parent and the working directory).  The file's SHA-256 must equal the
+        recorded one wherever it is found.
     """
     if isinstance(cert, Certificate):
         cert = cert.data
     if not isinstance(cert, dict):
         return VerifyResult(False, [{"name": "schema", "passed": False, "message": "not a JSON object",
                                      "run": True}])
-    ctx = Context(cert, inertia_cells=inertia_cells, n_samples=n_samples, resimulate=resimulate)
+    dirs = () if base_dir is None else (str(base_dir), str(Path(base_dir).resolve().parent))
+    ctx = Context(cert, inertia_cells=inertia_cells, n_samples=n_samples, resimulate=resimulate,
+                  base_dirs=dirs + (str(Path.cwd()),))
     checks: list[dict] = []
     stop = None
     for name, fn in CHECKS:

@@ -11,6 +11,7 @@ import numpy as np
 
 from rctc.bound.engine import verify_partition
 from rctc.certificate import independent as ind
+from rctc.certificate import independent_spatial as isp
 from rctc.certificate.verify.context import (
     Context,
     close,
@@ -50,6 +51,8 @@ def check(ctx: Context) -> str:
              f"partition.upper.two_norm {pu.get('two_norm')!r} != recomputed {u2!r}")
     d = first_diff(part["tube"], cert["tube"], "partition.tube", rtol=0, atol=0)
     need(d is None, f"the partition's tube differs from the certificate's tube: {d}")
+    if ctx.urdf:
+        return _urdf_message(ctx, rec, ups)
     # 2. the verifier's own model (own Lagrangian / straight-line program) on the same partition
     target = [u * (1 + 1e-3) for u in rec]
     own = ind.partition_upper_bounds(cert["config"], part, refine_to=target)
@@ -69,6 +72,17 @@ def check(ctx: Context) -> str:
     return (f"upper bounds recomputed from the partition (rctc.bound.engine enclosures: {ups.tolist()}; "
             f"the verifier's own model: {own_u.tolist()}, refined on {own.get('refined', 0)} of "
             f"{own.get('boxes', '?')} boxes); {N} independent samples stay below (max {worst.tolist()})")
+
+
+def _urdf_message(ctx: Context, rec: list, ups) -> str:
+    """URDF arms: no independent rigorous re-evaluation of the partition exists yet (said so);
+    Pinocchio falsification samples instead."""
+    worst = _falsify(ctx, rec)
+    W = 2 + len(rec)
+    return ("independent rigorous re-check: not available for URDF models; partition re-evaluated "
+            f"with the generator's program ({np.asarray(ups).tolist()}); Pinocchio checks at {W} "
+            f"witnesses (check 'witnesses') + {int(ctx.n_samples)} seeded samples of box x time x tube "
+            f"passed (sampled max {worst.tolist()}: lower bounds, never above U)")
 
 
 def _falsify(ctx: Context, rec: list) -> np.ndarray:
@@ -94,9 +108,12 @@ def _falsify(ctx: Context, rec: list) -> np.ndarray:
     de = rng.uniform(-1, 1, (N, n)) * np.asarray(tube["de_max"])
     dq = np.array([f(x)[1] for x in t], float) + de
     sig = np.where(dq != 0, np.sign(dq), rng.uniform(-1, 1, (N, n)))
-    r0 = np.asarray(ind.rho_batch(c, vals, t, e, de, sig, np.zeros((N, n))), float)
+    if ctx.urdf:     # Pinocchio on the re-read URDF, point by point
+        r0 = np.asarray(isp.rho_batch(c, vals, t, e, de, sig, np.zeros((N, n)), ctx.base_dirs), float)
+    else:
+        r0 = np.asarray(ind.rho_batch(c, vals, t, e, de, sig, np.zeros((N, n))), float)
     need(r0.shape == (N, n) and np.all(np.isfinite(r0)), "independent samples of rho not finite")
-    for j in range(0, N, max(1, N // 5)):
+    for j in ([] if ctx.urdf else range(0, N, max(1, N // 5))):
         one = ind.rho_at(c, {k: float(v[j]) for k, v in vals.items()}, t[j], e[j], de[j],
                          sig[j], np.zeros(n))
         need(close(one, r0[j], rtol=1e-9, atol=1e-9), "batched and scalar rho disagree")

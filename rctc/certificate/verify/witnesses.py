@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from rctc.certificate import independent as ind
+from rctc.certificate import independent_spatial as isp
 from rctc.certificate.verify.context import (
     Context,
     close,
@@ -21,7 +22,7 @@ def witness_value(ctx: Context, w, where: str):
     th = w["theta"]
     unc = c["uncertainty"]["absolute"]
     need(all(k in th for k in unc), f"{where}.theta: an uncertain parameter is missing")
-    full = ind.full_theta(c, {k: th[k] for k in unc})
+    full = (isp.full_theta if ctx.urdf else ind.full_theta)(c, {k: th[k] for k in unc})
     for k, v in th.items():
         need(k in full, f"{where}.theta: unknown parameter {k!r}")
         need(close(full[k], v, rtol=1e-9, atol=1e-12),
@@ -52,11 +53,14 @@ def witness_value(ctx: Context, w, where: str):
                  f"{where}.sigma[{i}] = {sig[i]} but sgn(dq_{i + 1}) = {np.sign(dq[i])}")
         else:
             need(abs(sig[i]) <= 1, f"{where}.sigma[{i}] outside [-1, 1]")
-    rho = ind.rho_at(c, {k: th[k] for k in th}, w["t"], e, de, sig, tau)
+    if ctx.urdf:    # Pinocchio on the re-read URDF (rctc.certificate.independent_spatial)
+        rho = isp.rho_at(c, {k: th[k] for k in unc}, w["t"], e, de, sig, tau, ctx.base_dirs)
+    else:
+        rho = ind.rho_at(c, {k: th[k] for k in th}, w["t"], e, de, sig, tau)
     rho = np.asarray(rho, float)
     need(rho.shape == (n,) and np.all(np.isfinite(rho)), f"{where}: rho not finite at the witness")
     if "rho" in w:
-        need(close(rho, w["rho"], rtol=1e-8, atol=1e-9),
+        need(close(rho, w["rho"], rtol=1e-9 if ctx.urdf else 1e-8, atol=1e-9),
              f"{where}.rho {w['rho']} re-evaluates to {rho.tolist()}")
     return rho
 
@@ -79,7 +83,7 @@ def check(ctx: Context) -> str:
         where = f"rho.per_joint[{i}]"
         rho = witness_value(ctx, jb["witness"], f"{where}.witness")
         val = abs(float(rho[i])) + 0.0
-        need(close(val, jb["lower"], rtol=1e-8, atol=1e-9),
+        need(close(val, jb["lower"], rtol=1e-9 if ctx.urdf else 1e-8, atol=1e-9),
              f"{where}.lower: |rho_{i + 1}| at the witness is {val!r}, recorded {jb['lower']!r}")
         need(jb["lower"] <= jb["upper"], f"{where}: lower {jb['lower']!r} > upper {jb['upper']!r}")
         need(close(jb["gap"], _gap(jb["upper"], jb["lower"]), rtol=1e-9),
@@ -103,4 +107,5 @@ def check(ctx: Context) -> str:
     need(two["lower"] <= two["upper"], "rho.two_norm: lower > upper")
     need(close(two["gap"], _gap(two["upper"], two["lower"]), rtol=1e-9),
          f"rho.two_norm.gap {two['gap']!r} != (U - L)/L")
-    return "witnesses in the domain and re-evaluated independently: " + ", ".join(msgs)
+    how = "with Pinocchio on the re-read URDF" if ctx.urdf else "independently"
+    return f"witnesses in the domain and re-evaluated {how}: " + ", ".join(msgs)
