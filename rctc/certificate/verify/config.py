@@ -9,6 +9,7 @@ from rctc.certificate.verify.context import (
     first_diff,
     need,
 )
+from rctc.certificate.verify.urdf import urdf_base
 from rctc.errors import InputError
 from rctc.problem.config import config_from_dict, input_hash
 
@@ -18,6 +19,7 @@ def check(ctx: Context) -> str:
     pass, raises :class:`Fail` naming the field."""
     cert = ctx.cert
     try:
+        ctx.urdf_base = urdf_base(ctx)
         cfg = config_from_dict(cert["config"], base_dir=ctx.urdf_base)
     except InputError as err:
         raise Fail(f"config: {str(err).splitlines()[0]}") from None

@@ -31,16 +31,16 @@ from rctc.certificate.verify import (
 from rctc.certificate.verify.context import Context, Fail
 
 #: every check in the order it runs: (name, check function)
-CHECKS = (("schema", schema.check), ("integrity", integrity.check), ("urdf", urdf.check),
-          ("config", config.check),
-          ("text", text.check), ("verdict", verdict.check), ("model_audit", model_audit.check),
+CHECKS = (("schema", schema.check), ("integrity", integrity.check), ("config", config.check),
+          ("text", text.check), ("urdf", urdf.check), ("verdict", verdict.check),
+          ("model_audit", model_audit.check),
           ("inertia", inertia.check), ("decay", decay.check), ("witnesses", witnesses.check),
           ("upper_bounds", upper_bounds.check), ("tube", tube.check), ("gains", gains.check),
           ("simulation", simulation.check))
 #: the cheap checks of verify (no re-proofs, no simulation): what ``rctc report`` runs first
-CHEAP_CHECKS = ("schema", "integrity", "urdf", "config", "text", "verdict")
+CHEAP_CHECKS = ("schema", "integrity", "config", "text", "urdf", "verdict")
 #: checks whose failure stops verification (nothing later parses or evaluates the config)
-STRUCTURAL = ("schema", "integrity", "urdf", "config", "text")
+STRUCTURAL = ("schema", "integrity", "config", "text", "urdf")
 
 
 @dataclass
@@ -110,12 +110,11 @@ def verify_certificate(cert: dict | Certificate, *, inertia_cells: int = DEFAULT
 
     structural (a failure stops verification; the later checks are "not run"):
     ``schema`` (certificate.schema.json), ``integrity`` (the SHA-256 checksum over the document;
-    anyone can recompute it, so it only detects accidental edits), ``urdf`` (URDF arms: the
-    verifier re-reads the URDF file, compares its SHA-256 with the recorded one, parses it with
-    Pinocchio itself and checks joints, tip and parameter names; :mod:`.urdf`), ``config`` (re-validated,
+    anyone can recompute it, so it only detects accidental edits), ``config`` (re-validated,
     fixed point of the resolution, input hash), ``text`` (every message and reason regenerated
     from the recorded numbers; settings equal to the config's; every per-joint array has n
-    entries);
+    entries), ``urdf`` (URDF arms: the verifier re-reads the URDF file, compares its SHA-256 with
+    the recorded one, parses it with Pinocchio itself and checks joints, tip and parameter names);
 
     then ``verdict`` (re-derived from the recorded numbers: certified / not_certified /
     inconclusive), ``model_audit`` (own Lagrangian: ``dM/dt - 2C`` skew, ``M`` symmetric,

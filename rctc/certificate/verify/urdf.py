@@ -18,17 +18,26 @@ def check(ctx: Context) -> str:
     pass, raises :class:`Fail` naming the field."""
     if not ctx.urdf:
         return "not a URDF arm (nothing to re-read)"
-    c = ctx.config
     try:
-        msg = isp.check_urdf(c, ctx.base_dirs)
+        return isp.check_urdf(ctx.config, ctx.base_dirs)
     except isp.UrdfMismatch as err:
         raise Fail(str(err)) from None
-    if "urdf" in c["model"]:
-        p = Path(str(c["model"]["urdf"]))
-        found = isp.locate_urdf(c["model"], ctx.base_dirs)
-        if not p.is_absolute():     # config re-validation resolves the path from the same directory
-            base = found
-            for _ in p.parts:
-                base = base.parent
-            ctx.urdf_base = str(base)
-    return msg
+
+
+def urdf_base(ctx: Context) -> str | None:
+    """The directory a relative ``config.model.urdf`` resolves from (the first of the verifier's
+    directories that holds it), for the config re-validation; None if not a relative path."""
+    m = ctx.cert.get("config", {}).get("model") if isinstance(ctx.cert.get("config"), dict) else None
+    if not (ctx.urdf and isinstance(m, dict) and isinstance(m.get("urdf"), str)):
+        return None
+    p = Path(m["urdf"])
+    if p.is_absolute():
+        return None
+    try:
+        found = isp.locate_urdf(m, ctx.base_dirs)
+    except isp.UrdfMismatch as err:
+        raise Fail(str(err)) from None
+    base = found
+    for _ in p.parts:
+        base = base.parent
+    return str(base)
