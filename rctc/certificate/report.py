@@ -493,7 +493,7 @@ def _checked_sections(d: dict, checks: VerifyResult) -> tuple[str | None, list[d
 
 
 def render_report(cert: Certificate | dict, out_dir: str | Path, *, checks: VerifyResult | None = None,
-                  _write: bool = True) -> dict:
+                  _write: bool = True, base_dir=None) -> dict:
     """Self-contained HTML report (plots embedded as base64 PNG) and a Markdown report with plots.
 
     The cheap checks of :func:`rctc.certificate.verify.verify_certificate` run first
@@ -503,11 +503,12 @@ def render_report(cert: Certificate | dict, out_dir: str | Path, *, checks: Veri
     content as escaped text only (nothing of it is evaluated; no plots) and ``rctc report`` exits 1.
 
     Writes ``report.html``, ``report.md`` and ``plots/*.png`` into ``out_dir`` (atomically per
-    file) unless ``_write`` is False.  Returns ``{relative file name: content}``.
+    file) unless ``_write`` is False.  Returns ``{relative file name: content}``.  ``base_dir``:
+    where a URDF arm's relative ``config.model.urdf`` is looked up first (default ``out_dir``).
     """
     d = cert.data if isinstance(cert, Certificate) else cert
     if checks is None:
-        checks = report_checks(d)
+        checks = report_checks(d, base_dir=out_dir if base_dir is None else base_dir)
     banner, secs, plots = _checked_sections(d, checks)
     cfg_name = (d.get("config") or {}).get("name", "?") if isinstance(d.get("config"), dict) else "?"
     verdict = str(d.get("verdict", "?"))
@@ -531,10 +532,11 @@ def render_report(cert: Certificate | dict, out_dir: str | Path, *, checks: Veri
 
 
 def write_outputs(cert: Certificate, out_dir: str | Path, *,
-                  json_name: str = "certificate.json") -> list[Path]:
-    """Write ``certificate.json`` and the reports into ``out_dir`` (each file atomically)."""
+                  json_name: str = "certificate.json", base_dir=None) -> list[Path]:
+    """Write ``certificate.json`` and the reports into ``out_dir`` (each file atomically);
+    ``base_dir``: the config's directory (a URDF arm's relative path is resolved from it)."""
     out = Path(out_dir)
-    files = render_report(cert, out, _write=False)
+    files = render_report(cert, out, _write=False, base_dir=base_dir)
     files[json_name] = cert.to_json()
     written = []
     out.mkdir(parents=True, exist_ok=True)

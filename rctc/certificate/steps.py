@@ -244,7 +244,8 @@ def certify(problem_or_config, *, settings: dict | None = None, out_dir: str | P
     data["simulation"] = {k: v for k, v in sim_section.items() if k != "message"}
     cert = Certificate(_finish(data, unverified))
     if out_dir is not None:
-        write_outputs(cert, out_dir)
+        src = Path(str(cfg.source))
+        write_outputs(cert, out_dir, base_dir=src.parent if src.is_file() else None)
     return cert
 
 

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from rctc.certificate.pipeline import load_certificate, render_report, report_checks
 from rctc.cli._common import EXIT_FAIL, EXIT_OK, check_writable
@@ -34,7 +35,7 @@ def run(args) -> int:
     """``rctc report``: exit 0 (cheap checks passed), 1 (forged/invalid: banner), 2 bad file/path."""
     d = load_certificate(args.certificate)
     check_writable("--out", args.out_dir, is_dir=True)
-    checks = report_checks(d)
+    checks = report_checks(d, base_dir=Path(args.certificate).parent)
     try:
         files = render_report(d, args.out_dir, checks=checks)
     except OSError as err:

@@ -174,9 +174,10 @@ def verify_certificate(cert: dict | Certificate, *, inertia_cells: int = DEFAULT
     return VerifyResult(valid, checks, ctx.warnings)
 
 
-def report_checks(cert: dict | Certificate) -> VerifyResult:
+def report_checks(cert: dict | Certificate, base_dir=None) -> VerifyResult:
     """The cheap checks of :func:`verify_certificate` (:data:`CHEAP_CHECKS`: schema, integrity,
-    config, text, verdict recomputed from the recorded numbers; no re-proofs, no simulation)."""
-    res = verify_certificate(cert, only=set(CHEAP_CHECKS))
+    config, text, verdict recomputed from the recorded numbers; no re-proofs, no simulation).
+    ``base_dir``: where a URDF arm's relative ``config.model.urdf`` is looked up first."""
+    res = verify_certificate(cert, only=set(CHEAP_CHECKS), base_dir=base_dir)
     run = [c for c in res.checks if c["name"] in CHEAP_CHECKS]
     return VerifyResult(all(c["passed"] for c in run), run, res.warnings)
