@@ -116,8 +116,8 @@ from flint import arb
 
 from rctc import progress as _progress
 from rctc.bound.inertia import inertia_bounds
-from rctc.bound.program_build import build_from_program, has_exact_expressions, rho_from_dynamics
 from rctc.bound.parallel import ReplayStarts, check_workers, map_ordered
+from rctc.bound.program_build import build_from_program, has_exact_expressions, rho_from_dynamics
 from rctc.budgets import DEFAULT_TIME_LIMIT, DEFAULT_WORK_BUDGET, MAX_WORK_BUDGET
 from rctc.errors import InputError, NumericalError
 from rctc.expr import T as T_SYMBOL
@@ -145,6 +145,7 @@ TUBE_INFLATION = 1e-3      # eps of the strict inflation
 TUBE_FLOOR = 1e-6          # s_floor [rad/s]
 _SEARCH_ARITH = "ball"   # "ball" (midpoint-radius, like arb: default) or "interval" (end points)
 _MAX_SHARED = 10           # at most 2**10 sign patterns for the 2-norm
+_MAX_SHARED_PROGRAM = 4    # program-built models (URDF arms): the 4 widest shared parameters
 _POLISH_MAX = 1e100        # no IPOPT polish from a witness with |rho| above this (float overflow)
 
 
@@ -631,14 +632,21 @@ class _Ctx:
         # index lists of the a's per joint
         self.a_of = [[(o, kk) for o, (i, kk) in enumerate(mdl.a_pairs) if i == j] for j in range(n)]
         shared = mdl.shared if len(mdl.shared) <= _MAX_SHARED else []
+        if getattr(mdl, "source", None) == "program" and len(mdl.shared) > _MAX_SHARED_PROGRAM:
+            # 2**len(shared) patterns per box: keep the widest few as shared, the others are
+            # bounded per joint (sound, only looser; the per-joint objectives do not use this)
+            widest = sorted(mdl.shared, key=lambda kk: (-float(self.r[kk]), kk))[:_MAX_SHARED_PROGRAM]
+            shared = sorted(widest)
         self.shared = shared
         self.patterns = list(itertools.product((-1.0, 1.0), repeat=len(shared))) if shared else [()]
 
 
-def _objectives(ctx, F, A, mag, absf, sqrt):
+def _objectives(ctx, F, A, mag, absf, sqrt, two_norm=True):
     """Per-joint bounds and 2-norm bound from enclosures F[i], A[o] (any arithmetic).
 
-    ``mag`` maps an enclosure to an upper bound of its absolute value.
+    ``mag`` maps an enclosure to an upper bound of its absolute value.  ``two_norm=False`` skips
+    the 2-norm (returned as None): its sign patterns cost ``2**len(shared)`` and a per-joint
+    objective does not use it (the per-joint values are the same either way).
     """
     n = ctx.mdl.n
     r, d = ctx.r, ctx.d
@@ -649,7 +657,7 @@ def _objectives(ctx, F, A, mag, absf, sqrt):
             u = u + mag(A[o]) * float(r[kk])
         per.append(u + float(d[i]))
     best2 = None
-    for pat in ctx.patterns:
+    for pat in (ctx.patterns if two_norm else ()):
         tot = 0
         sh = dict(zip(ctx.shared, pat, strict=True))
         for i in range(n):
@@ -677,8 +685,9 @@ def _as_iv(x, N, cls=Iv):
     return cls(x, x)
 
 
-def _eval_batch(ctx, lo, hi):
-    """Upper bounds (float intervals), centre values (attained) and split scores of boxes."""
+def _eval_batch(ctx, lo, hi, two_norm=True):
+    """Upper bounds (float intervals), centre values (attained) and split scores of boxes
+    (``two_norm=False``: the 2-norm values are zeros, not computed)."""
     mdl = ctx.mdl
     cls, be = (Ball, BALL) if ctx.arith == "ball" else (Iv, IV)
     N, D = lo.shape
@@ -712,10 +721,12 @@ def _eval_batch(ctx, lo, hi):
                 x = x + _as_iv(g, N, cls) * dev[j]
         enc.append(x)
     F, A = enc[:n], enc[n:]
-    ub_per, ub2 = _objectives(ctx, F, A, lambda x: x.mag(), np.maximum, np.sqrt)
+    ub_per, ub2 = _objectives(ctx, F, A, lambda x: x.mag(), np.maximum, np.sqrt, two_norm)
     Vp = mdl.P_val.run(FLOAT, zcl + s_pt + K)
     Vp = [np.broadcast_to(np.asarray(v, dtype=float), (N,)) for v in Vp]
-    lb_per, lb2 = _objectives(ctx, Vp[:n], Vp[n:], np.abs, np.maximum, np.sqrt)
+    lb_per, lb2 = _objectives(ctx, Vp[:n], Vp[n:], np.abs, np.maximum, np.sqrt, two_norm)
+    if not two_norm:
+        ub2 = lb2 = np.zeros(N)
     # split scores: rad_j * (|grad f_i| + sum r_k |grad a_ik|) per joint, and monotonicity of the
     # per-joint objective h_i = |f_i| + sum_k r_k |a_ik| in each dimension (only where sigma is fixed)
     score = np.zeros((n, N, D))
@@ -821,7 +832,7 @@ def _evaluate_with_faces(ctx, obj, lo, hi, used=None):
     list of faces per box.  ``used[0]`` is incremented by the number of box evaluations."""
     n = ctx.mdl.n
     with np.errstate(all="ignore"):   # overflow / 0*inf in float search enclosures: handled below
-        ub, lb, sc, mono = _objective_values(_eval_batch(ctx, lo, hi), obj, n)
+        ub, lb, sc, mono = _objective_values(_eval_batch(ctx, lo, hi, obj >= n), obj, n)
         ub, lb, sc = _clean(ub, lb, sc)
     if used is not None:
         used[0] += len(ub)
@@ -835,7 +846,7 @@ def _evaluate_with_faces(ctx, obj, lo, hi, used=None):
         fhi = np.where(m < 0, flo, fhi)
         lo[rows], hi[rows] = flo, fhi
         with np.errstate(all="ignore"):
-            ub2, lb2, sc2, _ = _objective_values(_eval_batch(ctx, flo, fhi), obj, n)
+            ub2, lb2, sc2, _ = _objective_values(_eval_batch(ctx, flo, fhi, obj >= n), obj, n)
             ub2, lb2, sc2 = _clean(ub2, lb2, sc2)
         if used is not None:
             used[0] += len(rows)
@@ -1010,7 +1021,7 @@ class _ArbEval:
     def bound_and_scores(self, lo, hi, obj):
         enc, G, _ = self.enclose(lo, hi)
         n = self.mdl.n
-        per, two = _objectives_arb(self.ctx, enc[:n], enc[n:], self.r, self.d)
+        per, two = _objectives_arb(self.ctx, enc[:n], enc[n:], self.r, self.d, two_norm=obj >= n)
         return (per[obj] if obj < n else two), enc, G
 
     def scores(self, enc, G, rad, obj):
@@ -1184,7 +1195,7 @@ class _CodeWalker:
         return self.leaf(lo, hi, 0)
 
 
-def _objectives_arb(ctx, F, A, r_arb, d_arb):
+def _objectives_arb(ctx, F, A, r_arb, d_arb, two_norm=True):
     n = ctx.mdl.n
     mag = lambda x: x.abs_upper()  # noqa: E731
     per = []
@@ -1194,7 +1205,7 @@ def _objectives_arb(ctx, F, A, r_arb, d_arb):
             u = u + mag(A[o]) * r_arb[kk]
         per.append((u + d_arb[i]).upper())
     best2 = None
-    for pat in ctx.patterns:
+    for pat in (ctx.patterns if two_norm else ()):   # a per-joint objective skips the 2-norm
         tot = arb(0)
         sh = dict(zip(ctx.shared, pat, strict=True))
         for i in range(n):
