@@ -56,13 +56,13 @@ class TTYProgress:
         self.live = live   # an rctc.progress reporter: the step lines are printed through it
 
     def __call__(self, step: str, index: int, total: int, state: str, message: str = "") -> None:
-        if self.live is not None:
+        if self.live is not None:   # the step's live line, then one permanent line when it ends
             if state == "start":
                 self.t0 = time.perf_counter()
-                self.live.message(f"[{index}/{total}] {step} ...")
+                self.live.update(f"[{index}/{total}] {step} ...", force=True)
             else:
                 dt = time.perf_counter() - (self.t0 or time.perf_counter())
-                self.live.message(f"[{index}/{total}] {step} {state} ({dt:.1f} s)"
+                self.live.message(f"[{index}/{total}] {step} ... {state} ({dt:.1f} s)"
                                   f"{': ' + message if message else ''}")
             return
         if state == "start":
