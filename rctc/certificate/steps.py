@@ -208,8 +208,9 @@ def certify(problem_or_config, *, settings: dict | None = None, out_dir: str | P
         A computation broke.
     """
     cfg = _coerce(problem_or_config, settings)
-    if workers is None:
-        workers = getattr(problem_or_config, "execution", {}).get("workers", 1)
+    if workers is None:   # bound.workers of the config as given (settings overrides re-resolve it)
+        src = problem_or_config if isinstance(problem_or_config, ResolvedConfig) else cfg
+        workers = src.execution.get("workers", 1)
     problem = cfg.problem
     resolved = cfg.resolved
     prog = progress or (lambda *a, **k: None)
