@@ -153,3 +153,86 @@ def test_light_payload_sign_law_matches_engine_tube():
     assert np.all(r.R_lower <= r.R)
     assert 27.7 <= r.R[0] <= 27.75 * 1.05 and 8.4 <= r.R[1] <= 8.44 * 1.05
     assert math.isclose(r.R_lower[0], 27.75, rel_tol=0.01)
+
+
+# ----------------------------------------------------------------------------------------------
+# sampled data (zero-order hold): the band of the held robust term
+# ----------------------------------------------------------------------------------------------
+def _simulate_zoh(m, kv, k, phi, R, S0, h, t_end, sub=20):
+    """m dS = -kv m S - k sat(S(t_k)/phi) + R sgn(S): the robust term held over [t_k, t_k + h)
+    (the worst-case bounded r = R sgn(S) is not held); RK4 with `sub` steps per period."""
+    S = S0
+    out = []
+    dt = h / sub
+    for _ in range(int(round(t_end / h))):
+        u = -k * (np.clip(S / phi, -1, 1) if phi > 0 else np.sign(S))
+        for _ in range(sub):
+            def f(x):
+                return (-kv * m * x + u + R * np.sign(x)) / m
+            k1 = f(S)
+            k2 = f(S + 0.5 * dt * k1)
+            k3 = f(S + 0.5 * dt * k2)
+            k4 = f(S + dt * k3)
+            S = S + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            out.append(S)
+    return np.array(out)
+
+
+@pytest.mark.parametrize("phi", [0.0, 0.02, 0.2])
+def test_one_dof_sampled_band_bounds_the_zoh_loop(phi):
+    m, kv, k, R, h = 1.0, 2.0, 10.0, 4.0, 2e-3
+    S_max = 1.0
+    band = h * (kv * m * S_max + k + R) / m        # h sup|dS| on |S| <= S_max
+    r, _ = omega_radius(kv * m, [R], [k], [phi], band=[band])
+    S = _simulate_zoh(m, kv, k, phi, R, 0.5, h, t_end=3.0)
+    tail = np.abs(S[len(S) // 2:]).max()
+    assert np.abs(S).max() <= S_max
+    assert tail <= r                              # V = m S^2/2: ultimate |S| <= r_Omega exactly
+    if phi == 0.0:
+        # the sign law under sampling chatters: a band of width ~ h (k + R)/m is really reached
+        assert r <= band * (1 + 1e-12) and tail >= 0.3 * r
+    r0, _ = omega_radius(kv * m, [R], [k], [phi])
+    assert r >= r0                                # sampling never certifies a smaller bound
+
+
+def test_omega_radius_with_band_contains_omega():
+    rng = np.random.default_rng(8)
+    for _ in range(30):
+        c = rng.uniform(0.2, 5)
+        R, k = rng.uniform(0, 20, 2), rng.uniform(0, 25, 2)
+        phi, b = rng.choice([0.0, 0.01, 0.3], 2), rng.uniform(0, 0.2, 2)
+        r, _ = omega_radius(c, R, k, phi, band=b)
+        S = rng.uniform(0, 3 * max(r, 1e-3), (4000, 2))
+
+        def hb(i, s):
+            sat = np.clip((s - b[i]) / phi[i], -1, 1) if phi[i] > 0 else np.where(s > b[i], 1.0, -1.0)
+            return c * s * s - R[i] * s + k[i] * s * sat
+        inside = (hb(0, S[:, 0]) + hb(1, S[:, 1])) < 0
+        if inside.any():
+            assert np.linalg.norm(S[inside], axis=1).max() <= r
+
+
+def test_sampled_loop_monotone_in_h():
+    """With the real sampled-data perturbation (a model rho: the engine's continuous k* of
+    light-payload, constant), a smaller h never certifies a larger bound."""
+    from rctc.problem.config import load_config
+    from rctc.problem.core import Gains
+    p = load_config("light-payload").problem
+    p = p.with_gains(Gains(p.gains.kp, p.gains.kv, (200.0, 150.0)))
+    inertia = (0.6517323429120635, 0.6191457257646757, 18.714431057972455)
+
+    def rho(problem, E, dE):
+        U = np.array([27.8, 8.44])
+        return U, U, [None, None], {"trees": {}}
+    prev = None
+    for h in (5e-6, 1e-5, 2e-5):
+        r = certify_ultimate(p, 0.01, inertia=inertia, rho_fn=rho, sample_period=h, sample_cells=64)
+        assert r.certified, r.message
+        assert r.sampled.W_coulomb == pytest.approx([60.0, 60.0], rel=1e-12)   # 2 p0: signs reverse
+        if prev is not None:
+            assert r.bounds.S_ult >= prev.bounds.S_ult and np.all(r.bounds.e_ult >= prev.bounds.e_ult)
+            assert np.all(r.sampled.W >= prev.sampled.W) and r.sampled.band[0] >= prev.sampled.band[0]
+        prev = r
+    with pytest.raises(InputError) as ei:
+        certify_ultimate(p, 0.01, inertia=inertia, rho_fn=rho, sample_period=0.0)
+    assert ei.value.field == "controller.sample_period"

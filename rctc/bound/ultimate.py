@@ -68,6 +68,7 @@ from flint import arb
 
 from rctc.bound import engine as en  # same layer: the engine's branch and bound is reused as is
 from rctc.bound.inertia import inertia_bounds
+from rctc.bound.sampled import sampled_perturbation
 from rctc.budgets import DEFAULT_TIME_LIMIT
 from rctc.errors import InputError, NumericalError
 
@@ -120,38 +121,69 @@ def _root(a: arb, b: arb, c: arb) -> arb:
     return (b + _sqrt(b * b + 4 * a * c)) / (2 * a)
 
 
-def _largest_root(c: arb, R: arb, k: arb, phi: arb, b: arb) -> arb:
-    """Upper bound on the largest ``s >= 0`` with ``h(s) <= b`` (``b >= 0``), ``h(s) = c s^2 - R s +
-    k min(s, s^2/phi)``: on ``s >= phi`` it is ``c s^2 - (R - k) s``, on ``[0, phi]`` it is
-    ``(c + k/phi) s^2 - R s``; the largest root is one of the two quadratic roots (their maximum
-    is a valid bound whichever piece it lies on)."""
-    r2 = _root(c, R - k, b)
-    if phi == 0:
-        return r2
-    r1 = _root(c + k / phi, R, b)
-    return _amax(r1, r2)
+def _amin(x: arb, y: arb) -> arb:
+    return x.min(y)
 
 
-def _H(c: arb, R: arb, k: arb, phi: arb) -> arb:
-    """``H >= -min_{s >= 0} h(s)`` (the unconstrained vertex values of both pieces)."""
-    out = _sq(_pos(R - k)) / (4 * c)
+def _pieces(c: arb, R: arb, k: arb, pb) -> list:
+    """``h(s) = c s^2 - R s + k s sat((s - b)/phi)`` (``pb = (phi, b)``; ``b`` the sampling band,
+    0 in continuous time) is ``a s^2 - B s`` on at most three pieces ``[lo, hi]``:
+    ``s <= b - phi`` (sat = -1: ``a = c, B = R + k``), ``|s - b| <= phi`` (``a = c + k/phi,
+    B = R + k b/phi``), ``s >= b + phi`` (sat = 1: ``a = c, B = R - k``).  Returns ``(a, B, hi)``
+    for every piece that may exist (``hi`` None: unbounded)."""
+    phi, b = pb
+    out = []
+    if not (b <= phi):                       # the piece below the layer may exist (b > phi)
+        out.append((c, R + k, b - phi if phi != 0 else b))
     if phi != 0:
-        out = _amax(out, R * R / (4 * (c + k / phi)))
+        out.append((c + k / phi, R + k * b / phi, b + phi))
+    out.append((c, R - k, None))
     return out
 
 
-def _G(R: arb, k: arb, phi: arb, mu: arb) -> arb | None:
-    """``G(mu) >= sup_s (R s - k min(s, s^2/phi) - mu s^2)``; None when unbounded/unknown."""
-    ex = _pos(R - k)
-    if not ex == 0:
-        if not mu > 0:
+def _largest_root(c: arb, R: arb, k: arb, pb, beta: arb) -> arb:
+    """Upper bound on the largest ``s >= 0`` with ``h(s) <= beta`` (``beta >= 0``): the largest such
+    ``s`` lies on one piece, where ``h`` is that piece's quadratic, so it is at most
+    ``min(largest root of the quadratic, end of the piece)`` for that piece; the maximum over the
+    pieces is a bound whichever piece it is."""
+    best = None
+    for a, B, hi in _pieces(c, R, k, pb):
+        r = _root(a, B, beta)
+        if hi is not None:
+            r = _amin(r, _pos(hi))
+        best = r if best is None else _amax(best, r)
+    return best
+
+
+def _H(c: arb, R: arb, k: arb, pb) -> arb:
+    """``H >= -min_{s >= 0} h(s)``: per piece the vertex depth ``B^2/(4a)``, and at most ``B hi`` on a
+    bounded piece (``a s^2 - B s >= -B s``)."""
+    vals = []
+    for a, B, hi in _pieces(c, R, k, pb):
+        v = _sq(_pos(B)) / (4 * a)
+        if hi is not None:
+            v = _amin(v, _pos(B) * _pos(hi))
+        vals.append(v)
+    return _amax(*vals)
+
+
+def _G(c: arb, R: arb, k: arb, pb, mu: arb) -> arb | None:
+    """``G(mu) >= sup_s (c s^2 - h(s) - mu s^2)`` (each piece: ``B s - (a - c + mu) s^2``); None when
+    a piece is unbounded for this ``mu``."""
+    vals = []
+    for a, B, hi in _pieces(c, R, k, pb):
+        Bp = _pos(B)
+        d = a - c + mu
+        if Bp == 0:
+            vals.append(arb(0))
+        elif d > 0:
+            v = _sq(Bp) / (4 * d)
+            vals.append(v if hi is None else _amin(v, Bp * _pos(hi)))
+        elif hi is not None and not d < 0:
+            vals.append(Bp * _pos(hi))
+        else:
             return None
-        out = ex * ex / (4 * mu)
-    else:
-        out = arb(0)
-    if phi != 0:
-        out = _amax(out, R * R / (4 * (k / phi + mu)))
-    return out
+    return _amax(*vals)
 
 
 def _perjoint_sq(c, R, k, phi, beta) -> arb:
@@ -166,16 +198,24 @@ def _perjoint_sq(c, R, k, phi, beta) -> arb:
 
 
 def _dual_sq(c, R, k, phi, mu) -> arb | None:
-    Gs = [_G(R[i], k[i], phi[i], mu) for i in range(len(R))]
+    Gs = [_G(c, R[i], k[i], phi[i], mu) for i in range(len(R))]
     if any(g is None for g in Gs) or not (c - mu > 0):
         return None
     return sum(Gs, arb(0)) / (c - mu)
 
 
-def _best_mu(c: float, R, k, phi) -> float:
+def _pb(phi, band) -> list:
+    """Per joint ``(phi_i, b_i)`` as arb (``band`` None: 0, continuous time)."""
+    band = np.zeros(len(phi)) if band is None else band
+    return [(_a(float(p_)), _a(float(b_))) for p_, b_ in zip(phi, band, strict=True)]
+
+
+def _best_mu(c: float, R, k, pa) -> float:
     """Float golden-section search for the dual parameter (only a choice; the bound is arb)."""
+    Ra, ka = [arb(x) for x in R], [arb(x) for x in k]
+
     def f(mu):
-        v = _dual_sq(arb(c), [arb(x) for x in R], [arb(x) for x in k], [arb(x) for x in phi], arb(mu))
+        v = _dual_sq(arb(c), Ra, ka, pa, arb(mu))
         return math.inf if v is None else float(v.mid())
     lo, hi = 0.0, c * (1 - 1e-9)
     gr = (math.sqrt(5) - 1) / 2
@@ -194,28 +234,28 @@ def _best_mu(c: float, R, k, phi) -> float:
     return min(cands)[1]
 
 
-def omega_radius(c, R, k, phi) -> tuple[float, dict]:
+def omega_radius(c, R, k, phi, band=None) -> tuple[float, dict]:
     """Rigorous ``r_Omega >= sup ||S||_2`` over ``Omega = {sum_i h_i(|S_i|) < 0}`` (module docstring).
 
     Returns ``(r_Omega, detail)`` with the per-joint and the dual bounds and the dual ``mu``.
     """
     ca = _a(c)
-    Ra, ka, pa = [_a(x) for x in R], [_a(x) for x in k], [_a(x) for x in phi]
+    Ra, ka, pa = [_a(x) for x in R], [_a(x) for x in k], _pb(phi, band)
     pj = _perjoint_sq(ca, Ra, ka, pa, arb(0))
-    mu = _best_mu(float(c), [float(x) for x in R], [float(x) for x in k], [float(x) for x in phi])
+    mu = _best_mu(float(c), [float(x) for x in R], [float(x) for x in k], pa)
     du = _dual_sq(ca, Ra, ka, pa, arb(mu))
     best = pj if du is None or not du < pj else du
     detail = {"per_joint": _up(_sqrt(pj)), "dual": None if du is None else _up(_sqrt(du)), "mu": mu}
     return _up(_sqrt(best)), detail
 
 
-def _reach_margin(c, R, k, phi, r1: float, mu: float) -> float:
+def _reach_margin(c, R, k, phi, band, r1: float, mu: float) -> float:
     """A rigorous lower bound ``beta > 0`` on ``sum_i h_i(|S_i|)`` over ``||S|| >= r1`` (0 if none
     was found)."""
     ca = _a(c)
-    Ra, ka, pa = [_a(x) for x in R], [_a(x) for x in k], [_a(x) for x in phi]
+    Ra, ka, pa = [_a(x) for x in R], [_a(x) for x in k], _pb(phi, band)
     best = 0.0
-    du = [_G(Ra[i], ka[i], pa[i], arb(mu)) for i in range(len(R))]
+    du = [_G(ca, Ra[i], ka[i], pa[i], arb(mu)) for i in range(len(R))]
     if all(g is not None for g in du) and ca - arb(mu) > 0:
         b = (ca - arb(mu)) * _sq(arb(r1)) - sum(du, arb(0))
         if b > 0:
@@ -232,7 +272,7 @@ def _reach_margin(c, R, k, phi, r1: float, mu: float) -> float:
     return max(best, lo)
 
 
-def _reach_time(c, R, k, phi, r1: float, S0: float, mu_max: float, mu: float, pieces: int = 24):
+def _reach_time(c, R, k, phi, band, r1: float, S0: float, mu_max: float, mu: float, pieces: int = 24):
     """``(beta at r1, T_S)``: levels ``r_0 = r1 < r_1 < ... < r_N = S0`` (geometric); while
     ``||S|| >= r_j`` (i.e. ``V > mu_max r_j^2 / 2`` forces it), ``dV/dt <= -beta_j``, so the level
     ``mu_max r_j^2 / 2`` is reached from ``mu_max r_{j+1}^2 / 2`` within ``mu_max (r_{j+1}^2 -
@@ -242,7 +282,7 @@ def _reach_time(c, R, k, phi, r1: float, S0: float, mu_max: float, mu: float, pi
     T = arb(0)
     beta0 = None
     for j in range(pieces):
-        b = _reach_margin(c, R, k, phi, levels[j], mu)
+        b = _reach_margin(c, R, k, phi, band, levels[j], mu)
         if beta0 is None:
             beta0 = b
         if not b > 0:
@@ -277,24 +317,28 @@ class UltimateBounds:
 
 
 def ultimate_bounds(R, k, phi, *, kv: float, gamma: float, mu0_min: float, mu_min: float,
-                    mu_max: float, S0: float, e0, delta: float = DELTA, times: bool = True) -> UltimateBounds:
+                    mu_max: float, S0: float, e0, delta: float = DELTA, times: bool = True,
+                    band=None) -> UltimateBounds:
     """Certified all-time and ultimate bounds on ``||S||``, ``|e_i|``, ``|de_i|`` given
     ``|rho_i| <= R_i`` on the tube (module docstring).  Every number is computed in arb and rounded
-    outward.  ``times=False`` skips the reaching times (``T_S = T_e = inf``: not certified)."""
+    outward.  ``times=False`` skips the reaching times (``T_S = T_e = inf``: not certified).
+    ``band`` (per joint, >= 0): the sampled-data drift ``|S_i(t) - S_i(t_k)| <= b_i`` of the held
+    robust term (:mod:`rctc.bound.sampled`); None or 0 in continuous time."""
     R = np.asarray(R, dtype=float)
     n = R.size
     k = np.broadcast_to(np.asarray(k, dtype=float), (n,))
     phi = np.broadcast_to(np.asarray(phi, dtype=float), (n,))
     e0 = np.abs(np.broadcast_to(np.asarray(e0, dtype=float), (n,)))
+    band = np.zeros(n) if band is None else np.broadcast_to(np.asarray(band, dtype=float), (n,))
     if not (mu_min > 0 and mu0_min > 0 and mu_max >= mu_min and kv > 0 and gamma > 0):
         raise InputError("ultimate_bounds", "mu_min, mu0_min, kv, gamma > 0 and mu_max >= mu_min",
                          (mu_min, mu0_min, mu_max, kv, gamma))
-    for nm, v in (("R", R), ("k", k), ("phi", phi), ("e0", e0)):
+    for nm, v in (("R", R), ("k", k), ("phi", phi), ("e0", e0), ("band", band)):
         if not np.all(np.isfinite(v)) or np.any(v < 0):
             raise NumericalError(f"ultimate_bounds: {nm} must be finite and >= 0, got {v.tolist()}")
     c = arb(kv) * arb(mu0_min)
     c_f = _lo(c)
-    r_om, detail = omega_radius(c_f, R, k, phi)
+    r_om, detail = omega_radius(c_f, R, k, phi, band)
     ratio = _sqrt(arb(mu_max) / arb(mu_min))
     S0a = arb(S0)
     S_all = _up(ratio * _amax(S0a, arb(r_om)))
@@ -305,9 +349,9 @@ def ultimate_bounds(R, k, phi, *, kv: float, gamma: float, mu0_min: float, mu_mi
         z = np.zeros(n)
         return UltimateBounds(0.0, S_all, e_all, de_all, 0.0, z, z.copy(), None, None, None, detail)
     r1 = _up(arb(r_om) * (1 + arb(delta)))
-    S_ult = _up(ratio * arb(r1))
-    e_ult = np.array([_up((1 + arb(delta)) * arb(S_ult) / ga)] * n)
-    de_ult = np.array([_up((2 + arb(delta)) * arb(S_ult))] * n)
+    S_ult = min(_up(ratio * arb(r1)), S_all)          # the all-time bound holds for t >= T too
+    e_ult = np.minimum(np.array([_up((1 + arb(delta)) * arb(S_ult) / ga)] * n), e_all)
+    de_ult = np.minimum(np.array([_up((2 + arb(delta)) * arb(S_ult))] * n), de_all)
     beta = None
     if not times:
         return UltimateBounds(r_om, S_all, e_all, de_all, S_ult, e_ult, de_ult, math.inf, math.inf, None,
@@ -315,7 +359,7 @@ def ultimate_bounds(R, k, phi, *, kv: float, gamma: float, mu0_min: float, mu_mi
     if S0 <= r1:
         T_S = 0.0
     else:
-        beta, T_S = _reach_time(c_f, R, k, phi, r1, S0, mu_max, detail["mu"])
+        beta, T_S = _reach_time(c_f, R, k, phi, band, r1, S0, mu_max, detail["mu"])
     T_e = math.inf
     if math.isfinite(T_S):
         waits = [arb(0)]
@@ -420,6 +464,7 @@ class UltimateResult:
     bounds: UltimateBounds | None
     iterations: list
     partition: dict | None = None
+    sampled: object = None          # rctc.bound.sampled.SampledPerturbation (sampled-data loop)
 
     @property
     def certified(self) -> bool:
@@ -434,7 +479,8 @@ class UltimateResult:
              "R": None if self.R is None else self.R.tolist(),
              "R_lower": None if self.R_lower is None else self.R_lower.tolist(),
              "bounds": None if self.bounds is None else self.bounds.to_dict(),
-             "iterations": list(self.iterations)}
+             "iterations": list(self.iterations),
+             "sampled": None if self.sampled is None else self.sampled.to_dict()}
         if include_partition:
             d["partition"] = self.partition
         return d
@@ -463,7 +509,8 @@ def _inertia(problem, inertia):
 def certify_ultimate(problem, phi=0.0, *, inertia=None, work_budget: int = 20000, rel_gap: float = 0.01,
                      max_iterations: int = 12, growth: float = 0.05, max_tube: float = 10.0,
                      delta: float = DELTA, time_limit: float = DEFAULT_TIME_LIMIT,
-                     rho_fn=None) -> UltimateResult:  # long: the closure loop and its result in one place
+                     rho_fn=None, sample_period: float | None = None,
+                     sample_cells: int = 256) -> UltimateResult:  # long: the closure loop and its result
     """Close the tube (module docstring) and return the certified all-time and ultimate bounds of
     the boundary-layer loop with ``k = problem.gains.k``, ``phi`` (scalar or per joint, >= 0).
 
@@ -476,7 +523,13 @@ def certify_ultimate(problem, phi=0.0, *, inertia=None, work_budget: int = 20000
     max_iterations, growth, max_tube : the closure iteration (``s <- (1 + growth) S_all``; stop
         when ``E_i`` exceeds ``max_tube`` rad).
     rho_fn : callable(problem, E, dE) -> (U, L, witnesses, partition), optional (tests).
+    sample_period : h [s] of a zero-order hold of the whole control (None: continuous time); the
+        sampled-data perturbation (:func:`rctc.bound.sampled.sampled_perturbation`) is added to
+        ``R`` and its band to the held robust term on every tube of the iteration.
     """
+    if sample_period is not None and not (isinstance(sample_period, (int, float))
+                                          and math.isfinite(sample_period) and sample_period > 0):
+        raise InputError("controller.sample_period", "h > 0 [s]", sample_period)
     n = problem.n
     g = problem.gains
     k = np.asarray(g.k_vector(n), dtype=float)
@@ -502,11 +555,14 @@ def certify_ultimate(problem, phi=0.0, *, inertia=None, work_budget: int = 20000
         if E.max() > max_tube:
             break
         U, L, W, part = fn(problem, E, dE)
-        b = ultimate_bounds(U, k, phi_v, kv=g.kv, gamma=g.gamma, mu0_min=mu0, mu_min=mumin,
-                            mu_max=mumax, S0=S0, e0=problem.e0, delta=delta)
-        its.append({"s_tube": s, "R": U.tolist(), "S_all": b.S_all})
-        if b.S_all <= s:
-            closed = (s, E, dE, U, L, b, part)
+        b, smp = _bounds_on(problem, s, E, dE, U, k, phi_v, sample_period, sample_cells,
+                            (mu0, mumin, mumax), S0, delta, sampled_perturbation)
+        its.append({"s_tube": s, "R": U.tolist(), "S_all": b.S_all,
+                    "W": None if smp is None else smp.W.tolist()})
+        if b.S_all < s:
+            closed = (s, E, dE, U, L, b, part, smp)
+            break
+        if not math.isfinite(b.S_all):
             break
         s = (1 + growth) * b.S_all
     if closed is not None:   # one attempt to shrink the tube onto the bound just found
@@ -514,11 +570,12 @@ def certify_ultimate(problem, phi=0.0, *, inertia=None, work_budget: int = 20000
         if s2 < closed[0]:
             E, dE = tube_of(problem, s2)
             U, L, W, part = fn(problem, E, dE)
-            b = ultimate_bounds(U, k, phi_v, kv=g.kv, gamma=g.gamma, mu0_min=mu0, mu_min=mumin,
-                                mu_max=mumax, S0=S0, e0=problem.e0, delta=delta)
-            its.append({"s_tube": s2, "R": U.tolist(), "S_all": b.S_all})
-            if b.S_all <= s2 and b.S_all <= closed[5].S_all:
-                closed = (s2, E, dE, U, L, b, part)
+            b, smp = _bounds_on(problem, s2, E, dE, U, k, phi_v, sample_period, sample_cells,
+                                (mu0, mumin, mumax), S0, delta, sampled_perturbation)
+            its.append({"s_tube": s2, "R": U.tolist(), "S_all": b.S_all,
+                        "W": None if smp is None else smp.W.tolist()})
+            if b.S_all < s2 and b.S_all <= closed[5].S_all:
+                closed = (s2, E, dE, U, L, b, part, smp)
     if closed is None:
         last = its[-1] if its else None
         msg = ("inconclusive: no invariant tube found: the bound grows with the tube "
@@ -527,11 +584,35 @@ def certify_ultimate(problem, phi=0.0, *, inertia=None, work_budget: int = 20000
         return UltimateResult("inconclusive", msg, mu0_min=mu0, mu_min=mumin, mu_max=mumax, s_tube=None,
                               e_tube=None, de_tube=None, R=None, R_lower=None, bounds=None,
                               iterations=its, **base)
-    s, E, dE, U, L, b, part = closed
+    s, E, dE, U, L, b, part, smp = closed
     asym = "asymptotically" if b.T_e is None else f"for t >= {b.T_e:.4g} s"
     msg = (f"certified: invariant tube |e_i| <= {np.array2string(E, precision=4)}, |de_i| <= "
            f"{np.array2string(dE, precision=4)} with sup|rho_i| <= {np.array2string(U, precision=5)}; "
            f"for all t ||S|| <= {b.S_all:.4g}, |e_i| <= {np.array2string(b.e_all, precision=4)}; "
            f"ultimate ||S|| <= {b.S_ult:.4g}, |e_i| <= {np.array2string(b.e_ult, precision=4)} rad {asym}")
+    if smp is not None:
+        msg += (f"; sampled-data loop (zero-order hold, h = {smp.h:g} s): |w_i| <= "
+                f"{np.array2string(smp.W, precision=4)} N m added to rho, band |S_i(t) - S_i(t_k)| <= "
+                f"{smp.band[0]:.4g}")
     return UltimateResult("certified", msg, mu0_min=mu0, mu_min=mumin, mu_max=mumax, s_tube=s, e_tube=E,
-                          de_tube=dE, R=U, R_lower=L, bounds=b, iterations=its, partition=part, **base)
+                          de_tube=dE, R=U, R_lower=L, bounds=b, iterations=its, partition=part, sampled=smp,
+                          **base)
+
+
+def _bounds_on(problem, s, E, dE, U, k, phi, h, cells, mus, S0, delta, sampled_fn):
+    """The ultimate bounds on the tube ``T(s)`` (continuous: ``R = U``; sampled: ``R = U + W`` and
+    the band of the held robust term)."""
+    mu0, mumin, mumax = mus
+    g = problem.gains
+    smp = None
+    R, band = U, None
+    if h is not None:
+        smp = sampled_fn(problem, E, dE, h=h, R=U, k=k, S_bound=s, mu_min=mumin, cells=cells)
+        if not (np.all(np.isfinite(smp.W)) and np.all(np.isfinite(smp.band))):
+            inf = np.full(len(U), math.inf)
+            return UltimateBounds(math.inf, math.inf, inf, inf, math.inf, inf, inf, math.inf, math.inf,
+                                  None), smp
+        R, band = U + smp.W, smp.band
+    b = ultimate_bounds(R, k, phi, kv=g.kv, gamma=g.gamma, mu0_min=mu0, mu_min=mumin, mu_max=mumax,
+                        S0=S0, e0=problem.e0, delta=delta, band=band)
+    return b, smp

@@ -1,0 +1,195 @@
+r"""Sampled-data (zero-order hold) perturbation bounds of the robust CTC loop (issue 13).
+
+Units: SI (s, rad, rad/s, rad/s^2, N m).
+
+The controller samples the state at ``t_k = t0 + k h`` and holds the *whole* torque
+``tau_k = tau_c(t_k, q(t_k), dq(t_k))`` on ``[t_k, t_k + h)`` (``tau_c``: the continuous law of
+:mod:`rctc.bound.torque`).  With ``w(t) = tau_k - tau_c(t, q(t), dq(t))`` the closed loop is
+``M dS + C S = -kv M0 S - k sat(S/phi) - rho + w`` and ``w`` splits into
+
+* the smooth CTC part ``N(q, dq, a) = M0(q) a + C0(q, dq) dq + G0(q) + v0 dq``,
+  ``a = ddq_d - kp e - kv de``: by the mean-value theorem on the interval hull of the states of a
+  sampling interval, ``|N_i(t_k) - N_i(t)| <= sum_j |dN_i/dq_j| Dq_j + |dN_i/ddq_j| Ddq_j +
+  |M0_ij| Da_j`` with the drifts over one period ``h``: ``Dq_j = h sup|dq_j|``, ``Ddq_j = h A``,
+  ``Da_j = h (sup|d3q_d,j| + kp sup|de_j| + kv (A + sup|ddq_d,j|))``;
+* the Coulomb compensation with the sign **held** from the sample: ``p0_i (sgn dq_i(t_k) -
+  sgn dq_i(t))`` is 0 where the enclosure of ``dq_i`` over the sampling interval excludes 0 and at
+  most ``2 p0_i`` where it may reverse (independent signs; NOTES.md's ZOH finding);
+* the held robust term, handled in the Lyapunov bound itself (:func:`rctc.bound.ultimate.
+  ultimate_bounds` with ``band``): ``|S_i(t) - S_i(t_k)| <= b_i = h sup|dS_i|``, ``dS_i = gamma de_i
+  + dde_i``, so ``S_i sat(S_i(t_k)/phi_i) >= |S_i| sat((|S_i| - b_i)/phi_i)``.
+
+The acceleration bound ``A >= ||ddq||_2`` follows from the plant: ``ddq = M^{-1}(tau_k + tau_d -
+C dq - G - F)``, so ``A = ||T + d + B||_2 / mu_min`` with ``T_i >= |tau_k,i|`` (the rigorous peak
+torque over the tube: ``tau_k`` is ``tau_c`` at a state of the tube), ``d`` the disturbance bound and
+``B_i >= |C dq + G + F|_i`` over box x time x tube (true parameters, arb).  All enclosures are arb
+(outward rounded) on ``cells`` equal time cells (inflated by ``h`` backwards) x the whole tube.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from flint import arb
+
+from rctc.bound.torque import _traj_program
+from rctc.expr import T as TS
+from rctc.model.program import ARB, arb_interval, compile_program
+from rctc.model.tape import Dual, dual_backend
+from rctc.problem.core import trajectory_symbols
+
+__all__ = ["SampledPerturbation", "sampled_perturbation"]
+
+
+def _up(x: arb) -> float:
+    u = float(x.upper())
+    return math.nextafter(u, math.inf) if u != 0.0 else 0.0
+
+
+def _mag(x) -> arb:
+    """``|x|`` upper end as an exact arb (x: arb or int)."""
+    return arb(_up(abs(arb(x))))
+
+
+@dataclass(frozen=True)
+class SampledPerturbation:
+    """``W_i >= |w_i|`` without the robust term (smooth CTC part + held Coulomb sign), the band
+    ``b_i >= |S_i(t) - S_i(t_k)|``, ``ddq_bound = A >= ||dS||_2`` and ``B_i >= |C S + kv M0 S|_i``."""
+
+    h: float
+    W: np.ndarray
+    band: np.ndarray
+    W_smooth: np.ndarray
+    W_coulomb: np.ndarray
+    ddq_bound: float
+    B: np.ndarray
+    detail: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        return {"h": self.h, "W": self.W.tolist(), "band": self.band.tolist(),
+                "W_smooth": self.W_smooth.tolist(), "W_coulomb": self.W_coulomb.tolist(),
+                "ddq_bound": self.ddq_bound, "B": self.B.tolist(), "detail": dict(self.detail)}
+
+
+def _theta_box(problem) -> list:
+    """arb enclosures of every true parameter over the box (ties lc_i = f l_i are monotone)."""
+    box = problem.box
+    lo = np.asarray(box.full(np.asarray(box.lo, float)), float)
+    hi = np.asarray(box.full(np.asarray(box.hi, float)), float)
+    return [arb_interval(min(a, b), max(a, b)) for a, b in zip(lo, hi, strict=True)]
+
+
+def _cells(problem, h, cells):
+    t0, t1 = (float(x) for x in problem.trajectory.t_range)
+    edges = np.linspace(t0, t1, cells + 1)
+    periodic = bool(problem.trajectory.periodic)
+    for a, b in zip(edges[:-1], edges[1:], strict=True):
+        yield arb_interval(a - h if periodic else max(t0, a - h), b)
+
+
+def sampled_perturbation(problem, e_max, de_max, *, h: float, R, k, S_bound: float, mu_min: float,
+                         cells: int = 256) -> SampledPerturbation:  # long: one pass over the time cells
+    """Rigorous ``W``, ``band`` (module docstring) over one period (or the horizon) x the tube.
+
+    Parameters
+    ----------
+    e_max, de_max : (n,) tube half-widths
+    h : sample period [s] (> 0)
+    R : (n,) rigorous ``sup |rho_i|`` over the tube;  k : (n,) robust gains
+    S_bound : bound on ``|S_i|`` on the tube;  mu_min : certified ``mu_min(M)`` over the box
+    cells : number of time cells (deterministic)
+
+    The inter-sample acceleration comes from the closed loop itself: ``M dS = -C S - kv M0 S
+    - k sat(S_k/phi) - rho + w_N`` (``w_N``: the smooth and Coulomb parts of ``w``), so ``A >=
+    ||dS||_2`` solves ``A <= ||X + W_0 + W_1 A||_2 / mu_min`` with ``X_i >= |C S + kv M0 S|_i + k_i +
+    R_i + W_coulomb,i`` and ``W_smooth <= W_0 + W_1 A`` (affine in ``A``):
+    ``A = ||X + W_0||_2 / (mu_min - ||W_1||_2)`` when ``mu_min > ||W_1||_2`` (else inf).
+    """
+    n = problem.n
+    g = problem.gains
+    kp, kv, gam = arb(float(g.kp)), arb(float(g.kv)), arb(float(g.gamma))
+    model = problem.manipulator.model
+    f_arb = model.dynamics.function(ARB)
+    dops = dual_backend(ARB)
+    f_dual = model.dynamics.function(dops)
+    ftr = _traj_program(problem).function(ARB)
+    d3 = compile_program([TS], list(trajectory_symbols(tuple(problem.trajectory.expressions))[3]))
+    d3 = d3.function(ARB)
+    th_true = _theta_box(problem)
+    th0 = [arb(float(x)) for x in problem.box.nominal]
+    E = [arb_interval(-float(x), float(x)) for x in e_max]
+    dE = [arb_interval(-float(x), float(x)) for x in de_max]
+    Sb = [arb_interval(-float(S_bound), float(S_bound))] * n
+    names = list(model.parameter_names)
+    p0 = [th0[names.index(f"p{i + 1}")] if f"p{i + 1}" in names else arb(0) for i in range(n)]
+    zero = [arb(0)] * n
+    ha = arb(h)
+    de_sup = [arb(float(x)) for x in de_max]
+    X = [arb(0)] * n
+    dq_sup, dd_sup, d3_sup = [arb(0)] * n, [arb(0)] * n, [arb(0)] * n
+    rev = [False] * n
+    states = []
+    for tc in _cells(problem, h, cells):
+        tr = ftr(tc)
+        q = [tr[i] + E[i] for i in range(n)]
+        dq = [tr[n + i] + dE[i] for i in range(n)]
+        sg = [arb(1) if x > 0 else (arb(-1) if x < 0 else arb(0, 1)) for x in dq]
+        o_t = f_arb(*(q + dq + Sb + sg + th_true))     # true C(q, dq) S
+        o_0 = f_arb(*(q + dq + zero + zero + th0))      # nominal M0(q)
+        for i in range(n):
+            x = o_t[n * n + i] + kv * sum((o_0[i * n + j] * Sb[j] for j in range(n)), arb(0))
+            X[i] = X[i].max(_mag(x))
+            dq_sup[i] = dq_sup[i].max(_mag(dq[i]))
+            dd_sup[i] = dd_sup[i].max(_mag(tr[2 * n + i]))
+            rev[i] = rev[i] or not (dq[i] > 0 or dq[i] < 0)
+        d3v = d3(tc)
+        for i in range(n):
+            d3_sup[i] = d3_sup[i].max(_mag(d3v[i]))
+        states.append((q, dq, [tr[2 * n + i] - kp * E[i] - kv * dE[i] for i in range(n)]))
+    # smooth part: per cell |dN/dq|, |dN/ddq|, |M0| -> W_smooth <= W0 + W1 A
+    W0, W1 = [arb(0)] * n, [arb(0)] * n
+    for q, dq, a in states:
+        qd = [Dual(q[j], {j: arb(1)}, dops) for j in range(n)]
+        dqd = [Dual(dq[j], {n + j: arb(1)}, dops) for j in range(n)]
+        ins = qd + dqd + dqd + [Dual(z, {}, dops) for z in zero] + [Dual(t_, {}, dops) for t_ in th0]
+        out = f_dual(*ins)
+        for i in range(n):
+            Ni = out[n * n + i] + out[n * n + n + i] + out[n * n + 2 * n + i]
+            for j in range(n):    # a[j] as a Dual: never multiply a Dual by a raw ball (see tape.Dual)
+                Ni = Ni + out[i * n + j] * Dual(a[j], {}, dops)
+            tan = Ni.tan if isinstance(Ni, Dual) else {}
+            c0, c1 = arb(0), arb(0)
+            for j in range(n):
+                gq, gdq = _mag(tan.get(j, 0)), _mag(tan.get(n + j, 0))
+                m0 = out[i * n + j]
+                m0 = _mag(m0.val if isinstance(m0, Dual) else m0)
+                # Dq = h sup|dq|;  Ddq = h (sup|ddq_d| + gamma dE + A);
+                # Da = h (d3 + kp dE + kv (gamma dE + A))
+                c0 += ha * (gq * dq_sup[j] + gdq * (dd_sup[j] + gam * de_sup[j])
+                            + m0 * (d3_sup[j] + kp * de_sup[j] + kv * gam * de_sup[j]))
+                c1 += ha * (gdq + m0 * kv)
+            W0[i] = W0[i].max(_mag(c0))
+            W1[i] = W1[i].max(_mag(c1))
+    Wc = [2 * p0[i] if rev[i] else arb(0) for i in range(n)]
+    base = [X[i] + arb(float(k[i])) + arb(float(R[i])) + Wc[i] + W0[i] for i in range(n)]
+    nb = sum((x * x for x in base), arb(0)).sqrt()
+    n1 = sum((x * x for x in W1), arb(0)).sqrt()
+    den = arb(mu_min) - n1
+    if den > 0:
+        A = _mag(nb / den)
+        Ws = [W0[i] + W1[i] * A for i in range(n)]
+        W = np.array([_up(Ws[i] + Wc[i]) for i in range(n)])
+        band = np.array([_up(ha * A) for _ in range(n)])
+        A_f = _up(A)
+    else:
+        Ws = [arb(math.inf)] * n
+        W = np.full(n, math.inf)
+        band = np.full(n, math.inf)
+        A_f = math.inf
+    Ws_f = np.array([_up(x) if x.is_finite() else math.inf for x in Ws])
+    return SampledPerturbation(float(h), W, band, Ws_f,
+                               np.array([_up(x) for x in Wc]), A_f, np.array([_up(x) for x in X]),
+                               {"cells": cells, "coulomb_may_reverse": rev,
+                                "dq_sup": [_up(x) for x in dq_sup], "W0": [_up(x) for x in W0],
+                                "W1": [_up(x) for x in W1]})
