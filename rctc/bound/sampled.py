@@ -88,8 +88,9 @@ def _cells(problem, h, cells):
         yield arb_interval(a - h if periodic else max(t0, a - h), b)
 
 
+# long: one pass over the time cells (enclosures, then gradients) and the fixed point of A
 def sampled_perturbation(problem, e_max, de_max, *, h: float, R, k, S_bound: float, mu_min: float,
-                         cells: int = 256) -> SampledPerturbation:  # long: one pass over the time cells
+                         cells: int = 256) -> SampledPerturbation:
     """Rigorous ``W``, ``band`` (module docstring) over one period (or the horizon) x the tube.
 
     Parameters

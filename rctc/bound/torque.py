@@ -139,8 +139,9 @@ class _TauEval:
         return np.array(tau)
 
 
+# long: the per-joint branch and bound and the reachable corners
 def peak_torque(problem, e_max, de_max, *, k=None, phi=0.0, S_bound=math.inf, rel_gap: float = 0.01,
-                max_cells: int = 4000) -> TorqueBound:  # long: the branch and bound loop
+                max_cells: int = 4000) -> TorqueBound:
     """Rigorous ``sup |tau_i|`` over time x tube (module docstring).
 
     Parameters

@@ -506,11 +506,12 @@ def _inertia(problem, inertia):
     return (float(i0.mu_min), float(it.mu_min), float(it.mu_max)), None
 
 
+# long: the closure loop, the shrink step and the result
 def certify_ultimate(problem, phi=0.0, *, inertia=None, work_budget: int = 20000, rel_gap: float = 0.01,
                      max_iterations: int = 12, growth: float = 0.05, max_tube: float = 10.0,
                      delta: float = DELTA, time_limit: float = DEFAULT_TIME_LIMIT,
                      rho_fn=None, sample_period: float | None = None,
-                     sample_cells: int = 256) -> UltimateResult:  # long: the closure loop and its result
+                     sample_cells: int = 256) -> UltimateResult:
     """Close the tube (module docstring) and return the certified all-time and ultimate bounds of
     the boundary-layer loop with ``k = problem.gains.k``, ``phi`` (scalar or per joint, >= 0).
 

@@ -379,10 +379,11 @@ def _golden(f, a, b, iters):
     return x, fx, evals
 
 
+# long: the synthesis pipeline end to end, in the order of its docstring
 def synthesize_controller(problem, eps, *, tau_max=None, kv_range=None, kv_iters: int = 8,
                           phi_points: int = 9, work_budget: int = 20000, torque_cells: int = 8000,
                           extra_rho=None, sample_period=None,
-                          inertia=None):  # long: the synthesis pipeline end to end, in the docstring's order
+                          inertia=None):
     """Gains ``(kp, kv, k_i, phi_i)`` with a certified ultimate tracking bound ``|e_i| <= eps_i``
     and a rigorous peak torque below ``tau_max``, smoothest (largest boundary layer) first.
 
