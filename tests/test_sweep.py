@@ -285,3 +285,60 @@ def test_certificate_bytes_do_not_depend_on_workers(monkeypatch):
     a = certify(cfg, workers=1).to_json()
     b = certify(cfg, workers=2).to_json()
     assert a == b
+
+
+# ----------------------------------------------------------------------------------------------
+# the [sweep] table, content addressing, the other cell kinds
+# ----------------------------------------------------------------------------------------------
+def test_sweep_table_and_content_addressing(tmp_path):
+    from rctc.problem.config import resolve_config_path
+    from rctc.sweep import prepare
+    text = resolve_config_path("paper").read_text()
+    cfg = tmp_path / "s.toml"
+    cfg.write_text(text + '\n[sweep]\nonly = "bound"\ngrid = {"gains.k" = [15.0, 15, 440.0]}\n')
+    base, table = load_base(str(cfg))
+    assert "sweep" not in base
+    spec = spec_from(str(cfg), table, grid=["gains.kp=5.0,5.00"])
+    assert spec.only == "bound" and [a.key for a in spec.axes] == ["gains.k", "gains.kp"]
+    planned = prepare(spec, base)
+    assert len(planned) == 6
+    hashes = [p.hash for p in planned]
+    # 15.0 and 15, 5.0 and 5.00 are the same resolved config: the same content hash
+    assert len(set(hashes[:4])) == 1 and hashes[4] == hashes[5] != hashes[0]
+    with pytest.raises(InputError, match="sweep.unknown"):
+        cfg.write_text(text + "\n[sweep]\nunknown = 1\n")
+        load_base(str(cfg))
+
+
+@pytest.mark.slow
+def test_validate_is_the_same_on_every_engine_and_never_exit_0(tmp_path):
+    from rctc.problem.config import paper_config
+    from rctc.sweep.engines import JoblibEngine
+    from rctc.sweep.validation import validate
+    cfg = paper_config(overrides=SMALL + ["gains.k=[440.0, 81.0]"])
+    a = validate(cfg, SerialEngine(), samples=30, shard_size=10, seed=5)
+    b = validate(cfg, JoblibEngine(2), samples=30, shard_size=10, seed=5)
+    assert a == b and a["plan"]["shards"] == 3 and a["merged"]["runs"] == 30
+    tasks = mc.shard_tasks(cfg.resolved, a["bound"], samples=30, shard_size=10, seed=5)
+    one = [mc.run_shard(t) for t in tasks]
+    assert a["merged"]["max_abs_S"] == np.max([s["max_abs_S"] for s in one], axis=0).tolist()
+    assert a["outcome"] == "no_counterexample" and a["bound"]["status"] == "certified"
+    rc = main(["validate", "paper", "--samples", "20", "--shard-size", "10", "--engine", "serial",
+               "--set", SMALL[0], "--set", "gains.k=[440.0, 81.0]", "--quiet"])
+    assert rc == 4                      # evidence only: never 0
+
+
+@pytest.mark.slow
+def test_lmi_cell_reports_certified_inertia_bounds():
+    from rctc.jsonio import sha256_of
+    from rctc.problem.config import paper_config
+    cfg = paper_config(overrides=SMALL)
+    res = sweep_tasks.run_cell({"index": 0, "hash": "x", "only": "lmi", "options": {},
+                                "resolved": cfg.resolved})
+    cols = dict(res["record"]["columns"])
+    assert res["record"]["error"] is None and cols["inertia"] == "certified"
+    # the paper arm's M at the nominal point, q2 = 0: eigenvalues bracket the certified bounds
+    M = cfg.problem.manipulator.M(np.zeros(2))
+    ev = np.linalg.eigvalsh(M)
+    assert cols["mu0_min"] <= ev[0] + 1e-9 and ev[1] <= cols["mu0_max"] + 1e-9
+    assert sha256_of(cfg.resolved) == cfg.input_hash
