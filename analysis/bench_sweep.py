@@ -107,6 +107,7 @@ def main() -> None:
     ap.add_argument("--cells-per-axis", type=int, default=8)
     ap.add_argument("--urdf", default="arm3", help="a URDF config for the bound/sweep comparison ('' to skip)")
     ap.add_argument("--urdf-budget", type=int, default=2000)
+    ap.add_argument("--panda", action="store_true", help="also rctc bound on panda-payload (minutes per run)")
     args = ap.parse_args()
     rows, n = sweep_bench(args.cells_per_axis)
     urdf_rows = []
@@ -119,14 +120,14 @@ def main() -> None:
             print(f"URDF sweep skipped: {type(exc).__name__}: {exc}", flush=True)
     benches = [bound_bench("paper", None)]
     if args.urdf:
-        for cfg in (args.urdf, "panda-payload"):
+        for cfg in (args.urdf,) + (("panda-payload",) if args.panda else ()):
             try:
                 benches.append(bound_bench(cfg, args.urdf_budget))
             except Exception as exc:  # noqa: BLE001
                 print(f"bound {cfg} skipped: {type(exc).__name__}: {exc}", flush=True)
     lines = ["## Sweep engines and the bound's worker pool (`analysis/bench_sweep.py`, issue 14)", "",
              f"Command: `python analysis/bench_sweep.py --cells-per-axis {args.cells_per_axis}"
-             f"{' --urdf ' + args.urdf if args.urdf else ''}`. Each cell is `--only bound` (the rigorous "
+             f"{' --urdf ' + args.urdf if args.urdf else ''}{' --panda' if args.panda else ''}`. Each cell is `--only bound` (the rigorous "
              "bound and k*; a full certify per cell adds inertia, LMI and simulation steps, ~10x the time, "
              "for the same engine comparison). Each engine starts with an empty store and fresh worker "
              "processes (their start-up, imports and per-structure code generation included). "
