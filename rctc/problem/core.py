@@ -769,8 +769,10 @@ class Problem:
 
     Parameters
     ----------
-    manipulator : Manipulator
-        The nominal (controller's) model; its parameters are ``box.nominal``.
+    manipulator : Manipulator or rctc.model.urdf.SpatialArm
+        The nominal (controller's) model; its parameters are ``box.nominal``.  For a URDF arm the
+        trajectory must stay inside the joint limits on ``t_range`` (proved with arb) and the box
+        must be physically consistent (:mod:`rctc.problem.physical`), else ``InputError``.
     box : ParameterBox
         Where the true parameters lie.
     trajectory : Trajectory
