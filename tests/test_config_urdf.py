@@ -326,3 +326,32 @@ def test_relative_box_orders_a_negative_nominal():
     assert np.all(box.lo < box.hi)
     c0 = np.array([arm.theta[names.index(nm)] for nm in neg])
     assert np.allclose(box.lo, 1.1 * c0) and np.allclose(box.hi, 0.9 * c0)
+
+
+def test_every_uncertainty_word_resolves_to_its_intervals():
+    d = _cfg()
+    d["model"]["offsets"] = [2, 3]
+    d["model"]["parameters"].update({"cpz": 0.05})
+    d["uncertainty"] = {"mass": [0.1, 0.2, 0.0], "com_absolute": [0.001, 0.002, 0.0], "friction": 0.5,
+                        "payload_mass": [0.0, 0.5], "payload_com": [[-0.01, 0.01], [0.0, 0.0], [0.04, 0.06]],
+                        "offsets": [0.001, 0.002]}
+    cfg = config_from_dict(d)
+    box, arm = cfg.problem.box, cfg.problem.manipulator
+    iv = {u: (a, b) for u, a, b in zip(box.uncertain_names, box.lo, box.hi, strict=True)}
+    th = dict(zip(arm.parameter_names, arm.theta, strict=True))
+    assert iv["m1"] == (th["m1"] * 0.9, th["m1"] * 1.1) and iv["m2"] == (th["m2"] * 0.8, th["m2"] * 1.2)
+    assert "m3" not in iv                                          # 0 % on link 3
+    for i in (1, 2, 3):
+        assert iv[f"c{i}x"] == (th[f"c{i}x"] - 0.001, th[f"c{i}x"] + 0.001)
+        assert iv[f"c{i}y"] == (th[f"c{i}y"] - 0.002, th[f"c{i}y"] + 0.002)
+        assert f"c{i}z" not in iv
+        assert iv[f"v{i}"] == (th[f"v{i}"] * 0.5, th[f"v{i}"] * 1.5)
+    assert iv["mp"] == (0.0, 0.5) and iv["cpx"] == (-0.01, 0.01) and "cpy" not in iv
+    assert iv["cpz"] == (0.04, 0.06)
+    assert iv["d2x"] == (-0.001, 0.001) and iv["d3z"] == (-0.002, 0.002)
+    assert box.ties == {}
+    assert config_to_dict(config_from_dict(cfg.resolved)) == cfg.resolved
+    # a payload COM half-width in metres about the nominal
+    d["uncertainty"] = {"payload_com": 0.01}
+    iv = config_from_dict(d).resolved["uncertainty"]["absolute"]
+    assert iv["cpz"] == [0.05 - 0.01, 0.05 + 0.01] and iv["cpx"] == [-0.01, 0.01]
