@@ -355,3 +355,14 @@ def test_every_uncertainty_word_resolves_to_its_intervals():
     d["uncertainty"] = {"payload_com": 0.01}
     iv = config_from_dict(d).resolved["uncertainty"]["absolute"]
     assert iv["cpz"] == [0.05 - 0.01, 0.05 + 0.01] and iv["cpx"] == [-0.01, 0.01]
+
+
+def test_missing_or_unparsable_urdf_file_names_model_urdf(tmp_path):
+    d = _cfg(model__robot=None)
+    d["model"]["urdf"] = "missing.urdf"
+    with pytest.raises(ConfigError, match=r"^model.urdf: expected a readable URDF file"):
+        config_from_dict(d, base_dir=tmp_path)
+    (tmp_path / "bad.urdf").write_text("<robot name='x'><link name='a'></robot>")
+    d["model"]["urdf"] = "bad.urdf"
+    with pytest.raises(ConfigError, match=r"^model.urdf: expected a parsable URDF file"):
+        config_from_dict(d, base_dir=tmp_path)
