@@ -440,3 +440,43 @@ def test_closed_forms_pendulum_and_vertical_slider(tmp_path):
     assert arm.G([0.2])[0] == pytest.approx(m * 9.81, rel=1e-15)
     assert arm.inverse_dynamics([0.2], [-2.0], [1.5])[0] == pytest.approx(
         m * 1.5 + m * 9.81 + 0.5 * -2.0 - 0.25, rel=1e-14)
+
+
+def _tampered(arm, factor):
+    """``arm`` with its C v outputs scaled by ``factor`` (re-recorded on a tape)."""
+    import dataclasses
+    from types import SimpleNamespace
+
+    from rctc.model.tape import Tape
+
+    m = arm.model
+    tp = Tape(m.dynamics.n_inputs)
+    out = m.dynamics.run(tp.backend(), list(tp.inputs))
+    n = arm.n
+    out = out[:n * n] + [factor * x for x in out[n * n:n * n + n]] + out[n * n + n:]
+    model = dataclasses.replace(m, dynamics=tp.program(out))
+    return SimpleNamespace(model=model, n=n, theta=arm.theta, chain=arm.chain, name="tampered")
+
+
+@pytest.mark.slow
+def test_exact_identities_of_the_programs_arm3_with_payload_and_offsets():
+    from rctc.model.program_properties import prove_program_identities
+
+    arm = urdf_arm_from(robot="arm3", viscous=1.0, coulomb=0.5, payload=True, offsets=(2,))
+    rep = prove_program_identities(arm)
+    assert rep.ok and {r.status for r in rep.results} == {"proved"}, rep.to_markdown()
+
+
+def test_exact_identities_of_the_programs():
+    # exact: rational polynomial identities in sin/cos (mod s^2 + c^2 = 1), all theta symbolic
+    from rctc.model.program_properties import prove_program_identities
+
+    arm = urdf_arm_from(robot="arm3p")          # continuous, unaligned prismatic and revolute axes
+    rep = prove_program_identities(arm)
+    assert rep.ok and {r.status for r in rep.results} == {"proved"}, rep.to_markdown()
+    # a C v off by a factor 1 + 2^-40 is caught exactly (not within a tolerance)
+    bad = prove_program_identities(_tampered(arm, 1 + 2.0 ** -40))
+    assert bad["skew_symmetry"].status == "failed" and bad["regressor_identity"].status == "failed"
+    assert bad["christoffel_symmetry"].status == "proved"      # a scaled bilinear form stays symmetric
+    small = prove_program_identities(arm, max_terms=1000)
+    assert {r.status for r in small.results} == {"inconclusive"} and not small.ok

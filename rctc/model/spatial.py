@@ -33,8 +33,8 @@ import math
 from dataclasses import dataclass
 from fractions import Fraction
 
-__all__ = ["Joint", "Inertia", "inertia_from_com", "point_mass", "add_inertia", "kinematics",
-           "rnea", "crba", "regressor", "INERTIA_FIELDS"]
+__all__ = ["Joint", "Inertia", "exact", "rigid_rotation", "unit_axis", "inertia_from_com", "point_mass",
+           "add_inertia", "kinematics", "rnea", "crba", "regressor", "INERTIA_FIELDS"]
 
 HALF = Fraction(1, 2)
 #: order of the 10 standard inertial parameters of one body (the regressor's columns per body)
@@ -118,7 +118,7 @@ def _symvec(I6, w):
 def _rodrigues(axis, s, c):
     """Rotation by the angle with sine ``s``, cosine ``c`` about the unit ``axis`` (floats):
     ``R = c (I - a a^T) + s [a]x + a a^T`` with the constant coefficients folded exactly."""
-    a = [Fraction(float(x)) for x in axis]
+    a = [x if isinstance(x, Fraction) else Fraction(float(x)) for x in axis]
     ax = [[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]]
     R = []
     for i in range(3):
@@ -185,16 +185,67 @@ def _inertia_times(I: Inertia, w, v):
 # ----------------------------------------------------------------------------------------------
 # Kinematics
 # ----------------------------------------------------------------------------------------------
+def exact(x):
+    """A model constant as an exact ``Fraction`` (a float's exact binary value; other scalars,
+    e.g. tape Nodes, unchanged).  Products of two plain floats would be rounded: the geometry
+    is converted once so that every constant folds exactly."""
+    if isinstance(x, bool):
+        raise TypeError("bool is not a model constant")
+    if isinstance(x, (int, float, Fraction)):
+        return Fraction(x)
+    return x
+
+
+_FLIPS = ((1, 1, 1), (1, -1, -1), (-1, 1, -1), (-1, -1, 1))
+
+
+def rigid_rotation(R) -> list:
+    """The exactly orthogonal rational rotation nearest the float rotation ``R`` (3x3): ``R =
+    F C(k)`` with ``F`` an exact half-turn about a coordinate axis (or I) chosen so that the rest
+    turns by at most 120 degrees, and the Cayley rotation ``C(k) = I + 2 ([k]x + [k]x^2) /
+    (1 + |k|^2)`` of the rational vector ``k = vee(R' - R'^T) / (1 + tr R')`` (``R' = F^T R``;
+    ``k = n tan(angle / 2)``).  Equal to ``R`` where ``R`` is exactly orthogonal and within a few
+    ulps otherwise; zeros of ``k`` are kept (an aligned rotation stays sparse)."""
+    R = [[float(x) for x in r] for r in R]
+    f = max(_FLIPS, key=lambda d: sum(d[i] * R[i][i] for i in range(3)))
+    Rp = [[f[i] * R[i][j] for j in range(3)] for i in range(3)]      # F^T R (F diagonal, exact)
+    den = 1 + Fraction(Rp[0][0]) + Fraction(Rp[1][1]) + Fraction(Rp[2][2])
+    k = [(Fraction(Rp[2][1]) - Fraction(Rp[1][2])) / den, (Fraction(Rp[0][2]) - Fraction(Rp[2][0])) / den,
+         (Fraction(Rp[1][0]) - Fraction(Rp[0][1])) / den]
+    K = [[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]]
+    K2 = [[sum(K[i][m] * K[m][j] for m in range(3)) for j in range(3)] for i in range(3)]
+    c = Fraction(2) / (1 + k[0] * k[0] + k[1] * k[1] + k[2] * k[2])
+    C = [[(1 if i == j else 0) + c * (K[i][j] + K2[i][j]) for j in range(3)] for i in range(3)]
+    return [[f[i] * C[i][j] for j in range(3)] for i in range(3)]
+
+
+def unit_axis(a) -> list:
+    """The exact rational unit vector nearest the float unit vector ``a``: inverse stereographic
+    projection of its (exact) stereographic coordinates from the pole opposite ``a``'s ``z``
+    sign.  Coordinate axes are reproduced exactly."""
+    ax, ay, az = (Fraction(float(x)) for x in a)
+    sgn = 1 if az >= 0 else -1
+    u, w = ax / (1 + sgn * az), ay / (1 + sgn * az)
+    d = 1 + u * u + w * w
+    return [2 * u / d, 2 * w / d, sgn * (1 - u * u - w * w) / d]
+
+
 def kinematics(joints, q, sin, cos, offsets=None):
     """Per joint ``(R_i, p_i, s_w, s_v)``: pose of frame ``i`` in frame ``i-1`` and the joint's
-    motion subspace ``S_i = [s_w; s_v]`` in frame ``i`` (``offsets[i]``: 3 scalars or None)."""
+    motion subspace ``S_i = [s_w; s_v]`` in frame ``i`` (``offsets[i]``: 3 scalars or None).
+
+    The joints' floats are taken as exact rationals (:func:`exact`), the placement rotations as
+    the exactly orthogonal rationals :func:`rigid_rotation` and the revolute axes as exact unit
+    vectors (:func:`unit_axis`), both within a few ulps of the floats: the recorded program is
+    then an *exactly* rigid chain, so identities between algorithms (``M`` by CRBA, ``C v`` by
+    RNEA: ``dM/dt - 2 C`` skew, the regressor identity) hold exactly, not to rounding."""
     out = []
     for i, jt in enumerate(joints):
-        R0 = [list(r) for r in jt.rotation]
-        t0 = list(jt.translation)
+        R0 = rigid_rotation(jt.rotation)
+        t0 = [exact(x) for x in jt.translation]
         if offsets is not None and offsets[i] is not None:
             t0 = _add(t0, offsets[i])
-        ax = list(jt.axis)
+        ax = unit_axis(jt.axis) if jt.kind == "R" else [exact(x) for x in jt.axis]
         if jt.kind == "R":
             R = _matmul(R0, _rodrigues(ax, sin(q[i]), cos(q[i])))
             out.append((R, t0, ax, [0, 0, 0]))

@@ -67,6 +67,7 @@ from rctc.model.spatial import (
     Joint,
     add_inertia,
     crba,
+    exact,
     inertia_from_com,
     kinematics,
     point_mass,
@@ -404,7 +405,8 @@ def _bodies(chain: UrdfChain, T: dict, payload: bool):
         out.append(inertia_from_com(T[f"m{i}"], [T[f"c{i}{a}"] for a in "xyz"],
                                     [T[f"I{i}{k}"] for k in _INERTIA_KEYS]))
     if payload:
-        Rt, pt = chain.tip_rotation, chain.tip_translation
+        Rt = [[exact(x) for x in r] for r in chain.tip_rotation]
+        pt = [exact(x) for x in chain.tip_translation]
         cp = [T["cpx"], T["cpy"], T["cpz"]]
         c = [Rt[k][0] * cp[0] + Rt[k][1] * cp[1] + Rt[k][2] * cp[2] + pt[k] for k in range(3)]
         out[-1] = add_inertia(out[-1], point_mass(T["mp"], c))
