@@ -18,13 +18,12 @@ INERTIA = (0.6517323429120635, 0.6191457257646757, 18.714431057972455)   # light
 
 
 def test_kappa_min_matches_the_one_dof_closed_form():
-    # one joint, m = mu = 2, kv = 3 (c = 6), R = 10, phi = 0.1: S_ult = (1 + delta) r with
-    # r = R phi/(k + c phi)  =>  k = R phi (1 + delta)/S - c phi
-    from rctc.bound.ultimate import DELTA
+    # one joint, m = mu = 2, kv = 3 (c = 6), R = 10, phi = 0.1, S0 = 0: S_ult = min((1 + delta) r,
+    # S_all = r) = r with r = R phi/(k + c phi)  =>  k = R phi/S - c phi
     R, phi, c, S = np.array([10.0]), np.array([0.1]), 6.0, 0.05
     bkw = dict(kv=3.0, gamma=1.0, mu0_min=2.0, mu_min=2.0, mu_max=2.0, S0=0.0, e0=[0.0])
     kap = _kappa_min(R, phi, S, bkw, tol=1e-9)
-    k_exact = R[0] * phi[0] * (1 + DELTA) / S - c * phi[0]
+    k_exact = R[0] * phi[0] / S - c * phi[0]
     assert kap * R[0] == pytest.approx(k_exact, rel=1e-6)
 
 

@@ -337,17 +337,27 @@ class ControllerSynthesis:
                 "sample_period": self.sample_period}
 
 
-def _kappa_min(R, phi, S_target, bkw, tol=1e-4):
-    """Smallest ``kappa`` (bisection; ``S_ult`` is non-increasing in ``k``) with ``S_ult(k = kappa R,
-    phi) <= S_target``; the bound is evaluated rigorously at every probe."""
+def _kappa_min(R, phi, S_target, bkw, tol=1e-4, perturb=None, scale=None):
+    """Smallest ``kappa`` (bisection; ``S_ult`` is non-increasing in ``k`` in continuous time) with
+    ``S_ult(k = kappa R, phi) <= S_target``; the bound is evaluated rigorously at every probe.
+    ``perturb(k) -> (W, band)``: the sampled-data perturbation at gain ``k`` (it grows with ``k``, so
+    the bisection then finds *a* certified kappa, not necessarily the smallest)."""
     from rctc.bound.ultimate import ultimate_bounds
 
+    scale = R if scale is None else scale
+
     def ok(kap):
-        return ultimate_bounds(R, kap * R, phi, times=False, **bkw).S_ult <= S_target
+        k = kap * scale
+        if perturb is None:
+            return ultimate_bounds(R, k, phi, times=False, **bkw).S_ult <= S_target
+        W, band = perturb(k)
+        if not (np.all(np.isfinite(W)) and np.all(np.isfinite(band))):
+            return False
+        return ultimate_bounds(R + W, k, phi, times=False, band=band, **bkw).S_ult <= S_target
     hi = 1.0
     while not ok(hi):
         hi *= 2.0
-        if hi > 1e6:
+        if hi > (64.0 if perturb is not None else 1e6):
             return math.inf
     lo = 0.0
     if ok(lo):
@@ -443,34 +453,61 @@ def synthesize_controller(problem, eps, *, tau_max=None, kv_range=None, kv_iters
             N_cache[kv] = peak_torque(pk, E, dE, k=0.0, phi=0.0, S_bound=s_d, max_cells=torque_cells).upper
         return N_cache[kv]
 
-    def peak(kv, phi):
-        kap = _kappa_min(R, np.full(n, phi), s_target, bkw(kv))
-        return N_of(kv) + kap * R, kap
+    def perturb_of(kv):
+        if sample_period is None:
+            return None
+        pk = problem.with_gains(Gains(gam * kv, kv, 0.0))
+        return lambda k: _sampled_design(pk, E, dE, sample_period, R, k, s_d, mumin)
 
-    def objective(kv):
-        pk, _ = peak(kv, 0.0)
+    scales = {}
+
+    def scale_of(kv):
+        """k_i = kappa R_i in continuous time; under sampling k_i = kappa (R_i + W_i(k = R)): the
+        held Coulomb sign adds about 2 p0_i to every joint, whatever its R_i."""
+        if sample_period is None:
+            return R
+        if kv not in scales:
+            scales[kv] = R + perturb_of(kv)(R)[0]
+        return scales[kv]
+
+    def peak(kv, phi):
+        sc = scale_of(kv)
+        kap = _kappa_min(R, np.full(n, phi), s_target, bkw(kv), perturb=perturb_of(kv), scale=sc)
+        return N_of(kv) + kap * sc, kap
+
+    def score(pk):
         return float(np.max(pk / tm)) if tm is not None else float(pk.sum())
+
+    def best_phi(kv):
+        """The layer of the smallest certified peak torque: 0 in continuous time (the peak is
+        non-decreasing in phi); under sampling the sign law's band makes small phi expensive, so a
+        golden section on [0, 4 s_target]."""
+        if sample_period is None:
+            return 0.0
+        return _golden(lambda ph: score(peak(kv, ph)[0]), 0.0, 4 * s_target, 8)[0]
 
     kv0 = float(g0.kv)
     lo_kv, hi_kv = (kv0 / 4, kv0 * 4) if kv_range is None else (float(kv_range[0]), float(kv_range[1]))
     if not (0 < lo_kv < hi_kv and math.isfinite(hi_kv)):
         raise InputError("synthesis.kv_range", "0 < kv_lo < kv_hi", kv_range)
-    kv, fbest, evals = _golden(objective, lo_kv, hi_kv, kv_iters)
+    phi0 = best_phi(kv0)                      # one round of coordinate descent: phi, kv, phi
+    kv, fbest, evals = _golden(lambda v: score(peak(v, phi0)[0]), lo_kv, hi_kv, kv_iters)
+    phi0 = best_phi(kv)
     kv_search = [{"kv": a, "objective": b} for a, b in evals]
-    pk0, kap0 = peak(kv, 0.0)
+    pk0, kap0 = peak(kv, phi0)
     if tm is not None and np.any(pk0 > tm):
-        msg = (f"not certified: even the sign law (phi = 0) at the best kv = {kv:.4g} needs a peak "
-               f"torque of {np.array2string(pk0, precision=5)} N m > torque_limit "
+        msg = (f"not certified: even the best layer (phi = {phi0:.4g}) at the best kv = {kv:.4g} needs "
+               f"a peak torque of {np.array2string(pk0, precision=5)} N m > torque_limit "
                f"{np.array2string(tm, precision=5)} for ultimate |e| <= {eps.min():.4g} rad (a rigorous "
                "upper bound of this method; a smaller peak may exist)")
         return ControllerSynthesis("not_certified", msg, None, None, eps, tm, pk0, kv_search=kv_search,
                                    design=design, sample_period=sample_period)
     limit = tm if tm is not None else 1.05 * pk0
-    # largest phi within the limit: peak(phi) is non-decreasing in phi
-    phi_hi = s_target
+    # largest phi >= phi0 within the limit: peak(phi) is non-decreasing in phi above phi0
+    phi_hi = max(s_target, 2 * phi0)
     while np.all(peak(kv, phi_hi)[0] <= limit) and phi_hi < 1e3:
         phi_hi *= 2.0
-    lo, hi = 0.0, phi_hi
+    lo, hi = phi0, phi_hi
     for _ in range(30):
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if np.all(peak(kv, mid)[0] <= limit) else (lo, mid)
@@ -479,13 +516,19 @@ def synthesize_controller(problem, eps, *, tau_max=None, kv_range=None, kv_iters
     curve = []
     for ph in np.linspace(0.0, 2 * max(phi, s_target), phi_points):
         pc, kc = peak(kv, float(ph))
-        curve.append({"phi": float(ph), "kappa": kc, "k": (kc * R).tolist(), "peak_torque": pc.tolist(),
-                      "control_variation": (kc * R / ph).tolist() if ph > 0 else None,
+        kk = kc * scale_of(kv)
+        curve.append({"phi": float(ph), "kappa": kc, "k": kk.tolist(), "peak_torque": pc.tolist(),
+                      "control_variation": (kk / ph).tolist() if ph > 0 else None,
                       "e_ult": float(eps.min())})
     # re-certification from scratch at the final gains
-    k = kap * R * (1 + 1e-9)
+    k = kap * scale_of(kv) * (1 + 1e-9)
     final = problem.with_gains(Gains(gam * kv, kv, tuple(float(x) for x in k)))
+    if not math.isfinite(kap):
+        return ControllerSynthesis("not_certified", "no certified kappa found (the sampled-data perturbation "
+                                   "grows faster than the gain)", None, None, eps, tm, None,
+                                   kv_search=kv_search, design=design, sample_period=sample_period)
     ult = certify_ultimate(final, np.full(n, phi), inertia=inertia, work_budget=work_budget,
+                           sample_period=sample_period,
                            rho_fn=None if extra_rho is None else
                            (lambda p, E_, dE_: _with_extra(rho_over_tube(p, E_, dE_, work_budget=work_budget),
                                                            extra_rho)))
@@ -505,6 +548,12 @@ def synthesize_controller(problem, eps, *, tau_max=None, kv_range=None, kv_iters
     return ControllerSynthesis(status, msg, final.gains, np.full(n, phi), eps, tm,
                                None if tq is None else tq.upper, ult, tq, curve, kv_search, design,
                                sample_period)
+
+
+def _sampled_design(problem, E, dE, h, R, k, s_d, mu_min):
+    from rctc.bound.sampled import sampled_perturbation
+    sp = sampled_perturbation(problem, E, dE, h=h, R=R, k=k, S_bound=s_d, mu_min=mu_min, cells=32)
+    return sp.W, sp.band
 
 
 def _with_extra(res, extra):
