@@ -703,7 +703,8 @@ def _resolve_urdf_uncertainty(c: _Collector, t: dict, model: dict, u: _Urdf) -> 
     if t.get("tie_com", False):
         c.add("uncertainty.tie_com", "false or absent for a URDF arm (the COM tie lc_i = f l_i is planar)",
               True)
-    default_rel = float(t.get("default_relative", 0.15))
+    # the uniform width applies to ``params`` only (a URDF arm has no default parameter list)
+    default_rel = float(t.get("default_relative", 0.15 if "params" in t else 0.0))
     intervals: dict = {}
     ties: dict = {}
     source: dict = {}
