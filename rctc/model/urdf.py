@@ -4,7 +4,13 @@
 Pinocchio's parser and keeps the numbers Pinocchio reads, as doubles: joint placements (SE3),
 joint axes, and per body the mass, the centre of mass and the rotational inertia about the COM
 (fixed joints are merged into the parent body by Pinocchio; locked joints by
-``pinocchio.buildReducedModel``).  **These doubles are the model.**  :func:`urdf_arm` turns the
+``pinocchio.buildReducedModel``).  **These doubles are the model**, taken at their exact binary
+values, with one refinement: each placement rotation is replaced by the exactly orthogonal
+rational rotation nearest it and each revolute axis by the nearest exact rational unit vector
+(:func:`rctc.model.spatial.rigid_rotation`, :func:`~rctc.model.spatial.unit_axis`; a few ulps
+away, e.g. <= 4.5e-16 for random rpy), so that the programs describe an *exactly* rigid chain
+and the identities between them hold exactly
+(:func:`rctc.model.program_properties.prove_program_identities`).  :func:`urdf_arm` turns the
 chain into a :class:`SpatialArm`: its :class:`~rctc.model.interface.DynamicsModel` is given by
 straight-line programs recorded on a :class:`~rctc.model.tape.Tape` from the generic spatial
 algorithms of :mod:`rctc.model.spatial` (CRBA for ``M``, a bilinear RNEA for the Christoffel
