@@ -337,6 +337,7 @@ def test_bad_urdf_inputs(tmp_path, capfd):
     assert "'j3'" in str(e.value) and "'j1'" in str(e.value)   # j3 hangs on j1's body, like j2
     # locking the other branch makes it a chain
     assert load_urdf(branch, lock=["j3"]).n == 2
+    assert load_urdf(branch, lock="j3") == load_urdf(branch, lock=("j3", "j3"))   # canonical: sorted, unique
     links3 = "".join(_LINK.format(x) for x in "abc")
     floating = _write(tmp_path, links3 + _joint("j1", "a", "b", "floating") + _joint("j2", "b", "c"))
     with pytest.raises(InputError) as e:

@@ -212,7 +212,7 @@ def _reduce(model, locked, where):
             raise InputError("model.lock", f"joint names of {where}",
                              name, hint=f"joints: {list(model.names)[1:]}")
         ids.append(model.getJointId(name))
-    return pin.buildReducedModel(model, sorted(ids), pin.neutral(model)), tuple(locked)
+    return pin.buildReducedModel(model, sorted(set(ids)), pin.neutral(model)), tuple(sorted(set(locked)))
 
 
 def _erd_robots_dir() -> Path:
@@ -332,7 +332,12 @@ def load_urdf(path=None, *, robot: str | None = None, tip: str | None = None,
         where, name = str(path), Path(path).stem
     text, digest = _read(file)
     model, _pin = _parse(text, where)
-    locked = default_lock if lock is None else tuple(lock)
+    if isinstance(lock, str):
+        lock = (lock,)
+    try:
+        locked = default_lock if lock is None else tuple(lock)
+    except TypeError:
+        raise InputError("model.lock", "a list of joint names", lock) from None
     model, locked = _reduce(model, locked, where)
     n = model.njoints - 1
     if n < 1:
