@@ -64,9 +64,10 @@ def heatmap(result: SweepResult, x_key: str, y_key: str, *, title: str = "") -> 
     for i in range(len(ys)):
         for j in range(len(xs)):
             if np.isfinite(kstar[i, j]):
-                ax1.text(j, i, f"{kstar[i, j]:.3g}", ha="center", va="center", fontsize=7)
+                v = kstar[i, j]
+                ax1.text(j, i, f"{v:.0f}" if v >= 100 else f"{v:.3g}", ha="center", va="center", fontsize=7)
     handles = [ax1.add_patch(_patch(c)) for c in colours]
-    ax1.legend(handles, names, fontsize=7, loc="upper left", bbox_to_anchor=(0, -0.15), ncol=3)
+    ax1.legend(handles, names, fontsize=7, loc="upper left", bbox_to_anchor=(0, -0.25), ncol=3)
     im = ax2.imshow(kstar, origin="lower", aspect="auto", cmap="viridis")
     fig.colorbar(im, ax=ax2, label="certified k* = max_i U_i  [N m]")
     for ax, what in ((ax1, "verdict (numbers: k*)"), (ax2, "k*")):
