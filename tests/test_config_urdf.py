@@ -366,3 +366,19 @@ def test_missing_or_unparsable_urdf_file_names_model_urdf(tmp_path):
     d["model"]["urdf"] = "bad.urdf"
     with pytest.raises(ConfigError, match=r"^model.urdf: expected a parsable URDF file"):
         config_from_dict(d, base_dir=tmp_path)
+
+
+def test_parameter_box_sign_rules_of_spatial_names():
+    """Products of inertia, COM coordinates and offsets may be negative, a payload mass may be 0,
+    a principal-axis moment may not be negative, and a tie factor may have either sign."""
+    names = ("m1", "c1x", "I1xx", "I1xy", "mp", "d1x", "g")
+    nom = np.array([1.0, -0.1, 0.01, -0.001, 0.0, 0.0, 9.81])
+    ok = ParameterBox(names, nom, ("c1x", "I1xx", "mp", "d1x"), [-0.2, 0.009, 0.0, -0.001],
+                      [0.0, 0.011, 3.0, 0.001], {"I1xy": ("I1xx", -0.1)})
+    assert ok.full(ok.lo)[3] == -0.1 * 0.009
+    with pytest.raises(InputError, match=r"box.I1xx: expected a non-negative lower bound"):
+        ParameterBox(names, nom, ("I1xx",), [-0.01], [0.01])
+    with pytest.raises(InputError, match=r"box.m1: expected a positive lower bound"):
+        ParameterBox(names, nom, ("m1",), [0.0], [2.0])
+    with pytest.raises(InputError, match=r"box.mp: expected a non-negative lower bound"):
+        ParameterBox(names, nom, ("mp",), [-1.0], [2.0])
