@@ -59,18 +59,24 @@ from __future__ import annotations
 import itertools
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import sympy as sp
 from flint import arb, ctx
 from sympy.simplify.fu import TR8
 
+from rctc.bound.inertia_program import (
+    DEFAULT_INERTIA_WORK,
+    InertiaBoundsResult,
+    ball_positive_definite,
+    program_inertia_bounds,
+)
 from rctc.errors import InputError, NumericalError
 
 __all__ = [
     "InertiaBoundsResult", "inertia_bounds", "inertia_structure", "relevant_parameters",
-    "ball_positive_definite",
+    "ball_positive_definite", "program_inertia_bounds",
     "solve_vertex_eigen_sdp", "solve_clarabel",
 ]
 
@@ -436,52 +442,6 @@ def _witness_configurations(st: _InertiaStructure) -> np.ndarray:
 # ==============================================================================================
 # Result
 # ==============================================================================================
-@dataclass(frozen=True, eq=False)
-class InertiaBoundsResult:
-    """Certified ``mu_min I <= M(q, theta) <= mu_max I`` for all q and all theta in the box.
-
-    Attributes
-    ----------
-    status : str
-        ``"certified"`` (bounds re-verified in ball arithmetic and ``mu_min > 0``),
-        ``"not_certified"`` (re-verified but ``mu_min <= 0``) or ``"inaccurate"`` (solver not
-        optimal or the re-check failed; the numbers must not be used).
-    message : str
-    mu_min, mu_max : float
-        Certified bounds [kg m^2].
-    margins : dict
-        ``safety_rel`` (relative safety margin of the re-check), ``min_vertex_margin_min`` /
-        ``min_vertex_margin_max`` (smallest float ``lambda_min(V) - mu_min`` / ``mu_max - lambda_max(V)``
-        over the checked vertices), ``gap_min`` / ``gap_max`` (relative distance of the certified
-        bound from the attained witness value: the conservatism).
-    solver_stats : dict
-        Method, leaves, vertices checked, times.
-    witness_min, witness_max : dict
-        Attained extreme eigenvalues: ``{"value", "q", "theta": {name: value}}``.
-    nominal_only : bool
-    """
-
-    status: str
-    message: str
-    mu_min: float
-    mu_max: float
-    margins: dict
-    solver_stats: dict
-    witness_min: dict = field(default_factory=dict)
-    witness_max: dict = field(default_factory=dict)
-    nominal_only: bool = False
-
-    @property
-    def certified(self) -> bool:
-        return self.status == "certified"
-
-    def to_dict(self) -> dict:
-        return {"status": self.status, "message": self.message, "mu_min": self.mu_min,
-                "mu_max": self.mu_max, "margins": dict(self.margins),
-                "solver_stats": dict(self.solver_stats), "witness_min": dict(self.witness_min),
-                "witness_max": dict(self.witness_max), "nominal_only": self.nominal_only}
-
-
 # ==============================================================================================
 # Inertia bounds
 # ==============================================================================================
@@ -638,9 +598,14 @@ class _Leaves:
         return ub_max, lb_min, w_max, w_min, wit_max, wit_min, (emin_v, emax_v)
 
 
+#: the exact vertex method runs when a leaf has at most this many parameter corners (2**U)
+MAX_VERTEX_CORNERS = 64
+
+
 def inertia_bounds(manipulator, box=None, *, nominal_only: bool = False, rel_gap: float = 0.005,
                    method: str = "eig", max_leaves: int = 4096, max_vertex_checks: int = 100_000,
-                   polygon_sides: int | None = None) -> InertiaBoundsResult:
+                   polygon_sides: int | None = None, work_budget: int = DEFAULT_INERTIA_WORK,
+                   q_boxes=None) -> InertiaBoundsResult:
     """Certified bounds ``mu_min I <= M(q, theta) <= mu_max I`` over all q and the parameter box.
 
     Parameters
@@ -663,6 +628,13 @@ def inertia_bounds(manipulator, box=None, *, nominal_only: bool = False, rel_gap
     polygon_sides : int, optional
         Sides of the polygon circumscribing each unit circle that carries both a cosine and a sine
         (default from ``rel_gap``).
+    work_budget : int
+        Cells of the polynomial method (:func:`rctc.bound.inertia_program.program_inertia_bounds`),
+        which runs for every non-planar model, for planar chains whose leaves would have more than
+        :data:`MAX_VERTEX_CORNERS` parameter corners (issue 12: never 2^n vertices), and when
+        ``q_boxes`` is given.
+    q_boxes : list of (lo, hi), optional
+        Joint boxes (e.g. covering a tube); default all q (planar) / the joint ranges.
 
     Returns
     -------
@@ -680,7 +652,19 @@ def inertia_bounds(manipulator, box=None, *, nominal_only: bool = False, rel_gap
     Ahmed, Mary, Jasim, eqs. (18), (33)-(34) and (37).
     """
     t_start = time.perf_counter()
+    model = manipulator.model
     N = _check_inertia_arguments(manipulator, box, method, rel_gap, polygon_sides)
+
+    def polynomial(reason: str) -> InertiaBoundsResult:
+        res = program_inertia_bounds(model, box, nominal_only=nominal_only, rel_gap=rel_gap,
+                                     work_budget=work_budget, q_boxes=q_boxes)
+        res.solver_stats["why"] = reason
+        return res
+
+    if model.source != "planar" or not hasattr(manipulator, "M"):
+        return polynomial(f"model source {model.source!r}: no exact trig/monomial structure")
+    if q_boxes is not None:
+        return polynomial("joint boxes given")
     st = inertia_structure(manipulator)
     use_box = box if (box is not None and not nominal_only) else None
     # parameters that do not vary here take their *box* value: a degenerate range [a, a] away from
@@ -695,9 +679,8 @@ def inertia_bounds(manipulator, box=None, *, nominal_only: bool = False, rel_gap
         np.flatnonzero(np.any(st.circle_coeffs != 0, axis=0))
     lv = _Leaves(st, manipulator, use_box if len(rel_idx) else None, rel_idx, q_idx, N, theta0,
                  _witness_configurations(st))
-    if lv.U > 14:
-        raise NumericalError(f"inertia_bounds: {lv.U} uncertain power variables (> 14) give too many "
-                             "vertices; shrink the set of uncertain parameters")
+    if 2 ** lv.U > MAX_VERTEX_CORNERS:
+        return polynomial(f"{lv.U} power variables: 2^{lv.U} corners per leaf > {MAX_VERTEX_CORNERS}")
     per_leaf = (2 ** lv.U) * lv.n_trig_vertices
     bb = _BranchAndBound(lv, use_box, rel_idx, theta0)
     bb.run(rel_gap, max_leaves, max_vertex_checks, per_leaf)
@@ -902,9 +885,13 @@ def _inertia_verdict(what, nominal, cand, margins, bb, ok, skipped, fail, n_chec
         return "inaccurate", (f"SDP solver status {cand['sdp_stats'].get('status')!r} for {what}: "
                               "bounds not certified")
     if skipped:
-        return "not_certified", f"{what}: bounds not re-verified ({fail}); increase max_vertex_checks"
+        return "inconclusive", f"{what}: bounds not re-verified ({fail}); increase max_vertex_checks"
     if not ok:
         return "inaccurate", f"ball-arithmetic re-check failed for {what} ({fail}): bounds not certified"
+    if not mu_min > 0 and bb.best_min[0] > 0 and bb.exhausted:
+        return "inconclusive", (
+            f"{what}: certified mu_min = {mu_min:.6g} <= 0 only, attained minimum "
+            f"{bb.best_min[0]:.6g} > 0; refinement budget exhausted (raise max_leaves)")
     if not mu_min > 0:
         return "not_certified", (
             f"{what}: certified mu_min = {mu_min:.6g} <= 0 (positive definiteness not shown; "
@@ -924,26 +911,6 @@ def _witness_dict(best, names) -> dict:
     val, (th, q) = best
     return {"value": float(val), "q": [float(x) for x in q],
             "theta": {nm: float(v) for nm, v in zip(names, th, strict=True)}}
-
-
-def ball_positive_definite(A, n) -> bool:
-    """Sylvester (n <= 2) / LDL^T pivots (n >= 3): the ball matrix ``A`` is certainly positive
-    definite (every symmetric matrix it encloses is)."""
-    if n == 1:
-        return bool(A[0][0] > 0)
-    if n == 2:
-        return bool(A[0][0] > 0) and bool(A[0][0] * A[1][1] - A[0][1] * A[1][0] > 0)
-    # LDL^T in ball arithmetic: every pivot certainly > 0  <=>  (all enclosed matrices) PD
-    W = [list(row) for row in A]
-    for k in range(n):
-        piv = W[k][k]
-        if not bool(piv > 0):
-            return False
-        for i in range(k + 1, n):
-            f = W[i][k] / piv
-            for j in range(k + 1, i + 1):
-                W[i][j] = W[i][j] - f * W[j][k]
-    return True
 
 
 def _verify_arb(lv, leaves_lo, leaves_hi, mu_min, mu_max):

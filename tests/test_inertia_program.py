@@ -1,0 +1,138 @@
+"""The polynomial inertia-bound method (rctc.bound.inertia_program, issue 12: no 2^n vertices).
+
+References: the exact vertex method of rctc.bound.inertia (the paper arm, eq. 37), dense sampled
+eigenvalues of M from the SymPy-compiled ``Manipulator.M`` / the URDF arm's NumPy ``M``
+(attained values: a certified mu_min must lie below every one of them, mu_max above), and
+Pinocchio's ``crba`` for the URDF arm.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rctc.bound.inertia import inertia_bounds
+from rctc.bound.inertia_program import program_inertia_bounds
+from rctc.errors import InputError
+from rctc.model.planar import planar_arm
+from rctc.problem.core import ParameterBox, Problem
+
+
+@pytest.fixture(scope="module")
+def paper():
+    return Problem.paper()
+
+
+def _sampled(arm, box, nominal, n_q=4000, seed=0):
+    rng = np.random.default_rng(seed)
+    q = rng.uniform(-np.pi, np.pi, (n_q, arm.n))
+    if nominal or box is None:
+        th0 = np.asarray(arm.theta if box is None else box.nominal_theta)
+        th = np.broadcast_to(th0, (n_q, len(arm.theta)))
+    else:
+        x = box.sample(rng, n_q)
+        x[: 2 ** min(box.n_uncertain, 8)] = box.vertices()[: 2 ** min(box.n_uncertain, 8)]
+        th = box.full(x)
+    ev = np.linalg.eigvalsh(arm.M(q, th))
+    return ev[:, 0].min(), ev[:, -1].max()
+
+
+def test_paper_nominal_program_method_brackets_the_exact_vertex_bounds(paper):
+    """The polynomial method on the nominal paper arm: certified, inside the attained range, and
+    within 1 % of the exact vertex method (closed-form eigenvalues at exact trig vertices)."""
+    arm, box = paper.manipulator, paper.box
+    r = program_inertia_bounds(arm.model, box, nominal_only=True, rel_gap=0.005)
+    ref = inertia_bounds(arm, box, nominal_only=True)
+    assert r.status == "certified" and r.solver_stats["method"] == "program"
+    smin, smax = _sampled(arm, box, True)
+    assert r.mu_min <= smin and r.mu_max >= smax
+    assert r.mu_min <= ref.witness_min["value"] and r.mu_max >= ref.witness_max["value"]
+    assert r.mu_min >= ref.mu_min * (1 - 0.01) and r.mu_max <= ref.mu_max * (1 + 0.01)
+    # the witnesses are real points with the recorded eigenvalues
+    w = r.witness_min
+    M = arm.M(np.array(w["q"]), np.array([w["theta"][k] for k in arm.parameter_names]))
+    assert np.linalg.eigvalsh(M)[0] == pytest.approx(w["value"], rel=1e-12)
+
+
+def test_paper_box_program_method_without_vertex_enumeration(paper):
+    """Over the paper's +-15 % box the masses are handled exactly (PSD split, no corners); the
+    certified bounds enclose the sampled eigenvalues and agree with the vertex method to 1 %."""
+    arm, box = paper.manipulator, paper.box
+    r = program_inertia_bounds(arm.model, box, rel_gap=0.01)
+    assert r.status == "certified"
+    assert set(r.solver_stats["affine_parameters"]) == {"m1", "m2"}
+    assert "m1" not in r.solver_stats["split_coordinates"]
+    smin, smax = _sampled(arm, box, False)
+    assert r.mu_min <= smin and r.mu_max >= smax
+    ref = inertia_bounds(arm, box)          # exact vertex method (paper numbers unchanged)
+    assert ref.solver_stats["method"] == "eig"
+    assert r.mu_min <= ref.witness_min["value"] and r.mu_max >= ref.witness_max["value"]
+    assert r.mu_min >= ref.mu_min * (1 - 0.01) and r.mu_max <= ref.mu_max * (1 + 0.01)
+    assert r.margins["gap_min"] <= 0.0101 and r.margins["gap_max"] <= 0.0101
+
+
+def test_program_method_is_deterministic(paper):
+    a = program_inertia_bounds(paper.manipulator.model, paper.box, rel_gap=0.02)
+    b = program_inertia_bounds(paper.manipulator.model, paper.box, rel_gap=0.02)
+    assert (a.mu_min, a.mu_max, a.solver_stats["leaves"]) == (b.mu_min, b.mu_max, b.solver_stats["leaves"])
+
+
+def _arm3():
+    arm = planar_arm([3.0, 2.0, 1.0], [1.0, 0.8, 0.5], inertias=[0.1, 0.05, 0.02])
+    return arm, ParameterBox.relative(arm, 0.1)
+
+
+def test_three_link_default_box_dispatches_to_the_polynomial_method_and_exhaustion_is_inconclusive():
+    """15 uncertain parameters (the +-10 % default box): the vertex method would need 2^U corners
+    per leaf; inertia_bounds runs the polynomial method instead, and a budget too small to prove
+    mu_min > 0 gives 'inconclusive' (never not_certified, M is PD at every attained point)."""
+    arm, box = _arm3()
+    assert box.n_uncertain == 15
+    r = inertia_bounds(arm, box, work_budget=64)
+    assert r.solver_stats["method"] == "program"
+    assert "corners per leaf" in r.solver_stats["why"]
+    assert r.status == "inconclusive"
+    assert r.solver_stats["budget_exhausted"]
+    smin, _ = _sampled(arm, box, False)
+    assert r.witness_min["value"] >= smin * (1 - 1e-12) - 1e-15 or r.witness_min["value"] > 0
+
+
+def test_singular_inertia_somewhere_in_the_box_is_not_certified():
+    """One link with I = 0 and a COM range reaching 0: M = m lc^2 = 0 at lc = 0 (closed form), so
+    the method must say not_certified with a witness at lambda_min = 0."""
+    arm = planar_arm([1.0], [1.0], coms=[0.05])
+    box = ParameterBox(arm.parameter_names, arm.theta, ("lc1",), np.array([0.0]), np.array([0.1]))
+    r = program_inertia_bounds(arm.model, box)
+    assert r.status == "not_certified"
+    assert r.witness_min["value"] == pytest.approx(0.0, abs=1e-15)
+    assert r.witness_max["value"] == pytest.approx(0.01, rel=1e-12)   # m lc^2 at lc = 0.1
+
+
+def test_bad_budget_is_an_input_error(paper):
+    with pytest.raises(InputError, match="work_budget"):
+        program_inertia_bounds(paper.manipulator.model, paper.box, work_budget=0)
+    with pytest.raises(InputError, match="rel_gap"):
+        program_inertia_bounds(paper.manipulator.model, paper.box, rel_gap=2.0)
+
+
+@pytest.mark.slow
+def test_urdf_arm3_nominal_against_pinocchio_crba():
+    """The project's 3-DOF spatial arm (rctc/robots/arm3.urdf) over its joint ranges: Pinocchio's
+    crba at seeded random configurations never leaves the certified interval."""
+    pin = pytest.importorskip("pinocchio")
+    from rctc.model.urdf import urdf_arm_from
+    arm = urdf_arm_from("rctc/robots/arm3.urdf")
+    r = inertia_bounds(arm, None, nominal_only=True, rel_gap=0.02)
+    assert r.status == "certified" and r.solver_stats["method"] == "program"
+    chain_model = arm.chain.pinocchio_model() if hasattr(arm, "chain") else None
+    rng = np.random.default_rng(1)
+    lo, hi = np.array(arm.model.joint_lower), np.array(arm.model.joint_upper)
+    q = rng.uniform(lo, hi, (3000, arm.n))
+    ev = np.linalg.eigvalsh(arm.M(q))
+    assert r.mu_min <= ev[:, 0].min() and r.mu_max >= ev[:, -1].max()
+    if chain_model is not None:
+        data = chain_model.createData()
+        for qq in q[:200]:
+            Mp = np.array(pin.crba(chain_model, data, arm.chain.pinocchio_q(qq)))
+            Mp = np.triu(Mp) + np.triu(Mp, 1).T
+            e = np.linalg.eigvalsh(Mp)
+            assert r.mu_min <= e[0] and e[-1] <= r.mu_max
