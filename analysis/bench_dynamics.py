@@ -82,6 +82,19 @@ def derivation_times(n: int) -> dict:
     return res
 
 
+def _wall_2threads(fd, q, dq, tau, th, repeat: int) -> float:
+    """Best wall time [s] of the numba batch on 2 threads (CPU time would count both cores)."""
+    from rctc.sim.fast import set_threads
+    set_threads(2)
+    best = float("inf")
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fd.forward_dynamics(q, dq, tau, th)
+        best = min(best, time.perf_counter() - t0)
+    set_threads(None)
+    return best
+
+
 def bench_arm(arm, *, batch: int, single: int, repeat: int, seed: int = 0) -> dict:
     import casadi as ca
     import pinocchio as pin
@@ -115,16 +128,26 @@ def bench_arm(arm, *, batch: int, single: int, repeat: int, seed: int = 0) -> di
     fmap = fd_ca.map(batch)
     qT, dqT, tauT = q.T.copy(), dq.T.copy(), tau.T.copy()
     thB = np.repeat(th[:, None], batch, axis=1)
+    from rctc.sim.fast import fast_dynamics, set_threads
+    fd = fast_dynamics(arm.model)
+    fd.forward_dynamics(q[:2], dq[:2], tau[:2], th)      # compile (or load from the cache)
+
+    def numba_1():
+        set_threads(1)
+        fd.forward_dynamics(q, dq, tau, th)
+
     runs = {"numpy_single": (np_single, k), "casadi_single": (ca_single, k),
             "pinocchio_aba_single": (pin_single, k),
             "numpy_batched": (lambda: arm.forward_dynamics(q, dq, tau, th), batch),
-            "casadi_map_batched": (lambda: fmap(qT, dqT, tauT, thB), batch)}
+            "casadi_map_batched": (lambda: fmap(qT, dqT, tauT, thB), batch),
+            "numba_batched_1thread": (numba_1, batch)}
     # interleaved rounds (the machine may be shared): best time per method over the rounds
     best = {name: float("inf") for name in runs}
     for _ in range(repeat):
         for name, (fn, _count) in runs.items():
             best[name] = min(best[name], _best(fn, 1))
     per_state = {name: best[name] / runs[name][1] for name in runs}
+    per_state["numba_batched_2threads_wall"] = _wall_2threads(fd, q, dq, tau, th, repeat) / batch
     t_pin1, t_npB = per_state["pinocchio_aba_single"], per_state["numpy_batched"]
 
     # accuracy on the same states
@@ -148,11 +171,166 @@ def bench_arm(arm, *, batch: int, single: int, repeat: int, seed: int = 0) -> di
         "name": arm.name, "n": n, "batch": batch, "single_calls": k,
         "evals_per_s": {name: 1 / t for name, t in per_state.items()},
         "ratio_batched_numpy_over_pinocchio_single": t_pin1 / t_npB,
+        "ratio_numba_1thread_over_pinocchio_single": t_pin1 / per_state["numba_batched_1thread"],
+        "ratio_numba_2threads_over_pinocchio_single": t_pin1 / per_state["numba_batched_2threads_wall"],
+        "max_abs_diff_numba_vs_aba": float(np.abs(fd.forward_dynamics(q, dq, tau, th) - ddq_pin).max()),
         "max_abs_diff_vs_aba": float(np.abs(ddq - ddq_pin).max()),
         "max_abs_diff_casadi_vs_numpy": float(np.abs(ddq - ddq_ca).max()),
         "max_abs_diff_vs_pinocchio": cross,
         "versions": {"pinocchio": pin.__version__, "casadi": ca.__version__},
     }
+
+
+_CXX_DEFS = ("-DBOOST_MPL_LIMIT_LIST_SIZE=30", "-DBOOST_MPL_LIMIT_VECTOR_SIZE=30",
+             "-DBOOST_MPL_CFG_NO_PREPROCESSED_HEADERS", "-DBOOST_FUSION_INVOKE_MAX_ARITY=12")
+_CXX: dict = {}
+
+
+def _cxx_binary() -> tuple[str | None, str]:
+    """Build analysis/bench_aba.cpp against the libpinocchio wheel's headers into a fresh /tmp
+    directory (once per run; never committed).  ``(path, "")`` or ``(None, why not)``."""
+    if "path" in _CXX:
+        return _CXX["path"], _CXX["why"]
+    import shutil
+    import tempfile
+    prefix = Path(sys.prefix) / "lib" / f"python{sys.version_info[0]}.{sys.version_info[1]}" / \
+        "site-packages" / "cmeel.prefix"
+    eigen = None
+    for cand in (prefix / "include" / "eigen3", Path(sys.prefix) / "include" / "eigen3"):
+        if (cand / "Eigen" / "Dense").exists():
+            eigen = cand
+    if eigen is None:
+        import casadi
+        cand = Path(casadi.__file__).parent / "include" / "eigen3"
+        eigen = cand if (cand / "Eigen" / "Dense").exists() else None
+    cxx = shutil.which("g++") or shutil.which("c++")
+    why = ""
+    if not (prefix / "include" / "pinocchio" / "algorithm" / "aba.hpp").exists():
+        why = f"no Pinocchio headers under {prefix}"
+    elif eigen is None:
+        why = "no Eigen headers found"
+    elif cxx is None:
+        why = "no C++ compiler"
+    path = None
+    if not why:
+        out = Path(tempfile.mkdtemp(prefix="rctc-bench-aba-")) / "bench_aba"
+        cmd = [cxx, "-O3", "-DNDEBUG", "-march=native", "-std=c++17", *_CXX_DEFS,
+               f"-I{prefix / 'include'}", f"-I{prefix / 'include' / 'pinocchio' / 'deprecated'}",
+               f"-I{eigen}", str(ROOT / "analysis" / "bench_aba.cpp"), "-o", str(out),
+               f"-L{prefix / 'lib'}", "-lpinocchio_default", "-lboost_serialization",
+               f"-Wl,-rpath,{prefix / 'lib'}"]
+        r = subprocess.run(cmd, capture_output=True, text=True, check=False)
+        if r.returncode == 0:
+            path = str(out)
+            _CXX["cmd"] = " ".join(cmd)
+        else:
+            why = "C++ build failed: " + (r.stderr.strip().splitlines() or ["?"])[-1][:200]
+    _CXX.update(path=path, why=why)
+    return path, why
+
+
+def cxx_aba_rate(model, n_states: int, repeat: int) -> dict:
+    """Pinocchio ``aba`` in a C++ loop over ``n_states`` random states of ``model`` (saved with
+    ``saveToBinary`` and loaded by the C++ program): evaluations per second, or why not."""
+    import tempfile
+    exe, why = _cxx_binary()
+    if exe is None:
+        return {"evals_per_s": None, "reason": why}
+    with tempfile.TemporaryDirectory() as d:
+        mfile = os.path.join(d, "model.bin")
+        model.saveToBinary(mfile)
+        r = subprocess.run([exe, mfile, str(n_states), str(repeat)], capture_output=True,
+                           text=True, check=False)
+    if r.returncode != 0:
+        return {"evals_per_s": None, "reason": "run failed: " + r.stderr.strip()[-200:]}
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+def bench_urdf(robot: str, *, batch: int, single: int, repeat: int, seed: int = 0) -> dict:
+    """Forward dynamics of a URDF arm: numba kernels (1 thread CPU time, 2 threads wall time),
+    the program's FLOAT back end on NumPy arrays, Pinocchio ``aba`` per state from Python and in
+    a C++ loop; accuracy of the numba kernels against ``aba``."""
+    import pinocchio as pin
+
+    from rctc.model.urdf import load_urdf, urdf_arm
+    from rctc.sim.fast import fast_dynamics, set_threads
+    chain = load_urdf(robot=robot)
+    arm = urdf_arm(chain)        # friction zero (Pinocchio has none)
+    th = np.asarray(arm.theta)
+    n = arm.n
+    rng = np.random.default_rng(seed)
+    lo, hi = np.maximum(chain.lower, -np.pi), np.minimum(chain.upper, np.pi)
+    q = rng.uniform(lo, hi, (batch, n))
+    dq = rng.uniform(-1, 1, (batch, n))
+    tau = rng.uniform(-5, 5, (batch, n))
+    model = chain.pinocchio_model()
+    data = model.createData()
+    pq = [chain.pinocchio_q(q[i]) for i in range(batch)]
+    fd = fast_dynamics(arm.model)
+    fd.forward_dynamics(q[:2], dq[:2], tau[:2], th)
+    k = min(single, batch)
+
+    def pin_single():
+        for i in range(k):
+            pin.aba(model, data, pq[i], dq[i], tau[i])
+
+    def numba_1():
+        set_threads(1)
+        fd.forward_dynamics(q, dq, tau, th)
+
+    nb = min(batch, 2000)
+    runs = {"pinocchio_aba_single": (pin_single, k), "numba_batched_1thread": (numba_1, batch),
+            "program_float_numpy_batched": (lambda: arm.forward_dynamics(q[:nb], dq[:nb], tau[:nb]), nb)}
+    best = {name: float("inf") for name in runs}
+    for _ in range(repeat):
+        for name, (fn, _count) in runs.items():
+            best[name] = min(best[name], _best(fn, 1))
+    per_state = {name: best[name] / runs[name][1] for name in runs}
+    per_state["numba_batched_2threads_wall"] = _wall_2threads(fd, q, dq, tau, th, repeat) / batch
+    ddq = fd.forward_dynamics(q, dq, tau, th)
+    ref = np.array([pin.aba(model, data, pq[i], dq[i], tau[i]) for i in range(batch)])
+    cxx = cxx_aba_rate(model, batch, repeat)
+    t_pin1 = per_state["pinocchio_aba_single"]
+    eps = {name: 1 / t for name, t in per_state.items()}
+    return {"name": robot, "n": n, "batch": batch, "single_calls": k, "evals_per_s": eps,
+            "program_ops": arm.model.dynamics.n_ops,
+            "ratio_numba_1thread_over_pinocchio_single": t_pin1 / per_state["numba_batched_1thread"],
+            "ratio_numba_2threads_over_pinocchio_single": t_pin1 / per_state["numba_batched_2threads_wall"],
+            "cxx": cxx, "max_abs_diff_numba_vs_aba": float(np.abs(ddq - ref).max()),
+            "max_rel_diff_numba_vs_aba": float(np.max(np.abs(ddq - ref) / np.maximum(1, np.abs(ref))))}
+
+
+_START_SNIPPET = (
+    "import json,os,time;w=time.perf_counter;w0=w();import numpy as np;{build};"
+    "from rctc.sim.fast import fast_dynamics;w1=w();fd=fast_dynamics(arm.model);w2=w();"
+    "z=np.zeros((2,arm.n));fd.forward_dynamics(z,z,z,np.asarray(arm.theta));w3=w();"
+    "print(json.dumps(dict(build_s=w1-w0,codegen_load_s=w2-w1,first_call_s=w3-w2,"
+    "written=fd.info['written'])))"
+)
+_BUILDS = {"2": "from rctc.model.planar import paper_arm;arm=paper_arm()",
+           "3": "import bench_dynamics as b;arm=b.three_link_arm()",
+           "ur5": "from rctc.model.urdf import urdf_arm_from;arm=urdf_arm_from(robot='ur5')",
+           "panda": "from rctc.model.urdf import urdf_arm_from;arm=urdf_arm_from(robot='panda')"}
+
+
+def startup_times(which: str) -> dict:
+    """Code generation + numba compilation of the batched forward dynamics in a fresh interpreter
+    with an empty kernel cache (cold), then again with that cache (warm: numba's cache)."""
+    import shutil
+    import tempfile
+    d = tempfile.mkdtemp(prefix="rctc-bench-cache-")
+    code = _START_SNIPPET.format(build=_BUILDS[which])
+    env = dict(os.environ, RCTC_KERNEL_CACHE=os.path.join(d, "k"),
+               PYTHONPATH=os.pathsep.join([str(ROOT), str(ROOT / "analysis"), os.environ.get("PYTHONPATH", "")]))
+    out = {}
+    try:
+        for phase in ("cold", "warm"):
+            r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                               check=True, cwd=ROOT, env=env)
+            out[phase] = json.loads(r.stdout.strip().splitlines()[-1])
+    finally:
+        shutil.rmtree(d, ignore_errors=True)
+    return out
 
 
 def render(results: list, derive: dict, args) -> str:
@@ -165,6 +343,10 @@ def render(results: list, derive: dict, args) -> str:
     except OSError:
         pass
     cmd = f"{SCRIPT} --batch {args.batch} --single {args.single} --repeat {args.repeat}"
+    if getattr(args, "robots", "ur5,panda") != "ur5,panda":
+        cmd += f" --robots '{args.robots}'"
+    if getattr(args, "no_startup", False):
+        cmd += " --no-startup"
     v = results[0]["versions"]
     L = ["## Forward dynamics throughput and derivation time (`analysis/bench_dynamics.py`)", "",
          f"Command: `{cmd}` (every number in the first three tables comes from this one run). "
@@ -182,16 +364,56 @@ def render(results: list, derive: dict, args) -> str:
                 ("rctc CasADi `forward_dynamics` Function", 1, e["casadi_single"]),
                 ("Pinocchio `aba`, per state from Python", 1, e["pinocchio_aba_single"]),
                 ("rctc NumPy `Manipulator.forward_dynamics`", r["batch"], e["numpy_batched"]),
-                ("rctc CasADi `forward_dynamics.map`", r["batch"], e["casadi_map_batched"])]
+                ("rctc CasADi `forward_dynamics.map`", r["batch"], e["casadi_map_batched"]),
+                ("rctc numba kernel (issue 15), 1 thread", r["batch"], e["numba_batched_1thread"]),
+                ("rctc numba kernel, 2 threads (wall time)", r["batch"],
+                 e["numba_batched_2threads_wall"])]
         for meth, k, val in rows:
             L.append(f"| {r['name']} (n = {r['n']}) | {meth} | {k} | {val:,.0f} |")
-    L += ["", "| arm | batched NumPy / Pinocchio per state (target >= 10) | max abs diff vs `aba` "
-          "[rad/s²] | max abs diff CasADi vs NumPy [rad/s²] |", "|---|---|---|---|"]
+    L += ["", "| arm | batched NumPy / Pinocchio per state | numba 1 thread / Pinocchio per state "
+          "(target >= 10) | numba 2 threads / Pinocchio per state | max abs diff NumPy vs `aba` "
+          "[rad/s²] | max abs diff numba vs `aba` | max abs diff CasADi vs NumPy [rad/s²] |",
+          "|---|---|---|---|---|---|---|"]
     for r in results:
         ratio = r["ratio_batched_numpy_over_pinocchio_single"]
-        L.append(f"| {r['name']} (n = {r['n']}) | {ratio:.1f}x ({'met' if ratio >= 10 else 'NOT met'}) "
-                 f"| {r['max_abs_diff_vs_aba']:.2e} ({r['batch']} states) | "
-                 f"{r['max_abs_diff_casadi_vs_numpy']:.2e} |")
+        r1, r2 = r["ratio_numba_1thread_over_pinocchio_single"], r["ratio_numba_2threads_over_pinocchio_single"]
+        L.append(f"| {r['name']} (n = {r['n']}) | {ratio:.1f}x | {r1:.1f}x ({'met' if r1 >= 10 else 'NOT met'}) "
+                 f"| {r2:.1f}x | {r['max_abs_diff_vs_aba']:.2e} ({r['batch']} states) | "
+                 f"{r['max_abs_diff_numba_vs_aba']:.2e} | {r['max_abs_diff_casadi_vs_numpy']:.2e} |")
+    urdf = getattr(args, "urdf_results", [])
+    if urdf:
+        L += ["", "URDF arms (issue 12 models: programs only; friction zero), forward dynamics on "
+              f"{urdf[0]['batch']} random states in the joint ranges (dq ~ U(-1, 1), tau ~ U(-5, 5)); "
+              "Pinocchio from the same URDF bytes.  C++ loop: `analysis/bench_aba.cpp` built at run "
+              "time against the `libpinocchio` wheel's headers (`-O3 -march=native`), the model passed "
+              "with `saveToBinary`, its own random states (a throughput figure only):", "",
+              "| arm | program ops | Pinocchio `aba` per state from Python [/s] | Pinocchio `aba`, "
+              "C++ loop [/s] | rctc program, FLOAT back end on NumPy arrays [/s] | rctc numba, 1 thread "
+              "[/s] | rctc numba, 2 threads, wall [/s] | numba 1 thread / Pinocchio-from-Python "
+              "(target >= 10) | numba 2 threads / Pinocchio C++ | max abs (rel) diff numba vs `aba` |",
+              "|---|---|---|---|---|---|---|---|---|---|"]
+        for r in urdf:
+            e, c = r["evals_per_s"], r["cxx"]
+            cx = f"{c['evals_per_s']:,.0f}" if c.get("evals_per_s") else f"n/a ({c.get('reason')})"
+            rc = (f"{e['numba_batched_2threads_wall'] / c['evals_per_s']:.2f}x" if c.get("evals_per_s")
+                  else "n/a")
+            r1 = r["ratio_numba_1thread_over_pinocchio_single"]
+            L.append(f"| {r['name']} (n = {r['n']}) | {r['program_ops']} | {e['pinocchio_aba_single']:,.0f} "
+                     f"| {cx} | {e['program_float_numpy_batched']:,.0f} | {e['numba_batched_1thread']:,.0f} "
+                     f"| {e['numba_batched_2threads_wall']:,.0f} | {r1:.1f}x ({'met' if r1 >= 10 else 'NOT met'}) "
+                     f"| {rc} | {r['max_abs_diff_numba_vs_aba']:.1e} ({r['max_rel_diff_numba_vs_aba']:.1e}) |")
+    st = getattr(args, "startup", {})
+    if st:
+        L += ["", "Start-up of the numba kernels per structure (`rctc.sim.fast`): code generation from "
+              "the program + writing/verifying the module (`fast_dynamics`), then the first call "
+              "(numba compilation of the batched forward dynamics, or loading it from numba's cache), "
+              "each in a fresh interpreter with an empty cache (cold) and again with that cache "
+              "(warm); wall seconds:", "",
+              "| structure | cold: codegen + load [s] | cold: first call (compile) [s] | warm: codegen + "
+              "load [s] | warm: first call (cache) [s] |", "|---|---|---|---|---|"]
+        for k, v in st.items():
+            L.append(f"| {k} | {v['cold']['codegen_load_s']:.2f} | {v['cold']['first_call_s']:.2f} | "
+                     f"{v['warm']['codegen_load_s']:.2f} | {v['warm']['first_call_s']:.2f} |")
     L += ["", f"Cross-check against Pinocchio on the same {results[0]['batch']} states (ddq ~ U(-10, 10) "
           "for inverse dynamics): max abs difference (issue 2 tolerance 1e-9):", "",
           "| arm | M vs `crba` [kg m²] | C vs `computeCoriolisMatrix` | G vs `computeGeneralizedGravity` "
@@ -219,11 +441,17 @@ def main(argv=None) -> int:
     ap.add_argument("--single", type=int, default=2000, help="states timed one per call")
     ap.add_argument("--repeat", type=int, default=7, help="repetitions (best is reported)")
     ap.add_argument("--no-write", action="store_true", help="print only, do not touch the report")
+    ap.add_argument("--robots", default="ur5,panda", help="URDF arms (comma list; '' = none)")
+    ap.add_argument("--no-startup", action="store_true", help="skip the cold/warm start-up runs")
     args = ap.parse_args(argv)
     load0 = os.getloadavg()
     derive = {n: derivation_times(n) for n in (2, 3)}
     results = [bench_arm(arm, batch=args.batch, single=args.single, repeat=args.repeat)
                for arm in (paper_arm(), three_link_arm())]
+    robots = [r for r in args.robots.split(",") if r]
+    args.urdf_results = [bench_urdf(r, batch=args.batch, single=args.single, repeat=args.repeat)
+                         for r in robots]
+    args.startup = {} if args.no_startup else {k: startup_times(k) for k in ["2", "3", *robots]}
     args.load = (load0, os.getloadavg())
     text = render(results, derive, args)
     print(text)

@@ -52,12 +52,21 @@ def fresh(monkeypatch, tmp_path):
     return cache
 
 
+@pytest.fixture()
+def no_numba(monkeypatch):
+    """backend="auto" as on a machine where numba does not import (issue 15: it then tries the C
+    kernel, then NumPy, with one warning each)."""
+    import rctc.sim.closed_loop as cl
+    monkeypatch.setattr(cl, "numba_available", lambda: "numba disabled by the test")
+    monkeypatch.setattr(sim, "_NO_NUMBA_WARNED", False)
+
+
 @pytest.fixture(scope="module")
 def paper():
     return Problem.paper()
 
 
-def _short_run(problem, backend="auto", kernel="lanes"):
+def _short_run(problem, backend="c", kernel="lanes"):
     th = problem.box.full(problem.box.vertices()[[0, 5, 255]])
     return simulate(problem, RobustComputedTorque(5.0, 3.0, 60.0), th, t_final=0.2, dt=1e-3,
                     de0=[-1.0, 0.5], backend=backend, kernel=kernel, control_update="stage")
@@ -200,18 +209,20 @@ def test_different_sources_and_commands_get_different_names(fresh, paper):
 
 
 @needs_cc
-def test_no_compiler_falls_back_with_one_warning_and_same_numbers(fresh, paper, monkeypatch):
+def test_no_compiler_falls_back_with_one_warning_and_same_numbers(fresh, paper, monkeypatch,
+                                                                  no_numba):
     ref = _short_run(paper, backend="c", kernel="scalar")
     monkeypatch.setattr(sim, "_KERNELS", {})
     monkeypatch.delenv("CC", raising=False)
     monkeypatch.setattr(sim.shutil, "which", lambda name, *a, **k: None)
     with warnings.catch_warnings(record=True) as got:
         warnings.simplefilter("always")
-        r = _short_run(paper)
-        r_again = _short_run(paper)
+        r = _short_run(paper, backend="auto")
+        r_again = _short_run(paper, backend="auto")
     ours = [w for w in got if issubclass(w.category, KernelUnavailableWarning)]
-    assert len(ours) == 1, [str(w.message) for w in got]
-    msg = str(ours[0].message)
+    assert len(ours) == 2, [str(w.message) for w in got]      # numba missing, then no compiler
+    assert "numba disabled by the test" in str(ours[0].message)
+    msg = str(ours[1].message)
     assert "no C compiler found" in msg and "40-80x slower" in msg and "\n" not in msg
     assert r.backend == r_again.backend == "numpy"
     assert "no C compiler" in r.meta["backend_reason"]
@@ -222,13 +233,13 @@ def test_no_compiler_falls_back_with_one_warning_and_same_numbers(fresh, paper, 
         _short_run(paper, backend="c")
 
 
-def test_compile_error_reported_in_fallback_warning(fresh, paper, monkeypatch, tmp_path):
+def test_compile_error_reported_in_fallback_warning(fresh, paper, monkeypatch, tmp_path, no_numba):
     fake = tmp_path / "fakecc"
     fake.write_text("#!/bin/sh\necho 'fakecc: cannot compile' >&2\nexit 1\n")
     os.chmod(fake, 0o700)
     monkeypatch.setenv("CC", str(fake))
     with pytest.warns(KernelUnavailableWarning, match="compilation failed: fakecc: cannot compile"):
-        r = _short_run(paper)
+        r = _short_run(paper, backend="auto")
     assert r.backend == "numpy"
     assert [f for f in os.listdir(fresh) if not f.startswith(".")] == []  # nothing half-built
     assert os.listdir(fresh) == []
@@ -275,7 +286,8 @@ def test_cache_dir_rechecked_at_every_use(fresh):
 def test_fallback_warning_is_one_line_on_stderr_once_per_process(fresh, tmp_path):
     """A fresh interpreter without any compiler on PATH: two simulations print exactly one line
     on stderr (the KernelUnavailableWarning), and both ran on the NumPy backend."""
-    code = ("import rctc.sim as s; from rctc.problem.core import Problem; p = Problem.paper(); "
+    code = ("import rctc.sim as s, rctc.sim.closed_loop as cl; from rctc.problem.core import Problem; "
+            "cl.numba_available = lambda: 'numba disabled'; p = Problem.paper(); "
             "print(s.simulate(p, None, None, t_final=0.01, dt=1e-3).backend); "
             "print(s.simulate(p, None, None, t_final=0.01, dt=1e-3).backend)")
     env = {k: v for k, v in os.environ.items() if k not in ("CC", "PYTHONWARNINGS")}
@@ -285,8 +297,23 @@ def test_fallback_warning_is_one_line_on_stderr_once_per_process(fresh, tmp_path
     assert r.returncode == 0, r.stderr
     assert r.stdout.split() == ["numpy", "numpy"]
     lines = r.stderr.splitlines()
-    assert len(lines) == 1, lines
-    assert "KernelUnavailableWarning" in lines[0] and "no C compiler found" in lines[0]
+    assert len(lines) == 2, lines        # numba unavailable, then no C compiler: one line each
+    assert "KernelUnavailableWarning" in lines[0] and "numba disabled" in lines[0]
+    assert "KernelUnavailableWarning" in lines[1] and "no C compiler found" in lines[1]
+
+
+@pytest.mark.slow
+def test_no_compiler_needed_with_numba(tmp_path):
+    """issue 15: a fresh interpreter with no compiler on PATH runs the compiled numba kernels
+    (LLVM ships in the wheel), silently; the default (warm) user cache is used."""
+    code = ("import rctc.sim as s; from rctc.problem.core import Problem; p = Problem.paper(); "
+            "print(s.simulate(p, None, None, t_final=0.01, dt=1e-3).backend)")
+    env = {k: v for k, v in os.environ.items() if k not in ("CC", "PYTHONWARNINGS")}
+    env.update(PATH=str(tmp_path / "empty-bin"))
+    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                       timeout=600, check=False)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == ["numba"] and r.stderr == ""
 
 
 def test_uncreatable_cache_dir_falls_back_to_private(fresh, tmp_path, monkeypatch):

@@ -17,6 +17,7 @@ _JIT = dict(cache=_RCTC_CACHE, nogil=True, error_model="numpy", boundscheck=Fals
 _JITI = dict(_JIT, inline="always")
 NMET = 12
 CHUNK = 64
+SYNC = 16
 
 
 @njit(**_JIT)
@@ -266,12 +267,18 @@ def simulate_batch(nsteps, dt, t0, hold, kind, cp, tmax, theta, th0, des, dist_m
                     dq[i] = des[di, N + i] + xs[N + i]
                     sg[i] = sgn(dq[i])
                 if st == 0:
+                    # sin, cos at the sample: libm every SYNC steps, in between the addition
+                    # theorem from the previous sample (|q_n - q_{n-1}| ~ |dq| dt: Taylor branch)
+                    if n % SYNC == 0:
+                        for i in range(N):
+                            sn[i] = math.sin(q[i])
+                            cn[i] = math.cos(q[i])
+                    else:
+                        trig_from(q, qr, sr, cr, sn, cn)
                     for i in range(N):
                         qr[i] = q[i]
-                        sr[i] = math.sin(q[i])
-                        cr[i] = math.cos(q[i])
-                        sn[i] = sr[i]
-                        cn[i] = cr[i]
+                        sr[i] = sn[i]
+                        cr[i] = cn[i]
                 else:
                     trig_from(q, qr, sr, cr, sn, cn)
                 upd = stage or (st == 0 and n % hold == 0)
