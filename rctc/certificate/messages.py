@@ -46,6 +46,13 @@ def _inertia_ok(true: dict, nom: dict) -> bool:
             and true["mu_min"] > 0 and nom["mu_min"] > 0)
 
 
+def _inertia_step_status(true: dict, nom: dict) -> str:
+    """Status of the inertia step: passed, inconclusive (a budget ran out: issue 12) or failed."""
+    if _inertia_ok(true, nom):
+        return _PASS
+    return "inconclusive" if {true["status"], nom["status"]} <= {"certified", "inconclusive"} else "failed"
+
+
 _BOUND_STEP = {"certified": _PASS, "not_certified": "failed", "inconclusive": "inconclusive"}
 
 
@@ -181,7 +188,11 @@ def _verdict(d: dict) -> tuple[str, list[str]]:
         st = d["steps"][s]["status"]
         if s == "bound" or st == _PASS or (s == "simulation" and st == "skipped"):
             continue
-        proven.append(f"{s} step {st} (see steps.{s}.message)")
+        (undecided if st == "inconclusive" else proven).append(f"{s} step {st} (see steps.{s}.message)")
+    ctl = d.get("controller")   # issue 13: the boundary-layer / sampled / torque-limit claims
+    if ctl is not None and ctl.get("status") != "certified":
+        (proven if ctl.get("status") == "not_certified" else undecided).append(
+            f"controller: {ctl.get('status')} (see controller.message)")
     reasons = proven + undecided
     verdict = "not_certified" if proven else ("inconclusive" if undecided else "certified")
     return verdict, reasons

@@ -29,6 +29,7 @@ import numpy as np
 from rctc import __version__
 from rctc.bound.engine import bound_mismatch
 from rctc.budgets import DEFAULT_TIME_LIMIT, DEFAULT_WORK_BUDGET
+from rctc.certificate.controller_step import controller_section
 from rctc.certificate.document import (
     _MAX_BYTES,
     _PASS,
@@ -48,7 +49,7 @@ from rctc.certificate.messages import (
     _audit_message,
     _bound_message,
     _inertia_message,
-    _inertia_ok,
+    _inertia_step_status,
     _verdict,
 )
 from rctc.certificate.report import write_outputs
@@ -135,8 +136,8 @@ def _step_inertia(problem) -> tuple[dict, Any, Any]:
             if v is None or not math.isfinite(float(v)):
                 raise NumericalError(f"inertia bounds of the {what}: {nm} = {v!r} is not finite")
     td, nd = _plain(true.to_dict()), _plain(nom.to_dict())
-    ok = _inertia_ok(td, nd)
-    return _step(_PASS if ok else "failed", _inertia_message(td, nd)), true, nom
+    # a budget that ran out (inconclusive) is undecided, not a failure (issue 12)
+    return _step(_inertia_step_status(td, nd), _inertia_message(td, nd)), true, nom
 
 
 def _step_bound(problem, settings: dict, inertia, workers: int = 1) -> tuple[dict, Any]:
@@ -242,6 +243,9 @@ def certify(problem_or_config, *, settings: dict | None = None, out_dir: str | P
     data["model_audit"] = {"checks": audit.get("checks", [])}
     data["lmi"], unverified["lmi"] = _lmi_section(problem, bres, inertia_true, inertia_nom)
     data.update(_bound_section(bres, resolved, k_given, unverified))
+    ctl = controller_section(problem, resolved, inertia_true, inertia_nom)   # issue 13; None: no keys
+    if ctl is not None:
+        data["controller"] = ctl
     data["simulation"] = {k: v for k, v in sim_section.items() if k != "message"}
     cert = Certificate(_finish(data, unverified))
     if out_dir is not None:

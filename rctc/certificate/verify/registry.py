@@ -14,6 +14,7 @@ from rctc.budgets import DEFAULT_INERTIA_CELLS
 from rctc.certificate.document import Certificate
 from rctc.certificate.verify import (
     config,
+    controller,
     decay,
     gains,
     inertia,
@@ -36,7 +37,7 @@ CHECKS = (("schema", schema.check), ("integrity", integrity.check), ("config", c
           ("model_audit", model_audit.check),
           ("inertia", inertia.check), ("decay", decay.check), ("witnesses", witnesses.check),
           ("upper_bounds", upper_bounds.check), ("tube", tube.check), ("gains", gains.check),
-          ("simulation", simulation.check))
+          ("simulation", simulation.check), ("controller", controller.check))
 #: the cheap checks of verify (no re-proofs, no simulation): what ``rctc report`` runs first
 CHEAP_CHECKS = ("schema", "integrity", "config", "text", "urdf", "verdict")
 #: checks whose failure stops verification (nothing later parses or evaluates the config)

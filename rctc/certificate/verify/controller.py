@@ -1,0 +1,102 @@
+"""Check ``controller`` (issue 13): every number of the controller section re-derived in arb from
+the recorded inputs -- the section matches the config, the tube is ``T(s_tube)`` of the recorded
+``s_tube``, the recorded partition re-evaluated (:func:`rctc.bound.ultimate.verify_rho_over_tube`)
+gives at most the recorded ``R``, the sampled-data perturbation and band, the all-time and ultimate
+bounds (:func:`rctc.bound.ultimate.ultimate_bounds`) and the closure ``S_all < s_tube`` are
+recomputed, the peak torque is recomputed, and the status and message are regenerated.
+
+This re-check uses the generator's code path (rctc.bound), not an independent model: it
+catches tampering and non-determinism, not a bug shared by both.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from rctc.bound.sampled import sampled_perturbation
+from rctc.bound.torque import peak_torque
+from rctc.bound.ultimate import initial_S0, tube_of, ultimate_bounds, verify_rho_over_tube
+from rctc.certificate.controller_step import _vec, controller_message, controller_status
+from rctc.certificate.document import _plain
+from rctc.certificate.verify.context import Context, first_diff, need
+
+
+# long: one re-derivation per recorded quantity, in the order of the proof
+def check(ctx: Context) -> str:
+    """The ``controller`` check (module docstring); returns the message of a pass, raises
+    :class:`Fail` naming the field."""
+    cert = ctx.cert
+    need(ctx.cfg is not None, "config invalid")
+    res = ctx.cfg.resolved
+    sec = cert.get("controller")
+    if sec is None:
+        need(res.get("controller") is None and res.get("requirements") is None,
+             "controller: missing although the config has [controller] or [requirements]")
+        return "no controller section (no [controller] / [requirements] in the config)"
+    problem = ctx.cfg.problem
+    n = problem.n
+    ctl, req = res.get("controller") or {}, res.get("requirements") or {}
+    need(sec.get("boundary_layer") == (_vec(ctl.get("boundary_layer"), n) or [0.0] * n),
+         "controller.boundary_layer != config")
+    need(sec.get("sample_period") == ctl.get("sample_period"), "controller.sample_period != config")
+    need(sec.get("torque_limit") == _vec(ctl.get("torque_limit"), n), "controller.torque_limit != config")
+    need(sec.get("tracking_error") == _vec(req.get("tracking_error"), n),
+         "controller.tracking_error != config")
+    k = problem.gains.k_vector(n)
+    need(sec.get("k") == k.tolist(), "controller.k != gains.k")
+    phi = np.asarray(sec["boundary_layer"], float)
+    h = sec["sample_period"]
+    ult = sec.get("ultimate")
+    msg = "no tube"
+    if ult is not None:
+        lt, ln = cert["lmi"]["inertia_true"], cert["lmi"]["inertia_nominal"]
+        need(lt is not None and ln is not None and lt["status"] == "certified"
+             and ln["status"] == "certified",
+             "controller.ultimate: recorded without certified inertia bounds")
+        need([ult["mu0_min"], ult["mu_min"], ult["mu_max"]] == [ln["mu_min"], lt["mu_min"], lt["mu_max"]],
+             "controller.ultimate.mu*: not the certified inertia bounds of lmi")
+        need(ult["S0"] == initial_S0(problem), "controller.ultimate.S0 != max ||gamma e0 + de0||")
+        need(ult["k"] == k.tolist() and ult["phi"] == phi.tolist(), "controller.ultimate.k/phi != section")
+        if ult["status"] == "certified":
+            msg = _check_tube(problem, ult, k, phi, h)
+            tq = sec.get("torque")
+            need(tq is not None, "controller.torque: missing for a closed tube")
+            new = peak_torque(problem, np.asarray(ult["e_tube"]), np.asarray(ult["de_tube"]), k=k, phi=phi,
+                              S_bound=ult["bounds"]["S_all"], max_cells=int(sec["torque_cells"]))
+            d = first_diff(tq, _plain(new.to_dict()), "controller.torque", rtol=0, atol=0)
+            need(d is None, f"peak torque not reproduced: {d}")
+            msg += f"; peak |tau| <= {max(new.upper):.4g} N m reproduced"
+    need(controller_status(sec) == sec["status"], f"controller.status {sec['status']!r} != the numbers")
+    need(controller_message(sec) == sec["message"], "controller.message != the numbers")
+    return f"controller section re-derived ({sec['status']}): {msg}"
+
+
+def _check_tube(problem, ult, k, phi, h) -> str:
+    s = float(ult["s_tube"])
+    E, dE = tube_of(problem, s)
+    need(E.tolist() == ult["e_tube"] and dE.tolist() == ult["de_tube"],
+         "controller.ultimate.e_tube/de_tube != T(s_tube)")
+    part = ult.get("partition")
+    need(isinstance(part, dict) and isinstance(part.get("trees"), dict),
+         "controller.ultimate.partition: missing")
+    R_re = verify_rho_over_tube(problem, part)
+    R = np.asarray(ult["R"], float)
+    need(np.all(R_re <= R * (1 + 1e-12)), f"controller.ultimate.R {R.tolist()} below the re-evaluated "
+         f"partition {R_re.tolist()}")
+    band = None
+    Rt = R
+    smp = ult.get("sampled")
+    if h is not None:
+        need(smp is not None, "controller.ultimate.sampled: missing for a sampled-data controller")
+        sp = sampled_perturbation(problem, E, dE, h=h, R=R, k=k, S_bound=s, mu_min=ult["mu_min"],
+                                  cells=int(smp["detail"]["cells"]))
+        d = first_diff(smp, _plain(sp.to_dict()), "controller.ultimate.sampled", rtol=0, atol=0)
+        need(d is None, f"sampled-data perturbation not reproduced: {d}")
+        Rt, band = R + sp.W, sp.band
+    b = ultimate_bounds(Rt, k, phi, kv=problem.gains.kv, gamma=problem.gains.gamma, mu0_min=ult["mu0_min"],
+                        mu_min=ult["mu_min"], mu_max=ult["mu_max"], S0=ult["S0"], e0=problem.e0, band=band)
+    d = first_diff(ult["bounds"], _plain(b.to_dict()), "controller.ultimate.bounds", rtol=0, atol=0)
+    need(d is None, f"ultimate bounds not reproduced: {d}")
+    need(b.S_all < s, f"controller: tube not closed: S_all = {b.S_all!r} >= s_tube = {s!r}")
+    need(np.all(b.e_all < E) and np.all(b.de_all < dE), "controller: bounds not strictly inside the tube")
+    return (f"tube closed (S_all = {b.S_all:.4g} < s_tube = {s:.4g}), R re-evaluated <= recorded, "
+            f"ultimate |e| <= {max(b.e_ult):.4g} rad reproduced")
