@@ -58,9 +58,16 @@ def check(ctx: Context) -> str:
                 need(w["value"] >= r["mu_min"] * (1 - 1e-12) - 1e-300,
                      f"lmi.{key}.witness_min.value = {w['value']!r} is below mu_min = "
                      f"{r['mu_min']!r}: the bound is falsified by its own witness")
-        res = ind.inertia_eigen_bounds(ctx.config, nominal_only=nominal_only,
-                                       mu_lo_claim=r["mu_min"], mu_hi_claim=r["mu_max"],
-                                       max_cells=int(ctx.inertia_cells))
+        try:
+            res = ind.inertia_eigen_bounds(ctx.config, nominal_only=nominal_only,
+                                           mu_lo_claim=r["mu_min"], mu_hi_claim=r["mu_max"],
+                                           max_cells=int(ctx.inertia_cells))
+        except ValueError as exc:   # the verifier's own method cannot handle this box
+            need(r["status"] != "certified",
+                 f"lmi.{key}: the claim {r['mu_min']!r} <= lambda(M) <= {r['mu_max']!r} was NOT "
+                 f"independently re-checked ({exc})")
+            msgs.append(f"{key}: {r['status']}, not independently re-checked ({exc})")
+            continue
         need(not res["falsified_lo"], f"lmi.{key}.mu_min = {r['mu_min']!r} is above an attained "
              f"eigenvalue ({res['sampled_min']!r})")
         need(not res["falsified_hi"], f"lmi.{key}.mu_max = {r['mu_max']!r} is below an attained "

@@ -16,7 +16,7 @@ from rctc.certificate.messages import (
     _bound_message,
     _disturbance_desc,
     _inertia_message,
-    _inertia_ok,
+    _inertia_step_status,
     _sim_message,
     _sim_passed,
     _verdict,
@@ -94,7 +94,7 @@ def _statuses(ctx: Context) -> None:
     if lt is None or ln_ is None:
         need(st["inertia"]["status"] == "not_run", "steps.inertia.status: no inertia results")
     else:
-        need(st["inertia"]["status"] == (_PASS if _inertia_ok(lt, ln_) else "failed"),
+        need(st["inertia"]["status"] == _inertia_step_status(lt, ln_),
              f"steps.inertia.status {st['inertia']['status']!r} inconsistent with the LMI statuses")
         need(lt.get("nominal_only") in (None, False) and ln_.get("nominal_only") in (None, True),
              "lmi.inertia_*.nominal_only: swapped")
