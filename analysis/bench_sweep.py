@@ -28,7 +28,7 @@ from analysis._common import write_section  # noqa: E402
 from rctc.bound.engine import bound_mismatch  # noqa: E402
 from rctc.jsonio import dumps  # noqa: E402
 from rctc.problem.config import load_config  # noqa: E402
-from rctc.sweep import Store, run_sweep, spec_from  # noqa: E402
+from rctc.sweep import Store, execute_sweep, spec_from  # noqa: E402
 from rctc.sweep.engines import DaskEngine, JoblibEngine, SerialEngine  # noqa: E402
 from rctc.sweep.run import load_base  # noqa: E402
 from rctc.sweep.summary import to_csv  # noqa: E402
@@ -55,7 +55,7 @@ def sweep_bench(n_axis: int, config: str = "paper", grid: list[str] | None = Non
             engine = make()
             t_start = time.perf_counter() - t0
             try:
-                res = run_sweep(spec, base, Store(tmp), engine)
+                res = execute_sweep(spec, base, Store(tmp), engine)
             finally:
                 engine.close()
             wall = time.perf_counter() - t0

@@ -30,7 +30,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from analysis._common import REPORTS  # noqa: E402
-from rctc.sweep import Store, run_sweep, spec_from  # noqa: E402
+from rctc.sweep import Store, execute_sweep, spec_from  # noqa: E402
 from rctc.sweep.engines import JoblibEngine  # noqa: E402
 from rctc.sweep.plots import band, heatmap  # noqa: E402
 from rctc.sweep.run import load_base  # noqa: E402
@@ -47,7 +47,7 @@ def _run(grid: list[str], store: Store, workers: int):
     spec = spec_from("paper", tab, grid=grid, only="bound")
     engine = JoblibEngine(workers)
     try:
-        return run_sweep(spec, base, store, engine)
+        return execute_sweep(spec, base, store, engine)
     finally:
         engine.close()
 

@@ -6,9 +6,9 @@ module it loads (``from rctc.bound import engine`` is an edge to ``rctc.bound.en
 ``from rctc.bound import bound_mismatch`` is an edge to the package ``rctc.bound``).
 
 Layering (lowest first): ``errors/budgets/expr/jsonio/numfmt/progress -> model -> problem -> bound
--> lmi -> sim -> audit -> certificate -> papers -> sweep -> cli``.  A module may import its own layer or a lower one,
-never a higher one, at module level or in a function.  The root package ``rctc`` (version and the
-model re-exports) sits with ``model``; ``rctc.__main__`` with ``cli``.
+-> lmi -> sim -> audit -> certificate -> papers -> sweep -> cli``.  A module may import its own
+layer or a lower one, never a higher one, at module level or in a function.  The root package
+``rctc`` (version and the model re-exports) sits with ``model``; ``rctc.__main__`` with ``cli``.
 """
 from __future__ import annotations
 

@@ -16,7 +16,7 @@ import pytest
 from rctc import progress
 from rctc.cli import main
 from rctc.errors import InputError
-from rctc.sweep import Store, make_cells, parse_grid, parse_random, run_sweep, spec_from
+from rctc.sweep import Store, execute_sweep, make_cells, parse_grid, parse_random, spec_from
 from rctc.sweep import montecarlo as mc
 from rctc.sweep import tasks as sweep_tasks
 from rctc.sweep.cells import split_values
@@ -82,9 +82,9 @@ def grid_run(tmp_path_factory):
         return orig(cfg, opts)
     sweep_tasks.MODES["bound"] = counting
     try:
-        first = run_sweep(spec, base, Store(root / "results"), SerialEngine())
+        first = execute_sweep(spec, base, Store(root / "results"), SerialEngine())
         n_first = len(calls)
-        second = run_sweep(spec, base, Store(root / "results"), SerialEngine())
+        second = execute_sweep(spec, base, Store(root / "results"), SerialEngine())
     finally:
         sweep_tasks.MODES["bound"] = orig
     return root, spec, base, first, second, n_first, len(calls) - n_first
@@ -132,7 +132,7 @@ def test_summary_csv_columns_and_order(grid_run):
 def test_invalid_cell_is_recorded_and_the_sweep_goes_on(grid_run, tmp_path):
     _root, _spec, base, first, _s, _n1, _n2 = grid_run
     spec = spec_from("paper", {}, grid=["gains.kv=3.0,-1.0"], only="bound", set_args=SMALL)
-    res = run_sweep(spec, base, Store(tmp_path), SerialEngine())
+    res = execute_sweep(spec, base, Store(tmp_path), SerialEngine())
     ok, bad = res.rows
     assert ok["record"]["status"] == "not_certified" and ok["hash"] == first.rows[2]["hash"]
     assert bad["record"]["status"] == "invalid" and bad["hash"] is None

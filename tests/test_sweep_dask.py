@@ -11,7 +11,7 @@ import signal
 
 import pytest
 
-from rctc.sweep import Store, run_sweep, spec_from
+from rctc.sweep import Store, execute_sweep, spec_from
 from rctc.sweep.engines import DaskEngine, JoblibEngine, SerialEngine
 from rctc.sweep.run import load_base
 from rctc.sweep.summary import to_csv, to_json
@@ -38,7 +38,7 @@ def _run(tmp, engine, grid=GRID, on_result=None):
     base, table = load_base("paper")
     spec = spec_from("paper", table, grid=grid, only="bound", set_args=SMALL)
     try:
-        return run_sweep(spec, base, Store(tmp), engine, on_result=on_result)
+        return execute_sweep(spec, base, Store(tmp), engine, on_result=on_result)
     finally:
         engine.close()
 

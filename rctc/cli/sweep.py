@@ -23,14 +23,15 @@ from pathlib import Path
 from rctc import progress as _progress
 from rctc.cli._common import EXIT_FAIL, EXIT_OK, emit, write_file
 from rctc.sweep.engines import DEFAULT_WORKERS, make_engine
-from rctc.sweep.run import load_base, run_sweep, spec_from
+from rctc.sweep.run import execute_sweep, load_base, spec_from
 from rctc.sweep.store import Store
 from rctc.sweep.summary import counts, timings_csv, to_csv, to_json
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``rctc sweep``."""
-    parser.add_argument("config", metavar="CONFIG", help="TOML config or a shipped example name; an "
+    parser.add_argument("config", nargs="?", default="paper", metavar="CONFIG",
+                        help="TOML config or a shipped example name (default: paper); an "
                         "optional [sweep] table (grid = {key = [values]}, random = {key = [lo, hi]}, "
                         "samples, seed, only) gives the axes")
     parser.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...",
@@ -85,7 +86,7 @@ def run(args) -> int:
     try:
         store.clean()
         with _progress.using(live):
-            result = run_sweep(spec, base, store, engine)
+            result = execute_sweep(spec, base, store, engine)
     finally:
         engine.close()
     write_file("--out", out / "summary.csv", to_csv(result))

@@ -27,7 +27,8 @@ from rctc.sweep.validation import validate
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``rctc validate``."""
-    parser.add_argument("config", metavar="CONFIG", help="TOML config or a shipped example name")
+    parser.add_argument("config", nargs="?", default="paper", metavar="CONFIG",
+                        help="TOML config or a shipped example name (default: paper, the paper's setup)")
     parser.add_argument("--samples", type=int, default=10000, metavar="N",
                         help="closed-loop runs (default 10000)")
     parser.add_argument("--shard-size", type=int, default=1000, metavar="M",

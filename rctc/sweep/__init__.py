@@ -12,9 +12,9 @@ A layer between ``papers`` and ``cli`` (``tests/test_layout.py``):
 """
 from rctc.sweep.cells import Axis, Cell, make_cells, parse_grid, parse_random
 from rctc.sweep.engines import DaskEngine, JoblibEngine, SerialEngine, make_engine
-from rctc.sweep.run import SweepResult, SweepSpec, load_base, prepare, run_sweep, spec_from
+from rctc.sweep.run import SweepResult, SweepSpec, execute_sweep, load_base, prepare, spec_from
 from rctc.sweep.store import Store, cell_hash
 
 __all__ = ["Axis", "Cell", "make_cells", "parse_grid", "parse_random", "DaskEngine", "JoblibEngine",
-           "SerialEngine", "make_engine", "SweepResult", "SweepSpec", "load_base", "prepare", "run_sweep",
+           "SerialEngine", "make_engine", "SweepResult", "SweepSpec", "load_base", "prepare", "execute_sweep",
            "spec_from", "Store", "cell_hash"]

@@ -2,7 +2,7 @@
 
 :func:`prepare` resolves every cell in the calling process (overrides -> a validated resolved
 config -> its content hash); a cell whose config is invalid keeps its error and is never sent to
-a worker.  :func:`run_sweep` takes the cells already in the store from the store (nothing
+a worker.  :func:`execute_sweep` takes the cells already in the store from the store (nothing
 recomputed), sends the others to the engine once per distinct hash, writes each result into the
 store as it arrives (so an interrupted sweep loses only the cells in flight), and returns the
 rows in cell order.  The rows hold only deterministic data; wall times are kept apart
@@ -23,7 +23,7 @@ from rctc.sweep.cells import Axis, Cell, make_cells, parse_grid, parse_random
 from rctc.sweep.store import Store, cell_hash
 from rctc.sweep.tasks import MODES, error_result, run_cell
 
-__all__ = ["SweepSpec", "Planned", "SweepResult", "load_base", "spec_from", "prepare", "run_sweep"]
+__all__ = ["SweepSpec", "Planned", "SweepResult", "load_base", "spec_from", "prepare", "execute_sweep"]
 
 _SWEEP_KEYS = ("grid", "random", "samples", "seed", "only", "validate_samples", "shard_size")
 
@@ -183,7 +183,7 @@ def _task(p: Planned, spec: SweepSpec) -> dict:
             "resolved": p.resolved}
 
 
-def run_sweep(spec: SweepSpec, base_raw: dict, store: Store, engine, *,
+def execute_sweep(spec: SweepSpec, base_raw: dict, store: Store, engine, *,
               on_result: Callable[[dict], None] | None = None) -> SweepResult:
     """Run the cells not yet in ``store`` on ``engine``; see the module docstring.
 
