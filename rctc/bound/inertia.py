@@ -44,6 +44,12 @@ Cost: for the paper's arm (n = 2) ~40 leaves and ~5000 re-verified vertex matric
 n = 3 needs angle branching and takes tens of seconds (a verification budget turns an oversized
 job into ``"not_certified"``, never into an unverified pass).
 
+Beyond :data:`MAX_VERTEX_CORNERS` (64) parameter corners per leaf, for every non-planar model
+(URDF) and for given joint boxes, :func:`inertia_bounds` runs the polynomial method of
+:mod:`rctc.bound.inertia_program` instead (issue 12: no step enumerates 2^n vertices); the
+result records ``solver_stats["method"] == "program"`` and ``solver_stats["why"]``.  A budget
+that runs out before ``mu_min > 0`` is shown gives ``"inconclusive"`` (both methods).
+
 This is the one inertia-bound routine of rctc: the rho bound's error tube
 (:func:`rctc.bound.compute_tube`), the decay certificate (:func:`rctc.lmi.decay_rates`), the
 certificate pipeline and the proof audit all use :func:`inertia_bounds`.  It lives below the LMI

@@ -691,8 +691,10 @@ def _arb_mat(F, n):
 
 
 def _psd_split_arb(W, n):
-    """``(X, tau)``: float ``X`` and float ``tau`` with ``-(X + tau I) <= W <= X + tau I`` proved in
-    arb (``W`` an arb matrix with tiny radii)."""
+    """``(X, tau)``: arb matrix ``X`` and float ``tau`` with ``-(X + tau I) <= s W <= X + tau I``
+    for all ``|s| <= 1``, proved in arb (``W`` an arb matrix with tiny radii): ``X = W`` when
+    ``W + tau I`` is shown PSD (nearly semidefinite ``W``; ``tau`` doubled), else
+    ``X = |W|`` with ``|W| +- W + tau I`` shown PSD, else ``X = 0``, ``tau = ||W||_F`` (Weyl)."""
     Wf = np.array([[float(W[a][b].mid()) for b in range(n)] for a in range(n)])
     Wf = 0.5 * (Wf + Wf.T)
     scale = float(np.abs(Wf).max())
