@@ -214,11 +214,10 @@ def _cxx_binary() -> tuple[str | None, str]:
     path = None
     if not why:
         out = Path(tempfile.mkdtemp(prefix="rctc-bench-aba-")) / "bench_aba"
-        cmd = [cxx, "-O3", "-DNDEBUG", "-march=native", "-std=c++17", *_CXX_DEFS,
+        cmd = [cxx, "-O2", "-DNDEBUG", "-march=native", "-std=c++17", *_CXX_DEFS,
                f"-I{prefix / 'include'}", f"-I{prefix / 'include' / 'pinocchio' / 'deprecated'}",
                f"-I{eigen}", str(ROOT / "analysis" / "bench_aba.cpp"), "-o", str(out),
-               f"-L{prefix / 'lib'}", "-lpinocchio_default", "-lboost_serialization",
-               f"-Wl,-rpath,{prefix / 'lib'}"]
+               f"-L{prefix / 'lib'}", "-lpinocchio_default", f"-Wl,-rpath,{prefix / 'lib'}"]
         r = subprocess.run(cmd, capture_output=True, text=True, check=False)
         if r.returncode == 0:
             path = str(out)
@@ -229,21 +228,43 @@ def _cxx_binary() -> tuple[str | None, str]:
     return path, why
 
 
+def _model_text(model) -> str:
+    """The kinematic tree of a Pinocchio model of revolute joints as the text read by
+    analysis/bench_aba.cpp (parent, axis, placement, body inertia per joint)."""
+    lines = []
+    for j in range(1, model.njoints):
+        kind = model.joints[j].shortname().replace("JointModel", "")
+        if kind not in ("RX", "RY", "RZ"):
+            raise ValueError(f"joint type {kind} not supported by bench_aba.cpp")
+        M, inert = model.jointPlacements[j], model.inertias[j]
+        Ic = inert.inertia
+        vals = [*M.rotation.reshape(-1), *M.translation, inert.mass, *inert.lever,
+                Ic[0, 0], Ic[0, 1], Ic[0, 2], Ic[1, 1], Ic[1, 2], Ic[2, 2]]
+        lines.append(f"{model.parents[j]} {kind} " + " ".join(repr(float(x)) for x in vals))
+    return "\n".join(lines) + "\n"
+
+
 def cxx_aba_rate(model, n_states: int, repeat: int) -> dict:
-    """Pinocchio ``aba`` in a C++ loop over ``n_states`` random states of ``model`` (saved with
-    ``saveToBinary`` and loaded by the C++ program): evaluations per second, or why not."""
+    """Pinocchio ``aba`` in a C++ loop over ``n_states`` random states of ``model`` (rebuilt in C++
+    from :func:`_model_text`): evaluations per second, or why not; ``max_abs_diff_vs_python``
+    compares the C++ model's ddq with Python's ``aba`` on the same state."""
     import tempfile
+
+    import pinocchio as pin
     exe, why = _cxx_binary()
     if exe is None:
         return {"evals_per_s": None, "reason": why}
     with tempfile.TemporaryDirectory() as d:
-        mfile = os.path.join(d, "model.bin")
-        model.saveToBinary(mfile)
+        mfile = os.path.join(d, "model.txt")
+        Path(mfile).write_text(_model_text(model))
         r = subprocess.run([exe, mfile, str(n_states), str(repeat)], capture_output=True,
                            text=True, check=False)
     if r.returncode != 0:
         return {"evals_per_s": None, "reason": "run failed: " + r.stderr.strip()[-200:]}
-    return json.loads(r.stdout.strip().splitlines()[-1])
+    out = json.loads(r.stdout.strip().splitlines()[-1])
+    ref = pin.aba(model, model.createData(), np.array(out["q0"]), np.array(out["v0"]), np.array(out["t0"]))
+    out["max_abs_diff_vs_python"] = float(np.max(np.abs(np.array(out["ddq0"]) - ref)))
+    return out
 
 
 def bench_urdf(robot: str, *, batch: int, single: int, repeat: int, seed: int = 0) -> dict:

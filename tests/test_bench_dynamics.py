@@ -27,11 +27,24 @@ def test_bench_arm_small(bench):
         assert r["max_abs_diff_vs_aba"] <= 1e-9            # issue 2 tolerance vs Pinocchio
         assert r["max_abs_diff_casadi_vs_numpy"] <= 1e-9
         assert max(r["max_abs_diff_vs_pinocchio"].values()) <= 1e-9
+        assert r["max_abs_diff_numba_vs_aba"] <= 1e-9      # issue 15: the numba kernels
         assert all(v > 0 for v in r["evals_per_s"].values())
 
 
 @pytest.mark.slow
+def test_bench_urdf_small(bench):
+    """UR5: the numba forward dynamics agrees with Pinocchio aba on the benchmark's states; the
+    C++ loop (when it builds) runs the same model (its first state checked against Python aba)."""
+    r = bench.bench_urdf("ur5", batch=200, single=20, repeat=1)
+    assert r["max_abs_diff_numba_vs_aba"] <= 1e-9 and r["n"] == 6
+    assert all(v > 0 for v in r["evals_per_s"].values())
+    if r["cxx"].get("evals_per_s"):
+        assert r["cxx"]["max_abs_diff_vs_python"] <= 1e-9
+
+
+@pytest.mark.slow
 def test_bench_main_small(bench, capsys):
-    assert bench.main(["--batch", "500", "--single", "20", "--repeat", "1", "--no-write"]) == 0
+    assert bench.main(["--batch", "500", "--single", "20", "--repeat", "1", "--no-write", "--robots", "",
+                       "--no-startup"]) == 0
     out = capsys.readouterr().out
     assert "Pinocchio `aba`, per state from Python" in out and "| 3 |" in out
