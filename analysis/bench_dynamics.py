@@ -1,8 +1,8 @@
-"""Benchmark forward dynamics (rctc NumPy / CasADi vs Pinocchio ``aba``) and derivation times.
+"""Benchmark forward dynamics (rctc NumPy / CasADi / numba vs Pinocchio ``aba``) and start-up times.
 
 Usage::
 
-    python analysis/bench_dynamics.py [--batch 10000] [--single 2000] [--repeat 5]
+    python analysis/bench_dynamics.py [--batch 10000] [--single 2000] [--repeat 5] [--robots ur5,panda]
 
 Writes the ``bench_dynamics`` section of ``reports/benchmarks.md`` (through
 ``analysis/_common.py: write_section``) and prints it.  Measured in one run, on the same states:
@@ -14,7 +14,12 @@ Writes the ``bench_dynamics`` section of ``reports/benchmarks.md`` (through
 * the ratio batched-NumPy / Pinocchio-per-state (target >= 10);
 * the largest difference between rctc's batched result and Pinocchio's ``aba`` on those states;
 * derivation (``derive_dynamics(n)``) and compilation (``Manipulator(...)``: lambdify + CasADi)
-  times for ``n = 2, 3``, each in a fresh interpreter so that no cache is warm.
+  times for ``n = 2, 3``, each in a fresh interpreter so that no cache is warm;
+* issue 15: the numba kernels generated from the model's program (``rctc.sim.fast``) batched
+  with 1 thread (CPU time) and 2 threads (wall time), for n = 2, 3 and the URDF arms (UR5, Panda)
+  against Pinocchio ``aba`` per state from Python and in a C++ loop (``analysis/bench_aba.cpp``,
+  built at run time into /tmp against the ``libpinocchio`` wheel's headers); code generation +
+  compilation per structure in fresh interpreters with an empty (cold) and a filled (warm) cache.
 
 Friction is set to zero for the throughput runs because Pinocchio's ``aba`` has none (the rctc
 functions evaluate the friction term regardless).

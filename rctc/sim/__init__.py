@@ -5,6 +5,8 @@
 * :mod:`rctc.sim.controllers` -- CTC, robust CTC (corrected sign), PD + gravity;
 * :mod:`rctc.sim.disturbance` -- ``tau_d(t)`` (:class:`Disturbance`);
 * :mod:`rctc.sim.closed_loop` -- :func:`simulate` (batched fixed-step RK4) and ``rho`` along runs;
+* :mod:`rctc.sim.numba_codegen`, :mod:`rctc.sim.fast` -- numba kernels generated from the model's
+  straight-line program (batched dynamics and the closed loop; the default backend);
 * :mod:`rctc.sim.kernel_source`, :mod:`rctc.sim.kernels` -- the generated C kernels, their
   compilation and the hash-checked on-disk cache; :mod:`rctc.sim.numpy_backend` -- the same
   algorithm in NumPy;

@@ -30,20 +30,26 @@ sampled and held the same way in both modes.
 
 Backends
 --------
-``backend="c"``: C code generated once per model structure from the symbolic model
-(:mod:`rctc.sim.kernel_source`), compiled with the system C compiler into a per-user cache whose
-``.so`` files are hash-checked before every load (:mod:`rctc.sim.kernels`: the cache is a trust
-boundary) and called through ``ctypes``.  The whole time loop, the metrics and ``rho`` run in C.
-Default ``kernel="lanes"``: blocks of 8 samples advance together in structure-of-arrays layout,
-which the compiler vectorises (SIMD across the batch); blocks run in parallel with OpenMP.  Inside
-a step, sin/cos at the RK4 stages come from the addition theorem around the sample instant
-(Taylor series of the small increment, exact to round-off); ``kernel="scalar"`` is the
-one-sample-at-a-time reference.  ``backend="numpy"`` (:mod:`rctc.sim.numpy_backend`): the same
-algorithm vectorised over the batch with NumPy (lambdified fused expressions, closed-form 2x2
-solve).  ``backend="auto"`` uses C when a compiler works, else NumPy with one
-:class:`~rctc.sim.kernels.KernelUnavailableWarning` per process (the reason, and that NumPy is
-40-80x slower); ``SimulationResult.backend`` records which ran (``"c-lanes"``, ``"c"`` or
-``"numpy"``).  Both give the same numbers to round-off (tested).
+``backend="numba"`` (the default under ``"auto"``; :mod:`rctc.sim.fast`): Python source generated
+from the model's straight-line program (``model.dynamics``, so planar and URDF arms alike;
+:mod:`rctc.sim.numba_codegen`) plus generic kernels, compiled by numba (LLVM ships in its wheel:
+no C compiler needed), cached per user (hash-named, verified module; numba's ``cache=True``), the
+batch spread over the cores with ``numba.prange`` (results identical for any thread count).  Same
+algorithm as below; sin/cos at the stages and samples by the addition theorem (libm every 16
+steps); Cholesky solve.  ``backend="c"``: C code generated once per model structure from the
+symbolic model (:mod:`rctc.sim.kernel_source`), compiled with the system C compiler into a
+per-user cache whose ``.so`` files are hash-checked before every load (:mod:`rctc.sim.kernels`:
+the cache is a trust boundary) and called through ``ctypes``.  The whole time loop, the metrics
+and ``rho`` run in C.  ``kernel="lanes"``: blocks of 8 samples advance together in
+structure-of-arrays layout, which the compiler vectorises (SIMD across the batch); blocks run in
+parallel with OpenMP; ``kernel="scalar"`` is the one-sample-at-a-time reference.
+``backend="numpy"`` (:mod:`rctc.sim.numpy_backend`): the same algorithm vectorised over the batch
+with NumPy (lambdified fused expressions, closed-form 2x2 solve).  ``backend="auto"`` uses numba
+when it imports, else C when a compiler works, else NumPy, with one
+:class:`~rctc.sim.kernels.KernelUnavailableWarning` per process for each missing one;
+``SimulationResult.backend`` records which ran (``"numba"``, ``"c-lanes"``, ``"c"`` or
+``"numpy"``) and ``meta["backend_reason"]`` why.  All give the same numbers to round-off
+(tested).  The C kernel supports neither ``sample_period > dt`` nor ``torque_limit``.
 
 Metrics (per sample and joint, from the sampled instants ``t_n``; integrals by the trapezoidal
 rule): IAE (paper eq. 36), ISE, ITAE, max|e|, max|de|, max|S|, max|S| on ``t >= tail_start``,
@@ -106,8 +112,9 @@ class SimulationResult:
     ``status[b]`` is ``"ok"`` or ``"diverged"`` (non-finite state or ``|x| > abort``: a
     mathematical outcome, not an exception; its metrics cover the part before divergence; a run
     whose metrics overflowed to inf/NaN is marked diverged too).  ``backend`` is the backend
-    that ran (``"c-lanes"``, ``"c"`` or ``"numpy"``); ``meta["backend_reason"]`` says why
-    (``"requested"``, the SHA-256 prefix of the verified C kernel, or why C was unavailable).
+    that ran (``"numba"``, ``"c-lanes"``, ``"c"`` or ``"numpy"``); ``meta["backend_reason"]`` says
+    why (``"requested"``, the SHA-256 prefix of the verified numba module or C kernel, or why one
+    was unavailable).
     """
 
     t: np.ndarray
