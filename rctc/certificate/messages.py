@@ -12,6 +12,9 @@ from rctc.certificate.document import _PASS, STEPS, _num, _nums
 _AUDIT_CHECKS = (("mass_matrix_spd", "symbolic"), ("skew_symmetry", "symbolic"),
                  ("mass_matrix_spd", "numeric"), ("skew_symmetry", "numeric"),
                  ("mass_matrix_spd_on_box", "symbolic"))
+#: the audit of a model given by programs only (a URDF arm): sampled checks + positive masses
+_AUDIT_CHECKS_PROGRAM = (("mass_matrix_spd", "numeric"), ("skew_symmetry", "numeric"),
+                         ("regressor_identity", "numeric"), ("positive_masses_on_box", "box"))
 
 
 def _audit_message(checks: list) -> str:

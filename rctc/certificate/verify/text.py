@@ -9,6 +9,7 @@ from rctc.budgets import DEFAULT_WORK_BUDGET
 from rctc.certificate.document import _PASS, STEPS
 from rctc.certificate.messages import (
     _AUDIT_CHECKS,
+    _AUDIT_CHECKS_PROGRAM,
     _BOUND_STEP,
     _SIM_NOT_RUN,
     _SIM_SKIPPED,
@@ -143,8 +144,8 @@ def _messages(ctx: Context) -> None:
     # messages: regenerated from the recorded numbers
     if st["model_audit"]["status"] != "not_run":
         got = [(x["name"], x["method"]) for x in audit_checks]
-        need(got == list(_AUDIT_CHECKS), f"model_audit.checks: {got} are not the audit's checks "
-             f"{list(_AUDIT_CHECKS)}")
+        want = list(_AUDIT_CHECKS_PROGRAM if ctx.urdf else _AUDIT_CHECKS)
+        need(got == want, f"model_audit.checks: {got} are not the audit's checks {want}")
     else:
         need(not audit_checks, "model_audit.checks: present although the audit was not run")
     exp = {"model_audit": _audit_message(audit_checks),
