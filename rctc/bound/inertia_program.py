@@ -81,8 +81,8 @@ from rctc.errors import InputError, NumericalError
 from rctc.model.program import ARB, BALL, FLOAT, Ball
 from rctc.model.tape import Tape, dual_backend, seed
 
-__all__ = ["program_inertia_bounds", "MAX_ENUMERATED", "DEFAULT_INERTIA_WORK", "ball_positive_definite",
-           "InertiaBoundsResult", "INERTIA_STATUSES"]
+__all__ = ["program_inertia_bounds", "tube_q_boxes", "MAX_ENUMERATED", "DEFAULT_INERTIA_WORK",
+           "ball_positive_definite", "InertiaBoundsResult", "INERTIA_STATUSES"]
 
 #: statuses of an inertia-bound result
 INERTIA_STATUSES = ("certified", "not_certified", "inconclusive", "inaccurate")
@@ -868,6 +868,40 @@ def _assemble_mr(vals, n):
 # ==============================================================================================
 # Entry point
 # ==============================================================================================
+def _flo(x) -> float:
+    """A float ``<=`` every point of the arb ball ``x``."""
+    return -_fup(-x)
+
+
+def tube_q_boxes(trajectory, E, *, pieces: int = 64) -> list:
+    """Joint boxes covering the tube ``{q_d(t) + e : t in t_range, |e_i| <= E_i}``.
+
+    ``t_range`` is cut into ``pieces`` equal intervals; on each, ``q_d`` is enclosed in arb
+    (:func:`rctc.expr.enclose`, outward rounded) and widened by ``E`` (rounded outward), so the
+    union of the boxes contains the tube.  Use with ``q_boxes=`` of :func:`program_inertia_bounds`.
+    """
+    from rctc.expr import enclose
+    if isinstance(pieces, bool) or not isinstance(pieces, (int, np.integer)) or not 1 <= pieces <= 65536:
+        raise InputError("pieces", "an integer in [1, 65536]", pieces)
+    n = trajectory.n
+    E = np.broadcast_to(np.asarray(E, dtype=float), (n,))
+    if not np.all(np.isfinite(E)) or np.any(E < 0):
+        raise InputError("tube.E", f"{n} finite non-negative half-widths", E.tolist())
+    t0, t1 = (float(x) for x in trajectory.t_range)
+    edges = [t0 + (t1 - t0) * k / pieces for k in range(pieces)] + [t1]
+    boxes = []
+    for a, b in zip(edges[:-1], edges[1:], strict=True):
+        lo, hi = np.empty(n), np.empty(n)
+        for i, e in enumerate(trajectory.sym[0]):
+            ball = enclose(e, a, b)
+            if not ball.is_finite():
+                raise NumericalError(f"tube_q_boxes: q_d[{i}] has no finite enclosure on [{a}, {b}]")
+            lo[i] = _flo(ball - arb(float(E[i])))
+            hi[i] = _fup(ball + arb(float(E[i])))
+        boxes.append((lo, hi))
+    return boxes
+
+
 def program_inertia_bounds(model, box=None, *, nominal_only: bool = False, rel_gap: float = 0.01,
                            work_budget: int = DEFAULT_INERTIA_WORK, q_boxes=None):
     """Certified ``mu_min I <= M(q, theta) <= mu_max I`` over joint boxes x the parameter box.
