@@ -630,9 +630,13 @@ class SpatialArm:
 
     def C(self, q, dq, theta=None) -> np.ndarray:
         """Christoffel Coriolis/centripetal matrix ``(..., n, n)`` (columns ``C e_j``)."""
+        q, dq, th = self._arr("q", q, self.n), self._arr("dq", dq, self.n), self._theta(theta)
+        shape = self._batch(q=q, dq=dq, theta=th)
+        # one run with a trailing axis j over v = e_j: column j of C is C e_j
         eye = np.eye(self.n)
-        cols = [self.Cv(q, dq, eye[j], theta) for j in range(self.n)]
-        return np.stack(cols, axis=-1)
+        out = self._run(self.model.programs.Cv, shape + (self.n,), (self.n,), q=q[..., None, :],
+                        dq=dq[..., None, :], v=eye, th=th[..., None, :])
+        return np.swapaxes(out, -1, -2)
 
     def G(self, q, theta=None) -> np.ndarray:
         q, th = self._arr("q", q, self.n), self._theta(theta)
