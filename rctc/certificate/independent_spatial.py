@@ -35,7 +35,8 @@ import pinocchio as pin
 
 from rctc.certificate.independent import trajectory_functions
 
-__all__ = ["UrdfMismatch", "PinArm", "is_urdf", "n_joints", "locate_urdf", "pin_arm", "check_urdf",
+__all__ = ["UrdfMismatch", "PinArm", "is_urdf", "n_joints", "locate_urdf", "search_dirs", "pin_arm",
+           "check_urdf",
            "full_theta", "rho_at", "rho_batch", "mass_matrix", "sampled_properties"]
 
 #: robots by name (the verifier's own table): name -> (where, file)
@@ -111,6 +112,13 @@ def locate_urdf(model_cfg: dict, base_dirs=()) -> Path:
             return cand
     raise UrdfMismatch("config.model.urdf", f"the URDF file {str(p)!r} was not found (looked in "
                        f"{tried or ['nowhere: no directory given']})")
+
+
+def search_dirs(base_dir=None) -> tuple[str, ...]:
+    """Where a relative ``config.model.urdf`` is looked up: ``base_dir`` (the certificate's
+    directory), its parent, the working directory."""
+    dirs = () if base_dir is None else (str(base_dir), str(Path(base_dir).resolve().parent))
+    return dirs + (str(Path.cwd()),)
 
 
 def _read_checked(model_cfg: dict, base_dirs) -> tuple[Path, str]:

@@ -23,6 +23,7 @@ from jinja2 import Environment, PackageLoader, StrictUndefined
 from matplotlib.figure import Figure
 
 from rctc.certificate import independent as ind
+from rctc.certificate import independent_spatial as isp
 from rctc.certificate.document import STEPS, Certificate, _atomic_write, _hint
 from rctc.certificate.verify import VerifyResult, report_checks
 from rctc.certificate.verify.context import traj_funcs
@@ -399,10 +400,10 @@ def _trace_plot(tr: dict, n: int, key: str, ylabel: str, title: str) -> bytes:
     return _png(fig)
 
 
-def _rho_trajectory_plot(cert: dict) -> bytes:
+def _rho_trajectory_plot(cert: dict, base_dirs=()) -> bytes:
     """|rho_i(t)| + d_i along the desired trajectory at each joint's witness (its parameters and
     error state, the worst disturbance sign), evaluated with the verifier's own model: the sup
-    over t of these curves is what U_i bounds."""
+    over t of these curves is what U_i bounds (URDF arms: Pinocchio on the re-read URDF)."""
     rho, kg, c = cert["rho"], cert["k_given"], cert["config"]
     n = len(kg)
     t0, t1 = c["trajectory"]["t_range"]
@@ -417,7 +418,10 @@ def _rho_trajectory_plot(cert: dict) -> bytes:
         vals = {k: np.full(len(tt), w["theta"][k]) for k in c["uncertainty"]["absolute"]}
         ew = np.broadcast_to(np.asarray(w["e"], float), (len(tt), n))
         dew = np.broadcast_to(np.asarray(w["de"], float), (len(tt), n))
-        r0 = ind.rho_batch(c, vals, tt, ew, dew, np.sign(dqd + dew), np.zeros((len(tt), n)))
+        if _is_urdf(cert):
+            r0 = isp.rho_batch(c, vals, tt, ew, dew, np.sign(dqd + dew), np.zeros((len(tt), n)), base_dirs)
+        else:
+            r0 = ind.rho_batch(c, vals, tt, ew, dew, np.sign(dqd + dew), np.zeros((len(tt), n)))
         ax.plot(tt, np.abs(r0[:, i]) + d_b[i], lw=1, color=TRACE_COLORS[0],
                 label=f"|rho_{i + 1}(t)| at the witness theta, e, de")
         ax.axhline(rho["per_joint"][i]["upper"], color=U_COLOR, ls="--", lw=1, label="U (certified)")
@@ -453,7 +457,7 @@ def _gap_plot(cert: dict) -> bytes:
     return _png(fig)
 
 
-def _plots(cert: dict) -> dict[str, bytes]:
+def _plots(cert: dict, base_dirs=()) -> dict[str, bytes]:
     """PNG plots (name -> bytes): rho vs bounds, tracking errors, torques, S, the gap."""
     out: dict[str, bytes] = {}
     n = _n_joints(cert)
@@ -464,7 +468,7 @@ def _plots(cert: dict) -> dict[str, bytes]:
         out["torques.png"] = _trace_plot(tr, n, "tau", "tau_{i} [N m]", "joint torques")
         out["sliding.png"] = _trace_plot(tr, n, "S", "S_{i} [rad/s]", "sliding variable S = gamma e + de")
     if cert.get("rho") is not None:
-        out["rho_trajectory.png"] = _rho_trajectory_plot(cert)
+        out["rho_trajectory.png"] = _rho_trajectory_plot(cert, base_dirs)
         out["gap.png"] = _gap_plot(cert)
     return out
 
@@ -472,12 +476,12 @@ def _plots(cert: dict) -> dict[str, bytes]:
 # ----------------------------------------------------------------------------------------------
 # rendering
 # ----------------------------------------------------------------------------------------------
-def _checked_sections(d: dict, checks: VerifyResult) -> tuple[str | None, list[dict], dict]:
+def _checked_sections(d: dict, checks: VerifyResult, base_dirs=()) -> tuple[str | None, list[dict], dict]:
     """(banner or None, sections, plots).  A certificate that fails the cheap checks gets the
     banner, a "Verification" section listing the checks, its content as escaped text and no plots."""
     first = checks.first_failure
     if first is None:
-        raw = _plots(d)
+        raw = _plots(d, base_dirs)
         return None, _report_sections(d), {k: raw[k] for k in _PLOT_CAPTIONS if k in raw}
     banner = f"INVALID CERTIFICATE — {first['name']}: {first['message']}"
     try:
@@ -507,9 +511,10 @@ def render_report(cert: Certificate | dict, out_dir: str | Path, *, checks: Veri
     where a URDF arm's relative ``config.model.urdf`` is looked up first (default ``out_dir``).
     """
     d = cert.data if isinstance(cert, Certificate) else cert
+    base_dir = out_dir if base_dir is None else base_dir
     if checks is None:
-        checks = report_checks(d, base_dir=out_dir if base_dir is None else base_dir)
-    banner, secs, plots = _checked_sections(d, checks)
+        checks = report_checks(d, base_dir=base_dir)
+    banner, secs, plots = _checked_sections(d, checks, isp.search_dirs(base_dir))
     cfg_name = (d.get("config") or {}).get("name", "?") if isinstance(d.get("config"), dict) else "?"
     verdict = str(d.get("verdict", "?"))
     title = f"rctc certificate: {cfg_name} — {verdict.replace('_', ' ')}"

@@ -37,7 +37,7 @@ def run(args) -> int:
     check_writable("--out", args.out_dir, is_dir=True)
     checks = report_checks(d, base_dir=Path(args.certificate).parent)
     try:
-        files = render_report(d, args.out_dir, checks=checks)
+        files = render_report(d, args.out_dir, checks=checks, base_dir=Path(args.certificate).parent)
     except OSError as err:
         raise InputError("--out", "a writable directory", f"{args.out_dir} ({err.strerror})") from None
     print(f"rctc report: wrote {', '.join(sorted(k for k in files if not k.startswith('plots/')))} "

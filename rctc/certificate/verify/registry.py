@@ -8,10 +8,10 @@ parses or evaluates an unvalidated config.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from pathlib import Path
 
 from rctc.budgets import DEFAULT_INERTIA_CELLS
 from rctc.certificate.document import Certificate
+from rctc.certificate.independent_spatial import search_dirs
 from rctc.certificate.verify import (
     config,
     controller,
@@ -155,9 +155,8 @@ def verify_certificate(cert: dict | Certificate, *, inertia_cells: int = DEFAULT
     if not isinstance(cert, dict):
         return VerifyResult(False, [{"name": "schema", "passed": False, "message": "not a JSON object",
                                      "run": True}])
-    dirs = () if base_dir is None else (str(base_dir), str(Path(base_dir).resolve().parent))
     ctx = Context(cert, inertia_cells=inertia_cells, n_samples=n_samples, resimulate=resimulate,
-                  base_dirs=dirs + (str(Path.cwd()),))
+                  base_dirs=search_dirs(base_dir))
     checks: list[dict] = []
     stop = None
     for name, fn in CHECKS:
