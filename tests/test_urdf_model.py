@@ -203,6 +203,14 @@ def test_program_model_metadata_and_caching():
         m.residual()
     # the programs are small: constant folding removes the zeros of aligned axes
     assert m.dynamics.n_ops < 1500
+    # deterministic: rebuilding the structure gives the same program text (same bytes -> same program)
+    from rctc.model.urdf import _structure
+
+    src = m.dynamics.source, m.regressor_program.source
+    _structure.cache_clear()
+    rebuilt = urdf_arm(load_urdf(robot="arm3"), payload=True, offsets=(3,)).model
+    assert (rebuilt.dynamics.source, rebuilt.regressor_program.source) == src
+    assert rebuilt.dynamics is not m.dynamics
     # the part programs (same inputs as dynamics) agree with it
     rng = np.random.default_rng(12)
     x = [*rng.uniform(-1, 1, 12), *arm.theta]
