@@ -34,12 +34,13 @@ from __future__ import annotations
 import contextlib
 import functools
 import hashlib
+import importlib.machinery
+import importlib.util
 import os
 import stat
 import sys
 import threading
 import time
-import types
 
 import numpy as np
 import sympy as sp
@@ -168,6 +169,23 @@ def _pycache_safe(directory: str) -> str | None:
     return _unsafe_dir_reason(pc)
 
 
+class _VerifiedLoader(importlib.machinery.SourceFileLoader):
+    """Imports the generated module from bytes already read and hash-verified (no second read of
+    the file, so no check-then-use race; no bytecode cache read or written)."""
+
+    def __init__(self, fullname: str, path: str, data: bytes):
+        super().__init__(fullname, path)
+        self._data = data
+
+    def get_data(self, path):
+        if path == self.path:
+            return self._data
+        raise OSError("no bytecode cache for generated modules")
+
+    def set_data(self, path, data, *, _mode=0o666):
+        return None
+
+
 def _load(src: str) -> dict:
     """Write (if needed), verify and execute the generated module; returns its namespace."""
     digest = hashlib.sha256(src.encode()).hexdigest()
@@ -193,14 +211,17 @@ def _load(src: str) -> dict:
     if not use_cache:
         _warn_line(f"numba cache {os.path.join(d, '__pycache__')} refused ({pc_reason}); compiling "
                    "without numba's on-disk cache", KernelCacheWarning)
-    mod = types.ModuleType(f"rctc_numba_{digest[:40]}")
-    mod.__file__ = path
-    ns = mod.__dict__
-    ns["_RCTC_CACHE"] = use_cache
+    name = f"rctc_numba_{digest[:40]}"
+    loader = _VerifiedLoader(name, path, data)
+    spec = importlib.util.spec_from_file_location(name, path, loader=loader)
+    mod = importlib.util.module_from_spec(spec)
+    mod._RCTC_CACHE = use_cache
     # registered so that numba's cache can re-import the module by name when it rebuilds a
-    # cached function's environment; the code executed is the verified bytes
-    sys.modules[mod.__name__] = mod
-    exec(compile(data, path, "exec"), ns)   # noqa: S102 -- our generated, hash-verified module
+    # cached function's environment; what the import system compiles and runs is ``data``, the
+    # verified bytes (the loader never re-reads the file and writes no .pyc)
+    sys.modules[name] = mod
+    loader.exec_module(mod)
+    ns = mod.__dict__
     return {"ns": ns, "path": path, "sha256": digest, "written": written, "numba_cache": use_cache,
             "load_seconds": time.perf_counter() - t0}
 
