@@ -91,8 +91,8 @@ def test_sampled_properties_with_pinocchio():
 
 def _copy_arm3(tmp_path: Path) -> Path:
     shutil.copy(ARM3_URDF, tmp_path / "arm3.urdf")
-    text = ARM3_TOML.read_text().replace('robot = "arm3"', 'urdf = "arm3.urdf"')
-    assert 'urdf = "arm3.urdf"' in text
+    text = ARM3_TOML.read_text().replace('robot = "arm3"', 'urdf = "arm3.urdf"\ntip = "tool"')
+    assert 'urdf = "arm3.urdf"' in text     # the file next to the config (a relative path)
     (tmp_path / "arm3.toml").write_text(text)
     return tmp_path / "arm3.toml"
 
@@ -138,22 +138,23 @@ def test_urdf_check_refuses_a_wrong_joint_order(tmp_path):
 def test_arm3_certify_verify_report_and_tamper(tmp_path):
     """End to end on arm3 with a relative URDF path (certificate next to the URDF): certify ->
     verify VALID (saying that the rigorous independent re-check is not available for URDF
-    models) -> report; then one inertia digit of the URDF changes -> verify INVALID naming it."""
-    from rctc.certificate import certify, render_report, verify_certificate
+    models) -> report with the URDF section; then one inertia digit of the URDF changes -> verify
+    INVALID naming model.urdf.  (Minutes on a loaded 2-core machine: the inertia step.)"""
+    from rctc.certificate import certify, verify_certificate
     toml = _copy_arm3(tmp_path)
-    cfg = load_config(toml, overrides=["simulation.enabled=false", "bound.rel_gap=0.02"])
+    cfg = load_config(toml, overrides=["simulation.enabled=false"])
     cert = certify(cfg, out_dir=tmp_path)
+    assert cert.data["verdict"] == "certified", cert.data["reasons"]
     d = json.loads((tmp_path / "certificate.json").read_text())
     assert d["config"]["model"]["sha256"] == cfg.resolved["model"]["sha256"]
     res = verify_certificate(d, base_dir=tmp_path)
+    assert res.valid, res.message
     msgs = {ch["name"]: ch["message"] for ch in res.checks}
-    assert res.valid == (cert.data["verdict"] == "certified" or res.valid), res.message
-    assert all(ch["passed"] for ch in res.checks), res.message
     assert "independent rigorous re-check: not available for URDF models" in msgs["upper_bounds"]
     assert "Pinocchio" in msgs["witnesses"] and "sha256" in msgs["urdf"]
     md = (tmp_path / "report.md").read_text()
-    assert "URDF sha256" in md and d["config"]["model"]["sha256"] in md and "yaw" in md
-    assert render_report(d, fmt="md") == md if "fmt" in render_report.__code__.co_varnames else True
+    assert "INVALID" not in md and "URDF sha256" in md and d["config"]["model"]["sha256"] in md
+    assert "Worst cases (witnesses" in md and "1: yaw, 2: shoulder, 3: elbow" in md
     _tamper(tmp_path / "arm3.urdf")
     isp._pin_arm_cached.cache_clear()
     bad = verify_certificate(d, base_dir=tmp_path)
