@@ -395,7 +395,8 @@ def test_sha256_is_of_the_parsed_bytes(tmp_path):
         </robot>""")
     (tmp_path / "t.urdf").write_text(t)
     ch = load_urdf(tmp_path / "t.urdf")
-    assert ch.tip == "only" and ch.continuous == (True,) and ch.lower == (-math.pi,)
+    assert ch.tip == "only" and ch.continuous == (True,) and ch.lower == (-math.inf,)
+    assert urdf_arm(ch).model.joint_lower == (-math.pi,) and urdf_arm(ch).model.joint_upper == (math.pi,)
 
 
 # ----------------------------------------------------------------------------------------------

@@ -23,9 +23,11 @@ Choices (documented, tested):
 * serial chains only: joint ``k``'s parent is joint ``k-1``; revolute (incl. ``continuous`` and
   unaligned axes) and prismatic joints; anything else (floating, planar, mimic, a branch) is an
   :class:`~rctc.errors.InputError` naming ``model.urdf`` and the joint;
-* joint ranges: the URDF ``<limit lower upper>``; a ``continuous`` joint gets ``[-pi, pi]`` (the
-  dynamics are 2 pi-periodic in its angle, so this range covers every configuration); velocity
-  and effort limits are kept (``inf`` where the URDF gives none);
+* joint ranges: the URDF ``<limit lower upper>`` (``UrdfChain.lower/upper``); a ``continuous``
+  joint has no position limit there (``-inf, inf``: a trajectory may wind) and the range
+  ``[-pi, pi]`` in the model (``model.joint_lower/upper``, the configuration range for bounds:
+  the dynamics are 2 pi-periodic in its angle, so it covers every configuration); velocity and
+  effort limits are kept (``inf`` where the URDF gives none);
 * robots by name: ``"ur5"``, ``"panda"`` through example-robot-data (extra ``rctc[robots]``),
   ``"arm3"``, ``"arm3p"`` rctc's own small arms (``rctc/robots/*.urdf``);
 * tip frame (where a payload sits): a Pinocchio frame attached to the last joint; default
@@ -109,7 +111,8 @@ class UrdfChain:
 
     ``joints``: :class:`rctc.model.spatial.Joint` per joint; ``masses`` (n,), ``coms`` (n, 3),
     ``inertias`` (n, 6: ``xx xy xz yy yz zz`` about the COM, body axes); ``tip_rotation`` /
-    ``tip_translation``: the tip frame in the last joint's frame; ``lower``/``upper`` [rad or m],
+    ``tip_translation``: the tip frame in the last joint's frame; ``lower``/``upper`` [rad or m]
+    the position limits (``-inf, inf`` for a continuous joint),
     ``velocity``/``effort`` limits; ``continuous`` per joint.  Equality and hashing use
     :attr:`key` = ``(sha256, tip, locked)``: everything else is determined by them.
     """
@@ -299,7 +302,7 @@ def _limits(model, j: int, continuous: bool, where: str):
     jm = model.joints[j]
     name = model.names[j]
     if continuous:
-        lo, hi = -math.pi, math.pi
+        lo, hi = -math.inf, math.inf
     else:
         lo, hi = float(model.lowerPositionLimit[jm.idx_q]), float(model.upperPositionLimit[jm.idx_q])
         if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
@@ -477,7 +480,9 @@ def _structure(chain: UrdfChain, payload: bool, offsets: tuple) -> SimpleNamespa
     model = make_program_model(
         source="urdf", structure_key=key, parameter_names=names, n=n, dynamics=dyn,
         regressor_program=reg, pi_program=pi_prog, affine_parameters=_affine_names(n, payload),
-        joint_lower=chain.lower, joint_upper=chain.upper, regressor_theta=True,
+        joint_lower=[-math.pi if c else x for x, c in zip(chain.lower, chain.continuous, strict=True)],
+        joint_upper=[math.pi if c else x for x, c in zip(chain.upper, chain.continuous, strict=True)],
+        regressor_theta=True,
         joint_names=chain.joint_names, velocity_limit=chain.velocity, effort_limit=chain.effort,
         programs=parts)
     return SimpleNamespace(model=model, parts=parts, names=names,
