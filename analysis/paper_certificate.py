@@ -8,6 +8,7 @@ witnessed lower bounds) on the paper's setup (Section 5) and on shrunken uncerta
 from __future__ import annotations
 
 import os
+import re
 import sys
 import time
 from pathlib import Path
@@ -130,7 +131,10 @@ def main() -> int:
         f"(Computed in {time.perf_counter() - t_start:.1f} s.)",
     ]
     OUT.parent.mkdir(parents=True, exist_ok=True)
-    OUT.write_text("\n".join(lines) + "\n")
+    # keep the section written by analysis/paper_controller.py (issue 13)
+    old = OUT.read_text() if OUT.exists() else ""
+    keep = re.search(r"<!-- BEGIN controller -->.*?<!-- END controller -->", old, re.S)
+    OUT.write_text("\n".join(lines) + "\n" + ("\n" + keep.group(0) + "\n" if keep else ""))
     print("\n".join(lines))
     return 0
 

@@ -236,3 +236,40 @@ def test_sampled_loop_monotone_in_h():
     with pytest.raises(InputError) as ei:
         certify_ultimate(p, 0.01, inertia=inertia, rho_fn=rho, sample_period=0.0)
     assert ei.value.field == "controller.sample_period"
+
+
+# ----------------------------------------------------------------------------------------------
+# the certificate's controller section (certify -> verify, tamper)
+# ----------------------------------------------------------------------------------------------
+@pytest.mark.slow
+def test_controller_section_certified_verified_and_tamper_caught():
+    import copy
+
+    from rctc.certificate import certify, verify_certificate
+    from rctc.certificate.document import Certificate, _digest
+    from rctc.problem.config import config_from_dict, load_config
+    d = copy.deepcopy(load_config("light-payload").resolved)
+    d["gains"]["k"] = [200.0, 150.0]
+    d["bound"]["work_budget"] = 20000
+    d["controller"] = {"boundary_layer": [0.01, 0.01], "sample_period": 1e-5, "torque_limit": [900.0, 500.0]}
+    d["requirements"] = {"tracking_error": [0.06, 0.06]}
+    cert = certify(config_from_dict(d), settings={"simulation": {"max_vertices": 4, "t_final": 0.5,
+                                                                  "dt": 1e-3}})
+    doc = cert.data if hasattr(cert, "data") else cert.to_dict()
+    ctl = doc["controller"]
+    assert ctl["status"] == "certified" and doc["verdict"] == "certified"
+    assert ctl["ultimate"]["bounds"]["e_ult"][0] <= 0.06
+    assert all(u <= t for u, t in zip(ctl["torque"]["upper"], [900.0, 500.0], strict=True))
+    res = verify_certificate(Certificate(copy.deepcopy(doc)))
+    assert res.valid, res.message
+    for path, val in ((("ultimate", "R"), [1.0, 1.0]), (("ultimate", "bounds", "S_all"), 1e-4),
+                      (("torque", "upper"), [100.0, 100.0])):
+        bad = copy.deepcopy(doc)
+        node = bad["controller"]
+        for key in path[:-1]:
+            node = node[key]
+        node[path[-1]] = val
+        bad["integrity"]["digest"] = _digest(bad)     # a tamperer can recompute the checksum
+        r = verify_certificate(Certificate(bad))
+        assert not r.valid
+        assert "controller" in {c["name"] for c in r.failures if c.get("run", True)}
