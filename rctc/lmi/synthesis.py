@@ -495,6 +495,13 @@ def synthesize_controller(problem, eps, *, tau_max=None, kv_range=None, kv_iters
     phi0 = best_phi(kv)
     kv_search = [{"kv": a, "objective": b} for a, b in evals]
     pk0, kap0 = peak(kv, phi0)
+    if not math.isfinite(kap0):
+        msg = (f"not certified: no gain kappa <= 64 gives a certified ultimate |e| <= {eps.min():.4g} rad "
+               f"at the best layer phi = {phi0:.4g}, kv = {kv:.4g}"
+               + ("" if sample_period is None else f" under a zero-order hold h = {sample_period:g} s (the "
+                  "sampled-data perturbation grows with the gain)") + " (a limit of this method)")
+        return ControllerSynthesis("not_certified", msg, None, None, eps, tm, None, kv_search=kv_search,
+                                   design=design, sample_period=sample_period)
     if tm is not None and np.any(pk0 > tm):
         msg = (f"not certified: even the best layer (phi = {phi0:.4g}) at the best kv = {kv:.4g} needs "
                f"a peak torque of {np.array2string(pk0, precision=5)} N m > torque_limit "
@@ -516,17 +523,19 @@ def synthesize_controller(problem, eps, *, tau_max=None, kv_range=None, kv_iters
     curve = []
     for ph in np.linspace(0.0, 2 * max(phi, s_target), phi_points):
         pc, kc = peak(kv, float(ph))
+        if not math.isfinite(kc):
+            continue
         kk = kc * scale_of(kv)
         curve.append({"phi": float(ph), "kappa": kc, "k": kk.tolist(), "peak_torque": pc.tolist(),
                       "control_variation": (kk / ph).tolist() if ph > 0 else None,
                       "e_ult": float(eps.min())})
     # re-certification from scratch at the final gains
+    if not math.isfinite(kap):
+        return ControllerSynthesis("not_certified", "no certified kappa found at the chosen layer", None,
+                                   None, eps, tm, None, kv_search=kv_search, design=design,
+                                   sample_period=sample_period)
     k = kap * scale_of(kv) * (1 + 1e-9)
     final = problem.with_gains(Gains(gam * kv, kv, tuple(float(x) for x in k)))
-    if not math.isfinite(kap):
-        return ControllerSynthesis("not_certified", "no certified kappa found (the sampled-data perturbation "
-                                   "grows faster than the gain)", None, None, eps, tm, None,
-                                   kv_search=kv_search, design=design, sample_period=sample_period)
     ult = certify_ultimate(final, np.full(n, phi), inertia=inertia, work_budget=work_budget,
                            sample_period=sample_period,
                            rho_fn=None if extra_rho is None else
