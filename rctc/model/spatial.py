@@ -1,9 +1,11 @@
 """Spatial rigid-body algorithms for serial chains, written once over generic scalars (issue 12).
 
-Every function here uses only ``+ - * /`` on its scalars and the ``sin`` / ``cos`` it is given,
-so the same code runs on Python floats, NumPy arrays, or the :class:`~rctc.model.tape.Node` s of
-a :class:`~rctc.model.tape.Tape` (which records it as a straight-line
-:class:`~rctc.model.program.Program` with constants folded exactly and structural zeros dropped).
+Every function here uses only ``+ - * /`` on its scalars and the ``sin`` / ``cos`` it is given;
+the model's constants enter as exact ``Fraction`` s, so the scalars are anything that mixes with
+them: Python numbers, or the :class:`~rctc.model.tape.Node` s of a :class:`~rctc.model.tape.Tape`
+(which records the code as a straight-line :class:`~rctc.model.program.Program` with constants
+folded exactly and structural zeros dropped) -- the normal use; NumPy, interval, arb and CasADi
+evaluation then run the recorded program.
 
 Conventions (those of Pinocchio, so that it can serve as the independent reference):
 
@@ -29,7 +31,6 @@ interval dependency blow-up).  With ``x = y`` it is the ordinary RNEA.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from fractions import Fraction
 
@@ -371,8 +372,3 @@ def regressor(kin, x, y, a, gravity):
                 sw, sv = kin[j][2], kin[j][3]
                 Y[j][10 * b + k] = _dot(sw, nn) + _dot(sv, ff)
     return Y
-
-
-def float_ops():
-    """``(sin, cos)`` for plain float / NumPy use of this module."""
-    return math.sin, math.cos
