@@ -336,8 +336,41 @@ def _report_sections(cert: dict) -> list[dict]:
         secs.append(_bound_section(cert))
         if _is_urdf(cert):
             secs.append(_witness_section(cert))
-    secs += [_lmi_section(cert), _simulation_section(cert), _unverified_section(cert.get("unverified"))]
+    secs += [_lmi_section(cert), _simulation_section(cert)]
+    if cert.get("controller") is not None:
+        secs.append(_controller_section(cert["controller"]))
+    secs.append(_unverified_section(cert.get("unverified")))
     return secs
+
+
+def _controller_section(c: dict) -> dict:
+    """Issue 13: boundary layer, zero-order hold, torque limit, tracking requirement."""
+    blocks = [_p(("b", f"Controller: {c['status'].upper().replace('_', ' ')}"), " ", c["message"])]
+    ult = c.get("ultimate")
+    if ult is not None and ult.get("bounds") is not None:
+        b = ult["bounds"]
+        rows = [["||S|| (2-norm)", _fmt(b["S_all"], 4), _fmt(b["S_ult"], 4)]]
+        rows += [[f"|e_{i + 1}| [rad]", _fmt(b["e_all"][i], 4), _fmt(b["e_ult"][i], 4)]
+                 for i in range(len(b["e_all"]))]
+        rows += [[f"|de_{i + 1}| [rad/s]", _fmt(b["de_all"][i], 4), _fmt(b["de_ult"][i], 4)]
+                 for i in range(len(b["de_all"]))]
+        when = "asymptotically" if b["T_e"] is None else f"t >= {_fmt(b['T_e'], 4)} s"
+        blocks += [_table(["certified bound", "for all t", f"ultimate ({when})"], rows)]
+        if ult.get("sampled") is not None:
+            sm = ult["sampled"]
+            W = ", ".join(_fmt(x, 4) for x in sm["W"])
+            Wc = ", ".join(_fmt(x, 4) for x in sm["W_coulomb"])
+            blocks.append(_p(f"Zero-order hold h = {sm['h']} s: |w_i| <= [{W}] N m (held Coulomb sign: "
+                             f"[{Wc}]), band of the held robust term {_fmt(sm['band'][0], 4)} rad/s."))
+    if c.get("torque") is not None:
+        t = c["torque"]
+        blocks.append(_table(["joint", "certified peak |tau|", "attained in the tube", "at the initial set",
+                              "torque_limit"],
+                             [[str(i + 1), _fmt(t["upper"][i], 5), _fmt(t["lower"][i], 5),
+                               _fmt(t["reachable"][i], 5),
+                               "-" if c.get("torque_limit") is None else _fmt(c["torque_limit"][i], 5)]
+                              for i in range(len(t["upper"]))]))
+    return {"title": "Controller: boundary layer, sampling, torque limits (issue 13)", "blocks": blocks}
 
 
 # ----------------------------------------------------------------------------------------------
