@@ -372,6 +372,9 @@ def test_bad_urdf_inputs(tmp_path, capfd):
         load_urdf()
     _one_line_error(e, "model.urdf")
     with pytest.raises(InputError) as e:
+        load_urdf(42)
+    _one_line_error(e, "model.urdf")
+    with pytest.raises(InputError) as e:
         urdf_arm_from(robot="arm3", offsets=(4,))
     _one_line_error(e, "model.offsets")
 

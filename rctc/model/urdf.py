@@ -331,8 +331,10 @@ def load_urdf(path=None, *, robot: str | None = None, tip: str | None = None,
         _, default_tip, default_lock = _robot_entry(robot)
         where, name = f"robot:{robot.lower()}", robot.lower()
     else:
+        if not isinstance(path, (str, os.PathLike)):
+            raise InputError("model.urdf", "a path to a URDF file", path)
         file = Path(path)
-        where, name = str(path), Path(path).stem
+        where, name = str(path), file.stem
     text, digest = _read(file)
     model, _pin = _parse(text, where)
     if isinstance(lock, str):
