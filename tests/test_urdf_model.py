@@ -493,3 +493,32 @@ def test_exact_identities_of_the_programs():
     assert bad["christoffel_symmetry"].status == "proved"      # a scaled bilinear form stays symmetric
     small = prove_program_identities(arm, max_terms=1000)
     assert {r.status for r in small.results} == {"inconclusive"} and not small.ok
+
+
+def test_rigid_rotation_and_unit_axis_are_exact_and_close():
+    # R^T R = I and |a| = 1 exactly in rationals, within a few ulps of the floats; including
+    # half-turns (where the plain Cayley map breaks down) and coordinate axes (kept exactly)
+    from rctc.model.spatial import rigid_rotation, unit_axis
+
+    rng = np.random.default_rng(13)
+    rots = [pin.rpy.rpyToMatrix(*rng.uniform(-math.pi, math.pi, 3)) for _ in range(20)]
+    for ax in (np.array([1.0, 1.0, 0.0]), rng.normal(size=3)):
+        ax = ax / np.linalg.norm(ax)
+        rots.append(pin.AngleAxis(math.pi, ax).matrix())            # half-turns
+        rots.append(pin.AngleAxis(math.pi - 1e-9, ax).matrix())
+    for R in rots:
+        X = rigid_rotation(R)
+        assert all(sum(X[m][i] * X[m][j] for m in range(3)) == (1 if i == j else 0)
+                   for i in range(3) for j in range(3))
+        det = (X[0][0] * (X[1][1] * X[2][2] - X[1][2] * X[2][1])
+               - X[0][1] * (X[1][0] * X[2][2] - X[1][2] * X[2][0])
+               + X[0][2] * (X[1][0] * X[2][1] - X[1][1] * X[2][0]))
+        assert det == 1
+        assert np.max(np.abs(np.array(X, dtype=float) - R)) < 2e-15
+    assert rigid_rotation(np.eye(3)) == [[1, 0, 0], [0, 1, 0], [0, 0, 1]]
+    for a in ([0, 0.6, 0.8], [0.48, 0.6, -0.64], list(rng.normal(size=3))):
+        a = np.array(a) / np.linalg.norm(a)
+        u = unit_axis(a)
+        assert sum(x * x for x in u) == 1 and np.max(np.abs(np.array(u, dtype=float) - a)) < 1e-15
+    for e in np.eye(3):
+        assert unit_axis(e) == list(e) and unit_axis(-e) == list(-e)
