@@ -67,3 +67,16 @@ def test_torque_limit_below_gravity_is_input_error(light):
         check_torque_limit(light, -1.0)
     assert ei.value.field == "controller.torque_limit"
     assert np.all(check_torque_limit(light, [500.0, 100.0]) == [500.0, 100.0])
+
+
+def test_certify_with_a_torque_limit_below_gravity_is_exit_2(tmp_path, capsys):
+    from rctc.cli import main
+    from rctc.problem.config import resolve_config_path
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(resolve_config_path("light-payload").read_text()
+                   + "\n[controller]\ntorque_limit = [100.0, 200.0]\n")
+    out = tmp_path / "out"
+    assert main(["certify", str(cfg), "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "controller.torque_limit[0]" in err and "135.869" in err and "Traceback" not in err
+    assert not out.exists()                  # nothing half-written

@@ -25,7 +25,8 @@ from rctc.bound.torque import check_torque_limit, peak_torque
 from rctc.bound.ultimate import certify_ultimate
 from rctc.certificate.document import _plain
 
-__all__ = ["controller_section", "controller_status", "controller_message", "CONTROLLER_WORK_BUDGET"]
+__all__ = ["controller_precheck", "controller_section", "controller_status", "controller_message",
+           "CONTROLLER_WORK_BUDGET"]
 
 #: box evaluations per joint of the tube's rho bound (a count: deterministic)
 CONTROLLER_WORK_BUDGET = 20000
@@ -36,6 +37,14 @@ def _vec(x, n):
     if x is None:
         return None
     return [float(v) for v in (x if isinstance(x, list) else [x] * n)]
+
+
+def controller_precheck(problem, resolved: dict) -> None:
+    """Input checks that need the model (``torque_limit`` above the gravity torque at rest): an
+    :class:`~rctc.errors.InputError` naming the field before anything is computed."""
+    ctl = resolved.get("controller") or {}
+    if ctl.get("torque_limit") is not None:
+        check_torque_limit(problem, _vec(ctl["torque_limit"], problem.n))
 
 
 def controller_section(problem, resolved: dict, inertia_true, inertia_nom) -> dict | None:

@@ -29,7 +29,7 @@ import numpy as np
 from rctc import __version__
 from rctc.bound.engine import bound_mismatch
 from rctc.budgets import DEFAULT_TIME_LIMIT, DEFAULT_WORK_BUDGET
-from rctc.certificate.controller_step import controller_section
+from rctc.certificate.controller_step import controller_precheck, controller_section
 from rctc.certificate.document import (
     _MAX_BYTES,
     _PASS,
@@ -215,6 +215,7 @@ def certify(problem_or_config, *, settings: dict | None = None, out_dir: str | P
     problem = cfg.problem
     resolved = cfg.resolved
     prog = progress or (lambda *a, **k: None)
+    controller_precheck(problem, resolved)   # bad [controller] input is exit 2 before any step runs
     audit, audit_notes = _run_step(prog, 1, "model_audit", lambda: _step_model_audit(problem))
     inertia_step, inertia_true, inertia_nom = _run_step(prog, 2, "inertia", lambda: _step_inertia(problem))
     bound_step, bres = _run_step(prog, 3, "bound",
