@@ -177,7 +177,11 @@ def render(paper: dict, panda: dict | None, starts: dict, args) -> str:
     L = ["## Closed-loop simulation throughput (`analysis/bench_sim.py`, issue 15)", "",
          f"Command: `{cmd}` (all numbers from this one run). Machine: {cpu}, {os.cpu_count()} cores, "
          f"shared: 1-min load average {args.load[0][0]:.1f} at start, {args.load[1][0]:.1f} at end. "
-         "Wall times, best of the repeats; sample-steps/s = batch x RK4 steps / wall time.", "",
+         "Wall times, best of the repeats; sample-steps/s = batch x RK4 steps / wall time."
+         + (f" **The machine was overloaded during this run (load > {os.cpu_count()} cores): absolute "
+            "rates are depressed and the 2-thread rows cannot show scaling; re-run on a quiet "
+            "machine.**" if max(args.load[0][0], args.load[1][0]) > (os.cpu_count() or 1) else ""),
+         "",
          f"Paper arm, robust sign law (k = 50), zero-order hold at dt = {DT:g} s, rho tracked, "
          f"{args.batch} random box points x {args.steps} steps:", "",
          "| backend | threads | sample-steps / s |", "|---|---|---|"]
