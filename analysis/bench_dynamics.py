@@ -196,6 +196,12 @@ def _cxx_binary() -> tuple[str | None, str]:
     directory (once per run; never committed).  ``(path, "")`` or ``(None, why not)``."""
     if "path" in _CXX:
         return _CXX["path"], _CXX["why"]
+    pre = os.environ.get("RCTC_BENCH_ABA_BINARY")
+    if pre:      # a binary built earlier from analysis/bench_aba.cpp (the build takes minutes)
+        ok = os.path.isfile(pre) and os.access(pre, os.X_OK)
+        _CXX.update(path=pre if ok else None, why="" if ok else f"$RCTC_BENCH_ABA_BINARY={pre} not executable",
+                    cmd=f"prebuilt {pre}")
+        return _CXX["path"], _CXX["why"]
     import shutil
     import tempfile
     prefix = Path(sys.prefix) / "lib" / f"python{sys.version_info[0]}.{sys.version_info[1]}" / \
