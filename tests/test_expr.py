@@ -216,7 +216,7 @@ def _dynamic_calls(root=None):
 def test_no_eval_exec_sympify_of_data_in_the_package():
     found = _dynamic_calls()
     new = [c for c in found if c[:3] not in ALLOWED_DYNAMIC_CALLS
-           and not (c[0] == "rctc/model/program.py" and c[1] == "Program.__init__" and c[2] == "compile")]
+           and not (c[0] == "rctc/model/program.py" and c[1] == "Program._finish" and c[2] == "compile")]
     assert new == [], ("new eval/exec/sympify/parse_expr/sp.S/compile call(s): use "
                        f"rctc.expr.parse_expression for text, or justify here: {new}")
 

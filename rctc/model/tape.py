@@ -345,7 +345,7 @@ class Dual:
 
     def __mul__(self, o):
         if not isinstance(o, Dual):
-            if is_const(o) and const(o) == 0:
+            if isinstance(o, (int, Fraction)) and not isinstance(o, bool) and o == 0:
                 return 0
             return Dual(self.val * o, {k: v * o for k, v in self.tan.items()}, self.ops)
         tan = {k: v * o.val for k, v in self.tan.items()}
@@ -374,7 +374,7 @@ class Dual:
 
 
 def _dual_hooks(base: dict) -> dict:
-    S, C, E, Q, P = base["SIN"], base["COS"], base["EXP"], base["SQRT"], base["POW"]
+    sin_, cos_, E, Q, P = base["SIN"], base["COS"], base["EXP"], base["SQRT"], base["POW"]
 
     def chain(x, fx, dfx):
         if not isinstance(x, Dual):
@@ -383,11 +383,11 @@ def _dual_hooks(base: dict) -> dict:
 
     def sin(x):
         v = x.val if isinstance(x, Dual) else x
-        return chain(x, S(v), C(v) if isinstance(x, Dual) else None)
+        return chain(x, sin_(v), cos_(v) if isinstance(x, Dual) else None)
 
     def cos(x):
         v = x.val if isinstance(x, Dual) else x
-        return chain(x, C(v), -S(v) if isinstance(x, Dual) else None)
+        return chain(x, cos_(v), -sin_(v) if isinstance(x, Dual) else None)
 
     def exp(x):
         v = x.val if isinstance(x, Dual) else x
