@@ -98,3 +98,22 @@ def test_light_payload_synthesis_is_recertified(tmp_path):
     for _ in range(500):
         z = np.concatenate([[rng.uniform(0, 2)], rng.uniform(-E, E), rng.uniform(-dE, dE)])
         assert np.all(np.abs(ev.point(z)) <= r.torque.upper)
+
+
+@pytest.mark.slow
+def test_cli_synthesize_writes_fragment_plot_and_json(tmp_path, capsys):
+    import json
+    cfg = _config(tmp_path, "[controller]\ntorque_limit = [500.0, 150.0]\n"
+                            "[requirements]\ntracking_error = 0.01\n")
+    frag, png, js = tmp_path / "gains.toml", tmp_path / "tradeoff.png", tmp_path / "s.json"
+    assert main(["synthesize", cfg, "--work-budget", "2000", "--out", str(frag), "--plot", str(png),
+                 "--json", str(js)]) == 0
+    out = capsys.readouterr().out
+    assert "[gains]" in out and "boundary_layer" in out
+    raw = tomllib.loads(LIGHT.read_text())
+    raw.update(tomllib.loads(frag.read_text()))
+    c = config_from_dict(raw)                          # the fragment is a valid config
+    assert c.resolved["controller"]["torque_limit"] == [500.0, 150.0]
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    d = json.loads(js.read_text())
+    assert d["status"] == "certified" and max(d["ultimate"]["bounds"]["e_ult"]) <= 0.01
