@@ -18,6 +18,12 @@ Both tools sit on the certified mismatch bound of issue 4 (:func:`rctc.bound.bou
   set (the sliding rate of ``e``) and ``kv`` in the given set.  The search is a grid over
   ``(gamma, kv)`` (``U`` depends on the gains only through the tube and ``gamma``); the winner is
   re-certified with :func:`bound_mismatch` at the final gains.
+* :func:`synthesize_controller` (issue 13) — the controller people run: gains ``(kp, kv, k_i,
+  phi_i)`` with a certified *ultimate tracking bound* ``|e_i| <= eps_i`` of the boundary-layer law
+  (optionally under a zero-order hold of period ``h``) and a rigorous peak torque within
+  ``tau_max``: monotone bisections on the certified quantities (:mod:`rctc.bound.ultimate`,
+  :mod:`rctc.bound.torque`, :mod:`rctc.bound.sampled`), golden sections on ``kv`` (and on ``phi``
+  under sampling), and a re-certification from scratch of the answer; not a grid.
 
 References
 ----------
