@@ -71,8 +71,8 @@ def test_paper_box_program_method_without_vertex_enumeration(paper):
 
 
 def test_program_method_is_deterministic(paper):
-    a = program_inertia_bounds(paper.manipulator.model, paper.box, rel_gap=0.02)
-    b = program_inertia_bounds(paper.manipulator.model, paper.box, rel_gap=0.02)
+    a = program_inertia_bounds(paper.manipulator.model, paper.box, rel_gap=0.05)
+    b = program_inertia_bounds(paper.manipulator.model, paper.box, rel_gap=0.05)
     assert (a.mu_min, a.mu_max, a.solver_stats["leaves"]) == (b.mu_min, b.mu_max, b.solver_stats["leaves"])
 
 
@@ -136,3 +136,90 @@ def test_urdf_arm3_nominal_against_pinocchio_crba():
             Mp = np.triu(Mp) + np.triu(Mp, 1).T
             e = np.linalg.eigvalsh(Mp)
             assert r.mu_min <= e[0] and e[-1] <= r.mu_max
+
+
+def test_tube_boxes_contain_the_tube():
+    """tube_q_boxes: every sampled point q_d(t) + e (|e_i| <= E_i) lies in one of the boxes whose
+    time piece contains t (the boxes come from arb enclosures of q_d on each piece)."""
+    from rctc.bound.inertia_program import tube_q_boxes
+    from rctc.problem.core import Trajectory
+    traj = Trajectory(("0.3 + 0.5*sin(2*pi*t)", "cos(3*t) - 0.2"), (0.0, 1.0))
+    E = np.array([0.05, 0.02])
+    boxes = tube_q_boxes(traj, E, pieces=16)
+    assert len(boxes) == 16
+    rng = np.random.default_rng(3)
+    t = rng.uniform(0.0, 1.0, 4000)
+    q = traj.q_d(t) + rng.uniform(-1, 1, (4000, 2)) * E
+    k = np.minimum((t * 16).astype(int), 15)
+    lo = np.array([b[0] for b in boxes])[k]
+    hi = np.array([b[1] for b in boxes])[k]
+    assert np.all(lo <= q) and np.all(q <= hi)
+    # and they are not loose: width <= sweep of q_d over a piece + 2E (+ rounding)
+    widths = np.array([b[1] - b[0] for b in boxes])
+    assert np.all(widths <= 2 * E + np.array([0.5 * 2 * np.pi, 3.0]) / 16 + 1e-9)
+
+
+@pytest.fixture(scope="module")
+def urdf_arm3():
+    pytest.importorskip("pinocchio")
+    from rctc.model.urdf import urdf_arm_from
+    return urdf_arm_from("rctc/robots/arm3.urdf")
+
+
+def _arm3_tube(arm):
+    from rctc.bound.inertia_program import tube_q_boxes
+    from rctc.problem.core import Trajectory
+    exprs = tuple(f"0.5*sin(2*pi*t + {i})" for i in range(arm.n))
+    traj = Trajectory(exprs, (0.0, 1.0))
+    return traj, tube_q_boxes(traj, 0.05, pieces=32)
+
+
+def _arm3_box(arm):
+    names, th = arm.parameter_names, np.asarray(arm.model.theta0)
+    unc = [nm for nm in names if (nm[0] == "m" or (nm[0] == "I" and nm[-2] == nm[-1]))
+           and th[names.index(nm)] > 0]
+    c = np.array([th[names.index(u)] for u in unc])
+    return ParameterBox(names, th, tuple(unc), 0.9 * c, 1.1 * c)
+
+
+def test_urdf_arm3_tube_nominal_against_pinocchio(urdf_arm3):
+    """arm3.urdf (3-DOF spatial arm) over a tube around a sine trajectory: certified with the
+    polynomial method; Pinocchio's crba at seeded tube points never leaves the interval."""
+    import pinocchio as pin
+    arm = urdf_arm3
+    traj, boxes = _arm3_tube(arm)
+    r = inertia_bounds(arm, _arm3_box(arm), nominal_only=True, rel_gap=0.02, q_boxes=boxes)
+    assert r.status == "certified" and r.solver_stats["method"] == "program"
+    rng = np.random.default_rng(2)
+    t = rng.uniform(0.0, 1.0, 400)
+    q = traj.q_d(t) + rng.uniform(-0.05, 0.05, (400, arm.n))
+    pm = arm.chain.pinocchio_model()
+    data = pm.createData()
+    ev = []
+    for qq in q:
+        Mp = np.array(pin.crba(pm, data, arm.chain.pinocchio_q(qq)))
+        ev.append(np.linalg.eigvalsh(np.triu(Mp) + np.triu(Mp, 1).T)[[0, -1]])
+    ev = np.array(ev)
+    assert r.mu_min <= ev[:, 0].min() and ev[:, 1].max() <= r.mu_max
+    assert r.margins["gap_min"] <= 0.0201
+
+
+@pytest.mark.slow
+def test_urdf_arm3_tube_box_masses_and_inertias(urdf_arm3):
+    """+-10 % on the 3 masses and 9 principal inertias of arm3.urdf (12 affine parameters, never
+    enumerated) over the tube: certified; sampled box x tube points stay inside."""
+    arm = urdf_arm3
+    traj, boxes = _arm3_tube(arm)
+    box = _arm3_box(arm)
+    r = inertia_bounds(arm, box, rel_gap=0.02, q_boxes=boxes)
+    assert r.status == "certified"
+    aff = set(r.solver_stats["affine_parameters"])
+    # every parameter that moves M is affine here (none split); I1xx, I1yy do not move M when the
+    # first joint turns about the base z axis, so at most 12 (the box has 12)
+    assert box.n_uncertain == 12 and {"m1", "m2", "m3", "I1zz"} <= aff <= set(box.uncertain_names)
+    assert not set(r.solver_stats["split_coordinates"]) & set(box.uncertain_names)
+    rng = np.random.default_rng(4)
+    t = rng.uniform(0.0, 1.0, 20000)
+    q = traj.q_d(t) + rng.uniform(-0.05, 0.05, (20000, arm.n))
+    ev = np.linalg.eigvalsh(arm.M(q, box.full(box.sample(rng, 20000))))
+    assert r.mu_min <= ev[:, 0].min() and ev[:, -1].max() <= r.mu_max
