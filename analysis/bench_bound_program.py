@@ -1,0 +1,126 @@
+"""Benchmark: the rho bound built from the model's straight-line program (rctc.bound.program_build).
+
+Rows: the paper arm through the SymPy path and through the program path (same problem), and the
+URDF arms arm3, UR5 and Panda (+ a 0–3 kg payload) with masses ±10 %, each link's inertia tensor
+scaled by one factor ±10 %, friction ±20 %, q_d,i = mid_i + A_i sin(2 pi t), kp = 5, kv = 3, zero
+initial error.  Per row: program size (n_ops), build time, bound time, U, L and the gap per joint.
+Timings are wall-clock on the (shared) machine, one run each.
+
+    python analysis/bench_bound_program.py [--robots arm3,ur5,panda] [--work-budget 2000] [--workers 1]
+
+Writes the section ``bound_program`` of reports/benchmarks.md.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+import time
+import types
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import write_section  # noqa: E402
+
+from rctc.bound import engine as B  # noqa: E402
+from rctc.problem.core import Gains, ParameterBox, Problem, Trajectory  # noqa: E402
+
+AMPLITUDES = (0.5, 0.4, 0.3, 0.35, 0.3, 0.25, 0.2)
+
+
+def program_only(problem: Problem) -> Problem:
+    m = problem.manipulator.model
+    pm = dataclasses.replace(m, M=None, C=None, G=None, F=None, structure_key=m.structure_key + ("program",))
+    man = types.SimpleNamespace(n=m.n, parameter_names=m.parameter_names, model=pm,
+                                theta=problem.manipulator.theta)
+    return dataclasses.replace(problem, manipulator=man)
+
+
+def urdf_problem(robot: str, payload=None) -> Problem:
+    from rctc.model.urdf import urdf_arm_from
+    arm = urdf_arm_from(robot=robot, viscous=0.5, coulomb=1.0, payload=payload is not None)
+    names, nom = arm.parameter_names, np.array(arm.theta)
+    ties, src, unc, lo, hi = {}, {}, [], [], []
+    for nm, x in zip(names, nom, strict=True):
+        if nm[0] == "I" and nm[1].isdigit() and x != 0.0:
+            link = nm[1:-2]
+            if link in src:       # one scale factor per link's tensor: the box stays physical
+                ties[nm] = (src[link], x / nom[names.index(src[link])])
+                continue
+            src[link] = nm
+        rel = {"m": 0.1, "I": 0.1, "v": 0.2, "p": 0.2}.get(nm[0])
+        if rel and nm[1].isdigit() and x != 0.0:
+            unc.append(nm)
+            lo.append(min(x * (1 - rel), x * (1 + rel)))
+            hi.append(max(x * (1 - rel), x * (1 + rel)))
+    if payload is not None:
+        unc.append("mp")
+        lo.append(0.0)
+        hi.append(float(payload))
+    box = ParameterBox(names, nom, tuple(unc), np.array(lo), np.array(hi), ties)
+    mid = 0.5 * (np.array(arm.model.joint_lower) + np.array(arm.model.joint_upper))
+    n = arm.n
+    traj = Trajectory(tuple(f"{float(mid[i])!r} + {AMPLITUDES[i]}*sin(2*pi*t)" for i in range(n)),
+                      (0.0, 1.0), periodic=True)
+    return Problem(arm, box, traj, Gains(5.0, 3.0, 1e4), np.zeros(n), np.zeros(n), np.zeros(n))
+
+
+def row(name, problem, work_budget, workers):
+    t0 = time.perf_counter()
+    mdl = B._build(B._structure_key(problem))
+    t_build = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    kw = {"workers": workers} if workers > 1 else {}
+    res = B.bound_mismatch(problem, work_budget=work_budget, **kw)
+    t_bound = time.perf_counter() - t0
+    U = res.k_required
+    L = np.array([j.lower for j in res.per_joint])
+    gap = 100 * (U - L) / L
+    fmt = lambda a, d: "[" + ", ".join(f"{x:.{d}f}" for x in a) + "]"  # noqa: E731
+    src = getattr(mdl, "source", "sympy")
+    print(f"{name}: {src} n_ops={mdl.n_ops} build={t_build:.1f}s bound={t_bound:.1f}s gap%={fmt(gap, 3)}",
+          flush=True)
+    return (f"| {name} | {src} | {problem.n} | {problem.box.n_uncertain} | {len(mdl.lin)} | {mdl.D} | "
+            f"{mdl.n_ops} | {t_build:.1f} | {t_bound:.1f} | {fmt(U, 4)} | {fmt(L, 4)} | {fmt(gap, 2)} | "
+            f"{res.status} |")
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--robots", default="arm3,ur5,panda")
+    ap.add_argument("--work-budget", type=int, default=2000)
+    ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--no-write", action="store_true")
+    args = ap.parse_args(argv)
+    W = args.work_budget
+    rows = []
+    paper = Problem.paper()
+    rows.append(row("paper (SymPy path)", paper, B.DEFAULT_WORK_BUDGET, 1))
+    rows.append(row("paper (program path)", program_only(paper), B.DEFAULT_WORK_BUDGET, 1))
+    for robot in [r for r in args.robots.split(",") if r]:
+        rows.append(row(robot, urdf_problem(robot), W, args.workers))
+        if robot == "panda":
+            rows.append(row("panda + payload 0-3 kg", urdf_problem(robot, payload=3.0), W, args.workers))
+    text = "\n".join([
+        "## rho bound from the model's program (issue 12: rctc.bound.program_build)",
+        "",
+        f"`python analysis/bench_bound_program.py --work-budget {W} --workers {args.workers}`; one run, "
+        "wall-clock on the shared 2-core machine (other jobs running: times are upper estimates). "
+        "URDF rows: masses ±10 %, link inertia tensors ±10 % (one factor per link), friction ±20 %, "
+        f"work_budget {W}; paper rows: the paper problem, default budget. `lin`: parameters handled "
+        "exactly (affine, not split); `D`: dimensions split (t, non-linear parameters, e, de). "
+        "U rigorous (arb), L attained witness; gap = (U - L)/L.",
+        "",
+        "| problem | build | n | uncertain | lin | D | n_ops | build [s] | bound [s] | U | L | gap % | status |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        *rows,
+    ])
+    if not args.no_write:
+        write_section("bound_program", text)
+    print(text)
+
+
+if __name__ == "__main__":
+    main()
