@@ -295,9 +295,20 @@ class _Domain:
                 seed_map.append((nq + i, float(fac[k])))
         self.seeds, self.seed_map = tuple(seeds), seed_map
         self.aff_thetas = [k for j in self.x_aff for k in xs[j]]
-        self.cross = _cross_program(model, theta_dirs, self.seeds,
-                                    tuple(self.dir_of_theta[k] for k in self.aff_thetas)) \
-            if (self.aff_thetas and seeds) else None
+        # second derivatives: d/d(seeds) of the affine directions (cross terms H_jk) and of the
+        # split directions (Hessian of M in z, for the Taylor remainder)
+        self.z_dirs = [[(k, 1.0)] for k in q_rel] + [[(self.dir_of_theta[k], float(fac[k])) for k in xs[j]]
+                                                     for j in self.x_nl]
+        dirs = [self.dir_of_theta[k] for k in self.aff_thetas]
+        self.n_aff_dirs = len(dirs)
+        self.zdir_pos = []
+        for parts in self.z_dirs:
+            row = []
+            for d, f in parts:
+                row.append((len(dirs), f))
+                dirs.append(d)
+            self.zdir_pos.append(row)
+        self.cross = _cross_program(model, theta_dirs, self.seeds, tuple(dirs)) if (dirs and seeds) else None
         if ub is not None:
             self.c_aff = np.array([0.5 * (ub.lo[j] + ub.hi[j]) for j in self.x_aff])
             self.r_aff = np.array([max(ub.hi[j] - c, c - ub.lo[j])
@@ -433,9 +444,12 @@ def _stack(pairs, L, n, shape=()):
     return np.stack([p[0] for p in pairs], 1), np.stack([p[1] for p in pairs], 1)
 
 
-def _linear_model(dom, out_pt, out_box, out_cross, L, mr):
-    """Per cell: ``A = M(z_c, c)``, ``D_j(z_c)`` (point run), ``G_k`` over the cell (box run) and
-    ``H_jk = d D_j / d z_k`` over the cell (cross run), each as (midpoint, radius) arrays."""
+def _linear_model(dom, out_pt, out_cross, L, mr, h):
+    """Per cell: ``A = M(z_c, c)``, ``D_j(z_c)`` and ``G_k = dM/dz_k (z_c)`` (point run) and,
+    from the cross run over the cell, ``H_jk = dD_j/dz_k`` and the Hessian ``d^2M/dz_k dz_l``,
+    each as (midpoint, radius) arrays.  The radius of ``G_k`` carries the Taylor remainder:
+    ``|M(z) - A - sum t_k G_k| <= sum_k h_k (rad G_k + 1/2 sum_l h_l |d^2M/dz_k dz_l|)``
+    entrywise (integral form of the remainder)."""
     n, T, zero = dom.n, dom.T, dom.prog.zero
     A = _blk(out_pt, 0, zero, L, mr, n)
 
@@ -443,26 +457,29 @@ def _linear_model(dom, out_pt, out_box, out_cross, L, mr):
         return _blk(out, T * (1 + dom.dir_of_theta[k]), zero, L, mr, n)
 
     D0 = [_combine([(dom.fac[k], theta_dir(out_pt, k)) for k in dom.x_thetas[j]], L, n) for j in dom.x_aff]
-    G = [_blk(out_box, T * (1 + k), zero, L, mr, n) for k in dom.q_rel] + \
-        [_combine([(dom.fac[k], theta_dir(out_box, k)) for k in dom.x_thetas[j]], L, n) for j in dom.x_nl]
+    G = [_combine([(f, _blk(out_pt, T * (1 + d), zero, L, mr, n)) for d, f in parts], L, n)
+         for parts in dom.z_dirs]
+    ns = len(dom.seeds)
+    cz = dom.cross.zero if dom.cross is not None else None
+
+    def second(pos_parts, kz):
+        parts = [(f * fs, _blk(out_cross, T * (di * ns + s_i), cz, L, mr, n))
+                 for di, f in pos_parts for s_i, (zk, fs) in enumerate(dom.seed_map) if zk == kz]
+        return _combine(parts, L, n)
+
     H = []
-    if out_cross is not None:
-        cz = dom.cross.zero
-        ns = len(dom.seeds)
-        for j in dom.x_aff:
-            row = []
-            for kz in range(dom.K):
-                parts = []
-                for ka in dom.x_thetas[j]:
-                    a_i = dom.aff_thetas.index(ka)
-                    for s_i, (zk, fs) in enumerate(dom.seed_map):
-                        if zk == kz:
-                            parts.append((dom.fac[ka] * fs,
-                                          _blk(out_cross, T * (a_i * ns + s_i), cz, L, mr, n)))
-                row.append(_combine(parts, L, n))
-            H.append(_stack(row, L, n))
+    for j in dom.x_aff:
+        pos = [(dom.aff_thetas.index(ka), dom.fac[ka]) for ka in dom.x_thetas[j]]
+        H.append(_stack([second(pos, kz) for kz in range(dom.K)], L, n))
+    G_eff = []
+    for k, (gm, gr) in enumerate(G):
+        rem = gr.copy()
+        for kz in range(dom.K):
+            hm, hr = second(dom.zdir_pos[k], kz)
+            rem += 0.5 * h[:, kz, None, None] * (np.abs(hm) + hr)
+        G_eff.append((gm, rem * (1 + 1e-12)))    # (1 + 1e-12): the float sum of >= 0 terms rounded up
     Dm, Dr = _stack(D0, L, n)
-    Gm, Gr = _stack(G, L, n)
+    Gm, Gr = _stack(G_eff, L, n)
     if H:
         Hm, Hr = np.stack([x[0] for x in H], 1), np.stack([x[1] for x in H], 1)   # (L, m, K, n, n)
     else:
@@ -480,9 +497,8 @@ def _run_cells(dom, lo, hi, backend, pt_of, iv_of, c_of, **kw):
     bx = dom.inputs([iv_of(lo[..., i], hi[..., i]) for i in range(nq)],
                     [iv_of(lo[..., nq + i], hi[..., nq + i]) for i in range(nx)], xa, **kw)
     out_pt = dom.prog.run(backend, pt)
-    out_box = dom.prog.run(backend, bx)
     out_cross = dom.cross.run(backend, bx) if dom.cross is not None else None
-    return out_pt, out_box, out_cross
+    return out_pt, out_cross
 
 
 def _abs_sym(W):
@@ -534,7 +550,7 @@ def _search_eval(dom, lo, hi):
     L = lo.shape[0]
     zc, h = 0.5 * (lo + hi), 0.5 * (hi - lo)
     outs = _run_cells(dom, lo, hi, BALL, _ball_pt, Ball, float)
-    A, D, G, H = _linear_model(dom, *outs, L, _mr_ball)
+    A, D, G, H = _linear_model(dom, *outs, L, _mr_ball, h)
     R = _residual(dom, A, D, G, H, h)
     B, X, Dt, sg = _vertex_family(dom, A, D, G, H, h)
     lam_lo, vec_lo = np.linalg.eigh(B - X)
@@ -741,7 +757,7 @@ def _arb_cell_bounds(dom, lo, hi, target_lo: float, target_hi: float) -> tuple[f
         a_, r_ = _mr_arb(v)
         return np.array([a_]), np.array([r_])
 
-    A, D, G, H = _linear_model(dom, *outs, 1, mr)
+    A, D, G, H = _linear_model(dom, *outs, 1, mr, h[None])
     # R (entrywise, rigorous upper bounds) of everything the linear model leaves out
     Rterms = [(1.0, A[1][0])] + [(h[k], G[1][0, k]) for k in range(K)]
     Rterms += [(dom.r_aff[j], D[1][0, j]) for j in range(dom.m)]
