@@ -256,11 +256,18 @@ def _pin_arm_cached(key: tuple, config_items: tuple, base_dirs: tuple) -> PinArm
 
 def pin_arm(config: dict, base_dirs=()) -> PinArm:
     """The verifier's Pinocchio model of the recorded arm (the URDF re-read and hash-checked;
-    cached per recorded model and directories)."""
+    cached per recorded model, directories and the file's size and modification time, so an
+    edited file is re-read and re-hashed)."""
     import json
     base_dirs = tuple(str(d) for d in base_dirs if d is not None)
+    path = locate_urdf(config["model"], base_dirs)
+    try:
+        st = path.stat()
+    except OSError:
+        raise UrdfMismatch("config.model.urdf", f"cannot read {str(path)!r}") from None
     cfg = {"model": config["model"], "uncertainty": config.get("uncertainty", {})}
-    return _pin_arm_cached(_cache_key(config, base_dirs), (json.dumps(cfg, sort_keys=True),), base_dirs)
+    key = _cache_key(config, base_dirs) + (str(path), st.st_mtime_ns, st.st_size)
+    return _pin_arm_cached(key, (json.dumps(cfg, sort_keys=True),), base_dirs)
 
 
 def check_urdf(config: dict, base_dirs=()) -> str:
