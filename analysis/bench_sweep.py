@@ -153,6 +153,15 @@ def main() -> None:
         lines.append(f"| {b['config']} | {b['n']} | {b['work_budget']} | {b['status']} | {b['serial']:.2f} | "
                      f"{b['2 workers, cold pool']:.2f} | {b['2 workers, warm pool']:.2f} | {b['identical']} | "
                      f"{b['load']} |")
+    loads = [float(r["load"].split()[2]) for r in rows + urdf_rows] + [float(b["load"].split()[2]) for b in benches]
+    if max(loads) > 4:
+        lines += ["", f"**Read with care:** this run had a 1-minute load average of up to {max(loads):.1f} on 2 "
+                  "cores (other sessions' jobs), so each process got a fraction of a core and adding worker "
+                  "processes bought no CPU: the parallel rows measure start-up and contention overhead "
+                  "(note the sum of cell times growing with the engine), not scaling. On a quiet 2-core "
+                  "machine the expected speed-up is bounded by 2x minus the per-worker start-up (imports "
+                  "and per-structure code generation, paid once per worker process). Re-run the script "
+                  "on an idle machine for scaling numbers."]
     lines += ["", "Overhead per task = (wall - serial wall / workers) x workers / cells: what each task "
               "costs beyond its share of the serial work (process start-up, imports, code generation "
               "per worker, pickling, scheduling). 'identical': the summaries (sweeps) or the "
