@@ -313,8 +313,12 @@ class _Domain:
             self.c_aff = np.array([0.5 * (ub.lo[j] + ub.hi[j]) for j in self.x_aff])
             self.r_aff = np.array([max(ub.hi[j] - c, c - ub.lo[j])
                                    for j, c in zip(self.x_aff, self.c_aff, strict=True)])
+            # rigorous float upper bounds of the radii (the float difference may round down)
+            self.r_aff_up = np.array([_fup(max(arb(float(ub.hi[j])) - arb(float(c)),
+                                               arb(float(c)) - arb(float(ub.lo[j]))))
+                                      for j, c in zip(self.x_aff, self.c_aff, strict=True)])
         else:
-            self.c_aff = self.r_aff = np.zeros(0)
+            self.c_aff = self.r_aff = self.r_aff_up = np.zeros(0)
         # enumerated coordinates: the joint angles first, then parameters, at most MAX_ENUMERATED
         self.S = list(range(min(self.K, MAX_ENUMERATED)))
         self.notS = [k for k in range(self.K) if k not in self.S]
@@ -429,11 +433,19 @@ def _blk(out, start, zero, L, mr, n):
 
 
 def _combine(parts, L, n):
-    """``sum f * (mid, rad)`` over ``parts = [(f, (mid, rad)), ...]`` (``f >= 0``)."""
+    """``sum f * (mid, rad)`` over ``parts = [(f, (mid, rad)), ...]`` (``f >= 0``); when the float
+    products/sums may round (a factor != 1 or several parts) the radius also covers that rounding
+    (a-priori bound ``(k + 1) u`` relative, ``u = 2^-53``, for ``k`` terms)."""
+    if len(parts) == 1 and parts[0][0] == 1.0:
+        return parts[0][1][0].copy(), parts[0][1][1].copy()
     m_, r_ = np.zeros((L, n, n)), np.zeros((L, n, n))
+    mag = np.zeros((L, n, n))
     for f, (bm, br) in parts:
         m_ += f * bm
         r_ += f * br
+        mag += np.abs(f * bm)
+    k = len(parts) + 2
+    r_ = (r_ + mag * (k * 2.0 ** -52)) * (1 + k * 2.0 ** -52)
     return m_, r_
 
 
@@ -760,13 +772,13 @@ def _arb_cell_bounds(dom, lo, hi, target_lo: float, target_hi: float) -> tuple[f
     A, D, G, H = _linear_model(dom, *outs, 1, mr, h[None])
     # R (entrywise, rigorous upper bounds) of everything the linear model leaves out
     Rterms = [(1.0, A[1][0])] + [(h[k], G[1][0, k]) for k in range(K)]
-    Rterms += [(dom.r_aff[j], D[1][0, j]) for j in range(dom.m)]
-    Rterms += [(dom.r_aff[j], h[k], H[1][0, j, k]) for j in range(dom.m) for k in range(K)]
+    Rterms += [(dom.r_aff_up[j], D[1][0, j]) for j in range(dom.m)]
+    Rterms += [(dom.r_aff_up[j], h[k], H[1][0, j, k]) for j in range(dom.m) for k in range(K)]
     Rm = np.array([[_fup(sum((_arb_prod(t[:-1]) * arb(float(t[-1][a, b])) for t in Rterms
                               if t[-1][a, b]), arb(0))) for b in range(n)] for a in range(n)])
     rho = max(_fup(sum((arb(float(x)) for x in Rm[a]), arb(0))) for a in range(n))
     sg = _vertex_signs(len(dom.S))
-    ra = [arb(float(r)) for r in dom.r_aff]
+    ra = [arb(float(r)) for r in dom.r_aff_up]
     common = [(arb(float(h[k])), G[0][0, k]) for k in dom.notS]
     common += [(ra[j] * arb(float(h[k])), H[0][0, j, k]) for j in range(dom.m) for k in dom.notS]
     Xc, tau_c = _split_sum(common, n)
