@@ -223,3 +223,29 @@ def test_urdf_arm3_tube_box_masses_and_inertias(urdf_arm3):
     q = traj.q_d(t) + rng.uniform(-0.05, 0.05, (20000, arm.n))
     ev = np.linalg.eigvalsh(arm.M(q, box.full(box.sample(rng, 20000))))
     assert r.mu_min <= ev[:, 0].min() and ev[:, -1].max() <= r.mu_max
+
+
+@pytest.mark.slow
+def test_verifier_reproves_a_polynomial_claim_for_a_planar_arm():
+    """A 2-link arm with rotational inertias and +-10 % on m, l, I: 8 power variables (256 corners
+    per leaf), so inertia_bounds uses the polynomial method; the verifier's own Lagrangian and
+    branch and bound (rctc.certificate.independent) re-proves the recorded claim."""
+    from rctc.certificate import independent as ind
+    from rctc.problem.config import config_from_dict
+    cfg = config_from_dict({
+        "name": "two-link-inertias",
+        "model": {"links": [{"mass": 4.0, "length": 1.0, "com": 0.5, "inertia": 0.3},
+                            {"mass": 2.0, "length": 0.7, "com": 0.35, "inertia": 0.08}]},
+        "uncertainty": {"default_relative": 0.1},
+        "trajectory": {"q_d": ["sin(2*pi*t)", "sin(2*pi*t)"], "t_range": [0.0, 1.0], "periodic": False},
+        "disturbance": {"bound": 1.0}, "initial_error": {"e": 0.0, "de": 0.0},
+        "gains": {"kp": 5.0, "kv": 3.0, "k": 15.0}})
+    prob = cfg.problem
+    r = inertia_bounds(prob.manipulator, prob.box, rel_gap=0.02)
+    assert r.solver_stats["method"] == "program" and r.status == "certified"
+    smin, smax = _sampled(prob.manipulator, prob.box, False)
+    assert r.mu_min <= smin and r.mu_max >= smax
+    chk = ind.inertia_eigen_bounds(cfg.resolved, nominal_only=False, mu_lo_claim=r.mu_min,
+                                   mu_hi_claim=r.mu_max, max_cells=20000)
+    assert chk["proved_lo"] and chk["proved_hi"]
+    assert not chk["falsified_lo"] and not chk["falsified_hi"]
