@@ -124,3 +124,171 @@ def test_wrong_affine_metadata_fails_loudly(paper):
     bad = program_only(paper, affine_parameters=aff + ("l1", "lc1"))
     with pytest.raises(NumericalError, match="not jointly affine"):
         build_from_program(B._structure_key(bad))
+
+
+# ----------------------------------------------------------------------------------------------
+# URDF arms (rctc.model.urdf): the bound from the program, checked against Pinocchio
+# ----------------------------------------------------------------------------------------------
+pin = pytest.importorskip("pinocchio")
+AMPLITUDES = (0.5, 0.4, 0.3, 0.35, 0.3, 0.25, 0.2)
+HAND_MADE_INERTIA = (0.01, 10.0)   # NOT certified: unused here (zero initial error: floor tube)
+
+
+def urdf_problem(robot, *, rel_m=0.1, rel_I=0.1, rel_f=0.2, payload=None, inertias=True):
+    """Masses ±rel_m, each link's inertia tensor scaled by one factor ±rel_I (ties keep the shape,
+    so the box stays physical), friction ±rel_f, a payload mass in [0, payload] at the tip;
+    q_d,i = mid_i + A_i sin(2 pi t) (closed form below), kp = 5, kv = 3, zero initial error."""
+    from rctc.model.urdf import urdf_arm_from
+    from rctc.problem.core import Gains, ParameterBox, Trajectory
+
+    arm = urdf_arm_from(robot=robot, viscous=0.5, coulomb=1.0, payload=payload is not None)
+    names, nom = arm.parameter_names, np.array(arm.theta)
+    ties, src, unc, lo, hi = {}, {}, [], [], []
+    for nm, x in zip(names, nom, strict=True):
+        if inertias and nm[0] == "I" and nm[1].isdigit() and x != 0.0:
+            link = nm[1:-2]
+            if link in src:
+                ties[nm] = (src[link], x / nom[names.index(src[link])])
+                continue
+            src[link] = nm
+        rel = {"m": rel_m, "I": rel_I if inertias else 0.0, "v": rel_f, "p": rel_f}.get(nm[0])
+        if rel and nm[1].isdigit() and x != 0.0:
+            unc.append(nm)
+            lo.append(min(x * (1 - rel), x * (1 + rel)))
+            hi.append(max(x * (1 - rel), x * (1 + rel)))
+    if payload is not None:
+        unc.append("mp")
+        lo.append(0.0)
+        hi.append(float(payload))
+    box = ParameterBox(names, nom, tuple(unc), np.array(lo), np.array(hi), ties)
+    mid = 0.5 * (np.array(arm.model.joint_lower) + np.array(arm.model.joint_upper))
+    n = arm.n
+    traj = Trajectory(tuple(f"{float(mid[i])!r} + {AMPLITUDES[i]}*sin(2*pi*t)" for i in range(n)),
+                      (0.0, 1.0), periodic=True)
+    prob = Problem(arm, box, traj, Gains(5.0, 3.0, 1e4), np.zeros(n), np.zeros(n), np.zeros(n))
+    return prob, arm, mid
+
+
+class PinocchioRho:
+    """rho by Pinocchio (crba, computeCoriolisMatrix, computeGeneralizedGravity) with the
+    inertias of ``theta`` set in place (no rctc evaluator; the trajectory in closed form)."""
+
+    def __init__(self, prob, arm, mid):
+        self.prob, self.arm, self.mid = prob, arm, mid
+        self.names = list(arm.parameter_names)
+        self.pm = arm.chain.pinocchio_model()
+        self.data = self.pm.createData()
+        self.amp = np.array(AMPLITUDES[:arm.n])
+
+    def _side(self, th, q, dq, vel, acc, sig):
+        T = dict(zip(self.names, th, strict=True))
+        n, pm = self.arm.n, self.pm
+        for i in range(1, n + 1):
+            I6 = [T[f"I{i}{k}"] for k in ("xx", "xy", "xz", "yy", "yz", "zz")]
+            I3 = np.array([[I6[0], I6[1], I6[2]], [I6[1], I6[3], I6[4]], [I6[2], I6[4], I6[5]]])
+            pm.inertias[i] = pin.Inertia(T[f"m{i}"], np.array([T[f"c{i}{a}"] for a in "xyz"]), I3)
+        if T.get("mp", 0.0) != 0.0:
+            tip = pm.frames[pm.getFrameId(self.arm.chain.tip)].placement
+            cp = tip.act(np.array([T["cpx"], T["cpy"], T["cpz"]]))
+            pm.inertias[n] = pm.inertias[n] + pin.Inertia(T["mp"], cp, np.zeros((3, 3)))
+        pm.gravity = pin.Motion(np.array([0.0, 0.0, -T["g"]]), np.zeros(3))
+        qq = self.arm.chain.pinocchio_q(q)
+        M = pin.crba(pm, self.data, qq)
+        M = np.triu(M) + np.triu(M, 1).T
+        C = pin.computeCoriolisMatrix(pm, self.data, qq, dq)
+        G = pin.computeGeneralizedGravity(pm, self.data, qq)
+        v = np.array([T[f"v{i}"] for i in range(1, n + 1)])
+        p = np.array([T[f"p{i}"] for i in range(1, n + 1)])
+        return M @ acc + C @ vel + G + v * dq + p * sig
+
+    def __call__(self, th, t, e, de, sig=None, tau_d=None):
+        w = 2 * np.pi
+        qd = self.mid + self.amp * np.sin(w * t)
+        dqd = self.amp * w * np.cos(w * t)
+        ddqd = -self.amp * w * w * np.sin(w * t)
+        gam = self.prob.gains.gamma
+        q, dq = qd + e, dqd + de
+        sig = np.sign(dq) if sig is None else np.asarray(sig, dtype=float)
+        out = (self._side(th, q, dq, dqd - gam * e, ddqd - gam * de, sig)
+               - self._side(self.prob.box.nominal, q, dq, dq, ddqd, sig))
+        return out if tau_d is None else out + np.asarray(tau_d, dtype=float)
+
+
+def pinocchio_soundness(prob, res, ref, n_samples, seed):
+    """Max over samples of |rho_i| / U_i (box x t x tube; half the samples at random vertices of
+    the box, where the linear parameters attain their extremes)."""
+    rng = np.random.default_rng(seed)
+    box, tube = prob.box, res.tube
+    worst = np.zeros(prob.n)
+    for k in range(n_samples):
+        x = box.sample(rng, 1)[0] if k % 2 else np.where(rng.random(box.n_uncertain) < 0.5, box.lo, box.hi)
+        th = box.full(x)
+        t = rng.uniform(*prob.trajectory.t_range)
+        e = rng.uniform(-tube.e_max, tube.e_max)
+        de = rng.uniform(-tube.de_max, tube.de_max)
+        worst = np.maximum(worst, np.abs(ref(th, t, e, de)) / res.k_required)
+    return worst
+
+
+def _witness_in_pinocchio(res, prob, ref):
+    for i, jb in enumerate(res.per_joint):
+        w = jb.witness
+        th = np.array([w["theta"][nm] for nm in prob.box.names])
+        val = ref(th, w["t"], np.array(w["e"]), np.array(w["de"]), w["sigma"], w["tau_d"])
+        assert abs(abs(val[i]) - jb.lower) <= 1e-9 * jb.lower, i
+
+
+@pytest.fixture(scope="module")
+def arm3_bound():
+    prob, arm, mid = urdf_problem("arm3", inertias=False)
+    res = B.bound_mismatch(prob, work_budget=600, n_starts=1)   # small: gaps ~0.4-6 %
+    return prob, arm, mid, res
+
+
+def test_arm3_program_bound_is_sound_against_pinocchio(arm3_bound):
+    """arm3 (rctc/robots/arm3.urdf), masses ±10 %, friction ±20 %: 10^4 samples of box x t x tube
+    evaluated by Pinocchio never exceed U_i; the witnesses re-evaluate in Pinocchio to L_i."""
+    prob, arm, mid, res = arm3_bound
+    mdl = B._build(B._structure_key(prob))
+    assert mdl.source == "program" and len(mdl.lin) == prob.box.n_uncertain   # all affine: D = 1 + 2n
+    assert mdl.D == 1 + 2 * prob.n
+    ref = PinocchioRho(prob, arm, mid)
+    worst = pinocchio_soundness(prob, res, ref, 10_000, seed=3)
+    assert np.all(worst <= 1.0), worst
+    L = np.array([j.lower for j in res.per_joint])
+    assert np.all(worst * res.k_required > 0.5 * L)   # the samples reach the scale of sup|rho_i|
+    _witness_in_pinocchio(res, prob, ref)
+    assert np.all(res.k_required >= L) and np.all((res.k_required - L) / L < 0.1)
+
+
+def test_arm3_partition_re_evaluates_to_U(arm3_bound):
+    prob, _, _, res = arm3_bound
+    assert np.array_equal(B.verify_partition(prob, res.partition), res.k_required)
+
+
+def test_rho_numeric_of_a_urdf_arm_equals_pinocchio(arm3_bound):
+    prob, arm, mid, _ = arm3_bound
+    ref = PinocchioRho(prob, arm, mid)
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        th = prob.box.full(prob.box.sample(rng, 1))[0]
+        t, e, de, sig = rng.uniform(0, 1), *rng.uniform(-0.1, 0.1, (2, prob.n)), rng.uniform(-1, 1, prob.n)
+        a = B.rho_numeric(prob, th, t, e, de, sigma=sig)
+        b = ref(th, t, e, de, sig)
+        np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-9 * np.abs(b).max())
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("robot,payload", [("ur5", None), ("panda", 3.0)])
+def test_ur5_panda_program_bounds_are_sound_against_pinocchio(robot, payload):
+    """UR5 / Panda (example-robot-data), masses ±10 %, inertia tensors ±10 % (one factor per link),
+    friction ±20 %, Panda with a 0–3 kg payload at the flange: 10^5 Pinocchio samples never exceed
+    U_i; the witnesses re-evaluate in Pinocchio to L_i; the gap is <= 1 % per joint."""
+    prob, arm, mid = urdf_problem(robot, payload=payload)
+    res = B.bound_mismatch(prob, work_budget=2000)
+    ref = PinocchioRho(prob, arm, mid)
+    worst = pinocchio_soundness(prob, res, ref, 100_000, seed=5)
+    assert np.all(worst <= 1.0), worst
+    _witness_in_pinocchio(res, prob, ref)
+    L = np.array([j.lower for j in res.per_joint])
+    assert np.all((res.k_required - L) / L <= 0.01)
