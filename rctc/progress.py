@@ -88,10 +88,7 @@ class TTYProgress(NullProgress):
 
     def update(self, task: str, done=None, total=None, info: str = "", *, force: bool = False) -> None:
         now = self._clock()
-        if task != self._task:
-            if self._task is not None and self._width:
-                self.stream.write("\n")
-                self._width = 0
+        if task != self._task:   # a new task rewrites the same line (the padding erases the old one)
             self._task, self._t_start, self._t_last, self._done_last = task, now, -1e300, None
             force = True
         final = done is not None and total is not None and done >= total

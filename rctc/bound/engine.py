@@ -1551,7 +1551,11 @@ def _run_objectives(ctx, key, problem, tube, budgets, rel_gap, n_starts, starts,
         max(1e-9, abort.time_limit - (time.perf_counter() - abort.t0))
     tasks = [(problem, tube, obj, budgets[obj], rel_gap, n_starts, starts[obj], left)
              for obj in range(len(budgets))]
-    return map_ordered(_objective_job, tasks, workers)
+    rep = _progress.current()   # display only: the workers themselves are silent
+    rep.update(f"bound: objectives on {workers} workers", 0, len(tasks), force=True)
+    return map_ordered(_objective_job, tasks, workers,
+                       lambda i: rep.update(f"bound: objectives on {workers} workers", i + 1, len(tasks),
+                                            f"{_obj_name(ctx, i)} done"))
 
 
 def _objective_job(problem, tube, obj, W, rel_gap, n_starts, starts, time_limit):

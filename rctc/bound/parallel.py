@@ -35,18 +35,30 @@ def check_workers(workers: Any, field: str = "workers") -> int:
     return int(workers)
 
 
-def map_ordered(fn: Callable, tasks: Sequence[tuple], workers: int = 1) -> list:
+def map_ordered(fn: Callable, tasks: Sequence[tuple], workers: int = 1,
+                on_done: Callable[[int], None] | None = None) -> list:
     """``[fn(*t) for t in tasks]``, on ``workers`` loky processes when ``workers > 1``.
 
     Exceptions raised by a task propagate (the first one in task order, as in the serial loop);
-    results keep the order of ``tasks``.
+    results keep the order of ``tasks``.  ``on_done(i)`` is called when result ``i`` is in
+    (display only).
     """
     workers = check_workers(workers)
+    done = on_done or (lambda i: None)
     if workers == 1 or len(tasks) <= 1:
-        return [fn(*t) for t in tasks]
+        out = []
+        for i, t in enumerate(tasks):
+            out.append(fn(*t))
+            done(i)
+        return out
     from joblib import Parallel, delayed  # local: joblib/loky cost ~0.2 s to import (rctc --help)
     n_jobs = min(workers, len(tasks))
-    return list(Parallel(n_jobs=n_jobs, backend="loky")(delayed(fn)(*t) for t in tasks))
+    out = []
+    for i, r in enumerate(Parallel(n_jobs=n_jobs, backend="loky", return_as="generator")(
+            delayed(fn)(*t) for t in tasks)):
+        out.append(r)
+        done(i)
+    return out
 
 
 class ReplayStarts:

@@ -206,7 +206,6 @@ def _step_simulation(problem, sim: dict, bound_res, inertia) -> tuple[dict, dict
     traces = _traces(problem, sim, runs, n_tr, s_tol)
     summary = _summary(res, cl)
     minimal_k = _minimal_k(problem, bound_res, sim)
-    rep.finish("simulation: runs", f"{len(runs.thetas)} runs, k* validation done")
     v_total = runs.vertex_total
     section = _plain({
         "settings": {"t_final": float(sim["t_final"]), "dt": sim["dt"], "disturbance": runs.disturbance_desc,
