@@ -34,11 +34,15 @@ With ``c`` the box centre and ``r`` its half-widths,
 exactly, where ``z = (t, x_N, e, de)`` collects time, the non-linear parameters (lengths, …) and the
 tube.  So branch and bound only splits ``z``.  On a box ``Z`` each of ``f_i, a_ik`` is enclosed by
 the centred (mean-value) form ``f(z_c) + grad f(Z) (Z - z_c)`` (second-order convergence), with the
-gradients generated once per structure by SymPy; the box value ``|f_i(z_c)| + sum |a_ik(z_c)| r_k
+gradients generated once per structure by SymPy from the model's exact expressions, or — for a
+model given by programs only (a URDF arm) — recorded from ``model.dynamics`` on a tape with
+forward-mode duals (:mod:`rctc.bound.program_build`; the same programs and input layout, so
+everything below is shared); the box value ``|f_i(z_c)| + sum |a_ik(z_c)| r_k
 + d_i`` at its centre is an *attained* value (with ``x_k = c_k ± r_k`` and ``tau_d,i = ±d_i``), i.e.
 a witness.  ``sigma`` is ``+1``/``-1`` on boxes where the enclosure of ``dq_i`` has one sign, and
 ``[-1, 1]`` otherwise.  For ``||rho||_2`` the parameters that enter several joints ("shared") are
-enumerated over their two end points.
+enumerated over their two end points (at most 2**10 patterns; for program-built models the 4
+widest shared parameters, the others bounded per joint).
 
 Where the enclosures of all terms have a sign and ``sigma`` is fixed, the per-joint objective
 ``h_i = |f_i| + sum_k r_k |a_ik|`` is tested for monotonicity in each dimension (sign of the
