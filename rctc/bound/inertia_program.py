@@ -557,6 +557,24 @@ def _residual(dom, A, D, G, H, h):
     return R
 
 
+def _eigenbasis_bound(lam, vec, R):
+    """Estimate of the largest ``mu`` with ``Lambda - mu I + F`` positive definite for every
+    ``|F| <= Rt = |V|^T R |V|`` (``lam`` ascending, ``(..., n)``): the Gershgorin value, or the
+    Schur-complement value of the last LDL^T pivot (smallest eigenvalue last) when the other
+    eigenvalues are well separated.  A search estimate only; the arb pass proves its own."""
+    Rt = np.einsum("...ai,...ab,...bj->...ij", np.abs(vec), R[..., None, :, :]
+                   if vec.ndim == R.ndim + 1 else R, np.abs(vec))
+    gersh = (lam - Rt.sum(-1)).min(-1)
+    l0, r00 = lam[..., 0], Rt[..., 0, 0]
+    rest = lam[..., 1:] - np.diagonal(Rt, axis1=-2, axis2=-1)[..., 1:] - Rt[..., 1:, 1:].sum(-1) \
+        + np.diagonal(Rt, axis1=-2, axis2=-1)[..., 1:] - (l0 - r00)[..., None]
+    ok = np.all(rest > 0, axis=-1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        coup = np.where(rest > 0, Rt[..., 0, 1:] ** 2 / np.where(rest > 0, rest, 1.0), np.inf)
+        schur = l0 - r00 - coup.sum(-1)
+    return np.where(ok, np.maximum(gersh, schur), gersh)
+
+
 def _search_eval(dom, lo, hi):
     """Float bounds, witnesses and split scores of cells ``(L, K)``."""
     L = lo.shape[0]
@@ -567,10 +585,10 @@ def _search_eval(dom, lo, hi):
     B, X, Dt, sg = _vertex_family(dom, A, D, G, H, h)
     lam_lo, vec_lo = np.linalg.eigh(B - X)
     lam_hi, vec_hi = np.linalg.eigh(B + X)
-    # Gershgorin in the eigenbasis: V^T (C + E) V = Lambda + V^T E V, |V^T E V| <= |V|^T R |V|
-    g_lo = np.einsum("lvai,lab,lvbj->lvi", np.abs(vec_lo), R, np.abs(vec_lo))
-    g_hi = np.einsum("lvai,lab,lvbj->lvi", np.abs(vec_hi), R, np.abs(vec_hi))
-    low, high = (lam_lo - g_lo).min(-1), (lam_hi + g_hi).max(-1)          # (L, V)
+    # in the eigenbasis: V^T (C + E) V = Lambda + V^T E V, |V^T E V| <= |V|^T R |V| (what the arb
+    # pass proves by LDL^T of the interval matrix, the smallest eigenvalue last)
+    low = _eigenbasis_bound(lam_lo, vec_lo, R)
+    high = -_eigenbasis_bound(-lam_hi[..., ::-1], vec_hi[..., ::-1], R)      # (L, V)
     vmin, vmax = low.argmin(1), high.argmax(1)
     ar = np.arange(L)
     lb = low[ar, vmin]
@@ -821,10 +839,14 @@ def _prove_vertex(Bm, Xa, tau, Rm, rho, target, n, lower: bool) -> float:
     Cf = np.array([[float(C[a][b].mid()) for b in range(n)] for a in range(n)])
     lam, S = np.linalg.eigh(0.5 * (Cf + Cf.T))
     Rt = np.abs(S).T @ Rm @ np.abs(S)
-    own = float((lam - Rt.sum(1)).min()) - float(tau)
+    gersh = float((lam - Rt.sum(1)).min()) - float(tau)
+    own = float(_eigenbasis_bound(lam, S, Rm)) - float(tau)
+    S = S[:, ::-1]                       # the smallest eigen-direction last in the LDL^T
     scale = max(abs(own), abs(float(lam[-1])), 1e-300)
     cands = [t_eff] if own >= t_eff else []
-    cands += [own - _MARGIN_REL * 100 ** k * scale for k in range(4)]
+    cands += [own - _MARGIN_REL * 100 ** k * scale for k in range(3)]
+    cands += [own - 0.01 * (own - gersh) - _MARGIN_REL * scale, gersh - _MARGIN_REL * scale,
+              gersh - _MARGIN_REL * 1e4 * scale]
     Sa = [[arb(float(S[a, b])) for b in range(n)] for a in range(n)]
     Sabs = [[abs(x) for x in row] for row in Sa]
     Ra = [[arb(float(Rm[a, b])) for b in range(n)] for a in range(n)]
