@@ -327,7 +327,16 @@ class _Domain:
     def initial_cells(self, q_boxes) -> None:
         model, ub = self.model, self.use_box
         if q_boxes is None:
-            q_boxes = [(np.asarray(model.joint_lower, float), np.asarray(model.joint_upper, float))]
+            lo, hi = np.asarray(model.joint_lower, float), np.asarray(model.joint_upper, float)
+            inf = ~(np.isfinite(lo) & np.isfinite(hi))
+            if np.any(inf):
+                # a URDF "continuous" joint is revolute: its q enters the kinematics only through
+                # sin/cos (rctc.model.urdf), so M is 2 pi-periodic in it and [-pi, pi] covers it
+                if model.source != "urdf":
+                    raise InputError("joint ranges", "finite joint limits (or q_boxes)",
+                                     [list(lo), list(hi)])
+                lo, hi = np.where(inf, -math.pi, lo), np.where(inf, math.pi, hi)
+            q_boxes = [(lo, hi)]
         xlo = np.array([ub.lo[j] for j in self.x_nl]) if ub is not None else np.zeros(0)
         xhi = np.array([ub.hi[j] for j in self.x_nl]) if ub is not None else np.zeros(0)
         cells_lo, cells_hi = [], []
