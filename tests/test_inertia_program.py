@@ -249,3 +249,28 @@ def test_verifier_reproves_a_polynomial_claim_for_a_planar_arm():
                                    mu_hi_claim=r.mu_max, max_cells=20000)
     assert chk["proved_lo"] and chk["proved_hi"]
     assert not chk["falsified_lo"] and not chk["falsified_hi"]
+
+
+@pytest.mark.slow
+def test_ur5_tube_nominal_against_pinocchio_crba():
+    """UR5 (example-robot-data, 6 DOF) over a tube E = 0.05 rad around a sine trajectory:
+    certified with the polynomial method; Pinocchio's crba at seeded tube points stays inside."""
+    pin = pytest.importorskip("pinocchio")
+    from rctc.bound.inertia_program import tube_q_boxes
+    from rctc.model.urdf import urdf_arm_from
+    from rctc.problem.core import Trajectory
+    arm = urdf_arm_from(robot="ur5")
+    lo, hi = np.array(arm.model.joint_lower), np.array(arm.model.joint_upper)
+    mid = np.clip(0.5 * (lo + hi), -1, 1)
+    traj = Trajectory(tuple(f"{m:.3f} + 0.5*sin(2*pi*t + {i})" for i, m in enumerate(mid)), (0.0, 1.0))
+    r = program_inertia_bounds(arm.model, None, rel_gap=0.05, q_boxes=tube_q_boxes(traj, 0.05, pieces=32))
+    assert r.status == "certified"
+    rng = np.random.default_rng(5)
+    t = rng.uniform(0.0, 1.0, 300)
+    q = traj.q_d(t) + rng.uniform(-0.05, 0.05, (300, arm.n))
+    pm = arm.chain.pinocchio_model()
+    data = pm.createData()
+    for qq in q:
+        Mp = np.array(pin.crba(pm, data, arm.chain.pinocchio_q(qq)))
+        e = np.linalg.eigvalsh(np.triu(Mp) + np.triu(Mp, 1).T)
+        assert r.mu_min <= e[0] and e[-1] <= r.mu_max
