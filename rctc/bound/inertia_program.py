@@ -801,10 +801,19 @@ def _arb_cell_bounds(dom, lo, hi, target_lo: float, target_hi: float) -> tuple[f
     Rterms = [(1.0, A[1][0])] + [(h[k], G[1][0, k]) for k in range(K)]
     Rterms += [(dom.r_aff_up[j], D[1][0, j]) for j in range(dom.m)]
     Rterms += [(dom.r_aff_up[j], h[k], H[1][0, j, k]) for j in range(dom.m) for k in range(K)]
+    # the vertex matrices D_j(t) = D_j + sum_{k in S} t_k H_jk are formed in floats (below):
+    # their rounding, <= (|S| + 2) 2^-52 (|D_j| + sum h_k |H_jk|) entrywise, goes into R
+    S_ = dom.S
+    sg = _vertex_signs(len(S_))
+    Dt_f = D[0][0][None] + np.einsum("vs,s,jsab->vjab", sg, h[S_], H[0][0][:, S_]) if dom.m else \
+        np.zeros((len(sg), 0, n, n))
+    if dom.m:
+        magD = (np.abs(D[0][0]) + np.einsum("s,jsab->jab", h[S_], np.abs(H[0][0][:, S_])))
+        magD = magD * ((len(S_) + 2) * 2.0 ** -52) * (1 + 2.0 ** -40)
+        Rterms += [(dom.r_aff_up[j], magD[j]) for j in range(dom.m)]
     Rm = np.array([[_fup(sum((_arb_prod(t[:-1]) * arb(float(t[-1][a, b])) for t in Rterms
                               if t[-1][a, b]), arb(0))) for b in range(n)] for a in range(n)])
     rho = max(_fup(sum((arb(float(x)) for x in Rm[a]), arb(0))) for a in range(n))
-    sg = _vertex_signs(len(dom.S))
     ra = [arb(float(r)) for r in dom.r_aff_up]
     common = [(arb(float(h[k])), G[0][0, k]) for k in dom.notS]
     common += [(ra[j] * arb(float(h[k])), H[0][0, j, k]) for j in range(dom.m) for k in dom.notS]
@@ -813,8 +822,7 @@ def _arb_cell_bounds(dom, lo, hi, target_lo: float, target_hi: float) -> tuple[f
     for v in range(len(sg)):
         tv = [arb(float(h[k])) * float(sg[v, i]) for i, k in enumerate(dom.S)]
         Bm = _affine_arb(A[0][0], [(tv[i], G[0][0, k]) for i, k in enumerate(dom.S)], n)
-        Djs = [(ra[j], _affine_arb(D[0][0, j], [(tv[i], H[0][0, j, k]) for i, k in enumerate(dom.S)], n))
-               for j in range(dom.m)]
+        Djs = [(ra[j], [[arb(x) for x in row] for row in Dt_f[v, j].tolist()]) for j in range(dom.m)]
         Xv, tau_v = _split_sum(Djs, n, arb_given=True)
         Xa = [[Xv[a][b] + Xc[a][b] for b in range(n)] for a in range(n)]
         tau = _fup(arb(tau_v) + arb(tau_c))
