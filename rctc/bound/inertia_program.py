@@ -21,27 +21,34 @@ The uncertain parameters whose ``theta`` components all lie in ``model.affine_pa
 
 They are never split.  The other coordinates ``z`` (joint angles that ``M`` depends on, and
 non-affine parameters such as lengths) are split.  On a cell with centre ``z_c`` and half-widths
-``h`` the mean-value form gives ``M(z, c) in A + sum_k t_k [G_k]``, ``t_k = z_k - z_ck``,
-``A = M(z_c, c)``, ``[G_k] = dM/dz_k`` over the cell (interval/ball forward mode).  Writing every
-interval matrix as midpoint ``+-`` radius:
+``h`` (``t = z - z_c``) Taylor's formula with the integral remainder gives, entrywise,
 
-    M = A_m + sum_k t_k G_k + sum_j delta_j D_j + E,   |E| <= R = A_r + sum h_k G_k,r + sum r_j D_j,r
+    M(z, c) = A + sum_k t_k G_k + E_1,   |E_1| <= 1/2 sum_kl h_k h_l |d^2 M / dz_k dz_l|(cell),
 
-(entrywise), and ``|lambda(.) - lambda(. + E)| <= rho(|E|) <= rho(R)`` (Weyl; Perron-Frobenius:
-``rho(|E|) <= rho(R) <= max row sum of R``).  For the linear part:
+with ``A = M(z_c, c)``, ``G_k = dM/dz_k (z_c)`` (point values) and the Hessian enclosed over the
+cell (forward mode on the recorded derivative program, ball / arb arithmetic); likewise
+``D_j(z) = D_j(z_c) + sum_k t_k H_jk + E_2`` with ``H_jk = dD_j/dz_k`` over the cell.  Writing
+every enclosure as midpoint ``+-`` radius,
+
+    M = A_m + sum_k t_k G_k + sum_j delta_j D_j(t) + E,   |E| <= R   (entrywise),
+
+and for a congruence ``S`` (the float eigenvectors) ``S^T E S`` is bounded by ``|S|^T R |S|``.
+For the linear part:
 
 * a small set ``S`` of coordinates (at most :data:`MAX_ENUMERATED` = 6, i.e. at most 64 vertices:
   the joint angles first) is enumerated at ``t_k = +-h_k`` -- exact, because ``lambda_min`` is
-  concave and ``lambda_max`` convex in the matrix;
-* every other term ``W = t_k G_k`` or ``delta_j D_j`` (coefficient in ``[-1, 1]`` after scaling) is
-  bounded by a *PSD split*: ``-(|W| + tau I) <= W <= |W| + tau I`` with ``|W| = V |Lambda| V^T``;
-  the two inequalities are shown in arb (LDL^T of ``|W| +- W + tau I``), or ``|W| = 0``,
-  ``tau = ||W||_F`` (Weyl) when that fails.  For a semidefinite ``D_j`` (a mass or an inertia of a
-  chain: its kinetic energy) the split is exact, so the bound equals the exact one at the box
-  corner, without enumerating corners.
+  concave and ``lambda_max`` convex in the matrix (``D_j(t)`` is taken at the vertex);
+* every other term ``W = t_k G_k`` or ``delta_j D_j(t)`` (coefficient in ``[-1, 1]`` after
+  scaling) is bounded by a *PSD split*: ``-(X_W + tau I) <= W <= X_W + tau I`` with ``X_W = W``
+  when ``W + tau I`` is shown PSD, else ``X_W = |W| = V |Lambda| V^T``; the inequalities are shown
+  in arb by LDL^T, or ``X_W = 0``, ``tau = ||W||_F`` (Weyl) when that fails.  For a semidefinite
+  ``D_j`` (a mass or an inertia of a chain: its kinetic energy) the split is exact, so the bound
+  equals the exact one at the box corner, without enumerating corners.
 
-So ``lambda_min(M) >= min_t lambda_min(B_t - X) - rho(R) - sum tau`` with
-``B_t = A_m + sum_{k in S} t_k G_k`` and ``X = sum |W|``; ``lambda_max`` likewise.  The cost per
+So ``lambda_min(M) >= mu`` follows from ``S^T (B_t - X_t - (mu + tau) I) S +- |S|^T R |S|``
+positive definite (interval LDL^T, the smallest eigen-direction last; or Weyl:
+``lambda_min(B_t - X_t) - rho(R) - tau >= mu``) at every vertex ``t``, with
+``B_t = A_m + sum_{k in S} t_k G_k`` and ``X_t = sum X_W``; ``lambda_max`` likewise.  The cost per
 cell is ``O((K + m) n^3 + 2^|S| n^3)`` for ``K`` split coordinates and ``m`` affine parameters:
 polynomial.
 
