@@ -15,10 +15,15 @@ For each shipped URDF example (``rctc/examples/ur5.toml``, ``rctc/examples/panda
 Usage::
 
     python analysis/robots.py [--budget N] [--inertia-budget CELLS] [--payloads 0.5,1,2,3]
+                              [--bound-json ur5=FILE ...]
+
+``--bound-json NAME=FILE`` takes the bound of ``NAME`` from ``rctc bound NAME --work-budget N --json
+FILE`` (the same engine, run separately, e.g. on another machine) instead of recomputing it.
 """
 from __future__ import annotations
 
 import argparse
+import json
 import time
 from pathlib import Path
 
@@ -52,48 +57,53 @@ def _ends(w: dict, unc: dict) -> str:
     return " ".join(out) if out else "(interior)"
 
 
-def _bound(cfg, budget: int):
+def _bound(cfg, budget: int, bound_json: str | None = None) -> tuple[dict, float | None, str]:
+    """(the bound as the JSON of ``rctc bound --json``, seconds or None, where it came from)."""
+    if bound_json:
+        return json.loads(Path(bound_json).read_text()), None, f"`{bound_json}`"
     t0 = time.perf_counter()
     res = bound_mismatch(cfg.problem, rel_gap=cfg.resolved["bound"]["rel_gap"], work_budget=budget,
                          rng=np.random.default_rng(cfg.resolved["bound"]["seed"]))
-    return res, time.perf_counter() - t0
+    return json.loads(json.dumps(res.to_dict(), default=float)), time.perf_counter() - t0, "computed here"
 
 
-def _pin_check(cfg, res) -> float:
+def _pin_check(cfg, bd: dict) -> float:
     """max relative difference between L_i and |rho_i| at the witness evaluated with Pinocchio."""
     c = cfg.resolved
     unc = c["uncertainty"]["absolute"]
     worst = 0.0
-    for i, jb in enumerate(res.per_joint):
-        w = jb.witness
+    for i, jb in enumerate(bd["rho"]["per_joint"]):
+        w = jb["witness"]
         r = isp.rho_at(c, {k: w["theta"][k] for k in unc}, w["t"], w["e"], w["de"], w["sigma"], w["tau_d"])
-        worst = max(worst, abs(abs(r[i]) - jb.lower) / max(1e-300, jb.lower))
+        worst = max(worst, abs(abs(r[i]) - jb["lower"]) / max(1e-300, jb["lower"]))
     return worst
 
 
-def _robot_section(name: str, budget: int, inertia_budget: int) -> list[str]:
+def _robot_section(name: str, budget: int, inertia_budget: int, bound_json: str | None) -> list[str]:
     cfg = load_config(name)
     c = cfg.resolved
     m = c["model"]
     unc = c["uncertainty"]["absolute"]
-    res, tb = _bound(cfg, budget)
-    U = [j.upper for j in res.per_joint]
-    L = [j.lower for j in res.per_joint]
+    bd, tb, src = _bound(cfg, budget, bound_json)
+    pj = bd["rho"]["per_joint"]
+    U = [j["upper"] for j in pj]
+    L = [j["lower"] for j in pj]
+    when = f"{tb:.1f} s" if tb is not None else "time: see the bound's own stats"
     lines = [f"## {name}: {m['robot']} ({len(m['joints'])} joints, tip `{m['tip']}`)", "",
              f"URDF sha256 `{m['sha256']}`; joints {', '.join(m['joints'])}; {len(unc)} independent "
              f"uncertain parameters ({len(c['uncertainty'].get('ties', {}))} tied); config "
              f"`rctc/examples/{name}.toml`; k given {_fmt(cfg.problem.gains.k_vector(cfg.problem.n))}.", "",
-             f"Bound: status **{res.status}**, {tb:.1f} s (work budget {budget} boxes per objective, "
-             f"rel_gap target {c['bound']['rel_gap']}).", "",
+             f"Bound ({src}): status **{bd['status']}**, {when} (work budget {budget} boxes per "
+             f"objective, rel_gap target {c['bound']['rel_gap']}). Engine: {bd['message']}", "",
              "| joint | L_i (witness) [N m] | U_i = k_i* (certified) [N m] | gap | witness t [s] | "
              "parameters at an end of their range (+ upper, - lower) |",
              "|---|---|---|---|---|---|"]
-    for i, jb in enumerate(res.per_joint):
-        lines.append(f"| {i + 1} ({m['joints'][i]}) | {jb.lower:.6g} | {jb.upper:.6g} | "
-                     f"{100 * (jb.upper - jb.lower) / jb.lower:.2f} % | {jb.witness['t']:.4g} | "
-                     f"{_ends(jb.witness, unc)} |")
+    for i, jb in enumerate(pj):
+        lines.append(f"| {i + 1} ({m['joints'][i]}) | {jb['lower']:.6g} | {jb['upper']:.6g} | "
+                     f"{100 * (jb['upper'] - jb['lower']) / jb['lower']:.2f} % | {jb['witness']['t']:.4g} | "
+                     f"{_ends(jb['witness'], unc)} |")
     lines += ["", f"Witnesses re-evaluated with Pinocchio (own parse of the URDF): max relative "
-              f"difference to L_i = {_pin_check(cfg, res):.2e}.", ""]
+              f"difference to L_i = {_pin_check(cfg, bd):.2e}.", ""]
     for key, nominal_only in (("true M", False), ("nominal M0", True)):
         t0 = time.perf_counter()
         try:
@@ -119,9 +129,9 @@ def _payload_sweep(payloads, budget: int) -> list[str]:
     for mmax in payloads:
         cfg = load_config("panda-payload", overrides=[f"uncertainty.payload_mass=[0.0, {mmax}]",
                                                       f"model.parameters.mp={mmax / 2}"])
-        res, tb = _bound(cfg, budget)
-        U = [j.upper for j in res.per_joint]
-        L = [j.lower for j in res.per_joint]
+        bd, tb, _src = _bound(cfg, budget)
+        U = [j["upper"] for j in bd["rho"]["per_joint"]]
+        L = [j["lower"] for j in bd["rho"]["per_joint"]]
         gap = max((u - lo) / lo for u, lo in zip(U, L, strict=True))
         lines.append(f"| {mmax:g} | {_fmt(U)} | {_fmt(L)} | {100 * gap:.2f} % | {tb:.1f} |")
     return lines + [""]
@@ -133,17 +143,21 @@ def main() -> int:
     ap.add_argument("--inertia-budget", type=int, default=2000, help="inertia cells per bound")
     ap.add_argument("--payloads", default="0.5,1,2,3", help="payload maxima for the Panda sweep [kg]")
     ap.add_argument("--only", default=",".join(EXAMPLES))
+    ap.add_argument("--bound-json", action="append", default=[], metavar="NAME=FILE",
+                    help="take NAME's bound from `rctc bound NAME --json FILE` instead of recomputing it")
     a = ap.parse_args()
+    given = dict(x.split("=", 1) for x in a.bound_json)
     t0 = time.perf_counter()
     lines = ["# Real robots: UR5 and Panda (issue 12)", "",
              f"Written by `python analysis/robots.py --budget {a.budget} --inertia-budget "
-             f"{a.inertia_budget} --payloads {a.payloads}` (2-core machine shared with other jobs: "
+             f"{a.inertia_budget} --payloads {a.payloads!r}"
+             + "".join(f" --bound-json {x}" for x in a.bound_json) + "` (2-core machine shared with other jobs: "
              "times are wall clock under load). k* per joint is the certified upper bound U_i of "
              "sup|rho_i| over box x time x tube (rigorous, arb); L_i is attained at the witness "
              "(a real point: a lower bound); both are re-evaluated by `rctc verify` (the witness with "
              "Pinocchio). Inertia bounds: certified (arb), with the gap to the attained eigenvalue.", ""]
     for name in a.only.split(","):
-        lines += _robot_section(name, a.budget, a.inertia_budget)
+        lines += _robot_section(name, a.budget, a.inertia_budget, given.get(name))
     if a.payloads:
         lines += _payload_sweep([float(x) for x in a.payloads.split(",")], a.budget)
     lines += [f"Total time {time.perf_counter() - t0:.0f} s.", ""]

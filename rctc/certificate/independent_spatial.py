@@ -324,11 +324,15 @@ def rho_at(config: dict, theta_true: dict, t: float, e, de, sigma, tau_d, base_d
     ``rho = M ddq_r + C dq_r + F + G + tau_d - (M0 ddq_d + C0 dq + F0 + G0)``, ``q = q_d + e``,
     ``dq = dq_d + de``, ``dq_r = dq_d - gamma e``, ``ddq_r = ddq_d - gamma de``."""
     arm = pin_arm(config, base_dirs)
+    traj = trajectory_functions(tuple(config["trajectory"]["q_d"]))
+    return _rho(arm, config, traj, theta_true, t, e, de, sigma, tau_d)
+
+
+def _rho(arm: PinArm, config: dict, traj, theta_true: dict, t, e, de, sigma, tau_d) -> np.ndarray:
     n = arm.n
     th = full_theta(config, theta_true)
     gam = config["gains"]["kp"] / config["gains"]["kv"]
-    qd, dqd, ddqd = (np.array(x, float) for x in
-                     trajectory_functions(tuple(config["trajectory"]["q_d"]))(float(t)))
+    qd, dqd, ddqd = (np.array(x, float) for x in traj(float(t)))
     e, de = np.asarray(e, float), np.asarray(de, float)
     sigma, tau_d = np.asarray(sigma, float), np.asarray(tau_d, float)
     q, dq = qd + e, dqd + de
@@ -342,12 +346,14 @@ def rho_at(config: dict, theta_true: dict, t: float, e, de, sigma, tau_d, base_d
 
 def rho_batch(config: dict, theta_true: dict, t, e, de, sigma, tau_d, base_dirs=()) -> np.ndarray:
     """:func:`rho_at` at ``N`` points (``theta_true``: name -> ``(N,)``; ``t (N,)``; the others
-    ``(N, n)``); returns ``(N, n)``."""
+    ``(N, n)``); returns ``(N, n)``.  The URDF is located, re-hashed and parsed once."""
+    arm = pin_arm(config, base_dirs)
+    traj = trajectory_functions(tuple(config["trajectory"]["q_d"]))
     t = np.asarray(t, float)
     out = np.empty((t.shape[0], np.asarray(e).shape[1]))
     for j in range(t.shape[0]):
-        out[j] = rho_at(config, {k: float(v[j]) for k, v in theta_true.items()}, t[j], e[j], de[j],
-                        sigma[j], tau_d[j], base_dirs)
+        out[j] = _rho(arm, config, traj, {k: float(v[j]) for k, v in theta_true.items()}, t[j], e[j],
+                      de[j], sigma[j], tau_d[j])
     return out
 
 
