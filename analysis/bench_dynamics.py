@@ -87,10 +87,10 @@ def derivation_times(n: int) -> dict:
     return res
 
 
-def _wall_2threads(fd, q, dq, tau, th, repeat: int) -> float:
-    """Best wall time [s] of the numba batch on 2 threads (CPU time would count both cores)."""
+def _wall_2threads(fd, q, dq, tau, th, repeat: int, k: int = 2) -> float:
+    """Best wall time [s] of the numba batch on ``k`` threads (CPU time would count both cores)."""
     from rctc.sim.fast import set_threads
-    set_threads(2)
+    set_threads(k)
     best = float("inf")
     for _ in range(repeat):
         t0 = time.perf_counter()
@@ -153,6 +153,7 @@ def bench_arm(arm, *, batch: int, single: int, repeat: int, seed: int = 0) -> di
             best[name] = min(best[name], _best(fn, 1))
     per_state = {name: best[name] / runs[name][1] for name in runs}
     per_state["numba_batched_2threads_wall"] = _wall_2threads(fd, q, dq, tau, th, repeat) / batch
+    per_state["numba_batched_1thread_wall"] = _wall_2threads(fd, q, dq, tau, th, repeat, 1) / batch
     t_pin1, t_npB = per_state["pinocchio_aba_single"], per_state["numpy_batched"]
 
     # accuracy on the same states
@@ -278,7 +279,8 @@ def cxx_aba_rate(model, n_states: int, repeat: int) -> dict:
     return out
 
 
-def bench_urdf(robot: str, *, batch: int, single: int, repeat: int, seed: int = 0) -> dict:
+def bench_urdf(robot: str, *, batch: int, single: int, repeat: int, seed: int = 0,
+               cxx: bool = True) -> dict:
     """Forward dynamics of a URDF arm: numba kernels (1 thread CPU time, 2 threads wall time),
     the program's FLOAT back end on NumPy arrays, Pinocchio ``aba`` per state from Python and in
     a C++ loop; accuracy of the numba kernels against ``aba``."""
@@ -319,9 +321,10 @@ def bench_urdf(robot: str, *, batch: int, single: int, repeat: int, seed: int = 
             best[name] = min(best[name], _best(fn, 1))
     per_state = {name: best[name] / runs[name][1] for name in runs}
     per_state["numba_batched_2threads_wall"] = _wall_2threads(fd, q, dq, tau, th, repeat) / batch
+    per_state["numba_batched_1thread_wall"] = _wall_2threads(fd, q, dq, tau, th, repeat, 1) / batch
     ddq = fd.forward_dynamics(q, dq, tau, th)
     ref = np.array([pin.aba(model, data, pq[i], dq[i], tau[i]) for i in range(batch)])
-    cxx = cxx_aba_rate(model, batch, repeat)
+    cxx = cxx_aba_rate(model, batch, repeat) if cxx else {"evals_per_s": None, "reason": "not run"}
     t_pin1 = per_state["pinocchio_aba_single"]
     eps = {name: 1 / t for name, t in per_state.items()}
     return {"name": robot, "n": n, "batch": batch, "single_calls": k, "evals_per_s": eps,
@@ -398,6 +401,8 @@ def render(results: list, derive: dict, args) -> str:
                 ("rctc NumPy `Manipulator.forward_dynamics`", r["batch"], e["numpy_batched"]),
                 ("rctc CasADi `forward_dynamics.map`", r["batch"], e["casadi_map_batched"]),
                 ("rctc numba kernel (issue 15), 1 thread", r["batch"], e["numba_batched_1thread"]),
+                ("rctc numba kernel, 1 thread (wall time)", r["batch"],
+                 e["numba_batched_1thread_wall"]),
                 ("rctc numba kernel, 2 threads (wall time)", r["batch"],
                  e["numba_batched_2threads_wall"])]
         for meth, k, val in rows:
@@ -417,22 +422,26 @@ def render(results: list, derive: dict, args) -> str:
         L += ["", "URDF arms (issue 12 models: programs only; friction zero), forward dynamics on "
               f"{urdf[0]['batch']} random states in the joint ranges (dq ~ U(-1, 1), tau ~ U(-5, 5)); "
               "Pinocchio from the same URDF bytes.  C++ loop: `analysis/bench_aba.cpp` built at run "
-              "time against the `libpinocchio` wheel's headers (`-O3 -march=native`), the model passed "
-              "with `saveToBinary`, its own random states (a throughput figure only):", "",
+              "time against the `libpinocchio` wheel's headers (`-O2 -march=native`; the model rebuilt "
+              "in C++ from the Python model's joint tree, its first state checked against Python's `aba`: "
+              f"{', '.join(str(r['cxx'].get('max_abs_diff_vs_python', 'n/a')) for r in urdf)}), its own "
+              "random states (a throughput figure only).  numba columns: CPU time for 1 thread, wall "
+              "time for 1 and 2 threads (wall includes waiting for a core on a shared machine):", "",
               "| arm | program ops | Pinocchio `aba` per state from Python [/s] | Pinocchio `aba`, "
               "C++ loop [/s] | rctc program, FLOAT back end on NumPy arrays [/s] | rctc numba, 1 thread "
-              "[/s] | rctc numba, 2 threads, wall [/s] | numba 1 thread / Pinocchio-from-Python "
-              "(target >= 10) | numba 2 threads / Pinocchio C++ | max abs (rel) diff numba vs `aba` |",
-              "|---|---|---|---|---|---|---|---|---|---|"]
+              "[/s] | rctc numba, 1 thread, wall [/s] | rctc numba, 2 threads, wall [/s] | numba 1 thread / "
+              "Pinocchio-from-Python (target >= 10) | numba 1 thread / Pinocchio C++ | max abs (rel) diff "
+              "numba vs `aba` |",
+              "|---|---|---|---|---|---|---|---|---|---|---|"]
         for r in urdf:
             e, c = r["evals_per_s"], r["cxx"]
             cx = f"{c['evals_per_s']:,.0f}" if c.get("evals_per_s") else f"n/a ({c.get('reason')})"
-            rc = (f"{e['numba_batched_2threads_wall'] / c['evals_per_s']:.2f}x" if c.get("evals_per_s")
+            rc = (f"{e['numba_batched_1thread'] / c['evals_per_s']:.2f}x" if c.get("evals_per_s")
                   else "n/a")
             r1 = r["ratio_numba_1thread_over_pinocchio_single"]
             L.append(f"| {r['name']} (n = {r['n']}) | {r['program_ops']} | {e['pinocchio_aba_single']:,.0f} "
                      f"| {cx} | {e['program_float_numpy_batched']:,.0f} | {e['numba_batched_1thread']:,.0f} "
-                     f"| {e['numba_batched_2threads_wall']:,.0f} | {r1:.1f}x ({'met' if r1 >= 10 else 'NOT met'}) "
+                     f"| {e['numba_batched_1thread_wall']:,.0f} | {e['numba_batched_2threads_wall']:,.0f} | {r1:.1f}x ({'met' if r1 >= 10 else 'NOT met'}) "
                      f"| {rc} | {r['max_abs_diff_numba_vs_aba']:.1e} ({r['max_rel_diff_numba_vs_aba']:.1e}) |")
     st = getattr(args, "startup", {})
     if st:
