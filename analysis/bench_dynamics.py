@@ -324,7 +324,9 @@ def bench_urdf(robot: str, *, batch: int, single: int, repeat: int, seed: int = 
     per_state["numba_batched_1thread_wall"] = _wall_2threads(fd, q, dq, tau, th, repeat, 1) / batch
     ddq = fd.forward_dynamics(q, dq, tau, th)
     ref = np.array([pin.aba(model, data, pq[i], dq[i], tau[i]) for i in range(batch)])
-    cxx = cxx_aba_rate(model, batch, repeat) if cxx else {"evals_per_s": None, "reason": "not run"}
+    # short batches, many repeats: the best repeat is one that was not preempted (the C++ side
+    # times wall clock; the machine is shared)
+    cxx = cxx_aba_rate(model, 1000, 300) if cxx else {"evals_per_s": None, "reason": "not run"}
     t_pin1 = per_state["pinocchio_aba_single"]
     eps = {name: 1 / t for name, t in per_state.items()}
     return {"name": robot, "n": n, "batch": batch, "single_calls": k, "evals_per_s": eps,
@@ -425,7 +427,7 @@ def render(results: list, derive: dict, args) -> str:
               "time against the `libpinocchio` wheel's headers (`-O2 -march=native`; the model rebuilt "
               "in C++ from the Python model's joint tree, its first state checked against Python's `aba`: "
               f"{', '.join(str(r['cxx'].get('max_abs_diff_vs_python', 'n/a')) for r in urdf)}), its own "
-              "random states (a throughput figure only).  numba columns: CPU time for 1 thread, wall "
+              "random states, best of 300 repeats over 1000 states (wall clock; a throughput figure only).  numba columns: CPU time for 1 thread, wall "
               "time for 1 and 2 threads (wall includes waiting for a core on a shared machine):", "",
               "| arm | program ops | Pinocchio `aba` per state from Python [/s] | Pinocchio `aba`, "
               "C++ loop [/s] | rctc program, FLOAT back end on NumPy arrays [/s] | rctc numba, 1 thread "
