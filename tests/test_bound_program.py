@@ -292,3 +292,30 @@ def test_ur5_panda_program_bounds_are_sound_against_pinocchio(robot, payload):
     _witness_in_pinocchio(res, prob, ref)
     L = np.array([j.lower for j in res.per_joint])
     assert np.all((res.k_required - L) / L <= 0.01)
+
+
+def test_per_joint_programs_equal_the_full_programs_bitwise(arm3_bound):
+    """A per-joint objective runs joint i's restricted programs (f_i, its a_ik and their
+    gradients; the lines they need): the same operations, so the same floats as the full ones."""
+    from rctc.bound.program_build import joint_programs
+    prob = arm3_bound[0]
+    mdl = B._build(B._structure_key(prob))
+    rng = np.random.default_rng(9)
+    N = 16
+    K = B._constants(prob, mdl)
+    z = [rng.uniform(-1, 1, N) for _ in range(mdl.D)] + [rng.uniform(-1, 1, N) for _ in range(mdl.n)]
+    full_v, full_g = mdl.P_val.run(FLOAT, z + K), mdl.P_grad.run(FLOAT, z + K)
+    covered = set()
+    for i in range(mdl.n):
+        jp = joint_programs(mdl, i)
+        assert jp.P_val.n_ops <= mdl.P_val.n_ops and jp.P_grad.n_ops <= mdl.P_grad.n_ops
+        v, g = jp.val_function(FLOAT)(*(z + K)), jp.grad_function(FLOAT)(*(z + K))
+        for k in jp.sel:
+            covered.add(k)
+            assert np.array_equal(np.broadcast_to(v[k], (N,)), np.broadcast_to(full_v[k], (N,)))
+            for j in range(mdl.D):
+                o = k * mdl.D + j
+                assert jp.grad_nz[o] == mdl.grad_nz[o]
+                assert np.array_equal(np.broadcast_to(g[o], (N,)), np.broadcast_to(full_g[o], (N,)))
+    assert covered == set(range(mdl.n_val))
+    assert joint_programs(mdl, mdl.n).sel is None          # the 2-norm uses the full programs

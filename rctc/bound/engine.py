@@ -121,7 +121,12 @@ from flint import arb
 from rctc import progress as _progress
 from rctc.bound.inertia import inertia_bounds
 from rctc.bound.parallel import ReplayStarts, check_workers, map_ordered
-from rctc.bound.program_build import build_from_program, has_exact_expressions, rho_from_dynamics
+from rctc.bound.program_build import (
+    build_from_program,
+    has_exact_expressions,
+    joint_programs,
+    rho_from_dynamics,
+)
 from rctc.budgets import DEFAULT_TIME_LIMIT, DEFAULT_WORK_BUDGET, MAX_WORK_BUDGET
 from rctc.errors import InputError, NumericalError
 from rctc.expr import T as T_SYMBOL
@@ -689,9 +694,10 @@ def _as_iv(x, N, cls=Iv):
     return cls(x, x)
 
 
-def _eval_batch(ctx, lo, hi, two_norm=True):
+def _eval_batch(ctx, lo, hi, two_norm=True, obj=None):
     """Upper bounds (float intervals), centre values (attained) and split scores of boxes
-    (``two_norm=False``: the 2-norm values are zeros, not computed)."""
+    (``two_norm=False``: the 2-norm values are zeros, not computed; ``obj``: a per-joint objective
+    of a program-built model evaluates only that joint's outputs, the others are 0)."""
     mdl = ctx.mdl
     cls, be = (Ball, BALL) if ctx.arith == "ball" else (Iv, IV)
     N, D = lo.shape
@@ -714,19 +720,21 @@ def _eval_batch(ctx, lo, hi, two_norm=True):
                 enc = enc + _as_iv(gj, N, cls) * dev[j]
         S.append(cls(np.where(enc.lo > 0, 1.0, -1.0), np.where(enc.hi < 0, -1.0, 1.0)))
         s_pt.append(np.where(np.asarray(dqc[i]) >= 0, 1.0, -1.0) * np.ones(N))
-    V = mdl.P_val.run(be, zcl + S + K)
-    G = mdl.P_grad.run(be, Z + S + K)
+    jp = joint_programs(mdl, obj)
+    grad_nz = jp.grad_nz
+    V = jp.val_function(be)(*(zcl + S + K))
+    G = jp.grad_function(be)(*(Z + S + K))
     enc = []
     for o in range(mdl.n_val):
         x = _as_iv(V[o], N, cls)
         for j in range(D):
             g = G[o * D + j]
-            if mdl.grad_nz[o * D + j]:
+            if grad_nz[o * D + j]:
                 x = x + _as_iv(g, N, cls) * dev[j]
         enc.append(x)
     F, A = enc[:n], enc[n:]
     ub_per, ub2 = _objectives(ctx, F, A, lambda x: x.mag(), np.maximum, np.sqrt, two_norm)
-    Vp = mdl.P_val.run(FLOAT, zcl + s_pt + K)
+    Vp = jp.val_function(FLOAT)(*(zcl + s_pt + K))
     Vp = [np.broadcast_to(np.asarray(v, dtype=float), (N,)) for v in Vp]
     lb_per, lb2 = _objectives(ctx, Vp[:n], Vp[n:], np.abs, np.maximum, np.sqrt, two_norm)
     if not two_norm:
@@ -747,7 +755,7 @@ def _eval_batch(ctx, lo, hi, two_norm=True):
             sg = np.where(eo.lo > 0, 1.0, np.where(eo.hi < 0, -1.0, np.nan))
             for j in range(D):
                 g = G[o * D + j]
-                if mdl.grad_nz[o * D + j]:
+                if grad_nz[o * D + j]:
                     gi = _as_iv(g, N, cls)
                     score[i, :, j] += w * gi.mag()
                     a_, b_ = w * sg * gi.lo, w * sg * gi.hi
@@ -836,7 +844,7 @@ def _evaluate_with_faces(ctx, obj, lo, hi, used=None):
     list of faces per box.  ``used[0]`` is incremented by the number of box evaluations."""
     n = ctx.mdl.n
     with np.errstate(all="ignore"):   # overflow / 0*inf in float search enclosures: handled below
-        ub, lb, sc, mono = _objective_values(_eval_batch(ctx, lo, hi, obj >= n), obj, n)
+        ub, lb, sc, mono = _objective_values(_eval_batch(ctx, lo, hi, obj >= n, obj), obj, n)
         ub, lb, sc = _clean(ub, lb, sc)
     if used is not None:
         used[0] += len(ub)
@@ -850,7 +858,7 @@ def _evaluate_with_faces(ctx, obj, lo, hi, used=None):
         fhi = np.where(m < 0, flo, fhi)
         lo[rows], hi[rows] = flo, fhi
         with np.errstate(all="ignore"):
-            ub2, lb2, sc2, _ = _objective_values(_eval_batch(ctx, flo, fhi, obj >= n), obj, n)
+            ub2, lb2, sc2, _ = _objective_values(_eval_batch(ctx, flo, fhi, obj >= n, obj), obj, n)
             ub2, lb2, sc2 = _clean(ub2, lb2, sc2)
         if used is not None:
             used[0] += len(rows)
@@ -968,11 +976,13 @@ def _cover(tree):
 class _ArbEval:
     """arb enclosures of the objectives on boxes (outward rounded)."""
 
-    def __init__(self, ctx):
+    def __init__(self, ctx, obj=None):
         self.arb = arb
         mdl = ctx.mdl
         self.ctx, self.mdl = ctx, mdl
-        self.fval, self.fgrad = mdl.P_val.function(ARB), mdl.P_grad.function(ARB)
+        jp = joint_programs(mdl, obj)   # joint obj's outputs only (program-built models)
+        self.fval, self.fgrad = jp.val_function(ARB), jp.grad_function(ARB)
+        self.grad_nz = jp.grad_nz
         self.fdq, self.fdqg = mdl.P_dq.function(ARB), mdl.P_dqg.function(ARB)
         self.K = [arb(k) for k in ctx.K]
         self.r = [max((arb(h) - arb(c)).upper(), (arb(c) - arb(lo)).upper())
@@ -1014,7 +1024,7 @@ class _ArbEval:
             x = arb(V[o])
             for j in range(D):
                 g = G[o * D + j]
-                if mdl.grad_nz[o * D + j]:
+                if self.grad_nz[o * D + j]:
                     x = x + g * dev[j]
             enc.append(x)
         return enc, G, fixed
@@ -1038,7 +1048,7 @@ class _ArbEval:
             for o, w in terms:
                 for j in range(D):
                     g = G[o * D + j]
-                    if self.mdl.grad_nz[o * D + j]:
+                    if self.grad_nz[o * D + j]:
                         sc[j] += w * _arb_mag_float(g)
         return sc * rad
 
@@ -1057,7 +1067,7 @@ class _ArbEval:
             dh = arb(0)
             for o, w in terms:
                 g = G[o * D + j]
-                if not self.mdl.grad_nz[o * D + j]:
+                if not self.grad_nz[o * D + j]:
                     continue
                 e = enc[o]
                 if e > 0:
@@ -1109,7 +1119,7 @@ class _CodeWalker:
     ``(tok - D) // 2`` at its lower / upper end), proved again before it is applied."""
 
     def __init__(self, ctx, code, obj, target, max_boxes, max_extra_depth, abort):
-        self.ev = _ArbEval(ctx)
+        self.ev = _ArbEval(ctx, obj)
         self.where = f"the arb evaluation of {_obj_name(ctx, obj)}"
         self.D = ctx.mdl.D
         self.code = list(code)

@@ -48,7 +48,7 @@ from rctc.model.tape import Dual, Tape, dual_backend, is_const, seed
 from rctc.problem.core import trajectory_symbols
 
 __all__ = ["ProgramModel", "build_from_program", "rho_from_dynamics", "linear_parameter_indices",
-           "has_exact_expressions"]
+           "has_exact_expressions", "JointPrograms", "joint_programs"]
 
 
 class ProgramModel:
@@ -275,16 +275,70 @@ def _record_values(model, lay, exprs):
     return tp, f, a_pairs, a_vals, dq
 
 
-def _record_gradients(lay, programs):
-    """Gradient programs in ``z`` (forward mode, one re-recording per program)."""
+def _gradient_tape(lay, prog):
+    """The tape and the gradient outputs (row-major ``o * D + j``) of ``prog`` in ``z``
+    (forward mode: ``prog`` re-recorded on Duals seeded on the ``D`` inputs of ``z``)."""
     D = lay.D
+    tp = Tape(lay.n_in)
+    db = dual_backend(tp.backend())
+    vals = prog.run(db, seed(list(tp.inputs), db, which=range(D)))
+    return tp, [_tangent(v, j) for v in vals for j in range(D)]
+
+
+class JointPrograms:
+    """The value and gradient programs of one objective: restricted to joint ``i``'s outputs
+    (``f_i`` and its ``a_ik``; lines no kept output needs are dropped) or the full programs
+    (``sel = None``).  The functions return full-length lists (0 at the outputs not computed) and
+    :attr:`grad_nz` is the full-length mask of gradients that are computed and not structurally
+    zero, so callers index outputs as with the full programs."""
+
+    def __init__(self, P_val, P_grad, sel, n_val, D):
+        self.P_val, self.P_grad, self.sel, self.n_val, self.D = P_val, P_grad, sel, n_val, D
+        if sel is None:
+            self.grad_nz = [not zz for zz in P_grad.zero]
+        else:
+            self.grad_nz = [False] * (n_val * D)
+            for r, k in enumerate(sel):
+                for j in range(D):
+                    self.grad_nz[k * D + j] = not P_grad.zero[r * D + j]
+
+    def _scatter(self, out, width):
+        full = [0] * (self.n_val * width)
+        for r, k in enumerate(self.sel):
+            full[k * width:(k + 1) * width] = out[r * width:(r + 1) * width]
+        return full
+
+    def val_function(self, backend):
+        f = self.P_val.function(backend)
+        return f if self.sel is None else (lambda *x: self._scatter(f(*x), 1))
+
+    def grad_function(self, backend):
+        f = self.P_grad.function(backend)
+        return f if self.sel is None else (lambda *x: self._scatter(f(*x), self.D))
+
+
+def joint_programs(mdl, obj) -> JointPrograms:
+    """The programs objective ``obj`` needs: joint ``obj``'s restricted programs for a
+    program-built model (``mdl.per_joint``), else (SymPy-built models, the 2-norm) the full ones."""
+    per = getattr(mdl, "per_joint", None)
+    if per is None or obj is None or obj >= mdl.n:
+        full = getattr(mdl, "_full_programs", None)
+        if full is None:
+            full = JointPrograms(mdl.P_val, mdl.P_grad, None, mdl.n_val, mdl.D)
+            if per is not None:
+                mdl._full_programs = full
+        return full
+    return per[obj]
+
+
+def _per_joint_programs(lay, tp_val, vals, tp_grad, grads, a_pairs):
+    n, D = lay.n, lay.D
     out = []
-    for prog in programs:
-        tp = Tape(lay.n_in)
-        db = dual_backend(tp.backend())
-        vals = prog.run(db, seed(list(tp.inputs), db, which=range(D)))
-        grads = [_tangent(v, j) for v in vals for j in range(D)]
-        out.append(tp.program(grads))
+    for i in range(n):
+        sel = [i] + [n + o for o, (ii, _kk) in enumerate(a_pairs) if ii == i]
+        pv = tp_val.program([vals[k] for k in sel])
+        pg = tp_grad.program([grads[k * D + j] for k in sel for j in range(D)])
+        out.append(JointPrograms(pv, pg, sel, len(vals), D))
     return out
 
 
@@ -301,9 +355,16 @@ def build_from_program(key) -> ProgramModel:
     lay = _Layout(sd, unc, ties, zero, lin)
     tp, f, a_pairs, a_vals, dq = _record_values(sd, lay, exprs)
     mdl = ProgramModel()
-    mdl.P_val = tp.program(f + a_vals)
+    vals = f + a_vals
+    mdl.P_val = tp.program(vals)
     mdl.P_dq = tp.program(dq)
-    mdl.P_grad, mdl.P_dqg = _record_gradients(lay, (mdl.P_val, mdl.P_dq))
+    tg, grads = _gradient_tape(lay, mdl.P_val)
+    mdl.P_grad = tg.program(grads)
+    tq, dq_grads = _gradient_tape(lay, mdl.P_dq)
+    mdl.P_dqg = tq.program(dq_grads)
+    # per-joint programs: a per-joint objective evaluates only its own outputs (joint i's
+    # outputs need the bodies from i on: ~2.4x fewer operations on average for UR5)
+    mdl.per_joint = _per_joint_programs(lay, tp, vals, tg, grads, a_pairs)
     n = lay.n
     mdl.nK = lay.nK
     mdl.n, mdl.D, mdl.unc, mdl.lin, mdl.nl = n, lay.D, unc, lin, lay.nl
