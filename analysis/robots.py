@@ -88,7 +88,11 @@ def _robot_section(name: str, budget: int, inertia_budget: int, bound_json: str 
     pj = bd["rho"]["per_joint"]
     U = [j["upper"] for j in pj]
     L = [j["lower"] for j in pj]
-    when = f"{tb:.1f} s" if tb is not None else "time: see the bound's own stats"
+    st = bd.get("stats", {})
+    when = (f"{tb:.1f} s" if tb is not None else f"{st.get('total_seconds', float('nan')):.0f} s wall as "
+            "recorded by the engine")
+    when += (f", {st.get('n_dims_split', '?')} split dimensions, linear (never split) parameters: "
+             f"{len(st.get('linear_parameters', []))}")
     lines = [f"## {name}: {m['robot']} ({len(m['joints'])} joints, tip `{m['tip']}`)", "",
              f"URDF sha256 `{m['sha256']}`; joints {', '.join(m['joints'])}; {len(unc)} independent "
              f"uncertain parameters ({len(c['uncertainty'].get('ties', {}))} tied); config "
@@ -105,6 +109,9 @@ def _robot_section(name: str, budget: int, inertia_budget: int, bound_json: str 
     lines += ["", f"Witnesses re-evaluated with Pinocchio (own parse of the URDF): max relative "
               f"difference to L_i = {_pin_check(cfg, bd):.2e}.", ""]
     for key, nominal_only in (("true M", False), ("nominal M0", True)):
+        if inertia_budget <= 0:
+            lines.append(f"- inertia bounds of the {key}: not run (--inertia-budget 0)")
+            continue
         t0 = time.perf_counter()
         try:
             r = program_inertia_bounds(cfg.problem.manipulator.model, cfg.problem.box,
@@ -117,7 +124,7 @@ def _robot_section(name: str, budget: int, inertia_budget: int, bound_json: str 
                          f"(attained {wmax:.6g}); {inertia_budget} cells, {ti:.1f} s")
         except Exception as err:  # noqa: BLE001 - report what failed, do not hide it
             lines.append(f"- inertia bounds of the {key}: FAILED ({type(err).__name__}: {err})")
-    lines += ["", f"(sum of L_i and U_i: {_fmt(L)} / {_fmt(U)})", ""]
+    lines += ["", f"L = {_fmt(L)}, U = k* = {_fmt(U)} N m.", ""]
     return lines
 
 
