@@ -150,7 +150,8 @@ def test_sample_period_holds_the_whole_control_and_matches_numpy():
     assert np.array_equal(tau, np.broadcast_to(tau[:, :1], tau.shape))
     assert np.all(np.abs(np.diff(tau[:, 0], axis=0)) > 0)
     np.testing.assert_allclose(a.e, b.e, atol=1e-10)
-    np.testing.assert_allclose(a.tau, b.tau, rtol=1e-9, atol=1e-8)
+    # tau: the layer's gain k/phi = 1200 N m s amplifies the round-off of S (~1e-11 rad/s)
+    np.testing.assert_allclose(a.tau, b.tau, rtol=1e-9, atol=1e-6)
     assert a.controller["sample_period"] == pytest.approx(1e-3)
     # h = dt is today's zero-order hold
     c = simulate(P, ctrl, th, backend="numba", t_final=0.2, dt=1e-3, de0=[-1.0, 0.5])
