@@ -32,6 +32,18 @@ numerically here), so ``rho = f(z) + sum_k a_k(z) (x_k - c_k)``:
 Structural zeros come from the tape's exact constant folding (``Program.zero``); every other
 output, integer constants included, is used by the engine.
 
+Per-joint programs: a per-joint objective needs only ``f_i``, its ``a_ik`` and their gradients;
+``mdl.per_joint[i]`` (:class:`JointPrograms`, :func:`joint_programs`) are those outputs compiled
+from the same tapes with the lines they do not need dropped, so they compute bitwise the same
+numbers with fewer operations (joint 1 needs nearly everything, the last joint only the last
+bodies: arm3 with masses and friction uncertain 14.5k / 10.6k / 4.1k operations vs 15.9k for all
+outputs; ~2.4x fewer on average
+for UR5).  The 2-norm objective uses the full programs.
+
+Sizes and times (``analysis/bench_bound_program.py``, reports/benchmarks.md ``bound_program``):
+``n_ops`` of the full programs 667 (paper arm; SymPy path 275), 17.8k (arm3), 40k (UR5), 127k
+(Panda), 139k (Panda + payload).
+
 :func:`rho_from_dynamics` is the point evaluation of ``rho`` (NumPy, batched) from the model's
 program alone, used by :func:`rctc.bound.engine.rho_numeric` for program-only models.
 """
