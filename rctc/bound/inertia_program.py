@@ -97,7 +97,7 @@ INERTIA_STATUSES = ("certified", "not_certified", "inconclusive", "inaccurate")
 #: coordinates enumerated at their end points per cell (2**6 = 64 vertices at most)
 MAX_ENUMERATED = 6
 #: default budget: cells evaluated by the branch and bound (work units, not seconds)
-DEFAULT_INERTIA_WORK = 20_000
+DEFAULT_INERTIA_WORK = 4_000
 _BATCH = 128                 # cells split per round
 _MARGIN_REL = 1e-10          # relative margin of the per-cell arb-verified values
 _TIE_BALL = None             # arb(1 +- 2^-52): covers the rounding of box.full's tie products
