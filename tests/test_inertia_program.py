@@ -274,3 +274,14 @@ def test_ur5_tube_nominal_against_pinocchio_crba():
         Mp = np.array(pin.crba(pm, data, arm.chain.pinocchio_q(qq)))
         e = np.linalg.eigvalsh(np.triu(Mp) + np.triu(Mp, 1).T)
         assert r.mu_min <= e[0] and e[-1] <= r.mu_max
+
+
+@pytest.mark.slow
+def test_three_link_default_box_is_certified_within_the_default_budget():
+    """The 3-link arm with the default +-10 % box (15 uncertain parameters; the vertex method would
+    need 2^U corners per leaf): certified mu bounds, enclosing seeded samples of box x q."""
+    arm, box = _arm3()
+    r = inertia_bounds(arm, box)
+    assert r.solver_stats["method"] == "program" and r.status == "certified"
+    smin, smax = _sampled(arm, box, False, n_q=20000)
+    assert 0 < r.mu_min <= smin and r.mu_max >= smax
