@@ -79,7 +79,33 @@ def _pin_check(cfg, bd: dict) -> float:
     return worst
 
 
-def _robot_section(name: str, budget: int, inertia_budget: int, bound_json: str | None) -> list[str]:
+def _soundness(cfg, bd: dict, N: int) -> tuple[list, float]:
+    """``max |rho_i| + d_i`` over ``N`` seeded Pinocchio samples of box x time x tube (a quarter of each
+    parameter at each end of its range, ``sigma = sgn(dq)``), divided by ``U_i``; and seconds."""
+    from rctc.certificate.independent import trajectory_functions
+    c, n = cfg.resolved, cfg.problem.n
+    unc = c["uncertainty"]["absolute"]
+    rng = np.random.default_rng(20261215)
+    tube = bd["tube"]
+    t0, t1 = c["trajectory"]["t_range"]
+    f = trajectory_functions(tuple(c["trajectory"]["q_d"]))
+    vals = {}
+    for k, (lo, hi) in unc.items():
+        u = rng.random(N)
+        vals[k] = np.where(u < 0.25, lo, np.where(u < 0.5, hi, rng.uniform(lo, hi, N)))
+    t = rng.uniform(t0, t1, N)
+    e = rng.uniform(-1, 1, (N, n)) * np.asarray(tube["e_max"])
+    de = rng.uniform(-1, 1, (N, n)) * np.asarray(tube["de_max"])
+    dq = np.array([f(x)[1] for x in t], float) + de
+    start = time.perf_counter()
+    r = isp.rho_batch(c, vals, t, e, de, np.sign(dq), np.zeros((N, n)))
+    worst = np.max(np.abs(r), axis=0) + np.asarray(c["disturbance"]["bound"], float)
+    U = np.array([j["upper"] for j in bd["rho"]["per_joint"]])
+    return (worst / U).tolist(), time.perf_counter() - start
+
+
+def _robot_section(name: str, budget: int, inertia_budget: int, bound_json: str | None,
+                   samples: int = 0) -> list[str]:
     cfg = load_config(name)
     c = cfg.resolved
     m = c["model"]
@@ -108,6 +134,13 @@ def _robot_section(name: str, budget: int, inertia_budget: int, bound_json: str 
                      f"{_ends(jb['witness'], unc)} |")
     lines += ["", f"Witnesses re-evaluated with Pinocchio (own parse of the URDF): max relative "
               f"difference to L_i = {_pin_check(cfg, bd):.2e}.", ""]
+    if samples > 0:
+        ratio, ts = _soundness(cfg, bd, samples)
+        ok = all(x <= 1.0 for x in ratio)
+        lines += [f"Soundness: {samples} seeded samples of box x time x tube evaluated with Pinocchio "
+                  f"(not rctc's evaluator; {ts:.0f} s): max_i (sampled max |rho_i| + d_i) / U_i = "
+                  f"{_fmt(ratio)} -- {'never above U' if ok else 'ABOVE U: the bound is falsified'} "
+                  "(sampled values are lower bounds).", ""]
     for key, nominal_only in (("true M", False), ("nominal M0", True)):
         if inertia_budget <= 0:
             lines.append(f"- inertia bounds of the {key}: not run (--inertia-budget 0)")
@@ -150,6 +183,7 @@ def main() -> int:
     ap.add_argument("--inertia-budget", type=int, default=2000, help="inertia cells per bound")
     ap.add_argument("--payloads", default="0.5,1,2,3", help="payload maxima for the Panda sweep [kg]")
     ap.add_argument("--only", default=",".join(EXAMPLES))
+    ap.add_argument("--samples", type=int, default=100000, help="Pinocchio soundness samples per robot")
     ap.add_argument("--bound-json", action="append", default=[], metavar="NAME=FILE",
                     help="take NAME's bound from `rctc bound NAME --json FILE` instead of recomputing it")
     a = ap.parse_args()
@@ -157,16 +191,22 @@ def main() -> int:
     t0 = time.perf_counter()
     lines = ["# Real robots: UR5 and Panda (issue 12)", "",
              f"Written by `python analysis/robots.py --budget {a.budget} --inertia-budget "
-             f"{a.inertia_budget} --payloads {a.payloads!r}"
-             + "".join(f" --bound-json {x}" for x in a.bound_json) + "` (2-core machine shared with other jobs: "
+             f"{a.inertia_budget} --samples {a.samples} --payloads {a.payloads!r}"
+             + "".join(f" --bound-json {x}" for x in a.bound_json) + "`"
+             + (f"; each FILE written by `rctc bound NAME --work-budget {a.budget} --json FILE`"
+                if a.bound_json else "") + " (2-core machine shared with other jobs: "
              "times are wall clock under load). k* per joint is the certified upper bound U_i of "
              "sup|rho_i| over box x time x tube (rigorous, arb); L_i is attained at the witness "
              "(a real point: a lower bound); both are re-evaluated by `rctc verify` (the witness with "
              "Pinocchio). Inertia bounds: certified (arb), with the gap to the attained eigenvalue.", ""]
     for name in a.only.split(","):
-        lines += _robot_section(name, a.budget, a.inertia_budget, given.get(name))
+        lines += _robot_section(name, a.budget, a.inertia_budget, given.get(name), a.samples)
     if a.payloads:
         lines += _payload_sweep([float(x) for x in a.payloads.split(",")], a.budget)
+    else:
+        lines += ["## Panda: k* against the payload range", "",
+                  "Not run in this invocation (`--payloads ''`): each Panda bound takes ~20 min on the "
+                  "loaded 2-core machine; `--payloads 0.5,1,2,3` runs it.", ""]
     lines += [f"Total time {time.perf_counter() - t0:.0f} s.", ""]
     OUT.write_text("\n".join(lines))
     print(f"wrote {OUT}")
