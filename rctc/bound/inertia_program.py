@@ -291,6 +291,25 @@ class _Domain:
         self.z_names = [f"q{k + 1}" for k in q_rel] + ([ub.uncertain_names[j] for j in self.x_nl]
                                                        if ub is not None else [])
         self.aff_names = [ub.uncertain_names[j] for j in self.x_aff] if ub is not None else []
+        self._second_derivatives(model, theta_dirs, q_rel, xs, fac)
+        if ub is not None:
+            self.c_aff = np.array([0.5 * (ub.lo[j] + ub.hi[j]) for j in self.x_aff])
+            self.r_aff = np.array([max(ub.hi[j] - c, c - ub.lo[j])
+                                   for j, c in zip(self.x_aff, self.c_aff, strict=True)])
+            # rigorous float upper bounds of the radii (the float difference may round down)
+            self.r_aff_up = np.array([_fup(max(arb(float(ub.hi[j])) - arb(float(c)),
+                                               arb(float(c)) - arb(float(ub.lo[j]))))
+                                      for j, c in zip(self.x_aff, self.c_aff, strict=True)])
+        else:
+            self.c_aff = self.r_aff = self.r_aff_up = np.zeros(0)
+        # enumerated coordinates: the joint angles first, then parameters, at most MAX_ENUMERATED
+        self.S = list(range(min(self.K, MAX_ENUMERATED)))
+        self.notS = [k for k in range(self.K) if k not in self.S]
+        self.initial_cells(q_boxes)
+
+    def _second_derivatives(self, model, theta_dirs, q_rel, xs, fac) -> None:
+        """Seeds (split coordinates) and directions (affine, split) of the cross program."""
+        n = self.n
         nq = len(q_rel)
         seeds, seed_map = [], []
         for i, k in enumerate(q_rel):
@@ -316,20 +335,6 @@ class _Domain:
                 dirs.append(d)
             self.zdir_pos.append(row)
         self.cross = _cross_program(model, theta_dirs, self.seeds, tuple(dirs)) if (dirs and seeds) else None
-        if ub is not None:
-            self.c_aff = np.array([0.5 * (ub.lo[j] + ub.hi[j]) for j in self.x_aff])
-            self.r_aff = np.array([max(ub.hi[j] - c, c - ub.lo[j])
-                                   for j, c in zip(self.x_aff, self.c_aff, strict=True)])
-            # rigorous float upper bounds of the radii (the float difference may round down)
-            self.r_aff_up = np.array([_fup(max(arb(float(ub.hi[j])) - arb(float(c)),
-                                               arb(float(c)) - arb(float(ub.lo[j]))))
-                                      for j, c in zip(self.x_aff, self.c_aff, strict=True)])
-        else:
-            self.c_aff = self.r_aff = self.r_aff_up = np.zeros(0)
-        # enumerated coordinates: the joint angles first, then parameters, at most MAX_ENUMERATED
-        self.S = list(range(min(self.K, MAX_ENUMERATED)))
-        self.notS = [k for k in range(self.K) if k not in self.S]
-        self.initial_cells(q_boxes)
 
     def initial_cells(self, q_boxes) -> None:
         model, ub = self.model, self.use_box
