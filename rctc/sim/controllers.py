@@ -18,7 +18,7 @@ Four laws, all expressed in the error coordinates of the paper
 
 A controller is a frozen description (gains and options).  It is evaluated either by
 :meth:`torque` (NumPy, batched, used as reference and by the NumPy backend of
-:func:`rctc.sim.simulate`) or by the generated C kernel of the simulator, which reads
+:func:`rctc.sim.simulate`) or by the generated numba / C kernels of the simulator, which read
 the same numbers from :meth:`kernel_parameters`.  Units: SI (rad, rad/s, N m).
 
 References
