@@ -55,13 +55,18 @@ def ctc_closed_form(t, e0, de0, kp=KP, kv=KV):
 
 
 def test_backend_is_the_one_the_environment_supports():
-    """numba is a dependency: "auto" runs the numba kernels (issue 15).  With a compiler on PATH
-    (or $CC) the C kernel must build and be used by backend="c"; without one the NumPy backend,
-    with the reason.  (A broken kernel build with gcc present fails here.)"""
+    """With a compiler on PATH (or $CC) "auto" runs the C kernel for a symbolic model (faster than
+    numba, measured) and backend="numba" the numba kernels; a sample period makes "auto" run numba
+    (the C kernel holds the control over one step only).  Without a compiler "auto" is numba.
+    (A broken kernel build with gcc present fails here.)"""
     paper = Problem.paper()
     info = kernel_info(paper)
-    r = simulate(paper, None, None, t_final=0.01, dt=1e-3)
+    r = simulate(paper, None, None, t_final=0.01, dt=1e-3, backend="numba")
     assert r.backend == "numba" and "numba module" in r.meta["backend_reason"]
+    r = simulate(paper, None, None, t_final=0.01, dt=1e-3, sample_period=2e-3)
+    assert r.backend == "numba"
+    r = simulate(paper, None, None, t_final=0.01, dt=1e-3)
+    assert r.backend == ("c-lanes" if kernels._find_compiler() is not None else "numba")
     if kernels._find_compiler() is not None:
         assert info["backend"] == "c", info
         assert simulate(paper, None, None, t_final=0.01, dt=1e-3, backend="c").backend == "c-lanes"

@@ -30,7 +30,7 @@ sampled and held the same way in both modes.
 
 Backends
 --------
-``backend="numba"`` (the default under ``"auto"``; :mod:`rctc.sim.fast`): Python source generated
+``backend="numba"`` (:mod:`rctc.sim.fast`): Python source generated
 from the model's straight-line program (``model.dynamics``, so planar and URDF arms alike;
 :mod:`rctc.sim.numba_codegen`) plus generic kernels, compiled by numba (LLVM ships in its wheel:
 no C compiler needed), cached per user (hash-named, verified module; numba's ``cache=True``), the
@@ -44,8 +44,11 @@ and ``rho`` run in C.  ``kernel="lanes"``: blocks of 8 samples advance together 
 structure-of-arrays layout, which the compiler vectorises (SIMD across the batch); blocks run in
 parallel with OpenMP; ``kernel="scalar"`` is the one-sample-at-a-time reference.
 ``backend="numpy"`` (:mod:`rctc.sim.numpy_backend`): the same algorithm vectorised over the batch
-with NumPy (lambdified fused expressions, closed-form 2x2 solve).  ``backend="auto"`` uses numba
-when it imports, else C when a compiler works, else NumPy, with one
+with NumPy (lambdified fused expressions, closed-form 2x2 solve).  ``backend="auto"`` uses the C
+kernel for models with exact expressions when a compiler works and neither a sample period nor a
+torque limit is given (measured 2-4x faster than numba's one-sample loop, no JIT start-up), else
+numba (program models such as URDF arms, no compiler, sampled-data, torque limits), else NumPy,
+with one
 :class:`~rctc.sim.kernels.KernelUnavailableWarning` per process for each missing one;
 ``SimulationResult.backend`` records which ran (``"numba"``, ``"c-lanes"``, ``"c"`` or
 ``"numpy"``) and ``meta["backend_reason"]`` why.  All give the same numbers to round-off
@@ -428,6 +431,20 @@ def _choose_engine(backend: str, extras: bool) -> tuple[str, str]:
     return backend, "requested"
 
 
+def _c_kernel_ready(problem, plant, nominal) -> bool:
+    """True when the model has exact expressions and the C kernel for them compiles (cached)."""
+    model = getattr(problem.manipulator, "model", None)
+    if plant is None and (model is None or not getattr(model, "symbolic", True)):
+        return False
+    if plant is not None and not isinstance(plant, DynamicsExpressions):
+        return False
+    try:
+        pl = plant or DynamicsExpressions.from_manipulator(problem.manipulator)
+        return compile_kernel(pl, nominal or pl) is not None
+    except Exception:   # no compiler, unsupported expression: numba runs instead
+        return False
+
+
 def _fast_mu_min(fd, thetas: np.ndarray, n_q: int = 32) -> float:
     """:func:`sampled_mu_min` on the compiled kernels (same seeded joint angles): an estimate."""
     rng = np.random.default_rng(0)
@@ -535,8 +552,9 @@ def simulate(problem, controller=None, theta_true=None, *, t_final: float | None
     plant, nominal : DynamicsExpressions, optional
         Symbolic plant / controller model; default the manipulator's model (its program).
     backend : {"auto", "numba", "c", "numpy"}
-        ``"auto"``: the numba kernels (:mod:`rctc.sim.fast`) when numba imports (it is a
-        dependency), else the C kernel / NumPy with one warning.  ``SimulationResult.backend``
+        ``"auto"``: the C kernel for symbolic models when it compiles (and no sample period /
+        torque limit), else the numba kernels (:mod:`rctc.sim.fast`; numba is a dependency), else
+        NumPy with one warning.  ``SimulationResult.backend``
         says what ran (``"numba"``, ``"c-lanes"``, ``"c"``, ``"numpy"``).
     threads : int, optional
         Threads of the numba / C backend (default: all cores); results do not depend on it.
@@ -564,6 +582,12 @@ def simulate(problem, controller=None, theta_true=None, *, t_final: float | None
     hold = _hold_steps(control_update, sample_period, dt)
     tmax = _torque_limits(torque_limit, n)
     engine, reason = _choose_engine(backend, hold > 1 or tmax is not None)
+    if backend == "auto" and engine == "numba" and hold <= 1 and tmax is None \
+            and _c_kernel_ready(problem, plant, nominal):
+        # measured (reports/benchmarks.md): the 8-lane C kernel is 2-4x faster than numba's
+        # one-sample loop and has no JIT start-up; numba is the compiler-free path and the only
+        # one for program (URDF) models, sample periods and torque limits
+        engine, reason = "c", "auto: C kernel compiled (faster than numba for symbolic models)"
     fd = None
     if engine == "numba":
         pm = plant if plant is not None else problem.manipulator.model
