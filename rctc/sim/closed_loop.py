@@ -99,6 +99,7 @@ __all__ = [
     "rho_on_trajectory",
     "default_s_tolerance",
     "sampled_mu_min",
+    "manipulator_mu_min",
     "validate_theta",
 ]
 
@@ -228,6 +229,26 @@ def sampled_mu_min(ex: DynamicsExpressions, thetas: np.ndarray, n_q: int = 32) -
     th = thetas[:256] if thetas.shape[0] > 256 else thetas
     with np.errstate(over="ignore", invalid="ignore"):
         M, _ = ex.numpy_functions.Mh(qs[:, None, :], np.zeros((1, 1, n)), th[None, :, :])
+        if not np.all(np.isfinite(M)):
+            raise NumericalError("inertia matrix M(q, theta) overflows (non-finite entries) at "
+                                 "the simulated parameter sets: parameters out of a numerically "
+                                 "representable range")
+        return float(np.min(np.linalg.eigvalsh(M)))
+
+
+def manipulator_mu_min(manipulator, thetas: np.ndarray, n_q: int = 32) -> float:
+    """:func:`sampled_mu_min` for any manipulator (an estimate, not a bound): the symbolic path for
+    models with exact expressions (same numbers as before), else ``manipulator.M`` (the model's
+    program on NumPy: URDF arms), at the same seeded joint angles."""
+    model = getattr(manipulator, "model", None)
+    if model is None or getattr(model, "symbolic", True):
+        return sampled_mu_min(DynamicsExpressions.from_manipulator(manipulator), thetas, n_q)
+    rng = np.random.default_rng(0)
+    n = manipulator.n
+    qs = np.concatenate([np.zeros((1, n)), rng.uniform(-np.pi, np.pi, (n_q, n))])
+    th = thetas[:256] if thetas.shape[0] > 256 else thetas
+    with np.errstate(over="ignore", invalid="ignore"):
+        M = manipulator.M(qs[:, None, :], th[None, :, :])
         if not np.all(np.isfinite(M)):
             raise NumericalError("inertia matrix M(q, theta) overflows (non-finite entries) at "
                                  "the simulated parameter sets: parameters out of a numerically "
@@ -704,6 +725,16 @@ def rho_on_trajectory(problem, theta_true, t, *, plant: DynamicsExpressions | No
     ``rho = (M - M0) ddq_d + (C - C0) dq_d + (F - F0) + (G - G0)`` at ``q = q_d(t)``; the Coulomb
     sign is ``sign(dq_d)`` for both (DESIGN.md).  Shape ``(len(t), B, n)`` [N m].
     """
+    model = getattr(problem.manipulator, "model", None)
+    if plant is None and theta_nominal is None and model is not None \
+            and not getattr(model, "symbolic", True):
+        # program (URDF) models: the engine's program-based rho at e = de = 0 (sigma = sign(dq_d))
+        th = validate_theta(theta_true, len(problem.manipulator.parameter_names))
+        t = np.asarray(t, dtype=float)
+        T, B, n = t.size, th.shape[0], problem.n
+        z = np.zeros((T, B, n))
+        return rho_numeric(problem, np.broadcast_to(th[None], (T, B, th.shape[1])),
+                           np.broadcast_to(t.reshape(-1)[:, None], (T, B)), z, z)
     plant = plant or DynamicsExpressions.from_manipulator(problem.manipulator)
     th = validate_theta(theta_true, len(plant.theta))
     th0 = np.asarray(problem.box.nominal if theta_nominal is None else theta_nominal, float)

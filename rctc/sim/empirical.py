@@ -16,13 +16,12 @@ import numpy as np
 from rctc.errors import InputError
 from rctc.sim.closed_loop import (
     default_s_tolerance,
+    manipulator_mu_min,
     rho_on_trajectory,
-    sampled_mu_min,
     simulate,
 )
 from rctc.sim.controllers import RobustComputedTorque
 from rctc.sim.disturbance import Disturbance
-from rctc.sim.expressions import DynamicsExpressions
 
 __all__ = ["MinimalKResult", "minimal_k_empirical", "witness_thetas"]
 
@@ -246,7 +245,7 @@ def minimal_k_empirical(problem, thetas=None, *, witness=None, t_final: float | 
     zero_start = not (np.any(np.asarray(e0) != 0) or np.any(np.asarray(de0) != 0))
     reach_by = t0 if (reach_by is None and zero_start) else (
         t0 + 0.5 * (t_final - t0) if reach_by is None else float(reach_by))
-    mu = sampled_mu_min(DynamicsExpressions.from_manipulator(problem.manipulator), theta)
+    mu = manipulator_mu_min(problem.manipulator, theta)
     k_man = _manifold_gain(problem, theta, disturbance, t0, t_final, per_joint)
     search = _GainSearch(problem, theta, mu,
                          {"t_final": t_final, "t0": t0, "dt": dt, "disturbance": disturbance,

@@ -27,11 +27,10 @@ import numpy as np
 from rctc.errors import InputError
 from rctc.problem.core import Problem
 from rctc.sim.cases import DEFAULT_MAX_VERTICES, vertex_cases
-from rctc.sim.closed_loop import default_s_tolerance, sampled_mu_min, simulate
+from rctc.sim.closed_loop import default_s_tolerance, manipulator_mu_min, simulate
 from rctc.sim.controllers import RobustComputedTorque
 from rctc.sim.disturbance import Disturbance
 from rctc.sim.empirical import minimal_k_empirical, witness_thetas
-from rctc.sim.expressions import DynamicsExpressions
 
 __all__ = ["MinimalKValidation", "validate_minimal_k", "vertex_cases", "DEFAULT_MAX_VERTICES"]
 
@@ -229,8 +228,7 @@ def validate_minimal_k(problem: Problem, bound, *, dt: float = 1e-4, t_final: fl
     dist = Disturbance.worst_case(problem.disturbance_bound)
 
     # 1. k = k* (per joint) on every case
-    plant = DynamicsExpressions.from_manipulator(problem.manipulator)
-    tol = default_s_tolerance(dt, k_star, sampled_mu_min(plant, theta))
+    tol = default_s_tolerance(dt, k_star, manipulator_mu_min(problem.manipulator, theta))
     res = simulate(problem, RobustComputedTorque(problem.gains.kp, problem.gains.kv, k_star), theta,
                    t_final=tr0 + t_final, t0=tr0, dt=dt, disturbance=dist, e0=problem.e0,
                    de0=problem.de0, control_update=control_update, record=False, s_tol=tol,
