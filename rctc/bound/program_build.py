@@ -304,7 +304,9 @@ class JointPrograms:
     :attr:`grad_nz` is the full-length mask of gradients that are computed and not structurally
     zero, so callers index outputs as with the full programs."""
 
-    def __init__(self, P_val, P_grad, sel, n_val, D):
+    def __init__(self, P_val, P_grad, sel, n_val, D, model_mask=None):
+        # ``model_mask``: the model's own full-length mask (``mdl.grad_nz``), the one source of
+        # truth for "may be skipped"; the restricted programs can only drop more (their zeros)
         self.P_val, self.P_grad, self.sel, self.n_val, self.D = P_val, P_grad, sel, n_val, D
         if sel is None:
             self.grad_nz = [not zz for zz in P_grad.zero]
@@ -313,6 +315,8 @@ class JointPrograms:
             for r, k in enumerate(sel):
                 for j in range(D):
                     self.grad_nz[k * D + j] = not P_grad.zero[r * D + j]
+        if model_mask is not None:
+            self.grad_nz = [a and bool(b) for a, b in zip(self.grad_nz, model_mask, strict=True)]
 
     def _scatter(self, out, width):
         full = [0] * (self.n_val * width)
@@ -336,11 +340,15 @@ def joint_programs(mdl, obj) -> JointPrograms:
     if per is None or obj is None or obj >= mdl.n:
         full = getattr(mdl, "_full_programs", None)
         if full is None:
-            full = JointPrograms(mdl.P_val, mdl.P_grad, None, mdl.n_val, mdl.D)
+            full = JointPrograms(mdl.P_val, mdl.P_grad, None, mdl.n_val, mdl.D, mdl.grad_nz)
             if per is not None:
                 mdl._full_programs = full
         return full
-    return per[obj]
+    jp = per[obj]
+    if jp.grad_nz != [a and bool(b) for a, b in zip(jp.grad_nz, mdl.grad_nz, strict=True)]:
+        # the model's mask was changed after the build (never in rctc; a mutation test does it)
+        return JointPrograms(jp.P_val, jp.P_grad, jp.sel, jp.n_val, jp.D, mdl.grad_nz)
+    return jp
 
 
 def _per_joint_programs(lay, tp_val, vals, tp_grad, grads, a_pairs):
