@@ -37,6 +37,7 @@ import numpy as np
 import sympy as sp
 
 from rctc.errors import InputError
+from rctc.model._arrays import batch_shape, real_array, stack_outputs
 from rctc.model.interface import DynamicsModel, casadi_functions, make_model
 from rctc.model.interface import check_real as _check_real
 
@@ -482,9 +483,7 @@ class _CasadiArm:
         return self.functions.forward_dynamics(q, dq, tau, self._th(theta))
 
 
-def _stack(vals, shape, out_shape):
-    full = [np.broadcast_to(np.asarray(x, dtype=float), shape) for x in vals]
-    return np.stack(full, axis=-1).reshape(shape + out_shape)
+_stack = stack_outputs
 
 
 class Manipulator:
@@ -555,24 +554,9 @@ class Manipulator:
 
     # -- argument handling ----------------------------------------------------------------------
     def _arr(self, name: str, x, width: int) -> np.ndarray:
-        try:
-            x = np.asarray(x, dtype=float)
-        except (TypeError, ValueError):
-            raise InputError(name, f"an array of real numbers with last axis {width}", x) from None
-        if x.ndim == 0 or x.shape[-1] != width:
-            raise InputError(name, f"an array whose last axis has length {width}", x.shape)
-        if not np.all(np.isfinite(x)):
-            raise InputError(name, "finite values", "array containing NaN or inf")
-        return x
+        return real_array(name, x, width)
 
-    @staticmethod
-    def _batch(**arrays) -> tuple:
-        """Broadcast batch shape of the named arrays (leading axes); InputError if incompatible."""
-        try:
-            return np.broadcast_shapes(*(x.shape[:-1] for x in arrays.values()))
-        except ValueError:
-            raise InputError(", ".join(arrays), "batch (leading) shapes that broadcast together",
-                             {k: x.shape for k, x in arrays.items()}) from None
+    _batch = staticmethod(batch_shape)
 
     def _theta(self, theta) -> np.ndarray:
         if theta is None:

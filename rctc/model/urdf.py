@@ -69,6 +69,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from rctc.errors import InputError
+from rctc.model._arrays import batch_shape, real_array, stack_outputs
 from rctc.model.interface import DynamicsModel, check_real, make_program_model
 from rctc.model.program import FLOAT
 from rctc.model.spatial import (
@@ -503,9 +504,7 @@ def _per_joint(name: str, x, n: int, *, nonnegative=True) -> list:
     return [check_real(f"{name}[{i}]", y, nonnegative=nonnegative) for i, y in enumerate(xs)]
 
 
-def _stack(vals, shape, out_shape):
-    full = [np.broadcast_to(np.asarray(x, dtype=float), shape) for x in vals]
-    return np.stack(full, axis=-1).reshape(shape + out_shape)
+_stack = stack_outputs
 
 
 class SpatialArm:
@@ -571,26 +570,12 @@ class SpatialArm:
 
     # -- arguments ------------------------------------------------------------------------------
     def _arr(self, name: str, x, width: int) -> np.ndarray:
-        try:
-            x = np.asarray(x, dtype=float)
-        except (TypeError, ValueError):
-            raise InputError(name, f"an array of real numbers with last axis {width}", x) from None
-        if x.ndim == 0 or x.shape[-1] != width:
-            raise InputError(name, f"an array whose last axis has length {width}", x.shape)
-        if not np.all(np.isfinite(x)):
-            raise InputError(name, "finite values", "array containing NaN or inf")
-        return x
+        return real_array(name, x, width)
 
     def _theta(self, theta) -> np.ndarray:
         return self.theta if theta is None else self._arr("theta", theta, len(self.theta))
 
-    @staticmethod
-    def _batch(**arrays) -> tuple:
-        try:
-            return np.broadcast_shapes(*(x.shape[:-1] for x in arrays.values()))
-        except ValueError:
-            raise InputError(", ".join(arrays), "batch (leading) shapes that broadcast together",
-                             {k: x.shape for k, x in arrays.items()}) from None
+    _batch = staticmethod(batch_shape)
 
     def _run(self, prog, shape, out_shape, q=None, dq=None, v=None, th=None, extra=None):
         n = self.n
