@@ -131,16 +131,19 @@ class Program:
         return prog
 
     def function(self, backend: SimpleNamespace):
-        if getattr(backend, "nocache", False):   # recording back ends (rctc.model.tape): one use
-            ns = dict(backend.hooks)
-            exec(self._code, ns)
-            return ns["_f"]
-        key = backend.name
-        f = self._cache.get(key)
+        """The program's function bound to ``backend``'s hooks (cached per back end, except for
+        recording back ends of rctc.model.tape, which are used once)."""
+        nocache = getattr(backend, "nocache", False)
+        f = None if nocache else self._cache.get(backend.name)
         if f is None:
+            # the only exec in rctc: self._code was compiled from source this module (or
+            # rctc.model.tape) generated from SymPy nodes / recorded operations, never from text
+            # given by a user (tests/test_expr.py allowlists it)
             ns = dict(backend.hooks)
             exec(self._code, ns)
-            f = self._cache[key] = ns["_f"]
+            f = ns["_f"]
+            if not nocache:
+                self._cache[backend.name] = f
         return f
 
     def run(self, backend: SimpleNamespace, inputs):
