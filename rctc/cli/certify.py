@@ -14,14 +14,14 @@ from rctc.bound.parallel import check_workers
 from rctc.certificate.pipeline import EXIT_CODES, certify, write_outputs
 from rctc.cli._common import check_writable
 from rctc.errors import InputError
-from rctc.problem.config import load_config, paper_config
+from rctc.problem.config import example_names, load_config, paper_config
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``rctc certify``."""
     parser.add_argument("config", nargs="?", default=None, metavar="CONFIG",
-                        help="TOML config or the name of a shipped example "
-                             "(paper, light-payload, heavy-payload); default: the paper's setup")
+                        help="TOML config or the name of a shipped example ("
+                             + ", ".join(example_names()) + "); default: the paper's setup")
     parser.add_argument("--json", dest="json_path", default=None, metavar="FILE",
                         help="write the certificate JSON to FILE ('-' for stdout)")
     parser.add_argument("--out", dest="out_dir", default=None, metavar="DIR",
