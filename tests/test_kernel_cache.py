@@ -332,3 +332,67 @@ def test_default_location_follows_xdg_cache_home(monkeypatch, tmp_path):
     monkeypatch.setenv("XDG_CACHE_HOME", "relative/ignored")  # XDG spec: relative paths ignored
     monkeypatch.setenv("HOME", str(tmp_path / "home"))
     assert sim._default_cache_dir() == str(tmp_path / "home" / ".cache" / "rctc" / "kernels")
+
+
+# ---------------------------------------------------------------------------------------------
+# issue 15: one file check for every cache (C .so + record, numba modules, numba's pickles)
+# ---------------------------------------------------------------------------------------------
+def test_open_checked_is_the_one_file_check(tmp_path):
+    """open_checked: bytes of a private regular file; refuses a symlink, a directory, and a
+    group- or world-writable file (identities on os.stat metadata)."""
+    f = tmp_path / "k.bin"
+    f.write_bytes(b"abc" * 1000)
+    os.chmod(f, 0o600)
+    assert sim.open_checked(str(f)) == (b"abc" * 1000, "")
+    assert sim.open_checked(str(f), limit=4) == (b"abca", "")
+    for mode, word in ((0o620, "group- or world-writable"), (0o602, "group- or world-writable")):
+        os.chmod(f, mode)
+        data, why = sim.open_checked(str(f))
+        assert data is None and word in why
+    os.chmod(f, 0o600)
+    link = tmp_path / "link.bin"
+    link.symlink_to(f)
+    assert sim.open_checked(str(link))[0] is None          # O_NOFOLLOW
+    assert sim.open_checked(str(tmp_path))[1] == "not a regular file"
+    assert "cannot open" in sim.open_checked(str(tmp_path / "missing"))[1]
+
+
+def test_fast_module_and_c_loader_share_open_checked():
+    """The numba module loader has no private copy of the checks (they must not drift apart)."""
+    import inspect
+
+    import rctc.sim.fast as fast
+    src = inspect.getsource(fast)
+    assert "open_checked(path)" in src and "os.fstat" not in src and "_read_checked" not in src
+
+
+def test_numba_pickle_cache_files_checked(tmp_path, monkeypatch):
+    """numba's .nbi/.nbc pickles live in __pycache__ of the module's own 0700 directory (named
+    by the module hash); a group-writable or foreign file there switches numba's on-disk cache
+    off for the module (with a KernelCacheWarning); $NUMBA_CACHE_DIR does too."""
+    import rctc.sim.fast as fast
+    from rctc.model.planar import paper_arm
+    monkeypatch.setenv("RCTC_KERNEL_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setattr(sim, "_CACHE_STATE", {})
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    dyn = paper_arm().model.dynamics
+    src = fast.module_source(dyn, dyn, 2, 13)
+    first = fast._load(src)
+    d = first["dir"]
+    assert os.path.basename(d) == "numba-" + first["sha256"][:40] and _mode(d) == 0o700
+    assert os.path.dirname(first["path"]) == d and first["numba_cache"]
+    pc = os.path.join(d, "__pycache__")
+    assert _mode(pc) == 0o700
+    assert fast._numba_cache_reason(d) is None
+    bad = os.path.join(pc, "rctc_numba_x.batch_terms-1.py311.nbi")
+    with open(bad, "wb") as fh:
+        fh.write(b"not a pickle")
+    os.chmod(bad, 0o664)
+    assert "group- or world-writable" in fast._numba_cache_reason(d)
+    with pytest.warns(KernelCacheWarning, match="numba cache .* refused"):
+        again = fast._load(src)
+    assert not again["numba_cache"]
+    fast._seal_numba_cache(d)                      # what runs after numba wrote its files
+    assert _mode(bad) == 0o600 and fast._numba_cache_reason(d) is None
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "elsewhere"))
+    assert "NUMBA_CACHE_DIR" in fast._numba_cache_reason(d)

@@ -15,13 +15,16 @@ Pipeline per structure (a plant program and a controller/nominal program):
    :data:`rctc.sim.fast_template.KERNEL_TEMPLATE` (Cholesky solve, batched terms / forward /
    inverse dynamics / rho, the RK4 closed loop of every controller);
 3. the module is written into the per-user kernel cache of :mod:`rctc.sim.kernels` (0700
-   directory, owner and mode checked) as ``rctc_numba_<sha256 of the source>.py``; before use its
-   bytes are re-read without following symlinks, owner/mode checked and re-hashed against the
-   name, and *those* bytes are compiled and executed (what runs is what was hashed); numba's own
-   cache (``cache=True``: ``__pycache__`` next to the file, inside the checked directory; its
-   ``.nbi/.nbc`` files are pickles, so the subdirectory is owner/mode checked too, and numba's
-   cache is switched off for the process if it is not safe) makes later processes skip the
-   LLVM compilation.
+   directory, owner and mode checked) as ``numba-<hash>/rctc_numba_<hash>.py`` (``<hash>``: the
+   SHA-256 of the source; one 0700 directory per module); before use its bytes are read by
+   :func:`rctc.sim.kernels.open_checked` (the same owner/mode/regular-file check as the C
+   kernels' ``.so``) and re-hashed against the name, and *those* bytes are compiled and executed
+   (what runs is what was hashed); numba's own cache (``cache=True``: ``__pycache__`` inside the
+   module's directory, so keyed by the program hash; its ``.nbi/.nbc`` files are pickles, so the
+   subdirectory is created 0700 and checked, every file in it must be a regular file of the
+   user, not group/world-writable -- numba's files are set to 0600 after it writes them -- and
+   numba's cache is switched off for the module if anything fails) makes later processes skip
+   the LLVM compilation.
 
 Parallelism: every batch row (a state or a closed-loop run) is computed by the same
 instructions whatever the thread count, so results for 1 and 2 threads are bit-identical
@@ -48,7 +51,14 @@ import sympy as sp
 from rctc.errors import InputError
 from rctc.model.program import compile_program
 from rctc.sim.fast_template import KERNEL_TEMPLATE
-from rctc.sim.kernels import KernelCacheWarning, _atomic_write, _cache_dir, _unsafe_dir_reason, _warn_line
+from rctc.sim.kernels import (
+    KernelCacheWarning,
+    _atomic_write,
+    _cache_dir,
+    _unsafe_dir_reason,
+    _warn_line,
+    open_checked,
+)
 from rctc.sim.numba_codegen import DYNAMICS_GROUPS, program_function
 
 __all__ = ["FastDynamics", "fast_dynamics", "numba_available", "set_threads", "expressions_program",
@@ -137,36 +147,47 @@ def module_source(plant_program, nominal_program, n: int, p: int) -> str:
 # ----------------------------------------------------------------------------------------------
 # cache: write, verify, load
 # ----------------------------------------------------------------------------------------------
-def _read_checked(path: str) -> tuple[bytes | None, str]:
-    try:
-        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0))
-    except OSError as exc:
-        return None, f"cannot open it ({exc.strerror})"
-    try:
-        st = os.fstat(fd)
-        if not stat.S_ISREG(st.st_mode):
-            return None, "not a regular file"
-        if st.st_uid != os.getuid():
-            return None, f"owned by uid {st.st_uid}, not the current user"
-        if st.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
-            return None, f"group- or world-writable (mode {stat.S_IMODE(st.st_mode):04o})"
-        chunks = []
-        while True:
-            b = os.read(fd, 1 << 20)
-            if not b:
-                break
-            chunks.append(b)
-        return b"".join(chunks), ""
-    finally:
-        os.close(fd)
+def _numba_cache_reason(directory: str) -> str | None:
+    """Why numba's on-disk cache of the module in ``directory`` must not be used (None: safe).
 
-
-def _pycache_safe(directory: str) -> str | None:
-    """Why numba's cache subdirectory must not be used (None: safe or absent)."""
+    numba keeps its cache in ``directory/__pycache__``; its ``.nbi`` / ``.nbc`` files are pickles
+    (loading one runs code), so the subdirectory is created 0700 by us, must pass
+    :func:`rctc.sim.kernels._unsafe_dir_reason`, and every file in it must be a regular file
+    owned by the current user and not group/world-writable.  ``$NUMBA_CACHE_DIR`` would move
+    the cache out of the checked directory: then numba's cache is not used at all.
+    """
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        return "$NUMBA_CACHE_DIR moves numba's cache out of the checked kernel directory"
     pc = os.path.join(directory, "__pycache__")
     if not os.path.lexists(pc):
-        return None
-    return _unsafe_dir_reason(pc)
+        try:
+            os.mkdir(pc, 0o700)
+        except OSError as exc:
+            return f"cannot create {pc} ({exc.strerror})"
+    why = _unsafe_dir_reason(pc)
+    if why is not None:
+        return why
+    for entry in sorted(os.listdir(pc)):
+        st = os.lstat(os.path.join(pc, entry))
+        if not stat.S_ISREG(st.st_mode):
+            return f"{entry} is not a regular file"
+        if st.st_uid != os.getuid():
+            return f"{entry} is owned by uid {st.st_uid}, not the current user"
+        if st.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
+            return f"{entry} is group- or world-writable (mode {stat.S_IMODE(st.st_mode):04o})"
+    return None
+
+
+def _seal_numba_cache(directory: str) -> None:
+    """After numba wrote its cache files (mode from the umask): make them 0600, so that the next
+    process's :func:`_numba_cache_reason` accepts them."""
+    pc = os.path.join(directory, "__pycache__")
+    with contextlib.suppress(OSError):
+        for entry in os.listdir(pc):
+            f = os.path.join(pc, entry)
+            st = os.lstat(f)
+            if stat.S_ISREG(st.st_mode) and st.st_uid == os.getuid() and stat.S_IMODE(st.st_mode) != 0o600:
+                os.chmod(f, 0o600)
 
 
 class _VerifiedLoader(importlib.machinery.SourceFileLoader):
@@ -189,10 +210,17 @@ class _VerifiedLoader(importlib.machinery.SourceFileLoader):
 def _load(src: str) -> dict:
     """Write (if needed), verify and execute the generated module; returns its namespace."""
     digest = hashlib.sha256(src.encode()).hexdigest()
-    d = _cache_dir()
-    path = os.path.join(d, f"rctc_numba_{digest[:40]}.py")
     t0 = time.perf_counter()
-    data, why = _read_checked(path) if os.path.lexists(path) else (None, "not cached")
+    # one directory per generated module, named by its hash (numba's cache lives inside it)
+    d = os.path.join(_cache_dir(), f"numba-{digest[:40]}")
+    if not os.path.lexists(d):
+        with contextlib.suppress(FileExistsError):
+            os.mkdir(d, 0o700)
+    bad_dir = _unsafe_dir_reason(d)
+    if bad_dir is not None:
+        raise RuntimeError(f"the numba module directory {d} is unsafe ({bad_dir}); remove it")
+    path = os.path.join(d, f"rctc_numba_{digest[:40]}.py")
+    data, why = open_checked(path) if os.path.lexists(path) else (None, "not cached")
     if data is not None and hashlib.sha256(data).hexdigest() != digest:
         data, why = None, "its SHA-256 does not match its name"
     written = False
@@ -203,10 +231,10 @@ def _load(src: str) -> dict:
                 os.unlink(path)
         _atomic_write(d, path, src.encode())
         written = True
-        data, why = _read_checked(path)
+        data, why = open_checked(path)
         if data is None or hashlib.sha256(data).hexdigest() != digest:
             raise RuntimeError(f"the generated numba module {path} failed its check: {why or 'hash'}")
-    pc_reason = _pycache_safe(d)
+    pc_reason = _numba_cache_reason(d)
     use_cache = pc_reason is None
     if not use_cache:
         _warn_line(f"numba cache {os.path.join(d, '__pycache__')} refused ({pc_reason}); compiling "
@@ -222,7 +250,7 @@ def _load(src: str) -> dict:
     sys.modules[name] = mod
     loader.exec_module(mod)
     ns = mod.__dict__
-    return {"ns": ns, "path": path, "sha256": digest, "written": written, "numba_cache": use_cache,
+    return {"ns": ns, "path": path, "dir": d, "sha256": digest, "written": written, "numba_cache": use_cache,
             "load_seconds": time.perf_counter() - t0}
 
 
@@ -254,7 +282,8 @@ class FastDynamics:
                 loaded = _MODULES[src] = _load(src)
         self.source = src
         self._ns = loaded["ns"]
-        self.info = {"sha256": loaded["sha256"], "path": loaded["path"], "written": loaded["written"],
+        self.info = {"sha256": loaded["sha256"], "path": loaded["path"], "dir": loaded["dir"],
+                     "written": loaded["written"],
                      "numba_cache": loaded["numba_cache"], "codegen_seconds": t1 - t0,
                      "load_seconds": loaded["load_seconds"], "compile_seconds": {}}
 
@@ -264,6 +293,8 @@ class FastDynamics:
             t0 = time.perf_counter()
             f(*args)
             self.info["compile_seconds"][name] = time.perf_counter() - t0
+            if self.info["numba_cache"]:
+                _seal_numba_cache(self.info["dir"])
             return
         f(*args)
 

@@ -33,7 +33,8 @@ from rctc.sim.expressions import DynamicsExpressions
 from rctc.sim.kernel_source import c_source
 
 __all__ = ["KernelUnavailableWarning", "KernelCacheWarning", "kernel_cache_name", "kernel_info",
-           "compile_kernel", "kernel_error", "warn_fallback", "warn_no_numba", "as_double_pointer"]
+           "compile_kernel", "kernel_error", "warn_fallback", "warn_no_numba", "as_double_pointer",
+           "open_checked"]
 
 
 class KernelUnavailableWarning(RuntimeWarning):
@@ -163,18 +164,17 @@ def _atomic_write(directory: str, final: str, data: bytes, mode: int = 0o600) ->
         raise
 
 
-def _read_verified(so: str) -> tuple[bytes | None, str]:
-    """Bytes of the cached kernel ``so`` if it passes the checks, else ``(None, why)``.
+def open_checked(path: str, limit: int | None = None) -> tuple[bytes | None, str]:
+    """The bytes of ``path`` if it may be trusted as this user's cache file, else ``(None, why)``.
 
-    Checks: a regular file (opened without following symlinks), owned by the current user, not
-    group/world-writable, and its SHA-256 equal to the one recorded in ``so + '.sha256'`` at
-    build time.
+    The one check of every cache file whose contents are executed or decide what is executed
+    (the C kernels' ``.so`` and their hash records, the generated numba modules, numba's own
+    ``.nbi``/``.nbc`` cache files): opened without following symlinks, then -- on the open
+    descriptor, so there is no check-then-use race -- a regular file, owned by the current user,
+    not group/world-writable; read through that descriptor (at most ``limit`` bytes).
     """
-    side = so + ".sha256"
-    if not os.path.lexists(so):
-        return None, "not cached"
     try:
-        fd = os.open(so, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0))
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0))
     except OSError as exc:
         return None, f"cannot open it ({exc.strerror})"
     try:
@@ -185,21 +185,32 @@ def _read_verified(so: str) -> tuple[bytes | None, str]:
             return None, f"owned by uid {st.st_uid}, not the current user"
         if st.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
             return None, f"group- or world-writable (mode {stat.S_IMODE(st.st_mode):04o})"
-        digest, data = _sha256_file_fd(fd)
+        if limit is not None:
+            return os.read(fd, limit), ""
+        return _sha256_file_fd(fd)[1], ""
     finally:
         os.close(fd)
-    try:
-        fd = os.open(side, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0))
-        try:
-            st = os.fstat(fd)
-            if (not stat.S_ISREG(st.st_mode) or st.st_uid != os.getuid()
-                    or st.st_mode & (stat.S_IWGRP | stat.S_IWOTH)):
-                return None, "its hash record has the wrong owner or mode"
-            recorded = os.read(fd, 200).decode("ascii", "replace").split()
-        finally:
-            os.close(fd)
-    except OSError:
-        return None, "no hash record"
+
+
+def _read_verified(so: str) -> tuple[bytes | None, str]:
+    """Bytes of the cached kernel ``so`` if it passes the checks, else ``(None, why)``.
+
+    Checks (:func:`open_checked` on both files): a regular file (opened without following
+    symlinks), owned by the current user, not group/world-writable, and its SHA-256 equal to the
+    one recorded in ``so + '.sha256'`` at build time.
+    """
+    side = so + ".sha256"
+    if not os.path.lexists(so):
+        return None, "not cached"
+    data, why = open_checked(so)
+    if data is None:
+        return None, why
+    digest = hashlib.sha256(data).hexdigest()
+    rec, why = open_checked(side, limit=200)
+    if rec is None:
+        return None, ("no hash record" if why.startswith("cannot open")
+                      else "its hash record has the wrong owner or mode")
+    recorded = rec.decode("ascii", "replace").split()
     if not recorded or recorded[0] != digest:
         return None, "its SHA-256 does not match the hash recorded when it was built"
     return data, ""
