@@ -694,10 +694,40 @@ def _as_iv(x, N, cls=Iv):
     return cls(x, x)
 
 
+#: memory units of one float search evaluation: (boxes evaluated at once) x (operations of the
+#: objective's programs) <= _EVAL_CELLS.  A generated program keeps every intermediate alive until
+#: it returns (one midpoint-radius pair of arrays per operation and box, ~16 bytes), so a batch of
+#: 16384 boxes on Panda's ~1.4e5-operation programs needed > 20 GB; batches are evaluated in
+#: chunks of at most ``_EVAL_CELLS // n_ops`` boxes instead (~0.3-1 GB).  Every operation is
+#: elementwise over the boxes, so the chunked result is bitwise the one of the whole batch: the
+#: chunk size changes memory and speed, never a partition, a bound or a certificate.
+_EVAL_CELLS = 2 ** 25
+
+
+def _chunk_boxes(ctx, obj) -> int:
+    """Boxes per chunk of :func:`_eval_batch` for objective ``obj`` (a count from program sizes)."""
+    mdl = ctx.mdl
+    jp = joint_programs(mdl, obj)
+    ops = jp.P_val.n_ops + jp.P_grad.n_ops + mdl.P_dq.n_ops + mdl.P_dqg.n_ops
+    return max(1, _EVAL_CELLS // max(1, ops))
+
+
 def _eval_batch(ctx, lo, hi, two_norm=True, obj=None):
     """Upper bounds (float intervals), centre values (attained) and split scores of boxes
     (``two_norm=False``: the 2-norm values are zeros, not computed; ``obj``: a per-joint objective
-    of a program-built model evaluates only that joint's outputs, the others are 0)."""
+    of a program-built model evaluates only that joint's outputs, the others are 0).  Evaluated in
+    chunks of :func:`_chunk_boxes` boxes (memory bounded by ``_EVAL_CELLS``; same numbers)."""
+    N = lo.shape[0]
+    step = _chunk_boxes(ctx, obj)
+    if N <= step:
+        return _eval_chunk(ctx, lo, hi, two_norm, obj)
+    parts = [_eval_chunk(ctx, lo[s:s + step], hi[s:s + step], two_norm, obj) for s in range(0, N, step)]
+    axes = (1, 0, 1, 0, 1, 1)   # ub_per (n, N), ub2 (N,), lb_per, lb2, score (n, N, D), mono (n, N, D)
+    return tuple(np.concatenate([p[k] for p in parts], axis=ax) for k, ax in enumerate(axes))
+
+
+def _eval_chunk(ctx, lo, hi, two_norm=True, obj=None):
+    """:func:`_eval_batch` on one chunk of boxes."""
     mdl = ctx.mdl
     cls, be = (Ball, BALL) if ctx.arith == "ball" else (Iv, IV)
     N, D = lo.shape
