@@ -18,10 +18,12 @@ the last joint with the tip frame's placement (``appendBodyToJoint``); ``g`` is 
 ``-z`` of the base; friction ``v_i dq_i + p_i sigma_i`` is added here.  Ties
 (``config.uncertainty.ties``): ``theta[k] = factor * theta[source]``.
 
-What this path does NOT do (said so in verify's output): a rigorous re-evaluation of the recorded
-partition with its own enclosures.  For URDF arms the partition is re-evaluated with the generator's
-programs only; this module supplies the independent point evaluations (witnesses, random samples
-of box x time x tube, sampled structural properties).  Units: SI.
+This module supplies the independent point evaluations (witnesses, random samples of
+box x time x tube, sampled structural properties); the rigorous re-evaluation of the recorded
+partition with the verifier's own enclosures is
+:mod:`rctc.certificate.independent_spatial_rigorous` (its own kinematics / ``M`` / Christoffel
+``C`` / ``G`` over arb, on the chain :class:`PinArm` parsed).  Not re-proved independently for URDF
+arms: the inertia bounds (verify says so).  Units: SI.
 """
 from __future__ import annotations
 

@@ -1,7 +1,9 @@
 """Check ``upper_bounds``: the recorded partition re-evaluated twice -- with the generator's
 enclosures (:func:`rctc.bound.engine.verify_partition`) and with the verifier's own model
-(:func:`rctc.certificate.independent.partition_upper_bounds`) -- and independent random samples of
-box x time x tube x sigma x tau_d stay below the upper bounds.
+(planar arms: :func:`rctc.certificate.independent.partition_upper_bounds`; URDF arms:
+:func:`rctc.certificate.independent_spatial_rigorous.partition_upper_bounds`, its own kinematics,
+``M``, Christoffel ``C`` and ``G`` over arb) -- and independent random samples of
+box x time x tube x sigma x tau_d (Pinocchio for URDF arms) stay below the upper bounds.
 """
 from __future__ import annotations
 
@@ -12,13 +14,18 @@ import numpy as np
 from rctc.bound.engine import verify_partition
 from rctc.certificate import independent as ind
 from rctc.certificate import independent_spatial as isp
+from rctc.certificate import independent_spatial_rigorous as isr
 from rctc.certificate.verify.context import (
     Context,
+    Fail,
     close,
     first_diff,
     need,
     traj_funcs,
 )
+
+#: the verifier's work budget for refining the URDF re-check (extra arb box evaluations, all joints)
+URDF_REFINE_BOXES = 4000
 
 
 def check(ctx: Context) -> str:
@@ -51,38 +58,49 @@ def check(ctx: Context) -> str:
              f"partition.upper.two_norm {pu.get('two_norm')!r} != recomputed {u2!r}")
     d = first_diff(part["tube"], cert["tube"], "partition.tube", rtol=0, atol=0)
     need(d is None, f"the partition's tube differs from the certificate's tube: {d}")
-    if ctx.urdf:
-        return _urdf_message(ctx, rec, ups)
-    # 2. the verifier's own model (own Lagrangian / straight-line program) on the same partition
+    # 2. the verifier's own model (own Lagrangian / own spatial formulation) on the same partition
     target = [u * (1 + 1e-3) for u in rec]
-    own = ind.partition_upper_bounds(cert["config"], part, refine_to=target)
+    if ctx.urdf:
+        try:
+            own = isr.partition_upper_bounds(cert["config"], part, refine_to=target,
+                                             max_extra_boxes=URDF_REFINE_BOXES,
+                                             base_dirs=ctx.base_dirs)
+        except isp.UrdfMismatch as err:
+            raise Fail(str(err)) from None
+    else:
+        own = ind.partition_upper_bounds(cert["config"], part, refine_to=target)
     own_u = np.asarray(own["per_joint"], float)
     need(own_u.shape == (n,) and np.all(np.isfinite(own_u)),
          f"independent re-evaluation of the partition: not finite ({own_u.tolist()})")
     for i in range(n):
+        ran_out = (f"; the verifier's work budget of {own['budget']} extra box evaluations ran out"
+                   if own.get("exhausted") else "")
         need(own_u[i] <= target[i],
              f"rho.per_joint[{i}].upper = {rec[i]!r} is not confirmed by the verifier's own model: "
-             f"its enclosure on the recorded partition gives {own_u[i]!r} > U (1 + 1e-3)")
+             f"its enclosure on the recorded partition gives {own_u[i]!r} > U (1 + 1e-3){ran_out}")
         if cert["verdict"] == "certified":
             need(own_u[i] <= cert["k_given"][i],
                  f"k_given[{i}] = {cert['k_given'][i]!r} < the verifier's own bound {own_u[i]!r}")
     # 3. independent falsification: random points of box x time x tube x sigma x tau_d
     worst = _falsify(ctx, rec)
     N = int(ctx.n_samples)
+    if ctx.urdf:
+        return _urdf_message(ctx, ups, own, worst)
     return (f"upper bounds recomputed from the partition (rctc.bound.engine enclosures: {ups.tolist()}; "
             f"the verifier's own model: {own_u.tolist()}, refined on {own.get('refined', 0)} of "
             f"{own.get('boxes', '?')} boxes); {N} independent samples stay below (max {worst.tolist()})")
 
 
-def _urdf_message(ctx: Context, rec: list, ups) -> str:
-    """URDF arms: no independent rigorous re-evaluation of the partition exists yet (said so);
-    Pinocchio falsification samples instead."""
-    worst = _falsify(ctx, rec)
-    W = 2 + len(rec)
-    return ("independent rigorous re-check: not available for URDF models; partition re-evaluated "
-            f"with the generator's program ({np.asarray(ups).tolist()}); Pinocchio checks at {W} "
-            f"witnesses (check 'witnesses') + {int(ctx.n_samples)} seeded samples of box x time x tube "
-            f"passed (sampled max {worst.tolist()}: lower bounds, never above U)")
+def _urdf_message(ctx: Context, ups, own: dict, worst) -> str:
+    """URDF arms: the generator's program, the verifier's own spatial formulation (rigorous, on
+    the same partition) and the Pinocchio samples."""
+    W = 2 + len(ups)
+    return (f"upper bounds recomputed from the partition (the generator's program: "
+            f"{np.asarray(ups).tolist()}; the verifier's own spatial formulation in arb: "
+            f"{own['per_joint']}, refined on {own.get('refined', 0)} of {own.get('boxes', '?')} "
+            f"boxes); Pinocchio checks at {W} witnesses (check 'witnesses') + "
+            f"{int(ctx.n_samples)} seeded samples of box x time x tube passed (sampled max "
+            f"{worst.tolist()}: lower bounds, never above U)")
 
 
 def _falsify(ctx: Context, rec: list) -> np.ndarray:

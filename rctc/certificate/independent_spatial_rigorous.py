@@ -1,0 +1,791 @@
+"""The verifier's own rigorous re-check of a URDF certificate's partition (issue 12).
+
+:func:`partition_upper_bounds` recomputes ``U_i >= sup |rho_i|`` of a URDF certificate from its
+recorded partition with a formulation of the arm's dynamics of its own -- not rctc's
+``rctc.model.spatial`` (CRBA / RNEA / regressor), not ``rctc.bound.program_build`` and not rctc's
+``Program`` compiler (nothing of :mod:`rctc.model`, :mod:`rctc.bound`, :mod:`rctc.problem` or
+:mod:`rctc.sim` is imported; tests/test_independent_spatial_rigorous.py scans for it):
+
+* the chain is the one Pinocchio parsed from the re-read, hash-checked URDF bytes
+  (:class:`rctc.certificate.independent_spatial.PinArm`: joint placements, joint axes from the
+  motion subspace at the neutral configuration, the tip frame); Pinocchio's doubles are taken as
+  exact numbers (the generator rounds placements to the nearest exactly orthogonal rational
+  rotation: the two chains differ by a few ulps, far below the 1e-3 confirmation tolerance);
+* forward kinematics with rotation matrices and origins in the base frame (Rodrigues for the
+  joint rotation), link COM Jacobians ``J_v`` and angular Jacobians ``J_w``;
+* ``M = sum_l m_l J_v^T J_v + (R_l^T J_w)^T I_l (R_l^T J_w)`` (``I_l`` about the COM in the
+  link's joint frame) plus the payload point mass ``mp`` at ``cp`` (tip-frame coordinates);
+  ``G = g sum_l m_l (J_v)_z`` (gravity ``g`` along ``-z`` of the base);
+* the Christoffel term from ``M`` alone,
+  ``C(q, dq) v = 1/2 dM[dq] v + 1/2 dM[v] dq - 1/2 grad_q (dq^T M v)``, the partial derivatives
+  of ``M`` by forward-mode duals (:class:`Dual`, this module's own) over arb;
+* friction ``v_i dq_i + p_i sigma_i`` with the shared sign ``sigma_i`` and the disturbance bound
+  ``d_i`` as in DESIGN.md "Closed loop"::
+
+    rho = M ddq_r + C dq_r + F + G + tau_d - (M0 ddq_d + C0 dq + F0 + G0),
+    q = q_d + e, dq = dq_d + de, dq_r = dq_d - gamma e, ddq_r = ddq_d - gamma de.
+
+Enclosure on a box ``Z`` of the partition dims ``z = (t, x_N, e, de)`` (plus, if any, uncertain
+parameters that are neither dims nor affine: extra interval dims, split only when refining).
+The uncertain parameters ``x_L`` that are not dims enter rho affinely (masses, inertias,
+friction, payload mass, and what is tied to them; checked by name kind here: for fixed COMs,
+offsets and g, ``M`` and ``G`` are linear in ``(m, I, mp)``).  With ``z_c`` the box centre and
+``x_c`` the centre of the ``x_L`` box (half-widths ``r``)::
+
+    rho(z, x, s) = rho(z_c, x, s) + grad_z rho(xi, x, s) (z - z_c)        (mean value in z)
+    sup |rho_i| <= |f_i(z_c)| + sum_k |a_ik(z_c)| r_k + |grad_z rho_i(Z, X, S) . (Z - z_c)| + d_i
+
+where ``f = rho(z_c, x_c)`` and ``a_ik = d rho_i / d x_k`` (x-duals at the centre: exact, rho is
+affine in ``x_L``), ``grad_z`` by z-duals over the whole box with ``x_L`` as intervals, and
+``S`` the sign set of ``dq`` on the box (+-1 where the enclosure of ``dq_i`` has one sign, else
+``[-1, 1]``).  Face (monotonicity) tokens of the code are re-proved with the same enclosures
+(rho_i of one sign on the box, its sign fixed, the partial derivative of one sign); where that
+fails the box is bounded as a leaf.  A leaf above its target is bisected (largest
+``radius x |partial derivative|`` first) within a work budget of box evaluations, as the planar
+re-check (:mod:`rctc.certificate.independent_rho`) does.  Deterministic: no wall clock.
+"""
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+
+from rctc.certificate import independent_spatial as isp
+from rctc.certificate.independent_rho import (
+    _evaluate_code,
+    _float_up,
+    _floats,
+    _iv,
+    _lambdify_arb,
+    _parse_trajectory,
+    _req,
+)
+from rctc.errors import InputError, NumericalError
+
+__all__ = ["Dual", "OwnArm", "own_arm", "partition_upper_bounds", "AFFINE_KINDS"]
+
+#: parameter kinds in which rho is affine (for fixed COMs, offsets and g)
+AFFINE_KINDS = ("m", "I", "v", "p", "mp")
+_INERTIA_KEYS = ("xx", "xy", "xz", "yy", "yz", "zz")
+#: dual levels, inner to outer: the parameter tangents (x), two t-tangents (the second derivative
+#: in t), the box tangents (z) and q (the Christoffel term)
+_LX, _LT1, _LT2, _LZ, _LQ = 1, 2, 3, 4, 5
+
+
+def _arb():
+    from flint import arb
+    return arb
+
+
+# ----------------------------------------------------------------------------------------------
+# forward-mode duals over any scalar (arb, float, or a dual of a lower level)
+# ----------------------------------------------------------------------------------------------
+class Dual:
+    """``val + sum_k d[k] eps_k`` at nesting level ``lvl`` (a higher level is outer: its value
+    and tangents may be duals of a lower level).  Tangent dicts are never mutated after
+    construction (they are shared between values)."""
+
+    __slots__ = ("lvl", "v", "d")
+
+    def __init__(self, lvl: int, v, d: dict):
+        self.lvl, self.v, self.d = lvl, v, d
+
+    def __add__(self, o):
+        if isinstance(o, Dual):
+            if o.lvl == self.lvl:
+                d = dict(self.d)
+                for k, t in o.d.items():
+                    d[k] = d[k] + t if k in d else t
+                return Dual(self.lvl, self.v + o.v, d)
+            if o.lvl > self.lvl:
+                return Dual(o.lvl, self + o.v, o.d)
+        return Dual(self.lvl, self.v + o, self.d)
+
+    __radd__ = __add__
+
+    def __neg__(self):
+        return Dual(self.lvl, -self.v, {k: -t for k, t in self.d.items()})
+
+    def __sub__(self, o):
+        return self + (-o)
+
+    def __rsub__(self, o):
+        return (-self) + o
+
+    def __mul__(self, o):
+        if isinstance(o, Dual):
+            if o.lvl == self.lvl:
+                a, b = self.v, o.v
+                d = {k: t * b for k, t in self.d.items()}
+                for k, t in o.d.items():
+                    d[k] = d[k] + a * t if k in d else a * t
+                return Dual(self.lvl, a * b, d)
+            if o.lvl > self.lvl:
+                return Dual(o.lvl, self * o.v, {k: self * t for k, t in o.d.items()})
+        return Dual(self.lvl, self.v * o, {k: t * o for k, t in self.d.items()})
+
+    __rmul__ = __mul__
+
+
+def _sincos(x):
+    """``(sin x, cos x)`` of an arb or a dual."""
+    if isinstance(x, Dual):
+        s, c = _sincos(x.v)
+        return (Dual(x.lvl, s, {k: c * t for k, t in x.d.items()}),
+                Dual(x.lvl, c, {k: -(s * t) for k, t in x.d.items()}))
+    return x.sin(), x.cos()
+
+
+def _is0(x) -> bool:
+    return type(x) is int and x == 0
+
+
+def _mul(a, b):
+    """``a * b`` skipping exact integer 0 / 1 (structural zeros of the geometry)."""
+    if type(a) is int:
+        return 0 if a == 0 else (b if a == 1 else a * b)
+    if type(b) is int:
+        return 0 if b == 0 else (a if b == 1 else a * b)
+    return a * b
+
+
+def _add(a, b):
+    if _is0(a):
+        return b
+    if _is0(b):
+        return a
+    return a + b
+
+
+def _dot(u, v):
+    s = 0
+    for a, b in zip(u, v, strict=True):
+        s = _add(s, _mul(a, b))
+    return s
+
+
+def _matvec(R, v):
+    return [_dot(row, v) for row in R]
+
+
+def _tmatvec(R, v):
+    """``R^T v``."""
+    return [_dot([R[0][k], R[1][k], R[2][k]], v) for k in range(3)]
+
+
+def _matmul(A, B):
+    return [[_dot(A[i], [B[0][j], B[1][j], B[2][j]]) for j in range(3)] for i in range(3)]
+
+
+def _sub(a, b):
+    if _is0(b):
+        return a
+    if _is0(a):
+        return -b
+    return a - b
+
+
+def _cross(a, b):
+    return [_sub(_mul(a[1], b[2]), _mul(a[2], b[1])),
+            _sub(_mul(a[2], b[0]), _mul(a[0], b[2])),
+            _sub(_mul(a[0], b[1]), _mul(a[1], b[0]))]
+
+
+def _const(x: float):
+    """A Pinocchio double as an exact constant (integers 0 / 1 kept structural)."""
+    x = float(x)
+    if x == 0.0:
+        return 0
+    if x == 1.0:
+        return 1
+    return _arb()(x)
+
+
+# ----------------------------------------------------------------------------------------------
+# the arm (from the verifier's Pinocchio parse of the re-read URDF)
+# ----------------------------------------------------------------------------------------------
+class OwnArm:
+    """The chain's constants, read from :class:`~rctc.certificate.independent_spatial.PinArm`'s
+    parsed (locked-joints-reduced) Pinocchio model: per joint the kind (``"R"``/``"P"``), the
+    unit axis in the joint frame, the placement in the parent joint frame; the tip frame's
+    placement in the last joint frame; which joints carry offsets, whether a payload is modelled.
+    """
+
+    def __init__(self, arm):
+        import pinocchio as pin
+
+        m = arm.base
+        self.n = n = arm.n
+        self.joints = list(arm.joints)
+        self.kind, self.axis, self.Rpl, self.ppl = [], [], [], []
+        for j in range(1, m.njoints):
+            if m.parents[j] != j - 1:
+                raise isp.UrdfMismatch("config.model.joints", "not a serial chain (joint "
+                                       f"{m.names[j]!r} does not follow the previous joint)")
+            jm = m.joints[j]
+            jd = jm.createData()
+            jm.calc(jd, pin.neutral(m))
+            S = np.array(jd.S, dtype=float).ravel()    # motion subspace: linear, then angular
+            lin, ang = S[:3], S[3:]
+            if np.all(lin == 0) and np.any(ang != 0):
+                self.kind.append("R")
+                ax = ang
+            elif np.all(ang == 0) and np.any(lin != 0):
+                self.kind.append("P")
+                ax = lin
+            else:
+                raise isp.UrdfMismatch("config.model.joints", f"joint {m.names[j]!r}: neither "
+                                       f"revolute nor prismatic (S = {S.tolist()})")
+            self.axis.append([_const(x) for x in ax])
+            pl = arm.placements[j]
+            self.Rpl.append([[_const(x) for x in row] for row in np.asarray(pl.rotation, float)])
+            self.ppl.append([_const(x) for x in np.asarray(pl.translation, float)])
+        fr = m.frames[m.getFrameId(arm.tip)]
+        if arm.payload and int(fr.parentJoint) != n:
+            raise isp.UrdfMismatch("config.model.tip", f"the tip frame {arm.tip!r} is not attached "
+                                   "to the last joint")
+        tp = arm.tip_placement
+        self.Rtip = [[_const(x) for x in row] for row in np.asarray(tp.rotation, float)]
+        self.ptip = [_const(x) for x in np.asarray(tp.translation, float)]
+        self.payload = bool(arm.payload)
+        self.offsets = [int(i) for i in arm.offsets]
+        self.K = []   # [a]_x per joint and its square (Rodrigues)
+        for a in self.axis:
+            K = [[0, _neg(a[2]), a[1]], [a[2], 0, _neg(a[0])], [_neg(a[1]), a[0], 0]]
+            self.K.append((K, _matmul(K, K)))
+
+    # -- kinematics -------------------------------------------------------------------------
+    def frames(self, q, par):
+        """Per joint ``(R, o, z)``: the joint frame's rotation and origin after the joint (base
+        frame) and the joint axis in the base frame."""
+        R = [[1, 0, 0], [0, 1, 0], [0, 0, 1]]
+        p = [0, 0, 0]
+        out = []
+        for j in range(self.n):
+            t = self.ppl[j]
+            if (j + 1) in self.offsets:
+                t = [_add(t[k], par[f"d{j + 1}{'xyz'[k]}"]) for k in range(3)]
+            p = [_add(p[k], x) for k, x in enumerate(_matvec(R, t))]
+            R = _matmul(R, self.Rpl[j])
+            z = _matvec(R, self.axis[j])
+            if self.kind[j] == "R":
+                s, c = _sincos(q[j])
+                K, K2 = self.K[j]
+                omc = 1 - c
+                Rj = [[_add(_add(1 if a == b else 0, _mul(s, K[a][b])), _mul(omc, K2[a][b]))
+                       for b in range(3)] for a in range(3)]
+                R = _matmul(R, Rj)
+            else:
+                p = [_add(p[k], _mul(z[k], q[j])) for k in range(3)]
+            out.append((R, p, z))
+        return out
+
+    def _jv(self, fr, point, upto):
+        """Columns ``0..upto`` of the linear-velocity Jacobian of a point fixed to body ``upto``."""
+        cols = []
+        for j in range(upto + 1):
+            _, o, z = fr[j]
+            if self.kind[j] == "R":
+                cols.append(_cross(z, [_sub(point[k], o[k]) for k in range(3)]))
+            else:
+                cols.append(z)
+        return cols
+
+    def mass_gravity(self, fr, par):
+        """``M`` (n x n, symmetric) and ``G`` (n) for the parameter dict ``par``."""
+        n = self.n
+        M = [[0] * n for _ in range(n)]
+        G = [0] * n
+        g = par["g"]
+
+        def add_point_mass(mass, Jv, upto):
+            for a in range(upto + 1):
+                G[a] = _add(G[a], _mul(_mul(mass, g), Jv[a][2]))
+                for b in range(a, upto + 1):
+                    M[a][b] = _add(M[a][b], _mul(mass, _dot(Jv[a], Jv[b])))
+
+        for l in range(n):
+            R, o, _ = fr[l]
+            c = [par[f"c{l + 1}{a}"] for a in "xyz"]
+            pc = [_add(o[k], x) for k, x in enumerate(_matvec(R, c))]
+            add_point_mass(par[f"m{l + 1}"], self._jv(fr, pc, l), l)
+            # rotational part: body-frame angular Jacobian columns R^T z_j (revolute joints)
+            I6 = [par[f"I{l + 1}{k}"] for k in _INERTIA_KEYS]
+            Ic = [[I6[0], I6[1], I6[2]], [I6[1], I6[3], I6[4]], [I6[2], I6[4], I6[5]]]
+            Jb = [(_tmatvec(R, fr[j][2]) if self.kind[j] == "R" else None) for j in range(l + 1)]
+            IJ = [None if w is None else _matvec(Ic, w) for w in Jb]
+            for a in range(l + 1):
+                if Jb[a] is None:
+                    continue
+                for b in range(a, l + 1):
+                    if Jb[b] is not None:
+                        M[a][b] = _add(M[a][b], _dot(Jb[a], IJ[b]))
+        if self.payload:
+            R, o, _ = fr[n - 1]
+            cp = [par[f"cp{a}"] for a in "xyz"]
+            loc = [_add(x, self.ptip[k]) for k, x in enumerate(_matvec(self.Rtip, cp))]
+            pp = [_add(o[k], x) for k, x in enumerate(_matvec(R, loc))]
+            add_point_mass(par["mp"], self._jv(fr, pp, n - 1), n - 1)
+        for a in range(n):
+            for b in range(a):
+                M[a][b] = M[b][a]
+        return M, G
+
+    def tau(self, q, dq, v, acc, par, frames=None):
+        """``M(q) acc + C(q, dq) v + G(q)`` (no friction) for the parameters ``par``; ``C`` the
+        Christoffel factorisation from ``M`` alone (q-duals give ``dM/dq_k``)."""
+        n = self.n
+        qq = [Dual(_LQ, q[k], {k: 1}) for k in range(n)]
+        fr = self.frames(qq, par) if frames is None else frames
+        Mq, Gq = self.mass_gravity(fr, par)
+        M = [[_qval(x) for x in row] for row in Mq]
+        dM = [[[_qtan(x, k) for x in row] for row in Mq] for k in range(n)]   # dM[k][i][j]
+        w = [[_mul(dq[k], v[j]) for k in range(n)] for j in range(n)]          # w[j][k]
+        out = []
+        for i in range(n):
+            r = _add(_qval(Gq[i]), _dot(M[i], acc))
+            cv = 0
+            for j in range(n):
+                for k in range(n):
+                    ch = _sub(_add(dM[k][i][j], dM[j][i][k]), dM[i][j][k])
+                    if not _is0(ch):
+                        cv = _add(cv, _mul(ch, w[j][k]))
+            out.append(_add(r, _mul(_half(), cv)) if not _is0(cv) else r)
+        return out
+
+    def frames_q(self, q, par):
+        """:meth:`frames` on q-duals (to share between two :meth:`tau` calls)."""
+        return self.frames([Dual(_LQ, q[k], {k: 1}) for k in range(self.n)], par)
+
+
+def _neg(x):
+    return 0 if _is0(x) else -x
+
+
+@functools.lru_cache(maxsize=1)
+def _half():
+    return _arb()(0.5)
+
+
+def _level(x, lvl, k=0):
+    """``(value, tangent k)`` of ``x`` at dual level ``lvl`` (a constant there: ``(x, 0)``)."""
+    if isinstance(x, Dual) and x.lvl == lvl:
+        return x.v, x.d.get(k, 0)
+    return x, 0
+
+
+def _xparts(x, nx):
+    """``(value as arb, [d/dx_k])`` of an x-dual (or a constant)."""
+    v, _ = _level(x, _LX)
+    tan = [x.d.get(k, 0) for k in range(nx)] if isinstance(x, Dual) and x.lvl == _LX else [0] * nx
+    return _arb()(v), tan
+
+
+def _tseries(tr, k, n, levels):
+    """Output ``k`` of the trajectory (``q_d, dq_d, ddq_d``; ``tr`` holds the derivatives in
+    blocks of ``n``) as nested t-duals (outer level first): one level carries ``d/dt``, two
+    levels the second derivative."""
+    if len(levels) == 1:
+        return Dual(levels[0], tr[k], {0: tr[k + n]})
+    return Dual(levels[0], _tseries(tr, k, n, levels[1:]), {0: _tseries(tr, k + n, n, levels[1:])})
+
+
+def _qval(x):
+    return x.v if isinstance(x, Dual) and x.lvl == _LQ else x
+
+
+def _qtan(x, k):
+    return x.d.get(k, 0) if isinstance(x, Dual) and x.lvl == _LQ else 0
+
+
+def own_arm(config: dict, base_dirs=()) -> OwnArm:
+    """The verifier's own chain of the recorded arm (the URDF re-read and hash-checked by
+    :func:`rctc.certificate.independent_spatial.pin_arm`)."""
+    return _own_arm_of(isp.pin_arm(config, base_dirs))
+
+
+@functools.lru_cache(maxsize=8)
+def _own_arm_of(arm) -> OwnArm:
+    return OwnArm(arm)
+
+
+# ----------------------------------------------------------------------------------------------
+# parameters, trajectory
+# ----------------------------------------------------------------------------------------------
+def _kind(name: str) -> str:
+    if name == "mp":
+        return "mp"
+    for k in ("cp", "m", "c", "I", "v", "p", "d"):
+        if name.startswith(k) and name[len(k):len(k) + 1].isdigit():
+            return k
+    return name
+
+
+def _tie_closure(name: str, ties: dict) -> list:
+    out, frontier = [], [name]
+    while frontier:
+        src = frontier.pop()
+        for k, (s, _f) in ties.items():
+            if s == src and k not in out:
+                out.append(k)
+                frontier.append(k)
+    return out
+
+
+def true_parameters(names, nominal: dict, ties: dict, values: dict) -> dict:
+    """The true parameters: ``values`` (uncertain ones), ties ``theta[k] = factor * theta[src]``
+    (recursively), the recorded nominal value otherwise; ``nominal`` / ``ties`` hold arb."""
+    memo: dict = {}
+
+    def value(nm, depth=0):
+        if nm not in memo:
+            if depth > len(names):
+                raise InputError("config.uncertainty.ties", "ties without cycles", nm)
+            if nm in values:
+                memo[nm] = values[nm]
+            elif nm in ties:
+                src, fac = ties[nm]
+                memo[nm] = _mul(fac, value(src, depth + 1))
+            else:
+                memo[nm] = nominal[nm]
+        return memo[nm]
+
+    return {nm: value(nm) for nm in names}
+
+
+@functools.lru_cache(maxsize=16)
+def _trajectory(exprs: tuple):
+    import sympy as sp
+
+    ex, tsym = _parse_trajectory(exprs)
+    d1 = [sp.diff(x, tsym) for x in ex]
+    d2 = [sp.diff(x, tsym) for x in d1]
+    d3 = [sp.diff(x, tsym) for x in d2]
+    d4 = [sp.diff(x, tsym) for x in d3]
+    return _lambdify_arb([tsym], list(ex) + d1 + d2 + d3 + d4)
+
+
+# ----------------------------------------------------------------------------------------------
+# the cell evaluator
+# ----------------------------------------------------------------------------------------------
+class _Setup:
+    """Everything the evaluator needs from the config and the partition (all numbers arb)."""
+
+
+def _prepare(config: dict, partition: dict, base_dirs) -> _Setup:
+    arb = _arb()
+    if not isinstance(partition, dict):
+        raise InputError("partition", "a dict recorded by bound_mismatch", type(partition).__name__)
+    mc = config["model"]
+    arm = own_arm(config, base_dirs)
+    n = arm.n
+    names = list(mc["parameters"])
+    unc = config["uncertainty"]["absolute"]
+    for nm in unc:
+        if nm not in mc["parameters"]:
+            raise InputError(f"config.uncertainty.absolute.{nm}", "a parameter of the model", nm)
+    ties = {}
+    for k, v in config["uncertainty"].get("ties", {}).items():
+        if k not in mc["parameters"] or not isinstance(v, (list, tuple)) or len(v) != 2 \
+                or v[0] not in mc["parameters"]:
+            raise InputError(f"config.uncertainty.ties.{k}", "[source parameter, factor]", v)
+        ties[k] = (v[0], arb(float(v[1])))
+    dims = _req(partition, "dims", "partition.dims")
+    tail = [f"e{i + 1}" for i in range(n)] + [f"de{i + 1}" for i in range(n)]
+    if not isinstance(dims, list) or len(dims) < 1 + 2 * n:
+        raise InputError("partition.dims", f"['t', <parameters>, e1..e{n}, de1..de{n}]", dims)
+    nl = list(dims[1:len(dims) - 2 * n])
+    if dims[0] != "t" or list(dims[len(dims) - 2 * n:]) != tail or len(set(nl)) != len(nl) \
+            or any(nm not in unc for nm in nl):
+        raise InputError("partition.dims", f"['t', <distinct uncertain parameters>, e1..e{n}, "
+                         f"de1..de{n}]", dims)
+    D = len(dims)
+    tube = _req(partition, "tube", "partition.tube")
+    e_max = _floats(_req(tube, "e_max", "partition.tube.e_max"), "partition.tube.e_max", (n,))
+    de_max = _floats(_req(tube, "de_max", "partition.tube.de_max"), "partition.tube.de_max", (n,))
+    if np.any(e_max < 0) or np.any(de_max < 0):
+        raise InputError("partition.tube", "non-negative radii", [e_max.tolist(), de_max.tolist()])
+    lo = _floats(_req(partition, "domain_lo", "partition.domain_lo"), "partition.domain_lo", (D,))
+    hi = _floats(_req(partition, "domain_hi", "partition.domain_hi"), "partition.domain_hi", (D,))
+    t0, t1 = (float(x) for x in config["trajectory"]["t_range"])
+    need_lo = np.array([t0] + [float(unc[nm][0]) for nm in nl] + list(-e_max) + list(-de_max))
+    need_hi = np.array([t1] + [float(unc[nm][1]) for nm in nl] + list(e_max) + list(de_max))
+    if np.any(lo > need_lo) or np.any(hi < need_hi) or np.any(lo > hi):
+        raise InputError("partition.domain", f"a box containing [{need_lo.tolist()}, "
+                         f"{need_hi.tolist()}]", [lo.tolist(), hi.tolist()])
+    # the other uncertain parameters: affine ones exactly, the rest as extra interval dims
+    others = [nm for nm in unc if nm not in nl]
+    lin = [nm for nm in others if _kind(nm) in AFFINE_KINDS
+           and all(_kind(k) in AFFINE_KINDS for k in _tie_closure(nm, ties))]
+    extra = [nm for nm in others if nm not in lin]
+    s = _Setup()
+    s.arm, s.n, s.D, s.names, s.nl, s.lin, s.extra = arm, n, D, names, nl, lin, extra
+    s.ties = ties
+    s.nominal = {nm: arb(float(mc["parameters"][nm])) for nm in names}
+    s.nominal_par = true_parameters(names, s.nominal, {}, {})
+    g = config["gains"]
+    gamma = arb(float(g["kp"])) / arb(float(g["kv"]))
+    if "gamma" in g:
+        gamma = gamma.union(arb(float(g["gamma"])))
+    s.gamma = gamma
+    s.x_c, s.r, s.X = [], [], []
+    for nm in lin:
+        a, b = (float(x) for x in unc[nm])
+        c = 0.5 * (a + b)
+        s.x_c.append(arb(c))
+        s.r.append(max((arb(b) - arb(c)).upper(), (arb(c) - arb(a)).upper()))
+        s.X.append(_iv(a, b))
+    d = np.broadcast_to(np.asarray(config["disturbance"]["bound"], dtype=float), (n,))
+    s.d = [arb(float(x)) for x in d]
+    s.traj = _trajectory(tuple(config["trajectory"]["q_d"]))
+    s.ext_lo = np.concatenate([lo, [float(unc[nm][0]) for nm in extra]])
+    s.ext_hi = np.concatenate([hi, [float(unc[nm][1]) for nm in extra]])
+    s.zdims = dims[:1] + nl + tail + extra
+    s.trees = _req(partition, "trees", "partition.trees")
+    return s
+
+
+def _friction(par, par0, dq, sig, i):
+    """``(v_i - v0_i) dq_i + (p_i - p0_i) sigma_i`` (the differences kept factored)."""
+    out = 0
+    dv = _sub_exact(par[f"v{i + 1}"], par0[f"v{i + 1}"])
+    dp = _sub_exact(par[f"p{i + 1}"], par0[f"p{i + 1}"])
+    if dv is not None:
+        out = _add(out, _mul(dv, dq[i]))
+    if dp is not None:
+        out = _add(out, _mul(dp, sig[i]))
+    return out
+
+
+def _sub_exact(a, b):
+    """``a - b``, or None when both are the same object (the difference is exactly zero)."""
+    return None if a is b else a - b
+
+
+class _Evaluator:
+    """arb bounds of ``|rho_i| + d_i`` on boxes of the extended dims, all joints at once (cached
+    per box, so the per-joint trees share their common boxes)."""
+
+    def __init__(self, s: _Setup, joint: int, cache: dict):
+        self.s, self.i, self.cache = s, joint, cache
+        self.boxes = 0
+
+    # the full evaluation of one box (every joint)
+    def _evaluate(self, lo, hi):
+        """Per joint: the bound (the smaller of two enclosures, both rigorous), the enclosure of
+        rho_i on the box, the partial derivatives over the box; and which sigma_i are fixed.
+
+        First-order form: ``|f| + sum |a_k| r_k + |grad_z rho(Z, X) (Z - z_c)|`` (all at ``z_c``).
+        Second-order-in-t form: ``rho(t, w) - rho(t_c, w_c) = [rho(t, w) - rho(t, w_c)] +
+        [rho(t, w_c) - rho(t_c, w_c)]``, the first by the mean value in ``w`` (the other dims)
+        over the box, the second by Taylor in ``t`` with the Lagrange remainder:
+        ``(f + f_t dt) + sum_k (a_k + a_k,t dt) dx_k + 1/2 rho_tt(T, w_c, X) dt^2``.
+        """
+        arb = _arb()
+        s = self.s
+        n, D = s.n, len(lo)
+        nn = len(s.nl)
+        zc = np.minimum(np.maximum(0.5 * (lo + hi), lo), hi)
+        Z = [_iv(float(a), float(b)) for a, b in zip(lo, hi, strict=True)]
+        zca = [arb(float(x)) for x in zc]
+        dev = [Z[j] - zca[j] for j in range(D)]
+        tr_c = list(s.traj(zca[0]))
+        tr_Z = list(s.traj(Z[0]))
+        je, jde = 1 + nn, 1 + nn + n
+        jx = 1 + nn + 2 * n
+        # sigma from the enclosure of dq_i = dq_d,i(t) + de_i (natural and centred forms)
+        sig, fixed = [], []
+        for i in range(n):
+            nat = tr_Z[n + i] + Z[jde + i]
+            cen = tr_c[n + i] + zca[jde + i] + tr_Z[2 * n + i] * dev[0] + dev[jde + i]
+            if nat > 0 or cen > 0:
+                sig.append(arb(1)), fixed.append(True)
+            elif nat < 0 or cen < 0:
+                sig.append(arb(-1)), fixed.append(True)
+            else:
+                sig.append(arb(0, 1)), fixed.append(False)
+        e_c = [zca[je + i] for i in range(n)]
+        de_c = [zca[jde + i] for i in range(n)]
+        w_c = {nm: zca[1 + m] for m, nm in enumerate(s.nl)}
+        w_c.update({nm: zca[jx + m] for m, nm in enumerate(s.extra)})
+        X_iv = {nm: s.X[k] for k, nm in enumerate(s.lin)}
+        # 1. the centre with one t-tangent: f, f_t, a_k, a_k,t (x-duals: exact, rho affine in x_L)
+        xvals = {nm: Dual(_LX, s.x_c[k], {k: 1}) for k, nm in enumerate(s.lin)}
+        tr1 = [_tseries(tr_c, k, n, (_LT1,)) for k in range(3 * n)]
+        rho1 = self._rho(tr1, e_c, de_c, {**xvals, **w_c}, sig)
+        # 2. the second derivative in t over T (the other dims at their centres, x_L intervals)
+        tr2 = [_tseries(tr_Z, k, n, (_LT2, _LT1)) for k in range(3 * n)]
+        rho2 = self._rho(tr2, e_c, de_c, {**X_iv, **w_c}, sig)
+        # 3. the gradient in every dim over the whole box (z-duals over intervals)
+        tr_g = [Dual(_LZ, tr_Z[k], {0: tr_Z[k + n]}) for k in range(3 * n)]
+        e = [Dual(_LZ, Z[je + i], {je + i: 1}) for i in range(n)]
+        de = [Dual(_LZ, Z[jde + i], {jde + i: 1}) for i in range(n)]
+        vals = dict(X_iv)
+        vals.update({nm: Dual(_LZ, Z[1 + m], {1 + m: 1}) for m, nm in enumerate(s.nl)})
+        vals.update({nm: Dual(_LZ, Z[jx + m], {jx + m: 1}) for m, nm in enumerate(s.extra)})
+        rho_g = self._rho(tr_g, e, de, vals, sig)
+        nx = len(s.lin)
+        h = dev[0].abs_upper()
+        per, encs, grads = [], [], []
+        for i in range(n):
+            v1, t1 = _level(rho1[i], _LT1)
+            f, a = _xparts(v1, nx)
+            ft, at = _xparts(t1, nx)
+            gr = [_level(rho_g[i], _LZ, j)[1] for j in range(D)]
+            gw = arb(0)
+            for j in range(1, D):
+                if not _is0(gr[j]):
+                    gw = gw + gr[j] * dev[j]
+            gz = gw if _is0(gr[0]) else gw + gr[0] * dev[0]
+            # first-order form
+            u1 = f.abs_upper() + gz.abs_upper()
+            encx = f + gz
+            for k in range(nx):
+                if not _is0(a[k]):
+                    u1 = u1 + arb(a[k]).abs_upper() * s.r[k]
+                    encx = encx + a[k] * (s.X[k] - s.x_c[k])
+            # second-order-in-t form
+            tt = _level(_level(rho2[i], _LT2)[1], _LT1)[1]
+            u2 = (f + ft * dev[0]).abs_upper() + gw.abs_upper()
+            if not _is0(tt):
+                u2 = u2 + arb(tt).abs_upper() * h * h * _half()
+            for k in range(nx):
+                ak = _add(a[k], _mul(at[k], dev[0]))
+                if not _is0(ak):
+                    u2 = u2 + arb(ak).abs_upper() * s.r[k]
+            u = u1 if u1 < u2 else u2
+            per.append((u + s.d[i]).upper())
+            encs.append(encx)
+            grads.append(gr)
+        return per, encs, grads, fixed
+
+    def _rho(self, tr, e, de, values, sig):
+        """rho (no tau_d) for trajectory values ``tr = q_d, dq_d, ddq_d`` (3n), errors and the
+        uncertain parameter values."""
+        s = self.s
+        n = s.n
+        qd, dqd, ddqd = tr[:n], tr[n:2 * n], tr[2 * n:3 * n]
+        q = [qd[i] + e[i] for i in range(n)]
+        dq = [dqd[i] + de[i] for i in range(n)]
+        dqr = [dqd[i] - s.gamma * e[i] for i in range(n)]
+        ddqr = [ddqd[i] - s.gamma * de[i] for i in range(n)]
+        par = true_parameters(s.names, s.nominal, s.ties, values)
+        par0 = s.nominal_par
+        arm = s.arm
+        fr = arm.frames_q(q, par)
+        same = all(par[f"d{i}{a}"] is par0[f"d{i}{a}"] for i in arm.offsets for a in "xyz")
+        fr0 = fr if same else arm.frames_q(q, par0)
+        t_true = arm.tau(q, dq, dqr, ddqr, par, frames=fr)
+        t_nom = arm.tau(q, dq, dq, ddqd, par0, frames=fr0)
+        return [_add(t_true[i] - t_nom[i], _friction(par, par0, dq, sig, i)) for i in range(n)]
+
+    def _get(self, lo, hi):
+        key = (lo.tobytes(), hi.tobytes())
+        hit = self.cache.get(key)
+        if hit is None:
+            self.boxes += 1
+            hit = self._evaluate(lo, hi)
+            self.cache[key] = hit
+        return hit
+
+    # the interface of independent_rho._CodeWalker
+    def bound(self, lo, hi):
+        per, encs, grads, _ = self._get(lo, hi)
+        return per[self.i], encs[self.i], grads[self.i]
+
+    def scores(self, enc, G, lo, hi):
+        rad = 0.5 * (hi - lo)
+        return np.array([0.0 if _is0(g) else float(_arb()(g).abs_upper()) for g in G]) * rad
+
+    def monotone_all(self, lo, hi, faces) -> bool:
+        _, encs, grads, fixed = self._get(lo, hi)
+        if not fixed[self.i]:
+            return False
+        enc = encs[self.i]
+        if not (enc > 0 or enc < 0):
+            return False
+        sgn = 1 if enc > 0 else -1
+        for j, side in faces:
+            g = grads[self.i][j]
+            if _is0(g):
+                return False
+            g = _arb()(g) * sgn
+            if not (g > 0 if side == 1 else g < 0):
+                return False
+        return True
+
+
+def partition_upper_bounds(config: dict, partition: dict, *, refine_to=None,
+                           max_extra_boxes: int = 4000, base_dirs=()) -> dict:
+    """The verifier's own rigorous per-joint upper bounds of ``sup |rho_i|`` (``+ d_i``) of a
+    URDF arm from a recorded partition (the formulation: the module docstring).
+
+    Parameters
+    ----------
+    config : dict
+        The resolved config recorded in the certificate (``cert["config"]``; URDF model).
+    partition : dict
+        ``{"dims", "domain_lo", "domain_hi", "tube", "trees"}`` as recorded by the bound step.
+        The tube is taken as recorded; the domain must contain ``[t0, t1]`` x the config ranges
+        of the dims' parameters x the tube.
+    refine_to : sequence of float, optional
+        Per-joint targets (e.g. ``U_i (1 + 1e-3)``): a leaf whose bound exceeds its target is
+        bisected, at most ``max_extra_boxes`` extra box evaluations over all joints (a
+        deterministic work budget).
+    base_dirs : sequence of str
+        Where a relative ``config.model.urdf`` is looked up.
+
+    Returns
+    -------
+    dict
+        ``per_joint`` (floats rounded up), ``two_norm`` (None: not re-evaluated), ``boxes``
+        (arb box evaluations), ``refined`` (extra boxes spent by refinement), ``budget``
+        (``max_extra_boxes``), ``exhausted`` (True if the budget ran out while a leaf was still
+        above its target), ``affine`` / ``interval`` (the parameters treated affinely / as extra
+        interval dims).
+
+    Raises
+    ------
+    InputError
+        Malformed partition or config.  :class:`~rctc.certificate.independent_spatial.UrdfMismatch`
+        if the URDF cannot be re-read or differs.  NumericalError: a bound is not finite.
+    """
+    arb = _arb()
+    s = _prepare(config, partition, base_dirs)
+    n = s.n
+    if isinstance(max_extra_boxes, bool) or not isinstance(max_extra_boxes, (int, np.integer)) \
+            or max_extra_boxes < 0:
+        raise InputError("max_extra_boxes", "an integer >= 0 (box evaluations)", max_extra_boxes)
+    if refine_to is not None:
+        try:
+            refine_to = np.broadcast_to(np.asarray(refine_to, dtype=float), (n,))
+        except (TypeError, ValueError):
+            raise InputError("refine_to", f"{n} per-joint targets", refine_to) from None
+        if not np.all(np.isfinite(refine_to)):
+            raise InputError("refine_to", "finite per-joint targets", refine_to.tolist())
+    budget = {"left": int(max_extra_boxes)}
+    cache: dict = {}
+    per, boxes, refined = [], 0, 0
+    exhausted = False
+    for i in range(n):
+        name = f"joint{i + 1}"
+        code = s.trees.get(name) if isinstance(s.trees, dict) else None
+        if not isinstance(code, list):
+            raise InputError(f"partition.trees.{name}", "a list of split codes", code)
+        try:
+            code = [int(c) for c in code]
+        except (TypeError, ValueError):
+            raise InputError(f"partition.trees.{name}", "a list of integers", code) from None
+        ev = _Evaluator(s, i, cache)
+        target = None if refine_to is None else arb(float(refine_to[i]))
+        v, r_ = _evaluate_code(ev, code, s.ext_lo, s.ext_hi, s.D, target=target, budget=budget)
+        if not v.is_finite():
+            raise NumericalError(f"{name}: the independent enclosure is not finite ({v})")
+        per.append(_float_up(v))
+        if target is not None and not (v <= target) and budget["left"] < 2:
+            exhausted = True
+        boxes += ev.boxes
+        refined += r_
+    return {"per_joint": per, "two_norm": None, "boxes": int(boxes), "refined": int(refined),
+            "budget": int(max_extra_boxes), "exhausted": bool(exhausted),
+            "affine": list(s.lin), "interval": list(s.extra)}
