@@ -132,7 +132,7 @@ def test_closure_iteration_with_a_model_rho():
         return fn
     ok = certify_ultimate(p, 0.01, inertia=inertia, rho_fn=model(1.0))
     assert ok.certified
-    assert ok.bounds.S_all <= ok.s_tube
+    assert np.all(ok.bounds.S_joint < ok.s_tube)           # per joint: |S_i| <= S_all_i < s_i
     E, dE = tube_of(p, ok.s_tube)
     assert np.all(ok.bounds.e_all <= E) and np.all(ok.bounds.de_all <= dE)
     bad = certify_ultimate(p, 0.05, inertia=inertia, rho_fn=model(1e4))
@@ -144,7 +144,7 @@ def test_light_payload_sign_law_matches_engine_tube():
     from rctc.bound.engine import compute_tube
     from rctc.problem.config import load_config
     p = load_config("light-payload").problem
-    r = certify_ultimate(p, 0.0, work_budget=4000)
+    r = certify_ultimate(p, 0.0, work_budget=4000, metric_cells=None)     # scalar inertia bounds
     assert r.certified
     assert r.bounds.S_ult == 0.0 and r.bounds.T_e is None
     t = compute_tube(p)
@@ -153,6 +153,12 @@ def test_light_payload_sign_law_matches_engine_tube():
     assert np.all(r.R_lower <= r.R)
     assert 27.7 <= r.R[0] <= 27.75 * 1.05 and 8.4 <= r.R[1] <= 8.44 * 1.05
     assert math.isclose(r.R_lower[0], 27.75, rel_tol=0.01)
+    # per-joint level sets (elementwise M bounds over the tube) never give a larger tube or bound:
+    # |S_i|^2 <= 2 V (M^-1)_ii <= 2 V / mu_min and V <= mu_max ||S||^2 / 2 (identities)
+    m = certify_ultimate(p, 0.0, work_budget=4000)
+    assert m.certified and np.all(m.bounds.S_joint <= r.bounds.S_all)
+    assert np.all(np.asarray(m.e_tube) <= np.asarray(r.e_tube)) and np.all(m.R <= r.R * (1 + 1e-9))
+    assert m.bounds.S_joint[0] < 0.5 * r.bounds.S_all        # joint 1 (heavy link) much tighter
 
 
 # ----------------------------------------------------------------------------------------------
@@ -231,7 +237,7 @@ def test_sampled_loop_monotone_in_h():
         assert r.sampled.W_coulomb == pytest.approx([60.0, 60.0], rel=1e-12)   # 2 p0: signs reverse
         if prev is not None:
             assert r.bounds.S_ult >= prev.bounds.S_ult and np.all(r.bounds.e_ult >= prev.bounds.e_ult)
-            assert np.all(r.sampled.W >= prev.sampled.W) and r.sampled.band[0] >= prev.sampled.band[0]
+            assert np.all(r.sampled.W >= prev.sampled.W) and np.all(r.sampled.band >= prev.sampled.band)
         prev = r
     with pytest.raises(InputError) as ei:
         certify_ultimate(p, 0.01, inertia=inertia, rho_fn=rho, sample_period=0.0)

@@ -31,7 +31,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from flint import arb
+from flint import arb, arb_mat
 
 from rctc.bound.torque import _traj_program
 from rctc.expr import T as TS
@@ -39,7 +39,7 @@ from rctc.model.program import ARB, arb_interval, compile_program
 from rctc.model.tape import Dual, dual_backend
 from rctc.problem.core import trajectory_symbols
 
-__all__ = ["SampledPerturbation", "sampled_perturbation"]
+__all__ = ["SampledPerturbation", "sampled_perturbation", "tube_inertia"]
 
 
 def _up(x: arb) -> float:
@@ -65,11 +65,15 @@ class SampledPerturbation:
     ddq_bound: float
     B: np.ndarray
     detail: dict = field(default_factory=dict)
+    band_in: np.ndarray | None = None
+    theta: np.ndarray | None = None
 
     def to_dict(self) -> dict:
         return {"h": self.h, "W": self.W.tolist(), "band": self.band.tolist(),
                 "W_smooth": self.W_smooth.tolist(), "W_coulomb": self.W_coulomb.tolist(),
-                "ddq_bound": self.ddq_bound, "B": self.B.tolist(), "detail": dict(self.detail)}
+                "ddq_bound": self.ddq_bound, "B": self.B.tolist(), "detail": dict(self.detail),
+                "band_in": None if self.band_in is None else self.band_in.tolist(),
+                "theta": None if self.theta is None else self.theta.tolist()}
 
 
 def _theta_box(problem) -> list:
@@ -88,9 +92,84 @@ def _cells(problem, h, cells):
         yield arb_interval(a - h if periodic else max(t0, a - h), b)
 
 
+def _inv_abs(M, n, mu_min):
+    """``|M^{-1}|`` elementwise (arb upper ends) of an arb enclosure ``M`` (row-major list) of a
+    positive definite matrix: interval Gaussian elimination (``arb_mat.inv``, outward rounded);
+    where it cannot prove the matrix invertible, ``1/mu_min`` (``|(M^-1)_ij| <= ||M^-1||_2``)."""
+    try:
+        inv = arb_mat(n, n, list(M)).inv()
+        return [[_mag(inv[i, j]) for j in range(n)] for i in range(n)]
+    except (ZeroDivisionError, ValueError):
+        b = _mag(1 / arb(mu_min))
+        return [[b] * n for _ in range(n)]
+
+
+def _plain_cells(problem, cells):
+    t0, t1 = (float(x) for x in problem.trajectory.t_range)
+    edges = np.linspace(t0, t1, cells + 1)
+    for a, b in zip(edges[:-1], edges[1:], strict=True):
+        yield arb_interval(a, b)
+
+
+def tube_inertia(problem, e_max, *, mu_min: float, cells: int = 256) -> dict:
+    """Elementwise bounds of the true inertia matrix over box x time x the tube ``|e| <= e_max``
+    (arb on ``cells`` equal time cells, ``q = q_d(t) + e``): ``M_abs[i][j] >= sup |M_ij|`` and
+    ``Minv_abs[i][j] >= sup |(M^{-1})_ij|`` (interval inverse per cell, :func:`_inv_abs`), so
+    ``Minv_diag[i] >= sup (M^{-1})_ii`` (never above ``1/mu_min``).  Every entry a float upper end."""
+    n = problem.n
+    f_arb = problem.manipulator.model.dynamics.function(ARB)
+    ftr = _traj_program(problem).function(ARB)
+    th = _theta_box(problem)
+    E = [arb_interval(-float(x), float(x)) for x in e_max]
+    zero = [arb(0)] * n
+    Mabs = [[arb(0)] * n for _ in range(n)]
+    Pabs = [[arb(0)] * n for _ in range(n)]
+    for tc in _plain_cells(problem, cells):
+        tr = ftr(tc)
+        q = [tr[i] + E[i] for i in range(n)]
+        o = f_arb(*(q + zero + zero + zero + th))
+        P = _inv_abs(o[:n * n], n, mu_min)
+        for i in range(n):
+            for j in range(n):
+                Mabs[i][j] = Mabs[i][j].max(_mag(o[i * n + j]))
+                Pabs[i][j] = Pabs[i][j].max(P[i][j])
+    cap = _mag(1 / arb(mu_min))
+    Pabs = [[Pabs[i][j].min(cap) for j in range(n)] for i in range(n)]
+    return {"cells": int(cells), "M_abs": [[_up(x) for x in r] for r in Mabs],
+            "Minv_abs": [[_up(x) for x in r] for r in Pabs],
+            "Minv_diag": [_up(Pabs[i][i]) for i in range(n)]}
+
+
+def _sat_level(S_bound, phi, n):
+    """``s_j >= sup |sat(S_j(t_k)/phi_j)|`` for a held sample inside the tube ``|S_j| <= S_bound_j``:
+    ``min(1, S_bound_j/phi_j)`` (1 for the sign law or ``phi`` None)."""
+    if phi is None:
+        return [arb(1)] * n
+    ph = np.broadcast_to(np.asarray(phi, float), (n,))
+    out = []
+    for j in range(n):
+        if ph[j] <= 0:
+            out.append(arb(1))
+        else:
+            out.append(_mag(arb(float(S_bound[j])) / arb(float(ph[j]))).min(arb(1)))
+    return out
+
+
+def _neumann_solve(base, K):
+    """Least upper bound ``A`` of ``A <= base + K A`` (``K >= 0``, nonnegative ``base``): with
+    ``||K||_inf < 1`` (checked in arb) ``(I - K)^{-1} = sum K^m >= 0``, so every finite solution of
+    the inequality is ``<= (I - K)^{-1} base``; None when the check fails."""
+    n = len(base)
+    if not all(sum(K[i], arb(0)) < 1 for i in range(n)):
+        return None
+    I_K = arb_mat(n, n, [(arb(1) if i == j else arb(0)) - K[i][j] for i in range(n) for j in range(n)])
+    sol = I_K.solve(arb_mat(n, 1, list(base)))
+    return [_mag(sol[i, 0]) for i in range(n)]
+
+
 # long: one pass over the time cells (enclosures, then gradients) and the fixed point of A
-def sampled_perturbation(problem, e_max, de_max, *, h: float, R, k, S_bound: float, mu_min: float,
-                         cells: int = 256) -> SampledPerturbation:
+def sampled_perturbation(problem, e_max, de_max, *, h: float, R, k, S_bound, mu_min: float,
+                         cells: int = 256, phi=None) -> SampledPerturbation:
     """Rigorous ``W``, ``band`` (module docstring) over one period (or the horizon) x the tube.
 
     Parameters
@@ -98,14 +177,18 @@ def sampled_perturbation(problem, e_max, de_max, *, h: float, R, k, S_bound: flo
     e_max, de_max : (n,) tube half-widths
     h : sample period [s] (> 0)
     R : (n,) rigorous ``sup |rho_i|`` over the tube;  k : (n,) robust gains
-    S_bound : bound on ``|S_i|`` on the tube;  mu_min : certified ``mu_min(M)`` over the box
+    S_bound : bound on ``|S_i|`` on the tube (number or per joint);  mu_min : certified
+        ``mu_min(M)`` over the box (only a fallback where the interval inverse of M fails)
     cells : number of time cells (deterministic)
+    phi : boundary layers (None: the held robust term is bounded by ``k_j``)
 
-    The inter-sample acceleration comes from the closed loop itself: ``M dS = -C S - kv M0 S
-    - k sat(S_k/phi) - rho + w_N`` (``w_N``: the smooth and Coulomb parts of ``w``), so ``A >=
-    ||dS||_2`` solves ``A <= ||X + W_0 + W_1 A||_2 / mu_min`` with ``X_i >= |C S + kv M0 S|_i + k_i +
-    R_i + W_coulomb,i`` and ``W_smooth <= W_0 + W_1 A`` (affine in ``A``):
-    ``A = ||X + W_0||_2 / (mu_min - ||W_1||_2)`` when ``mu_min > ||W_1||_2`` (else inf).
+    The inter-sample acceleration comes from the closed loop itself, per joint: ``dS = M^{-1}(-C S
+    - kv M0 S - k sat(S_k/phi) - rho + w_N)`` (``w_N``: the smooth and Coulomb parts of ``w``), so
+    on every time cell ``|dS_i| <= sum_j |M^{-1}_ij| (X_j + k_j s_j + R_j + W_coulomb,j + W_smooth,j)``
+    with ``X_j >= |C S + kv M0 S|_j``, ``|M^{-1}_ij|`` from an interval inverse of the cell's
+    enclosure of ``M``, ``s_j = min(1, S_bound_j/phi_j)`` the largest held saturation inside the
+    tube and ``W_smooth <= W_0 + W_1 A`` (``W_1`` a nonnegative matrix): ``A <= b + P W_1 A``,
+    solved by :func:`_neumann_solve` (inf when ``||P W_1||_inf >= 1``).
     """
     n = problem.n
     g = problem.gains
@@ -121,7 +204,8 @@ def sampled_perturbation(problem, e_max, de_max, *, h: float, R, k, S_bound: flo
     th0 = [arb(float(x)) for x in problem.box.nominal]
     E = [arb_interval(-float(x), float(x)) for x in e_max]
     dE = [arb_interval(-float(x), float(x)) for x in de_max]
-    Sb = [arb_interval(-float(S_bound), float(S_bound))] * n
+    S_b = np.broadcast_to(np.asarray(S_bound, dtype=float), (n,))
+    Sb = [arb_interval(-float(x), float(x)) for x in S_b]
     names = list(model.parameter_names)
     p0 = [th0[names.index(f"p{i + 1}")] if f"p{i + 1}" in names else arb(0) for i in range(n)]
     zero = [arb(0)] * n
@@ -136,21 +220,25 @@ def sampled_perturbation(problem, e_max, de_max, *, h: float, R, k, S_bound: flo
         q = [tr[i] + E[i] for i in range(n)]
         dq = [tr[n + i] + dE[i] for i in range(n)]
         sg = [arb(1) if x > 0 else (arb(-1) if x < 0 else arb(0, 1)) for x in dq]
-        o_t = f_arb(*(q + dq + Sb + sg + th_true))     # true C(q, dq) S
+        o_t = f_arb(*(q + dq + Sb + sg + th_true))     # true C(q, dq) S and M(q)
         o_0 = f_arb(*(q + dq + zero + zero + th0))      # nominal M0(q)
+        Xc = []
         for i in range(n):
             x = o_t[n * n + i] + kv * sum((o_0[i * n + j] * Sb[j] for j in range(n)), arb(0))
-            X[i] = X[i].max(_mag(x))
+            Xc.append(_mag(x))
+            X[i] = X[i].max(Xc[i])
             dq_sup[i] = dq_sup[i].max(_mag(dq[i]))
             dd_sup[i] = dd_sup[i].max(_mag(tr[2 * n + i]))
             rev[i] = rev[i] or not (dq[i] > 0 or dq[i] < 0)
         d3v = d3(tc)
         for i in range(n):
             d3_sup[i] = d3_sup[i].max(_mag(d3v[i]))
-        states.append((q, dq, [tr[2 * n + i] - kp * E[i] - kv * dE[i] for i in range(n)]))
-    # smooth part: per cell |dN/dq|, |dN/ddq|, |M0| -> W_smooth <= W0 + W1 A
-    W0, W1 = [arb(0)] * n, [arb(0)] * n
-    for q, dq, a in states:
+        states.append((q, dq, [tr[2 * n + i] - kp * E[i] - kv * dE[i] for i in range(n)], Xc,
+                       _inv_abs(o_t[:n * n], n, mu_min)))
+    # smooth part: per cell |dN/dq|, |dN/ddq|, |M0| -> W_smooth_i <= W0_i + sum_j W1_ij A_j
+    W0 = [arb(0)] * n
+    W1 = [[arb(0)] * n for _ in range(n)]
+    for q, dq, a, _x, _p in states:
         qd = [Dual(q[j], {j: arb(1)}, dops) for j in range(n)]
         dqd = [Dual(dq[j], {n + j: arb(1)}, dops) for j in range(n)]
         ins = qd + dqd + dqd + [Dual(z, {}, dops) for z in zero] + [Dual(t_, {}, dops) for t_ in th0]
@@ -160,37 +248,67 @@ def sampled_perturbation(problem, e_max, de_max, *, h: float, R, k, S_bound: flo
             for j in range(n):    # a[j] as a Dual: never multiply a Dual by a raw ball (see tape.Dual)
                 Ni = Ni + out[i * n + j] * Dual(a[j], {}, dops)
             tan = Ni.tan if isinstance(Ni, Dual) else {}
-            c0, c1 = arb(0), arb(0)
+            c0 = arb(0)
             for j in range(n):
                 gq, gdq = _mag(tan.get(j, 0)), _mag(tan.get(n + j, 0))
                 m0 = out[i * n + j]
                 m0 = _mag(m0.val if isinstance(m0, Dual) else m0)
-                # Dq = h sup|dq|;  Ddq = h (sup|ddq_d| + gamma dE + A);
-                # Da = h (d3 + kp dE + kv (gamma dE + A))
+                # Dq = h sup|dq|;  Ddq_j = h (sup|ddq_d| + gamma dE + A_j);
+                # Da_j = h (d3 + kp dE + kv (gamma dE + A_j))
                 c0 += ha * (gq * dq_sup[j] + gdq * (dd_sup[j] + gam * de_sup[j])
                             + m0 * (d3_sup[j] + kp * de_sup[j] + kv * gam * de_sup[j]))
-                c1 += ha * (gdq + m0 * kv)
+                W1[i][j] = W1[i][j].max(_mag(ha * (gdq + m0 * kv)))
             W0[i] = W0[i].max(_mag(c0))
-            W1[i] = W1[i].max(_mag(c1))
     Wc = [2 * p0[i] if rev[i] else arb(0) for i in range(n)]
-    base = [X[i] + arb(float(k[i])) + arb(float(R[i])) + Wc[i] + W0[i] for i in range(n)]
-    nb = sum((x * x for x in base), arb(0)).sqrt()
-    n1 = sum((x * x for x in W1), arb(0)).sqrt()
-    den = arb(mu_min) - n1
-    if den > 0:
-        A = _mag(nb / den)
-        Ws = [W0[i] + W1[i] * A for i in range(n)]
+    sat = _sat_level(S_b, phi, n)
+    const = [arb(float(k[j])) * sat[j] + arb(float(R[j])) + Wc[j] + W0[j] for j in range(n)]
+    base = [arb(0)] * n
+    P = [[arb(0)] * n for _ in range(n)]
+    for _q, _dq, _a, Xc, Pc in states:
+        for i in range(n):
+            base[i] = base[i].max(_mag(sum((Pc[i][j] * (Xc[j] + const[j]) for j in range(n)), arb(0))))
+            for j in range(n):
+                P[i][j] = P[i][j].max(Pc[i][j])
+    # the same without joint i's own held robust term (for the in-layer band, see band_in)
+    base_ex = [arb(0)] * n
+    for _q, _dq, _a, Xc, Pc in states:
+        for i in range(n):
+            tot = arb(0)
+            for j in range(n):
+                cj = const[j] if j != i else arb(float(R[j])) + Wc[j] + W0[j]
+                tot += Pc[i][j] * (Xc[j] + cj)
+            base_ex[i] = base_ex[i].max(_mag(tot))
+    K = [[_mag(sum((P[i][m] * W1[m][j] for m in range(n)), arb(0))) for j in range(n)] for i in range(n)]
+    A = _neumann_solve(base, K)
+    ph = None if phi is None else np.broadcast_to(np.asarray(phi, float), (n,))
+    band_in = np.full(n, math.inf)
+    theta = np.full(n, math.inf)
+    if A is not None:
+        Ws = [W0[i] + sum((W1[i][j] * A[j] for j in range(n)), arb(0)) for i in range(n)]
         W = np.array([_up(Ws[i] + Wc[i]) for i in range(n)])
-        band = np.array([_up(ha * A) for _ in range(n)])
-        A_f = _up(A)
+        band = np.array([_up(ha * A[i]) for i in range(n)])
+        A_f = max(_up(x) for x in A)
+        A_list = [_up(x) for x in A]
+        for i in range(n):
+            if ph is None or not ph[i] > 0:
+                continue
+            th = _mag(ha * P[i][i] * arb(float(k[i])) / arb(float(ph[i])))
+            theta[i] = _up(th)
+            if th < 1:
+                A_ex = base_ex[i] + sum((K[i][j] * A[j] for j in range(n)), arb(0))
+                band_in[i] = _up(ha * A_ex / (1 - th))
     else:
         Ws = [arb(math.inf)] * n
         W = np.full(n, math.inf)
         band = np.full(n, math.inf)
         A_f = math.inf
+        A_list = [math.inf] * n
     Ws_f = np.array([_up(x) if x.is_finite() else math.inf for x in Ws])
     return SampledPerturbation(float(h), W, band, Ws_f,
                                np.array([_up(x) for x in Wc]), A_f, np.array([_up(x) for x in X]),
                                {"cells": cells, "coulomb_may_reverse": rev,
                                 "dq_sup": [_up(x) for x in dq_sup], "W0": [_up(x) for x in W0],
-                                "W1": [_up(x) for x in W1]})
+                                "W1": [[_up(x) for x in r] for r in W1], "A": A_list,
+                                "sat": [_up(x) for x in sat],
+                                "Minv_abs": [[_up(x) for x in r] for r in P]},
+                               band_in, theta)

@@ -10,7 +10,7 @@ The commanded torque is (DESIGN.md, corrected law with ``sign`` replaced by ``sa
 with the controller's nominal parameters only (the true parameters do not enter ``tau``; they
 enter through the reachable set of ``(e, de)``, here the certified tube).  :func:`peak_torque`
 returns, per joint, a rigorous upper bound on ``sup |tau_i|`` over one period (or the horizon) x
-the tube ``|e_i| <= E_i, |de_i| <= dE_i`` intersected with ``||S||_2 <= S_bound``, by branch and
+the tube ``|e_i| <= E_i, |de_i| <= dE_i`` intersected with ``|S_i| <= S_bound_i``, by branch and
 bound over ``(t, e, de)``: on every cell the model's straight-line program
 (``model.dynamics``, inputs ``q, dq, v, sgn, theta``) is evaluated in arb (outward rounded) with
 ``sgn_i`` the sign of the enclosure of ``dq_i`` (``[-1, 1]`` if it contains 0) and ``sat`` of the
@@ -82,7 +82,7 @@ class _TauEval:
         self.kp, self.kv, self.gam = float(g.kp), float(g.kv), float(g.gamma)
         self.k = np.asarray(k, float)
         self.phi = np.asarray(phi, float)
-        self.S_bound = float(S_bound)
+        self.S_bound = np.broadcast_to(np.asarray(S_bound, dtype=float), (self.n,))
         self.theta = [float(x) for x in problem.box.nominal]
         self.theta_arb = [arb(x) for x in self.theta]
 
@@ -108,9 +108,9 @@ class _TauEval:
         a = [tr[2 * n + i] - arb(self.kp) * e[i] - arb(self.kv) * de[i] for i in range(n)]
         sg = [arb(1) if x > 0 else (arb(-1) if x < 0 else arb(0, 1)) for x in dq]
         out = self.f_dyn_arb(*(q + dq + dq + sg + self.theta_arb))
-        Sb = arb(0, self.S_bound)
         tau = []
         for i in range(n):
+            Sb = arb(0, float(self.S_bound[i]))
             x = out[n * n + i] + out[n * n + n + i] + out[n * n + 2 * n + i]
             for j in range(n):
                 x = x + out[i * n + j] * a[j]
@@ -148,14 +148,16 @@ def peak_torque(problem, e_max, de_max, *, k=None, phi=0.0, S_bound=math.inf, re
     ----------
     e_max, de_max : (n,) tube half-widths [rad], [rad/s]
     k, phi : robust gains [N m] and boundary layers [rad/s] (default ``problem.gains.k``, 0)
-    S_bound : bound on ``||S||_2`` on the tube (intersected with ``gamma e_i + de_i``)
+    S_bound : bound on ``|S_i|`` on the tube (a number, e.g. a bound on ``||S||_2``, or one per
+        joint; intersected with ``gamma e_i + de_i``)
     rel_gap, max_cells : stop when ``upper <= (1 + rel_gap) lower`` for every joint or after
         ``max_cells`` cell evaluations (deterministic; the bound is rigorous either way).
     """
     n = problem.n
     k = np.asarray(problem.gains.k_vector(n) if k is None else np.broadcast_to(k, (n,)), float)
     phi = np.broadcast_to(np.asarray(phi, float), (n,))
-    ev = _TauEval(problem, k, phi, S_bound if math.isfinite(S_bound) else 1e300)
+    Sbv = np.broadcast_to(np.asarray(S_bound, dtype=float), (n,))
+    ev = _TauEval(problem, k, phi, np.where(np.isfinite(Sbv), Sbv, 1e300))
     t0, t1 = (float(x) for x in problem.trajectory.t_range)
     E, dE = np.asarray(e_max, float), np.asarray(de_max, float)
     lo0 = np.concatenate([[t0], -E, -dE])

@@ -68,12 +68,12 @@ from flint import arb
 
 from rctc.bound import engine as en  # same layer: the engine's branch and bound is reused as is
 from rctc.bound.inertia import inertia_bounds
-from rctc.bound.sampled import sampled_perturbation
+from rctc.bound.sampled import sampled_perturbation, tube_inertia
 from rctc.budgets import DEFAULT_TIME_LIMIT
 from rctc.errors import InputError, NumericalError
 
 __all__ = ["UltimateBounds", "ultimate_bounds", "UltimateResult", "certify_ultimate",
-           "rho_over_tube", "tube_of", "omega_radius"]
+           "rho_over_tube", "tube_of", "omega_radius", "bounds_on_tube", "initial_S0_joint"]
 
 DELTA = 1e-2          # relative margin of the "reached" level sets (r_1 = (1 + delta) r_Omega)
 TUBE_EPS = 1e-3       # strict inflation of the tube
@@ -130,9 +130,24 @@ def _pieces(c: arb, R: arb, k: arb, pb) -> list:
     0 in continuous time) is ``a s^2 - B s`` on at most three pieces ``[lo, hi]``:
     ``s <= b - phi`` (sat = -1: ``a = c, B = R + k``), ``|s - b| <= phi`` (``a = c + k/phi,
     B = R + k b/phi``), ``s >= b + phi`` (sat = 1: ``a = c, B = R - k``).  Returns ``(a, B, hi)``
-    for every piece that may exist (``hi`` None: unbounded)."""
-    phi, b = pb
+    for every piece that may exist (``hi`` None: unbounded).
+
+    ``pb = (phi, b, b_in)`` (the in-layer band of :mod:`rctc.bound.sampled`, ``b_in >= |S_i(t) -
+    (1 - lambda) S_i(t_k)| / (1 - theta)``: the drift without the joint's own held in-layer term)
+    gives the alternative cover: while the held sample is in the layer, ``S_i k sat(S_k/phi) >=
+    (k/phi)(s^2 - s b_in)`` (``s <= phi + b``); outside it the sign is right once ``s > b``
+    (``a = c, B = R - k``) and at worst ``-k s`` below (``s <= b``, only if ``2 b > phi``).  Each
+    list is a cover of ``[0, inf)`` by lower quadratics (a piece's lower end is never used: the
+    bounds below only get larger on ``[0, hi]``)."""
+    phi, b = pb[0], pb[1]
+    b_in = pb[2] if len(pb) > 2 else None
     out = []
+    if b_in is not None:
+        if 2 * b > phi:
+            out.append((c, R + k, b))
+        out.append((c + k / phi, R + k * b_in / phi, phi + b))
+        out.append((c, R - k, None))
+        return out
     if not (b <= phi):                       # the piece below the layer may exist (b > phi)
         out.append((c, R + k, b - phi if phi != 0 else b))
     if phi != 0:
@@ -186,15 +201,22 @@ def _G(c: arb, R: arb, k: arb, pb, mu: arb) -> arb | None:
     return _amax(*vals)
 
 
-def _perjoint_sq(c, R, k, phi, beta) -> arb:
-    """Upper bound on sup ||S||^2 over {sum_i h_i(|S_i|) <= beta}."""
+def _others(c, R, k, phi) -> list:
+    """``sum_{j != i} H_j`` per joint (the most the other joints can lower ``sum h``)."""
     n = len(R)
     H = [_H(c, R[i], k[i], phi[i]) for i in range(n)]
-    tot = arb(0)
-    for i in range(n):
-        b = beta + sum((H[j] for j in range(n) if j != i), arb(0))
-        tot += _sq(_largest_root(c, R[i], k[i], phi[i], b))
-    return tot
+    return [sum((H[j] for j in range(n) if j != i), arb(0)) for i in range(n)]
+
+
+def _perjoint_radii(c, R, k, phi, beta) -> list:
+    """Upper bounds ``rho_i >= sup |S_i|`` over ``{sum_i h_i(|S_i|) <= beta}``."""
+    HS = _others(c, R, k, phi)
+    return [_largest_root(c, R[i], k[i], phi[i], beta + HS[i]) for i in range(len(R))]
+
+
+def _perjoint_sq(c, R, k, phi, beta) -> arb:
+    """Upper bound on sup ||S||^2 over {sum_i h_i(|S_i|) <= beta}."""
+    return sum((_sq(r) for r in _perjoint_radii(c, R, k, phi, beta)), arb(0))
 
 
 def _dual_sq(c, R, k, phi, mu) -> arb | None:
@@ -205,9 +227,34 @@ def _dual_sq(c, R, k, phi, mu) -> arb | None:
 
 
 def _pb(phi, band) -> list:
-    """Per joint ``(phi_i, b_i)`` as arb (``band`` None: 0, continuous time)."""
+    """Per joint ``(phi_i, b_i)`` as arb (``band`` None: 0, continuous time); ``band`` may also be
+    a list of per-joint ``(b_i, b_in_i or None)`` (:func:`_choose_pieces`)."""
     band = np.zeros(len(phi)) if band is None else band
-    return [(_a(float(p_)), _a(float(b_))) for p_, b_ in zip(phi, band, strict=True)]
+    out = []
+    for p_, b_ in zip(phi, band, strict=True):
+        if isinstance(b_, tuple):
+            out.append((_a(float(p_)), _a(float(b_[0]))) if b_[1] is None else
+                       (_a(float(p_)), _a(float(b_[0])), _a(float(b_[1]))))
+        else:
+            out.append((_a(float(p_)), _a(float(b_))))
+    return out
+
+
+def _choose_pieces(c: float, R, k, phi, band, band_in) -> list:
+    """Per joint the cover of :func:`_pieces` (both are sound) whose own radius of ``h_i <= 0`` is
+    smaller: ``(b_i, b_in_i)`` or ``(b_i, None)``."""
+    out = []
+    for i in range(len(R)):
+        old = (float(band[i]), None)
+        bi = None if band_in is None else float(band_in[i])
+        if bi is None or not (math.isfinite(bi) and phi[i] > 0):
+            out.append(old)
+            continue
+        new = (float(band[i]), bi)
+        r_old, r_new = (_largest_root(_a(c), _a(R[i]), _a(k[i]), _pb([phi[i]], [x])[0], arb(0))
+                        for x in (old, new))
+        out.append(new if r_new < r_old else old)
+    return out
 
 
 def _best_mu(c: float, R, k, pa) -> float:
@@ -291,11 +338,131 @@ def _reach_time(c, R, k, phi, band, r1: float, S0: float, mu_max: float, mu: flo
     return beta0, _up(T)
 
 
+def _quad(Ma, x) -> arb:
+    """``sum_ij |M|_ij x_i x_j / 2 >= sup S^T M S / 2`` over the box ``|S_i| <= x_i``."""
+    n = len(x)
+    return sum((Ma[i][j] * x[i] * x[j] for i in range(n) for j in range(n)), arb(0)) / 2
+
+
+def _box_margin(c, R, k, pa, HS, x, i) -> float:
+    """A rigorous lower bound ``beta >= 0`` on ``sum_j h_j(|S_j|)`` over ``|S_i| >= x`` (0 if none
+    was found): if every ``s`` with ``h_i(s) <= HS_i + beta`` is below ``x`` then on ``|S_i| >= x``
+    ``sum h > beta`` (the other joints lower it by at most ``HS_i``)."""
+    lo, hi = 0.0, _up(c * _sq(x) + k[i] * x + R[i] * x) + 1.0
+    if not _largest_root(c, R[i], k[i], pa[i], HS[i]) < x:
+        return 0.0
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        if _largest_root(c, R[i], k[i], pa[i], HS[i] + arb(mid)) < x:
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+def _reach_time_box(c, R, k, pa, rho, Vbox, Vmax, lam1, pieces: int = 24):
+    """``T_S`` to the level ``lam1^2 Vbox`` from ``V <= Vmax``: levels ``lam_0 = lam1 < ... <
+    lam_N``, ``lam_N^2 Vbox >= Vmax``; while ``V > lam_j^2 Vbox`` some ``|S_i| > lam_j rho_i`` (else
+    ``V <= lam_j^2 Vbox``), so ``dV/dt <= -beta_j = -min_i`` :func:`_box_margin` ``(lam_j rho_i)``
+    and the next level down is reached within ``(lam_{j+1}^2 - lam_j^2) Vbox / beta_j``."""
+    top = _up(_sqrt(Vmax / Vbox))
+    if not top > lam1:
+        return 0.0
+    HS = _others(c, R, k, pa)
+    levels = [lam1 * (top / lam1) ** (j / pieces) for j in range(pieces)] + [top]
+    levels[0] = lam1
+    T = arb(0)
+    for j in range(pieces):
+        b = min(_box_margin(c, R, k, pa, HS, arb(levels[j]) * rho[i], i) for i in range(len(R)))
+        if not b > 0:
+            return math.inf
+        T += (_sq(arb(levels[j + 1])) - _sq(arb(levels[j]))) * Vbox / arb(b)
+    return _up(T)
+
+
+def _g_weighted(c, R, k, pb, w: arb) -> arb | None:
+    """``>= sup_{s >= 0} (w s^2 - h(s))`` over the pieces of :func:`_pieces` (None: unbounded)."""
+    vals = []
+    for a, B, hi in _pieces(c, R, k, pb):
+        Bp = _pos(B)
+        if a > w:
+            v = _sq(Bp) / (4 * (a - w))
+            vals.append(v if hi is None else _amin(v, Bp * _pos(hi)))
+        elif hi is not None:
+            vals.append(_pos(w - a) * _sq(_pos(hi)) + Bp * _pos(hi))
+        else:
+            return None
+    return _amax(*vals)
+
+
+def _weights(Ma) -> list:
+    """``D_i = sum_j |M|_ij t_ij`` with ``t_ij = sqrt(|M|_jj/|M|_ii)`` (any ``t > 0``: a float
+    choice), so ``sum_ij |M|_ij s_i s_j <= sum_i D_i s_i^2`` (``2 s_i s_j <= t s_i^2 + s_j^2/t``)."""
+    n = len(Ma)
+    d = [float(Ma[i][i].mid()) for i in range(n)]
+    out = []
+    for i in range(n):
+        tot = arb(0)
+        for j in range(n):
+            t = 1.0 if i == j or d[i] <= 0 or d[j] <= 0 else math.sqrt(d[j] / d[i])
+            tot += Ma[i][j] * arb(t)
+        out.append(tot)
+    return out
+
+
+def _dual_V(c, R, k, pa, Ma):
+    """``(V_dual, lam)``: for ``lam > 0`` on ``Omega`` (``sum h_i <= 0``) ``S^T M S <= sum D_i s_i^2
+    <= lam sum_i sup_s (D_i s^2/lam - h_i(s))``, so ``sup_Omega V <= V_dual = lam G(lam) / 2``;
+    ``lam`` from a float golden section on ``log lam`` (only a choice), the bound in arb.  On
+    ``{sum h <= beta}`` the same gives ``V <= V_dual + lam beta / 2``."""
+    D = _weights(Ma)
+    n = len(R)
+
+    def val(lam):
+        la = arb(lam)
+        gs = [_g_weighted(c, R[i], k[i], pa[i], D[i] / la) for i in range(n)]
+        if any(g is None for g in gs):
+            return None
+        return la * sum(gs, arb(0)) / 2
+
+    lo = max(float((D[i] / c).upper()) for i in range(n)) * (1 + 1e-6)
+    if not (math.isfinite(lo) and lo > 0):
+        return None, None
+
+    def f(x):
+        v = val(lo * math.exp(x))
+        return math.inf if v is None else float(v.mid())
+    _x, _fx, ev = _golden_float(f, 0.0, 30.0, 60)
+    x = min(ev, key=lambda p_: p_[1])[0]
+    v = val(lo * math.exp(x))
+    return (None, None) if v is None else (v, lo * math.exp(x))
+
+
+def _golden_float(f, a, b, iters):
+    gr = (math.sqrt(5) - 1) / 2
+    c_, d_ = b - gr * (b - a), a + gr * (b - a)
+    fc, fd = f(c_), f(d_)
+    ev = [(c_, fc), (d_, fd)]
+    for _ in range(iters):
+        if fc <= fd:
+            b, d_, fd = d_, c_, fc
+            c_ = b - gr * (b - a)
+            fc = f(c_)
+            ev.append((c_, fc))
+        else:
+            a, c_, fc = c_, d_, fd
+            d_ = a + gr * (b - a)
+            fd = f(d_)
+            ev.append((d_, fd))
+    return None, None, ev
+
+
 @dataclass(frozen=True)
 class UltimateBounds:
     """The bounds of the module docstring for given ``R`` (all rigorous upper bounds except
     ``beta``, a rigorous lower bound).  ``T_S``/``T_e`` None: reached asymptotically; inf: no
-    reaching time certified."""
+    reaching time certified.  ``S_all``/``S_ult`` bound ``||S||_2``; ``S_all_joint``/``S_ult_joint``
+    bound each ``|S_i|`` (equal to the 2-norm bounds without an inertia ``metric``)."""
 
     r_omega: float
     S_all: float
@@ -308,28 +475,57 @@ class UltimateBounds:
     T_e: float | None
     beta: float | None
     detail: dict = field(default_factory=dict)
+    S_all_joint: np.ndarray | None = None
+    S_ult_joint: np.ndarray | None = None
 
     def to_dict(self) -> dict:
+        n = len(self.e_all)
+        Sa = np.full(n, self.S_all) if self.S_all_joint is None else self.S_all_joint
+        Su = np.full(n, self.S_ult) if self.S_ult_joint is None else self.S_ult_joint
         return {"r_omega": self.r_omega, "S_all": self.S_all, "e_all": self.e_all.tolist(),
                 "de_all": self.de_all.tolist(), "S_ult": self.S_ult, "e_ult": self.e_ult.tolist(),
                 "de_ult": self.de_ult.tolist(), "T_S": self.T_S, "T_e": self.T_e, "beta": self.beta,
-                "detail": dict(self.detail)}
+                "S_all_joint": Sa.tolist(), "S_ult_joint": Su.tolist(), "detail": dict(self.detail)}
+
+    @property
+    def S_joint(self) -> np.ndarray:
+        """Per-joint all-time bound on ``|S_i|``."""
+        return np.full(len(self.e_all), self.S_all) if self.S_all_joint is None else self.S_all_joint
 
 
+def _metric(metric, n):
+    Ma = [[arb(float(metric["M_abs"][i][j])) for j in range(n)] for i in range(n)]
+    Pd = [arb(float(x)) for x in metric["Minv_diag"]]
+    return Ma, Pd
+
+
+# long: the all-time bounds, then the two routes to the ultimate level set and their times
 def ultimate_bounds(R, k, phi, *, kv: float, gamma: float, mu0_min: float, mu_min: float,
                     mu_max: float, S0: float, e0, delta: float = DELTA, times: bool = True,
-                    band=None) -> UltimateBounds:
+                    band=None, metric=None, S0_joint=None, band_in=None) -> UltimateBounds:
     """Certified all-time and ultimate bounds on ``||S||``, ``|e_i|``, ``|de_i|`` given
     ``|rho_i| <= R_i`` on the tube (module docstring).  Every number is computed in arb and rounded
     outward.  ``times=False`` skips the reaching times (``T_S = T_e = inf``: not certified).
     ``band`` (per joint, >= 0): the sampled-data drift ``|S_i(t) - S_i(t_k)| <= b_i`` of the held
-    robust term (:mod:`rctc.bound.sampled`); None or 0 in continuous time."""
+    robust term (:mod:`rctc.bound.sampled`); None or 0 in continuous time.
+
+    ``metric`` (optional, :func:`rctc.bound.sampled.tube_inertia` over the tube): elementwise
+    ``M_abs >= |M_ij|`` and ``Minv_diag >= (M^{-1})_ii``.  Then, instead of ``sqrt(mu_max/mu_min)``,
+    ``V <= max(V(0), V_Omega)`` with ``V_Omega <= min(sum_ij M_abs_ij rho_i rho_j / 2,
+    mu_max r_Omega^2 / 2)`` (``rho_i``: per-joint radii of Omega) and ``|S_i|^2 <= 2 V (M^{-1})_ii``
+    (Cauchy-Schwarz in the M inner product); the ultimate level is the smaller of ``(1 + delta)^2
+    Vbox`` (reached by :func:`_reach_time_box`) and the 2-norm route's ``mu_max r_1^2 / 2``.
+    ``S0_joint``: per-joint bounds on ``|S_i(0)|`` (default ``S0`` each)."""
     R = np.asarray(R, dtype=float)
     n = R.size
     k = np.broadcast_to(np.asarray(k, dtype=float), (n,))
     phi = np.broadcast_to(np.asarray(phi, dtype=float), (n,))
     e0 = np.abs(np.broadcast_to(np.asarray(e0, dtype=float), (n,)))
     band = np.zeros(n) if band is None else np.broadcast_to(np.asarray(band, dtype=float), (n,))
+    if band_in is not None:
+        band_in = np.broadcast_to(np.asarray(band_in, dtype=float), (n,))
+        if np.any(np.isnan(band_in)) or np.any(band_in < 0):
+            raise NumericalError(f"ultimate_bounds: band_in must be >= 0, got {band_in.tolist()}")
     if not (mu_min > 0 and mu0_min > 0 and mu_max >= mu_min and kv > 0 and gamma > 0):
         raise InputError("ultimate_bounds", "mu_min, mu0_min, kv, gamma > 0 and mu_max >= mu_min",
                          (mu_min, mu0_min, mu_max, kv, gamma))
@@ -338,25 +534,69 @@ def ultimate_bounds(R, k, phi, *, kv: float, gamma: float, mu0_min: float, mu_mi
             raise NumericalError(f"ultimate_bounds: {nm} must be finite and >= 0, got {v.tolist()}")
     c = arb(kv) * arb(mu0_min)
     c_f = _lo(c)
+    if band_in is not None:      # the in-layer band (sampled data): per joint the better cover
+        band = _choose_pieces(c_f, R, k, phi, band, band_in)
     r_om, detail = omega_radius(c_f, R, k, phi, band)
+    if band_in is not None:
+        detail = dict(detail, in_layer_band=[x[1] is not None for x in band])
     ratio = _sqrt(arb(mu_max) / arb(mu_min))
     S0a = arb(S0)
     S_all = _up(ratio * _amax(S0a, arb(r_om)))
     ga = arb(gamma)
-    e_all = np.array([_up(_amax(arb(e0[i]), arb(S_all) / ga)) for i in range(n)])
-    de_all = np.array([_up(arb(S_all) + ga * arb(e_all[i])) for i in range(n)])
+    Sj_all = np.full(n, S_all)
+    route = None
+    if metric is not None:
+        ca = _a(c_f)
+        Ra, ka, pa = [_a(x) for x in R], [_a(x) for x in k], _pb(phi, band)
+        Ma, Pd = _metric(metric, n)
+        rho = [_pos(x) for x in _perjoint_radii(ca, Ra, ka, pa, arb(0))]
+        Vbox = _quad(Ma, rho)
+        V2 = arb(mu_max) * _sq(arb(r_om)) / 2
+        Vd, lam = _dual_V(ca, Ra, ka, pa, Ma)
+        s0j = [arb(S0)] * n if S0_joint is None else [arb(float(x)) for x in S0_joint]
+        V0 = _amin(_quad(Ma, s0j), arb(mu_max) * _sq(S0a) / 2)
+        VOm = _amin(Vbox, V2) if Vd is None else _amin(_amin(Vbox, V2), Vd)
+        Vmax = _amax(V0, VOm)
+        S_all = min(S_all, _up(_sqrt(2 * Vmax / arb(mu_min))))
+        Sj_all = np.array([min(S_all, _up(_sqrt(2 * Vmax * Pd[i]))) for i in range(n)])
+        detail = dict(detail, rho=[_up(x) for x in rho], V_box=_up(Vbox), V_2=_up(V2), V0=_up(V0),
+                      V_max=_up(Vmax), V_dual=None if Vd is None else _up(Vd), lam=lam)
+        route = (ca, Ra, ka, pa, Ma, Pd, rho, Vbox, V0, Vd, lam)
+    e_all = np.array([_up(_amax(arb(e0[i]), arb(float(Sj_all[i])) / ga)) for i in range(n)])
+    de_all = np.array([_up(arb(float(Sj_all[i])) + ga * arb(e_all[i])) for i in range(n)])
     if r_om == 0.0:
         z = np.zeros(n)
-        return UltimateBounds(0.0, S_all, e_all, de_all, 0.0, z, z.copy(), None, None, None, detail)
+        return UltimateBounds(0.0, S_all, e_all, de_all, 0.0, z, z.copy(), None, None, None, detail,
+                              Sj_all, z.copy())
     r1 = _up(arb(r_om) * (1 + arb(delta)))
-    S_ult = min(_up(ratio * arb(r1)), S_all)          # the all-time bound holds for t >= T too
-    e_ult = np.minimum(np.array([_up((1 + arb(delta)) * arb(S_ult) / ga)] * n), e_all)
-    de_ult = np.minimum(np.array([_up((2 + arb(delta)) * arb(S_ult))] * n), de_all)
+    V1 = arb(mu_max) * _sq(arb(r1)) / 2              # the 2-norm route's ultimate level
+    way = "two_norm"
+    if route is not None:
+        d2 = (1 + arb(delta)) ** 2
+        if d2 * route[7] < V1:
+            V1, way = d2 * route[7], "box"
+        if route[9] is not None and d2 * route[9] < V1:
+            V1, way = d2 * route[9], "dual"
+    box = way == "box"
+    S_ult = min(_up(_sqrt(2 * V1 / arb(mu_min))), S_all)     # the all-time bound holds for t >= T too
+    if route is None:
+        Sj_ult = np.full(n, S_ult)
+    else:
+        Sj_ult = np.array([min(_up(_sqrt(2 * V1 * route[5][i])), float(Sj_all[i])) for i in range(n)])
+    e_ult = np.minimum(np.array([_up((1 + arb(delta)) * arb(float(x)) / ga) for x in Sj_ult]), e_all)
+    de_ult = np.minimum(np.array([_up((2 + arb(delta)) * arb(float(x))) for x in Sj_ult]), de_all)
+    detail = dict(detail, ultimate_route=way)
     beta = None
     if not times:
         return UltimateBounds(r_om, S_all, e_all, de_all, S_ult, e_ult, de_ult, math.inf, math.inf, None,
-                              detail)
-    if S0 <= r1:
+                              detail, Sj_all, Sj_ult)
+    if box:      # V(0) <= V0 and V is non-increasing while V > V_Omega: start from V0
+        ca, Ra, ka, pa, _Ma, _Pd, rho, Vbox, V0 = route[:9]
+        T_S = _reach_time_box(ca, Ra, ka, pa, rho, Vbox, V0, float(1 + delta))
+    elif way == "dual":  # dV/dt <= -2 (V - V_dual)/lam while V > V_dual (see _dual_V)
+        V0, Vd, lam = route[8], route[9], route[10]
+        T_S = 0.0 if not V0 > V1 else _up(arb(lam) / 2 * ((V0 - Vd) / (V1 - Vd)).log())
+    elif S0 <= r1:      # V(0) <= mu_max S0^2 / 2 <= V1
         T_S = 0.0
     else:
         beta, T_S = _reach_time(c_f, R, k, phi, band, r1, S0, mu_max, detail["mu"])
@@ -364,25 +604,28 @@ def ultimate_bounds(R, k, phi, *, kv: float, gamma: float, mu0_min: float, mu_mi
     if math.isfinite(T_S):
         waits = [arb(0)]
         for i in range(n):
-            x = ga * arb(e_all[i]) / (arb(delta) * arb(S_ult))
+            x = ga * arb(e_all[i]) / (arb(delta) * arb(float(Sj_ult[i])))
             if x > 1:
                 waits.append(x.log() / ga)
             elif not x <= 1:
                 waits.append(_pos(x.log()) / ga)
         T_e = _up(arb(T_S) + _amax(*waits))
-    return UltimateBounds(r_om, S_all, e_all, de_all, S_ult, e_ult, de_ult, T_S, T_e, beta, detail)
+    return UltimateBounds(r_om, S_all, e_all, de_all, S_ult, e_ult, de_ult, T_S, T_e, beta, detail,
+                          Sj_all, Sj_ult)
 
 
 # ----------------------------------------------------------------------------------------------
 # rho over a given tube (the engine's branch and bound, per joint only)
 # ----------------------------------------------------------------------------------------------
-def tube_of(problem, s: float, *, eps: float = TUBE_EPS, floor: float = TUBE_FLOOR):
-    """``(E, dE)`` of the tube ``T(s)`` (module docstring)."""
+def tube_of(problem, s, *, eps: float = TUBE_EPS, floor: float = TUBE_FLOOR):
+    """``(E, dE)`` of the tube ``T(s)`` (module docstring); ``s`` a number or one bound on
+    ``|S_i|`` per joint: ``E_i = (1 + eps) max(|e0_i|, s_i/gamma)``, ``dE_i = s_i + gamma E_i``."""
     gam = problem.gains.gamma
     e0 = np.abs(np.asarray(problem.e0, dtype=float))
-    s = max(float(s), floor)
-    E = np.array([_up((1 + arb(eps)) * _amax(arb(x), arb(s) / arb(gam))) for x in e0])
-    dE = np.array([_up(arb(s) + arb(gam) * arb(x)) for x in E])
+    sv = np.maximum(np.broadcast_to(np.asarray(s, dtype=float), e0.shape), floor)
+    E = np.array([_up((1 + arb(eps)) * _amax(arb(x), arb(float(si)) / arb(gam)))
+                  for x, si in zip(e0, sv, strict=True)])
+    dE = np.array([_up(arb(float(si)) + arb(gam) * arb(x)) for x, si in zip(E, sv, strict=True)])
     return E, dE
 
 
@@ -465,6 +708,7 @@ class UltimateResult:
     iterations: list
     partition: dict | None = None
     sampled: object = None          # rctc.bound.sampled.SampledPerturbation (sampled-data loop)
+    metric: dict | None = None      # rctc.bound.sampled.tube_inertia over the closed tube
 
     @property
     def certified(self) -> bool:
@@ -480,7 +724,7 @@ class UltimateResult:
              "R_lower": None if self.R_lower is None else self.R_lower.tolist(),
              "bounds": None if self.bounds is None else self.bounds.to_dict(),
              "iterations": list(self.iterations),
-             "sampled": None if self.sampled is None else self.sampled.to_dict()}
+             "sampled": None if self.sampled is None else self.sampled.to_dict(), "metric": self.metric}
         if include_partition:
             d["partition"] = self.partition
         return d
@@ -496,6 +740,13 @@ def initial_S0(problem) -> float:
     return _up(tot.sqrt())
 
 
+def initial_S0_joint(problem) -> list:
+    """``max |gamma e0_i + de0_i| = gamma |e0_i| + |de0_i|`` per joint (rounded up)."""
+    gam = arb(problem.gains.gamma)
+    return [_up(gam * arb(abs(float(a))) + arb(abs(float(b)))) for a, b in zip(problem.e0, problem.de0,
+                                                                                  strict=True)]
+
+
 def _inertia(problem, inertia):
     if inertia is not None:
         return tuple(float(x) for x in inertia), None
@@ -506,12 +757,16 @@ def _inertia(problem, inertia):
     return (float(i0.mu_min), float(it.mu_min), float(it.mu_max)), None
 
 
+def _s_list(s):
+    return [float(x) for x in np.atleast_1d(s)]
+
+
 # long: the closure loop, the shrink step and the result
 def certify_ultimate(problem, phi=0.0, *, inertia=None, work_budget: int = 20000, rel_gap: float = 0.01,
                      max_iterations: int = 12, growth: float = 0.05, max_tube: float = 10.0,
                      delta: float = DELTA, time_limit: float = DEFAULT_TIME_LIMIT,
                      rho_fn=None, sample_period: float | None = None,
-                     sample_cells: int = 256) -> UltimateResult:
+                     sample_cells: int = 256, metric_cells: int | None = 256) -> UltimateResult:
     """Close the tube (module docstring) and return the certified all-time and ultimate bounds of
     the boundary-layer loop with ``k = problem.gains.k``, ``phi`` (scalar or per joint, >= 0).
 
@@ -521,12 +776,18 @@ def certify_ultimate(problem, phi=0.0, *, inertia=None, work_budget: int = 20000
         Certified ``mu_min(M0)``, ``mu_min(M)``, ``mu_max(M)``; default from
         :func:`rctc.bound.inertia.inertia_bounds`.
     work_budget, rel_gap : the engine's budget per joint and target gap for each ``R``.
-    max_iterations, growth, max_tube : the closure iteration (``s <- (1 + growth) S_all``; stop
+    max_iterations, growth, max_tube : the closure iteration (``s_i <- (1 + growth) S_all,i``; stop
         when ``E_i`` exceeds ``max_tube`` rad).
     rho_fn : callable(problem, E, dE) -> (U, L, witnesses, partition), optional (tests).
     sample_period : h [s] of a zero-order hold of the whole control (None: continuous time); the
         sampled-data perturbation (:func:`rctc.bound.sampled.sampled_perturbation`) is added to
         ``R`` and its band to the held robust term on every tube of the iteration.
+    metric_cells : time cells of the elementwise inertia bounds over each tube
+        (:func:`rctc.bound.sampled.tube_inertia`: per-joint level sets instead of
+        ``sqrt(mu_max/mu_min)``); None: the scalar bounds only.
+
+    The tube is per joint: ``s_i`` bounds ``|S_i|`` and the tube is closed when every all-time bound
+    ``S_all_joint,i < s_i`` (then also ``e_all < E``, ``de_all < dE``).
     """
     if sample_period is not None and not (isinstance(sample_period, (int, float))
                                           and math.isfinite(sample_period) and sample_period > 0):
@@ -548,72 +809,92 @@ def certify_ultimate(problem, phi=0.0, *, inertia=None, work_budget: int = 20000
     fn = rho_fn or (lambda p, E, dE: rho_over_tube(p, E, dE, work_budget=work_budget, rel_gap=rel_gap,
                                                    time_limit=time_limit))
     ratio = math.sqrt(mumax / mumin)
-    s = (1 + TUBE_EPS) * max(ratio * S0, TUBE_FLOOR)
+    s = np.full(n, (1 + TUBE_EPS) * max(ratio * S0, TUBE_FLOOR))
     its = []
     closed = None
-    for _ in range(max_iterations):
+    ctx = (k, phi_v, sample_period, sample_cells, metric_cells, (mu0, mumin, mumax), S0, delta)
+
+    def step(s):
         E, dE = tube_of(problem, s)
+        U, L, W, part = fn(problem, E, dE)
+        b, smp, met = _bounds_on(problem, s, E, dE, U, ctx)
+        its.append({"s_tube": _s_list(s), "R": U.tolist(), "S_all": b.S_all,
+                    "S_all_joint": b.S_joint.tolist(), "W": None if smp is None else smp.W.tolist(),
+                    "band": None if smp is None else smp.band.tolist()})
+        return (s, E, dE, U, L, b, part, smp, met)
+
+    for _ in range(max_iterations):
+        E, _dE = tube_of(problem, s)
         if E.max() > max_tube:
             break
-        U, L, W, part = fn(problem, E, dE)
-        b, smp = _bounds_on(problem, s, E, dE, U, k, phi_v, sample_period, sample_cells,
-                            (mu0, mumin, mumax), S0, delta, sampled_perturbation)
-        its.append({"s_tube": s, "R": U.tolist(), "S_all": b.S_all,
-                    "W": None if smp is None else smp.W.tolist()})
-        if b.S_all < s:
-            closed = (s, E, dE, U, L, b, part, smp)
+        res = step(s)
+        b = res[5]
+        if np.all(b.S_joint < s):
+            closed = res
             break
-        if not math.isfinite(b.S_all):
+        if not np.all(np.isfinite(b.S_joint)):
             break
-        s = (1 + growth) * b.S_all
+        s = np.maximum((1 + growth) * b.S_joint, s)      # never shrink an unclosed tube
     if closed is not None:   # one attempt to shrink the tube onto the bound just found
-        s2 = (1 + TUBE_EPS) * max(closed[5].S_all, TUBE_FLOOR)
-        if s2 < closed[0]:
-            E, dE = tube_of(problem, s2)
-            U, L, W, part = fn(problem, E, dE)
-            b, smp = _bounds_on(problem, s2, E, dE, U, k, phi_v, sample_period, sample_cells,
-                                (mu0, mumin, mumax), S0, delta, sampled_perturbation)
-            its.append({"s_tube": s2, "R": U.tolist(), "S_all": b.S_all,
-                        "W": None if smp is None else smp.W.tolist()})
-            if b.S_all < s2 and b.S_all <= closed[5].S_all:
-                closed = (s2, E, dE, U, L, b, part, smp)
+        s2 = (1 + TUBE_EPS) * np.maximum(closed[5].S_joint, TUBE_FLOOR)
+        if np.any(s2 < closed[0]):
+            s2 = np.minimum(s2, closed[0])
+            res = step(s2)
+            b = res[5]
+            if np.all(b.S_joint < s2) and np.all(b.e_ult <= closed[5].e_ult):
+                closed = res
     if closed is None:
         last = its[-1] if its else None
         msg = ("inconclusive: no invariant tube found: the bound grows with the tube "
-               f"(last: tube ||S|| <= {last['s_tube']:.4g} gives S_all = {last['S_all']:.4g})" if last
+               f"(last: tube |S_i| <= {np.array2string(np.array(last['s_tube']), precision=4)} gives "
+               f"S_all_i = {np.array2string(np.array(last['S_all_joint']), precision=4)})" if last
                else "inconclusive: the initial tube already exceeds max_tube")
         return UltimateResult("inconclusive", msg, mu0_min=mu0, mu_min=mumin, mu_max=mumax, s_tube=None,
                               e_tube=None, de_tube=None, R=None, R_lower=None, bounds=None,
                               iterations=its, **base)
-    s, E, dE, U, L, b, part, smp = closed
+    s, E, dE, U, L, b, part, smp, met = closed
     asym = "asymptotically" if b.T_e is None else f"for t >= {b.T_e:.4g} s"
     msg = (f"certified: invariant tube |e_i| <= {np.array2string(E, precision=4)}, |de_i| <= "
            f"{np.array2string(dE, precision=4)} with sup|rho_i| <= {np.array2string(U, precision=5)}; "
-           f"for all t ||S|| <= {b.S_all:.4g}, |e_i| <= {np.array2string(b.e_all, precision=4)}; "
-           f"ultimate ||S|| <= {b.S_ult:.4g}, |e_i| <= {np.array2string(b.e_ult, precision=4)} rad {asym}")
+           f"for all t |S_i| <= {np.array2string(b.S_joint, precision=4)}, |e_i| <= "
+           f"{np.array2string(b.e_all, precision=4)}; ultimate |S_i| <= "
+           f"{np.array2string(np.array(b.to_dict()['S_ult_joint']), precision=4)}, "
+           f"|e_i| <= {np.array2string(b.e_ult, precision=4)} rad {asym}")
     if smp is not None:
         msg += (f"; sampled-data loop (zero-order hold, h = {smp.h:g} s): |w_i| <= "
                 f"{np.array2string(smp.W, precision=4)} N m added to rho, band |S_i(t) - S_i(t_k)| <= "
-                f"{smp.band[0]:.4g}")
-    return UltimateResult("certified", msg, mu0_min=mu0, mu_min=mumin, mu_max=mumax, s_tube=s, e_tube=E,
-                          de_tube=dE, R=U, R_lower=L, bounds=b, iterations=its, partition=part, sampled=smp,
-                          **base)
+                f"{np.array2string(smp.band, precision=4)}")
+    return UltimateResult("certified", msg, mu0_min=mu0, mu_min=mumin, mu_max=mumax, s_tube=_s_list(s),
+                          e_tube=E, de_tube=dE, R=U, R_lower=L, bounds=b, iterations=its, partition=part,
+                          sampled=smp, metric=met, **base)
 
 
-def _bounds_on(problem, s, E, dE, U, k, phi, h, cells, mus, S0, delta, sampled_fn):
-    """The ultimate bounds on the tube ``T(s)`` (continuous: ``R = U``; sampled: ``R = U + W`` and
-    the band of the held robust term)."""
+def bounds_on_tube(problem, s, E, dE, U, *, k, phi, sample_period, sample_cells, metric_cells, inertia,
+                   delta: float = DELTA):
+    """``(bounds, sampled, metric)`` on the tube ``T(s)`` from the rigorous ``U >= sup|rho_i|``
+    (continuous: ``R = U``; sampled: ``R = U + W`` and the band of the held robust term); the exact
+    computation :func:`certify_ultimate` does on each tube (the verifier re-runs it)."""
+    ctx = (np.asarray(k, float), np.asarray(phi, float), sample_period, sample_cells, metric_cells,
+           tuple(inertia), initial_S0(problem), delta)
+    return _bounds_on(problem, s, E, dE, U, ctx)
+
+
+def _bounds_on(problem, s, E, dE, U, ctx):
+    k, phi, h, cells, mcells, mus, S0, delta = ctx
     mu0, mumin, mumax = mus
     g = problem.gains
     smp = None
+    met = None if mcells is None else tube_inertia(problem, E, mu_min=mumin, cells=int(mcells))
     R, band = U, None
     if h is not None:
-        smp = sampled_fn(problem, E, dE, h=h, R=U, k=k, S_bound=s, mu_min=mumin, cells=cells)
+        smp = sampled_perturbation(problem, E, dE, h=h, R=U, k=k, S_bound=s, mu_min=mumin, cells=cells,
+                                   phi=phi)
         if not (np.all(np.isfinite(smp.W)) and np.all(np.isfinite(smp.band))):
             inf = np.full(len(U), math.inf)
             return UltimateBounds(math.inf, math.inf, inf, inf, math.inf, inf, inf, math.inf, math.inf,
-                                  None), smp
+                                  None, {}, inf, inf), smp, met
         R, band = U + smp.W, smp.band
     b = ultimate_bounds(R, k, phi, kv=g.kv, gamma=g.gamma, mu0_min=mu0, mu_min=mumin, mu_max=mumax,
-                        S0=S0, e0=problem.e0, delta=delta, band=band)
-    return b, smp
+                        S0=S0, e0=problem.e0, delta=delta, band=band, metric=met,
+                        S0_joint=initial_S0_joint(problem), band_in=None if smp is None else smp.band_in)
+    return b, smp, met

@@ -75,7 +75,7 @@ def controller_section(problem, resolved: dict, inertia_true, inertia_nom) -> di
     tq = None
     if ult.certified:
         tq = peak_torque(problem, ult.e_tube, ult.de_tube, k=problem.gains.k_vector(n), phi=np.array(phi),
-                         S_bound=ult.bounds.S_all, max_cells=TORQUE_CELLS)
+                         S_bound=ult.bounds.S_joint, max_cells=TORQUE_CELLS)
     ud = ult.to_dict(include_partition=True)
     ud.pop("message", None)
     out = dict(base, ultimate=ud, torque=None if tq is None else tq.to_dict())
@@ -118,7 +118,7 @@ def controller_message(sec: dict) -> str:
     b = ult["bounds"]
     when = "asymptotically" if b["T_e"] is None else f"for t >= {b['T_e']:.4g} s"
     parts = [f"{st}: {law}: invariant tube |e_i| <= {_v(ult['e_tube'])} rad; for all t |e_i| <= "
-             f"{_v(b['e_all'])} rad, ||S|| <= {b['S_all']:.4g}; ultimate |e_i| <= {_v(b['e_ult'])} rad "
+             f"{_v(b['e_all'])} rad, |S_i| <= {_v(b['S_all_joint'])}; ultimate |e_i| <= {_v(b['e_ult'])} rad "
              f"{when}"]
     if sec.get("tracking_error") is not None:
         parts.append(f"required |e_i| <= {_v(sec['tracking_error'])}")

@@ -550,7 +550,7 @@ def synthesize_controller(problem, eps, *, tau_max=None, kv_range=None, kv_iters
     tq = None
     ok = ult.certified and bool(np.all(ult.bounds.e_ult <= eps))
     if ult.certified:
-        tq = peak_torque(final, ult.e_tube, ult.de_tube, k=k, phi=np.full(n, phi), S_bound=ult.bounds.S_all,
+        tq = peak_torque(final, ult.e_tube, ult.de_tube, k=k, phi=np.full(n, phi), S_bound=ult.bounds.S_joint,
                          max_cells=torque_cells)
         ok = ok and (tm is None or bool(np.all(tq.upper <= tm)))
     status = "certified" if ok else ("inconclusive" if not ult.certified else "not_certified")

@@ -2,7 +2,7 @@
 the recorded inputs -- the section matches the config, the tube is ``T(s_tube)`` of the recorded
 ``s_tube``, the recorded partition re-evaluated (:func:`rctc.bound.ultimate.verify_rho_over_tube`)
 gives at most the recorded ``R``, the sampled-data perturbation and band, the all-time and ultimate
-bounds (:func:`rctc.bound.ultimate.ultimate_bounds`) and the closure ``S_all < s_tube`` are
+bounds (:func:`rctc.bound.ultimate.bounds_on_tube`) and the closure ``S_all,i < s_tube,i`` are
 recomputed, the peak torque is recomputed, and the status and message are regenerated.
 
 This re-check uses the generator's code path (rctc.bound), not an independent model: it
@@ -12,9 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from rctc.bound.sampled import sampled_perturbation
 from rctc.bound.torque import peak_torque
-from rctc.bound.ultimate import initial_S0, tube_of, ultimate_bounds, verify_rho_over_tube
+from rctc.bound.ultimate import bounds_on_tube, initial_S0, tube_of, verify_rho_over_tube
 from rctc.certificate.controller_step import _vec, controller_message, controller_status
 from rctc.certificate.document import _plain
 from rctc.certificate.verify.context import Context, first_diff, need
@@ -61,7 +60,7 @@ def check(ctx: Context) -> str:
             tq = sec.get("torque")
             need(tq is not None, "controller.torque: missing for a closed tube")
             new = peak_torque(problem, np.asarray(ult["e_tube"]), np.asarray(ult["de_tube"]), k=k, phi=phi,
-                              S_bound=ult["bounds"]["S_all"], max_cells=int(sec["torque_cells"]))
+                              S_bound=ult["bounds"]["S_all_joint"], max_cells=int(sec["torque_cells"]))
             d = first_diff(tq, _plain(new.to_dict()), "controller.torque", rtol=0, atol=0)
             need(d is None, f"peak torque not reproduced: {d}")
             msg += f"; peak |tau| <= {max(new.upper):.4g} N m reproduced"
@@ -71,7 +70,7 @@ def check(ctx: Context) -> str:
 
 
 def _check_tube(problem, ult, k, phi, h) -> str:
-    s = float(ult["s_tube"])
+    s = np.asarray(ult["s_tube"], dtype=float)
     E, dE = tube_of(problem, s)
     need(E.tolist() == ult["e_tube"] and dE.tolist() == ult["de_tube"],
          "controller.ultimate.e_tube/de_tube != T(s_tube)")
@@ -82,21 +81,23 @@ def _check_tube(problem, ult, k, phi, h) -> str:
     R = np.asarray(ult["R"], float)
     need(np.all(R_re <= R * (1 + 1e-12)), f"controller.ultimate.R {R.tolist()} below the re-evaluated "
          f"partition {R_re.tolist()}")
-    band = None
-    Rt = R
     smp = ult.get("sampled")
+    met = ult.get("metric")
     if h is not None:
         need(smp is not None, "controller.ultimate.sampled: missing for a sampled-data controller")
-        sp = sampled_perturbation(problem, E, dE, h=h, R=R, k=k, S_bound=s, mu_min=ult["mu_min"],
-                                  cells=int(smp["detail"]["cells"]))
+    b, sp, mt = bounds_on_tube(problem, s, E, dE, R, k=k, phi=phi, sample_period=h,
+                               sample_cells=int(smp["detail"]["cells"]) if smp is not None else 256,
+                               metric_cells=None if met is None else int(met["cells"]),
+                               inertia=(ult["mu0_min"], ult["mu_min"], ult["mu_max"]))
+    if h is not None:
         d = first_diff(smp, _plain(sp.to_dict()), "controller.ultimate.sampled", rtol=0, atol=0)
         need(d is None, f"sampled-data perturbation not reproduced: {d}")
-        Rt, band = R + sp.W, sp.band
-    b = ultimate_bounds(Rt, k, phi, kv=problem.gains.kv, gamma=problem.gains.gamma, mu0_min=ult["mu0_min"],
-                        mu_min=ult["mu_min"], mu_max=ult["mu_max"], S0=ult["S0"], e0=problem.e0, band=band)
+    d = first_diff(met, _plain(mt), "controller.ultimate.metric", rtol=0, atol=0)
+    need(d is None, f"tube inertia bounds not reproduced: {d}")
     d = first_diff(ult["bounds"], _plain(b.to_dict()), "controller.ultimate.bounds", rtol=0, atol=0)
     need(d is None, f"ultimate bounds not reproduced: {d}")
-    need(b.S_all < s, f"controller: tube not closed: S_all = {b.S_all!r} >= s_tube = {s!r}")
+    need(np.all(b.S_joint < s), f"controller: tube not closed: S_all_i = {b.S_joint.tolist()} >= "
+         f"s_tube = {s.tolist()}")
     need(np.all(b.e_all < E) and np.all(b.de_all < dE), "controller: bounds not strictly inside the tube")
-    return (f"tube closed (S_all = {b.S_all:.4g} < s_tube = {s:.4g}), R re-evaluated <= recorded, "
-            f"ultimate |e| <= {max(b.e_ult):.4g} rad reproduced")
+    return (f"tube closed (|S_i| <= {np.array2string(b.S_joint, precision=4)} < s_tube), R re-evaluated "
+            f"<= recorded, ultimate |e| <= {max(b.e_ult):.4g} rad reproduced")
