@@ -381,6 +381,20 @@ def _xparts(x, nx):
     return _arb()(v), tan
 
 
+def _combine(gx, dev, dims, nx):
+    """``(sum_j g_j dev_j, [sum_j g_jk dev_j])`` over ``dims`` for x-parts ``gx[j] = (g_j, [g_jk])``."""
+    arb = _arb()
+    v = arb(0)
+    t = [arb(0)] * nx
+    for j in dims:
+        gv, gt = gx[j]
+        v = v + gv * dev[j]
+        for k in range(nx):
+            if not _is0(gt[k]):
+                t[k] = t[k] + gt[k] * dev[j]
+    return v, t
+
+
 def _tseries(tr, k, n, levels):
     """Output ``k`` of the trajectory (``q_d, dq_d, ddq_d``; ``tr`` holds the derivatives in
     blocks of ``n``) as nested t-duals (outer level first): one level carries ``d/dt``, two
@@ -608,55 +622,54 @@ class _Evaluator:
         de_c = [zca[jde + i] for i in range(n)]
         w_c = {nm: zca[1 + m] for m, nm in enumerate(s.nl)}
         w_c.update({nm: zca[jx + m] for m, nm in enumerate(s.extra)})
-        X_iv = {nm: s.X[k] for k, nm in enumerate(s.lin)}
-        # 1. the centre with one t-tangent: f, f_t, a_k, a_k,t (x-duals: exact, rho affine in x_L)
+        # x_L as x-duals at their centres in every evaluation: rho is affine in x_L, so each
+        # result is f + sum_k a_k (x_k - c_k) with f, a_k tracked separately (no dependency)
         xvals = {nm: Dual(_LX, s.x_c[k], {k: 1}) for k, nm in enumerate(s.lin)}
+        # 1. the centre with one t-tangent: f, f_t, a_k, a_k,t
         tr1 = [_tseries(tr_c, k, n, (_LT1,)) for k in range(3 * n)]
         rho1 = self._rho(tr1, e_c, de_c, {**xvals, **w_c}, sig)
-        # 2. the second derivative in t over T (the other dims at their centres, x_L intervals)
+        # 2. the second derivative in t over T (the other dims at their centres)
         tr2 = [_tseries(tr_Z, k, n, (_LT2, _LT1)) for k in range(3 * n)]
-        rho2 = self._rho(tr2, e_c, de_c, {**X_iv, **w_c}, sig)
+        rho2 = self._rho(tr2, e_c, de_c, {**xvals, **w_c}, sig)
         # 3. the gradient in every dim over the whole box (z-duals over intervals)
         tr_g = [Dual(_LZ, tr_Z[k], {0: tr_Z[k + n]}) for k in range(3 * n)]
         e = [Dual(_LZ, Z[je + i], {je + i: 1}) for i in range(n)]
         de = [Dual(_LZ, Z[jde + i], {jde + i: 1}) for i in range(n)]
-        vals = dict(X_iv)
+        vals = dict(xvals)
         vals.update({nm: Dual(_LZ, Z[1 + m], {1 + m: 1}) for m, nm in enumerate(s.nl)})
         vals.update({nm: Dual(_LZ, Z[jx + m], {jx + m: 1}) for m, nm in enumerate(s.extra)})
         rho_g = self._rho(tr_g, e, de, vals, sig)
         nx = len(s.lin)
+        dX = [s.X[k] - s.x_c[k] for k in range(nx)]
         h = dev[0].abs_upper()
         per, encs, grads = [], [], []
         for i in range(n):
             v1, t1 = _level(rho1[i], _LT1)
             f, a = _xparts(v1, nx)
             ft, at = _xparts(t1, nx)
-            gr = [_level(rho_g[i], _LZ, j)[1] for j in range(D)]
-            gw = arb(0)
-            for j in range(1, D):
-                if not _is0(gr[j]):
-                    gw = gw + gr[j] * dev[j]
-            gz = gw if _is0(gr[0]) else gw + gr[0] * dev[0]
-            # first-order form
-            u1 = f.abs_upper() + gz.abs_upper()
-            encx = f + gz
+            gx = [_xparts(_level(rho_g[i], _LZ, j)[1], nx) for j in range(D)]
+            # the w-part (every dim but t) and the t-part of the first-order term, in x-parts
+            gw = _combine(gx, dev, range(1, D), nx)
+            g0 = _combine(gx, dev, range(1), nx)
+            # first-order form: |f + g.dev| + sum_k |a_k + g_k.dev| r_k
+            u1 = (f + gw[0] + g0[0]).abs_upper()
             for k in range(nx):
-                if not _is0(a[k]):
-                    u1 = u1 + arb(a[k]).abs_upper() * s.r[k]
-                    encx = encx + a[k] * (s.X[k] - s.x_c[k])
+                u1 = u1 + (arb(a[k]) + gw[1][k] + g0[1][k]).abs_upper() * s.r[k]
             # second-order-in-t form
-            tt = _level(_level(rho2[i], _LT2)[1], _LT1)[1]
-            u2 = (f + ft * dev[0]).abs_upper() + gw.abs_upper()
-            if not _is0(tt):
-                u2 = u2 + arb(tt).abs_upper() * h * h * _half()
+            ftt, att = _xparts(_level(_level(rho2[i], _LT2)[1], _LT1)[1], nx)
+            hh = h * h * _half()
+            u2 = (f + ft * dev[0]).abs_upper() + gw[0].abs_upper() + ftt.abs_upper() * hh
             for k in range(nx):
-                ak = _add(a[k], _mul(at[k], dev[0]))
-                if not _is0(ak):
-                    u2 = u2 + arb(ak).abs_upper() * s.r[k]
+                u2 = u2 + ((arb(a[k]) + arb(at[k]) * dev[0]).abs_upper() + gw[1][k].abs_upper()
+                           + arb(att[k]).abs_upper() * hh) * s.r[k]
             u = u1 if u1 < u2 else u2
             per.append((u + s.d[i]).upper())
+            encx = f + gw[0] + g0[0]
+            for k in range(nx):
+                encx = encx + (arb(a[k]) + gw[1][k] + g0[1][k]) * dX[k]
             encs.append(encx)
-            grads.append(gr)
+            grads.append([gv + sum((arb(gt[k]) * dX[k] for k in range(nx)), arb(0))
+                          for gv, gt in gx])
         return per, encs, grads, fixed
 
     def _rho(self, tr, e, de, values, sig):
@@ -695,7 +708,7 @@ class _Evaluator:
 
     def scores(self, enc, G, lo, hi):
         rad = 0.5 * (hi - lo)
-        return np.array([0.0 if _is0(g) else float(_arb()(g).abs_upper()) for g in G]) * rad
+        return np.array([float(g.abs_upper()) for g in G]) * rad
 
     def monotone_all(self, lo, hi, faces) -> bool:
         _, encs, grads, fixed = self._get(lo, hi)
@@ -706,10 +719,7 @@ class _Evaluator:
             return False
         sgn = 1 if enc > 0 else -1
         for j, side in faces:
-            g = grads[self.i][j]
-            if _is0(g):
-                return False
-            g = _arb()(g) * sgn
+            g = grads[self.i][j] * sgn
             if not (g > 0 if side == 1 else g < 0):
                 return False
         return True

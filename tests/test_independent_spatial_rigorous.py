@@ -1,0 +1,286 @@
+"""The verifier's own rigorous re-check of a URDF certificate's partition
+(:mod:`rctc.certificate.independent_spatial_rigorous`).
+
+References: Pinocchio (``crba``, ``computeCoriolisMatrix``, ``computeGeneralizedGravity`` on the
+verifier's own re-read of the URDF, :class:`rctc.certificate.independent_spatial.PinArm`) for the
+dynamics; Pinocchio samples of rho (lower bounds) and the certificate's witnessed ``L_i`` for the
+partition bounds; the recorded ``U_i`` lowered by 5 % for the hostile copy.
+"""
+from __future__ import annotations
+
+import ast
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from flint import arb
+
+from rctc.certificate import independent_spatial as isp
+from rctc.certificate import independent_spatial_rigorous as isr
+from rctc.problem.config import load_config
+
+ROOT = Path(__file__).resolve().parents[1]
+EX = ROOT / "rctc" / "examples"
+
+ARM3P_TOML = """
+name = "arm3p"
+[model]
+robot = "arm3p"
+payload = true
+offsets = [2, 3]
+[model.friction]
+viscous = 0.2
+coulomb = 0.3
+[model.parameters]
+mp = 0.25
+[uncertainty]
+mass = 0.10
+[trajectory]
+kind = "sine"
+center = [0.0, 0.05, 0.2]
+amplitude = [0.5, 0.02, 0.3]
+frequency = 0.5
+[disturbance]
+bound = 0.1
+[gains]
+kp = 25.0
+kv = 10.0
+k = 5.0
+"""
+
+
+def _config(name, tmp_path=None):
+    if name == "arm3p":
+        p = tmp_path / "arm3p.toml"
+        p.write_text(ARM3P_TOML)
+        return json.loads(json.dumps(load_config(p).resolved))
+    return json.loads(json.dumps(load_config(EX / f"{name}.toml").resolved))
+
+
+def test_the_module_imports_nothing_of_the_generator():
+    """AST scan: no rctc.model / rctc.bound / rctc.problem / rctc.sim (that is the point)."""
+    src = (ROOT / "rctc" / "certificate" / "independent_spatial_rigorous.py").read_text()
+    bad = []
+    for node in ast.walk(ast.parse(src)):
+        mods = [a.name for a in node.names] if isinstance(node, ast.Import) else \
+            [node.module or ""] if isinstance(node, ast.ImportFrom) else []
+        bad += [m for m in mods if m.split(".")[:2] in (["rctc", "model"], ["rctc", "bound"],
+                                                        ["rctc", "problem"], ["rctc", "sim"])]
+    assert bad == []
+
+
+def _random_theta(cfg, rng):
+    th = {k: float(v) * rng.uniform(0.8, 1.2) for k, v in cfg["model"]["parameters"].items()}
+    if cfg["model"].get("payload"):
+        th.update(mp=0.4, cpx=0.03, cpy=-0.01, cpz=0.02)
+    for i in cfg["model"].get("offsets", []):
+        th.update({f"d{i}x": 0.004, f"d{i}y": -0.003, f"d{i}z": 0.002})
+    return th
+
+
+@pytest.mark.parametrize("name", ["arm3", "arm3p", "ur5", "panda-payload"])
+def test_own_M_Cv_G_match_pinocchio(name, tmp_path):
+    """Own M, C(q, dq) v (Christoffel from M by duals) and G vs Pinocchio's crba,
+    computeCoriolisMatrix @ v, computeGeneralizedGravity at random points: within 1e-9
+    (arm3p: continuous, unaligned prismatic and revolute joints, offsets and a payload COM)."""
+    cfg = _config(name, tmp_path)
+    pa, own = isp.pin_arm(cfg), isr.own_arm(cfg)
+    n = pa.n
+    rng = np.random.default_rng(7)
+    for _ in range(3):
+        th = _random_theta(cfg, rng)
+        q, dq, v = rng.uniform(-2, 2, (3, n))
+        pa.set_theta(th)
+        M, C, G = pa.parts(q, dq)
+        par = {k: arb(x) for k, x in th.items()}
+        A = [arb(x) for x in q]
+        fr = own.frames(A, par)
+        Mo, Go = own.mass_gravity(fr, par)
+        Mo = np.array([[float(arb(x).mid()) for x in row] for row in Mo])
+        Go = np.array([float(arb(x).mid()) for x in Go])
+        tau = own.tau(A, [arb(x) for x in dq], [arb(x) for x in v], [arb(0)] * n, par)
+        Cv = np.array([float(x.mid()) for x in tau]) - Go
+        scale = 1.0 + np.abs(M).max()
+        assert np.abs(Mo - M).max() <= 1e-9 * scale
+        assert np.abs(Go - G).max() <= 1e-9 * (1.0 + np.abs(G).max())
+        assert np.abs(Cv - C @ v).max() <= 1e-9 * (1.0 + np.abs(C @ v).max())
+
+
+def test_arb_enclosure_contains_the_float_values():
+    """tau over a ball of joint angles / rates (radius 1e-2) contains Pinocchio's M a + C v + G at
+    random points inside it (the enclosure is outward rounded and covers the ball)."""
+    cfg = _config("arm3")
+    pa, own = isp.pin_arm(cfg), isr.own_arm(cfg)
+    n = pa.n
+    rng = np.random.default_rng(3)
+    th = _random_theta(cfg, rng)
+    pa.set_theta(th)
+    par = {k: arb(x) for k, x in th.items()}
+    q0, dq0, v0, a0 = rng.uniform(-1.5, 1.5, (4, n))
+    r = 1e-2
+    enc = own.tau(*([arb(x, r) for x in y] for y in (q0, dq0, v0, a0)), par)
+    for _ in range(20):
+        q, dq, v, a = (y + rng.uniform(-r, r, n) for y in (q0, dq0, v0, a0))
+        M, C, G = pa.parts(q, dq)
+        ref = M @ a + C @ v + G
+        for i in range(n):
+            assert enc[i].contains(arb(float(ref[i]), 1e-12)), (i, enc[i], ref[i])
+    assert max(float(x.rad()) for x in enc) < 1.0   # and it is not vacuous
+
+
+def test_dual_derivatives():
+    """Nested duals: d/dx and d^2/dx^2 of sin(x) * x (closed form), a higher level outer."""
+    x0 = arb(0.7)
+    inner = isr.Dual(1, x0, {0: 1})
+    outer = isr.Dual(2, inner, {0: isr.Dual(1, arb(1), {})})
+    s, _c = isr._sincos(outer)
+    y = s * outer
+    d1 = y.d[0].v          # d/dx at level 2
+    d2 = y.d[0].d[0]       # d^2/dx^2
+    assert abs(float((d1 - (x0.sin() + x0 * x0.cos())).mid())) < 1e-14
+    assert abs(float((d2 - (2 * x0.cos() - x0 * x0.sin())).mid())) < 1e-14
+
+
+def _balanced(depth):
+    return [-1] if depth == 0 else [0] + _balanced(depth - 1) + _balanced(depth - 1)
+
+
+def _small_partition(cfg, e_max, de_max, code):
+    n = len(cfg["model"]["joints"])
+    t0, t1 = cfg["trajectory"]["t_range"]
+    dims = ["t"] + [f"e{i + 1}" for i in range(n)] + [f"de{i + 1}" for i in range(n)]
+    return {"dims": dims, "domain_lo": [t0] + [-e_max] * n + [-de_max] * n,
+            "domain_hi": [t1] + [e_max] * n + [de_max] * n,
+            "tube": {"e_max": [e_max] * n, "de_max": [de_max] * n},
+            "trees": {f"joint{i + 1}": list(code) for i in range(n)}}
+
+
+def _sampled_max(cfg, e_max, de_max, N, seed=5):
+    """max over N Pinocchio samples of time x tube corners of ``max_x |rho_i| + d_i`` (lower
+    bounds of sup |rho_i| + d_i): rho is affine in the uncertain parameters (all of arm3's are
+    affine), so at each sample the maximum over the parameter box is ``|rho(c)| + sum_k
+    |rho(c + r_k e_k) - rho(c)|`` (parameters at their centres ``c``, half-widths ``r``)."""
+    rng = np.random.default_rng(seed)
+    n = len(cfg["model"]["joints"])
+    unc = cfg["uncertainty"]["absolute"]
+    c = {k: np.full(N, 0.5 * (lo + hi)) for k, (lo, hi) in unc.items()}
+    t = rng.uniform(*cfg["trajectory"]["t_range"], N)
+    e = rng.choice([-1.0, 1.0], (N, n)) * e_max
+    de = rng.choice([-1.0, 1.0], (N, n)) * de_max
+    f = isp.trajectory_functions(tuple(cfg["trajectory"]["q_d"]))
+    sig = np.sign(np.array([f(x)[1] for x in t]) + de)
+
+    def rho(vals):
+        return isp.rho_batch(cfg, vals, t, e, de, sig, np.zeros((N, n)))
+
+    r0 = rho(c)
+    tot = np.abs(r0)
+    for k, (lo, hi) in unc.items():
+        tot = tot + np.abs(rho({**c, k: np.full(N, hi)}) - r0)
+    return tot.max(axis=0) + np.asarray(cfg["disturbance"]["bound"], float)
+
+
+def test_partition_bounds_are_above_pinocchio_samples_and_tight():
+    """A hand-made 8-leaf partition of arm3 over t in [0.2, 0.45] (tube e 1e-4, de 1e-3): every
+    own bound is >= the maximum over 40 Pinocchio samples (exact over the parameter box at each
+    sample: a lower bound) and within 3 % of it; a face token that claims monotonicity in t
+    on the root (false here) is refused, so that bound equals the plain root leaf's."""
+    cfg = _config("arm3")
+    cfg["trajectory"]["t_range"] = [0.2, 0.45]
+    part = _small_partition(cfg, 1e-4, 1e-3, _balanced(3))
+    out = isr.partition_upper_bounds(cfg, part)
+    low = _sampled_max(cfg, 1e-4, 1e-3, 40)
+    up = np.asarray(out["per_joint"])
+    assert np.all(low <= up), (low, up)
+    assert np.all(up <= 1.03 * low), (low, up)
+    assert out["boxes"] == 8 and out["refined"] == 0 and out["interval"] == []
+    assert set(out["affine"]) == set(cfg["uncertainty"]["absolute"])
+    # a hostile face token (dim 0 = t, lower side) on the root: not provable -> the whole box
+    D = len(part["dims"])
+    plain = isr.partition_upper_bounds(cfg, {**part, "trees": {k: [-1] for k in part["trees"]}})
+    face = isr.partition_upper_bounds(cfg, {**part, "trees": {k: [D, -1] for k in part["trees"]}})
+    assert face["per_joint"] == plain["per_joint"]
+    assert np.all(np.asarray(plain["per_joint"]) >= up)
+
+
+def test_refinement_budget_and_bad_partitions():
+    """Targets below the bound: refinement spends at most the budget and says when it ran out;
+    a partition that does not cover the tube or names unknown dims is bad input."""
+    from rctc.errors import InputError
+
+    cfg = _config("arm3")
+    cfg["trajectory"]["t_range"] = [0.2, 0.45]
+    part = _small_partition(cfg, 1e-4, 1e-3, _balanced(1))
+    base = isr.partition_upper_bounds(cfg, part)
+    low = isr.partition_upper_bounds(cfg, part, refine_to=[0.5 * u for u in base["per_joint"]],
+                                     max_extra_boxes=6)
+    assert low["exhausted"] and low["refined"] <= 6
+    assert all(a <= b for a, b in zip(low["per_joint"], base["per_joint"], strict=True))
+    bad = dict(part, tube={"e_max": [2e-4] * 3, "de_max": [1e-3] * 3})
+    with pytest.raises(InputError, match="partition.domain"):
+        isr.partition_upper_bounds(cfg, bad)
+    with pytest.raises(InputError, match="partition.dims"):
+        isr.partition_upper_bounds(cfg, dict(part, dims=["t", "c1x"] + part["dims"][1:]))
+    with pytest.raises(InputError, match="partition.trees: expected a complete preorder code"):
+        isr.partition_upper_bounds(cfg, dict(part, trees={k: [0, -1] for k in part["trees"]}))
+    with pytest.raises(InputError, match="partition.trees.joint2"):
+        isr.partition_upper_bounds(cfg, dict(part, trees={"joint1": [-1]}))
+
+
+# ------------------------------------------------------------------------------------------------
+# a real arm3 certificate (certify ~30 s: slow)
+# ------------------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def arm3_cert():
+    from rctc.certificate import certify
+    cfg = load_config(EX / "arm3.toml", overrides=["simulation.enabled=false"])
+    return json.loads(json.dumps(certify(cfg).data))
+
+
+@pytest.mark.slow
+def test_recheck_confirms_a_real_arm3_certificate_and_verify_is_valid(arm3_cert):
+    """The own bounds on the recorded partition lie in [L_i, U_i (1 + 1e-3)] (L_i: the witnessed
+    lower bounds, re-evaluated with Pinocchio by verify); verify VALID and says so."""
+    from rctc.certificate import verify_certificate
+    d = arm3_cert
+    rec = [jb["upper"] for jb in d["rho"]["per_joint"]]
+    lows = [jb["lower"] for jb in d["rho"]["per_joint"]]
+    own = isr.partition_upper_bounds(d["config"], d["partition"],
+                                     refine_to=[u * (1 + 1e-3) for u in rec])
+    for lo_, u, o in zip(lows, rec, own["per_joint"], strict=True):
+        assert lo_ <= o <= u * (1 + 1e-3)
+    res = verify_certificate(d, n_samples=2000, resimulate=False)
+    assert res.valid, res.message
+    msgs = {ch["name"]: ch["message"] for ch in res.checks}
+    assert "the verifier's own spatial formulation in arb" in msgs["upper_bounds"]
+
+
+@pytest.mark.slow
+def test_recheck_fails_a_hostile_copy_with_U_lowered_by_5_percent(arm3_cert, monkeypatch):
+    """A copy whose U_2 is 5 % lower (and whose generator re-evaluation is made to agree, as if
+    the generator's enclosures were wrong): the own re-check refuses it -> upper_bounds fails,
+    naming rho.per_joint[1].upper."""
+    from rctc.certificate.verify import upper_bounds as ub
+    from rctc.certificate.verify.context import Context, Fail
+    from rctc.problem.config import config_from_dict
+
+    d = json.loads(json.dumps(arm3_cert))
+    rec = [jb["upper"] for jb in d["rho"]["per_joint"]]
+    low = list(rec)
+    low[1] *= 0.95
+    d["rho"]["per_joint"][1]["upper"] = low[1]
+    d["rho"]["inf_norm"]["upper"] = max(low)
+    d["partition"]["upper"]["per_joint"] = low
+    u2 = d["rho"]["two_norm"]["upper"]
+    monkeypatch.setattr(ub, "verify_partition", lambda problem, part, two_norm: (np.array(low), u2))
+    ctx = Context(d, n_samples=200)
+    ctx.cfg = config_from_dict(d["config"])
+    with pytest.raises(Fail, match=r"rho\.per_joint\[1\]\.upper = .* is not confirmed by the "
+                                   r"verifier's own model"):
+        ub.check(ctx)
+    # and the plain numbers: the own bound of joint 2 is above the lowered U (1 + 1e-3)
+    own = isr.partition_upper_bounds(d["config"], d["partition"],
+                                     refine_to=[u * (1 + 1e-3) for u in low], max_extra_boxes=200)
+    assert own["per_joint"][1] > low[1] * (1 + 1e-3)
+    assert own["exhausted"]
