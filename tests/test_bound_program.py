@@ -134,9 +134,10 @@ AMPLITUDES = (0.5, 0.4, 0.3, 0.35, 0.3, 0.25, 0.2)
 HAND_MADE_INERTIA = (0.01, 10.0)   # NOT certified: unused here (zero initial error: floor tube)
 
 
-def urdf_problem(robot, *, rel_m=0.1, rel_I=0.1, rel_f=0.2, payload=None, inertias=True):
+def urdf_problem(robot, *, rel_m=0.1, rel_I=0.1, rel_f=0.2, payload=None, inertias=True, com=None):
     """Masses ±rel_m, each link's inertia tensor scaled by one factor ±rel_I (ties keep the shape,
-    so the box stays physical), friction ±rel_f, a payload mass in [0, payload] at the tip;
+    so the box stays physical), friction ±rel_f, a payload mass in [0, payload] at the tip,
+    (``com = r``) every COM coordinate ±r |c_i| (as ``[uncertainty] com`` of a config);
     q_d,i = mid_i + A_i sin(2 pi t) (closed form below), kp = 5, kv = 3, zero initial error."""
     from rctc.model.urdf import urdf_arm_from
     from rctc.problem.core import Gains, ParameterBox, Trajectory
@@ -151,6 +152,14 @@ def urdf_problem(robot, *, rel_m=0.1, rel_I=0.1, rel_f=0.2, payload=None, inerti
                 ties[nm] = (src[link], x / nom[names.index(src[link])])
                 continue
             src[link] = nm
+        if com is not None and nm[0] == "c" and nm[1].isdigit():
+            i = int(nm[1:-1])
+            h = com * float(np.linalg.norm([nom[names.index(f"c{i}{a}")] for a in "xyz"]))
+            if h > 0:
+                unc.append(nm)
+                lo.append(x - h)
+                hi.append(x + h)
+            continue
         rel = {"m": rel_m, "I": rel_I if inertias else 0.0, "v": rel_f, "p": rel_f}.get(nm[0])
         if rel and nm[1].isdigit() and x != 0.0:
             unc.append(nm)
@@ -319,3 +328,86 @@ def test_per_joint_programs_equal_the_full_programs_bitwise(arm3_bound):
                 assert np.array_equal(np.broadcast_to(g[o], (N,)), np.broadcast_to(full_g[o], (N,)))
     assert covered == set(range(mdl.n_val))
     assert joint_programs(mdl, mdl.n).sel is None          # the 2-norm uses the full programs
+
+
+# ----------------------------------------------------------------------------------------------
+# Uncertain centres of mass through first moments (program_build.RelaxedBody): no COM is split
+# ----------------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def arm3_com():
+    return urdf_problem("arm3", inertias=True, com=0.1)
+
+
+def test_relaxed_ranges_contain_every_true_first_moment(arm3_com):
+    """w = m (c - c0) and Q = m P(c - c0) at 2000 random points and all vertices of (m, c) lie in
+    the outward-rounded intervals of RelaxedBody.ranges (closed form of the products)."""
+    from rctc.bound.program_build import com_relaxations
+
+    prob = arm3_com[0]
+    box = prob.box
+    mdl = B._build(B._structure_key(prob))
+    rel = com_relaxations(prob.manipulator.model, box.uncertain_names, dict(mdl.ties), mdl.lin)
+    assert [b.i for b in rel] == [b.i for b in mdl.relaxed] and len(rel) >= 2
+    rng = np.random.default_rng(21)
+    names = list(box.names)
+    for b in rel:
+        lo, hi = (np.array(v) for v in b.ranges(box))
+        idx = [box.uncertain_names.index(f"m{b.i}")] + list(b.c_idx)
+        corners = np.array(np.meshgrid(*[[0, 1]] * len(idx))).reshape(len(idx), -1).T
+        pts = []
+        for k in range(2000 + len(corners)):
+            x = box.sample(rng, 1)[0]
+            if k >= 2000:
+                x[idx] = np.where(corners[k - 2000] > 0, box.hi[idx], box.lo[idx])
+            pts.append(dict(zip(names, box.full(x), strict=True)))
+        vals = np.array([b.values_at(box, th) for th in pts])
+        assert np.all(vals >= lo) and np.all(vals <= hi)
+        # the intervals are the ranges (attained at vertices / where u = 0), not much wider
+        width = hi - lo
+        span = vals.max(axis=0) - vals.min(axis=0)
+        assert np.all(span >= 0.5 * width), (b.i, span / width)
+
+
+def test_relaxed_rho_is_affine_and_equals_the_model_at_true_points(arm3_com):
+    """f + sum_k a_k (x_k - c_k) with x = (linear parameters, w, Q) at true (m, c) points equals
+    rho_numeric (the model's own program) to rounding: the relaxation is exact on true points."""
+    prob = arm3_com[0]
+    box = prob.box
+    mdl = B._build(B._structure_key(prob))
+    assert mdl.D == 1 + 2 * prob.n and not any(nm.startswith("c") for nm in mdl.z_names)
+    ctx = B._Ctx(prob, mdl, B.compute_tube(prob))
+    rng = np.random.default_rng(22)
+    n = mdl.n
+    for _ in range(20):
+        x = box.sample(rng, 1)[0]
+        th = dict(zip(box.names, box.full(x), strict=True))
+        z = rng.uniform(ctx.lo0, ctx.hi0)
+        sig = np.sign(rng.uniform(-1, 1, n))
+        V = [float(np.ravel(v)[0]) for v in mdl.P_val.run(FLOAT, [np.array([v]) for v in z]
+                                                         + [np.array([s_]) for s_ in sig] + ctx.K)]
+        xl = np.array([th[mdl.unc[j]] for j in mdl.lin]
+                      + [v for b in mdl.relaxed for v in b.values_at(box, th)])
+        assert np.all((xl >= ctx.lo_lin) & (xl <= ctx.hi_lin))
+        rho = np.array(V[:n])
+        for o, (i, kk) in enumerate(mdl.a_pairs):
+            rho[i] += V[n + o] * (xl[kk] - ctx.c[kk])
+        ref = B.rho_numeric(prob, box.full(x), z[0], z[1:1 + n], z[1 + n:], sigma=sig)
+        np.testing.assert_allclose(rho, ref, rtol=1e-11, atol=1e-11 * np.abs(ref).max())
+
+
+@pytest.mark.slow
+def test_arm3_com_bound_is_sound_against_pinocchio(arm3_com):
+    """arm3 with masses, inertias, COMs (±10 % of |c_i| per axis) and friction uncertain: the COMs
+    are relaxed, not split (D = 1 + 2n); 10^4 Pinocchio samples never exceed U_i; the witnesses
+    (true COMs) re-evaluate in Pinocchio to L_i; the relaxation costs a few per cent at most."""
+    prob, arm, mid = arm3_com
+    res = B.bound_mismatch(prob, work_budget=600, n_starts=1)
+    ref = PinocchioRho(prob, arm, mid)
+    worst = pinocchio_soundness(prob, res, ref, 10_000, seed=7)
+    assert np.all(worst <= 1.0), worst
+    _witness_in_pinocchio(res, prob, ref)
+    for jb in res.per_joint:   # the witness COMs are inside the box
+        x = np.array([jb.witness["theta"][u] for u in prob.box.uncertain_names])
+        assert prob.box.contains(x)
+    L = np.array([j.lower for j in res.per_joint])
+    assert np.all(res.k_required >= L) and np.all((res.k_required - L) / L < 0.05)

@@ -125,6 +125,7 @@ from rctc.bound.program_build import (
     build_from_program,
     has_exact_expressions,
     joint_programs,
+    linear_box,
     rho_from_dynamics,
 )
 from rctc.budgets import DEFAULT_TIME_LIMIT, DEFAULT_WORK_BUDGET, MAX_WORK_BUDGET
@@ -614,7 +615,7 @@ def _constants(problem, mdl) -> list:
     nom = box.nominal
     ks = [problem.gains.gamma] + [float(nom[box.names.index(nm)]) for nm in mdl.names if nm not in mdl.zero]
     ks += [float(box.ties[nm][1]) for nm in mdl.ties]
-    ks += [float(box.center[j]) for j in mdl.lin]
+    ks += [float(x) for x in linear_box(mdl, box)[2]]   # centres of the linear variables
     return ks
 
 
@@ -629,9 +630,9 @@ class _Ctx:
         self.problem, self.mdl = problem, mdl
         self.arith = _SEARCH_ARITH
         self.K = _constants(problem, mdl)
-        self.c = np.array([box.center[j] for j in mdl.lin])
-        self.lo_lin = np.array([box.lo[j] for j in mdl.lin])
-        self.hi_lin = np.array([box.hi[j] for j in mdl.lin])
+        # the linear variables: the linear parameters (box intervals), then for URDF arms the
+        # relaxed first moments of bodies with uncertain COMs (program_build.RelaxedBody)
+        self.lo_lin, self.hi_lin, self.c = linear_box(mdl, box)
         self.r = np.maximum(self.hi_lin - self.c, self.c - self.lo_lin)
         self.d = np.asarray(problem.disturbance_bound, dtype=float)
         t0, t1 = problem.trajectory.t_range
@@ -1331,6 +1332,15 @@ def _make_witness(ctx, z, xlin, s, obj):
         x[j] = xlin[kk]
     for m_, j in enumerate(mdl.nl):
         x[j] = z[1 + m_]
+    off = len(mdl.lin)
+    for b in getattr(mdl, "relaxed", ()):
+        # relaxed first moments -> a true COM in the box (so the witness is an attained value)
+        var = dict(zip(b.var_names, xlin[off:off + len(b.var_names)], strict=True))
+        off += len(b.var_names)
+        th_x = dict(zip(box.names, box.full(x), strict=True))
+        unc = list(box.uncertain_names)
+        for nm, v in b.true_coms(box, th_x, var).items():
+            x[unc.index(nm)] = v
     theta = box.full(x)
     t = float(z[0])
     nn = len(mdl.nl)
@@ -1355,7 +1365,7 @@ def _nlp(key, obj):
     import casadi as ca  # local: `rctc --help` imports this module; casadi costs ~0.3 s to import
     mdl = _build(key)
     n, D = mdl.n, mdl.D
-    nlin = len(mdl.lin)
+    nlin = getattr(mdl, "n_lin", len(mdl.lin))
     w = ca.SX.sym("w", D + nlin)
     nK = mdl.nK
     par = ca.SX.sym("p", n + n + n + nK)   # sigma, rho signs, d, constants
@@ -1407,7 +1417,8 @@ def _polish(ctx, key, obj, start_w, abort=_NO_ABORT):
     th = start_w["theta"]
     xfull = np.array([th[u] for u in box.uncertain_names])
     z0 = np.concatenate([[start_w["t"]], [xfull[j] for j in mdl.nl], start_w["e"], start_w["de"]])
-    x0 = np.concatenate([z0, [xfull[j] for j in mdl.lin]])
+    x0 = np.concatenate([z0, [xfull[j] for j in mdl.lin]]
+                        + [b.values_at(box, th) for b in getattr(mdl, "relaxed", ())])
     sig = np.array(start_w["sigma"])
     sig = np.where(sig == 0, 1.0, sig)
     rho0 = np.array(start_w["rho"]) - np.array(start_w["tau_d"])
@@ -1538,7 +1549,8 @@ def bound_mismatch(problem: Problem, *, rel_gap: float = 0.01, work_budget: int 
     # the 2-norm (not needed by the sign law, and ~3x dearer per box) gets half the budget
     budgets = [work_budget] * n + [max(1, work_budget // 2)]
     stats = {"build_seconds": round(t_build, 3), "n_dims_split": mdl.D, "dims": mdl.z_names,
-             "linear_parameters": [mdl.unc[j] for j in mdl.lin], "work_budget": work_budget,
+             "linear_parameters": list(getattr(mdl, "lin_names", [mdl.unc[j] for j in mdl.lin])),
+             "work_budget": work_budget,
              "objectives": {}}
     results = []
     partition = {"version": 1, "dims": mdl.z_names, "domain_lo": ctx.lo0.tolist(),

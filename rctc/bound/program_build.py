@@ -60,7 +60,8 @@ from rctc.model.tape import Dual, Tape, dual_backend, is_const, seed
 from rctc.problem.core import trajectory_symbols
 
 __all__ = ["ProgramModel", "build_from_program", "rho_from_dynamics", "linear_parameter_indices",
-           "has_exact_expressions", "JointPrograms", "joint_programs"]
+           "has_exact_expressions", "JointPrograms", "joint_programs", "RelaxedBody", "com_relaxations",
+           "linear_box"]
 
 
 class ProgramModel:
@@ -165,19 +166,223 @@ def linear_parameter_indices(model, unc, ties, rng=None) -> list:
 
 
 # ----------------------------------------------------------------------------------------------
+# Uncertain centres of mass through first moments (a sound relaxation: no COM dimension is split)
+# ----------------------------------------------------------------------------------------------
+_IKEYS = ("xx", "xy", "xz", "yy", "yz", "zz")
+#: entries of P(u) = |u|^2 1 - u u^T: (sign, [(a, b), ...]) with P_kk = sign * sum u_a u_b
+_P_TERMS = {"xx": (1, (("y", "y"), ("z", "z"))), "yy": (1, (("x", "x"), ("z", "z"))),
+            "zz": (1, (("x", "x"), ("y", "y"))), "xy": (-1, (("x", "y"),)),
+            "xz": (-1, (("x", "z"),)), "yz": (-1, (("y", "z"),))}
+
+
+class RelaxedBody:
+    """Body ``i`` of a URDF arm whose COM coordinates ``c_a`` (``a`` in :attr:`axes`) are uncertain.
+
+    The dynamics of a rigid body depend on ``(m, c, I_c)`` only through its standard parameters
+    ``m``, ``h = m c`` and ``Ibar = I_c + m P(c)`` (``P(c) = |c|^2 1 - c c^T``, parallel axis), and
+    ``rho`` is jointly affine in those.  With ``c = c0 + u`` (``c0`` the nominal COM)::
+
+        h = m c0 + w,   Ibar = I_c + m P(c0) + (2 (c0.w) 1 - c0 w^T - w c0^T) + Q,
+        w = m u,        Q = m P(u),
+
+    so ``rho`` is jointly affine in ``(m, w, Q, I_c, ...)``.  The engine treats ``w_a`` and the
+    non-zero entries of ``Q`` as *linear* parameters over independent intervals that contain
+    every value of ``m u`` and ``m P(u)`` on the box (:meth:`ranges`, outward rounded): a superset
+    of the true parameter set, so the bound ``U`` stays rigorous (a relaxation; only the
+    correlation of ``w, Q`` with ``m`` and ``u`` is lost).  Witnesses are mapped back to a true
+    point (``u = clip(w / m)``, :meth:`true_coms`) and re-evaluated, so ``L`` stays attained.
+
+    On the tape the dynamics are fed ``c' = c0 + w / m`` and ``I_c' = I_c + Q - P(w) / m``: the
+    model then forms exactly ``h = m c0 + w`` and ``Ibar`` above (the ``P(w)/m`` terms cancel in
+    exact arithmetic).  :func:`check_relaxation` verifies numerically that the result is affine
+    in all linear variables (it would not be for a model with another inertia convention).
+    """
+
+    def __init__(self, i: int, axes, c_idx):
+        self.i, self.axes, self.c_idx = int(i), tuple(axes), tuple(c_idx)
+        ax = set(self.axes)
+        self.q_keys = tuple(k for k in _IKEYS if any(a in ax and b in ax for a, b in _P_TERMS[k][1]))
+        self.var_names = tuple(f"w{i}{a}" for a in self.axes) + tuple(f"Q{i}{k}" for k in self.q_keys)
+
+    def apply(self, theta, names, var, value, K0) -> None:
+        """Set the body's COM and COM inertia in ``theta`` (in place) from ``w``, ``Q`` and ``m``."""
+        i = self.i
+        idx = {nm: k for k, nm in enumerate(names)}
+        m = value(f"m{i}")
+        w = {a: var[f"w{i}{a}"] for a in self.axes}
+        for a in self.axes:
+            theta[idx[f"c{i}{a}"]] = K0[f"c{i}{a}"] + w[a] / m
+        for k in self.q_keys:
+            sign, terms = _P_TERMS[k]
+            pw = None
+            for a, b in terms:
+                if a in w and b in w:
+                    t = w[a] * w[b]
+                    pw = t if pw is None else pw + t
+            corr = var[f"Q{i}{k}"] - (pw / m if sign > 0 else -(pw / m))
+            theta[idx[f"I{i}{k}"]] = value(f"I{i}{k}") + corr
+
+    def ranges(self, box):
+        """Outward-rounded float intervals ``(lo, hi)`` of the body's variables over ``box``."""
+        from flint import arb
+
+        names = list(box.names)
+        unc = list(box.uncertain_names)
+        nom = {nm: float(v) for nm, v in zip(names, box.nominal, strict=True)}
+
+        def rng_of(nm):
+            if nm in unc:
+                j = unc.index(nm)
+                return float(box.lo[j]), float(box.hi[j])
+            return nom[nm], nom[nm]
+
+        # end points are exact arb numbers (radius 0), so min/max compare them exactly
+        def mul(x, y):
+            c = [arb(a) * arb(b) for a in x for b in y]
+            return min(v.lower() for v in c), max(v.upper() for v in c)
+
+        def sq(x):
+            lo, hi = arb(x[0]), arb(x[1])
+            c = [lo * lo, hi * hi]
+            low = arb(0) if (lo <= 0 and hi >= 0) else min(v.lower() for v in c)
+            return low, max(v.upper() for v in c)
+
+        ml, mh = rng_of(f"m{self.i}")
+        M = (arb(ml), arb(mh))
+        U = {}
+        for a in self.axes:
+            cl, ch = rng_of(f"c{self.i}{a}")
+            c0 = arb(nom[f"c{self.i}{a}"])
+            U[a] = ((arb(cl) - c0).lower(), (arb(ch) - c0).upper())
+        out = []
+        for a in self.axes:
+            out.append(mul(M, U[a]))
+        for k in self.q_keys:
+            sign, terms = _P_TERMS[k]
+            if sign > 0:
+                s_lo, s_hi = arb(0), arb(0)
+                for a, b in terms:
+                    if a in U:
+                        lo_, hi_ = sq(U[a])
+                        s_lo, s_hi = s_lo + lo_, s_hi + hi_
+                out.append(mul(M, (s_lo.lower(), s_hi.upper())))
+            else:
+                (a, b), = terms
+                plo, phi = mul(U[a], U[b])
+                lo_, hi_ = mul(M, (plo, phi))
+                out.append(((-hi_).lower(), (-lo_).upper()))
+        lo = [float(np.nextafter(float(x), -np.inf)) for x, _ in out]
+        hi = [float(np.nextafter(float(y), np.inf)) for _, y in out]
+        return lo, hi
+
+    def true_coms(self, box, theta_x: dict, var: dict) -> dict:
+        """A true COM for the witness: ``c0 + clip(w / m, box)`` per relaxed axis."""
+        unc = list(box.uncertain_names)
+        nom = dict(zip(box.names, box.nominal, strict=True))
+        m = float(theta_x[f"m{self.i}"])
+        out = {}
+        for a in self.axes:
+            nm = f"c{self.i}{a}"
+            j = unc.index(nm)
+            u = float(var[f"w{self.i}{a}"]) / m if m > 0 else 0.0
+            out[nm] = float(np.clip(float(nom[nm]) + u, box.lo[j], box.hi[j]))
+        return out
+
+    def values_at(self, box, theta: dict) -> list:
+        """``w = m u`` and ``Q = m P(u)`` at a true parameter point (for IPOPT starts)."""
+        nom = dict(zip(box.names, box.nominal, strict=True))
+        m = float(theta[f"m{self.i}"])
+        u = {a: float(theta[f"c{self.i}{a}"]) - float(nom[f"c{self.i}{a}"]) for a in self.axes}
+        out = [m * u[a] for a in self.axes]
+        for k in self.q_keys:
+            sign, terms = _P_TERMS[k]
+            out.append(sign * m * sum(u[a] * u[b] for a, b in terms if a in u and b in u))
+        return out
+
+
+def com_relaxations(model, unc, ties, lin) -> list:
+    """The bodies of a URDF arm whose uncertain COM coordinates are handled by
+    :class:`RelaxedBody` (instead of being split): every body with an uncertain ``c{i}{x,y,z}``
+    whose mass is linear or certain (and non-zero), none of its COM coordinates tied."""
+    if getattr(model, "source", None) != "urdf":
+        return []
+    pos = {u: j for j, u in enumerate(unc)}
+    tied = set(ties) | set(ties.values())
+    names = set(model.parameter_names)
+    out = []
+    for i in range(1, model.n + 1):
+        axes = [a for a in "xyz" if f"c{i}{a}" in pos]
+        m = f"m{i}"
+        if not axes or m not in names or any(f"c{i}{a}" in tied for a in "xyz") or m in tied:
+            continue
+        if m in pos and pos[m] not in lin:
+            continue
+        if not all(f"I{i}{k}" in names for k in _IKEYS):
+            continue
+        out.append(RelaxedBody(i, axes, [pos[f"c{i}{a}"] for a in axes]))
+    return out
+
+
+def check_relaxation(model, lay, rng) -> None:
+    """``M a + C v + G + F`` at the parameters :meth:`_Layout.theta_true` makes from the linear
+    variables (true linear ones, ``w``, ``Q``) is jointly affine in them (second differences along
+    random directions vanish at random points); else :class:`NumericalError`."""
+    if not lay.rel:
+        return
+    n = model.n
+    names = list(lay.names)
+    for _ in range(3):
+        th = _probe_theta(model, rng)
+        q, dq, v, a = rng.uniform(-2, 2, (4, n))
+        sg = np.sign(rng.uniform(-1, 1, n))
+        K0 = {nm: float(th[k]) for k, nm in enumerate(names)}
+        KT = {nm: 1.0 for nm in lay.ties}
+        z = {"xnl": [K0[lay.unc[j]] for j in lay.nl]}
+        base = np.array([K0[lay.unc[j]] for j in lay.lin]
+                        + [0.01 * rng.uniform(-1, 1) * K0[f"m{b.i}"] for b in lay.rel for _ in b.var_names])
+        d = rng.uniform(-1, 1, lay.n_lin) * np.maximum(np.abs(base), 1e-3)
+        res = [_residual(model, q, dq, v, a, sg, np.array(lay.theta_true(z, K0, KT, list(base + s * d))))
+               for s in (1.0, 0.0, -1.0)]
+        scale = float(sum(np.abs(r).max() for r in res))
+        if not _close(res[0] + res[2], 2 * res[1], scale):
+            raise NumericalError("numerical failure: the dynamics program is not affine in the first "
+                                 "moments of the bodies (m c, m P(c)); the COM relaxation does not "
+                                 "apply to this model's inertia convention")
+
+
+def linear_box(mdl, box):
+    """``(lo, hi, centre)`` float arrays of the linear variables of a built model: the box's
+    intervals of the linear parameters, then the relaxed variables' outward-rounded ranges
+    (:meth:`RelaxedBody.ranges`) with their float midpoints."""
+    lo = [float(box.lo[j]) for j in mdl.lin]
+    hi = [float(box.hi[j]) for j in mdl.lin]
+    c = [float(box.center[j]) for j in mdl.lin]
+    for b in getattr(mdl, "relaxed", ()):
+        bl, bh = b.ranges(box)
+        lo += bl
+        hi += bh
+        c += [min(max(0.5 * (x + y), x), y) for x, y in zip(bl, bh, strict=True)]
+    return np.array(lo), np.array(hi), np.array(c)
+
+
+# ----------------------------------------------------------------------------------------------
 # Recording
 # ----------------------------------------------------------------------------------------------
 class _Layout:
     """Input layout ``z + sigma + constants`` and the parameter vectors on a tape."""
 
-    def __init__(self, model, unc, ties, zero, lin):
+    def __init__(self, model, unc, ties, zero, lin, rel=()):
         self.n = n = model.n
         self.names = names = tuple(model.parameter_names)
         self.unc, self.ties, self.zero, self.lin = unc, ties, zero, lin
-        self.nl = [j for j in range(len(unc)) if j not in lin]
+        self.rel = list(rel)     # relaxed bodies (COMs through first moments, see RelaxedBody)
+        self.rel_c = {j for b in self.rel for j in b.c_idx}
+        self.nl = [j for j in range(len(unc)) if j not in lin and j not in self.rel_c]
         self.D = 1 + len(self.nl) + 2 * n
+        self.lin_names = [unc[j] for j in lin] + [nm for b in self.rel for nm in b.var_names]
+        self.n_lin = len(self.lin_names)
         self.k0_names = [nm for nm in names if nm not in zero]
-        self.nK = 1 + len(self.k0_names) + len(ties) + len(lin)
+        self.nK = 1 + len(self.k0_names) + len(ties) + self.n_lin
         self.n_in = self.D + n + self.nK
 
     def split(self, X):
@@ -204,7 +409,9 @@ class _Layout:
 
         def value(nm):
             if nm not in memo:
-                if nm in pos:
+                if nm in pos and pos[nm] in self.rel_c:
+                    memo[nm] = K0[nm]      # a relaxed COM coordinate: set below from w and m
+                elif nm in pos:
                     j = pos[nm]
                     memo[nm] = lin_values[lin_pos[j]] if j in lin_pos else z["xnl"][nl_pos[j]]
                 elif nm in self.ties:
@@ -213,7 +420,13 @@ class _Layout:
                     memo[nm] = K0[nm]
             return memo[nm]
 
-        return [value(nm) for nm in self.names]
+        theta = [value(nm) for nm in self.names]
+        off = len(self.lin)
+        for b in self.rel:
+            var = dict(zip(b.var_names, lin_values[off:off + len(b.var_names)], strict=True))
+            off += len(b.var_names)
+            b.apply(theta, self.names, var, value, K0)
+        return theta
 
 
 def _trajectory(exprs, tape, t):
@@ -275,11 +488,11 @@ def _record_values(model, lay, exprs):
         f.append(x)
     # a_ik = d rho_i / d x_k: tangents seeded on the linear parameters (sgn = sigma)
     dbl = dual_backend(tp.backend())
-    xl = [Dual(KC[kk], {kk: 1}, dbl) for kk in range(len(lay.lin))]
+    xl = [Dual(KC[kk], {kk: 1}, dbl) for kk in range(lay.n_lin)]
     ra = _side(model, dbl, q, dq, dqr, ddqr, list(sig), lay.theta_true(z, K0, KT, xl))
     a_pairs, a_vals = [], []
     for i in range(n):
-        for kk in range(len(lay.lin)):
+        for kk in range(lay.n_lin):
             g = _tangent(ra[i], kk)
             if not (is_const(g) and g == 0):
                 a_pairs.append((i, kk))
@@ -372,7 +585,9 @@ def build_from_program(key) -> ProgramModel:
         raise InputError("model.dynamics", "a straight-line program (M, C v, G, F)", None)
     _check_sign_affine(sd, np.random.default_rng(11))
     lin = linear_parameter_indices(sd, unc, ties)
-    lay = _Layout(sd, unc, ties, zero, lin)
+    rel = com_relaxations(sd, unc, ties, lin)
+    lay = _Layout(sd, unc, ties, zero, lin, rel)
+    check_relaxation(sd, lay, np.random.default_rng(13))
     tp, f, a_pairs, a_vals, dq = _record_values(sd, lay, exprs)
     mdl = ProgramModel()
     vals = f + a_vals
@@ -388,6 +603,7 @@ def build_from_program(key) -> ProgramModel:
     n = lay.n
     mdl.nK = lay.nK
     mdl.n, mdl.D, mdl.unc, mdl.lin, mdl.nl = n, lay.D, unc, lin, lay.nl
+    mdl.relaxed, mdl.lin_names, mdl.n_lin = lay.rel, lay.lin_names, lay.n_lin
     mdl.names, mdl.zero, mdl.ties = lay.names, zero, ties
     mdl.z_names = ["t"] + [unc[j] for j in lay.nl] + [f"e{i + 1}" for i in range(n)] \
         + [f"de{i + 1}" for i in range(n)]
@@ -395,7 +611,7 @@ def build_from_program(key) -> ProgramModel:
     mdl.n_val = n + len(a_vals)
     mdl.grad_nz = [not zz for zz in mdl.P_grad.zero]
     mdl.dqg_nz = [not zz for zz in mdl.P_dqg.zero]
-    joints_of = {kk: sorted({i for i, k2 in a_pairs if k2 == kk}) for kk in range(len(lin))}
+    joints_of = {kk: sorted({i for i, k2 in a_pairs if k2 == kk}) for kk in range(lay.n_lin)}
     mdl.shared = [kk for kk, js in joints_of.items() if len(js) > 1]
     mdl.build_seconds = time.perf_counter() - t0
     mdl.n_ops = mdl.P_val.n_ops + mdl.P_grad.n_ops + mdl.P_dq.n_ops + mdl.P_dqg.n_ops
