@@ -129,12 +129,15 @@ def test_one_and_two_threads_bit_identical():
     fd = fast_dynamics(P.manipulator.model)
     rng = np.random.default_rng(1)
     q, dq, tau = (rng.uniform(-2, 2, (1000, 2)) for _ in range(3))
-    set_threads(1)
-    x1 = fd.forward_dynamics(q, dq, tau, P.box.nominal)
-    set_threads(2)
-    x2 = fd.forward_dynamics(q, dq, tau, P.box.nominal)
-    set_threads(None)
-    assert np.array_equal(x1, x2)
+    th = P.box.full(P.box.sample(rng, 1000))
+    for kernel in ("lanes", "scalar"):
+        for theta in (P.box.nominal, th):
+            set_threads(1)
+            x1 = fd.forward_dynamics(q, dq, tau, theta, kernel=kernel)
+            set_threads(2)
+            x2 = fd.forward_dynamics(q, dq, tau, theta, kernel=kernel)
+            set_threads(None)
+            assert np.array_equal(x1, x2), kernel
 
 
 def test_sample_period_holds_the_whole_control_and_matches_numpy():
@@ -284,3 +287,145 @@ def test_urdf_closed_loop_matches_python_rk4(config):
     np.testing.assert_allclose(np.concatenate([r.e_final[0], r.de_final[0]]), ref, rtol=1e-9, atol=1e-10)
     perfect = simulate(P, ComputedTorque(KP, KV), None, t_final=0.2, dt=1e-3, control_update="stage")
     assert np.max(perfect.max_abs_e) < 1e-11
+
+
+# ---------------------------------------------------------------------------------------------
+# SIMD lanes (structure of arrays, LANES states per vector instruction) and the libm-free sin/cos
+# ---------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("which", ["paper", "three"])
+def test_lanes_forward_dynamics_bit_identical_to_scalar(which):
+    """The lanes kernel runs the scalar kernel's operations in the same order (no fast-math, no
+    FMA contraction): identical bits, for shared and per-state parameters and batch sizes that
+    are not multiples of the lane count; and within 1e-12 of the lambdified SymPy model."""
+    arm = paper_arm() if which == "paper" else planar_arm(
+        (3.0, 2.0, 1.0), (1.0, 0.8, 0.6), coms=(0.45, 0.35, 0.3), inertias=(0.25, 0.11, 0.03),
+        viscous=(1.0, 2.0, 0.5), coulomb=(0.5, 0.3, 0.2))
+    fd = fast_dynamics(arm.model)
+    assert fd.forward_kind == "dynamics"
+    n, p = arm.n, len(arm.theta)
+    rng = np.random.default_rng(5)
+    for B in (1, 7, 8, 9, 133):
+        q, dq, tau = rng.uniform(-3, 3, (B, n)), rng.uniform(-3, 3, (B, n)), rng.uniform(-30, 30, (B, n))
+        dq[0, 0] = 0.0                                   # sign(0) = 0 in F
+        for th in (np.asarray(arm.theta), np.asarray(arm.theta) * rng.uniform(0.8, 1.2, (B, p))):
+            a = fd.forward_dynamics(q, dq, tau, th, kernel="lanes")
+            b = fd.forward_dynamics(q, dq, tau, th, kernel="scalar")
+            assert np.array_equal(a, b), (B, th.ndim)
+            ref = arm.forward_dynamics(q, dq, tau, th)
+            np.testing.assert_allclose(a, ref, rtol=1e-12, atol=1e-12 * np.max(np.abs(ref)))
+    with pytest.raises(InputError, match="kernel"):
+        fd.forward_dynamics(q, dq, tau, arm.theta, kernel="simd")
+
+
+def test_libm_free_sincos_within_two_ulp_of_libm():
+    """sin, cos by Cody-Waite reduction + fdlibm/musl kernel polynomials (vectorisable): within
+    2 ulp of libm (``math.sin``, ``math.cos``) on random and adversarial arguments (multiples of
+    pi/4, where the reduced argument cancels: absolute error < 1e-27 there); libm beyond
+    TRIG_MAX; NaN for non-finite arguments."""
+    fd = fast_dynamics(paper_arm().model)
+    trig = fd.kernel("trig")
+    rng = np.random.default_rng(2)
+    xs = np.concatenate([rng.uniform(-4, 4, 20000), rng.uniform(-1e5, 1e5, 20000),
+                         np.arange(-400, 400) * (np.pi / 4), [0.0, -0.0, 1e-300, 5e-324, 1e5],
+                         [1e5 + 0.5, -3e7, 1e300]])
+    S, C = np.empty_like(xs), np.empty_like(xs)
+    sn, cn = np.empty(2), np.empty(2)
+    for k in range(0, xs.size, 2):
+        trig(xs[k:k + 2].copy(), sn, cn)
+        S[k:k + 2], C[k:k + 2] = sn, cn
+    for got, fn in ((S, math.sin), (C, math.cos)):
+        ref = np.array([fn(x) for x in xs])
+        err = np.abs(got - ref)
+        assert np.all(err <= np.maximum(2 * np.spacing(np.abs(ref)), 1e-27))
+        assert np.array_equal(got[-3:], ref[-3:])      # beyond TRIG_MAX: libm itself
+    q = np.array([np.inf, np.nan])
+    trig(q, sn, cn)
+    assert np.all(np.isnan(sn)) and np.all(np.isnan(cn))
+
+
+def test_lanes_codegen_is_one_vectorisable_loop():
+    """The lanes function is a single loop over the lanes whose loads and stores all index the
+    one work array at constant + j (what lets LLVM prove the iterations independent)."""
+    import re
+
+    from rctc.sim.numba_codegen import lanes_function
+    q1, a = sp.symbols("q1 a", real=True)
+    prog = compile_program((q1, a), [sp.cos(q1) * a, a * a + 1])
+    src = lanes_function(prog, "g", ("q", "th"), (1, 1), 8, {"sn": 0, "cn": 1, "q": 2, "th": 3, "out": 4})
+    assert src.count("for j in range(8):") == 1
+    assert set(re.findall(r"w\[(\d+) \+ j\]", src)) == {"0", "8", "24", "32", "40"}
+    f = _exec_plain(src, "g")
+    w = np.zeros(6 * 8)
+    w[8:16] = np.cos(np.arange(8.0))            # cos q1 slot
+    w[24:32] = np.arange(8.0) + 1               # theta slot
+    f(w)
+    np.testing.assert_array_equal(w[32:40], np.cos(np.arange(8.0)) * (np.arange(8.0) + 1))
+    np.testing.assert_array_equal(w[40:48], (np.arange(8.0) + 1) ** 2 + 1)
+
+
+def test_spatial_aba_matches_pinocchio():
+    """rctc.model.spatial.aba (articulated-body algorithm on float scalars) vs Pinocchio aba on
+    the same URDF bytes: 1e-12 relative (max(1, |ddq|)); the program recorded from it (FLOAT back
+    end) too, and the CRBA + RNEA forward program solved by NumPy."""
+    pin = pytest.importorskip("pinocchio")
+    from rctc.model import spatial
+    from rctc.model.urdf import _bodies, load_urdf, urdf_arm
+    for robot in ("ur5", "panda"):
+        chain = load_urdf(robot=robot)
+        arm = urdf_arm(chain)
+        T = dict(zip(arm.parameter_names, (float(x) for x in arm.theta), strict=True))
+        bodies = _bodies(chain, T, False)
+        model = chain.pinocchio_model()
+        data = model.createData()
+        rng = np.random.default_rng(4)
+        n = chain.n
+        pa, pc = arm.model.programs.forward_aba, arm.model.programs.forward_crba
+        nl = n * (n + 1) // 2
+        for _ in range(10):
+            q, dq, tau = rng.uniform(-2, 2, n), rng.uniform(-1, 1, n), rng.uniform(-5, 5, n)
+            ref = pin.aba(model, data, chain.pinocchio_q(q), dq, tau)
+            kin = spatial.kinematics(chain.joints, list(q), math.sin, math.cos)
+            got = np.array(spatial.aba(kin, bodies, list(dq), list(tau), (0, 0, -T["g"])), dtype=float)
+            scale = np.maximum(1.0, np.abs(ref))
+            assert np.max(np.abs(got - ref) / scale) < 1e-12, robot
+            x = [*q, *dq, *tau, *np.sign(dq), *arm.theta]
+            prog = np.array(pa.run(FLOAT, x), dtype=float)
+            assert np.max(np.abs(prog - ref) / scale) < 1e-12, robot
+            out = np.array(pc.run(FLOAT, x), dtype=float)
+            M = np.zeros((n, n))
+            M[np.tril_indices(n)] = out[:nl]
+            M = M + np.tril(M, -1).T
+            assert np.max(np.abs(np.linalg.solve(M, out[nl:]) - ref) / scale) < 1e-12, robot
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("robot", ["ur5", "panda"])
+def test_urdf_lanes_forward_dynamics_smallest_program_vs_pinocchio(robot):
+    """Spatial arms: the lanes kernel evaluates the forward program with the fewest operations
+    (CRBA + RNEA for UR5 and Panda: fewer than the dynamics program and than ABA, op counts
+    from the recorded programs); 1e-12 relative of Pinocchio aba, 1 and 2 threads identical."""
+    pin = pytest.importorskip("pinocchio")
+    from rctc.model.urdf import load_urdf, urdf_arm
+    from rctc.sim.fast import forward_program
+    chain = load_urdf(robot=robot)
+    arm = urdf_arm(chain)
+    pr = arm.model.programs
+    kind, prog = forward_program(arm.model)
+    assert kind == "crba" and prog.n_ops < min(pr.forward_aba.n_ops, arm.model.dynamics.n_ops)
+    fd = fast_dynamics(arm.model)
+    assert fd.forward_kind == "crba"
+    rng = np.random.default_rng(12)
+    n, B = arm.n, 77
+    q = rng.uniform(np.maximum(chain.lower, -3), np.minimum(chain.upper, 3), (B, n))
+    dq, tau = rng.uniform(-1, 1, (B, n)), rng.uniform(-5, 5, (B, n))
+    set_threads(1)
+    got = fd.forward_dynamics(q, dq, tau, arm.theta)
+    set_threads(2)
+    assert np.array_equal(got, fd.forward_dynamics(q, dq, tau, arm.theta))
+    set_threads(None)
+    model = chain.pinocchio_model()
+    data = model.createData()
+    ref = np.array([pin.aba(model, data, chain.pinocchio_q(q[b]), dq[b], tau[b]) for b in range(B)])
+    assert np.max(np.abs(got - ref) / np.maximum(1.0, np.abs(ref))) < 1e-12
+    scal = fd.forward_dynamics(q, dq, tau, arm.theta, kernel="scalar")     # dynamics program
+    assert np.max(np.abs(got - scal) / np.maximum(1.0, np.abs(scal))) < 1e-12

@@ -35,7 +35,7 @@ from dataclasses import dataclass
 from fractions import Fraction
 
 __all__ = ["Joint", "Inertia", "exact", "rigid_rotation", "unit_axis", "inertia_from_com", "point_mass",
-           "add_inertia", "kinematics", "rnea", "crba", "regressor", "INERTIA_FIELDS"]
+           "add_inertia", "kinematics", "rnea", "crba", "aba", "regressor", "INERTIA_FIELDS"]
 
 HALF = Fraction(1, 2)
 #: order of the 10 standard inertial parameters of one body (the regressor's columns per body)
@@ -372,3 +372,110 @@ def regressor(kin, x, y, a, gravity):
                 sw, sv = kin[j][2], kin[j][3]
                 Y[j][10 * b + k] = _dot(sw, nn) + _dot(sv, ff)
     return Y
+
+
+# ----------------------------------------------------------------------------------------------
+# Articulated-body algorithm (forward dynamics in O(n)), issue 15
+# ----------------------------------------------------------------------------------------------
+def _inertia6(I: Inertia):
+    """The 6x6 spatial inertia ``[[Ibar, [h]x], [-[h]x, m 1]]`` (motion ``[w; v]`` -> force
+    ``[n; f]``, see :func:`_inertia_times`) as nested lists."""
+    hx, hy, hz = I.h
+    Ib = _sym(I.Ibar)
+    H = [[0, -hz, hy], [hz, 0, -hx], [-hy, hx, 0]]          # [h]x
+    top = [Ib[i] + H[i] for i in range(3)]
+    bot = [[-H[i][0], -H[i][1], -H[i][2]] + [I.m if j == i else 0 for j in range(3)]
+           for i in range(3)]
+    return top + bot
+
+
+def _mat6vec(A, x):
+    return [sum((A[i][k] * x[k] for k in range(6) if not _is0(A[i][k]) and not _is0(x[k])), 0)
+            for i in range(6)]
+
+
+def _is0(x) -> bool:
+    return isinstance(x, (int, Fraction)) and x == 0
+
+
+def _dot6(a, b):
+    return sum((a[k] * b[k] for k in range(6) if not _is0(a[k]) and not _is0(b[k])), 0)
+
+
+def _cross_motion(a, b):
+    """Spatial motion cross product ``a x b`` (``[w; v] x [w2; v2] = [w x w2; w x v2 + v x w2]``)."""
+    return _cross(a[:3], b[:3]) + _add(_cross(a[:3], b[3:]), _cross(a[3:], b[:3]))
+
+
+def _cross_force(a, f):
+    """``a x* f`` = ``[w x n + v x f; w x f]`` for motion ``a = [w; v]``, force ``f = [n; f]``."""
+    return _add(_cross(a[:3], f[:3]), _cross(a[3:], f[3:])) + _cross(a[:3], f[3:])
+
+
+def _motion_down(R, p, a):
+    w, v = _motion_to_child(R, p, a[:3], a[3:])
+    return w + v
+
+
+def _force_up(R, p, f):
+    n, ff = _force_to_parent(R, p, f[:3], f[3:])
+    return n + ff
+
+
+def _congruence_up(R, p, A):
+    """``X^T A X`` for the symmetric 6x6 ``A`` of the child, ``X`` the motion transform parent ->
+    child (:func:`_motion_to_child`): the articulated inertia carried to the parent frame."""
+    unit = [[1 if i == k else 0 for i in range(6)] for k in range(6)]
+    cols = [_motion_down(R, p, e) for e in unit]                 # X e_k
+    W = [_mat6vec(A, c) for c in cols]                           # A X e_k (child forces)
+    up = [_force_up(R, p, w) for w in W]                         # X^T A X e_k (parent forces)
+    return [[up[k][i] if i >= k else up[i][k] for k in range(6)] for i in range(6)]
+
+
+def aba(kin, inertias, dq, tau, gravity=None):
+    """Joint accelerations ``ddq = M(q)^-1 (tau - C(q, dq) dq - G(q))`` by the articulated-body
+    algorithm (Featherstone; Pinocchio's ``aba`` in body frames), O(n) in the number of joints.
+
+    ``kin`` from :func:`kinematics`, ``inertias`` one :class:`Inertia` per body, ``gravity`` as in
+    :func:`rnea` (None: no gravity).  Generic scalars (``+ - * /`` only): on a Tape it records
+    the forward dynamics as one straight-line program (one division per joint by the joint's
+    articulated inertia ``D_i = S_i^T I^A_i S_i > 0``)."""
+    n_j = len(kin)
+    S = [list(sw) + list(sv) for (_R, _p, sw, sv) in kin]
+    # pass 1: velocities, velocity-product accelerations, bias forces
+    vel, c, IA, pA = [], [], [], []
+    v = [0] * 6
+    for i, (R, p, _sw, _sv) in enumerate(kin):
+        vj = [dq[i] * x for x in S[i]]
+        v = [a + b for a, b in zip(_motion_down(R, p, v), vj, strict=True)]
+        vel.append(v)
+        c.append(_cross_motion(v, vj))
+        I6 = _inertia6(inertias[i])
+        IA.append([row[:] for row in I6])
+        pA.append(_cross_force(v, _mat6vec(I6, v)))
+    # pass 2: articulated inertias and bias forces, tip to base
+    U, D, u = [None] * n_j, [None] * n_j, [None] * n_j
+    for i in range(n_j - 1, -1, -1):
+        U[i] = _mat6vec(IA[i], S[i])
+        D[i] = _dot6(S[i], U[i])
+        u[i] = tau[i] - _dot6(S[i], pA[i])
+        if i > 0:
+            R, p = kin[i][0], kin[i][1]
+            Ui, Di = U[i], D[i]
+            Ia = [[IA[i][r][k] - Ui[r] * Ui[k] / Di if k >= r else None for k in range(6)]
+                  for r in range(6)]
+            Ia = [[Ia[r][k] if k >= r else Ia[k][r] for k in range(6)] for r in range(6)]
+            ud = u[i] / Di
+            pa = [a + b + Ui[r] * ud for r, (a, b) in enumerate(zip(pA[i], _mat6vec(Ia, c[i]), strict=True))]
+            up = _congruence_up(R, p, Ia)
+            IA[i - 1] = [[IA[i - 1][r][k] + up[r][k] for k in range(6)] for r in range(6)]
+            pA[i - 1] = [a + b for a, b in zip(pA[i - 1], _force_up(R, p, pa), strict=True)]
+    # pass 3: accelerations, base to tip (the base accelerates with -gravity)
+    a = [0] * 6 if gravity is None else [0, 0, 0] + [-g for g in gravity]
+    ddq = []
+    for i, (R, p, _sw, _sv) in enumerate(kin):
+        a = [x + y for x, y in zip(_motion_down(R, p, a), c[i], strict=True)]
+        qdd = (u[i] - _dot6(U[i], a)) / D[i]
+        ddq.append(qdd)
+        a = [x + qdd * y for x, y in zip(a, S[i], strict=True)]
+    return ddq

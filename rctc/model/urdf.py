@@ -74,6 +74,7 @@ from rctc.model.interface import DynamicsModel, check_real, make_program_model
 from rctc.model.program import FLOAT
 from rctc.model.spatial import (
     Joint,
+    aba,
     add_inertia,
     crba,
     exact,
@@ -442,6 +443,31 @@ def _split(inputs, sizes):
     return out
 
 
+def _forward_programs(chain: UrdfChain, payload: bool, offsets: tuple, names) -> tuple:
+    """Two forward-dynamics programs (inputs ``q, dq, tau, sgn, theta``; issue 15's kernels use
+    the one with fewer operations): the articulated-body algorithm (outputs ``ddq``) and CRBA +
+    one RNEA pass (outputs the lower triangle of ``M`` row by row, then ``tau - C dq - G - F``;
+    the kernel solves by Cholesky)."""
+    n, p = chain.n, len(names)
+    out = []
+    for kind in ("aba", "crba"):
+        tp = Tape(4 * n + p)
+        q, dq, tau, sg, th = _split(tp.inputs, (n, n, n, n, p))
+        T = dict(zip(names, th, strict=True))
+        bodies = _bodies(chain, T, payload)
+        kin = kinematics(chain.joints, q, tp.sin, tp.cos, _offsets_of(n, T, offsets))
+        grav = (0, 0, -T["g"])
+        tf = [tau[i] - (T[f"v{i + 1}"] * dq[i] + T[f"p{i + 1}"] * sg[i]) for i in range(n)]
+        if kind == "aba":
+            out.append(tp.program(aba(kin, bodies, dq, tf, grav)))
+        else:
+            M = crba(kin, bodies)
+            h = rnea(kin, bodies, dq, dq, None, grav)
+            out.append(tp.program([M[i][j] for i in range(n) for j in range(i + 1)]
+                                  + [tf[i] - h[i] for i in range(n)]))
+    return tuple(out)
+
+
 @functools.lru_cache(maxsize=None)
 def _structure(chain: UrdfChain, payload: bool, offsets: tuple) -> SimpleNamespace:
     """Programs and the bare DynamicsModel of one structure (cached; UrdfChain hashes by key)."""
@@ -463,6 +489,7 @@ def _structure(chain: UrdfChain, payload: bool, offsets: tuple) -> SimpleNamespa
     Mflat = [M[i][j] for i in range(n) for j in range(n)]
     dyn = tp.program(Mflat + Cv + G + F)
     parts = SimpleNamespace(M=tp.program(Mflat), Cv=tp.program(Cv), G=tp.program(G), F=tp.program(F))
+    parts.forward_aba, parts.forward_crba = _forward_programs(chain, payload, offsets, names)
     t_dyn = time.perf_counter() - t0
     # regressor: q, dq, v, a, sgn, theta -> Y (n x 12 n, row-major)
     tr = Tape(5 * n + p)

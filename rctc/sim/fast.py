@@ -59,7 +59,7 @@ from rctc.sim.kernels import (
     _warn_line,
     open_checked,
 )
-from rctc.sim.numba_codegen import DYNAMICS_GROUPS, program_function
+from rctc.sim.numba_codegen import DYNAMICS_GROUPS, cholesky_solve_lines, lanes_function, program_function
 
 __all__ = ["FastDynamics", "fast_dynamics", "numba_available", "set_threads", "expressions_program",
            "module_source", "threads"]
@@ -122,8 +122,85 @@ def expressions_program(ex):
     return _expressions_program(ex)
 
 
-def module_source(plant_program, nominal_program, n: int, p: int) -> str:
-    """The complete generated module (see the module docstring)."""
+#: states per structure-of-arrays block of the lanes kernels (AVX-512: 8 doubles per register)
+LANES = 8
+
+
+def _fwd_slots(n: int, p: int) -> dict:
+    """Slots of the work array of ``fwd_lanes`` (each ``LANES`` doubles): sin, cos of q, then q,
+    dq, v (unused: v = dq), sign(dq), theta, tau, and the result ddq."""
+    return {"sn": 0, "cn": n, "q": 2 * n, "dq": 3 * n, "v": 4 * n, "sg": 5 * n, "th": 6 * n,
+            "tau": 6 * n + p, "out": 7 * n + p}
+
+
+def _fwd_tail(n: int, sl: dict, exprs, ins, W) -> list:
+    """Forward dynamics after the dynamics program (inside the lanes loop): ``r = tau - C dq - G
+    - F`` in ``batch_forward``'s order, then the straight-line Cholesky solve."""
+    nn = n * n
+    lines = [f"_tau{i} = {W(sl['tau'] + i)}" for i in range(n)]
+    r = [f"(((_tau{i} - {exprs[nn + i]}) - {exprs[nn + n + i]}) - {exprs[nn + 2 * n + i]})"
+         for i in range(n)]
+    M = [[exprs[i * n + j] for j in range(n)] for i in range(n)]
+    return lines + cholesky_solve_lines(n, M, r, [sl["out"] + i for i in range(n)], W)
+
+
+#: input groups of the forward-dynamics programs of spatial arms (``model.programs.forward_*``)
+FORWARD_GROUPS = ("q", "dq", "tau", "sg", "th")
+
+
+def _solve_ops(n: int) -> int:
+    return n * (n + 1) * (n + 2) // 6 + n * n
+
+
+def forward_program(model):
+    """``(kind, program)``: the forward-dynamics program the lanes kernel evaluates for ``model``
+    -- the one with the fewest operations (the linear solve counted) among its dynamics program
+    (``kind="dynamics"``: ``M``, ``C v`` with ``v = dq``, ``G``, ``F``, then Cholesky), and, when
+    the model offers them (URDF arms), CRBA + one RNEA pass (``"crba"``: lower triangle of ``M``
+    and ``tau - C dq - G - F``, then Cholesky) and the articulated-body algorithm (``"aba"``:
+    ``ddq`` itself)."""
+    dyn = getattr(model, "dynamics", None)
+    dyn = dyn if hasattr(dyn, "source") else expressions_program(model)
+    n = model.n
+    cands = [(dyn.n_ops + _solve_ops(n), 0, "dynamics", dyn)]
+    parts = getattr(model, "programs", None)
+    for i, (kind, solve) in enumerate((("crba", True), ("aba", False))):
+        prog = getattr(parts, f"forward_{kind}", None)
+        if prog is not None:
+            cands.append((prog.n_ops + (_solve_ops(n) if solve else 0), i + 1, kind, prog))
+    _, _, kind, prog = min(cands)
+    return kind, prog
+
+
+def _fwd_lanes_source(kind: str, prog, n: int, p: int, sl: dict) -> str:
+    if kind == "dynamics":
+        return lanes_function(prog, "fwd_lanes", DYNAMICS_GROUPS, (n, n, n, n, p), LANES, sl,
+                              tail=functools.partial(_fwd_tail, n, sl), alias={"v": "dq"})
+    nl = n * (n + 1) // 2
+    want = n if kind == "aba" else nl + n
+    if prog.n_inputs != 4 * n + p or prog.n_outputs != want:
+        raise InputError(f"model.programs.forward_{kind}", f"a program with {4 * n + p} inputs and "
+                         f"{want} outputs", (prog.n_inputs, prog.n_outputs))
+    if kind == "aba":
+        return lanes_function(prog, "fwd_lanes", FORWARD_GROUPS, (n, n, n, n, p), LANES, sl)
+
+    def tail(exprs, ins, W):
+        lower = {}
+        k = 0
+        for i in range(n):
+            for j in range(i + 1):
+                lower[i, j] = exprs[k]
+                k += 1
+        M = [[lower.get((i, j)) for j in range(n)] for i in range(n)]
+        return cholesky_solve_lines(n, M, exprs[nl:], [sl["out"] + i for i in range(n)], W)
+
+    return lanes_function(prog, "fwd_lanes", FORWARD_GROUPS, (n, n, n, n, p), LANES, sl, tail=tail)
+
+
+def module_source(plant_program, nominal_program, n: int, p: int, forward=None) -> str:
+    """The complete generated module (see the module docstring); ``forward``: ``(kind,
+    program)`` of :func:`forward_program` for the lanes forward dynamics (default: the plant's
+    dynamics program)."""
     n_out = n * n + 3 * n
     for prog in (plant_program, nominal_program):
         if prog.n_inputs != 4 * n + p or prog.n_outputs != n_out:
@@ -136,11 +213,16 @@ def module_source(plant_program, nominal_program, n: int, p: int) -> str:
         nom = "nom_dyn = plant_dyn\n"
     else:
         nom = "@njit(**_JIT)\n" + program_function(nominal_program, "nom_dyn", DYNAMICS_GROUPS, sizes)
+    sl = _fwd_slots(n, p)
+    kind, fprog = forward if forward is not None else ("dynamics", plant_program)
+    lanes = _fwd_lanes_source(kind, fprog, n, p, sl)
     head = ('"""Generated by rctc.sim.fast (issue 15); do not edit: the file name is the SHA-256 of '
             'this text."""\nimport math\n\nimport numpy as np\nfrom numba import njit, prange\n\n'
-            f"N = {n}\nNP = {p}\nNN = {n * n}\nNO = {n_out}\n")
+            f"N = {n}\nNP = {p}\nNN = {n * n}\nNO = {n_out}\nLANES = {LANES}\n"
+            + "".join(f"F{k.upper()} = {v}\n" for k, v in sl.items() if k not in ("sn", "cn"))
+            + f"NWF = {sl['out'] + n}\n")
     parts = [head, KERNEL_TEMPLATE.split("\n\n\n", 1)[0], "\n\n@njit(**_JIT)\n" + plant, "\n" + nom,
-             "\n\n" + KERNEL_TEMPLATE.split("\n\n\n", 1)[1]]
+             "\n\n@njit(**_JIT)\n" + lanes, "\n\n" + KERNEL_TEMPLATE.split("\n\n\n", 1)[1]]
     return "".join(parts)
 
 
@@ -271,10 +353,11 @@ class FastDynamics:
     written, and the code-generation / load / first-call compile times [s].
     """
 
-    def __init__(self, plant_program, nominal_program, n: int, p: int):
+    def __init__(self, plant_program, nominal_program, n: int, p: int, forward=None):
         self.n, self.p = int(n), int(p)
+        self.forward_kind = "dynamics" if forward is None else forward[0]
         t0 = time.perf_counter()
-        src = module_source(plant_program, nominal_program, self.n, self.p)
+        src = module_source(plant_program, nominal_program, self.n, self.p, forward)
         t1 = time.perf_counter()
         with _LOCK:
             loaded = _MODULES.get(src)
@@ -346,12 +429,25 @@ class FastDynamics:
         dq = np.asarray(dq, dtype=float)
         return self.terms(np.zeros(dq.shape), dq, np.zeros(dq.shape), theta)[3]
 
-    def forward_dynamics(self, q, dq, tau, theta):
+    def forward_dynamics(self, q, dq, tau, theta, kernel: str = "lanes"):
+        """``ddq`` by the lanes kernel (``LANES`` states per vector instruction) or, with
+        ``kernel="scalar"``, one state at a time (the same bits)."""
         n = self.n
-        lead, B, (Q, DQ, T, TH) = self._rows((q, dq, tau, self._theta(theta)), (n, n, n, self.p),
-                                             ("q", "dq", "tau", "theta"))
+        theta = np.asarray(self._theta(theta), dtype=float)
+        shared = theta.ndim == 1
+        lead, B, (Q, DQ, T, TH) = self._rows((q, dq, tau, theta[None] if shared else theta),
+                                             (n, n, n, self.p), ("q", "dq", "tau", "theta"))
+        if shared:   # one parameter vector for every state: not copied per state
+            TH = np.ascontiguousarray(theta[None])
         out = np.empty((B, n))
-        self._call("batch_forward", Q, DQ, T, TH, out)
+        if kernel == "lanes":
+            self._call("batch_forward_lanes", Q, DQ, T, TH, out)
+        elif kernel == "scalar":
+            if shared:
+                TH = np.ascontiguousarray(np.broadcast_to(TH, (B, self.p)))
+            self._call("batch_forward", Q, DQ, T, TH, out)
+        else:
+            raise InputError("kernel", "'lanes' or 'scalar'", kernel)
         return out.reshape(lead + (n,))
 
     def inverse_dynamics(self, q, dq, ddq, theta):
@@ -394,8 +490,9 @@ def fast_dynamics(plant, nominal=None) -> FastDynamics:
     npg, n2, p2 = prog(nominal)
     if (n2, p2) != (n, p):
         raise InputError("nominal", f"a model with {n} joints and {p} parameters", (n2, p2))
-    key = (pp.source, tuple(pp.zero), npg.source, tuple(npg.zero))
+    fw = forward_program(plant)
+    key = (pp.source, tuple(pp.zero), npg.source, tuple(npg.zero), fw[0], fw[1].source)
     fd = _FAST.get(key)
     if fd is None:
-        fd = _FAST[key] = FastDynamics(pp, npg, n, p)
+        fd = _FAST[key] = FastDynamics(pp, npg, n, p, fw)
     return fd

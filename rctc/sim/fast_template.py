@@ -25,11 +25,67 @@ def sgn(x):
     return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
 
 
+# sin and cos without a libm call, so that a loop over states vectorises: Cody-Waite reduction
+# by pi/2 (three 33-bit pieces, exact products for |k| < 2**20) and musl's (fdlibm's) kernel
+# polynomials on [-pi/4, pi/4] (errors below 1 ulp there); <= 2 ulp in all, tested against libm.
+# Valid for |x| <= TRIG_MAX; larger or non-finite arguments go to libm (trig_fix).
+TRIG_MAX = 1.0e5
+_INVPIO2 = 6.36619772367581382433e-01
+_PIO2_1 = 1.57079632673412561417e+00
+_PIO2_2 = 6.07710050630396597660e-11
+_PIO2_3 = 2.02226624871116645580e-21
+_TOINT = 6755399441055744.0     # 1.5 * 2**52: x + _TOINT - _TOINT rounds x to an integer
+
+
+@njit(**_JITI)
+def sincos_k(x):
+    fn = (x * _INVPIO2 + _TOINT) - _TOINT
+    r = ((x - fn * _PIO2_1) - fn * _PIO2_2) - fn * _PIO2_3
+    z = r * r
+    w = z * z
+    rs = (8.33333333332248946124e-03 + z * (-1.98412698298579493134e-04 + z * 2.75573137070700676789e-06)
+          + z * w * (-2.50507602534068634195e-08 + z * 1.58969099521155010221e-10))
+    s = r + z * r * (-1.66666666666666324348e-01 + z * rs)
+    rc = (z * (4.16666666666666019037e-02 + z * (-1.38888888888741095749e-03
+                                                 + z * 2.48015872894767294178e-05))
+          + w * w * (-2.75573143513906633035e-07 + z * (2.08757232129817482790e-09
+                                                         + z * -1.13596475577881948265e-11)))
+    hz = 0.5 * z
+    w1 = 1.0 - hz
+    c = w1 + (((1.0 - w1) - hz) + z * rc)
+    m = fn - 4.0 * math.floor(fn * 0.25)          # quadrant 0, 1, 2, 3
+    odd = m == 1.0 or m == 3.0
+    so = c if odd else s
+    co = s if odd else c
+    so = -so if m >= 2.0 else so
+    co = -co if (m == 1.0 or m == 2.0) else co
+    return so, co
+
+
 @njit(**_JIT)
 def trig(q, sn, cn):
     for i in range(N):
-        sn[i] = math.sin(q[i])
-        cn[i] = math.cos(q[i])
+        x = q[i]
+        if abs(x) <= TRIG_MAX:
+            sn[i], cn[i] = sincos_k(x)
+        else:
+            sn[i] = math.sin(x)
+            cn[i] = math.cos(x)
+
+
+@njit(**_JIT)
+def trig_lanes(w):
+    # slots FQ.. of the work array -> sin at slots 0.., cos at N.. (vectorised), then libm for
+    # the (rare) arguments outside [-TRIG_MAX, TRIG_MAX]: the same values as trig()
+    for k in range(N * LANES):
+        sv, cv = sincos_k(w[FQ * LANES + k])
+        w[k] = sv
+        w[N * LANES + k] = cv
+    for k in range(N * LANES):
+        x = w[FQ * LANES + k]
+        if not abs(x) <= TRIG_MAX:
+            w[k] = math.sin(x)
+            w[N * LANES + k] = math.cos(x)
 
 
 @njit(**_JIT)
@@ -145,6 +201,43 @@ def batch_forward(Q, DQ, TAU, TH, DDQ):
             chol_solve(M, r)
             for i in range(N):
                 DDQ[b, i] = r[i]
+
+
+@njit(parallel=True, **_JIT)
+def batch_forward_lanes(Q, DQ, TAU, TH, DDQ):
+    # batch_forward in structure-of-arrays blocks of LANES states (fwd_lanes: the program and the
+    # Cholesky solve as one vectorised loop over the lanes; the same bits as batch_forward).
+    # A short last block repeats its last state (results not stored).  TH of one row: shared
+    # parameters, loaded once per chunk.
+    B = Q.shape[0]
+    nblk = (B + LANES - 1) // LANES
+    per = CHUNK // LANES
+    shared = TH.shape[0] == 1
+    for c in prange((nblk + per - 1) // per):
+        w = np.zeros(NWF * LANES)
+        if shared:
+            for k in range(NP):
+                x = TH[0, k]
+                for j in range(LANES):
+                    w[(FTH + k) * LANES + j] = x
+        for blk in range(c * per, min(nblk, (c + 1) * per)):
+            b0 = blk * LANES
+            for j in range(LANES):
+                b = min(b0 + j, B - 1)
+                for i in range(N):
+                    w[(FQ + i) * LANES + j] = Q[b, i]
+                    d = DQ[b, i]
+                    w[(FDQ + i) * LANES + j] = d
+                    w[(FSG + i) * LANES + j] = sgn(d)
+                    w[(FTAU + i) * LANES + j] = TAU[b, i]
+                if not shared:
+                    for k in range(NP):
+                        w[(FTH + k) * LANES + j] = TH[b, k]
+            trig_lanes(w)
+            fwd_lanes(w)
+            for j in range(min(LANES, B - b0)):
+                for i in range(N):
+                    DDQ[b0 + j, i] = w[(FOUT + i) * LANES + j]
 
 
 @njit(parallel=True, **_JIT)

@@ -28,7 +28,8 @@ import ast
 import math
 from fractions import Fraction
 
-__all__ = ["UnsupportedProgram", "DYNAMICS_GROUPS", "program_function"]
+__all__ = ["UnsupportedProgram", "DYNAMICS_GROUPS", "program_function", "lanes_function",
+           "cholesky_solve_lines"]
 
 #: Input groups of ``DynamicsModel.dynamics`` (sizes in units of n, except theta).
 DYNAMICS_GROUPS = ("q", "dq", "v", "sg", "th")
@@ -215,15 +216,10 @@ def _parse(source: str) -> ast.FunctionDef:
     return fn
 
 
-def program_function(program, name: str, groups, sizes) -> str:
-    """Numba-compilable source of ``program`` as ``def name(sn, cn, *groups, out)``.
-
-    ``groups``: the argument names of the input arrays in order (e.g. :data:`DYNAMICS_GROUPS`);
-    ``sizes``: how many program inputs each holds (the first group holds the joint angles, whose
-    sines and cosines the caller passes in ``sn``, ``cn``).  Output ``k`` is stored in ``out[k]``.
-    """
-    if not name.isidentifier() or any(not g.isidentifier() for g in groups):
-        raise UnsupportedProgram("function and group names must be identifiers")
+def _translate(program, groups, sizes):
+    """Translate ``program``: ``(translator, output expressions, [(local, group, index)])``."""
+    if any(not g.isidentifier() for g in groups):
+        raise UnsupportedProgram("group names must be identifiers")
     fn = _parse(program.source)
     args = [x.arg for x in fn.args.args]
     if len(args) != sum(sizes) or len(args) != program.n_inputs:
@@ -232,7 +228,7 @@ def program_function(program, name: str, groups, sizes) -> str:
     for g, size in zip(groups, sizes, strict=True):
         for j in range(size):
             input_locals.append(f"{g}_{j}")
-            loads.append((f"{g}_{j}", f"{g}[{j}]"))
+            loads.append((f"{g}_{j}", g, j))
     tr = _Translator(sizes[0], input_locals)
     for a_name, local in zip(args, input_locals, strict=True):
         tr.names[a_name] = local
@@ -243,18 +239,109 @@ def program_function(program, name: str, groups, sizes) -> str:
     outs = fn.body[-1].value.elts
     if len(outs) != program.n_outputs:
         raise UnsupportedProgram(f"program returns {len(outs)} values, expected {program.n_outputs}")
-    stores = []
+    exprs = []
     for k, node in enumerate(outs):
         zero = program.zero[k] if k < len(program.zero) else False
-        stores.append(f"    out[{k}] = {'0.0' if zero else tr.expr(node)}")
-    used = set()
+        exprs.append("0.0" if zero else tr.expr(node))
+    return tr, exprs, loads
+
+
+def program_function(program, name: str, groups, sizes) -> str:
+    """Numba-compilable source of ``program`` as ``def name(sn, cn, *groups, out)``.
+
+    ``groups``: the argument names of the input arrays in order (e.g. :data:`DYNAMICS_GROUPS`);
+    ``sizes``: how many program inputs each holds (the first group holds the joint angles, whose
+    sines and cosines the caller passes in ``sn``, ``cn``).  Output ``k`` is stored in ``out[k]``.
+    """
+    if not name.isidentifier():
+        raise UnsupportedProgram("function and group names must be identifiers")
+    tr, exprs, loads = _translate(program, groups, sizes)
+    stores = [f"    out[{k}] = {e}" for k, e in enumerate(exprs)]
     body = tr.lines + stores
     text = "\n".join(body)
-    for local, src in loads:
-        if local in text:
-            used.add(local)
     head = [f"def {name}(sn, cn, {', '.join(groups)}, out):"]
     head += [f"    s{i} = sn[{i}]" for i in sorted(tr.used_trig)]
     head += [f"    c{i} = cn[{i}]" for i in sorted(tr.used_trig)]
-    head += [f"    {local} = {src}" for local, src in loads if local in used]
+    head += [f"    {local} = {g}[{j}]" for local, g, j in loads if local in text]
     return "\n".join(head + body) + "\n"
+
+
+def lanes_function(program, name: str, groups, sizes, lanes: int, slots: dict, tail=None,
+                   alias=None) -> str:
+    """Structure-of-arrays ("SIMD lanes") source of ``program``: ``def name(w)`` evaluates the
+    program for ``lanes`` states at once, every value of state ``j`` at ``w[slot * lanes + j]``.
+
+    ``slots``: first slot of ``"sn"``, ``"cn"`` (sines, cosines of the joint angles), of every
+    input group and of ``"out"`` (the outputs; ignored when ``tail`` stores the results itself).
+    The whole straight-line body is *one* loop ``for j in range(lanes)`` over the states: its
+    temporaries are scalars, every load and store is ``w[constant + j]``, one array, so LLVM's
+    loop vectoriser can prove the iterations independent and run ``lanes`` states per
+    instruction (AVX2/AVX-512).  Every state is computed by exactly the scalar function's
+    operations in the same order (no fast-math, no contraction), so the results are the scalar
+    function's bits.  ``tail(exprs, ins) -> lines``: more statements inside the loop after the
+    program (e.g. a linear solve), given the output expressions and a dict group -> input
+    locals, storing through ``W(slot)`` (the text ``w[slot * lanes + j]``).  ``alias``: group ->
+    group whose slots it reads (e.g. ``{"v": "dq"}``)."""
+    if not name.isidentifier() or lanes < 1:
+        raise UnsupportedProgram("function name must be an identifier, lanes >= 1")
+    tr, exprs, loads = _translate(program, groups, sizes)
+
+    def W(slot: int) -> str:
+        return f"w[{slot * lanes} + j]"
+
+    ins = {g: [f"{g}_{j}" for j in range(sz)] for g, sz in zip(groups, sizes, strict=True)}
+    if tail is None:
+        lines = [f"{W(slots['out'] + k)} = {e}" for k, e in enumerate(exprs)]
+    else:
+        lines = tail(exprs, ins, W)
+    body = [f"    {ln.strip()}" if ln.startswith("    ") else f"    {ln}" for ln in tr.lines] + \
+        [f"    {ln}" for ln in lines]
+    text = "\n".join(body)
+    alias = alias or {}
+    head = [f"def {name}(w):", f"    for j in range({lanes}):"]
+    head += [f"        s{i} = {W(slots['sn'] + i)}" for i in sorted(tr.used_trig)]
+    head += [f"        c{i} = {W(slots['cn'] + i)}" for i in sorted(tr.used_trig)]
+    head += [f"        {local} = {W(slots[alias.get(g, g)] + j)}" for local, g, j in loads if local in text]
+    return "\n".join(head + ["    " + ln for ln in body]) + "\n"
+
+
+def cholesky_solve_lines(n: int, M, r, out_slots, W, prefix: str = "_ch") -> list[str]:
+    """Straight-line ``x = M^-1 r`` (Cholesky ``M = L L^T``, forward and back substitution) for
+    the symmetric positive definite ``M`` given as ``M[i][j]`` expressions (only ``j <= i`` is
+    read) and ``r`` expressions; the same operations in the same order as the template's loop
+    ``chol_solve`` (so the same bits); a non-positive pivot gives NaN.  Stores ``x_i`` at
+    ``W(out_slots[i])``."""
+    L = {}
+    lines = []
+    for jj in range(n):
+        s = M[jj][jj]
+        for k in range(jj):
+            lines.append(f"{prefix}s = {s}")
+            s = f"({prefix}s - {L[jj, k]} * {L[jj, k]})"
+        d = f"{prefix}d{jj}"
+        lines.append(f"{prefix}s = {s}")
+        lines.append(f"{d} = math.sqrt({prefix}s) if {prefix}s > 0.0 else math.nan")
+        L[jj, jj] = d
+        for i in range(jj + 1, n):
+            s = M[i][jj]
+            for k in range(jj):
+                s = f"({s} - {L[i, k]} * {L[jj, k]})"
+            name = f"{prefix}l{i}_{jj}"
+            lines.append(f"{name} = {s} / {d}")
+            L[i, jj] = name
+    b = {}
+    for i in range(n):
+        s = r[i]
+        for k in range(i):
+            s = f"({s} - {L[i, k]} * {b[k]})"
+        b[i] = f"{prefix}y{i}"
+        lines.append(f"{b[i]} = {s} / {L[i, i]}")
+    for i in range(n - 1, -1, -1):
+        s = b[i]
+        for k in range(i + 1, n):
+            s = f"({s} - {L[k, i]} * {b[k]})"
+        name = f"{prefix}x{i}"
+        lines.append(f"{name} = {s} / {L[i, i]}")
+        b[i] = name
+    lines += [f"{W(out_slots[i])} = {b[i]}" for i in range(n)]
+    return lines
