@@ -279,3 +279,92 @@ def test_controller_section_certified_verified_and_tamper_caught():
         r = verify_certificate(Certificate(bad))
         assert not r.valid
         assert "controller" in {c["name"] for c in r.failures if c.get("run", True)}
+
+
+# ----------------------------------------------------------------------------------------------
+# issue 13, session 4: in-layer band, tube inertia, per-joint band, reversal windows
+# ----------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("phi", [0.05, 0.2])
+def test_one_dof_in_layer_band_bounds_the_zoh_loop(phi):
+    """In the layer the held term is -(k/phi) S(t_k); S(t) = (1 - lambda) S(t_k) + delta with
+    |delta| <= h sup|dS without the own held term| = h (kv S_max + R/m): the cover with b_in =
+    that / (1 - theta), theta = h k/(phi m), still contains the ZOH loop's tail (1-DOF: V = m S^2/2,
+    ultimate |S| <= r_Omega exactly) and is strictly tighter than the plain band."""
+    m, kv, k, R, h = 1.0, 2.0, 10.0, 4.0, 2e-3
+    S_max = 1.0
+    band = h * (kv * m * S_max + k + R) / m
+    theta = h * k / (phi * m)
+    b_in = h * (kv * m * S_max + R) / m / (1 - theta)
+    r_old, _ = omega_radius(kv * m, [R], [k], [phi], band=[band])
+    r_new, _ = omega_radius(kv * m, [R], [k], [phi], band=[(band, b_in)])
+    S = _simulate_zoh(m, kv, k, phi, R, 0.5, h, t_end=3.0)
+    assert np.abs(S).max() <= S_max
+    assert np.abs(S[len(S) // 2:]).max() <= r_new
+    assert r_new < r_old
+    b = ultimate_bounds([R], [k], [phi], kv=kv, gamma=2.0, mu0_min=m, mu_min=m, mu_max=m, S0=0.5,
+                        e0=[0.0], band=[band], band_in=[b_in])
+    assert b.r_omega == pytest.approx(r_new, rel=1e-12) and b.detail["in_layer_band"] == [True]
+
+
+def test_tube_inertia_contains_sampled_matrices():
+    """sup|M_ij| and sup|(M^-1)_ij| over box x time x tube (arb) dominate numpy at random points
+    (NumPy inverse: an identity check), and the diagonal of M^-1 is within 15 % of the sampled
+    maxima."""
+    from rctc.bound.sampled import tube_inertia
+    from rctc.problem.config import load_config
+    p = load_config("light-payload").problem
+    E = np.array([0.02, 0.08])
+    met = tube_inertia(p, E, mu_min=0.6191457257646757, cells=128)
+    rng = np.random.default_rng(21)
+    t = rng.uniform(*p.trajectory.t_range, 400)
+    q = p.trajectory.q_d(t) + rng.uniform(-1, 1, (400, 2)) * E
+    th = p.box.full(p.box.sample(rng, 400))
+    M = p.manipulator.M(q, th)
+    Mi = np.linalg.inv(M)
+    assert np.all(np.abs(M).max(axis=0) <= np.array(met["M_abs"]))
+    assert np.all(np.abs(Mi).max(axis=0) <= np.array(met["Minv_abs"]))
+    assert np.all(np.array(met["Minv_diag"]) <= 1.15 * np.abs(Mi).max(axis=0).diagonal())
+    assert met["Minv_diag"][0] < 0.2 / 0.6191457257646757    # joint 1: 5x sharper than 1/mu_min
+
+
+def test_window_gaps_periodic_wrap():
+    from rctc.bound.ultimate import _gaps
+    tau, gap, g = _gaps([[0.4, 0.6], [1.4, 1.6]], (0.0, 2.0), True)
+    assert (tau, gap, g) == pytest.approx((0.2, 0.8, 1.0))
+    tau, gap, g = _gaps([[1.9, 2.1]], (0.0, 2.0), True)          # one window across the boundary
+    assert (tau, gap, g) == pytest.approx((0.2, 1.8, 2.0))
+    assert _gaps([[0.4, 0.6]], (0.0, 2.0), False)[1] == math.inf
+
+
+@pytest.mark.slow
+def test_light_payload_zoh_band_holds_in_simulation():
+    """The per-joint band |S_i(t) - S_i(t_k)| <= b_i (and the quiet band away from reversal
+    windows) dominates a 1 ms zero-order-hold simulation of light-payload that stays in the tube."""
+    from rctc.bound.sampled import sampled_perturbation
+    from rctc.problem.config import load_config
+    from rctc.problem.core import Gains
+    from rctc.sim.closed_loop import simulate
+    from rctc.sim.controllers import RobustComputedTorque
+    from rctc.sim.disturbance import Disturbance
+    p = load_config("light-payload").problem
+    k, phi, h, s = np.array([150.0, 120.0]), 0.3, 1e-3, 0.156
+    p = p.with_gains(Gains(20.0, 10.0, tuple(k)))
+    E, dE = tube_of(p, s)
+    sp = sampled_perturbation(p, E, dE, h=h, R=[27.76, 8.44], k=k, S_bound=s, mu_min=0.6191457257646757,
+                              cells=256, phi=phi)
+    X = p.box.vertices()
+    e0 = np.tile(np.asarray(p.e0, float), (X.shape[0], 1))
+    res = simulate(p, RobustComputedTorque(kp=20.0, kv=10.0, k=k, boundary_layer=phi), p.box.full(X),
+                   t_final=2.0, dt=h / 10, e0=e0, de0=np.zeros_like(e0), sample_period=h,
+                   disturbance=Disturbance.worst_case(p.disturbance_bound), record=True, record_every=1)
+    S = p.gains.gamma * res.e + res.de
+    assert np.all(np.abs(res.e) <= E) and np.all(np.abs(res.de) <= dE) and np.all(np.abs(S) <= s)
+    Sk = S[(np.arange(len(res.t)) // 10) * 10]
+    drift = np.abs(S - Sk).max(axis=1)                       # (n_steps, n) over the batch
+    assert np.all(drift.max(axis=0) <= sp.band)
+    win = sp.detail["windows"]
+    quiet_t = np.ones(len(res.t), bool)
+    for a, b in win:                                        # the windows (and the wrap) excluded
+        tt = res.t % 2.0
+        quiet_t &= ~((tt >= a - 2 * h) & (tt <= b)) & ~((tt + 2.0 >= a - 2 * h) & (tt + 2.0 <= b))
+    assert np.all(drift[quiet_t].max(axis=0) <= np.array(sp.detail["quiet"]["band"]))

@@ -215,7 +215,10 @@ def sampled_perturbation(problem, e_max, de_max, *, h: float, R, k, S_bound, mu_
     dq_sup, dd_sup, d3_sup = [arb(0)] * n, [arb(0)] * n, [arb(0)] * n
     rev = [False] * n
     states = []
-    for tc in _cells(problem, h, cells):
+    quiet = []       # per cell: no joint's dq can vanish on [a - 2h, b] (Coulomb mismatch 0 on [a - h, b])
+    for tc, t2 in zip(_cells(problem, h, cells), _cells(problem, 2 * h, cells), strict=True):
+        tr2 = ftr(t2)
+        quiet.append(all((tr2[n + i] + dE[i]) > 0 or (tr2[n + i] + dE[i]) < 0 for i in range(n)))
         tr = ftr(tc)
         q = [tr[i] + E[i] for i in range(n)]
         dq = [tr[n + i] + dE[i] for i in range(n)]
@@ -238,7 +241,9 @@ def sampled_perturbation(problem, e_max, de_max, *, h: float, R, k, S_bound, mu_
     # smooth part: per cell |dN/dq|, |dN/ddq|, |M0| -> W_smooth_i <= W0_i + sum_j W1_ij A_j
     W0 = [arb(0)] * n
     W1 = [[arb(0)] * n for _ in range(n)]
-    for q, dq, a, _x, _p in states:
+    W0q = [arb(0)] * n
+    W1q = [[arb(0)] * n for _ in range(n)]
+    for cell, (q, dq, a, _x, _p) in enumerate(states):
         qd = [Dual(q[j], {j: arb(1)}, dops) for j in range(n)]
         dqd = [Dual(dq[j], {n + j: arb(1)}, dops) for j in range(n)]
         ins = qd + dqd + dqd + [Dual(z, {}, dops) for z in zero] + [Dual(t_, {}, dops) for t_ in th0]
@@ -258,7 +263,11 @@ def sampled_perturbation(problem, e_max, de_max, *, h: float, R, k, S_bound, mu_
                 c0 += ha * (gq * dq_sup[j] + gdq * (dd_sup[j] + gam * de_sup[j])
                             + m0 * (d3_sup[j] + kp * de_sup[j] + kv * gam * de_sup[j]))
                 W1[i][j] = W1[i][j].max(_mag(ha * (gdq + m0 * kv)))
+                if quiet[cell]:
+                    W1q[i][j] = W1q[i][j].max(_mag(ha * (gdq + m0 * kv)))
             W0[i] = W0[i].max(_mag(c0))
+            if quiet[cell]:
+                W0q[i] = W0q[i].max(_mag(c0))
     Wc = [2 * p0[i] if rev[i] else arb(0) for i in range(n)]
     sat = _sat_level(S_b, phi, n)
     const = [arb(float(k[j])) * sat[j] + arb(float(R[j])) + Wc[j] + W0[j] for j in range(n)]
@@ -303,6 +312,7 @@ def sampled_perturbation(problem, e_max, de_max, *, h: float, R, k, S_bound, mu_
         band = np.full(n, math.inf)
         A_f = math.inf
         A_list = [math.inf] * n
+    qd = None if A is None else _quiet_part(states, quiet, W0q, W1q, A, R, k, sat, ha, ph, n)
     Ws_f = np.array([_up(x) if x.is_finite() else math.inf for x in Ws])
     return SampledPerturbation(float(h), W, band, Ws_f,
                                np.array([_up(x) for x in Wc]), A_f, np.array([_up(x) for x in X]),
@@ -310,5 +320,63 @@ def sampled_perturbation(problem, e_max, de_max, *, h: float, R, k, S_bound, mu_
                                 "dq_sup": [_up(x) for x in dq_sup], "W0": [_up(x) for x in W0],
                                 "W1": [[_up(x) for x in r] for r in W1], "A": A_list,
                                 "sat": [_up(x) for x in sat],
-                                "Minv_abs": [[_up(x) for x in r] for r in P]},
+                                "Minv_abs": [[_up(x) for x in r] for r in P],
+                                "quiet": qd, "windows": _windows(problem, quiet)},
                                band_in, theta)
+
+
+def _quiet_part(states, quiet, W0q, W1q, A, R, k, sat, ha, ph, n):
+    """The perturbation on the quiet cells only (no joint's ``dq`` can vanish on ``[a - 2h, b]``,
+    so the held Coulomb sign equals the plant's on ``[a - h, b]``: ``W_coulomb = 0`` there and in
+    the drift of S over a sampling interval).  The inter-sample acceleration of the smooth part's
+    mean-value bound is the global ``A`` (it covers every time); ``W``, ``band``, ``band_in`` as in
+    :func:`sampled_perturbation`.  None when no cell is quiet."""
+    if not any(quiet):
+        return None
+    Ws = [W0q[i] + sum((W1q[i][j] * A[j] for j in range(n)), arb(0)) for i in range(n)]
+    base, base_ex, Pd = [arb(0)] * n, [arb(0)] * n, [arb(0)] * n
+    for cell, (_q, _dq, _a, Xc, Pc) in enumerate(states):
+        if not quiet[cell]:
+            continue
+        for i in range(n):
+            full, ex = arb(0), arb(0)
+            for j in range(n):
+                cj = arb(float(R[j])) + Ws[j]
+                full += Pc[i][j] * (Xc[j] + cj + arb(float(k[j])) * sat[j])
+                ex += Pc[i][j] * (Xc[j] + cj + (arb(float(k[j])) * sat[j] if j != i else arb(0)))
+            base[i] = base[i].max(_mag(full))
+            base_ex[i] = base_ex[i].max(_mag(ex))
+            Pd[i] = Pd[i].max(Pc[i][i])
+    band_in = []
+    for i in range(n):
+        bi = math.inf
+        if ph is not None and ph[i] > 0:
+            th = _mag(ha * Pd[i] * arb(float(k[i])) / arb(float(ph[i])))
+            if th < 1:
+                bi = _up(ha * base_ex[i] / (1 - th))
+        band_in.append(bi)
+    return {"W": [_up(x) for x in Ws], "band": [_up(ha * x) for x in base], "band_in": band_in,
+            "cells": int(sum(quiet))}
+
+
+def _windows(problem, quiet) -> list:
+    """Maximal runs of non-quiet cells as time intervals ``[start, end]`` (cell edges; a periodic
+    trajectory's first and last runs are one window across the period boundary, reported with
+    ``end > t1``)."""
+    t0, t1 = (float(x) for x in problem.trajectory.t_range)
+    m = len(quiet)
+    edges = np.linspace(t0, t1, m + 1)
+    runs, i = [], 0
+    while i < m:
+        if quiet[i]:
+            i += 1
+            continue
+        j = i
+        while j < m and not quiet[j]:
+            j += 1
+        runs.append([float(edges[i]), float(edges[j])])
+        i = j
+    if bool(problem.trajectory.periodic) and len(runs) > 1 and runs[0][0] == t0 and runs[-1][1] == t1:
+        first = runs.pop(0)
+        runs[-1][1] = t1 + (first[1] - t0)
+    return runs

@@ -615,6 +615,117 @@ def ultimate_bounds(R, k, phi, *, kv: float, gamma: float, mu0_min: float, mu_mi
 
 
 # ----------------------------------------------------------------------------------------------
+# sampled data: the held Coulomb sign only inside reversal windows (a dwell-time argument)
+# ----------------------------------------------------------------------------------------------
+def _gaps(windows, t_range, periodic: bool):
+    """``(longest window, shortest quiet gap between windows, shortest distance between
+    consecutive window starts)`` (cyclic for a periodic trajectory; inf when undefined)."""
+    t0, t1 = t_range
+    P = t1 - t0
+    ws = sorted((float(a), float(b)) for a, b in windows)
+    tau = max(b - a for a, b in ws)
+    gaps, starts = [], []
+    for (a, b), (c, _d) in zip(ws[:-1], ws[1:], strict=True):
+        gaps.append(c - b)
+        starts.append(c - a)
+    if periodic:
+        a0, b_last = ws[0][0], ws[-1][1]
+        gaps.append(a0 + P - b_last)
+        starts.append(a0 + P - ws[-1][0])
+    return tau, (min(gaps) if gaps else math.inf), (min(starts) if starts else math.inf)
+
+
+# long: one argument, step by step (docstring)
+def windowed_bounds(big: UltimateBounds, R_big, band_big, band_in_big, quiet: dict, windows: list, *,
+                    t_range, periodic: bool, k, phi, kv: float, gamma: float, mu0_min: float,
+                    mu_min: float, mu_max: float, S0: float, e0, S0_joint, metric,
+                    delta: float = DELTA) -> UltimateBounds | None:
+    r"""Bounds of the sampled loop when the held Coulomb sign can differ from the plant's only in
+    the reversal windows (time cells where some ``dq_i`` may vanish, :mod:`rctc.bound.sampled`),
+    or None when the argument does not apply.  Every number in arb, rounded outward.
+
+    Outside the windows ``R_s = U + W_quiet``, band ``b_s`` (no Coulomb mismatch); inside,
+    ``R_big`` (the time-uniform analysis ``big``).  With the box level ``V_1 = (1 + delta)^2
+    Vbox_s`` of the quiet loop and ``V(0) <= V_1``:
+
+    * in a window ``dV/dt <= sum_i H_i(big)`` and ``dV/dt <= 0`` above ``V_Omega(big)``, so a window
+      of length ``<= tau`` entered with ``V <= V_1`` ends with ``V <= V_top = max(V_1, min(V_1 +
+      tau sum H, V_Omega(big)))``;
+    * after it, the quiet loop brings V back to ``V_1`` within ``T_back``
+      (:func:`_reach_time_box`); if every quiet gap is ``>= T_back`` the next window is entered with
+      ``V <= V_1`` again (induction from ``t0``).
+
+    Hence ``|S_i| <= S_top,i = sqrt(2 V_top (M^-1)_ii)`` for all t and ``|S_i| <= S_q,i =
+    sqrt(2 V_1 (M^-1)_ii)`` except on the "bad" intervals ``[window start, window end + T_back]``
+    (length ``<= L = tau + T_back``, starts ``>= g`` apart).  From ``e' = -gamma e + S``:
+    ``|e_i(t)| <= e^{-gamma t} |e_i(0)| + S_q,i/gamma + (S_top,i - S_q,i) F`` with ``F = min(1/gamma,
+    min(L, 1/gamma) + L e^{gamma L} e^{-gamma g} / (1 - e^{-gamma g}))`` (the m-th previous bad
+    interval starts ``>= m g`` before t).  ``e_ult = (1 + delta)(S_q/gamma + (S_top - S_q) F)`` for
+    ``t >= T_e = max_i ln(|e0_i| / (delta base_i)) / gamma``."""
+    if quiet is None or metric is None or not windows or not all(math.isfinite(x) for x in quiet["W"]):
+        return None
+    n = len(R_big)
+    k = np.broadcast_to(np.asarray(k, float), (n,))
+    phi = np.broadcast_to(np.asarray(phi, float), (n,))
+    e0 = np.abs(np.broadcast_to(np.asarray(e0, float), (n,)))
+    c_f = _lo(arb(kv) * arb(mu0_min))
+    ca = _a(c_f)
+    Ma, Pd = _metric(metric, n)
+    R_s = np.asarray(quiet["R"], float)
+    pa_s = _pb(phi, _choose_pieces(c_f, R_s, k, phi, np.asarray(quiet["band"], float),
+                                   np.asarray(quiet["band_in"], float)))
+    Ra_s, ka = [_a(x) for x in R_s], [_a(x) for x in k]
+    rho_s = [_pos(x) for x in _perjoint_radii(ca, Ra_s, ka, pa_s, arb(0))]
+    Vbox_s = _quad(Ma, rho_s)
+    V1 = (1 + arb(delta)) ** 2 * Vbox_s
+    s0j = [arb(float(x)) for x in S0_joint]
+    V0 = _amin(_quad(Ma, s0j), arb(mu_max) * _sq(arb(S0)) / 2)
+    if not V0 <= V1:
+        return None
+    pa_b = _pb(phi, _choose_pieces(c_f, np.asarray(R_big, float), k, phi, np.asarray(band_big, float),
+                                   None if band_in_big is None else np.asarray(band_in_big, float)))
+    Hb = sum((_H(ca, _a(float(R_big[i])), ka[i], pa_b[i]) for i in range(n)), arb(0))
+    dt = big.detail
+    VOm_b = min(x for x in (dt.get("V_box"), dt.get("V_2"), dt.get("V_dual")) if x is not None)
+    tau, gap, g = _gaps(windows, t_range, periodic)
+    V_top = _amax(V1, _amin(V1 + Hb * arb(tau), arb(VOm_b)))
+    T_back = _reach_time_box(ca, Ra_s, ka, pa_s, rho_s, Vbox_s, V_top, float(1 + delta))
+    if not (math.isfinite(T_back) and T_back <= gap):
+        return None
+    S_top = np.array([min(_up(_sqrt(2 * V_top * Pd[i])), float(big.S_joint[i])) for i in range(n)])
+    S_q = np.array([min(_up(_sqrt(2 * V1 * Pd[i])), float(S_top[i])) for i in range(n)])
+    ga = arb(gamma)
+    e_all = np.array([_up(_amax(arb(e0[i]), arb(float(S_top[i])) / ga)) for i in range(n)])
+    de_all = np.array([_up(arb(float(S_top[i])) + ga * arb(e_all[i])) for i in range(n)])
+    L = arb(tau) + arb(T_back)
+    inv_g = 1 / ga
+    if math.isfinite(g):
+        q = (-ga * arb(g)).exp()
+        F = _amin(inv_g, _amin(L, inv_g) + L * (ga * L).exp() * q / (1 - q)) if q < 1 else inv_g
+    else:
+        F = _amin(L, inv_g)
+    base = [arb(float(S_q[i])) / ga + _pos(arb(float(S_top[i])) - arb(float(S_q[i]))) * F for i in range(n)]
+    e_ult = np.minimum(np.array([_up((1 + arb(delta)) * b_) for b_ in base]), e_all)
+    de_ult = np.minimum(np.array([_up(arb(float(S_top[i])) + ga * arb(float(e_ult[i]))) for i in range(n)]),
+                        de_all)
+    waits = [arb(0)]
+    for i in range(n):
+        if e0[i] > 0:
+            x = arb(float(e0[i])) / (arb(delta) * base[i])
+            if x > 1:
+                waits.append(x.log() / ga)
+            elif not x <= 1:
+                waits.append(_pos(x.log()) / ga)
+    T_e = _up(_amax(*waits))
+    S_all = min(big.S_all, _up(_sqrt(2 * V_top / arb(mu_min))))
+    detail = dict(big.detail, ultimate_route="windows", V1_quiet=_up(V1), V_top=_up(V_top), H_big=_up(Hb),
+                  window=tau, gap=gap, start_gap=g, T_back=T_back, F=_up(F), S_quiet=S_q.tolist(),
+                  rho_quiet=[_up(x) for x in rho_s], windows=[list(w) for w in windows])
+    return UltimateBounds(big.r_omega, S_all, e_all, de_all, S_all, e_ult, de_ult, 0.0, T_e, None, detail,
+                          S_top, S_top.copy())
+
+
+# ----------------------------------------------------------------------------------------------
 # rho over a given tube (the engine's branch and bound, per joint only)
 # ----------------------------------------------------------------------------------------------
 def tube_of(problem, s, *, eps: float = TUBE_EPS, floor: float = TUBE_FLOOR):
@@ -897,4 +1008,14 @@ def _bounds_on(problem, s, E, dE, U, ctx):
     b = ultimate_bounds(R, k, phi, kv=g.kv, gamma=g.gamma, mu0_min=mu0, mu_min=mumin, mu_max=mumax,
                         S0=S0, e0=problem.e0, delta=delta, band=band, metric=met,
                         S0_joint=initial_S0_joint(problem), band_in=None if smp is None else smp.band_in)
+    qd = None if smp is None else smp.detail.get("quiet")
+    if qd is not None and met is not None and math.isfinite(b.r_omega):
+        qd = dict(qd, R=(np.asarray(U, float) + np.asarray(qd["W"], float)).tolist())
+        bw = windowed_bounds(b, R, band, smp.band_in, qd, smp.detail["windows"],
+                             t_range=tuple(float(x) for x in problem.trajectory.t_range),
+                             periodic=bool(problem.trajectory.periodic), k=k, phi=phi, kv=g.kv, gamma=g.gamma,
+                             mu0_min=mu0, mu_min=mumin, mu_max=mumax, S0=S0, e0=problem.e0,
+                             S0_joint=initial_S0_joint(problem), metric=met, delta=delta)
+        if bw is not None and np.max(bw.e_ult) <= np.max(b.e_ult):
+            b = bw
     return b, smp, met
