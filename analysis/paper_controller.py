@@ -89,6 +89,66 @@ def _evidence_lines(name, ult, tq, obs, h):
     return lines
 
 
+def _first_tube_row(name, r):
+    it = r.iterations[0] if r.iterations else None
+    if it is None:
+        return f"| {name} | {r.status} | — | — | — | — |"
+    W = "—" if it.get("W") is None else _v(it["W"])
+    band = "—" if it.get("band") is None else _v(it["band"])
+    res = _v(r.bounds.e_ult) if r.certified else "—"
+    return (f"| {name} | {r.status} | {res} | {_v(it['S_all_joint'])} vs tube {_v(it['s_tube'])} | {W} | "
+            f"{band} |")
+
+
+def _paper_zoh(p, mus):
+    """The paper's arm at h = 1 ms with gains far above k*: the first tube's numbers."""
+    out = ["**The paper's arm under a 1 ms zero-order hold, gains above k\* (`k = (600, 150)`, kp = 5, "
+           "kv = 3, φ = (0.05, 0.2))**:", "",
+           "| h [s] | tube closure | ultimate \|e_i\| | first tube: S_all_i | W_i [N m] | band_i [rad/s] |",
+           "|---|---|---|---|---|---|"]
+    for h in (1e-3, 1e-4):
+        pk = p.with_gains(Gains(5.0, 3.0, (600.0, 150.0)))
+        r = certify_ultimate(pk, (0.05, 0.2), inertia=mus, work_budget=WB, sample_period=h, max_iterations=6)
+        out.append(_first_tube_row(f"{h:g}", r))
+    out += ["", "At 1 ms no tube closes for the paper's arm (so no ε, in particular not 0.01 rad, is certified "
+            "at h = 1 ms by this analysis): on the first tube the held Coulomb sign (`2 p0 = 60` N·m) and "
+            "the inter-sample drift of the held robust term (`W`, band) already give a per-joint bound on "
+            "|S| above the tube, and the tube grows with ρ.", ""]
+    return out
+
+
+def _before_after(lp, mus):
+    """light-payload: the scalar level set (sqrt(mu_max/mu_min), previous session) vs per-joint."""
+    out = ["**Before/after (same R engine, same gains): scalar `sqrt(μ_max/μ_min)` vs per-joint level "
+           "sets (`metric_cells=None` reproduces the previous session's numbers)**:", "",
+           "| case | scalar: tube \|e_i\| | scalar: ultimate \|e_i\| | per joint: tube \|e_i\| | "
+           "per joint: ultimate \|e_i\| |", "|---|---|---|---|---|"]
+    for name, k, phi, h in (("continuous, k = (40, 15), φ = 0.01", (40.0, 15.0), 0.01, None),
+                            ("h = 1e-5, k = (200, 150), φ = 0.01", (200.0, 150.0), 0.01, 1e-5)):
+        pk = lp.with_gains(Gains(lp.gains.kp, lp.gains.kv, k))
+        a = certify_ultimate(pk, phi, inertia=mus, work_budget=WB, sample_period=h, metric_cells=None)
+        b = certify_ultimate(pk, phi, inertia=mus, work_budget=WB, sample_period=h)
+        cell = [(_v(r.e_tube), _v(r.bounds.e_ult)) if r.certified else (r.status, "—") for r in (a, b)]
+        out.append(f"| {name} | {cell[0][0]} | {cell[0][1]} | {cell[1][0]} | {cell[1][1]} |")
+    out += ["", "(The previous session's report had, for h = 1e-5 and the scalar route with the old "
+            "acceleration bound `‖T + d + B‖/μ_min`: ultimate |e_i| ≤ (0.0521, 0.0521).)", ""]
+    return out
+
+
+def _h_frontier(lp, mus):
+    """light-payload, k = (200, 150), phi = 0.1: which h closes a tube; the first tube's numbers."""
+    out = ["**Which sample period closes a tube** (light-payload, k = (200, 150), φ = 0.1, kp = 20, kv = 10):",
+           "", "| h [s] | tube closure | ultimate \|e_i\| | first tube: S_all_i | W_i [N m] | band_i [rad/s] |",
+           "|---|---|---|---|---|---|"]
+    pk = lp.with_gains(Gains(lp.gains.kp, lp.gains.kv, (200.0, 150.0)))
+    for h in (1e-3, 5e-4, 2e-4, 1e-4):
+        r = certify_ultimate(pk, 0.1, inertia=mus, work_budget=WB, sample_period=h, max_iterations=8)
+        out.append(_first_tube_row(f"{h:g}", r))
+    out += ["", "W includes the held Coulomb sign `2 p0_i = 60` N·m (time-uniform analysis; inside the "
+            "reversal windows). At 1 ms the first tube's bound on |S_2| is ~10x the tube.", ""]
+    return out
+
+
 def main() -> int:  # long: one report section, computed top to bottom
     t0 = time.perf_counter()
     lines = ["## Issue 13: the controller people run (boundary layer, zero-order hold, torque limits)", "",
@@ -131,6 +191,8 @@ def main() -> int:  # long: one report section, computed top to bottom
     lines += ["The synthesised peak torque is the smallest this method certifies (an upper bound on what a "
               "boundary-layer CTC law needs for ε, not a lower bound); along the certified curve the "
               "in-layer slope `k_i/φ_i` is fixed by ε, so a wider layer only costs torque.", ""]
+    # ---- the paper's arm under a 1 ms hold: what binds -------------------------------------------
+    lines += _paper_zoh(p, mus)
     # ---- light-payload: the ZOH finding, and a certified sampled-data controller ------------------
     cfg = load_config("light-payload")
     lp = cfg.problem
@@ -142,29 +204,40 @@ def main() -> int:  # long: one report section, computed top to bottom
               f"(`W = {_v(r1.iterations[0]['W'])}` on the first tube), more than k; the certificate no "
               "longer claims the continuous-time tube for the sampled loop (the violation |S₂| ≈ 1.4 "
               "reported in NOTES.md is outside what is certified, as it must be).", ""]
-    for k, phi, h in (((200.0, 150.0), 0.01, 1e-5), ((150.0, 120.0), 0.0, 1e-5)):
-        pk = lp.with_gains(Gains(lp.gains.kp, lp.gains.kv, k))
-        ult = certify_ultimate(pk, phi, inertia=mus_l, work_budget=WB, sample_period=h)
-        if not ult.certified:
-            lines.append(f"- k = {k}, φ = {phi}, h = {h:g}: {ult.status}: {ult.message}")
-            continue
-        tq = peak_torque(pk, ult.e_tube, ult.de_tube, k=np.array(k), phi=np.full(2, phi),
-                         S_bound=ult.bounds.S_all, max_cells=8000)
-        lines.append(f"- **certified sampled-data controller**: k = {k} N·m, φ = {phi} rad/s, "
-                     f"h = {h:g} s (kp = 20, kv = 10): {ult.message}; peak `|τ_i| ≤ {_v(tq.upper)}` N·m.")
+    lines += _before_after(lp, mus_l)
+    lines += _h_frontier(lp, mus_l)
+    ex = load_config("light-payload-5khz")
+    pe = ex.problem
+    ctl = ex.resolved["controller"]
+    k, phi, h = tuple(pe.gains.k_vector(2).tolist()), float(ctl["boundary_layer"][0]), float(ctl["sample_period"])
+    ult = certify_ultimate(pe, phi, inertia=mus_l, work_budget=WB, sample_period=h)
+    if not ult.certified:
+        lines.append(f"- `light-payload-5khz`: k = {k}, φ = {phi}, h = {h:g}: {ult.status}: {ult.message}")
+    else:
+        tq = peak_torque(pe, ult.e_tube, ult.de_tube, k=np.array(k), phi=np.full(2, phi),
+                         S_bound=ult.bounds.S_joint, max_cells=8000)
+        lines.append(f"- **certified sampled-data controller** (`rctc certify light-payload-5khz`, exit 0): "
+                     f"k = {k} N·m, φ = {phi} rad/s, h = {h:g} s (kp = 20, kv = 10): {ult.message}; peak "
+                     f"`|τ_i| ≤ {_v(tq.upper)}` N·m (torque_limit {_v(ctl['torque_limit'])}).")
         t_final = float(min(8.0, np.ceil((ult.bounds.T_e or 2.0) + 1.0)))   # a whole number of dt
-        obs = _evidence(pk, k, phi, h, ult, tq, t_final=t_final, dt=h)
+        obs = _evidence(pe, k, phi, h, ult, tq, t_final=t_final, dt=h)
         lines += _evidence_lines("Evidence", ult, tq, obs, h)
     cont = certify_ultimate(lp, 0.01, inertia=mus_l, work_budget=WB)
     lines += ["", f"- Continuous time, shipped `k = (40, 15)`, φ = 0.01: {cont.status}: {cont.message}", ""]
-    lines += ["### What limits these numbers (honest list)", "",
-              "- `sqrt(μ_max/μ_min)` (≈ 5.5 for light-payload) multiplies every bound on S: V = SᵀMS/2 "
-              "with scalar inertia bounds.",
-              "- The held Coulomb sign is bounded by `2 p0_i` over the whole period (a time-uniform R); a "
-              "dwell-time argument around the reversals would be much tighter but is not implemented.",
-              "- The inter-sample acceleration comes from `‖M⁻¹‖ ≤ 1/μ_min` and the whole robust gain k, "
-              "so at h = 1 ms the band `h·sup|Ṡ|` of the held robust term is ~0.5 rad/s for light-payload: "
-              "no certified sampled-data design at 1 kHz with this analysis; 10 µs works.", "",
+    lines += ["### What limits these numbers (measured, honest list)", "",
+              "- Per-joint level sets (`|S_i|² ≤ 2V (M⁻¹)_ii`, `V ≤ Σ |M_ij| ρ_i ρ_j / 2` over the tube) "
+              "replaced `sqrt(μ_max/μ_min)`; what remains is the coupling through the single V: joint 1's "
+              "inertia (`|M_11| ≈ 18`) times `(M⁻¹)_22 ≈ 1.6` lets joint 1's layer bound enter joint 2's "
+              "(factor `sqrt(M_11 (M⁻¹)_22) ≈ 5.5`).",
+              "- Held Coulomb sign: 0 outside the reversal windows (time cells where the tube's `dq_i` "
+              "cannot vanish on `[t − 2h, t]`), `2 p0_i` inside; the dwell-time argument bounds the growth "
+              "of V in a window by `τ_w Σ H_i` (the depth of the Lyapunov inequality with the Coulomb "
+              "mismatch). At 1 ms this growth still reaches the time-uniform level, so the windows do not "
+              "help there; see the table above for the numbers that bind.",
+              "- The band of the held robust term is `h` times a per-joint acceleration bound (interval "
+              "`M⁻¹` rows, the robust term at its in-layer value, the joint's own in-layer term taken out "
+              "as an aligned contraction `1/(1 − θ)`, `θ = h (M⁻¹)_ii k_i/φ_i`); the cross term "
+              "`(M⁻¹)_21 k_1 sat` and the PD term `kv M0 S` bounded over the whole tube remain.", "",
               f"(Computed in {time.perf_counter() - t0:.0f} s.)"]
     text = "\n".join(lines)
     write_section("controller", text, path=OUT)
