@@ -726,7 +726,7 @@ class _Evaluator:
 
 
 def partition_upper_bounds(config: dict, partition: dict, *, refine_to=None,
-                           max_extra_boxes: int = 4000, base_dirs=()) -> dict:
+                           max_extra_boxes: int = 4000, base_dirs=(), joints=None) -> dict:
     """The verifier's own rigorous per-joint upper bounds of ``sup |rho_i|`` (``+ d_i``) of a
     URDF arm from a recorded partition (the formulation: the module docstring).
 
@@ -744,6 +744,9 @@ def partition_upper_bounds(config: dict, partition: dict, *, refine_to=None,
         deterministic work budget).
     base_dirs : sequence of str
         Where a relative ``config.model.urdf`` is looked up.
+    joints : sequence of int, optional
+        0-based joints to re-check (default: all; verify checks all).  The others are ``None`` in
+        ``per_joint`` (for measurements on large partitions).
 
     Returns
     -------
@@ -778,6 +781,9 @@ def partition_upper_bounds(config: dict, partition: dict, *, refine_to=None,
     per, boxes, refined = [], 0, 0
     exhausted = False
     for i in range(n):
+        if joints is not None and i not in joints:
+            per.append(None)
+            continue
         name = f"joint{i + 1}"
         code = s.trees.get(name) if isinstance(s.trees, dict) else None
         if not isinstance(code, list):
@@ -792,7 +798,9 @@ def partition_upper_bounds(config: dict, partition: dict, *, refine_to=None,
         if not v.is_finite():
             raise NumericalError(f"{name}: the independent enclosure is not finite ({v})")
         per.append(_float_up(v))
-        if target is not None and not (v <= target) and budget["left"] < 2:
+        # independent_rho's walker stops refining when its refinements + 2 exceed what is left:
+        # a necessary condition of a budget stop that still holds at the end
+        if target is not None and not (v <= target) and r_ + 2 > budget["left"]:
             exhausted = True
         boxes += ev.boxes
         refined += r_
