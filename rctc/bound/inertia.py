@@ -83,7 +83,8 @@ from rctc.errors import InputError, NumericalError
 __all__ = [
     "InertiaBoundsResult", "inertia_bounds", "inertia_structure", "relevant_parameters",
     "ball_positive_definite", "program_inertia_bounds",
-    "solve_vertex_eigen_sdp", "solve_clarabel",
+    "solve_vertex_eigen_sdp", "solve_clarabel", "tube_inertia_bounds", "TubeInertia",
+    "DEFAULT_TUBE_PIECES", "DEFAULT_TUBE_REL_GAP",
 ]
 
 _SAFETY_REL = 1e-9          # relative safety margin added to every certified eigenvalue bound
@@ -1072,3 +1073,141 @@ def solve_vertex_eigen_sdp(mats) -> dict:
             "t_max": float(s.value) if s.value is not None else float("nan"),
             "solver_stats": {"lower": s1, "upper": s2, "n_lmis": int(2 * len(mats)),
                              "status": "optimal" if ok else f"{s1['status']}/{s2['status']}"}}
+
+
+# ==============================================================================================
+# Inertia bounds over the configuration tube, closed as a fixed point (issue 12)
+# ==============================================================================================
+#: default trajectory pieces of the tube's joint boxes (:func:`tube_q_boxes`)
+DEFAULT_TUBE_PIECES = 64
+#: default relative gap of the tube inertia bounds (only ``mu_min > 0`` and the tube need them)
+DEFAULT_TUBE_REL_GAP = 0.05
+#: relative enlargement of the q-region over the tube it must contain
+TUBE_REGION_MARGIN = 0.25
+#: region enlargements tried before the closure gives up
+TUBE_REGION_ROUNDS = 3
+
+
+@dataclass(frozen=True, eq=False)
+class TubeInertia:
+    """Certified inertia bounds over a q-region that contains the error tube they imply.
+
+    Attributes
+    ----------
+    true, nominal : InertiaBoundsResult
+        ``mu_min I <= M(q, theta) <= mu_max I`` for the true ``M`` (theta in the box) and the
+        nominal ``M0``, for every ``q`` of the region.
+    region : dict or None
+        ``None``: the bounds hold for all ``q`` (planar) / the joint ranges (URDF): the historical
+        domain.  Else ``{"kind": "tube", "E_q": [rad per joint], "pieces": int, "margin": float,
+        "rounds": int, "closed": bool, "e_tube": [rad per joint] or None}``: the bounds hold for
+        ``q`` in the union of :func:`tube_q_boxes` ``(trajectory, E_q, pieces)``, which contains
+        ``{q_d(t) + e : t in t_range, |e_i| <= E_q_i}``; ``e_tube`` is the error tube the certified
+        ``mu`` imply, and ``closed`` says ``e_tube_i <= E_q_i`` on every joint.
+    work : dict
+        Work units used: ``{"rounds", "cells_evaluated"}`` (inertia-bound cells, both matrices).
+    """
+
+    true: InertiaBoundsResult
+    nominal: InertiaBoundsResult
+    region: dict | None
+    work: dict
+
+
+def _guess_mu(problem, n_samples: int = 256) -> tuple[float, float]:
+    """Sampled extreme eigenvalues of ``M`` on the desired trajectory x the box (seeded, float):
+    ``(max of sampled lambda_min, min of ...)`` -- only the *first guess* of the region (a sampled
+    ratio is a lower bound of the certified one; the closure check decides)."""
+    rng = np.random.default_rng(0)
+    t0, t1 = (float(x) for x in problem.trajectory.t_range)
+    q = problem.trajectory.q_d(rng.uniform(t0, t1, n_samples))
+    box = problem.box
+    th = box.full(box.sample(rng, n_samples)) if box.n_uncertain else \
+        np.broadcast_to(box.nominal_theta, (n_samples, len(box.names)))
+    ev = np.linalg.eigvalsh(problem.manipulator.M(q, th))
+    return float(ev[:, 0].min()), float(ev[:, -1].max())
+
+
+def tube_inertia_bounds(problem, tube_of, *, work_budget: int = DEFAULT_INERTIA_WORK,
+                        pieces: int = DEFAULT_TUBE_PIECES, rel_gap: float = DEFAULT_TUBE_REL_GAP,
+                        margin: float = TUBE_REGION_MARGIN,
+                        max_rounds: int = TUBE_REGION_ROUNDS) -> TubeInertia:
+    """Certified ``mu`` of ``M`` and ``M0`` over a q-region ``R(E_q)`` that contains the error tube
+    those ``mu`` imply: the sound fixed point of "the tube needs ``mu``, ``mu`` needs the tube".
+
+    Argument.  The tube is ``|e_i| <= E_i(mu)`` with ``E = tube_of((mu_min, mu_max))`` (the bound
+    engine's :func:`rctc.bound.engine.compute_tube`: ``||S(t)|| <= sqrt(mu_max/mu_min) ||S(0)||``
+    while ``V = S^T M S / 2`` does not grow, inflated by ``(1 + eps)``).  If ``mu`` hold for every
+    ``q`` in ``R(E_q) ⊇ {q_d(t) + e : |e_i| <= E_q_i}`` and ``E(mu) <= E_q`` componentwise, a solution
+    that left the tube would, up to its first exit time, stay in ``R(E_q)`` where the ``mu`` hold,
+    so ``V`` is non-increasing there and ``|e_i| <= E_i / (1 + eps) < E_q_i``: it cannot exit.
+    So the bounds over ``R(E_q)`` are as good as bounds over all ``q`` for every later step that
+    only evaluates along the tube (the rho bound, the decay rate).  A step that needs a larger tube
+    (the boundary-layer controller's) must check that its tube lies in ``R(E_q)`` too.
+
+    Iteration (deterministic; at most ``max_rounds`` rounds of two inertia computations of at most
+    ``work_budget`` cells each): ``E_q = (1 + margin) E(mu_guess)`` with sampled ``mu_guess``
+    (:func:`_guess_mu`); certify ``mu`` over ``tube_q_boxes(trajectory, E_q, pieces)``; accept if
+    ``E(mu) <= E_q`` on every joint; else ``E_q <- (1 + margin) max(E(mu), E_q)`` and retry.  A result
+    that is not certified stops the iteration (``region["closed"] = False``: the statuses say why).
+
+    Parameters
+    ----------
+    problem : Problem
+    tube_of : callable
+        ``tube_of((mu_min, mu_max)) -> (n,)`` tube half-widths ``E`` [rad] (e.g.
+        ``lambda mu: compute_tube(problem, mu).e_max``); it must be the tube the later steps use.
+    work_budget : int
+        Cells per inertia computation (:func:`rctc.bound.inertia_program.program_inertia_bounds`).
+    pieces : int
+        Trajectory pieces of the region's joint boxes.
+    rel_gap : float
+        Target relative gap of the inertia bounds.
+    margin : float
+        Relative enlargement of the region over the tube (> 0).
+    max_rounds : int
+
+    Returns
+    -------
+    TubeInertia
+        ``region["closed"]`` is True only when both results are certified and the tube lies in the
+        region; otherwise the results must not be used with that region (the caller falls back).
+    """
+    from rctc.bound.inertia_program import tube_q_boxes
+    if not (isinstance(margin, (int, float)) and not isinstance(margin, bool) and 0 < margin <= 10):
+        raise InputError("inertia.margin", "a number in (0, 10]", margin)
+    if isinstance(max_rounds, bool) or not isinstance(max_rounds, (int, np.integer)) or max_rounds < 1:
+        raise InputError("inertia.max_rounds", "a positive integer", max_rounds)
+    n = problem.n
+
+    def tube(mu) -> np.ndarray:
+        E = np.asarray(tube_of(mu), dtype=float).reshape(-1)
+        if E.shape != (n,) or not np.all(np.isfinite(E)) or np.any(E < 0):
+            raise NumericalError(f"tube_inertia_bounds: tube half-widths {E!r} are not {n} finite "
+                                 "non-negative numbers")
+        return E
+
+    E_q = (1.0 + margin) * tube(_guess_mu(problem))
+    cells, rounds = 0, 0
+    true = nom = None
+    e_tube, closed = None, False
+    for _ in range(int(max_rounds)):
+        rounds += 1
+        boxes = tube_q_boxes(problem.trajectory, E_q, pieces=pieces)
+        kw = {"q_boxes": boxes, "work_budget": work_budget, "rel_gap": rel_gap}
+        true = inertia_bounds(problem.manipulator, problem.box, **kw)
+        nom = inertia_bounds(problem.manipulator, problem.box, nominal_only=True, **kw)
+        cells += int(true.solver_stats.get("cells_evaluated", 0)) + \
+            int(nom.solver_stats.get("cells_evaluated", 0))
+        if not (true.certified and nom.certified):
+            e_tube = None
+            break
+        e_tube = tube((float(true.mu_min), float(true.mu_max)))
+        if np.all(e_tube <= E_q):
+            closed = True
+            break
+        E_q = (1.0 + margin) * np.maximum(e_tube, E_q)
+    region = {"kind": "tube", "E_q": [float(x) for x in E_q], "pieces": int(pieces),
+              "margin": float(margin), "rounds": rounds, "closed": bool(closed),
+              "e_tube": None if e_tube is None else [float(x) for x in e_tube]}
+    return TubeInertia(true, nom, region, {"rounds": rounds, "cells_evaluated": cells})

@@ -82,7 +82,7 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-from flint import arb
+from flint import arb, arb_mat
 
 from rctc.errors import InputError, NumericalError
 from rctc.model.program import ARB, BALL, FLOAT, Ball
@@ -305,7 +305,25 @@ class _Domain:
         # enumerated coordinates: the joint angles first, then parameters, at most MAX_ENUMERATED
         self.S = list(range(min(self.K, MAX_ENUMERATED)))
         self.notS = [k for k in range(self.K) if k not in self.S]
+        # joint boxes (a tube): small q-cells, so the affine matrices D_j are taken at the cell
+        # centre (their change over the cell is a PSD-split term) and the enumerated coordinates
+        # are the ones with the largest linear terms (module docstring, "Tube cells")
+        self.vertex_affine = q_boxes is None
         self.initial_cells(q_boxes)
+        if not self.vertex_affine and self.K > MAX_ENUMERATED:
+            self._choose_enumerated()
+
+    def _choose_enumerated(self) -> None:
+        """The :data:`MAX_ENUMERATED` split coordinates with the largest ``h_k ||G_k||_F`` over the
+        initial cells (deterministic: ties by index) are enumerated; the others are PSD-split."""
+        lo, hi = self.lo0, self.hi0
+        h = 0.5 * (hi - lo)
+        outs = _run_cells(self, lo, hi, BALL, _ball_pt, Ball, float)
+        _A, _D, G, _H = _linear_model(self, *outs, len(lo), _mr_ball, h)
+        imp = (h * np.sqrt((G[0] ** 2).sum((-1, -2)))).max(0)
+        order = sorted(range(self.K), key=lambda k: (-float(imp[k]), k))
+        self.S = sorted(order[:MAX_ENUMERATED])
+        self.notS = [k for k in range(self.K) if k not in self.S]
 
     def _second_derivatives(self, model, theta_dirs, q_rel, xs, fac) -> None:
         """Seeds (split coordinates) and directions (affine, split) of the cross program."""
@@ -558,14 +576,21 @@ def _vertex_family(dom, A, D, G, H, h):
     Gm, Hm = G[0], H[0]
     tS = sg[None] * h[:, None, S]                                           # (L, V, s)
     B = A[0][:, None] + np.einsum("lvs,lsab->lvab", tS, Gm[:, S])
-    Dt = D[0][:, None] + np.einsum("lvs,ljsab->lvjab", tS, Hm[:, :, S])      # (L, V, m, n, n)
-    X = _abs_sym(dom.r_aff[None, None, :, None, None] * Dt).sum(2)
+    # the coordinates whose cross terms delta_j t_k H_jk are PSD-split (not taken at the vertex)
+    hk = nS if dom.vertex_affine else list(range(dom.K))
+    if dom.vertex_affine:
+        Dt = D[0][:, None] + np.einsum("lvs,ljsab->lvjab", tS, Hm[:, :, S])  # (L, V, m, n, n)
+        X = _abs_sym(dom.r_aff[None, None, :, None, None] * Dt).sum(2)
+    else:
+        Dt = np.broadcast_to(D[0][:, None], (B.shape[0], len(sg)) + D[0].shape[1:])
+        X = np.broadcast_to(_abs_sym(dom.r_aff[None, :, None, None] * D[0]).sum(1)[:, None], B.shape)
+    Xn = np.zeros((B.shape[0],) + B.shape[2:])
     if nS:
-        Xn = _abs_sym(h[:, nS, None, None] * Gm[:, nS]).sum(1)
-        if dom.m:
-            Xn = Xn + _abs_sym(dom.r_aff[None, :, None, None, None] * h[:, None, nS, None, None]
-                               * Hm[:, :, nS]).sum((1, 2))
-        X = X + Xn[:, None]
+        Xn = Xn + _abs_sym(h[:, nS, None, None] * Gm[:, nS]).sum(1)
+    if dom.m and hk:
+        Xn = Xn + _abs_sym(dom.r_aff[None, :, None, None, None] * h[:, None, hk, None, None]
+                           * Hm[:, :, hk]).sum((1, 2))
+    X = X + Xn[:, None]
     return B, X, Dt, sg
 
 
@@ -819,7 +844,7 @@ def _arb_cell_bounds(dom, lo, hi, target_lo: float, target_hi: float) -> tuple[f
     sg = _vertex_signs(len(S_))
     Dt_f = D[0][0][None] + np.einsum("vs,s,jsab->vjab", sg, h[S_], H[0][0][:, S_]) if dom.m else \
         np.zeros((len(sg), 0, n, n))
-    if dom.m:
+    if dom.m and dom.vertex_affine:
         magD = (np.abs(D[0][0]) + np.einsum("s,jsab->jab", h[S_], np.abs(H[0][0][:, S_])))
         magD = magD * ((len(S_) + 2) * 2.0 ** -52) * (1 + 2.0 ** -40)
         Rterms += [(dom.r_aff_up[j], magD[j]) for j in range(dom.m)]
@@ -827,15 +852,21 @@ def _arb_cell_bounds(dom, lo, hi, target_lo: float, target_hi: float) -> tuple[f
                               if t[-1][a, b]), arb(0))) for b in range(n)] for a in range(n)])
     rho = max(_fup(sum((arb(float(x)) for x in Rm[a]), arb(0))) for a in range(n))
     ra = [arb(float(r)) for r in dom.r_aff_up]
+    hk = dom.notS if dom.vertex_affine else list(range(K))
     common = [(arb(float(h[k])), G[0][0, k]) for k in dom.notS]
-    common += [(ra[j] * arb(float(h[k])), H[0][0, j, k]) for j in range(dom.m) for k in dom.notS]
+    common += [(ra[j] * arb(float(h[k])), H[0][0, j, k]) for j in range(dom.m) for k in hk]
     Xc, tau_c = _split_sum(common, n)
+    if not dom.vertex_affine:    # D_j at the cell centre (exact floats: D[0] is a midpoint), once
+        Xd, tau_d = _split_sum([(ra[j], D[0][0, j]) for j in range(dom.m)], n)
     lows, highs = [], []
     for v in range(len(sg)):
         tv = [arb(float(h[k])) * float(sg[v, i]) for i, k in enumerate(dom.S)]
         Bm = _affine_arb(A[0][0], [(tv[i], G[0][0, k]) for i, k in enumerate(dom.S)], n)
-        Djs = [(ra[j], [[arb(x) for x in row] for row in Dt_f[v, j].tolist()]) for j in range(dom.m)]
-        Xv, tau_v = _split_sum(Djs, n, arb_given=True)
+        if dom.vertex_affine:
+            Djs = [(ra[j], [[arb(x) for x in row] for row in Dt_f[v, j].tolist()]) for j in range(dom.m)]
+            Xv, tau_v = _split_sum(Djs, n, arb_given=True)
+        else:
+            Xv, tau_v = Xd, tau_d
         Xa = [[Xv[a][b] + Xc[a][b] for b in range(n)] for a in range(n)]
         tau = _fup(arb(tau_v) + arb(tau_c))
         lows.append(_prove_vertex(Bm, Xa, tau, Rm, rho, target_lo, n, lower=True))
@@ -895,7 +926,9 @@ def _prove_vertex(Bm, Xa, tau, Rm, rho, target, n, lower: bool) -> float:
 
 
 def _matmul(X, Y, n):
-    return [[sum((X[a][k] * Y[k][b] for k in range(n)), arb(0)) for b in range(n)] for a in range(n)]
+    """Ball matrix product (FLINT's ``arb_mat`` multiplication: rigorous, in C)."""
+    P = arb_mat(X) * arb_mat(Y)
+    return [[P[a, b] for b in range(n)] for a in range(n)]
 
 
 def _transpose(X, n):

@@ -27,7 +27,9 @@ from typing import Any, Callable
 import numpy as np
 
 from rctc import __version__
-from rctc.bound.engine import bound_mismatch
+from rctc.bound.engine import bound_mismatch, compute_tube
+from rctc.bound.inertia import DEFAULT_TUBE_PIECES, DEFAULT_TUBE_REL_GAP, tube_inertia_bounds
+from rctc.bound.inertia_program import DEFAULT_INERTIA_WORK
 from rctc.budgets import DEFAULT_TIME_LIMIT, DEFAULT_WORK_BUDGET
 from rctc.certificate.controller_step import controller_precheck, controller_section
 from rctc.certificate.document import (
@@ -127,9 +129,37 @@ def _step_model_audit(problem) -> tuple[dict, dict]:
 _INERTIA_KEEP = ("status", "mu_min", "mu_max", "nominal_only", "witness_min", "witness_max")
 
 
-def _step_inertia(problem) -> tuple[dict, Any, Any]:
-    true = inertia_bounds(problem.manipulator, problem.box)
-    nom = inertia_bounds(problem.manipulator, problem.box, nominal_only=True)
+def _step_inertia(problem, settings: dict | None = None) -> tuple[dict, Any, Any, dict | None]:
+    """(step, true-M result, nominal-M0 result, q-region or None).
+
+    Domain rule (issue 12).  Planar (symbolic) arms: the bounds over all ``q``, as before (their
+    certificates keep their bytes, and verify re-proves them over all ``q`` with its own
+    derivation).  Program (URDF) arms: the tube closure
+    (:func:`rctc.bound.inertia.tube_inertia_bounds`: ``mu`` certified over joint boxes covering
+    ``q_d(t) + [-E_q, E_q]``, accepted only when the tube those ``mu`` imply --
+    :func:`rctc.bound.engine.compute_tube`, the tube the bound step uses -- lies inside ``E_q``);
+    the joint ranges only when the closure fails with certified bounds (the tube kept growing).
+    The region (recorded as ``lmi.inertia_region``; verify checks that the certified tube lies
+    inside it) is ``None`` for all ``q`` / the joint ranges.  ``settings`` is the config's
+    ``[inertia]`` table (``None``: the defaults; its keys reach the full-range computation only
+    when set, so configs without the table keep their certificate bytes)."""
+    s = dict(settings or {})
+    kw = {k: s[k] for k in ("work_budget", "rel_gap") if k in s}
+    m, box = problem.manipulator, problem.box
+    region = None
+    if getattr(m.model, "symbolic", False):
+        true = inertia_bounds(m, box, **kw)
+        nom = inertia_bounds(m, box, nominal_only=True, **kw)
+    else:
+        ti = tube_inertia_bounds(problem, lambda mu: compute_tube(problem, mu).e_max,
+                                 work_budget=int(s.get("work_budget", DEFAULT_INERTIA_WORK)),
+                                 pieces=int(s.get("pieces", DEFAULT_TUBE_PIECES)),
+                                 rel_gap=float(s.get("rel_gap", DEFAULT_TUBE_REL_GAP)))
+        if ti.region["closed"] or not (ti.true.certified and ti.nominal.certified):
+            true, nom, region = ti.true, ti.nominal, ti.region
+        else:                        # certified, but the tube left every region tried
+            true = inertia_bounds(m, box, **kw)
+            nom = inertia_bounds(m, box, nominal_only=True, **kw)
     for r, what in ((true, "true M"), (nom, "nominal M0")):
         for nm in ("mu_min", "mu_max"):
             v = getattr(r, nm)
@@ -137,7 +167,21 @@ def _step_inertia(problem) -> tuple[dict, Any, Any]:
                 raise NumericalError(f"inertia bounds of the {what}: {nm} = {v!r} is not finite")
     td, nd = _plain(true.to_dict()), _plain(nom.to_dict())
     # a budget that ran out (inconclusive) is undecided, not a failure (issue 12)
-    return _step(_inertia_step_status(td, nd), _inertia_message(td, nd)), true, nom
+    return _step(_inertia_step_status(td, nd), _inertia_message(td, nd)), true, nom, region
+
+
+def _usable(inertia, region):
+    """The inertia result the later steps may use: certified and, with a q-region, a closed one."""
+    if inertia is None or inertia.status != "certified":
+        return None
+    return inertia if region is None or region.get("closed") else None
+
+
+def _inside_region(e, region) -> bool:
+    """``|e_i| <= E_q_i`` on every joint (always true without a region)."""
+    if region is None:
+        return True
+    return bool(np.all(np.asarray(e, dtype=float) <= np.asarray(region["E_q"], dtype=float)))
 
 
 def _step_bound(problem, settings: dict, inertia, workers: int = 1) -> tuple[dict, Any]:
@@ -217,9 +261,13 @@ def certify(problem_or_config, *, settings: dict | None = None, out_dir: str | P
     prog = progress or (lambda *a, **k: None)
     controller_precheck(problem, resolved)   # bad [controller] input is exit 2 before any step runs
     audit, audit_notes = _run_step(prog, 1, "model_audit", lambda: _step_model_audit(problem))
-    inertia_step, inertia_true, inertia_nom = _run_step(prog, 2, "inertia", lambda: _step_inertia(problem))
-    bound_step, bres = _run_step(prog, 3, "bound",
-                                 lambda: _step_bound(problem, resolved["bound"], inertia_true, workers))
+    inertia_step, inertia_true, inertia_nom, region = _run_step(
+        prog, 2, "inertia", lambda: _step_inertia(problem, resolved.get("inertia")))
+    bound_step, bres = _run_step(prog, 3, "bound", lambda: _step_bound(
+        problem, resolved["bound"], _usable(inertia_true, region), workers))
+    if bres is not None and not _inside_region(bres.tube.e_max, region):
+        raise NumericalError("inertia: the bound's tube is not inside the q-region of the inertia "
+                             f"bounds ({list(bres.tube.e_max)} vs {region['E_q']}); please report")
     sim_section, sim_notes = _run_step(prog, 4, "simulation", lambda: _step_simulation(
         problem, resolved["simulation"], bres, inertia_true))
     k_given = problem.gains.k_vector(problem.n)
@@ -243,8 +291,10 @@ def certify(problem_or_config, *, settings: dict | None = None, out_dir: str | P
                      "simulation": {"status": sim_section["status"], "message": sim_section["message"]}}
     data["model_audit"] = {"checks": audit.get("checks", [])}
     data["lmi"], unverified["lmi"] = _lmi_section(problem, bres, inertia_true, inertia_nom)
+    if region is not None:      # the q-region of the inertia bounds (absent: all q / joint ranges)
+        data["lmi"]["inertia_region"] = region
     data.update(_bound_section(bres, resolved, k_given, unverified))
-    ctl = controller_section(problem, resolved, inertia_true, inertia_nom)   # issue 13; None: no keys
+    ctl = _controller(problem, resolved, inertia_true, inertia_nom, region)   # None: no keys
     if ctl is not None:
         data["controller"] = ctl
     data["simulation"] = {k: v for k, v in sim_section.items() if k != "message"}
@@ -253,6 +303,20 @@ def certify(problem_or_config, *, settings: dict | None = None, out_dir: str | P
         src = Path(str(cfg.source))
         write_outputs(cert, out_dir, base_dir=src.parent if src.is_file() else None)
     return cert
+
+
+def _controller(problem, resolved: dict, inertia_true, inertia_nom, region) -> dict | None:
+    """The controller section (issue 13).  Its boundary-layer tube may be larger than the bound's:
+    with a q-region, the section is kept only when its certified tube lies inside the region, else
+    it is recomputed without inertia bounds (undecided)."""
+    usable = _usable(inertia_true, region) is not None and _usable(inertia_nom, region) is not None
+    ctl = controller_section(problem, resolved, inertia_true if usable else None,
+                             inertia_nom if usable else None)
+    ult = (ctl or {}).get("ultimate")
+    if region is not None and isinstance(ult, dict) and ult.get("e_tube") is not None \
+            and not _inside_region(ult["e_tube"], region):
+        ctl = controller_section(problem, resolved, None, None)
+    return ctl
 
 
 def _run_step(prog: Callable, i: int, name: str, fn: Callable):

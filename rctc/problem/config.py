@@ -147,7 +147,7 @@ from rctc.problem.structure import structural_problems
 from rctc.problem.trajectories import joint_limit_problems, quintic, sine
 
 __all__ = [
-    "ResolvedConfig", "BUILTIN_MODELS", "DEFAULT_SIMULATION", "DEFAULT_BOUND",
+    "ResolvedConfig", "BUILTIN_MODELS", "DEFAULT_SIMULATION", "DEFAULT_BOUND", "DEFAULT_INERTIA",
     "load_config", "load_problem", "config_from_dict", "problem_from_dict", "problem_to_dict",
     "config_to_dict", "canonical_json", "input_hash", "resolve_config_path", "example_names",
     "paper_config", "apply_overrides",
@@ -175,6 +175,15 @@ DEFAULT_BOUND: dict = {
     "work_budget": DEFAULT_WORK_BUDGET,   # box evaluations per objective (deterministic)
     "time_limit": DEFAULT_TIME_LIMIT,     # seconds; outer abort (exit 3), never changes a verdict
     "seed": 0,
+}
+#: the ``[inertia]`` table's defaults (rctc.bound.inertia.DEFAULT_TUBE_* and
+#: rctc.bound.inertia_program.DEFAULT_INERTIA_WORK; tests/test_inertia_tube.py checks they agree).
+#: The resolved config has an ``inertia`` section only when the config has the table, so the
+#: certificates of configs without it keep their bytes.
+DEFAULT_INERTIA: dict = {
+    "work_budget": 4000,      # cells per inertia computation (deterministic)
+    "rel_gap": 0.05,          # target relative gap of the inertia bounds
+    "pieces": 64,             # trajectory pieces of the tube region's joint boxes
 }
 #: keys of ``[bound]`` that change how a bound is computed, never its result (not resolved/hashed)
 _EXECUTION_KEYS = ("workers",)
@@ -459,6 +468,13 @@ def _resolve_simulation(c: _Collector, t: dict, traj: dict | None) -> dict | Non
         if out["t_final"] / out["dt"] > 2e6:
             c.add("simulation.dt", "at most 2e6 steps (t_final/dt)", out["dt"])
             return None
+    return out
+
+
+def _resolve_inertia(t: dict) -> dict:
+    """``[inertia]`` with its defaults spelled out (ranges checked by the schema)."""
+    out = dict(DEFAULT_INERTIA)
+    out.update({k: float(v) if k == "rel_gap" else int(v) for k, v in t.items()})
     return out
 
 
@@ -811,6 +827,9 @@ def _resolve(raw: Any, base_dir: Path | None = None) -> tuple[dict, "_Urdf | Non
     bnd = section("bound", {})
     bnd = None if bnd is None else _resolve_bound(bnd)
     ctl_req = _resolve_controller(c, section, n)
+    inr = section("inertia")      # only when given: configs without it keep their input hash
+    if inr is not None:
+        ctl_req = {"inertia": _resolve_inertia(inr), **ctl_req}
     c.raise_if_any()
     return {"name": raw.get("name") or "config", "description": raw.get("description", ""),
             "model": model, "uncertainty": unc, "trajectory": traj,

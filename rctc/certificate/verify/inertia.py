@@ -84,13 +84,17 @@ def check(ctx: Context) -> str:
 def _check_urdf(ctx: Context, n_samples: int = 400) -> str:
     """URDF arms: the recorded witnesses re-evaluated with Pinocchio's ``crba`` (LAPACK
     eigenvalues) on the verifier's own parse, and ``n_samples`` seeded points of the box at
-    configurations on the desired trajectory (inside every inertia domain: joint ranges or tube)
-    inside ``[mu_min, mu_max]``.  The bounds are NOT re-proved independently (said so)."""
+    configurations on the desired trajectory (inside every inertia domain: joint ranges or tube;
+    with a recorded q-region, uniformly across ``q_d(t) + [-E_q, E_q]``) inside
+    ``[mu_min, mu_max]``.  The bounds are NOT re-proved independently (said so)."""
     c, n = ctx.config, ctx.n
     unc = c["uncertainty"]["absolute"]
     rng = np.random.default_rng(int(ctx.cert["input_hash"].split(":")[1][:8], 16) + 7)
     f = ind.trajectory_functions(tuple(c["trajectory"]["q_d"]))
     t0, t1 = c["trajectory"]["t_range"]
+    # a q-region (tube, issue 12): samples across it; else on the trajectory (in every domain)
+    reg = ctx.cert["lmi"].get("inertia_region")
+    E_q = np.asarray(reg["E_q"], float) if reg is not None else np.zeros(n)
     msgs = []
     for key, nominal_only in (("inertia_true", False), ("inertia_nominal", True)):
         r = ctx.cert["lmi"][key]
@@ -111,6 +115,8 @@ def _check_urdf(ctx: Context, n_samples: int = 400) -> str:
         for _ in range(n_samples):
             th = {} if nominal_only else {k: float(rng.uniform(a, b)) for k, (a, b) in unc.items()}
             q = np.array(f(float(rng.uniform(t0, t1)))[0], float)
+            if reg is not None:
+                q = q + rng.uniform(-1.0, 1.0, n) * E_q
             ev = np.linalg.eigvalsh(isp.mass_matrix(c, q, th, ctx.base_dirs))
             lo_s, hi_s = min(lo_s, ev[0]), max(hi_s, ev[-1])
         need(lo_s >= r["mu_min"] * (1 - 1e-12), f"lmi.{key}.mu_min = {r['mu_min']!r} is above an "
