@@ -167,8 +167,8 @@ def main() -> int:  # long: one report section, computed top to bottom
     for phi in (0.0, 0.1, 1.0, 10.0):
         r = certify_ultimate(p, phi, inertia=mus, work_budget=WB, max_iterations=6)
         rows.append(f"| {phi:g} | {r.status} | " + (f"{_v(r.bounds.e_ult)} | {_v(r.R, 5)}" if r.certified
-                    else f"— | last iteration: tube ‖S‖ ≤ {r.iterations[-1]['s_tube']:.3g} gives "
-                         f"S_all = {r.iterations[-1]['S_all']:.3g} |"))
+                    else f"— | last iteration: tube \\|S_i\\| ≤ {_v(r.iterations[-1]['s_tube'], 3)} gives "
+                         f"S_all,i = {_v(r.iterations[-1]['S_all_joint'], 3)} |"))
     lines += ["**Does the paper's k = 15 (kp = 5, kv = 3) with a boundary layer give any certified tracking "
               "bound?**", "", "| φ [rad/s] | tube closure | ultimate \\|e_i\\| [rad] | sup\\|ρ_i\\| on the tube |",
               "|---|---|---|---|", *rows, "",

@@ -80,3 +80,22 @@ def test_certify_with_a_torque_limit_below_gravity_is_exit_2(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "controller.torque_limit[0]" in err and "135.869" in err and "Traceback" not in err
     assert not out.exists()                  # nothing half-written
+
+
+def test_per_joint_S_bound_dominates_samples_and_never_loosens(light):
+    """|S_i| <= S_i per joint (the per-joint tube of rctc.bound.ultimate): the bound dominates
+    samples of that set and is at most the bound with the scalar max_i S_i (a superset)."""
+    p = light
+    E, dE, S = np.array([0.02, 0.08]), np.array([0.05, 0.3]), np.array([0.03, 0.12])
+    k, phi = np.array([40.0, 15.0]), np.array([0.01, 0.02])
+    tb = peak_torque(p, E, dE, k=k, phi=phi, S_bound=S, max_cells=2000)
+    tb_s = peak_torque(p, E, dE, k=k, phi=phi, S_bound=float(S.max()), max_cells=2000)
+    assert np.all(tb.upper <= tb_s.upper * (1 + 1e-12))
+    ev = _TauEval(p, k, phi, S)
+    rng = np.random.default_rng(12)
+    m = np.zeros(2)
+    for _ in range(3000):
+        z = np.concatenate([[rng.uniform(*p.trajectory.t_range)], rng.uniform(-E, E), rng.uniform(-dE, dE)])
+        if np.all(np.abs(p.gains.gamma * z[1:3] + z[3:]) <= S):
+            m = np.maximum(m, np.abs(ev.point(z)))
+    assert np.all(m <= tb.upper) and np.all(m > 0)

@@ -104,6 +104,76 @@ def _inv_abs(M, n, mu_min):
         return [[b] * n for _ in range(n)]
 
 
+def _sub_theta(problem, lo, hi) -> list:
+    box = problem.box
+    a = np.asarray(box.full(np.asarray(lo, float)), float)
+    b = np.asarray(box.full(np.asarray(hi, float)), float)
+    return [arb_interval(min(x, y), max(x, y)) for x, y in zip(a, b, strict=True)]
+
+
+class _InvSplit:
+    """Elementwise ``|M^{-1}|`` over a time cell x the tube x the parameter box by interval
+    inverses on sub-boxes of the parameter box: where the inverse of a sub-box's enclosure of M
+    cannot be proved (or to tighten it) the sub-box is bisected along the parameters that move M
+    most (ranked once by the width they give M alone), up to ``budget`` sub-boxes per cell (a count:
+    deterministic; cost linear in the number of parameters, never 2^n); a sub-box still failing
+    contributes ``1/mu_min``.  Every sub-box result is rigorous, the maximum over a cover is."""
+
+    def __init__(self, problem, f_arb, mu_min, budget: int = 8):
+        self.p, self.f, self.mu_min, self.budget = problem, f_arb, mu_min, int(budget)
+        self.cap = _mag(1 / arb(mu_min))
+        box = problem.box
+        self.lo, self.hi = np.asarray(box.lo, float), np.asarray(box.hi, float)
+        self.n = problem.n
+        n = self.n
+        q = [arb(0.3)] * n
+        z = [arb(0)] * n
+        mid = [arb(float(x)) for x in box.full(0.5 * (self.lo + self.hi))]
+        score = []
+        for d in range(self.lo.size):
+            if not self.hi[d] > self.lo[d]:
+                continue
+            lo, hi = 0.5 * (self.lo + self.hi), 0.5 * (self.lo + self.hi)
+            lo[d], hi[d] = self.lo[d], self.hi[d]
+            th = _sub_theta(problem, lo, hi)
+            th = [t if t.rad() > 0 else m for t, m in zip(th, mid, strict=True)]
+            o = f_arb(*(q + z + z + z + th))
+            w = sum(float(o[i].rad()) for i in range(n * n))
+            if w > 0:
+                score.append((-w, d))
+        self.dims = [d for _, d in sorted(score)]
+
+    def __call__(self, q):
+        n, zero = self.n, [arb(0)] * self.n
+        boxes = [(self.lo.copy(), self.hi.copy(), 0)]
+        done = []
+        while boxes:
+            lo, hi, depth = boxes.pop(0)
+            o = self.f(*(q + zero + zero + zero + _sub_theta(self.p, lo, hi)))
+            try:
+                inv = arb_mat(n, n, list(o[:n * n])).inv()
+                P = [[_mag(inv[i, j]).min(self.cap) for j in range(n)] for i in range(n)]
+            except (ZeroDivisionError, ValueError):
+                P = [[self.cap] * n for _ in range(n)]
+            ok = all(P[i][i] < self.cap for i in range(n))      # else split: no better than 1/mu_min
+            if not ok and self.dims and len(boxes) + len(done) + 2 <= self.budget:
+                d = self.dims[depth % len(self.dims)]
+                m = 0.5 * (lo[d] + hi[d])
+                h1, l2 = hi.copy(), lo.copy()
+                h1[d], l2[d] = m, m
+                boxes += [(lo, h1, depth + 1), (l2, hi, depth + 1)]
+                continue
+            done.append(P)
+        return [[_amax_list([P[i][j] for P in done]).min(self.cap) for j in range(n)] for i in range(n)]
+
+
+def _amax_list(xs):
+    out = xs[0]
+    for x in xs[1:]:
+        out = out.max(x)
+    return out
+
+
 def _plain_cells(problem, cells):
     t0, t1 = (float(x) for x in problem.trajectory.t_range)
     edges = np.linspace(t0, t1, cells + 1)
@@ -114,7 +184,8 @@ def _plain_cells(problem, cells):
 def tube_inertia(problem, e_max, *, mu_min: float, cells: int = 256) -> dict:
     """Elementwise bounds of the true inertia matrix over box x time x the tube ``|e| <= e_max``
     (arb on ``cells`` equal time cells, ``q = q_d(t) + e``): ``M_abs[i][j] >= sup |M_ij|`` and
-    ``Minv_abs[i][j] >= sup |(M^{-1})_ij|`` (interval inverse per cell, :func:`_inv_abs`), so
+    ``Minv_abs[i][j] >= sup |(M^{-1})_ij|`` (interval inverses per cell on parameter sub-boxes,
+    :class:`_InvSplit`), so
     ``Minv_diag[i] >= sup (M^{-1})_ii`` (never above ``1/mu_min``).  Every entry a float upper end."""
     n = problem.n
     f_arb = problem.manipulator.model.dynamics.function(ARB)
@@ -124,11 +195,12 @@ def tube_inertia(problem, e_max, *, mu_min: float, cells: int = 256) -> dict:
     zero = [arb(0)] * n
     Mabs = [[arb(0)] * n for _ in range(n)]
     Pabs = [[arb(0)] * n for _ in range(n)]
+    inv = _InvSplit(problem, f_arb, mu_min)
     for tc in _plain_cells(problem, cells):
         tr = ftr(tc)
         q = [tr[i] + E[i] for i in range(n)]
         o = f_arb(*(q + zero + zero + zero + th))
-        P = _inv_abs(o[:n * n], n, mu_min)
+        P = inv(q)
         for i in range(n):
             for j in range(n):
                 Mabs[i][j] = Mabs[i][j].max(_mag(o[i * n + j]))
