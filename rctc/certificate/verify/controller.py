@@ -5,8 +5,11 @@ gives at most the recorded ``R``, the sampled-data perturbation and band, the al
 bounds (:func:`rctc.bound.ultimate.bounds_on_tube`) and the closure ``S_all,i < s_tube,i`` are
 recomputed, the peak torque is recomputed, and the status and message are regenerated.
 
-This re-check uses the generator's code path (rctc.bound), not an independent model: it
-catches tampering and non-determinism, not a bug shared by both.
+For planar arms the recorded partition of ``R`` is also re-evaluated with the verifier's own model
+(:func:`rctc.certificate.independent.partition_upper_bounds`: own Lagrangian, own arb centred
+forms), which must confirm ``R`` within 0.1 %.  Everything after ``R`` (sampled-data perturbation,
+tube inertia bounds, ultimate bounds, peak torque) re-runs the generator's code path (rctc.bound),
+not an independent one: it catches tampering and non-determinism, not a bug shared by both.
 """
 from __future__ import annotations
 
@@ -14,6 +17,7 @@ import numpy as np
 
 from rctc.bound.torque import peak_torque
 from rctc.bound.ultimate import bounds_on_tube, initial_S0, tube_of, verify_rho_over_tube
+from rctc.certificate import independent as ind
 from rctc.certificate.controller_step import _vec, controller_message, controller_status
 from rctc.certificate.document import _plain
 from rctc.certificate.verify.context import Context, first_diff, need
@@ -56,7 +60,7 @@ def check(ctx: Context) -> str:
         need(ult["S0"] == initial_S0(problem), "controller.ultimate.S0 != max ||gamma e0 + de0||")
         need(ult["k"] == k.tolist() and ult["phi"] == phi.tolist(), "controller.ultimate.k/phi != section")
         if ult["status"] == "certified":
-            msg = _check_tube(problem, ult, k, phi, h)
+            msg = _check_tube(problem, ult, k, phi, h, None if ctx.urdf else cert["config"])
             tq = sec.get("torque")
             need(tq is not None, "controller.torque: missing for a closed tube")
             new = peak_torque(problem, np.asarray(ult["e_tube"]), np.asarray(ult["de_tube"]), k=k, phi=phi,
@@ -69,7 +73,7 @@ def check(ctx: Context) -> str:
     return f"controller section re-derived ({sec['status']}): {msg}"
 
 
-def _check_tube(problem, ult, k, phi, h) -> str:
+def _check_tube(problem, ult, k, phi, h, cert_config=None) -> str:
     s = np.asarray(ult["s_tube"], dtype=float)
     E, dE = tube_of(problem, s)
     need(E.tolist() == ult["e_tube"] and dE.tolist() == ult["de_tube"],
@@ -81,6 +85,16 @@ def _check_tube(problem, ult, k, phi, h) -> str:
     R = np.asarray(ult["R"], float)
     need(np.all(R_re <= R * (1 + 1e-12)), f"controller.ultimate.R {R.tolist()} below the re-evaluated "
          f"partition {R_re.tolist()}")
+    own_note = ""
+    if cert_config is not None:     # the verifier's own model on the same partition (planar arms)
+        own = ind.partition_upper_bounds(cert_config, dict(part, tube={"e_max": list(ult["e_tube"]),
+                                                                       "de_max": list(ult["de_tube"])}),
+                                         refine_to=[float(x) * (1 + 1e-3) for x in R])
+        own_u = np.asarray(own["per_joint"], float)
+        need(own_u.shape == R.shape and np.all(np.isfinite(own_u)) and np.all(own_u <= R * (1 + 1e-3)),
+             f"controller.ultimate.R {R.tolist()} not confirmed by the verifier's own model: "
+             f"{own_u.tolist()}")
+        own_note = f", confirmed by the verifier's own model ({np.array2string(own_u, precision=5)})"
     smp = ult.get("sampled")
     met = ult.get("metric")
     if h is not None:
@@ -100,4 +114,5 @@ def _check_tube(problem, ult, k, phi, h) -> str:
          f"s_tube = {s.tolist()}")
     need(np.all(b.e_all < E) and np.all(b.de_all < dE), "controller: bounds not strictly inside the tube")
     return (f"tube closed (|S_i| <= {np.array2string(b.S_joint, precision=4)} < s_tube), R re-evaluated "
-            f"<= recorded, ultimate |e| <= {max(b.e_ult):.4g} rad reproduced")
+            f"<= recorded{own_note}, ultimate |e| <= {max(b.e_ult):.4g} rad reproduced (the arithmetic "
+            "from R to the bounds re-runs rctc.bound's code)")
