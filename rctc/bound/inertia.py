@@ -1191,7 +1191,9 @@ def tube_inertia_bounds(problem, tube_of, *, work_budget: int = DEFAULT_INERTIA_
     cells, rounds = 0, 0
     true = nom = None
     e_tube, closed = None, False
-    for _ in range(int(max_rounds)):
+    for r in range(int(max_rounds)):
+        if r:                        # the previous tube left E_q: enlarge (the results hold on E_q)
+            E_q = (1.0 + margin) * np.maximum(e_tube, E_q)
         rounds += 1
         boxes = tube_q_boxes(problem.trajectory, E_q, pieces=pieces)
         kw = {"q_boxes": boxes, "work_budget": work_budget, "rel_gap": rel_gap}
@@ -1206,7 +1208,6 @@ def tube_inertia_bounds(problem, tube_of, *, work_budget: int = DEFAULT_INERTIA_
         if np.all(e_tube <= E_q):
             closed = True
             break
-        E_q = (1.0 + margin) * np.maximum(e_tube, E_q)
     region = {"kind": "tube", "E_q": [float(x) for x in E_q], "pieces": int(pieces),
               "margin": float(margin), "rounds": rounds, "closed": bool(closed),
               "e_tube": None if e_tube is None else [float(x) for x in e_tube]}
