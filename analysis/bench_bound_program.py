@@ -7,8 +7,12 @@ initial error.  Per row: program size (n_ops), build time, bound time, U, L and 
 Timings are wall-clock on the (shared) machine, one run each.
 
     python analysis/bench_bound_program.py [--robots arm3,ur5,panda] [--work-budget 2000] [--workers 1]
+    python analysis/bench_bound_program.py --memory [--memory-config panda-payload]
 
-Writes the section ``bound_program`` of reports/benchmarks.md.
+Writes the section ``bound_program`` of reports/benchmarks.md; ``--memory`` instead writes
+``bound_memory``: the peak RSS of one float-search evaluation of N boxes of the config's joint-1
+objective, whole (``_EVAL_CELLS`` unlimited: the pre-chunking behaviour) and in chunks of
+``_EVAL_CELLS // n_ops`` boxes (each in its own process, ``resource.getrusage`` maximum RSS).
 """
 from __future__ import annotations
 
@@ -87,13 +91,72 @@ def row(name, problem, work_budget, workers):
             f"{res.status} |")
 
 
+_MEM_CHILD = """
+import resource, sys, time
+import numpy as np
+from rctc.bound import engine as B
+from rctc.problem.config import load_config
+cells, N, name = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3]
+B._EVAL_CELLS = cells
+prob = load_config(name).problem
+mdl = B._build(B._structure_key(prob))
+ctx = B._Ctx(prob, mdl, B.compute_tube(prob))
+rng = np.random.default_rng(1)
+a, b = rng.uniform(ctx.lo0, ctx.hi0, (2, N, len(ctx.lo0)))
+r0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+t = time.perf_counter()
+B._eval_batch(ctx, np.minimum(a, b), np.maximum(a, b), False, 0)
+dt = time.perf_counter() - t
+r1 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+print(B._chunk_boxes(ctx, 0), r0 / 1e6, r1 / 1e6, dt, mdl.D)
+"""
+
+
+def memory_section(name: str) -> str:
+    import subprocess
+    rows = []
+    for label, cells, N in (("whole batch (before)", 2 ** 62, 256), ("whole batch (before)", 2 ** 62, 1024),
+                            ("chunked", None, 1024), ("chunked", None, 8192)):
+        c = B._EVAL_CELLS if cells is None else cells
+        out = subprocess.run([sys.executable, "-c", _MEM_CHILD, str(c), str(N), name], check=True,
+                             capture_output=True, text=True).stdout.split()
+        chunk, r0, r1, dt, D = int(out[0]), *map(float, out[1:4]), int(out[4])
+        ch = "all" if chunk >= N else str(chunk)
+        print(label, N, ch, r0, r1, dt, flush=True)
+        rows.append(f"| {label} | {N} | {ch} | {r0:.2f} | {r1:.2f} | {r1 - r0:.2f} | {1e3 * dt / N:.1f} |")
+    return "\n".join([
+        "## Memory of the float search (issue 12: bounded by memory units)",
+        "",
+        f"`python analysis/bench_bound_program.py --memory --memory-config {name}`; one run per row, "
+        f"each in its own process (D = {D} split dimensions). A generated program keeps every "
+        "intermediate (a midpoint-radius pair of arrays per operation) alive until it returns, so "
+        "one evaluation of N boxes needed memory ~ N x n_ops: the search's batches of up to 16384 "
+        "boxes were what made the default work budget need > 20 GB on Panda. Now a batch is "
+        f"evaluated in chunks of `_EVAL_CELLS // n_ops` boxes (`_EVAL_CELLS = {B._EVAL_CELLS}`), "
+        "bitwise the same numbers (tests/test_bound_memory.py). Peak RSS by `resource.getrusage` "
+        "(GB); the time per box is wall clock on the shared machine (noisy).",
+        "",
+        "| evaluation | boxes N | boxes per chunk | RSS before [GB] | peak RSS [GB] | growth [GB] | ms per box |",
+        "|---|---|---|---|---|---|---|",
+        *rows,
+    ])
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser()
+    ap.add_argument("--memory", action="store_true")
+    ap.add_argument("--memory-config", default="panda-payload")
     ap.add_argument("--robots", default="arm3,ur5,panda")
     ap.add_argument("--work-budget", type=int, default=2000)
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--no-write", action="store_true")
     args = ap.parse_args(argv)
+    if args.memory:
+        text = memory_section(args.memory_config)
+        if not args.no_write:
+            write_section("bound_memory", text)
+        print(text)
+        return
     W = args.work_budget
     rows = []
     paper = Problem.paper()

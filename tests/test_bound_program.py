@@ -339,8 +339,8 @@ def arm3_com():
 
 
 def test_relaxed_ranges_contain_every_true_first_moment(arm3_com):
-    """w = m (c - c0) and Q = m P(c - c0) at 2000 random points and all vertices of (m, c) lie in
-    the outward-rounded intervals of RelaxedBody.ranges (closed form of the products)."""
+    """u = c - c0 and P(u) = |u|^2 1 - u u^T at 2000 random points and all vertices of the COM box
+    lie in the outward-rounded intervals of RelaxedBody.ranges (closed form of the products)."""
     from rctc.bound.program_build import com_relaxations
 
     prob = arm3_com[0]
@@ -352,7 +352,7 @@ def test_relaxed_ranges_contain_every_true_first_moment(arm3_com):
     names = list(box.names)
     for b in rel:
         lo, hi = (np.array(v) for v in b.ranges(box))
-        idx = [box.uncertain_names.index(f"m{b.i}")] + list(b.c_idx)
+        idx = list(b.c_idx)
         corners = np.array(np.meshgrid(*[[0, 1]] * len(idx))).reshape(len(idx), -1).T
         pts = []
         for k in range(2000 + len(corners)):
@@ -369,37 +369,46 @@ def test_relaxed_ranges_contain_every_true_first_moment(arm3_com):
 
 
 def test_relaxed_rho_is_affine_and_equals_the_model_at_true_points(arm3_com):
-    """f + sum_k a_k (x_k - c_k) with x = (linear parameters, w, Q) at true (m, c) points equals
-    rho_numeric (the model's own program) to rounding: the relaxation is exact on true points."""
+    """f + sum_k a_k (x_k - c_k) with x = (linear parameters, u, P(u)) at true (m, c) points
+    equals rho_numeric (the model's own program) to rounding: the relaxation is exact on true
+    points.  The COMs are not split; the masses of their bodies are (u multiplies them)."""
     prob = arm3_com[0]
     box = prob.box
     mdl = B._build(B._structure_key(prob))
-    assert mdl.D == 1 + 2 * prob.n and not any(nm.startswith("c") for nm in mdl.z_names)
+    assert not any(nm.startswith("c") for nm in mdl.z_names)
+    assert mdl.z_names[1:1 + len(mdl.relaxed)] == [f"m{b.i}" for b in mdl.relaxed]
+    assert mdl.D == 1 + len(mdl.relaxed) + 2 * prob.n
     ctx = B._Ctx(prob, mdl, B.compute_tube(prob))
     rng = np.random.default_rng(22)
     n = mdl.n
     for _ in range(20):
         x = box.sample(rng, 1)[0]
-        th = dict(zip(box.names, box.full(x), strict=True))
         z = rng.uniform(ctx.lo0, ctx.hi0)
         sig = np.sign(rng.uniform(-1, 1, n))
         V = [float(np.ravel(v)[0]) for v in mdl.P_val.run(FLOAT, [np.array([v]) for v in z]
                                                          + [np.array([s_]) for s_ in sig] + ctx.K)]
+        xx = np.array(x)
+        for m_, j in enumerate(mdl.nl):      # the split parameters (the masses) from z
+            xx[j] = z[1 + m_]
+        nn = len(mdl.nl)
+        th = dict(zip(box.names, box.full(xx), strict=True))
         xl = np.array([th[mdl.unc[j]] for j in mdl.lin]
                       + [v for b in mdl.relaxed for v in b.values_at(box, th)])
         assert np.all((xl >= ctx.lo_lin) & (xl <= ctx.hi_lin))
         rho = np.array(V[:n])
         for o, (i, kk) in enumerate(mdl.a_pairs):
             rho[i] += V[n + o] * (xl[kk] - ctx.c[kk])
-        ref = B.rho_numeric(prob, box.full(x), z[0], z[1:1 + n], z[1 + n:], sigma=sig)
+        ref = B.rho_numeric(prob, box.full(xx), z[0], z[1 + nn:1 + nn + n], z[1 + nn + n:], sigma=sig)
         np.testing.assert_allclose(rho, ref, rtol=1e-11, atol=1e-11 * np.abs(ref).max())
 
 
 @pytest.mark.slow
 def test_arm3_com_bound_is_sound_against_pinocchio(arm3_com):
     """arm3 with masses, inertias, COMs (±10 % of |c_i| per axis) and friction uncertain: the COMs
-    are relaxed, not split (D = 1 + 2n); 10^4 Pinocchio samples never exceed U_i; the witnesses
-    (true COMs) re-evaluate in Pinocchio to L_i; the relaxation costs a few per cent at most."""
+    are relaxed, not split; 10^4 Pinocchio samples never exceed U_i; the witnesses
+    (true COMs) re-evaluate in Pinocchio to L_i.  Budget 600 (small): gaps 1-8 % (at 2000:
+    U = [2.467, 3.910, 1.243] vs [2.545, 3.874, 1.234] with the COMs split, L = [2.338, 3.851,
+    1.230] both ways)."""
     prob, arm, mid = arm3_com
     res = B.bound_mismatch(prob, work_budget=600, n_starts=1)
     ref = PinocchioRho(prob, arm, mid)
@@ -410,4 +419,49 @@ def test_arm3_com_bound_is_sound_against_pinocchio(arm3_com):
         x = np.array([jb.witness["theta"][u] for u in prob.box.uncertain_names])
         assert prob.box.contains(x)
     L = np.array([j.lower for j in res.per_joint])
-    assert np.all(res.k_required >= L) and np.all((res.k_required - L) / L < 0.05)
+    assert np.all(res.k_required >= L) and np.all((res.k_required - L) / L < 0.1)
+
+
+@pytest.mark.slow
+def test_panda_payload_example_is_sound_against_pinocchio():
+    """The shipped panda-payload example (masses, COMs, inertias ±10 %, payload 0-3 kg, friction
+    ±20 %; COMs relaxed, not split) at its own work budget: 10^4 seeded samples of box x time x
+    tube evaluated with Pinocchio (the verifier's own parse of the URDF, not rctc's programs;
+    a quarter of each parameter at each end of its range) never exceed U_i; each witness
+    re-evaluates with Pinocchio to L_i; the gap is <= 1 % on every joint (issue 12's target)."""
+    from rctc.certificate import independent_spatial as isp
+    from rctc.certificate.independent import trajectory_functions
+    from rctc.problem.config import load_config
+
+    cfg = load_config("panda-payload")
+    c, prob = cfg.resolved, cfg.problem
+    n = prob.n
+    res = B.bound_mismatch(prob, rel_gap=c["bound"]["rel_gap"], work_budget=c["bound"]["work_budget"],
+                           workers=2)
+    mdl = B._build(B._structure_key(prob))
+    assert len(mdl.relaxed) == n and mdl.D == 1 + 3 * n      # every COM relaxed, masses split
+    unc = c["uncertainty"]["absolute"]
+    U = res.k_required
+    for i, jb in enumerate(res.per_joint):
+        w = jb.witness
+        r = isp.rho_at(c, {k: w["theta"][k] for k in unc}, w["t"], w["e"], w["de"], w["sigma"], w["tau_d"])
+        assert abs(abs(r[i]) - jb.lower) <= 1e-9 * jb.lower, i
+        assert all(lo <= w["theta"][k] <= hi for k, (lo, hi) in unc.items())
+    N = 10_000
+    rng = np.random.default_rng(20261216)
+    vals = {}
+    for k, (lo, hi) in unc.items():
+        u = rng.random(N)
+        vals[k] = np.where(u < 0.25, lo, np.where(u < 0.5, hi, rng.uniform(lo, hi, N)))
+    t0, t1 = c["trajectory"]["t_range"]
+    t = rng.uniform(t0, t1, N)
+    e = rng.uniform(-1, 1, (N, n)) * res.tube.e_max
+    de = rng.uniform(-1, 1, (N, n)) * res.tube.de_max
+    f = trajectory_functions(tuple(c["trajectory"]["q_d"]))
+    dq = np.array([f(x)[1] for x in t], float) + de
+    r = isp.rho_batch(c, vals, t, e, de, np.sign(dq), np.zeros((N, n)))
+    worst = np.max(np.abs(r), axis=0) + np.asarray(c["disturbance"]["bound"], float)
+    assert np.all(worst <= U), worst / U
+    assert np.all(worst >= 0.5 * U)                          # the samples reach the scale of U
+    L = np.array([j.lower for j in res.per_joint])
+    assert np.all((U - L) / L <= 0.01), (U - L) / L

@@ -1296,7 +1296,9 @@ def _witness_point(ctx, z, obj):
     Fv, Av = V[:n], V[n:]
     xlin = ctx.c.copy()
     sgn = lambda v: 1.0 if v >= 0 else -1.0  # noqa: E731
-    if obj < n:
+    if obj < n and getattr(mdl, "relaxed", None):
+        xlin = _relaxed_witness_choice(ctx, Fv, Av, obj)
+    elif obj < n:
         for o, kk in ctx.a_of[obj]:
             xlin[kk] = ctx.hi_lin[kk] if sgn(Fv[obj]) * sgn(Av[o]) > 0 else ctx.lo_lin[kk]
     else:
@@ -1320,6 +1322,44 @@ def _witness_point(ctx, z, obj):
     return _make_witness(ctx, z, xlin, s, obj)
 
 
+def _relaxed_witness_choice(ctx, Fv, Av, obj):
+    """Linear variables of a witness for joint ``obj`` of a model with relaxed COMs
+    (:class:`~rctc.bound.program_build.RelaxedBody`): for each sign ``s`` of ``rho_obj``, every
+    linear parameter at the end that increases ``s rho``, and per relaxed body the best *true* COM
+    among the vertices of its box (``u = c - c0``, ``p = P(u)``: realizable values, so the witness
+    maps back to exactly this point); the better sign wins.  A lower bound only."""
+    mdl = ctx.mdl
+    box = ctx.problem.box
+    coef = {kk: Av[o] for o, kk in ctx.a_of[obj]}
+    bodies, owned, off = [], set(), len(mdl.lin)
+    for b in mdl.relaxed:
+        kv = list(range(off, off + len(b.var_names)))
+        off += len(b.var_names)
+        ends = [(float(box.lo[j]), float(box.hi[j])) for j in b.c_idx]
+        cands = [b.values_at(box, {f"c{b.i}{a}": ends[q][pick[q]] for q, a in enumerate(b.axes)})
+                 for pick in itertools.product((0, 1), repeat=len(ends))]
+        bodies.append((kv, cands))
+        owned.update(kv)
+    best_val, best_x = None, None
+    for s in (1.0, -1.0):
+        x = ctx.c.copy()
+        val = s * Fv[obj]
+        for kk, a in coef.items():
+            if kk not in owned:
+                x[kk] = ctx.hi_lin[kk] if s * a > 0 else ctx.lo_lin[kk]
+                val += s * a * (x[kk] - ctx.c[kk])
+        for kv, cands in bodies:
+            scores = [sum(s * coef.get(kk, 0.0) * (xv - ctx.c[kk]) for kk, xv in zip(kv, wq, strict=True))
+                      for wq in cands]
+            q = int(np.argmax(scores))
+            for kk, xv in zip(kv, cands[q], strict=True):
+                x[kk] = xv
+            val += scores[q]
+        if best_val is None or val > best_val:
+            best_val, best_x = val, x
+    return best_x
+
+
 def _make_witness(ctx, z, xlin, s, obj):
     """Assemble a witness and its value re-evaluated with :func:`rho_numeric`."""
     mdl, problem = ctx.mdl, ctx.problem
@@ -1337,9 +1377,8 @@ def _make_witness(ctx, z, xlin, s, obj):
         # relaxed first moments -> a true COM in the box (so the witness is an attained value)
         var = dict(zip(b.var_names, xlin[off:off + len(b.var_names)], strict=True))
         off += len(b.var_names)
-        th_x = dict(zip(box.names, box.full(x), strict=True))
         unc = list(box.uncertain_names)
-        for nm, v in b.true_coms(box, th_x, var).items():
+        for nm, v in b.true_coms(box, var).items():
             x[unc.index(nm)] = v
     theta = box.full(x)
     t = float(z[0])
@@ -1678,6 +1717,14 @@ def _best_witness(ctx, key, obj: int, tree_, n_starts: int, rng, abort):
             pol = _polish(ctx, key, obj, w, abort)
             if pol is not None and pol[0] > best_val:
                 best_val, best_w = pol
+            if pol is not None and getattr(ctx.mdl, "relaxed", None) and obj < ctx.mdl.n:
+                # IPOPT moved relaxed variables independently: the best true point at its z
+                pw = pol[1]
+                zp = np.concatenate([[pw["t"]], [pw["theta"][ctx.mdl.unc[j]] for j in ctx.mdl.nl],
+                                     pw["e"], pw["de"]])
+                cand = _witness_point(ctx, zp, obj)
+                if cand[0] > best_val:
+                    best_val, best_w = cand
         if rng is not None:   # a few extra starts at random points of the domain
             for _ in range(_RANDOM_STARTS):
                 z = rng.uniform(ctx.lo0, ctx.hi0)

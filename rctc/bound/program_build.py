@@ -182,63 +182,66 @@ class RelaxedBody:
     ``m``, ``h = m c`` and ``Ibar = I_c + m P(c)`` (``P(c) = |c|^2 1 - c c^T``, parallel axis), and
     ``rho`` is jointly affine in those.  With ``c = c0 + u`` (``c0`` the nominal COM)::
 
-        h = m c0 + w,   Ibar = I_c + m P(c0) + (2 (c0.w) 1 - c0 w^T - w c0^T) + Q,
-        w = m u,        Q = m P(u),
+        h = m c0 + m u,   Ibar = I_c + m P(c0) + m (2 (c0.u) 1 - c0 u^T - u c0^T) + m P(u),
 
-    so ``rho`` is jointly affine in ``(m, w, Q, I_c, ...)``.  The engine treats ``w_a`` and the
-    non-zero entries of ``Q`` as *linear* parameters over independent intervals that contain
-    every value of ``m u`` and ``m P(u)`` on the box (:meth:`ranges`, outward rounded): a superset
-    of the true parameter set, so the bound ``U`` stays rigorous (a relaxation; only the
-    correlation of ``w, Q`` with ``m`` and ``u`` is lost).  Witnesses are mapped back to a true
-    point (``u = clip(w / m)``, :meth:`true_coms`) and re-evaluated, so ``L`` stays attained.
+    so for a fixed mass ``m`` (the body's mass is a *split* dimension, not a linear parameter,
+    when its COM is relaxed) ``rho`` is affine in ``u`` except for the small second-order term
+    ``m P(u)``.  The engine treats ``u_a`` and the non-zero entries ``p_kk`` of ``P(u)`` as
+    *linear* parameters: ``u`` over its exact interval, ``p`` over independent intervals
+    containing every value of ``P(u)`` on the box (:meth:`ranges`, outward rounded).  That is a
+    superset of the true parameter set (only the link ``p = P(u)`` is dropped, a term of order
+    ``m |u|^2``), so ``U`` stays rigorous; witnesses use ``p = P(u)`` at a true COM
+    (:meth:`values_at`) and are re-evaluated, so ``L`` stays attained.
 
-    On the tape the dynamics are fed ``c' = c0 + w / m`` and ``I_c' = I_c + Q - P(w) / m``: the
-    model then forms exactly ``h = m c0 + w`` and ``Ibar`` above (the ``P(w)/m`` terms cancel in
-    exact arithmetic).  :func:`check_relaxation` verifies numerically that the result is affine
-    in all linear variables (it would not be for a model with another inertia convention).
+    On the tape the dynamics are fed ``c = c0 + u`` and ``I_c' = I_c + m (p - P(u))``: the model
+    then forms exactly ``h`` and ``Ibar = I_c + m P(c0) + m (...) + m p`` (the ``m P(u)`` terms
+    cancel in exact arithmetic).  :func:`check_relaxation` verifies numerically that the result is
+    affine in all linear variables (it would not be for a model with another inertia convention).
     """
 
     def __init__(self, i: int, axes, c_idx):
         self.i, self.axes, self.c_idx = int(i), tuple(axes), tuple(c_idx)
         ax = set(self.axes)
         self.q_keys = tuple(k for k in _IKEYS if any(a in ax and b in ax for a, b in _P_TERMS[k][1]))
-        self.var_names = tuple(f"w{i}{a}" for a in self.axes) + tuple(f"Q{i}{k}" for k in self.q_keys)
+        self.var_names = tuple(f"u{i}{a}" for a in self.axes) + tuple(f"P{i}{k}" for k in self.q_keys)
 
     def apply(self, theta, names, var, value, K0) -> None:
-        """Set the body's COM and COM inertia in ``theta`` (in place) from ``w``, ``Q`` and ``m``."""
+        """Set the body's COM and COM inertia in ``theta`` (in place) from ``u``, ``p`` and ``m``."""
         i = self.i
         idx = {nm: k for k, nm in enumerate(names)}
         m = value(f"m{i}")
-        w = {a: var[f"w{i}{a}"] for a in self.axes}
+        u = {a: var[f"u{i}{a}"] for a in self.axes}
         for a in self.axes:
-            theta[idx[f"c{i}{a}"]] = K0[f"c{i}{a}"] + w[a] / m
+            theta[idx[f"c{i}{a}"]] = K0[f"c{i}{a}"] + u[a]
         for k in self.q_keys:
             sign, terms = _P_TERMS[k]
-            pw = None
+            pu = None
             for a, b in terms:
-                if a in w and b in w:
-                    t = w[a] * w[b]
-                    pw = t if pw is None else pw + t
-            corr = var[f"Q{i}{k}"] - (pw / m if sign > 0 else -(pw / m))
-            theta[idx[f"I{i}{k}"]] = value(f"I{i}{k}") + corr
+                if a in u and b in u:
+                    t = u[a] * u[b]
+                    pu = t if pu is None else pu + t
+            d = var[f"P{i}{k}"] - pu if sign > 0 else var[f"P{i}{k}"] + pu
+            theta[idx[f"I{i}{k}"]] = value(f"I{i}{k}") + m * d
+
+    def _u_ranges(self, box):
+        from flint import arb
+
+        unc = list(box.uncertain_names)
+        nom = dict(zip(box.names, box.nominal, strict=True))
+        out = {}
+        for a, j in zip(self.axes, self.c_idx, strict=True):
+            c0 = arb(float(nom[f"c{self.i}{a}"]))
+            out[a] = ((arb(float(box.lo[j])) - c0).lower(), (arb(float(box.hi[j])) - c0).upper())
+        assert [unc[j] for j in self.c_idx] == [f"c{self.i}{a}" for a in self.axes]
+        return out
 
     def ranges(self, box):
         """Outward-rounded float intervals ``(lo, hi)`` of the body's variables over ``box``."""
         from flint import arb
 
-        names = list(box.names)
-        unc = list(box.uncertain_names)
-        nom = {nm: float(v) for nm, v in zip(names, box.nominal, strict=True)}
-
-        def rng_of(nm):
-            if nm in unc:
-                j = unc.index(nm)
-                return float(box.lo[j]), float(box.hi[j])
-            return nom[nm], nom[nm]
-
         # end points are exact arb numbers (radius 0), so min/max compare them exactly
         def mul(x, y):
-            c = [arb(a) * arb(b) for a in x for b in y]
+            c = [arb(p) * arb(q) for p in x for q in y]
             return min(v.lower() for v in c), max(v.upper() for v in c)
 
         def sq(x):
@@ -247,16 +250,8 @@ class RelaxedBody:
             low = arb(0) if (lo <= 0 and hi >= 0) else min(v.lower() for v in c)
             return low, max(v.upper() for v in c)
 
-        ml, mh = rng_of(f"m{self.i}")
-        M = (arb(ml), arb(mh))
-        U = {}
-        for a in self.axes:
-            cl, ch = rng_of(f"c{self.i}{a}")
-            c0 = arb(nom[f"c{self.i}{a}"])
-            U[a] = ((arb(cl) - c0).lower(), (arb(ch) - c0).upper())
-        out = []
-        for a in self.axes:
-            out.append(mul(M, U[a]))
+        U = self._u_ranges(box)
+        out = [U[a] for a in self.axes]
         for k in self.q_keys:
             sign, terms = _P_TERMS[k]
             if sign > 0:
@@ -265,45 +260,42 @@ class RelaxedBody:
                     if a in U:
                         lo_, hi_ = sq(U[a])
                         s_lo, s_hi = s_lo + lo_, s_hi + hi_
-                out.append(mul(M, (s_lo.lower(), s_hi.upper())))
+                out.append((s_lo.lower(), s_hi.upper()))
             else:
                 (a, b), = terms
                 plo, phi = mul(U[a], U[b])
-                lo_, hi_ = mul(M, (plo, phi))
-                out.append(((-hi_).lower(), (-lo_).upper()))
+                out.append(((-phi).lower(), (-plo).upper()))
         lo = [float(np.nextafter(float(x), -np.inf)) for x, _ in out]
         hi = [float(np.nextafter(float(y), np.inf)) for _, y in out]
         return lo, hi
 
-    def true_coms(self, box, theta_x: dict, var: dict) -> dict:
-        """A true COM for the witness: ``c0 + clip(w / m, box)`` per relaxed axis."""
+    def true_coms(self, box, var: dict) -> dict:
+        """A true COM for the witness: ``c0 + u`` per relaxed axis (clipped to the box)."""
         unc = list(box.uncertain_names)
         nom = dict(zip(box.names, box.nominal, strict=True))
-        m = float(theta_x[f"m{self.i}"])
         out = {}
         for a in self.axes:
             nm = f"c{self.i}{a}"
             j = unc.index(nm)
-            u = float(var[f"w{self.i}{a}"]) / m if m > 0 else 0.0
-            out[nm] = float(np.clip(float(nom[nm]) + u, box.lo[j], box.hi[j]))
+            out[nm] = float(np.clip(float(nom[nm]) + float(var[f"u{self.i}{a}"]), box.lo[j], box.hi[j]))
         return out
 
     def values_at(self, box, theta: dict) -> list:
-        """``w = m u`` and ``Q = m P(u)`` at a true parameter point (for IPOPT starts)."""
+        """``u = c - c0`` and ``p = P(u)`` at a true COM (witnesses, IPOPT starts)."""
         nom = dict(zip(box.names, box.nominal, strict=True))
-        m = float(theta[f"m{self.i}"])
         u = {a: float(theta[f"c{self.i}{a}"]) - float(nom[f"c{self.i}{a}"]) for a in self.axes}
-        out = [m * u[a] for a in self.axes]
+        out = [u[a] for a in self.axes]
         for k in self.q_keys:
             sign, terms = _P_TERMS[k]
-            out.append(sign * m * sum(u[a] * u[b] for a, b in terms if a in u and b in u))
+            out.append(sign * sum(u[a] * u[b] for a, b in terms if a in u and b in u))
         return out
 
 
 def com_relaxations(model, unc, ties, lin) -> list:
     """The bodies of a URDF arm whose uncertain COM coordinates are handled by
-    :class:`RelaxedBody` (instead of being split): every body with an uncertain ``c{i}{x,y,z}``
-    whose mass is linear or certain (and non-zero), none of its COM coordinates tied."""
+    :class:`RelaxedBody` (instead of being split): every body with an uncertain ``c{i}{x,y,z}``,
+    none of its COM coordinates or its mass tied, all inertia entries present.  The caller makes
+    such a body's mass a split dimension (``u`` multiplies it)."""
     if getattr(model, "source", None) != "urdf":
         return []
     pos = {u: j for j, u in enumerate(unc)}
@@ -315,8 +307,6 @@ def com_relaxations(model, unc, ties, lin) -> list:
         m = f"m{i}"
         if not axes or m not in names or any(f"c{i}{a}" in tied for a in "xyz") or m in tied:
             continue
-        if m in pos and pos[m] not in lin:
-            continue
         if not all(f"I{i}{k}" in names for k in _IKEYS):
             continue
         out.append(RelaxedBody(i, axes, [pos[f"c{i}{a}"] for a in axes]))
@@ -325,7 +315,7 @@ def com_relaxations(model, unc, ties, lin) -> list:
 
 def check_relaxation(model, lay, rng) -> None:
     """``M a + C v + G + F`` at the parameters :meth:`_Layout.theta_true` makes from the linear
-    variables (true linear ones, ``w``, ``Q``) is jointly affine in them (second differences along
+    variables (true linear ones, ``u``, ``p``) is jointly affine in them (second differences along
     random directions vanish at random points); else :class:`NumericalError`."""
     if not lay.rel:
         return
@@ -339,15 +329,15 @@ def check_relaxation(model, lay, rng) -> None:
         KT = {nm: 1.0 for nm in lay.ties}
         z = {"xnl": [K0[lay.unc[j]] for j in lay.nl]}
         base = np.array([K0[lay.unc[j]] for j in lay.lin]
-                        + [0.01 * rng.uniform(-1, 1) * K0[f"m{b.i}"] for b in lay.rel for _ in b.var_names])
+                        + [0.01 * rng.uniform(-1, 1) for b in lay.rel for _ in b.var_names])
         d = rng.uniform(-1, 1, lay.n_lin) * np.maximum(np.abs(base), 1e-3)
         res = [_residual(model, q, dq, v, a, sg, np.array(lay.theta_true(z, K0, KT, list(base + s * d))))
                for s in (1.0, 0.0, -1.0)]
         scale = float(sum(np.abs(r).max() for r in res))
         if not _close(res[0] + res[2], 2 * res[1], scale):
-            raise NumericalError("numerical failure: the dynamics program is not affine in the first "
-                                 "moments of the bodies (m c, m P(c)); the COM relaxation does not "
-                                 "apply to this model's inertia convention")
+            raise NumericalError("numerical failure: the dynamics program is not affine in the COM "
+                                 "offsets u and P(u) at a fixed mass (h = m c, Ibar = I_c + m P(c)); "
+                                 "the COM relaxation does not apply to this model's inertia convention")
 
 
 def linear_box(mdl, box):
@@ -586,6 +576,9 @@ def build_from_program(key) -> ProgramModel:
     _check_sign_affine(sd, np.random.default_rng(11))
     lin = linear_parameter_indices(sd, unc, ties)
     rel = com_relaxations(sd, unc, ties, lin)
+    if rel:   # a relaxed body's mass multiplies u: split it (rho is affine in it: faces make it exact)
+        masses = {f"m{b.i}" for b in rel}
+        lin = [j for j in lin if unc[j] not in masses]
     lay = _Layout(sd, unc, ties, zero, lin, rel)
     check_relaxation(sd, lay, np.random.default_rng(13))
     tp, f, a_pairs, a_vals, dq = _record_values(sd, lay, exprs)
