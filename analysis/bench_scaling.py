@@ -27,8 +27,11 @@ d. Panda: k* = U per joint against the payload range [0, m] (nominal m/2), the b
 
 Usage::
 
-    python analysis/bench_scaling.py [--budget 1000] [--payload-budget 1000] [--payloads 1,2,3,5]
+    python analysis/bench_scaling.py [--budget 300] [--payload-budget 600] [--payloads 1,2,3,5]
                                      [--quick] [--no-write] [--skip a,b,c,d]
+
+The defaults take ~15 min of CPU (one core; serial on purpose, so that ``time.process_time`` is the
+whole cost); ``--quick`` (budget 30) checks the pipeline in ~5 min, its numbers mean nothing.
 
 Writes the section ``bench_scaling`` of reports/benchmarks.md and ``bench_scaling_payload`` of
 reports/robots.md.
@@ -233,10 +236,25 @@ def _compare_table(row: dict, c: dict) -> list[str]:
     return lines + [""]
 
 
-def report_text(cmd: str, load0, load1, total_cpu: float, dof, params, comps, budget) -> str:
+def code_version() -> str:
+    """The git commit the run used (``+ uncommitted changes in rctc/`` when the tree differs)."""
+    import subprocess
+    root = Path(__file__).resolve().parent.parent
+    try:
+        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, capture_output=True,
+                              text=True, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--", "rctc"], cwd=root,
+                               capture_output=True, text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown (no git)"
+    return head + (" + uncommitted changes in rctc/" if dirty else "")
+
+
+def report_text(cmd: str, load0, load1, total_cpu: float, dof, params, comps, budget,
+                version: str = "") -> str:
     lines = ["## Scaling of the rho bound: DOF, number of uncertain parameters; Panda vs plain "
              "interval RNEA and dense sampling (issue 12)", "",
-             f"`{cmd}`; one run; load average (1, 5, 15 min) at start {_v(load0, 3)}, at end "
+             f"`{cmd}` (code at commit {version}); one run; load average (1, 5, 15 min) at start {_v(load0, 3)}, at end "
              f"{_v(load1, 3)} (2-core machine shared with other jobs: CPU seconds, `time.process_time`, "
              "are less affected than wall time, but still noisy; work units are exact counts). Total "
              f"CPU {total_cpu:.0f} s. Work budget {budget} box evaluations per objective everywhere "
@@ -286,9 +304,11 @@ def report_text(cmd: str, load0, load1, total_cpu: float, dof, params, comps, bu
     return "\n".join(lines)
 
 
-def payload_text(cmd: str, rows: list[dict], load0, load1) -> str:
+def payload_text(cmd: str, rows: list[dict], load0, load1, budget: int, version: str = "") -> str:
     lines = ["## Panda: k* against the payload range (analysis/bench_scaling.py)", "",
-             f"`{cmd}`; load average at start {_v(load0, 3)}, at end {_v(load1, 3)}. Box: masses "
+             f"`{cmd}` (code at commit {version}); load average at start {_v(load0, 3)}, at end "
+             f"{_v(load1, 3)}; work budget "
+             f"{budget} box evaluations per objective (CPU seconds on a shared machine). Box: masses "
              "+-10 %, link inertia tensors scaled by [0.9, 1.1], friction +-20 %, payload mass in "
              "[0, m_max] at the flange with the controller's nominal m_max/2; COMs at their nominal "
              "values (the shipped `panda-payload.toml` also has COMs +-10 %); trajectory, gains and "
@@ -312,8 +332,8 @@ def _same(raw_a: dict, raw_b: dict) -> bool:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--budget", type=int, default=1000, help="work budget of parts (a)-(c)")
-    ap.add_argument("--payload-budget", type=int, default=None, help="work budget of part (d) (default --budget)")
+    ap.add_argument("--budget", type=int, default=300, help="work budget of parts (a)-(c)")
+    ap.add_argument("--payload-budget", type=int, default=600, help="work budget of part (d)")
     ap.add_argument("--payloads", default="1,2,3,5", help="payload maxima of part (d) [kg]")
     ap.add_argument("--skip", default="", help="parts to skip, e.g. 'b,d'")
     ap.add_argument("--quick", action="store_true", help="tiny budgets, for development (numbers meaningless)")
@@ -323,10 +343,11 @@ def main(argv=None) -> int:
     if a.quick:
         a.budget, a.payload_budget = 30, 30
         a.payloads = "1,3"
-    pb = a.payload_budget or a.budget
+    pb = a.payload_budget
     skip = set(x.strip() for x in a.skip.split(",") if x.strip())
     cmd = "python analysis/bench_scaling.py" + "".join(f" {x}" for x in argv)
     load0 = os.getloadavg()
+    version = code_version()   # at the start: the modules are imported now
     c_start = time.process_time()
     done: list[tuple[dict, int, dict]] = []    # (raw, budget, row): reuse identical bounds
 
@@ -352,12 +373,12 @@ def main(argv=None) -> int:
             prow.append((m, bound(f"payload [0, {m:g}]", payload_case(m), pb)))
     load1 = os.getloadavg()
     total = time.process_time() - c_start
-    text = report_text(cmd, load0, load1, total, dof, params, comps, a.budget)
+    text = report_text(cmd, load0, load1, total, dof, params, comps, a.budget, version)
     print(text)
     if not a.no_write:
         write_section("bench_scaling", text)
     if prow:
-        ptxt = payload_text(cmd, prow, load0, load1)
+        ptxt = payload_text(cmd, prow, load0, load1, pb, version)
         print(ptxt)
         if not a.no_write:
             write_section("bench_scaling_payload", ptxt, REPORTS / "robots.md")
