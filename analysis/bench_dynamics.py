@@ -87,15 +87,21 @@ def derivation_times(n: int) -> dict:
     return res
 
 
-def _wall_2threads(fd, q, dq, tau, th, repeat: int, k: int = 2) -> float:
-    """Best wall time [s] of the numba batch on ``k`` threads (CPU time would count both cores)."""
+def _wall_2threads(fd, q, dq, tau, th, repeat: int, k: int = 2, cores: dict | None = None) -> float:
+    """Best wall time [s] of the numba batch on ``k`` threads (CPU time would count both cores);
+    ``cores[k]``: the process CPU time / wall time of that best repeat (the cores the machine
+    actually gave: below ``k`` on a shared machine)."""
     from rctc.sim.fast import set_threads
     set_threads(k)
     best = float("inf")
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         fd.forward_dynamics(q, dq, tau, th)
-        best = min(best, time.perf_counter() - t0)
+        w = time.perf_counter() - t0
+        if w < best:
+            best = w
+            if cores is not None:
+                cores[k] = (time.process_time() - c0) / w
     set_threads(None)
     return best
 
@@ -137,23 +143,26 @@ def bench_arm(arm, *, batch: int, single: int, repeat: int, seed: int = 0) -> di
     fd = fast_dynamics(arm.model)
     fd.forward_dynamics(q[:2], dq[:2], tau[:2], th)      # compile (or load from the cache)
 
-    def numba_1():
+    def numba_1(kernel="lanes"):
         set_threads(1)
-        fd.forward_dynamics(q, dq, tau, th)
+        fd.forward_dynamics(q, dq, tau, th, kernel=kernel)
 
+    fd.forward_dynamics(q[:2], dq[:2], tau[:2], th, kernel="scalar")
     runs = {"numpy_single": (np_single, k), "casadi_single": (ca_single, k),
             "pinocchio_aba_single": (pin_single, k),
             "numpy_batched": (lambda: arm.forward_dynamics(q, dq, tau, th), batch),
             "casadi_map_batched": (lambda: fmap(qT, dqT, tauT, thB), batch),
-            "numba_batched_1thread": (numba_1, batch)}
+            "numba_batched_1thread": (numba_1, batch),
+            "numba_scalar_batched_1thread": (lambda: numba_1("scalar"), batch)}
     # interleaved rounds (the machine may be shared): best time per method over the rounds
     best = {name: float("inf") for name in runs}
     for _ in range(repeat):
         for name, (fn, _count) in runs.items():
             best[name] = min(best[name], _best(fn, 1))
     per_state = {name: best[name] / runs[name][1] for name in runs}
-    per_state["numba_batched_2threads_wall"] = _wall_2threads(fd, q, dq, tau, th, repeat) / batch
-    per_state["numba_batched_1thread_wall"] = _wall_2threads(fd, q, dq, tau, th, repeat, 1) / batch
+    cores: dict = {}
+    per_state["numba_batched_2threads_wall"] = _wall_2threads(fd, q, dq, tau, th, repeat, 2, cores) / batch
+    per_state["numba_batched_1thread_wall"] = _wall_2threads(fd, q, dq, tau, th, repeat, 1, cores) / batch
     t_pin1, t_npB = per_state["pinocchio_aba_single"], per_state["numpy_batched"]
 
     # accuracy on the same states
@@ -179,6 +188,10 @@ def bench_arm(arm, *, batch: int, single: int, repeat: int, seed: int = 0) -> di
         "ratio_batched_numpy_over_pinocchio_single": t_pin1 / t_npB,
         "ratio_numba_1thread_over_pinocchio_single": t_pin1 / per_state["numba_batched_1thread"],
         "ratio_numba_2threads_over_pinocchio_single": t_pin1 / per_state["numba_batched_2threads_wall"],
+        "ratio_lanes_over_scalar": per_state["numba_scalar_batched_1thread"] / per_state["numba_batched_1thread"],
+        "lanes_equal_scalar": bool(np.array_equal(fd.forward_dynamics(q, dq, tau, th),
+                                                  fd.forward_dynamics(q, dq, tau, th, kernel="scalar"))),
+        "cores": cores, "program_ops": arm.model.dynamics.n_ops, "forward_kind": fd.forward_kind,
         "max_abs_diff_numba_vs_aba": float(np.abs(fd.forward_dynamics(q, dq, tau, th) - ddq_pin).max()),
         "max_abs_diff_vs_aba": float(np.abs(ddq - ddq_pin).max()),
         "max_abs_diff_casadi_vs_numpy": float(np.abs(ddq - ddq_ca).max()),
@@ -308,20 +321,23 @@ def bench_urdf(robot: str, *, batch: int, single: int, repeat: int, seed: int = 
         for i in range(k):
             pin.aba(model, data, pq[i], dq[i], tau[i])
 
-    def numba_1():
+    def numba_1(kernel="lanes"):
         set_threads(1)
-        fd.forward_dynamics(q, dq, tau, th)
+        fd.forward_dynamics(q, dq, tau, th, kernel=kernel)
 
+    fd.forward_dynamics(q[:2], dq[:2], tau[:2], th, kernel="scalar")
     nb = min(batch, 2000)
     runs = {"pinocchio_aba_single": (pin_single, k), "numba_batched_1thread": (numba_1, batch),
+            "numba_scalar_batched_1thread": (lambda: numba_1("scalar"), batch),
             "program_float_numpy_batched": (lambda: arm.forward_dynamics(q[:nb], dq[:nb], tau[:nb]), nb)}
     best = {name: float("inf") for name in runs}
     for _ in range(repeat):
         for name, (fn, _count) in runs.items():
             best[name] = min(best[name], _best(fn, 1))
     per_state = {name: best[name] / runs[name][1] for name in runs}
-    per_state["numba_batched_2threads_wall"] = _wall_2threads(fd, q, dq, tau, th, repeat) / batch
-    per_state["numba_batched_1thread_wall"] = _wall_2threads(fd, q, dq, tau, th, repeat, 1) / batch
+    cores: dict = {}
+    per_state["numba_batched_2threads_wall"] = _wall_2threads(fd, q, dq, tau, th, repeat, 2, cores) / batch
+    per_state["numba_batched_1thread_wall"] = _wall_2threads(fd, q, dq, tau, th, repeat, 1, cores) / batch
     ddq = fd.forward_dynamics(q, dq, tau, th)
     ref = np.array([pin.aba(model, data, pq[i], dq[i], tau[i]) for i in range(batch)])
     # short batches, many repeats: the best repeat is one that was not preempted (the C++ side
@@ -329,8 +345,14 @@ def bench_urdf(robot: str, *, batch: int, single: int, repeat: int, seed: int = 
     cxx = cxx_aba_rate(model, 1000, 300) if cxx else {"evals_per_s": None, "reason": "not run"}
     t_pin1 = per_state["pinocchio_aba_single"]
     eps = {name: 1 / t for name, t in per_state.items()}
+    pr = arm.model.programs
     return {"name": robot, "n": n, "batch": batch, "single_calls": k, "evals_per_s": eps,
-            "program_ops": arm.model.dynamics.n_ops,
+            "program_ops": arm.model.dynamics.n_ops, "forward_kind": fd.forward_kind,
+            "ops": {"dynamics (M, C v, G, F) + Cholesky": arm.model.dynamics.n_ops,
+                    "CRBA + RNEA (forward_crba) + Cholesky": pr.forward_crba.n_ops,
+                    "ABA (forward_aba)": pr.forward_aba.n_ops},
+            "ratio_lanes_over_scalar": per_state["numba_scalar_batched_1thread"] / per_state["numba_batched_1thread"],
+            "cores": cores,
             "ratio_numba_1thread_over_pinocchio_single": t_pin1 / per_state["numba_batched_1thread"],
             "ratio_numba_2threads_over_pinocchio_single": t_pin1 / per_state["numba_batched_2threads_wall"],
             "cxx": cxx, "max_abs_diff_numba_vs_aba": float(np.abs(ddq - ref).max()),
@@ -370,6 +392,22 @@ def startup_times(which: str) -> dict:
     return out
 
 
+def _targets(results: list, urdf: list) -> list:
+    """Issue 15's forward-dynamics targets, computed from this run's numbers."""
+    L = ["Issue 15 targets (computed from the tables below): numba batched, 1 thread (CPU time), "
+         "over Pinocchio `aba` called per state from Python (CPU time), target >= 10x:", ""]
+    for r in list(results) + list(urdf):
+        r1 = r["ratio_numba_1thread_over_pinocchio_single"]
+        line = f"- {r['name']} (n = {r['n']}): {r1:.1f}x, **{'met' if r1 >= 10 else 'NOT met'}**"
+        c = r.get("cxx") or {}
+        if c.get("evals_per_s"):
+            rc = r["evals_per_s"]["numba_batched_1thread"] / c["evals_per_s"]
+            line += (f"; against Pinocchio `aba` in a C++ loop: {rc:.2f}x "
+                     f"({'faster' if rc >= 1 else 'slower'} than C++ Pinocchio)")
+        L.append(line)
+    return L + [""]
+
+
 def render(results: list, derive: dict, args) -> str:
     cpu = platform.processor() or platform.machine()
     try:
@@ -394,6 +432,7 @@ def render(results: list, derive: dict, args) -> str:
          f"(`time.process_time`), best of {args.repeat} interleaved rounds per method; "
          "random states q ~ U(-π, π), dq ~ U(-3, 3), "
          "tau ~ U(-20, 20), seed 0; friction zero (Pinocchio has none).", "",
+         ] + _targets(results, getattr(args, "urdf_results", [])) + [
          "| arm | method | states per call | evaluations / s |", "|---|---|---|---|"]
     for r in results:
         e = r["evals_per_s"]
@@ -402,7 +441,9 @@ def render(results: list, derive: dict, args) -> str:
                 ("Pinocchio `aba`, per state from Python", 1, e["pinocchio_aba_single"]),
                 ("rctc NumPy `Manipulator.forward_dynamics`", r["batch"], e["numpy_batched"]),
                 ("rctc CasADi `forward_dynamics.map`", r["batch"], e["casadi_map_batched"]),
-                ("rctc numba kernel (issue 15), 1 thread", r["batch"], e["numba_batched_1thread"]),
+                ("rctc numba kernel (issue 15), 8 SIMD lanes, 1 thread", r["batch"], e["numba_batched_1thread"]),
+                ("rctc numba kernel, scalar (one state per iteration), 1 thread", r["batch"],
+                 e["numba_scalar_batched_1thread"]),
                 ("rctc numba kernel, 1 thread (wall time)", r["batch"],
                  e["numba_batched_1thread_wall"]),
                 ("rctc numba kernel, 2 threads (wall time)", r["batch"],
@@ -410,14 +451,16 @@ def render(results: list, derive: dict, args) -> str:
         for meth, k, val in rows:
             L.append(f"| {r['name']} (n = {r['n']}) | {meth} | {k} | {val:,.0f} |")
     L += ["", "| arm | batched NumPy / Pinocchio per state | numba 1 thread / Pinocchio per state "
-          "(target >= 10) | numba 2 threads / Pinocchio per state | max abs diff NumPy vs `aba` "
+          "(target >= 10) | numba lanes / scalar kernel (same bits) | numba 2 threads / Pinocchio per state "
+          "(cores obtained) | max abs diff NumPy vs `aba` "
           "[rad/s²] | max abs diff numba vs `aba` | max abs diff CasADi vs NumPy [rad/s²] |",
-          "|---|---|---|---|---|---|---|"]
+          "|---|---|---|---|---|---|---|---|"]
     for r in results:
         ratio = r["ratio_batched_numpy_over_pinocchio_single"]
         r1, r2 = r["ratio_numba_1thread_over_pinocchio_single"], r["ratio_numba_2threads_over_pinocchio_single"]
         L.append(f"| {r['name']} (n = {r['n']}) | {ratio:.1f}x | {r1:.1f}x ({'met' if r1 >= 10 else 'NOT met'}) "
-                 f"| {r2:.1f}x | {r['max_abs_diff_vs_aba']:.2e} ({r['batch']} states) | "
+                 f"| {r['ratio_lanes_over_scalar']:.2f}x ({'identical' if r['lanes_equal_scalar'] else 'DIFFER'}) "
+                 f"| {r2:.1f}x ({r['cores'].get(2, 0):.2f}) | {r['max_abs_diff_vs_aba']:.2e} ({r['batch']} states) | "
                  f"{r['max_abs_diff_numba_vs_aba']:.2e} | {r['max_abs_diff_casadi_vs_numpy']:.2e} |")
     urdf = getattr(args, "urdf_results", [])
     if urdf:
@@ -429,9 +472,10 @@ def render(results: list, derive: dict, args) -> str:
               f"{', '.join(str(r['cxx'].get('max_abs_diff_vs_python', 'n/a')) for r in urdf)}), its own "
               "random states, best of 300 repeats over 1000 states (wall clock; a throughput figure only).  numba columns: CPU time for 1 thread, wall "
               "time for 1 and 2 threads (wall includes waiting for a core on a shared machine):", "",
-              "| arm | program ops | Pinocchio `aba` per state from Python [/s] | Pinocchio `aba`, "
-              "C++ loop [/s] | rctc program, FLOAT back end on NumPy arrays [/s] | rctc numba, 1 thread "
-              "[/s] | rctc numba, 1 thread, wall [/s] | rctc numba, 2 threads, wall [/s] | numba 1 thread / "
+              "| arm | Pinocchio `aba` per state from Python [/s] | Pinocchio `aba`, "
+              "C++ loop [/s] | rctc program, FLOAT back end on NumPy arrays [/s] | rctc numba, 8 lanes, 1 thread "
+              "[/s] | rctc numba, scalar kernel (dynamics program), 1 thread [/s] | rctc numba, 1 thread, wall [/s] "
+              "| rctc numba, 2 threads, wall [/s] (cores obtained) | numba 1 thread / "
               "Pinocchio-from-Python (target >= 10) | numba 1 thread / Pinocchio C++ | max abs (rel) diff "
               "numba vs `aba` |",
               "|---|---|---|---|---|---|---|---|---|---|---|"]
@@ -441,10 +485,19 @@ def render(results: list, derive: dict, args) -> str:
             rc = (f"{e['numba_batched_1thread'] / c['evals_per_s']:.2f}x" if c.get("evals_per_s")
                   else "n/a")
             r1 = r["ratio_numba_1thread_over_pinocchio_single"]
-            L.append(f"| {r['name']} (n = {r['n']}) | {r['program_ops']} | {e['pinocchio_aba_single']:,.0f} "
+            L.append(f"| {r['name']} (n = {r['n']}) | {e['pinocchio_aba_single']:,.0f} "
                      f"| {cx} | {e['program_float_numpy_batched']:,.0f} | {e['numba_batched_1thread']:,.0f} "
-                     f"| {e['numba_batched_1thread_wall']:,.0f} | {e['numba_batched_2threads_wall']:,.0f} | {r1:.1f}x ({'met' if r1 >= 10 else 'NOT met'}) "
+                     f"| {e['numba_scalar_batched_1thread']:,.0f} "
+                     f"| {e['numba_batched_1thread_wall']:,.0f} | {e['numba_batched_2threads_wall']:,.0f} "
+                     f"({r['cores'].get(2, 0):.2f}) | {r1:.1f}x ({'met' if r1 >= 10 else 'NOT met'}) "
                      f"| {rc} | {r['max_abs_diff_numba_vs_aba']:.1e} ({r['max_rel_diff_numba_vs_aba']:.1e}) |")
+        L += ["", "Operations of the forward-dynamics programs (straight-line program statements; the "
+              "solve adds n(n+1)(n+2)/6 + n² for the Cholesky variants); the lanes kernel uses the "
+              "smallest (`rctc.sim.fast.forward_program`):", "",
+              "| arm | " + " | ".join(urdf[0]["ops"]) + " | used |", "|---|" + "---|" * (len(urdf[0]["ops"]) + 1)]
+        for r in urdf:
+            L.append(f"| {r['name']} (n = {r['n']}) | " + " | ".join(str(v) for v in r["ops"].values())
+                     + f" | {r['forward_kind']} |")
     st = getattr(args, "startup", {})
     if st:
         L += ["", "Start-up of the numba kernels per structure (`rctc.sim.fast`): code generation from "

@@ -50,12 +50,40 @@ SCRIPT = "python analysis/bench_sim.py"
 DT = 1e-3
 
 
-def _best_wall(fn, repeat: int):
+def _thread_ticks() -> dict:
+    """CPU clock ticks (user + system) of every thread of this process (Linux ``/proc``)."""
+    out = {}
+    try:
+        tids = os.listdir("/proc/self/task")
+    except OSError:
+        return out
+    for t in tids:
+        try:
+            with open(f"/proc/self/task/{t}/stat") as fh:
+                f = fh.read().rsplit(")", 1)[1].split()
+            out[t] = int(f[11]) + int(f[12])
+        except (OSError, IndexError, ValueError):
+            pass
+    return out
+
+
+def _best_wall(fn, repeat: int, info: dict | None = None):
+    """Best wall time of ``repeat`` calls; ``info``: for the best call, the cores obtained
+    (process CPU time / wall time) and the CPU seconds of each thread that ran (how the work was
+    split between the threads)."""
     best, out = float("inf"), None
+    hz = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        a = _thread_ticks()
+        t0, c0 = time.perf_counter(), time.process_time()
         out = fn()
-        best = min(best, time.perf_counter() - t0)
+        w, c = time.perf_counter() - t0, time.process_time() - c0
+        b = _thread_ticks()
+        if w < best:
+            best = w
+            if info is not None:
+                split = sorted((b[k] - a.get(k, 0) for k in b), reverse=True)
+                info.update(cores=c / w, cpu_s=c, thread_cpu_s=[x / hz for x in split if x > 0])
     return best, out
 
 
@@ -69,9 +97,11 @@ def paper_rates(batch: int, steps: int, repeat: int) -> dict:
     out = {}
     for be, thr in (("numba", 1), ("numba", 2), ("c", 1), ("c", 2)):
         simulate(P, ctrl, theta[:8], t_final=0.01, dt=DT, record=False, backend=be)   # warm up
+        info: dict = {}
         w, r = _best_wall(lambda be=be, thr=thr: simulate(P, ctrl, theta, backend=be, threads=thr, **kw),
-                          repeat)
-        out[f"{be}_{thr}"] = {"rate": batch * steps / w, "backend": r.backend, "result": r}
+                          repeat, info)
+        out[f"{be}_{thr}"] = {"rate": batch * steps / w, "backend": r.backend, "result": r,
+                              "rate_per_cpu_s": batch * steps / info["cpu_s"], **info}
     nb = min(batch, 256)
     w, r = _best_wall(lambda: simulate(P, ctrl, theta[:nb], backend="numpy", t_final=100 * DT, dt=DT,
                                        record=False, de0=[-1.0, 0.5]), 1)
@@ -79,6 +109,7 @@ def paper_rates(batch: int, steps: int, repeat: int) -> dict:
     a, c = out["numba_2"]["result"], out["c_2"]["result"]
     out["max_rel_diff_numba_vs_c_iae"] = float(np.max(np.abs(a.iae - c.iae) / np.abs(c.iae)))
     out["identical_1_2_threads"] = bool(np.array_equal(out["numba_1"]["result"].iae, a.iae))
+    out["identical_1_2_threads_c"] = bool(np.array_equal(out["c_1"]["result"].iae, c.iae))
     for k in ("numba_1", "numba_2", "c_1", "c_2"):
         out[k].pop("result")
     return out
@@ -128,8 +159,9 @@ def panda_rates(batch: int, steps: int, repeat: int) -> dict:
     simulate(P, ctrl, theta[:2], t_final=0.01, dt=DT, record=False)   # compile / load
     out = {}
     for thr in (1, 2):
-        w, r = _best_wall(lambda thr=thr: simulate(P, ctrl, theta, threads=thr, **kw), repeat)
-        out[f"numba_{thr}"] = {"rate": batch * steps / w, "backend": r.backend}
+        info: dict = {}
+        w, r = _best_wall(lambda thr=thr: simulate(P, ctrl, theta, threads=thr, **kw), repeat, info)
+        out[f"numba_{thr}"] = {"rate": batch * steps / w, "backend": r.backend, **info}
     nb, ns = 2, min(steps, 50)
     out["pinocchio_python_loop"] = {"rate": _pin_python_loop(P, theta[:nb], e0, de0, ns),
                                     "batch": nb, "steps": ns}
@@ -174,6 +206,7 @@ def render(paper: dict, panda: dict | None, starts: dict, args) -> str:
     if args.no_startup:
         cmd += " --no-startup"
     r = {k: v["rate"] for k, v in paper.items() if isinstance(v, dict)}
+    ok = {True: "met", False: "NOT met"}
     L = ["## Closed-loop simulation throughput (`analysis/bench_sim.py`, issue 15)", "",
          f"Command: `{cmd}` (all numbers from this one run). Machine: {cpu}, {os.cpu_count()} cores, "
          f"shared: 1-min load average {args.load[0][0]:.1f} at start, {args.load[1][0]:.1f} at end. "
@@ -184,27 +217,42 @@ def render(paper: dict, panda: dict | None, starts: dict, args) -> str:
          "",
          f"Paper arm, robust sign law (k = 50), zero-order hold at dt = {DT:g} s, rho tracked, "
          f"{args.batch} random box points x {args.steps} steps:", "",
-         "| backend | threads | sample-steps / s |", "|---|---|---|"]
+         "| backend | threads | sample-steps / s (wall) | cores obtained (CPU / wall) | CPU s per thread "
+         "| sample-steps per CPU second |", "|---|---|---|---|---|---|"]
     for key, label, thr in (("numba_1", "numba (generated from the program)", 1),
                             ("numba_2", "numba (generated from the program)", 2),
                             ("c_1", "C kernel, 8 SIMD lanes (needs gcc)", 1),
                             ("c_2", "C kernel, 8 SIMD lanes (needs gcc)", 2),
                             ("numpy", "NumPy (256 runs x 100 steps)", 1)):
-        L.append(f"| {label} | {thr} | {r[key]:.3g} |")
-    s12 = r["numba_2"] / r["numba_1"]
-    L += ["", f"numba 2 threads / 1 thread: {s12:.2f}x (target >= 1.8x: "
-          f"{'met' if s12 >= 1.8 else 'NOT met'}); numba on 2 threads: {r['numba_2']:.3g} "
-          f"(target >= 5e7: {'met' if r['numba_2'] >= 5e7 else 'NOT met'}); numba / C (2 threads): "
-          f"{r['numba_2'] / r['c_2']:.2f}x. Max relative difference of the IAE numba vs C: "
-          f"{paper['max_rel_diff_numba_vs_c_iae']:.1e}; 1- and 2-thread numba results identical: "
-          f"{paper['identical_1_2_threads']}."]
+        v = paper[key]
+        extra = (f"{v['cores']:.2f} | {', '.join(f'{x:.2f}' for x in v['thread_cpu_s'])} | "
+                 f"{v['rate_per_cpu_s']:.3g}") if "cores" in v else "n/a | n/a | n/a"
+        L.append(f"| {label} | {thr} | {r[key]:.3g} | {extra} |")
+    L += ["", "Issue 15 targets (paper arm, 2 cores), computed from this table:"]
+    for be, name in (("numba", "numba"), ("c", "C kernel (what `backend=\"auto\"` runs for the paper arm)")):
+        one, two = paper[f"{be}_1"], paper[f"{be}_2"]
+        s12 = r[f"{be}_2"] / r[f"{be}_1"]
+        got = two.get("cores", 0.0)
+        why = "" if got >= 1.8 else (f" -- not measurable in this run: the 2-thread run obtained only "
+                                     f"{got:.2f} cores (shared machine; Linux autogroup scheduling gives "
+                                     "each session a fixed share, so a second thread cannot add CPU under "
+                                     "load)")
+        eff = one["cpu_s"] / two["cpu_s"] if two.get("cpu_s") else float("nan")
+        L.append(f"- {name}: {r[f'{be}_2']:.3g} sample-steps/s on 2 threads (target >= 5e7: "
+                 f"**{ok[r[f'{be}_2'] >= 5e7]}**); 2 threads / 1 thread {s12:.2f}x (target >= 1.8x: "
+                 f"**{ok[s12 >= 1.8]}**{why}); CPU time 1 thread / 2 threads {eff:.2f} (1.00 = no "
+                 "parallel overhead; the work split per thread is in the table)")
+    L += ["", f"numba / C (2 threads): {r['numba_2'] / r['c_2']:.2f}x. Max relative difference of the "
+          f"IAE numba vs C: {paper['max_rel_diff_numba_vs_c_iae']:.1e}; 1- and 2-thread results "
+          f"identical: numba {paper['identical_1_2_threads']}, C {paper['identical_1_2_threads_c']}."]
     if panda:
         pr = panda["pinocchio_python_loop"]
         L += ["", "Panda (URDF, 7 joints, config `panda-payload`), CTC with per-stage update, "
               f"{args.panda_batch} box points x {args.steps} steps:", "",
               "| method | threads | sample-steps / s |", "|---|---|---|",
               f"| numba (generated from the URDF program) | 1 | {panda['numba_1']['rate']:.3g} |",
-              f"| numba (generated from the URDF program) | 2 | {panda['numba_2']['rate']:.3g} |",
+              f"| numba (generated from the URDF program) | 2 (cores obtained {panda['numba_2']['cores']:.2f}) "
+              f"| {panda['numba_2']['rate']:.3g} |",
               f"| Python RK4 loop, Pinocchio `rnea` + `aba` per stage ({pr['batch']} runs x "
               f"{pr['steps']} steps) | 1 | {pr['rate']:.3g} |", "",
               f"numba (2 threads) / Python loop over Pinocchio: {panda['numba_2']['rate'] / pr['rate']:.0f}x; "

@@ -28,6 +28,7 @@ def test_bench_arm_small(bench):
         assert r["max_abs_diff_casadi_vs_numpy"] <= 1e-9
         assert max(r["max_abs_diff_vs_pinocchio"].values()) <= 1e-9
         assert r["max_abs_diff_numba_vs_aba"] <= 1e-9      # issue 15: the numba kernels
+        assert r["lanes_equal_scalar"] and r["forward_kind"] == "dynamics"   # same bits
         assert all(v > 0 for v in r["evals_per_s"].values())
 
 
@@ -37,6 +38,9 @@ def test_bench_urdf_small(bench):
     r = bench.bench_urdf("ur5", batch=200, single=20, repeat=1, cxx=False)   # the C++ build takes minutes
     assert r["max_abs_diff_numba_vs_aba"] <= 1e-9 and r["n"] == 6
     assert all(v > 0 for v in r["evals_per_s"].values())
+    # the lanes kernel runs the smallest forward program (op counts of the recorded programs)
+    ops = r["ops"]
+    assert r["forward_kind"] == "crba" and min(ops.values()) == ops["CRBA + RNEA (forward_crba) + Cholesky"]
 
 
 @pytest.mark.slow
@@ -45,3 +49,4 @@ def test_bench_main_small(bench, capsys):
                        "--no-startup"]) == 0
     out = capsys.readouterr().out
     assert "Pinocchio `aba`, per state from Python" in out and "| 3 |" in out
+    assert "Issue 15 targets" in out and out.count("**met**") + out.count("**NOT met**") == 2
