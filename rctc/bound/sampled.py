@@ -19,10 +19,15 @@ The controller samples the state at ``t_k = t0 + k h`` and holds the *whole* tor
   ultimate_bounds` with ``band``): ``|S_i(t) - S_i(t_k)| <= b_i = h sup|dS_i|``, ``dS_i = gamma de_i
   + dde_i``, so ``S_i sat(S_i(t_k)/phi_i) >= |S_i| sat((|S_i| - b_i)/phi_i)``.
 
-The acceleration bound ``A >= ||ddq||_2`` follows from the plant: ``ddq = M^{-1}(tau_k + tau_d -
-C dq - G - F)``, so ``A = ||T + d + B||_2 / mu_min`` with ``T_i >= |tau_k,i|`` (the rigorous peak
-torque over the tube: ``tau_k`` is ``tau_c`` at a state of the tube), ``d`` the disturbance bound and
-``B_i >= |C dq + G + F|_i`` over box x time x tube (true parameters, arb).  All enclosures are arb
+The inter-sample acceleration ``A_i >= sup |dS_i|`` is per joint, from the closed loop ``dS =
+M^{-1}(-C S - kv M0 S - k sat(S_k/phi) - rho + w_N)`` with interval rows of ``M^{-1}`` per time cell,
+the held robust term at its in-layer value ``k_j min(1, S_bound_j/phi_j)`` and the smooth part's
+dependence on ``A`` solved as a nonnegative fixed point (:func:`sampled_perturbation`).  Two more
+bands: ``band_in`` (the drift without the joint's own held in-layer term, which is an aligned
+contraction ``S_i(t) = (1 - lambda) S_i(t_k) + delta``, ``0 <= lambda <= theta_i = h sup(M^{-1})_ii
+k_i/phi_i < 1``) and the *quiet* numbers (time cells where no ``dq_i`` can vanish on ``[a - 2h, b]``:
+the held Coulomb sign equals the plant's there, ``W_coulomb = 0``), with the reversal windows
+between them (used by :func:`rctc.bound.ultimate.windowed_bounds`).  All enclosures are arb
 (outward rounded) on ``cells`` equal time cells (inflated by ``h`` backwards) x the whole tube.
 """
 from __future__ import annotations

@@ -43,10 +43,17 @@ max(0, ln(gamma E_all,i / (delta S_ult)) / gamma)``: ``|e_i| <= (1 + delta) S_ul
 ``|de_i| <= (2 + delta) S_ult``.  With ``r_Omega = 0`` (sign law, ``k_i >= R_i``) the ultimate
 bounds are 0, reached asymptotically (``T`` is reported as None).
 
+Per-joint bounds (``metric``: elementwise ``|M_ij|`` and ``(M^{-1})_ii`` over box x time x tube,
+:func:`rctc.bound.sampled.tube_inertia`): ``V <= max(V(0), V_Omega)``, ``V_Omega <= sum_ij |M_ij|
+rho_i rho_j / 2`` (``rho_i`` the per-joint radii of Omega) and ``|S_i|^2 <= 2 V (M^{-1})_ii``;
+never larger than the ``sqrt(mu_max/mu_min)`` bounds above (:func:`ultimate_bounds`).  Under a
+zero-order hold the held Coulomb sign only matters in reversal windows: :func:`windowed_bounds`.
+
 Closing the tube
 ----------------
 ``R`` is a rigorous ``sup |rho_i|`` (:mod:`rctc.bound.engine`) over a tube ``T(s) = {|e_i| <= E_i,
-|de_i| <= dE_i}``, ``E_i = (1 + eps) max(|e0_i|, s/gamma)``, ``dE_i = s + gamma E_i``.  If the
+|de_i| <= dE_i, |S_i| <= s_i}``, ``E_i = (1 + eps) max(|e0_i|, s_i/gamma)``, ``dE_i = s_i + gamma E_i``
+(one ``s_i`` per joint).  If the
 bound computed from ``R(T(s))`` gives ``S_all <= s``, the tube is invariant (the state starts in
 its interior; up to the first exit time every bound above holds, and they put the state strictly
 inside ``T(s)``: contradiction).  :func:`certify_ultimate` iterates ``s`` upwards from the initial
