@@ -161,8 +161,11 @@ def main() -> int:  # long: one report section, computed top to bottom
     mus = _inertia(p)
     lines += ["### The paper's arm (Section 5: ±15 %, q_d = sin 2πt, e(0) = 0)", "",
               f"Certified inertia bounds: `μ_min(M0) = {mus[0]:.4g}`, `μ_min(M) = {mus[1]:.4g}`, "
-              f"`μ_max(M) = {mus[2]:.4g}` kg m² (`sqrt(μ_max/μ_min) = {np.sqrt(mus[2] / mus[1]):.3g}` "
-              "enters every bound on S).", ""]
+              f"`μ_max(M) = {mus[2]:.4g}` kg m² (`sqrt(μ_max/μ_min) = {np.sqrt(mus[2] / mus[1]):.3g}`). "
+              "For this box (±15 % on the lengths) the per-joint level sets give nothing: the interval "
+              "inverse of M over box x tube (8 parameter sub-boxes per time cell) is never below "
+              "`1/μ_min`, so every `(M⁻¹)_ij` bound falls back to it and the per-joint bound on |S_i| "
+              "equals the scalar one (light-payload, lengths exact, below: 5–8x tighter on joint 1).", ""]
     rows = []
     for phi in (0.0, 0.1, 1.0, 10.0):
         r = certify_ultimate(p, phi, inertia=mus, work_budget=WB, max_iterations=6)
