@@ -117,8 +117,14 @@ def _robot_section(name: str, budget: int, inertia_budget: int, bound_json: str 
     st = bd.get("stats", {})
     when = (f"{tb:.1f} s" if tb is not None else f"{st.get('total_seconds', float('nan')):.0f} s wall as "
             "recorded by the engine")
-    when += (f", {st.get('n_dims_split', '?')} split dimensions, linear (never split) parameters: "
-             f"{len(st.get('linear_parameters', []))}")
+    lin_names = st.get("linear_parameters", [])
+    n_rel = sum(1 for x in lin_names if x[:1] in ("u", "P") and x[1:2].isdigit())
+    when += (f", {st.get('n_dims_split', '?')} split dimensions ({', '.join(st.get('dims', []))}), "
+             f"linear (never split) variables: {len(lin_names)}")
+    if n_rel:
+        when += (f", of which {n_rel} are the relaxed COM offsets u = c - c0 and the entries of "
+                 "P(u) = |u|^2 1 - u u^T (rctc.bound.program_build.RelaxedBody: COMs are not split; "
+                 "the masses of their bodies are)")
     lines = [f"## {name}: {m['robot']} ({len(m['joints'])} joints, tip `{m['tip']}`)", "",
              f"URDF sha256 `{m['sha256']}`; joints {', '.join(m['joints'])}; {len(unc)} independent "
              f"uncertain parameters ({len(c['uncertainty'].get('ties', {}))} tied); config "

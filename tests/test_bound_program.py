@@ -465,3 +465,17 @@ def test_panda_payload_example_is_sound_against_pinocchio():
     assert np.all(worst >= 0.5 * U)                          # the samples reach the scale of U
     L = np.array([j.lower for j in res.per_joint])
     assert np.all((U - L) / L <= 0.01), (U - L) / L
+
+
+@pytest.mark.slow
+def test_relaxed_com_bound_is_identical_for_one_and_two_workers(arm3_com):
+    """Determinism with the COM relaxation: the same U, L, witnesses and partition on 1 and 2
+    worker processes (identity)."""
+    prob = arm3_com[0]
+    a = B.bound_mismatch(prob, work_budget=150, n_starts=1, workers=1)
+    b = B.bound_mismatch(prob, work_budget=150, n_starts=1, workers=2)
+    assert np.array_equal(a.k_required, b.k_required)
+    assert [j.lower for j in a.per_joint] == [j.lower for j in b.per_joint]
+    assert [j.witness for j in a.per_joint] == [j.witness for j in b.per_joint]
+    assert a.partition == b.partition
+    assert np.array_equal(B.verify_partition(prob, a.partition), a.k_required)
