@@ -368,3 +368,44 @@ def test_light_payload_zoh_band_holds_in_simulation():
         tt = res.t % 2.0
         quiet_t &= ~((tt >= a - 2 * h) & (tt <= b)) & ~((tt + 2.0 >= a - 2 * h) & (tt + 2.0 <= b))
     assert np.all(drift[quiet_t].max(axis=0) <= np.array(sp.detail["quiet"]["band"]))
+
+
+def test_one_dof_windowed_bound_holds_on_a_pulsed_ode():
+    """1-DOF m dS = -kv m S - k sat(S/phi) + r(t), |r| <= R_q outside periodic windows of length
+    tau and <= R_b inside (the held Coulomb sign's pulse), worst case r = R(t) sgn(S); e' = -gamma e
+    + S.  The windowed bound (V_top after a window, T_back back to the quiet level, e filtered)
+    dominates the ODE, is below the time-uniform bound, and its quiet level is reached."""
+    from rctc.bound.ultimate import windowed_bounds
+    m, kv, k, phi, gam = 1.0, 2.0, 30.0, 0.2, 2.0
+    R_q, R_b, tau, P = 5.0, 25.0, 0.05, 1.0
+    met = {"M_abs": [[m]], "Minv_diag": [1 / m]}
+    kw = dict(kv=kv, gamma=gam, mu0_min=m, mu_min=m, mu_max=m, S0=0.0, e0=[0.0], metric=met,
+              S0_joint=[0.0])
+    big = ultimate_bounds([R_b], [k], [phi], **kw)
+    quiet = {"R": [R_q], "W": [0.0], "band": [0.0], "band_in": [0.0]}
+    w = windowed_bounds(big, [R_b], [0.0], [0.0], quiet, [[0.45, 0.45 + tau]], t_range=(0.0, P),
+                        periodic=True, k=[k], phi=[phi], **kw)
+    assert w is not None and w.detail["ultimate_route"] == "windows"
+    assert w.e_ult[0] < big.e_ult[0] and w.S_all_joint[0] <= big.S_all_joint[0]
+    dt = 1e-4
+    S, e, Smax, emax = 0.0, 0.0, 0.0, 0.0
+    for i in range(int(round(4.0 / dt))):
+        t = i * dt
+        R = R_b if (t % P) >= 0.45 and (t % P) < 0.45 + tau else R_q
+
+        def f(x, R=R):
+            return (-kv * m * x - k * np.clip(x / phi, -1, 1) + R * (1.0 if x >= 0 else -1.0)) / m
+        k1 = f(S)
+        k2 = f(S + 0.5 * dt * k1)
+        k3 = f(S + 0.5 * dt * k2)
+        k4 = f(S + dt * k3)
+        S_new = S + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        e += dt * (-gam * e + 0.5 * (S + S_new))
+        S = S_new
+        Smax = max(Smax, abs(S))
+        if t >= w.T_e:
+            emax = max(emax, abs(e))
+    assert Smax <= w.S_all_joint[0]
+    assert emax <= w.e_ult[0]
+    # the pulse is really felt: the ODE exceeds the quiet stationary value R_q phi / (k + kv m phi)
+    assert Smax > R_q * phi / (k + kv * m * phi) * 1.5
