@@ -43,6 +43,14 @@ affine in ``x_L``), ``grad_z`` by z-duals over the whole box with ``x_L`` as int
 fails the box is bounded as a leaf.  A leaf above its target is bisected (largest
 ``radius x |partial derivative|`` first) within a work budget of box evaluations, as the planar
 re-check (:mod:`rctc.certificate.independent_rho`) does.  Deterministic: no wall clock.
+
+Uncertain COMs (and offsets, g) that the partition does not split (the generator treats COMs
+through relaxed first moments) are extra interval dims here: first-order in them, split when
+refining (arm3 with COMs +-5 mm: 2-4 % above U unrefined, confirmed after ~1700 refinements).
+
+Cost (pure Python duals over python-flint; measured on the shared 2-core machine under load):
+~30-45 ms CPU per box for arm3 (the shipped certificate's 226 boxes: ~7-9 s CPU, no
+refinement needed), ~0.75 s per box for UR5 (D = 31; ~2 s per box wall at load 8).
 """
 from __future__ import annotations
 
