@@ -367,18 +367,18 @@ def main(argv=None) -> int:
         for i in (2, 3):   # Panda: affine box (29) and the shipped panda-payload (50)
             row = bound(cases[i][0], cases[i][1], a.budget)
             comps.append((row, compare(row)))
+    if dof or params or comps:   # written before part (d): a run stopped there keeps (a)-(c)
+        text = report_text(cmd, load0, os.getloadavg(), time.process_time() - c_start, dof, params,
+                           comps, a.budget, version)
+        print(text, flush=True)
+        if not a.no_write:
+            write_section("bench_scaling", text)
     prow = []
     if "d" not in skip and a.payloads:
+        load_d = os.getloadavg()
         for m in (float(x) for x in a.payloads.split(",")):
             prow.append((m, bound(f"payload [0, {m:g}]", payload_case(m), pb)))
-    load1 = os.getloadavg()
-    total = time.process_time() - c_start
-    text = report_text(cmd, load0, load1, total, dof, params, comps, a.budget, version)
-    print(text)
-    if not a.no_write:
-        write_section("bench_scaling", text)
-    if prow:
-        ptxt = payload_text(cmd, prow, load0, load1, pb, version)
+        ptxt = payload_text(cmd, prow, load_d, os.getloadavg(), pb, version)
         print(ptxt)
         if not a.no_write:
             write_section("bench_scaling_payload", ptxt, REPORTS / "robots.md")
