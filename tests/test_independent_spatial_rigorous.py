@@ -165,6 +165,11 @@ def _sampled_max(cfg, e_max, de_max, N, seed=5):
     n = len(cfg["model"]["joints"])
     unc = cfg["uncertainty"]["absolute"]
     c = {k: np.full(N, 0.5 * (lo + hi)) for k, (lo, hi) in unc.items()}
+    # parameters rho is not affine in (COMs): at one end of their range, chosen at random
+    nonaff = {k: v for k, v in unc.items() if k[0] == "c"}
+    for k, (lo, hi) in nonaff.items():
+        c[k] = np.where(rng.random(N) < 0.5, lo, hi)
+    unc = {k: v for k, v in unc.items() if k not in nonaff}
     t = rng.uniform(*cfg["trajectory"]["t_range"], N)
     e = rng.choice([-1.0, 1.0], (N, n)) * e_max
     de = rng.choice([-1.0, 1.0], (N, n)) * de_max
@@ -202,6 +207,23 @@ def test_partition_bounds_are_above_pinocchio_samples_and_tight():
     face = isr.partition_upper_bounds(cfg, {**part, "trees": {k: [D, -1] for k in part["trees"]}})
     assert face["per_joint"] == plain["per_joint"]
     assert np.all(np.asarray(plain["per_joint"]) >= up)
+
+
+def test_unsplit_coms_are_extra_interval_dims_and_the_bound_stays_above_samples():
+    """arm3 with every COM +-5 mm that the partition does not split (the generator relaxes COMs
+    through first moments): the COMs become extra interval dims, and the own bounds on a 4-leaf
+    partition stay above 40 Pinocchio samples (COMs at random ends, the affine parameters at the
+    worst vertex) and within 25 % of them."""
+    cfg = json.loads(json.dumps(load_config(EX / "arm3.toml",
+                                            overrides=["uncertainty.com_absolute=0.005"]).resolved))
+    cfg["trajectory"]["t_range"] = [0.2, 0.3]
+    part = _small_partition(cfg, 1e-4, 1e-3, _balanced(2))
+    out = isr.partition_upper_bounds(cfg, part)
+    assert sorted(out["interval"]) == sorted(k for k in cfg["uncertainty"]["absolute"] if k[0] == "c")
+    up = np.asarray(out["per_joint"])
+    low = _sampled_max(cfg, 1e-4, 1e-3, 40)
+    assert np.all(low <= up), (low, up)
+    assert np.all(up <= 1.25 * low), (low, up)
 
 
 def test_refinement_budget_and_bad_partitions():
