@@ -299,28 +299,43 @@ class OwnArm:
                 cols.append(z)
         return cols
 
-    def mass_gravity(self, fr, par):
-        """``M`` (n x n, symmetric) and ``G`` (n) for the parameter dict ``par``."""
+    def mass_gravity(self, fr, par, shared=None):
+        """``M`` (n x n, symmetric) and ``G`` (n) for the parameter dict ``par``.  ``shared``: a
+        dict reused between calls on the same frames ``fr`` (true and nominal parameters): the
+        parameter-free parts (COM Jacobians and their dot products for the same COM objects,
+        body-frame angular Jacobians) are computed once; the numbers are the same."""
         n = self.n
         M = [[0] * n for _ in range(n)]
         G = [0] * n
         g = par["g"]
+        shared = {} if shared is None else shared
 
-        def add_point_mass(mass, Jv, upto):
-            for a in range(upto + 1):
-                G[a] = _add(G[a], _mul(_mul(mass, g), Jv[a][2]))
-                for b in range(a, upto + 1):
-                    M[a][b] = _add(M[a][b], _mul(mass, _dot(Jv[a], Jv[b])))
+        def point_mass(mass, where, upto):
+            key = ("pt", upto) + tuple(id(x) for x in where) + (id(fr),)
+            body = n - 1 if upto == -1 else upto
+            hit = shared.get(key)
+            if hit is None:
+                Jv = self._jv(fr, self._point(fr, where, upto), body)
+                dots = {(a, b): _dot(Jv[a], Jv[b]) for a in range(body + 1) for b in range(a, body + 1)}
+                hit = shared[key] = (Jv, dots, where)     # ``where`` kept alive: ids stay valid
+            Jv, dots, _ = hit
+            mg = _mul(mass, g)
+            for a in range(body + 1):
+                G[a] = _add(G[a], _mul(mg, Jv[a][2]))
+                for b in range(a, body + 1):
+                    M[a][b] = _add(M[a][b], _mul(mass, dots[a, b]))
 
         for l in range(n):
-            R, o, _ = fr[l]
-            c = [par[f"c{l + 1}{a}"] for a in "xyz"]
-            pc = [_add(o[k], x) for k, x in enumerate(_matvec(R, c))]
-            add_point_mass(par[f"m{l + 1}"], self._jv(fr, pc, l), l)
+            point_mass(par[f"m{l + 1}"], [par[f"c{l + 1}{a}"] for a in "xyz"], l)
             # rotational part: body-frame angular Jacobian columns R^T z_j (revolute joints)
             I6 = [par[f"I{l + 1}{k}"] for k in _INERTIA_KEYS]
             Ic = [[I6[0], I6[1], I6[2]], [I6[1], I6[3], I6[4]], [I6[2], I6[4], I6[5]]]
-            Jb = [(_tmatvec(R, fr[j][2]) if self.kind[j] == "R" else None) for j in range(l + 1)]
+            key = ("jb", l, id(fr))
+            if key not in shared:
+                R = fr[l][0]
+                shared[key] = [(_tmatvec(R, fr[j][2]) if self.kind[j] == "R" else None)
+                               for j in range(l + 1)]
+            Jb = shared[key]
             IJ = [None if w is None else _matvec(Ic, w) for w in Jb]
             for a in range(l + 1):
                 if Jb[a] is None:
@@ -329,23 +344,29 @@ class OwnArm:
                     if Jb[b] is not None:
                         M[a][b] = _add(M[a][b], _dot(Jb[a], IJ[b]))
         if self.payload:
-            R, o, _ = fr[n - 1]
-            cp = [par[f"cp{a}"] for a in "xyz"]
-            loc = [_add(x, self.ptip[k]) for k, x in enumerate(_matvec(self.Rtip, cp))]
-            pp = [_add(o[k], x) for k, x in enumerate(_matvec(R, loc))]
-            add_point_mass(par["mp"], self._jv(fr, pp, n - 1), n - 1)
+            point_mass(par["mp"], [par[f"cp{a}"] for a in "xyz"], -1)
         for a in range(n):
             for b in range(a):
                 M[a][b] = M[b][a]
         return M, G
 
-    def tau(self, q, dq, v, acc, par, frames=None):
+    def _point(self, fr, where, upto):
+        """Base-frame position of a point given in body ``upto``'s frame (``upto = -1``: the
+        payload, ``where`` in the tip frame)."""
+        if upto == -1:
+            R, o, _ = fr[self.n - 1]
+            where = [_add(x, self.ptip[k]) for k, x in enumerate(_matvec(self.Rtip, where))]
+        else:
+            R, o, _ = fr[upto]
+        return [_add(o[k], x) for k, x in enumerate(_matvec(R, where))]
+
+    def tau(self, q, dq, v, acc, par, frames=None, shared=None):
         """``M(q) acc + C(q, dq) v + G(q)`` (no friction) for the parameters ``par``; ``C`` the
         Christoffel factorisation from ``M`` alone (q-duals give ``dM/dq_k``)."""
         n = self.n
         qq = [Dual(_LQ, q[k], {k: 1}) for k in range(n)]
         fr = self.frames(qq, par) if frames is None else frames
-        Mq, Gq = self.mass_gravity(fr, par)
+        Mq, Gq = self.mass_gravity(fr, par, shared)
         M = [[_qval(x) for x in row] for row in Mq]
         dM = [[[_qtan(x, k) for x in row] for row in Mq] for k in range(n)]   # dM[k][i][j]
         w = [[_mul(dq[k], v[j]) for k in range(n)] for j in range(n)]          # w[j][k]
@@ -696,8 +717,9 @@ class _Evaluator:
         fr = arm.frames_q(q, par)
         same = all(par[f"d{i}{a}"] is par0[f"d{i}{a}"] for i in arm.offsets for a in "xyz")
         fr0 = fr if same else arm.frames_q(q, par0)
-        t_true = arm.tau(q, dq, dqr, ddqr, par, frames=fr)
-        t_nom = arm.tau(q, dq, dq, ddqd, par0, frames=fr0)
+        shared: dict = {}
+        t_true = arm.tau(q, dq, dqr, ddqr, par, frames=fr, shared=shared)
+        t_nom = arm.tau(q, dq, dq, ddqd, par0, frames=fr0, shared=shared)
         return [_add(t_true[i] - t_nom[i], _friction(par, par0, dq, sig, i)) for i in range(n)]
 
     def _get(self, lo, hi):
