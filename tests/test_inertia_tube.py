@@ -50,7 +50,7 @@ def test_inertia_table_is_resolved_only_when_given_and_validated():
     assert "inertia" not in base                       # certificates without it keep their bytes
     d = copy.deepcopy(base)
     d["inertia"] = {"work_budget": 100}
-    assert config_from_dict(d).resolved["inertia"] == {"work_budget": 100, "rel_gap": 0.05, "pieces": 64}
+    assert config_from_dict(d).resolved["inertia"] == {"work_budget": 100, "rel_gap": 0.2, "pieces": 64}
     for key, bad in (("work_budget", 0), ("work_budget", True), ("pieces", 1.5), ("pieces", 70000),
                      ("rel_gap", 1.0), ("rel_gap", 0), ("budget", 3)):
         d = copy.deepcopy(base)

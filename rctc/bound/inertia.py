@@ -1080,8 +1080,10 @@ def solve_vertex_eigen_sdp(mats) -> dict:
 # ==============================================================================================
 #: default trajectory pieces of the tube's joint boxes (:func:`tube_q_boxes`)
 DEFAULT_TUBE_PIECES = 64
-#: default relative gap of the tube inertia bounds (only ``mu_min > 0`` and the tube need them)
-DEFAULT_TUBE_REL_GAP = 0.05
+#: default relative gap of the tube inertia bounds (only ``mu_min > 0`` and the tube need them;
+#: on UR5 a 0.05 target exhausts 4000 cells for a 16 % gap, 0.2 takes 70 cells for 20 %: the COM
+#: coordinates are split and their quadratic Taylor remainder dominates)
+DEFAULT_TUBE_REL_GAP = 0.2
 #: relative enlargement of the q-region over the tube it must contain
 TUBE_REGION_MARGIN = 0.25
 #: region enlargements tried before the closure gives up

@@ -182,7 +182,7 @@ DEFAULT_BOUND: dict = {
 #: certificates of configs without it keep their bytes.
 DEFAULT_INERTIA: dict = {
     "work_budget": 4000,      # cells per inertia computation (deterministic)
-    "rel_gap": 0.05,          # target relative gap of the inertia bounds
+    "rel_gap": 0.2,           # target relative gap of the inertia bounds
     "pieces": 64,             # trajectory pieces of the tube region's joint boxes
 }
 #: keys of ``[bound]`` that change how a bound is computed, never its result (not resolved/hashed)
