@@ -174,7 +174,10 @@ def compare(row: dict, *, t_cells: int = T_CELLS, seed: int = 1) -> dict:
 
     def timed(key, f):
         c0 = time.process_time()
-        out[key] = np.asarray(f(), float).tolist()
+        try:
+            out[key] = np.asarray(f(), float).tolist()
+        except Exception as err:  # noqa: BLE001 - a failing baseline is reported, not hidden
+            out[key] = f"failed: {type(err).__name__}: {err}"
         out[key + "_cpu_s"] = time.process_time() - c0
 
     timed("natural", lambda: natural_interval_bound(p))
@@ -231,6 +234,9 @@ def _compare_table(row: dict, c: dict) -> list[str]:
             ("sampled_uniform", f"dense sampling, {c['n_samples']} points, uniform", "LOWER bound"),
             ("sampled_ends", f"dense sampling, {c['n_samples']} points, half at range ends", "LOWER bound")):
         ref = U if kind.startswith("rigorous") else L
+        if isinstance(c[key], str):
+            lines.append(f"| {name} | {kind} | {c[key + '_cpu_s']:.2f} | {c[key]} | - |")
+            continue
         lines.append(f"| {name} | {kind} | {c[key + '_cpu_s']:.2f} | {_v(c[key])} | "
                      f"{_v(np.array(c[key]) / ref, 3)} |")
     return lines + [""]
