@@ -49,8 +49,9 @@ through relaxed first moments) are extra interval dims here: first-order in them
 refining (arm3 with COMs +-5 mm: 2-4 % above U unrefined, confirmed after ~1700 refinements).
 
 Cost (pure Python duals over python-flint; measured on the shared 2-core machine under load):
-~30-45 ms CPU per box for arm3 (the shipped certificate's 226 boxes: ~7-9 s CPU, no
-refinement needed), ~0.75 s per box for UR5 (D = 31; ~2 s per box wall at load 8).
+~35 ms CPU per box for arm3 (the arm3 example's certificate: 226 boxes, ~7 s CPU, no
+refinement needed); ~0.3 s CPU per box for UR5 and ~0.9 s for Panda + payload (their COMs as
+18 / 21 extra dims), so a UR5 / Panda partition of a few thousand leaves takes tens of minutes.
 """
 from __future__ import annotations
 
