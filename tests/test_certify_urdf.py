@@ -137,8 +137,8 @@ def test_urdf_check_refuses_a_wrong_joint_order(tmp_path):
 @pytest.mark.slow
 def test_arm3_certify_verify_report_and_tamper(tmp_path):
     """End to end on arm3 with a relative URDF path (certificate next to the URDF): certify ->
-    verify VALID (saying that the rigorous independent re-check is not available for URDF
-    models) -> report with the URDF section; then one inertia digit of the URDF changes -> verify
+    verify VALID (the partition re-checked rigorously by the verifier's own spatial formulation in
+    arb, rctc.certificate.independent_spatial_rigorous) -> report with the URDF section; then one inertia digit of the URDF changes -> verify
     INVALID naming model.urdf.  (Minutes on a loaded 2-core machine: the inertia step.)"""
     from rctc.certificate import certify, verify_certificate
     toml = _copy_arm3(tmp_path)
@@ -150,7 +150,7 @@ def test_arm3_certify_verify_report_and_tamper(tmp_path):
     res = verify_certificate(d, base_dir=tmp_path)
     assert res.valid, res.message
     msgs = {ch["name"]: ch["message"] for ch in res.checks}
-    assert "independent rigorous re-check: not available for URDF models" in msgs["upper_bounds"]
+    assert "the verifier's own spatial formulation in arb" in msgs["upper_bounds"]
     assert "Pinocchio" in msgs["witnesses"] and "sha256" in msgs["urdf"]
     md = (tmp_path / "report.md").read_text()
     assert "INVALID" not in md and "URDF sha256" in md and d["config"]["model"]["sha256"] in md
