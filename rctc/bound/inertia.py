@@ -64,6 +64,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import re
 import time
 from dataclasses import dataclass
 
@@ -1152,6 +1153,11 @@ def tube_inertia_bounds(problem, tube_of, *, work_budget: int = DEFAULT_INERTIA_
     (:func:`_guess_mu`); certify ``mu`` over ``tube_q_boxes(trajectory, E_q, pieces)``; accept if
     ``E(mu) <= E_q`` on every joint; else ``E_q <- (1 + margin) max(E(mu), E_q)`` and retry.  A result
     that is not certified stops the iteration (``region["closed"] = False``: the statuses say why).
+    With uncertain COMs (split coordinates of the direct method) the true ``M`` of a URDF arm is
+    bounded by :func:`dominance_inertia_bounds` first (tighter and cheaper on UR5 and Panda), by
+    the direct polynomial method when that does not apply or is not certified; without, the
+    direct method first (tighter when every parameter is affine: arm3) and dominance only when it
+    is not certified.  ``M0`` always by the direct method.
 
     Parameters
     ----------
@@ -1190,6 +1196,8 @@ def tube_inertia_bounds(problem, tube_of, *, work_budget: int = DEFAULT_INERTIA_
         return E
 
     E_q = (1.0 + margin) * tube(_guess_mu(problem))
+    box = problem.box
+    coms = any(re.fullmatch(r"c\d+[xyz]", nm) for nm in set(box.uncertain_names) | set(box.ties))
     cells, rounds = 0, 0
     true = nom = None
     e_tube, closed = None, False
@@ -1199,7 +1207,15 @@ def tube_inertia_bounds(problem, tube_of, *, work_budget: int = DEFAULT_INERTIA_
         rounds += 1
         boxes = tube_q_boxes(problem.trajectory, E_q, pieces=pieces)
         kw = {"q_boxes": boxes, "work_budget": work_budget, "rel_gap": rel_gap}
-        true = inertia_bounds(problem.manipulator, problem.box, **kw)
+        # uncertain COMs (split coordinates of the direct method): body dominance first
+        true = dominance_inertia_bounds(problem, boxes, work_budget=work_budget, rel_gap=rel_gap) \
+            if coms else None
+        if true is None or not true.certified:
+            true = inertia_bounds(problem.manipulator, problem.box, **kw)
+            if not true.certified and not coms:
+                dom = dominance_inertia_bounds(problem, boxes, (true.witness_min, true.witness_max),
+                                               work_budget=work_budget, rel_gap=rel_gap)
+                true = dom if dom is not None and dom.certified else true
         nom = inertia_bounds(problem.manipulator, problem.box, nominal_only=True, **kw)
         cells += int(true.solver_stats.get("cells_evaluated", 0)) + \
             int(nom.solver_stats.get("cells_evaluated", 0))
@@ -1214,3 +1230,282 @@ def tube_inertia_bounds(problem, tube_of, *, work_budget: int = DEFAULT_INERTIA_
               "margin": float(margin), "rounds": rounds, "closed": bool(closed),
               "e_tube": None if e_tube is None else [float(x) for x in e_tube]}
     return TubeInertia(true, nom, region, {"rounds": rounds, "cells_evaluated": cells})
+
+
+# ----------------------------------------------------------------------------------------------
+# Body dominance: M(q, theta_L) <= M(q, theta) <= M(q, theta_U) for URDF arms (issue 12)
+# ----------------------------------------------------------------------------------------------
+_COMP6 = ("xx", "xy", "xz", "yy", "yz", "zz")
+
+
+def _spatial6(m, c, Ic):
+    """6x6 spatial inertia ``[[m I, [h]x^T], [[h]x, Ibar]]`` (``h = m c``, ``Ibar = Ic + m [c]x^T
+    [c]x``; nested lists, any scalars) of a body with mass ``m``, COM ``c`` and rotational inertia
+    ``Ic`` about the COM, in the body frame (:func:`rctc.model.spatial.inertia_from_com`): its
+    kinetic energy is ``1/2 V^T I V`` at the spatial velocity ``V = (v_origin, omega)``."""
+    from rctc.model.spatial import inertia_from_com
+    b = inertia_from_com(m, c, Ic)
+    hx, hy, hz = b.h
+    xx, xy, xz, yy, yz, zz = b.Ibar
+    S = [[0, -hz, hy], [hz, 0, -hx], [-hy, hx, 0]]
+    z = b.m * 0
+    top = [[b.m if i == j else z for j in range(3)] + [S[j][i] for j in range(3)] for i in range(3)]
+    Ib = [[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]]
+    return top + [[S[i][j] for j in range(3)] + [Ib[i][j] for j in range(3)] for i in range(3)]
+
+
+def _body_ranges(box, i: int):
+    """Body ``i``'s parameters over the box: ``(m (lo, hi), [c_a (lo, hi)], (unit tensor,
+    (lo, hi)) or None)`` with ``I_c = s * unit`` (``s`` one uncertain source, every component tied
+    to it) -- or ``None`` when the box moves them otherwise (the dominance does not apply)."""
+    names, nom = box.names, box.nominal
+
+    def rng(nm):
+        if nm in box.uncertain_names:
+            j = box.uncertain_names.index(nm)
+            return float(box.lo[j]), float(box.hi[j])
+        if nm in box.ties:
+            return None
+        v = float(nom[names.index(nm)])
+        return v, v
+
+    m = rng(f"m{i}")
+    c = [rng(f"c{i}{a}") for a in "xyz"]
+    if m is None or any(x is None for x in c):
+        return None
+    comps = [f"I{i}{k}" for k in _COMP6]
+    moved = [nm for nm in comps if nm in box.uncertain_names or nm in box.ties]
+    if not moved:
+        return m, c, ([float(nom[names.index(nm)]) for nm in comps], (1.0, 1.0))
+    srcs = {box.ties[nm][0] if nm in box.ties else nm for nm in moved}
+    if len(srcs) != 1 or len(moved) != 6 and any(float(nom[names.index(nm)]) != 0
+                                                 for nm in comps if nm not in moved):
+        return None
+    src = srcs.pop()
+    if src not in comps or src not in box.uncertain_names:
+        return None
+    unit = [box.ties[nm][1] if nm in box.ties else (1.0 if nm == src else 0.0) for nm in comps]
+    return m, c, (unit, rng(src))
+
+
+def _dominance_factor(body, lower: bool, tie) -> tuple[float | None, int]:
+    """``f`` with ``I(theta) - I(scaled(theta0, f)) >= 0`` for every theta of the box (``lower``;
+    else ``I(scaled(theta0, f)) - I(theta) >= 0``), and the vertex matrices checked.
+
+    ``I(m, c, s) = m u(c) u(c)^T + diag(0, s unit)`` with ``u(c) = [I3; [c]x]``.  It increases with
+    the mass (``dI/dm = u u^T``) and the inertia scale ``s`` (``dI/ds = diag(0, unit)``, ``unit``
+    shown PSD in arb), so they sit at their lower (upper) end.  With ``c = c0 + t`` (``c0`` the COM
+    box centre), ``u = u0 + Delta``, ``Delta = [0; [t]x]`` and ``Delta Delta^T = diag(0, |t|^2 I -
+    t t^T)``, which lies between ``0`` and ``diag(0, r^2 I)``, ``r^2 = sum_a max t_a^2``:
+
+        I >= m (u0 u0^T + u0 Delta^T + Delta u0^T) + diag(0, s unit) =: A(t)   (lower),
+        I <= A(t) + m r^2 diag(0, I)                                            (upper),
+
+    affine in ``t``, so (``lambda_min`` concave, PD cone convex) ``A(t) - T`` is PD on the COM box
+    iff at its 8 corners: each shown by interval LDL^T of ``W^T (A(t_v) - T) W`` (``W`` the float
+    whitening of ``I(theta0)``, :func:`ball_positive_definite`).  ``f`` is 1 - 1e-6 times the
+    smallest generalised eigenvalue at the corners.  Returns ``(f or None, matrices checked)``."""
+    i, (mr, cr, (unit, sr)), nom = body
+    ua = [[arb(unit[0]), arb(unit[1]), arb(unit[2])], [arb(unit[1]), arb(unit[3]), arb(unit[4])],
+          [arb(unit[2]), arb(unit[4]), arb(unit[5])]]
+    if sr[1] > sr[0] and not ball_positive_definite([[u * tie for u in row] for row in ua], 3):
+        return None, 0
+    m_e, s_e = (mr[0], sr[0]) if lower else (mr[1], sr[1])
+    if not m_e > 0 or not s_e >= 0:
+        return None, 0
+    I0 = np.array(_spatial6(*nom), dtype=float)
+    lam0, V0 = np.linalg.eigh(I0)
+    if not lam0[0] > 0:
+        return None, 0
+    W = V0 / np.sqrt(lam0)
+    Wa = [[arb(float(x)) for x in row] for row in W]
+    c0 = [0.5 * (a_ + b_) for a_, b_ in cr]
+    ca = [arb(x) for x in c0]
+    ma = arb(m_e)
+    r2 = sum((max(abs(arb(a_) - arb(x)), abs(arb(b_) - arb(x))) ** 2
+              for (a_, b_), x in zip(cr, c0, strict=True)), arb(0))
+    Ic = [[ua[r][c_] * arb(s_e) * tie for c_ in range(3)] for r in range(3)]
+
+    def skew(v):
+        return [[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]]
+
+    def A_of(t):
+        """``A(t)`` (+ ``m r^2 diag(0, I)`` for the upper side) in arb, ``t`` exact floats."""
+        I3 = [[arb(1) if r == c_ else arb(0) for c_ in range(3)] for r in range(3)]
+        u0 = I3 + skew(ca)                                 # 6 x 3
+        dl = [[arb(0)] * 3 for _ in range(3)] + skew([arb(x) for x in t])
+        out = []
+        for r in range(6):
+            row = []
+            for c_ in range(6):
+                v = sum((u0[r][k] * u0[c_][k] + u0[r][k] * dl[c_][k] + dl[r][k] * u0[c_][k]
+                         for k in range(3)), arb(0)) * ma
+                if r >= 3 and c_ >= 3:
+                    v = v + Ic[r - 3][c_ - 3] + (ma * r2 if (not lower and r == c_) else 0)
+                row.append(v)
+            out.append(row)
+        return out
+
+    corners = [[(b_ if (v >> k) & 1 else a_) - x for k, ((a_, b_), x) in enumerate(zip(cr, c0, strict=True))]
+               for v in range(8)]
+    mats = [A_of(t) for t in corners]
+    gen = []
+    for Am in mats:
+        Af = np.array([[float(x.mid()) for x in row] for row in Am])
+        ev = np.linalg.eigvalsh(W.T @ (0.5 * (Af + Af.T)) @ W)
+        gen.append(ev[0] if lower else ev[-1])
+    f = min(gen) * (1 - 1e-6) if lower else max(gen) * (1 + 1e-6)
+    if not f > 0:
+        return None, 0
+    tgt = _scaled(nom, f)
+    Ta = _spatial6(arb(tgt[0]), [arb(y) for y in tgt[1]], [arb(y) for y in tgt[2]])
+    sgn = 1 if lower else -1
+    for Am in mats:
+        D = [[sgn * (Am[r][c_] - Ta[r][c_]) for c_ in range(6)] for r in range(6)]
+        if not ball_positive_definite(_matmul_arb(_matmul_arb(_transpose_arb(Wa), D), Wa), 6):
+            return None, len(mats)
+    return float(f), len(mats)
+
+
+def _matmul_arb(X, Y):
+    from flint import arb_mat
+    P = arb_mat(X) * arb_mat(Y)
+    return [[P[a, b] for b in range(P.ncols())] for a in range(P.nrows())]
+
+
+def _transpose_arb(X):
+    return [list(r) for r in zip(*X, strict=True)]
+
+
+def _scaled(nominal, f: float):
+    """Body parameters with mass and COM-frame inertia scaled by ``f`` (floats, as stored in
+    ``theta_L`` / ``theta_U``; the proofs use exactly these values)."""
+    m, c, Ic = nominal
+    return float(f * m), list(c), [float(f * x) for x in Ic]
+
+
+def _iv(a: float, b: float):
+    return arb(a) if a == b else arb(a).union(arb(b))
+
+
+def _sampled_witnesses(problem, q_boxes, extra_q, n_q: int = 64, n_theta: int = 64):
+    """Attained extreme eigenvalues of the true ``M`` at real points of (joint boxes x box):
+    ``extra_q`` and seeded points of the boxes, times the box's mass/inertia-low and -high corners
+    and seeded samples (float; witnesses, i.e. lower/upper evidence, never bounds)."""
+    box, arm = problem.box, problem.manipulator
+    rng = np.random.default_rng(0)
+    qs = [np.asarray(q, dtype=float) for q in extra_q]
+    for k in rng.integers(0, len(q_boxes), n_q):
+        lo, hi = (np.asarray(x, dtype=float) for x in q_boxes[int(k)])
+        qs.append(rng.uniform(lo, hi))
+    xs = [box.lo.copy(), box.hi.copy()] + list(box.sample(rng, n_theta))
+    Q = np.repeat(np.array(qs), len(xs), axis=0)
+    X = np.tile(np.array(xs), (len(qs), 1))
+    TH = box.full(X)
+    ev = np.linalg.eigvalsh(arm.M(Q, TH))
+    i, j = int(ev[:, 0].argmin()), int(ev[:, -1].argmax())
+
+    def wit(k, v):
+        return {"value": float(v), "q": [float(x) for x in Q[k]],
+                "theta": {nm: float(t) for nm, t in zip(box.names, TH[k], strict=True)}}
+
+    return wit(i, ev[i, 0]), wit(j, ev[j, -1])
+
+
+def dominance_inertia_bounds(problem, q_boxes, witnesses=None, *,
+                             work_budget: int = DEFAULT_INERTIA_WORK,
+                             rel_gap: float = DEFAULT_TUBE_REL_GAP):
+    """Certified ``mu`` of the true ``M`` of a URDF arm over joint boxes x the box, by dominance.
+
+    ``M(q, theta) = sum_i J_i(q)^T I_i(theta) J_i(q)`` (the kinetic energy is the sum of the bodies'
+    ``1/2 V_i^T I_i V_i``, :func:`_spatial6`; CRBA), and without uncertain kinematic offsets the
+    parameters move only the spatial inertias.  If every link body has ``I_i(theta_L) <= I_i(theta)
+    <= I_i(theta_U)`` on the whole box (``theta_L/U``: the nominal link with mass and COM-frame
+    inertia scaled by a factor, COM kept; proved per body, :func:`_dominance_factor`) and the payload
+    mass lies in ``[0, mp_hi]`` at a fixed COM (its point-mass inertia is PSD and increasing in the
+    mass), then for all q ``M(q, theta_L) <= M(q, theta) <= M(q, theta_U)`` (payload 0 / ``mp_hi``),
+    and the two fixed-parameter matrices are bounded over ``q_boxes`` by
+    :func:`program_inertia_bounds` with no split parameter coordinate (split COM coordinates make
+    the direct method slow or, on Panda, inconclusive).  Cost: per body a bisection of its <= 3 COM
+    coordinates, then two nominal-type runs: polynomial.
+
+    ``witnesses``: ``(witness_min, witness_max)``, attained points of the domain (default:
+    :func:`_sampled_witnesses` at the fixed-parameter runs' witness configurations); they become
+    the result's witnesses and must lie inside the bounds.  Returns ``None`` when the
+    structure does not apply or a factor is not proved; else an :class:`InertiaBoundsResult`
+    (``solver_stats["method"] == "program+dominance"``).
+    """
+    t0 = time.perf_counter()
+    arm, box = problem.manipulator, problem.box
+    model = arm.model
+    if model.source != "urdf" or not hasattr(arm, "chain"):
+        return None
+    names = box.names
+    moved = set(box.uncertain_names) | set(box.ties)
+    # only spatial inertias (m, c, I), the payload mass and what M does not depend on (friction, g)
+    if not all(re.fullmatch(r"(m|c|I|v|p)\d+(x|y|z|xx|xy|xz|yy|yz|zz)?|mp|g", nm) for nm in moved):
+        return None
+    tie = arb(1, 2.0 ** -52)
+    thL = np.array(box.nominal, dtype=float)
+    thU = thL.copy()
+    if "mp" in names:
+        k = names.index("mp")
+        lo_, hi_ = (thL[k], thL[k])
+        if "mp" in box.uncertain_names:
+            j = box.uncertain_names.index("mp")
+            lo_, hi_ = float(box.lo[j]), float(box.hi[j])
+        if lo_ < 0:
+            return None
+        thL[k], thU[k] = 0.0, hi_
+    cells, factors = 0, []
+    for i in range(1, arm.n + 1):
+        rg = _body_ranges(box, i)
+        if rg is None:
+            return None
+        nom = (float(box.nominal[names.index(f"m{i}")]),
+               [float(box.nominal[names.index(f"c{i}{a}")]) for a in "xyz"],
+               [float(box.nominal[names.index(f"I{i}{k}")]) for k in _COMP6])
+        fl_, c1 = _dominance_factor((i, rg, nom), True, tie)
+        fu_, c2 = _dominance_factor((i, rg, nom), False, tie)
+        cells += c1 + c2
+        if fl_ is None or fu_ is None:
+            return None
+        factors.append((fl_, fu_))
+        for th, f in ((thL, fl_), (thU, fu_)):
+            m_, _c, Ic = _scaled(nom, f)
+            th[names.index(f"m{i}")] = m_
+            for k, v in zip(_COMP6, Ic, strict=True):
+                th[names.index(f"I{i}{k}")] = v
+    kw = {"rel_gap": rel_gap, "work_budget": work_budget, "q_boxes": q_boxes}
+    rl = program_inertia_bounds(model.with_theta0(thL), None, **kw)
+    ru = program_inertia_bounds(model.with_theta0(thU), None, **kw)
+    wmin, wmax = witnesses if witnesses is not None else _sampled_witnesses(
+        problem, q_boxes, [rl.witness_min["q"], ru.witness_max["q"]])
+    ok = rl.certified and ru.certified and rl.mu_min > 0
+    mu_lo, mu_hi = float(rl.mu_min), float(ru.mu_max)
+    if ok and not (mu_lo <= wmin["value"] and wmax["value"] <= mu_hi):
+        raise NumericalError("dominance inertia bounds: an attained eigenvalue lies outside "
+                             f"[{mu_lo!r}, {mu_hi!r}]; please report")
+    if ok:
+        status = "certified"
+        msg = (f"M over the box: {mu_lo:.6g} I <= M <= {mu_hi:.6g} I for all q in {len(q_boxes)} "
+               "joint boxes and all parameters in the box (body dominance I_i(theta_L) <= I_i(theta) "
+               "<= I_i(theta_U), then the polynomial method at theta_L and theta_U)")
+    else:
+        status = "inconclusive" if {rl.status, ru.status} <= {"certified", "inconclusive"} else "inaccurate"
+        msg = f"M over the box: dominance bounds not certified ({rl.status} / {ru.status})"
+    gap_min = (wmin["value"] - mu_lo) / abs(wmin["value"]) if wmin["value"] else math.inf
+    gap_max = (mu_hi - wmax["value"]) / abs(wmax["value"]) if wmax["value"] else math.inf
+    stats = {"method": "program+dominance",
+             "solver": "body dominance (arb interval LDL^T) + polynomial method at theta_L, theta_U",
+             "dominance_factors": [[float(a), float(b)] for a, b in factors],
+             "dominance_cells": int(cells),
+             "cells_evaluated": int(rl.solver_stats["cells_evaluated"] + ru.solver_stats["cells_evaluated"]),
+             "leaves": int(rl.solver_stats["leaves"] + ru.solver_stats["leaves"]),
+             "budget_exhausted": bool(rl.solver_stats["budget_exhausted"]
+                                      or ru.solver_stats["budget_exhausted"]),
+             "work_budget": int(work_budget), "verified": bool(ok),
+             "time_total_s": round(time.perf_counter() - t0, 4)}
+    margins = {"safety_rel": rl.margins.get("safety_rel"), "gap_min": float(gap_min),
+               "gap_max": float(gap_max)}
+    return InertiaBoundsResult(status, msg, mu_lo, mu_hi, margins, stats, dict(wmin), dict(wmax), False)
