@@ -406,11 +406,11 @@ def test_relaxed_rho_is_affine_and_equals_the_model_at_true_points(arm3_com):
 def test_arm3_com_bound_is_sound_against_pinocchio(arm3_com):
     """arm3 with masses, inertias, COMs (±10 % of |c_i| per axis) and friction uncertain: the COMs
     are relaxed, not split; 10^4 Pinocchio samples never exceed U_i; the witnesses
-    (true COMs) re-evaluate in Pinocchio to L_i.  Budget 600 (small): gaps 1-8 % (at 2000:
-    U = [2.467, 3.910, 1.243] vs [2.545, 3.874, 1.234] with the COMs split, L = [2.338, 3.851,
-    1.230] both ways)."""
+    (true COMs) re-evaluate in Pinocchio to L_i.  Budget 2000: U = [2.390, 3.910, 1.243] vs
+    [2.545, 3.874, 1.234] with the COMs split, L = [2.338, 3.851, 1.230] both ways (the relaxation
+    costs ~1 % on joints 2-3 here, where the COM ranges are ±10 % of |c| per axis)."""
     prob, arm, mid = arm3_com
-    res = B.bound_mismatch(prob, work_budget=600, n_starts=1)
+    res = B.bound_mismatch(prob, work_budget=2000, n_starts=1)
     ref = PinocchioRho(prob, arm, mid)
     worst = pinocchio_soundness(prob, res, ref, 10_000, seed=7)
     assert np.all(worst <= 1.0), worst
@@ -419,7 +419,7 @@ def test_arm3_com_bound_is_sound_against_pinocchio(arm3_com):
         x = np.array([jb.witness["theta"][u] for u in prob.box.uncertain_names])
         assert prob.box.contains(x)
     L = np.array([j.lower for j in res.per_joint])
-    assert np.all(res.k_required >= L) and np.all((res.k_required - L) / L < 0.1)
+    assert np.all(res.k_required >= L) and np.all((res.k_required - L) / L < 0.04)
 
 
 @pytest.mark.slow

@@ -713,6 +713,18 @@ def _chunk_boxes(ctx, obj) -> int:
     return max(1, _EVAL_CELLS // max(1, ops))
 
 
+def _lipschitz_faces(mdl) -> bool:
+    """Face reductions where a term of the per-joint objective may vanish (program-built models).
+
+    ``h_i = |f_i| + sum_k r_k |a_ik|``; on a box where ``x`` (one of the terms) has a sign,
+    ``d|x|/dz_j = sign(x) dx/dz_j``; where its enclosure contains 0, ``|x|`` is still Lipschitz
+    with ``d|x|/dz_j in [-|dx/dz_j|, |dx/dz_j|]`` almost everywhere, so ``dh_i/dz_j`` lies in the
+    sum of those intervals, and ``h_i`` is monotone in ``z_j`` on the box when that sum excludes 0
+    (the sup is then on the face).  The SymPy-built models keep the older rule (every term must
+    have a sign), so their partitions and committed certificates do not change."""
+    return getattr(mdl, "source", None) == "program"
+
+
 def _eval_batch(ctx, lo, hi, two_norm=True, obj=None):
     """Upper bounds (float intervals), centre values (attained) and split scores of boxes
     (``two_norm=False``: the 2-norm values are zeros, not computed; ``obj``: a per-joint objective
@@ -777,6 +789,7 @@ def _eval_chunk(ctx, lo, hi, two_norm=True, obj=None):
     s_fixed = np.ones(N, dtype=bool)
     for i in range(n):
         s_fixed &= S[i].lo == S[i].hi
+    lipschitz = _lipschitz_faces(mdl)
     for i in range(n):
         terms = [(i, 1.0)] + [(n + o, float(ctx.r[kk])) for o, kk in ctx.a_of[i]]
         dlo = np.zeros((N, D))
@@ -784,16 +797,20 @@ def _eval_chunk(ctx, lo, hi, two_norm=True, obj=None):
         for o, w in terms:
             eo = enc[o]
             sg = np.where(eo.lo > 0, 1.0, np.where(eo.hi < 0, -1.0, np.nan))
+            bad = np.isnan(sg)
             for j in range(D):
                 g = G[o * D + j]
                 if grad_nz[o * D + j]:
                     gi = _as_iv(g, N, cls)
                     score[i, :, j] += w * gi.mag()
                     a_, b_ = w * sg * gi.lo, w * sg * gi.hi
+                    if lipschitz:   # |x| has slope in [-|x'|, |x'|] where x may vanish
+                        mg = w * gi.mag()
+                        a_, b_ = np.where(bad, -mg, a_), np.where(bad, mg, b_)
                     dlo[:, j] += np.fmin(a_, b_)
                     dhi[:, j] += np.fmax(a_, b_)
-                    bad = np.isnan(sg)
-                    dlo[bad, j] = np.nan
+                    if not lipschitz:
+                        dlo[bad, j] = np.nan
         ok = np.isfinite(dlo) & s_fixed[:, None] & (rad > 0)
         mono[i] = np.where(ok & (dlo > 0), 1, np.where(ok & (dhi < 0), -1, 0))
     score *= rad[None, :, :]
@@ -1094,6 +1111,7 @@ class _ArbEval:
         if not fixed:
             return False
         terms = [(obj, arb(1))] + [(n + o, self.r[kk]) for o, kk in self.ctx.a_of[obj]]
+        lipschitz = _lipschitz_faces(self.mdl)
         for j, side in faces:
             dh = arb(0)
             for o, w in terms:
@@ -1105,6 +1123,8 @@ class _ArbEval:
                     dh = dh + w * g
                 elif e < 0:
                     dh = dh - w * g
+                elif lipschitz:   # |x| may vanish on the box: slope in [-|x'|, |x'|]
+                    dh = dh + arb(0, (w * g).abs_upper())
                 else:
                     return False
             if not (dh > 0 if side == 1 else dh < 0):
