@@ -244,6 +244,8 @@ def _numba_cache_reason(directory: str) -> str | None:
     if not os.path.lexists(pc):
         try:
             os.mkdir(pc, 0o700)
+        except FileExistsError:   # another process created it meanwhile: checked below
+            pass
         except OSError as exc:
             return f"cannot create {pc} ({exc.strerror})"
     why = _unsafe_dir_reason(pc)
