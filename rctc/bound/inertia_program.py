@@ -52,6 +52,17 @@ positive definite (interval LDL^T, the smallest eigen-direction last; or Weyl:
 cell is ``O((K + m) n^3 + 2^|S| n^3)`` for ``K`` split coordinates and ``m`` affine parameters:
 polynomial.
 
+Tube cells
+----------
+With ``q_boxes`` given (joint boxes covering a tube: small ``q`` cells) two choices differ from
+the full-range method, both sound by the same argument: the affine matrices are taken at the
+cell centre, ``D_j(z_c)`` (one PSD split per cell instead of one per vertex), and their change
+over the cell, ``delta_j t_k H_jk``, is a PSD-split term for every ``k`` (coefficient
+``|delta_j t_k| <= r_j h_k``); and the enumerated coordinates are the :data:`MAX_ENUMERATED`
+ones with the largest ``h_k ||G_k||_F`` over the initial cells (on UR5 and Panda the COM
+coordinates, not the nearly fixed joint angles).  Products of the arb pass use FLINT's
+``arb_mat`` (rigorous, in C).
+
 Search and proof
 ----------------
 A branch and bound over the cells (float / :class:`rctc.model.program.Ball` arithmetic,
