@@ -26,6 +26,14 @@ Pipeline per structure (a plant program and a controller/nominal program):
    numba's cache is switched off for the module if anything fails) makes later processes skip
    the LLVM compilation.
 
+SIMD lanes (forward dynamics): ``batch_forward_lanes`` evaluates ``LANES`` = 8 states per
+vector instruction -- the forward program (:func:`forward_program`: the smallest of the dynamics
+program, CRBA + RNEA and ABA) and a straight-line Cholesky solve are one loop over the lanes of
+a structure-of-arrays work vector (:func:`rctc.sim.numba_codegen.lanes_function`), sines and
+cosines come from a libm-free vectorisable ``sincos_k`` (<= 2 ulp of libm); for the same program
+the bits equal the one-state-at-a-time kernel's (``kernel="scalar"``; tested).  The closed loop
+(``simulate_batch``) is still one sample per iteration.
+
 Parallelism: every batch row (a state or a closed-loop run) is computed by the same
 instructions whatever the thread count, so results for 1 and 2 threads are bit-identical
 (tested); :func:`set_threads` / the ``threads`` argument of :func:`rctc.sim.simulate`.
