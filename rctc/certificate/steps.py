@@ -7,7 +7,8 @@ Steps (each a frozen result of the previous ones; DESIGN.md):
    (eq. 20): symbolic proofs and seeded numeric checks (:mod:`rctc.model.properties`), and
    ``M > 0`` on the whole box (positive masses);
 2. ``inertia`` -- certified ``mu_min I <= M(q, theta) <= mu_max I`` over the box and for the
-   nominal ``M0`` (:func:`rctc.lmi.core.inertia_bounds`);
+   nominal ``M0`` (:func:`rctc.lmi.core.inertia_bounds`): over all ``q`` for planar arms, over a
+   closed configuration tube for URDF arms (:func:`_step_inertia`, ``lmi.inertia_region``);
 3. ``bound`` -- rigorous upper and witnessed lower bounds of ``sup |rho_i|`` and the certified
    ``k_i*`` (:func:`rctc.bound.engine.bound_mismatch`);
 4. ``simulation`` -- closed-loop runs of the corrected law at the worst cases (the bound's
