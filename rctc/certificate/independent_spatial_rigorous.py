@@ -79,6 +79,8 @@ _INERTIA_KEYS = ("xx", "xy", "xz", "yy", "yz", "zz")
 #: dual levels, inner to outer: the parameter tangents (x), two t-tangents (the second derivative
 #: in t), the box tangents (z) and q (the Christoffel term)
 _LX, _LT1, _LT2, _LZ, _LQ = 1, 2, 3, 4, 5
+#: cells per NumPy batch (memory ~0.5 GB per 1000 cells on UR5; the CPU per cell falls with size)
+BATCH_CELLS = 1024
 
 
 def _arb():
@@ -200,7 +202,7 @@ def _cross(a, b):
             _sub(_mul(a[0], b[1]), _mul(a[1], b[0]))]
 
 
-def _const(x: float):
+def _arb_const(x: float):
     """A Pinocchio double as an exact constant (integers 0 / 1 kept structural)."""
     x = float(x)
     if x == 0.0:
@@ -220,10 +222,13 @@ class OwnArm:
     placement in the last joint frame; which joints carry offsets, whether a payload is modelled.
     """
 
-    def __init__(self, arm):
+    def __init__(self, arm, const=None):
         import pinocchio as pin
 
+        _const = _arb_const if const is None else const
+        self.half = _const(0.5)
         m = arm.base
+        self.source = arm
         self.n = n = arm.n
         self.joints = list(arm.joints)
         self.kind, self.axis, self.Rpl, self.ppl = [], [], [], []
@@ -380,7 +385,7 @@ class OwnArm:
                     ch = _sub(_add(dM[k][i][j], dM[j][i][k]), dM[i][j][k])
                     if not _is0(ch):
                         cv = _add(cv, _mul(ch, w[j][k]))
-            out.append(_add(r, _mul(_half(), cv)) if not _is0(cv) else r)
+            out.append(_add(r, _mul(self.half, cv)) if not _is0(cv) else r)
         return out
 
     def frames_q(self, q, par):
@@ -585,6 +590,14 @@ def _prepare(config: dict, partition: dict, base_dirs) -> _Setup:
     s.ext_lo = np.concatenate([lo, [float(unc[nm][0]) for nm in extra]])
     s.ext_hi = np.concatenate([hi, [float(unc[nm][1]) for nm in extra]])
     s.zdims = dims[:1] + nl + tail + extra
+    # the true domain (a box centre outside it is no counterexample)
+    s.dom_lo = np.concatenate([need_lo, [float(unc[nm][0]) for nm in extra]])
+    s.dom_hi = np.concatenate([need_hi, [float(unc[nm][1]) for nm in extra]])
+    s.r_lo = []
+    for nm in lin:
+        a, b = (float(x) for x in unc[nm])
+        c = 0.5 * (a + b)
+        s.r_lo.append(min((arb(b) - arb(c)).lower(), (arb(c) - arb(a)).lower()))
     s.trees = _req(partition, "trees", "partition.trees")
     return s
 
@@ -757,7 +770,8 @@ class _Evaluator:
 
 
 def partition_upper_bounds(config: dict, partition: dict, *, refine_to=None,
-                           max_extra_boxes: int = 4000, base_dirs=(), joints=None) -> dict:
+                           max_extra_boxes: int = 4000, base_dirs=(), joints=None,
+                           method: str = "batch", chunk: int = BATCH_CELLS) -> dict:
     """The verifier's own rigorous per-joint upper bounds of ``sup |rho_i|`` (``+ d_i``) of a
     URDF arm from a recorded partition (the formulation: the module docstring).
 
@@ -778,6 +792,10 @@ def partition_upper_bounds(config: dict, partition: dict, *, refine_to=None,
     joints : sequence of int, optional
         0-based joints to re-check (default: all; verify checks all).  The others are ``None`` in
         ``per_joint`` (for measurements on large partitions).
+    method : ``"batch"`` or ``"arb"``
+        ``"batch"`` (default): every box of the partition at once in :class:`IV` arithmetic on
+        NumPy arrays (``chunk`` cells per batch), refinement breadth first; ``"arb"``: box by box
+        over python-flint arb with duals (the reference; ~20x slower on UR5).  Both rigorous.
 
     Returns
     -------
@@ -786,7 +804,10 @@ def partition_upper_bounds(config: dict, partition: dict, *, refine_to=None,
         (arb box evaluations), ``refined`` (extra boxes spent by refinement), ``budget``
         (``max_extra_boxes``), ``exhausted`` (True if the budget ran out while a leaf was still
         above its target), ``affine`` / ``interval`` (the parameters treated affinely / as extra
-        interval dims).
+        interval dims), ``attained`` (``"batch"`` only: per joint a value of ``|rho_i| + d_i``
+        attained at a box centre inside the true domain, the worst parameter vertex, rounded
+        down -- a rigorous lower bound of ``sup |rho_i| + d_i``; None for ``"arb"``),
+        ``attained_at`` (that centre, in ``zdims`` order), ``zdims``.
 
     Raises
     ------
@@ -807,7 +828,11 @@ def partition_upper_bounds(config: dict, partition: dict, *, refine_to=None,
             raise InputError("refine_to", f"{n} per-joint targets", refine_to) from None
         if not np.all(np.isfinite(refine_to)):
             raise InputError("refine_to", "finite per-joint targets", refine_to.tolist())
+    if method not in ("batch", "arb"):
+        raise InputError("method", "'batch' or 'arb'", method)
     budget = {"left": int(max_extra_boxes)}
+    if method == "batch":
+        return _upper_bounds_batch(s, refine_to, budget, int(max_extra_boxes), joints, chunk)
     cache: dict = {}
     per, boxes, refined = [], 0, 0
     exhausted = False
@@ -837,4 +862,594 @@ def partition_upper_bounds(config: dict, partition: dict, *, refine_to=None,
         refined += r_
     return {"per_joint": per, "two_norm": None, "boxes": int(boxes), "refined": int(refined),
             "budget": int(max_extra_boxes), "exhausted": bool(exhausted),
-            "affine": list(s.lin), "interval": list(s.extra)}
+            "affine": list(s.lin), "interval": list(s.extra), "attained": None,
+            "attained_at": None, "zdims": list(s.zdims), "method": "arb"}
+
+
+def _tree_codes(s: _Setup, joints) -> dict:
+    codes = {}
+    for i in range(s.n):
+        if joints is not None and i not in joints:
+            continue
+        name = f"joint{i + 1}"
+        code = s.trees.get(name) if isinstance(s.trees, dict) else None
+        if not isinstance(code, list):
+            raise InputError(f"partition.trees.{name}", "a list of split codes", code)
+        try:
+            codes[i] = [int(c) for c in code]
+        except (TypeError, ValueError):
+            raise InputError(f"partition.trees.{name}", "a list of integers", code) from None
+    return codes
+
+
+def _upper_bounds_batch(s: _Setup, refine_to, budget: dict, max_extra: int, joints,
+                        chunk: int) -> dict:
+    if isinstance(chunk, bool) or not isinstance(chunk, (int, np.integer)) or chunk < 1:
+        raise InputError("chunk", "an integer >= 1 (cells per batch)", chunk)
+    codes = _tree_codes(s, joints)
+    targets = None if refine_to is None else {i: float(refine_to[i]) for i in codes}
+    out = _partition_batched(s, codes, targets, budget, int(chunk))
+    per, attained, at = [], [], []
+    exhausted = False
+    for i in range(s.n):
+        if i not in codes:
+            per.append(None), attained.append(None), at.append(None)
+            continue
+        v = out["per"][i]
+        if not np.isfinite(v):
+            raise NumericalError(f"joint{i + 1}: the independent enclosure is not finite ({v})")
+        per.append(float(v))
+        attained.append(out["attained"][i][0])
+        at.append(out["attained"][i][1])
+        if targets is not None and v > targets[i] and out["ran_out"][i]:
+            exhausted = True
+    return {"per_joint": per, "two_norm": None, "boxes": int(out["boxes"]),
+            "refined": int(out["spent"]), "budget": int(max_extra), "exhausted": bool(exhausted),
+            "affine": list(s.lin), "interval": list(s.extra), "attained": attained,
+            "attained_at": at, "zdims": list(s.zdims), "method": "batch"}
+
+
+# ----------------------------------------------------------------------------------------------
+# batched interval arithmetic on NumPy arrays (the fast path: every cell of a partition at once)
+# ----------------------------------------------------------------------------------------------
+_INF = np.inf
+#: absolute error allowance of np.sin / np.cos on doubles (results in [-1, 1]): 4 ulp(1); libm
+#: and NumPy's SIMD kernels are specified within 1-4 ulp.  Inflated outward by twice this.
+_TRIG_ERR = 4.0 * 2.0 ** -52
+#: margin (radians) in the test "the interval contains an extremum of sin / cos" (the float
+#: arithmetic of that test is off by far less for |x| < 1e6; beyond, the result is [-1, 1])
+_TRIG_DELTA = 1e-9
+
+
+def _dn(x):
+    return np.nextafter(x, -_INF)
+
+
+def _up(x):
+    return np.nextafter(x, _INF)
+
+
+class IV:
+    """Intervals ``[lo, hi]`` over NumPy float arrays (a batch of cells, broadcasting; 0-d for
+    constants), every operation rounded outward with ``np.nextafter``: a rigorous enclosure of
+    each real result, element by element.  Python ints / floats operands are exact numbers.
+    Interoperates with :class:`Dual` (a dual operand takes over)."""
+
+    __slots__ = ("lo", "hi")
+    __array_ufunc__ = None      # numpy scalars on the left defer to IV
+
+    def __init__(self, lo, hi=None):
+        self.lo = np.asarray(lo, dtype=float)
+        self.hi = self.lo if hi is None else np.asarray(hi, dtype=float)
+
+    def __repr__(self):
+        return f"IV({self.lo!r}, {self.hi!r})"
+
+    def __neg__(self):
+        return IV(-self.hi, -self.lo)
+
+    def __add__(self, o):
+        if isinstance(o, IV):
+            return IV(_dn(self.lo + o.lo), _up(self.hi + o.hi))
+        if isinstance(o, (int, float)) and not isinstance(o, bool):
+            if o == 0:
+                return self
+            return IV(_dn(self.lo + o), _up(self.hi + o))
+        return NotImplemented
+
+    __radd__ = __add__
+
+    def __sub__(self, o):
+        if isinstance(o, IV):
+            return IV(_dn(self.lo - o.hi), _up(self.hi - o.lo))
+        if isinstance(o, (int, float)) and not isinstance(o, bool):
+            return self + (-o)
+        return NotImplemented
+
+    def __rsub__(self, o):
+        if isinstance(o, (int, float)) and not isinstance(o, bool):
+            return (-self) + o
+        return NotImplemented
+
+    def __mul__(self, o):
+        if isinstance(o, IV):
+            if o.lo.ndim == 0 and o.lo is o.hi:      # a thin constant: one product per end
+                return self._scale(float(o.lo))
+            if self.lo.ndim == 0 and self.lo is self.hi:
+                return o._scale(float(self.lo))
+            a, b, c, d = self.lo * o.lo, self.lo * o.hi, self.hi * o.lo, self.hi * o.hi
+            return IV(_dn(np.minimum(np.minimum(a, b), np.minimum(c, d))),
+                      _up(np.maximum(np.maximum(a, b), np.maximum(c, d))))
+        if isinstance(o, (int, float)) and not isinstance(o, bool):
+            return self._scale(float(o))
+        return NotImplemented
+
+    __rmul__ = __mul__
+
+    def _scale(self, c: float):
+        if c == 1.0:
+            return self
+        if c == -1.0:
+            return -self
+        if c == 0.0:
+            return IV(np.zeros(np.broadcast(self.lo, self.hi).shape))
+        a, b = self.lo * c, self.hi * c
+        if c < 0:
+            a, b = b, a
+        return IV(_dn(a), _up(b))
+
+    def abs_upper(self):
+        """``max |x|`` over the interval (exact)."""
+        return np.maximum(np.abs(self.lo), np.abs(self.hi))
+
+    def sin(self):
+        return _trig(self, np.sin, 0.5 * np.pi, -0.5 * np.pi)
+
+    def cos(self):
+        return _trig(self, np.cos, 0.0, np.pi)
+
+
+def _contains_point(lo, hi, x0):
+    """Does ``[lo - delta, hi + delta]`` contain ``x0 + 2 k pi`` for an integer k?"""
+    per = 2.0 * np.pi
+    k0 = np.ceil((lo - _TRIG_DELTA - x0) / per)
+    return k0 * per + x0 <= hi + _TRIG_DELTA
+
+
+def _trig(x: IV, f, at_max: float, at_min: float) -> IV:
+    """Rigorous ``f = sin / cos`` of intervals: the end values inflated by the libm error
+    allowance, +-1 where an extremum (``at_max / at_min + 2 k pi``) may lie in the interval,
+    ``[-1, 1]`` for wide or huge arguments."""
+    lo, hi = np.broadcast_arrays(x.lo, x.hi)
+    a, b = f(lo), f(hi)
+    rlo = np.minimum(a, b) - 2 * _TRIG_ERR
+    rhi = np.maximum(a, b) + 2 * _TRIG_ERR
+    wide = (hi - lo >= 6.0) | (np.abs(lo) > 1e6) | (np.abs(hi) > 1e6) | ~np.isfinite(lo) \
+        | ~np.isfinite(hi)
+    rhi = np.where(wide | _contains_point(lo, hi, at_max), 1.0, np.minimum(rhi, 1.0))
+    rlo = np.where(wide | _contains_point(lo, hi, at_min), -1.0, np.maximum(rlo, -1.0))
+    return IV(rlo, rhi)
+
+
+def _iv_const(x: float):
+    """A Pinocchio double as an exact thin 0-d interval (integers 0 / 1 kept structural)."""
+    x = float(x)
+    if x == 0.0:
+        return 0
+    if x == 1.0:
+        return 1
+    return IV(x)
+
+
+def iv_of_arb(x) -> IV:
+    """An arb ball as an interval (0-d), rounded outward (exact when the ball is exact)."""
+    if x.rad() == 0:
+        m = float(x.mid())
+        if m == x.mid():
+            return IV(m)
+    return IV(_dn(float(x.lower())), _up(float(x.upper())))
+
+
+def _stack(ivs) -> IV:
+    """0-d intervals -> one array interval."""
+    return IV(np.array([float(v.lo) for v in ivs]), np.array([float(v.hi) for v in ivs]))
+
+
+def _as_iv(x, shape):
+    """A structural int / 0-d constant / IV as an IV of ``shape``."""
+    if isinstance(x, IV):
+        return IV(np.broadcast_to(x.lo, shape), np.broadcast_to(x.hi, shape))
+    return IV(np.full(shape, float(x)))
+
+
+def _batch_setup(s: _Setup) -> _Setup:
+    """The interval (NumPy) twin of an arb :class:`_Setup`: the same numbers as 0-d intervals
+    (exact where the arb ball is exact), the chain's constants as thin intervals."""
+    b = _Setup()
+    b.__dict__.update(s.__dict__)
+    b.arm = _batch_arm(s.arm)
+    b.nominal = {k: iv_of_arb(v) for k, v in s.nominal.items()}
+    b.nominal_par = true_parameters(b.names, b.nominal, {}, {})
+    b.ties = {k: (src, iv_of_arb(f)) for k, (src, f) in s.ties.items()}
+    b.gamma = iv_of_arb(s.gamma)
+    b.x_c = [iv_of_arb(x) for x in s.x_c]
+    b.r = np.array([float(_up(float(r))) for r in s.r], dtype=float)
+    b.X = [iv_of_arb(x) for x in s.X]
+    b.d = np.array([float(_up(float(x.upper()))) for x in s.d], dtype=float)
+    b.r_lo = np.array([max(0.0, float(_dn(float(r)))) for r in s.r_lo], dtype=float)
+    b.d_lo = np.array([max(0.0, float(_dn(float(x.lower())))) for x in s.d], dtype=float)
+    b.arb_setup = s
+    return b
+
+
+_BATCH_ARMS: dict = {}
+
+
+def _batch_arm(arm: OwnArm) -> OwnArm:
+    key = id(arm)
+    hit = _BATCH_ARMS.get(key)
+    if hit is None or hit[0] is not arm:
+        hit = _BATCH_ARMS[key] = (arm, OwnArm(arm.source, const=_iv_const))
+    return hit[1]
+
+
+def _xparts_iv(x, nx):
+    """``(value, [d/dx_k])`` of an x-dual (or a constant) over intervals (tangents may be 0)."""
+    v, _ = _level(x, _LX)
+    tan = [x.d.get(k, 0) for k in range(nx)] if isinstance(x, Dual) and x.lvl == _LX else [0] * nx
+    return v, tan
+
+
+def _combine_iv(gx, dev, dims, nx):
+    v = 0
+    t = [0] * nx
+    for j in dims:
+        gv, gt = gx[j]
+        v = _add(v, _mul(gv, dev[j]))
+        for k in range(nx):
+            if not _is0(gt[k]):
+                t[k] = _add(t[k], _mul(gt[k], dev[j]))
+    return v, t
+
+
+def _abs_up(x, shape):
+    """``max |x|`` per cell (rounding is exact) of an IV or a structural constant."""
+    if isinstance(x, IV):
+        return np.broadcast_to(x.abs_upper(), shape)
+    return np.full(shape, abs(float(x)))
+
+
+def _mig(x, shape):
+    """``min |x|`` per cell (0 where the interval contains 0)."""
+    if not isinstance(x, IV):
+        return np.full(shape, abs(float(x)))
+    lo, hi = np.broadcast_to(x.lo, shape), np.broadcast_to(x.hi, shape)
+    return np.where(lo > 0, lo, np.where(hi < 0, -hi, 0.0))
+
+
+def _uadd(*xs):
+    """Sum of non-negative float arrays rounded upward."""
+    out = xs[0]
+    for x in xs[1:]:
+        out = _up(out + x)
+    return out
+
+
+def _umul(a, b):
+    return _up(a * b)
+
+
+class _BatchEvaluator(_Evaluator):
+    """:class:`_Evaluator`'s enclosures for many boxes at once, in :class:`IV` arithmetic (the
+    same formulas, the same dual levels; NumPy arrays carry the cells)."""
+
+    def __init__(self, s: _Setup):
+        self.s = _batch_setup(s)
+        self.boxes = 0
+        self._traj: dict = {}
+
+    def _traj_iv(self, lo, hi):
+        """The trajectory (``q_d`` and 4 derivatives, arb) on ``[lo, hi]`` per cell, cached per
+        distinct interval, as IV arrays."""
+        s = self.s.arb_setup
+        rows = []
+        for a, b in zip(lo.tolist(), hi.tolist(), strict=True):
+            key = (a, b)
+            r = self._traj.get(key)
+            if r is None:
+                vals = s.traj(_iv(a, b))
+                r = self._traj[key] = [(float(_dn(float(v.lower()))), float(_up(float(v.upper()))))
+                                       for v in vals]
+            rows.append(r)
+        arr = np.array(rows, dtype=float)     # (B, 5n, 2)
+        return [IV(arr[:, k, 0], arr[:, k, 1]) for k in range(arr.shape[1])]
+
+    def evaluate(self, LO, HI):
+        """Per box (rows of ``LO``, ``HI``: extended dims): ``per`` (B, n) upper bounds of
+        ``|rho_i| + d_i``; ``enc_lo, enc_hi`` (B, n) the enclosure of rho_i; ``g_lo, g_hi``
+        (B, n, D) the partial derivatives over the box; ``fixed`` (B, n) sigma_i fixed."""
+        s = self.s
+        n = s.n
+        B, D = LO.shape
+        self.boxes += B
+        shp = (B,)
+        nn = len(s.nl)
+        zc = np.minimum(np.maximum(0.5 * (LO + HI), LO), HI)
+        Z = [IV(LO[:, j], HI[:, j]) for j in range(D)]
+        zca = [IV(zc[:, j]) for j in range(D)]
+        dev = [Z[j] - zca[j] for j in range(D)]
+        tr_c = self._traj_iv(zc[:, 0], zc[:, 0])
+        tr_Z = self._traj_iv(LO[:, 0], HI[:, 0])
+        je, jde = 1 + nn, 1 + nn + n
+        jx = 1 + nn + 2 * n
+        sig, fixed = [], []
+        for i in range(n):
+            nat = tr_Z[n + i] + Z[jde + i]
+            cen = tr_c[n + i] + zca[jde + i] + tr_Z[2 * n + i] * dev[0] + dev[jde + i]
+            pos = (nat.lo > 0) | (cen.lo > 0)
+            neg = ~pos & ((nat.hi < 0) | (cen.hi < 0))
+            sig.append(IV(np.where(pos, 1.0, -1.0), np.where(neg, -1.0, 1.0)))
+            fixed.append(pos | neg)
+        e_c = [zca[je + i] for i in range(n)]
+        de_c = [zca[jde + i] for i in range(n)]
+        w_c = {nm: zca[1 + m] for m, nm in enumerate(s.nl)}
+        w_c.update({nm: zca[jx + m] for m, nm in enumerate(s.extra)})
+        xvals = {nm: Dual(_LX, s.x_c[k], {k: 1}) for k, nm in enumerate(s.lin)}
+        tr1 = [_tseries(tr_c, k, n, (_LT1,)) for k in range(3 * n)]
+        rho1 = self._rho(tr1, e_c, de_c, {**xvals, **w_c}, sig)
+        tr2 = [_tseries(tr_Z, k, n, (_LT2, _LT1)) for k in range(3 * n)]
+        rho2 = self._rho(tr2, e_c, de_c, {**xvals, **w_c}, sig)
+        tr_g = [Dual(_LZ, tr_Z[k], {0: tr_Z[k + n]}) for k in range(3 * n)]
+        e = [Dual(_LZ, Z[je + i], {je + i: 1}) for i in range(n)]
+        de = [Dual(_LZ, Z[jde + i], {jde + i: 1}) for i in range(n)]
+        vals = dict(xvals)
+        vals.update({nm: Dual(_LZ, Z[1 + m], {1 + m: 1}) for m, nm in enumerate(s.nl)})
+        vals.update({nm: Dual(_LZ, Z[jx + m], {jx + m: 1}) for m, nm in enumerate(s.extra)})
+        rho_g = self._rho(tr_g, e, de, vals, sig)
+        nx = len(s.lin)
+        dX = [s.X[k] - s.x_c[k] for k in range(nx)]
+        h = dev[0].abs_upper()
+        hh = _umul(_umul(h, h), 0.5)
+        per, low = np.empty((B, n)), np.empty((B, n))
+        enc_lo, enc_hi = np.empty((B, n)), np.empty((B, n))
+        g_lo, g_hi = np.empty((B, n, D)), np.empty((B, n, D))
+        for i in range(n):
+            v1, t1 = _level(rho1[i], _LT1)
+            f, a = _xparts_iv(v1, nx)
+            ft, at = _xparts_iv(t1, nx)
+            gx = [_xparts_iv(_level(rho_g[i], _LZ, j)[1], nx) for j in range(D)]
+            gw = _combine_iv(gx, dev, range(1, D), nx)
+            g0 = _combine_iv(gx, dev, range(1), nx)
+            u1 = _abs_up(_add(_add(f, gw[0]), g0[0]), shp)
+            for k in range(nx):
+                u1 = _uadd(u1, _umul(_abs_up(_add(_add(a[k], gw[1][k]), g0[1][k]), shp), s.r[k]))
+            ftt, att = _xparts_iv(_level(_level(rho2[i], _LT2)[1], _LT1)[1], nx)
+            u2 = _uadd(_abs_up(_add(f, _mul(ft, dev[0])), shp), _abs_up(gw[0], shp),
+                       _umul(_abs_up(ftt, shp), hh))
+            for k in range(nx):
+                term = _uadd(_abs_up(_add(a[k], _mul(at[k], dev[0])), shp), _abs_up(gw[1][k], shp),
+                             _umul(_abs_up(att[k], shp), hh))
+                u2 = _uadd(u2, _umul(term, s.r[k]))
+            per[:, i] = _uadd(np.minimum(u1, u2), s.d[i])
+            # a value attained: |rho_i| + d_i at the box centre with the affine parameters at
+            # their worst vertex (>= |f| + sum |a_k| min(b_k - c_k, c_k - a_k)), rounded down
+            lw = _mig(f, shp)
+            for k in range(nx):
+                lw = _dn(lw + _dn(_mig(a[k], shp) * s.r_lo[k]))
+            low[:, i] = _dn(lw + s.d_lo[i])
+            encx = _add(_add(f, gw[0]), g0[0])
+            for k in range(nx):
+                encx = _add(encx, _mul(_add(_add(a[k], gw[1][k]), g0[1][k]), dX[k]))
+            encx = _as_iv(encx, shp)
+            enc_lo[:, i], enc_hi[:, i] = encx.lo, encx.hi
+            for j, (gv, gt) in enumerate(gx):
+                gj = gv
+                for k in range(nx):
+                    gj = _add(gj, _mul(gt[k], dX[k]))
+                gj = _as_iv(gj, shp)
+                g_lo[:, i, j], g_hi[:, i, j] = gj.lo, gj.hi
+        return per, low, enc_lo, enc_hi, g_lo, g_hi, np.stack(fixed, axis=1)
+
+
+
+
+def _subtree_ends(code, D: int, field: str) -> list:
+    """``end[p]``: the position after the subtree that starts at token ``p`` of a preorder code
+    (every token starts a subtree: ``-1`` leaf, ``0..D-1`` split, ``D..3D-1`` a face prefix)."""
+    L = len(code)
+    end = [0] * L
+    for p in range(L - 1, -1, -1):
+        tok = code[p]
+        if tok == -1:
+            end[p] = p + 1
+        elif 0 <= tok < D:
+            if p + 1 >= L or end[p + 1] >= L:
+                raise InputError(field, "a complete preorder code", "truncated code")
+            end[p] = end[end[p + 1]]
+        elif D <= tok < 3 * D:
+            if p + 1 >= L:
+                raise InputError(field, "a complete preorder code", "truncated code")
+            end[p] = end[p + 1]
+        else:
+            raise InputError(field, f"tokens in -1..{3 * D - 1}", tok)
+    if L == 0:
+        raise InputError(field, "a complete preorder code", "truncated code")
+    if end[0] != L:
+        raise InputError(field, "a complete preorder code", "trailing tokens")
+    return end
+
+
+class _BoxStore:
+    """Every evaluated box (deduplicated by its bytes) and its batched results."""
+
+    def __init__(self, ev: _BatchEvaluator, n: int, chunk: int):
+        self.ev, self.n, self.chunk = ev, n, chunk
+        self.index: dict = {}
+        self.lo: list = []
+        self.hi: list = []
+        self.res = None       # tuple of stacked result arrays (rows = box ids)
+        self._pending: list = []
+
+    def request(self, lo, hi) -> int:
+        key = (lo.tobytes(), hi.tobytes())
+        k = self.index.get(key)
+        if k is None:
+            k = self.index[key] = len(self.lo)
+            self.lo.append(lo)
+            self.hi.append(hi)
+            self._pending.append(k)
+        return k
+
+    def flush(self) -> None:
+        """Evaluate every requested box not evaluated yet (in chunks)."""
+        todo, self._pending = self._pending, []
+        for a in range(0, len(todo), self.chunk):
+            ids = todo[a:a + self.chunk]
+            out = self.ev.evaluate(np.array([self.lo[k] for k in ids]),
+                                   np.array([self.hi[k] for k in ids]))
+            if self.res is None:
+                self.res = [o for o in out]
+            else:
+                self.res = [np.concatenate([r, o]) for r, o in zip(self.res, out, strict=True)]
+        if todo:
+            assert self.res[0].shape[0] == len(self.lo)
+
+    # per box and joint
+    def per(self, k, i):
+        return float(self.res[0][k, i])
+
+    def monotone(self, k, i, faces) -> bool:
+        _, _, elo, ehi, glo, ghi, fixed = self.res
+        if not fixed[k, i]:
+            return False
+        if elo[k, i] > 0:
+            sgn = 1
+        elif ehi[k, i] < 0:
+            sgn = -1
+        else:
+            return False
+        for j, side in faces:
+            lo_, hi_ = (glo[k, i, j], ghi[k, i, j]) if sgn == 1 else (-ghi[k, i, j], -glo[k, i, j])
+            if not ((lo_ > 0) if side == 1 else (hi_ < 0)):
+                return False
+        return True
+
+    def scores(self, k, i):
+        glo, ghi = self.res[4][k, i], self.res[5][k, i]
+        return np.maximum(np.abs(glo), np.abs(ghi)) * (0.5 * (self.hi[k] - self.lo[k]))
+
+
+def _leaves_batched(store: _BoxStore, codes: dict, lo0, hi0, D: int) -> dict:
+    """Per joint the leaf boxes of its recorded tree (face prefixes kept where the batched
+    enclosures prove the monotonicity, else the box is a leaf, as the arb walker does); the
+    boxes are evaluated round by round (a face's box must be evaluated before its subtree)."""
+    ends = {i: _subtree_ends(code, D, "partition.trees") for i, code in codes.items()}
+    leaves = {i: [] for i in codes}
+    frontier = [(i, 0, np.array(lo0, float), np.array(hi0, float), 0) for i in codes]
+    while frontier:
+        faces = []
+        stack = list(reversed(frontier))
+        while stack:
+            i, pos, lo, hi, depth = stack.pop()
+            if depth > 2000:
+                raise InputError("partition.trees", "a tree of depth <= 2000", depth)
+            code = codes[i]
+            tok = code[pos]
+            if tok == -1:
+                leaves[i].append(store.request(lo, hi))
+            elif 0 <= tok < D:
+                (alo, ahi), (blo, bhi) = _split_box(lo, hi, tok)
+                stack.append((i, ends[i][pos + 1], blo, bhi, depth + 1))
+                stack.append((i, pos + 1, alo, ahi, depth + 1))
+            else:
+                run = pos
+                while code[run] >= D:
+                    run += 1
+                fcs = [divmod(tk - D, 2) for tk in code[pos:run]]
+                faces.append((i, run, lo, hi, depth, fcs, store.request(lo, hi)))
+        store.flush()
+        frontier = []
+        for i, run, lo, hi, depth, fcs, k in faces:
+            if len({j for j, _ in fcs}) == len(fcs) and store.monotone(k, i, fcs):
+                flo, fhi = lo.copy(), hi.copy()
+                for j, side in fcs:
+                    if side:
+                        flo[j] = hi[j]
+                    else:
+                        fhi[j] = lo[j]
+                frontier.append((i, run, flo, fhi, depth + 1))
+            else:
+                leaves[i].append(k)
+    return leaves
+
+
+def _split_box(lo, hi, d):
+    mid = 0.5 * (lo[d] + hi[d])
+    llo, lhi, rlo, rhi = lo.copy(), hi.copy(), lo.copy(), hi.copy()
+    lhi[d] = mid
+    rlo[d] = mid
+    return (llo, lhi), (rlo, rhi)
+
+
+def _refine_batched(store: _BoxStore, leaves: dict, targets, budget: dict) -> tuple:
+    """Bisect, breadth first and in a fixed order (joint, leaf), every piece above its joint's
+    target (the dim of largest ``radius x |partial derivative|``), 2 box evaluations per split
+    within ``budget['left']``.  Returns per joint the bound (the max over each leaf of
+    ``min(leaf bound, max over its pieces)``), the refinements spent, and whether pieces were
+    still above target when the budget ran out."""
+    per, spent, ran_out = {}, 0, {}
+    # items: (joint, leaf number, box id)
+    work = []
+    pieces = {}
+    for i, ids in leaves.items():
+        ran_out[i] = False
+        for ln, k in enumerate(ids):
+            pieces[i, ln] = [k]
+            if targets is not None and store.per(k, i) > targets[i]:
+                work.append((i, ln, k))
+    while work:
+        nxt, split = [], []
+        for i, ln, k in work:
+            sc = store.scores(k, i)
+            d = int(np.argmax(sc))
+            if not (store.hi[k][d] > store.lo[k][d]) or not sc[d] > 0:
+                continue                      # cannot be split further
+            if budget["left"] < 2:
+                ran_out[i] = True
+                continue
+            budget["left"] -= 2
+            spent += 2
+            (alo, ahi), (clo, chi) = _split_box(store.lo[k], store.hi[k], d)
+            split.append((i, ln, k, store.request(alo, ahi), store.request(clo, chi)))
+        store.flush()
+        for i, ln, k, ka, kc in split:
+            pc = pieces[i, ln]
+            pc.remove(k)
+            pc += [ka, kc]
+            nxt += [(i, ln, kk) for kk in (ka, kc) if store.per(kk, i) > targets[i]]
+        work = nxt
+    for i, ids in leaves.items():
+        v = 0.0
+        for ln, k in enumerate(ids):
+            v = max(v, min(store.per(k, i), max(store.per(kk, i) for kk in pieces[i, ln])))
+        per[i] = v
+    return per, spent, ran_out, pieces
+
+
+def _partition_batched(s: _Setup, codes: dict, targets, budget: dict, chunk: int) -> dict:
+    """:func:`partition_upper_bounds` on the NumPy interval path."""
+    store = _BoxStore(_BatchEvaluator(s), s.n, chunk)
+    leaves = _leaves_batched(store, codes, s.ext_lo, s.ext_hi, s.D)
+    n_tree = len(store.lo)
+    per, spent, ran_out, pieces = _refine_batched(store, leaves, targets, budget)
+    # the largest value attained at a centre of an evaluated box inside the true domain
+    LO, HI = np.array(store.lo), np.array(store.hi)
+    zc = np.minimum(np.maximum(0.5 * (LO + HI), LO), HI)
+    inside = np.all((zc >= s.dom_lo) & (zc <= s.dom_hi), axis=1)
+    low = np.where(inside[:, None], store.res[1], 0.0)
+    attained = {}
+    for i in codes:
+        k = int(np.argmax(low[:, i]))
+        attained[i] = (float(low[k, i]), zc[k].tolist())
+    return {"per": per, "tree_boxes": n_tree, "boxes": len(store.lo), "spent": spent,
+            "ran_out": ran_out, "attained": attained}
