@@ -213,7 +213,8 @@ def test_generated_module_cached_by_hash_and_checked(tmp_path, monkeypatch):
         fh.write("\nraise SystemExit('tampered code ran')\n")
     with pytest.warns(KernelCacheWarning, match="rejected"):
         again = fast._load(src)
-    assert again["written"] and open(path).read() == src
+    with open(path) as fh:
+        assert again["written"] and fh.read() == src
 
 
 # ---------------------------------------------------------------------------------------------
