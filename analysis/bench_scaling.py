@@ -206,7 +206,7 @@ def _pct(xs) -> str:
 
 
 def _bound_table(rows: list[dict], first: str) -> list[str]:
-    lines = [f"| {first} | joints | uncertain | linear (exact) | split dims | CPU [s] | of which build "
+    lines = [f"| {first} | joints | uncertain | linear variables (exact) | split dims | CPU [s] | of which build "
              "(wall) [s] | work units | CPU / work unit [ms] | max gap % | gap % per joint | status |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
@@ -266,8 +266,10 @@ def report_text(cmd: str, load0, load1, total_cpu: float, dof, params, comps, bu
              f"CPU {total_cpu:.0f} s. Work budget {budget} box evaluations per objective everywhere "
              "(`bound.work_budget`); `work units` = box evaluations used over all objectives (n joints + "
              "2-norm); gap = (U - L)/L with U rigorous (arb) and L an attained witness value; "
-             "`linear (exact)` parameters enter rho affinely and are never split, `split dims` = t, the "
-             "non-linear parameters, e, de.", ""]
+             "`linear variables` enter rho affinely and are never split (with uncertain COMs the "
+             "engine's relaxation replaces them by first/second-moment variables, so there can be "
+             "more linear variables than uncertain parameters), `split dims` = t, the non-linear "
+             "parameters, e, de.", ""]
     if dof:
         slope = loglog_slope([r["n"] for r in dof], [r["cpu_s"] for r in dof])
         slope_u = loglog_slope([r["n"] for r in dof], [r["cpu_s"] / r["work"] for r in dof])
