@@ -430,3 +430,23 @@ def test_urdf_lanes_forward_dynamics_smallest_program_vs_pinocchio(robot):
     assert np.max(np.abs(got - ref) / np.maximum(1.0, np.abs(ref))) < 1e-12
     scal = fd.forward_dynamics(q, dq, tau, arm.theta, kernel="scalar")     # dynamics program
     assert np.max(np.abs(got - scal) / np.maximum(1.0, np.abs(scal))) < 1e-12
+
+
+@pytest.mark.slow
+def test_urdf_lanes_with_payload_friction_and_per_state_parameters():
+    """Panda + payload (config panda-payload: friction, payload mass and COM in theta), one
+    parameter vector per state from the box: the lanes kernel (CRBA + RNEA program) agrees with
+    the model's FLOAT program solved by NumPy and with the scalar kernel (dynamics program)
+    within 1e-12 relative (to max(1, |ddq|))."""
+    from rctc.problem.config import load_config
+    P = load_config("panda-payload").problem
+    arm = P.manipulator
+    fd = fast_dynamics(arm.model)
+    assert fd.forward_kind == "crba"
+    rng = np.random.default_rng(0)
+    n, B = arm.n, 50
+    q, dq, tau = rng.uniform(-1, 1, (B, n)), rng.uniform(-1, 1, (B, n)), rng.uniform(-5, 5, (B, n))
+    th = P.box.full(P.box.sample(rng, B))
+    got = fd.forward_dynamics(q, dq, tau, th)
+    for ref in (arm.forward_dynamics(q, dq, tau, th), fd.forward_dynamics(q, dq, tau, th, kernel="scalar")):
+        assert np.max(np.abs(got - ref) / np.maximum(1.0, np.abs(ref))) < 1e-12
