@@ -251,6 +251,252 @@ def test_refinement_budget_and_bad_partitions():
 
 
 # ------------------------------------------------------------------------------------------------
+# the batched NumPy interval path (IV)
+# ------------------------------------------------------------------------------------------------
+def _arb_range(f, lo, hi, k=200):
+    """arb enclosures (200 bits) of ``f`` at ``k`` points of ``[lo, hi]`` (both ends included):
+    the true values lie in them (python-flint's rigorous rounding)."""
+    xs = np.linspace(lo, hi, k)
+    return [f(arb(float(x))) for x in list(xs) + [lo, hi]]
+
+
+@pytest.fixture
+def prec200():
+    from flint import ctx
+    old = ctx.prec
+    ctx.prec = 200
+    try:
+        yield
+    finally:
+        ctx.prec = old
+
+
+def _inside(v, lo, hi) -> bool:
+    """The arb ball ``v`` lies inside ``[lo, hi]`` (compared in arb: no rounding)."""
+    return bool(arb(float(lo)) <= v and v <= arb(float(hi)))
+
+
+def test_iv_sin_cos_enclose_arb_on_random_intervals_and_extrema(prec200):
+    """Reference: arb's sin / cos (200 bits) at 200 points of each of 300 random intervals
+    (widths 1e-12 to 4, centres up to +-50 rad), of intervals around pi/2 + 2 k pi (sin = 1
+    inside) and wide ones (>= 2 pi: [-1, 1]): every arb value lies inside the IV result; the IV
+    result is within 1e-14 of the sampled range for narrow intervals (not a blind [-1, 1])."""
+    rng = np.random.default_rng(12)
+    c = rng.uniform(-50, 50, 300)
+    w = 10.0 ** rng.uniform(-12, np.log10(4.0), 300)
+    lo, hi = c - w / 2, c + w / 2
+    k = np.arange(-5, 6)
+    lo = np.concatenate([lo, 0.5 * np.pi + 2 * np.pi * k - 1e-9, [-3.0, 10.0]])
+    hi = np.concatenate([hi, 0.5 * np.pi + 2 * np.pi * k + 1e-9, [3.3, 17.0]])
+    x = isr.IV(lo, hi)
+    for name, res in (("sin", x.sin()), ("cos", x.cos())):
+        for j in range(lo.size):
+            vals = _arb_range(lambda a, nm=name: getattr(a, nm)(), float(lo[j]), float(hi[j]))
+            assert all(_inside(v, res.lo[j], res.hi[j]) for v in vals), (name, lo[j], hi[j])
+            if hi[j] - lo[j] < 1e-3:
+                mn = min(float(v.mid()) for v in vals)
+                mx = max(float(v.mid()) for v in vals)
+                assert mn - res.lo[j] < 1e-14 and res.hi[j] - mx < 1e-14
+    s = x.sin()
+    assert np.all(s.hi[300:311] == 1.0)                 # sin reaches 1 at pi/2 + 2 k pi
+    assert s.lo[-2] == -1.0 and s.hi[-2] == 1.0          # width 6.3 > 2 pi
+    assert s.lo[-1] == -1.0 and s.hi[-1] == 1.0
+
+
+def test_iv_arithmetic_encloses_arb(prec200):
+    """+, -, * of random intervals (mixed signs, 0-d constants, Python numbers): the exact
+    results (arb at 200 bits: sums and products of doubles are exact there) at the operands'
+    end points lie inside the IV results (rounded outward)."""
+    rng = np.random.default_rng(3)
+    a_lo = rng.uniform(-3, 3, 200)
+    a_hi = a_lo + 10.0 ** rng.uniform(-15, 0, 200)
+    b_lo = rng.uniform(-3, 3, 200)
+    b_hi = b_lo + 10.0 ** rng.uniform(-15, 0, 200)
+    A, Bv = isr.IV(a_lo, a_hi), isr.IV(b_lo, b_hi)
+    c = isr.IV(0.1)                                     # a thin 0-d constant (the double 0.1)
+    ops = {"add": (A + Bv, lambda p, q: p + q), "sub": (A - Bv, lambda p, q: p - q),
+           "mul": (A * Bv, lambda p, q: p * q), "cmul": (A * c, lambda p, q: p * arb(0.1)),
+           "rsub": (1 - A, lambda p, q: 1 - p), "fmul": (0.3 * A, lambda p, q: p * arb(0.3)),
+           "neg": (-A, lambda p, q: -p)}
+    for op, (res, f) in ops.items():
+        for j in range(200):
+            for p in (a_lo[j], a_hi[j]):
+                for q in (b_lo[j], b_hi[j]):
+                    v = f(arb(float(p)), arb(float(q)))
+                    assert _inside(v, res.lo[j], res.hi[j]), (op, j)
+    # the product's end points are the hull of the four end products (no blind widening)
+    for j in range(200):
+        prods = [float(p) * float(q) for p in (a_lo[j], a_hi[j]) for q in (b_lo[j], b_hi[j])]
+        assert np.nextafter(min(prods), -np.inf) == (A * Bv).lo[j]
+
+
+def _random_cells(s, B, rng, rel=0.03):
+    lo0, hi0 = s.ext_lo, s.ext_hi
+    D = lo0.size
+    w = (hi0 - lo0) * rng.uniform(0.0, rel, (B, D))
+    LO = lo0 + (hi0 - lo0 - w) * rng.uniform(size=(B, D))
+    return LO, LO + w
+
+
+def _pin_points_in_cells(cfg, s, LO, HI, rng, k):
+    """``k`` random points of each cell (affine parameters at random vertices of their box) and
+    Pinocchio's rho there: ``(cell index, |rho| + d, rho)``."""
+    n = s.n
+    unc = cfg["uncertainty"]["absolute"]
+    B = LO.shape[0]
+    cell = np.repeat(np.arange(B), k)
+    Z = LO[cell] + (HI[cell] - LO[cell]) * rng.uniform(size=(cell.size, LO.shape[1]))
+    vals = {nm: Z[:, s.zdims.index(nm)] for nm in s.nl + s.extra}
+    for nm in s.lin:
+        a, b = unc[nm]
+        vals[nm] = np.where(rng.random(cell.size) < 0.5, a, b)
+    t = Z[:, 0]
+    e = Z[:, 1 + len(s.nl):1 + len(s.nl) + n]
+    de = Z[:, 1 + len(s.nl) + n:1 + len(s.nl) + 2 * n]
+    f = isp.trajectory_functions(tuple(cfg["trajectory"]["q_d"]))
+    sig = np.sign(np.array([f(x)[1] for x in t]) + de)
+    r = np.asarray(isp.rho_batch(cfg, vals, t, e, de, sig, np.zeros((cell.size, n))), float)
+    return cell, np.abs(r) + np.asarray(cfg["disturbance"]["bound"], float), r
+
+
+@pytest.mark.parametrize("name", ["arm3", "ur5"])
+def test_batch_evaluator_encloses_pinocchio_and_agrees_with_arb(name):
+    """Random cells of arm3 (COMs +-5 mm as extra interval dims) and UR5 (the shipped example:
+    COMs and payload COM as extra dims): at 20 random points per cell (Pinocchio's rho, the
+    affine parameters at random vertices) ``rho_i`` lies in the batch enclosure and ``|rho_i| +
+    d_i`` below the batch bound; the value attained at the cell centre (rounded down) is below
+    the bound; the arb reference path bounds the same cells above the same samples, and the
+    two rigorous bounds differ by < 10 %."""
+    ov = ["uncertainty.com_absolute=0.005"] if name == "arm3" else []
+    cfg = json.loads(json.dumps(load_config(EX / f"{name}.toml", overrides=ov).resolved))
+    part = _small_partition(cfg, 1e-3, 1e-2, [-1])
+    s = isr._prepare(cfg, part, ())
+    rng = np.random.default_rng(7)
+    B = 12 if name == "ur5" else 24
+    LO, HI = _random_cells(s, B, rng)
+    per, low, elo, ehi, *_ = isr._BatchEvaluator(s).evaluate(LO, HI)
+    cell, absr, r = _pin_points_in_cells(cfg, s, LO, HI, rng, 20)
+    assert np.all(elo[cell] <= r + 1e-12) and np.all(r - 1e-12 <= ehi[cell])
+    assert np.all(absr <= per[cell])
+    assert np.all(low <= per) and np.all(low > 0)
+    smax = np.zeros_like(per)
+    np.maximum.at(smax, cell, absr)
+    ev = isr._Evaluator(s, 0, {})
+    for b in range(2):
+        pa = np.array([float(x) for x in ev._evaluate(LO[b], HI[b])[0]])
+        assert np.all(smax[b] <= pa) and np.all(smax[b] <= per[b])
+        assert np.all(np.abs(per[b] - pa) <= 0.1 * pa), (per[b], pa)
+
+
+def test_batch_and_arb_paths_agree_on_a_partition_with_faces_and_refinement():
+    """The 8-leaf arm3 partition: the batch path (chunks of 3 cells, so several batches) and
+    the arb path visit the same boxes (8), bound every joint above Pinocchio samples and within
+    1 % of each other; a target below the bound with a budget of 10 refinements: both spend
+    <= 10, say exhausted, and stay above the samples."""
+    cfg = _config("arm3")
+    cfg["trajectory"]["t_range"] = [0.2, 0.45]
+    part = _small_partition(cfg, 1e-4, 1e-3, _balanced(3))
+    low = _sampled_max(cfg, 1e-4, 1e-3, 40)
+    b = isr.partition_upper_bounds(cfg, part, chunk=3)
+    a = isr.partition_upper_bounds(cfg, part, method="arb")
+    assert b["boxes"] == a["boxes"] == 8 and b["method"] == "batch"
+    ub, ua = np.asarray(b["per_joint"]), np.asarray(a["per_joint"])
+    assert np.all(low <= ub) and np.all(low <= ua) and np.all(np.abs(ub - ua) <= 0.01 * ua)
+    assert np.all(np.asarray(b["attained"]) <= ub)
+    tgt = [0.5 * u for u in b["per_joint"]]
+    rb = isr.partition_upper_bounds(cfg, part, refine_to=tgt, max_extra_boxes=10)
+    assert rb["exhausted"] and rb["refined"] <= 10 and np.all(low <= np.asarray(rb["per_joint"]))
+    assert np.all(np.asarray(rb["per_joint"]) <= ub)
+    with pytest.raises(Exception, match="method"):
+        isr.partition_upper_bounds(cfg, part, method="fast")
+
+
+# ------------------------------------------------------------------------------------------------
+# "could not confirm" (inconclusive) vs "found wrong" (invalid)
+# ------------------------------------------------------------------------------------------------
+def _own_for_semantics():
+    cfg = _config("arm3")
+    cfg["trajectory"]["t_range"] = [0.2, 0.45]
+    part = _small_partition(cfg, 1e-4, 1e-3, _balanced(1))
+    base = isr.partition_upper_bounds(cfg, part)
+    return cfg, part, base
+
+
+def test_enclosure_above_U_without_a_point_above_U_is_unconfirmed_not_invalid():
+    """U_2 just above the value attained at a box centre and below the own enclosure, no
+    refinement budget: the own check returns 'not confirmed' naming the joint, the enclosure, the
+    target and the budget (verify: inconclusive), it does not raise Fail."""
+    from rctc.certificate.verify import upper_bounds as ub
+    cfg, part, base = _own_for_semantics()
+    att, up = base["attained"][1], base["per_joint"][1]
+    assert att < up / (1 + 1e-3) ** 2
+    rec = list(base["per_joint"])
+    rec[1] = att * (1 + 1e-4)
+    target = [u * (1 + 1e-3) for u in rec]
+    own = isr.partition_upper_bounds(cfg, part, refine_to=target, max_extra_boxes=0)
+    assert own["exhausted"] and own["per_joint"][1] > target[1]
+    cert = {"verdict": "not_certified", "k_given": [0.0] * 3}
+    msgs = ub._urdf_own_verdicts(cert, own, np.asarray(own["per_joint"]), rec, target)
+    assert len(msgs) == 1 and msgs[0].startswith("joint 2: rho.per_joint[1].upper")
+    assert "budget of 0 (exhausted)" in msgs[0] and "could not confirm" in msgs[0]
+    assert repr(target[1]) in msgs[0] and repr(own["per_joint"][1]) in msgs[0]
+
+
+def test_U_below_an_attained_value_is_invalid():
+    """U_2 lowered below the value the verifier attains at a box centre (a rigorous lower bound
+    of sup |rho_2| + d_2): Fail (invalid), naming the field and the point."""
+    from rctc.certificate.verify import upper_bounds as ub
+    from rctc.certificate.verify.context import Fail, Unconfirmed
+    cfg, part, base = _own_for_semantics()
+    rec = list(base["per_joint"])
+    rec[1] = 0.99 * base["attained"][1]
+    target = [u * (1 + 1e-3) for u in rec]
+    own = isr.partition_upper_bounds(cfg, part, refine_to=target, max_extra_boxes=4)
+    cert = {"verdict": "not_certified", "k_given": [0.0] * 3}
+    with pytest.raises(Fail, match=r"rho\.per_joint\[1\]\.upper = .* is wrong: the verifier's own "
+                                   r"model attains \|rho_2\| \+ d_2 >= .* at a point of the domain "
+                                   r"\(t=") as ex:
+        ub._urdf_own_verdicts(cert, own, np.asarray(own["per_joint"]), rec, target)
+    assert not isinstance(ex.value, Unconfirmed)
+    # a certified verdict with k_2 below the attained value: invalid too
+    cert = {"verdict": "certified", "k_given": [10.0, 0.99 * base["attained"][1], 10.0]}
+    with pytest.raises(Fail, match=r"k_given\[1\] = .* is wrong"):
+        ub._urdf_own_verdicts(cert, own, np.asarray(own["per_joint"]), base["per_joint"],
+                              [u * (1 + 1e-3) for u in base["per_joint"]])
+
+
+def test_cli_verify_exit_4_when_a_check_is_unconfirmed(tmp_path, monkeypatch, capsys):
+    """The registry and the CLI: a check raising Unconfirmed (every other check passing) ->
+    status 'inconclusive', exit 4, 'NOT VERIFIED (inconclusive)' and '[UNCONFIRMED]'; a plain
+    Fail next to it -> invalid, exit 1."""
+    from rctc.certificate.verify import registry
+    from rctc.certificate.verify.context import Fail, Unconfirmed
+    from rctc.cli import main
+
+    def unconfirmed(ctx):
+        raise Unconfirmed("joint 2: not confirmed within the budget")
+
+    def failed(ctx):
+        raise Fail("rho.per_joint[0].upper is wrong")
+
+    p = tmp_path / "c.json"
+    p.write_text(json.dumps({"verdict": "certified"}))
+    monkeypatch.setattr(registry, "CHECKS", (("schema", lambda ctx: "ok"),
+                                             ("upper_bounds", unconfirmed)))
+    res = registry.verify_certificate({"verdict": "certified"})
+    assert res.status == "inconclusive" and not res.valid and res.inconclusive
+    assert res.to_dict()["status"] == "inconclusive"
+    assert main(["verify", str(p)]) == 4
+    out = capsys.readouterr().out
+    assert "NOT VERIFIED (inconclusive)" in out and "[UNCONFIRMED] upper_bounds" in out
+    monkeypatch.setattr(registry, "CHECKS", (("schema", lambda ctx: "ok"),
+                                             ("upper_bounds", unconfirmed), ("tube", failed)))
+    assert registry.verify_certificate({"verdict": "certified"}).status == "invalid"
+    assert main(["verify", str(p)]) == 1
+    assert "INVALID" in capsys.readouterr().out
+
+
+# ------------------------------------------------------------------------------------------------
 # a real arm3 certificate (certify ~30 s: slow)
 # ------------------------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
@@ -275,7 +521,8 @@ def test_recheck_confirms_a_real_arm3_certificate_and_verify_is_valid(arm3_cert)
     res = verify_certificate(d, n_samples=2000, resimulate=False)
     assert res.valid, res.message
     msgs = {ch["name"]: ch["message"] for ch in res.checks}
-    assert "the verifier's own spatial formulation in arb" in msgs["upper_bounds"]
+    assert "the verifier's own spatial formulation in interval arithmetic (batch)" \
+        in msgs["upper_bounds"]
 
 
 @pytest.mark.slow
@@ -284,7 +531,7 @@ def test_recheck_fails_a_hostile_copy_with_U_lowered_by_5_percent(arm3_cert, mon
     the generator's enclosures were wrong): the own re-check refuses it -> upper_bounds fails,
     naming rho.per_joint[1].upper."""
     from rctc.certificate.verify import upper_bounds as ub
-    from rctc.certificate.verify.context import Context, Fail
+    from rctc.certificate.verify.context import Context, Fail, Unconfirmed
     from rctc.problem.config import config_from_dict
 
     d = json.loads(json.dumps(arm3_cert))
@@ -298,9 +545,12 @@ def test_recheck_fails_a_hostile_copy_with_U_lowered_by_5_percent(arm3_cert, mon
     monkeypatch.setattr(ub, "verify_partition", lambda problem, part, two_norm: (np.array(low), u2))
     ctx = Context(d, n_samples=200)
     ctx.cfg = config_from_dict(d["config"])
-    with pytest.raises(Fail, match=r"rho\.per_joint\[1\]\.upper = .* is not confirmed by the "
-                                   r"verifier's own model"):
+    # U_2 (1 - 5 %) is below a value the verifier attains at a box centre: a counterexample,
+    # invalid (Fail, not Unconfirmed)
+    with pytest.raises(Fail, match=r"rho\.per_joint\[1\]\.upper = .* is wrong: the verifier's "
+                                   r"own model attains") as ex:
         ub.check(ctx)
+    assert not isinstance(ex.value, Unconfirmed)
     # and the plain numbers: the own bound of joint 2 is above the lowered U (1 + 1e-3)
     own = isr.partition_upper_bounds(d["config"], d["partition"],
                                      refine_to=[u * (1 + 1e-3) for u in low], max_extra_boxes=200)

@@ -1,6 +1,8 @@
 """``rctc verify CERT.json``: independently re-check a certificate.
 
-Exit 0 valid, 1 invalid (the failed checks are listed), 2 unreadable file or bad option.
+Exit 0 valid, 1 invalid (the failed checks are listed), 2 unreadable file or bad option,
+4 inconclusive (NOT VERIFIED: a check could not confirm a claim within the verifier's own work
+budget and found nothing wrong).
 """
 from __future__ import annotations
 
@@ -10,7 +12,7 @@ from pathlib import Path
 from rctc import jsonio
 from rctc.budgets import DEFAULT_INERTIA_CELLS
 from rctc.certificate.pipeline import load_certificate, verify_certificate
-from rctc.cli._common import EXIT_FAIL, EXIT_OK, emit
+from rctc.cli._common import EXIT_FAIL, EXIT_INCONCLUSIVE, EXIT_OK, emit
 from rctc.errors import InputError
 
 
@@ -26,7 +28,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              f"each independent re-proof of the inertia bounds (default "
                              f"{DEFAULT_INERTIA_CELLS})")
     parser.epilog = ("exit codes: 0 valid, 1 invalid (the failed checks are listed; after a failed "
-                     "schema/checksum/config/text check nothing else runs), 2 unreadable file")
+                     "schema/checksum/config/text check nothing else runs), 2 unreadable file, "
+                     "4 inconclusive (NOT VERIFIED: the verifier's own work budget ran out before "
+                     "it confirmed a bound, and no point value contradicts it)")
 
 
 def _short(x, n: int = 40) -> str:
@@ -36,7 +40,7 @@ def _short(x, n: int = 40) -> str:
 
 
 def run(args) -> int:
-    """``rctc verify``: exit 0 valid, 1 invalid (listing what failed)."""
+    """``rctc verify``: exit 0 valid, 1 invalid (listing what failed), 4 inconclusive."""
     d = load_certificate(args.certificate)
     cells = getattr(args, "inertia_budget", DEFAULT_INERTIA_CELLS)
     if isinstance(cells, bool) or not isinstance(cells, int) or cells <= 0:
@@ -45,14 +49,18 @@ def run(args) -> int:
     if args.json_path:
         emit("--json", args.json_path, jsonio.dumps(res.to_dict(), ensure_ascii=False))
     if args.json_path != "-":
-        print(f"rctc verify: {args.certificate}: {res.status.upper()} "
+        head = "NOT VERIFIED (inconclusive)" if res.status == "inconclusive" else res.status.upper()
+        print(f"rctc verify: {args.certificate}: {head} "
               f"(certificate verdict: {_short(d.get('verdict', '?'))})")
         for w in res.warnings:
             print(f"  warning: {w}")
         for c in res.checks:
             if c.get("run", True) and (not args.quiet or not c["passed"]):
-                print(f"  [{'ok' if c['passed'] else 'FAIL'}] {c['name']}: {c['message']}")
+                tag = "ok" if c["passed"] else ("UNCONFIRMED" if c.get("unconfirmed") else "FAIL")
+                print(f"  [{tag}] {c['name']}: {c['message']}")
         skipped = [c["name"] for c in res.checks if not c.get("run", True)]
         if skipped:
             print(f"  [not run] {', '.join(skipped)}: verification stops at the first structural failure")
-    return EXIT_OK if res.valid else EXIT_FAIL
+    if res.valid:
+        return EXIT_OK
+    return EXIT_INCONCLUSIVE if res.status == "inconclusive" else EXIT_FAIL

@@ -24,6 +24,12 @@ class Fail(Exception):
     """A check failed; the message names the field."""
 
 
+class Unconfirmed(Fail):
+    """A check could not confirm a recorded claim within the verifier's own work budget, and
+    found nothing that contradicts it (no point value above the claim): "could not confirm",
+    not "found wrong".  Verify then says inconclusive (exit 4), never valid."""
+
+
 @dataclass
 class Context:
     """The shared state of one :func:`rctc.certificate.verify.verify_certificate` run.

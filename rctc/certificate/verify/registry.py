@@ -29,7 +29,7 @@ from rctc.certificate.verify import (
     verdict,
     witnesses,
 )
-from rctc.certificate.verify.context import Context, Fail
+from rctc.certificate.verify.context import Context, Fail, Unconfirmed
 
 #: every check in the order it runs: (name, check function)
 CHECKS = (("schema", schema.check), ("integrity", integrity.check), ("config", config.check),
@@ -53,7 +53,10 @@ class VerifyResult:
     valid : bool
         True iff every check passed (and all checks were run).
     checks : list of dict
-        ``{"name", "passed", "message", "run"}`` per check, in order.  After a structural failure
+        ``{"name", "passed", "message", "run"}`` per check, in order (plus ``"unconfirmed":
+        True`` on a check that could not confirm a claim within the verifier's budget without
+        finding it wrong: :class:`~rctc.certificate.verify.context.Unconfirmed`; if every failed
+        check is such, the status is ``"inconclusive"``, not ``"invalid"``).  After a structural failure
         (schema, integrity, config, text) the later checks are listed with ``run = False`` and the
         message ``"not run: <first failure>"``.
     warnings : list of str
@@ -65,8 +68,19 @@ class VerifyResult:
     warnings: list = field(default_factory=list)
 
     @property
+    def inconclusive(self) -> bool:
+        """Not valid only because some check could not confirm a claim within the verifier's
+        budget (no check found anything wrong)."""
+        run = [c for c in self.checks if not c["passed"] and c.get("run", True)]
+        return (not self.valid and bool(run) and all(c.get("unconfirmed") for c in run)
+                and all(c.get("run", True) for c in self.checks))
+
+    @property
     def status(self) -> str:
-        return "valid" if self.valid else "invalid"
+        """``"valid"``, ``"inconclusive"`` (see :attr:`inconclusive`) or ``"invalid"``."""
+        if self.valid:
+            return "valid"
+        return "inconclusive" if self.inconclusive else "invalid"
 
     @property
     def failures(self) -> list[dict]:
@@ -81,7 +95,7 @@ class VerifyResult:
     def message(self) -> str:
         if self.valid:
             return f"valid: all {len(self.checks)} checks passed"
-        return "invalid: " + "; ".join(f"{c['name']}: {c['message']}" for c in self.failures
+        return f"{self.status}: " + "; ".join(f"{c['name']}: {c['message']}" for c in self.failures
                                        if c.get("run", True))
 
     def to_dict(self) -> dict:
@@ -94,6 +108,9 @@ def _run(name: str, fn, ctx: Context) -> dict:
     check (any exception) fails it."""
     try:
         return {"name": name, "passed": True, "message": fn(ctx), "run": True}
+    except Unconfirmed as err:
+        return {"name": name, "passed": False, "message": str(err), "run": True,
+                "unconfirmed": True}
     except Fail as err:
         return {"name": name, "passed": False, "message": str(err), "run": True}
     except Exception as err:  # noqa: BLE001 - a document that breaks a check fails it

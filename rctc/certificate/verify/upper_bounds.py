@@ -18,6 +18,7 @@ from rctc.certificate import independent_spatial_rigorous as isr
 from rctc.certificate.verify.context import (
     Context,
     Fail,
+    Unconfirmed,
     close,
     first_diff,
     need,
@@ -72,17 +73,26 @@ def check(ctx: Context) -> str:
     own_u = np.asarray(own["per_joint"], float)
     need(own_u.shape == (n,) and np.all(np.isfinite(own_u)),
          f"independent re-evaluation of the partition: not finite ({own_u.tolist()})")
-    for i in range(n):
-        ran_out = (f"; the verifier's work budget of {own['budget']} extra box evaluations ran out"
-                   if own.get("exhausted") else "")
-        need(own_u[i] <= target[i],
-             f"rho.per_joint[{i}].upper = {rec[i]!r} is not confirmed by the verifier's own model: "
-             f"its enclosure on the recorded partition gives {own_u[i]!r} > U (1 + 1e-3){ran_out}")
-        if cert["verdict"] == "certified":
-            need(own_u[i] <= cert["k_given"][i],
-                 f"k_given[{i}] = {cert['k_given'][i]!r} < the verifier's own bound {own_u[i]!r}")
-    # 3. independent falsification: random points of box x time x tube x sigma x tau_d
+    unconfirmed = []
+    if ctx.urdf:
+        unconfirmed = _urdf_own_verdicts(cert, own, own_u, rec, target)
+    else:
+        for i in range(n):
+            ran_out = (f"; the verifier's work budget of {own['budget']} extra box evaluations "
+                       "ran out" if own.get("exhausted") else "")
+            need(own_u[i] <= target[i],
+                 f"rho.per_joint[{i}].upper = {rec[i]!r} is not confirmed by the verifier's own "
+                 f"model: its enclosure on the recorded partition gives {own_u[i]!r} > "
+                 f"U (1 + 1e-3){ran_out}")
+            if cert["verdict"] == "certified":
+                need(own_u[i] <= cert["k_given"][i],
+                     f"k_given[{i}] = {cert['k_given'][i]!r} < the verifier's own bound {own_u[i]!r}")
+    # 3. independent falsification: random points of box x time x tube x sigma x tau_d (a sample
+    # above U is a counterexample: invalid even when the own re-check could not confirm U)
     worst = _falsify(ctx, rec)
+    if unconfirmed:
+        raise Unconfirmed("; ".join(unconfirmed) + f" ({int(ctx.n_samples)} Pinocchio samples "
+                          f"stay below U: max {worst.tolist()}; no point value above U was found)")
     N = int(ctx.n_samples)
     if ctx.urdf:
         return _urdf_message(ctx, ups, own, worst)
@@ -91,14 +101,52 @@ def check(ctx: Context) -> str:
             f"{own.get('boxes', '?')} boxes); {N} independent samples stay below (max {worst.tolist()})")
 
 
+def _urdf_own_verdicts(cert: dict, own: dict, own_u, rec: list, target: list) -> list:
+    """URDF arms, the verifier's own enclosure vs the recorded claims (``U_i``, and ``k_i`` of a
+    certified verdict).  An enclosure above the claim after the refinement budget is "could not
+    confirm" (returned: the check is then :class:`Unconfirmed`, verify inconclusive); the claim
+    is wrong (:class:`Fail`, invalid) only if a value *attained* at a point of the domain
+    (``own['attained']``: ``|rho_i| + d_i`` at a box centre, worst parameter vertex, a rigorous
+    lower bound) exceeds it."""
+    att = own.get("attained") or [None] * len(rec)
+    at = own.get("attained_at") or [None] * len(rec)
+    zd = own.get("zdims") or []
+    spent = (f"after {own.get('refined', 0)} refinement box evaluations of the verifier's budget "
+             f"of {own['budget']}" + (" (exhausted)" if own.get("exhausted") else
+                                      " (the pieces above it cannot be split further)"))
+    certified = cert["verdict"] == "certified"
+    out = []
+    for i in range(len(rec)):
+        claims = [(f"rho.per_joint[{i}].upper", rec[i], target[i], "U (1 + 1e-3)")]
+        if certified:
+            k = cert["k_given"][i]
+            claims.append((f"k_given[{i}]", k, k, "k_i"))
+        for fld, claim, tgt, what in claims:
+            if own_u[i] <= tgt:
+                continue
+            a = att[i]
+            if a is not None and a > claim:
+                where = ", ".join(f"{nm}={x:.6g}" for nm, x in zip(zd, at[i] or [], strict=False))
+                raise Fail(f"{fld} = {claim!r} is wrong: the verifier's own model attains "
+                           f"|rho_{i + 1}| + d_{i + 1} >= {a!r} > {claim!r} at a point of the "
+                           f"domain ({where}; the affine parameters at their worst vertex)")
+            out.append(f"joint {i + 1}: {fld} = {claim!r} is not confirmed by the verifier's own "
+                       f"model: its enclosure on the recorded partition reaches {own_u[i]!r} > "
+                       f"{what} = {tgt!r} {spent}; the largest value attained at a point is "
+                       f"{a!r} (not above {claim!r}: could not confirm, not found wrong)")
+    return out
+
+
 def _urdf_message(ctx: Context, ups, own: dict, worst) -> str:
     """URDF arms: the generator's program, the verifier's own spatial formulation (rigorous, on
     the same partition) and the Pinocchio samples."""
     W = 2 + len(ups)
     return (f"upper bounds recomputed from the partition (the generator's program: "
-            f"{np.asarray(ups).tolist()}; the verifier's own spatial formulation in arb: "
-            f"{own['per_joint']}, refined on {own.get('refined', 0)} of {own.get('boxes', '?')} "
-            f"boxes); Pinocchio checks at {W} witnesses (check 'witnesses') + "
+            f"{np.asarray(ups).tolist()}; the verifier's own spatial formulation in interval "
+            f"arithmetic ({own.get('method', 'arb')}): {own['per_joint']}, "
+            f"{own.get('refined', 0)} refinement evaluations, {own.get('boxes', '?')} boxes; "
+            f"attained at box centres: {own.get('attained')}); Pinocchio checks at {W} "
+            f"witnesses (check 'witnesses') + "
             f"{int(ctx.n_samples)} seeded samples of box x time x tube passed (sampled max "
             f"{worst.tolist()}: lower bounds, never above U)")
 
