@@ -158,7 +158,7 @@ def bench_arm(arm, *, batch: int, single: int, repeat: int, seed: int = 0) -> di
     best = {name: float("inf") for name in runs}
     for _ in range(repeat):
         for name, (fn, _count) in runs.items():
-            best[name] = min(best[name], _best(fn, 1))
+            best[name] = min(best[name], _best(fn, 2))   # 2 consecutive calls: the warm one counts
     per_state = {name: best[name] / runs[name][1] for name in runs}
     cores: dict = {}
     per_state["numba_batched_2threads_wall"] = _wall_2threads(fd, q, dq, tau, th, repeat, 2, cores) / batch
@@ -333,7 +333,7 @@ def bench_urdf(robot: str, *, batch: int, single: int, repeat: int, seed: int = 
     best = {name: float("inf") for name in runs}
     for _ in range(repeat):
         for name, (fn, _count) in runs.items():
-            best[name] = min(best[name], _best(fn, 1))
+            best[name] = min(best[name], _best(fn, 2))   # 2 consecutive calls: the warm one counts
     per_state = {name: best[name] / runs[name][1] for name in runs}
     cores: dict = {}
     per_state["numba_batched_2threads_wall"] = _wall_2threads(fd, q, dq, tau, th, repeat, 2, cores) / batch
@@ -429,7 +429,9 @@ def render(results: list, derive: dict, args) -> str:
          f"NumPy {np.__version__}, CasADi {v['casadi']}, Pinocchio {v['pinocchio']}. "
          f"1-min load average {args.load[0][0]:.1f} at start, {args.load[1][0]:.1f} at end "
          f"(other jobs share the machine), so times are CPU times of this process "
-         f"(`time.process_time`), best of {args.repeat} interleaved rounds per method; "
+         f"(`time.process_time`), best of {args.repeat} interleaved rounds per method, each round "
+         "two consecutive calls of the method (the second, warm one counts: a batched call right "
+         "after other work runs ~2x slower on cold caches, for every method alike); "
          "random states q ~ U(-π, π), dq ~ U(-3, 3), "
          "tau ~ U(-20, 20), seed 0; friction zero (Pinocchio has none).", "",
          ] + _targets(results, getattr(args, "urdf_results", [])) + [
