@@ -9,6 +9,7 @@ partition bounds; the recorded ``U_i`` lowered by 5 % for the hostile copy.
 from __future__ import annotations
 
 import ast
+import functools
 import json
 from pathlib import Path
 
@@ -324,10 +325,11 @@ def test_iv_arithmetic_encloses_arb(prec200):
                 for q in (b_lo[j], b_hi[j]):
                     v = f(arb(float(p)), arb(float(q)))
                     assert _inside(v, res.lo[j], res.hi[j]), (op, j)
-    # the product's end points are the hull of the four end products (no blind widening)
+    # the product's end points are the hull of the four end products widened by a few ulp only
     for j in range(200):
         prods = [float(p) * float(q) for p in (a_lo[j], a_hi[j]) for q in (b_lo[j], b_hi[j])]
-        assert np.nextafter(min(prods), -np.inf) == (A * Bv).lo[j]
+        lo_ = (A * Bv).lo[j]
+        assert lo_ < min(prods) and min(prods) - lo_ <= 2.0 ** -50 * abs(min(prods)) + 1e-300
 
 
 def _random_cells(s, B, rng, rel=0.03):
@@ -359,7 +361,7 @@ def _pin_points_in_cells(cfg, s, LO, HI, rng, k):
     return cell, np.abs(r) + np.asarray(cfg["disturbance"]["bound"], float), r
 
 
-@pytest.mark.parametrize("name", ["arm3", "ur5"])
+@pytest.mark.parametrize("name", ["arm3", pytest.param("ur5", marks=pytest.mark.slow)])
 def test_batch_evaluator_encloses_pinocchio_and_agrees_with_arb(name):
     """Random cells of arm3 (COMs +-5 mm as extra interval dims) and UR5 (the shipped example:
     COMs and payload COM as extra dims): at 20 random points per cell (Pinocchio's rho, the
@@ -388,6 +390,7 @@ def test_batch_evaluator_encloses_pinocchio_and_agrees_with_arb(name):
         assert np.all(np.abs(per[b] - pa) <= 0.1 * pa), (per[b], pa)
 
 
+@pytest.mark.slow
 def test_batch_and_arb_paths_agree_on_a_partition_with_faces_and_refinement():
     """The 8-leaf arm3 partition: the batch path (chunks of 3 cells, so several batches) and
     the arb path visit the same boxes (8), bound every joint above Pinocchio samples and within
@@ -414,12 +417,17 @@ def test_batch_and_arb_paths_agree_on_a_partition_with_faces_and_refinement():
 # ------------------------------------------------------------------------------------------------
 # "could not confirm" (inconclusive) vs "found wrong" (invalid)
 # ------------------------------------------------------------------------------------------------
-def _own_for_semantics():
+@functools.lru_cache(maxsize=1)
+def _own_for_semantics_cached():
     cfg = _config("arm3")
     cfg["trajectory"]["t_range"] = [0.2, 0.45]
     part = _small_partition(cfg, 1e-4, 1e-3, _balanced(1))
     base = isr.partition_upper_bounds(cfg, part)
-    return cfg, part, base
+    return json.dumps([cfg, part, base])
+
+
+def _own_for_semantics():
+    return json.loads(_own_for_semantics_cached())
 
 
 def test_enclosure_above_U_without_a_point_above_U_is_unconfirmed_not_invalid():

@@ -921,12 +921,19 @@ _TRIG_ERR = 4.0 * 2.0 ** -52
 _TRIG_DELTA = 1e-9
 
 
+#: outward rounding without np.nextafter (a libm call per element: ~80 ns): a double result
+#: ``x`` of one correctly rounded operation is within ``2^-53 |x|`` (normal range) or ``2^-1075``
+#: (subnormal) of the real result, so ``x - (2^-51 |x| + 2^-1021)`` (itself rounded to nearest)
+#: is below it, ``x + (...)`` above it; 3 vectorised NumPy operations, ~4 ulp wider than nextafter
+_REL, _ABS = 2.0 ** -51, 2.0 ** -1021
+
+
 def _dn(x):
-    return np.nextafter(x, -_INF)
+    return x - (np.abs(x) * _REL + _ABS)
 
 
 def _up(x):
-    return np.nextafter(x, _INF)
+    return x + (np.abs(x) * _REL + _ABS)
 
 
 class IV:
@@ -973,10 +980,10 @@ class IV:
 
     def __mul__(self, o):
         if isinstance(o, IV):
-            if o.lo.ndim == 0 and o.lo is o.hi:      # a thin constant: one product per end
-                return self._scale(float(o.lo))
-            if self.lo.ndim == 0 and self.lo is self.hi:
-                return o._scale(float(self.lo))
+            if o.lo is o.hi:                         # a thin operand: one product per end
+                return self._scale(float(o.lo)) if o.lo.ndim == 0 else self._thin(o.lo)
+            if self.lo is self.hi:
+                return o._scale(float(self.lo)) if self.lo.ndim == 0 else o._thin(self.lo)
             a, b, c, d = self.lo * o.lo, self.lo * o.hi, self.hi * o.lo, self.hi * o.hi
             return IV(_dn(np.minimum(np.minimum(a, b), np.minimum(c, d))),
                       _up(np.maximum(np.maximum(a, b), np.maximum(c, d))))
@@ -985,6 +992,11 @@ class IV:
         return NotImplemented
 
     __rmul__ = __mul__
+
+    def _thin(self, c):
+        """``self * c`` for an array of exact numbers ``c``."""
+        a, b = self.lo * c, self.hi * c
+        return IV(_dn(np.minimum(a, b)), _up(np.maximum(a, b)))
 
     def _scale(self, c: float):
         if c == 1.0:
