@@ -48,10 +48,33 @@ Uncertain COMs (and offsets, g) that the partition does not split (the generator
 through relaxed first moments) are extra interval dims here: first-order in them, split when
 refining (arm3 with COMs +-5 mm: 2-4 % above U unrefined, confirmed after ~1700 refinements).
 
-Cost (pure Python duals over python-flint; measured on the shared 2-core machine under load):
-~35 ms CPU per box for arm3 (the arm3 example's certificate: 226 boxes, ~7 s CPU, no
-refinement needed); ~0.3 s CPU per box for UR5 and ~0.9 s for Panda + payload (their COMs as
-18 / 21 extra dims), so a UR5 / Panda partition of a few thousand leaves takes tens of minutes.
+Two evaluation paths, both rigorous, the same formulas and dual levels
+(:func:`partition_upper_bounds` ``method=``):
+
+* ``"batch"`` (default, what verify runs): every box of the partition at once.  The scalars are
+  :class:`IV` -- intervals over NumPy arrays (one element per cell), every operation rounded
+  outward (a double result of one correctly rounded operation moved by ``2^-51 |x| + 2^-1021``;
+  ``sin`` / ``cos`` from the end values inflated by ``8 ulp(1)``, +-1 wherever an extremum may lie
+  in the interval, ``[-1, 1]`` for wide or huge arguments); the trajectory (arb, per distinct
+  t-interval) and the chain's constants enter as outward-rounded intervals.  The tree is decoded
+  first (face prefixes need their box's enclosure: decoded round by round), the boxes are
+  evaluated in batches of ``chunk`` cells, and leaves above their target are bisected breadth
+  first in a fixed order (joint, leaf), 2 box evaluations per split within the budget.
+* ``"arb"``: box by box over python-flint arb (the reference; the walker of
+  :mod:`rctc.certificate.independent_rho`).  IV is often a little tighter than arb's midpoint-radius
+  balls on wide products; both are enclosures (tests compare them and Pinocchio samples).
+
+The batch path also reports, per joint, a value *attained*: ``|rho_i| + d_i`` at the centre of an
+evaluated box inside the true domain, the affine parameters at their worst vertex (``|f| + sum_k
+|a_k| r_k`` rounded down: a rigorous lower bound of ``sup |rho_i| + d_i``).  Verify's verdict
+(:mod:`rctc.certificate.verify.upper_bounds`): an own enclosure above ``U_i (1 + 1e-3)`` (or above
+``k_i`` of a certified verdict) after the refinement budget means "could not confirm" --
+the check is ``Unconfirmed`` and verify says inconclusive (exit 4) -- unless the attained value
+(or an independent Pinocchio sample) exceeds the claim: that is a counterexample, invalid (exit 1).
+
+Cost (CPU time on the shared, loaded 2-core machine; ``analysis/bench_verify_recheck.py``,
+reports/benchmarks.md): arb ~35 ms per box for arm3, ~0.4 s for UR5, ~0.9 s for Panda + payload
+(COMs as 18 / 21 extra dims); the batch path ~13 ms per box for UR5 at 1024 cells per batch.
 """
 from __future__ import annotations
 

@@ -4,6 +4,14 @@ enclosures (:func:`rctc.bound.engine.verify_partition`) and with the verifier's 
 :func:`rctc.certificate.independent_spatial_rigorous.partition_upper_bounds`, its own kinematics,
 ``M``, Christoffel ``C`` and ``G`` over arb) -- and independent random samples of
 box x time x tube x sigma x tau_d (Pinocchio for URDF arms) stay below the upper bounds.
+
+URDF arms, three outcomes of the own re-check: confirmed (every own bound <= ``U_i (1 + 1e-3)``,
+and <= ``k_i`` for a certified verdict); wrong (:class:`Fail`, verify invalid) when the verifier
+*attains* a value above a claim at a point of the domain or a Pinocchio sample exceeds ``U_i``;
+otherwise, an enclosure above the claim after the verifier's refinement budget
+(:data:`URDF_REFINE_BOXES` box evaluations) is :class:`Unconfirmed`: "could not confirm", verify
+inconclusive (``rctc verify`` exit 4), never valid.  Planar arms keep the earlier rule (an own
+enclosure above the claim fails the check).
 """
 from __future__ import annotations
 
