@@ -134,7 +134,9 @@ def memory_section(name: str) -> str:
         "boxes were what made the default work budget need > 20 GB on Panda. Now a batch is "
         f"evaluated in chunks of `_EVAL_CELLS // n_ops` boxes (`_EVAL_CELLS = {B._EVAL_CELLS}`), "
         "bitwise the same numbers (tests/test_bound_memory.py). Peak RSS by `resource.getrusage` "
-        "(GB); the time per box is wall clock on the shared machine (noisy).",
+        "(GB, a high-water mark: growth 0.00 means the evaluation stayed below the peak of the program "
+        "build before it); the time per box is wall clock on the shared machine (load ~8 on 2 cores: noisy; "
+        "smaller chunks pay more Python overhead per operation).",
         "",
         "| evaluation | boxes N | boxes per chunk | RSS before [GB] | peak RSS [GB] | growth [GB] | ms per box |",
         "|---|---|---|---|---|---|---|",
