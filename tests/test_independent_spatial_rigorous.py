@@ -390,6 +390,47 @@ def test_batch_evaluator_encloses_pinocchio_and_agrees_with_arb(name):
         assert np.all(np.abs(per[b] - pa) <= 0.1 * pa), (per[b], pa)
 
 
+@pytest.mark.parametrize("name", ["arm3", pytest.param("ur5", marks=pytest.mark.slow)])
+def test_relaxed_moments_enclose_pinocchio_at_random_coms(name):
+    """The batch path's relaxation of unsplit COMs (first moments h = m c and P = m (|c|^2 1 -
+    c c^T) as affine parameters over their hull): on random cells of the reduced dims, Pinocchio's
+    rho at 20 random points per cell -- COMs uniform in their +-5 mm box, the affine parameters
+    at random vertices -- lies in the enclosure and |rho_i| + d_i below the bound; every COM of
+    the example is relaxed (no COM left as an interval dim)."""
+    ov = ["uncertainty.com_absolute=0.005"] if name == "arm3" else []
+    cfg = json.loads(json.dumps(load_config(EX / f"{name}.toml", overrides=ov).resolved))
+    part = _small_partition(cfg, 1e-3, 1e-2, [-1])
+    s = isr._prepare(cfg, part, ())
+    sm = isr._moment_setup(s)
+    n = s.n
+    assert sm.mom_links == list(range(1, n + 1))
+    assert all(not nm.startswith("c") or nm.startswith("cp") for nm in sm.extra)
+    rng = np.random.default_rng(11)
+    LO, HI = _random_cells(sm, 16, rng)
+    per, low, elo, ehi, *_ = isr._BatchEvaluator(sm).evaluate(LO, HI)
+    # the points: the reduced dims inside the cells, the relaxed COMs anywhere in their box
+    k = 20
+    cell = np.repeat(np.arange(LO.shape[0]), k)
+    Z = LO[cell] + (HI[cell] - LO[cell]) * rng.uniform(size=(cell.size, LO.shape[1]))
+    unc = cfg["uncertainty"]["absolute"]
+    vals = {nm: Z[:, sm.zdims.index(nm)] for nm in sm.nl + sm.extra}
+    for l in sm.mom_links:
+        for a in "xyz":
+            lo_, hi_ = unc[f"c{l}{a}"]
+            vals[f"c{l}{a}"] = rng.uniform(lo_, hi_, cell.size)
+    for nm in s.lin:
+        lo_, hi_ = unc[nm]
+        vals[nm] = np.where(rng.random(cell.size) < 0.5, lo_, hi_)
+    t = Z[:, 0]
+    e = Z[:, 1 + len(s.nl):1 + len(s.nl) + n]
+    de = Z[:, 1 + len(s.nl) + n:1 + len(s.nl) + 2 * n]
+    f = isp.trajectory_functions(tuple(cfg["trajectory"]["q_d"]))
+    sig = np.sign(np.array([f(x)[1] for x in t]) + de)
+    r = np.asarray(isp.rho_batch(cfg, vals, t, e, de, sig, np.zeros((cell.size, n))), float)
+    assert np.all(elo[cell] <= r + 1e-12) and np.all(r - 1e-12 <= ehi[cell])
+    assert np.all(np.abs(r) + np.asarray(cfg["disturbance"]["bound"], float) <= per[cell])
+
+
 @pytest.mark.slow
 def test_batch_and_arb_paths_agree_on_a_partition_with_faces_and_refinement():
     """The 8-leaf arm3 partition: the batch path (chunks of 3 cells, so several batches) and

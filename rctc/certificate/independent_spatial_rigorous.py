@@ -355,9 +355,13 @@ class OwnArm:
                     M[a][b] = _add(M[a][b], _mul(mass, dots[a, b]))
 
         for l in range(n):
-            point_mass(par[f"m{l + 1}"], [par[f"c{l + 1}{a}"] for a in "xyz"], l)
+            if f"h{l + 1}x" in par:      # first moments h = m c and P = m (|c|^2 1 - c c^T)
+                self._moments(fr, par, l, M, G, g, shared)
+                I6 = [_add(par[f"I{l + 1}{k}"], par[f"P{l + 1}{k}"]) for k in _INERTIA_KEYS]
+            else:
+                point_mass(par[f"m{l + 1}"], [par[f"c{l + 1}{a}"] for a in "xyz"], l)
+                I6 = [par[f"I{l + 1}{k}"] for k in _INERTIA_KEYS]
             # rotational part: body-frame angular Jacobian columns R^T z_j (revolute joints)
-            I6 = [par[f"I{l + 1}{k}"] for k in _INERTIA_KEYS]
             Ic = [[I6[0], I6[1], I6[2]], [I6[1], I6[3], I6[4]], [I6[2], I6[4], I6[5]]]
             key = ("jb", l, id(fr))
             if key not in shared:
@@ -378,6 +382,37 @@ class OwnArm:
             for b in range(a):
                 M[a][b] = M[b][a]
         return M, G
+
+    def _moments(self, fr, par, l, M, G, g, shared):
+        """Body ``l`` in its standard inertial parameters about the joint frame's origin ``o``:
+        mass ``m``, first moment ``h = m c`` (joint-frame coordinates); the part ``P`` of the
+        rotational inertia is added by the caller.  ``T = 1/2 m |v_o|^2 + v_o . (w x R h) +
+        1/2 w^T R (I_c + P) R^T w``, ``V = g (m o_z + (R h)_z)``: linear in ``(m, h, P)``."""
+        m = par[f"m{l + 1}"]
+        h = [par[f"h{l + 1}{a}"] for a in "xyz"]
+        R, o, _ = fr[l]
+        key = ("org", l, id(fr))
+        hit = shared.get(key)
+        if hit is None:
+            Jo = self._jv(fr, o, l)
+            dots = {(a, b): _dot(Jo[a], Jo[b]) for a in range(l + 1) for b in range(a, l + 1)}
+            W = [fr[j][2] if self.kind[j] == "R" else None for j in range(l + 1)]
+            hit = shared[key] = (Jo, dots, W)
+        Jo, dots, W = hit
+        Rh = _matvec(R, h)
+        X = [None if W[a] is None else _cross(W[a], Rh) for a in range(l + 1)]
+        for a in range(l + 1):
+            ga = _mul(m, Jo[a][2])
+            if X[a] is not None:
+                ga = _add(ga, X[a][2])
+            G[a] = _add(G[a], _mul(g, ga))
+            for b in range(a, l + 1):
+                v = _mul(m, dots[a, b])
+                if X[b] is not None:
+                    v = _add(v, _dot(Jo[a], X[b]))
+                if X[a] is not None:
+                    v = _add(v, _dot(Jo[b], X[a]))
+                M[a][b] = _add(M[a][b], v)
 
     def _point(self, fr, where, upto):
         """Base-frame position of a point given in body ``upto``'s frame (``upto = -1``: the
@@ -593,6 +628,7 @@ def _prepare(config: dict, partition: dict, base_dirs) -> _Setup:
     s = _Setup()
     s.arm, s.n, s.D, s.names, s.nl, s.lin, s.extra = arm, n, D, names, nl, lin, extra
     s.ties = ties
+    s.unc = {nm: (float(unc[nm][0]), float(unc[nm][1])) for nm in unc}
     s.nominal = {nm: arb(float(mc["parameters"][nm])) for nm in names}
     s.nominal_par = true_parameters(names, s.nominal, {}, {})
     g = config["gains"]
@@ -749,6 +785,8 @@ class _Evaluator:
         dqr = [dqd[i] - s.gamma * e[i] for i in range(n)]
         ddqr = [ddqd[i] - s.gamma * de[i] for i in range(n)]
         par = true_parameters(s.names, s.nominal, s.ties, values)
+        for k in getattr(s, "mom_keys", ()):
+            par[k] = values[k]
         par0 = s.nominal_par
         arm = s.arm
         fr = arm.frames_q(q, par)
@@ -929,7 +967,8 @@ def _upper_bounds_batch(s: _Setup, refine_to, budget: dict, max_extra: int, join
     return {"per_joint": per, "two_norm": None, "boxes": int(out["boxes"]),
             "refined": int(out["spent"]), "budget": int(max_extra), "exhausted": bool(exhausted),
             "affine": list(s.lin), "interval": list(s.extra), "attained": attained,
-            "attained_at": at, "zdims": list(s.zdims), "method": "batch"}
+            "attained_at": at, "zdims": list(s.zdims), "method": "batch",
+            "relaxed_moments": out["moments"]}
 
 
 # ----------------------------------------------------------------------------------------------
@@ -1154,6 +1193,58 @@ def _abs_up(x, shape):
     return np.full(shape, abs(float(x)))
 
 
+def _sqr(x):
+    """``x^2`` of an interval (>= 0 where it contains 0), rounded outward."""
+    if not isinstance(x, IV):
+        return x * x
+    a, b = x.lo * x.lo, x.hi * x.hi
+    lo = np.where((x.lo <= 0) & (x.hi >= 0), 0.0, np.maximum(0.0, _dn(np.minimum(a, b))))
+    return IV(lo, _up(np.maximum(a, b)))
+
+
+def _moment_setup(s: _Setup) -> _Setup:
+    """The batch path's relaxation of COMs the partition does not split: a link whose COM
+    components are all extra interval dims (not split, not tied, mass not an extra dim) enters
+    through its standard inertial parameters about the joint origin -- mass ``m``, first moment
+    ``h = m c`` and ``P = m (|c|^2 1 - c c^T)`` (added to the COM-frame inertia) -- in which
+    ``M`` and ``G`` are linear: ``h`` and ``P`` become affine parameters over their interval
+    hull (per cell: the cell's mass range x the COM box; treating them as independent is a
+    relaxation, so the bound stays an upper bound).  Their worst vertex is not a physical
+    parameter: values attained are taken from the unrelaxed formulation (:func:`_attained`)."""
+    tied = set(s.ties) | {src for src, _ in s.ties.values()}
+    links = []
+    for l in range(1, s.n + 1):
+        cs = [f"c{l}{a}" for a in "xyz"]
+        if not any(c in s.extra for c in cs) or any(c in s.nl or c in tied for c in cs):
+            continue
+        if not all(c in s.extra or c not in s.unc for c in cs):
+            continue
+        if f"m{l}" in s.extra or f"m{l}" in tied:
+            continue
+        links.append(l)
+    if not links:
+        return s
+    moved = {f"c{l}{a}" for l in links for a in "xyz"}
+    b = _Setup()
+    b.__dict__.update(s.__dict__)
+    keep = [j for j, nm in enumerate(s.extra) if nm not in moved]
+    D = s.D
+    b.extra = [s.extra[j] for j in keep]
+    b.ext_lo = np.concatenate([s.ext_lo[:D], s.ext_lo[D:][keep]])
+    b.ext_hi = np.concatenate([s.ext_hi[:D], s.ext_hi[D:][keep]])
+    b.dom_lo = np.concatenate([s.dom_lo[:D], s.dom_lo[D:][keep]])
+    b.dom_hi = np.concatenate([s.dom_hi[:D], s.dom_hi[D:][keep]])
+    b.zdims = list(s.zdims[:D]) + b.extra
+    b.mom_links = links
+    keys = []
+    for l in links:
+        keys += [f"h{l}{a}" for a in "xyz"] + [f"P{l}{k}" for k in _INERTIA_KEYS]
+    b.mom_keys = keys
+    b.lin = list(s.lin) + keys
+    b.unrelaxed = s
+    return b
+
+
 def _mig(x, shape):
     """``min |x|`` per cell (0 where the interval contains 0)."""
     if not isinstance(x, IV):
@@ -1199,6 +1290,36 @@ class _BatchEvaluator(_Evaluator):
         arr = np.array(rows, dtype=float)     # (B, 5n, 2)
         return [IV(arr[:, k, 0], arr[:, k, 1]) for k in range(arr.shape[1])]
 
+    def _affine(self, Z):
+        """Per affine parameter: centre (thin), radius rounded up / down, interval -- constants
+        for the config's affine parameters, per cell for the relaxed moments ``h = m c`` and
+        ``P = m (|c|^2 1 - c c^T)`` of :func:`_moment_setup` (their hull over the cell's mass
+        range and the COM box)."""
+        s = self.s
+        x_c, r_up, r_lo, X = list(s.x_c), list(s.r), list(s.r_lo), list(s.X)
+        for l in getattr(s, "mom_links", ()):
+            mn = f"m{l}"
+            if mn in s.nl:
+                mI = Z[1 + s.nl.index(mn)]
+            elif mn in s.unc:
+                mI = IV(*s.unc[mn])
+            else:
+                mI = s.nominal[mn]
+            c = [IV(*s.unc[f"c{l}{a}"]) if f"c{l}{a}" in s.unc else s.nominal[f"c{l}{a}"]
+                 for a in "xyz"]
+            sq = [_sqr(x) for x in c]
+            hull = [mI * x for x in c]
+            hull += [mI * (sq[1] + sq[2]), -(mI * (c[0] * c[1])), -(mI * (c[0] * c[2])),
+                     mI * (sq[0] + sq[2]), -(mI * (c[1] * c[2])), mI * (sq[0] + sq[1])]
+            for H in hull:
+                lo, hi = np.broadcast_arrays(H.lo, H.hi)
+                mid = np.minimum(np.maximum(0.5 * lo + 0.5 * hi, lo), hi)
+                x_c.append(IV(mid))
+                r_up.append(_up(np.maximum(hi - mid, mid - lo)))
+                r_lo.append(np.maximum(0.0, _dn(np.minimum(hi - mid, mid - lo))))
+                X.append(IV(lo, hi))
+        return x_c, r_up, r_lo, X
+
     def evaluate(self, LO, HI):
         """Per box (rows of ``LO``, ``HI``: extended dims): ``per`` (B, n) upper bounds of
         ``|rho_i| + d_i``; ``enc_lo, enc_hi`` (B, n) the enclosure of rho_i; ``g_lo, g_hi``
@@ -1229,7 +1350,8 @@ class _BatchEvaluator(_Evaluator):
         de_c = [zca[jde + i] for i in range(n)]
         w_c = {nm: zca[1 + m] for m, nm in enumerate(s.nl)}
         w_c.update({nm: zca[jx + m] for m, nm in enumerate(s.extra)})
-        xvals = {nm: Dual(_LX, s.x_c[k], {k: 1}) for k, nm in enumerate(s.lin)}
+        x_c, r_up, r_lo, X = self._affine(Z)
+        xvals = {nm: Dual(_LX, x_c[k], {k: 1}) for k, nm in enumerate(s.lin)}
         tr1 = [_tseries(tr_c, k, n, (_LT1,)) for k in range(3 * n)]
         rho1 = self._rho(tr1, e_c, de_c, {**xvals, **w_c}, sig)
         tr2 = [_tseries(tr_Z, k, n, (_LT2, _LT1)) for k in range(3 * n)]
@@ -1242,7 +1364,7 @@ class _BatchEvaluator(_Evaluator):
         vals.update({nm: Dual(_LZ, Z[jx + m], {jx + m: 1}) for m, nm in enumerate(s.extra)})
         rho_g = self._rho(tr_g, e, de, vals, sig)
         nx = len(s.lin)
-        dX = [s.X[k] - s.x_c[k] for k in range(nx)]
+        dX = [X[k] - x_c[k] for k in range(nx)]
         h = dev[0].abs_upper()
         hh = _umul(_umul(h, h), 0.5)
         per, low = np.empty((B, n)), np.empty((B, n))
@@ -1257,20 +1379,20 @@ class _BatchEvaluator(_Evaluator):
             g0 = _combine_iv(gx, dev, range(1), nx)
             u1 = _abs_up(_add(_add(f, gw[0]), g0[0]), shp)
             for k in range(nx):
-                u1 = _uadd(u1, _umul(_abs_up(_add(_add(a[k], gw[1][k]), g0[1][k]), shp), s.r[k]))
+                u1 = _uadd(u1, _umul(_abs_up(_add(_add(a[k], gw[1][k]), g0[1][k]), shp), r_up[k]))
             ftt, att = _xparts_iv(_level(_level(rho2[i], _LT2)[1], _LT1)[1], nx)
             u2 = _uadd(_abs_up(_add(f, _mul(ft, dev[0])), shp), _abs_up(gw[0], shp),
                        _umul(_abs_up(ftt, shp), hh))
             for k in range(nx):
                 term = _uadd(_abs_up(_add(a[k], _mul(at[k], dev[0])), shp), _abs_up(gw[1][k], shp),
                              _umul(_abs_up(att[k], shp), hh))
-                u2 = _uadd(u2, _umul(term, s.r[k]))
+                u2 = _uadd(u2, _umul(term, r_up[k]))
             per[:, i] = _uadd(np.minimum(u1, u2), s.d[i])
             # a value attained: |rho_i| + d_i at the box centre with the affine parameters at
             # their worst vertex (>= |f| + sum |a_k| min(b_k - c_k, c_k - a_k)), rounded down
             lw = _mig(f, shp)
             for k in range(nx):
-                lw = _dn(lw + _dn(_mig(a[k], shp) * s.r_lo[k]))
+                lw = _dn(lw + _dn(_mig(a[k], shp) * r_lo[k]))
             low[:, i] = _dn(lw + s.d_lo[i])
             encx = _add(_add(f, gw[0]), g0[0])
             for k in range(nx):
@@ -1473,18 +1595,54 @@ def _refine_batched(store: _BoxStore, leaves: dict, targets, budget: dict) -> tu
 
 def _partition_batched(s: _Setup, codes: dict, targets, budget: dict, chunk: int) -> dict:
     """:func:`partition_upper_bounds` on the NumPy interval path."""
-    store = _BoxStore(_BatchEvaluator(s), s.n, chunk)
-    leaves = _leaves_batched(store, codes, s.ext_lo, s.ext_hi, s.D)
+    sm = _moment_setup(s)
+    store = _BoxStore(_BatchEvaluator(sm), s.n, chunk)
+    leaves = _leaves_batched(store, codes, sm.ext_lo, sm.ext_hi, sm.D)
     n_tree = len(store.lo)
     per, spent, ran_out, pieces = _refine_batched(store, leaves, targets, budget)
-    # the largest value attained at a centre of an evaluated box inside the true domain
+    attained = _attained(s, sm, store, codes, chunk)
+    return {"per": per, "tree_boxes": n_tree, "boxes": len(store.lo), "spent": spent,
+            "ran_out": ran_out, "attained": attained, "moments": list(getattr(sm, "mom_links", []))}
+
+
+#: boxes per joint (the largest bounds) whose centres are re-evaluated unrelaxed for ``attained``
+ATTAINED_BOXES = 64
+
+
+def _attained(s: _Setup, sm: _Setup, store: _BoxStore, codes: dict, chunk: int) -> dict:
+    """Per joint the largest value attained at a centre of an evaluated box inside the true
+    domain (``(value, point in s.zdims order)``).  With relaxed moments (``sm is not s``) the
+    centres of the :data:`ATTAINED_BOXES` boxes with the largest bounds per joint are
+    re-evaluated in the unrelaxed formulation (COMs of the relaxed links at their range
+    midpoints; the affine parameters at their worst vertex: physical values)."""
     LO, HI = np.array(store.lo), np.array(store.hi)
     zc = np.minimum(np.maximum(0.5 * (LO + HI), LO), HI)
-    inside = np.all((zc >= s.dom_lo) & (zc <= s.dom_hi), axis=1)
-    low = np.where(inside[:, None], store.res[1], 0.0)
-    attained = {}
+    inside = np.all((zc >= sm.dom_lo) & (zc <= sm.dom_hi), axis=1)
+    if sm is s:
+        low = np.where(inside[:, None], store.res[1], 0.0)
+        pts = zc
+    else:
+        per = np.where(inside[:, None], store.res[0], -np.inf)
+        ids = sorted({int(k) for i in codes for k in np.argsort(-per[:, i])[:ATTAINED_BOXES]
+                      if inside[k]})
+        D = s.D
+        cols = []
+        for nm in s.extra:
+            if nm in sm.extra:
+                cols.append(zc[ids, D + sm.extra.index(nm)])
+            else:
+                a, b = s.unc[nm]
+                cols.append(np.full(len(ids), min(max(0.5 * (a + b), a), b)))
+        pts = np.column_stack([zc[ids, :D]] + cols) if ids else np.zeros((0, s.ext_lo.size))
+        ev = _BatchEvaluator(s)
+        low = np.zeros((0, s.n))
+        for a in range(0, len(ids), chunk):
+            low = np.concatenate([low, ev.evaluate(pts[a:a + chunk], pts[a:a + chunk])[1]])
+    out = {}
     for i in codes:
+        if low.shape[0] == 0:
+            out[i] = (0.0, None)
+            continue
         k = int(np.argmax(low[:, i]))
-        attained[i] = (float(low[k, i]), zc[k].tolist())
-    return {"per": per, "tree_boxes": n_tree, "boxes": len(store.lo), "spent": spent,
-            "ran_out": ran_out, "attained": attained}
+        out[i] = (float(low[k, i]), pts[k].tolist())
+    return out
