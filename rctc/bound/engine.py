@@ -1369,6 +1369,8 @@ def _relaxed_witness_choice(ctx, Fv, Av, obj):
                 x[kk] = ctx.hi_lin[kk] if s * a > 0 else ctx.lo_lin[kk]
                 val += s * a * (x[kk] - ctx.c[kk])
         for kv, cands in bodies:
+            if not any(kk in coef for kk in kv):
+                continue     # the body's COM does not enter rho_obj: keep the nominal COM
             scores = [sum(s * coef.get(kk, 0.0) * (xv - ctx.c[kk]) for kk, xv in zip(kv, wq, strict=True))
                       for wq in cands]
             q = int(np.argmax(scores))
