@@ -214,7 +214,11 @@ def main() -> int:
                   "Not run in this invocation (`--payloads ''`): each Panda bound takes ~20 min on the "
                   "loaded 2-core machine; `--payloads 0.5,1,2,3` runs it.", ""]
     lines += [f"Total time {time.perf_counter() - t0:.0f} s.", ""]
-    OUT.write_text("\n".join(lines))
+    # keep the blocks other scripts own in this file (<!-- BEGIN name --> ... <!-- END name -->)
+    import re
+    old = OUT.read_text() if OUT.exists() else ""
+    blocks = [m.group(0) for m in re.finditer(r"<!-- BEGIN (\S+) -->.*?<!-- END \1 -->", old, re.S)]
+    OUT.write_text("\n".join(lines + [b + "\n" for b in blocks]))
     print(f"wrote {OUT}")
     return 0
 
