@@ -139,7 +139,7 @@ def _urdf_own_verdicts(cert: dict, own: dict, own_u, rec: list, target: list) ->
                            f"|rho_{i + 1}| + d_{i + 1} >= {a!r} > {claim!r} at a point of the "
                            f"domain ({where}; the affine parameters at their worst vertex)")
             out.append(f"joint {i + 1}: {fld} = {claim!r} is not confirmed by the verifier's own "
-                       f"model: its enclosure on the recorded partition reaches {own_u[i]!r} > "
+                       f"model: its enclosure on the recorded partition reaches {float(own_u[i])!r} > "
                        f"{what} = {tgt!r} {spent}; the largest value attained at a point is "
                        f"{a!r} (not above {claim!r}: could not confirm, not found wrong)")
     return out
