@@ -32,13 +32,17 @@ def _audit_message(checks: list) -> str:
     return f"failed: {', '.join(failed)}"
 
 
-def _inertia_message(true: dict | None, nom: dict | None) -> str:
-    """The inertia step message, a function of the recorded inertia results."""
+def _inertia_message(true: dict | None, nom: dict | None, region: dict | None = None) -> str:
+    """The inertia step message, a function of the recorded inertia results and of the recorded
+    q-region ``lmi.inertia_region`` (``None``: the bounds hold for every q of the joint ranges)."""
     if true is None or nom is None:
         return "rctc.lmi.core is not available: inertia bounds not certified"
     if _inertia_ok(true, nom):
-        return (f"mu_min(M) = {_num(true['mu_min'])}, mu_max(M) = {_num(true['mu_max'])} over the "
-                f"box; mu_min(M0) = {_num(nom['mu_min'])}, mu_max(M0) = {_num(nom['mu_max'])}")
+        where = "the box" if region is None else (
+            f"the box and the configuration tube q_d(t) +- E_q, E_q = {_nums(region['E_q'])} rad "
+            f"({'closed' if region.get('closed') else 'not closed'})")
+        return (f"mu_min(M) = {_num(true['mu_min'])}, mu_max(M) = {_num(true['mu_max'])} over "
+                f"{where}; mu_min(M0) = {_num(nom['mu_min'])}, mu_max(M0) = {_num(nom['mu_max'])}")
     return (f"not certified: true M {true['status']} (mu_min = {_num(true['mu_min'])}), nominal M0 "
             f"{nom['status']} (mu_min = {_num(nom['mu_min'])}); see unverified.lmi for the solver's notes")
 

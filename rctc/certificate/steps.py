@@ -168,7 +168,7 @@ def _step_inertia(problem, settings: dict | None = None) -> tuple[dict, Any, Any
                 raise NumericalError(f"inertia bounds of the {what}: {nm} = {v!r} is not finite")
     td, nd = _plain(true.to_dict()), _plain(nom.to_dict())
     # a budget that ran out (inconclusive) is undecided, not a failure (issue 12)
-    return _step(_inertia_step_status(td, nd), _inertia_message(td, nd)), true, nom, region
+    return _step(_inertia_step_status(td, nd), _inertia_message(td, nd, region)), true, nom, region
 
 
 def _usable(inertia, region):

@@ -149,7 +149,8 @@ def _messages(ctx: Context) -> None:
     else:
         need(not audit_checks, "model_audit.checks: present although the audit was not run")
     exp = {"model_audit": _audit_message(audit_checks),
-           "inertia": _inertia_message(cert["lmi"]["inertia_true"], cert["lmi"]["inertia_nominal"]),
+           "inertia": _inertia_message(cert["lmi"]["inertia_true"], cert["lmi"]["inertia_nominal"],
+                                      cert["lmi"].get("inertia_region")),
            "bound": _bound_message(cert)}
     if sim["status"] == "skipped":
         exp["simulation"] = _SIM_SKIPPED
