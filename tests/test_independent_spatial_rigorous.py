@@ -570,8 +570,8 @@ def test_recheck_confirms_a_real_arm3_certificate_and_verify_is_valid(arm3_cert)
     res = verify_certificate(d, n_samples=2000, resimulate=False)
     assert res.valid, res.message
     msgs = {ch["name"]: ch["message"] for ch in res.checks}
-    assert "the verifier's own spatial formulation in interval arithmetic (batch)" \
-        in msgs["upper_bounds"]
+    assert "the verifier's own spatial formulation in arb / NumPy interval arithmetic (batch " \
+        "path)" in msgs["upper_bounds"]
 
 
 @pytest.mark.slow

@@ -150,8 +150,8 @@ def _urdf_message(ctx: Context, ups, own: dict, worst) -> str:
     the same partition) and the Pinocchio samples."""
     W = 2 + len(ups)
     return (f"upper bounds recomputed from the partition (the generator's program: "
-            f"{np.asarray(ups).tolist()}; the verifier's own spatial formulation in interval "
-            f"arithmetic ({own.get('method', 'arb')}): {own['per_joint']}, "
+            f"{np.asarray(ups).tolist()}; the verifier's own spatial formulation in arb / NumPy "
+            f"interval arithmetic ({own.get('method', 'arb')} path): {own['per_joint']}, "
             f"{own.get('refined', 0)} refinement evaluations, {own.get('boxes', '?')} boxes; "
             f"attained at box centres: {own.get('attained')}); Pinocchio checks at {W} "
             f"witnesses (check 'witnesses') + "
