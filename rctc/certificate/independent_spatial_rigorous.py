@@ -73,8 +73,11 @@ the check is ``Unconfirmed`` and verify says inconclusive (exit 4) -- unless the
 (or an independent Pinocchio sample) exceeds the claim: that is a counterexample, invalid (exit 1).
 
 Cost (CPU time on the shared, loaded 2-core machine; ``analysis/bench_verify_recheck.py``,
-reports/benchmarks.md): arb ~35 ms per box for arm3, ~0.4 s for UR5, ~0.9 s for Panda + payload
-(COMs as 18 / 21 extra dims); the batch path ~13 ms per box for UR5 at 1024 cells per batch.
+reports/benchmarks.md, one run, 1024 random cells, COMs as interval dims): arm3 47 -> 1.2 ms per
+box (38x), UR5 337 -> 11.4 ms (30x), Panda + payload 624 -> 19.2 ms (33x).  The shipped UR5
+example's certificate (2839 leaves over 6 joints, COMs relaxed to moments): 4727 boxes (3122 by
+refinement, budget 4000 not exhausted), every U_i confirmed within 1e-3, 240 s CPU; without the
+moment relaxation joints 4 and 5 stayed 8-12 % above U after the 4000 refinements (inconclusive).
 """
 from __future__ import annotations
 
