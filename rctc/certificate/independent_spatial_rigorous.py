@@ -1323,6 +1323,20 @@ class _BatchEvaluator(_Evaluator):
                 X.append(IV(lo, hi))
         return x_c, r_up, r_lo, X
 
+    def _signs(self, tr_Z, tr_c, Z, zca, dev, jde):
+        """The Coulomb signs ``sigma_i`` per box: fixed to +-1 where the natural or the centred
+        enclosure of ``dq_i = dq_d,i(t) + de_i`` excludes 0, else the interval [-1, 1]."""
+        n = self.s.n
+        sig, fixed = [], []
+        for i in range(n):
+            nat = tr_Z[n + i] + Z[jde + i]
+            cen = tr_c[n + i] + zca[jde + i] + tr_Z[2 * n + i] * dev[0] + dev[jde + i]
+            pos = (nat.lo > 0) | (cen.lo > 0)
+            neg = ~pos & ((nat.hi < 0) | (cen.hi < 0))
+            sig.append(IV(np.where(pos, 1.0, -1.0), np.where(neg, -1.0, 1.0)))
+            fixed.append(pos | neg)
+        return sig, fixed
+
     def evaluate(self, LO, HI):
         """Per box (rows of ``LO``, ``HI``: extended dims): ``per`` (B, n) upper bounds of
         ``|rho_i| + d_i``; ``enc_lo, enc_hi`` (B, n) the enclosure of rho_i; ``g_lo, g_hi``
@@ -1341,14 +1355,7 @@ class _BatchEvaluator(_Evaluator):
         tr_Z = self._traj_iv(LO[:, 0], HI[:, 0])
         je, jde = 1 + nn, 1 + nn + n
         jx = 1 + nn + 2 * n
-        sig, fixed = [], []
-        for i in range(n):
-            nat = tr_Z[n + i] + Z[jde + i]
-            cen = tr_c[n + i] + zca[jde + i] + tr_Z[2 * n + i] * dev[0] + dev[jde + i]
-            pos = (nat.lo > 0) | (cen.lo > 0)
-            neg = ~pos & ((nat.hi < 0) | (cen.hi < 0))
-            sig.append(IV(np.where(pos, 1.0, -1.0), np.where(neg, -1.0, 1.0)))
-            fixed.append(pos | neg)
+        sig, fixed = self._signs(tr_Z, tr_c, Z, zca, dev, jde)
         e_c = [zca[je + i] for i in range(n)]
         de_c = [zca[jde + i] for i in range(n)]
         w_c = {nm: zca[1 + m] for m, nm in enumerate(s.nl)}
