@@ -138,8 +138,9 @@ def test_urdf_check_refuses_a_wrong_joint_order(tmp_path):
 def test_arm3_certify_verify_report_and_tamper(tmp_path):
     """End to end on arm3 with a relative URDF path (certificate next to the URDF): certify ->
     verify VALID (the partition re-checked rigorously by the verifier's own spatial formulation in
-    arb, rctc.certificate.independent_spatial_rigorous) -> report with the URDF section; then one inertia digit of the URDF changes -> verify
-    INVALID naming model.urdf.  (Minutes on a loaded 2-core machine: the inertia step.)"""
+    arb, rctc.certificate.independent_spatial_rigorous) -> report with the URDF section; then one
+    inertia digit of the URDF changes -> verify INVALID naming model.urdf.  (Minutes on a loaded
+    2-core machine: the inertia step.)"""
     from rctc.certificate import certify, verify_certificate
     toml = _copy_arm3(tmp_path)
     cfg = load_config(toml, overrides=["simulation.enabled=false"])
