@@ -9,8 +9,9 @@ import tomllib
 import numpy as np
 import pytest
 
+from rctc.bound.ultimate import golden_section
 from rctc.cli import main
-from rctc.lmi.synthesis import _golden, _kappa_min
+from rctc.lmi.synthesis import _kappa_min
 from rctc.problem.config import config_from_dict, resolve_config_path
 
 LIGHT = resolve_config_path("light-payload")
@@ -37,7 +38,7 @@ def test_kappa_min_monotone_in_phi():
 
 
 def test_golden_finds_the_minimum_of_a_parabola():
-    x, fx, ev = _golden(lambda v: (v - 2.5) ** 2, 0.0, 10.0, 30)
+    x, fx, ev = golden_section(lambda v: (v - 2.5) ** 2, 0.0, 10.0, 30)
     assert abs(x - 2.5) < 1e-4 and len(ev) == 32
 
 

@@ -439,13 +439,15 @@ def _dual_V(c, R, k, pa, Ma):
     def f(x):
         v = val(lo * math.exp(x))
         return math.inf if v is None else float(v.mid())
-    _x, _fx, ev = _golden_float(f, 0.0, 30.0, 60)
-    x = min(ev, key=lambda p_: p_[1])[0]
+    x, _fx, _ev = golden_section(f, 0.0, 30.0, 60)
     v = val(lo * math.exp(x))
     return (None, None) if v is None else (v, lo * math.exp(x))
 
 
-def _golden_float(f, a, b, iters):
+def golden_section(f, a, b, iters):
+    """Golden-section minimisation of a float function on ``[a, b]`` (a search heuristic: the
+    values it finds are re-evaluated rigorously by the callers); returns ``(x, f(x), evaluations)``
+    with the best evaluated point."""
     gr = (math.sqrt(5) - 1) / 2
     c_, d_ = b - gr * (b - a), a + gr * (b - a)
     fc, fd = f(c_), f(d_)
@@ -461,7 +463,8 @@ def _golden_float(f, a, b, iters):
             d_ = a + gr * (b - a)
             fd = f(d_)
             ev.append((d_, fd))
-    return None, None, ev
+    x, fx = min(ev, key=lambda p_: p_[1])
+    return x, fx, ev
 
 
 @dataclass(frozen=True)

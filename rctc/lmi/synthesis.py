@@ -39,6 +39,7 @@ import numpy as np
 
 from rctc.bound.engine import bound_mismatch
 from rctc.bound.inertia import inertia_bounds
+from rctc.bound.ultimate import golden_section
 from rctc.budgets import DEFAULT_WORK_BUDGET, MAX_WORK_BUDGET
 from rctc.errors import InputError
 from rctc.lmi.core import reaching_time_bound
@@ -374,27 +375,6 @@ def _kappa_min(R, phi, S_target, bkw, tol=1e-4, perturb=None, scale=None):
     return hi
 
 
-def _golden(f, a, b, iters):
-    """Golden-section minimisation of a scalar function on [a, b]; returns (x, f(x), evaluations)."""
-    gr = (math.sqrt(5) - 1) / 2
-    c, d = b - gr * (b - a), a + gr * (b - a)
-    fc, fd = f(c), f(d)
-    evals = [(c, fc), (d, fd)]
-    for _ in range(iters):
-        if fc <= fd:
-            b, d, fd = d, c, fc
-            c = b - gr * (b - a)
-            fc = f(c)
-            evals.append((c, fc))
-        else:
-            a, c, fc = c, d, fd
-            d = a + gr * (b - a)
-            fd = f(d)
-            evals.append((d, fd))
-    x, fx = min(evals, key=lambda p: p[1])
-    return x, fx, evals
-
-
 # long: the synthesis pipeline end to end, in the order of its docstring
 def synthesize_controller(problem, eps, *, tau_max=None, kv_range=None, kv_iters: int = 8,
                           phi_points: int = 9, work_budget: int = 20000, torque_cells: int = 8000,
@@ -490,14 +470,14 @@ def synthesize_controller(problem, eps, *, tau_max=None, kv_range=None, kv_iters
         golden section on [0, 4 s_target]."""
         if sample_period is None:
             return 0.0
-        return _golden(lambda ph: score(peak(kv, ph)[0]), 0.0, 4 * s_target, 8)[0]
+        return golden_section(lambda ph: score(peak(kv, ph)[0]), 0.0, 4 * s_target, 8)[0]
 
     kv0 = float(g0.kv)
     lo_kv, hi_kv = (kv0 / 4, kv0 * 4) if kv_range is None else (float(kv_range[0]), float(kv_range[1]))
     if not (0 < lo_kv < hi_kv and math.isfinite(hi_kv)):
         raise InputError("synthesis.kv_range", "0 < kv_lo < kv_hi", kv_range)
     phi0 = best_phi(kv0)                      # one round of coordinate descent: phi, kv, phi
-    kv, fbest, evals = _golden(lambda v: score(peak(v, phi0)[0]), lo_kv, hi_kv, kv_iters)
+    kv, fbest, evals = golden_section(lambda v: score(peak(v, phi0)[0]), lo_kv, hi_kv, kv_iters)
     phi0 = best_phi(kv)
     kv_search = [{"kv": a, "objective": b} for a, b in evals]
     pk0, kap0 = peak(kv, phi0)
