@@ -38,9 +38,9 @@ def _inertia_message(true: dict | None, nom: dict | None, region: dict | None = 
     if true is None or nom is None:
         return "rctc.lmi.core is not available: inertia bounds not certified"
     if _inertia_ok(true, nom):
-        where = "the box" if region is None else (
-            f"the box and the configuration tube q_d(t) +- E_q, E_q = {_nums(region['E_q'])} rad "
-            f"({'closed' if region.get('closed') else 'not closed'})")
+        # the region's numbers are checked by verify's tube check, not quoted here
+        where = "the box" if region is None else \
+            "the box and the configuration tube q_d(t) +- E_q (lmi.inertia_region)"
         return (f"mu_min(M) = {_num(true['mu_min'])}, mu_max(M) = {_num(true['mu_max'])} over "
                 f"{where}; mu_min(M0) = {_num(nom['mu_min'])}, mu_max(M0) = {_num(nom['mu_max'])}")
     return (f"not certified: true M {true['status']} (mu_min = {_num(true['mu_min'])}), nominal M0 "
