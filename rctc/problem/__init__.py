@@ -1,6 +1,7 @@
 """The certification problem: parameter box, trajectory, gains (:mod:`rctc.problem.core`) and
 the TOML configuration (:mod:`rctc.problem.config`).
 """
+from rctc.problem import config as _config  # noqa: F401  (registers the paper's source)
 from rctc.problem.core import (  # noqa: F401
     Gains,
     ParameterBox,

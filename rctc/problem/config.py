@@ -133,6 +133,7 @@ from rctc.errors import ConfigError, InputError
 from rctc.expr import parse_expression
 from rctc.jsonio import canonical_json, sha256_of
 from rctc.model import ChainDescription, Link, Manipulator, paper_arm
+from rctc.problem import core as _core
 from rctc.problem.core import (
     Gains,
     ParameterBox,
@@ -1077,6 +1078,9 @@ def paper_config(*, overrides: list[str] | None = None) -> ResolvedConfig:
     if overrides:
         d = apply_overrides(d, overrides)
     return config_from_dict(d, source="<builtin paper>")
+
+
+_core.register_paper_source(lambda: paper_config().problem)
 
 
 # ----------------------------------------------------------------------------------------------

@@ -28,6 +28,19 @@ from rctc.problem.trajectories import joint_limit_problems
 __all__ = ["ParameterBox", "Trajectory", "Gains", "Problem", "com_ties", "trajectory_symbols",
            "trajectory_problems"]
 
+#: The paper's problem, built from its TOML (the single source, rctc/papers/ahmed_robust_ctc/paper.toml)
+#: by the config layer, which registers the builder when it is imported
+#: (:func:`rctc.problem.config.paper_config`): this module does not import the config layer, which
+#: builds this module's classes.
+_PAPER_SOURCE = None
+
+
+def register_paper_source(build) -> None:
+    """Install the zero-argument callable that returns the paper's :class:`Problem` (called once by
+    :mod:`rctc.problem.config`)."""
+    global _PAPER_SOURCE
+    _PAPER_SOURCE = build
+
 
 #: accepted ranges of the numbers of a problem (finite, so that no computation overflows):
 #: name -> (lower, upper, lower bound included?)
@@ -829,9 +842,9 @@ class Problem:
         Loaded from the shipped config (:func:`rctc.problem.config.paper_config`, the single
         source); ``k`` [N m] replaces its robust gain.
         """
-        # import cycle: rctc.problem.config builds this module's classes
-        from rctc.problem.config import paper_config
-        problem = paper_config().problem
+        if _PAPER_SOURCE is None:   # rctc.problem (its __init__) always imports the config layer
+            raise RuntimeError("rctc.problem.config is not loaded: import rctc.problem")
+        problem = _PAPER_SOURCE()
         return problem if k is None else problem.with_gains(problem.gains.with_k(k))
 
     def with_gains(self, gains: Gains) -> "Problem":
