@@ -416,7 +416,8 @@ def test_wrong_generator_model_is_caught_by_the_independent_recheck(monkeypatch)
     """Issue 10: a deliberately wrong model in the generator (the bound engine sees the viscous
     coefficients halved, so its rho and U are too small) gives a self-consistent certificate that
     rctc.bound.verify_partition -- which shares the generator's model -- re-confirms; the verifier's
-    own model (rctc.certificate.independent.partition_upper_bounds on the recorded partition) refuses it."""
+    own model (rctc.certificate.independent_rho.partition_upper_bounds on the recorded partition)
+    refuses it."""
     import dataclasses
 
     import rctc.bound.engine as B

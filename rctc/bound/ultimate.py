@@ -991,21 +991,27 @@ def certify_ultimate(problem, phi=0.0, *, inertia=None, work_budget: int = 20000
 
 
 def bounds_on_tube(problem, s, E, dE, U, *, k, phi, sample_period, sample_cells, metric_cells, inertia,
-                   delta: float = DELTA):
+                   delta: float = DELTA, metric=None):
     """``(bounds, sampled, metric)`` on the tube ``T(s)`` from the rigorous ``U >= sup|rho_i|``
     (continuous: ``R = U``; sampled: ``R = U + W`` and the band of the held robust term); the exact
-    computation :func:`certify_ultimate` does on each tube (the verifier re-runs it)."""
+    computation :func:`certify_ultimate` does on each tube (the verifier re-runs it).
+
+    ``metric``: an already computed ``tube_inertia(problem, E, mu_min=inertia[1],
+    cells=metric_cells)`` of this tube (it depends on nothing else; the synthesis reuses it across
+    candidate gains); None computes it."""
     ctx = (np.asarray(k, float), np.asarray(phi, float), sample_period, sample_cells, metric_cells,
            tuple(inertia), initial_S0(problem), delta)
-    return _bounds_on(problem, s, E, dE, U, ctx)
+    return _bounds_on(problem, s, E, dE, U, ctx, metric)
 
 
-def _bounds_on(problem, s, E, dE, U, ctx):
+def _bounds_on(problem, s, E, dE, U, ctx, metric=None):
     k, phi, h, cells, mcells, mus, S0, delta = ctx
     mu0, mumin, mumax = mus
     g = problem.gains
     smp = None
-    met = None if mcells is None else tube_inertia(problem, E, mu_min=mumin, cells=int(mcells))
+    met = metric
+    if met is None and mcells is not None:
+        met = tube_inertia(problem, E, mu_min=mumin, cells=int(mcells))
     R, band = U, None
     if h is not None:
         smp = sampled_perturbation(problem, E, dE, h=h, R=U, k=k, S_bound=s, mu_min=mumin, cells=cells,

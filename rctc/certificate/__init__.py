@@ -41,7 +41,7 @@ evaluates an unvalidated config.  It then re-derives the verdict, re-proves the 
 bounds by its own branch and bound in Arb (a cell budget), re-evaluates every witness with its
 own Lagrangian (:mod:`rctc.certificate.independent`), re-evaluates the recorded partition twice -- with the
 generator's enclosures (:func:`rctc.bound.verify_partition`) and with the verifier's own model
-(:func:`rctc.certificate.independent.partition_upper_bounds`) -- and checks it against independent random
+(:func:`rctc.certificate.independent_rho.partition_upper_bounds`) -- and checks it against independent random
 samples, re-derives the tube, the decay rates and the margins, and re-runs the (deterministic)
 simulation validation, comparing it case by case.  Every message and reason in the certificate is
 regenerated from the recorded numbers; informational text it cannot re-check (solver notes,

@@ -7,8 +7,8 @@ second code path:
   -> kinetic energy in closed form ``|v_i|^2 = sum a_j a_k dphi_j dphi_k cos(phi_j - phi_k)`` ->
   ``M`` as the Hessian of ``T`` in ``dq``, Christoffel ``C``, ``G = dP/dq``), not
   :func:`rctc.model.derive_dynamics`;
-* :func:`partition_upper_bounds` -- the verifier's own rigorous re-evaluation of a recorded rho
-  partition (:mod:`rctc.certificate.independent_rho`);
+* the verifier's own rigorous re-evaluation of a recorded rho partition lives in
+  :func:`rctc.certificate.independent_rho.partition_upper_bounds` (it imports this module);
 * :func:`rho_at` -- the complete mismatch ``rho`` (DESIGN.md, "Closed loop") at one point, from the
   trajectory strings of the config (parsed and differentiated here) and the parameter values;
 * :func:`inertia_eigen_bounds` -- a rigorous branch and bound over the parameter box and the
@@ -612,15 +612,3 @@ def inertia_eigen_bounds(config: dict, *, nominal_only: bool, mu_lo_claim: float
             "falsified_lo": out["lo"]["falsified"], "falsified_hi": out["hi"]["falsified"],
             "sampled_min": samp_min, "sampled_max": samp_max,
             "cells": out["lo"]["cells"] + out["hi"]["cells"]}
-
-
-def partition_upper_bounds(config: dict, partition: dict, *, refine_to=None,
-                           max_extra_boxes: int = 20000) -> dict:
-    """The verifier's own rigorous re-evaluation of a recorded rho partition.
-
-    See :func:`rctc.certificate.independent_rho.partition_upper_bounds` (own Lagrangian, own derivatives,
-    arb; no use of rctc.model.planar / rctc.bound.engine / rctc.model.program / rctc.problem.core).
-    """
-    # local import: rctc.certificate.independent_rho imports this module (chain_dynamics)
-    from rctc.certificate.independent_rho import partition_upper_bounds as _pub
-    return _pub(config, partition, refine_to=refine_to, max_extra_boxes=max_extra_boxes)

@@ -6,7 +6,7 @@ bounds (:func:`rctc.bound.ultimate.bounds_on_tube`) and the closure ``S_all,i < 
 recomputed, the peak torque is recomputed, and the status and message are regenerated.
 
 For planar arms the recorded partition of ``R`` is also re-evaluated with the verifier's own model
-(:func:`rctc.certificate.independent.partition_upper_bounds`: own Lagrangian, own arb centred
+(:func:`rctc.certificate.independent_rho.partition_upper_bounds`: own Lagrangian, own arb centred
 forms), which must confirm ``R`` within 0.1 %.  Everything after ``R`` (sampled-data perturbation,
 tube inertia bounds, ultimate bounds, peak torque) re-runs the generator's code path (rctc.bound),
 not an independent one: it catches tampering and non-determinism, not a bug shared by both.
@@ -17,7 +17,7 @@ import numpy as np
 
 from rctc.bound.torque import peak_torque
 from rctc.bound.ultimate import bounds_on_tube, initial_S0, tube_of, verify_rho_over_tube
-from rctc.certificate import independent as ind
+from rctc.certificate import independent_rho as irho
 from rctc.certificate.controller_step import _vec, controller_message, controller_status
 from rctc.certificate.document import _plain
 from rctc.certificate.verify.context import Context, first_diff, need
@@ -87,7 +87,7 @@ def _check_tube(problem, ult, k, phi, h, cert_config=None) -> str:
          f"partition {R_re.tolist()}")
     own_note = ""
     if cert_config is not None:     # the verifier's own model on the same partition (planar arms)
-        own = ind.partition_upper_bounds(cert_config, dict(part, tube={"e_max": list(ult["e_tube"]),
+        own = irho.partition_upper_bounds(cert_config, dict(part, tube={"e_max": list(ult["e_tube"]),
                                                                        "de_max": list(ult["de_tube"])}),
                                          refine_to=[float(x) * (1 + 1e-3) for x in R])
         own_u = np.asarray(own["per_joint"], float)

@@ -142,9 +142,9 @@ def verify_certificate(cert: dict | Certificate, *, inertia_cells: int = DEFAULT
     ``witnesses`` (in the domain, re-evaluated with the own dynamics to the recorded lower bounds;
     gaps re-computed), ``upper_bounds`` (the recorded partition re-evaluated twice: by
     :func:`rctc.bound.verify_partition` -- the generator's enclosures -- and by
-    :func:`rctc.certificate.independent.partition_upper_bounds`, the verifier's own model; independent random
-    samples stay below), ``tube`` (re-derived), ``gains`` and ``simulation`` (re-run: the whole
-    section, case by case, must be reproduced).
+    :func:`rctc.certificate.independent_rho.partition_upper_bounds`, the verifier's own model;
+    independent random samples stay below), ``tube`` (re-derived), ``gains`` and ``simulation``
+    (re-run: the whole section, case by case, must be reproduced).
 
     What is trusted: python-flint's outward rounding, NumPy/LAPACK for the sampled eigenvalues
     (with a safety margin), the schema, and SymPy's differentiation of the parsed trajectory.

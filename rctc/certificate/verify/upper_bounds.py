@@ -1,6 +1,6 @@
 """Check ``upper_bounds``: the recorded partition re-evaluated twice -- with the generator's
 enclosures (:func:`rctc.bound.engine.verify_partition`) and with the verifier's own model
-(planar arms: :func:`rctc.certificate.independent.partition_upper_bounds`; URDF arms:
+(planar arms: :func:`rctc.certificate.independent_rho.partition_upper_bounds`; URDF arms:
 :func:`rctc.certificate.independent_spatial_rigorous.partition_upper_bounds`, its own kinematics,
 ``M``, Christoffel ``C`` and ``G`` over arb) -- and independent random samples of
 box x time x tube x sigma x tau_d (Pinocchio for URDF arms) stay below the upper bounds.
@@ -21,6 +21,7 @@ import numpy as np
 
 from rctc.bound.engine import verify_partition
 from rctc.certificate import independent as ind
+from rctc.certificate import independent_rho as irho
 from rctc.certificate import independent_spatial as isp
 from rctc.certificate import independent_spatial_rigorous as isr
 from rctc.certificate.verify.context import (
@@ -77,7 +78,7 @@ def check(ctx: Context) -> str:
         except isp.UrdfMismatch as err:
             raise Fail(str(err)) from None
     else:
-        own = ind.partition_upper_bounds(cert["config"], part, refine_to=target)
+        own = irho.partition_upper_bounds(cert["config"], part, refine_to=target)
     own_u = np.asarray(own["per_joint"], float)
     need(own_u.shape == (n,) and np.all(np.isfinite(own_u)),
          f"independent re-evaluation of the partition: not finite ({own_u.tolist()})")
