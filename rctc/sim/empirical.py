@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from rctc.errors import InputError
+from rctc.sim.cases import DEFAULT_MAX_VERTICES, vertex_cases
 from rctc.sim.closed_loop import (
     default_s_tolerance,
     manipulator_mu_min,
@@ -94,11 +95,8 @@ def witness_thetas(problem, witness) -> list[np.ndarray]:
 
 def _case_thetas(problem, thetas, witness) -> np.ndarray:
     """The simulated parameter sets ``(m, p)``: ``thetas`` (default the box vertices, at most
-    256 of them: :func:`rctc.sim.validation.vertex_cases`) followed by the witnesses."""
+    256 of them: :func:`rctc.sim.cases.vertex_cases`) followed by the witnesses."""
     if thetas is None:
-        # local import: rctc.sim.validation imports this module
-        from rctc.sim.validation import DEFAULT_MAX_VERTICES, vertex_cases
-
         thetas = problem.box.full(vertex_cases(problem.box, max_vertices=DEFAULT_MAX_VERTICES,
                                                seed=0)[0])
     parts = [np.atleast_2d(np.asarray(thetas, dtype=float))]
