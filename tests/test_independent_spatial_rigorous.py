@@ -605,3 +605,16 @@ def test_recheck_fails_a_hostile_copy_with_U_lowered_by_5_percent(arm3_cert, mon
                                      refine_to=[u * (1 + 1e-3) for u in low], max_extra_boxes=200)
     assert own["per_joint"][1] > low[1] * (1 + 1e-3)
     assert own["exhausted"]
+
+
+@pytest.mark.slow
+def test_the_recheck_budget_reaches_the_own_recheck(arm3_cert):
+    """``verify_certificate(recheck_budget=6)``: the upper_bounds check runs the own re-check
+    with that budget (its message names it) and the report records it."""
+    import re
+
+    from rctc.certificate import verify_certificate
+    res = verify_certificate(arm3_cert, n_samples=200, only={"upper_bounds"}, recheck_budget=6)
+    msg = {ch["name"]: ch["message"] for ch in res.checks}["upper_bounds"]
+    assert re.search(r"budget (of )?6\b", msg), msg
+    assert res.settings["recheck_budget"] == 6

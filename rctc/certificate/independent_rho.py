@@ -684,4 +684,4 @@ def partition_upper_bounds(config: dict, partition: dict, *, refine_to=None,
         boxes += ev.boxes
         refined += r_
     return {"per_joint": per, "two_norm": None, "boxes": int(boxes), "refined": int(refined),
-            "affine": list(st.lin), "interval": list(st.extra)}
+            "budget": int(max_extra_boxes), "affine": list(st.lin), "interval": list(st.extra)}

@@ -12,6 +12,7 @@ from pathlib import Path
 from rctc import jsonio
 from rctc.budgets import DEFAULT_INERTIA_CELLS
 from rctc.certificate.pipeline import load_certificate, verify_certificate
+from rctc.certificate.verify.upper_bounds import PLANAR_REFINE_BOXES, URDF_REFINE_BOXES
 from rctc.cli._common import EXIT_FAIL, EXIT_INCONCLUSIVE, EXIT_OK, emit
 from rctc.errors import InputError
 
@@ -27,6 +28,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="cells (work units, not seconds: the same answer on any machine) of "
                              f"each independent re-proof of the inertia bounds (default "
                              f"{DEFAULT_INERTIA_CELLS})")
+    parser.add_argument("--recheck-budget", dest="recheck_budget", type=int, default=None,
+                        metavar="BOXES",
+                        help="extra box evaluations (work units, not seconds) the verifier's own "
+                             "re-check of the recorded partition may spend refining leaves above "
+                             f"U (default {URDF_REFINE_BOXES} for URDF arms, "
+                             f"{PLANAR_REFINE_BOXES} for planar arms)")
     parser.epilog = ("exit codes: 0 valid, 1 invalid (the failed checks are listed; after a failed "
                      "schema/checksum/config/text check nothing else runs), 2 unreadable file, "
                      "4 inconclusive (NOT VERIFIED: the verifier's own work budget ran out before "
@@ -41,11 +48,15 @@ def _short(x, n: int = 40) -> str:
 
 def run(args) -> int:
     """``rctc verify``: exit 0 valid, 1 invalid (listing what failed), 4 inconclusive."""
-    d = load_certificate(args.certificate)
     cells = getattr(args, "inertia_budget", DEFAULT_INERTIA_CELLS)
     if isinstance(cells, bool) or not isinstance(cells, int) or cells <= 0:
         raise InputError("--inertia-budget", "a positive integer number of cells", cells)
-    res = verify_certificate(d, inertia_cells=int(cells), base_dir=Path(args.certificate).parent)
+    boxes = getattr(args, "recheck_budget", None)
+    if boxes is not None and (isinstance(boxes, bool) or not isinstance(boxes, int) or boxes <= 0):
+        raise InputError("--recheck-budget", "a positive integer number of box evaluations", boxes)
+    d = load_certificate(args.certificate)
+    res = verify_certificate(d, inertia_cells=int(cells), recheck_budget=boxes,
+                             base_dir=Path(args.certificate).parent)
     if args.json_path:
         emit("--json", args.json_path, jsonio.dumps(res.to_dict(), ensure_ascii=False))
     if args.json_path != "-":

@@ -30,6 +30,7 @@ from rctc.certificate.verify import (
     witnesses,
 )
 from rctc.certificate.verify.context import Context, Fail, Unconfirmed
+from rctc.errors import InputError
 
 #: every check in the order it runs: (name, check function)
 CHECKS = (("schema", schema.check), ("integrity", integrity.check), ("config", config.check),
@@ -61,11 +62,16 @@ class VerifyResult:
         message ``"not run: <first failure>"``.
     warnings : list of str
         Not failures: e.g. library versions that differ from the recorded ones.
+    settings : dict
+        The verifier's work budgets of this run (counts, not seconds): ``inertia_cells``,
+        ``recheck_budget`` (the extra box evaluations of the own re-check of the partition, as
+        used: the per-model default when not given), ``n_samples``.
     """
 
     valid: bool
     checks: list = field(default_factory=list)
     warnings: list = field(default_factory=list)
+    settings: dict = field(default_factory=dict)
 
     @property
     def inconclusive(self) -> bool:
@@ -100,7 +106,7 @@ class VerifyResult:
 
     def to_dict(self) -> dict:
         return {"status": self.status, "valid": self.valid, "checks": list(self.checks),
-                "warnings": list(self.warnings)}
+                "warnings": list(self.warnings), "settings": dict(self.settings)}
 
 
 def _run(name: str, fn, ctx: Context) -> dict:
@@ -120,7 +126,8 @@ def _run(name: str, fn, ctx: Context) -> dict:
 
 def verify_certificate(cert: dict | Certificate, *, inertia_cells: int = DEFAULT_INERTIA_CELLS,
                        n_samples: int = 20000, only: set | None = None,
-                       resimulate: bool = True, base_dir=None) -> VerifyResult:
+                       resimulate: bool = True, base_dir=None,
+                       recheck_budget: int | None = None) -> VerifyResult:
     """Re-check a certificate.
 
     What is recomputed: the certificate is untrusted data (nothing in it is evaluated as code;
@@ -166,7 +173,17 @@ def verify_certificate(cert: dict | Certificate, *, inertia_cells: int = DEFAULT
         Where a relative ``config.model.urdf`` of a URDF arm is looked up first (the certificate's
         directory; then its parent and the working directory).  The file's SHA-256 must equal the
         recorded one wherever it is found.
+    recheck_budget : int, optional
+        Extra box evaluations (a positive integer; work units, not seconds) the verifier's own
+        re-check of the partition (check ``upper_bounds``) may spend refining leaves above their
+        claim; default :data:`~rctc.certificate.verify.upper_bounds.URDF_REFINE_BOXES` for URDF
+        arms, :data:`~rctc.certificate.verify.upper_bounds.PLANAR_REFINE_BOXES` for planar arms.
+        Recorded in :attr:`VerifyResult.settings`.
     """
+    if recheck_budget is not None and (isinstance(recheck_budget, bool)
+                                       or not isinstance(recheck_budget, int) or recheck_budget <= 0):
+        raise InputError("recheck_budget", "a positive integer number of box evaluations",
+                         recheck_budget)
     if isinstance(cert, Certificate):
         cert = cert.data
     if not isinstance(cert, dict):
@@ -174,6 +191,9 @@ def verify_certificate(cert: dict | Certificate, *, inertia_cells: int = DEFAULT
                                      "run": True}])
     ctx = Context(cert, inertia_cells=inertia_cells, n_samples=n_samples, resimulate=resimulate,
                   base_dirs=search_dirs(base_dir))
+    ctx.recheck_budget = upper_bounds.refine_budget(ctx, recheck_budget)
+    settings = {"inertia_cells": int(inertia_cells), "recheck_budget": ctx.recheck_budget,
+                "n_samples": int(n_samples)}
     checks: list[dict] = []
     stop = None
     for name, fn in CHECKS:
@@ -188,7 +208,7 @@ def verify_certificate(cert: dict | Certificate, *, inertia_cells: int = DEFAULT
         cert["simulation"].get("status") not in ("skipped", "not_run")
     # a partial run (only=..., or the simulation not re-run) is never "valid"
     valid = all(c["passed"] for c in checks) and only is None and (resimulate or not sim_ran)
-    return VerifyResult(valid, checks, ctx.warnings)
+    return VerifyResult(valid, checks, ctx.warnings, settings)
 
 
 def report_checks(cert: dict | Certificate, base_dir=None) -> VerifyResult:
@@ -197,4 +217,4 @@ def report_checks(cert: dict | Certificate, base_dir=None) -> VerifyResult:
     ``base_dir``: where a URDF arm's relative ``config.model.urdf`` is looked up first."""
     res = verify_certificate(cert, only=set(CHEAP_CHECKS), base_dir=base_dir)
     run = [c for c in res.checks if c["name"] in CHEAP_CHECKS]
-    return VerifyResult(all(c["passed"] for c in run), run, res.warnings)
+    return VerifyResult(all(c["passed"] for c in run), run, res.warnings, res.settings)

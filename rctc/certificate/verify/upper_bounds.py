@@ -34,8 +34,23 @@ from rctc.certificate.verify.context import (
     traj_funcs,
 )
 
-#: the verifier's work budget for refining the URDF re-check (extra arb box evaluations, all joints)
+#: the verifier's default work budget for refining the URDF re-check (extra box evaluations, all
+#: joints; ``rctc verify --recheck-budget`` sets another)
 URDF_REFINE_BOXES = 4000
+#: the same for planar arms (:func:`rctc.certificate.independent_rho.partition_upper_bounds`)
+PLANAR_REFINE_BOXES = 20000
+
+
+def refine_budget(ctx: Context, given: int | None) -> int:
+    """The refinement budget of the own re-check: ``given`` (validated by the caller), else the
+    default of the recorded model kind (URDF or planar; planar when the config is malformed)."""
+    if given is not None:
+        return int(given)
+    try:
+        urdf = ctx.urdf
+    except Exception:  # noqa: BLE001 - a malformed document: the structural checks report it
+        urdf = False
+    return URDF_REFINE_BOXES if urdf else PLANAR_REFINE_BOXES
 
 
 def check(ctx: Context) -> str:
@@ -70,15 +85,16 @@ def check(ctx: Context) -> str:
     need(d is None, f"the partition's tube differs from the certificate's tube: {d}")
     # 2. the verifier's own model (own Lagrangian / own spatial formulation) on the same partition
     target = [u * (1 + 1e-3) for u in rec]
+    boxes = getattr(ctx, "recheck_budget", None) or refine_budget(ctx, None)
     if ctx.urdf:
         try:
             own = isr.partition_upper_bounds(cert["config"], part, refine_to=target,
-                                             max_extra_boxes=URDF_REFINE_BOXES,
-                                             base_dirs=ctx.base_dirs)
+                                             max_extra_boxes=boxes, base_dirs=ctx.base_dirs)
         except isp.UrdfMismatch as err:
             raise Fail(str(err)) from None
     else:
-        own = irho.partition_upper_bounds(cert["config"], part, refine_to=target)
+        own = irho.partition_upper_bounds(cert["config"], part, refine_to=target,
+                                          max_extra_boxes=boxes)
     own_u = np.asarray(own["per_joint"], float)
     need(own_u.shape == (n,) and np.all(np.isfinite(own_u)),
          f"independent re-evaluation of the partition: not finite ({own_u.tolist()})")
@@ -107,7 +123,8 @@ def check(ctx: Context) -> str:
         return _urdf_message(ctx, ups, own, worst)
     return (f"upper bounds recomputed from the partition (rctc.bound.engine enclosures: {ups.tolist()}; "
             f"the verifier's own model: {own_u.tolist()}, refined on {own.get('refined', 0)} of "
-            f"{own.get('boxes', '?')} boxes); {N} independent samples stay below (max {worst.tolist()})")
+            f"{own.get('boxes', '?')} boxes, budget {own.get('budget', '?')}); {N} independent "
+            f"samples stay below (max {worst.tolist()})")
 
 
 def _urdf_own_verdicts(cert: dict, own: dict, own_u, rec: list, target: list) -> list:
@@ -153,7 +170,8 @@ def _urdf_message(ctx: Context, ups, own: dict, worst) -> str:
     return (f"upper bounds recomputed from the partition (the generator's program: "
             f"{np.asarray(ups).tolist()}; the verifier's own spatial formulation in arb / NumPy "
             f"interval arithmetic ({own.get('method', 'arb')} path): {own['per_joint']}, "
-            f"{own.get('refined', 0)} refinement evaluations, {own.get('boxes', '?')} boxes; "
+            f"{own.get('refined', 0)} refinement evaluations of the budget {own.get('budget', '?')}, "
+            f"{own.get('boxes', '?')} boxes; "
             f"attained at box centres: {own.get('attained')}); Pinocchio checks at {W} "
             f"witnesses (check 'witnesses') + "
             f"{int(ctx.n_samples)} seeded samples of box x time x tube passed (sampled max "
