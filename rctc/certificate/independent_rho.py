@@ -554,23 +554,19 @@ def _evaluate_code(ev, code, lo0, hi0, D, *, target, budget):
     return v, walker.refined
 
 
-def _prepare(config: dict, partition: dict):
-    """Validate the partition against the config; the structure, the numbers (arb) and the
-    extended domain (partition dims + interval parameters)."""
-    arb = _arb()
-    if not isinstance(partition, dict):
-        raise InputError("partition", "a dict recorded by bound_mismatch", type(partition).__name__)
-    links = config["model"]["links"]
-    n = len(links)
-    names = names_for(n)
+def partition_domain(config: dict, partition: dict, n: int, unc: dict):
+    """The format checks of a recorded partition shared by both verifier re-checks (planar and
+    URDF): ``dims`` is ``['t', <distinct uncertain parameters>, e1..en, de1..den]``, the tube radii
+    are finite and non-negative, and the domain box contains time x the parameters' ranges x the
+    tube.  Returns a namespace ``dims, nl`` (the split parameters), ``D, e_max, de_max, lo, hi``
+    (the recorded domain), ``need_lo, need_hi`` (the true domain) and ``tail`` (the tube dims)."""
     dims = _req(partition, "dims", "partition.dims")
     if not isinstance(dims, list) or len(dims) < 1 + 2 * n:
         raise InputError("partition.dims", f"['t', <parameters>, e1..e{n}, de1..de{n}]", dims)
     tail = [f"e{i + 1}" for i in range(n)] + [f"de{i + 1}" for i in range(n)]
     nl = list(dims[1:len(dims) - 2 * n])
-    unc_cfg = config["uncertainty"]["absolute"]
     if dims[0] != "t" or list(dims[len(dims) - 2 * n:]) != tail or len(set(nl)) != len(nl) \
-            or any(nm not in unc_cfg for nm in nl):
+            or any(nm not in unc for nm in nl):
         raise InputError("partition.dims", f"['t', <distinct uncertain parameters>, e1..e{n}, de1..de{n}]",
                          dims)
     D = len(dims)
@@ -582,11 +578,27 @@ def _prepare(config: dict, partition: dict):
     lo = _floats(_req(partition, "domain_lo", "partition.domain_lo"), "partition.domain_lo", (D,))
     hi = _floats(_req(partition, "domain_hi", "partition.domain_hi"), "partition.domain_hi", (D,))
     t0, t1 = (float(x) for x in config["trajectory"]["t_range"])
-    need_lo = np.array([t0] + [float(unc_cfg[nm][0]) for nm in nl] + list(-e_max) + list(-de_max))
-    need_hi = np.array([t1] + [float(unc_cfg[nm][1]) for nm in nl] + list(e_max) + list(de_max))
+    need_lo = np.array([t0] + [float(unc[nm][0]) for nm in nl] + list(-e_max) + list(-de_max))
+    need_hi = np.array([t1] + [float(unc[nm][1]) for nm in nl] + list(e_max) + list(de_max))
     if np.any(lo > need_lo) or np.any(hi < need_hi) or np.any(lo > hi):
         raise InputError("partition.domain", f"a box containing [{need_lo.tolist()}, {need_hi.tolist()}]",
                          [lo.tolist(), hi.tolist()])
+    return SimpleNamespace(dims=dims, nl=nl, D=D, e_max=e_max, de_max=de_max, lo=lo, hi=hi,
+                           need_lo=need_lo, need_hi=need_hi, tail=tail)
+
+
+def _prepare(config: dict, partition: dict):
+    """Validate the partition against the config; the structure, the numbers (arb) and the
+    extended domain (partition dims + interval parameters)."""
+    arb = _arb()
+    if not isinstance(partition, dict):
+        raise InputError("partition", "a dict recorded by bound_mismatch", type(partition).__name__)
+    links = config["model"]["links"]
+    n = len(links)
+    names = names_for(n)
+    unc_cfg = config["uncertainty"]["absolute"]
+    pd = partition_domain(config, partition, n, unc_cfg)
+    nl, D, lo, hi = pd.nl, pd.D, pd.lo, pd.hi
     trees = _req(partition, "trees", "partition.trees")
     others = tuple(nm for nm in names if nm in unc_cfg and nm not in nl)
     tie_com = bool(config["uncertainty"]["tie_com"])

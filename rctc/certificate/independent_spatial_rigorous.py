@@ -89,11 +89,11 @@ from rctc.certificate import independent_spatial as isp
 from rctc.certificate.independent_rho import (
     _evaluate_code,
     _float_up,
-    _floats,
     _iv,
     _lambdify_arb,
     _parse_trajectory,
     _req,
+    partition_domain,
 )
 from rctc.errors import InputError, NumericalError
 
@@ -600,29 +600,9 @@ def _prepare(config: dict, partition: dict, base_dirs) -> _Setup:
                 or v[0] not in mc["parameters"]:
             raise InputError(f"config.uncertainty.ties.{k}", "[source parameter, factor]", v)
         ties[k] = (v[0], arb(float(v[1])))
-    dims = _req(partition, "dims", "partition.dims")
-    tail = [f"e{i + 1}" for i in range(n)] + [f"de{i + 1}" for i in range(n)]
-    if not isinstance(dims, list) or len(dims) < 1 + 2 * n:
-        raise InputError("partition.dims", f"['t', <parameters>, e1..e{n}, de1..de{n}]", dims)
-    nl = list(dims[1:len(dims) - 2 * n])
-    if dims[0] != "t" or list(dims[len(dims) - 2 * n:]) != tail or len(set(nl)) != len(nl) \
-            or any(nm not in unc for nm in nl):
-        raise InputError("partition.dims", f"['t', <distinct uncertain parameters>, e1..e{n}, "
-                         f"de1..de{n}]", dims)
-    D = len(dims)
-    tube = _req(partition, "tube", "partition.tube")
-    e_max = _floats(_req(tube, "e_max", "partition.tube.e_max"), "partition.tube.e_max", (n,))
-    de_max = _floats(_req(tube, "de_max", "partition.tube.de_max"), "partition.tube.de_max", (n,))
-    if np.any(e_max < 0) or np.any(de_max < 0):
-        raise InputError("partition.tube", "non-negative radii", [e_max.tolist(), de_max.tolist()])
-    lo = _floats(_req(partition, "domain_lo", "partition.domain_lo"), "partition.domain_lo", (D,))
-    hi = _floats(_req(partition, "domain_hi", "partition.domain_hi"), "partition.domain_hi", (D,))
-    t0, t1 = (float(x) for x in config["trajectory"]["t_range"])
-    need_lo = np.array([t0] + [float(unc[nm][0]) for nm in nl] + list(-e_max) + list(-de_max))
-    need_hi = np.array([t1] + [float(unc[nm][1]) for nm in nl] + list(e_max) + list(de_max))
-    if np.any(lo > need_lo) or np.any(hi < need_hi) or np.any(lo > hi):
-        raise InputError("partition.domain", f"a box containing [{need_lo.tolist()}, "
-                         f"{need_hi.tolist()}]", [lo.tolist(), hi.tolist()])
+    pd = partition_domain(config, partition, n, unc)
+    dims, nl, D, lo, hi = pd.dims, pd.nl, pd.D, pd.lo, pd.hi
+    tail, need_lo, need_hi = pd.tail, pd.need_lo, pd.need_hi
     # the other uncertain parameters: affine ones exactly, the rest as extra interval dims
     others = [nm for nm in unc if nm not in nl]
     lin = [nm for nm in others if _kind(nm) in AFFINE_KINDS
