@@ -7,9 +7,20 @@ recomputed, the peak torque is recomputed, and the status and message are regene
 
 For planar arms the recorded partition of ``R`` is also re-evaluated with the verifier's own model
 (:func:`rctc.certificate.independent_rho.partition_upper_bounds`: own Lagrangian, own arb centred
-forms), which must confirm ``R`` within 0.1 %.  Everything after ``R`` (sampled-data perturbation,
-tube inertia bounds, ultimate bounds, peak torque) re-runs the generator's code path (rctc.bound),
-not an independent one: it catches tampering and non-determinism, not a bug shared by both.
+forms), which must confirm ``R`` within 0.1 %.  The re-runs of the generator's code path
+(rctc.bound) after ``R`` catch tampering and non-determinism, not a bug shared by both; for planar
+arms everything after ``R`` is therefore also re-derived independently
+(:func:`rctc.certificate.independent_controller.confirm`: the tube arithmetic, the own tube
+metric, the Lyapunov covers, the all-time and ultimate bounds, the own peak torque and the
+reachable corners), except the sampled-data perturbation ``W``, ``band``, ``band_in`` (taken as
+recorded: tamper-checked only).  A claim the own derivation contradicts (an attained value above
+it, or wrong arithmetic) fails the check; one it cannot confirm within its budget
+(:data:`CONTROLLER_CELLS` box evaluations per joint of the peak torque, work units) makes the
+check unconfirmed (verify inconclusive, exit 4) only if the verdict relies on it (a certified
+controller section: the closure, ``e_ult`` against ``tracking_error``, the peak torque against
+``torque_limit``; a ``not_certified`` one: the reachable torque above the limit), otherwise the
+message names it.  URDF arms: not re-derived, the message says the section is only
+tamper-checked.
 """
 from __future__ import annotations
 
@@ -17,10 +28,14 @@ import numpy as np
 
 from rctc.bound.torque import peak_torque
 from rctc.bound.ultimate import bounds_on_tube, initial_S0, tube_of, verify_rho_over_tube
+from rctc.certificate import independent_controller as ictl
 from rctc.certificate import independent_rho as irho
 from rctc.certificate.controller_step import _vec, controller_message, controller_status
 from rctc.certificate.document import _plain
-from rctc.certificate.verify.context import Context, first_diff, need
+from rctc.certificate.verify.context import Context, Fail, Unconfirmed, first_diff, need
+
+#: box evaluations per joint of the own peak-torque re-derivation (work units, not seconds)
+CONTROLLER_CELLS = ictl.TORQUE_CELLS
 
 
 # long: one re-derivation per recorded quantity, in the order of the proof
@@ -70,7 +85,49 @@ def check(ctx: Context) -> str:
             msg += f"; peak |tau| <= {max(new.upper):.4g} N m reproduced"
     need(controller_status(sec) == sec["status"], f"controller.status {sec['status']!r} != the numbers")
     need(controller_message(sec) == sec["message"], "controller.message != the numbers")
-    return f"controller section re-derived ({sec['status']}): {msg}"
+    own = _own_derivation(ctx, sec)
+    return f"controller section re-derived ({sec['status']}): {msg}{own}"
+
+
+def _v(x) -> str:
+    return "[" + ", ".join(f"{float(v):.4g}" for v in x) + "]"
+
+
+def _own_derivation(ctx: Context, sec: dict) -> str:
+    """The verifier's own derivation after ``R`` (module docstring): a contradicted claim raises
+    :class:`Fail`, an unconfirmed one the verdict relies on :class:`Unconfirmed`; else the part of
+    the message naming the own numbers."""
+    ult = sec.get("ultimate")
+    if ult is None or ult.get("status") != "certified":
+        return ""
+    if ctx.urdf:
+        return ("; NOT re-derived independently (URDF arm: the verifier's own model is planar): the "
+                "arithmetic after R and the peak torque are only tamper-checked (rctc.bound re-run)")
+    res = ictl.confirm(ctx.cert, cells=int(getattr(ctx, "controller_cells", CONTROLLER_CELLS)))
+    if res["contradicted"]:
+        c = res["contradicted"][0]
+        raise Fail(f"controller.{c['claim']}: contradicted by the verifier's own derivation: {c['why']}")
+    relied = [u for u in res["unconfirmed"] if u["relied"]]
+    if relied:
+        u = relied[0]
+        nums = f" (own {_v(u['own'])}, recorded {_v(u['recorded'])})" if "own" in u else ""
+        raise Unconfirmed(f"controller.{u['claim']}: not confirmed by the verifier's own derivation within "
+                          f"{CONTROLLER_CELLS} box evaluations per joint: {u['why']}{nums}; the verdict "
+                          "relies on it")
+    own = res["own"]
+    ly = own["lyapunov"]
+    out = (f"; independently re-derived (own tube metric, Lyapunov covers, peak torque): |S_i| <= "
+           f"{_v(ly['S_all_joint'])}, |e_i| <= {_v(ly['e_all'])}, ultimate |e_i| <= "
+           f"{_v(own['ultimate']['e_ult'])}")
+    if "torque" in own:
+        out += f", peak |tau_i| <= {_v(own['torque']['upper'])} N m"
+    out += f" ({len(res['confirmed'])} claims confirmed)"
+    if res["unconfirmed"]:
+        out += ("; not confirmed by the own derivation (the verdict does not rely on them): "
+                + ", ".join(u["claim"] for u in res["unconfirmed"]))
+    if any("sampled" in x for x in res["as_recorded"]):
+        out += "; the sampled-data W, band, band_in are taken as recorded (tamper-checked only)"
+    return out
 
 
 def _check_tube(problem, ult, k, phi, h, cert_config=None) -> str:
