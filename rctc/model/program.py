@@ -467,3 +467,326 @@ def _bsqrt(x):
 BALL = SimpleNamespace(name="ball", hooks=dict(
     SIN=_bsin, COS=_bcos, EXP=_bexp, SQRT=_bsqrt, POW=_bpow,
     RAT=lambda p, q: p / q, FLT=float, PI=math.pi))
+
+
+# ----------------------------------------------------------------------------------------------
+# Vectorised NumPy intervals, outward rounded (rigorous; the batched re-evaluation of a partition)
+# ----------------------------------------------------------------------------------------------
+def _rdn(x):
+    return np.nextafter(x, -np.inf)
+
+
+def _rup(x):
+    return np.nextafter(x, np.inf)
+
+
+_EXACT_INT = 2 ** 53
+
+
+class RIv:
+    """Vectorised closed intervals ``[lo, hi]`` over NumPy float arrays, every operation rounded
+    outward: a rigorous enclosure of each real result, element by element.
+
+    Why it is rigorous: NumPy's ``+ - * /`` and ``sqrt`` are IEEE 754 operations, correctly
+    rounded to nearest, so the exact result ``t`` of one operation on floats lies within half an
+    ulp of the computed ``y``, hence in ``[nextafter(y, -inf), nextafter(y, +inf)]`` (also for
+    subnormals; an overflow to +-inf is still a bound).  Each end point below is one such
+    operation on end points (or a min / max of several, and ``nextafter`` is monotone), moved one
+    ulp outward.  Python ints with ``|k| <= 2^53`` and floats (NumPy arrays of floats included) are
+    exact operands; larger ints are enclosed.  ``sin`` / ``cos`` / rational constants use no libm
+    (see :func:`_rsin`).  A NaN end point (e.g. ``0 * inf``, ``sqrt`` of an interval reaching below
+    0) propagates; callers treat a non-finite result as "no bound".  No hidden state: the same
+    inputs give the same bits on every IEEE machine (no libm, no FMA contraction in NumPy ufuncs).
+    """
+
+    __slots__ = ("lo", "hi")
+    __array_ufunc__ = None      # numpy arrays on the left defer to RIv
+
+    def __init__(self, lo, hi=None):
+        self.lo = lo
+        self.hi = lo if hi is None else hi
+
+    @staticmethod
+    def _exact(o):
+        """``o`` as (lo, hi) of an exact operand, or None if it is not a number / array."""
+        if isinstance(o, bool):
+            return None
+        if isinstance(o, int):
+            if abs(o) <= _EXACT_INT:
+                return float(o), float(o)
+            f = float(o)
+            return float(_rdn(f)), float(_rup(f))
+        if isinstance(o, (float, np.floating, np.ndarray)):
+            return o, o
+        return None
+
+    def __add__(self, o):
+        if isinstance(o, RIv):
+            return RIv(_rdn(self.lo + o.lo), _rup(self.hi + o.hi))
+        e = self._exact(o)
+        if e is None:
+            return NotImplemented
+        if isinstance(o, (int, float)) and o == 0:
+            return self
+        return RIv(_rdn(self.lo + e[0]), _rup(self.hi + e[1]))
+
+    __radd__ = __add__
+
+    def __neg__(self):
+        return RIv(-self.hi, -self.lo)
+
+    def __sub__(self, o):
+        if isinstance(o, RIv):
+            return RIv(_rdn(self.lo - o.hi), _rup(self.hi - o.lo))
+        e = self._exact(o)
+        if e is None:
+            return NotImplemented
+        return RIv(_rdn(self.lo - e[1]), _rup(self.hi - e[0]))
+
+    def __rsub__(self, o):
+        e = self._exact(o)
+        if e is None:
+            return NotImplemented
+        return RIv(_rdn(e[0] - self.hi), _rup(e[1] - self.lo))
+
+    def __mul__(self, o):
+        if isinstance(o, RIv):
+            lo, hi = o.lo, o.hi
+        else:
+            e = self._exact(o)
+            if e is None:
+                return NotImplemented
+            lo, hi = e
+            if isinstance(o, (int, float)):
+                if o == 1:
+                    return self
+                if o == -1:
+                    return -self
+        if lo is hi:     # a thin operand: two products
+            a, b = self.lo * lo, self.hi * lo
+            return RIv(_rdn(np.minimum(a, b)), _rup(np.maximum(a, b)))
+        a, b, c, d = self.lo * lo, self.lo * hi, self.hi * lo, self.hi * hi
+        return RIv(_rdn(np.minimum(np.minimum(a, b), np.minimum(c, d))),
+                   _rup(np.maximum(np.maximum(a, b), np.maximum(c, d))))
+
+    __rmul__ = __mul__
+
+    def sqr(self):
+        """``x^2`` (non-negative; tighter than ``x * x`` when the interval contains 0)."""
+        alo, ahi = np.abs(self.lo), np.abs(self.hi)
+        mig = np.where((self.lo > 0) | (self.hi < 0), np.minimum(alo, ahi), 0.0)
+        mx = np.maximum(alo, ahi)
+        return RIv(np.maximum(_rdn(mig * mig), 0.0), _rup(mx * mx))   # one IEEE product each
+
+    def recip(self):
+        """``1 / x``; ``[-inf, inf]`` where the interval contains 0 (or is NaN)."""
+        ok = (self.lo > 0) | (self.hi < 0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            lo = np.where(ok, _rdn(1.0 / self.hi), -np.inf)
+            hi = np.where(ok, _rup(1.0 / self.lo), np.inf)
+        return RIv(lo, hi)
+
+    @staticmethod
+    def _div(alo, ahi, blo, bhi):
+        """``[alo, ahi] / [blo, bhi]``: where the divisor excludes 0 the hull of the four end point
+        quotients (one IEEE division each, moved one ulp outward), else ``[-inf, inf]``."""
+        ok = (blo > 0) | (bhi < 0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            a, b, c, d = alo / blo, alo / bhi, ahi / blo, ahi / bhi
+            lo = _rdn(np.minimum(np.minimum(a, b), np.minimum(c, d)))
+            hi = _rup(np.maximum(np.maximum(a, b), np.maximum(c, d)))
+        # NaN stays NaN (0/0 cannot occur where ok; inf/inf does and propagates)
+        return RIv(np.where(ok, lo, -np.inf), np.where(ok, hi, np.inf))
+
+    def __truediv__(self, o):
+        if isinstance(o, RIv):
+            return RIv._div(self.lo, self.hi, o.lo, o.hi)
+        e = self._exact(o)
+        if e is None:
+            return NotImplemented
+        return RIv._div(self.lo, self.hi, e[0], e[1])
+
+    def __rtruediv__(self, o):
+        e = self._exact(o)
+        if e is None:
+            return NotImplemented
+        return RIv._div(e[0], e[1], self.lo, self.hi)
+
+    def mag(self):
+        """``max |x|`` over the interval (exact; NaN if an end point is NaN)."""
+        return np.maximum(np.abs(self.lo), np.abs(self.hi))
+
+    @property
+    def mid(self):
+        return 0.5 * (self.lo + self.hi)
+
+
+def _rthin(x):
+    """``x`` (an exact operand or an interval) as an :class:`RIv`."""
+    if isinstance(x, RIv):
+        return x
+    e = RIv._exact(x)
+    return RIv(np.asarray(e[0], dtype=float), np.asarray(e[1], dtype=float))
+
+
+def _rpow(x, k):
+    """``x ** k`` for an integer ``k >= 1`` by repeated squaring (every product rounded outward;
+    the even powers are squares, so non-negative)."""
+    if isinstance(k, bool) or not isinstance(k, int) or k < 1:
+        raise UnsupportedExpression(f"POW with exponent {k!r} (the printers emit integers >= 1)")
+    if not isinstance(x, RIv):
+        x = _rthin(x)
+    y, b, kk = None, x, k
+    while kk:
+        if kk & 1:
+            y = b if y is None else y * b
+        kk >>= 1
+        if kk:
+            b = b.sqr()
+    if k % 2 == 0:   # a product of squares: >= 0 (np.maximum keeps a NaN end point NaN)
+        y = RIv(np.maximum(y.lo, 0.0), y.hi)
+    return y
+
+
+def _rsqrt(x):
+    """``sqrt`` (correctly rounded in IEEE 754, one ulp outward); NaN where the interval reaches
+    below 0, like arb (the square root is not defined there)."""
+    x = _rthin(x)
+    with np.errstate(invalid="ignore"):
+        lo = np.where(x.lo >= 0, np.maximum(_rdn(np.sqrt(np.maximum(x.lo, 0.0))), 0.0), np.nan)
+        hi = np.where(x.lo >= 0, _rup(np.sqrt(x.hi)), np.nan)
+    return RIv(lo, hi)
+
+
+def _frac_iv(p: int, q: int):
+    """The float interval enclosing ``p / q`` (Python's int true division is correctly rounded; a
+    thin interval where the quotient is a double exactly)."""
+    from fractions import Fraction
+    f = p / q
+    if Fraction(f) == Fraction(p, q):
+        return f
+    return RIv(np.asarray(float(_rdn(f))), np.asarray(float(_rup(f))))
+
+
+#: pi as a float interval: math.pi = 3.141592653589793115997963... < pi < nextafter(math.pi)
+_PI_IV = RIv(np.asarray(math.pi), np.asarray(float(_rup(math.pi))))
+_HALF_PI_IV = RIv(np.asarray(0.5 * math.pi), np.asarray(0.5 * float(_rup(math.pi))))   # exact halving
+_TWO_PI_IV = RIv(np.asarray(2.0 * math.pi), np.asarray(2.0 * float(_rup(math.pi))))
+#: |x| above which sin / cos of an interval is taken as [-1, 1] (argument reduction not attempted)
+_TRIG_MAX = 2.0 ** 20
+
+
+def _taylor_coeffs(odd: bool, n_terms: int):
+    """Enclosures of ``(-1)^k / (2k + odd)!`` for ``k < n_terms`` (thin where exact)."""
+    out = []
+    for k in range(n_terms):
+        f = math.factorial(2 * k + (1 if odd else 0))
+        out.append(_rthin(_frac_iv((-1) ** k, f)))
+    return out
+
+
+def _upow(m, k: int):
+    """An upper bound of ``m ** k`` for ``m >= 0`` (repeated squaring, every product rounded up;
+    no libm ``pow``)."""
+    y, b = None, m
+    while k:
+        if k & 1:
+            y = b if y is None else _rup(y * b)
+        k >>= 1
+        if k:
+            b = _rup(b * b)
+    return y
+
+
+#: 20! and 21! as doubles, exactly (2^18 times an odd part < 2^53; tests/test_riv.py checks it)
+_FACT20, _FACT21 = float(math.factorial(20)), float(math.factorial(21))
+_SIN_C = _taylor_coeffs(True, 10)    # r - r^3/3! + ... - r^19/19!; remainder |r|^21 / 21!
+_COS_C = _taylor_coeffs(False, 10)   # 1 - r^2/2! + ... - r^18/18!; remainder |r|^20 / 20!
+
+
+def _poly_r2(coeffs, r2):
+    """Horner in ``r^2`` with interval coefficients (outward rounded)."""
+    acc = coeffs[-1]
+    for c in reversed(coeffs[:-1]):
+        acc = acc * r2 + c
+    return acc
+
+
+def _sincos_point(x):
+    """Rigorous enclosures of ``sin x`` and ``cos x`` for float arrays ``|x| <= _TRIG_MAX``.
+
+    Argument reduction: ``k = round(2 x / pi)`` (any integer is valid), ``r = x - k pi/2`` in
+    outward-rounded interval arithmetic with the interval ``pi/2`` (width 1 ulp), so
+    ``r`` encloses the exact reduced argument; ``|r| <= pi/4 + 2^-30`` for ``|x| <= 2^20``.
+    On ``r``: Taylor polynomials of sin (degree 19) and cos (degree 18) in interval arithmetic with
+    the Lagrange remainder ``|r|^21/21!`` resp. ``|r|^20/20!`` (every derivative is bounded by 1)
+    added as ``[-R, R]``.  Then ``sin x = (sin r, cos r, -sin r, -cos r)`` and
+    ``cos x = (cos r, -sin r, -cos r, sin r)`` for ``k mod 4 = 0, 1, 2, 3``.  Only IEEE
+    ``+ - * /`` are used (the remainder's powers by :func:`_upow`), so the result does not depend
+    on the platform's libm.  The reduction's accuracy only affects the width: the Taylor bound
+    with its remainder holds for every ``r``."""
+    x = np.asarray(x, dtype=float)
+    k = np.rint(x * (2.0 / math.pi))
+    r = _rthin(x) - _HALF_PI_IV * k          # k is an exact float integer (|k| <= 2^21)
+    r2 = r.sqr()
+    rm = r.mag()
+    s = r * _poly_r2(_SIN_C, r2)
+    c = _poly_r2(_COS_C, r2)
+    rm20 = _upow(rm, 20)
+    rs = _rup(_rup(rm20 * rm) / _FACT21)
+    rc = _rup(rm20 / _FACT20)
+    s = RIv(_rdn(s.lo - rs), _rup(s.hi + rs))
+    c = RIv(_rdn(c.lo - rc), _rup(c.hi + rc))
+    q = np.mod(k, 4.0)
+    sin_lo = np.select([q == 0, q == 1, q == 2], [s.lo, c.lo, -s.hi], -c.hi)
+    sin_hi = np.select([q == 0, q == 1, q == 2], [s.hi, c.hi, -s.lo], -c.lo)
+    cos_lo = np.select([q == 0, q == 1, q == 2], [c.lo, -s.hi, -c.hi], s.lo)
+    cos_hi = np.select([q == 0, q == 1, q == 2], [c.hi, -s.lo, -c.lo], s.hi)
+    return (np.maximum(sin_lo, -1.0), np.minimum(sin_hi, 1.0)), \
+        (np.maximum(cos_lo, -1.0), np.minimum(cos_hi, 1.0))
+
+
+def _may_contain(lo, hi, x0: RIv):
+    """True where ``[lo, hi]`` may contain ``x0 + 2 pi j`` for an integer ``j`` (never False when
+    it does: ``j`` ranges over ``[(lo - x0) / 2pi, (hi - x0) / 2pi]`` enclosed outward)."""
+    a = (_rthin(lo) - x0) / _TWO_PI_IV
+    b = (_rthin(hi) - x0) / _TWO_PI_IV
+    return np.ceil(a.lo) <= b.hi
+
+
+def _rtrig(x, which: int):
+    """``sin`` (``which = 0``) or ``cos`` (``1``) of an interval: the hull of the rigorous end point
+    values (:func:`_sincos_point`), ``+1`` / ``-1`` where a maximum / minimum may lie inside
+    (:func:`_may_contain`), ``[-1, 1]`` for wide, huge or non-finite arguments."""
+    x = _rthin(x)
+    lo, hi = np.broadcast_arrays(np.asarray(x.lo, dtype=float), np.asarray(x.hi, dtype=float))
+    bad = ~(np.isfinite(lo) & np.isfinite(hi)) | (np.abs(lo) > _TRIG_MAX) | (np.abs(hi) > _TRIG_MAX) \
+        | (hi - lo >= 6.0)
+    lo_s, hi_s = np.where(bad, 0.0, lo), np.where(bad, 0.0, hi)
+    pa, pb = _sincos_point(lo_s)[which], _sincos_point(hi_s)[which]
+    rlo, rhi = np.minimum(pa[0], pb[0]), np.maximum(pa[1], pb[1])
+    if which == 0:
+        at_max, at_min = _HALF_PI_IV, -_HALF_PI_IV
+    else:
+        at_max, at_min = RIv(np.asarray(0.0)), _PI_IV
+    rhi = np.where(bad | _may_contain(lo_s, hi_s, at_max), 1.0, rhi)
+    rlo = np.where(bad | _may_contain(lo_s, hi_s, at_min), -1.0, rlo)
+    return RIv(rlo, rhi)
+
+
+def _rsin(x):
+    return _rtrig(x, 0)
+
+
+def _rcos(x):
+    return _rtrig(x, 1)
+
+
+def _rexp(x):
+    raise UnsupportedExpression("exp is not implemented in the rigorous NumPy interval back end "
+                                "(the arb back end evaluates it)")
+
+
+RIV = SimpleNamespace(name="riv", hooks=dict(
+    SIN=_rsin, COS=_rcos, EXP=_rexp, SQRT=_rsqrt, POW=_rpow,
+    RAT=_frac_iv, FLT=float, PI=_PI_IV))
