@@ -438,8 +438,12 @@ def lyapunov_bounds(st: Setup, R, k, phi, *, mu0_min: float, mu_min: float, mu_m
         T_S = arb(0)
     else:
         T_S = _reach_time(cv, HS, rho, Vbox, V0, lam1, pieces)
-    S_ult = [(2 * V1 * Pd[i]).sqrt().min((2 * V1 / mmin).sqrt()).min(S_all[i]) for i in range(n)]
-    return {"H": [_up(x) for x in H], "rho": [_up(x) for x in rho], "V_box": _up(Vbox), "V_2": _up(V2),
+    S_ult = [_nonneg(2 * V1 * Pd[i]).sqrt().min(_nonneg(2 * V1 / mmin).sqrt()).min(S_all[i])
+             for i in range(n)]
+    # every joint has a cover with all B <= 0 (h_i(s) >= c s^2): dV/dt <= -(2 c / mu_max) V, V -> 0
+    asym = all(any(all(B <= 0 for _A, B, _lo, _hi in x) for x in cv[i]) for i in range(n))
+    return {"asymptotic": bool(asym), "H": [_up(x) for x in H], "rho": [_up(x) for x in rho],
+            "V_box": _up(Vbox), "V_2": _up(V2),
             "V0": _up(V0), "V_max": _up(Vmax), "V1": _up(V1),
             "S_all_joint": [_up(x) for x in S_all], "S_all": _up((2 * Vmax / mmin).sqrt()),
             "e_all": [_up(x) for x in e_all], "de_all": [_up(x) for x in de_all],
@@ -465,10 +469,14 @@ def _reach_time(cv, HS, rho, Vbox, V0, lam1: arb, pieces: int):
 
 
 def ultimate_at(st: Setup, own: dict, T_e: float) -> dict:
-    """Own bounds on ``|e_i(t)|, |de_i(t)|`` for all ``t >= T_e`` (needs ``T_S <= T_e``):
-    ``e^{-gamma (T_e - T_S)} e_all,i + S_ult,i/gamma`` (never above ``e_all``)."""
+    """Own bounds on ``|e_i(t)|, |de_i(t)|`` for all ``t >= T_e`` (needs a finite ``T_S <= T_e``):
+    ``e^{-gamma (T_e - T_S)} e_all,i + S_ult,i/gamma`` (never above ``e_all``); ``T_e = inf``: the
+    limit superior, 0 when ``own["asymptotic"]`` (every joint has a cover with ``h_i(s) >= c s^2``,
+    so ``dV/dt <= -(2 c/mu_max) V``)."""
     n = st.n
-    if not own["T_S"] <= T_e:
+    if not math.isfinite(T_e) and own.get("asymptotic"):     # V -> 0: |e|, |de| -> 0
+        return {"e_ult": [0.0] * n, "de_ult": [0.0] * n}
+    if not (math.isfinite(own["T_S"]) and own["T_S"] <= T_e):
         return {"e_ult": [math.inf] * n, "de_ult": [math.inf] * n}
     g = st.gamma
     # T_e = inf ("asymptotically"): the bound of the limit superior
