@@ -119,6 +119,7 @@ import sympy as sp
 from flint import arb
 
 from rctc import progress as _progress
+from rctc.bound.batch_code import BatchEval, batch_code
 from rctc.bound.inertia import inertia_bounds
 from rctc.bound.parallel import ReplayStarts, check_workers, map_ordered
 from rctc.bound.program_build import (
@@ -1143,6 +1144,8 @@ def _arb_code(ctx, code, lo0, hi0, obj, *, target=None, max_boxes=None, max_extr
     always evaluated completely).  Returns (bound as arb, the code actually evaluated, number of
     arb box evaluations).
     """
+    if _batch_supported(ctx, obj):
+        return _batch_arb_code(ctx, code, lo0, hi0, obj, target, max_boxes, max_extra_depth, abort)
     walker = _CodeWalker(ctx, code, obj, target, max_boxes, max_extra_depth, abort)
     old = sys.getrecursionlimit()
     sys.setrecursionlimit(max(old, 20000))
@@ -1153,6 +1156,39 @@ def _arb_code(ctx, code, lo0, hi0, obj, *, target=None, max_boxes=None, max_extr
     if walker.pos != walker.n_tok:
         raise InputError("partition.code", "a complete preorder code", "trailing tokens")
     return v, new_code, walker.ev.n_boxes
+
+
+#: program-built models (URDF arms) re-evaluate partition codes with the batched outward-rounded
+#: NumPy intervals (:mod:`rctc.bound.batch_code`), arb only where that bound is not finite
+_RIGOROUS_BATCH = True
+
+
+def _batch_supported(ctx, obj) -> bool:
+    """The batched rigorous pass applies: a program-built model whose programs use no ``exp`` (the
+    SymPy-built planar models keep the arb walker, so their certificates keep their bytes)."""
+    mdl = ctx.mdl
+    if not (_RIGOROUS_BATCH and _lipschitz_faces(mdl)):
+        return False
+    jp = joint_programs(mdl, obj)
+    return all("EXP(" not in P.source for P in (jp.P_val, jp.P_grad, mdl.P_dq, mdl.P_dqg))
+
+
+def _batch_arb_code(ctx, code, lo0, hi0, obj, target, max_boxes, max_extra_depth, abort):
+    """:func:`_arb_code` with :func:`rctc.bound.batch_code.batch_code` (same grammar, same
+    return types: the bound as an exact arb of the rigorous float bound)."""
+    fallback = []
+
+    def arb_bound(lo, hi):
+        if not fallback:
+            fallback.append(_ArbEval(ctx, obj))
+        return _up(fallback[0].bound(np.asarray(lo, float), np.asarray(hi, float), obj))
+
+    ev = BatchEval(ctx, joint_programs(ctx.mdl, obj), obj, _chunk_boxes(ctx, obj), arb_bound)
+    where = f"the rigorous evaluation of {_obj_name(ctx, obj)}"
+    v, new_code, n_boxes = batch_code(ev, code, lo0, hi0, target=target, max_boxes=max_boxes,
+                                      max_extra_depth=max_extra_depth,
+                                      abort_check=lambda: abort.check(where))
+    return arb(v), new_code, n_boxes
 
 
 def _split_box(lo, hi, d):
