@@ -482,8 +482,10 @@ def _fast_mu_min(fd, thetas: np.ndarray, n_q: int = 32) -> float:
 
 
 def _run_numba(fd, a: dict, B: int, n: int, record: bool, n_rec: int, threads: int | None,
-               track_rho: bool):
-    """Run the numba closed-loop kernel; same return as :func:`_run_c`."""
+               track_rho: bool, kernel: str = "lanes"):
+    """Run the numba closed-loop kernel (``kernel="lanes"``: ``simulate_lanes``, blocks of runs in
+    structure-of-arrays form; ``"scalar"``: ``simulate_batch``, one run at a time; the same
+    bits); same return as :func:`_run_c`."""
     met = np.zeros((B, N_METRICS, n))
     xf = np.zeros((B, 2 * n))
     status = np.zeros(B, dtype=np.int32)
@@ -496,7 +498,7 @@ def _run_numba(fd, a: dict, B: int, n: int, record: bool, n_rec: int, threads: i
             a["tail_idx"], a["abort"], a["record_every"], n_rec, *rec, met, xf, status,
             bool(track_rho))
     with numba_threads(threads):
-        fd._call("simulate_batch", *args)
+        fd._call("simulate_lanes" if kernel == "lanes" else "simulate_batch", *args)
     return met, xf, status, (rec if record else [None] * 4)
 
 
@@ -585,7 +587,9 @@ def simulate(problem, controller=None, theta_true=None, *, t_final: float | None
     abort : float
         A run whose ``|e|`` or ``|de|`` exceeds this is stopped and marked ``"diverged"``.
     kernel : {"lanes", "scalar"}
-        C backend variant (``"lanes"``: 8 samples together, SIMD; ``"scalar"``: one at a time).
+        Kernel variant of the C and numba backends (``"lanes"``: blocks of samples advance
+        together in structure-of-arrays form, SIMD; ``"scalar"``: one sample at a time).  The
+        numba variants give the same bits (tested); the C variants agree to round-off.
 
     Returns
     -------
@@ -654,7 +658,7 @@ def simulate(problem, controller=None, theta_true=None, *, t_final: float | None
     if fd is not None:
         used = "numba"
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-            met, xf, status, rec = _run_numba(fd, args, B, n, record, n_rec, threads, track_rho)
+            met, xf, status, rec = _run_numba(fd, args, B, n, record, n_rec, threads, track_rho, kernel)
         reason = f"{reason}; numba module {fd.info['sha256'][:16]}"
     elif kern is not None:
         used = "c" if kernel == "scalar" else "c-lanes"

@@ -58,7 +58,7 @@ import sympy as sp
 
 from rctc.errors import InputError
 from rctc.model.program import compile_program
-from rctc.sim.fast_template import KERNEL_TEMPLATE
+from rctc.sim.fast_template import KERNEL_TEMPLATE, LANES_LOOP_TEMPLATE
 from rctc.sim.kernels import (
     KernelCacheWarning,
     _atomic_write,
@@ -67,6 +67,8 @@ from rctc.sim.kernels import (
     _warn_line,
     open_checked,
 )
+from rctc.sim.lanes_loop import lanes_loop_functions
+from rctc.sim.lanes_loop import slots as loop_slots
 from rctc.sim.numba_codegen import DYNAMICS_GROUPS, cholesky_solve_lines, lanes_function, program_function
 
 __all__ = ["FastDynamics", "fast_dynamics", "numba_available", "set_threads", "expressions_program",
@@ -205,7 +207,14 @@ def _fwd_lanes_source(kind: str, prog, n: int, p: int, sl: dict) -> str:
     return lanes_function(prog, "fwd_lanes", FORWARD_GROUPS, (n, n, n, n, p), LANES, sl, tail=tail)
 
 
-def module_source(plant_program, nominal_program, n: int, p: int, forward=None) -> str:
+#: runs per block of the lanes closed loop (``simulate_lanes``; analysis/bench_sim.py measures 4 and 8)
+CL_LANES = 8
+#: the generated closed-loop functions are inlined into the driver when plant + nominal programs
+#: have at most this many operations (no call overhead); larger ones are called
+CL_INLINE_OPS = 2000
+
+
+def module_source(plant_program, nominal_program, n: int, p: int, forward=None, cl_lanes=None) -> str:
     """The complete generated module (see the module docstring); ``forward``: ``(kind,
     program)`` of :func:`forward_program` for the lanes forward dynamics (default: the plant's
     dynamics program)."""
@@ -229,8 +238,13 @@ def module_source(plant_program, nominal_program, n: int, p: int, forward=None) 
             f"N = {n}\nNP = {p}\nNN = {n * n}\nNO = {n_out}\nLANES = {LANES}\n"
             + "".join(f"F{k.upper()} = {v}\n" for k, v in sl.items() if k not in ("sn", "cn"))
             + f"NWF = {sl['out'] + n}\n")
+    cll = CL_LANES if cl_lanes is None else int(cl_lanes)
+    inline = plant_program.n_ops + nominal_program.n_ops <= CL_INLINE_OPS
+    head += f"CLL = {cll}\n" + "".join(f"L_{k} = {v}\n" for k, v in loop_slots(n, p).items())
+    loop = lanes_loop_functions(plant_program, nominal_program, n, p, cll, inline)
     parts = [head, KERNEL_TEMPLATE.split("\n\n\n", 1)[0], "\n\n@njit(**_JIT)\n" + plant, "\n" + nom,
-             "\n\n@njit(**_JIT)\n" + lanes, "\n\n" + KERNEL_TEMPLATE.split("\n\n\n", 1)[1]]
+             "\n\n@njit(**_JIT)\n" + lanes, "\n\n" + KERNEL_TEMPLATE.split("\n\n\n", 1)[1],
+             "\n\n" + loop, "\n" + LANES_LOOP_TEMPLATE.replace("LANES", "CLL")]
     return "".join(parts)
 
 
@@ -363,11 +377,12 @@ class FastDynamics:
     written, and the code-generation / load / first-call compile times [s].
     """
 
-    def __init__(self, plant_program, nominal_program, n: int, p: int, forward=None):
+    def __init__(self, plant_program, nominal_program, n: int, p: int, forward=None, cl_lanes=None):
         self.n, self.p = int(n), int(p)
         self.forward_kind = "dynamics" if forward is None else forward[0]
+        self.cl_lanes = CL_LANES if cl_lanes is None else int(cl_lanes)
         t0 = time.perf_counter()
-        src = module_source(plant_program, nominal_program, self.n, self.p, forward)
+        src = module_source(plant_program, nominal_program, self.n, self.p, forward, self.cl_lanes)
         t1 = time.perf_counter()
         with _LOCK:
             loaded = _MODULES.get(src)
@@ -484,7 +499,7 @@ class FastDynamics:
 _FAST: dict = {}
 
 
-def fast_dynamics(plant, nominal=None) -> FastDynamics:
+def fast_dynamics(plant, nominal=None, cl_lanes=None) -> FastDynamics:
     """The compiled kernels for ``plant`` (and the controller's ``nominal`` structure, default the
     plant's): each a :class:`~rctc.model.interface.DynamicsModel` (its ``dynamics`` program) or a
     :class:`~rctc.sim.expressions.DynamicsExpressions`.  Cached per structure in the process."""
@@ -501,8 +516,11 @@ def fast_dynamics(plant, nominal=None) -> FastDynamics:
     if (n2, p2) != (n, p):
         raise InputError("nominal", f"a model with {n} joints and {p} parameters", (n2, p2))
     fw = forward_program(plant)
-    key = (pp.source, tuple(pp.zero), npg.source, tuple(npg.zero), fw[0], fw[1].source)
+    cl_lanes = CL_LANES if cl_lanes is None else int(cl_lanes)
+    if cl_lanes < 1:
+        raise InputError("cl_lanes", "an integer >= 1", cl_lanes)
+    key = (pp.source, tuple(pp.zero), npg.source, tuple(npg.zero), fw[0], fw[1].source, cl_lanes)
     fd = _FAST.get(key)
     if fd is None:
-        fd = _FAST[key] = FastDynamics(pp, npg, n, p, fw)
+        fd = _FAST[key] = FastDynamics(pp, npg, n, p, fw, cl_lanes)
     return fd

@@ -500,3 +500,270 @@ def simulate_batch(nsteps, dt, t0, hold, kind, cp, tmax, theta, th0, des, dist_m
         for i in range(2 * N):
             xf[b, i] = x[i]
 '''
+
+
+#: The generic part of the lanes closed loop (:mod:`rctc.sim.lanes_loop`): written against the
+#: generated ``cl_control``, ``cl_stage``, ``cl_sample_rho``, ``cl_solve0`` and the slot
+#: constants ``L_<name>`` of :func:`rctc.sim.lanes_loop.slots`; the semantics and the order of
+#: every floating-point operation are ``simulate_batch``'s.
+LANES_LOOP_TEMPLATE = r'''
+@njit(**_JITI)
+def cl_copy(w, dst, src, cnt):
+    for k in range(cnt * LANES):
+        w[dst * LANES + k] = w[src * LANES + k]
+
+
+@njit(**_JITI)
+def cl_trig_from(w):
+    # sin, cos of q from those of the sample's qr (trig_from, lanes); returns how many lanes
+    # need libm (|q - qr| >= 0.05 or not finite), fixed by cl_trig_fix
+    nbad = 0
+    for i in range(N):
+        for j in range(LANES):
+            d = w[(L_Q + i) * LANES + j] - w[(L_QR + i) * LANES + j]
+            d2 = d * d
+            sd = d * (1.0 + d2 * (-1.0 / 6.0 + d2 * (1.0 / 120.0 + d2 * (-1.0 / 5040.0
+                                                                          + d2 * (1.0 / 362880.0)))))
+            cd = 1.0 + d2 * (-0.5 + d2 * (1.0 / 24.0 + d2 * (-1.0 / 720.0 + d2 * (1.0 / 40320.0))))
+            sr = w[(L_SR + i) * LANES + j]
+            cr = w[(L_CR + i) * LANES + j]
+            w[(L_SN + i) * LANES + j] = sr * cd + cr * sd
+            w[(L_CN + i) * LANES + j] = cr * cd - sr * sd
+            nbad += 0 if abs(d) < 0.05 else 1
+    return nbad
+
+
+@njit(**_JIT)
+def cl_trig_fix(w):
+    for k in range(N * LANES):
+        d = w[L_Q * LANES + k] - w[L_QR * LANES + k]
+        if not abs(d) < 0.05:
+            sd = math.sin(d)
+            cd = math.cos(d)
+            sr = w[L_SR * LANES + k]
+            cr = w[L_CR * LANES + k]
+            w[L_SN * LANES + k] = sr * cd + cr * sd
+            w[L_CN * LANES + k] = cr * cd - sr * sd
+
+
+@njit(**_JITI)
+def cl_prep(w, des, di, st, dt, n):
+    # the evaluation point: xs, q = q_d + e, dq = dq_d + de, sign(dq), sin/cos of q
+    if st == 0:
+        for k in range(2 * N * LANES):
+            w[L_XS * LANES + k] = w[L_X * LANES + k]
+    else:
+        c = 0.5 * dt if st < 3 else dt
+        for k in range(2 * N * LANES):
+            w[L_XS * LANES + k] = w[L_X * LANES + k] + c * w[L_KC * LANES + k]
+    for i in range(N):
+        qd = des[di, i]
+        dqd = des[di, N + i]
+        for j in range(LANES):
+            qv = qd + w[(L_XS + i) * LANES + j]
+            dv = dqd + w[(L_XS + N + i) * LANES + j]
+            w[(L_Q + i) * LANES + j] = qv
+            w[(L_DQ + i) * LANES + j] = dv
+            w[(L_SG + i) * LANES + j] = 1.0 if dv > 0.0 else (-1.0 if dv < 0.0 else 0.0)
+    if st == 0 and n % SYNC == 0:
+        for k in range(N * LANES):
+            x = w[L_Q * LANES + k]
+            w[L_SN * LANES + k] = math.sin(x)
+            w[L_CN * LANES + k] = math.cos(x)
+    elif cl_trig_from(w) > 0:
+        cl_trig_fix(w)
+    if st == 0:
+        cl_copy(w, L_QR, L_Q, N)
+        cl_copy(w, L_SR, L_SN, N)
+        cl_copy(w, L_CR, L_CN, N)
+
+
+@njit(**_JITI)
+def cl_dist(w, dist_mode, dist, n, nsteps):
+    # tau_d at the sample (worst case from rho, a table, or none), rho += tau_d, tau_d per stage
+    for i in range(N):
+        d0 = dist[0, i]
+        dn = dist[2 * n, i] if dist_mode == 1 else 0.0
+        dh = dist[2 * n + 1, i] if dist_mode == 1 and n < nsteps else 0.0
+        d1 = dist[2 * n + 2, i] if dist_mode == 1 and n < nsteps else 0.0
+        tab = dist_mode == 1 and n < nsteps
+        for j in range(LANES):
+            r = w[(L_RHO + i) * LANES + j]
+            sr = 1.0 if r > 0.0 else (-1.0 if r < 0.0 else 0.0)
+            td = d0 * sr if dist_mode == 2 else (dn if dist_mode == 1 else 0.0)
+            w[(L_RHO + i) * LANES + j] = r + td
+            w[(L_TDS + i) * LANES + j] = td
+            w[(L_TDS + N + i) * LANES + j] = dh if tab else td
+            w[(L_TDS + 2 * N + i) * LANES + j] = dh if tab else td
+            w[(L_TDS + 3 * N + i) * LANES + j] = d1 if tab else td
+
+
+@njit(**_JITI)
+def cl_metrics(w, cp, stol, n, t, dt, tail_start):
+    nz = n > 0
+    tail = n >= tail_start
+    for i in range(N):
+        gi = cp[3 * N + i]
+        sti = stol[i]
+        for j in range(LANES):
+            a = w[L_ALV * LANES + j] > 0.0
+            an = a and nz
+            e = w[(L_X + i) * LANES + j]
+            ae = abs(e)
+            ade = abs(w[(L_X + N + i) * LANES + j])
+            S = gi * e + w[(L_X + N + i) * LANES + j]
+            aS = abs(S)
+            tau = w[(L_TAU + i) * LANES + j]
+            p0 = w[(L_PREV + i) * LANES + j]
+            p1 = w[(L_PREV + N + i) * LANES + j]
+            p2 = w[(L_PREV + 2 * N + i) * LANES + j]
+            k = (L_MET + i) * LANES + j
+            m = w[k]
+            w[k] = (m + 0.5 * dt * (ae + p0)) if an else m
+            k += N * LANES
+            m = w[k]
+            w[k] = (m + 0.5 * dt * (ae * ae + p0 * p0)) if an else m
+            k += N * LANES
+            m = w[k]
+            w[k] = (m + 0.5 * dt * (t * ae + (t - dt) * p0)) if an else m
+            k += N * LANES
+            m = w[k]
+            w[k] = ae if (a and ae > m) else m
+            k += N * LANES
+            m = w[k]
+            w[k] = ade if (a and ade > m) else m
+            k += N * LANES
+            m = w[k]
+            w[k] = aS if (a and aS > m) else m
+            k += N * LANES
+            m = w[k]
+            w[k] = aS if (a and tail and aS > m) else m
+            k += N * LANES
+            m = w[k]
+            w[k] = t if (a and aS > sti) else m
+            k += N * LANES
+            m = w[k]
+            w[k] = (m + abs(tau - p2)) if an else m
+            k += N * LANES
+            m = w[k]
+            w[k] = (m + 1.0) if (an and S * p1 < 0) else m
+            k += N * LANES
+            m = w[k]
+            w[k] = abs(tau) if (a and abs(tau) > m) else m
+            k += N * LANES
+            m = w[k]
+            ar = abs(w[(L_RHO + i) * LANES + j])
+            w[k] = ar if (a and ar > m) else m
+            w[(L_PREV + i) * LANES + j] = ae
+            w[(L_PREV + N + i) * LANES + j] = S
+            w[(L_PREV + 2 * N + i) * LANES + j] = tau
+
+
+@njit(**_JITI)
+def cl_rk4(w, dt, abort_e, n, stat):
+    # x_{n+1} for the alive lanes; a lane whose new state is not finite or exceeds abort_e is
+    # stopped (status n + 1) with its last state kept; returns the number of alive lanes
+    h = dt / 6.0
+    for i in range(2 * N):
+        for j in range(LANES):
+            w[(L_XN + i) * LANES + j] = w[(L_X + i) * LANES + j] + h * (
+                w[(L_K + i) * LANES + j] + 2.0 * w[(L_K + 2 * N + i) * LANES + j]
+                + 2.0 * w[(L_K + 4 * N + i) * LANES + j] + w[(L_K + 6 * N + i) * LANES + j])
+    alive = 0
+    for j in range(LANES):
+        if not w[L_ALV * LANES + j] > 0.0:
+            continue
+        bad = False
+        for i in range(2 * N):
+            if not (abs(w[(L_XN + i) * LANES + j]) <= abort_e):
+                bad = True
+        if bad:
+            w[L_ALV * LANES + j] = 0.0
+            stat[j] = n + 1
+        else:
+            alive += 1
+            for i in range(2 * N):
+                w[(L_X + i) * LANES + j] = w[(L_XN + i) * LANES + j]
+    return alive
+
+
+@njit(**_JITI)
+def cl_record(w, b0, B, kk, rec_e, rec_de, rec_tau, rec_rho):
+    for j in range(min(LANES, B - b0)):
+        if w[L_ALV * LANES + j] > 0.0:
+            for i in range(N):
+                rec_e[kk, b0 + j, i] = w[(L_X + i) * LANES + j]
+                rec_de[kk, b0 + j, i] = w[(L_X + N + i) * LANES + j]
+                rec_tau[kk, b0 + j, i] = w[(L_TAU + i) * LANES + j]
+                rec_rho[kk, b0 + j, i] = w[(L_RHO + i) * LANES + j]
+
+
+@njit(**_JITI)
+def cl_block(blk, nsteps, dt, t0, hold, kind, cp, tmax, theta, th0, des, dist_mode, dist, x0,
+             stol, tail_start, abort_e, record_every, nrec, rec_e, rec_de, rec_tau, rec_rho, met,
+             xf, status, wr):
+    B = theta.shape[0]
+    stage = hold == 0
+    b0 = blk * LANES
+    w = np.zeros(L_NWL * LANES)
+    stat = np.zeros(LANES, dtype=np.int64)
+    for j in range(LANES):
+        b = min(b0 + j, B - 1)
+        for i in range(2 * N):
+            w[(L_X + i) * LANES + j] = x0[b, i]
+        for k in range(NP):
+            w[(L_TH + k) * LANES + j] = theta[b, k]
+            w[(L_TH0 + k) * LANES + j] = th0[k]
+        w[L_ALV * LANES + j] = 1.0
+    for k in range(N * LANES):
+        w[(L_MET + 7 * N) * LANES + k] = -1.0
+    for n in range(nsteps + 1):
+        t = t0 + n * dt
+        for st in range(4):
+            di = 2 * n + (0 if st == 0 else (1 if st < 3 else 2))
+            cl_prep(w, des, di, st, dt, n)
+            upd = stage or (st == 0 and n % hold == 0)
+            if upd or (st == 0 and wr):
+                cl_control(w, des, di, cp, tmax, kind, upd)
+            if st == 0:
+                if wr:
+                    cl_sample_rho(w, des, di, cp)
+                else:
+                    for k in range(N * LANES):
+                        w[L_RHO * LANES + k] = 0.0
+                cl_dist(w, dist_mode, dist, n, nsteps)
+                cl_metrics(w, cp, stol, n, t, dt, tail_start)
+                if record_every > 0 and n % record_every == 0 and n // record_every < nrec:
+                    cl_record(w, b0, B, n // record_every, rec_e, rec_de, rec_tau, rec_rho)
+                if n == nsteps:
+                    break
+            cl_copy(w, L_TDC, L_TDS + st * N, N)
+            if st == 0 and wr:
+                cl_solve0(w, des, di)
+            else:
+                cl_stage(w, des, di)
+            cl_copy(w, L_K + 2 * N * st, L_KC, 2 * N)
+        if n == nsteps or cl_rk4(w, dt, abort_e, n, stat) == 0:
+            break
+    for j in range(min(LANES, B - b0)):
+        status[b0 + j] = stat[j]
+        for i in range(2 * N):
+            xf[b0 + j, i] = w[(L_X + i) * LANES + j]
+        for k in range(NMET):
+            for i in range(N):
+                met[b0 + j, k, i] = w[(L_MET + k * N + i) * LANES + j]
+
+
+@njit(parallel=True, **_JIT)
+def simulate_lanes(nsteps, dt, t0, hold, kind, cp, tmax, theta, th0, des, dist_mode, dist, x0,
+                   stol, tail_start, abort_e, record_every, nrec, rec_e, rec_de, rec_tau,
+                   rec_rho, met, xf, status, want_rho):
+    # simulate_batch for LANES runs per block (structure of arrays; the same bits per run); a
+    # short last block repeats its last run (not stored); blocks in parallel
+    B = theta.shape[0]
+    wr = want_rho or dist_mode == 2
+    for blk in prange((B + LANES - 1) // LANES):
+        cl_block(blk, nsteps, dt, t0, hold, kind, cp, tmax, theta, th0, des, dist_mode, dist, x0,
+                 stol, tail_start, abort_e, record_every, nrec, rec_e, rec_de, rec_tau, rec_rho,
+                 met, xf, status, wr)
+'''

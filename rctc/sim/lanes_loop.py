@@ -1,0 +1,210 @@
+"""The closed-loop RK4 kernel in structure-of-arrays "lanes" form, generated from the model's
+straight-line programs (issue 15): ``simulate_lanes`` advances ``LANES`` closed-loop runs per
+vector instruction.
+
+Layout: one work vector ``w`` per block of ``LANES`` runs; every per-run quantity ``v`` occupies
+a *slot* of ``LANES`` doubles, run ``j`` of slot ``s`` at ``w[s * LANES + j]`` (:func:`slots`).
+The per-structure parts -- the controller's nominal program with the control law
+(``cl_control``), the plant program with the RK4 stage derivative (``cl_stage``: ``M^-1 (tau - C
+dq - G - F - tau_d)`` by a straight-line Cholesky solve), the plant program twice at the sample
+(``cl_sample_rho``: ``rho``, with ``v = dq`` and ``v = dq_r``; LLVM shares what does not depend on
+``v``) and the deferred solve of the first stage (``cl_solve0``) -- are each *one* loop ``for j
+in range(LANES)`` whose body is the straight-line program with scalar temporaries and whose
+loads and stores all index ``w`` at a constant plus ``j`` (so LLVM's loop vectoriser can prove
+the iterations independent).  The generic parts (state update, sines and cosines, disturbance,
+metrics, alive masks) are in :data:`rctc.sim.fast_template.LANES_LOOP_TEMPLATE`.
+
+Every run is computed by exactly the operations of the one-run-at-a-time kernel
+``simulate_batch`` in the same order (no fast-math, no contraction), so the results are its
+bits (tested); a run that diverges is masked (its state and metrics frozen) while the other
+runs of its block continue.
+"""
+from __future__ import annotations
+
+import re
+
+from rctc.sim.numba_codegen import DYNAMICS_GROUPS, _translate, cholesky_solve_lines
+
+__all__ = ["slots", "lanes_loop_functions", "NMET"]
+
+NMET = 12
+
+
+def slots(n: int, p: int) -> dict:
+    """First slot of every quantity of the closed-loop work vector (each slot = LANES doubles)."""
+    sizes = (("X", 2 * n), ("XS", 2 * n), ("KC", 2 * n), ("K", 8 * n), ("XN", 2 * n), ("TAU", n),
+             ("TDS", 4 * n), ("TDC", n), ("RHO", n), ("PREV", 3 * n), ("QR", n), ("SR", n),
+             ("CR", n), ("Q", n), ("DQ", n), ("SG", n), ("SN", n), ("CN", n), ("M0", n * n),
+             ("H0", n), ("MP", n * n), ("R0", n), ("TH", p), ("TH0", p), ("MET", NMET * n),
+             ("ALV", 1))
+    out, k = {}, 0
+    for name, size in sizes:
+        out[name] = k
+        k += size
+    out["NWL"] = k
+    return out
+
+
+def _rename(text: str, suffix: str) -> str:
+    """Temporaries of a second copy of a program: ``_a12`` -> ``_a12<suffix>``."""
+    return re.sub(r"\b(_[atsc]\d+)\b", rf"\g<1>{suffix}", text)
+
+
+def _program(program, n: int, p: int, lanes: int, sl: dict, theta: str, v: str, suffix: str = ""):
+    """``(load lines, body lines, output expressions)`` of one copy of a dynamics program inside
+    the lanes loop: joint angles, velocities, signs, sines and cosines from their slots, theta
+    from slot group ``theta``, ``v`` from the slot group ``v`` (``"DQ"``) or, when ``v`` is not
+    a slot name, the locals ``<v>_<i>`` defined by the caller."""
+    tr, exprs, loads = _translate(program, DYNAMICS_GROUPS, (n, n, n, n, p))
+    body = [ln.strip() for ln in tr.lines]
+    text = "\n".join(body + exprs)
+    base = {"q": sl["Q"], "dq": sl["DQ"], "sg": sl["SG"], "th": sl[theta]}
+    head = [f"s{i} = w[{(sl['SN'] + i) * lanes} + j]" for i in sorted(tr.used_trig)]
+    head += [f"c{i} = w[{(sl['CN'] + i) * lanes} + j]" for i in sorted(tr.used_trig)]
+    vname = {}
+    for local, g, j in loads:
+        if local not in text:
+            continue
+        if g == "v":
+            vname[local] = f"dq_{j}" if v == "DQ" else f"{v}_{j}"
+            continue
+        head.append(f"{local}{'_0t' if g == 'th' and theta == 'TH0' else ''} = "
+                    f"w[{(base[g] + j) * lanes} + j]")
+    # the nominal program reads theta0 from its own locals; v aliases dq or the caller's locals
+    ren = {}
+    if theta == "TH0":
+        ren.update({f"th_{j}": f"th_{j}_0t" for j in range(p)})
+    ren.update(vname)
+
+    def sub(s: str) -> str:
+        if ren:
+            s = re.sub(r"\b(th_\d+|v_\d+)\b", lambda m: ren.get(m.group(1), m.group(1)), s)
+        return _rename(s, suffix) if suffix else s
+
+    need_dq = [f"dq_{j} = w[{(sl['DQ'] + j) * lanes} + j]" for j in range(n)
+               if v == "DQ" and any(f"v_{j}" == k for k in vname) and f"dq_{j}" not in text]
+    return head + need_dq, [sub(b) for b in body], [sub(e) for e in exprs]
+
+
+def _hoist(n: int) -> list:
+    """Per-call scalars read before the lanes loop (the same for every run of the block)."""
+    lines = [f"dd_{i} = des[di, {2 * n + i}]" for i in range(n)]
+    return lines
+
+
+def _loop(name: str, args: str, pre: list, body: list, lanes: int, inline: bool) -> str:
+    deco = "@njit(**_JITI)" if inline else "@njit(**_JIT)"
+    out = [deco, f"def {name}({args}):"] + [f"    {ln}" for ln in pre]
+    out += [f"    for j in range({lanes}):"] + [f"        {ln}" for ln in body]
+    return "\n".join(out) + "\n"
+
+
+def _control(nominal, n: int, p: int, lanes: int, sl: dict, inline: bool) -> str:
+    """``cl_control``: the nominal program at the stage state; stores ``M0``, ``h0 = C0 dq + G0 +
+    F0`` (for rho) and, when ``upd``, the control law's torque clipped to ``+-tmax`` -- the
+    operations of ``simulate_batch`` in its order."""
+    L = lanes
+    ld, body, ex = _program(nominal, n, p, lanes, sl, "TH0", "DQ")
+    nn = n * n
+    pre = _hoist(n)
+    for i in range(n):
+        pre += [f"kp_{i} = cp[{i}]", f"kv_{i} = cp[{n + i}]", f"kk_{i} = cp[{2 * n + i}]",
+                f"gm_{i} = cp[{3 * n + i}]", f"tm_{i} = tmax[{i}]"]
+    pre += [f"ssign = cp[{4 * n}]", f"phi = cp[{4 * n + 1}]", "robust = kind == 1 or kind == 2",
+            "pdg = kind == 3"]
+    b = ld + body
+    b += [f"e_{i} = w[{(sl['XS'] + i) * L} + j]" for i in range(n)]
+    b += [f"de_{i} = w[{(sl['XS'] + n + i) * L} + j]" for i in range(n)]
+    for i in range(n):
+        for jj in range(n):
+            b.append(f"m0_{i}_{jj} = {ex[i * n + jj]}")
+            b.append(f"w[{(sl['M0'] + i * n + jj) * L} + j] = m0_{i}_{jj}")
+        b.append(f"h0_{i} = (({ex[nn + i]}) + ({ex[nn + n + i]})) + ({ex[nn + 2 * n + i]})")
+        b.append(f"w[{(sl['H0'] + i) * L} + j] = h0_{i}")
+    b += [f"a_{i} = (dd_{i} - kp_{i} * e_{i}) - kv_{i} * de_{i}" for i in range(n)]
+    for i in range(n):
+        s = f"h0_{i}"
+        for jj in range(n):
+            s = f"({s} + m0_{i}_{jj} * a_{jj})"
+        b += [f"s_{i} = {s}", f"S_{i} = gm_{i} * e_{i} + de_{i}",
+              f"rr_{i} = S_{i} / phi",
+              f"rr_{i} = 1.0 if rr_{i} > 1.0 else (-1.0 if rr_{i} < -1.0 else rr_{i})",
+              f"sg_{i}_ = 1.0 if S_{i} > 0.0 else (-1.0 if S_{i} < 0.0 else 0.0)",
+              f"rb_{i} = sg_{i}_ if kind == 1 else rr_{i}",
+              f"s_{i} = (s_{i} + ssign * kk_{i} * rb_{i}) if robust else s_{i}",
+              f"s_{i} = (((-kp_{i}) * e_{i} - kv_{i} * de_{i}) + ({ex[nn + n + i]})) if pdg else s_{i}",
+              f"s_{i} = tm_{i} if s_{i} > tm_{i} else (-tm_{i} if s_{i} < -tm_{i} else s_{i})",
+              f"t_{i} = w[{(sl['TAU'] + i) * L} + j]",
+              f"w[{(sl['TAU'] + i) * L} + j] = s_{i} if upd else t_{i}"]
+    return _loop("cl_control", "w, des, di, cp, tmax, kind, upd", pre, b, lanes, inline)
+
+
+def _solve_into_k(n: int, lanes: int, sl: dict, M, r) -> list:
+    """Cholesky solve of ``M x = r`` and the stage derivative into slot ``KC``: ``(de, x - ddq_d)``."""
+    L = lanes
+    lines = cholesky_solve_lines(n, M, r, list(range(n)), lambda s: f"_sol{s}")
+    lines += [f"w[{(sl['KC'] + i) * L} + j] = w[{(sl['XS'] + n + i) * L} + j]" for i in range(n)]
+    lines += [f"w[{(sl['KC'] + n + i) * L} + j] = _sol{i} - dd_{i}" for i in range(n)]
+    return lines
+
+
+def _stage(plant, n: int, p: int, lanes: int, sl: dict, inline: bool) -> str:
+    """``cl_stage``: plant program at the stage state, ``r = tau - C dq - G - F - tau_d``, solve."""
+    L = lanes
+    ld, body, ex = _program(plant, n, p, lanes, sl, "TH", "DQ")
+    nn = n * n
+    b = ld + body
+    r = [f"((((w[{(sl['TAU'] + i) * L} + j] - ({ex[nn + i]})) - ({ex[nn + n + i]})) - "
+         f"({ex[nn + 2 * n + i]})) - w[{(sl['TDC'] + i) * L} + j])" for i in range(n)]
+    M = [[ex[i * n + jj] for jj in range(n)] for i in range(n)]
+    b += _solve_into_k(n, lanes, sl, M, r)
+    return _loop("cl_stage", "w, des, di", _hoist(n), b, lanes, inline)
+
+
+def _sample_rho(plant, n: int, p: int, lanes: int, sl: dict, inline: bool) -> str:
+    """``cl_sample_rho``: at the sample, the plant program with ``v = dq`` (``M``, ``C dq``, ``G``,
+    ``F``) and with ``v = dq_r = dq_d - gamma e`` (``C dq_r``); ``rho`` without ``tau_d`` in
+    ``simulate_batch``'s order; stores ``M`` (slot ``MP``) and ``tau - C dq - G - F`` (``R0``)
+    for the deferred first-stage solve."""
+    L = lanes
+    ld1, body1, ex1 = _program(plant, n, p, lanes, sl, "TH", "DQ")
+    ld2, body2, ex2 = _program(plant, n, p, lanes, sl, "TH", "vr", suffix="_r")
+    nn = n * n
+    pre = _hoist(n) + [f"dqd_{i} = des[di, {n + i}]" for i in range(n)]
+    pre += [f"gm_{i} = cp[{3 * n + i}]" for i in range(n)]
+    b = sorted(set(ld1) | set(ld2), key=lambda s: (s.split(" = ")[1], s))
+    b += [f"x_{i} = w[{(sl['X'] + i) * L} + j]" for i in range(n)]
+    b += [f"xv_{i} = w[{(sl['X'] + n + i) * L} + j]" for i in range(n)]
+    b += [f"vr_{i} = dqd_{i} - gm_{i} * x_{i}" for i in range(n)]
+    b += body1 + body2
+    for i in range(n):
+        s = (f"((({ex2[nn + i]}) + ({ex1[nn + n + i]})) + ({ex1[nn + 2 * n + i]})) - "
+             f"w[{(sl['H0'] + i) * L} + j]")
+        for jj in range(n):
+            s = (f"({s} + (({ex1[i * n + jj]}) * (dd_{jj} - gm_{jj} * xv_{jj}) - "
+                 f"w[{(sl['M0'] + i * n + jj) * L} + j] * dd_{jj}))")
+        b.append(f"w[{(sl['RHO'] + i) * L} + j] = {s}")
+        b.append(f"w[{(sl['R0'] + i) * L} + j] = (((w[{(sl['TAU'] + i) * L} + j] - ({ex1[nn + i]})) - "
+                 f"({ex1[nn + n + i]})) - ({ex1[nn + 2 * n + i]}))")
+        for jj in range(i + 1):
+            b.append(f"w[{(sl['MP'] + i * n + jj) * L} + j] = {ex1[i * n + jj]}")
+    return _loop("cl_sample_rho", "w, des, di, cp", pre, b, lanes, inline)
+
+
+def _solve0(n: int, lanes: int, sl: dict, inline: bool) -> str:
+    """``cl_solve0``: the first stage's solve from the stored ``M`` and ``R0 - tau_d``."""
+    L = lanes
+    M = [[f"w[{(sl['MP'] + i * n + jj) * L} + j]" if jj <= i else None for jj in range(n)]
+         for i in range(n)]
+    r = [f"(w[{(sl['R0'] + i) * L} + j] - w[{(sl['TDC'] + i) * L} + j])" for i in range(n)]
+    return _loop("cl_solve0", "w, des, di", _hoist(n), _solve_into_k(n, lanes, sl, M, r), lanes, inline)
+
+
+def lanes_loop_functions(plant, nominal, n: int, p: int, lanes: int, inline: bool) -> str:
+    """The generated per-structure functions of ``simulate_lanes`` (``cl_control``, ``cl_stage``,
+    ``cl_sample_rho``, ``cl_solve0``); ``inline``: numba inlines them into the driver (small
+    programs: no call overhead; large ones are called, their body dominates)."""
+    sl = slots(n, p)
+    parts = [_control(nominal, n, p, lanes, sl, inline), _stage(plant, n, p, lanes, sl, inline),
+             _sample_rho(plant, n, p, lanes, sl, inline), _solve0(n, lanes, sl, inline)]
+    return "\n\n".join(parts)
