@@ -202,7 +202,7 @@ def test_shipped_zoh_example_is_confirmed_and_verifies(zoh_cert):
     b = zoh_cert["controller"]["ultimate"]["bounds"]
     assert np.all(np.array(r["own"]["lyapunov"]["S_all_joint"]) <= np.array(b["S_all_joint"]) * (1 + ic.TOL))
     assert ic.confirm(zoh_cert) == r                                        # deterministic
-    res = verify_certificate(copy.deepcopy(zoh_cert), resimulate=False, n_samples=2000)
+    res = verify_certificate(copy.deepcopy(zoh_cert), n_samples=2000)      # the whole verify: exit 0
     assert res.valid, res.message
     msg = next(c["message"] for c in res.checks if c["name"] == "controller")
     assert "independently re-derived" in msg and "taken as recorded" in msg
