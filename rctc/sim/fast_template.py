@@ -513,28 +513,9 @@ def cl_copy(w, dst, src, cnt):
         w[dst * LANES + k] = w[src * LANES + k]
 
 
-@njit(**_JITI)
-def cl_trig_from(w):
-    # sin, cos of q from those of the sample's qr (trig_from, lanes); returns how many lanes
-    # need libm (|q - qr| >= 0.05 or not finite), fixed by cl_trig_fix
-    nbad = 0
-    for i in range(N):
-        for j in range(LANES):
-            d = w[(L_Q + i) * LANES + j] - w[(L_QR + i) * LANES + j]
-            d2 = d * d
-            sd = d * (1.0 + d2 * (-1.0 / 6.0 + d2 * (1.0 / 120.0 + d2 * (-1.0 / 5040.0
-                                                                          + d2 * (1.0 / 362880.0)))))
-            cd = 1.0 + d2 * (-0.5 + d2 * (1.0 / 24.0 + d2 * (-1.0 / 720.0 + d2 * (1.0 / 40320.0))))
-            sr = w[(L_SR + i) * LANES + j]
-            cr = w[(L_CR + i) * LANES + j]
-            w[(L_SN + i) * LANES + j] = sr * cd + cr * sd
-            w[(L_CN + i) * LANES + j] = cr * cd - sr * sd
-            nbad += 0 if abs(d) < 0.05 else 1
-    return nbad
-
-
 @njit(**_JIT)
 def cl_trig_fix(w):
+    # the lanes of cl_point whose |q - q_r| >= 0.05 (or not finite): sin d, cos d by libm
     for k in range(N * LANES):
         d = w[L_Q * LANES + k] - w[L_QR * LANES + k]
         if not abs(d) < 0.05:
@@ -546,145 +527,13 @@ def cl_trig_fix(w):
             w[L_CN * LANES + k] = cr * cd - sr * sd
 
 
-@njit(**_JITI)
-def cl_prep(w, des, di, st, dt, n):
-    # the evaluation point: xs, q = q_d + e, dq = dq_d + de, sign(dq), sin/cos of q
-    if st == 0:
-        for k in range(2 * N * LANES):
-            w[L_XS * LANES + k] = w[L_X * LANES + k]
-    else:
-        c = 0.5 * dt if st < 3 else dt
-        for k in range(2 * N * LANES):
-            w[L_XS * LANES + k] = w[L_X * LANES + k] + c * w[L_KC * LANES + k]
-    for i in range(N):
-        qd = des[di, i]
-        dqd = des[di, N + i]
-        for j in range(LANES):
-            qv = qd + w[(L_XS + i) * LANES + j]
-            dv = dqd + w[(L_XS + N + i) * LANES + j]
-            w[(L_Q + i) * LANES + j] = qv
-            w[(L_DQ + i) * LANES + j] = dv
-            w[(L_SG + i) * LANES + j] = 1.0 if dv > 0.0 else (-1.0 if dv < 0.0 else 0.0)
-    if st == 0 and n % SYNC == 0:
-        for k in range(N * LANES):
-            x = w[L_Q * LANES + k]
-            w[L_SN * LANES + k] = math.sin(x)
-            w[L_CN * LANES + k] = math.cos(x)
-    elif cl_trig_from(w) > 0:
-        cl_trig_fix(w)
-    if st == 0:
-        cl_copy(w, L_QR, L_Q, N)
-        cl_copy(w, L_SR, L_SN, N)
-        cl_copy(w, L_CR, L_CN, N)
-
-
-@njit(**_JITI)
-def cl_dist(w, dist_mode, dist, n, nsteps):
-    # tau_d at the sample (worst case from rho, a table, or none), rho += tau_d, tau_d per stage
-    for i in range(N):
-        d0 = dist[0, i]
-        dn = dist[2 * n, i] if dist_mode == 1 else 0.0
-        dh = dist[2 * n + 1, i] if dist_mode == 1 and n < nsteps else 0.0
-        d1 = dist[2 * n + 2, i] if dist_mode == 1 and n < nsteps else 0.0
-        tab = dist_mode == 1 and n < nsteps
-        for j in range(LANES):
-            r = w[(L_RHO + i) * LANES + j]
-            sr = 1.0 if r > 0.0 else (-1.0 if r < 0.0 else 0.0)
-            td = d0 * sr if dist_mode == 2 else (dn if dist_mode == 1 else 0.0)
-            w[(L_RHO + i) * LANES + j] = r + td
-            w[(L_TDS + i) * LANES + j] = td
-            w[(L_TDS + N + i) * LANES + j] = dh if tab else td
-            w[(L_TDS + 2 * N + i) * LANES + j] = dh if tab else td
-            w[(L_TDS + 3 * N + i) * LANES + j] = d1 if tab else td
-
-
-@njit(**_JITI)
-def cl_metrics(w, cp, stol, n, t, dt, tail_start):
-    nz = n > 0
-    tail = n >= tail_start
-    for i in range(N):
-        gi = cp[3 * N + i]
-        sti = stol[i]
-        for j in range(LANES):
-            a = w[L_ALV * LANES + j] > 0.0
-            an = a and nz
-            e = w[(L_X + i) * LANES + j]
-            ae = abs(e)
-            ade = abs(w[(L_X + N + i) * LANES + j])
-            S = gi * e + w[(L_X + N + i) * LANES + j]
-            aS = abs(S)
-            tau = w[(L_TAU + i) * LANES + j]
-            p0 = w[(L_PREV + i) * LANES + j]
-            p1 = w[(L_PREV + N + i) * LANES + j]
-            p2 = w[(L_PREV + 2 * N + i) * LANES + j]
-            k = (L_MET + i) * LANES + j
-            m = w[k]
-            w[k] = (m + 0.5 * dt * (ae + p0)) if an else m
-            k += N * LANES
-            m = w[k]
-            w[k] = (m + 0.5 * dt * (ae * ae + p0 * p0)) if an else m
-            k += N * LANES
-            m = w[k]
-            w[k] = (m + 0.5 * dt * (t * ae + (t - dt) * p0)) if an else m
-            k += N * LANES
-            m = w[k]
-            w[k] = ae if (a and ae > m) else m
-            k += N * LANES
-            m = w[k]
-            w[k] = ade if (a and ade > m) else m
-            k += N * LANES
-            m = w[k]
-            w[k] = aS if (a and aS > m) else m
-            k += N * LANES
-            m = w[k]
-            w[k] = aS if (a and tail and aS > m) else m
-            k += N * LANES
-            m = w[k]
-            w[k] = t if (a and aS > sti) else m
-            k += N * LANES
-            m = w[k]
-            w[k] = (m + abs(tau - p2)) if an else m
-            k += N * LANES
-            m = w[k]
-            w[k] = (m + 1.0) if (an and S * p1 < 0) else m
-            k += N * LANES
-            m = w[k]
-            w[k] = abs(tau) if (a and abs(tau) > m) else m
-            k += N * LANES
-            m = w[k]
-            ar = abs(w[(L_RHO + i) * LANES + j])
-            w[k] = ar if (a and ar > m) else m
-            w[(L_PREV + i) * LANES + j] = ae
-            w[(L_PREV + N + i) * LANES + j] = S
-            w[(L_PREV + 2 * N + i) * LANES + j] = tau
-
-
-@njit(**_JITI)
-def cl_rk4(w, dt, abort_e, n, stat):
-    # x_{n+1} for the alive lanes; a lane whose new state is not finite or exceeds abort_e is
-    # stopped (status n + 1) with its last state kept; returns the number of alive lanes
-    h = dt / 6.0
-    for i in range(2 * N):
-        for j in range(LANES):
-            w[(L_XN + i) * LANES + j] = w[(L_X + i) * LANES + j] + h * (
-                w[(L_K + i) * LANES + j] + 2.0 * w[(L_K + 2 * N + i) * LANES + j]
-                + 2.0 * w[(L_K + 4 * N + i) * LANES + j] + w[(L_K + 6 * N + i) * LANES + j])
-    alive = 0
-    for j in range(LANES):
-        if not w[L_ALV * LANES + j] > 0.0:
-            continue
-        bad = False
-        for i in range(2 * N):
-            if not (abs(w[(L_XN + i) * LANES + j]) <= abort_e):
-                bad = True
-        if bad:
-            w[L_ALV * LANES + j] = 0.0
-            stat[j] = n + 1
-        else:
-            alive += 1
-            for i in range(2 * N):
-                w[(L_X + i) * LANES + j] = w[(L_XN + i) * LANES + j]
-    return alive
+@njit(**_JIT)
+def cl_trig_libm(w):
+    # every SYNC samples: sin, cos of q by libm
+    for k in range(N * LANES):
+        x = w[L_Q * LANES + k]
+        w[L_SN * LANES + k] = math.sin(x)
+        w[L_CN * LANES + k] = math.cos(x)
 
 
 @njit(**_JITI)
@@ -698,15 +547,15 @@ def cl_record(w, b0, B, kk, rec_e, rec_de, rec_tau, rec_rho):
                 rec_rho[kk, b0 + j, i] = w[(L_RHO + i) * LANES + j]
 
 
-@njit(**_JITI)
+@njit(**_JIT)
 def cl_block(blk, nsteps, dt, t0, hold, kind, cp, tmax, theta, th0, des, dist_mode, dist, x0,
              stol, tail_start, abort_e, record_every, nrec, rec_e, rec_de, rec_tau, rec_rho, met,
              xf, status, wr):
+    # LANES runs b0 .. b0 + LANES - 1 of simulate_batch (a short last block repeats run B - 1)
     B = theta.shape[0]
     stage = hold == 0
     b0 = blk * LANES
     w = np.zeros(L_NWL * LANES)
-    stat = np.zeros(LANES, dtype=np.int64)
     for j in range(LANES):
         b = min(b0 + j, B - 1)
         for i in range(2 * N):
@@ -721,7 +570,13 @@ def cl_block(blk, nsteps, dt, t0, hold, kind, cp, tmax, theta, th0, des, dist_mo
         t = t0 + n * dt
         for st in range(4):
             di = 2 * n + (0 if st == 0 else (1 if st < 3 else 2))
-            cl_prep(w, des, di, st, dt, n)
+            nbad = cl_point(w, des, di, 0.5 * dt if st < 3 else dt, st == 0)
+            if st == 0 and n % SYNC == 0:
+                cl_trig_libm(w)
+            elif nbad > 0:
+                cl_trig_fix(w)
+            if st == 0:
+                cl_keep(w)
             upd = stage or (st == 0 and n % hold == 0)
             if upd or (st == 0 and wr):
                 cl_control(w, des, di, cp, tmax, kind, upd)
@@ -742,11 +597,11 @@ def cl_block(blk, nsteps, dt, t0, hold, kind, cp, tmax, theta, th0, des, dist_mo
                 cl_solve0(w, des, di)
             else:
                 cl_stage(w, des, di)
-            cl_copy(w, L_K + 2 * N * st, L_KC, 2 * N)
-        if n == nsteps or cl_rk4(w, dt, abort_e, n, stat) == 0:
+            cl_savek(w, st)
+        if n == nsteps or cl_rk4(w, dt, abort_e, n) == 0:
             break
     for j in range(min(LANES, B - b0)):
-        status[b0 + j] = stat[j]
+        status[b0 + j] = int(w[L_ST * LANES + j])
         for i in range(2 * N):
             xf[b0 + j, i] = w[(L_X + i) * LANES + j]
         for k in range(NMET):

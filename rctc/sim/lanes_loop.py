@@ -36,7 +36,7 @@ def slots(n: int, p: int) -> dict:
              ("TDS", 4 * n), ("TDC", n), ("RHO", n), ("PREV", 3 * n), ("QR", n), ("SR", n),
              ("CR", n), ("Q", n), ("DQ", n), ("SG", n), ("SN", n), ("CN", n), ("M0", n * n),
              ("H0", n), ("MP", n * n), ("R0", n), ("TH", p), ("TH0", p), ("MET", NMET * n),
-             ("ALV", 1))
+             ("ALV", 1), ("ST", 1))
     out, k = {}, 0
     for name, size in sizes:
         out[name] = k
@@ -200,11 +200,138 @@ def _solve0(n: int, lanes: int, sl: dict, inline: bool) -> str:
     return _loop("cl_solve0", "w, des, di", _hoist(n), _solve_into_k(n, lanes, sl, M, r), lanes, inline)
 
 
+_SIN_D = ("d * (1.0 + d2 * (-1.0 / 6.0 + d2 * (1.0 / 120.0 + d2 * (-1.0 / 5040.0 "
+          "+ d2 * (1.0 / 362880.0)))))")
+_COS_D = "1.0 + d2 * (-0.5 + d2 * (1.0 / 24.0 + d2 * (-1.0 / 720.0 + d2 * (1.0 / 40320.0))))"
+
+
+def _point(n: int, lanes: int, sl: dict) -> str:
+    """``cl_point``: the evaluation point of a stage -- ``xs = x`` (``first``) or ``x + c k``
+    (``k``: the previous stage's derivative, slot ``KC``), ``q = q_d + e``, ``dq = dq_d + de``,
+    ``sign(dq)``, and sin/cos of ``q`` from those of the sample's ``q_r`` (addition theorem,
+    Taylor series of the difference, ``trig_from``'s expressions); returns how many lanes need
+    libm (``|q - q_r| >= 0.05`` or not finite: :func:`cl_trig_fix`)."""
+    L = lanes
+
+    def W(s, i):
+        return f"w[{(sl[s] + i) * L} + j]"
+
+    pre = [f"qd_{i} = des[di, {i}]" for i in range(n)] + [f"dqd_{i} = des[di, {n + i}]" for i in range(n)]
+    pre += ["nbad = 0"]
+    b = []
+    for i in range(2 * n):
+        b += [f"xs_{i} = {W('X', i)} if first else {W('X', i)} + c * {W('KC', i)}", f"{W('XS', i)} = xs_{i}"]
+    for i in range(n):
+        b += [f"qv = qd_{i} + xs_{i}", f"dv = dqd_{i} + xs_{n + i}", f"{W('Q', i)} = qv",
+              f"{W('DQ', i)} = dv",
+              f"{W('SG', i)} = 1.0 if dv > 0.0 else (-1.0 if dv < 0.0 else 0.0)",
+              f"d = qv - {W('QR', i)}", "d2 = d * d", f"sd = {_SIN_D}", f"cd = {_COS_D}",
+              f"sr = {W('SR', i)}", f"cr = {W('CR', i)}", f"{W('SN', i)} = sr * cd + cr * sd",
+              f"{W('CN', i)} = cr * cd - sr * sd", "nbad += 0 if abs(d) < 0.05 else 1"]
+    return _loop("cl_point", "w, des, di, c, first", pre, b, lanes, True).rstrip() + "\n    return nbad\n"
+
+
+def _keep(n: int, lanes: int, sl: dict) -> str:
+    """``cl_keep``: the sample's ``q``, sin, cos become the reference of the next points."""
+    L = lanes
+    b = []
+    for i in range(n):
+        for dst, src in (("QR", "Q"), ("SR", "SN"), ("CR", "CN")):
+            b.append(f"w[{(sl[dst] + i) * L} + j] = w[{(sl[src] + i) * L} + j]")
+    return _loop("cl_keep", "w", [], b, lanes, True)
+
+
+def _savek(n: int, lanes: int, sl: dict) -> str:
+    """``cl_savek``: the stage derivative (slot ``KC``) into the stage's slot of ``K``."""
+    L = lanes
+    out = ["@njit(**_JITI)", "def cl_savek(w, st):"]
+    for st in range(4):
+        out += [f"    {'if' if st == 0 else 'elif'} st == {st}:", f"        for j in range({L}):"]
+        out += [f"            w[{(sl['K'] + 2 * n * st + i) * L} + j] = w[{(sl['KC'] + i) * L} + j]"
+                for i in range(2 * n)]
+    return "\n".join(out) + "\n"
+
+
+def _dist(n: int, lanes: int, sl: dict) -> str:
+    """``cl_dist``: ``tau_d`` at the sample (worst case ``d sign(rho)``, the table, or none),
+    ``rho += tau_d``, and ``tau_d`` of the four stages (slots ``TDS``)."""
+    L = lanes
+    pre = ["tab = dist_mode == 1 and n < nsteps", "wc = dist_mode == 2", "tb = dist_mode == 1"]
+    for i in range(n):
+        pre += [f"d0_{i} = dist[0, {i}]", f"dn_{i} = dist[2 * n, {i}] if tb else 0.0",
+                f"dh_{i} = dist[2 * n + 1, {i}] if tab else 0.0",
+                f"d1_{i} = dist[2 * n + 2, {i}] if tab else 0.0"]
+    b = []
+    for i in range(n):
+        b += [f"r = w[{(sl['RHO'] + i) * L} + j]", "sr = 1.0 if r > 0.0 else (-1.0 if r < 0.0 else 0.0)",
+              f"td = d0_{i} * sr if wc else (dn_{i} if tb else 0.0)",
+              f"w[{(sl['RHO'] + i) * L} + j] = r + td", f"w[{(sl['TDS'] + i) * L} + j] = td",
+              f"w[{(sl['TDS'] + n + i) * L} + j] = dh_{i} if tab else td",
+              f"w[{(sl['TDS'] + 2 * n + i) * L} + j] = dh_{i} if tab else td",
+              f"w[{(sl['TDS'] + 3 * n + i) * L} + j] = d1_{i} if tab else td"]
+    return _loop("cl_dist", "w, dist_mode, dist, n, nsteps", pre, b, lanes, True)
+
+
+_METRIC_UPDATES = (   # (index, new value when the condition holds, condition); m = old value
+    (0, "m + 0.5 * dt * (ae + p0)", "an"), (1, "m + 0.5 * dt * (ae * ae + p0 * p0)", "an"),
+    (2, "m + 0.5 * dt * (t * ae + (t - dt) * p0)", "an"), (3, "ae", "a and ae > m"),
+    (4, "ade", "a and ade > m"), (5, "aS", "a and aS > m"), (6, "aS", "a and tail and aS > m"),
+    (7, "t", "a and aS > sti"), (8, "m + abs(tau - p2)", "an"), (9, "m + 1.0", "an and S * p1 < 0"),
+    (10, "abs(tau)", "a and abs(tau) > m"), (11, "ar", "a and ar > m"))
+
+
+def _metrics(n: int, lanes: int, sl: dict) -> str:
+    """``cl_metrics``: the metrics at ``t_n`` of the alive lanes (``simulate_batch``'s updates and
+    order), then ``|e|``, ``S``, ``tau`` of this sample for the next one."""
+    L = lanes
+
+    def W(s, i):
+        return f"w[{(sl[s] + i) * L} + j]"
+
+    pre = ["nz = n > 0", "tail = n >= tail_start"]
+    pre += [f"g_{i} = cp[{3 * n + i}]" for i in range(n)] + [f"st_{i} = stol[{i}]" for i in range(n)]
+    b = [f"a = {W('ALV', 0)} > 0.0", "an = a and nz"]
+    for i in range(n):
+        b += [f"e = {W('X', i)}", "ae = abs(e)", f"ade = abs({W('X', n + i)})",
+              f"S = g_{i} * e + {W('X', n + i)}",
+              "aS = abs(S)", f"tau = {W('TAU', i)}", f"p0 = {W('PREV', i)}", f"p1 = {W('PREV', n + i)}",
+              f"p2 = {W('PREV', 2 * n + i)}", f"ar = abs({W('RHO', i)})", f"sti = st_{i}"]
+        for k, new, cond in _METRIC_UPDATES:
+            b += [f"m = {W('MET', k * n + i)}", f"{W('MET', k * n + i)} = ({new}) if ({cond}) else m"]
+        b += [f"{W('PREV', i)} = ae", f"{W('PREV', n + i)} = S", f"{W('PREV', 2 * n + i)} = tau"]
+    return _loop("cl_metrics", "w, cp, stol, n, t, dt, tail_start", pre, b, lanes, True)
+
+
+def _rk4(n: int, lanes: int, sl: dict) -> str:
+    """``cl_rk4``: ``x_{n+1}`` of the alive lanes; a lane whose new state is not finite or exceeds
+    ``abort_e`` stops (status ``n + 1`` in slot ``ST``, its last state kept); returns the number
+    of lanes still alive."""
+    L = lanes
+
+    def W(s, i):
+        return f"w[{(sl[s] + i) * L} + j]"
+
+    pre = ["h = dt / 6.0", "alive = 0", "stn = n + 1.0"]
+    b = [f"a = {W('ALV', 0)} > 0.0", "bad = False"]
+    for i in range(2 * n):
+        b += [f"xn_{i} = {W('X', i)} + h * ((({W('K', i)} + 2.0 * {W('K', 2 * n + i)}) + 2.0 * "
+              f"{W('K', 4 * n + i)}) + {W('K', 6 * n + i)})", f"bad = bad or not (abs(xn_{i}) <= abort_e)"]
+    b += ["ok = a and not bad"]
+    b += [f"{W('X', i)} = xn_{i} if ok else {W('X', i)}" for i in range(2 * n)]
+    b += [f"{W('ST', 0)} = stn if (a and bad) else {W('ST', 0)}", f"{W('ALV', 0)} = 1.0 if ok else 0.0",
+          "alive += 1 if ok else 0"]
+    return _loop("cl_rk4", "w, dt, abort_e, n", pre, b, lanes, True).rstrip() + "\n    return alive\n"
+
+
 def lanes_loop_functions(plant, nominal, n: int, p: int, lanes: int, inline: bool) -> str:
-    """The generated per-structure functions of ``simulate_lanes`` (``cl_control``, ``cl_stage``,
-    ``cl_sample_rho``, ``cl_solve0``); ``inline``: numba inlines them into the driver (small
-    programs: no call overhead; large ones are called, their body dominates)."""
+    """The generated functions of ``simulate_lanes``: per structure ``cl_control``, ``cl_stage``,
+    ``cl_sample_rho``, ``cl_solve0`` (``inline``: numba inlines them into the driver -- small
+    programs: no call overhead; large ones are called, their body dominates) and, unrolled over
+    the joints so that every slot is a constant offset, ``cl_point``, ``cl_keep``, ``cl_savek``,
+    ``cl_dist``, ``cl_metrics``, ``cl_rk4`` (always inlined)."""
     sl = slots(n, p)
     parts = [_control(nominal, n, p, lanes, sl, inline), _stage(plant, n, p, lanes, sl, inline),
-             _sample_rho(plant, n, p, lanes, sl, inline), _solve0(n, lanes, sl, inline)]
+             _sample_rho(plant, n, p, lanes, sl, inline), _solve0(n, lanes, sl, inline),
+             _point(n, lanes, sl), _keep(n, lanes, sl), _savek(n, lanes, sl), _dist(n, lanes, sl),
+             _metrics(n, lanes, sl), _rk4(n, lanes, sl)]
     return "\n\n".join(parts)
