@@ -198,14 +198,17 @@ def test_shipped_zoh_example_is_confirmed_and_verifies(zoh_cert):
     assert zoh_cert["controller"]["status"] == "certified" and zoh_cert["verdict"] == "certified"
     r = ic.confirm(zoh_cert)
     _ok(r)
-    assert any("sampled-data W" in x for x in r["as_recorded"])            # said, not re-derived
+    smp = zoh_cert["controller"]["ultimate"]["sampled"]
+    assert {"sampled.W", "sampled.band", "sampled.band_in"} <= {c["claim"] for c in r["confirmed"]}
+    assert np.all(np.array(r["own"]["sampled"]["W"]) >= 2 * 30.0)          # the held Coulomb sign 2 p0
+    assert np.all(np.array(r["own"]["sampled"]["W"]) <= np.array(smp["W"]))
     b = zoh_cert["controller"]["ultimate"]["bounds"]
     assert np.all(np.array(r["own"]["lyapunov"]["S_all_joint"]) <= np.array(b["S_all_joint"]) * (1 + ic.TOL))
     assert ic.confirm(zoh_cert) == r                                        # deterministic
     res = verify_certificate(copy.deepcopy(zoh_cert), n_samples=2000)      # the whole verify: exit 0
     assert res.valid, res.message
     msg = next(c["message"] for c in res.checks if c["name"] == "controller")
-    assert "independently re-derived" in msg and "taken as recorded" in msg
+    assert "independently re-derived" in msg and "own sampled-data" in msg
 
 
 @pytest.mark.slow
@@ -261,3 +264,43 @@ def test_verify_is_inconclusive_when_the_own_budget_cannot_confirm(layer_cert, m
     bad["integrity"]["digest"] = _digest(bad)
     r = verify_certificate(bad, only=only, resimulate=False)
     assert r.status == "invalid"
+
+
+def test_one_dof_sampled_perturbation_bounds_the_zoh_loop():
+    """1 link, q_d = 0, no gravity or friction, true mass at the box's top: a zero-order hold of
+    ``tau = M0 (-kp e - kv de) - k sat(S/phi)`` (period h, RK4 substeps, disturbance 0.5 N m
+    switching sign with S) stays in the tube; along it the held smooth part differs from the
+    continuous one by at most the own W, and |S(t) - S(t_k)| stays below the own band."""
+    h, k, phi, d = 2e-3, 5.0, 0.1, 0.5
+    st = ic.Setup(_one_dof(e0=0.05, k=k, phi=phi))
+    s_t = [0.2]
+    E, dE = [0.1], [0.4]                                     # E >= s/gamma, dE >= s + gamma E
+    met = ic.tube_metric(st, E, mu_min=0.55, cells=8, budget=50)
+    own = ic.sampled_perturbation(st, E, dE, s_t, h=h, k=[k], phi=[phi], metric=met, dist=[d], cells=16)
+    M0, m = 0.6, 0.1 + 2.2 * 0.25
+    x = np.array([0.05, 0.0])
+    worst_w = worst_b = worst_S = 0.0
+    sub = 20
+    for _ in range(int(round(1.0 / h))):
+        ek, dek = x
+        Sk = 2.0 * ek + dek
+        ctc_k = M0 * (-20.0 * ek - 10.0 * dek)
+        tau = ctc_k - k * np.clip(Sk / phi, -1, 1)
+        dist = d * np.sign(Sk) if Sk != 0 else d
+
+        def f(y):
+            return np.array([y[1], (tau + dist) / m])
+        for _ in range(sub):
+            dt = h / sub
+            k1 = f(x)
+            k2 = f(x + 0.5 * dt * k1)
+            k3 = f(x + 0.5 * dt * k2)
+            k4 = f(x + dt * k3)
+            x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            S = 2.0 * x[0] + x[1]
+            worst_w = max(worst_w, abs(ctc_k - M0 * (-20.0 * x[0] - 10.0 * x[1])))
+            worst_b = max(worst_b, abs(S - Sk))
+            worst_S = max(worst_S, abs(S))
+    assert worst_S <= s_t[0] and worst_w > 0 and worst_b > 0          # the loop stayed in the tube
+    assert worst_w <= own["W"][0] and worst_b <= own["band"][0]
+    assert own["band_in"][0] is not None and own["band_in"][0] > 0

@@ -69,8 +69,17 @@ contains 0; ``sat`` of the enclosure of ``S/phi`` intersected with the bound) un
 below the claim or ``cells`` box evaluations are spent; the cell centres give attained values (a
 value above the claim is a contradiction: the claim is wrong).
 
-The sampled-data perturbation (``W``, ``band``, ``band_in``) is taken as recorded here and
-re-derived by :func:`sampled_perturbation` (own model, own mean-value bound) where it is checked.
+5. Sampled-data perturbation
+----------------------------
+Under a zero-order hold of the whole torque (period h) the perturbation ``W``, the band and the
+in-layer band (section 3) are derived here too (:func:`sampled_perturbation`): the held torque's
+smooth CTC part moves by at most ``h`` times its time derivative along the path (mean value
+theorem; the derivative of the own symbolic CTC law, with ``|dde| <= x`` from ``|dde| <= c + B
+|dde|`` proved by a contraction, :func:`_fixed_point`, using ``|M^{-1} M0|`` and ``|M^{-1}|`` over
+the tube), the held Coulomb sign adds ``2 p0_i`` (time-uniformly: the generator's reversal-window
+refinement is not re-derived, so a claim that needs it stays unconfirmed), the band is ``h sup
+|dS_i|``.  The own ``W``, band and in-layer band enter section 3; the recorded ones are claims (none
+relied on).
 
 Result: :func:`confirm` returns the verifier's own numbers, ``confirmed`` (every claim the verdict
 relies on is at least the own bound, within ``tol``, and the tube closes with the own numbers),
@@ -191,9 +200,9 @@ def _M_fn(n: int):
 
 
 @functools.lru_cache(maxsize=16)
-def _tau_fn(n: int, exprs: tuple):
-    """``(t, e, de, sgn, theta) -> tau_i`` without the robust term: ``M0 (ddq_d - kp e - kv de) +
-    C0 dq + G0 + v0 dq + p0 sgn`` with ``kp, kv`` as the last two arguments."""
+def _tau_exprs(n: int, exprs: tuple):
+    """``(args, tau)``: ``tau_i = M0 (ddq_d - kp e - kv de) + C0 dq + G0 + v0 dq + p0 sgn`` (without
+    the robust term) in ``args = (t, e, de, sgn, theta, kp, kv)``."""
     cd = chain_dynamics(n)
     ex = [parse_expression(s, field=f"trajectory.q_d[{i}]") for i, s in enumerate(exprs)]
     e = sp.symbols(f"ce1:{n + 1}", real=True)
@@ -210,8 +219,36 @@ def _tau_fn(n: int, exprs: tuple):
         x = sum(cd.M[i, j] * a[j] + cd.C[i, j] * dq[j] for j in range(n)) + cd.G[i] \
             + th[f"v{i + 1}"] * dq[i] + th[f"p{i + 1}"] * sg[i]
         tau.append(x.subs(qs))
-    args = [_T] + list(e) + list(de) + list(sg) + list(cd.theta) + [kp, kv]
-    return _lambdify_arb(args, tau)
+    return [_T] + list(e) + list(de) + list(sg) + list(cd.theta) + [kp, kv], tau
+
+
+@functools.lru_cache(maxsize=16)
+def _tau_fn(n: int, exprs: tuple):
+    """``(t, e, de, sgn, theta, kp, kv) -> tau_i`` (:func:`_tau_exprs`) in arb."""
+    return _lambdify_arb(*_tau_exprs(n, exprs))
+
+
+@functools.lru_cache(maxsize=16)
+def _ctc_grad_fn(n: int, exprs: tuple):
+    """Same arguments as :func:`_tau_fn`; per joint ``i`` the partial derivatives of the smooth part
+    (``sgn`` terms dropped) ``[d/dt, d/de_1.., d/dde_1..]``, row-major (``n (1 + 2 n)`` values)."""
+    args, tau = _tau_exprs(n, exprs)
+    sg = args[1 + 2 * n:1 + 3 * n]
+    out = []
+    for x in tau:
+        x = x.subs({v: 0 for v in sg})
+        out += [sp.diff(x, v) for v in args[:1 + 2 * n]]
+    return _lambdify_arb(args, out)
+
+
+@functools.lru_cache(maxsize=8)
+def _nle_fn(n: int):
+    """``(q, dq, theta) -> C dq + G + v dq`` (true parameters; the Coulomb term bounded apart)."""
+    cd = chain_dynamics(n)
+    th = dict(zip(names_for(n), cd.theta, strict=True))
+    out = [sum((cd.C[i, j] * cd.dq[j] for j in range(n)), sp.S(0)) + cd.G[i] + th[f"v{i + 1}"] * cd.dq[i]
+           for i in range(n)]
+    return _lambdify_arb(list(cd.q) + list(cd.dq) + list(cd.theta), out)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -266,25 +303,44 @@ class _MetricDomain:
         sub = {nm: (float(lo[k + i]), float(hi[k + i])) for i, nm in enumerate(self.pnames)}
         return list(self.st.M_fn(*(q + self.st.theta_box(sub))))[:n * n]
 
+    def MM0(self, lo, hi) -> list:
+        """``M`` (true parameters on the sub-box) then ``M0`` (nominal) at the same angles."""
+        n, k = self.st.n, self.st.n - 1
+        q = [arb(0)] + [_iv(a, b) for a, b in zip(lo[:k], hi[:k], strict=True)]
+        return self.M(lo, hi) + list(self.st.M_fn(*(q + self.st.th0)))[:n * n]
 
-def _inv_entry(M: list, n: int, i: int, cap: arb) -> arb:
+
+def _inv_m0(MM: list, n: int, i: int, j: int, cap: arb) -> arb:
+    """``|(M^{-1} M0)_ij|`` (``MM``: :meth:`_MetricDomain.MM0`); ``cap sum_l |M0_lj|`` when the
+    interval inverse fails (``|M^{-1}|_il <= cap = 1/mu_min``)."""
+    M0 = MM[n * n:]
     try:
-        return abs(arb_mat(n, n, M).inv()[i, i]).min(cap)
+        return abs((arb_mat(n, n, MM[:n * n]).inv() * arb_mat(n, n, M0))[i, j])
+    except (ZeroDivisionError, ValueError):
+        return cap * sum((abs(M0[l_ * n + j]) for l_ in range(n)), arb(0))
+
+
+def _inv_entry(M: list, n: int, i: int, cap: arb, j: int | None = None) -> arb:
+    """``|(M^{-1})_ij|`` (``j`` None: ``i``), at most ``cap`` (``1/mu_min`` bounds every entry)."""
+    try:
+        return abs(arb_mat(n, n, M).inv()[i, i if j is None else j]).min(cap)
     except (ZeroDivisionError, ValueError):
         return cap
 
 
-def _maximise(dom: _MetricDomain, f, budget: int, rel: float = 1e-6) -> tuple[float, float]:
-    """Branch and bound for ``sup f`` over the metric domain (``f``: entries of M -> arb):
-    ``(upper, attained lower)``; bisects the widest scaled dimension of the worst box until the
-    gap is below ``rel`` or ``budget`` box evaluations are spent (a count: deterministic)."""
+def _maximise(dom: _MetricDomain, f, budget: int, rel: float = 1e-6, ev=None) -> tuple[float, float]:
+    """Branch and bound for ``sup f`` over the metric domain (``f``: entries of M -> arb; ``ev``:
+    the entries of a sub-box, default :meth:`_MetricDomain.M`): ``(upper, attained lower)``;
+    bisects the widest scaled dimension of the worst box until the gap is below ``rel`` or
+    ``budget`` box evaluations are spent (a count: deterministic)."""
     lo0, hi0 = dom.lo0, dom.hi0
+    ev = ev or dom.M
 
     def point(lo, hi):
         z = 0.5 * (lo + hi)
-        return float(f(dom.M(z, z)).lower())
+        return float(f(ev(z, z)).lower())
     best = point(lo0, hi0)
-    heap = [(-_up(f(dom.M(lo0, hi0))), 0, lo0, hi0)]
+    heap = [(-_up(f(ev(lo0, hi0))), 0, lo0, hi0)]
     count, used = 1, 1
     while used < budget and -heap[0][0] > best * (1 + rel) + 1e-300:
         _, _, lo, hi = heapq.heappop(heap)
@@ -298,12 +354,13 @@ def _maximise(dom: _MetricDomain, f, budget: int, rel: float = 1e-6) -> tuple[fl
             best = max(best, point(l2, h2))
             count += 1
             used += 1
-            heapq.heappush(heap, (-_up(f(dom.M(l2, h2))), count, l2, h2))
+            heapq.heappush(heap, (-_up(f(ev(l2, h2))), count, l2, h2))
     return -heap[0][0], best
 
 
 def tube_metric(st: Setup, E, *, mu_min: float, cells: int = 512, budget: int = 400) -> dict:
-    """``M_abs`` (n x n) and ``Minv_diag`` (n) over box x time x ``|e| <= E`` (module docstring,
+    """``M_abs``, ``Minv_abs``, ``MinvM0_abs`` (``|M^{-1} M0|``, n x n) and ``Minv_diag`` (n) over
+    box x time x ``|e| <= E`` (module docstring,
     section 2): the angle hull from ``cells`` time cells, then per entry a branch and bound of
     ``budget`` box evaluations over the relative angles x the parameters ``M`` depends on (interval
     inverses, ``arb_mat``; ``1/mu_min`` where one cannot be proved).  Floats rounded up; the
@@ -317,13 +374,19 @@ def tube_metric(st: Setup, E, *, mu_min: float, cells: int = 512, budget: int = 
             u, lw = _maximise(dom, lambda M, i=i, j=j: abs(M[i * n + j]), budget)
             Ma[i][j] = Ma[j][i] = u
             Ml[i][j] = Ml[j][i] = lw
-    P, Pl = [], []
+    Ia = [[0.0] * n for _ in range(n)]
+    Pl = [0.0] * n
     for i in range(n):
-        u, lw = _maximise(dom, lambda M, i=i: _inv_entry(M, n, i, cap), budget)
-        P.append(min(u, _up(cap)))
-        Pl.append(lw)
-    return {"cells": int(cells), "budget": int(budget), "M_abs": Ma, "Minv_diag": P,
-            "M_abs_lower": Ml, "Minv_diag_lower": Pl}
+        for j in range(i, n):
+            u, lw = _maximise(dom, lambda M, i=i, j=j: _inv_entry(M, n, i, cap, j), budget)
+            Ia[i][j] = Ia[j][i] = min(u, _up(cap))
+            if i == j:
+                Pl[i] = lw
+    Q = [[_maximise(dom, lambda MM, i=i, j=j: _inv_m0(MM, n, i, j, cap), budget, ev=dom.MM0)[0]
+          for j in range(n)] for i in range(n)]
+    return {"cells": int(cells), "budget": int(budget), "M_abs": Ma,
+            "Minv_diag": [Ia[i][i] for i in range(n)], "Minv_abs": Ia, "MinvM0_abs": Q, "M_abs_lower": Ml,
+            "Minv_diag_lower": Pl}
 
 
 # ----------------------------------------------------------------------------------------------
@@ -605,6 +668,102 @@ def own_reachable(st: Setup, k, phi) -> list:
 
 
 # ----------------------------------------------------------------------------------------------
+# 5. the sampled-data perturbation (zero-order hold of the whole torque, period h)
+# ----------------------------------------------------------------------------------------------
+def _tube_sups(st: Setup, E, dE, s, cells: int):
+    """Over box x time x tube (``|S_i| <= s_i``), per joint: ``sup |n0 - n|`` (``n = C dq + G + v dq``,
+    nominal minus true parameters), ``sup |a|`` (``a = ddq_d - kp e - kv de``), ``sup |ddq_d|``,
+    ``G_i = sup (|d ctc_i/dt| + sum_j |d ctc_i/d e_j| dE_j)`` and ``D_ij = sup |d ctc_i/d de_j|`` of
+    the smooth CTC part ``ctc = M0 a + n0``, on ``cells`` time cells (arb)."""
+    n = st.n
+    eb = [_iv(-float(x), float(x)) for x in E]
+    db = [_iv(-float(x), float(x)) for x in dE]
+    th = st.theta_box()
+    f_n, f_g = _nle_fn(n), _ctc_grad_fn(n, st.exprs)
+    # |kp e + kv de| <= kv |S| + |kp - kv gamma| |e|, or kp E + kv dE
+    pd = [(st.kp * arb(float(E[j])) + st.kv * arb(float(dE[j]))).min(
+        st.kv * arb(float(s[j])) + abs(st.kp - st.kv * st.gamma) * arb(float(E[j]))) for j in range(n)]
+    Nd, Aa, A2 = [arb(0)] * n, [arb(0)] * n, [arb(0)] * n
+    G, D = [arb(0)] * n, [[arb(0)] * n for _ in range(n)]
+    w = 1 + 2 * n
+    for tc in _time_cells(st, cells):
+        tr = st.traj(tc)
+        q = [tr[j] + eb[j] for j in range(n)]
+        dq = [tr[n + j] + db[j] for j in range(n)]
+        nd = [x - y for x, y in zip(f_n(*(q + dq + st.th0)), f_n(*(q + dq + th)), strict=True)]
+        gr = f_g(*([tc] + eb + db + [arb(0)] * n + st.th0 + [st.kp, st.kv]))
+        for i in range(n):
+            Nd[i] = Nd[i].max(abs(nd[i]))
+            A2[i] = A2[i].max(abs(arb(tr[2 * n + i])))
+            Aa[i] = Aa[i].max(abs(arb(tr[2 * n + i])) + pd[i])
+            row = gr[i * w:(i + 1) * w]
+            G[i] = G[i].max(abs(row[0]) + sum((abs(row[1 + j]) * arb(float(dE[j])) for j in range(n)),
+                                              arb(0)))
+            for j in range(n):
+                D[i][j] = D[i][j].max(abs(row[1 + n + j]))
+    return Nd, Aa, A2, G, D
+
+
+def _fixed_point(c: list, B: list, iters: int = 30):
+    """``x >= c + B x`` (``B >= 0``) with ``||B||_inf < 1``: from ``max c / (1 - ||B||)``, ``x <- c +
+    B x`` (non-increasing, every iterate an upper bound of the least solution); None if ``||B||_inf
+    >= 1`` is not excluded."""
+    n = len(c)
+    beta = _amax([sum(B[i], arb(0)) for i in range(n)])
+    if not beta < 1:
+        return None
+    x = [_amax(c) / (1 - beta)] * n
+    for _ in range(iters):
+        x = [c[i] + sum((B[i][j] * x[j] for j in range(n)), arb(0)) for i in range(n)]
+    return x
+
+
+# long: one argument, step by step (docstring)
+def sampled_perturbation(st: Setup, E, dE, s, *, h: float, k, phi, metric: dict, dist, cells: int) -> dict:
+    r"""Own bounds of the held torque's perturbation on the tube (module docstring, section 5).
+
+    Held ``tau_k = ctc(t_k, x_k) - k sat(S_k/phi)``, ``ctc = M0 a + n0 + p0 sgn`` (:func:`_tube_sups`);
+    ``ctc_s(t_k, x_k) = ctc_s(t, x(t)) + Delta`` with ``|Delta_i| <= h (G_i + sum_j D_ij |dde_j|)``
+    (mean value theorem along the path, which stays in the tube).  The plant: ``ddq = M^{-1} M0 a +
+    M^{-1} (n0 - n + Delta + p0 sgn_k - p sgn(dq) + d - k sat_k)``, so ``|dde| <= c + B |dde|``,
+    ``c_i = sup|ddq_d,i| + sum_j |M^{-1} M0|_ij sup|a_j| + sum_j |M^{-1}|_ij (sup|n0 - n|_j + p0_j + p_j
+    + d_j + k_j + h G_j)``, ``B_il = h sum_j |M^{-1}|_ij D_jl``: ``|dde| <= x`` (:func:`_fixed_point`).
+    Then ``W_i = h (G_i + sum_j D_ij x_j) + 2 p0_i`` (the held Coulomb sign of the controller),
+    ``band_i = h (x_i + gamma dE_i) >= |S_i(t) - S_i(t_k)|``, and in the layer ``dS_i = -(M^{-1})_ii
+    k_i S_k,i/phi_i + r_i`` with ``|r_i| <= A_ex,i = c_i - |M^{-1}|_ii k_i + (B x)_i + gamma dE_i``, so
+    ``S = (1 - lambda) S_k + delta``, ``0 <= lambda <= theta_i = h k_i P_i/phi_i``, ``|delta| <= h
+    A_ex,i``: ``band_in,i = h A_ex,i/(1 - theta_i)`` when ``theta_i < 1`` (else None).  Every
+    number in arb; all inf when the fixed point is not proved."""
+    n = st.n
+    ha = arb(float(h))
+    Nd, Aa, A2, G, D = _tube_sups(st, E, dE, s, cells)
+    pr = [st.unc.get(f"p{j + 1}", (st.nominal[f"p{j + 1}"],) * 2) for j in range(n)]
+    pm = [arb(max(abs(float(a)), abs(float(b)))) for a, b in pr]
+    p0 = [abs(arb(st.nominal[f"p{j + 1}"])) for j in range(n)]
+    ka = [arb(float(x)) for x in k]
+    Ia = [[arb(float(x)) for x in row] for row in metric["Minv_abs"]]
+    Q = [[arb(float(x)) for x in row] for row in metric["MinvM0_abs"]]
+    load = [Nd[j] + p0[j] + pm[j] + arb(float(dist[j])) + ka[j] + ha * G[j] for j in range(n)]
+    c = [A2[i] + sum((Q[i][j] * Aa[j] + Ia[i][j] * load[j] for j in range(n)), arb(0)) for i in range(n)]
+    B = [[ha * sum((Ia[i][j] * D[j][m] for j in range(n)), arb(0)) for m in range(n)] for i in range(n)]
+    x = _fixed_point(c, B)
+    if x is None:
+        inf = [math.inf] * n
+        return {"h": float(h), "W": inf, "band": inf, "band_in": [None] * n, "dde_bound": inf,
+                "cells": int(cells)}
+    Bx = [sum((B[i][j] * x[j] for j in range(n)), arb(0)) for i in range(n)]
+    W = [ha * (G[i] + sum((D[i][j] * x[j] for j in range(n)), arb(0))) + 2 * p0[i] for i in range(n)]
+    band = [ha * (x[i] + st.gamma * arb(float(dE[i]))) for i in range(n)]
+    band_in = []
+    for i in range(n):
+        theta = ha * ka[i] * arb(float(metric["Minv_diag"][i])) / arb(float(phi[i])) if phi[i] > 0 else None
+        ex = c[i] - Ia[i][i] * ka[i] + Bx[i] + st.gamma * arb(float(dE[i]))
+        band_in.append(_up(ha * ex / (1 - theta)) if theta is not None and theta < 1 else None)
+    return {"h": float(h), "W": [_up(v) for v in W], "band": [_up(v) for v in band], "band_in": band_in,
+            "dde_bound": [_up(v) for v in x], "cells": int(cells)}
+
+
+# ----------------------------------------------------------------------------------------------
 # confirm: the verifier's own numbers against the recorded claims
 # ----------------------------------------------------------------------------------------------
 #: box evaluations per joint of the own peak-torque branch and bound (work units, not seconds)
@@ -667,16 +826,26 @@ def _check_tube(st: Setup, ult: dict, led: _Ledger, relied: bool) -> bool:
     return sure
 
 
-def _perturbation(ult: dict, n: int, sampled: bool):
-    """``(R', band, band_in)``: ``R' = R + W`` under a hold (W, band, band_in as recorded)."""
+def _perturbation(st: Setup, ult: dict, ctl: dict, config: dict, metric: dict, led: _Ledger, *, k, phi,
+                  cells: int):
+    """``(R', band, band_in, own sampled)``: ``R' = R + W`` under a hold, with the own ``W``, band and
+    in-layer band (:func:`sampled_perturbation`; the recorded ones are claims, none relied on)."""
     R = [float(x) for x in ult["R"]]
-    if not sampled:
-        return R, None, None
-    smp = ult["sampled"]
-    W = [float(x) for x in smp["W"]]
-    Rp = [_up(arb(a) + arb(b)) for a, b in zip(R, W, strict=True)]
-    bi = smp.get("band_in")
-    return Rp, [float(x) for x in smp["band"]], None if bi is None else [float(x) for x in bi]
+    h = ctl.get("sample_period")
+    if h is None:
+        return R, None, None, None
+    n = st.n
+    dist = _vec_of((config.get("disturbance") or {}).get("bound"), n, 0.0)
+    own = sampled_perturbation(st, ult["e_tube"], ult["de_tube"], ult["s_tube"], h=float(h), k=k, phi=phi,
+                               metric=metric, dist=dist, cells=cells)
+    rec = ult.get("sampled") or {}
+    for nm in ("W", "band"):
+        led.bound(f"sampled.{nm}", rec.get(nm, [0.0] * n), own[nm])
+    bi = [math.inf if x is None else x for x in own["band_in"]]
+    rbi = [math.inf if x is None else x for x in (rec.get("band_in") or [None] * n)]
+    led.bound("sampled.band_in", rbi, bi)
+    Rp = [_up(arb(a) + arb(b)) if math.isfinite(b) else math.inf for a, b in zip(R, own["W"], strict=True)]
+    return Rp, own["band"], own["band_in"], own
 
 
 def _in_claimed_set(st: Setup, z, S_rec) -> bool:
@@ -779,11 +948,11 @@ def confirm(cert: dict, *, cells: int = TORQUE_CELLS, metric_cells: int = METRIC
     ctl = config.get("controller") or {}
     k = _vec_of(config["gains"]["k"], n)
     phi = _vec_of(ctl.get("boundary_layer"), n, 0.0)
-    sampled = ctl.get("sample_period") is not None
     tube_ok = _check_tube(st, ult, led, relied)
     metric = tube_metric(st, ult["e_tube"], mu_min=float(ult["mu_min"]), cells=metric_cells,
                          budget=metric_budget)
-    Rp, band, band_in = _perturbation(ult, n, sampled)
+    Rp, band, band_in, smp = _perturbation(st, ult, ctl, config, metric, led, k=k, phi=phi,
+                                           cells=metric_cells)
     own = lyapunov_bounds(st, Rp, k, phi, mu0_min=float(ult["mu0_min"]), mu_min=float(ult["mu_min"]),
                           mu_max=float(ult["mu_max"]), metric=metric, band=band, band_in=band_in)
     s, E, dE = (np.asarray(ult[x], float) for x in ("s_tube", "e_tube", "de_tube"))
@@ -799,12 +968,10 @@ def confirm(cert: dict, *, cells: int = TORQUE_CELLS, metric_cells: int = METRIC
                         relied_reach=relied_reach)
     rec = ["R (re-evaluated on the recorded partition with the own model by the same check)",
            "mu0_min, mu_min, mu_max (re-proved by the inertia check)"]
-    if sampled:
-        rec.append("sampled-data W, band, band_in (NOT re-derived here: only tamper-checked by re-running "
-                   "rctc.bound)")
+    extra = {} if smp is None else {"sampled": smp}
     return {"re_derived": True, "reason": None, "confirmed": led.confirmed, "unconfirmed": led.unconfirmed,
             "contradicted": led.contradicted, "as_recorded": rec,
-            "own": {"metric": metric, "lyapunov": own, "ultimate": ua, **tq}}
+            "own": {"metric": metric, "lyapunov": own, "ultimate": ua, **tq, **extra}}
 
 
 def _fmt(x) -> str:

@@ -11,11 +11,11 @@ forms), which must confirm ``R`` within 0.1 %.  The re-runs of the generator's c
 (rctc.bound) after ``R`` catch tampering and non-determinism, not a bug shared by both; for planar
 arms everything after ``R`` is therefore also re-derived independently
 (:func:`rctc.certificate.independent_controller.confirm`: the tube arithmetic, the own tube
-metric, the Lyapunov covers, the all-time and ultimate bounds, the own peak torque and the
-reachable corners), except the sampled-data perturbation ``W``, ``band``, ``band_in`` (taken as
-recorded: tamper-checked only).  A claim the own derivation contradicts (an attained value above
-it, or wrong arithmetic) fails the check; one it cannot confirm within its budget
-(:data:`CONTROLLER_CELLS` box evaluations per joint of the peak torque, work units) makes the
+metric, the own sampled-data perturbation ``W``, band and in-layer band, the Lyapunov covers, the
+all-time and ultimate bounds, the own peak torque and the reachable corners).  A claim the own
+derivation contradicts (an attained value above it, or wrong arithmetic) fails the check; one it
+cannot confirm within its budget (:data:`CONTROLLER_CELLS` box evaluations per joint of the peak
+torque, work units) makes the
 check unconfirmed (verify inconclusive, exit 4) only if the verdict relies on it (a certified
 controller section: the closure, ``e_ult`` against ``tracking_error``, the peak torque against
 ``torque_limit``; a ``not_certified`` one: the reachable torque above the limit), otherwise the
@@ -116,7 +116,8 @@ def _own_derivation(ctx: Context, sec: dict) -> str:
                           "relies on it")
     own = res["own"]
     ly = own["lyapunov"]
-    out = (f"; independently re-derived (own tube metric, Lyapunov covers, peak torque): |S_i| <= "
+    out = (f"; independently re-derived (own tube metric, sampled-data bound, Lyapunov covers, peak "
+           f"torque): |S_i| <= "
            f"{_v(ly['S_all_joint'])}, |e_i| <= {_v(ly['e_all'])}, ultimate |e_i| <= "
            f"{_v(own['ultimate']['e_ult'])}")
     if "torque" in own:
@@ -125,8 +126,8 @@ def _own_derivation(ctx: Context, sec: dict) -> str:
     if res["unconfirmed"]:
         out += ("; not confirmed by the own derivation (the verdict does not rely on them): "
                 + ", ".join(u["claim"] for u in res["unconfirmed"]))
-    if any("sampled" in x for x in res["as_recorded"]):
-        out += "; the sampled-data W, band, band_in are taken as recorded (tamper-checked only)"
+    if "sampled" in own:
+        out += f", own sampled-data |w_i| <= {_v(own['sampled']['W'])} N m, band {_v(own['sampled']['band'])}"
     return out
 
 
