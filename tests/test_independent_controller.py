@@ -304,3 +304,47 @@ def test_one_dof_sampled_perturbation_bounds_the_zoh_loop():
     assert worst_S <= s_t[0] and worst_w > 0 and worst_b > 0          # the loop stayed in the tube
     assert worst_w <= own["W"][0] and worst_b <= own["band"][0]
     assert own["band_in"][0] is not None and own["band_in"][0] > 0
+
+
+def test_paper_arm_tube_metric_and_peak_torque_contain_pinocchio_samples():
+    """The paper arm (lengths +-15 %, COMs tied, q_d = sin(2 pi t)): the own tube metric and the own
+    peak torque bound every sampled value of Pinocchio's M, M^{-1}, M^{-1} M0 and of the commanded
+    torque (``tests/_pin_reference.py``: no rctc model code) at random points of box x time x tube."""
+    from rctc.problem.config import load_config
+    from tests._pin_reference import PinChain, RhoReference
+    cfg = copy.deepcopy(load_config("paper").resolved)
+    st = ic.Setup(cfg)
+    E, dE = [0.05, 0.08], [0.3, 0.4]
+    met = ic.tube_metric(st, E, mu_min=0.3, cells=64, budget=60)
+    pk = ic.own_peak_torque(st, E, dE, k=[15.0, 15.0], phi=[0.05, 0.2], S_bound=[1e9, 1e9], claim=[0, 0],
+                            cells=300)
+    ref = RhoReference(cfg, None)
+    plant, nom = PinChain(2), ref.nom
+    rng = np.random.default_rng(7)
+    unc = cfg["uncertainty"]["absolute"]
+    seen = {"M": 0.0, "Minv": 0.0, "tau": np.zeros(2)}
+    for _ in range(300):
+        th = ref.full_theta({nm: rng.uniform(*unc[nm]) for nm in unc})
+        plant.set_params(th)
+        t = rng.uniform(0, 1)
+        e, de = rng.uniform(-1, 1, 2) * E, rng.uniform(-1, 1, 2) * dE
+        qd, dqd, ddqd = [math.sin(2 * math.pi * t)] * 2, [2 * math.pi * math.cos(2 * math.pi * t)] * 2, \
+            [-4 * math.pi ** 2 * math.sin(2 * math.pi * t)] * 2
+        q, dq = np.array(qd) + e, np.array(dqd) + de
+        M, _C, _G = plant.MCG(q, dq)
+        M0, C0, G0 = nom.MCG(q, dq)
+        Mi = np.linalg.inv(M)
+        assert np.all(np.abs(M) <= np.array(met["M_abs"]) * (1 + 1e-9))
+        assert np.all(np.abs(Mi) <= np.array(met["Minv_abs"]) * (1 + 1e-9))
+        assert np.all(np.abs(Mi @ M0) <= np.array(met["MinvM0_abs"]) * (1 + 1e-9))
+        S = ref.gamma * e + de
+        a = np.array(ddqd) - cfg["gains"]["kp"] * e - cfg["gains"]["kv"] * de
+        tau = M0 @ a + C0 @ dq + G0 + 10.0 * dq + 30.0 * np.sign(dq) - 15.0 * np.clip(S / [0.05, 0.2], -1, 1)
+        assert np.all(np.abs(tau) <= np.array(pk["upper"]) * (1 + 1e-9))
+        seen["M"], seen["Minv"] = max(seen["M"], abs(M[0, 0])), max(seen["Minv"], Mi[1, 1])
+        seen["tau"] = np.maximum(seen["tau"], np.abs(tau))
+    # not vacuous (measured: M_11 29.4 vs 27.2 sampled; peak [1336, 328] vs [925, 199] at 300 boxes);
+    # (M^-1)_22 stays at the cap 1/mu_min on this box (NOTES: interval inverses do not help here)
+    assert met["M_abs"][0][0] <= 1.2 * seen["M"]
+    assert seen["Minv"] <= met["Minv_diag"][1] <= (1 / 0.3) * (1 + 1e-12)
+    assert np.all(np.array(pk["upper"]) <= 2.0 * seen["tau"])
