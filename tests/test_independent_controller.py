@@ -236,6 +236,18 @@ def test_layer_example_confirmed_and_hostile_copies(layer_cert):
     bad = copy.deepcopy(doc)
     bad["controller"]["ultimate"]["e_tube"] = [x / 3 for x in bad["controller"]["ultimate"]["e_tube"]]
     assert "tube" in {c["claim"] for c in ic.confirm(bad)["contradicted"]}
+    # a not_certified section relies on the reachable torque above the limit (a witness)
+    reach = doc["controller"]["torque"]["reachable"]
+    for lim, wrong in (([0.5 * reach[0], 1e4], False), ([1e4, 1e4], True)):
+        bad = copy.deepcopy(doc)
+        bad["controller"].update(status="not_certified", torque_limit=lim)
+        r = ic.confirm(bad)
+        wit = "torque_limit exceeded at the initial set"
+        assert (wit in {c["claim"] for c in r["contradicted"]}) is wrong
+        assert (wit in {c["claim"] for c in r["confirmed"]}) is not wrong
+    bad = copy.deepcopy(doc)
+    bad["controller"]["torque"]["reachable"] = [2 * x for x in reach]        # an inflated witness
+    assert "torque.reachable" in {c["claim"] for c in ic.confirm(bad)["contradicted"]}
     # a budget too small to confirm the peak the verdict relies on: unconfirmed, not wrong
     ctx = Context(copy.deepcopy(doc))
     ctx.controller_cells = 1
