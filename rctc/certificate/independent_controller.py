@@ -527,7 +527,8 @@ def _reach_time(cv, HS, rho, Vbox, V0, lam1: arb, pieces: int):
                       for i in range(len(rho))])
         if not beta > 0:
             return None
-        T += (levels[j + 1] * levels[j + 1] - levels[j] * levels[j]) * Vbox / beta
+        # a float level above ``top`` only widens the range covered (the last step then adds 0)
+        T += _nonneg(levels[j + 1] * levels[j + 1] - levels[j] * levels[j]) * Vbox / beta
     return T
 
 
