@@ -646,7 +646,8 @@ def own_peak_torque(st: Setup, E, dE, *, k, phi, S_bound, claim, cells: int) -> 
 
 def own_reachable(st: Setup, k, phi) -> list:
     """``max |tau_i|`` over the corners of the initial set at ``t0`` (own model, arb point values;
-    ``sgn(0) = 0`` as the generator's float evaluation): balls containing the exact values."""
+    ``sgn(0) = 0`` as the generator's float evaluation, for an exact 0 only; ``[-1, 1]`` for a ball
+    around 0): balls containing the exact values."""
     n = st.n
     f = _tau_fn(n, st.exprs)
     t0 = arb(st.t_range[0])
@@ -658,12 +659,13 @@ def own_reachable(st: Setup, k, phi) -> list:
         e = [arb(sg[i] * float(st.e0[i])) for i in range(n)]
         de = [arb(sg[n + i] * float(st.de0[i])) for i in range(n)]
         dq = [tr[n + i] + de[i] for i in range(n)]
-        sgn = [arb(1) if x > 0 else (arb(-1) if x < 0 else arb(0)) for x in dq]
+        # sgn(0) = 0 only for an exact 0; a ball around 0 (the float value's sign unknown): [-1, 1]
+        sgn = [arb(1) if x > 0 else (arb(-1) if x < 0 else (arb(0) if x == 0 else _iv(-1, 1))) for x in dq]
         base = f(*([t0] + e + de + sgn + st.th0 + [st.kp, st.kv]))
         for i in range(n):
             s = st.gamma * e[i] + de[i]
             sat = (s / arb(float(phi[i]))).max(arb(-1)).min(arb(1)) if phi[i] > 0 else \
-                (arb(1) if s > 0 else (arb(-1) if s < 0 else arb(0)))
+                (arb(1) if s > 0 else (arb(-1) if s < 0 else (arb(0) if s == 0 else _iv(-1, 1))))
             out[i] = out[i].max(abs(base[i] - arb(float(k[i])) * sat))
     return out
 
