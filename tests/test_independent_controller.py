@@ -291,7 +291,7 @@ def test_one_dof_sampled_perturbation_bounds_the_zoh_loop():
     own = ic.sampled_perturbation(st, E, dE, s_t, h=h, k=[k], phi=[phi], metric=met, dist=[d], cells=16)
     M0, m = 0.6, 0.1 + 2.2 * 0.25
     x = np.array([0.05, 0.0])
-    worst_w = worst_b = worst_S = 0.0
+    worst_w = worst_b = worst_S = worst_d = 0.0
     sub = 20
     for _ in range(int(round(1.0 / h))):
         ek, dek = x
@@ -302,7 +302,7 @@ def test_one_dof_sampled_perturbation_bounds_the_zoh_loop():
 
         def f(y):
             return np.array([y[1], (tau + dist) / m])
-        for _ in range(sub):
+        for j in range(sub):
             dt = h / sub
             k1 = f(x)
             k2 = f(x + 0.5 * dt * k1)
@@ -313,9 +313,11 @@ def test_one_dof_sampled_perturbation_bounds_the_zoh_loop():
             worst_w = max(worst_w, abs(ctc_k - M0 * (-20.0 * x[0] - 10.0 * x[1])))
             worst_b = max(worst_b, abs(S - Sk))
             worst_S = max(worst_S, abs(S))
+            if abs(Sk) <= phi:        # in the layer: S = (1 - lambda) S_k + delta, lambda = (t - t_k) k/phi/m
+                worst_d = max(worst_d, abs(S - (1 - (j + 1) * dt * k / (phi * m)) * Sk))
     assert worst_S <= s_t[0] and worst_w > 0 and worst_b > 0          # the loop stayed in the tube
     assert worst_w <= own["W"][0] and worst_b <= own["band"][0]
-    assert own["band_in"][0] is not None and own["band_in"][0] > 0
+    assert own["band_in"][0] is not None and 0 < worst_d <= own["band_in"][0] < own["band"][0]
 
 
 def test_paper_arm_tube_metric_and_peak_torque_contain_pinocchio_samples():
