@@ -362,3 +362,45 @@ def test_paper_arm_tube_metric_and_peak_torque_contain_pinocchio_samples():
     assert met["M_abs"][0][0] <= 1.2 * seen["M"]
     assert seen["Minv"] <= met["Minv_diag"][1] <= (1 / 0.3) * (1 + 1e-12)
     assert np.all(np.array(pk["upper"]) <= 2.0 * seen["tau"])
+
+
+def test_one_dof_dual_level_is_the_closed_form():
+    """Sign law, k < R: h(s) = c s^2 - (R - k) s; the dual level lam^2 (R - k)^2 / (8 (c lam - m)) is
+    smallest at lam = 2 m/c, where it equals m rho^2 / 2 with rho = (R - k)/c (the box level)."""
+    m, R, k = 0.6, 10.0, 6.0
+    st = ic.Setup(_one_dof(k=k, phi=0.0))
+    own = ic.lyapunov_bounds(st, [R], [k], [0.0], mu0_min=m, mu_min=m, mu_max=m,
+                             metric={"M_abs": [[m]], "Minv_diag": [1 / m]})
+    c = 10.0 * m
+    exact = m * ((R - k) / c) ** 2 / 2
+    assert exact * (1 - 1e-12) <= own["V_dual"] <= exact * (1 + 1e-6)
+    assert own["V_box"] == pytest.approx(exact, rel=1e-12)
+
+
+def test_own_lyapunov_arithmetic_confirms_the_generators_on_random_inputs():
+    """Two derivations of the same bounds (the generator's rctc.bound.ultimate.ultimate_bounds as the
+    reference, every route: box, dual, two-norm, asymptotic): on 40 random (R, k, phi, metric) the own
+    all-time |S_i| and ultimate |e_i| at the generator's T_e are never above the generator's."""
+    from rctc.bound.ultimate import ultimate_bounds
+    from rctc.problem.config import load_config
+    cfg = copy.deepcopy(load_config("light-payload").resolved)
+    cfg["initial_error"]["de"] = [0.48, 0.48]
+    st = ic.Setup(cfg)
+    mus = (0.65, 0.62, 18.7)
+    rng = np.random.default_rng(1)
+    routes = set()
+    for _ in range(40):
+        R = rng.uniform(1, 50, 2)
+        k = R * rng.uniform(0.3, 2.0, 2)
+        phi = rng.choice([0.0, 0.01, 0.1, 0.5], 2)
+        a, b = rng.uniform(5, 20), rng.uniform(0.5, 2)
+        off = rng.uniform(0, 1) * math.sqrt(a * b)
+        met = {"M_abs": [[a, off], [off, b]], "Minv_diag": [rng.uniform(0.05, 0.2), rng.uniform(1, 2)]}
+        g = ultimate_bounds(R, k, phi, kv=10.0, gamma=2.0, mu0_min=mus[0], mu_min=mus[1], mu_max=mus[2],
+                            S0=math.hypot(0.5, 0.5), e0=[0.01, 0.01], metric=met, S0_joint=[0.5, 0.5])
+        o = ic.lyapunov_bounds(st, R, k, phi, mu0_min=mus[0], mu_min=mus[1], mu_max=mus[2], metric=met)
+        ua = ic.ultimate_at(st, o, math.inf if g.T_e is None else g.T_e)
+        routes.add(g.detail.get("ultimate_route"))
+        assert np.all(np.array(o["S_all_joint"]) <= g.S_joint * (1 + 1e-3))
+        assert np.all(np.array(ua["e_ult"]) <= g.e_ult * (1 + 1e-3) + 1e-300)
+    assert {"box", "dual", "two_norm"} <= routes

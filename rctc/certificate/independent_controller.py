@@ -52,6 +52,12 @@ takes, quantity by quantity, the better of its valid covers.
 * ``S_i = e_i^T M^{-1} (M S)`` and Cauchy-Schwarz in the M inner product: ``|S_i|^2 <= 2 V
   (M^{-1})_ii``, and ``|S|^2 <= 2 V / mu_min``: ``S_all,i = min(sqrt(2 V_max P_i), sqrt(2 V_max /
   mu_min))``; ``e_all,i = max(|e0_i|, S_all,i/gamma)``, ``de_all,i = S_all,i + gamma e_all,i``;
+* dual level: with ``D_i = sum_j M_abs,ij t_ij`` (``t_ij = sqrt(M_abs,jj / M_abs,ii)``, ``2 s_i
+  s_j <= t s_i^2 + s_j^2 / t``) or ``D_i = mu_max`` (the lower result is used), ``2 V <= sum_i D_i
+  |S_i|^2``, and for ``lam > 0`` with ``g_i >= sup_s (D_i s^2/lam - h_i(s))`` (per cover piece),
+  ``sum_i h_i >= 2 V/lam - sum_i g_i``: on Omega ``V <= V_d = lam sum_i g_i / 2``, and ``dV/dt <=
+  -2 (V - V_d)/lam``, so from ``V_0`` the level ``(1 + delta)^2 V_d`` is reached by ``lam/2 ln((V_0
+  - V_d)/(V_1 - V_d))`` (used when below the box level); ``V_Om <= V_d`` too;
 * ultimate level ``V_1 = (1 + delta)^2 V_box`` (``V_1 = V_max`` from t = 0 if ``V_0 <= V_Om``):
   while ``V > lam^2 V_box`` some ``|S_i| > lam rho_i`` (else ``V <= lam^2 V_box``), so ``dV/dt <=
   -beta(lam)``, ``beta(lam) = min_i (inf_{s >= lam rho_i} h_i(s) - sum_{j != i} H_j)``; on levels
@@ -485,7 +491,12 @@ def lyapunov_bounds(st: Setup, R, k, phi, *, mu0_min: float, mu_min: float, mu_m
     mmax, mmin = arb(float(mu_max)), arb(float(mu_min))
     Vbox = _quad(Ma, rho)
     V2 = mmax * sum((r * r for r in rho), arb(0)) / 2
-    VOm = Vbox.min(V2)
+    # the dual level with the weights of M_abs, or with D_i = mu_max (2 V <= mu_max |S|^2): the lower
+    Vd, lam = _dual_level(cv, _weights(Ma), c)
+    Vd2, lam2 = _dual_level(cv, [mmax] * n, c)
+    if Vd2 is not None and (Vd is None or float(Vd2.upper()) < float(Vd.upper())):
+        Vd, lam = Vd2, lam2
+    VOm = Vbox.min(V2) if Vd is None else Vbox.min(V2).min(Vd)
     s0 = st.S0_joint()
     V0 = _quad(Ma, s0).min(mmax * sum((x * x for x in s0), arb(0)) / 2)
     Vmax = V0.max(VOm)
@@ -494,23 +505,82 @@ def lyapunov_bounds(st: Setup, R, k, phi, *, mu0_min: float, mu_min: float, mu_m
     e_all = [arb(float(st.e0[i])).max(S_all[i] / gam) for i in range(n)]
     de_all = [S_all[i] + gam * e_all[i] for i in range(n)]
     lam1 = 1 + arb(float(delta))
-    V1 = lam1 * lam1 * Vbox
+    V1, route = lam1 * lam1 * Vbox, "box"
+    if Vd is not None and Vd > 0 and lam1 * lam1 * Vd < V1:
+        V1, route = lam1 * lam1 * Vd, "dual"
     if V0 <= VOm:                     # V(t) <= V_Om for all t: the ultimate level from t = 0
-        V1, T_S = Vmax, arb(0)
+        V1, T_S, route = Vmax, arb(0), "all-time"
     elif V0 <= V1:
         T_S = arb(0)
-    else:
+    elif route == "box":
         T_S = _reach_time(cv, HS, rho, Vbox, V0, lam1, pieces)
+    else:                             # V - V_d <= (V0 - V_d) exp(-2 t / lam)
+        T_S = arb(lam) / 2 * ((V0 - Vd) / (V1 - Vd)).log()
     S_ult = [_nonneg(2 * V1 * Pd[i]).sqrt().min(_nonneg(2 * V1 / mmin).sqrt()).min(S_all[i])
              for i in range(n)]
     # every joint has a cover with all B <= 0 (h_i(s) >= c s^2): dV/dt <= -(2 c / mu_max) V, V -> 0
     asym = all(any(all(B <= 0 for _A, B, _lo, _hi in x) for x in cv[i]) for i in range(n))
     return {"asymptotic": bool(asym), "H": [_up(x) for x in H], "rho": [_up(x) for x in rho],
-            "V_box": _up(Vbox), "V_2": _up(V2),
+            "V_box": _up(Vbox), "V_2": _up(V2), "V_dual": None if Vd is None else _up(Vd), "route": route,
             "V0": _up(V0), "V_max": _up(Vmax), "V1": _up(V1),
             "S_all_joint": [_up(x) for x in S_all], "S_all": _up((2 * Vmax / mmin).sqrt()),
             "e_all": [_up(x) for x in e_all], "de_all": [_up(x) for x in de_all],
             "T_S": math.inf if T_S is None else _up(T_S), "S_ult_joint": [_up(x) for x in S_ult]}
+
+
+def _cover_g(cover: list, w: arb):
+    """``>= sup_{s >= 0} (w s^2 - A s^2 + B s)`` over the pieces (None: unbounded)."""
+    vals = []
+    for A, B, _lo, hi in cover:
+        Bp = _nonneg(B)
+        if A > w:
+            v = Bp * Bp / (4 * (A - w))
+            vals.append(v if hi is None else v.min(Bp * hi))
+        elif hi is not None:
+            vals.append(_nonneg(w - A) * hi * hi + Bp * hi)
+        else:
+            return None
+    return _amax(vals)
+
+
+def _weights(Ma) -> list:
+    """``D_i = sum_j M_abs,ij t_ij``, ``t_ij = sqrt(M_abs,jj / M_abs,ii)`` (a float choice): ``2 V <=
+    sum_i D_i S_i^2``."""
+    n = len(Ma)
+    M = [[arb(float(x)) for x in row] for row in Ma]
+    dg = [float(Ma[i][i]) for i in range(n)]
+    return [sum((M[i][j] * arb(1.0 if i == j or min(dg[i], dg[j]) <= 0 else math.sqrt(dg[j] / dg[i]))
+                 for j in range(n)), arb(0)) for i in range(n)]
+
+
+def _dual_level(cv, D: list, c: arb):
+    """``(V_d, lam)`` with ``V <= V_d`` on Omega and ``dV/dt <= -2 (V - V_d)/lam`` given ``2 V <= sum_i
+    D_i S_i^2`` (module docstring, section 3), or ``(None, None)``; ``lam`` a deterministic float
+    search (only a choice)."""
+    n = len(cv)
+
+    def val(lam: float):
+        gs = [[_cover_g(x, D[i] / arb(lam)) for x in cv[i]] for i in range(n)]
+        gs = [[g for g in row if g is not None] for row in gs]
+        if not all(gs):
+            return None
+        return arb(lam) * sum((_amin(row) for row in gs), arb(0)) / 2
+
+    lo = max(float((D[i] / c).upper()) for i in range(n)) * (1 + 1e-6)
+    if not (math.isfinite(lo) and lo > 0):
+        return None, None
+    def f(x: float) -> float:
+        v = val(lo * math.exp(x))
+        return math.inf if v is None else float(v.upper())
+    best, x0 = min((f(0.25 * j), 0.25 * j) for j in range(121))
+    if not math.isfinite(best):
+        return None, None
+    a, b = max(0.0, x0 - 0.25), x0 + 0.25            # ternary refinement (40 steps, a choice)
+    for _ in range(40):
+        m1, m2 = a + (b - a) / 3, b - (b - a) / 3
+        a, b = (a, m2) if f(m1) <= f(m2) else (m1, b)
+    x = x0 if f(x0) <= f(0.5 * (a + b)) else 0.5 * (a + b)
+    return val(lo * math.exp(x)), lo * math.exp(x)
 
 
 def _reach_time(cv, HS, rho, Vbox, V0, lam1: arb, pieces: int):
