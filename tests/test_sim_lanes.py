@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 
 from rctc.problem.core import Problem
-from rctc.sim import simulate
+from rctc.sim import closed_loop, simulate
 from rctc.sim.controllers import ComputedTorque, PDGravity, RobustComputedTorque
 from rctc.sim.disturbance import Disturbance
-from rctc.sim.fast import fast_dynamics, module_source
+from rctc.sim.fast import default_cl_lanes, fast_dynamics, module_source
 
 KP, KV = 5.0, 3.0
 FIELDS = ("iae", "ise", "itae", "max_abs_e", "max_abs_de", "max_abs_S", "max_abs_S_tail",
@@ -61,11 +61,11 @@ CASES = {
 
 @pytest.mark.parametrize("case", sorted(CASES))
 def test_lanes_closed_loop_bit_identical_to_scalar_paper_arm(case):
-    """13 runs (one full block of 8 and a short one), recorded every 3 steps: the same bits."""
+    """37 runs (one full block of 32 and a short one), recorded every 3 steps: the same bits."""
     ctrl, extra = CASES[case]
-    P, th, rng = _paper_batch(13)
-    kw = dict(t_final=0.06, dt=1e-3, record_every=3, e0=rng.uniform(-0.2, 0.2, (13, 2)),
-              de0=rng.uniform(-1.0, 1.0, (13, 2)))
+    P, th, rng = _paper_batch(37)
+    kw = dict(t_final=0.06, dt=1e-3, record_every=3, e0=rng.uniform(-0.2, 0.2, (37, 2)),
+              de0=rng.uniform(-1.0, 1.0, (37, 2)))
     kw.update(extra)
     a, b = _pair(P, ctrl, th, **kw)
     _same(a, b)
@@ -97,7 +97,7 @@ def test_lanes_non_finite_parameters_diverge_like_scalar():
     assert a.status[3] == "diverged" and a.status[2] != "diverged"
 
 
-@pytest.mark.parametrize("B", [1, 7, 8, 17])
+@pytest.mark.parametrize("B", [1, 31, 32, 70])
 def test_lanes_one_and_two_threads_identical(B):
     """Blocks run in parallel: 1 and 2 threads give the same bits, which are the scalar ones."""
     P, th, rng = _paper_batch(B, seed=B)
@@ -109,15 +109,24 @@ def test_lanes_one_and_two_threads_identical(B):
     _same(b, c)
 
 
-def test_lanes_block_size_is_part_of_the_module_hash():
+def test_lanes_block_size_is_part_of_the_module_hash(monkeypatch):
     """The block size is compiled into the module text, so the kernel cache (keyed by the SHA-256
-    of the text) never mixes block sizes; every block size gives the same bits."""
-    P, th, _ = _paper_batch(10, seed=3)
+    of the text) never mixes block sizes; the default is 32 runs for small programs, 8 for large
+    ones; block sizes 4 and 32 give the same bits."""
+    P, th, rng = _paper_batch(10, seed=3)
     model = P.manipulator.model
-    f8, f4 = fast_dynamics(model, cl_lanes=8), fast_dynamics(model, cl_lanes=4)
-    assert f8.info["sha256"] != f4.info["sha256"] and "CLL = 4\n" in f4.source
     dyn = model.dynamics
+    assert default_cl_lanes(dyn, dyn) == 32 and fast_dynamics(model).cl_lanes == 32
+    f32, f4 = fast_dynamics(model), fast_dynamics(model, cl_lanes=4)
+    assert f32.info["sha256"] != f4.info["sha256"] and "CLL = 4\n" in f4.source
     assert module_source(dyn, dyn, 2, th.shape[1], cl_lanes=4) != module_source(dyn, dyn, 2, th.shape[1])
+    ctrl = RobustComputedTorque(KP, KV, 50.0, boundary_layer=0.02)
+    kw = dict(t_final=0.04, dt=1e-3, de0=rng.uniform(-1.0, 1.0, (10, 2)), backend="numba")
+    a = simulate(P, ctrl, th, **kw)
+    monkeypatch.setattr(closed_loop, "fast_dynamics", lambda pl, nom: fast_dynamics(pl, nom, cl_lanes=4))
+    b = simulate(P, ctrl, th, **kw)
+    assert b.meta["backend_reason"].endswith(f4.info["sha256"][:16])
+    _same(a, b)
 
 
 @pytest.mark.slow

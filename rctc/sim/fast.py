@@ -207,11 +207,21 @@ def _fwd_lanes_source(kind: str, prog, n: int, p: int, sl: dict) -> str:
     return lanes_function(prog, "fwd_lanes", FORWARD_GROUPS, (n, n, n, n, p), LANES, sl, tail=tail)
 
 
-#: runs per block of the lanes closed loop (``simulate_lanes``; analysis/bench_sim.py measures 4 and 8)
-CL_LANES = 8
 #: the generated closed-loop functions are inlined into the driver when plant + nominal programs
 #: have at most this many operations (no call overhead); larger ones are called
 CL_INLINE_OPS = 2000
+#: runs per block of the lanes closed loop (``simulate_lanes``) for programs of at most / more
+#: than ``CL_INLINE_OPS`` operations: 32 runs = 4 independent 8-wide vector chains per
+#: operation (measured on the paper arm: 1.9x the rate of 8 runs, analysis/bench_sim.py); large
+#: programs keep 8 (the work vector of 32 runs would not stay in the L1 cache)
+CL_LANES_SMALL = 32
+CL_LANES = 8
+
+
+def default_cl_lanes(plant_program, nominal_program) -> int:
+    """Runs per block of ``simulate_lanes`` for these programs (``CL_LANES_SMALL`` or ``CL_LANES``)."""
+    small = plant_program.n_ops + nominal_program.n_ops <= CL_INLINE_OPS
+    return CL_LANES_SMALL if small else CL_LANES
 
 
 def module_source(plant_program, nominal_program, n: int, p: int, forward=None, cl_lanes=None) -> str:
@@ -238,7 +248,7 @@ def module_source(plant_program, nominal_program, n: int, p: int, forward=None, 
             f"N = {n}\nNP = {p}\nNN = {n * n}\nNO = {n_out}\nLANES = {LANES}\n"
             + "".join(f"F{k.upper()} = {v}\n" for k, v in sl.items() if k not in ("sn", "cn"))
             + f"NWF = {sl['out'] + n}\n")
-    cll = CL_LANES if cl_lanes is None else int(cl_lanes)
+    cll = default_cl_lanes(plant_program, nominal_program) if cl_lanes is None else int(cl_lanes)
     inline = plant_program.n_ops + nominal_program.n_ops <= CL_INLINE_OPS
     head += f"CLL = {cll}\n" + "".join(f"L_{k} = {v}\n" for k, v in loop_slots(n, p).items())
     loop = lanes_loop_functions(plant_program, nominal_program, n, p, cll, inline)
@@ -380,7 +390,8 @@ class FastDynamics:
     def __init__(self, plant_program, nominal_program, n: int, p: int, forward=None, cl_lanes=None):
         self.n, self.p = int(n), int(p)
         self.forward_kind = "dynamics" if forward is None else forward[0]
-        self.cl_lanes = CL_LANES if cl_lanes is None else int(cl_lanes)
+        self.cl_lanes = (default_cl_lanes(plant_program, nominal_program) if cl_lanes is None
+                         else int(cl_lanes))
         t0 = time.perf_counter()
         src = module_source(plant_program, nominal_program, self.n, self.p, forward, self.cl_lanes)
         t1 = time.perf_counter()
@@ -502,7 +513,8 @@ _FAST: dict = {}
 def fast_dynamics(plant, nominal=None, cl_lanes=None) -> FastDynamics:
     """The compiled kernels for ``plant`` (and the controller's ``nominal`` structure, default the
     plant's): each a :class:`~rctc.model.interface.DynamicsModel` (its ``dynamics`` program) or a
-    :class:`~rctc.sim.expressions.DynamicsExpressions`.  Cached per structure in the process."""
+    :class:`~rctc.sim.expressions.DynamicsExpressions`.  Cached per structure (and block size
+    ``cl_lanes`` of ``simulate_lanes``, default :func:`default_cl_lanes`) in the process."""
     nominal = plant if nominal is None else nominal
 
     def prog(m):
@@ -516,7 +528,7 @@ def fast_dynamics(plant, nominal=None, cl_lanes=None) -> FastDynamics:
     if (n2, p2) != (n, p):
         raise InputError("nominal", f"a model with {n} joints and {p} parameters", (n2, p2))
     fw = forward_program(plant)
-    cl_lanes = CL_LANES if cl_lanes is None else int(cl_lanes)
+    cl_lanes = default_cl_lanes(pp, npg) if cl_lanes is None else int(cl_lanes)
     if cl_lanes < 1:
         raise InputError("cl_lanes", "an integer >= 1", cl_lanes)
     key = (pp.source, tuple(pp.zero), npg.source, tuple(npg.zero), fw[0], fw[1].source, cl_lanes)
