@@ -99,3 +99,25 @@ def test_per_joint_S_bound_dominates_samples_and_never_loosens(light):
         if np.all(np.abs(p.gains.gamma * z[1:3] + z[3:]) <= S):
             m = np.maximum(m, np.abs(ev.point(z)))
     assert np.all(m <= tb.upper) and np.all(m > 0)
+
+
+def test_sat_enclosure_is_clamped_outside_the_layer():
+    """sat(s/phi) of a ball entirely below -phi is exactly -1 (it was the reversed interval
+    [s_lo/phi, -1]: sound but k*(|s_lo|/phi - 1) too loose); above +phi exactly +1; a ball across
+    the layer contains sat at its end points; a NaN ball gives [-1, 1] (all up to the ball's
+    rounding radius)."""
+    from types import SimpleNamespace
+
+    from flint import arb
+
+    from rctc.model.program import arb_interval
+    ev = SimpleNamespace(phi=[0.01])
+    below = _TauEval._sat(ev, arb_interval(-0.07, -0.05), 0)
+    above = _TauEval._sat(ev, arb_interval(0.05, 0.07), 0)
+    assert -1 - 1e-15 <= float(below.lower()) and float(below.upper()) <= -1 + 1e-15
+    assert 1 - 1e-15 <= float(above.lower()) and float(above.upper()) <= 1 + 1e-15
+    across = _TauEval._sat(ev, arb_interval(-0.004, 0.02), 0)
+    assert float(across.lower()) <= -0.4 and abs(float(across.upper()) - 1) <= 1e-8
+    assert float(across.lower()) > -0.41  # arb radii carry ~30 bits
+    nan = _TauEval._sat(ev, arb("nan"), 0)
+    assert float(nan.lower()) <= -1 and float(nan.upper()) >= 1

@@ -91,9 +91,13 @@ class _TauEval:
         phi = self.phi[i]
         if phi == 0:
             return arb(1) if s > 0 else (arb(-1) if s < 0 else arb(0, 1))
-        lo = max(-1.0, float((s / arb(phi)).lower()))
-        hi = min(1.0, float((s / arb(phi)).upper()))
-        lo, hi = min(lo, hi), max(lo, hi)
+        x = s / arb(phi)
+        # sat is increasing: [sat(lower), sat(upper)], both clamped to [-1, 1] (a ball entirely
+        # below -phi gives -1, not a reversed interval reaching down to its lower end)
+        a, b = float(x.lower()), float(x.upper())
+        if math.isnan(a) or math.isnan(b):
+            return arb_interval(-1.0, 1.0)
+        lo, hi = min(1.0, max(-1.0, a)), min(1.0, max(-1.0, b))
         return arb_interval(math.nextafter(lo, -2) if lo > -1 else -1.0,
                             math.nextafter(hi, 2) if hi < 1 else 1.0)
 
