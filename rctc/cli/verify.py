@@ -12,6 +12,7 @@ from pathlib import Path
 from rctc import jsonio
 from rctc.budgets import DEFAULT_INERTIA_CELLS
 from rctc.certificate.pipeline import load_certificate, verify_certificate
+from rctc.certificate.verify.controller import CONTROLLER_CELLS
 from rctc.certificate.verify.upper_bounds import PLANAR_REFINE_BOXES, URDF_REFINE_BOXES
 from rctc.cli._common import EXIT_FAIL, EXIT_INCONCLUSIVE, EXIT_OK, emit
 from rctc.errors import InputError
@@ -34,6 +35,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "re-check of the recorded partition may spend refining leaves above "
                              f"U (default {URDF_REFINE_BOXES} for URDF arms, "
                              f"{PLANAR_REFINE_BOXES} for planar arms)")
+    parser.add_argument("--controller-budget", dest="controller_budget", type=int, default=None,
+                        metavar="BOXES",
+                        help="box evaluations per joint (work units) of the verifier's own "
+                             f"peak-torque re-derivation of a controller section (default "
+                             f"{CONTROLLER_CELLS})")
     parser.epilog = ("exit codes: 0 valid, 1 invalid (the failed checks are listed; after a failed "
                      "schema/checksum/config/text check nothing else runs), 2 unreadable file, "
                      "4 inconclusive (NOT VERIFIED: the verifier's own work budget ran out before "
@@ -51,11 +57,14 @@ def run(args) -> int:
     cells = getattr(args, "inertia_budget", DEFAULT_INERTIA_CELLS)
     if isinstance(cells, bool) or not isinstance(cells, int) or cells <= 0:
         raise InputError("--inertia-budget", "a positive integer number of cells", cells)
-    boxes = getattr(args, "recheck_budget", None)
-    if boxes is not None and (isinstance(boxes, bool) or not isinstance(boxes, int) or boxes <= 0):
-        raise InputError("--recheck-budget", "a positive integer number of box evaluations", boxes)
+    budgets = {}
+    for opt, dest in (("--recheck-budget", "recheck_budget"), ("--controller-budget", "controller_budget")):
+        val = getattr(args, dest, None)
+        if val is not None and (isinstance(val, bool) or not isinstance(val, int) or val <= 0):
+            raise InputError(opt, "a positive integer number of box evaluations", val)
+        budgets[dest] = val
     d = load_certificate(args.certificate)
-    res = verify_certificate(d, inertia_cells=int(cells), recheck_budget=boxes,
+    res = verify_certificate(d, inertia_cells=int(cells), **budgets,
                              base_dir=Path(args.certificate).parent)
     if args.json_path:
         emit("--json", args.json_path, jsonio.dumps(res.to_dict(), ensure_ascii=False))

@@ -103,7 +103,8 @@ def _own_derivation(ctx: Context, sec: dict) -> str:
     if ctx.urdf:
         return ("; NOT re-derived independently (URDF arm: the verifier's own model is planar): the "
                 "arithmetic after R and the peak torque are only tamper-checked (rctc.bound re-run)")
-    res = ictl.confirm(ctx.cert, cells=int(getattr(ctx, "controller_cells", CONTROLLER_CELLS)))
+    cells = int(getattr(ctx, "controller_cells", None) or CONTROLLER_CELLS)
+    res = ictl.confirm(ctx.cert, cells=cells)
     if res["contradicted"]:
         c = res["contradicted"][0]
         raise Fail(f"controller.{c['claim']}: contradicted by the verifier's own derivation: {c['why']}")
@@ -112,7 +113,7 @@ def _own_derivation(ctx: Context, sec: dict) -> str:
         u = relied[0]
         nums = f" (own {_v(u['own'])}, recorded {_v(u['recorded'])})" if "own" in u else ""
         raise Unconfirmed(f"controller.{u['claim']}: not confirmed by the verifier's own derivation within "
-                          f"{CONTROLLER_CELLS} box evaluations per joint: {u['why']}{nums}; the verdict "
+                          f"{cells} box evaluations per joint: {u['why']}{nums}; the verdict "
                           "relies on it")
     own = res["own"]
     ly = own["lyapunov"]

@@ -65,7 +65,8 @@ class VerifyResult:
     settings : dict
         The verifier's work budgets of this run (counts, not seconds): ``inertia_cells``,
         ``recheck_budget`` (the extra box evaluations of the own re-check of the partition, as
-        used: the per-model default when not given), ``n_samples``.
+        used: the per-model default when not given), ``controller_budget`` (box evaluations per
+        joint of the own peak-torque re-derivation), ``n_samples``.
     """
 
     valid: bool
@@ -127,7 +128,8 @@ def _run(name: str, fn, ctx: Context) -> dict:
 def verify_certificate(cert: dict | Certificate, *, inertia_cells: int = DEFAULT_INERTIA_CELLS,
                        n_samples: int = 20000, only: set | None = None,
                        resimulate: bool = True, base_dir=None,
-                       recheck_budget: int | None = None) -> VerifyResult:
+                       recheck_budget: int | None = None,
+                       controller_budget: int | None = None) -> VerifyResult:
     """Re-check a certificate.
 
     What is recomputed: the certificate is untrusted data (nothing in it is evaluated as code;
@@ -179,11 +181,15 @@ def verify_certificate(cert: dict | Certificate, *, inertia_cells: int = DEFAULT
         claim; default :data:`~rctc.certificate.verify.upper_bounds.URDF_REFINE_BOXES` for URDF
         arms, :data:`~rctc.certificate.verify.upper_bounds.PLANAR_REFINE_BOXES` for planar arms.
         Recorded in :attr:`VerifyResult.settings`.
+    controller_budget : int, optional
+        Box evaluations per joint (a positive integer; work units) of the verifier's own peak-torque
+        re-derivation in check ``controller`` (default
+        :data:`~rctc.certificate.verify.controller.CONTROLLER_CELLS`).  Recorded in
+        :attr:`VerifyResult.settings`.
     """
-    if recheck_budget is not None and (isinstance(recheck_budget, bool)
-                                       or not isinstance(recheck_budget, int) or recheck_budget <= 0):
-        raise InputError("recheck_budget", "a positive integer number of box evaluations",
-                         recheck_budget)
+    for name, val in (("recheck_budget", recheck_budget), ("controller_budget", controller_budget)):
+        if val is not None and (isinstance(val, bool) or not isinstance(val, int) or val <= 0):
+            raise InputError(name, "a positive integer number of box evaluations", val)
     if isinstance(cert, Certificate):
         cert = cert.data
     if not isinstance(cert, dict):
@@ -192,8 +198,9 @@ def verify_certificate(cert: dict | Certificate, *, inertia_cells: int = DEFAULT
     ctx = Context(cert, inertia_cells=inertia_cells, n_samples=n_samples, resimulate=resimulate,
                   base_dirs=search_dirs(base_dir))
     ctx.recheck_budget = upper_bounds.refine_budget(ctx, recheck_budget)
+    ctx.controller_cells = int(controller_budget or controller.CONTROLLER_CELLS)
     settings = {"inertia_cells": int(inertia_cells), "recheck_budget": ctx.recheck_budget,
-                "n_samples": int(n_samples)}
+                "controller_budget": ctx.controller_cells, "n_samples": int(n_samples)}
     checks: list[dict] = []
     stop = None
     for name, fn in CHECKS:
