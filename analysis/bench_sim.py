@@ -8,16 +8,19 @@ Usage::
 Writes the ``bench_sim`` section of ``reports/benchmarks.md`` and prints it.  Measured in one run:
 
 * the paper arm (robust sign law, corrected sign, k = 50, zero-order hold at dt = 1e-3, rho
-  tracked): sample-steps per second (batch x RK4 steps / wall time) of the numba kernel with 1
-  and 2 threads, the C kernel (``kernel="lanes"``, OpenMP) with 1 and 2 threads, and NumPy;
-* the Panda (URDF, 7 joints; shipped config ``panda-payload``): numba with 1 and 2 threads, and a
-  plain Python RK4 loop whose every stage calls Pinocchio (``rnea`` on the nominal model for the
-  computed torque, ``aba`` for the plant) -- the ratio numba / that loop;
-* start-up per structure: code generation + numba compilation of the closed-loop kernel in a
-  fresh interpreter with an empty cache (cold) and again with that cache (warm).
+  tracked): sample-steps per second (batch x RK4 steps / wall time) of the numba kernels
+  ``simulate_lanes`` (blocks of runs in structure-of-arrays form; the default) and
+  ``simulate_batch`` (one run at a time), the C kernel (``kernel="lanes"``, OpenMP), each with 1
+  and 2 threads, and NumPy; whether lanes and scalar give identical bits, and 1 and 2 threads;
+* the Panda (URDF, 7 joints; shipped config ``panda-payload``): both numba kernels with 1 and 2
+  threads, and a plain Python RK4 loop whose every stage calls Pinocchio (``rnea`` on the
+  nominal model for the computed torque, ``aba`` for the plant) -- the ratio numba / that loop;
+* start-up per structure and kernel: code generation + numba compilation of the closed-loop
+  kernel in a fresh interpreter with an empty cache (cold) and again with that cache (warm).
 
-Wall times (the kernels are parallel), best of ``--repeat``; the machine is shared, so the load
-average is printed with the numbers.
+Wall times (the kernels are parallel), best of ``--repeat`` (the rows' repeats interleaved); the
+machine is shared, so the load average, the cores obtained and the rate per CPU second are
+printed with the numbers.
 """
 from __future__ import annotations
 
@@ -44,6 +47,7 @@ from _common import write_section  # noqa: E402
 from rctc.problem.core import Problem  # noqa: E402
 from rctc.sim import simulate  # noqa: E402
 from rctc.sim.controllers import ComputedTorque, RobustComputedTorque  # noqa: E402
+from rctc.sim.fast import fast_dynamics  # noqa: E402
 
 SECTION = "bench_sim"
 SCRIPT = "python analysis/bench_sim.py"
@@ -87,31 +91,51 @@ def _best_wall(fn, repeat: int, info: dict | None = None):
     return best, out
 
 
+#: the paper-arm rows: (key, simulate backend, kernel, label)
+PAPER_ROWS = (("lanes", "numba", "lanes", "numba `simulate_lanes` (blocks of runs, SIMD; default)"),
+              ("numba", "numba", "scalar", "numba `simulate_batch` (one run at a time)"),
+              ("c", "c", "lanes", "C kernel, 8 SIMD lanes (needs gcc)"))
+RESULT_FIELDS = ("iae", "ise", "itae", "max_abs_e", "max_abs_de", "max_abs_S", "max_abs_S_tail",
+                 "reaching_time", "tv_tau", "sign_switches", "peak_tau", "max_abs_rho", "e_final",
+                 "de_final")
+
+
+def _identical(a, b) -> bool:
+    return all(np.array_equal(getattr(a, f), getattr(b, f), equal_nan=True) for f in RESULT_FIELDS)
+
+
 def paper_rates(batch: int, steps: int, repeat: int) -> dict:
-    """Sample-steps/s on the paper arm for numba / C / NumPy and 1 / 2 threads."""
+    """Sample-steps/s on the paper arm for numba lanes / numba scalar / C / NumPy and 1 / 2
+    threads; the repeats of the rows are interleaved (the machine is shared)."""
     P = Problem.paper()
     rng = np.random.default_rng(0)
     theta = P.box.full(P.box.sample(rng, batch))
     ctrl = RobustComputedTorque(5.0, 3.0, 50.0)
     kw = dict(t_final=steps * DT, dt=DT, record=False, de0=[-1.0, 0.5])
-    out = {}
-    for be, thr in (("numba", 1), ("numba", 2), ("c", 1), ("c", 2)):
-        simulate(P, ctrl, theta[:8], t_final=0.01, dt=DT, record=False, backend=be)   # warm up
-        info: dict = {}
-        w, r = _best_wall(lambda be=be, thr=thr: simulate(P, ctrl, theta, backend=be, threads=thr, **kw),
-                          repeat, info)
-        out[f"{be}_{thr}"] = {"rate": batch * steps / w, "backend": r.backend, "result": r,
+    out, res = {}, {}
+    for key, be, kern, _ in PAPER_ROWS:   # warm up (compile / load)
+        simulate(P, ctrl, theta[:8], t_final=0.01, dt=DT, record=False, backend=be, kernel=kern)
+    for _ in range(repeat):
+        for key, be, kern, _ in PAPER_ROWS:
+            for thr in (1, 2):
+                info: dict = {}
+                w, r = _best_wall(lambda be=be, thr=thr, kern=kern: simulate(
+                    P, ctrl, theta, backend=be, threads=thr, kernel=kern, **kw), 1, info)
+                k = f"{key}_{thr}"
+                if k not in out or batch * steps / w > out[k]["rate"]:
+                    out[k] = {"rate": batch * steps / w, "backend": r.backend,
                               "rate_per_cpu_s": batch * steps / info["cpu_s"], **info}
+                res[k] = r
     nb = min(batch, 256)
     w, r = _best_wall(lambda: simulate(P, ctrl, theta[:nb], backend="numpy", t_final=100 * DT, dt=DT,
                                        record=False, de0=[-1.0, 0.5]), 1)
     out["numpy"] = {"rate": nb * 100 / w, "backend": r.backend}
-    a, c = out["numba_2"]["result"], out["c_2"]["result"]
+    a, c = res["lanes_2"], res["c_2"]
     out["max_rel_diff_numba_vs_c_iae"] = float(np.max(np.abs(a.iae - c.iae) / np.abs(c.iae)))
-    out["identical_1_2_threads"] = bool(np.array_equal(out["numba_1"]["result"].iae, a.iae))
-    out["identical_1_2_threads_c"] = bool(np.array_equal(out["c_1"]["result"].iae, c.iae))
-    for k in ("numba_1", "numba_2", "c_1", "c_2"):
-        out[k].pop("result")
+    out["identical_lanes_scalar"] = _identical(res["lanes_1"], res["numba_1"])
+    for key, _, _, _ in PAPER_ROWS:
+        out[f"identical_1_2_threads_{key}"] = _identical(res[f"{key}_1"], res[f"{key}_2"])
+    out["cl_lanes"] = fast_dynamics(P.manipulator.model).cl_lanes
     return out
 
 
@@ -156,12 +180,22 @@ def panda_rates(batch: int, steps: int, repeat: int) -> dict:
     e0, de0 = np.full(n, 0.01), np.full(n, -0.02)
     ctrl = ComputedTorque(25.0, 10.0)
     kw = dict(t_final=steps * DT, dt=DT, record=False, e0=e0, de0=de0, control_update="stage")
-    simulate(P, ctrl, theta[:2], t_final=0.01, dt=DT, record=False)   # compile / load
-    out = {}
-    for thr in (1, 2):
-        info: dict = {}
-        w, r = _best_wall(lambda thr=thr: simulate(P, ctrl, theta, threads=thr, **kw), repeat, info)
-        out[f"numba_{thr}"] = {"rate": batch * steps / w, "backend": r.backend, **info}
+    out, res = {}, {}
+    for kern in ("lanes", "scalar"):   # compile / load
+        simulate(P, ctrl, theta[:2], t_final=0.01, dt=DT, record=False, kernel=kern)
+    for _ in range(repeat):
+        for kern in ("lanes", "scalar"):
+            for thr in (1, 2):
+                info: dict = {}
+                w, r = _best_wall(lambda thr=thr, kern=kern: simulate(P, ctrl, theta, threads=thr,
+                                                                      kernel=kern, **kw), 1, info)
+                k = f"{kern}_{thr}"
+                if k not in out or batch * steps / w > out[k]["rate"]:
+                    out[k] = {"rate": batch * steps / w, "backend": r.backend, **info}
+                res[k] = r
+    out["identical_lanes_scalar"] = _identical(res["lanes_1"], res["scalar_1"])
+    out["identical_1_2_threads"] = _identical(res["lanes_1"], res["lanes_2"])
+    out["cl_lanes"] = fast_dynamics(P.manipulator.model).cl_lanes
     nb, ns = 2, min(steps, 50)
     out["pinocchio_python_loop"] = {"rate": _pin_python_loop(P, theta[:nb], e0, de0, ns),
                                     "batch": nb, "steps": ns}
@@ -170,24 +204,28 @@ def panda_rates(batch: int, steps: int, repeat: int) -> dict:
 
 _START = ("import json,time;w=time.perf_counter;w0=w();{build};from rctc.sim import simulate;"
           "from rctc.sim.controllers import ComputedTorque;w1=w();"
-          "r=simulate(P,ComputedTorque(5.0,3.0),None,t_final=0.002,dt=1e-3,record=False);w2=w();"
+          "r=simulate(P,ComputedTorque(5.0,3.0),None,t_final=0.002,dt=1e-3,record=False,"
+          "backend='numba',kernel='{kernel}');w2=w();"
           "print(json.dumps(dict(problem_s=w1-w0,first_simulate_s=w2-w1,backend=r.backend)))")
 _BUILDS = {"paper (n = 2)": "from rctc.problem.core import Problem;P=Problem.paper()",
            "panda (n = 7)": "from rctc.problem.config import load_config;P=load_config('panda-payload').problem"}
 
 
 def startup(which: str) -> dict:
-    d = tempfile.mkdtemp(prefix="rctc-bench-cache-")
-    env = dict(os.environ, RCTC_KERNEL_CACHE=os.path.join(d, "k"),
-               PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    """First ``simulate`` (numba, each kernel) in a fresh interpreter: cold (empty kernel cache)
+    and warm (that cache)."""
     out = {}
-    try:
-        for phase in ("cold", "warm"):
-            r = subprocess.run([sys.executable, "-c", _START.format(build=_BUILDS[which])],
-                               capture_output=True, text=True, check=True, cwd=ROOT, env=env)
-            out[phase] = json.loads(r.stdout.strip().splitlines()[-1])
-    finally:
-        shutil.rmtree(d, ignore_errors=True)
+    for kernel in ("lanes", "scalar"):
+        d = tempfile.mkdtemp(prefix="rctc-bench-cache-")
+        env = dict(os.environ, RCTC_KERNEL_CACHE=os.path.join(d, "k"),
+                   PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+        try:
+            for phase in ("cold", "warm"):
+                r = subprocess.run([sys.executable, "-c", _START.format(build=_BUILDS[which], kernel=kernel)],
+                                   capture_output=True, text=True, check=True, cwd=ROOT, env=env)
+                out[f"{kernel}_{phase}"] = json.loads(r.stdout.strip().splitlines()[-1])
+        finally:
+            shutil.rmtree(d, ignore_errors=True)
     return out
 
 
@@ -200,7 +238,7 @@ def render(paper: dict, panda: dict | None, starts: dict, args) -> str:
                 break
     except OSError:
         pass
-    cmd = f"{SCRIPT} --batch {args.batch} --steps {args.steps} --repeat {args.repeat}"
+    cmd = f"{SCRIPT} --batch {args.batch} --panda-batch {args.panda_batch} --steps {args.steps} --repeat {args.repeat}"
     if args.no_panda:
         cmd += " --no-panda"
     if args.no_startup:
@@ -219,52 +257,64 @@ def render(paper: dict, panda: dict | None, starts: dict, args) -> str:
          f"{args.batch} random box points x {args.steps} steps:", "",
          "| backend | threads | sample-steps / s (wall) | cores obtained (CPU / wall) | CPU s per thread "
          "| sample-steps per CPU second |", "|---|---|---|---|---|---|"]
-    for key, label, thr in (("numba_1", "numba (generated from the program)", 1),
-                            ("numba_2", "numba (generated from the program)", 2),
-                            ("c_1", "C kernel, 8 SIMD lanes (needs gcc)", 1),
-                            ("c_2", "C kernel, 8 SIMD lanes (needs gcc)", 2),
-                            ("numpy", "NumPy (256 runs x 100 steps)", 1)):
-        v = paper[key]
-        extra = (f"{v['cores']:.2f} | {', '.join(f'{x:.2f}' for x in v['thread_cpu_s'])} | "
-                 f"{v['rate_per_cpu_s']:.3g}") if "cores" in v else "n/a | n/a | n/a"
-        L.append(f"| {label} | {thr} | {r[key]:.3g} | {extra} |")
-    L += ["", "Issue 15 targets (paper arm, 2 cores), computed from this table:"]
-    for be, name in (("numba", "numba"), ("c", "C kernel (what `backend=\"auto\"` runs for the paper arm)")):
+    for key, _, _, label in PAPER_ROWS:
+        for thr in (1, 2):
+            v = paper[f"{key}_{thr}"]
+            L.append(f"| {label} | {thr} | {v['rate']:.3g} | {v['cores']:.2f} | "
+                     f"{', '.join(f'{x:.2f}' for x in v['thread_cpu_s'])} | {v['rate_per_cpu_s']:.3g} |")
+    L.append(f"| NumPy (256 runs x 100 steps) | 1 | {r['numpy']:.3g} | n/a | n/a | n/a |")
+    L += ["", f"`simulate_lanes` advances {paper['cl_lanes']} runs per block (the paper arm's programs are "
+          "small: `default_cl_lanes`).", "", "Issue 15 targets (paper arm, 2 cores), computed from this table:"]
+    for be, name in (("lanes", "numba `simulate_lanes` (what `backend=\"numba\"` runs)"),
+                     ("numba", "numba `simulate_batch`"),
+                     ("c", "C kernel (what `backend=\"auto\"` runs for the paper arm)")):
         one, two = paper[f"{be}_1"], paper[f"{be}_2"]
         s12 = r[f"{be}_2"] / r[f"{be}_1"]
         got = two.get("cores", 0.0)
         why = "" if got >= 1.8 else (f" -- not measurable in this run: the 2-thread run obtained only "
-                                     f"{got:.2f} cores (shared machine; Linux autogroup scheduling gives "
-                                     "each session a fixed share, so a second thread cannot add CPU under "
-                                     "load)")
+                                     f"{got:.2f} cores (shared machine)")
         eff = one["cpu_s"] / two["cpu_s"] if two.get("cpu_s") else float("nan")
         L.append(f"- {name}: {r[f'{be}_2']:.3g} sample-steps/s on 2 threads (target >= 5e7: "
                  f"**{ok[r[f'{be}_2'] >= 5e7]}**); 2 threads / 1 thread {s12:.2f}x (target >= 1.8x: "
                  f"**{ok[s12 >= 1.8]}**{why}); CPU time 1 thread / 2 threads {eff:.2f} (1.00 = no "
-                 "parallel overhead; the work split per thread is in the table)")
-    L += ["", f"numba / C (2 threads): {r['numba_2'] / r['c_2']:.2f}x. Max relative difference of the "
-          f"IAE numba vs C: {paper['max_rel_diff_numba_vs_c_iae']:.1e}; 1- and 2-thread results "
-          f"identical: numba {paper['identical_1_2_threads']}, C {paper['identical_1_2_threads_c']}."]
+                 "parallel overhead); per CPU second 2 x {:.3g} = {:.3g} (the 2-core rate if both cores "
+                 "were obtained)".format(one["rate_per_cpu_s"], 2 * one["rate_per_cpu_s"]))
+    L += ["", f"numba lanes / numba scalar: {r['lanes_1'] / r['numba_1']:.2f}x (1 thread), "
+          f"{r['lanes_2'] / r['numba_2']:.2f}x (2 threads); numba lanes / C (2 threads): "
+          f"{r['lanes_2'] / r['c_2']:.2f}x.  Results: lanes vs scalar bit-identical (every metric and "
+          f"final state of every run): {paper['identical_lanes_scalar']}; 1- and 2-thread results "
+          f"identical: lanes {paper['identical_1_2_threads_lanes']}, scalar "
+          f"{paper['identical_1_2_threads_numba']}, C {paper['identical_1_2_threads_c']}; max relative "
+          f"difference of the IAE numba vs C: {paper['max_rel_diff_numba_vs_c_iae']:.1e}."]
     if panda:
         pr = panda["pinocchio_python_loop"]
         L += ["", "Panda (URDF, 7 joints, config `panda-payload`), CTC with per-stage update, "
-              f"{args.panda_batch} box points x {args.steps} steps:", "",
-              "| method | threads | sample-steps / s |", "|---|---|---|",
-              f"| numba (generated from the URDF program) | 1 | {panda['numba_1']['rate']:.3g} |",
-              f"| numba (generated from the URDF program) | 2 (cores obtained {panda['numba_2']['cores']:.2f}) "
-              f"| {panda['numba_2']['rate']:.3g} |",
-              f"| Python RK4 loop, Pinocchio `rnea` + `aba` per stage ({pr['batch']} runs x "
-              f"{pr['steps']} steps) | 1 | {pr['rate']:.3g} |", "",
-              f"numba (2 threads) / Python loop over Pinocchio: {panda['numba_2']['rate'] / pr['rate']:.0f}x; "
-              f"(1 thread: {panda['numba_1']['rate'] / pr['rate']:.0f}x)."]
+              f"{args.panda_batch} box points x {args.steps} steps (`simulate_lanes`: "
+              f"{panda['cl_lanes']} runs per block):", "",
+              "| method | threads | sample-steps / s | cores obtained |", "|---|---|---|---|"]
+        for kern, label in (("lanes", "numba `simulate_lanes` (generated from the URDF program)"),
+                            ("scalar", "numba `simulate_batch` (generated from the URDF program)")):
+            for thr in (1, 2):
+                v = panda[f"{kern}_{thr}"]
+                L.append(f"| {label} | {thr} | {v['rate']:.3g} | {v['cores']:.2f} |")
+        L += [f"| Python RK4 loop, Pinocchio `rnea` + `aba` per stage ({pr['batch']} runs x "
+              f"{pr['steps']} steps) | 1 | {pr['rate']:.3g} | n/a |", "",
+              f"numba lanes (2 threads) / Python loop over Pinocchio: {panda['lanes_2']['rate'] / pr['rate']:.0f}x "
+              f"(1 thread: {panda['lanes_1']['rate'] / pr['rate']:.0f}x); lanes / scalar: "
+              f"{panda['lanes_1']['rate'] / panda['scalar_1']['rate']:.2f}x (1 thread), "
+              f"{panda['lanes_2']['rate'] / panda['scalar_2']['rate']:.2f}x (2 threads); lanes vs scalar "
+              f"bit-identical: {panda['identical_lanes_scalar']}; 1 and 2 threads identical: "
+              f"{panda['identical_1_2_threads']}."]
     if starts:
-        L += ["", "Start-up: building the problem, then the first `simulate` call (code generation from "
-              "the program, module written + verified, numba compilation of the closed-loop kernel) in a "
-              "fresh interpreter with an empty cache (cold), and again with that cache (warm: numba's "
-              "on-disk cache):", "",
-              "| structure | cold first simulate [s] | warm first simulate [s] |", "|---|---|---|"]
+        L += ["", "Start-up: building the problem, then the first `simulate(..., backend=\"numba\")` call "
+              "(code generation from the program, module written + verified, numba compilation of the "
+              "closed-loop kernel) in a fresh interpreter with an empty cache (cold), and again with that "
+              "cache (warm: numba's on-disk cache), for each kernel:", "",
+              "| structure | lanes cold [s] | lanes warm [s] | scalar cold [s] | scalar warm [s] |",
+              "|---|---|---|---|---|"]
         for k, v in starts.items():
-            L.append(f"| {k} | {v['cold']['first_simulate_s']:.1f} | {v['warm']['first_simulate_s']:.1f} |")
+            L.append(f"| {k} | {v['lanes_cold']['first_simulate_s']:.1f} | {v['lanes_warm']['first_simulate_s']:.1f} "
+                     f"| {v['scalar_cold']['first_simulate_s']:.1f} | {v['scalar_warm']['first_simulate_s']:.1f} |")
     return "\n".join(L)
 
 
