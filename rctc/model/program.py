@@ -18,7 +18,9 @@ are taken as they are.
 """
 from __future__ import annotations
 
+import functools
 import math
+from fractions import Fraction
 from types import SimpleNamespace
 
 import numpy as np
@@ -481,6 +483,7 @@ def _rup(x):
 
 
 _EXACT_INT = 2 ** 53
+_NX, _NINF, _PINF = np.nextafter, -np.inf, np.inf
 
 
 class RIv:
@@ -521,8 +524,8 @@ class RIv:
         return None
 
     def __add__(self, o):
-        if isinstance(o, RIv):
-            return RIv(_rdn(self.lo + o.lo), _rup(self.hi + o.hi))
+        if isinstance(o, RIv):   # the hot paths call nextafter directly (same operations as _rdn/_rup)
+            return RIv(_NX(self.lo + o.lo, _NINF), _NX(self.hi + o.hi, _PINF))
         e = self._exact(o)
         if e is None:
             return NotImplemented
@@ -562,12 +565,12 @@ class RIv:
                     return self
                 if o == -1:
                     return -self
+        mn, mx = np.minimum, np.maximum
         if lo is hi:     # a thin operand: two products
             a, b = self.lo * lo, self.hi * lo
-            return RIv(_rdn(np.minimum(a, b)), _rup(np.maximum(a, b)))
+            return RIv(_NX(mn(a, b), _NINF), _NX(mx(a, b), _PINF))
         a, b, c, d = self.lo * lo, self.lo * hi, self.hi * lo, self.hi * hi
-        return RIv(_rdn(np.minimum(np.minimum(a, b), np.minimum(c, d))),
-                   _rup(np.maximum(np.maximum(a, b), np.maximum(c, d))))
+        return RIv(_NX(mn(mn(a, b), mn(c, d)), _NINF), _NX(mx(mx(a, b), mx(c, d)), _PINF))
 
     __rmul__ = __mul__
 
@@ -658,10 +661,11 @@ def _rsqrt(x):
     return RIv(lo, hi)
 
 
+@functools.lru_cache(maxsize=4096)
 def _frac_iv(p: int, q: int):
     """The float interval enclosing ``p / q`` (Python's int true division is correctly rounded; a
-    thin interval where the quotient is a double exactly)."""
-    from fractions import Fraction
+    thin interval where the quotient is a double exactly).  Cached: a program evaluates the same
+    constants on every call, and an RIv is never modified in place."""
     f = p / q
     if Fraction(f) == Fraction(p, q):
         return f
