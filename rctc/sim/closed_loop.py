@@ -46,7 +46,9 @@ parallel with OpenMP; ``kernel="scalar"`` is the one-sample-at-a-time reference.
 ``backend="numpy"`` (:mod:`rctc.sim.numpy_backend`): the same algorithm vectorised over the batch
 with NumPy (lambdified fused expressions, closed-form 2x2 solve).  ``backend="auto"`` uses the C
 kernel for models with exact expressions when a compiler works and neither a sample period nor a
-torque limit is given (measured 2-4x faster than numba's one-sample loop, no JIT start-up), else
+torque limit is given (no JIT start-up; kept as the default for those models so that their
+results keep their bits -- numba's ``simulate_lanes`` is measured faster, reports/benchmarks.md,
+but agrees with C only to round-off), else
 numba (program models such as URDF arms, no compiler, sampled-data, torque limits), else NumPy,
 with one
 :class:`~rctc.sim.kernels.KernelUnavailableWarning` per process for each missing one;
@@ -609,10 +611,11 @@ def simulate(problem, controller=None, theta_true=None, *, t_final: float | None
     engine, reason = _choose_engine(backend, hold > 1 or tmax is not None)
     if backend == "auto" and engine == "numba" and hold <= 1 and tmax is None \
             and _c_kernel_ready(problem, plant, nominal):
-        # measured (reports/benchmarks.md): the 8-lane C kernel is 2-4x faster than numba's
-        # one-sample loop and has no JIT start-up; numba is the compiler-free path and the only
-        # one for program (URDF) models, sample periods and torque limits
-        engine, reason = "c", "auto: C kernel compiled (faster than numba for symbolic models)"
+        # the C kernel has no JIT start-up and its results are the ones recorded so far for
+        # symbolic models (numba's lanes kernel is faster -- reports/benchmarks.md -- but differs
+        # from C at round-off); numba is the compiler-free path and the only one for program
+        # (URDF) models, sample periods and torque limits
+        engine, reason = "c", "auto: C kernel compiled (symbolic model)"
     fd = None
     if engine == "numba":
         pm = plant if plant is not None else problem.manipulator.model

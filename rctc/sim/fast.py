@@ -31,8 +31,15 @@ vector instruction -- the forward program (:func:`forward_program`: the smallest
 program, CRBA + RNEA and ABA) and a straight-line Cholesky solve are one loop over the lanes of
 a structure-of-arrays work vector (:func:`rctc.sim.numba_codegen.lanes_function`), sines and
 cosines come from a libm-free vectorisable ``sincos_k`` (<= 2 ulp of libm); for the same program
-the bits equal the one-state-at-a-time kernel's (``kernel="scalar"``; tested).  The closed loop
-(``simulate_batch``) is still one sample per iteration.
+the bits equal the one-state-at-a-time kernel's (``kernel="scalar"``; tested).
+
+SIMD lanes (closed loop): ``simulate_lanes`` (:mod:`rctc.sim.lanes_loop`) advances a block of
+``CLL`` runs together (32 for small programs, 8 for large ones: :func:`default_cl_lanes`) in
+structure-of-arrays form -- every stage a few loops over the block's runs with constant slot
+offsets, which LLVM vectorises; a run that diverges is masked.  Every run is computed by the
+operations of the one-run-at-a-time ``simulate_batch`` in its order, so the bits are
+``simulate_batch``'s (tested for every controller, update mode, disturbance and for URDF arms);
+``simulate(kernel="lanes")`` (default) runs it, ``kernel="scalar"`` the reference.
 
 Parallelism: every batch row (a state or a closed-loop run) is computed by the same
 instructions whatever the thread count, so results for 1 and 2 threads are bit-identical

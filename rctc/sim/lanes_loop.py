@@ -1,23 +1,26 @@
 """The closed-loop RK4 kernel in structure-of-arrays "lanes" form, generated from the model's
-straight-line programs (issue 15): ``simulate_lanes`` advances ``LANES`` closed-loop runs per
-vector instruction.
+straight-line programs (issue 15): ``simulate_lanes`` advances a block of ``CLL`` closed-loop
+runs together (:func:`rctc.sim.fast.default_cl_lanes`: 32 for small programs -- four
+independent 8-wide vector chains per operation --, 8 for large ones).
 
-Layout: one work vector ``w`` per block of ``LANES`` runs; every per-run quantity ``v`` occupies
-a *slot* of ``LANES`` doubles, run ``j`` of slot ``s`` at ``w[s * LANES + j]`` (:func:`slots`).
-The per-structure parts -- the controller's nominal program with the control law
-(``cl_control``), the plant program with the RK4 stage derivative (``cl_stage``: ``M^-1 (tau - C
-dq - G - F - tau_d)`` by a straight-line Cholesky solve), the plant program twice at the sample
-(``cl_sample_rho``: ``rho``, with ``v = dq`` and ``v = dq_r``; LLVM shares what does not depend on
-``v``) and the deferred solve of the first stage (``cl_solve0``) -- are each *one* loop ``for j
-in range(LANES)`` whose body is the straight-line program with scalar temporaries and whose
-loads and stores all index ``w`` at a constant plus ``j`` (so LLVM's loop vectoriser can prove
-the iterations independent).  The generic parts (state update, sines and cosines, disturbance,
-metrics, alive masks) are in :data:`rctc.sim.fast_template.LANES_LOOP_TEMPLATE`.
+Layout: one work vector ``w`` per block; every per-run quantity ``v`` occupies a *slot* of
+``CLL`` doubles, run ``j`` of slot ``s`` at ``w[s * CLL + j]`` (:func:`slots`).  Every generated
+function is *one* loop ``for j in range(CLL)`` whose body is straight-line code with scalar
+temporaries and whose loads and stores all index ``w`` at a constant plus ``j`` (so LLVM's loop
+vectoriser can prove the iterations independent): per structure the controller's nominal
+program with the control law (``cl_control``), the plant program with the RK4 stage derivative
+(``cl_stage``: ``M^-1 (tau - C dq - G - F - tau_d)`` by a straight-line Cholesky solve), the
+plant program twice at the sample (``cl_sample_rho``: ``rho``, with ``v = dq`` and ``v = dq_r``)
+and the deferred solve of the first stage (``cl_solve0``); unrolled over the joints the
+evaluation point with sin/cos by the addition theorem (``cl_point``), the disturbance
+(``cl_dist``), the metrics (``cl_metrics``) and the masked RK4 update (``cl_rk4``).  The driver
+(block loop, libm sin/cos every ``SYNC`` samples and for the rare large angle steps, recording)
+is :data:`rctc.sim.fast_template.LANES_LOOP_TEMPLATE`.
 
 Every run is computed by exactly the operations of the one-run-at-a-time kernel
 ``simulate_batch`` in the same order (no fast-math, no contraction), so the results are its
-bits (tested); a run that diverges is masked (its state and metrics frozen) while the other
-runs of its block continue.
+bits (tests/test_sim_lanes.py); a run that diverges is masked (its state and metrics frozen)
+while the other runs of its block continue.
 """
 from __future__ import annotations
 
