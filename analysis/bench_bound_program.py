@@ -8,11 +8,14 @@ Timings are wall-clock on the (shared) machine, one run each.
 
     python analysis/bench_bound_program.py [--robots arm3,ur5,panda] [--work-budget 2000] [--workers 1]
     python analysis/bench_bound_program.py --memory [--memory-config panda-payload]
+    python analysis/bench_bound_program.py --rigorous-pass panda-payload [--search-boxes 300]
 
 Writes the section ``bound_program`` of reports/benchmarks.md; ``--memory`` instead writes
 ``bound_memory``: the peak RSS of one float-search evaluation of N boxes of the config's joint-1
 objective, whole (``_EVAL_CELLS`` unlimited: the pre-chunking behaviour) and in chunks of
-``_EVAL_CELLS // n_ops`` boxes (each in its own process, ``resource.getrusage`` maximum RSS).
+``_EVAL_CELLS // n_ops`` boxes (each in its own process, ``resource.getrusage`` maximum RSS);
+``--rigorous-pass`` writes ``rigorous_pass``: one partition code per objective evaluated by the
+arb walker and by the batched RIV pass (CPU seconds, bounds).
 """
 from __future__ import annotations
 
@@ -144,15 +147,64 @@ def memory_section(name: str) -> str:
     ])
 
 
+def rigorous_pass_section(name: str, search_boxes: int) -> str:
+    """The rigorous re-evaluation of one and the same partition code per objective: arb box by
+    box (the walker) vs the batched RIV pass (rctc.bound.batch_code), CPU seconds in one run."""
+    from rctc.problem.config import load_config
+    pb = load_config(name).problem
+    mdl = B._build(B._structure_key(pb))
+    ctx = B._Ctx(pb, mdl, B.compute_tube(pb))
+    rows = []
+    for obj in range(mdl.n + 1):
+        tree, _best, _conv, _it, _nb = B._search(ctx, obj, search_boxes, 0.01)
+        _acc, code, _u = B._cover(tree)
+        res = {}
+        for batch in (False, True):
+            B._RIGOROUS_BATCH = batch
+            t = time.process_time()
+            v, _c, nb = B._arb_code(ctx, code, ctx.lo0, ctx.hi0, obj)
+            res[batch] = (B._up(v), nb, time.process_time() - t)
+        B._RIGOROUS_BATCH = True
+        (ua, na, ta), (ub, nb_, tb) = res[False], res[True]
+        print(obj, res, flush=True)
+        rows.append(f"| {B._obj_name(ctx, obj)} | {code.count(-1)} | {na} | {ta:.1f} | {1e3 * ta / na:.1f} | "
+                    f"{tb:.1f} | {1e3 * tb / nb_:.1f} | {ta / tb:.1f}x | {ua:.6g} | {ub:.6g} | "
+                    f"{100 * (ub / ua - 1):+.3f} |")
+    return "\n".join([
+        f"## Rigorous pass of the bound: arb walker vs batched RIV ({name})",
+        "",
+        f"`python analysis/bench_bound_program.py --rigorous-pass {name} --search-boxes {search_boxes}`; "
+        "per objective the float search's cover code (search budget above), then the same code "
+        "evaluated rigorously (verification mode: no refinement) by the arb walker "
+        "(`engine._RIGOROUS_BATCH = False`) and by the batched outward-rounded NumPy interval pass "
+        "(rctc.bound.batch_code, chunks of `_EVAL_CELLS // n_ops` boxes). CPU seconds "
+        "(`time.process_time`, one run, shared loaded 2-core machine); both bounds are rigorous "
+        "(RIV is tighter on wide boxes: interval hulls vs arb's midpoint-radius products).",
+        "",
+        "| objective | leaves | box evaluations | arb CPU [s] | arb ms/box | RIV CPU [s] | RIV ms/box | "
+        "arb / RIV | U arb | U RIV | RIV vs arb % |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+        *rows,
+    ])
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--memory", action="store_true")
     ap.add_argument("--memory-config", default="panda-payload")
+    ap.add_argument("--rigorous-pass", metavar="CONFIG", default=None)
+    ap.add_argument("--search-boxes", type=int, default=300)
     ap.add_argument("--robots", default="arm3,ur5,panda")
     ap.add_argument("--work-budget", type=int, default=2000)
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--no-write", action="store_true")
     args = ap.parse_args(argv)
+    if args.rigorous_pass:
+        text = rigorous_pass_section(args.rigorous_pass, args.search_boxes)
+        if not args.no_write:
+            write_section("rigorous_pass", text)
+        print(text)
+        return
     if args.memory:
         text = memory_section(args.memory_config)
         if not args.no_write:
