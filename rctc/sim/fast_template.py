@@ -502,10 +502,14 @@ def simulate_batch(nsteps, dt, t0, hold, kind, cp, tmax, theta, th0, des, dist_m
 '''
 
 
-#: The generic part of the lanes closed loop (:mod:`rctc.sim.lanes_loop`): written against the
-#: generated ``cl_control``, ``cl_stage``, ``cl_sample_rho``, ``cl_solve0`` and the slot
-#: constants ``L_<name>`` of :func:`rctc.sim.lanes_loop.slots`; the semantics and the order of
-#: every floating-point operation are ``simulate_batch``'s.
+#: The generic part of the lanes closed loop (:mod:`rctc.sim.lanes_loop`): the block driver
+#: ``cl_block`` (one per ``CLL`` runs, blocks in parallel), libm sin/cos (every ``SYNC`` samples
+#: and for large angle steps) and recording, written against the generated ``cl_point``,
+#: ``cl_keep``, ``cl_control``, ``cl_sample_rho``, ``cl_dist``, ``cl_metrics``, ``cl_stage``,
+#: ``cl_solve0``, ``cl_savek``, ``cl_rk4`` and the slot constants ``L_<name>`` of
+#: :func:`rctc.sim.lanes_loop.slots` (the text says ``LANES``; :mod:`rctc.sim.fast` substitutes
+#: ``CLL``); the semantics and the order of every floating-point operation are
+#: ``simulate_batch``'s.
 LANES_LOOP_TEMPLATE = r'''
 @njit(**_JITI)
 def cl_copy(w, dst, src, cnt):
