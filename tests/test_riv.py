@@ -334,6 +334,17 @@ def test_same_bits_twice_and_independent_of_the_batch():
         assert lk[:, 0].tobytes() == l1[:, k].tobytes() and hk[:, 0].tobytes() == h1[:, k].tobytes()
 
 
+def test_inexact_operands_are_refused():
+    """Only exact operands mix with RIv: an int64 array above 2^53 (or any integer array / NumPy
+    integer scalar) would be rounded silently by the float operation, so it raises."""
+    x = RIv(np.array([1.0]), np.array([2.0]))
+    for bad in (np.array([2 ** 60 + 1]), np.int64(3), "1"):
+        with pytest.raises(TypeError):
+            x + bad
+        with pytest.raises(TypeError):
+            x * bad
+
+
 def test_exp_is_not_in_riv():
     with pytest.raises(UnsupportedExpression):
         RIV.hooks["EXP"](RIv(np.array([0.0])))

@@ -519,7 +519,9 @@ class RIv:
                 return float(o), float(o)
             f = float(o)
             return float(_rdn(f)), float(_rup(f))
-        if isinstance(o, (float, np.floating, np.ndarray)):
+        if isinstance(o, (float, np.floating)):
+            return o, o
+        if isinstance(o, np.ndarray) and o.dtype.kind == "f":   # an int array could round: refused
             return o, o
         return None
 
