@@ -230,7 +230,9 @@ def batch_forward_lanes(Q, DQ, TAU, TH, DDQ):
                     w[(FDQ + i) * LANES + j] = d
                     w[(FSG + i) * LANES + j] = sgn(d)
                     w[(FTAU + i) * LANES + j] = TAU[b, i]
-                if not shared:
+            if not shared:   # outside the loop above: that loop has no branch
+                for j in range(LANES):
+                    b = min(b0 + j, B - 1)
                     for k in range(NP):
                         w[(FTH + k) * LANES + j] = TH[b, k]
             trig_lanes(w)
