@@ -533,6 +533,42 @@ def render(results: list, derive: dict, args) -> str:
     return "\n".join(L)
 
 
+def forward_variants(robots, variants, *, batch: int, rounds: int, seed: int = 0) -> str:
+    """Markdown table: the lanes forward dynamics of each URDF arm with other programs / block
+    sizes (``kind:lanes``, e.g. ``crba:8``), 1 thread, CPU time, best of ``rounds`` interleaved
+    rounds (each the warm second of two calls), the same states; bits compared to the first."""
+    from rctc.model.urdf import load_urdf, urdf_arm
+    from rctc.sim.fast import FastDynamics, set_threads
+    set_threads(1)
+    L = ["| arm | program | states per block (lanes) | evaluations / s, 1 thread (CPU time) "
+         "| rate / first row's | same bits as first row |", "|---|---|---|---|---|---|"]
+    for robot in robots:
+        chain = load_urdf(robot=robot)
+        arm = urdf_arm(chain)
+        m, th, n = arm.model, np.asarray(arm.theta), arm.n
+        rng = np.random.default_rng(seed)
+        lo, hi = np.maximum(chain.lower, -np.pi), np.minimum(chain.upper, np.pi)
+        q, dq = rng.uniform(lo, hi, (batch, n)), rng.uniform(-1, 1, (batch, n))
+        tau = rng.uniform(-5, 5, (batch, n))
+        fds = {}
+        for v in variants:
+            kind, lanes = v.split(":")
+            prog = getattr(m.programs, f"forward_{kind}")
+            fds[v] = FastDynamics(m.dynamics, m.dynamics, n, len(th), (kind, prog), None, int(lanes))
+            fds[v].forward_dynamics(q[:2], dq[:2], tau[:2], th)
+        best = {v: float("inf") for v in fds}
+        for _ in range(rounds):
+            for v, fd in fds.items():
+                best[v] = min(best[v], _best(lambda fd=fd: fd.forward_dynamics(q, dq, tau, th), 2))
+        first = fds[variants[0]].forward_dynamics(q, dq, tau, th)
+        for v, fd in fds.items():
+            kind, lanes = v.split(":")
+            same = np.array_equal(fd.forward_dynamics(q, dq, tau, th), first)
+            L.append(f"| {robot} (n = {n}) | {kind} | {lanes} | {batch / best[v]:,.0f} "
+                     f"| {best[variants[0]] / best[v]:.2f} | {'yes' if same else 'no'} |")
+    return "\n".join(L)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--batch", type=int, default=10_000, help="states per batched call")
@@ -541,7 +577,13 @@ def main(argv=None) -> int:
     ap.add_argument("--no-write", action="store_true", help="print only, do not touch the report")
     ap.add_argument("--robots", default="ur5,panda", help="URDF arms (comma list; '' = none)")
     ap.add_argument("--no-startup", action="store_true", help="skip the cold/warm start-up runs")
+    ap.add_argument("--variants", default="", help="print only: compare lanes programs / block sizes "
+                    "(comma list of kind:lanes, e.g. crba:8,crba:16,aba:8) on --robots, --repeat rounds")
     args = ap.parse_args(argv)
+    if args.variants:
+        print(forward_variants([r for r in args.robots.split(",") if r], args.variants.split(","),
+                               batch=args.batch, rounds=args.repeat))
+        return 0
     load0 = os.getloadavg()
     derive = {n: derivation_times(n) for n in (2, 3)}
     results = [bench_arm(arm, batch=args.batch, single=args.single, repeat=args.repeat)
