@@ -422,6 +422,8 @@ def render(results: list, derive: dict, args) -> str:
         cmd += f" --robots '{args.robots}'"
     if getattr(args, "no_startup", False):
         cmd += " --no-startup"
+    if getattr(args, "variants", ""):
+        cmd += f" --variants {args.variants}"
     v = results[0]["versions"]
     L = ["## Forward dynamics throughput and derivation time (`analysis/bench_dynamics.py`)", "",
          f"Command: `{cmd}` (every number in the first three tables comes from this one run). "
@@ -500,6 +502,7 @@ def render(results: list, derive: dict, args) -> str:
         for r in urdf:
             L.append(f"| {r['name']} (n = {r['n']}) | " + " | ".join(str(v) for v in r["ops"].values())
                      + f" | {r['forward_kind']} |")
+        L += _extra_lines(args, list(results) + list(urdf))
     st = getattr(args, "startup", {})
     if st:
         L += ["", "Start-up of the numba kernels per structure (`rctc.sim.fast`): code generation from "
@@ -531,6 +534,25 @@ def render(results: list, derive: dict, args) -> str:
                  f"{d['compile_s']:.2f} ({d['compile_wall_s']:.2f}) | `{d['command']}` "
                  f"(run by `{SCRIPT}`) |")
     return "\n".join(L)
+
+
+def _extra_lines(args, runs: list) -> list:
+    """The 2-thread caveat (cores obtained) and the ``--variants`` table of this run, if any."""
+    L = []
+    low = [f"{r['name']} ({r['cores'].get(2, 0):.2f})" for r in runs if r["cores"].get(2, 0) < 1.5]
+    if low:
+        L += ["", "2 threads: fewer than 1.5 cores obtained for " + ", ".join(low) + " (the other core "
+              "was busy with other jobs): those 2-thread wall figures measure waiting for a preempted "
+              "thread at the end of the parallel loop (probably: a batch takes about a millisecond, "
+              "comparable to a scheduler time slice), not the kernel; they are not a 2-core rate."]
+    table = getattr(args, "variants_table", None)
+    if table:
+        L += ["", f"Lanes variants (`--variants {args.variants}`, same run, after the tables above): "
+              "the forward lanes kernel with another program (`crba`: CRBA + RNEA + Cholesky; "
+              "`aba`) or another number of states per block (`fwd_lanes`), 1 thread, CPU time, best "
+              f"of {args.repeat} interleaved rounds, the same 10000 states; the default is the first "
+              "row of each arm:", "", table]
+    return L
 
 
 def forward_variants(robots, variants, *, batch: int, rounds: int, seed: int = 0) -> str:
@@ -577,21 +599,23 @@ def main(argv=None) -> int:
     ap.add_argument("--no-write", action="store_true", help="print only, do not touch the report")
     ap.add_argument("--robots", default="ur5,panda", help="URDF arms (comma list; '' = none)")
     ap.add_argument("--no-startup", action="store_true", help="skip the cold/warm start-up runs")
-    ap.add_argument("--variants", default="", help="print only: compare lanes programs / block sizes "
+    ap.add_argument("--variants", default="", help="also compare lanes programs / block sizes "
                     "(comma list of kind:lanes, e.g. crba:8,crba:16,aba:8) on --robots, --repeat rounds")
+    ap.add_argument("--variants-only", action="store_true", help="print only the --variants table")
     args = ap.parse_args(argv)
-    if args.variants:
-        print(forward_variants([r for r in args.robots.split(",") if r], args.variants.split(","),
-                               batch=args.batch, rounds=args.repeat))
+    robots = [r for r in args.robots.split(",") if r]
+    if args.variants_only:
+        print(forward_variants(robots, args.variants.split(","), batch=args.batch, rounds=args.repeat))
         return 0
     load0 = os.getloadavg()
     derive = {n: derivation_times(n) for n in (2, 3)}
     results = [bench_arm(arm, batch=args.batch, single=args.single, repeat=args.repeat)
                for arm in (paper_arm(), three_link_arm())]
-    robots = [r for r in args.robots.split(",") if r]
     args.urdf_results = [bench_urdf(r, batch=args.batch, single=args.single, repeat=args.repeat)
                          for r in robots]
     args.startup = {} if args.no_startup else {k: startup_times(k) for k in ["2", "3", *robots]}
+    args.variants_table = (forward_variants(robots, args.variants.split(","), batch=args.batch,
+                                            rounds=args.repeat) if args.variants and robots else None)
     args.load = (load0, os.getloadavg())
     text = render(results, derive, args)
     print(text)
