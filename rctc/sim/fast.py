@@ -31,7 +31,10 @@ vector instruction -- the forward program (:func:`forward_program`: the smallest
 program, CRBA + RNEA and ABA) and a straight-line Cholesky solve are one loop over the lanes of
 a structure-of-arrays work vector (:func:`rctc.sim.numba_codegen.lanes_function`), sines and
 cosines come from a libm-free vectorisable ``sincos_k`` (<= 2 ulp of libm); for the same program
-the bits equal the one-state-at-a-time kernel's (``kernel="scalar"``; tested).
+the bits equal the one-state-at-a-time kernel's (``kernel="scalar"``; tested), whatever the block
+size (``fwd_lanes`` of :func:`fast_dynamics`; 8 measured fastest for UR5 and Panda against 4, 16
+and 32, and CRBA + RNEA against ABA: ``analysis/bench_dynamics.py --variants``).  One parameter
+vector shared by every state is passed as one row (never broadcast and copied per state).
 
 SIMD lanes (closed loop): ``simulate_lanes`` (:mod:`rctc.sim.lanes_loop`) advances a block of
 ``CLL`` runs together (32 for small programs, 8 for large ones: :func:`default_cl_lanes`) in
