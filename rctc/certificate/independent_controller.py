@@ -252,8 +252,8 @@ def _nle_fn(n: int):
     """``(q, dq, theta) -> C dq + G + v dq`` (true parameters; the Coulomb term bounded apart)."""
     cd = chain_dynamics(n)
     th = dict(zip(names_for(n), cd.theta, strict=True))
-    out = [sum((cd.C[i, j] * cd.dq[j] for j in range(n)), sp.S(0)) + cd.G[i] + th[f"v{i + 1}"] * cd.dq[i]
-           for i in range(n)]
+    out = [sum((cd.C[i, j] * cd.dq[j] for j in range(n)), sp.Integer(0)) + cd.G[i]
+           + th[f"v{i + 1}"] * cd.dq[i] for i in range(n)]
     return _lambdify_arb(list(cd.q) + list(cd.dq) + list(cd.theta), out)
 
 
