@@ -421,16 +421,23 @@ class Ball:
         return self.m
 
 
-def _bpow(x, k):
-    if not isinstance(x, Ball):
-        return x ** k
+def _pow_by_squaring(x, k: int, square):
+    """``x ** k`` (integer ``k >= 1``) by repeated squaring with ``square(b)`` for ``b * b`` (the
+    same products in the same order for every back end)."""
     y, b, kk = None, x, k
     while kk:
         if kk & 1:
             y = b if y is None else y * b
         kk >>= 1
         if kk:
-            b = b * b
+            b = square(b)
+    return y
+
+
+def _bpow(x, k):
+    if not isinstance(x, Ball):
+        return x ** k
+    y = _pow_by_squaring(x, k, lambda b: b * b)
     if k % 2 == 0:  # nonnegative part, as arb_nonnegative_part
         lo = y.m - y.r
         u = y.m + y.r
@@ -641,13 +648,7 @@ def _rpow(x, k):
         raise UnsupportedExpression(f"POW with exponent {k!r} (the printers emit integers >= 1)")
     if not isinstance(x, RIv):
         x = _rthin(x)
-    y, b, kk = None, x, k
-    while kk:
-        if kk & 1:
-            y = b if y is None else y * b
-        kk >>= 1
-        if kk:
-            b = b.sqr()
+    y = _pow_by_squaring(x, k, RIv.sqr)
     if k % 2 == 0:   # a product of squares: >= 0 (np.maximum keeps a NaN end point NaN)
         y = RIv(np.maximum(y.lo, 0.0), y.hi)
     return y
