@@ -26,7 +26,7 @@ import numpy as np
 from rctc.errors import InputError
 from rctc.model.program import RIV, RIv
 
-__all__ = ["BatchEval", "batch_code"]
+__all__ = ["BatchEval", "batch_code", "next_token"]
 
 
 def _up(x):
@@ -237,6 +237,19 @@ class _Node:
         self.value, self.score = None, None
 
 
+def next_token(walker, depth: int) -> int:
+    """The next token of a partition code read by ``walker`` (``code``, ``pos``, ``n_tok``): the
+    depth limit and truncation checks both code readers (this module and the arb walker of
+    :mod:`rctc.bound.engine`) apply, with the same InputErrors."""
+    if depth > 2000:
+        raise InputError("partition.code", "a tree of depth <= 2000", depth)
+    if walker.pos >= walker.n_tok:
+        raise InputError("partition.code", "a complete preorder code", "truncated code")
+    tok = walker.code[walker.pos]
+    walker.pos += 1
+    return tok
+
+
 class _Parser:
     def __init__(self, code, D):
         self.code, self.D, self.pos, self.n_tok = list(code), D, 0, len(code)
@@ -245,12 +258,7 @@ class _Parser:
         return InputError("partition.code", f"tokens in -1..{3 * self.D - 1}", tok)
 
     def node(self, lo, hi, depth):
-        if depth > 2000:
-            raise InputError("partition.code", "a tree of depth <= 2000", depth)
-        if self.pos >= self.n_tok:
-            raise InputError("partition.code", "a complete preorder code", "truncated code")
-        tok = self.code[self.pos]
-        self.pos += 1
+        tok = next_token(self, depth)
         D = self.D
         if tok == -1:
             return _Node("leaf", lo, hi)

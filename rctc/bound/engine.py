@@ -119,7 +119,7 @@ import sympy as sp
 from flint import arb
 
 from rctc import progress as _progress
-from rctc.bound.batch_code import BatchEval, batch_code
+from rctc.bound.batch_code import BatchEval, batch_code, next_token
 from rctc.bound.inertia import inertia_bounds
 from rctc.bound.parallel import ReplayStarts, check_workers, map_ordered
 from rctc.bound.program_build import (
@@ -1256,12 +1256,7 @@ class _CodeWalker:
 
     def node(self, lo, hi, depth):
         """Bound over the subtree of the code that starts at ``self.pos`` (box ``[lo, hi]``)."""
-        if depth > 2000:
-            raise InputError("partition.code", "a tree of depth <= 2000", depth)
-        if self.pos >= self.n_tok:
-            raise InputError("partition.code", "a complete preorder code", "truncated code")
-        tok = self.code[self.pos]
-        self.pos += 1
+        tok = next_token(self, depth)
         if tok == -1:
             return self.leaf(lo, hi, 0)
         if 0 <= tok < self.D:
