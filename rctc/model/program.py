@@ -134,7 +134,21 @@ class Program:
 
     def function(self, backend: SimpleNamespace):
         """The program's function bound to ``backend``'s hooks (cached per back end, except for
-        recording back ends of rctc.model.tape, which are used once)."""
+        recording back ends of rctc.model.tape, which are used once).  For tape programs on the
+        FLOAT, BALL and RIV back ends this is the compiled interpreter of :mod:`rctc.model.vm`
+        (bitwise the same results; ``RCTC_VM=0`` switches it off)."""
+        if not getattr(backend, "nocache", False):
+            key = ("vm", backend.name)
+            f = self._cache.get(key)
+            if f is None:
+                from rctc.model.vm import vm_function
+                f = vm_function(self, backend) or self._python_function(backend)
+                self._cache[key] = f
+            return f
+        return self._python_function(backend)
+
+    def _python_function(self, backend: SimpleNamespace):
+        """The generated Python function bound to ``backend``'s hooks."""
         nocache = getattr(backend, "nocache", False)
         f = None if nocache else self._cache.get(backend.name)
         if f is None:
