@@ -121,8 +121,8 @@ class Program:
         self.n_ops = n_ops
         #: True exactly for the outputs that are zero symbolically (the only ones callers may skip)
         self.zero = list(zero)
-        self._code = compile(src, "<rctc generated program>", "exec")
-        self._cache: dict = {}
+        self._code = None    # compiled on first use (Python's compile of a 2e5-line URDF program
+        self._cache: dict = {}   # takes seconds, and the VM of rctc.model.vm does not need it)
 
     @classmethod
     def from_source(cls, src: str, n_inputs: int, zero, n_ops: int) -> "Program":
@@ -156,6 +156,8 @@ class Program:
             # rctc.model.tape) generated from SymPy nodes / recorded operations, never from text
             # given by a user (tests/test_expr.py allowlists it)
             ns = dict(backend.hooks)
+            if self._code is None:
+                self._code = compile(self.source, "<rctc generated program>", "exec")
             exec(self._code, ns)
             f = ns["_f"]
             if not nocache:

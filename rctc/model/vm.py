@@ -697,7 +697,9 @@ def vm_function(program, backend):
     if not parsed:
         return None
     cache = program.__dict__.setdefault("_vm_schedules", {})
-    python = program._python_function(backend)
+
+    def python(*args):
+        return program._python_function(backend)(*args)
 
     def f(*args):
         ks = _kinds_and_shape(mode, args)
