@@ -706,12 +706,21 @@ def _as_iv(x, N, cls=Iv):
 _EVAL_CELLS = 2 ** 25
 
 
-def _chunk_boxes(ctx, obj) -> int:
-    """Boxes per chunk of :func:`_eval_batch` for objective ``obj`` (a count from program sizes)."""
+#: at most this many boxes per chunk (the VM's programs keep only their outputs per box)
+_MAX_CHUNK = 4096
+
+
+def _chunk_cells(ctx, obj) -> int:
+    """Values kept per box by objective ``obj``'s programs (:func:`rctc.model.vm.box_cells`)."""
+    from rctc.model.vm import box_cells
     mdl = ctx.mdl
     jp = joint_programs(mdl, obj)
-    ops = jp.P_val.n_ops + jp.P_grad.n_ops + mdl.P_dq.n_ops + mdl.P_dqg.n_ops
-    return max(1, _EVAL_CELLS // max(1, ops))
+    return sum(box_cells(p) for p in (jp.P_val, jp.P_grad, mdl.P_dq, mdl.P_dqg))
+
+
+def _chunk_boxes(ctx, obj) -> int:
+    """Boxes per chunk of :func:`_eval_batch` for objective ``obj`` (a count from program sizes)."""
+    return max(1, min(_MAX_CHUNK, _EVAL_CELLS // _chunk_cells(ctx, obj)))
 
 
 def _lipschitz_faces(mdl) -> bool:
@@ -1701,9 +1710,18 @@ def _run_objectives(ctx, key, problem, tube, budgets, rel_gap, n_starts, starts,
              for obj in range(len(budgets))]
     rep = _progress.current()   # display only: the workers themselves are silent
     rep.update(f"bound: objectives on {workers} workers", 0, len(tasks), force=True)
-    return map_ordered(_objective_job, tasks, workers,
-                       lambda i: rep.update(f"bound: objectives on {workers} workers", i + 1, len(tasks),
-                                            f"{_obj_name(ctx, i)} done"))
+    cost = []
+    for obj in range(len(budgets)):   # program sizes: the two-norm and joint 1 first
+        jp = joint_programs(ctx.mdl, obj)
+        cost.append(budgets[obj] * (jp.P_val.n_ops + jp.P_grad.n_ops))
+    n_done = [0]
+
+    def done(i):
+        n_done[0] += 1
+        rep.update(f"bound: objectives on {workers} workers", n_done[0], len(tasks),
+                   f"{_obj_name(ctx, i)} done")
+
+    return map_ordered(_objective_job, tasks, workers, done, cost=cost)
 
 
 def _objective_job(problem, tube, obj, W, rel_gap, n_starts, starts, time_limit):

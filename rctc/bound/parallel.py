@@ -36,12 +36,14 @@ def check_workers(workers: Any, field: str = "workers") -> int:
 
 
 def map_ordered(fn: Callable, tasks: Sequence[tuple], workers: int = 1,
-                on_done: Callable[[int], None] | None = None) -> list:
+                on_done: Callable[[int], None] | None = None, cost: Sequence[float] | None = None) -> list:
     """``[fn(*t) for t in tasks]``, on ``workers`` loky processes when ``workers > 1``.
 
     Exceptions raised by a task propagate (the first one in task order, as in the serial loop);
     results keep the order of ``tasks``.  ``on_done(i)`` is called when result ``i`` is in
-    (display only).
+    (display only).  ``cost``: an estimate per task; on a pool the tasks are handed out most
+    expensive first (so that the last one to start is short), which changes when a result
+    arrives, never what it is.
     """
     workers = check_workers(workers)
     done = on_done or (lambda i: None)
@@ -53,10 +55,13 @@ def map_ordered(fn: Callable, tasks: Sequence[tuple], workers: int = 1,
         return out
     from joblib import Parallel, delayed  # local: joblib/loky cost ~0.2 s to import (rctc --help)
     n_jobs = min(workers, len(tasks))
-    out = []
-    for i, r in enumerate(Parallel(n_jobs=n_jobs, backend="loky", return_as="generator")(
-            delayed(fn)(*t) for t in tasks)):
-        out.append(r)
+    order = list(range(len(tasks)))
+    if cost is not None:
+        order.sort(key=lambda i: -float(cost[i]))    # stable: ties keep the task order
+    out: list = [None] * len(tasks)
+    for i, r in zip(order, Parallel(n_jobs=n_jobs, backend="loky", return_as="generator")(
+            delayed(fn)(*tasks[i]) for i in order), strict=True):
+        out[i] = r
         done(i)
     return out
 

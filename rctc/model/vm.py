@@ -36,9 +36,13 @@ import threading
 
 import numpy as np
 
-__all__ = ["UnsupportedProgram", "vm_function", "vm_enabled", "parse_program", "Schedule"]
+__all__ = ["UnsupportedProgram", "vm_function", "vm_enabled", "parse_program", "Schedule", "box_cells",
+           "BLOCK"]
 
 _EXACT_INT = 2 ** 53
+#: boxes per block of :meth:`Schedule.run` (Panda's RIV gradient: 1.6 ms per box at 64-128 boxes,
+#: 2.7 ms at 512, when the slots no longer fit in the cache)
+BLOCK = 128
 
 
 class UnsupportedProgram(ValueError):
@@ -567,39 +571,54 @@ class Schedule:
 
     # -- running ---------------------------------------------------------------------------------
     def run(self, args, shape):
-        """The outputs for the arguments ``args`` (kinds as compiled, broadcast ``shape``)."""
+        """The outputs for the arguments ``args`` (kinds as compiled, broadcast ``shape``), in
+        blocks of :data:`BLOCK` boxes (the slots of one block stay in cache; every operation is
+        elementwise, so the blocks change no bit)."""
         from rctc.model.program import Ball, RIv
         N = int(np.prod(shape)) if shape else 1
-        X = np.empty((self.n_slots, N))
-        Y = np.empty((self.n_slots if self.mode != "float" else 1, N))
-        for i, s, k in self.inputs:
-            x = args[i]
-            if k == "I":
-                X[s], Y[s] = np.reshape(x.lo, -1) if np.ndim(x.lo) else x.lo, \
-                    np.reshape(x.hi, -1) if np.ndim(x.hi) else x.hi
-            elif k == "B":
-                X[s], Y[s] = np.reshape(x.m, -1) if np.ndim(x.m) else x.m, \
-                    np.reshape(x.r, -1) if np.ndim(x.r) else x.r
-            else:
-                X[s] = np.reshape(x, -1) if np.ndim(x) else x
+        cols = [self._columns(args[i], k, N) for i, _s, k in self.inputs]
+        res = [(o[1], o[2]) for o in self.outputs if o[0] == "slot"]
+        OX = np.empty((len(res), N))
+        OY = np.empty((len(res) if self.mode != "float" else 0, N))
         run = _kernel()
-        for st in self.steps:
-            if st[0] == "vm":
-                run(self.code, self.clo, self.chi, X, Y, st[1], st[2])
-            else:
-                self._py_step(st, X, Y, RIv, Ball)
-        out = []
+        X = Y = None
+        for b0 in range(0, N, BLOCK):
+            nb = min(BLOCK, N - b0)
+            if X is None or X.shape[1] != nb:
+                X = np.empty((self.n_slots, nb))
+                Y = np.empty((self.n_slots if self.mode != "float" else 1, nb))
+            for (_i, s, k), c in zip(self.inputs, cols, strict=True):
+                X[s] = c[0][b0:b0 + nb]
+                if k != "F":
+                    Y[s] = c[1][b0:b0 + nb]
+            for st in self.steps:
+                if st[0] == "vm":
+                    run(self.code, self.clo, self.chi, X, Y, st[1], st[2])
+                else:
+                    self._py_step(st, X, Y, RIv, Ball)
+            for r, (s, k) in enumerate(res):
+                OX[r, b0:b0 + nb] = X[s]
+                if k != "F":
+                    OY[r, b0:b0 + nb] = Y[s]
+        out, r = [], 0
         for o in self.outputs:
             if o[0] == "input":
                 out.append(args[o[1]])
             elif o[0] == "const":
                 out.append(o[1])
             else:
-                s, k = o[1], o[2]
-                m = X[s].reshape(shape).copy()
-                out.append(m if k == "F" else (RIv(m, Y[s].reshape(shape).copy()) if k == "I"
-                                              else Ball.mr(m, Y[s].reshape(shape).copy())))
+                m = OX[r].reshape(shape)
+                out.append(m if o[2] == "F" else (RIv(m, OY[r].reshape(shape)) if o[2] == "I"
+                                                 else Ball.mr(m, OY[r].reshape(shape))))
+                r += 1
         return out
+
+    @staticmethod
+    def _columns(x, k, N):
+        """An input's end points / midpoint-radius / values as arrays of length ``N``."""
+        parts = (x.lo, x.hi) if k == "I" else ((x.m, x.r) if k == "B" else (x,))
+        return [np.broadcast_to(np.asarray(p, dtype=float).reshape(-1), (N,)) if np.ndim(p)
+                else np.full(N, float(p)) for p in parts]
 
     def _py_step(self, st, X, Y, RIv, Ball):
         """One operation through the back end's Python hook, on row views."""
@@ -650,6 +669,15 @@ def _parsed(program):
             p = False
         program._vm_parsed = p
     return p
+
+
+def box_cells(program) -> int:
+    """Values kept per box while ``program`` runs on a batch: its outputs where the VM runs it
+    (the slots are per block of :data:`BLOCK` boxes, not per box), every line otherwise (the
+    generated Python function keeps every intermediate alive)."""
+    if vm_enabled() and _parsed(program):
+        return max(1, program.n_outputs)
+    return max(1, program.n_ops)
 
 
 def _kinds_and_shape(mode, args):
