@@ -202,6 +202,57 @@ def panda_rates(batch: int, steps: int, repeat: int) -> dict:
     return out
 
 
+def count_run(batch: int, steps: int) -> dict:
+    """The paper arm's closed loop as in :func:`paper_rates` (``simulate_lanes``, 1 thread) on a
+    fixed input: warm-up (8 runs x 10 steps: loads the cached kernel), then ``batch`` runs x
+    ``steps`` steps; the process an instruction counter runs (:func:`callgrind_count`: ``python
+    analysis/bench_sim.py --callgrind 1024 200``).  Returns checksums of the results (the same
+    for every target CPU: no fast-math, no contraction)."""
+    P = Problem.paper()
+    theta = P.box.full(P.box.sample(np.random.default_rng(0), batch))
+    ctrl = RobustComputedTorque(5.0, 3.0, 50.0)
+    kw = dict(dt=DT, record=False, de0=[-1.0, 0.5], backend="numba", kernel="lanes", threads=1)
+    simulate(P, ctrl, theta[:8], t_final=10 * DT, **kw)
+    r = simulate(P, ctrl, theta, t_final=steps * DT, **kw)
+    return {"iae_sum": float(np.sum(r.iae)), "e_final_sum": float(np.sum(r.e_final)), "backend": r.backend}
+
+
+#: the AVX2 target of the counted kernel (valgrind 3.19 executes no AVX-512)
+COUNT_CPU = ("haswell", "+64bit,+avx,+avx2,+bmi,+bmi2,+cmov,+crc32,+cx16,+cx8,+f16c,+fma,+fsgsbase,+fxsr,"
+             "+lzcnt,+mmx,+movbe,+pclmul,+popcnt,+rdrnd,+sahf,+sse,+sse2,+sse3,+sse4.1,+sse4.2,+ssse3,"
+             "+xsave,+xsaveopt")
+
+
+def callgrind_count(batch: int, steps: int) -> dict:
+    """Instructions (callgrind ``Ir``, load independent) of the closed-loop kernel per sample-step:
+    :func:`count_run` under ``valgrind --tool=callgrind`` with the kernel compiled for
+    :data:`COUNT_CPU` (compiled and cached natively first); the kernel is the hottest function of
+    the anonymous (JIT) object, ``cl_block`` with the generated functions inlined.  The warm-up's
+    8 x 10 sample-steps are counted in the denominator."""
+    import re
+    env = dict(os.environ, PYTHONHASHSEED="0", NUMBA_CPU_NAME=COUNT_CPU[0], NUMBA_CPU_FEATURES=COUNT_CPU[1],
+               PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    me = [sys.executable, str(Path(__file__).resolve()), "--count"]
+    subprocess.run(me + ["8", "10"], check=True, cwd=ROOT, env=env, capture_output=True)
+    d = tempfile.mkdtemp(prefix="rctc-callgrind-")
+    try:
+        out = os.path.join(d, "cg.out")
+        r = subprocess.run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}"] + me
+                           + [str(batch), str(steps)], check=True, cwd=ROOT, env=env, capture_output=True,
+                           text=True)
+        total = int(re.search(r"Collected : (\d+)", r.stderr).group(1))
+        ann = subprocess.run(["callgrind_annotate", "--threshold=100", out], check=True,
+                             capture_output=True, text=True).stdout
+    finally:
+        shutil.rmtree(d, ignore_errors=True)
+    jit = [int(m.group(1).replace(",", "")) for m in re.finditer(r"^\s*([\d,]+) \(.*\)\s+\?\?\?:0x[0-9a-f]+ "
+                                                                 r"\[\?\?\?\]", ann, re.M)]
+    ss = batch * steps + 80
+    return {"batch": batch, "steps": steps, "cpu": COUNT_CPU[0], "process_Ir": total, "kernel_Ir": jit[0],
+            "kernel_Ir_per_sample_step": jit[0] / ss, "jit_Ir_per_sample_step": sum(jit) / ss,
+            "result": json.loads(r.stdout.strip().splitlines()[-1])}
+
+
 _START = ("import json,time;w=time.perf_counter;w0=w();{build};from rctc.sim import simulate;"
           "from rctc.sim.controllers import ComputedTorque;w1=w();"
           "r=simulate(P,ComputedTorque(5.0,3.0),None,t_final=0.002,dt=1e-3,record=False,"
@@ -327,7 +378,20 @@ def main(argv=None) -> int:
     ap.add_argument("--no-panda", action="store_true")
     ap.add_argument("--no-startup", action="store_true")
     ap.add_argument("--no-write", action="store_true")
+    ap.add_argument("--count", type=int, nargs=2, metavar=("BATCH", "STEPS"),
+                    help="only run the paper-arm simulate_lanes kernel (1 thread) once on 8 runs x 10 "
+                         "steps and once on BATCH runs x STEPS steps, print nothing else (for an "
+                         "instruction counter: valgrind --tool=callgrind; see count_run)")
+    ap.add_argument("--callgrind", type=int, nargs=2, metavar=("BATCH", "STEPS"),
+                    help="count the instructions of the closed-loop kernel per sample-step under "
+                         "valgrind --tool=callgrind (AVX2 target; see callgrind_count) and exit")
     args = ap.parse_args(argv)
+    if args.count:
+        print(json.dumps(count_run(*args.count)))
+        return 0
+    if args.callgrind:
+        print(json.dumps(callgrind_count(*args.callgrind)))
+        return 0
     load0 = os.getloadavg()
     paper = paper_rates(args.batch, args.steps, args.repeat)
     panda = None if args.no_panda else panda_rates(args.panda_batch, args.steps, args.repeat)

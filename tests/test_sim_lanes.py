@@ -145,3 +145,30 @@ def test_lanes_closed_loop_bit_identical_urdf_arm(config):
     _same(a, b)
     c, d = _pair(P, ComputedTorque(25.0, 10.0), th, control_update="stage", **kw)
     _same(c, d)
+
+
+@pytest.mark.parametrize("which", ["paper", "arm3"])
+def test_lanes_loop_bodies_are_branch_free(which):
+    """Every generated lanes loop body combines per-run booleans with ``&`` / ``|``, never the
+    short-circuit ``and`` / ``or`` (a branch keeps LLVM from vectorising the loop: the metrics
+    loop ran one run at a time, ~30 % of the kernel's instructions), and no derivative is copied
+    (the stages add into the RK4 sum: no ``cl_savek``, no ``cl_copy``)."""
+    import re
+
+    from rctc.sim.lanes_loop import lanes_loop_functions
+    if which == "paper":
+        model = Problem.paper().manipulator.model
+    else:
+        from rctc.model.urdf import load_urdf, urdf_arm
+        model = urdf_arm(load_urdf(robot="arm3")).model
+    n, p = model.n, len(model.theta)
+    for lanes in (8, 32):
+        src = lanes_loop_functions(model.dynamics, model.dynamics, n, p, lanes, True)
+        loops = src.split(f"for j in range({lanes}):")[1:]
+        assert len(loops) == 9
+        for body in loops:
+            body = body.split("\n@njit")[0]
+            assert not re.search(r"\b(and|or)\b", body), body[:200]
+        assert "cl_savek" not in src and "cl_copy" not in src and "ACC" not in src   # slots are numbers
+    from rctc.sim.fast_template import LANES_LOOP_TEMPLATE
+    assert "cl_savek" not in LANES_LOOP_TEMPLATE and "cl_copy" not in LANES_LOOP_TEMPLATE

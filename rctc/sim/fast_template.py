@@ -508,17 +508,11 @@ def simulate_batch(nsteps, dt, t0, hold, kind, cp, tmax, theta, th0, des, dist_m
 #: ``cl_block`` (one per ``CLL`` runs, blocks in parallel), libm sin/cos (every ``SYNC`` samples
 #: and for large angle steps) and recording, written against the generated ``cl_point``,
 #: ``cl_keep``, ``cl_control``, ``cl_sample_rho``, ``cl_dist``, ``cl_metrics``, ``cl_stage``,
-#: ``cl_solve0``, ``cl_savek``, ``cl_rk4`` and the slot constants ``L_<name>`` of
+#: ``cl_solve0`` (both also sum the RK4 derivatives), ``cl_rk4`` and the slot constants ``L_<name>`` of
 #: :func:`rctc.sim.lanes_loop.slots` (the text says ``LANES``; :mod:`rctc.sim.fast` substitutes
 #: ``CLL``); the semantics and the order of every floating-point operation are
 #: ``simulate_batch``'s.
 LANES_LOOP_TEMPLATE = r'''
-@njit(**_JITI)
-def cl_copy(w, dst, src, cnt):
-    for k in range(cnt * LANES):
-        w[dst * LANES + k] = w[src * LANES + k]
-
-
 @njit(**_JIT)
 def cl_trig_fix(w):
     # the lanes of cl_point whose |q - q_r| >= 0.05 (or not finite): sin d, cos d by libm
@@ -598,12 +592,10 @@ def cl_block(blk, nsteps, dt, t0, hold, kind, cp, tmax, theta, th0, des, dist_mo
                     cl_record(w, b0, B, n // record_every, rec_e, rec_de, rec_tau, rec_rho)
                 if n == nsteps:
                     break
-            cl_copy(w, L_TDC, L_TDS + st * N, N)
             if st == 0 and wr:
-                cl_solve0(w, des, di)
+                cl_solve0(w, des, di, st)
             else:
-                cl_stage(w, des, di)
-            cl_savek(w, st)
+                cl_stage(w, des, di, st)
         if n == nsteps or cl_rk4(w, dt, abort_e, n) == 0:
             break
     for j in range(min(LANES, B - b0)):

@@ -7,9 +7,12 @@ Layout: one work vector ``w`` per block; every per-run quantity ``v`` occupies a
 ``CLL`` doubles, run ``j`` of slot ``s`` at ``w[s * CLL + j]`` (:func:`slots`).  Every generated
 function is *one* loop ``for j in range(CLL)`` whose body is straight-line code with scalar
 temporaries and whose loads and stores all index ``w`` at a constant plus ``j`` (so LLVM's loop
-vectoriser can prove the iterations independent): per structure the controller's nominal
+vectoriser can prove the iterations independent; the stage's ``tau_d`` is loaded at a per-call
+offset, no store depends on it) and which has no branch (``&`` / ``|`` instead of ``and`` / ``or``
+on per-run booleans: a loop with branches stays scalar): per structure the controller's nominal
 program with the control law (``cl_control``), the plant program with the RK4 stage derivative
-(``cl_stage``: ``M^-1 (tau - C dq - G - F - tau_d)`` by a straight-line Cholesky solve), the
+(``cl_stage``: ``M^-1 (tau - C dq - G - F - tau_d)`` by a straight-line Cholesky solve, added
+into the RK4 sum, so no derivative is copied), the
 plant program twice at the sample (``cl_sample_rho``: ``rho``, with ``v = dq`` and ``v = dq_r``)
 and the deferred solve of the first stage (``cl_solve0``); unrolled over the joints the
 evaluation point with sin/cos by the addition theorem (``cl_point``), the disturbance
@@ -35,8 +38,8 @@ NMET = 12
 
 def slots(n: int, p: int) -> dict:
     """First slot of every quantity of the closed-loop work vector (each slot = LANES doubles)."""
-    sizes = (("X", 2 * n), ("XS", 2 * n), ("KC", 2 * n), ("K", 8 * n), ("XN", 2 * n), ("TAU", n),
-             ("TDS", 4 * n), ("TDC", n), ("RHO", n), ("PREV", 3 * n), ("QR", n), ("SR", n),
+    sizes = (("X", 2 * n), ("XS", 2 * n), ("KC", 2 * n), ("ACC", 2 * n), ("TAU", n),
+             ("TDS", 4 * n), ("RHO", n), ("PREV", 3 * n), ("QR", n), ("SR", n),
              ("CR", n), ("Q", n), ("DQ", n), ("SG", n), ("SN", n), ("CN", n), ("M0", n * n),
              ("H0", n), ("MP", n * n), ("R0", n), ("TH", p), ("TH0", p), ("MET", NMET * n),
              ("ALV", 1), ("ST", 1))
@@ -142,12 +145,27 @@ def _control(nominal, n: int, p: int, lanes: int, sl: dict, inline: bool) -> str
     return _loop("cl_control", "w, des, di, cp, tmax, kind, upd", pre, b, lanes, inline)
 
 
+def _stage_pre(n: int, lanes: int, sl: dict) -> list:
+    """Per-call scalars of a stage derivative: ``des`` row, the slot of this stage's ``tau_d``
+    (``TDS + st n``) and the RK4 weight of the stage (first / 2 / 1)."""
+    return _hoist(n) + [f"tdo = ({sl['TDS']} + st * {n}) * {lanes}", "f0 = st == 0",
+                        "wk = 2.0 if st == 1 or st == 2 else 1.0"]
+
+
 def _solve_into_k(n: int, lanes: int, sl: dict, M, r) -> list:
-    """Cholesky solve of ``M x = r`` and the stage derivative into slot ``KC``: ``(de, x - ddq_d)``."""
+    """Cholesky solve of ``M x = r``, the stage derivative ``k = (de, x - ddq_d)`` into slot
+    ``KC`` (the next stage's point) and into the RK4 sum of slot ``ACC``: ``k`` at the first
+    stage, ``ACC + 2 k`` at the second and third, ``ACC + 1 k`` at the fourth -- the additions of
+    ``((k1 + 2 k2) + 2 k3) + k4`` in that order (``1.0 * k`` is ``k`` exactly: the same bits as
+    summing the four stored ``k``).  ``ACC`` is loaded unconditionally (a select, not a masked
+    load: the slot is always initialised)."""
     L = lanes
     lines = cholesky_solve_lines(n, M, r, list(range(n)), lambda s: f"_sol{s}")
-    lines += [f"w[{(sl['KC'] + i) * L} + j] = w[{(sl['XS'] + n + i) * L} + j]" for i in range(n)]
-    lines += [f"w[{(sl['KC'] + n + i) * L} + j] = _sol{i} - dd_{i}" for i in range(n)]
+    ks = [f"w[{(sl['XS'] + n + i) * L} + j]" for i in range(n)] + [f"_sol{i} - dd_{i}" for i in range(n)]
+    for i, k in enumerate(ks):
+        acc = f"w[{(sl['ACC'] + i) * L} + j]"
+        lines += [f"_k{i} = {k}", f"w[{(sl['KC'] + i) * L} + j] = _k{i}", f"_ao{i} = {acc}",
+                  f"{acc} = _k{i} if f0 else _ao{i} + wk * _k{i}"]
     return lines
 
 
@@ -158,10 +176,10 @@ def _stage(plant, n: int, p: int, lanes: int, sl: dict, inline: bool) -> str:
     nn = n * n
     b = ld + body
     r = [f"((((w[{(sl['TAU'] + i) * L} + j] - ({ex[nn + i]})) - ({ex[nn + n + i]})) - "
-         f"({ex[nn + 2 * n + i]})) - w[{(sl['TDC'] + i) * L} + j])" for i in range(n)]
+         f"({ex[nn + 2 * n + i]})) - w[tdo + {i * L} + j])" for i in range(n)]
     M = [[ex[i * n + jj] for jj in range(n)] for i in range(n)]
     b += _solve_into_k(n, lanes, sl, M, r)
-    return _loop("cl_stage", "w, des, di", _hoist(n), b, lanes, inline)
+    return _loop("cl_stage", "w, des, di, st", _stage_pre(n, lanes, sl), b, lanes, inline)
 
 
 def _sample_rho(plant, n: int, p: int, lanes: int, sl: dict, inline: bool) -> str:
@@ -199,8 +217,9 @@ def _solve0(n: int, lanes: int, sl: dict, inline: bool) -> str:
     L = lanes
     M = [[f"w[{(sl['MP'] + i * n + jj) * L} + j]" if jj <= i else None for jj in range(n)]
          for i in range(n)]
-    r = [f"(w[{(sl['R0'] + i) * L} + j] - w[{(sl['TDC'] + i) * L} + j])" for i in range(n)]
-    return _loop("cl_solve0", "w, des, di", _hoist(n), _solve_into_k(n, lanes, sl, M, r), lanes, inline)
+    r = [f"(w[{(sl['R0'] + i) * L} + j] - w[tdo + {i * L} + j])" for i in range(n)]
+    return _loop("cl_solve0", "w, des, di, st", _stage_pre(n, lanes, sl), _solve_into_k(n, lanes, sl, M, r),
+                 lanes, inline)
 
 
 _SIN_D = ("d * (1.0 + d2 * (-1.0 / 6.0 + d2 * (1.0 / 120.0 + d2 * (-1.0 / 5040.0 "
@@ -222,8 +241,9 @@ def _point(n: int, lanes: int, sl: dict) -> str:
     pre = [f"qd_{i} = des[di, {i}]" for i in range(n)] + [f"dqd_{i} = des[di, {n + i}]" for i in range(n)]
     pre += ["nbad = 0"]
     b = []
-    for i in range(2 * n):
-        b += [f"xs_{i} = {W('X', i)} if first else {W('X', i)} + c * {W('KC', i)}", f"{W('XS', i)} = xs_{i}"]
+    for i in range(2 * n):   # KC loaded unconditionally (always initialised): a select, no masked load
+        b += [f"xo_{i} = {W('X', i)}", f"ko_{i} = {W('KC', i)}",
+              f"xs_{i} = xo_{i} if first else xo_{i} + c * ko_{i}", f"{W('XS', i)} = xs_{i}"]
     for i in range(n):
         b += [f"qv = qd_{i} + xs_{i}", f"dv = dqd_{i} + xs_{n + i}", f"{W('Q', i)} = qv",
               f"{W('DQ', i)} = dv",
@@ -242,17 +262,6 @@ def _keep(n: int, lanes: int, sl: dict) -> str:
         for dst, src in (("QR", "Q"), ("SR", "SN"), ("CR", "CN")):
             b.append(f"w[{(sl[dst] + i) * L} + j] = w[{(sl[src] + i) * L} + j]")
     return _loop("cl_keep", "w", [], b, lanes, True)
-
-
-def _savek(n: int, lanes: int, sl: dict) -> str:
-    """``cl_savek``: the stage derivative (slot ``KC``) into the stage's slot of ``K``."""
-    L = lanes
-    out = ["@njit(**_JITI)", "def cl_savek(w, st):"]
-    for st in range(4):
-        out += [f"    {'if' if st == 0 else 'elif'} st == {st}:", f"        for j in range({L}):"]
-        out += [f"            w[{(sl['K'] + 2 * n * st + i) * L} + j] = w[{(sl['KC'] + i) * L} + j]"
-                for i in range(2 * n)]
-    return "\n".join(out) + "\n"
 
 
 def _dist(n: int, lanes: int, sl: dict) -> str:
@@ -275,12 +284,15 @@ def _dist(n: int, lanes: int, sl: dict) -> str:
     return _loop("cl_dist", "w, dist_mode, dist, n, nsteps", pre, b, lanes, True)
 
 
-_METRIC_UPDATES = (   # (index, new value when the condition holds, condition); m = old value
+#: (index, new value when the condition holds, condition); m = old value.  The conditions use
+#: ``&`` (both sides evaluated, no side effects: the values of ``and``) so that the lanes loop has
+#: no branch and vectorises; ``a``, ``an``, ``tail`` are booleans
+_METRIC_UPDATES = (
     (0, "m + 0.5 * dt * (ae + p0)", "an"), (1, "m + 0.5 * dt * (ae * ae + p0 * p0)", "an"),
-    (2, "m + 0.5 * dt * (t * ae + (t - dt) * p0)", "an"), (3, "ae", "a and ae > m"),
-    (4, "ade", "a and ade > m"), (5, "aS", "a and aS > m"), (6, "aS", "a and tail and aS > m"),
-    (7, "t", "a and aS > sti"), (8, "m + abs(tau - p2)", "an"), (9, "m + 1.0", "an and S * p1 < 0"),
-    (10, "abs(tau)", "a and abs(tau) > m"), (11, "ar", "a and ar > m"))
+    (2, "m + 0.5 * dt * (t * ae + (t - dt) * p0)", "an"), (3, "ae", "a & (ae > m)"),
+    (4, "ade", "a & (ade > m)"), (5, "aS", "a & (aS > m)"), (6, "aS", "a & tail & (aS > m)"),
+    (7, "t", "a & (aS > sti)"), (8, "m + abs(tau - p2)", "an"), (9, "m + 1.0", "an & (S * p1 < 0)"),
+    (10, "abs(tau)", "a & (abs(tau) > m)"), (11, "ar", "a & (ar > m)"))
 
 
 def _metrics(n: int, lanes: int, sl: dict) -> str:
@@ -293,7 +305,7 @@ def _metrics(n: int, lanes: int, sl: dict) -> str:
 
     pre = ["nz = n > 0", "tail = n >= tail_start"]
     pre += [f"g_{i} = cp[{3 * n + i}]" for i in range(n)] + [f"st_{i} = stol[{i}]" for i in range(n)]
-    b = [f"a = {W('ALV', 0)} > 0.0", "an = a and nz"]
+    b = [f"a = {W('ALV', 0)} > 0.0", "an = a & nz"]
     for i in range(n):
         b += [f"e = {W('X', i)}", "ae = abs(e)", f"ade = abs({W('X', n + i)})",
               f"S = g_{i} * e + {W('X', n + i)}",
@@ -316,12 +328,11 @@ def _rk4(n: int, lanes: int, sl: dict) -> str:
 
     pre = ["h = dt / 6.0", "alive = 0", "stn = n + 1.0"]
     b = [f"a = {W('ALV', 0)} > 0.0", "bad = False"]
-    for i in range(2 * n):
-        b += [f"xn_{i} = {W('X', i)} + h * ((({W('K', i)} + 2.0 * {W('K', 2 * n + i)}) + 2.0 * "
-              f"{W('K', 4 * n + i)}) + {W('K', 6 * n + i)})", f"bad = bad or not (abs(xn_{i}) <= abort_e)"]
-    b += ["ok = a and not bad"]
+    for i in range(2 * n):   # ACC: ((k1 + 2 k2) + 2 k3) + k4, summed by the stages (_solve_into_k)
+        b += [f"xn_{i} = {W('X', i)} + h * {W('ACC', i)}", f"bad = bad | (not (abs(xn_{i}) <= abort_e))"]
+    b += ["ok = a & (not bad)"]
     b += [f"{W('X', i)} = xn_{i} if ok else {W('X', i)}" for i in range(2 * n)]
-    b += [f"{W('ST', 0)} = stn if (a and bad) else {W('ST', 0)}", f"{W('ALV', 0)} = 1.0 if ok else 0.0",
+    b += [f"{W('ST', 0)} = stn if (a & bad) else {W('ST', 0)}", f"{W('ALV', 0)} = 1.0 if ok else 0.0",
           "alive += 1 if ok else 0"]
     return _loop("cl_rk4", "w, dt, abort_e, n", pre, b, lanes, True).rstrip() + "\n    return alive\n"
 
@@ -330,11 +341,11 @@ def lanes_loop_functions(plant, nominal, n: int, p: int, lanes: int, inline: boo
     """The generated functions of ``simulate_lanes``: per structure ``cl_control``, ``cl_stage``,
     ``cl_sample_rho``, ``cl_solve0`` (``inline``: numba inlines them into the driver -- small
     programs: no call overhead; large ones are called, their body dominates) and, unrolled over
-    the joints so that every slot is a constant offset, ``cl_point``, ``cl_keep``, ``cl_savek``,
+    the joints so that every slot is a constant offset, ``cl_point``, ``cl_keep``,
     ``cl_dist``, ``cl_metrics``, ``cl_rk4`` (always inlined)."""
     sl = slots(n, p)
     parts = [_control(nominal, n, p, lanes, sl, inline), _stage(plant, n, p, lanes, sl, inline),
              _sample_rho(plant, n, p, lanes, sl, inline), _solve0(n, lanes, sl, inline),
-             _point(n, lanes, sl), _keep(n, lanes, sl), _savek(n, lanes, sl), _dist(n, lanes, sl),
+             _point(n, lanes, sl), _keep(n, lanes, sl), _dist(n, lanes, sl),
              _metrics(n, lanes, sl), _rk4(n, lanes, sl)]
     return "\n\n".join(parts)
