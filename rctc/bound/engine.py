@@ -1494,6 +1494,11 @@ def _nlp(key, obj):
         g = [sig[i] * dq[i] for i in range(n)] + [rs[i] * rho[i] for i in range(n)]
     opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
             "ipopt.max_iter": 100, "ipopt.tol": 1e-12, "ipopt.bound_relax_factor": 0.0}
+    if getattr(mdl, "source", None) == "program":
+        # a URDF arm's graph has ~1e5 nodes: building the exact Hessian of the Lagrangian cost
+        # 4.4 s (Panda joint 1) and each polish 0.6 s, L-BFGS 0.9 s and 0.15 s, for witness values
+        # within 1e-4 relative of the exact-Hessian ones (analysis/bench_bound_program.py)
+        opts["ipopt.hessian_approximation"] = "limited-memory"
     return ca.nlpsol(f"rho_max_{obj}", "ipopt", {"x": w, "p": par, "f": f, "g": ca.vertcat(*g)}, opts)
 
 
