@@ -8,7 +8,7 @@ Runs the 1-thread paper-arm closed-loop benchmark of ``analysis/bench_sim.py`` (
 ``simulate_lanes``, robust sign law k = 50, zero-order hold at dt = 1e-3, rho tracked, random box
 points) in child processes:
 
-(a) one child alone;
+(a) one child alone (``NUMBA_NUM_THREADS=1``: no idle pool thread, see :func:`run_group`);
 (b) ``--procs`` independent children at once (started together after each has compiled/loaded
     its kernel and warmed up; no shared memory, no threads shared);
 (c) one child with ``--procs`` threads (the parallel kernel), for comparison.
@@ -62,8 +62,14 @@ print(json.dumps(dict(rate=batch * steps / w, wall_s=w, cpu_s=c, cores=c / w, ca
 
 
 def run_group(k: int, threads: int, args) -> list:
-    """``k`` children at once, each with ``threads`` threads; their result dicts."""
+    """``k`` children at once, each with ``threads`` threads; their result dicts.  A 1-thread
+    child gets ``NUMBA_NUM_THREADS=1`` (unless ``--keep-pool``): numba's OpenMP pool otherwise
+    keeps a second thread that busy-waits at the region's barrier while the one thread works
+    (measured: ~0.1 CPU s per CPU s, the "cores 1.09" of a 1-thread run) and would take CPU from
+    the other process of the co-run."""
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    if threads == 1 and not args.keep_pool:
+        env["NUMBA_NUM_THREADS"] = "1"
     cmd = [sys.executable, "-c", _CHILD, str(args.batch), str(args.steps), str(args.repeat), str(threads),
            str(args.seconds)]
     procs = [subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, cwd=ROOT,
@@ -99,6 +105,8 @@ def main(argv=None) -> int:
     ap.add_argument("--seconds", type=float, default=4.0,
                     help="each child times calls for at least this long (the co-run children overlap)")
     ap.add_argument("--rounds", type=int, default=1, help="repeat (a), (b), (c) this many times, interleaved")
+    ap.add_argument("--keep-pool", action="store_true",
+                    help="1-thread children keep numba's default thread pool (no NUMBA_NUM_THREADS=1)")
     args = ap.parse_args(argv)
     load0 = os.getloadavg()
     print(f"paper arm, simulate_lanes, {args.batch} runs x {args.steps} steps, best of {args.repeat}; "
