@@ -146,6 +146,20 @@ def test_mixed_inputs_use_the_python_path_in_riv():
     assert _schedules(prog)
 
 
+def test_two_dimensional_batches_same_bits():
+    tp = Tape(3)
+    x, y, z = tp.inputs
+    prog = tp.program([x * y - tp.sin(z) * x, y * (z + 1), z])
+    rng = np.random.default_rng(5)
+    a = rng.normal(size=(6, 300, 3))        # strided columns a[..., i], as rho_numeric passes them
+    args = [a[..., 0], a[..., 1], a[:1, :, 2]]
+    got = prog.function(FLOAT)(*args)
+    ref = prog._python_function(FLOAT)(*args)
+    for g, r in zip(got[:2], ref[:2], strict=True):
+        assert g.shape == r.shape == (6, 300) and g.tobytes() == r.tobytes()
+    assert _schedules(prog)
+
+
 def test_scalar_inputs_keep_their_shape():
     tp = Tape(2)
     x, y = tp.inputs

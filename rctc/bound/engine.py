@@ -1476,7 +1476,10 @@ def _nlp(key, obj):
     K = [par[3 * n + i] for i in range(nK)]
     z = [w[j] for j in range(D)]
     cb = casadi_backend()
-    V = mdl.P_val.run(cb, z + sig + K)
+    if getattr(mdl, "source", None) == "program":   # joint obj's own lines only (fewer SX nodes)
+        V = joint_programs(mdl, obj).val_function(cb)(*(z + sig + K))
+    else:
+        V = mdl.P_val.run(cb, z + sig + K)
     dq = mdl.P_dq.run(cb, z + sig + K)
     c = K[nK - nlin:] if nlin else []
     rho = []

@@ -505,7 +505,7 @@ class Schedule:
         if A[0] == "const" and (unary or B[0] == "const"):
             env[out] = ("const", _const_op(op, A[1], B if unary else B[1], self.hooks))
             return
-        alias = self._alias(op, A, B)
+        alias = self._alias(op, A, B) if self.mode == "riv" else None
         if alias is not None and alias[0] == "slot":
             env[out] = alias
             self._slot_last[alias[1]] = max(self._slot_last[alias[1]], until)
@@ -544,10 +544,13 @@ class Schedule:
 
     def _release(self, i, A, B) -> None:
         """Free the slots of the operands whose last reader is operation ``i``."""
-        for s in {x[1] for x in (A, B) if isinstance(x, tuple) and x[0] == "slot"}:
-            if self._slot_last[s] <= i:
-                self._free.append(s)
-                self._slot_last[s] = 1 << 62
+        last = self._slot_last
+        if A[0] == "slot" and last[A[1]] <= i:
+            self._free.append(A[1])
+            last[A[1]] = 1 << 62
+        if isinstance(B, tuple) and B[0] == "slot" and last[B[1]] <= i:   # (not freed twice: A's is now 2^62)
+            self._free.append(B[1])
+            last[B[1]] = 1 << 62
 
     def _resolve(self, x):
         if x[0] == "ref":
@@ -576,7 +579,7 @@ class Schedule:
         elementwise, so the blocks change no bit)."""
         from rctc.model.program import Ball, RIv
         N = int(np.prod(shape)) if shape else 1
-        cols = [self._columns(args[i], k, N) for i, _s, k in self.inputs]
+        cols = [self._columns(args[i], k, N, shape) for i, _s, k in self.inputs]
         res = [(o[1], o[2]) for o in self.outputs if o[0] == "slot"]
         OX = np.empty((len(res), N))
         OY = np.empty((len(res) if self.mode != "float" else 0, N))
@@ -614,10 +617,10 @@ class Schedule:
         return out
 
     @staticmethod
-    def _columns(x, k, N):
+    def _columns(x, k, N, shape):
         """An input's end points / midpoint-radius / values as arrays of length ``N``."""
         parts = (x.lo, x.hi) if k == "I" else ((x.m, x.r) if k == "B" else (x,))
-        return [np.broadcast_to(np.asarray(p, dtype=float).reshape(-1), (N,)) if np.ndim(p)
+        return [np.broadcast_to(np.asarray(p, dtype=float), shape).reshape(-1) if np.ndim(p)
                 else np.full(N, float(p)) for p in parts]
 
     def _py_step(self, st, X, Y, RIv, Ball):
@@ -681,8 +684,9 @@ def box_cells(program) -> int:
 
 
 def _kinds_and_shape(mode, args):
-    """Input kinds and the broadcast shape, or None where the VM does not apply (the Python path
-    then runs: e.g. a plain float input in RIV, 2-D arrays, Python ints)."""
+    """Input kinds and the broadcast shape (any: the operations are elementwise, the VM runs on
+    the flattened boxes), or None where the VM does not apply (the Python path then runs: e.g. a
+    plain float input in RIV, Python ints, integer arrays)."""
     from rctc.model.program import Ball, RIv
     kinds, shapes = [], []
     for x in args:
@@ -703,7 +707,7 @@ def _kinds_and_shape(mode, args):
             parts = (x,)
         for y in parts:
             if isinstance(y, np.ndarray):
-                if y.dtype != np.float64 or y.ndim > 1:
+                if y.dtype != np.float64:
                     return None
                 shapes.append(y.shape)
             elif not isinstance(y, (float, np.floating)):
