@@ -170,9 +170,11 @@ def test_non_string_is_rejected():
 # ----------------------------------------------------------------------------------------------
 #: (file, enclosing function) -> why this call is safe.  A new call anywhere fails the test.
 ALLOWED_DYNAMIC_CALLS = {
-    ("rctc/model/program.py", "Program.function", "exec"):
+    ("rctc/model/program.py", "Program._python_function", "exec"):
         "executes the code object compiled from the straight-line program this class generated "
         "itself from SymPy trees (_print emits only arithmetic and hook calls)",
+    ("rctc/model/program.py", "Program._python_function", "compile"):
+        "compiles (on first use) that same generated source (self.source, never user text)",
 }
 _DANGEROUS = {"eval", "exec", "sympify", "parse_expr", "S", "__import__", "compile"}
 

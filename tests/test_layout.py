@@ -34,7 +34,11 @@ LAYERS = (
 )
 
 #: (importer, imported) -> reason: upward imports that are allowed, each with its reason
-LAYERING_ALLOWLIST: dict[tuple[str, str], str] = {}
+LAYERING_ALLOWLIST: dict[tuple[str, str], str] = {
+    ("rctc.model.vm", "rctc.sim.fast"): "the VM's fixed kernel text is loaded through the checked "
+    "per-user numba cache of rctc.sim.fast (in a function, on first use); debt: move that cache "
+    "loader below the model layer",
+}
 
 #: library functions longer than MAX_LINES without a ``# long: <reason>`` comment above them
 #: (qualified name -> reason); every entry is a debt, listed rather than hidden
