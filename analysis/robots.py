@@ -57,13 +57,16 @@ def _ends(w: dict, unc: dict) -> str:
     return " ".join(out) if out else "(interior)"
 
 
+WORKERS = [1]   # --workers (processes per bound; the numbers do not depend on it)
+
+
 def _bound(cfg, budget: int, bound_json: str | None = None) -> tuple[dict, float | None, str]:
     """(the bound as the JSON of ``rctc bound --json``, seconds or None, where it came from)."""
     if bound_json:
         return json.loads(Path(bound_json).read_text()), None, f"`{bound_json}`"
     t0 = time.perf_counter()
     res = bound_mismatch(cfg.problem, rel_gap=cfg.resolved["bound"]["rel_gap"], work_budget=budget,
-                         rng=np.random.default_rng(cfg.resolved["bound"]["seed"]))
+                         rng=np.random.default_rng(cfg.resolved["bound"]["seed"]), workers=WORKERS[0])
     return json.loads(json.dumps(res.to_dict(), default=float)), time.perf_counter() - t0, "computed here"
 
 
@@ -192,17 +195,19 @@ def main() -> int:
     ap.add_argument("--samples", type=int, default=100000, help="Pinocchio soundness samples per robot")
     ap.add_argument("--bound-json", action="append", default=[], metavar="NAME=FILE",
                     help="take NAME's bound from `rctc bound NAME --json FILE` instead of recomputing it")
+    ap.add_argument("--workers", type=int, default=1, help="worker processes per bound (same numbers)")
     a = ap.parse_args()
+    WORKERS[0] = a.workers
     given = dict(x.split("=", 1) for x in a.bound_json)
     t0 = time.perf_counter()
     lines = ["# Real robots: UR5 and Panda (issue 12)", "",
              f"Written by `python analysis/robots.py --budget {a.budget} --inertia-budget "
-             f"{a.inertia_budget} --samples {a.samples} --payloads {a.payloads!r}"
+             f"{a.inertia_budget} --samples {a.samples} --payloads {a.payloads!r} --workers {a.workers}"
              + "".join(f" --bound-json {x}" for x in a.bound_json) + "`"
              + (f"; each FILE written by `rctc bound NAME --work-budget {a.budget} --json FILE`"
                 if a.bound_json else "") + " (2-core machine shared with other jobs: "
              "times are wall clock under load). k* per joint is the certified upper bound U_i of "
-             "sup|rho_i| over box x time x tube (rigorous, arb); L_i is attained at the witness "
+             "sup|rho_i| over box x time x tube (rigorous: outward-rounded intervals); L_i is attained at the witness "
              "(a real point: a lower bound); both are re-evaluated by `rctc verify` (the witness with "
              "Pinocchio). Inertia bounds: certified (arb), with the gap to the attained eigenvalue.", ""]
     for name in a.only.split(","):
@@ -211,8 +216,7 @@ def main() -> int:
         lines += _payload_sweep([float(x) for x in a.payloads.split(",")], a.budget)
     else:
         lines += ["## Panda: k* against the payload range", "",
-                  "Not run in this invocation (`--payloads ''`): each Panda bound takes ~20 min on the "
-                  "loaded 2-core machine; `--payloads 0.5,1,2,3` runs it.", ""]
+                  "Not run in this invocation (`--payloads ''`); `--payloads 0.5,1,2,3` runs it.", ""]
     lines += [f"Total time {time.perf_counter() - t0:.0f} s.", ""]
     # keep the blocks other scripts own in this file (<!-- BEGIN name --> ... <!-- END name -->)
     import re

@@ -108,6 +108,7 @@ Johansson, "Arb: efficient arbitrary-precision midpoint-radius interval arithmet
 from __future__ import annotations
 
 import functools
+import gc
 import itertools
 import math
 import sys
@@ -1737,7 +1738,14 @@ def _objective_job(problem, tube, obj, W, rel_gap, n_starts, starts, time_limit)
     programs are cached per process) and the parent's pre-drawn random starts."""
     key = _structure_key(problem)
     ctx = _Ctx(problem, _build(key), tube)
-    return _bound_objective(ctx, key, obj, W, rel_gap, n_starts, starts, _Abort(time_limit))
+    try:
+        return _bound_objective(ctx, key, obj, W, rel_gap, n_starts, starts, _Abort(time_limit))
+    finally:
+        # this objective's IPOPT problem is not needed again in this worker: kept, the NLPs of
+        # several objectives grew a worker past loky's leak limit (300 MB) and it was restarted
+        # (model rebuilt: ~5 s on Panda)
+        _nlp.cache_clear()
+        gc.collect()
 
 
 #: random IPOPT starts per objective (``_best_witness``), drawn up front by ``bound_mismatch``
