@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import resource
 import subprocess
 import sys
 import time
@@ -80,14 +79,23 @@ def program_rows(config: str, N: int) -> list[str]:
     return rows
 
 
+_WRAP = """
+import json, resource, subprocess, sys, time
+t = time.perf_counter()
+p = subprocess.run(sys.argv[1:], capture_output=True, text=True)
+wall = time.perf_counter() - t
+r = resource.getrusage(resource.RUSAGE_CHILDREN)
+print(json.dumps([p.returncode, wall, r.ru_utime + r.ru_stime, r.ru_maxrss / 1e6, p.stdout.splitlines()[:1]]))
+"""
+
+
 def _run(cmd, env):
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    t = time.perf_counter()
-    p = subprocess.run(cmd, env=env, capture_output=True, text=True)
-    wall = time.perf_counter() - t
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-    return p.returncode, wall, cpu, after.ru_maxrss / 1e6, p.stdout.splitlines()[:1]
+    """(exit code, wall s, CPU s of the process tree, peak RSS GB, first line): measured by a fresh
+    wrapper process per command, so the peak RSS is this command's (RUSAGE_CHILDREN is a maximum
+    over every child a process ever waited for)."""
+    import json
+    p = subprocess.run([sys.executable, "-c", _WRAP, *cmd], env=env, capture_output=True, text=True, check=True)
+    return tuple(json.loads(p.stdout.strip().splitlines()[-1]))
 
 
 def _certificate(out: Path) -> dict:
