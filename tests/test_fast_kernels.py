@@ -201,7 +201,10 @@ def test_generated_module_cached_by_hash_and_checked(tmp_path, monkeypatch):
     from rctc.sim.kernels import KernelCacheWarning
 
     monkeypatch.setenv("RCTC_KERNEL_CACHE", str(tmp_path / "cache"))
-    monkeypatch.setattr(kernels, "_CACHE_STATE", {})
+    import rctc.jitcache as jitcache
+    state: dict = {}
+    monkeypatch.setattr(kernels, "_CACHE_STATE", state)
+    monkeypatch.setattr(jitcache, "_CACHE_STATE", state)
     src = module_source(paper_arm().model.dynamics, paper_arm().model.dynamics, 2, 13)
     first = fast._load(src)
     path = first["path"]

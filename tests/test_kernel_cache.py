@@ -22,6 +22,7 @@ import warnings
 import numpy as np
 import pytest
 
+import rctc.jitcache as jitcache
 import rctc.sim.kernels as sim
 from rctc.errors import NumericalError
 from rctc.problem.core import Problem
@@ -45,7 +46,9 @@ def fresh(monkeypatch, tmp_path):
     """Empty in-process kernel state and a cache directory under tmp_path (restored after)."""
     monkeypatch.setattr(sim, "_KERNELS", {})
     monkeypatch.setattr(sim, "_KERNEL_ERRORS", {})
-    monkeypatch.setattr(sim, "_CACHE_STATE", {})
+    state: dict = {}   # the one cache state of rctc.jitcache (rctc.sim.kernels re-exports it)
+    monkeypatch.setattr(jitcache, "_CACHE_STATE", state)
+    monkeypatch.setattr(sim, "_CACHE_STATE", state)
     monkeypatch.setattr(sim, "_FALLBACK_WARNED", False)
     cache = tmp_path / "cache" / "rctc" / "kernels"
     monkeypatch.setenv("RCTC_KERNEL_CACHE", str(cache))
@@ -358,12 +361,15 @@ def test_open_checked_is_the_one_file_check(tmp_path):
 
 
 def test_fast_module_and_c_loader_share_open_checked():
-    """The numba module loader has no private copy of the checks (they must not drift apart)."""
+    """The numba module loader (rctc.jitcache.load_module: rctc.sim.fast's modules and the VM's
+    kernel) has no private copy of the checks (they must not drift apart)."""
     import inspect
 
     import rctc.sim.fast as fast
-    src = inspect.getsource(fast)
+    src = inspect.getsource(jitcache.load_module)
     assert "open_checked(path)" in src and "os.fstat" not in src and "_read_checked" not in src
+    assert fast._load is jitcache.load_module
+    assert "os.fstat" not in inspect.getsource(fast)
 
 
 def test_numba_pickle_cache_files_checked(tmp_path, monkeypatch):
@@ -373,7 +379,9 @@ def test_numba_pickle_cache_files_checked(tmp_path, monkeypatch):
     import rctc.sim.fast as fast
     from rctc.model.planar import paper_arm
     monkeypatch.setenv("RCTC_KERNEL_CACHE", str(tmp_path / "cache"))
-    monkeypatch.setattr(sim, "_CACHE_STATE", {})
+    state: dict = {}   # the one cache state of rctc.jitcache (rctc.sim.kernels re-exports it)
+    monkeypatch.setattr(jitcache, "_CACHE_STATE", state)
+    monkeypatch.setattr(sim, "_CACHE_STATE", state)
     monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
     dyn = paper_arm().model.dynamics
     src = fast.module_source(dyn, dyn, 2, 13)

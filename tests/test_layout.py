@@ -20,7 +20,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1] / "rctc"
 
 LAYERS = (
-    ("errors", "budgets", "expr", "jsonio", "numfmt", "progress"),
+    ("errors", "budgets", "expr", "jsonio", "numfmt", "progress", "jitcache"),
     ("model", ""),            # "" = the root package rctc/__init__.py
     ("problem",),
     ("bound",),
@@ -34,11 +34,7 @@ LAYERS = (
 )
 
 #: (importer, imported) -> reason: upward imports that are allowed, each with its reason
-LAYERING_ALLOWLIST: dict[tuple[str, str], str] = {
-    ("rctc.model.vm", "rctc.sim.fast"): "the VM's fixed kernel text is loaded through the checked "
-    "per-user numba cache of rctc.sim.fast (in a function, on first use); debt: move that cache "
-    "loader below the model layer",
-}
+LAYERING_ALLOWLIST: dict[tuple[str, str], str] = {}
 
 #: library functions longer than MAX_LINES without a ``# long: <reason>`` comment above them
 #: (qualified name -> reason); every entry is a debt, listed rather than hidden

@@ -27,6 +27,8 @@ import numpy as np
 import sympy as sp
 from sympy.core.sympify import _sympify
 
+from rctc.model import vm as _vm
+
 __all__ = ["Program", "compile_program", "Iv", "FLOAT", "IV", "ARB", "casadi_backend", "arb_interval"]
 
 
@@ -141,8 +143,7 @@ class Program:
             key = ("vm", backend.name)
             f = self._cache.get(key)
             if f is None:
-                from rctc.model.vm import vm_function
-                f = vm_function(self, backend) or self._python_function(backend)
+                f = _vm.vm_function(self, backend) or self._python_function(backend)
                 self._cache[key] = f
             return f
         return self._python_function(backend)
@@ -813,3 +814,6 @@ def _rexp(x):
 RIV = SimpleNamespace(name="riv", hooks=dict(
     SIN=_rsin, COS=_rcos, EXP=_rexp, SQRT=_rsqrt, POW=_rpow,
     RAT=_frac_iv, FLT=float, PI=_PI_IV))
+
+
+_vm.register_types(RIv, Ball)   # the VM's kinds are these classes (it does not import this module)

@@ -16,7 +16,7 @@ numba loop over its operations, each applied to a row of ``N`` boxes:
   program: 6.3e3 slots for 2.1e5 lines), so a chunk of boxes needs ~30x less memory;
 * **data, not code**: the program text is parsed with strict patterns of the lines the tape writes
   (anything else: :class:`UnsupportedProgram`, and the caller keeps the Python path); the kernel is
-  a fixed text, loaded through the checked per-user cache of :mod:`rctc.sim.fast`.
+  a fixed text, loaded through the checked per-user cache of :mod:`rctc.jitcache`.
 
 Kinds.  RIV: every value is an interval row ``(lo, hi)``; constants are scalar intervals.  BALL and
 FLOAT: a value is a ball row ``(m, r)`` (kind B) or a float row (kind F); a constant is an F scalar.
@@ -33,11 +33,12 @@ import operator
 import os
 import re
 import threading
+from types import SimpleNamespace
 
 import numpy as np
 
 __all__ = ["UnsupportedProgram", "vm_function", "vm_enabled", "parse_program", "Schedule", "box_cells",
-           "BLOCK"]
+           "BLOCK", "register_types"]
 
 _EXACT_INT = 2 ** 53
 #: boxes per block of :meth:`Schedule.run` (Panda's RIV gradient: 1.6 ms per box at 64-128 boxes,
@@ -47,6 +48,15 @@ BLOCK = 128
 
 class UnsupportedProgram(ValueError):
     """A line the tape never writes (the program keeps the Python path)."""
+
+
+#: the interval and ball classes of :mod:`rctc.model.program`, registered by it when it is
+#: imported (this module imports nothing of rctc.model: the two do not import each other)
+_T = SimpleNamespace(RIv=None, Ball=None)
+
+
+def register_types(riv, ball) -> None:
+    _T.RIv, _T.Ball = riv, ball
 
 
 def vm_enabled() -> bool:
@@ -118,7 +128,7 @@ def parse_program(source: str, n_inputs: int):
 
 
 # ----------------------------------------------------------------------------------------------
-# the kernel (a fixed text, compiled by numba through rctc.sim.fast's checked cache)
+# the kernel (a fixed text, compiled by numba through rctc.jitcache's checked cache)
 # ----------------------------------------------------------------------------------------------
 _OPS = ("I_ADD I_ADDC I_SUB I_SUBC I_CSUB I_MUL I_MULC I_NEG "
         "B_ADD_BB B_ADD_BF B_ADD_BC F_ADD_FF F_ADD_FC "
@@ -349,15 +359,15 @@ _KERNEL_NS: dict = {}
 
 
 def _kernel():
-    """The compiled ``vm_run`` (loaded once per process through rctc.sim.fast's checked cache)."""
+    """The compiled ``vm_run`` (loaded once per process through rctc.jitcache's checked cache)."""
     with _KERNEL_LOCK:
         if "run" not in _KERNEL_NS:
-            from rctc.sim.fast import _load, _seal_numba_cache
-            loaded = _load(_KERNEL)
+            from rctc.jitcache import load_module, seal_numba_cache
+            loaded = load_module(_KERNEL)
             run = loaded["ns"]["vm_run"]
             _KERNEL_NS["run"] = run
             _KERNEL_NS["loaded"] = loaded
-            _KERNEL_NS["seal"] = lambda: _seal_numba_cache(loaded["dir"]) if loaded["numba_cache"] else None
+            _KERNEL_NS["seal"] = lambda: seal_numba_cache(loaded["dir"]) if loaded["numba_cache"] else None
         return _KERNEL_NS["run"]
 
 
@@ -388,7 +398,7 @@ class _Consts:
 
     def scalar(self, obj) -> int:
         """Index of the constant ``obj`` (a number or a 0-d interval) in the kernel's table."""
-        from rctc.model.program import RIv
+        RIv = _T.RIv
         if isinstance(obj, RIv):
             lo, hi = float(obj.lo), float(obj.hi)
         elif self.mode == "riv":
@@ -577,7 +587,7 @@ class Schedule:
         """The outputs for the arguments ``args`` (kinds as compiled, broadcast ``shape``), in
         blocks of :data:`BLOCK` boxes (the slots of one block stay in cache; every operation is
         elementwise, so the blocks change no bit)."""
-        from rctc.model.program import Ball, RIv
+        RIv, Ball = _T.RIv, _T.Ball
         N = int(np.prod(shape)) if shape else 1
         cols = [self._columns(args[i], k, N, shape) for i, _s, k in self.inputs]
         res = [(o[1], o[2]) for o in self.outputs if o[0] == "slot"]
@@ -599,6 +609,9 @@ class Schedule:
                     run(self.code, self.clo, self.chi, X, Y, st[1], st[2])
                 else:
                     self._py_step(st, X, Y, RIv, Ball)
+            seal = _KERNEL_NS.pop("seal", None)      # numba wrote its cache files: make them 0600
+            if seal is not None:
+                seal()
             for r, (s, k) in enumerate(res):
                 OX[r, b0:b0 + nb] = X[s]
                 if k != "F":
@@ -687,7 +700,7 @@ def _kinds_and_shape(mode, args):
     """Input kinds and the broadcast shape (any: the operations are elementwise, the VM runs on
     the flattened boxes), or None where the VM does not apply (the Python path then runs: e.g. a
     plain float input in RIV, Python ints, integer arrays)."""
-    from rctc.model.program import Ball, RIv
+    RIv, Ball = _T.RIv, _T.Ball
     kinds, shapes = [], []
     for x in args:
         if mode == "riv":

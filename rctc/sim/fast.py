@@ -54,12 +54,6 @@ from __future__ import annotations
 
 import contextlib
 import functools
-import hashlib
-import importlib.machinery
-import importlib.util
-import os
-import stat
-import sys
 import threading
 import time
 
@@ -67,16 +61,9 @@ import numpy as np
 import sympy as sp
 
 from rctc.errors import InputError
+from rctc.jitcache import _load, _numba_cache_reason, _seal_numba_cache  # noqa: F401  (fast._load: tests)
 from rctc.model.program import compile_program
 from rctc.sim.fast_template import KERNEL_TEMPLATE, LANES_LOOP_TEMPLATE
-from rctc.sim.kernels import (
-    KernelCacheWarning,
-    _atomic_write,
-    _cache_dir,
-    _unsafe_dir_reason,
-    _warn_line,
-    open_checked,
-)
 from rctc.sim.lanes_loop import lanes_loop_functions
 from rctc.sim.lanes_loop import slots as loop_slots
 from rctc.sim.numba_codegen import DYNAMICS_GROUPS, cholesky_solve_lines, lanes_function, program_function
@@ -276,115 +263,6 @@ def module_source(plant_program, nominal_program, n: int, p: int, forward=None, 
 # ----------------------------------------------------------------------------------------------
 # cache: write, verify, load
 # ----------------------------------------------------------------------------------------------
-def _numba_cache_reason(directory: str) -> str | None:
-    """Why numba's on-disk cache of the module in ``directory`` must not be used (None: safe).
-
-    numba keeps its cache in ``directory/__pycache__``; its ``.nbi`` / ``.nbc`` files are pickles
-    (loading one runs code), so the subdirectory is created 0700 by us, must pass
-    :func:`rctc.sim.kernels._unsafe_dir_reason`, and every file in it must be a regular file
-    owned by the current user and not group/world-writable.  ``$NUMBA_CACHE_DIR`` would move
-    the cache out of the checked directory: then numba's cache is not used at all.
-    """
-    if os.environ.get("NUMBA_CACHE_DIR"):
-        return "$NUMBA_CACHE_DIR moves numba's cache out of the checked kernel directory"
-    pc = os.path.join(directory, "__pycache__")
-    if not os.path.lexists(pc):
-        try:
-            os.mkdir(pc, 0o700)
-        except FileExistsError:   # another process created it meanwhile: checked below
-            pass
-        except OSError as exc:
-            return f"cannot create {pc} ({exc.strerror})"
-    why = _unsafe_dir_reason(pc)
-    if why is not None:
-        return why
-    for entry in sorted(os.listdir(pc)):
-        st = os.lstat(os.path.join(pc, entry))
-        if not stat.S_ISREG(st.st_mode):
-            return f"{entry} is not a regular file"
-        if st.st_uid != os.getuid():
-            return f"{entry} is owned by uid {st.st_uid}, not the current user"
-        if st.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
-            return f"{entry} is group- or world-writable (mode {stat.S_IMODE(st.st_mode):04o})"
-    return None
-
-
-def _seal_numba_cache(directory: str) -> None:
-    """After numba wrote its cache files (mode from the umask): make them 0600, so that the next
-    process's :func:`_numba_cache_reason` accepts them."""
-    pc = os.path.join(directory, "__pycache__")
-    with contextlib.suppress(OSError):
-        for entry in os.listdir(pc):
-            f = os.path.join(pc, entry)
-            st = os.lstat(f)
-            if stat.S_ISREG(st.st_mode) and st.st_uid == os.getuid() and stat.S_IMODE(st.st_mode) != 0o600:
-                os.chmod(f, 0o600)
-
-
-class _VerifiedLoader(importlib.machinery.SourceFileLoader):
-    """Imports the generated module from bytes already read and hash-verified (no second read of
-    the file, so no check-then-use race; no bytecode cache read or written)."""
-
-    def __init__(self, fullname: str, path: str, data: bytes):
-        super().__init__(fullname, path)
-        self._data = data
-
-    def get_data(self, path):
-        if path == self.path:
-            return self._data
-        raise OSError("no bytecode cache for generated modules")
-
-    def set_data(self, path, data, *, _mode=0o666):
-        return None
-
-
-def _load(src: str) -> dict:
-    """Write (if needed), verify and execute the generated module; returns its namespace."""
-    digest = hashlib.sha256(src.encode()).hexdigest()
-    t0 = time.perf_counter()
-    # one directory per generated module, named by its hash (numba's cache lives inside it)
-    d = os.path.join(_cache_dir(), f"numba-{digest[:40]}")
-    if not os.path.lexists(d):
-        with contextlib.suppress(FileExistsError):
-            os.mkdir(d, 0o700)
-    bad_dir = _unsafe_dir_reason(d)
-    if bad_dir is not None:
-        raise RuntimeError(f"the numba module directory {d} is unsafe ({bad_dir}); remove it")
-    path = os.path.join(d, f"rctc_numba_{digest[:40]}.py")
-    data, why = open_checked(path) if os.path.lexists(path) else (None, "not cached")
-    if data is not None and hashlib.sha256(data).hexdigest() != digest:
-        data, why = None, "its SHA-256 does not match its name"
-    written = False
-    if data is None:
-        if why != "not cached":
-            _warn_line(f"cached numba module {path} rejected ({why}); rewriting it", KernelCacheWarning)
-            with contextlib.suppress(OSError):
-                os.unlink(path)
-        _atomic_write(d, path, src.encode())
-        written = True
-        data, why = open_checked(path)
-        if data is None or hashlib.sha256(data).hexdigest() != digest:
-            raise RuntimeError(f"the generated numba module {path} failed its check: {why or 'hash'}")
-    pc_reason = _numba_cache_reason(d)
-    use_cache = pc_reason is None
-    if not use_cache:
-        _warn_line(f"numba cache {os.path.join(d, '__pycache__')} refused ({pc_reason}); compiling "
-                   "without numba's on-disk cache", KernelCacheWarning)
-    name = f"rctc_numba_{digest[:40]}"
-    loader = _VerifiedLoader(name, path, data)
-    spec = importlib.util.spec_from_file_location(name, path, loader=loader)
-    mod = importlib.util.module_from_spec(spec)
-    mod._RCTC_CACHE = use_cache
-    # registered so that numba's cache can re-import the module by name when it rebuilds a
-    # cached function's environment; what the import system compiles and runs is ``data``, the
-    # verified bytes (the loader never re-reads the file and writes no .pyc)
-    sys.modules[name] = mod
-    loader.exec_module(mod)
-    ns = mod.__dict__
-    return {"ns": ns, "path": path, "dir": d, "sha256": digest, "written": written, "numba_cache": use_cache,
-            "load_seconds": time.perf_counter() - t0}
-
-
 class FastDynamics:
     """Compiled batched dynamics of one plant structure and one nominal (controller) structure.
 

@@ -14,7 +14,6 @@ from a fresh private copy, so what runs is what was hashed.
 """
 from __future__ import annotations
 
-import atexit
 import contextlib
 import ctypes
 import hashlib
@@ -23,12 +22,22 @@ import os
 import platform
 import shlex
 import shutil
-import stat
 import subprocess
 import tempfile
 import time
-import warnings
 
+from rctc.jitcache import (  # noqa: F401  (re-exported: rctc.sim.kernels' public and test names)
+    _CACHE_STATE,
+    KernelCacheWarning,
+    _atomic_write,
+    _cache_dir,
+    _default_cache_dir,
+    _private_dir,
+    _sha256_file_fd,
+    _unsafe_dir_reason,
+    _warn_line,
+    open_checked,
+)
 from rctc.sim.expressions import DynamicsExpressions
 from rctc.sim.kernel_source import c_source
 
@@ -43,11 +52,6 @@ class KernelUnavailableWarning(RuntimeWarning):
     per process."""
 
 
-class KernelCacheWarning(RuntimeWarning):
-    """The on-disk kernel cache was refused (unsafe directory) or a cached kernel failed its
-    integrity check (hash, owner or mode) and was rebuilt."""
-
-
 #: Flag sets tried in order; the first that compiles wins.  Part of the cache key.
 #: ``-ffp-contract=off``: no fused multiply-add contraction, so ``-march=native`` on a CPU with
 #: FMA gives the same floating-point results as on one without (about 10 % slower; measured
@@ -55,78 +59,7 @@ class KernelCacheWarning(RuntimeWarning):
 _CC_FLAG_SETS = (("-O3", "-march=native", "-fno-math-errno", "-ffp-contract=off", "-fopenmp"),
                  ("-O3", "-fno-math-errno", "-ffp-contract=off", "-fopenmp"),
                  ("-O3", "-fno-math-errno", "-ffp-contract=off"), ("-O2", "-ffp-contract=off"))
-_CACHE_STATE: dict = {}  # "dir" -> resolved cache directory of this process, "private" -> bool
 _FALLBACK_WARNED = False
-
-
-def _default_cache_dir() -> str:
-    env = os.environ.get("RCTC_KERNEL_CACHE")
-    if env:
-        return os.path.abspath(os.path.expanduser(env))
-    xdg = os.environ.get("XDG_CACHE_HOME")
-    base = xdg if xdg and os.path.isabs(xdg) else os.path.join(os.path.expanduser("~"), ".cache")
-    return os.path.join(base, "rctc", "kernels")
-
-
-def _unsafe_dir_reason(path: str) -> str | None:
-    """Why ``path`` must not hold executable code loaded by this process (None: it is safe).
-
-    Safe means: a real directory (not a symlink), owned by the current user, with no group or
-    world write permission.
-    """
-    try:
-        st = os.lstat(path)
-    except OSError as exc:
-        return f"cannot stat it ({exc.strerror})"
-    if stat.S_ISLNK(st.st_mode):
-        return "it is a symbolic link"
-    if not stat.S_ISDIR(st.st_mode):
-        return "it is not a directory"
-    if st.st_uid != os.getuid():
-        return f"it is owned by uid {st.st_uid}, not by the current user (uid {os.getuid()})"
-    if st.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
-        return f"it is group- or world-writable (mode {stat.S_IMODE(st.st_mode):04o})"
-    return None
-
-
-def _private_dir() -> str:
-    d = tempfile.mkdtemp(prefix="rctc-kernels-")  # mode 0700, fresh, owned by us
-    atexit.register(shutil.rmtree, d, True)
-    return d
-
-
-def _cache_dir() -> str:
-    """The per-user kernel cache directory, checked before use (see :func:`_unsafe_dir_reason`).
-
-    Default ``$RCTC_KERNEL_CACHE``, else ``$XDG_CACHE_HOME/rctc/kernels``, else
-    ``~/.cache/rctc/kernels``; created with mode 0700.  An unsafe directory is not used: the
-    kernels of this process are then compiled into a fresh private ``tempfile.mkdtemp()``
-    directory (one :class:`KernelCacheWarning`).
-    """
-    want = _default_cache_dir()
-    if _CACHE_STATE.get("wanted") == want and "dir" in _CACHE_STATE:
-        if _CACHE_STATE["private"]:
-            return _CACHE_STATE["dir"]
-        # re-checked at every use (one lstat): a directory swapped after the first check is
-        # refused from then on
-        if _unsafe_dir_reason(want) is None:
-            return want
-    reason = None if os.path.isabs(want) else "no absolute path ($HOME unknown)"
-    try:
-        if reason is None and not os.path.lexists(want):
-            os.makedirs(want, mode=0o700, exist_ok=True)
-            os.chmod(want, 0o700)
-    except OSError as exc:
-        reason = f"cannot create it ({exc.strerror})"
-    reason = reason or _unsafe_dir_reason(want)
-    if reason is None:
-        d, private = want, False
-    else:
-        d, private = _private_dir(), True
-        _warn_line(f"kernel cache {want} refused ({reason}); compiling into the private "
-                   f"temporary directory {d} instead", KernelCacheWarning)
-    _CACHE_STATE.update(wanted=want, dir=d, private=private, reason=reason)
-    return d
 
 
 def _find_compiler() -> list[str] | None:
@@ -138,58 +71,6 @@ def _find_compiler() -> list[str] | None:
         return [exe, *words[1:]] if exe else None
     exe = shutil.which("gcc") or shutil.which("cc")
     return [exe] if exe else None
-
-
-def _sha256_file_fd(fd: int) -> tuple[str, bytes]:
-    chunks = []
-    while True:
-        b = os.read(fd, 1 << 20)
-        if not b:
-            break
-        chunks.append(b)
-    data = b"".join(chunks)
-    return hashlib.sha256(data).hexdigest(), data
-
-
-def _atomic_write(directory: str, final: str, data: bytes, mode: int = 0o600) -> None:
-    fd, tmp = tempfile.mkstemp(dir=directory, prefix=".tmp-", suffix=".part")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        os.chmod(tmp, mode)
-        os.replace(tmp, final)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
-
-
-def open_checked(path: str, limit: int | None = None) -> tuple[bytes | None, str]:
-    """The bytes of ``path`` if it may be trusted as this user's cache file, else ``(None, why)``.
-
-    The one check of every cache file whose contents are executed or decide what is executed
-    (the C kernels' ``.so`` and their hash records, the generated numba modules, numba's own
-    ``.nbi``/``.nbc`` cache files): opened without following symlinks, then -- on the open
-    descriptor, so there is no check-then-use race -- a regular file, owned by the current user,
-    not group/world-writable; read through that descriptor (at most ``limit`` bytes).
-    """
-    try:
-        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0))
-    except OSError as exc:
-        return None, f"cannot open it ({exc.strerror})"
-    try:
-        st = os.fstat(fd)
-        if not stat.S_ISREG(st.st_mode):
-            return None, "not a regular file"
-        if st.st_uid != os.getuid():
-            return None, f"owned by uid {st.st_uid}, not the current user"
-        if st.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
-            return None, f"group- or world-writable (mode {stat.S_IMODE(st.st_mode):04o})"
-        if limit is not None:
-            return os.read(fd, limit), ""
-        return _sha256_file_fd(fd)[1], ""
-    finally:
-        os.close(fd)
 
 
 def _read_verified(so: str) -> tuple[bytes | None, str]:
@@ -348,14 +229,6 @@ def compile_kernel(plant: DynamicsExpressions, nominal: DynamicsExpressions):
         kern[key_] = fn
     _KERNELS[key] = kern
     return kern
-
-
-def _warn_line(message: str, category: type[Warning]) -> None:
-    """Issue a warning that prints as exactly one line on stderr (``rctc.sim.kernels: Category:
-    message``; no source line is attached because the location is not a file)."""
-    message = " ".join(str(message).split())  # never more than one line
-    warnings.warn_explicit(message, category, filename="rctc.sim.kernels", lineno=0,
-                           module="rctc.sim.kernels")
 
 
 def warn_fallback(reason: str) -> None:
