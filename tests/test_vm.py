@@ -204,3 +204,15 @@ def test_vm_can_be_switched_off(monkeypatch):
     prog = tp.program([x * x + 1])
     assert vm.vm_function(prog, RIV) is None
     assert math.isfinite(float(prog.function(FLOAT)(np.asarray(2.0))[0]))
+
+
+def test_no_kernel_keeps_the_python_path(monkeypatch):
+    """Where numba cannot load the kernel, programs run the generated Python functions."""
+    monkeypatch.setattr(vm, "_KERNEL_NS", {"run": None})
+    tp = Tape(2)
+    x, y = tp.inputs
+    prog = tp.program([x * y + 1])
+    assert vm.vm_function(prog, RIV) is None
+    out = prog.function(RIV)(RIv(np.array([1.0, 2.0])), RIv(np.array([3.0, 4.0])))
+    assert not _schedules(prog) and float(out[0].lo[1]) <= 9.0 <= float(out[0].hi[1])
+

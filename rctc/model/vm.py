@@ -359,12 +359,21 @@ _KERNEL_NS: dict = {}
 
 
 def _kernel():
-    """The compiled ``vm_run`` (loaded once per process through rctc.jitcache's checked cache)."""
+    """The compiled ``vm_run`` (loaded once per process through rctc.jitcache's checked cache), or
+    None where numba cannot load it (then one warning, and every program keeps the Python path)."""
     with _KERNEL_LOCK:
         if "run" not in _KERNEL_NS:
-            from rctc.jitcache import load_module, seal_numba_cache
-            loaded = load_module(_KERNEL)
-            run = loaded["ns"]["vm_run"]
+            try:
+                from rctc.jitcache import load_module, seal_numba_cache
+                loaded = load_module(_KERNEL)
+                run = loaded["ns"]["vm_run"]
+            except Exception as exc:   # no numba / a broken LLVM / an unusable cache: Python path
+                import warnings
+                warnings.warn(f"rctc.model.vm: compiled program kernel unavailable ({type(exc).__name__}: "
+                              f"{str(exc)[:200]}); using the generated Python functions (slower)",
+                              RuntimeWarning, stacklevel=2)
+                _KERNEL_NS["run"] = None
+                return None
             _KERNEL_NS["run"] = run
             _KERNEL_NS["loaded"] = loaded
             _KERNEL_NS["seal"] = lambda: seal_numba_cache(loaded["dir"]) if loaded["numba_cache"] else None
@@ -737,6 +746,8 @@ def vm_function(program, backend):
     a tape program, a back end without a VM mode, ``RCTC_VM=0``)."""
     mode = _MODES.get(getattr(backend, "name", None))
     if mode is None or not vm_enabled():
+        return None
+    if _parsed(program) and _kernel() is None:
         return None
     parsed = _parsed(program)
     if not parsed:
