@@ -216,3 +216,26 @@ def test_no_kernel_keeps_the_python_path(monkeypatch):
     out = prog.function(RIV)(RIv(np.array([1.0, 2.0])), RIv(np.array([3.0, 4.0])))
     assert not _schedules(prog) and float(out[0].lo[1]) <= 9.0 <= float(out[0].hi[1])
 
+
+
+def test_bound_is_bitwise_the_same_without_the_vm(monkeypatch):
+    """End to end: the whole rho bound of a URDF arm (search, rigorous pass, faces, witnesses)
+    with the VM and with the generated Python functions (RCTC_VM=0, models rebuilt)."""
+    from test_bound_program import urdf_problem
+
+    prob = urdf_problem("arm3", inertias=False, com=0.05)[0]
+    with_vm = B.bound_mismatch(prob, work_budget=150, rng=np.random.default_rng(0)).to_dict()
+    monkeypatch.setenv("RCTC_VM", "0")
+    B._build.cache_clear()
+    B._nlp.cache_clear()
+    try:
+        without = B.bound_mismatch(prob, work_budget=150, rng=np.random.default_rng(0)).to_dict()
+        mdl = B._build(B._structure_key(prob))
+        jp = B.joint_programs(mdl, 0)
+        assert not _schedules(jp.P_grad) and not _schedules(mdl.P_grad)   # the Python path ran
+    finally:
+        B._build.cache_clear()
+        B._nlp.cache_clear()
+    for d in (with_vm, without):
+        d.pop("stats", None)
+    assert with_vm == without
