@@ -152,7 +152,8 @@ def test_lanes_loop_bodies_are_branch_free(which):
     """Every generated lanes loop body combines per-run booleans with ``&`` / ``|``, never the
     short-circuit ``and`` / ``or`` (a branch keeps LLVM from vectorising the loop: the metrics
     loop ran one run at a time, ~30 % of the kernel's instructions), and no derivative is copied
-    (the stages add into the RK4 sum: no ``cl_savek``, no ``cl_copy``)."""
+    (the stages add into the RK4 sum: no ``cl_savek``; ``tau_d`` by ``cl_tdc``, constant offsets,
+    not ``cl_copy``)."""
     import re
 
     from rctc.sim.lanes_loop import lanes_loop_functions
@@ -165,7 +166,7 @@ def test_lanes_loop_bodies_are_branch_free(which):
     for lanes in (8, 32):
         src = lanes_loop_functions(model.dynamics, model.dynamics, n, p, lanes, True)
         loops = src.split(f"for j in range({lanes}):")[1:]
-        assert len(loops) == 9
+        assert len(loops) == 9 + 4   # cl_tdc: one constant-offset loop per stage
         for body in loops:
             body = body.split("\n@njit")[0]
             assert not re.search(r"\b(and|or)\b", body), body[:200]

@@ -592,6 +592,7 @@ def cl_block(blk, nsteps, dt, t0, hold, kind, cp, tmax, theta, th0, des, dist_mo
                     cl_record(w, b0, B, n // record_every, rec_e, rec_de, rec_tau, rec_rho)
                 if n == nsteps:
                     break
+            cl_tdc(w, st)
             if st == 0 and wr:
                 cl_solve0(w, des, di, st)
             else:

@@ -7,13 +7,12 @@ Layout: one work vector ``w`` per block; every per-run quantity ``v`` occupies a
 ``CLL`` doubles, run ``j`` of slot ``s`` at ``w[s * CLL + j]`` (:func:`slots`).  Every generated
 function is *one* loop ``for j in range(CLL)`` whose body is straight-line code with scalar
 temporaries and whose loads and stores all index ``w`` at a constant plus ``j`` (so LLVM's loop
-vectoriser can prove the iterations independent; the stage's ``tau_d`` is loaded at a per-call
-offset, no store depends on it) and which has no branch (``&`` / ``|`` instead of ``and`` / ``or``
-on per-run booleans: a loop with branches stays scalar): per structure the controller's nominal
-program with the control law (``cl_control``), the plant program with the RK4 stage derivative
-(``cl_stage``: ``M^-1 (tau - C dq - G - F - tau_d)`` by a straight-line Cholesky solve, added
-into the RK4 sum, so no derivative is copied), the
-plant program twice at the sample (``cl_sample_rho``: ``rho``, with ``v = dq`` and ``v = dq_r``)
+vectoriser can prove the iterations independent) and which has no branch (``&`` / ``|``
+instead of ``and`` / ``or`` on per-run booleans: a loop with branches stays scalar): per
+structure the controller's nominal program with the control law (``cl_control``), the plant
+program with the RK4 stage derivative (``cl_stage``: ``M^-1 (tau - C dq - G - F - tau_d)`` by a
+straight-line Cholesky solve, added into the RK4 sum, so no derivative is copied), the plant
+program twice at the sample (``cl_sample_rho``: ``rho``, with ``v = dq`` and ``v = dq_r``)
 and the deferred solve of the first stage (``cl_solve0``); unrolled over the joints the
 evaluation point with sin/cos by the addition theorem (``cl_point``), the disturbance
 (``cl_dist``), the metrics (``cl_metrics``) and the masked RK4 update (``cl_rk4``).  The driver
@@ -39,7 +38,7 @@ NMET = 12
 def slots(n: int, p: int) -> dict:
     """First slot of every quantity of the closed-loop work vector (each slot = LANES doubles)."""
     sizes = (("X", 2 * n), ("XS", 2 * n), ("KC", 2 * n), ("ACC", 2 * n), ("TAU", n),
-             ("TDS", 4 * n), ("RHO", n), ("PREV", 3 * n), ("QR", n), ("SR", n),
+             ("TDS", 4 * n), ("TDC", n), ("RHO", n), ("PREV", 3 * n), ("QR", n), ("SR", n),
              ("CR", n), ("Q", n), ("DQ", n), ("SG", n), ("SN", n), ("CN", n), ("M0", n * n),
              ("H0", n), ("MP", n * n), ("R0", n), ("TH", p), ("TH0", p), ("MET", NMET * n),
              ("ALV", 1), ("ST", 1))
@@ -146,10 +145,9 @@ def _control(nominal, n: int, p: int, lanes: int, sl: dict, inline: bool) -> str
 
 
 def _stage_pre(n: int, lanes: int, sl: dict) -> list:
-    """Per-call scalars of a stage derivative: ``des`` row, the slot of this stage's ``tau_d``
-    (``TDS + st n``) and the RK4 weight of the stage (first / 2 / 1)."""
-    return _hoist(n) + [f"tdo = ({sl['TDS']} + st * {n}) * {lanes}", "f0 = st == 0",
-                        "wk = 2.0 if st == 1 or st == 2 else 1.0"]
+    """Per-call scalars of a stage derivative: ``des`` row and the RK4 weight of the stage
+    (first / 2 / 1)."""
+    return _hoist(n) + ["f0 = st == 0", "wk = 2.0 if st == 1 or st == 2 else 1.0"]
 
 
 def _solve_into_k(n: int, lanes: int, sl: dict, M, r) -> list:
@@ -176,7 +174,7 @@ def _stage(plant, n: int, p: int, lanes: int, sl: dict, inline: bool) -> str:
     nn = n * n
     b = ld + body
     r = [f"((((w[{(sl['TAU'] + i) * L} + j] - ({ex[nn + i]})) - ({ex[nn + n + i]})) - "
-         f"({ex[nn + 2 * n + i]})) - w[tdo + {i * L} + j])" for i in range(n)]
+         f"({ex[nn + 2 * n + i]})) - w[{(sl['TDC'] + i) * L} + j])" for i in range(n)]
     M = [[ex[i * n + jj] for jj in range(n)] for i in range(n)]
     b += _solve_into_k(n, lanes, sl, M, r)
     return _loop("cl_stage", "w, des, di, st", _stage_pre(n, lanes, sl), b, lanes, inline)
@@ -217,7 +215,7 @@ def _solve0(n: int, lanes: int, sl: dict, inline: bool) -> str:
     L = lanes
     M = [[f"w[{(sl['MP'] + i * n + jj) * L} + j]" if jj <= i else None for jj in range(n)]
          for i in range(n)]
-    r = [f"(w[{(sl['R0'] + i) * L} + j] - w[tdo + {i * L} + j])" for i in range(n)]
+    r = [f"(w[{(sl['R0'] + i) * L} + j] - w[{(sl['TDC'] + i) * L} + j])" for i in range(n)]
     return _loop("cl_solve0", "w, des, di, st", _stage_pre(n, lanes, sl), _solve_into_k(n, lanes, sl, M, r),
                  lanes, inline)
 
@@ -262,6 +260,19 @@ def _keep(n: int, lanes: int, sl: dict) -> str:
         for dst, src in (("QR", "Q"), ("SR", "SN"), ("CR", "CN")):
             b.append(f"w[{(sl[dst] + i) * L} + j] = w[{(sl[src] + i) * L} + j]")
     return _loop("cl_keep", "w", [], b, lanes, True)
+
+
+def _tdc(n: int, lanes: int, sl: dict) -> str:
+    """``cl_tdc``: this stage's ``tau_d`` (slot group ``TDS + st n``) into slot ``TDC``, every
+    offset a constant (a load at a per-call offset inside the large stage loop needs run-time
+    alias checks: LLVM leaves such a loop scalar for large programs -- measured on the Panda)."""
+    L = lanes
+    out = ["@njit(**_JITI)", "def cl_tdc(w, st):"]
+    for st in range(4):
+        out += [f"    {'if' if st == 0 else 'elif'} st == {st}:", f"        for j in range({L}):"]
+        out += [f"            w[{(sl['TDC'] + i) * L} + j] = w[{(sl['TDS'] + st * n + i) * L} + j]"
+                for i in range(n)]
+    return "\n".join(out) + "\n"
 
 
 def _dist(n: int, lanes: int, sl: dict) -> str:
@@ -341,11 +352,11 @@ def lanes_loop_functions(plant, nominal, n: int, p: int, lanes: int, inline: boo
     """The generated functions of ``simulate_lanes``: per structure ``cl_control``, ``cl_stage``,
     ``cl_sample_rho``, ``cl_solve0`` (``inline``: numba inlines them into the driver -- small
     programs: no call overhead; large ones are called, their body dominates) and, unrolled over
-    the joints so that every slot is a constant offset, ``cl_point``, ``cl_keep``,
+    the joints so that every slot is a constant offset, ``cl_point``, ``cl_keep``, ``cl_tdc``,
     ``cl_dist``, ``cl_metrics``, ``cl_rk4`` (always inlined)."""
     sl = slots(n, p)
     parts = [_control(nominal, n, p, lanes, sl, inline), _stage(plant, n, p, lanes, sl, inline),
              _sample_rho(plant, n, p, lanes, sl, inline), _solve0(n, lanes, sl, inline),
-             _point(n, lanes, sl), _keep(n, lanes, sl), _dist(n, lanes, sl),
+             _point(n, lanes, sl), _keep(n, lanes, sl), _tdc(n, lanes, sl), _dist(n, lanes, sl),
              _metrics(n, lanes, sl), _rk4(n, lanes, sl)]
     return "\n\n".join(parts)
