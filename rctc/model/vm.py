@@ -186,12 +186,13 @@ def _up(i, x):
 
 
 @njit(inline="always", **_JIT)
-def _store(X, Xi, Y, Yi, o, j, lo, hi):
-    # [lo, hi] moved one ulp outward (as np.nextafter), stored in slot o, box j
-    X[o, j] = lo
-    Y[o, j] = hi
-    Xi[o, j] = _dn(Xi[o, j], lo)
-    Yi[o, j] = _up(Yi[o, j], hi)
+def _round_out(X, Xi, Y, Yi, o, N):
+    # slot o's row [lo, hi] (round to nearest) moved one ulp outward, as np.nextafter; a pass of
+    # its own (on the int64 view), so that both loops vectorise
+    for j in range(N):
+        Xi[o, j] = _dn(Xi[o, j], X[o, j])
+    for j in range(N):
+        Yi[o, j] = _up(Yi[o, j], Y[o, j])
 
 
 @njit(**_JIT)
@@ -208,41 +209,55 @@ def vm_run(code, clo, chi, X, Y, start, stop):
             for j in range(N):
                 al, ah, bl, bh = X[a, j], Y[a, j], X[b, j], Y[b, j]
                 p1, p2, p3, p4 = al * bl, al * bh, ah * bl, ah * bh
-                _store(X, Xi, Y, Yi, o, j, _mn(_mn(p1, p2), _mn(p3, p4)), _mx(_mx(p1, p2), _mx(p3, p4)))
+                X[o, j] = _mn(_mn(p1, p2), _mn(p3, p4))
+                Y[o, j] = _mx(_mx(p1, p2), _mx(p3, p4))
+            _round_out(X, Xi, Y, Yi, o, N)
         elif op == I_ADD:
             for j in range(N):
                 lo = X[a, j] + X[b, j]
                 hi = Y[a, j] + Y[b, j]
-                _store(X, Xi, Y, Yi, o, j, lo, hi)
+                X[o, j] = lo
+                Y[o, j] = hi
+            _round_out(X, Xi, Y, Yi, o, N)
         elif op == I_MULC:
             cl, ch = clo[b], chi[b]
             for j in range(N):
                 al, ah = X[a, j], Y[a, j]
                 p1, p2, p3, p4 = al * cl, al * ch, ah * cl, ah * ch
-                _store(X, Xi, Y, Yi, o, j, _mn(_mn(p1, p2), _mn(p3, p4)), _mx(_mx(p1, p2), _mx(p3, p4)))
+                X[o, j] = _mn(_mn(p1, p2), _mn(p3, p4))
+                Y[o, j] = _mx(_mx(p1, p2), _mx(p3, p4))
+            _round_out(X, Xi, Y, Yi, o, N)
         elif op == I_ADDC:
             cl, ch = clo[b], chi[b]
             for j in range(N):
                 lo = X[a, j] + cl
                 hi = Y[a, j] + ch
-                _store(X, Xi, Y, Yi, o, j, lo, hi)
+                X[o, j] = lo
+                Y[o, j] = hi
+            _round_out(X, Xi, Y, Yi, o, N)
         elif op == I_SUB:
             for j in range(N):
                 lo = X[a, j] - Y[b, j]
                 hi = Y[a, j] - X[b, j]
-                _store(X, Xi, Y, Yi, o, j, lo, hi)
+                X[o, j] = lo
+                Y[o, j] = hi
+            _round_out(X, Xi, Y, Yi, o, N)
         elif op == I_SUBC:
             cl, ch = clo[b], chi[b]
             for j in range(N):
                 lo = X[a, j] - ch
                 hi = Y[a, j] - cl
-                _store(X, Xi, Y, Yi, o, j, lo, hi)
+                X[o, j] = lo
+                Y[o, j] = hi
+            _round_out(X, Xi, Y, Yi, o, N)
         elif op == I_CSUB:
             cl, ch = clo[a], chi[a]
             for j in range(N):
                 lo = cl - Y[b, j]
                 hi = ch - X[b, j]
-                _store(X, Xi, Y, Yi, o, j, lo, hi)
+                X[o, j] = lo
+                Y[o, j] = hi
+            _round_out(X, Xi, Y, Yi, o, N)
         elif op == I_NEG:
             for j in range(N):
                 lo = -Y[a, j]
