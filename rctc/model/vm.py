@@ -13,7 +13,11 @@ numba loop over its operations, each applied to a row of ``N`` boxes:
   hooks on row views, between compiled segments.  So the VM is an implementation detail: bounds,
   partitions and certificates are bitwise the ones of the Python path (tests/test_vm.py);
 * **memory**: values live in slots reused once their last reader ran (Panda's joint-1 gradient
-  program: 6.3e3 slots for 2.1e5 lines), so a chunk of boxes needs ~30x less memory;
+  program: 6.6e3 slots for 2.5e5 operations), in blocks of :data:`BLOCK` boxes, so a batch keeps
+  only its outputs per box (``rctc certify panda-payload``: 0.68 GB peak instead of 3 GB);
+* **speed**: the same certify in 61 s instead of 182 s (``python analysis/bench_vm.py --certify``);
+  RIV's outward rounding is a second, vectorised pass over each result row (the bits of
+  ``np.nextafter`` from the int64 view);
 * **data, not code**: the program text is parsed with strict patterns of the lines the tape writes
   (anything else: :class:`UnsupportedProgram`, and the caller keeps the Python path); the kernel is
   a fixed text, loaded through the checked per-user cache of :mod:`rctc.jitcache`.
