@@ -48,12 +48,22 @@ _leaf = st.one_of(
 )
 
 
+def _div(ab):
+    """``a / b``; SymPy raises ZeroDivisionError for a Float divided by the Float 0 (other zero
+    divisors give zoo): such a draw is ``a`` instead.  Met once in a full CI run (session 7) and
+    not when the file runs alone: derandomize does not pin every draw."""
+    try:
+        return ab[0] / ab[1]
+    except ZeroDivisionError:
+        return ab[0]
+
+
 def _extend(children):
     return st.one_of(
         st.tuples(children, children).map(lambda ab: ab[0] + ab[1]),
         st.tuples(children, children).map(lambda ab: ab[0] - ab[1]),
         st.tuples(children, children).map(lambda ab: ab[0] * ab[1]),
-        st.tuples(children, children).map(lambda ab: ab[0] / ab[1]),
+        st.tuples(children, children).map(_div),
         st.tuples(children, st.integers(-2, 4)).map(lambda ak: ak[0] ** ak[1]),
         # evaluate=False: SymPy must not evaluate e.g. sin(exp(exp(20))) of a constant with mpmath
         # (astronomical precision); the back ends evaluate it instead
